@@ -1,0 +1,42 @@
+# hhr: the two commands are `make demo` and `make test`; both set up the machine
+# themselves (Debian packages, .venv, CMake build) the first time.
+SHELL := /bin/bash
+VENV  := .venv
+PY    := $(VENV)/bin/python
+BUILD := build
+RIG   ?= drawing
+
+.PHONY: setup build test demo spy clean
+.DEFAULT_GOAL := help
+
+help:
+	@echo "make demo         run the main job on the simulated rig (RIG=$(RIG))"
+	@echo "make test         run every unit and integration test"
+	@echo "make setup|build  set up the machine / build C, C++ and message bindings"
+	@echo "make bench-NAME   run bench/NAME (see bench/README.md)"
+	@echo "make spy          lcm-spy with the hhr types"
+
+setup: .stamps/setup
+.stamps/setup: tools/setup.sh tools/apt-packages.txt py_modules/pyproject.toml py_modules/requirements.lock
+	tools/setup.sh
+	@mkdir -p .stamps && touch $@
+
+build: setup
+	@lcm_dir=$$($(PY) -c 'import lcm, pathlib; print(pathlib.Path(lcm.__file__).parents[1] / "lib/lcm/cmake")'); \
+	  [ -f $(BUILD)/build.ninja ] || cmake -S . -B $(BUILD) -G Ninja -DCMAKE_BUILD_TYPE=Release -Dlcm_DIR=$$lcm_dir >/dev/null
+	cmake --build $(BUILD) -- -j2
+
+test: build
+	tools/run-tests.sh
+
+demo: build
+	$(VENV)/bin/hhr demo $(RIG)
+
+bench-%: build
+	bench/run $*
+
+spy: build
+	@jar=$$(ls $(BUILD)/java/hhr_lcmtypes.jar); PATH=$(VENV)/bin:$$PATH CLASSPATH=$$jar $(VENV)/bin/lcm-spy
+
+clean:
+	rm -rf $(BUILD) .stamps

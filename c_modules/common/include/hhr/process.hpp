@@ -1,0 +1,89 @@
+// Glue shared by the thin LCM mains of c_modules: the bus URL, a stop flag set
+// by SIGINT/SIGTERM, and the RIG_STATUS reporter. Libraries never include this.
+#pragma once
+
+#include <csignal>
+#include <cstdint>
+#include <cstdlib>
+#include <map>
+#include <string>
+#include <unistd.h>
+
+#include <lcm/lcm-cpp.hpp>
+
+#include "hhr/process_status_t.hpp"
+
+namespace hhr {
+
+// The LCM URL: the command line's, else $LCM_DEFAULT_URL, else LCM's default
+// group on loopback with TTL 0.
+inline std::string lcm_url(const std::string& from_cli) {
+  if (!from_cli.empty()) return from_cli;
+  if (const char* env = std::getenv("LCM_DEFAULT_URL")) return env;
+  return "udpm://239.255.76.67:7667?ttl=0";
+}
+
+// Set by SIGINT/SIGTERM so the main loop can exit cleanly.
+inline volatile std::sig_atomic_t& stop_requested() {
+  static volatile std::sig_atomic_t flag = 0;
+  return flag;
+}
+inline void install_stop_handlers() {
+  auto handler = [](int) { stop_requested() = 1; };
+  std::signal(SIGINT, handler);
+  std::signal(SIGTERM, handler);
+}
+
+// Publishes process_status_t on RIG_STATUS once per period of *bus* time
+// (the time of the messages the process consumes).
+class StatusReporter {
+ public:
+  StatusReporter(lcm::LCM& lcm, std::string process, int64_t period_us = 1000000)
+      : lcm_(lcm), process_(std::move(process)), period_us_(period_us) {
+    if (const char* rig = std::getenv("HHR_RIG")) rig_ = rig;
+    char host[256] = {0};
+    gethostname(host, sizeof(host) - 1);
+    host_ = host;
+  }
+  void count(const std::string& name, int64_t n = 1) { counters_[name] += n; }
+  void set(const std::string& name, int64_t value) { counters_[name] = value; }
+  void message(std::string m) { message_ = std::move(m); }
+
+  // Publishes when a period has passed since the last report; returns true if it did.
+  bool maybe_publish(int64_t now_us) {
+    if (next_us_ != INT64_MIN && now_us < next_us_) return false;
+    if (start_us_ == INT64_MIN) start_us_ = now_us;
+    next_us_ = now_us + period_us_;
+    publish(now_us);
+    return true;
+  }
+
+  void publish(int64_t now_us) {
+    process_status_t m{};
+    m.utime = now_us;
+    m.rig = rig_;
+    m.process = process_;
+    m.host = host_;
+    m.reporter = process_;
+    m.state = process_status_t::STATE_RUNNING;
+    m.pid = static_cast<int32_t>(getpid());
+    m.uptime_s = start_us_ == INT64_MIN ? 0.0 : (now_us - start_us_) * 1e-6;
+    m.message = message_;
+    m.n_counters = static_cast<int32_t>(counters_.size());
+    for (const auto& [k, v] : counters_) {
+      m.counter_name.push_back(k);
+      m.counter_value.push_back(v);
+    }
+    lcm_.publish("RIG_STATUS", &m);
+  }
+
+ private:
+  lcm::LCM& lcm_;
+  std::string process_, rig_, host_, message_;
+  int64_t period_us_;
+  int64_t next_us_ = INT64_MIN;
+  int64_t start_us_ = INT64_MIN;
+  std::map<std::string, int64_t> counters_;
+};
+
+}  // namespace hhr

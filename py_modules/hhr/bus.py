@@ -1,0 +1,134 @@
+"""The LCM bus as every hhr Python process uses it.
+
+* ``Bus`` wraps ``lcm.LCM``: typed subscriptions that decode once, count and
+  report malformed messages instead of raising through LCM's C callback.
+* ``StatusReporter`` publishes this process's ``RIG_STATUS`` once a second of
+  *bus* time (the clock the process takes from its input messages).
+"""
+from __future__ import annotations
+
+import os
+import socket
+import sys
+import time
+from collections import Counter
+from typing import Callable
+
+import lcm
+
+DEFAULT_URL = "udpm://239.255.76.67:7667?ttl=0"
+
+
+def lcm_url(url: str | None = None) -> str:
+    """The LCM URL: an explicit one, else $LCM_DEFAULT_URL, else LCM's default on loopback TTL 0."""
+    return url or os.environ.get("LCM_DEFAULT_URL") or DEFAULT_URL
+
+
+class Bus:
+    """A typed view of one LCM instance."""
+
+    def __init__(self, url: str | None = None, name: str = "hhr"):
+        self.url = lcm_url(url)
+        try:
+            self.lc = lcm.LCM(self.url)
+        except Exception as e:  # lcm raises a bare RuntimeError with little detail
+            raise RuntimeError(f"cannot open LCM bus {self.url!r}: {e}") from e
+        self.name = name
+        self.bad = Counter()          # channel -> malformed messages received
+        self.received = Counter()     # channel -> messages decoded
+        self.last_error = ""
+        self._handler_error: BaseException | None = None
+
+    def subscribe(self, channel: str, cls, handler: Callable, raw: bool = False):
+        """Call ``handler(msg)`` (or ``handler(channel, msg)`` for regex channels) for each message.
+
+        A payload that does not decode as ``cls`` is counted in ``bad`` and
+        reported on stderr once per channel, never passed on.
+        """
+        def _cb(ch, data):
+            try:
+                msg = data if raw else cls.decode(data)
+            except Exception as e:
+                self.bad[ch] += 1
+                self.last_error = f"malformed {cls.__name__} on {ch}: {e}"
+                if self.bad[ch] == 1:
+                    print(f"{self.name}: {self.last_error} (counting further ones)", file=sys.stderr)
+                return
+            self.received[ch] += 1
+            try:
+                if "*" in channel or "." in channel:
+                    handler(ch, msg)
+                else:
+                    handler(msg)
+            except BaseException as e:  # never throw through LCM's C callback
+                self._handler_error = e
+        return self.lc.subscribe(channel, _cb)
+
+    def unsubscribe(self, sub):
+        self.lc.unsubscribe(sub)
+
+    def publish(self, channel: str, msg) -> None:
+        self.lc.publish(channel, msg.encode())
+
+    def handle(self, timeout_s: float) -> bool:
+        """Handle at most one message, waiting up to ``timeout_s``; re-raises handler errors here."""
+        n = self.lc.handle_timeout(max(0, int(timeout_s * 1000)))
+        if self._handler_error is not None:
+            e, self._handler_error = self._handler_error, None
+            raise e
+        return n > 0
+
+    def drain(self, timeout_s: float = 0.0) -> int:
+        """Handle every message already waiting (the first wait up to ``timeout_s``)."""
+        n = 0
+        while self.handle(timeout_s if n == 0 else 0):
+            n += 1
+        return n
+
+    def fileno(self) -> int:
+        return self.lc.fileno()
+
+
+class StatusReporter:
+    """Publishes ``process_status_t`` on RIG_STATUS once per ``period_s`` of the given clock."""
+
+    def __init__(self, bus: Bus, process: str, rig: str | None = None, period_s: float = 1.0,
+                 channel: str = "RIG_STATUS"):
+        from hhr.msgs import process_status_t
+        self._cls = process_status_t
+        self.bus, self.process, self.channel = bus, process, channel
+        self.rig = rig if rig is not None else os.environ.get("HHR_RIG", "")
+        self.period_us = int(period_s * 1e6)
+        self.counters: Counter = Counter()
+        self.message = ""
+        self._next_us: int | None = None
+        self._t0 = time.monotonic()
+        self.host = socket.gethostname()
+
+    def count(self, name: str, n: int = 1):
+        self.counters[name] += n
+
+    def maybe_publish(self, now_us: int, state: int | None = None) -> bool:
+        """Publish if a period of ``now_us`` (bus time) has passed since the last report."""
+        if self._next_us is not None and now_us < self._next_us:
+            return False
+        self._next_us = now_us + self.period_us
+        self.publish(now_us, state)
+        return True
+
+    def publish(self, now_us: int, state: int | None = None):
+        m = self._cls()
+        m.utime = int(now_us)
+        m.rig, m.process, m.host, m.reporter = self.rig, self.process, self.host, self.process
+        m.state = self._cls.STATE_RUNNING if state is None else state
+        m.pid = os.getpid()
+        m.uptime_s = time.monotonic() - self._t0
+        m.message = self.message
+        names = sorted(self.counters)
+        for ch, n in self.bus.bad.items():
+            names.append(f"bad:{ch}")
+        m.n_counters = len(names)
+        m.counter_name = names
+        m.counter_value = [int(self.counters[k]) if not k.startswith("bad:") else int(self.bus.bad[k[4:]])
+                           for k in names]
+        self.bus.publish(self.channel, m)

@@ -1,0 +1,61 @@
+"""All hhr message types, and decoding of raw LCM payloads by fingerprint.
+
+Types come from the bindings lcm-gen writes at build time (see hhr/__init__.py).
+"""
+from __future__ import annotations
+
+import importlib
+
+TYPE_NAMES = (
+    "imu_t", "rigid_body_t", "state_t", "ee_target_t", "joint_cmd_t",
+    "joint_state_t", "gantry_cmd_t", "valve_schedule_t", "trigger_t",
+    "line_progress_t", "paint_state_t", "alignment_t", "trial_event_t",
+    "process_status_t",
+)
+
+
+def _load():
+    types = {}
+    for name in TYPE_NAMES:
+        try:
+            mod = importlib.import_module(f"hhr.{name}")
+        except ModuleNotFoundError as e:
+            raise ImportError(
+                f"hhr message type {name} not found: run `make build` first "
+                f"(bindings are generated into build/lcmtypes)") from e
+        types[name] = getattr(mod, name)
+    return types
+
+
+TYPES = _load()
+globals().update(TYPES)
+BY_FINGERPRINT = {cls._get_packed_fingerprint(): cls for cls in TYPES.values()}
+
+
+class DecodeError(ValueError):
+    """A payload that is not a valid hhr message."""
+
+
+def decode(data: bytes):
+    """Decode any hhr message from its LCM payload; raises DecodeError naming the problem."""
+    if len(data) < 8:
+        raise DecodeError(f"payload of {len(data)} bytes is shorter than a fingerprint")
+    cls = BY_FINGERPRINT.get(data[:8])
+    if cls is None:
+        raise DecodeError(f"unknown fingerprint {data[:8].hex()}")
+    try:
+        return cls.decode(data)
+    except Exception as e:  # lcm-gen raises ValueError / struct.error on truncation
+        raise DecodeError(f"malformed {cls.__name__}: {e}") from e
+
+
+def type_of(data: bytes):
+    """The message class a payload carries, or None."""
+    return BY_FINGERPRINT.get(data[:8]) if len(data) >= 8 else None
+
+
+def _export():
+    return list(TYPES)
+
+
+__all__ = ["TYPES", "BY_FINGERPRINT", "DecodeError", "decode", "type_of", *TYPES]

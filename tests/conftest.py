@@ -1,0 +1,36 @@
+"""Shared fixtures: a private LCM port per test, the repo root, the build's programs."""
+from __future__ import annotations
+
+import itertools
+import os
+import shutil
+from pathlib import Path
+
+import pytest
+
+REPO = Path(__file__).resolve().parents[1]
+BUILD_BIN = REPO / "build" / "bin"
+_ports = itertools.count(int(os.environ.get("HHR_TEST_PORT_BASE", str(20000 + os.getpid() % 400 * 100))) + 1)
+
+
+@pytest.fixture
+def lcm_url(monkeypatch) -> str:
+    """A udpm URL on loopback with a port no other test of this run uses; also set as LCM_DEFAULT_URL."""
+    url = f"udpm://239.255.76.67:{next(_ports)}?ttl=0"
+    monkeypatch.setenv("LCM_DEFAULT_URL", url)
+    return url
+
+
+@pytest.fixture
+def repo() -> Path:
+    return REPO
+
+
+def program(name: str) -> str:
+    """Path of a built or installed program; skips nothing: a missing program is a failure."""
+    p = BUILD_BIN / name
+    if p.exists():
+        return str(p)
+    found = shutil.which(name)
+    assert found, f"{name} is neither in build/bin nor on PATH: run `make build`"
+    return found
