@@ -1,0 +1,1 @@
+"""Subcommands of ``hhr``: each module defines ``register(subparsers)`` (see hhr/cli.py)."""
