@@ -1,7 +1,7 @@
 # Bindings for C, C++, Python and Java from every lcmtypes/*.lcm file.
 # Generated into ${CMAKE_BINARY_DIR}/lcmtypes; the Python package `hhr` finds
 # its message modules there (py_modules/hhr/__init__.py).
-file(GLOB HHR_LCM_FILES ${CMAKE_CURRENT_SOURCE_DIR}/*.lcm)
+file(GLOB HHR_LCM_FILES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/*.lcm)
 set(HHR_LCMTYPES_DIR ${CMAKE_BINARY_DIR}/lcmtypes)
 lcm_wrap_types(
   C_HEADERS hhr_c_headers C_SOURCES hhr_c_sources

@@ -96,7 +96,8 @@ class StatusReporter:
                  channel: str = "RIG_STATUS"):
         from hhr.msgs import process_status_t
         self._cls = process_status_t
-        self.bus, self.process, self.channel = bus, process, channel
+        # Under the rig runner, report under the command id (see hhr rig status).
+        self.bus, self.process, self.channel = bus, os.environ.get("HHR_PROCESS", process), channel
         self.rig = rig if rig is not None else os.environ.get("HHR_RIG", "")
         self.period_us = int(period_s * 1e6)
         self.counters: Counter = Counter()

@@ -5,13 +5,21 @@ Types come from the bindings lcm-gen writes at build time (see hhr/__init__.py).
 from __future__ import annotations
 
 import importlib
+from pathlib import Path
 
-TYPE_NAMES = (
-    "imu_t", "rigid_body_t", "state_t", "ee_target_t", "joint_cmd_t",
-    "joint_state_t", "gantry_cmd_t", "valve_schedule_t", "trigger_t",
-    "line_progress_t", "paint_state_t", "alignment_t", "trial_event_t",
-    "process_status_t",
-)
+def _discover() -> tuple[str, ...]:
+    """Every generated type module (``*_t.py``) on the package path."""
+    import hhr
+    names = set()
+    for d in hhr.__path__:
+        names.update(p.stem for p in Path(d).glob("*_t.py"))
+    if not names:
+        raise ImportError("hhr message bindings not found: run `make build` first "
+                          "(they are generated into build/lcmtypes)")
+    return tuple(sorted(names))
+
+
+TYPE_NAMES = _discover()
 
 
 def _load():

@@ -29,6 +29,7 @@
 #include "hhr/trial_event_t.hpp"
 #include "hhr/trigger_t.hpp"
 #include "hhr/valve_schedule_t.hpp"
+#include "hhr/valve_state_t.hpp"
 
 namespace {
 
@@ -61,7 +62,7 @@ const std::vector<Codec>& codecs() {
       codec<hhr::ee_target_t>(),     codec<hhr::joint_cmd_t>(),    codec<hhr::joint_state_t>(),
       codec<hhr::gantry_cmd_t>(),    codec<hhr::valve_schedule_t>(), codec<hhr::trigger_t>(),
       codec<hhr::line_progress_t>(), codec<hhr::paint_state_t>(),  codec<hhr::alignment_t>(),
-      codec<hhr::trial_event_t>(),   codec<hhr::process_status_t>(),
+      codec<hhr::trial_event_t>(),   codec<hhr::process_status_t>(), codec<hhr::valve_state_t>(),
   };
   return all;
 }

@@ -41,6 +41,9 @@ class StatusReporter {
   StatusReporter(lcm::LCM& lcm, std::string process, int64_t period_us = 1000000)
       : lcm_(lcm), process_(std::move(process)), period_us_(period_us) {
     if (const char* rig = std::getenv("HHR_RIG")) rig_ = rig;
+    // Under the rig runner, report under the command id so `hhr rig status`
+    // joins the runner's view of the process with the process's own counters.
+    if (const char* id = std::getenv("HHR_PROCESS")) process_ = id;
     char host[256] = {0};
     gethostname(host, sizeof(host) - 1);
     host_ = host;

@@ -1,0 +1,130 @@
+"""``hhr rig run CONFIG`` and ``hhr rig status``."""
+from __future__ import annotations
+
+import shutil
+import sys
+import time
+
+from hhr.rig import ProcmanConfigError, Runner, load, new_run_dir
+
+
+def register(sub):
+    p = sub.add_parser("rig", help="run a procman config (rig) on this machine, or show a running rig")
+    rs = p.add_subparsers(dest="rig_command", metavar="SUBCOMMAND")
+
+    run = rs.add_parser("run", help="run a procman config here, like procman-sheriff --no-gui --lone-ranger",
+                        description="Start the commands of a procman config as local processes. Their output "
+                        "goes to logs/<rig>-<timestamp>/<cmd>.stdout|stderr; the same folder holds the "
+                        "rig's lcm-logger log. Ctrl-C stops everything in reverse start order.")
+    run.add_argument("config", help="procman config, e.g. procman/sim-world.procman")
+    run.add_argument("--script", help="run this script of the config instead of starting everything")
+    run.add_argument("--for", dest="for_s", type=float, metavar="SECONDS",
+                     help="stop the rig after this many seconds")
+    run.add_argument("--until-exit", metavar="CMD",
+                     help="stop the rig when command CMD exits (its exit code becomes the runner's)")
+    run.add_argument("--run-dir", help="folder for this run's output (default: a new logs/<rig>-<timestamp>)")
+    run.add_argument("--no-status", action="store_true", help="do not publish RIG_STATUS")
+    run.add_argument("--check", action="store_true", help="only parse and check the config, start nothing")
+    run.set_defaults(func=cmd_run)
+
+    st = rs.add_parser("status", help="show what a running rig's processes are doing (from RIG_STATUS)")
+    st.add_argument("--wait", type=float, default=2.5, help="seconds to listen (default 2.5)")
+    st.add_argument("--lcm-url", help="LCM URL (default $LCM_DEFAULT_URL)")
+    st.set_defaults(func=cmd_status)
+    p.set_defaults(func=lambda a: (p.print_help(), 2)[1])
+
+
+def check_config(config) -> list[str]:
+    """Problems that would make commands fail at start: execs not found on PATH."""
+    from hhr.rig.runner import expand_exec
+    import os
+    r = Runner(config, run_dir="/nonexistent", bus=None)
+    problems = []
+    for c in config.commands:
+        args, env = expand_exec(c.exec, r.env)
+        if not args:
+            problems.append(f"{config.path}:{c.line}: command {c.id!r}: empty exec")
+        elif not shutil.which(args[0], path=env.get("PATH", os.defpath)):
+            problems.append(f"{config.path}:{c.line}: command {c.id!r}: {args[0]!r} not found on PATH")
+    return problems
+
+
+def cmd_run(args) -> int:
+    try:
+        config = load(args.config)
+    except ProcmanConfigError as e:
+        print(f"hhr rig: {e}", file=sys.stderr)
+        return 2
+    if args.script and args.script not in config.scripts:
+        print(f"hhr rig: {args.config}: no script {args.script!r} "
+              f"(have: {', '.join(config.scripts) or 'none'})", file=sys.stderr)
+        return 2
+    if args.until_exit and args.until_exit not in {c.id for c in config.commands}:
+        print(f"hhr rig: {args.config}: no command {args.until_exit!r}", file=sys.stderr)
+        return 2
+    if args.check:
+        problems = check_config(config)
+        for p in problems:
+            print(f"hhr rig: warning: {p}", file=sys.stderr)
+        print(f"{args.config}: {len(config.commands)} commands, {len(config.scripts)} scripts: ok")
+        return 0
+    from pathlib import Path
+    run_dir = Path(args.run_dir) if args.run_dir else new_run_dir(Path(args.config).stem)
+    run_dir.mkdir(parents=True, exist_ok=True)
+    bus = None
+    if not args.no_status:
+        from hhr.bus import Bus
+        try:
+            bus = Bus(name="hhr rig")
+        except RuntimeError as e:
+            print(f"hhr rig: warning: {e}; not publishing RIG_STATUS", file=sys.stderr)
+    tty = sys.stdout.isatty()
+    runner = Runner(config, run_dir, bus=bus)
+    print(f"hhr rig: running {args.config} in {run_dir}", file=sys.stderr)
+    last = [0.0]
+
+    def tick(r: Runner):
+        if tty and time.monotonic() - last[0] >= 1.0:
+            last[0] = time.monotonic()
+            table = r.table()
+            sys.stdout.write("\x1b[2J\x1b[H" + f"rig {r.rig}  ({run_dir})\n" + table + "\n")
+            sys.stdout.flush()
+
+    rc = runner.run(script=args.script, for_s=args.for_s, until_exit=args.until_exit, on_tick=tick)
+    print(runner.table(), file=sys.stderr)
+    print(f"hhr rig: stopped; output in {run_dir}", file=sys.stderr)
+    return rc
+
+
+def cmd_status(args) -> int:
+    from hhr.bus import Bus
+    from hhr.msgs import process_status_t as T
+    names = {T.STATE_STOPPED: "stopped", T.STATE_STARTING: "starting", T.STATE_RUNNING: "running",
+             T.STATE_EXITED: "exited", T.STATE_FAILED: "failed", T.STATE_STOPPING: "stopping"}
+    bus = Bus(args.lcm_url, name="hhr rig status")
+    runner_view: dict[tuple[str, str], object] = {}
+    own: dict[tuple[str, str], object] = {}
+
+    def on_status(m):
+        key = (m.rig, m.process)
+        (runner_view if m.reporter == "runner" else own)[key] = m
+
+    bus.subscribe("RIG_STATUS", T, on_status)
+    t_end = time.monotonic() + args.wait
+    while time.monotonic() < t_end:
+        bus.handle(0.1)
+    keys = sorted(set(runner_view) | set(own))
+    if not keys:
+        print(f"no RIG_STATUS heard on {bus.url} in {args.wait:.1f} s: no rig running?")
+        return 1
+    print(f"{'rig':<14} {'process':<18} {'state':<9} {'pid':>7} {'restarts':>8} {'cpu%':>6} {'MiB':>7}  counters / message")
+    for key in keys:
+        r, o = runner_view.get(key), own.get(key)
+        m = r or o
+        counters = ""
+        if o is not None:
+            counters = " ".join(f"{n}={v}" for n, v in zip(o.counter_name, o.counter_value))
+        msg = " ".join(x for x in (counters, m.message, o.message if o is not None and o is not m else "") if x)
+        print(f"{key[0]:<14} {key[1]:<18} {names.get(m.state, '?'):<9} {m.pid or '':>7} {m.restarts:>8} "
+              f"{m.cpu_pct:>6.1f} {m.rss_mb:>7.1f}  {msg}")
+    return 0

@@ -1,0 +1,5 @@
+"""Rigs: procman configs and the lone-ranger runner (``hhr rig run``)."""
+from hhr.rig.procman_config import Command, Config, ProcmanConfigError, load, parse
+from hhr.rig.runner import Runner, expand_exec, new_run_dir
+
+__all__ = ["Command", "Config", "ProcmanConfigError", "Runner", "expand_exec", "load", "new_run_dir", "parse"]

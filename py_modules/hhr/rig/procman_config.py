@@ -1,0 +1,340 @@
+"""Parser for procman sheriff configs (the standalone procman's grammar).
+
+    cmd "id" { exec = "..."; deputy = "localhost"; auto_respawn = "true";
+               stop_signal = 15; stop_time_allowed = 5; }
+    group "name" { cmd ... group ... }
+    script "name" { start cmd "x" wait "running"; wait ms 500;
+                    wait group "g" status "stopped"; run_script "s";
+                    stop everything; restart group "g"; }
+
+``#`` starts a comment; strings are double-quoted with ``\\`` escapes;
+integers are unquoted. Only what the real sheriff accepts is accepted, so a
+config that loads here loads there unchanged. Errors carry file:line:column.
+"""
+from __future__ import annotations
+
+import dataclasses
+from pathlib import Path
+
+COMMAND_ATTRIBUTES = {  # name -> token kind, exactly the sheriff's set
+    "exec": "string", "deputy": "string", "auto_respawn": "string", "group": "string",
+    "stop_signal": "int", "stop_time_allowed": "int",
+}
+
+
+class ProcmanConfigError(ValueError):
+    """A config the sheriff would refuse; str() is ``file:line:col: message``."""
+
+    def __init__(self, path: str, line: int, col: int, msg: str):
+        super().__init__(f"{path}:{line}:{col}: {msg}")
+        self.path, self.line, self.col, self.msg = path, line, col, msg
+
+
+@dataclasses.dataclass
+class Command:
+    id: str
+    exec: str
+    group: str = ""          # "a/b" for nested groups, "" at top level
+    deputy: str = "localhost"
+    auto_respawn: bool = False
+    stop_signal: int = 2     # the sheriff's default: SIGINT
+    stop_time_allowed: int = 7
+    line: int = 0            # where it was defined, for error messages
+
+    def in_group(self, group: str) -> bool:
+        return self.group == group or self.group.startswith(group + "/")
+
+
+@dataclasses.dataclass
+class Action:
+    kind: str                # start | stop | restart | wait_ms | wait_status | run_script
+    ident_type: str = ""     # everything | cmd | group
+    ident: str = ""
+    wait: str | None = None  # "running" | "stopped" | None
+    ms: int = 0
+    line: int = 0
+    col: int = 0
+
+
+@dataclasses.dataclass
+class Script:
+    name: str
+    actions: list[Action]
+    line: int = 0
+
+
+@dataclasses.dataclass
+class Config:
+    path: str
+    commands: list[Command]
+    scripts: dict[str, Script]
+
+    @property
+    def groups(self) -> set[str]:
+        out = set()
+        for c in self.commands:
+            parts = c.group.split("/") if c.group else []
+            for i in range(1, len(parts) + 1):
+                out.add("/".join(parts[:i]))
+        return out
+
+    def command(self, cid: str) -> Command:
+        for c in self.commands:
+            if c.id == cid:
+                return c
+        raise KeyError(cid)
+
+    def select(self, ident_type: str, ident: str) -> list[Command]:
+        if ident_type == "everything":
+            return list(self.commands)
+        if ident_type == "cmd":
+            return [c for c in self.commands if c.id == ident]
+        return [c for c in self.commands if c.in_group(ident)]
+
+
+@dataclasses.dataclass
+class _Tok:
+    kind: str   # ident string int { } = ; eof
+    val: str
+    line: int
+    col: int
+
+
+def _tokenize(text: str, path: str) -> list[_Tok]:
+    toks: list[_Tok] = []
+    i, line, col = 0, 1, 1
+    n = len(text)
+
+    def adv(k=1):
+        nonlocal i, line, col
+        for _ in range(k):
+            if text[i] == "\n":
+                line, col = line + 1, 1
+            else:
+                col += 1
+            i += 1
+
+    while i < n:
+        c = text[i]
+        if c.isspace():
+            adv()
+        elif c == "#":
+            while i < n and text[i] != "\n":
+                adv()
+        elif c in "{}=;":
+            toks.append(_Tok(c, c, line, col))
+            adv()
+        elif c == '"':
+            l0, c0 = line, col
+            adv()
+            buf = []
+            while True:
+                if i >= n or text[i] == "\n":
+                    raise ProcmanConfigError(path, l0, c0, "unterminated string")
+                ch = text[i]
+                if ch == "\\" and i + 1 < n:
+                    adv()
+                    ch = {"n": "\n", "r": "\r", "t": "\t"}.get(text[i], text[i])
+                    buf.append(ch)
+                    adv()
+                elif ch == '"':
+                    adv()
+                    break
+                else:
+                    buf.append(ch)
+                    adv()
+            toks.append(_Tok("string", "".join(buf), l0, c0))
+        elif c.isalpha() or c == "_":
+            l0, c0, s = line, col, i
+            while i < n and (text[i].isalnum() or text[i] in "_-"):
+                adv()
+            toks.append(_Tok("ident", text[s:i], l0, c0))
+        elif c.isdigit():
+            l0, c0, s = line, col, i
+            while i < n and text[i].isdigit():
+                adv()
+            toks.append(_Tok("int", text[s:i], l0, c0))
+        else:
+            raise ProcmanConfigError(path, line, col, f"invalid character {c!r}")
+    toks.append(_Tok("eof", "", line, col))
+    return toks
+
+
+class _Parser:
+    def __init__(self, text: str, path: str):
+        self.path = path
+        self.toks = _tokenize(text, path)
+        self.i = 0
+        self.commands: list[Command] = []
+        self.scripts: dict[str, Script] = {}
+
+    # -- token helpers
+    def peek(self) -> _Tok:
+        return self.toks[self.i]
+
+    def next(self) -> _Tok:
+        t = self.toks[self.i]
+        self.i += 1
+        return t
+
+    def fail(self, tok: _Tok, msg: str):
+        got = "end of file" if tok.kind == "eof" else repr(tok.val)
+        raise ProcmanConfigError(self.path, tok.line, tok.col, f"{msg}, got {got}")
+
+    def expect(self, kind: str, what: str) -> _Tok:
+        t = self.next()
+        if t.kind != kind:
+            self.fail(t, f"expected {what}")
+        return t
+
+    def expect_word(self, words: list[str]) -> _Tok:
+        t = self.next()
+        if t.kind != "ident" or t.val not in words:
+            self.fail(t, "expected one of " + ", ".join(words))
+        return t
+
+    # -- grammar
+    def parse(self) -> Config:
+        while self.peek().kind != "eof":
+            t = self.expect_word(["cmd", "group", "script"])
+            if t.val == "cmd":
+                self.command("", t)
+            elif t.val == "group":
+                self.group("")
+            else:
+                self.script(t)
+        self.check_ids()
+        return Config(self.path, self.commands, self.scripts)
+
+    def group(self, parent: str):
+        name_tok = self.expect("string", "group name string")
+        name = name_tok.val
+        if "/" in name:
+            self.fail(name_tok, "'/' is not allowed in a group name")
+        if not name.strip():
+            self.fail(name_tok, "empty group name")
+        full = f"{parent}/{name}" if parent else name
+        self.expect("{", "'{'")
+        while self.peek().kind == "ident":
+            t = self.expect_word(["cmd", "group"])
+            if t.val == "cmd":
+                self.command(full, t)
+            else:
+                self.group(full)
+        self.expect("}", "'}' or cmd or group")
+
+    def command(self, group: str, start: _Tok):
+        cid = ""
+        if self.peek().kind == "string":
+            id_tok = self.next()
+            cid = id_tok.val
+            if "/" in cid:
+                self.fail(id_tok, "'/' is not allowed in a command id")
+        self.expect("{", "'{'")
+        attrs: dict[str, object] = {}
+        while self.peek().kind == "ident":
+            name_tok = self.next()
+            name = name_tok.val
+            if name not in COMMAND_ATTRIBUTES:
+                self.fail(name_tok, "unknown command attribute (known: " + ", ".join(COMMAND_ATTRIBUTES) + ")")
+            if name in attrs:
+                self.fail(name_tok, f"attribute {name} given twice")
+            self.expect("=", "'='")
+            kind = COMMAND_ATTRIBUTES[name]
+            if kind == "string":
+                val_tok = self.expect("string", f"a quoted string for {name}")
+                value: object = val_tok.val
+            else:
+                val_tok = self.expect("int", f"an unquoted integer for {name}")
+                value = int(val_tok.val)
+                if value < 1:
+                    self.fail(val_tok, f"{name} must be at least 1")
+            if name == "auto_respawn" and value not in ("true", "false"):
+                self.fail(val_tok, 'auto_respawn must be "true" or "false"')
+            attrs[name] = value
+            self.expect(";", "';'")
+        end = self.expect("}", "'}' or an attribute")
+        if not attrs.get("exec"):
+            raise ProcmanConfigError(self.path, start.line, start.col,
+                                     f"command {cid!r} has no exec")
+        if attrs.get("group"):
+            group = "/".join(x for x in (group, str(attrs["group"])) if x)
+        self.commands.append(Command(
+            id=cid or str(attrs["exec"]), exec=str(attrs["exec"]), group=group,
+            deputy=str(attrs.get("deputy", "localhost")),
+            auto_respawn=attrs.get("auto_respawn") == "true",
+            stop_signal=int(attrs.get("stop_signal", 2)),
+            stop_time_allowed=int(attrs.get("stop_time_allowed", 7)),
+            line=start.line))
+        del end
+
+    def script(self, start: _Tok):
+        name_tok = self.expect("string", "script name string")
+        if name_tok.val in self.scripts:
+            self.fail(name_tok, f"script {name_tok.val!r} defined twice")
+        self.expect("{", "'{'")
+        actions: list[Action] = []
+        while self.peek().kind == "ident":
+            t = self.expect_word(["start", "stop", "restart", "wait", "run_script"])
+            if t.val in ("start", "stop", "restart"):
+                it = self.expect_word(["everything", "cmd", "group"])
+                ident = "" if it.val == "everything" else self.expect("string", f"{it.val} name string").val
+                wait = None
+                if self.peek().kind == "ident":
+                    self.expect_word(["wait"])
+                    w = self.expect("string", 'wait status "running" or "stopped"')
+                    if w.val not in ("running", "stopped"):
+                        self.fail(w, 'expected "running" or "stopped"')
+                    wait = w.val
+                actions.append(Action(t.val, it.val, ident, wait, line=t.line, col=t.col))
+            elif t.val == "wait":
+                wt = self.expect_word(["ms", "cmd", "group"])
+                if wt.val == "ms":
+                    ms = int(self.expect("int", "a delay in milliseconds").val)
+                    actions.append(Action("wait_ms", ms=ms, line=t.line, col=t.col))
+                else:
+                    ident = self.expect("string", f"{wt.val} name string").val
+                    self.expect_word(["status"])
+                    w = self.expect("string", '"running" or "stopped"')
+                    if w.val not in ("running", "stopped"):
+                        self.fail(w, 'expected "running" or "stopped"')
+                    actions.append(Action("wait_status", wt.val, ident, w.val, line=t.line, col=t.col))
+            else:
+                ident = self.expect("string", "script name string").val
+                actions.append(Action("run_script", "script", ident, line=t.line, col=t.col))
+            self.expect(";", "';'")
+        self.expect("}", "'}' or a script action")
+        self.scripts[name_tok.val] = Script(name_tok.val, actions, start.line)
+
+    def check_ids(self):
+        seen: dict[str, Command] = {}
+        for c in self.commands:
+            if c.id in seen:
+                raise ProcmanConfigError(self.path, c.line, 1,
+                                         f"command id {c.id!r} also defined on line {seen[c.id].line}")
+            seen[c.id] = c
+        groups = Config(self.path, self.commands, {}).groups
+        for s in self.scripts.values():
+            for a in s.actions:
+                bad = None
+                if a.ident_type == "cmd" and a.ident not in seen:
+                    bad = f"no command {a.ident!r}"
+                elif a.ident_type == "group" and a.ident not in groups:
+                    bad = f"no group {a.ident!r}"
+                elif a.kind == "run_script" and a.ident not in self.scripts:
+                    bad = f"no script {a.ident!r}"
+                if bad:
+                    raise ProcmanConfigError(self.path, a.line, a.col, f"script {s.name!r}: {bad}")
+
+
+def parse(text: str, path: str = "<config>") -> Config:
+    return _Parser(text, path).parse()
+
+
+def load(path: str | Path) -> Config:
+    p = Path(path)
+    try:
+        text = p.read_text()
+    except OSError as e:
+        raise ProcmanConfigError(str(p), 0, 0, f"cannot read: {e.strerror}") from None
+    return parse(text, str(p))

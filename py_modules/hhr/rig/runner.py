@@ -1,0 +1,326 @@
+"""Run a procman config on this machine without procman (lone-ranger mode).
+
+Starts each command as a child process with its stdout/stderr in the run's
+folder, respawns the ones marked ``auto_respawn``, runs a config script if
+asked, shows a status table, reports every command on ``RIG_STATUS`` once a
+second, and stops everything in reverse start order on Ctrl-C, at ``--for``,
+or when a chosen command exits: the command's ``stop_signal`` first, SIGKILL
+after ``stop_time_allowed``.
+"""
+from __future__ import annotations
+
+import dataclasses
+import datetime
+import os
+import re
+import shlex
+import signal
+import sys
+import time
+from pathlib import Path
+from typing import Callable, Iterator
+
+import psutil
+
+from hhr import REPO_ROOT
+from hhr.rig.procman_config import Action, Command, Config
+
+RESPAWN_DELAY_S = 1.0      # procman's deputy waits about a second before respawning
+RESPAWN_DELAY_MAX_S = 8.0  # doubled after each quick death, so a crash loop does not spin
+
+_VAR = re.compile(r"\$(\w+)|\$\{(\w+)\}")
+_ASSIGN = re.compile(r"^[A-Za-z_]\w*=")
+
+
+def expand_exec(exec_str: str, env: dict[str, str]) -> tuple[list[str], dict[str, str]]:
+    """Split an exec string as procman's deputy does: leading ``VAR=value`` words set
+    the environment, ``$VAR``/``${VAR}`` expand from it (unset ones expand to "")."""
+    words = shlex.split(exec_str)
+    env = dict(env)
+    while words and _ASSIGN.match(words[0]):
+        k, v = words.pop(0).split("=", 1)
+        env[k] = _VAR.sub(lambda m: env.get(m.group(1) or m.group(2), ""), v)
+    args = [_VAR.sub(lambda m: env.get(m.group(1) or m.group(2), ""), w) for w in words]
+    return args, env
+
+
+def new_run_dir(rig: str, root: Path | None = None) -> Path:
+    root = root or Path(os.environ.get("HHR_LOG_ROOT", REPO_ROOT / "logs"))
+    stamp = datetime.datetime.now().strftime("%Y%m%d-%H%M%S")
+    path = root / f"{rig}-{stamp}"
+    k = 1
+    while path.exists():
+        path = root / f"{rig}-{stamp}-{k}"
+        k += 1
+    path.mkdir(parents=True)
+    return path
+
+
+STATES = ("stopped", "starting", "running", "exited", "failed", "stopping")
+
+
+@dataclasses.dataclass
+class Proc:
+    cmd: Command
+    state: str = "stopped"
+    want_running: bool = False
+    popen: object | None = None
+    pid: int = 0
+    restarts: int = 0
+    exit_code: int | None = None
+    started_at: float = 0.0
+    kill_at: float | None = None
+    respawn_at: float | None = None
+    respawn_delay: float = RESPAWN_DELAY_S
+    message: str = ""
+    ps: psutil.Process | None = None
+    cpu_pct: float = 0.0
+    rss_mb: float = 0.0
+
+
+class Runner:
+    """Owns the processes of one rig run. Drive it with ``run()``."""
+
+    def __init__(self, config: Config, run_dir: Path, env: dict[str, str] | None = None,
+                 bus=None, echo: Callable[[str], None] | None = None, rig: str | None = None):
+        self.config = config
+        self.rig = rig or Path(config.path).stem
+        self.run_dir = Path(run_dir)
+        self.bus = bus
+        self.echo = echo or (lambda s: print(s, file=sys.stderr, flush=True))
+        base = dict(os.environ if env is None else env)
+        path_extra = [str(REPO_ROOT / "build" / "bin"), str(Path(sys.executable).parent)]
+        base["PATH"] = os.pathsep.join(path_extra + [base.get("PATH", "")])
+        base["HHR_RUN_DIR"] = str(self.run_dir)
+        base["HHR_RIG"] = self.rig
+        base.setdefault("PYTHONUNBUFFERED", "1")
+        self.env = base
+        self.procs = {c.id: Proc(c) for c in config.commands}
+        self.start_order: list[str] = []
+        self._stop_requested = False
+        self._next_status = 0.0
+
+    # -- one command ------------------------------------------------------
+    def start(self, cid: str):
+        p = self.procs[cid]
+        p.want_running = True
+        if p.state in ("running", "starting"):
+            return
+        self._spawn(p)
+
+    def _spawn(self, p: Proc):
+        args, env = expand_exec(p.cmd.exec, self.env)
+        env["HHR_PROCESS"] = p.cmd.id
+        p.respawn_at = None
+        if cid_order := [c for c in self.start_order if c != p.cmd.id]:
+            self.start_order = cid_order
+        self.start_order.append(p.cmd.id)
+        out = open(self.run_dir / f"{p.cmd.id}.stdout", "ab")
+        err = open(self.run_dir / f"{p.cmd.id}.stderr", "ab")
+        try:
+            import subprocess
+            p.popen = subprocess.Popen(args, stdout=out, stderr=err, stdin=subprocess.DEVNULL,
+                                       env=env, cwd=REPO_ROOT, start_new_session=True)
+        except (FileNotFoundError, PermissionError, OSError) as e:
+            p.state, p.pid, p.popen = "failed", 0, None
+            what = args[0] if args else "(empty exec)"
+            p.message = f"cannot start {what!r}: {e.strerror or e}"
+            p.exit_code = 127
+            self.echo(f"[rig] {p.cmd.id}: FAILED: {p.message}")
+            if p.cmd.auto_respawn:
+                self._schedule_respawn(p)
+            return
+        finally:
+            out.close()
+            err.close()
+        p.pid = p.popen.pid
+        p.state = "running"
+        p.started_at = time.monotonic()
+        p.exit_code = None
+        p.kill_at = None
+        try:
+            p.ps = psutil.Process(p.pid)
+            p.ps.cpu_percent(None)
+        except psutil.Error:
+            p.ps = None
+        self.echo(f"[rig] {p.cmd.id}: started (pid {p.pid}): {p.cmd.exec}")
+
+    def stop(self, cid: str):
+        p = self.procs[cid]
+        p.want_running = False
+        p.respawn_at = None
+        if p.popen is None or p.state not in ("running", "starting"):
+            if p.state == "failed" or p.state == "exited":
+                return
+            p.state = "stopped"
+            return
+        try:
+            os.killpg(p.pid, p.cmd.stop_signal)
+        except ProcessLookupError:
+            pass
+        p.state = "stopping"
+        p.kill_at = time.monotonic() + p.cmd.stop_time_allowed
+
+    def _schedule_respawn(self, p: Proc):
+        quick = time.monotonic() - p.started_at < 2 * RESPAWN_DELAY_MAX_S
+        p.respawn_delay = min(p.respawn_delay * 2, RESPAWN_DELAY_MAX_S) if quick and p.restarts else RESPAWN_DELAY_S
+        p.respawn_at = time.monotonic() + p.respawn_delay
+
+    def poll(self):
+        """Reap exits, respawn, escalate overdue stops to SIGKILL."""
+        now = time.monotonic()
+        for p in self.procs.values():
+            if p.popen is not None:
+                rc = p.popen.poll()
+                if rc is not None:
+                    p.popen = None
+                    p.exit_code = rc
+                    if p.state == "stopping" or not p.want_running:
+                        p.state = "stopped"
+                    else:
+                        p.state = "exited" if rc == 0 else "failed"
+                        p.message = f"exited with code {rc}" if rc >= 0 else f"killed by signal {-rc}"
+                        self.echo(f"[rig] {p.cmd.id}: {p.message} (see {self.run_dir}/{p.cmd.id}.stderr)")
+                        if p.cmd.auto_respawn and p.want_running:
+                            self._schedule_respawn(p)
+                elif p.kill_at is not None and now > p.kill_at:
+                    try:
+                        os.killpg(p.pid, signal.SIGKILL)
+                    except ProcessLookupError:
+                        pass
+                    p.message = f"did not stop within {p.cmd.stop_time_allowed} s: killed"
+                    self.echo(f"[rig] {p.cmd.id}: {p.message}")
+                    p.kill_at = None
+            if p.respawn_at is not None and now >= p.respawn_at and p.want_running:
+                p.restarts += 1
+                self.echo(f"[rig] {p.cmd.id}: respawning (restart {p.restarts})")
+                self._spawn(p)
+
+    # -- status -----------------------------------------------------------
+    def sample_usage(self):
+        for p in self.procs.values():
+            if p.ps is not None and p.state == "running":
+                try:
+                    p.cpu_pct = p.ps.cpu_percent(None)
+                    p.rss_mb = p.ps.memory_info().rss / 2**20
+                except psutil.Error:
+                    p.ps = None
+
+    def publish_status(self):
+        if self.bus is None:
+            return
+        from hhr.msgs import process_status_t as T
+        codes = {"stopped": T.STATE_STOPPED, "starting": T.STATE_STARTING, "running": T.STATE_RUNNING,
+                 "exited": T.STATE_EXITED, "failed": T.STATE_FAILED, "stopping": T.STATE_STOPPING}
+        now_us = int(time.time() * 1e6)
+        for p in self.procs.values():
+            m = T()
+            m.utime, m.rig, m.process, m.host, m.reporter = now_us, self.rig, p.cmd.id, p.cmd.deputy, "runner"
+            m.state, m.pid, m.restarts = codes[p.state], p.pid if p.popen else 0, p.restarts
+            m.exit_code = p.exit_code if p.exit_code is not None else 0
+            m.cpu_pct, m.rss_mb = p.cpu_pct, p.rss_mb
+            m.uptime_s = time.monotonic() - p.started_at if p.popen else 0.0
+            m.message = p.message
+            m.n_counters, m.counter_name, m.counter_value = 0, [], []
+            self.bus.publish("RIG_STATUS", m)
+
+    def table(self) -> str:
+        rows = [f"{'command':<20} {'state':<9} {'pid':>7} {'restarts':>8} {'cpu%':>6} {'MiB':>7}  message"]
+        for p in self.procs.values():
+            rows.append(f"{p.cmd.id:<20} {p.state:<9} {p.pid if p.popen else '':>7} {p.restarts:>8} "
+                        f"{p.cpu_pct:>6.1f} {p.rss_mb:>7.1f}  {p.message}")
+        return "\n".join(rows)
+
+    # -- scripts ----------------------------------------------------------
+    def _status_of(self, ident_type: str, ident: str) -> str:
+        procs = [self.procs[c.id] for c in self.config.select(ident_type, ident)]
+        if all(p.state == "running" for p in procs):
+            return "running"
+        if all(p.state in ("stopped", "exited", "failed") for p in procs):
+            return "stopped"
+        return "changing"
+
+    def script_steps(self, name: str) -> Iterator[Callable[[], bool]]:
+        """Yield a condition per blocking step; the caller polls until it holds."""
+        for a in self.config.scripts[name].actions:
+            yield from self._action(a)
+
+    def _action(self, a: Action) -> Iterator[Callable[[], bool]]:
+        if a.kind in ("start", "stop", "restart"):
+            cmds = self.config.select(a.ident_type, a.ident)
+            if a.kind in ("stop", "restart"):
+                for c in reversed(cmds):
+                    self.stop(c.id)
+                if a.kind == "restart":
+                    yield lambda: self._status_of(a.ident_type, a.ident) == "stopped"
+            if a.kind in ("start", "restart"):
+                for c in cmds:
+                    self.start(c.id)
+            if a.wait:
+                yield lambda: self._status_of(a.ident_type, a.ident) == a.wait
+        elif a.kind == "wait_ms":
+            t_end = time.monotonic() + a.ms / 1000
+            yield lambda: time.monotonic() >= t_end
+        elif a.kind == "wait_status":
+            yield lambda: self._status_of(a.ident_type, a.ident) == a.wait
+        elif a.kind == "run_script":
+            yield from self.script_steps(a.ident)
+
+    # -- the whole run ----------------------------------------------------
+    def request_stop(self, *_):
+        self._stop_requested = True
+
+    def run(self, script: str | None = None, for_s: float | None = None, until_exit: str | None = None,
+            on_tick: Callable[["Runner"], None] | None = None, tick_s: float = 0.1) -> int:
+        """Run until Ctrl-C, ``for_s`` wall seconds, or ``until_exit`` exits; returns an exit code."""
+        old = {s: signal.signal(s, self.request_stop) for s in (signal.SIGINT, signal.SIGTERM)}
+        t_end = time.monotonic() + for_s if for_s else None
+        steps = self.script_steps(script) if script else None
+        waiting: Callable[[], bool] | None = None
+        if steps is None:
+            for c in self.config.commands:
+                self.start(c.id)
+        try:
+            while not self._stop_requested:
+                self.poll()
+                if steps is not None:
+                    while waiting is None or waiting():
+                        waiting = next(steps, None)
+                        if waiting is None:
+                            steps = None
+                            break
+                if until_exit is not None and self.procs[until_exit].state in ("exited", "failed", "stopped") \
+                        and self.procs[until_exit].respawn_at is None and self.procs[until_exit].exit_code is not None:
+                    break
+                if t_end is not None and time.monotonic() >= t_end:
+                    break
+                now = time.monotonic()
+                if now >= self._next_status:
+                    self._next_status = now + 1.0
+                    self.sample_usage()
+                    self.publish_status()
+                if on_tick:
+                    on_tick(self)
+                time.sleep(tick_s)
+        finally:
+            self.stop_all()
+            for s, h in old.items():
+                signal.signal(s, h)
+        if until_exit is not None:
+            rc = self.procs[until_exit].exit_code
+            return 0 if rc == 0 else 1
+        failed = [p for p in self.procs.values() if p.state == "failed" and p.want_running]
+        return 1 if failed else 0
+
+    def stop_all(self):
+        """Stop in reverse start order, each within its stop_time_allowed, then SIGKILL."""
+        for cid in reversed(self.start_order):
+            p = self.procs[cid]
+            if p.popen is None:
+                continue
+            self.stop(cid)
+            while p.popen is not None:
+                self.poll()
+                time.sleep(0.02)
+            self.echo(f"[rig] {cid}: stopped")
+        self.publish_status()
