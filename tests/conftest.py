@@ -16,7 +16,7 @@ _ports = itertools.count(int(os.environ.get("HHR_TEST_PORT_BASE", str(20000 + os
 @pytest.fixture
 def lcm_url(monkeypatch) -> str:
     """A udpm URL on loopback with a port no other test of this run uses; also set as LCM_DEFAULT_URL."""
-    url = f"udpm://239.255.76.67:{next(_ports)}?ttl=0"
+    url = f"udpm://239.255.76.67:{next(_ports)}?ttl=0&recv_buf_size=4194304"
     monkeypatch.setenv("LCM_DEFAULT_URL", url)
     return url
 

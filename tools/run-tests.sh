@@ -15,7 +15,7 @@ if ! ip route show 2>/dev/null | grep -q '^239.255.0.0/16 dev lo'; then
 fi
 
 export HHR_TEST_PORT_BASE=${HHR_TEST_PORT_BASE:-$(( 20000 + ($$ % 400) * 100 ))}
-export LCM_DEFAULT_URL="udpm://239.255.76.67:${HHR_TEST_PORT_BASE}?ttl=0"
+export LCM_DEFAULT_URL="udpm://239.255.76.67:${HHR_TEST_PORT_BASE}?ttl=0&recv_buf_size=4194304"
 export PATH="$PWD/.venv/bin:$PWD/build/bin:$PATH"
 mkdir -p test-output
 

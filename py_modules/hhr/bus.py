@@ -16,7 +16,10 @@ from typing import Callable
 
 import lcm
 
-DEFAULT_URL = "udpm://239.255.76.67:7667?ttl=0"
+# TTL 0 keeps traffic on this host; a 4 MiB receive buffer absorbs a scheduling
+# hiccup of a busy receiver at the 1 kHz IMU rate (the kernel caps it at rmem_max).
+SUBSCRIPTION_QUEUE = 10000
+DEFAULT_URL = "udpm://239.255.76.67:7667?ttl=0&recv_buf_size=4194304"
 
 
 def lcm_url(url: str | None = None) -> str:
@@ -62,7 +65,11 @@ class Bus:
                     handler(msg)
             except BaseException as e:  # never throw through LCM's C callback
                 self._handler_error = e
-        return self.lc.subscribe(channel, _cb)
+        sub = self.lc.subscribe(channel, _cb)
+        # LCM queues 30 messages per subscription by default: 30 ms at 1 kHz,
+        # less than a busy machine can deschedule us for. Messages are small.
+        sub.set_queue_capacity(SUBSCRIPTION_QUEUE)
+        return sub
 
     def unsubscribe(self, sub):
         self.lc.unsubscribe(sub)

@@ -34,14 +34,19 @@ _ASSIGN = re.compile(r"^[A-Za-z_]\w*=")
 
 def expand_exec(exec_str: str, env: dict[str, str]) -> tuple[list[str], dict[str, str]]:
     """Split an exec string as procman's deputy does: leading ``VAR=value`` words set
-    the environment, ``$VAR``/``${VAR}`` expand from it (unset ones expand to "")."""
+    the environment; then ``$VAR``/``${VAR}`` expand from it (unset ones to nothing)
+    and the result is split into words, so an empty variable adds no argument."""
     words = shlex.split(exec_str)
     env = dict(env)
-    while words and _ASSIGN.match(words[0]):
-        k, v = words.pop(0).split("=", 1)
+    n = 0
+    while n < len(words) and _ASSIGN.match(words[n]):
+        k, v = words[n].split("=", 1)
         env[k] = _VAR.sub(lambda m: env.get(m.group(1) or m.group(2), ""), v)
-    args = [_VAR.sub(lambda m: env.get(m.group(1) or m.group(2), ""), w) for w in words]
-    return args, env
+        n += 1
+    rest = shlex.join(words[n:]) if n else exec_str
+    expanded = _VAR.sub(lambda m: shlex.quote(env[m.group(1) or m.group(2)])
+                        if env.get(m.group(1) or m.group(2)) else "", rest)
+    return shlex.split(expanded), env
 
 
 def new_run_dir(rig: str, root: Path | None = None) -> Path:
@@ -94,6 +99,8 @@ class Runner:
         base["HHR_RUN_DIR"] = str(self.run_dir)
         base["HHR_RIG"] = self.rig
         base.setdefault("PYTHONUNBUFFERED", "1")
+        from hhr.bus import DEFAULT_URL
+        base.setdefault("LCM_DEFAULT_URL", DEFAULT_URL)
         self.env = base
         self.procs = {c.id: Proc(c) for c in config.commands}
         self.start_order: list[str] = []

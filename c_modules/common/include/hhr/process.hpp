@@ -16,11 +16,12 @@
 namespace hhr {
 
 // The LCM URL: the command line's, else $LCM_DEFAULT_URL, else LCM's default
-// group on loopback with TTL 0.
+// group with TTL 0 (the same default as hhr.bus.DEFAULT_URL).
 inline std::string lcm_url(const std::string& from_cli) {
   if (!from_cli.empty()) return from_cli;
   if (const char* env = std::getenv("LCM_DEFAULT_URL")) return env;
-  return "udpm://239.255.76.67:7667?ttl=0";
+  // TTL 0: stays on this host; 4 MiB receive buffer: rides out a busy scheduler at 1 kHz.
+  return "udpm://239.255.76.67:7667?ttl=0&recv_buf_size=4194304";
 }
 
 // Set by SIGINT/SIGTERM so the main loop can exit cleanly.

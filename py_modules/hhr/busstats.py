@@ -1,0 +1,150 @@
+"""What a bus carried: per-channel counts, rates and time spans, and the mocap
+latency (receive - capture time). One accumulator serves ``hhr log info``
+(from a log file), ``hhr bus stats`` (live) and the demo's summary.
+
+Two clocks: ``log`` time is when the logger (or listener) received a message,
+on the wall clock; ``bus`` time is the message's own ``utime``, the simulated
+or sensor clock. With the simulator faster than real time they differ, and
+the bus rate is the one that says what a consumer sees per second of the task.
+"""
+from __future__ import annotations
+
+import dataclasses
+import json
+import math
+
+import numpy as np
+
+from hhr import msgs
+
+
+@dataclasses.dataclass
+class ChannelStats:
+    channel: str
+    type: str = "?"
+    count: int = 0
+    bad: int = 0
+    bytes: int = 0
+    log_first_us: int | None = None
+    log_last_us: int | None = None
+    bus_first_us: int | None = None
+    bus_last_us: int | None = None
+    latency_us: list[int] = dataclasses.field(default_factory=list)
+    untracked: int = 0
+    last_seq: int | None = None   # imu_t.seq / rigid_body_t.frame: a jump means messages were lost
+    missing: int = 0
+
+    def add(self, log_us: int, data: bytes):
+        self.count += 1
+        self.bytes += len(data)
+        if self.log_first_us is None:
+            self.log_first_us = log_us
+        self.log_last_us = log_us
+        cls = msgs.type_of(data)
+        if cls is None:
+            self.type = "(not hhr)"
+            return
+        self.type = cls.__name__
+        try:
+            m = cls.decode(data)
+        except Exception:
+            self.bad += 1
+            return
+        ut = getattr(m, "utime", None)
+        if ut is not None and cls is not msgs.process_status_t:  # status mixes wall and bus clocks
+            if self.bus_first_us is None or ut < self.bus_first_us:
+                self.bus_first_us = ut
+            if self.bus_last_us is None or ut > self.bus_last_us:
+                self.bus_last_us = ut
+        seq = m.seq if cls is msgs.imu_t else m.frame if cls is msgs.rigid_body_t else None
+        if seq is not None:
+            if self.last_seq is not None and seq > self.last_seq + 1:
+                self.missing += seq - self.last_seq - 1
+            self.last_seq = seq if self.last_seq is None else max(seq, self.last_seq)
+        if cls is msgs.rigid_body_t:
+            if m.tracked:
+                self.latency_us.append(m.utime_recv - m.utime)
+            else:
+                self.untracked += 1
+
+    @staticmethod
+    def _rate(n, first, last):
+        if n < 2 or first is None or last is None or last <= first:
+            return None
+        return (n - 1) / ((last - first) * 1e-6)
+
+    def summary(self) -> dict:
+        d = {"channel": self.channel, "type": self.type, "count": self.count,
+             "log_rate_hz": self._rate(self.count, self.log_first_us, self.log_last_us),
+             "bus_rate_hz": self._rate(self.count, self.bus_first_us, self.bus_last_us),
+             "log_span_s": None if self.log_first_us is None else (self.log_last_us - self.log_first_us) * 1e-6,
+             "bus_span_s": None if self.bus_first_us is None else (self.bus_last_us - self.bus_first_us) * 1e-6,
+             "bus_first_us": self.bus_first_us, "bus_last_us": self.bus_last_us,
+             "bytes": self.bytes, "bad": self.bad, "missing": self.missing}
+        if self.latency_us:
+            lat = np.asarray(self.latency_us) * 1e-3
+            d["latency_ms"] = {"mean": float(lat.mean()), "p50": float(np.median(lat)),
+                               "p99": float(np.percentile(lat, 99)), "min": float(lat.min()),
+                               "max": float(lat.max())}
+            d["untracked"] = self.untracked
+        return d
+
+
+class BusStats:
+    def __init__(self):
+        self.channels: dict[str, ChannelStats] = {}
+
+    def add(self, channel: str, log_us: int, data: bytes):
+        if channel == "LCM_SELF_TEST":  # LCM's own start-up probe, not traffic
+            return
+        cs = self.channels.get(channel)
+        if cs is None:
+            cs = self.channels[channel] = ChannelStats(channel)
+        cs.add(log_us, data)
+
+    def summary(self) -> dict:
+        return {"channels": {k: v.summary() for k, v in sorted(self.channels.items())},
+                "total": sum(c.count for c in self.channels.values())}
+
+
+def from_log(path) -> BusStats:
+    """Stats of an lcm-logger file; raises ValueError naming the file if it is not one."""
+    import lcm
+    try:
+        log = lcm.EventLog(str(path), "r")
+    except (IOError, OSError) as e:
+        raise ValueError(f"{path}: cannot open as an LCM log: {e}") from None
+    st = BusStats()
+    try:
+        for ev in log:
+            st.add(ev.channel, ev.timestamp, ev.data)
+    except Exception as e:
+        raise ValueError(f"{path}: corrupt LCM log after {sum(c.count for c in st.channels.values())} events: {e}") from None
+    finally:
+        log.close()
+    return st
+
+
+def format_table(summary: dict) -> str:
+    def f(v, fmt):
+        width = int(fmt.split(".")[0]) if fmt[0].isdigit() else 0
+        if v is None or (isinstance(v, float) and math.isnan(v)):
+            return "-".rjust(width)
+        return format(v, fmt)
+    rows = [f"{'channel':<18} {'type':<18} {'count':>8} {'bus Hz':>9} {'log Hz':>9} {'bus span s':>10}  mocap latency ms (p50/p99/max)"]
+    for ch, d in summary["channels"].items():
+        lat = d.get("latency_ms")
+        lat_s = f"{lat['p50']:.1f}/{lat['p99']:.1f}/{lat['max']:.1f}" if lat else ""
+        if d.get("untracked"):
+            lat_s += f"  ({d['untracked']} untracked)"
+        bad = f"  {d['bad']} BAD" if d["bad"] else ""
+        if d.get("missing"):
+            bad += f"  {d['missing']} MISSING (sequence gaps)"
+        rows.append(f"{ch:<18} {d['type']:<18} {d['count']:>8} {f(d['bus_rate_hz'], '9.1f')} "
+                    f"{f(d['log_rate_hz'], '9.1f')} {f(d['bus_span_s'], '10.2f')}  {lat_s}{bad}")
+    rows.append(f"{summary['total']} messages")
+    return "\n".join(rows)
+
+
+def dumps(summary: dict) -> str:
+    return json.dumps(summary, sort_keys=True)

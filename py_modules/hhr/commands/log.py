@@ -1,0 +1,77 @@
+"""``hhr log info LOG`` and ``hhr bus stats``."""
+from __future__ import annotations
+
+import json
+import signal
+import sys
+import time
+from pathlib import Path
+
+
+def register(sub):
+    p = sub.add_parser("log", help="inspect lcm-logger logs")
+    ls = p.add_subparsers(dest="log_command", metavar="SUBCOMMAND")
+    info = ls.add_parser("info", help="per channel: message count, rate, time span; the mocap latency",
+                         description="Summarise an lcm-logger log: each channel's count, rate and span "
+                         "in bus time (the messages' utime) and log time (when the logger got them), "
+                         "and for rigid bodies the latency utime_recv - utime.")
+    info.add_argument("log", help="an lcm-logger file, or a run folder containing bus.lcmlog")
+    info.add_argument("--json", action="store_true", help="print one JSON object instead of a table")
+    info.set_defaults(func=cmd_info)
+    p.set_defaults(func=lambda a: (p.print_help(), 2)[1])
+
+    b = sub.add_parser("bus", help="listen to the live bus")
+    bs = b.add_subparsers(dest="bus_command", metavar="SUBCOMMAND")
+    st = bs.add_parser("stats", help="count what the bus carries until stopped (Ctrl-C/SIGTERM) or --for",
+                       description="Listen to every channel and print the same summary as `hhr log info` "
+                       "when stopped; log time is this listener's receive time.")
+    st.add_argument("--for", dest="for_s", type=float, help="listen this many seconds, then report")
+    st.add_argument("--json", action="store_true", help="JSON instead of a table")
+    st.add_argument("--out", help="also write the JSON summary to this file")
+    st.add_argument("--lcm-url", help="LCM URL (default $LCM_DEFAULT_URL)")
+    st.set_defaults(func=cmd_bus_stats)
+    b.set_defaults(func=lambda a: (b.print_help(), 2)[1])
+
+
+def resolve_log(path: str) -> Path:
+    p = Path(path)
+    if p.is_dir():
+        p = p / "bus.lcmlog"
+    return p
+
+
+def cmd_info(args) -> int:
+    from hhr.busstats import format_table, from_log
+    path = resolve_log(args.log)
+    if not path.exists():
+        print(f"hhr log info: {path}: no such log", file=sys.stderr)
+        return 2
+    try:
+        st = from_log(path)
+    except ValueError as e:
+        print(f"hhr log info: {e}", file=sys.stderr)
+        return 2
+    s = st.summary()
+    s["log"] = str(path)
+    print(json.dumps(s, sort_keys=True) if args.json else f"{path}\n" + format_table(s))
+    return 0
+
+
+def cmd_bus_stats(args) -> int:
+    import lcm
+    from hhr.bus import lcm_url
+    from hhr.busstats import BusStats, format_table
+    lc = lcm.LCM(lcm_url(args.lcm_url))
+    st = BusStats()
+    lc.subscribe(".*", lambda ch, data: st.add(ch, int(time.time() * 1e6), data))
+    stop = [False]
+    for s in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(s, lambda *_: stop.__setitem__(0, True))
+    t_end = time.monotonic() + args.for_s if args.for_s else None
+    while not stop[0] and (t_end is None or time.monotonic() < t_end):
+        lc.handle_timeout(100)
+    s = st.summary()
+    if args.out:
+        Path(args.out).write_text(json.dumps(s, sort_keys=True))
+    print(json.dumps(s, sort_keys=True) if args.json else format_table(s))
+    return 0

@@ -1,0 +1,107 @@
+"""hhr-sim: the simulated world on the bus.
+
+Publishes IMU, MOCAP_<BODY>, TRUTH_ROBOT, and for a robot JOINT_STATE,
+TRUTH_TIP, TRUTH_VALVE and TRIGGER; listens to JOINT_CMD, GANTRY_CMD,
+VALVE_SCHEDULE and EE_TARGET. Bus time starts at the config's start_utime and
+advances one IMU tick per step; the wall clock only paces it (``--speed K``
+runs K times faster than real time when the machine keeps up; ``--speed 0``
+runs unpaced, open loop).
+"""
+from __future__ import annotations
+
+import argparse
+import signal
+import sys
+import time
+
+from hhr import config as hcfg
+from hhr.bus import Bus, StatusReporter
+from hhr.sim.world import SimConfig, World
+
+SYNC_TICKS = 5   # check the wall clock and the bus every 5 ms of sim time
+
+
+def parse_args(argv=None):
+    p = argparse.ArgumentParser(prog="hhr-sim", description=__doc__,
+                                formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--config", help="TOML world config (default: built-in defaults)")
+    p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                   help="override a config value, e.g. --set hand.path=\"sweep\" (repeatable)")
+    p.add_argument("--speed", type=float, help="sim seconds per wall second (default: $HHR_SIM_SPEED or 1; 0 = unpaced)")
+    p.add_argument("--duration", type=float, help="stop after this many sim seconds (default: $HHR_SIM_DURATION or forever)")
+    p.add_argument("--lcm-url", help="LCM URL (default $LCM_DEFAULT_URL)")
+    p.add_argument("--quiet", action="store_true", help="no progress on stderr")
+    return p.parse_args(argv)
+
+
+def _env_float(name: str, default: float | None) -> float | None:
+    import os
+    v = os.environ.get(name)
+    if v is None or v == "":
+        return default
+    try:
+        return float(v)
+    except ValueError:
+        raise hcfg.ConfigError(f"${name}={v!r}: expected a number") from None
+
+
+def main(argv=None) -> int:
+    args = parse_args(argv)
+    try:
+        cfg = hcfg.load(SimConfig, args.config, args.set)
+        speed = args.speed if args.speed is not None else _env_float("HHR_SIM_SPEED", 1.0)
+        duration = args.duration if args.duration is not None else _env_float("HHR_SIM_DURATION", None)
+        if speed < 0 or (duration is not None and duration <= 0):
+            raise hcfg.ConfigError("--speed must be >= 0 and --duration > 0")
+        world = World(cfg)
+    except hcfg.ConfigError as e:
+        print(f"hhr-sim: {e}", file=sys.stderr)
+        return 2
+    from hhr import msgs
+    bus = Bus(args.lcm_url, name="hhr-sim")
+    bus.subscribe("JOINT_CMD", msgs.joint_cmd_t, world.on_joint_cmd)
+    bus.subscribe("GANTRY_CMD", msgs.gantry_cmd_t, world.on_gantry_cmd)
+    bus.subscribe("VALVE_SCHEDULE", msgs.valve_schedule_t, world.on_valve_schedule)
+    bus.subscribe("EE_TARGET", msgs.ee_target_t, world.on_ee_target)
+    status = StatusReporter(bus, "sim")
+    stop = [False]
+    signal.signal(signal.SIGTERM, lambda *_: stop.__setitem__(0, True))
+    signal.signal(signal.SIGINT, lambda *_: stop.__setitem__(0, True))
+    n_ticks = None if duration is None else round(duration * cfg.imu.rate_hz)
+    wall0 = time.monotonic()
+    lag_max = 0.0
+    while not stop[0] and (n_ticks is None or world.tick < n_ticks):
+        for channel, m in world.step():
+            bus.lc.publish(channel, m.encode())
+        if world.tick % SYNC_TICKS == 0:
+            if speed > 0:
+                due = wall0 + world.t / speed
+                ahead = due - time.monotonic()
+                if ahead > 0:
+                    # wait for the wall clock, serving the bus meanwhile
+                    t_end = due
+                    while True:
+                        left = t_end - time.monotonic()
+                        if left <= 0 or not bus.handle(left):
+                            break
+                else:
+                    lag_max = max(lag_max, -ahead)
+            bus.drain(0)
+            for k, v in world.counters.items():
+                status.counters[k] = v
+            wall = time.monotonic() - wall0
+            status.counters["speed_x1000"] = int(1000 * world.t / wall) if wall > 0 else 0
+            status.message = f"sim t={world.t:.1f}s"
+            if status.maybe_publish(world.utime) and not args.quiet and sys.stderr.isatty():
+                print(f"\rhhr-sim: t={world.t:7.1f} s  x{world.t / wall:5.2f} real time", end="", file=sys.stderr)
+    wall = time.monotonic() - wall0
+    status.message = f"done at sim t={world.t:.3f}s"
+    status.publish(world.utime)
+    if not args.quiet:
+        print(f"\nhhr-sim: {world.t:.2f} s simulated in {wall:.2f} s wall "
+              f"(x{world.t / wall if wall else 0:.2f}); {world.counters}", file=sys.stderr)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,96 @@
+"""The procman grammar: what the sheriff accepts parses; what it refuses is
+refused with file:line:col."""
+from __future__ import annotations
+
+import pytest
+
+from hhr.rig import ProcmanConfigError, load, parse
+
+GOOD = '''
+# a comment
+cmd "top" { exec = "sleep 100"; deputy = "localhost"; }
+group "sensors" {
+    cmd "imu" {
+        exec = "FOO=1 imu-driver --rate 1000";
+        auto_respawn = "true";
+        stop_signal = 15;
+        stop_time_allowed = 3;
+    }
+    group "cams" {
+        cmd "cam" { exec = "cam \\"quoted arg\\""; }
+    }
+}
+script "go" {
+    start cmd "top" wait "running";
+    wait ms 250;
+    start group "sensors";
+    wait group "sensors" status "running";
+    stop everything wait "stopped";
+    restart group "sensors/cams";
+    run_script "other";
+}
+script "other" { stop cmd "top"; }
+'''
+
+
+def test_parses_commands_groups_and_scripts():
+    dut = parse(GOOD, "good.procman")
+    ids = [c.id for c in dut.commands]
+    assert ids == ["top", "imu", "cam"]
+    imu = dut.command("imu")
+    assert imu.group == "sensors" and imu.auto_respawn and imu.stop_signal == 15 and imu.stop_time_allowed == 3
+    assert dut.command("cam").group == "sensors/cams"
+    assert dut.command("cam").exec == 'cam "quoted arg"'
+    top = dut.command("top")
+    assert top.stop_signal == 2 and not top.auto_respawn  # the sheriff's defaults
+    assert dut.groups == {"sensors", "sensors/cams"}
+    kinds = [(a.kind, a.ident_type, a.ident, a.wait) for a in dut.scripts["go"].actions]
+    assert kinds[0] == ("start", "cmd", "top", "running")
+    assert kinds[1][0] == "wait_ms" and dut.scripts["go"].actions[1].ms == 250
+    assert kinds[3] == ("wait_status", "group", "sensors", "running")
+    assert kinds[4] == ("stop", "everything", "", "stopped")
+    assert kinds[6] == ("run_script", "script", "other", None)
+    assert [c.id for c in dut.select("group", "sensors")] == ["imu", "cam"]
+
+
+@pytest.mark.parametrize("text,where,what", [
+    ('cmd "a" { exec = "x"; deputy = "h" }', (1, 36), "expected ';'"),
+    ('cmd "a" { exec = "x"; host = "h"; }', (1, 23), "unknown command attribute"),
+    ('cmd "a" { exec = "x"; stop_signal = "15"; }', (1, 37), "unquoted integer"),
+    ('cmd "a" { exec = "x"; stop_signal = 0; }', (1, 37), "at least 1"),
+    ('cmd "a" { deputy = "h"; }', (1, 1), "no exec"),
+    ('cmd "a" { exec = "x"; auto_respawn = "yes"; }', (1, 38), "auto_respawn"),
+    ('\n\n  group "g/h" { }', (3, 9), "'/' is not allowed"),
+    ('cmd "a" { exec = "x; }', (1, 18), "unterminated string"),
+    ('cmd "a" { exec = "x"; }\ncmd "a" { exec = "y"; }', (2, 1), "also defined on line 1"),
+    ('script "s" { start cmd "nope"; }', (1, 14), "no command 'nope'"),
+    ('script "s" { wait ms "5"; }', (1, 22), "delay in milliseconds"),
+    ('script "s" { run_script "t"; }', (1, 14), "no script 't'"),
+    ('cmd "a" { exec = "x"; } @', (1, 25), "invalid character"),
+    ('process "a" { }', (1, 1), "expected one of cmd, group, script"),
+    ('group "g" { cmd "a" { exec = "x"; }', (1, 36), "expected '}'"),
+])
+def test_rejects_with_location(text, where, what):
+    with pytest.raises(ProcmanConfigError) as e:
+        parse(text, "bad.procman")
+    assert (e.value.line, e.value.col) == where, str(e.value)
+    assert what in str(e.value)
+    assert str(e.value).startswith(f"bad.procman:{where[0]}:{where[1]}: ")
+
+
+def test_every_committed_config_loads(repo):
+    configs = sorted((repo / "procman").glob("*.procman"))
+    assert configs, "no procman configs committed"
+    for path in configs:
+        cfg = load(path)
+        assert cfg.commands, path
+        for c in cfg.commands:
+            assert c.deputy, f"{path}: {c.id} has no deputy"
+            last = c.exec.split()[-1]
+            # real procman's deputy drops a one-character last argument
+            assert len(last) > 1, f"{path}: {c.id}: exec ends with a one-character argument"
+
+
+def test_missing_file():
+    with pytest.raises(ProcmanConfigError, match="cannot read"):
+        load("/nonexistent/x.procman")
