@@ -79,7 +79,12 @@ class Bus:
 
     def handle(self, timeout_s: float) -> bool:
         """Handle at most one message, waiting up to ``timeout_s``; re-raises handler errors here."""
-        n = self.lc.handle_timeout(max(0, int(timeout_s * 1000)))
+        try:
+            n = self.lc.handle_timeout(max(0, int(timeout_s * 1000)))
+        except OSError:
+            # liblcm returns -1 when a signal interrupts its select(); the
+            # caller's loop checks its own stop flag
+            return False
         if self._handler_error is not None:
             e, self._handler_error = self._handler_error, None
             raise e

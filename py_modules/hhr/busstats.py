@@ -90,6 +90,9 @@ class ChannelStats:
         return d
 
 
+LOG_SYNC_WORD = bytes.fromhex("eda1da01")  # every lcm_eventlog event starts with it
+
+
 class BusStats:
     def __init__(self):
         self.channels: dict[str, ChannelStats] = {}
@@ -110,6 +113,14 @@ class BusStats:
 def from_log(path) -> BusStats:
     """Stats of an lcm-logger file; raises ValueError naming the file if it is not one."""
     import lcm
+    try:
+        with open(path, "rb") as f:
+            head = f.read(4)
+    except OSError as e:
+        raise ValueError(f"{path}: cannot read: {e.strerror}") from None
+    if head and head != LOG_SYNC_WORD:
+        raise ValueError(f"{path}: not an LCM log (starts with {head.hex()}, not the event sync word "
+                         f"{LOG_SYNC_WORD.hex()})")
     try:
         log = lcm.EventLog(str(path), "r")
     except (IOError, OSError) as e:

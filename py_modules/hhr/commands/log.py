@@ -63,13 +63,24 @@ def cmd_bus_stats(args) -> int:
     from hhr.busstats import BusStats, format_table
     lc = lcm.LCM(lcm_url(args.lcm_url))
     st = BusStats()
-    lc.subscribe(".*", lambda ch, data: st.add(ch, int(time.time() * 1e6), data))
+    from hhr.bus import SUBSCRIPTION_QUEUE
+    sub = lc.subscribe(".*", lambda ch, data: st.add(ch, int(time.time() * 1e6), data))
+    sub.set_queue_capacity(SUBSCRIPTION_QUEUE)
     stop = [False]
     for s in (signal.SIGINT, signal.SIGTERM):
         signal.signal(s, lambda *_: stop.__setitem__(0, True))
     t_end = time.monotonic() + args.for_s if args.for_s else None
+    errors = 0
     while not stop[0] and (t_end is None or time.monotonic() < t_end):
-        lc.handle_timeout(100)
+        try:
+            lc.handle_timeout(100)
+            errors = 0
+        except OSError:
+            # a signal interrupted liblcm's select(); Python runs the handler
+            # (setting stop) right after this. A real fault repeats: give up.
+            errors += 1
+            if errors > 20:
+                raise
     s = st.summary()
     if args.out:
         Path(args.out).write_text(json.dumps(s, sort_keys=True))

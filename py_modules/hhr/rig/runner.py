@@ -32,21 +32,25 @@ _VAR = re.compile(r"\$(\w+)|\$\{(\w+)\}")
 _ASSIGN = re.compile(r"^[A-Za-z_]\w*=")
 
 
+_LEADING_ASSIGN = re.compile(r"""\s*([A-Za-z_]\w*=(?:"[^"]*"|'[^']*'|[^\s"'])*)(?=\s|$)""")
+
+
 def expand_exec(exec_str: str, env: dict[str, str]) -> tuple[list[str], dict[str, str]]:
     """Split an exec string as procman's deputy does: leading ``VAR=value`` words set
     the environment; then ``$VAR``/``${VAR}`` expand from it (unset ones to nothing)
     and the result is split into words, so an empty variable adds no argument."""
-    words = shlex.split(exec_str)
     env = dict(env)
-    n = 0
-    while n < len(words) and _ASSIGN.match(words[n]):
-        k, v = words[n].split("=", 1)
-        env[k] = _VAR.sub(lambda m: env.get(m.group(1) or m.group(2), ""), v)
-        n += 1
-    rest = shlex.join(words[n:]) if n else exec_str
-    expanded = _VAR.sub(lambda m: shlex.quote(env[m.group(1) or m.group(2)])
-                        if env.get(m.group(1) or m.group(2)) else "", rest)
-    return shlex.split(expanded), env
+    rest = exec_str
+    while (m := _LEADING_ASSIGN.match(rest)) is not None:
+        (word,) = shlex.split(m.group(1))
+        k, v = word.split("=", 1)
+        env[k] = _VAR.sub(lambda mm: env.get(mm.group(1) or mm.group(2), ""), v)
+        rest = rest[m.end():]
+
+    def sub(mm):
+        value = env.get(mm.group(1) or mm.group(2), "")
+        return shlex.quote(value) if value else ""
+    return shlex.split(_VAR.sub(sub, rest)), env
 
 
 def new_run_dir(rig: str, root: Path | None = None) -> Path:
@@ -116,8 +120,7 @@ class Runner:
         self._spawn(p)
 
     def _spawn(self, p: Proc):
-        args, env = expand_exec(p.cmd.exec, self.env)
-        env["HHR_PROCESS"] = p.cmd.id
+        args, env = expand_exec(p.cmd.exec, dict(self.env, HHR_PROCESS=p.cmd.id))
         p.respawn_at = None
         if cid_order := [c for c in self.start_order if c != p.cmd.id]:
             self.start_order = cid_order

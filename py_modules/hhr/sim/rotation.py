@@ -93,5 +93,7 @@ def quat_to_matrix(q) -> np.ndarray:
 
 def angle_between(a, b) -> float:
     """Rotation angle (rad) taking unit quaternion ``a`` to ``b``."""
-    d = abs(a[0] * b[0] + a[1] * b[1] + a[2] * b[2] + a[3] * b[3])
-    return 2 * math.acos(min(1.0, d))
+    # atan2 of the relative rotation's vector and scalar parts: exact near zero,
+    # where acos of the dot product loses half the digits
+    w, x, y, z = qmul(qconj(a), b)
+    return 2 * math.atan2(math.sqrt(x * x + y * y + z * z), abs(w))

@@ -34,6 +34,7 @@ from hhr.config import ConfigError
 from hhr.sim import rotation as rot
 
 GRAVITY = 9.81  # m/s^2; world gravity is (0, 0, -GRAVITY)
+DEVIATION_SMOOTH_S = 0.15  # s: the human deviation's smoothing, well below its 1.5 s correlation time
 
 Vec3 = tuple[float, float, float]
 
@@ -231,6 +232,12 @@ class World:
         self.pos_dev = _OU(self.rng, 3, e.pos_dev_m / math.sqrt(3), e.pos_dev_tau_s, self.dt)
         self.rot_dev = _OU(self.rng, 3, e.rot_dev_rad / math.sqrt(3), e.rot_dev_tau_s, self.dt)
         self.speed_dev = _OU(self.rng, 1, e.speed_var, e.speed_tau_s, self.dt)
+        # The deviations drive the arm through a low-pass: a person's drift is
+        # smooth, and an unfiltered random walk would put broadband noise into
+        # the accelerometer above the tremor band.
+        self.dev_alpha = self.dt / DEVIATION_SMOOTH_S
+        self.pos_dev_smooth = list(self.pos_dev.x)
+        self.rot_dev_smooth = list(self.rot_dev.x)
         self.tremor = [(float(self.rng.uniform(*e.tremor_hz)), float(self.rng.uniform(0, 2 * math.pi)))
                        for _ in range(6)]
         self.phases = [float(v) for v in self.rng.uniform(0, 2 * math.pi, 6)]
@@ -353,7 +360,8 @@ class World:
             self.steer_pos = tuple(p + k * (g - p) for p, g in zip(self.steer_pos, self.steer_goal))
         d = self._desired_pos()
         d_vel = tuple((b - a) / dt for a, b in zip(d_prev, d)) if self.s != s_prev else (0.0, 0.0, 0.0)
-        dev = self.pos_dev.step()
+        k = self.dev_alpha
+        dev = self.pos_dev_smooth = [s + k * (x - s) for s, x in zip(self.pos_dev_smooth, self.pos_dev.step())]
         w = 2 * math.pi * h.bandwidth_hz
         kp, kd = w * w, 2 * h.damping * w
         t = self.t
@@ -362,7 +370,8 @@ class World:
         acc = tuple(kp * (di + de - p) + kd * (dv - v) + tr
                     for di, de, p, dv, v, tr in zip(d, dev, self.pos, d_vel, self.vel, trem))
         # orientation: PD on the rotation error, in the body frame
-        q_goal = rot.qmul(self._desired_quat(), rot.qexp(self.rot_dev.step()))
+        self.rot_dev_smooth = [s + k * (x - s) for s, x in zip(self.rot_dev_smooth, self.rot_dev.step())]
+        q_goal = rot.qmul(self._desired_quat(), rot.qexp(self.rot_dev_smooth))
         err = rot.qlog(rot.qmul(rot.qconj(self.quat), q_goal))
         trem_r = [e.tremor_rot_rad * (2 * math.pi * f) ** 2 * -math.sin(2 * math.pi * f * t + ph)
                   for f, ph in self.tremor[3:]]
