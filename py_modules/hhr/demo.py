@@ -43,7 +43,8 @@ def run_demo(rig: str, sim_seconds: float | None = None, speed: float | None = N
 
     bus.subscribe("TRUTH_ROBOT", msgs.state_t, on_truth)
     print(f"demo: {rig} for {sim_seconds:g} s of sim time at x{speed:g}; run folder {run_dir}", file=out)
-    bar = tqdm(total=sim_seconds, unit="sim s", file=out, bar_format="{l_bar}{bar}| {n:.1f}/{total:.0f} sim s [{elapsed}<{remaining}]{postfix}")
+    tty = getattr(out, "isatty", lambda: False)()
+    bar = tqdm(total=sim_seconds, unit="sim s", file=out, mininterval=0.2 if tty else 5.0, bar_format="{l_bar}{bar}| {n:.1f}/{total:.0f} sim s [{elapsed}<{remaining}]{postfix}")
     wall0 = time.monotonic()
 
     def tick(_r):
