@@ -1,0 +1,259 @@
+// hhr-eskf: the thin LCM process around hhr::eskf::Filter.
+//   IMU (hhr.imu_t)           -> Filter::add_imu -> STATE_ROBOT (hhr.state_t), every accepted sample
+//   MOCAP_ROBOT (rigid_body_t)-> Filter::add_mocap
+//   RIG_STATUS once per second of bus time (the IMU sample time) with the counters.
+// Malformed payloads are counted and reported, never thrown through LCM's C callback.
+#include <sched.h>
+#include <sys/mman.h>
+
+#include <algorithm>
+#include <cerrno>
+#include <array>
+#include <chrono>
+#include <cstdio>
+#include <cstring>
+#include <memory>
+#include <string>
+#include <vector>
+
+#include <lcm/lcm-cpp.hpp>
+
+#include "hhr/eskf/config.hpp"
+#include "hhr/eskf/filter.hpp"
+#include "hhr/imu_t.hpp"
+#include "hhr/process.hpp"
+#include "hhr/rigid_body_t.hpp"
+#include "hhr/state_t.hpp"
+
+using namespace hhr::eskf;
+
+namespace {
+
+const char* kUsage =
+    "usage: hhr-eskf [--config FILE] [--set key=value ...] [--lcm-url URL] [--print-config]\n"
+    "\n"
+    "Error-state Kalman filter: fuses the 1 kHz IMU with late motion capture and publishes\n"
+    "the robot's state for every IMU sample. Time is taken from the messages.\n"
+    "\n"
+    "  --config FILE     TOML configuration (e.g. config/eskf.toml); without it, defaults\n"
+    "  --set key=value   override one key, e.g. --set delay.method=nearest (repeatable)\n"
+    "  --lcm-url URL     LCM URL (default: $LCM_DEFAULT_URL, else udpm loopback)\n"
+    "  --print-config    print every key with its value and exit\n"
+    "  --rt-priority N   run SCHED_FIFO at priority N (1-99) with memory locked, if permitted\n"
+    "\n"
+    "Channels (configurable): IMU in, MOCAP_ROBOT in, STATE_ROBOT out, RIG_STATUS out (1 Hz).\n";
+
+// Handling-time histogram in microseconds (fixed bins: no allocation per sample).
+class LatencyHistogram {
+ public:
+  void add(double us) {
+    const int b = std::clamp(static_cast<int>(us), 0, kBins - 1);
+    ++bins_[b];
+    ++n_;
+  }
+  int64_t percentile(double p) const {
+    if (n_ == 0) return 0;
+    const int64_t want = static_cast<int64_t>(p * static_cast<double>(n_ - 1)) + 1;
+    int64_t acc = 0;
+    for (int b = 0; b < kBins; ++b)
+      if ((acc += bins_[b]) >= want) return b + 1;  // upper edge of the bin
+    return kBins;
+  }
+  void clear() { bins_.fill(0), n_ = 0; }
+
+ private:
+  static constexpr int kBins = 10000;  // 0..10 ms in 1 us bins
+  std::array<int64_t, kBins> bins_{};
+  int64_t n_ = 0;
+};
+
+struct App {
+  ProcessConfig cfg;
+  lcm::LCM& lcm;
+  Filter filter;
+  hhr::StatusReporter status;
+  LatencyHistogram latency;
+  int64_t imu_malformed = 0, mocap_malformed = 0, state_out = 0;
+  std::string last_error;
+  hhr::state_t out{};
+
+  App(const ProcessConfig& c, lcm::LCM& l) : cfg(c), lcm(l), filter(c.filter), status(l, c.process_name) {}
+
+  void on_imu(const lcm::ReceiveBuffer* rbuf, const std::string& chan) {
+    const auto t_in = std::chrono::steady_clock::now();
+    hhr::imu_t m;
+    if (m.decode(rbuf->data, 0, rbuf->data_size) != static_cast<int>(rbuf->data_size)) {
+      if (++imu_malformed == 1) std::fprintf(stderr, "hhr-eskf: malformed imu_t on %s (counting further ones)\n", chan.c_str());
+      last_error = "malformed imu_t on " + chan;
+      return;
+    }
+    ImuSample s;
+    s.t_us = m.utime;
+    s.accel = Vec3(m.accel[0], m.accel[1], m.accel[2]);
+    s.gyro = Vec3(m.gyro[0], m.gyro[1], m.gyro[2]);
+    s.seq = m.seq;
+    const ImuResult r = filter.add_imu(s);
+    if (r == ImuResult::Bad || r == ImuResult::OutOfRange || r == ImuResult::OutOfOrder) {
+      last_error = r == ImuResult::Bad ? "IMU sample with NaN/inf rejected"
+                   : r == ImuResult::OutOfRange ? "IMU sample out of range rejected"
+                                                : "IMU sample out of order rejected";
+      return;
+    }
+    publish_state();
+    latency.add(std::chrono::duration<double, std::micro>(std::chrono::steady_clock::now() - t_in).count());
+    report(m.utime);
+  }
+
+  void on_mocap(const lcm::ReceiveBuffer* rbuf, const std::string& chan) {
+    hhr::rigid_body_t m;
+    if (m.decode(rbuf->data, 0, rbuf->data_size) != static_cast<int>(rbuf->data_size)) {
+      if (++mocap_malformed == 1)
+        std::fprintf(stderr, "hhr-eskf: malformed rigid_body_t on %s (counting further ones)\n", chan.c_str());
+      last_error = "malformed rigid_body_t on " + chan;
+      return;
+    }
+    MocapSample s;
+    s.stamp_us = m.utime;
+    s.recv_us = m.utime_recv;
+    s.pos = Vec3(m.pos[0], m.pos[1], m.pos[2]);
+    s.quat = Quat(m.quat[0], m.quat[1], m.quat[2], m.quat[3]);
+    s.tracked = m.tracked;
+    const MocapResult r = filter.add_mocap(s);
+    if (r == MocapResult::Bad) last_error = "mocap pose with NaN/inf or non-unit quaternion rejected";
+    if (r == MocapResult::Reset) last_error = "filter diverged (gated poses): reset";
+  }
+
+  void publish_state() {
+    const Output o = filter.output();
+    out.utime = o.t_us;
+    for (int i = 0; i < 3; ++i) {
+      out.pos[i] = o.x.p[i];
+      out.vel[i] = o.x.v[i];
+      out.ang_vel[i] = o.ang_vel[i];
+      out.accel_bias[i] = o.x.ab[i];
+      out.gyro_bias[i] = o.x.bg[i];
+      out.pos_std[i] = o.pos_std[i];
+      out.rot_std[i] = o.rot_std[i];
+    }
+    out.quat[0] = o.x.q.w();
+    out.quat[1] = o.x.q.x();
+    out.quat[2] = o.x.q.y();
+    out.quat[3] = o.x.q.z();
+    out.clock_offset_s = o.x.tau;
+    out.status = static_cast<int8_t>(o.status);
+    lcm.publish(cfg.state_channel, &out);
+    ++state_out;
+  }
+
+  int64_t next_report_us = INT64_MIN;
+
+  void report(int64_t now_us) {
+    // Build the report only when one is due (1 Hz): no map updates or strings per sample.
+    if (next_report_us != INT64_MIN && now_us < next_report_us) return;
+    next_report_us = now_us + 1000000;
+    const Counters& c = filter.counters();
+    status.set("imu_in", c.imu_in);
+    status.set("imu_malformed", imu_malformed);
+    status.set("imu_bad", c.imu_bad);
+    status.set("imu_out_of_range", c.imu_out_of_range);
+    status.set("imu_out_of_order", c.imu_out_of_order);
+    status.set("imu_dropped", c.imu_dropped);
+    status.set("imu_gaps", c.imu_gaps);
+    status.set("mocap_in", c.mocap_in);
+    status.set("mocap_malformed", mocap_malformed);
+    status.set("mocap_bad", c.mocap_bad);
+    status.set("mocap_untracked", c.mocap_untracked);
+    status.set("mocap_fused", c.mocap_fused);
+    status.set("mocap_gated", c.mocap_gated);
+    status.set("mocap_late", c.mocap_late);
+    status.set("mocap_out_of_order", c.mocap_out_of_order);
+    status.set("mocap_duplicate", c.mocap_duplicate);
+    status.set("mocap_too_old", c.mocap_too_old);
+    status.set("mocap_before_init", c.mocap_before_init);
+    status.set("replays", c.replays);
+    status.set("resets", c.resets);
+    status.set("inits", c.inits);
+    status.set("state_out", state_out);
+    status.set("latency_p50_us", latency.percentile(0.5));
+    status.set("latency_p99_us", latency.percentile(0.99));
+    static const char* names[] = {"initialising", "ok", "mocap stale", "reset"};
+    const int st = std::clamp(static_cast<int>(out.status), 0, 3);
+    status.message(std::string("status ") + names[st] + (last_error.empty() ? "" : "; last error: " + last_error));
+    if (status.maybe_publish(now_us)) latency.clear();  // percentiles over the last report period
+  }
+};
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  std::string config_path, url;
+  std::vector<std::string> overrides;
+  bool print = false;
+  int rt_priority = 0;
+  for (int i = 1; i < argc; ++i) {
+    const std::string a = argv[i];
+    auto value = [&]() -> std::string {
+      if (i + 1 >= argc) {
+        std::fprintf(stderr, "hhr-eskf: %s needs a value (see --help)\n", a.c_str());
+        std::exit(2);
+      }
+      return argv[++i];
+    };
+    if (a == "--help" || a == "-h") {
+      std::fputs(kUsage, stdout);
+      return 0;
+    } else if (a == "--config") {
+      config_path = value();
+    } else if (a == "--set") {
+      overrides.push_back(value());
+    } else if (a == "--lcm-url") {
+      url = value();
+    } else if (a == "--rt-priority") {
+      rt_priority = std::atoi(value().c_str());
+      if (rt_priority < 1 || rt_priority > 99) {
+        std::fprintf(stderr, "hhr-eskf: --rt-priority must be 1..99\n");
+        return 2;
+      }
+    } else if (a == "--print-config") {
+      print = true;
+    } else {
+      std::fprintf(stderr, "hhr-eskf: unknown argument '%s' (see --help)\n", a.c_str());
+      return 2;
+    }
+  }
+  ProcessConfig cfg;
+  if (std::string e = load_config(config_path, overrides, cfg); !e.empty()) {
+    std::fprintf(stderr, "hhr-eskf: bad configuration: %s\n", e.c_str());
+    return 2;
+  }
+  if (print) {
+    std::fputs(describe_config(cfg).c_str(), stdout);
+    return 0;
+  }
+  lcm::LCM lcm(hhr::lcm_url(url));
+  if (!lcm.good()) {
+    std::fprintf(stderr, "hhr-eskf: cannot open LCM bus %s\n", hhr::lcm_url(url).c_str());
+    return 1;
+  }
+  hhr::install_stop_handlers();
+  if (rt_priority > 0) {
+    sched_param sp{};
+    sp.sched_priority = rt_priority;
+    if (sched_setscheduler(0, SCHED_FIFO, &sp) != 0 || mlockall(MCL_CURRENT | MCL_FUTURE) != 0)
+      std::fprintf(stderr, "hhr-eskf: --rt-priority %d not permitted (%s); running normally\n", rt_priority,
+                   std::strerror(errno));
+  }
+  // The filter holds its buffers inline (a few hundred kB): keep it off the stack.
+  auto app = std::make_unique<App>(cfg, lcm);
+  lcm.subscribe(cfg.imu_channel, &App::on_imu, app.get());
+  lcm.subscribe(cfg.mocap_channel, &App::on_mocap, app.get());
+  std::fprintf(stderr, "hhr-eskf: delay method %s, listening on %s and %s\n", to_string(cfg.filter.delay),
+               cfg.imu_channel.c_str(), cfg.mocap_channel.c_str());
+  while (!hhr::stop_requested()) {
+    if (lcm.handleTimeout(100) < 0 && !hhr::stop_requested()) {
+      std::fprintf(stderr, "hhr-eskf: LCM error, exiting\n");
+      return 1;
+    }
+  }
+  return 0;
+}
