@@ -1,0 +1,6 @@
+include(GoogleTest)
+add_executable(test_eskf test_core.cpp test_filter.cpp test_config.cpp)
+target_link_libraries(test_eskf PRIVATE hhr_eskf_sim hhr_eskf_config GTest::gtest_main)
+target_compile_options(test_eskf PRIVATE -Wall -Wextra)
+target_compile_definitions(test_eskf PRIVATE HHR_REPO_DIR="${CMAKE_SOURCE_DIR}")
+gtest_discover_tests(test_eskf TEST_PREFIX "eskf." PROPERTIES TIMEOUT 120)
