@@ -1,0 +1,309 @@
+"""hhr-eskf over the real LCM bus.
+
+A small synthetic hand-held recording (generated here, with its ground truth
+kept as TRUTH_ROBOT-like state_t messages) is published as IMU and
+MOCAP_ROBOT (13 ms late, marker constellation offset from the IMU); the real
+hhr-eskf process must track it and report its counters on RIG_STATUS. A second
+test throws malformed and nonsensical messages at it and checks it survives
+and counts them.
+"""
+from __future__ import annotations
+
+import math
+import select
+import subprocess
+import time
+
+import numpy as np
+import pytest
+
+import hhr.msgs as msgs
+from conftest import program
+from hhr.bus import Bus
+
+G = np.array([0.0, 0.0, -9.81])
+MARKER = np.array([0.02, -0.01, 0.05])      # marker-frame origin in the IMU frame, m
+
+
+# --- a tiny simulator: sums of sinusoids with closed-form derivatives ---------------------------
+
+def _skew(w):
+    return np.array([[0, -w[2], w[1]], [w[2], 0, -w[0]], [-w[1], w[0], 0]])
+
+
+def _exp(phi):
+    """Rotation vector -> rotation matrix (Rodrigues)."""
+    a = np.linalg.norm(phi)
+    k = _skew(phi)
+    if a < 1e-9:
+        return np.eye(3) + k
+    return np.eye(3) + math.sin(a) / a * k + (1 - math.cos(a)) / a**2 * k @ k
+
+
+def _right_jacobian(phi):
+    a = np.linalg.norm(phi)
+    k = _skew(phi)
+    if a < 1e-6:
+        return np.eye(3) - 0.5 * k
+    return np.eye(3) - (1 - math.cos(a)) / a**2 * k + (a - math.sin(a)) / a**3 * k @ k
+
+
+def _quat(R):
+    """Rotation matrix -> quaternion w, x, y, z (w >= 0)."""
+    w = math.sqrt(max(0.0, 1 + R[0, 0] + R[1, 1] + R[2, 2])) / 2
+    x = math.copysign(math.sqrt(max(0.0, 1 + R[0, 0] - R[1, 1] - R[2, 2])) / 2, R[2, 1] - R[1, 2])
+    y = math.copysign(math.sqrt(max(0.0, 1 - R[0, 0] + R[1, 1] - R[2, 2])) / 2, R[0, 2] - R[2, 0])
+    z = math.copysign(math.sqrt(max(0.0, 1 - R[0, 0] - R[1, 1] + R[2, 2])) / 2, R[1, 0] - R[0, 1])
+    q = np.array([w, x, y, z])
+    return q / np.linalg.norm(q)
+
+
+POS_WAVES = [(0.08, 0.4), (0.03, 1.3), (0.01, 2.7), (0.0004, 9.5)]   # (amplitude m, Hz) per axis, phase-shifted
+ROT_WAVES = [(0.4, 0.3), (0.15, 1.1), (0.05, 2.3), (0.003, 10.5)]   # (amplitude rad, Hz)
+
+
+def truth_at(t: float):
+    """Position, velocity, acceleration (world), rotation matrix body->world, body rate."""
+    p, v, a = np.array([0.3, 0.0, 1.0]), np.zeros(3), np.zeros(3)
+    phi, dphi = np.array([0.1, -0.2, 0.3]), np.zeros(3)
+    for ax in range(3):
+        for i, (amp, f) in enumerate(POS_WAVES):
+            om, ph = 2 * math.pi * f, 0.7 * ax + 1.3 * i
+            p[ax] += amp * math.sin(om * t + ph)
+            v[ax] += amp * om * math.cos(om * t + ph)
+            a[ax] -= amp * om * om * math.sin(om * t + ph)
+        for i, (amp, f) in enumerate(ROT_WAVES):
+            om, ph = 2 * math.pi * f, 1.1 * ax + 0.4 * i
+            phi[ax] += amp * math.sin(om * t + ph)
+            dphi[ax] += amp * om * math.cos(om * t + ph)
+    return p, v, a, _exp(phi), _right_jacobian(phi) @ dphi
+
+
+def make_recording(duration_s=4.0, latency_us=13000, seed=3):
+    """(deliveries in arrival order, truth by utime). Deliveries are (channel, message)."""
+    rng = np.random.default_rng(seed)
+    accel_bias, gyro_bias = rng.normal(0, 0.05, 3), rng.normal(0, 0.005, 3)
+    imu, truth = [], {}
+    for k in range(int(duration_s * 1000)):
+        t_us = 10_000_000 + k * 1000           # the bus clock need not start at 0
+        p, v, a, R, w = truth_at(k * 1e-3)
+        m = msgs.imu_t()
+        m.utime, m.seq = t_us, k
+        m.accel = list(R.T @ (a - G) + accel_bias + rng.normal(0, 0.063, 3))
+        m.gyro = list(w + gyro_bias + rng.normal(0, 0.0063, 3))
+        imu.append(m)
+        s = msgs.state_t()                      # TRUTH_ROBOT-like ground truth
+        s.utime, s.pos, s.vel, s.quat, s.ang_vel = t_us, list(p), list(v), list(_quat(R)), list(w)
+        s.accel_bias, s.gyro_bias, s.status = list(accel_bias), list(gyro_bias), msgs.state_t.STATUS_OK
+        truth[t_us] = s
+    mocap = []
+    for k in range(1, int(duration_s * 100) - 2):
+        tc = 10_000_000 + k * 10_000
+        p, v, a, R, w = truth_at((tc - 10_000_000) * 1e-6)
+        m = msgs.rigid_body_t()
+        m.utime, m.utime_recv, m.body, m.frame = tc, tc + latency_us, "ROBOT", k
+        m.pos = list(p + R @ MARKER + rng.normal(0, 2e-4, 3))
+        m.quat = list(_quat(_exp(rng.normal(0, 1e-3, 3)) @ R))
+        m.tracked, m.residual_m = True, 2e-4
+        mocap.append(m)
+    out, j = [], 0
+    for m in imu:
+        while j < len(mocap) and mocap[j].utime_recv < m.utime:
+            out.append(("MOCAP_ROBOT", mocap[j]))
+            j += 1
+        out.append(("IMU", m))
+    return out, truth
+
+
+# --- the process under test ---------------------------------------------------------------------
+
+class Eskf:
+    """hhr-eskf as a subprocess, started on the test's private bus."""
+
+    def __init__(self, repo, url: str, *sets: str):
+        args = [program("hhr-eskf"), "--config", str(repo / "config/eskf.toml"), "--lcm-url", url,
+                "--set", f"mocap.marker_pos_m=[{MARKER[0]}, {MARKER[1]}, {MARKER[2]}]"]
+        for s in sets:
+            args += ["--set", s]
+        self.proc = subprocess.Popen(args, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+        # Ready when it says it is listening (its subscriptions exist from then on).
+        ready, _, _ = select.select([self.proc.stderr], [], [], 10)
+        assert ready, "hhr-eskf did not start"
+        line = self.proc.stderr.readline()
+        assert "listening" in line, line + self.proc.stderr.read()
+
+    def stop(self) -> str:
+        self.proc.terminate()
+        try:
+            _, err = self.proc.communicate(timeout=5)
+        except subprocess.TimeoutExpired:
+            self.proc.kill()
+            _, err = self.proc.communicate()
+        return err
+
+
+class Listener:
+    def __init__(self, bus: Bus):
+        self.states: dict[int, msgs.state_t] = {}
+        self.status: list[msgs.process_status_t] = []
+        bus.subscribe("STATE_ROBOT", msgs.state_t, lambda m: self.states.__setitem__(m.utime, m))
+        bus.subscribe("RIG_STATUS", msgs.process_status_t,
+                      lambda m: self.status.append(m) if m.process == "hhr-eskf" else None)
+
+    def counters(self) -> dict[str, int]:
+        assert self.status, "no RIG_STATUS from hhr-eskf"
+        last = self.status[-1]
+        return dict(zip(last.counter_name, last.counter_value))
+
+
+def publish_paced(bus: Bus, deliveries, every=10, pause_s=0.002):
+    """Publish in short bursts with pauses (so no socket buffer overflows), draining replies."""
+    for i, (ch, m) in enumerate(deliveries):
+        bus.publish(ch, m)
+        if i % every == every - 1:
+            time.sleep(pause_s)
+            bus.drain(0)
+
+
+def wait_for(bus: Bus, cond, timeout_s=5.0):
+    end = time.monotonic() + timeout_s
+    while time.monotonic() < end and not cond():
+        bus.drain(0.05)
+    return cond()
+
+
+def big_buffers(url: str) -> str:
+    """The URL with 4 MB socket receive buffers: the machine is shared, a process may be
+    descheduled for tens of ms, and 1 kHz IMU + its STATE echo must not overflow meanwhile."""
+    return url + ("&" if "?" in url else "?") + "recv_buf_size=4194304"
+
+
+def _rot_err(q1, q2):
+    d = abs(float(np.dot(q1, q2)))
+    return 2 * math.acos(min(1.0, d))
+
+
+def _run_recording(url, repo, deliveries, truth):
+    bus = Bus(url, name="test")
+    rx = Listener(bus)
+    dut = Eskf(repo, url)
+    try:
+        publish_paced(bus, deliveries)
+        last = max(truth)
+        # the report covering the end (RIG_STATUS is sent each 1 s of bus time)
+        assert wait_for(bus, lambda: rx.status and rx.status[-1].utime >= last - 1_000_000)
+        wait_for(bus, lambda: last in rx.states, timeout_s=1.0)
+    finally:
+        err = dut.stop()
+    assert dut.proc.returncode == 0, err
+    return rx
+
+
+def test_eskf_tracks_a_hand_held_recording_over_the_bus(lcm_url, repo):
+    deliveries, truth = make_recording()
+    n_imu = sum(1 for ch, _ in deliveries if ch == "IMU")
+    n_mocap = len(deliveries) - n_imu
+    url = big_buffers(lcm_url)
+    # UDP on a shared, loaded machine can lose datagrams (the process counts them as
+    # imu_dropped, and a long hole resets the filter, as it should). Such a run says
+    # nothing about accuracy: try again, up to three times, on a fresh process.
+    for attempt in range(3):
+        rx = _run_recording(url, repo, deliveries, truth)
+        c = rx.counters()
+        if c["imu_dropped"] == 0 and c["imu_gaps"] == 0:
+            break
+    assert c["imu_dropped"] == 0 and c["imu_gaps"] == 0, f"the bus lost IMU samples in 3 runs: {c}"
+    last = max(truth)
+
+    # Every accepted IMU sample produced a state (the process's own count, exact); this
+    # test's receiving socket may lose a few datagrams on a loaded machine: UDP, no retry.
+    assert c["state_out"] == c["imu_in"] - c["imu_bad"] - c["imu_out_of_range"] - c["imu_out_of_order"]
+    assert len(rx.states) >= 0.98 * n_imu, (len(rx.states), c)
+    # After 1 s the estimate is sub-millimetre.
+    t0 = min(truth) + 1_000_000
+    got = [t for t in truth if t >= t0 and t in rx.states]
+    pos_err = [np.linalg.norm(np.subtract(rx.states[t].pos, truth[t].pos)) for t in got]
+    rot_err = [_rot_err(rx.states[t].quat, truth[t].quat) for t in got]
+    assert np.mean(pos_err) < 0.5e-3, np.mean(pos_err)
+    assert np.max(pos_err) < 2e-3, np.max(pos_err)
+    assert np.mean(rot_err) < 2e-3, np.mean(rot_err)
+    ok = sum(rx.states[t].status == msgs.state_t.STATUS_OK for t in got)
+    assert ok == len(pos_err)
+    early = [rx.states[t] for t in sorted(truth)[:10] if t in rx.states]
+    assert early and all(m.status == msgs.state_t.STATUS_INITIALISING for m in early)
+    # the reported uncertainty is honest: errors mostly within 3 sigma
+    sig = [np.linalg.norm(rx.states[t].pos_std) for t in got]
+    assert np.mean(np.array(pos_err) < 3 * np.array(sig)) > 0.9
+    assert abs(rx.states[got[-1]].clock_offset_s) < 1e-3
+
+    # every sample up to the report's time was either received or counted as dropped (seq gap)
+    t_report = rx.status[-1].utime
+    assert c["imu_in"] + c["imu_dropped"] == sum(1 for t in truth if t <= t_report)
+    assert c["mocap_gated"] == 0 and c["resets"] == 0 and c["imu_malformed"] == 0
+    assert c["mocap_fused"] >= 0.95 * (n_mocap - 2 - 100)   # less the 2 init poses and the last second
+    assert c["mocap_late"] == 0               # 13 ms is within late_after_s
+    assert c["replays"] == c["mocap_fused"]
+
+
+def test_eskf_survives_and_counts_malformed_messages(lcm_url, repo):
+    deliveries, truth = make_recording(duration_s=2.5)
+    url = big_buffers(lcm_url)
+    bus = Bus(url, name="test")
+    rx = Listener(bus)
+    dut = Eskf(repo, url)
+    try:
+        good = deliveries[0][1]
+        # Garbage, a truncated payload, and a message of the wrong type on each input channel.
+        for ch in ("IMU", "MOCAP_ROBOT"):
+            bus.lc.publish(ch, b"\x00\x01garbage")
+            bus.lc.publish(ch, good.encode()[:20] if ch == "IMU" else b"")
+            bus.publish(ch, msgs.trigger_t())
+        # Well-formed but nonsensical: NaN and out-of-range IMU samples, NaN and non-unit mocap poses.
+        nan_imu = msgs.imu_t()
+        nan_imu.utime, nan_imu.accel = 10_000_000, [float("nan"), 0.0, 9.81]
+        huge_imu = msgs.imu_t()
+        huge_imu.utime, huge_imu.gyro = 10_000_000, [0.0, 1e4, 0.0]
+        bad_pose = msgs.rigid_body_t()
+        bad_pose.utime, bad_pose.tracked, bad_pose.quat = 9_990_000, True, [0.0, 0.0, 0.0, 0.0]
+        nan_pose = msgs.rigid_body_t()
+        nan_pose.utime, nan_pose.tracked, nan_pose.quat = 9_990_000, True, [1.0, 0.0, 0.0, 0.0]
+        nan_pose.pos = [0.0, float("inf"), 0.0]
+        for ch, m in (("IMU", nan_imu), ("IMU", huge_imu), ("MOCAP_ROBOT", bad_pose), ("MOCAP_ROBOT", nan_pose)):
+            bus.publish(ch, m)
+        bus.drain(0.1)
+        publish_paced(bus, deliveries)
+        last = max(truth)
+        assert wait_for(bus, lambda: rx.status and rx.status[-1].utime >= last - 1_000_000)
+        wait_for(bus, lambda: last in rx.states, timeout_s=1.0)
+        assert dut.proc.poll() is None, "hhr-eskf died"
+    finally:
+        err = dut.stop()
+    assert dut.proc.returncode == 0, err
+    assert "malformed" in err
+
+    c = rx.counters()
+    assert c["imu_malformed"] == 3
+    assert c["mocap_malformed"] == 3
+    assert c["imu_bad"] == 1
+    assert c["imu_out_of_range"] == 1
+    assert c["mocap_bad"] == 2
+    # and it still tracks
+    t_end = max(t for t in truth if t in rx.states)
+    assert t_end > last - 100_000
+    s = rx.states[t_end]
+    assert s.status == msgs.state_t.STATUS_OK
+    assert np.linalg.norm(np.subtract(s.pos, truth[t_end].pos)) < 2e-3
+    assert "last error" in rx.status[-1].message
+
+
+@pytest.mark.parametrize("args", [["--set", "delay.method=sideways"], ["--set", "nope.key=1"],
+                                  ["--config", "/nonexistent/eskf.toml"]])
+def test_eskf_rejects_bad_configuration_with_a_clear_message(args, repo):
+    r = subprocess.run([program("hhr-eskf"), *args], capture_output=True, text=True, timeout=10)
+    assert r.returncode == 2
+    assert "bad configuration" in r.stderr
+
+
+def test_eskf_help():
+    r = subprocess.run([program("hhr-eskf"), "--help"], capture_output=True, text=True, timeout=10)
+    assert r.returncode == 0 and "STATE_ROBOT" in r.stdout
