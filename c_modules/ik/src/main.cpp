@@ -1,0 +1,207 @@
+// hhr-ik: STATE_ROBOT + EE_TARGET in, JOINT_CMD out for every state sample.
+// Thin LCM glue around hhr::ik::IkProcessor (see README.md).
+#include <algorithm>
+#include <array>
+#include <chrono>
+#include <cstdio>
+#include <cstring>
+#include <string>
+#include <unistd.h>
+#include <vector>
+
+#include <lcm/lcm-cpp.hpp>
+
+#include "hhr/ee_target_t.hpp"
+#include "hhr/ik/config.hpp"
+#include "hhr/ik/processor.hpp"
+#include "hhr/joint_cmd_t.hpp"
+#include "hhr/process.hpp"
+#include "hhr/state_t.hpp"
+
+namespace {
+
+static_assert(hhr::state_t::STATUS_INITIALISING == hhr::ik::kStateInitialising);
+static_assert(hhr::state_t::STATUS_OK == hhr::ik::kStateOk);
+static_assert(hhr::state_t::STATUS_MOCAP_STALE == hhr::ik::kStateMocapStale);
+static_assert(hhr::state_t::STATUS_RESET == hhr::ik::kStateReset);
+static_assert(hhr::joint_cmd_t::STATUS_OK == hhr::ik::kCmdOk);
+static_assert(hhr::joint_cmd_t::STATUS_HOLD_NO_TARGET == hhr::ik::kCmdHoldNoTarget);
+static_assert(hhr::joint_cmd_t::STATUS_HOLD_STALE == hhr::ik::kCmdHoldStale);
+static_assert(hhr::joint_cmd_t::STATUS_HOLD_INVALID == hhr::ik::kCmdHoldInvalid);
+
+const char* kUsage =
+    "usage: hhr-ik --robot five_axis|single_axis [--config FILE] [--set section.key=value]... [--lcm-url URL]\n"
+    "\n"
+    "Inverse kinematics at state rate: for every STATE_ROBOT (hhr.state_t) solves the latest\n"
+    "EE_TARGET (hhr.ee_target_t) and publishes JOINT_CMD (hhr.joint_cmd_t): five_axis\n"
+    "angle = [alpha1, alpha2, alpha3, pitch, yaw] rad; single_axis angle = [gantry position] m.\n"
+    "Holds the last valid command (status says why) on a stale/invalid state, no target or a\n"
+    "malformed target. RIG_STATUS once a second of bus time with counters.\n"
+    "\n"
+    "  --robot R      five_axis or single_axis\n"
+    "  --config FILE  robot config (default: config/robots/R.toml of the source tree)\n"
+    "  --set K=V      override a config value, e.g. --set workspace.radius_m=0.05\n"
+    "  --lcm-url URL  LCM URL (default $LCM_DEFAULT_URL)\n";
+
+std::string default_config(const std::string& robot) {
+  // build/bin/hhr-ik -> <repo>/config/robots/<robot>.toml; else relative to the cwd.
+  char buf[4096];
+  const ssize_t n = readlink("/proc/self/exe", buf, sizeof(buf) - 1);
+  std::string rel = "config/robots/" + robot + ".toml";
+  if (n > 0) {
+    buf[n] = 0;
+    std::string exe(buf);
+    for (int up = 0; up < 3; ++up) exe = exe.substr(0, exe.find_last_of('/'));
+    const std::string p = exe + "/" + rel;
+    if (access(p.c_str(), R_OK) == 0) return p;
+  }
+  return rel;
+}
+
+// Fixed-capacity ring of the last latencies, for the p50/p99 in RIG_STATUS.
+class LatencyRing {
+ public:
+  void add(int64_t ns) {
+    buf_[i_++ % buf_.size()] = ns;
+    n_ = std::min<size_t>(n_ + 1, buf_.size());
+  }
+  int64_t percentile(double q) {
+    if (!n_) return 0;
+    std::copy(buf_.begin(), buf_.begin() + n_, tmp_.begin());
+    const size_t k = std::min(n_ - 1, static_cast<size_t>(q * (n_ - 1) + 0.5));
+    std::nth_element(tmp_.begin(), tmp_.begin() + k, tmp_.begin() + n_);
+    return tmp_[k];
+  }
+
+ private:
+  std::array<int64_t, 2000> buf_{}, tmp_{};  // 2 s at the 1 kHz IMU rate
+  size_t i_ = 0, n_ = 0;
+};
+
+class Node {
+ public:
+  Node(lcm::LCM& lcm, std::unique_ptr<hhr::ik::Robot> robot, const hhr::ik::ProcessConfig& pc)
+      : lcm_(lcm), proc_(std::move(robot), pc), pc_(pc), status_(lcm, "hhr-ik") {
+    lcm_.subscribe(pc.state_channel, &Node::on_state, this);
+    lcm_.subscribe(pc.target_channel, &Node::on_target, this);
+  }
+
+  void on_target(const lcm::ReceiveBuffer*, const std::string&, const hhr::ee_target_t* m) {
+    hhr::ik::TargetIn t;
+    t.utime = m->utime;
+    std::copy(m->pos, m->pos + 3, t.pos);
+    std::copy(m->axis, m->axis + 3, t.axis);
+    t.tool_on = m->tool_on;
+    if (!proc_.on_target(t)) status_.message("rejected a malformed EE_TARGET (non-finite or zero axis)");
+  }
+
+  void on_state(const lcm::ReceiveBuffer*, const std::string&, const hhr::state_t* m) {
+    const auto t0 = std::chrono::steady_clock::now();
+    hhr::ik::StateIn s;
+    s.utime = m->utime;
+    std::copy(m->pos, m->pos + 3, s.pos);
+    std::copy(m->quat, m->quat + 4, s.quat);
+    std::copy(m->pos_std, m->pos_std + 3, s.pos_std);
+    s.status = m->status;
+    const hhr::ik::CmdOut o = proc_.on_state(s);
+    cmd_.utime = o.utime;
+    cmd_.n = o.n;
+    cmd_.angle.assign(o.angle, o.angle + o.n);
+    cmd_.reachable = o.reachable;
+    cmd_.clamp_dist_m = o.clamp_dist_m;
+    cmd_.tool_on = o.tool_on;
+    cmd_.status = o.status;
+    lcm_.publish(pc_.cmd_channel, &cmd_);
+    lat_.add(std::chrono::duration_cast<std::chrono::nanoseconds>(std::chrono::steady_clock::now() - t0).count());
+    report(m->utime);
+  }
+
+  void report(int64_t now_us) {
+    const hhr::ik::Counters& c = proc_.counters();
+    status_.set("state_in", c.state_in);
+    status_.set("target_in", c.target_in);
+    status_.set("cmd_out", c.cmd_out);
+    status_.set("state_rejected", c.state_rejected);
+    status_.set("state_not_ok", c.state_not_ok);
+    status_.set("state_out_of_order", c.state_out_of_order);
+    status_.set("target_rejected", c.target_rejected);
+    status_.set("hold_no_target", c.hold_no_target);
+    status_.set("hold_stale", c.hold_stale);
+    status_.set("hold_invalid", c.hold_invalid);
+    status_.set("clamped", c.clamped);
+    status_.set("unsolvable", c.unsolvable);
+    status_.set("guard_tripped", c.guard_tripped);
+    // The main's own time from receipt to publish (wall clock, for reporting only).
+    status_.set("latency_p50_ns", lat_.percentile(0.5));
+    status_.set("latency_p99_ns", lat_.percentile(0.99));
+    status_.maybe_publish(now_us);
+  }
+
+ private:
+  lcm::LCM& lcm_;
+  hhr::ik::IkProcessor proc_;
+  hhr::ik::ProcessConfig pc_;
+  hhr::StatusReporter status_;
+  hhr::joint_cmd_t cmd_{};
+  LatencyRing lat_;
+};
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  std::string robot, config, url;
+  std::vector<std::string> overrides;
+  for (int i = 1; i < argc; ++i) {
+    const std::string a = argv[i];
+    auto value = [&](const char* name) -> std::string {
+      if (i + 1 >= argc) {
+        std::fprintf(stderr, "hhr-ik: %s needs a value (see --help)\n", name);
+        std::exit(2);
+      }
+      return argv[++i];
+    };
+    if (a == "--help" || a == "-h") {
+      std::fputs(kUsage, stdout);
+      return 0;
+    } else if (a == "--robot") robot = value("--robot");
+    else if (a == "--config") config = value("--config");
+    else if (a == "--set") overrides.push_back(value("--set"));
+    else if (a == "--lcm-url") url = value("--lcm-url");
+    else {
+      std::fprintf(stderr, "hhr-ik: unknown argument '%s' (see --help)\n", a.c_str());
+      return 2;
+    }
+  }
+  if (robot != "five_axis" && robot != "single_axis") {
+    std::fprintf(stderr, "hhr-ik: --robot must be five_axis or single_axis (got '%s')\n", robot.c_str());
+    return 2;
+  }
+  if (config.empty()) config = default_config(robot);
+
+  std::unique_ptr<hhr::ik::Robot> r;
+  hhr::ik::ProcessConfig pc;
+  try {
+    if (robot == "five_axis") {
+      const hhr::ik::FiveAxisFile f = hhr::ik::load_five_axis(config, overrides);
+      r = hhr::ik::make_five_axis(f.kin);
+      pc = f.process;
+    } else {
+      const hhr::ik::SingleAxisFile f = hhr::ik::load_single_axis(config, overrides);
+      r = hhr::ik::make_single_axis(f.kin);
+      pc = f.process;
+    }
+  } catch (const hhr::ik::ConfigError& e) {
+    std::fprintf(stderr, "hhr-ik: bad config: %s\n", e.what());
+    return 1;
+  }
+
+  lcm::LCM lcm(hhr::lcm_url(url));
+  if (!lcm.good()) {
+    std::fprintf(stderr, "hhr-ik: cannot open LCM at %s\n", hhr::lcm_url(url).c_str());
+    return 1;
+  }
+  hhr::install_stop_handlers();
+  Node node(lcm, std::move(r), pc);
+  while (!hhr::stop_requested()) lcm.handleTimeout(100);
+  return 0;
+}

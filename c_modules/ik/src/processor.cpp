@@ -1,0 +1,145 @@
+#include "hhr/ik/processor.hpp"
+
+#include <cmath>
+
+namespace hhr::ik {
+
+namespace {
+
+bool finite(const double* v, int n) {
+  for (int i = 0; i < n; ++i)
+    if (!std::isfinite(v[i])) return false;
+  return true;
+}
+
+Eigen::Quaterniond quat(const StateIn& s) { return Eigen::Quaterniond(s.quat[0], s.quat[1], s.quat[2], s.quat[3]); }
+
+class FiveAxisRobot final : public Robot {
+ public:
+  explicit FiveAxisRobot(const FiveAxisConfig& c) : k_(c) {}
+  int32_t n_joints() const override { return 5; }
+  bool solve(const StateIn& s, const TargetIn& t, double* angle, bool* reachable, double* clamp) const override {
+    const FiveAxisSolution sol = k_.solve_world(Eigen::Vector3d(s.pos), quat(s), Eigen::Vector3d(t.pos),
+                                                Eigen::Vector3d(t.axis));
+    if (sol.status != SolveStatus::kOk) return false;
+    for (int i = 0; i < 5; ++i) angle[i] = sol.joints[i];
+    *reachable = sol.reachable;
+    *clamp = sol.clamp_dist_m;
+    return true;
+  }
+  bool within_limits(const double* a) const override { return finite(a, 5) && k_.within_limits(a); }
+  void rest(double* a) const override {
+    // Platform at the workspace centre, tool straight ahead.
+    k_.delta().inverse(k_.config().sphere.centre_m, a);
+    a[3] = std::fmin(std::fmax(0.0, k_.config().tool.pitch_min_rad), k_.config().tool.pitch_max_rad);
+    a[4] = std::fmin(std::fmax(0.0, k_.config().tool.yaw_min_rad), k_.config().tool.yaw_max_rad);
+  }
+
+ private:
+  FiveAxisKinematics k_;
+};
+
+class SingleAxisRobot final : public Robot {
+ public:
+  explicit SingleAxisRobot(const SingleAxisConfig& c) : k_(c) {}
+  int32_t n_joints() const override { return 1; }
+  bool solve(const StateIn& s, const TargetIn& t, double* angle, bool* reachable, double* clamp) const override {
+    const SingleAxisSolution sol = k_.solve_world(Eigen::Vector3d(s.pos), quat(s), Eigen::Vector3d(t.pos),
+                                                  Eigen::Vector3d(t.axis));
+    if (!sol.valid) return false;
+    angle[0] = sol.pos_m;
+    *reachable = sol.reachable;
+    *clamp = sol.clamp_dist_m;
+    return true;
+  }
+  bool within_limits(const double* a) const override { return std::isfinite(a[0]) && k_.within_limits(a[0]); }
+  void rest(double* a) const override { a[0] = 0.0; }
+
+ private:
+  SingleAxisKinematics k_;
+};
+
+}  // namespace
+
+std::unique_ptr<Robot> make_five_axis(const FiveAxisConfig& cfg) { return std::make_unique<FiveAxisRobot>(cfg); }
+std::unique_ptr<Robot> make_single_axis(const SingleAxisConfig& cfg) { return std::make_unique<SingleAxisRobot>(cfg); }
+
+IkProcessor::IkProcessor(std::unique_ptr<Robot> robot, const ProcessConfig& cfg) : robot_(std::move(robot)), cfg_(cfg) {
+  robot_->rest(last_);
+}
+
+bool IkProcessor::on_target(const TargetIn& t) {
+  ++c_.target_in;
+  const double n2 = t.axis[0] * t.axis[0] + t.axis[1] * t.axis[1] + t.axis[2] * t.axis[2];
+  if (!finite(t.pos, 3) || !finite(t.axis, 3) || !(n2 > 1e-12)) {
+    ++c_.target_rejected;
+    target_bad_ = true;
+    return false;
+  }
+  target_ = t;
+  have_target_ = true;
+  target_bad_ = false;
+  return true;
+}
+
+CmdOut IkProcessor::hold(int64_t utime, CmdStatus why) {
+  CmdOut o;
+  o.utime = utime;
+  o.n = robot_->n_joints();
+  for (int i = 0; i < o.n; ++i) o.angle[i] = last_[i];
+  o.reachable = false;
+  o.clamp_dist_m = 0.0;
+  o.tool_on = false;
+  o.status = why;
+  if (why == kCmdHoldNoTarget) ++c_.hold_no_target;
+  else if (why == kCmdHoldStale) ++c_.hold_stale;
+  else ++c_.hold_invalid;
+  ++c_.cmd_out;
+  return o;
+}
+
+CmdOut IkProcessor::on_state(const StateIn& s) {
+  ++c_.state_in;
+  const double qn2 = s.quat[0] * s.quat[0] + s.quat[1] * s.quat[1] + s.quat[2] * s.quat[2] + s.quat[3] * s.quat[3];
+  if (!finite(s.pos, 3) || !finite(s.quat, 4) || !(qn2 > 0.25 && qn2 < 4.0)) {
+    ++c_.state_rejected;
+    return hold(s.utime, kCmdHoldStale);
+  }
+  if (s.utime <= last_state_utime_) {
+    ++c_.state_out_of_order;
+    return hold(s.utime, kCmdHoldStale);
+  }
+  last_state_utime_ = s.utime;
+  const bool uncertain = !finite(s.pos_std, 3) || std::fmax(std::fmax(s.pos_std[0], s.pos_std[1]), s.pos_std[2]) > cfg_.max_pos_std_m;
+  if (s.status == kStateInitialising || s.status == kStateReset || uncertain ||
+      (s.status == kStateMocapStale && cfg_.hold_on_mocap_stale) ||
+      (s.status != kStateOk && s.status != kStateMocapStale)) {
+    ++c_.state_not_ok;
+    return hold(s.utime, kCmdHoldStale);
+  }
+  if (target_bad_) return hold(s.utime, kCmdHoldInvalid);
+  if (!have_target_) return hold(s.utime, kCmdHoldNoTarget);
+  if (cfg_.target_timeout_s > 0 && (s.utime - target_.utime) * 1e-6 > cfg_.target_timeout_s)
+    return hold(s.utime, kCmdHoldNoTarget);
+
+  CmdOut o;
+  o.utime = s.utime;
+  o.n = robot_->n_joints();
+  if (!robot_->solve(s, target_, o.angle, &o.reachable, &o.clamp_dist_m)) {
+    ++c_.unsolvable;
+    return hold(s.utime, kCmdHoldInvalid);
+  }
+  // Final guard: whatever happened above, never command NaN or outside the limits.
+  if (!robot_->within_limits(o.angle) || !std::isfinite(o.clamp_dist_m)) {
+    ++c_.guard_tripped;
+    return hold(s.utime, kCmdHoldInvalid);
+  }
+  for (int i = 0; i < o.n; ++i) last_[i] = o.angle[i];
+  o.tool_on = target_.tool_on;
+  o.status = kCmdOk;
+  if (!o.reachable) ++c_.clamped;
+  ++c_.cmd_out;
+  return o;
+}
+
+}  // namespace hhr::ik
