@@ -180,6 +180,7 @@ int run_kin(int argc, char** argv) {
       const double s = u(rng) * R, z = u(rng) * R;
       Eigen::Vector3d p = f.kin.sphere.centre_m + Eigen::Vector3d(s * std::cos(az), s * std::sin(az), z);
       if (i % 4 == 3) p = f.kin.sphere.centre_m + Eigen::Vector3d(0, 0, z);
+      if (s * s + z * z > R * R) continue;  // only the workspace (outside it the target is clamped)
       double a[3], c;
       if (dk.inverse(p, a, &c) != DeltaStatus::kOk) continue;
       Target t;

@@ -60,7 +60,7 @@ bool FiveAxisKinematics::bisect_to_limits(const Eigen::Vector3d& centre, const E
 FiveAxisSolution FiveAxisKinematics::solve_delta(const Eigen::Vector3d& tip, const Eigen::Vector3d& axis_in) const {
   FiveAxisSolution sol;
   const double n = axis_in.norm();
-  if (!finite3(tip) || !std::isfinite(n) || n < 1e-9) return sol;
+  if (!finite3(tip) || tip.cwiseAbs().maxCoeff() > 1e6 || !std::isfinite(n) || n < 1e-9) return sol;
   const Eigen::Vector3d a = axis_in / n;
 
   // Orientation: pitch and yaw straight from the tool axis (eq. 3.10, exact).

@@ -12,6 +12,13 @@ bool finite(const double* v, int n) {
   return true;
 }
 
+// Positions farther than this from the world origin are not physical (any
+// mocap volume is a few metres) and would overflow the arithmetic.
+constexpr double kMaxCoordM = 1e4;
+bool plausible(const double* v) {
+  return finite(v, 3) && std::fabs(v[0]) < kMaxCoordM && std::fabs(v[1]) < kMaxCoordM && std::fabs(v[2]) < kMaxCoordM;
+}
+
 Eigen::Quaterniond quat(const StateIn& s) { return Eigen::Quaterniond(s.quat[0], s.quat[1], s.quat[2], s.quat[3]); }
 
 class FiveAxisRobot final : public Robot {
@@ -71,7 +78,7 @@ IkProcessor::IkProcessor(std::unique_ptr<Robot> robot, const ProcessConfig& cfg)
 bool IkProcessor::on_target(const TargetIn& t) {
   ++c_.target_in;
   const double n2 = t.axis[0] * t.axis[0] + t.axis[1] * t.axis[1] + t.axis[2] * t.axis[2];
-  if (!finite(t.pos, 3) || !finite(t.axis, 3) || !(n2 > 1e-12)) {
+  if (!plausible(t.pos) || !finite(t.axis, 3) || !(n2 > 1e-12) || !std::isfinite(n2)) {
     ++c_.target_rejected;
     target_bad_ = true;
     return false;
@@ -101,7 +108,7 @@ CmdOut IkProcessor::hold(int64_t utime, CmdStatus why) {
 CmdOut IkProcessor::on_state(const StateIn& s) {
   ++c_.state_in;
   const double qn2 = s.quat[0] * s.quat[0] + s.quat[1] * s.quat[1] + s.quat[2] * s.quat[2] + s.quat[3] * s.quat[3];
-  if (!finite(s.pos, 3) || !finite(s.quat, 4) || !(qn2 > 0.25 && qn2 < 4.0)) {
+  if (!plausible(s.pos) || !finite(s.quat, 4) || !(qn2 > 0.25 && qn2 < 4.0)) {
     ++c_.state_rejected;
     return hold(s.utime, kCmdHoldStale);
   }

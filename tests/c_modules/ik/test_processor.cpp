@@ -1,0 +1,164 @@
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <random>
+
+#include "hhr/ik/processor.hpp"
+
+using namespace hhr::ik;
+
+namespace {
+
+IkProcessor five_axis(ProcessConfig pc = {}) { return IkProcessor(make_five_axis(FiveAxisConfig{}), pc); }
+
+StateIn state(int64_t utime) {
+  StateIn s;
+  s.utime = utime;
+  return s;  // body at the world origin, identity: world = body = delta frame (default mount)
+}
+
+TargetIn target(double x, double y, double z) {
+  TargetIn t;
+  t.utime = 1;
+  t.pos[0] = x; t.pos[1] = y; t.pos[2] = z;
+  t.axis[0] = 0; t.axis[1] = 0; t.axis[2] = 1;
+  t.tool_on = true;
+  return t;
+}
+
+}  // namespace
+
+TEST(Processor, HoldsTheRestPoseUntilATargetArrives) {
+  IkProcessor dut = five_axis();
+  const CmdOut o = dut.on_state(state(10));
+  EXPECT_EQ(o.status, kCmdHoldNoTarget);
+  EXPECT_EQ(o.n, 5);
+  EXPECT_FALSE(o.tool_on);
+  EXPECT_TRUE(dut.robot().within_limits(o.angle));
+  EXPECT_EQ(o.utime, 10);
+}
+
+TEST(Processor, SolvesEveryStateForTheLatestTarget) {
+  IkProcessor dut = five_axis();
+  ASSERT_TRUE(dut.on_target(target(0.01, 0.0, 0.255)));
+  const CmdOut a = dut.on_state(state(10));
+  EXPECT_EQ(a.status, kCmdOk);
+  EXPECT_TRUE(a.reachable);
+  EXPECT_TRUE(a.tool_on);
+  // the body moves 5 mm along y: the angles change to keep the tip in place
+  StateIn s = state(11);
+  s.pos[1] = 0.005;
+  const CmdOut b = dut.on_state(s);
+  EXPECT_EQ(b.status, kCmdOk);
+  EXPECT_NE(a.angle[0], b.angle[0]);
+  // far outside: clamped but commanded
+  ASSERT_TRUE(dut.on_target(target(0.3, 0.0, 0.255)));
+  const CmdOut c = dut.on_state(state(12));
+  EXPECT_EQ(c.status, kCmdOk);
+  EXPECT_FALSE(c.reachable);
+  EXPECT_NEAR(c.clamp_dist_m, 0.23, 1e-9);
+  EXPECT_EQ(dut.counters().clamped, 1);
+}
+
+TEST(Processor, MalformedTargetIsCountedAndHoldsTheLastCommand) {
+  IkProcessor dut = five_axis();
+  ASSERT_TRUE(dut.on_target(target(0.01, 0.0, 0.255)));
+  const CmdOut good = dut.on_state(state(10));
+  TargetIn bad = target(0.02, 0, 0.25);
+  bad.axis[0] = bad.axis[1] = bad.axis[2] = 0;
+  EXPECT_FALSE(dut.on_target(bad));
+  TargetIn nan = target(NAN, 0, 0.25);
+  EXPECT_FALSE(dut.on_target(nan));
+  const CmdOut held = dut.on_state(state(11));
+  EXPECT_EQ(held.status, kCmdHoldInvalid);
+  EXPECT_FALSE(held.tool_on);
+  for (int i = 0; i < 5; ++i) EXPECT_EQ(held.angle[i], good.angle[i]);
+  EXPECT_EQ(dut.counters().target_rejected, 2);
+  // a valid target resumes
+  ASSERT_TRUE(dut.on_target(target(0.0, 0.0, 0.255)));
+  EXPECT_EQ(dut.on_state(state(12)).status, kCmdOk);
+}
+
+TEST(Processor, StaleOrInvalidStatesHold) {
+  IkProcessor dut = five_axis();
+  ASSERT_TRUE(dut.on_target(target(0.01, 0.0, 0.255)));
+  const CmdOut good = dut.on_state(state(10));
+  StateIn s = state(11);
+  s.status = kStateInitialising;
+  EXPECT_EQ(dut.on_state(s).status, kCmdHoldStale);
+  s = state(12);
+  s.pos_std[2] = 0.5;  // ESKF lost the robot
+  EXPECT_EQ(dut.on_state(s).status, kCmdHoldStale);
+  s = state(13);
+  s.quat[0] = NAN;
+  EXPECT_EQ(dut.on_state(s).status, kCmdHoldStale);
+  s = state(14);
+  s.quat[0] = 0;  // zero quaternion
+  const CmdOut h = dut.on_state(s);
+  EXPECT_EQ(h.status, kCmdHoldStale);
+  for (int i = 0; i < 5; ++i) EXPECT_EQ(h.angle[i], good.angle[i]);
+  EXPECT_EQ(dut.on_state(state(9)).status, kCmdHoldStale);  // older than the last one
+  EXPECT_EQ(dut.counters().state_out_of_order, 1);
+  s = state(15);
+  s.status = kStateMocapStale;  // IMU-only prediction is still used by default
+  EXPECT_EQ(dut.on_state(s).status, kCmdOk);
+  ProcessConfig strict;
+  strict.hold_on_mocap_stale = true;
+  IkProcessor dut2 = five_axis(strict);
+  ASSERT_TRUE(dut2.on_target(target(0.01, 0.0, 0.255)));
+  s.utime = 20;
+  EXPECT_EQ(dut2.on_state(s).status, kCmdHoldStale);
+}
+
+TEST(Processor, TargetTimeoutInBusTime) {
+  ProcessConfig pc;
+  pc.target_timeout_s = 0.5;
+  IkProcessor dut = five_axis(pc);
+  TargetIn t = target(0.01, 0.0, 0.255);
+  t.utime = 1000000;
+  ASSERT_TRUE(dut.on_target(t));
+  EXPECT_EQ(dut.on_state(state(1400000)).status, kCmdOk);
+  EXPECT_EQ(dut.on_state(state(1600000)).status, kCmdHoldNoTarget);
+}
+
+TEST(Processor, NeverEmitsNanOrOutOfLimitWhateverItReceives) {
+  // given a stream of random, often absurd, messages
+  IkProcessor dut = five_axis();
+  std::mt19937_64 rng(1);
+  std::uniform_real_distribution<double> u(-1, 1);
+  const double specials[] = {NAN, INFINITY, -INFINITY, 1e300, -1e300, 0.0};
+  auto val = [&](double scale) { return (rng() % 10 == 0) ? specials[rng() % 6] : scale * u(rng); };
+  for (int i = 0; i < 20000; ++i) {
+    TargetIn t;
+    for (int k = 0; k < 3; ++k) { t.pos[k] = val(0.4); t.axis[k] = val(1.0); }
+    if (rng() % 3 == 0) dut.on_target(t);
+    StateIn s;
+    s.utime = (rng() % 50 == 0) ? 0 : i * 1000;
+    for (int k = 0; k < 3; ++k) { s.pos[k] = val(0.1); s.pos_std[k] = std::fabs(val(0.01)); }
+    for (int k = 0; k < 4; ++k) s.quat[k] = val(1.0);
+    s.status = static_cast<int8_t>(rng() % 5);
+    const CmdOut o = dut.on_state(s);
+    // then every command is finite and within the joint limits
+    ASSERT_EQ(o.n, 5);
+    ASSERT_TRUE(dut.robot().within_limits(o.angle));
+    ASSERT_TRUE(std::isfinite(o.clamp_dist_m));
+  }
+  EXPECT_EQ(dut.counters().guard_tripped, 0);
+  EXPECT_GT(dut.counters().target_rejected, 0);
+  EXPECT_EQ(dut.counters().cmd_out, 20000);
+}
+
+TEST(Processor, SingleAxisCommandsTheGantryInMetres) {
+  SingleAxisConfig c;
+  c.stroke_m = 0.2;
+  IkProcessor dut(make_single_axis(c), ProcessConfig{});
+  TargetIn t = target(0.0, 0.0, 0.15);
+  t.axis[0] = 1; t.axis[2] = 0;
+  ASSERT_TRUE(dut.on_target(t));
+  const CmdOut o = dut.on_state(state(5));
+  EXPECT_EQ(o.n, 1);
+  EXPECT_EQ(o.status, kCmdOk);
+  EXPECT_EQ(o.angle[0], 0.1);  // clamped to the top of the stroke
+  EXPECT_FALSE(o.reachable);
+  EXPECT_NEAR(o.clamp_dist_m, 0.05, 1e-15);
+}
