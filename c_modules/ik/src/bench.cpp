@@ -25,6 +25,7 @@
 #include "hhr/ik/config.hpp"
 #include "hhr/joint_cmd_t.hpp"
 #include "hhr/process.hpp"
+#include "hhr/process_status_t.hpp"
 #include "hhr/state_t.hpp"
 
 using hhr::ik::DeltaKinematics;
@@ -260,6 +261,18 @@ int run_bus(int argc, char** argv) {
       },
       new std::pair<int64_t*, bool*>(&want, &got));
   (void)sub;
+  // hhr-ik's own receipt -> publish time, from its RIG_STATUS counters.
+  int64_t proc_lat[2] = {-1, -1};
+  lcm.subscribeFunction(
+      "RIG_STATUS",
+      +[](const lcm::ReceiveBuffer*, const std::string&, const hhr::process_status_t* m, int64_t* out) {
+        if (m->process != "hhr-ik") return;
+        for (int i = 0; i < m->n_counters; ++i) {
+          if (m->counter_name[i] == "latency_p50_ns") out[0] = m->counter_value[i];
+          if (m->counter_name[i] == "latency_p99_ns") out[1] = m->counter_value[i];
+        }
+      },
+      proc_lat);
   hhr::ee_target_t t{};
   t.utime = 1;
   // Five-axis: a point ahead of the body, inside the workspace for the identity pose below.
@@ -303,11 +316,17 @@ int run_bus(int argc, char** argv) {
     lat.push_back(std::chrono::duration<double, std::micro>(t1 - t0).count());
     std::this_thread::sleep_for(std::chrono::microseconds(300));
   }
+  // one more second of bus time so hhr-ik reports on the whole run
+  s.utime = want = s.utime + 1000001;
+  got = false;
+  lcm.publish("STATE_ROBOT", &s);
+  for (int i = 0; i < 20; ++i) lcm.handleTimeout(10);
   std::sort(lat.begin(), lat.end());
   auto pct = [&](double q) { return lat.empty() ? 0.0 : lat[std::min(lat.size() - 1, size_t(q * (lat.size() - 1) + 0.5))]; };
   std::printf("{\"bench\":\"ik\",\"case\":\"bus_latency\",\"p50_us\":%.1f,\"p99_us\":%.1f,\"max_us\":%.1f,\"samples\":%zu,"
-              "\"lost\":%ld,\"robot\":\"%s\",\"target_p99_us\":200}\n",
-              pct(0.5), pct(0.99), lat.empty() ? 0.0 : lat.back(), lat.size(), lost, robot.c_str());
+              "\"lost\":%ld,\"robot\":\"%s\",\"target_p99_us\":200,\"process_p50_us\":%.1f,\"process_p99_us\":%.1f}\n",
+              pct(0.5), pct(0.99), lat.empty() ? 0.0 : lat.back(), lat.size(), lost, robot.c_str(), proc_lat[0] * 1e-3,
+              proc_lat[1] * 1e-3);
   return 0;
 }
 

@@ -117,6 +117,10 @@ class Node {
   }
 
   void report(int64_t now_us) {
+    // Gather the counters only when a report is due (once a second of bus
+    // time); the percentiles cost a few microseconds.
+    if (next_report_us_ != INT64_MIN && now_us < next_report_us_) return;
+    next_report_us_ = now_us + 1000000;
     const hhr::ik::Counters& c = proc_.counters();
     status_.set("state_in", c.state_in);
     status_.set("target_in", c.target_in);
@@ -144,6 +148,7 @@ class Node {
   hhr::StatusReporter status_;
   hhr::joint_cmd_t cmd_{};
   LatencyRing lat_;
+  int64_t next_report_us_ = INT64_MIN;
 };
 
 }  // namespace

@@ -1,0 +1,35 @@
+#!/usr/bin/env bash
+# make bench-ik: kinematics timings, round trips and workspace over 10^6 random
+# reachable targets (hhr-ik-bench kin, one core), then the STATE_ROBOT ->
+# JOINT_CMD latency through a real hhr-ik over LCM on loopback.
+#   bench/ik.sh [--plot]   --plot also redraws docs/ik_workspace.png
+# One JSON line per result.
+set -euo pipefail
+cd "$(dirname "$0")/.."
+export PATH="$PWD/.venv/bin:$PWD/build/bin:$PATH"
+plot=0
+[ "${1:-}" = "--plot" ] && plot=1
+
+mkdir -p build/bench
+# Pin to one core so the timings are not spread over migrations (if taskset exists).
+pin=""
+command -v taskset >/dev/null && pin="taskset -c 0"
+$pin hhr-ik-bench kin --config config/robots/five_axis.toml --n 1000000 --dump build/bench/ik_workspace.csv
+
+# Bus latency: a private port so nothing else on the machine interferes.
+if ! ip route show 2>/dev/null | grep -q '^239.255.0.0/16 dev lo'; then
+  if [ "$(id -u)" -eq 0 ]; then ip link set lo multicast on && ip route add 239.255.0.0/16 dev lo; fi
+fi
+export LCM_DEFAULT_URL="udpm://239.255.76.67:$(( 30000 + $$ % 1000 ))?ttl=0"
+# BENCH_IK_FIFO=1 runs hhr-ik and the client with SCHED_FIFO (chrt, needs root),
+# as a rig would on a busy machine; the default is ordinary scheduling.
+rt=""
+[ "${BENCH_IK_FIFO:-0}" = 1 ] && rt="chrt -f 50"
+$rt hhr-ik --robot five_axis --config config/robots/five_axis.toml &
+ik_pid=$!
+trap 'kill $ik_pid 2>/dev/null || true; wait $ik_pid 2>/dev/null || true' EXIT
+$rt hhr-ik-bench bus --n 5000 --robot five_axis
+
+if [ $plot = 1 ]; then
+  python c_modules/ik/plot_workspace.py build/bench/ik_workspace.csv config/robots/five_axis.toml docs/ik_workspace.png
+fi
