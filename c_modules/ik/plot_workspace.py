@@ -25,7 +25,7 @@ def main(csv: str, cfg: str, out: str) -> int:
     d = np.genfromtxt(csv, delimiter=",", names=True, dtype=None, encoding=None)
     c = tomllib.loads(Path(cfg).read_text())
     centre, radius = np.array(c["workspace"]["centre_m"]), c["workspace"]["radius_m"]
-    fig, axes = plt.subplots(1, 2, figsize=(8, 4.2), sharey=True)
+    fig, axes = plt.subplots(1, 2, figsize=(8, 4.6), sharey=True)
     for ax, plane, label, cu in zip(axes, ["xz", "yz"], ["x_D (mm, body down)", "y_D (mm, body left)"],
                                     [centre[0], centre[1]]):
         sel = d[d["plane"] == plane]
@@ -39,14 +39,14 @@ def main(csv: str, cfg: str, out: str) -> int:
         ax.plot([cu * 1e3], [centre[2] * 1e3], "k+")
         ax.set_xlabel(label)
         ax.set_aspect("equal")
-        ax.set_title(f"plane {plane[0]}_D = 0" if plane == "yz" else "plane y_D = 0")
+        ax.set_title("plane y_D = 0" if plane == "xz" else "plane x_D = 0", fontsize=9)
     axes[0].set_ylabel("z_D (mm, ahead of the delta base)")
     handles = [plt.Rectangle((0, 0), 1, 1, fc=col, ec="0.5") for col in COLOURS]
     handles.append(plt.Line2D([0], [0], color="k", lw=1.2))
     fig.legend(handles, STATUS + [f"workspace sphere R = {radius * 1e3:.0f} mm"], loc="lower center", ncol=3,
                fontsize=8, frameon=False)
     fig.suptitle("Five-axis robot: platform positions the delta's joint limits allow", fontsize=10)
-    fig.tight_layout(rect=(0, 0.1, 1, 1))
+    fig.tight_layout(rect=(0, 0.14, 1, 1))
     fig.savefig(out, dpi=80)
     return 0
 
