@@ -21,10 +21,12 @@ if ! ip route show 2>/dev/null | grep -q '^239.255.0.0/16 dev lo'; then
   if [ "$(id -u)" -eq 0 ]; then ip link set lo multicast on && ip route add 239.255.0.0/16 dev lo; fi
 fi
 export LCM_DEFAULT_URL="udpm://239.255.76.67:$(( 30000 + $$ % 1000 ))?ttl=0"
-# BENCH_IK_FIFO=1 runs hhr-ik and the client with SCHED_FIFO (chrt, needs root),
-# as a rig would on a busy machine; the default is ordinary scheduling.
+# BENCH_IK_FIFO=1 runs hhr-ik and the client with SCHED_FIFO on one shared core
+# (taskset + chrt, needs root), as a rig would on a busy machine: the wake-ups
+# then need no cross-core interrupt and no other process can delay them. The
+# default is ordinary scheduling, unpinned.
 rt=""
-[ "${BENCH_IK_FIFO:-0}" = 1 ] && rt="chrt -f 50"
+[ "${BENCH_IK_FIFO:-0}" = 1 ] && rt="taskset -c $(( $(nproc) - 1 )) chrt -f 50"
 $rt hhr-ik --robot five_axis --config config/robots/five_axis.toml &
 ik_pid=$!
 trap 'kill $ik_pid 2>/dev/null || true; wait $ik_pid 2>/dev/null || true' EXIT
