@@ -4,7 +4,14 @@
 nozzle frame from marker measurements (thesis eq. 3.1-3.7, or the SVD method
 of ch. 4.2 with ``--method svd``) and prints the ``[nozzle]`` table for
 config/robots/single_axis.toml. Other calibrations (e.g. ``camera``) add
-themselves to the same group with :func:`add_calibration`.
+themselves to the same group from their own command module, in any import
+order::
+
+    from hhr.commands.calibrate import calibration_group
+
+    def register(subparsers):
+        p = calibration_group(subparsers).add_parser("camera", help="...")
+        p.set_defaults(func=run_camera)
 """
 from __future__ import annotations
 
@@ -15,7 +22,7 @@ from pathlib import Path
 
 import numpy as np
 
-_GROUP = None
+_GROUPS: dict[int, argparse._SubParsersAction] = {}  # top-level subparsers -> the calibrate group
 
 MEASUREMENT_FORMAT = """\
 Measurement file (TOML), --method markers (eq. 3.1-3.7):
@@ -31,22 +38,22 @@ Measurement file (TOML), --method markers (eq. 3.1-3.7):
 """
 
 
-def add_calibration(name: str, help: str, description: str = "") -> argparse.ArgumentParser:
-    """A new ``hhr calibrate NAME`` subcommand parser (for other modules to extend the group)."""
-    if _GROUP is None:
-        raise RuntimeError("hhr calibrate is not registered yet")
-    return _GROUP.add_parser(name, help=help, description=description or help,
-                             formatter_class=argparse.RawDescriptionHelpFormatter)
+def calibration_group(subparsers) -> argparse._SubParsersAction:
+    """The ``hhr calibrate`` subcommand group of this ``hhr`` parser, created on first use."""
+    key = id(subparsers)
+    if key not in _GROUPS:
+        p = subparsers.add_parser("calibrate", help="calibrate a robot or sensor frame",
+                                  description="Calibration commands (run `hhr calibrate NAME --help`).")
+        p.set_defaults(func=lambda args: (p.print_help(), 2)[1])
+        _GROUPS[key] = p.add_subparsers(dest="calibration", metavar="NAME")
+    return _GROUPS[key]
 
 
 def register(subparsers) -> None:
-    global _GROUP
-    p = subparsers.add_parser("calibrate", help="calibrate a robot or sensor frame",
-                              description="Calibration commands (run `hhr calibrate NAME --help`).")
-    p.set_defaults(func=lambda args: (p.print_help(), 2)[1])
-    _GROUP = p.add_subparsers(dest="calibration", metavar="NAME")
-    sa = add_calibration("single-axis", "nozzle frame of the single-axis spray robot from marker measurements",
-                         __doc__.split("\n\n")[1] + "\n\n" + MEASUREMENT_FORMAT)
+    sa = calibration_group(subparsers).add_parser(
+        "single-axis", help="nozzle frame of the single-axis spray robot from marker measurements",
+        description=__doc__.split("\n\n")[1] + "\n\n" + MEASUREMENT_FORMAT,
+        formatter_class=argparse.RawDescriptionHelpFormatter)
     sa.add_argument("measurements", help="TOML file of marker measurements (format below)")
     sa.add_argument("--method", choices=["markers", "svd"], default="markers",
                     help="markers: eq. 3.1-3.7 (default); svd: ch. 4.2 for any marker set")

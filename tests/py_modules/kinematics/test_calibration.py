@@ -160,3 +160,31 @@ def test_cli_names_the_missing_key(tmp_path):
     p = subprocess.run([sys.executable, "-m", "hhr.cli", "calibrate", "single-axis", str(meas)],
                        capture_output=True, text=True)
     assert p.returncode == 1 and "nozzle[0]: missing key 'constellation_pos_m'" in p.stderr
+
+
+def test_calibrate_group_takes_more_entries_in_any_order():
+    import argparse
+
+    from hhr.commands import calibrate
+
+    top = argparse.ArgumentParser().add_subparsers()
+    calibrate.calibration_group(top).add_parser("camera").set_defaults(func=lambda a: 7)  # another module, first
+    calibrate.register(top)
+    assert calibrate.calibration_group(top) is calibrate.calibration_group(top)
+    assert set(calibrate.calibration_group(top).choices) == {"camera", "single-axis"}
+
+
+def test_cli_svd_method(tmp_path):
+    rng = np.random.default_rng(9)
+    T_con_noz = random_T(rng)
+    b = rng.uniform(-0.1, 0.1, (5, 3))                           # markers in the nozzle frame (CAD)
+    a = b @ T_con_noz[:3, :3].T + T_con_noz[:3, 3]                # the same in the constellation frame
+    v = lambda m: "[" + ", ".join("[" + ", ".join(repr(float(x)) for x in r) + "]" for r in m) + "]"  # noqa: E731
+    meas = tmp_path / "svd.toml"
+    meas.write_text(f"constellation_m = {v(a)}\nmeaningful_m = {v(b)}\n")
+    p = subprocess.run([sys.executable, "-m", "hhr.cli", "calibrate", "single-axis", "--method", "svd", str(meas)],
+                       capture_output=True, text=True)
+    assert p.returncode == 0, p.stderr
+    d = tomllib.loads(p.stdout)
+    np.testing.assert_allclose(d["nozzle"]["translation_m"], T_con_noz[:3, 3], atol=1e-6)
+    np.testing.assert_allclose(rpy_deg_to_matrix(d["nozzle"]["rpy_deg"]), T_con_noz[:3, :3], atol=1e-6)
