@@ -9,6 +9,7 @@
 //       STATE_ROBOT published -> JOINT_CMD received latency over the LCM bus to a
 //       running hhr-ik (ping-pong, one state in flight), p50/p99 in us.
 #include <algorithm>
+#include <array>
 #include <chrono>
 #include <cmath>
 #include <cstdio>
@@ -40,6 +41,45 @@ volatile double g_sink;  // keeps the optimiser from dropping timed work
 double median(std::vector<double> v) {
   std::sort(v.begin(), v.end());
   return v.empty() ? 0.0 : v[v.size() / 2];
+}
+
+// Baseline for delta_fk: the textbook elimination (subtract the sphere
+// equations, solve two of the unknowns linearly in the third, then a quadratic),
+// eliminating x and z in terms of y as the thesis's delta library does. The
+// 2x2 determinant is (z1 - z0)(x1 - x2)-like, so it vanishes where two angles
+// are equal (alpha2 = alpha3: the y = 0 plane) and the result degrades there;
+// in float that is the anchor's 342 um. Written from the algebra for the
+// comparison only; never used by hhr-ik.
+template <typename T>
+bool baseline_fk(const DeltaKinematics& dk, const double alpha_in[3], Eigen::Vector3d* out) {
+  const auto& g = dk.geometry();
+  const T la = T(g.upper_arm_m), lb = T(g.forearm_m), d = T(dk.base_radius_m() - dk.effector_radius_m());
+  const T cphi[3] = {T(1), T(-0.5), T(-0.5)}, sphi[3] = {T(0), T(0.8660254037844386), T(-0.8660254037844386)};
+  T x[3], y[3], z[3], w[3];
+  for (int i = 0; i < 3; ++i) {
+    const T a = T(alpha_in[i]);
+    const T r = d + la * std::cos(a);
+    x[i] = r * cphi[i]; y[i] = r * sphi[i]; z[i] = la * std::sin(a);
+    w[i] = x[i] * x[i] + y[i] * y[i] + z[i] * z[i];
+  }
+  // 2 (C_j - C_0) . P = w_j - w_0 ->  [ax az][x z]^T = rhs - ay y
+  const T a1x = 2 * (x[1] - x[0]), a1y = 2 * (y[1] - y[0]), a1z = 2 * (z[1] - z[0]), b1 = w[1] - w[0];
+  const T a2x = 2 * (x[2] - x[0]), a2y = 2 * (y[2] - y[0]), a2z = 2 * (z[2] - z[0]), b2 = w[2] - w[0];
+  const T det = a1x * a2z - a2x * a1z;
+  if (det == T(0)) return false;
+  // x = kx + mx y, z = kz + mz y
+  const T kx = (b1 * a2z - b2 * a1z) / det, mx = (-a1y * a2z + a2y * a1z) / det;
+  const T kz = (a1x * b2 - a2x * b1) / det, mz = (-a1x * a2y + a2x * a1y) / det;
+  // |P - C_0|^2 = L_B^2 -> A y^2 + B y + C = 0
+  const T ex = kx - x[0], ez = kz - z[0];
+  const T A = mx * mx + 1 + mz * mz, B = 2 * (mx * ex - y[0] + mz * ez), C = ex * ex + y[0] * y[0] + ez * ez - lb * lb;
+  const T disc = B * B - 4 * A * C;
+  if (disc < 0) return false;
+  // the root with the platform further from the base
+  const T ya = (-B + std::sqrt(disc)) / (2 * A), yb = (-B - std::sqrt(disc)) / (2 * A);
+  const T y_sol = (kz + mz * ya > kz + mz * yb) ? ya : yb;
+  *out = Eigen::Vector3d(double(kx + mx * y_sol), double(y_sol), double(kz + mz * y_sol));
+  return true;
 }
 
 struct Target {
@@ -118,7 +158,10 @@ int run_kin(int argc, char** argv) {
   std::vector<Target> tg(kBatch);
   std::vector<Eigen::Vector3d> tip_w(kBatch), axis_w(kBatch);
   std::vector<std::array<double, 3>> alphas(kBatch);
-  std::vector<double> t_full, t_ik, t_ikc, t_fk;
+  std::vector<double> conds(kBatch);
+  std::vector<double> t_full, t_ik, t_ikc, t_fk, t_bf, t_bd;
+  double base_err = 0, base_plane_err = 0, base_err_d = 0, base_plane_err_d = 0, min_cond = 1.0;
+  long base_failed = 0, base_plane_failed = 0;
   t_full.reserve(batches); t_ik.reserve(batches); t_ikc.reserve(batches); t_fk.reserve(batches);
   Errors err;
   double lo[5] = {1e9, 1e9, 1e9, 1e9, 1e9}, hi[5] = {-1e9, -1e9, -1e9, -1e9, -1e9};
@@ -141,6 +184,7 @@ int run_kin(int argc, char** argv) {
     }
     auto t0 = Clock::now();
     for (int i = 0; i < kBatch; ++i) sink += k.solve_world(body_p, q, tip_w[i], axis_w[i]).joints[0];
+    // (outside the timed loop) the lowest conditioning met in the workspace
     auto t1 = Clock::now();
     for (int i = 0; i < kBatch; ++i) {
       dk.inverse(tg[i].p_platform, alphas[i].data());
@@ -151,6 +195,7 @@ int run_kin(int argc, char** argv) {
       double a[3], c;
       dk.inverse(tg[i].p_platform, a, &c);
       sink += c;
+      conds[i] = c;
     }
     auto t3 = Clock::now();
     for (int i = 0; i < kBatch; ++i) {
@@ -159,12 +204,35 @@ int run_kin(int argc, char** argv) {
       sink += p.x();
     }
     auto t4 = Clock::now();
+    for (int i = 0; i < kBatch; ++i) {
+      Eigen::Vector3d p = Eigen::Vector3d::Zero();
+      baseline_fk<float>(dk, alphas[i].data(), &p);
+      sink += p.x();
+    }
+    auto t5 = Clock::now();
+    for (int i = 0; i < kBatch; ++i) {
+      Eigen::Vector3d p = Eigen::Vector3d::Zero();
+      baseline_fk<double>(dk, alphas[i].data(), &p);
+      sink += p.x();
+    }
+    auto t6 = Clock::now();
+    for (int i = 0; i < kBatch; ++i) {
+      Eigen::Vector3d p;
+      if (baseline_fk<float>(dk, alphas[i].data(), &p)) base_err = std::max(base_err, (p - tg[i].p_platform).norm());
+      else ++base_failed;
+      if (baseline_fk<double>(dk, alphas[i].data(), &p)) base_err_d = std::max(base_err_d, (p - tg[i].p_platform).norm());
+    }
     auto ns = [](auto a, auto b) { return std::chrono::duration<double, std::nano>(b - a).count() / kBatch; };
     t_full.push_back(ns(t0, t1));
     t_ik.push_back(ns(t1, t2));
     t_ikc.push_back(ns(t2, t3));
     t_fk.push_back(ns(t3, t4));
-    for (int i = 0; i < kBatch; ++i) err.add(k, tg[i]);
+    t_bf.push_back(ns(t4, t5));
+    t_bd.push_back(ns(t5, t6));
+    for (int i = 0; i < kBatch; ++i) {
+      err.add(k, tg[i]);
+      min_cond = std::min(min_cond, conds[i]);
+    }
   }
   g_sink = sink;
 
@@ -191,6 +259,10 @@ int run_kin(int argc, char** argv) {
       double j[5] = {a[0], a[1], a[2], t.pitch, t.yaw};
       k.forward(j, &t.tip, &t.axis);
       planes.add(k, t);
+      Eigen::Vector3d pb;
+      if (baseline_fk<float>(dk, a, &pb)) base_plane_err = std::max(base_plane_err, (pb - p).norm());
+      else ++base_plane_failed;
+      if (baseline_fk<double>(dk, a, &pb)) base_plane_err_d = std::max(base_plane_err_d, (pb - p).norm());
     }
   }
 
@@ -198,7 +270,13 @@ int run_kin(int argc, char** argv) {
               median(t_full), batches * kBatch);
   std::printf("{\"bench\":\"ik\",\"case\":\"delta_ik\",\"solve_ns\":%.1f,\"with_conditioning_ns\":%.1f,\"target_ns\":100}\n",
               median(t_ik), median(t_ikc));
-  std::printf("{\"bench\":\"ik\",\"case\":\"delta_fk\",\"solve_ns\":%.1f,\"target_ns\":150}\n", median(t_fk));
+  std::printf("{\"bench\":\"ik\",\"case\":\"delta_fk\",\"solve_ns\":%.1f,\"target_ns\":150,"
+              "\"baseline_elimination_float_ns\":%.1f,\"baseline_elimination_double_ns\":%.1f,"
+              "\"baseline_float_max_err_m\":%.3g,\"baseline_float_planes_max_err_m\":%.3g,"
+              "\"baseline_double_max_err_m\":%.3g,\"baseline_double_planes_max_err_m\":%.3g,"
+              "\"baseline_singular_on_planes\":%ld,\"baseline_singular_elsewhere\":%ld}\n",
+              median(t_fk), median(t_bf), median(t_bd), base_err, base_plane_err, base_err_d, base_plane_err_d,
+              base_plane_failed, base_failed);
   std::printf("{\"bench\":\"ik\",\"case\":\"roundtrip\",\"max_pos_err_m\":%.3g,\"max_rot_err_rad\":%.3g,"
               "\"targets\":%ld,\"failed\":%ld,\"planes_max_pos_err_m\":%.3g,\"planes_max_rot_err_rad\":%.3g,"
               "\"planes_targets\":%ld,\"planes_failed\":%ld}\n",
@@ -220,10 +298,10 @@ int run_kin(int argc, char** argv) {
     jl[a] = (a % 2 ? 1 : -1) * lo_t * 1e3;
   }
   std::printf("{\"bench\":\"ik\",\"case\":\"workspace\",\"x_mm\":[%.1f,%.1f],\"y_mm\":[%.1f,%.1f],\"z_mm\":[%.1f,%.1f],"
-              "\"pitch_rad\":[%.3f,%.3f],\"yaw_rad\":[%.3f,%.3f],\"frame\":\"delta D, platform relative to the "
+              "\"pitch_rad\":[%.3f,%.3f],\"yaw_rad\":[%.3f,%.3f],\"min_conditioning\":%.3f,\"frame\":\"delta D, platform relative to the "
               "workspace centre\",\"sphere_rejected\":%ld,\"joint_limit_x_mm\":[%.1f,%.1f],"
               "\"joint_limit_y_mm\":[%.1f,%.1f],\"joint_limit_z_mm\":[%.1f,%.1f]}\n",
-              lo[0] * 1e3, hi[0] * 1e3, lo[1] * 1e3, hi[1] * 1e3, lo[2] * 1e3, hi[2] * 1e3, lo[3], hi[3], lo[4], hi[4],
+              lo[0] * 1e3, hi[0] * 1e3, lo[1] * 1e3, hi[1] * 1e3, lo[2] * 1e3, hi[2] * 1e3, lo[3], hi[3], lo[4], hi[4], min_cond,
               static_cast<long>(rejected), jl[0], jl[1], jl[2], jl[3], jl[4], jl[5]);
 
   if (!dump.empty()) {

@@ -120,11 +120,14 @@ DeltaStatus DeltaKinematics::forward(const double alpha[3], Eigen::Vector3d* p) 
   // with every forearm ahead of its elbow along the elbow's motion (S_i >= 0),
   // which is the one inverse() computes.
   const Eigen::Vector3d pa = cc + off, pb = cc - off;
-  double ma = 1e300, mb = 1e300;
-  for (int i = 0; i < 3; ++i) {
-    ma = std::fmin(ma, (pa - c[i]).dot(w[i]));
-    mb = std::fmin(mb, (pb - c[i]).dot(w[i]));
+  double ma = 1e300;
+  for (int i = 0; i < 3; ++i) ma = std::fmin(ma, (pa - c[i]).dot(w[i]));
+  if (ma >= 0.0) {  // the usual case: no need to look at the mirror image
+    *p = pa;
+    return DeltaStatus::kOk;
   }
+  double mb = 1e300;
+  for (int i = 0; i < 3; ++i) mb = std::fmin(mb, (pb - c[i]).dot(w[i]));
   *p = ma >= mb ? pa : pb;
   return DeltaStatus::kOk;
 }
