@@ -192,3 +192,39 @@ def test_single_axis_gantry_follows_the_target_height_and_clamps_at_the_stroke(s
     c = single.step()
     assert c.angle[0] == pytest.approx(0.1) and not c.reachable
     assert c.clamp_dist_m == pytest.approx((0.2 ** 2 + 0.01 ** 2) ** 0.5, abs=1e-12)
+
+
+def test_never_publishes_nan_or_out_of_limit_whatever_it_receives(rig, repo):
+    import tomllib
+    cfg = tomllib.loads((repo / "config/robots/five_axis.toml").read_text())
+    lo = [math.radians(cfg["delta"]["alpha_min_deg"])] * 3 + [math.radians(cfg["tool"]["pitch_min_deg"]),
+                                                               math.radians(cfg["tool"]["yaw_min_deg"])]
+    hi = [math.radians(cfg["delta"]["alpha_max_deg"])] * 3 + [math.radians(cfg["tool"]["pitch_max_deg"]),
+                                                               math.radians(cfg["tool"]["yaw_max_deg"])]
+    rng = np.random.default_rng(3)
+    specials = [math.nan, math.inf, -math.inf, 1e300, 0.0]
+
+    def val(scale):
+        return float(rng.choice(specials)) if rng.random() < 0.15 else float(rng.normal(0, scale))
+
+    cmds = []
+    for i in range(150):
+        if rng.random() < 0.4:
+            rig.target([val(0.3) for _ in range(3)], [val(1) for _ in range(3)], tool_on=bool(rng.random() < 0.5))
+        if i % 25 == 0:  # garbage bytes on both channels
+            rig.bus.lc.publish("EE_TARGET", bytes(rng.integers(0, 256, 30, dtype=np.uint8)))
+            rig.bus.lc.publish("STATE_ROBOT", b"\x00\x01junk")
+        s_pos = [val(0.05) for _ in range(3)]
+        quat = [val(1) for _ in range(4)]
+        cmds.append(rig.step(pos=s_pos, quat=quat, status=int(rng.integers(0, 4))))
+    for c in cmds:
+        assert c.n == 5 and len(c.angle) == 5
+        assert all(math.isfinite(a) and l - 1e-12 <= a <= h + 1e-12 for a, l, h in zip(c.angle, lo, hi)), c.angle
+        assert math.isfinite(c.clamp_dist_m)
+    rig.step(utime=rig.utime + 1_100_000)
+    rig.bus.drain(0.2)
+    k = rig.counters()
+    assert k["guard_tripped"] == 0
+    assert k["state_undecodable"] == 6 and k["target_undecodable"] == 6
+    assert k["target_rejected"] > 0 and k["state_rejected"] > 0
+    assert {c.status for c in cmds} >= {J.STATUS_OK, J.STATUS_HOLD_STALE}

@@ -82,8 +82,28 @@ class Node {
  public:
   Node(lcm::LCM& lcm, std::unique_ptr<hhr::ik::Robot> robot, const hhr::ik::ProcessConfig& pc)
       : lcm_(lcm), proc_(std::move(robot), pc), pc_(pc), status_(lcm, "hhr-ik") {
-    lcm_.subscribe(pc.state_channel, &Node::on_state, this);
-    lcm_.subscribe(pc.target_channel, &Node::on_target, this);
+    // Raw subscriptions, decoded here, so undecodable payloads are counted
+    // (a typed subscription would only print them).
+    lcm_.subscribe(pc.state_channel, &Node::on_state_raw, this);
+    lcm_.subscribe(pc.target_channel, &Node::on_target_raw, this);
+  }
+
+  void on_state_raw(const lcm::ReceiveBuffer* rb, const std::string& ch) {
+    if (state_msg_.decode(rb->data, 0, static_cast<int>(rb->data_size)) != static_cast<int>(rb->data_size)) {
+      ++state_undecodable_;
+      status_.message("undecodable payload on " + ch);
+      return;
+    }
+    on_state(rb, ch, &state_msg_);
+  }
+
+  void on_target_raw(const lcm::ReceiveBuffer* rb, const std::string& ch) {
+    if (target_msg_.decode(rb->data, 0, static_cast<int>(rb->data_size)) != static_cast<int>(rb->data_size)) {
+      ++target_undecodable_;
+      status_.message("undecodable payload on " + ch);
+      return;
+    }
+    on_target(rb, ch, &target_msg_);
   }
 
   void on_target(const lcm::ReceiveBuffer*, const std::string&, const hhr::ee_target_t* m) {
@@ -135,6 +155,8 @@ class Node {
     status_.set("clamped", c.clamped);
     status_.set("unsolvable", c.unsolvable);
     status_.set("guard_tripped", c.guard_tripped);
+    status_.set("state_undecodable", state_undecodable_);
+    status_.set("target_undecodable", target_undecodable_);
     // The main's own time from receipt to publish (wall clock, for reporting only).
     status_.set("latency_p50_ns", lat_.percentile(0.5));
     status_.set("latency_p99_ns", lat_.percentile(0.99));
@@ -149,6 +171,9 @@ class Node {
   hhr::joint_cmd_t cmd_{};
   LatencyRing lat_;
   int64_t next_report_us_ = INT64_MIN;
+  hhr::state_t state_msg_{};
+  hhr::ee_target_t target_msg_{};
+  int64_t state_undecodable_ = 0, target_undecodable_ = 0;
 };
 
 }  // namespace
