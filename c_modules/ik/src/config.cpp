@@ -1,6 +1,7 @@
 #include "hhr/ik/config.hpp"
 
 #include <cmath>
+#include <fstream>
 #include <set>
 #include <sstream>
 
@@ -90,6 +91,7 @@ class Table {
 
 toml::table parse(const std::string& path, const std::vector<std::string>& overrides) {
   toml::table root;
+  if (!std::ifstream(path).good()) throw ConfigError(path + ": no such config file (or not readable)");
   try {
     root = toml::parse_file(path);
   } catch (const toml::parse_error& e) {

@@ -58,5 +58,5 @@ TEST(Config, ErrorsNameTheFileAndTheKey) {
   EXPECT_NE(error_of(base, {"workspace.centre_m=[0, 0, 1.0]"}).find("workspace.centre_m"), std::string::npos);
   EXPECT_NE(error_of(base, {"robot=\"single_axis\""}).find("expected \"five_axis\""), std::string::npos);
   EXPECT_NE(error_of(write_tmp("robot = \"five_axis\"\n[delta\n")).find("ik_cfg_"), std::string::npos);
-  EXPECT_NE(error_of("/nonexistent/x.toml").find("/nonexistent/x.toml"), std::string::npos);
+  EXPECT_NE(error_of("/nonexistent/x.toml").find("/nonexistent/x.toml: no such config file"), std::string::npos);
 }
