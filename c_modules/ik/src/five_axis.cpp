@@ -14,7 +14,7 @@ FiveAxisKinematics::FiveAxisKinematics(const FiveAxisConfig& cfg)
 
 void FiveAxisKinematics::axis_to_pitch_yaw(const Eigen::Vector3d& a, double* pitch, double* yaw) {
   *pitch = std::atan2(a.x(), a.z());
-  *yaw = std::atan2(a.y(), std::hypot(a.x(), a.z()));
+  *yaw = std::atan2(a.y(), std::sqrt(a.x() * a.x() + a.z() * a.z()));
 }
 
 void FiveAxisKinematics::clamp_pitch_yaw(double* pitch, double* yaw) const {
@@ -72,7 +72,7 @@ FiveAxisSolution FiveAxisKinematics::solve_delta(const Eigen::Vector3d& tip, con
   bool rot_clamped = pitch != pitch0 || yaw != yaw0;
   if (!rot_clamped) {
     // No trig needed: the axis itself holds the sines and cosines.
-    const double h = std::hypot(a.x(), a.z());
+    const double h = std::sqrt(a.x() * a.x() + a.z() * a.z());
     cy = h; sy = a.y();
     if (h > 0) { cp = a.z() / h; sp = a.x() / h; } else { cp = std::cos(pitch); sp = std::sin(pitch); }
   } else {
