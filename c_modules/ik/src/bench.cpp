@@ -332,12 +332,13 @@ int run_bus(int argc, char** argv) {
   }
   int64_t want = -1;
   bool got = false;
+  std::pair<int64_t*, bool*> ctx(&want, &got);
   auto sub = lcm.subscribeFunction(
       "JOINT_CMD",
       +[](const lcm::ReceiveBuffer*, const std::string&, const hhr::joint_cmd_t* m, std::pair<int64_t*, bool*>* ctx) {
         if (m->utime == *ctx->first) *ctx->second = true;
       },
-      new std::pair<int64_t*, bool*>(&want, &got));
+      &ctx);
   (void)sub;
   // hhr-ik's own receipt -> publish time, from its RIG_STATUS counters.
   int64_t proc_lat[2] = {-1, -1};
