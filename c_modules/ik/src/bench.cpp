@@ -367,7 +367,7 @@ int run_bus(int argc, char** argv) {
   long lost = 0;
   const int64_t base = 1000000;
   // Warm-up: make sure hhr-ik is up and has the target.
-  for (int i = 0; i < 200 && !got; ++i) {
+  for (int i = 0; i < 500 && !got; ++i) {  // up to 10 s: a loaded machine starts hhr-ik slowly
     lcm.publish("EE_TARGET", &t);
     s.utime = want = base + i;
     lcm.publish("STATE_ROBOT", &s);
