@@ -1,0 +1,69 @@
+"""Loads the C++ octree (``c_modules/octree``) and gives brute-force references.
+
+The extension ``hhr_octree_ext`` is built by the top-level CMake into
+``build/python/``. It is found, in order, on ``$HHR_PYTHON_EXT`` (a folder), in
+``<repo>/build/python`` (this file is ``<repo>/py_modules/hhr/drawing/octree.py``;
+the package is installed editable), or on ``sys.path``.
+
+``Octree(lo, hi, capacity, leaf_size=8, max_depth=20)`` methods:
+``insert(id, p)``, ``insert_many(ids, pts)``, ``remove(id)``, ``id in tree``,
+``len(tree)``, ``position(id)``, ``knn(x, y, z, k)``,
+``knn_weighted(anchors, weights, k, within_center=None, within_radius=inf)``,
+``radius(x, y, z, r)``, ``check()``, ``stats()``. Errors are ``ValueError``.
+"""
+from __future__ import annotations
+
+import importlib
+import os
+import sys
+from pathlib import Path
+
+import numpy as np
+
+
+def _load():
+    here = Path(__file__).resolve()
+    candidates = []
+    if os.environ.get("HHR_PYTHON_EXT"):
+        candidates.append(Path(os.environ["HHR_PYTHON_EXT"]))
+    candidates.append(here.parents[3] / "build" / "python")
+    for c in candidates:
+        if c.is_dir() and str(c) not in sys.path:
+            sys.path.insert(0, str(c))
+    try:
+        return importlib.import_module("hhr_octree_ext")
+    except ImportError as e:
+        raise ImportError(
+            "hhr.drawing: the C++ octree extension hhr_octree_ext is not built; run `make build` "
+            f"(looked in {', '.join(map(str, candidates))} and sys.path): {e}") from e
+
+
+_ext = _load()
+Octree = _ext.Octree
+
+
+def weighted_keys(points: np.ndarray, anchors: np.ndarray, weights: np.ndarray) -> np.ndarray:
+    """sum_i weights[i] * |points - anchors[i]| for points (n, 3): the metric of eq. 8.1/8.2, (n,)."""
+    d = np.linalg.norm(points[:, None, :] - np.asarray(anchors)[None, :, :], axis=2)
+    return d @ np.asarray(weights, dtype=float)
+
+
+def brute_knn(points: np.ndarray, ids: np.ndarray, anchors, weights, k: int,
+              within_center=None, within_radius=np.inf):
+    """Reference k-NN by exhaustive search: (ids, keys), smallest key first."""
+    keys = weighted_keys(points, np.atleast_2d(anchors), np.atleast_1d(weights))
+    mask = np.ones(len(points), bool)
+    if within_center is not None:
+        mask = np.linalg.norm(points - within_center, axis=1) <= within_radius
+    idx = np.flatnonzero(mask)
+    order = idx[np.argsort(keys[idx], kind="stable")][:k]
+    return ids[order], keys[order]
+
+
+def brute_radius(points: np.ndarray, ids: np.ndarray, c, r: float) -> np.ndarray:
+    """Reference radius query: ids with |p - c| <= r, sorted."""
+    d2 = np.sum((points - np.asarray(c)) ** 2, axis=1)
+    return np.sort(ids[d2 <= r * r])
+
+
+__all__ = ["Octree", "brute_knn", "brute_radius", "weighted_keys"]

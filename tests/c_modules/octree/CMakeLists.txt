@@ -1,0 +1,5 @@
+include(GoogleTest)
+add_executable(test_octree test_octree.cpp)
+target_link_libraries(test_octree PRIVATE hhr_octree GTest::gtest_main)
+target_compile_options(test_octree PRIVATE -Wall -Wextra)
+gtest_discover_tests(test_octree)
