@@ -58,7 +58,7 @@ struct PyOctree {
 };
 
 Metric weighted(const Arr& anchors, const Arr& weights) {
-  if (anchors.ndim() != 2 || anchors.shape(1) != 3)
+  if (anchors.ndim() != 2 || (anchors.shape(1) != 3 && anchors.shape(0) > 0))
     throw std::invalid_argument("knn_weighted: anchors must have shape (m, 3)");
   if (weights.ndim() != 1 || weights.shape(0) != anchors.shape(0))
     throw std::invalid_argument("knn_weighted: weights must have shape (m,) matching anchors");
@@ -117,15 +117,26 @@ PYBIND11_MODULE(hhr_octree_ext, mod) {
            py::arg("x"), py::arg("y"), py::arg("z"), py::arg("k"),
            "The k nearest points to (x, y, z) by Euclidean distance: (ids, distances), nearest first.")
       .def("knn_weighted",
-           [](PyOctree& s, const Arr& anchors, const Arr& weights, int k, py::object within_c, double within_r) {
+           [](PyOctree& s, const Arr& anchors, const Arr& weights, int k, py::object within_c, double within_r,
+              py::object nearest, double nearest_w) {
              Metric m = weighted(anchors, weights);
+             if (!nearest.is_none()) {
+               const Arr pts = nearest.cast<Arr>();
+               if (pts.ndim() != 2 || pts.shape(1) != 3 || pts.shape(0) < 1)
+                 throw std::invalid_argument("knn_weighted: nearest must have shape (m, 3), m >= 1");
+               for (py::ssize_t i = 0; i < pts.shape(0); ++i)
+                 m.add_nearest({pts.data()[3 * i], pts.data()[3 * i + 1], pts.data()[3 * i + 2]});
+               m.set_nearest_weight(nearest_w);
+             }
              if (!within_c.is_none()) m.within(vec3(within_c.cast<Arr>(), "within_center"), within_r);
              return s.run(m, k);
            },
            py::arg("anchors"), py::arg("weights"), py::arg("k"), py::arg("within_center") = py::none(),
-           py::arg("within_radius") = std::numeric_limits<double>::infinity(),
-           "The k points with the smallest sum_i weights[i] * |p - anchors[i]| (eq. 8.1 / 8.2), optionally only "
-           "those within within_radius of within_center: (ids, keys), smallest first.")
+           py::arg("within_radius") = std::numeric_limits<double>::infinity(), py::arg("nearest") = py::none(),
+           py::arg("nearest_weight") = 0.0,
+           "The k points with the smallest sum_i weights[i] * |p - anchors[i]| (eq. 8.1 / 8.2) plus "
+           "nearest_weight * min_j |p - nearest[j]|, optionally only those within within_radius of "
+           "within_center: (ids, keys), smallest first.")
       .def("radius",
            [](PyOctree& s, double x, double y, double z, double r) {
              s.found.clear();

@@ -51,6 +51,17 @@ void Metric::add(Vec3 p, double w) {
   ++n;
 }
 
+void Metric::add_nearest(Vec3 p) {
+  if (n_nearest >= kMaxAnchors) throw std::invalid_argument("metric: more than 16 nearest-of points");
+  if (!finite(p)) throw std::invalid_argument("metric: nearest-of point is not finite");
+  nearest[n_nearest++] = p;
+}
+
+void Metric::set_nearest_weight(double w) {
+  if (!(w >= 0) || !std::isfinite(w)) throw std::invalid_argument("metric: nearest weight must be finite and >= 0");
+  nearest_weight = w;
+}
+
 void Metric::within(Vec3 c, double r) {
   if (!finite(c) || !(r >= 0)) throw std::invalid_argument("metric: sphere needs a finite centre and radius >= 0");
   has_sphere = true;
@@ -258,12 +269,23 @@ void Octree::remove(int id) {
 double Octree::point_key(const Metric& m, const Vec3& p) {
   double k = 0;
   for (int i = 0; i < m.n; ++i) k += m.weight[i] * dist(m.anchor[i], p);
+  if (m.n_nearest > 0) {
+    double best = dist(m.nearest[0], p);
+    for (int j = 1; j < m.n_nearest; ++j) best = std::min(best, dist(m.nearest[j], p));
+    k += m.nearest_weight * best;
+  }
   return k;
 }
 
 double Octree::box_key(const Metric& m, const Node& n) const {
   double k = 0;
   for (int i = 0; i < m.n; ++i) k += m.weight[i] * std::sqrt(box_dist2(m.anchor[i], n.lo, n.size));
+  if (m.n_nearest > 0) {
+    // min over j of each point's lower bound is a lower bound of the min
+    double best2 = box_dist2(m.nearest[0], n.lo, n.size);
+    for (int j = 1; j < m.n_nearest; ++j) best2 = std::min(best2, box_dist2(m.nearest[j], n.lo, n.size));
+    k += m.nearest_weight * std::sqrt(best2);
+  }
   return k;
 }
 
@@ -273,7 +295,7 @@ bool Octree::box_meets_sphere(const Node& n, const Vec3& c, double r) {
 
 int Octree::knn(const Metric& m, int k, int* ids, double* keys) {
   if (k <= 0 || size() == 0) return 0;
-  if (m.n < 1) throw std::invalid_argument("octree knn: metric has no anchor point");
+  if (m.n < 1 && m.n_nearest < 1) throw std::invalid_argument("octree knn: metric has no anchor point");
   // Best-first search (Samet 2008; thesis Algorithm 7). The queue holds nodes keyed
   // by the metric's lower bound over their box and points keyed exactly; a point
   // at the front is nearer than everything still queued, so it is the next result.

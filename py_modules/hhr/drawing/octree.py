@@ -8,7 +8,8 @@ the package is installed editable), or on ``sys.path``.
 ``Octree(lo, hi, capacity, leaf_size=8, max_depth=20)`` methods:
 ``insert(id, p)``, ``insert_many(ids, pts)``, ``remove(id)``, ``id in tree``,
 ``len(tree)``, ``position(id)``, ``knn(x, y, z, k)``,
-``knn_weighted(anchors, weights, k, within_center=None, within_radius=inf)``,
+``knn_weighted(anchors, weights, k, within_center=None, within_radius=inf,
+nearest=None, nearest_weight=0)``,
 ``radius(x, y, z, r)``, ``check()``, ``stats()``. Errors are ``ValueError``.
 """
 from __future__ import annotations
@@ -49,9 +50,13 @@ def weighted_keys(points: np.ndarray, anchors: np.ndarray, weights: np.ndarray) 
 
 
 def brute_knn(points: np.ndarray, ids: np.ndarray, anchors, weights, k: int,
-              within_center=None, within_radius=np.inf):
+              within_center=None, within_radius=np.inf, nearest=None, nearest_weight=0.0):
     """Reference k-NN by exhaustive search: (ids, keys), smallest key first."""
-    keys = weighted_keys(points, np.atleast_2d(anchors), np.atleast_1d(weights))
+    anchors = np.asarray(anchors, dtype=float).reshape(-1, 3)
+    keys = weighted_keys(points, anchors, np.atleast_1d(weights)) if len(anchors) else np.zeros(len(points))
+    if nearest is not None:
+        d = np.linalg.norm(points[:, None, :] - np.asarray(nearest)[None, :, :], axis=2)
+        keys = keys + nearest_weight * d.min(axis=1)
     mask = np.ones(len(points), bool)
     if within_center is not None:
         mask = np.linalg.norm(points - within_center, axis=1) <= within_radius

@@ -61,6 +61,11 @@ def test_weighted_metrics_of_eq_8_1_and_8_2_equal_brute_force():
         anchors = np.vstack([E, Wp])
         w = np.concatenate([[1 - f], np.full(7, f / 7)])
         assert_same_knn(dut.knn_weighted(anchors, w, 8), brute_knn(pts, ids, anchors, w, 8))
+        # a ring of bias points by the distance to the nearest one (outside in)
+        a = np.linspace(0, 2 * np.pi, 12, endpoint=False)
+        ring = np.column_stack([0.5 + 0.45 * np.cos(a), 0.5 + 0.45 * np.sin(a), np.full(12, 0.5)])
+        got = dut.knn_weighted(E[None], [1 - f], 8, nearest=ring, nearest_weight=f)
+        assert_same_knn(got, brute_knn(pts, ids, E[None], [1 - f], 8, nearest=ring, nearest_weight=f))
 
 
 def test_exact_and_culled_after_many_inserts_and_removes():

@@ -11,7 +11,8 @@
 // to a few anchor points, which covers the plain nearest neighbour (one anchor,
 // weight 1), the user-control metric of eq. 8.1 (end effector E with 1 - f,
 // reach centre C with f) and the robot-control metric of eq. 8.2 (E with 1 - f,
-// bias points W_i with f / w each). A box's key is the same weighted sum of the
+// bias points W_i with f / w each), plus a weighted distance to the nearest of a
+// group of points (a ring of bias points, outside in). A box's key is the same weighted sum of the
 // anchors' distances to the box, a lower bound of the key of every point inside
 // it, so best-first search stays exact for every such metric. An optional
 // sphere restricts results to points inside it (the "reachable" filter of
@@ -39,16 +40,26 @@ struct Vec3 {
 // Up to this many anchors in one metric: E and C (eq. 8.1) or E and up to 15 bias points (eq. 8.2).
 constexpr int kMaxAnchors = 16;
 
+// key(p) = sum_i weight[i] |p - anchor[i]|  +  nearest_weight * min_j |p - nearest[j]|
+// The second term (distance to the nearest of a group of points) is what makes a
+// ring of bias points work from the outside in: the *mean* distance to the points
+// of a circle is smallest at its centre, so eq. 8.2's sum over a ring would draw
+// from the inside out.
 struct Metric {
   std::array<Vec3, kMaxAnchors> anchor{};
   std::array<double, kMaxAnchors> weight{};
   int n = 0;
+  std::array<Vec3, kMaxAnchors> nearest{};
+  int n_nearest = 0;
+  double nearest_weight = 0;
   bool has_sphere = false;  // keep only points with |p - sphere_c| <= sphere_r
   Vec3 sphere_c{};
   double sphere_r = 0;
 
   static Metric euclidean(Vec3 target);
   void add(Vec3 p, double w);  // throws std::invalid_argument on a full metric or a bad weight
+  void add_nearest(Vec3 p);    // one more point of the nearest-of group
+  void set_nearest_weight(double w);
   void within(Vec3 c, double r);
 };
 

@@ -1,0 +1,145 @@
+"""Both tactical planners' choices on hand-made layouts (thesis Figures 8.2, 8.3),
+and Algorithm 6: transit pen up, draw at the fixed speed, split and re-enter."""
+import numpy as np
+import pytest
+
+from hhr.drawing.planner import Phase, PlannerConfig, TacticalPlanner, bias_points_plane, choose
+from hhr.drawing.store import LineStore
+from hhr.drawing.task import Line, Task
+
+Z = 0.0
+
+
+def w(x, y):
+    return np.array([x, y, Z])
+
+
+def seg(a, b):
+    return Line("line", [a, b])
+
+
+def layout(*ends, far=(0.3, 0.3)):
+    """Lines whose first end is given and whose other end is far away (so only the given end competes)."""
+    return LineStore(Task([seg(e, far) for e in ends]))
+
+
+def test_user_control_figure_8_2_weights_reach_centre_against_end_effector():
+    # E at the origin, C 30 mm to the right; P2 near E but away from C, P1 between E and C
+    store = layout((-0.010, 0.0), (0.020, 0.005))
+    E, C = w(0, 0), w(0.03, 0)
+    cfg = PlannerConfig(mode="user", reach_radius_m=0.2, f_user=0.5)
+    assert choose(store, cfg, E, C) == (1, True)        # P1: nearer C
+    cfg.f_user = 0.0
+    assert choose(store, cfg, E, C) == (0, True)        # pure nearest to the pen: P2
+
+
+def test_user_control_prefers_lines_inside_the_reach():
+    # D is nearer by eq. 8.1 but outside the reach sphere; A is inside
+    store = layout((0.06, 0.0), (-0.03, 0.0))
+    E, C = w(0.035, 0), w(0, 0)
+    cfg = PlannerConfig(mode="user", reach_radius_m=0.04, f_user=0.5)
+    assert choose(store, cfg, E, C) == (1, True)
+    # with nothing reachable left, the nearest by the metric is taken
+    store.take(1)
+    assert choose(store, cfg, E, C) == (0, True)
+
+
+def test_robot_control_figure_8_3_bias_points_at_the_right():
+    # W_1..W_7 on a vertical line at x = 0.3; P1 next to E, P2 further right
+    store = LineStore(Task([seg((0.01, 0.0), (0.01, -0.3)), seg((0.15, 0.0), (0.15, -0.3))]))
+    W = np.column_stack([np.full(7, 0.3), np.linspace(-0.1, 0.1, 7), np.zeros(7)])
+    E = w(0, 0)
+    cfg = PlannerConfig(mode="robot", f_robot=0.9)
+    assert choose(store, cfg, E, E, W) == (1, True)     # strict right to left: P2
+    cfg.f_robot = 0.05
+    assert choose(store, cfg, E, E, W) == (0, True)     # mostly local: P1
+
+
+def test_built_in_bias_layouts():
+    store = LineStore(Task([seg((0, 0), (0.2, 0.1))]))
+    cfg = PlannerConfig(bias="right_to_left", n_bias=7, bias_margin_m=0.05)
+    W = bias_points_plane(store, cfg)
+    assert W.shape == (7, 2) and np.allclose(W[:, 0], 0.25, atol=1e-3)
+    assert W[:, 1].min() == pytest.approx(0, abs=1e-3) and W[:, 1].max() == pytest.approx(0.1, abs=1e-3)
+    cfg = PlannerConfig(bias="ring", n_bias=12)
+    R = np.linalg.norm(bias_points_plane(store, cfg) - [0.1, 0.05], axis=1)
+    assert np.allclose(R, R[0]) and R[0] > np.hypot(0.1, 0.05)
+    with pytest.raises(ValueError):
+        PlannerConfig(bias="points").validate()
+    with pytest.raises(ValueError):
+        PlannerConfig(mode="both").validate()
+
+
+def test_ring_bias_works_outside_in():
+    # a line at the centre and one at the edge of the design; pen at the centre
+    store = LineStore(Task([seg((0.1, 0.1), (0.11, 0.1)), seg((0.0, 0.0), (0.01, 0.0)),
+                            seg((0.2, 0.2), (0.19, 0.2))]))
+    cfg = PlannerConfig(mode="robot", bias="ring", n_bias=12, f_robot=0.8)
+    W = store.task.plane.to_world(bias_points_plane(store, cfg))
+    line, _ = choose(store, cfg, w(0.1, 0.1), w(0.1, 0.1), W)
+    assert line in (1, 2)
+    # eq. 8.2's mean over a ring is smallest at the ring's centre: inside out
+    cfg.bias_metric = "mean"
+    assert choose(store, cfg, w(0.1, 0.1), w(0.1, 0.1), W)[0] == 0
+
+
+def run(planner, centre_at, t_end, dt=0.01, ideal=True):
+    """Drive the planner with an ideal tip that reaches the target inside the reach sphere."""
+    R = planner.cfg.reach_radius_m
+    tip = planner.pen.copy()
+    log = []
+    t = 0.0
+    while t <= t_end and planner.phase != Phase.DONE:
+        C = centre_at(t)
+        out = planner.step(t, tip, C)
+        d = out.pos - C
+        n = np.linalg.norm(d)
+        tip = out.pos if n <= R else C + d * (R / n)
+        log.append((t, out, planner.phase))
+        t += dt
+    return log
+
+
+def test_algorithm_6_splits_a_line_leaving_the_reach_and_re_enters_it():
+    # one 60 mm line; the reach (r = 20 mm) first covers only its left part
+    store = LineStore(Task([seg((-0.01, 0.0), (0.05, 0.0))]))
+    cfg = PlannerConfig(mode="user", reach_radius_m=0.02, reach_margin_m=0.002, f_user=0.0, join_m=0.003)
+    dut = TacticalPlanner(store, cfg, start_pos=w(-0.01, 0.0))
+    log = run(dut, lambda t: w(0.0, 0.0), t_end=5.0)
+    # drawn from the start up to the reach boundary at x = 0.018: s = 28 / 60
+    p = store.progress[0]
+    assert p.s == pytest.approx(0.028 / 0.06, abs=1e-4) and p.e == 0.0 and not p.completed
+    assert dut.n_reentries >= 1
+    # the remaining part was re-entered with its own ends
+    assert 0 in store.tree and 1 in store.tree
+    assert store.tree.position(0) == pytest.approx(w(0.018, 0.0), abs=1e-6)
+    assert store.tree.position(1) == pytest.approx(w(0.05, 0.0), abs=1e-12)
+    # progress events only ever grow
+    s = [e[1] for _, out, _ in log for e in out.events]
+    assert s == sorted(s) and len(s) > 10
+    # the hand moves right: the line is taken again and completed
+    dut2_log = run(dut, lambda t: w(0.035, 0.0), t_end=10.0)
+    assert dut.phase == Phase.DONE and store.progress[0].completed
+    assert dut2_log[-1][1].events[-1][3] is True
+
+
+def test_drawing_speed_pen_down_and_transit_pen_up():
+    store = LineStore(Task([seg((0.0, 0.0), (0.02, 0.0)), seg((0.03, 0.01), (0.05, 0.01))]))
+    cfg = PlannerConfig(mode="user", reach_radius_m=0.1, draw_speed_mps=0.01, transit_speed_mps=0.1,
+                        lift_m=0.005, f_user=0.0)
+    dut = TacticalPlanner(store, cfg, start_pos=w(0.0, 0.0))
+    log = run(dut, lambda t: w(0.025, 0.0), t_end=20.0)
+    assert dut.phase == Phase.DONE
+    draw = [(t, o) for t, o, ph in log if o.tool_on]
+    # pen-down moves at the drawing speed (10 mm/s at 100 Hz: 0.1 mm per step)
+    steps = [np.linalg.norm(b.pos - a.pos) for (_, a), (_, b) in zip(draw, draw[1:])]
+    assert np.median(steps) == pytest.approx(1e-4, rel=1e-3)
+    # the transit between the two lines is pen up and lifted off the plane
+    up = [o for _, o, ph in log if ph == Phase.TRANSIT]
+    assert up and not any(o.tool_on for o in up)
+    assert max(o.pos[2] for o in up) == pytest.approx(0.005)
+    assert all(np.allclose(o.axis, [0, 0, -1]) for _, o, _ in log)
+    # finish time = lower bound (40 mm at 10 mm/s) + a transit of about 0.02 m + 2 lifts
+    t_done = log[-1][0]
+    assert 4.0 < t_done < 4.0 + 0.5
+    assert dut.n_transits == 2   # to the first line, then to the second
