@@ -1,0 +1,284 @@
+"""hhr-drawing-planner: the drawing robot's tactical planner on the LCM bus.
+
+Inputs: ``STATE_ROBOT`` (hhr.state_t) gives "now" and the robot body pose; the
+reach centre is the body pose times a configured body->reach-centre offset.
+The pen tip is read from ``TRUTH_TIP`` (hhr.rigid_body_t) when configured and
+fresh, else taken as the last target clamped to the reach sphere (what IK
+does). Outputs: ``EE_TARGET`` (hhr.ee_target_t) on every state message (IMU
+rate), ``LINE_PROGRESS`` (hhr.line_progress_t) on every change, ``RIG_STATUS``
+once a second of bus time. All parameters come from config/drawing.toml with
+``--set section.key=value`` overrides.
+"""
+from __future__ import annotations
+
+import argparse
+import copy
+import math
+import sys
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from hhr import config as hconfig
+from hhr.drawing.planner import Phase, PlannerConfig, TacticalPlanner
+from hhr.drawing.sim import clamp_to_reach
+from hhr.drawing.store import LineStore
+from hhr.drawing.task import SVG_M_PER_PX, PHRASES, Task, WorkPlane, load_svg, phrase_task
+
+DEFAULT_CONFIG = Path(__file__).resolve().parents[3] / "config" / "drawing.toml"
+
+
+@dataclass
+class PlaneConfig:
+    """The work plane in the world: origin and its x, y axes (normal = x cross y, toward the pen)."""
+    origin: list[float] = field(default_factory=lambda: [0.6, 0.2, 0.0])
+    ex: list[float] = field(default_factory=lambda: [0.0, -1.0, 0.0])
+    ey: list[float] = field(default_factory=lambda: [1.0, 0.0, 0.0])
+
+    def validate(self):
+        for k in ("origin", "ex", "ey"):
+            if len(getattr(self, k)) != 3:
+                raise ValueError(f"{k} needs 3 values")
+        WorkPlane(self.origin, self.ex, self.ey)
+
+
+@dataclass
+class TaskConfig:
+    """What to draw: an SVG file, or else one of the built-in phrases (or any text)."""
+    svg: str = ""                    # path of an SVG (relative to the repo), overrides phrase
+    svg_m_per_unit: float = SVG_M_PER_PX
+    phrase: str = PHRASES[0]
+    cap_height_m: float = 0.05       # letter height of the phrase
+    offset_m: list[float] = field(default_factory=lambda: [0.0, 0.0])  # placement on the plane
+
+    def validate(self):
+        if self.cap_height_m <= 0 or self.svg_m_per_unit <= 0:
+            raise ValueError("cap_height_m and svg_m_per_unit must be > 0")
+        if len(self.offset_m) != 2:
+            raise ValueError("offset_m needs 2 values")
+
+
+@dataclass
+class ReachConfig:
+    # Offset from the body (IMU) origin to the centre of the pen tip's reach
+    # sphere, body frame, m: the delta stage's envelope centre plus the pen.
+    body_to_centre_m: list[float] = field(default_factory=lambda: [0.0, 0.0, -0.15])
+    tip_source: str = "truth"       # "truth": TRUTH_TIP when fresh; "model": clamp of the target
+    tip_timeout_s: float = 0.05     # a TRUTH_TIP older than this (bus time) is not used
+
+    def validate(self):
+        if len(self.body_to_centre_m) != 3:
+            raise ValueError("body_to_centre_m needs 3 values")
+        if self.tip_source not in ("truth", "model"):
+            raise ValueError("tip_source must be truth or model")
+
+
+@dataclass
+class Channels:
+    state: str = "STATE_ROBOT"
+    tip: str = "TRUTH_TIP"
+    ee_target: str = "EE_TARGET"
+    progress: str = "LINE_PROGRESS"
+    status: str = "RIG_STATUS"
+
+
+@dataclass
+class DrawingConfig:
+    task: TaskConfig = field(default_factory=TaskConfig)
+    plane_: PlaneConfig = field(default_factory=PlaneConfig)
+    reach: ReachConfig = field(default_factory=ReachConfig)
+    planner: PlannerConfig = field(default_factory=PlannerConfig)
+    channels: Channels = field(default_factory=Channels)
+
+    def plane(self) -> WorkPlane:
+        p = self.plane_
+        return WorkPlane(p.origin, p.ex, p.ey)
+
+    def planner_for(self, mode: str) -> PlannerConfig:
+        c = copy.deepcopy(self.planner)
+        c.mode = mode
+        c.validate()
+        return c
+
+    def build_task(self, root: Path | None = None) -> Task:
+        t = self.task
+        if t.svg:
+            p = Path(t.svg)
+            if not p.is_absolute() and root is not None:
+                p = root / p
+            return load_svg(p, t.svg_m_per_unit, t.offset_m, plane=self.plane())
+        return phrase_task(t.phrase, t.cap_height_m, plane=self.plane(), origin_m=tuple(t.offset_m))
+
+
+def load_config(path, overrides=()) -> DrawingConfig:
+    """Load config/drawing.toml; its [plane] table maps to the ``plane_`` field."""
+    import tomllib
+    data = {}
+    where = "defaults"
+    if path is not None:
+        p = Path(path)
+        where = str(p)
+        try:
+            data = tomllib.loads(p.read_text())
+        except FileNotFoundError:
+            raise hconfig.ConfigError(f"{p}: no such config file") from None
+        except tomllib.TOMLDecodeError as e:
+            raise hconfig.ConfigError(f"{p}: {e}") from None
+    for ov in overrides:
+        keys, value = hconfig.parse_override(ov)
+        d = data
+        for k in keys[:-1]:
+            d = d.setdefault(k, {})
+            if not isinstance(d, dict):
+                raise hconfig.ConfigError(f"override {ov!r}: {k} is not a table")
+        d[keys[-1]] = value
+    if "plane" in data:
+        data["plane_"] = data.pop("plane")
+    return hconfig.from_dict(DrawingConfig, data, where)
+
+
+def quat_rotate(q, v) -> np.ndarray:
+    """Rotate v by the unit quaternion q = (w, x, y, z) (body -> world)."""
+    w, x, y, z = q
+    u = np.array([x, y, z])
+    v = np.asarray(v, float)
+    return v + 2.0 * np.cross(u, np.cross(u, v) + w * v)
+
+
+class DrawingNode:
+    """The planner's LCM glue, testable without a bus: feed it messages, collect what it publishes."""
+
+    def __init__(self, cfg: DrawingConfig, task: Task, publish):
+        self.cfg, self.publish = cfg, publish
+        from hhr import msgs
+        self.msgs = msgs
+        self.store = LineStore(task)
+        self.planner = TacticalPlanner(self.store, cfg.planner)
+        self.offset = np.asarray(cfg.reach.body_to_centre_m, float)
+        self.tip_msg = None
+        self.last_target = None
+        self.counters = {"state_in": 0, "tip_in": 0, "ee_out": 0, "progress_out": 0, "state_rejected": 0,
+                         "tip_rejected": 0, "held_not_ok": 0}
+        self.message = ""
+
+    def on_tip(self, m) -> None:
+        if not (m.tracked and all(math.isfinite(v) for v in m.pos)):
+            self.counters["tip_rejected"] += 1
+            return
+        self.counters["tip_in"] += 1
+        self.tip_msg = m
+
+    def _bad_state(self, m) -> str:
+        if not all(math.isfinite(v) for v in list(m.pos) + list(m.quat)):
+            return "state_t.pos/quat not finite"
+        n = math.sqrt(sum(v * v for v in m.quat))
+        if abs(n - 1.0) > 1e-3:
+            return f"state_t.quat not unit (norm {n:.4f})"
+        return ""
+
+    def on_state(self, m) -> None:
+        bad = self._bad_state(m)
+        if bad:
+            self.counters["state_rejected"] += 1
+            self.message = bad
+            return
+        self.counters["state_in"] += 1
+        now_us = int(m.utime)
+        st = self.msgs.state_t
+        centre = np.asarray(m.pos, float) + quat_rotate(m.quat, self.offset)
+        R = self.cfg.planner.reach_radius_m
+        if m.status in (st.STATUS_INITIALISING, st.STATUS_RESET):
+            # no trustworthy pose: hold the last target with the pen up
+            self.counters["held_not_ok"] += 1
+            if self.last_target is not None:
+                self._publish_target(now_us, self.last_target.pos, self.last_target.axis, False)
+            return
+        tip = None
+        if (self.cfg.reach.tip_source == "truth" and self.tip_msg is not None
+                and abs(now_us - self.tip_msg.utime) <= self.cfg.reach.tip_timeout_s * 1e6):
+            tip = np.asarray(self.tip_msg.pos, float)
+        if tip is None:
+            prev = self.planner.pen if self.last_target is None else self.last_target.pos
+            tip = clamp_to_reach(np.asarray(prev, float), centre, R)
+        out = self.planner.step(now_us * 1e-6, tip, centre)
+        self.last_target = out
+        self._publish_target(now_us, out.pos, out.axis, out.tool_on)
+        for line, s, e, done in out.events:
+            p = self.msgs.line_progress_t()
+            p.utime, p.line_id, p.start_completion, p.end_completion, p.completed = now_us, line, s, e, done
+            p.n_lines, p.n_completed = self.store.n, self.store.n_completed
+            self.publish(self.cfg.channels.progress, p)
+            self.counters["progress_out"] += 1
+
+    def _publish_target(self, now_us, pos, axis, tool_on):
+        t = self.msgs.ee_target_t()
+        t.utime = now_us
+        t.pos = [float(v) for v in pos]
+        t.axis = [float(v) for v in axis]
+        t.tool_on = bool(tool_on)
+        self.publish(self.cfg.channels.ee_target, t)
+        self.counters["ee_out"] += 1
+
+    @property
+    def done(self) -> bool:
+        return self.planner.phase == Phase.DONE
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(prog="hhr-drawing-planner", description=__doc__,
+                                 formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--config", default=str(DEFAULT_CONFIG), help="TOML config (default: config/drawing.toml)")
+    ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                    help="override a config value, e.g. planner.mode=user (repeatable)")
+    ap.add_argument("--lcm-url", default=None, help="LCM URL (default: $LCM_DEFAULT_URL)")
+    ap.add_argument("--exit-when-done", action="store_true", help="exit 0 once every line is drawn")
+    args = ap.parse_args(argv)
+    try:
+        cfg = load_config(args.config, args.set)
+        task = cfg.build_task(DEFAULT_CONFIG.parents[1])
+    except (hconfig.ConfigError, ValueError, FileNotFoundError) as e:
+        print(f"hhr-drawing-planner: {e}", file=sys.stderr)
+        return 2
+    from hhr import msgs
+    from hhr.bus import Bus, StatusReporter
+    bus = Bus(args.lcm_url, name="hhr-drawing-planner")
+    status = StatusReporter(bus, "hhr-drawing-planner", channel=cfg.channels.status)
+    node = DrawingNode(cfg, task, bus.publish)
+    now = {"us": 0}
+
+    def on_state(m):
+        node.on_state(m)
+        now["us"] = int(m.utime)
+        for k, v in node.counters.items():
+            status.counters[k] = v
+        status.counters["lines_completed"] = node.store.n_completed
+        status.message = node.message
+        status.maybe_publish(now["us"])
+
+    bus.subscribe(cfg.channels.state, msgs.state_t, on_state)
+    bus.subscribe(cfg.channels.tip, msgs.rigid_body_t, node.on_tip)
+    print(f"hhr-drawing-planner: {task.name!r}: {len(task.lines)} lines, {task.total_length:.3f} m, "
+          f"mode {cfg.planner.mode}, lower bound {task.lower_bound_s(cfg.planner.draw_speed_mps):.1f} s",
+          file=sys.stderr, flush=True)
+    import signal
+    stop = {"now": False}
+
+    def _stop(*_):
+        stop["now"] = True
+    signal.signal(signal.SIGTERM, _stop)
+    signal.signal(signal.SIGINT, _stop)
+    try:
+        while not stop["now"]:
+            bus.handle(0.1)
+            if args.exit_when_done and node.done:
+                status.publish(now["us"])
+                return 0
+    except Exception as e:  # a bug in a handler: say what, exit non-zero
+        print(f"hhr-drawing-planner: error: {e}", file=sys.stderr)
+        return 1
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,103 @@
+"""hhr-drawing-planner over the real LCM bus: it takes "now" and the pose from
+STATE_ROBOT, publishes EE_TARGET per state and LINE_PROGRESS until every line is
+completed; bad configs are rejected with a message naming the key."""
+import subprocess
+import sys
+import time
+
+import lcm
+import numpy as np
+
+from hhr import msgs
+from hhr.drawing.process import DrawingNode, load_config, quat_rotate
+from hhr.drawing.task import Line, Task, WorkPlane
+
+
+def test_quat_rotate():
+    q = [np.cos(np.pi / 4), 0, 0, np.sin(np.pi / 4)]      # 90 deg about z
+    assert quat_rotate(q, [1, 0, 0]) == __import__("pytest").approx([0, 1, 0])
+
+
+def state(utime, pos, status=1):
+    m = msgs.state_t()
+    m.utime = utime
+    m.pos = list(pos)
+    m.quat = [1.0, 0.0, 0.0, 0.0]
+    m.status = status
+    return m
+
+
+def test_node_draws_a_task_and_reports_progress_without_a_bus():
+    cfg = load_config(None, ["planner.mode=user", "reach.tip_source=model",
+                             "reach.body_to_centre_m=[0.0, 0.0, -0.1]"])
+    task = Task([Line("line", [[0, 0], [0.02, 0]]), Line("line", [[0.0, 0.01], [0.02, 0.01]])], WorkPlane())
+    out = []
+    dut = DrawingNode(cfg, task, lambda ch, m: out.append((ch, m)))
+    dut.on_state(state(0, [0.01, 0.005, 0.1], status=0))     # initialising: nothing to hold yet
+    assert out == []
+    bad = state(1000, [np.nan, 0, 0.1])
+    dut.on_state(bad)
+    assert dut.counters["state_rejected"] == 1 and "not finite" in dut.message
+    t = 0
+    while not dut.done and t < 10_000_000:
+        dut.on_state(state(t, [0.01, 0.005, 0.1]))
+        t += 10_000
+    assert dut.done
+    prog = [m for ch, m in out if ch == "LINE_PROGRESS"]
+    assert {m.line_id for m in prog if m.completed} == {0, 1}
+    assert prog[-1].n_completed == 2 and prog[-1].n_lines == 2
+    targets = [m for ch, m in out if ch == "EE_TARGET"]
+    assert len(targets) == dut.counters["state_in"] - dut.counters["held_not_ok"]  # nothing to hold yet
+    assert all(m.axis == [0.0, 0.0, -1.0] or np.allclose(m.axis, [0, 0, -1]) for m in targets)
+    assert any(m.tool_on for m in targets) and not all(m.tool_on for m in targets)
+
+
+def test_bad_config_is_rejected_naming_the_key():
+    p = subprocess.run([sys.executable, "-m", "hhr.drawing.process", "--set", "planner.f_user=2"],
+                       capture_output=True, text=True, timeout=60)
+    assert p.returncode == 2 and "f_user" in p.stderr
+    p = subprocess.run([sys.executable, "-m", "hhr.drawing.process", "--set", "planner.nope=1"],
+                       capture_output=True, text=True, timeout=60)
+    assert p.returncode == 2 and "nope" in p.stderr
+
+
+def test_planner_process_completes_a_task_over_the_bus(lcm_url, repo):
+    # a 20 mm line and a 10 mm line inside the reach of a robot held still
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "hhr.drawing.process", "--lcm-url", lcm_url, "--exit-when-done",
+         "--set", "task.svg=data/svg/two_lines.svg", "--set", "plane.origin=[0.0, 0.0, 0.0]",
+         "--set", "plane.ex=[1.0, 0.0, 0.0]", "--set", "plane.ey=[0.0, 1.0, 0.0]",
+         "--set", "reach.tip_source=model", "--set", "planner.draw_speed_mps=0.05"],
+        cwd=repo, stderr=subprocess.PIPE, text=True)
+    lc = lcm.LCM(lcm_url)
+    got = {"EE_TARGET": [], "LINE_PROGRESS": [], "RIG_STATUS": []}
+    for ch in got:
+        lc.subscribe(ch, lambda c, d: got[c].append(d))
+    try:
+        time.sleep(1.5)  # let the process start and subscribe
+        t = 0
+        # the body is 0.15 m above the reach centre (body_to_centre_m = [0, 0, -0.15])
+        centre = [0.02, -0.012, 0.0]
+        body = [centre[0], centre[1], centre[2] + 0.15]
+        deadline = time.monotonic() + 60
+        while proc.poll() is None and time.monotonic() < deadline:
+            lc.publish("STATE_ROBOT", state(t, body).encode())
+            t += 10_000
+            time.sleep(0.002)
+            while lc.handle_timeout(0):
+                pass
+        assert proc.wait(timeout=10) == 0, proc.stderr.read()
+        while lc.handle_timeout(200):
+            pass
+    finally:
+        if proc.poll() is None:
+            proc.terminate()
+            proc.wait(timeout=10)
+    prog = [msgs.line_progress_t.decode(d) for d in got["LINE_PROGRESS"]]
+    assert {p.line_id for p in prog if p.completed} == {0, 1}
+    assert prog[-1].n_completed == prog[-1].n_lines == 2
+    targets = [msgs.ee_target_t.decode(d) for d in got["EE_TARGET"]]
+    assert len(targets) > 10 and any(m.tool_on for m in targets)
+    status = [msgs.process_status_t.decode(d) for d in got["RIG_STATUS"]]
+    assert status and status[-1].process == "hhr-drawing-planner"
+    assert dict(zip(status[-1].counter_name, status[-1].counter_value))["lines_completed"] == 2
