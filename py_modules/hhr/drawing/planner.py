@@ -44,7 +44,7 @@ class PlannerConfig:
     # f of eq. 8.2: near 1 the robot sticks strictly to the bias order (right to
     # left), at the price of long pen-up transits across the task; near 0 it
     # finishes nearby lines first, out of order but with short transits.
-    f_robot: float = 0.3
+    f_robot: float = 0.5
     bias: str = "right_to_left"  # "right_to_left", "ring" (outside in) or "points"
     # How the bias points combine: "mean" is eq. 8.2 (f / w times the sum of the
     # distances); "nearest" uses f times the distance to the nearest bias point.
@@ -57,7 +57,7 @@ class PlannerConfig:
     bias_points: list[list[float]] = field(default_factory=list)  # "points": plane x, y (m)
     k: int = 8                   # neighbours fetched per selection (the first passing one is used)
     reach_radius_m: float = 0.04     # radius of the reach sphere of the pen tip
-    reach_margin_m: float = 0.002    # a point counts as reachable within radius - margin
+    reach_margin_m: float = 0.002    # draw on within radius - margin; start a line within radius - 2 margins
     draw_speed_mps: float = 0.011    # fixed drawing speed, pen down
     transit_speed_mps: float = 0.20  # pen-up transit speed
     lift_m: float = 0.005            # pen lift for a transit, along the plane normal
@@ -112,7 +112,7 @@ def choose(store: LineStore, cfg: PlannerConfig, ee: np.ndarray, centre: np.ndar
         f = cfg.f_user
         anchors = np.array([ee, centre], dtype=float)
         w = np.array([1.0 - f, f])
-        r = cfg.reach_radius_m - cfg.reach_margin_m
+        r = cfg.reach_radius_m - 2.0 * cfg.reach_margin_m   # enterable, see TacticalPlanner.enterable
         ids, _ = store.tree.knn_weighted(anchors, w, 1, within_center=centre, within_radius=max(r, 0.0))
         if len(ids) == 0:
             ids, _ = store.tree.knn_weighted(anchors, w, 1)
@@ -173,7 +173,17 @@ class TacticalPlanner:
 
     # --- helpers -------------------------------------------------------------------
     def reachable(self, p, centre) -> bool:
-        return float(np.linalg.norm(p - centre)) <= self.cfg.reach_radius_m - self.cfg.reach_margin_m
+        """Inside the reach for drawing on: within radius - margin."""
+        d = p - centre
+        return math.sqrt(d @ d) <= self.cfg.reach_radius_m - self.cfg.reach_margin_m
+
+    def enterable(self, p, centre) -> bool:
+        """Inside the reach for starting a line: within radius - 2 margins. The extra
+        margin is hysteresis: a line left at the reach boundary is not re-entered
+        until the reach has moved toward it, so a still hand cannot make the planner
+        take and drop the same line every step."""
+        d = p - centre
+        return math.sqrt(d @ d) <= self.cfg.reach_radius_m - 2.0 * self.cfg.reach_margin_m
 
     def _frac(self) -> float:
         return self.store.end_fraction(self.line, self.from_start)
@@ -200,7 +210,7 @@ class TacticalPlanner:
         self.store.take(self.line)
         entry = self.store.end_world(self.line, self.from_start)
         self._t_replan = t
-        if self.pen_down and np.linalg.norm(entry - ee) <= self.cfg.join_m:
+        if self.pen_down and np.linalg.norm(entry - ee) <= self.cfg.join_m and self.enterable(entry, centre):
             self.pen = entry
             self.phase = Phase.DRAW
             return
@@ -226,7 +236,7 @@ class TacticalPlanner:
             self._select(t, ee, centre)
         if self.phase == Phase.TRANSIT:
             entry = self._waypoints[-1]
-            if not self.reachable(entry, centre) and t - self._t_replan >= cfg.replan_s:
+            if not self.enterable(entry, centre) and t - self._t_replan >= cfg.replan_s:
                 # the entry is out of reach: maybe something better is reachable now
                 was = self.line, self.from_start
                 self.store.put_back(self.line)
@@ -250,7 +260,7 @@ class TacticalPlanner:
         budget = self.cfg.transit_speed_mps * dt
         while self._waypoints and budget > 0:
             wp = self._waypoints[0]
-            if len(self._waypoints) == 1 and not self.reachable(wp, centre):
+            if len(self._waypoints) == 1 and not self.enterable(wp, centre):
                 break  # hover above an unreachable entry, pen up, until the user brings it in reach
             d = wp - self.pen
             n = float(np.linalg.norm(d))
@@ -273,7 +283,8 @@ class TacticalPlanner:
             self._release(events)
             self.phase = Phase.SELECT
             return
-        if np.linalg.norm(ee - self.pen) > cfg.tip_tol_m:
+        d = ee - self.pen
+        if math.sqrt(d @ d) > cfg.tip_tol_m:
             return  # the tip has not caught up with the target: hold
         if dt <= 0:
             return

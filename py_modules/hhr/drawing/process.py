@@ -140,10 +140,12 @@ def load_config(path, overrides=()) -> DrawingConfig:
 
 def quat_rotate(q, v) -> np.ndarray:
     """Rotate v by the unit quaternion q = (w, x, y, z) (body -> world)."""
-    w, x, y, z = q
-    u = np.array([x, y, z])
-    v = np.asarray(v, float)
-    return v + 2.0 * np.cross(u, np.cross(u, v) + w * v)
+    w, x, y, z = (float(c) for c in q)
+    vx, vy, vz = (float(c) for c in v)
+    # t = 2 u x v; v' = v + w t + u x t (plain floats: np.cross costs ~20 us a call)
+    tx, ty, tz = 2 * (y * vz - z * vy), 2 * (z * vx - x * vz), 2 * (x * vy - y * vx)
+    return np.array([vx + w * tx + (y * tz - z * ty), vy + w * ty + (z * tx - x * tz),
+                     vz + w * tz + (x * ty - y * tx)])
 
 
 class DrawingNode:

@@ -140,8 +140,11 @@ class Hand:
 
 
 def simulate(task: Task, cfg: PlannerConfig, hand: HandModel, seed: int = 0, dt: float = 0.01,
-             time_limit_factor: float = 5.0, start2=None) -> Result:
-    """Run the closed loop until every line is drawn (or the time limit): the finish time."""
+             time_limit_factor: float = 5.0, start2=None, trace: list | None = None) -> Result:
+    """Run the closed loop until every line is drawn (or the time limit): the finish time.
+
+    With ``trace`` (a list), appends ``(t, tip (3,), tool_on, centre (3,))`` every step.
+    """
     rng = np.random.default_rng(seed)
     store = LineStore(task)
     plane = task.plane
@@ -165,6 +168,8 @@ def simulate(task: Task, cfg: PlannerConfig, hand: HandModel, seed: int = 0, dt:
         c2, ch = h.step(t, dt, pen2)
         C = plane.to_world(c2) + ch * plane.normal
         tip = clamp_to_reach(out.pos, C, cfg.reach_radius_m)
+        if trace is not None:
+            trace.append((t, tip, out.tool_on, C))
         n += 1
         if np.linalg.norm(out.pos - C) > cfg.reach_radius_m:
             n_limit += 1

@@ -83,13 +83,13 @@ def test_ring_bias_works_outside_in():
     assert choose(store, cfg, w(0.1, 0.1), w(0.1, 0.1), W)[0] == 0
 
 
-def run(planner, centre_at, t_end, dt=0.01, ideal=True):
+def run(planner, centre_at, t_end, dt=0.01, until=lambda: False):
     """Drive the planner with an ideal tip that reaches the target inside the reach sphere."""
     R = planner.cfg.reach_radius_m
     tip = planner.pen.copy()
     log = []
     t = 0.0
-    while t <= t_end and planner.phase != Phase.DONE:
+    while t <= t_end and planner.phase != Phase.DONE and not until():
         C = centre_at(t)
         out = planner.step(t, tip, C)
         d = out.pos - C
@@ -105,11 +105,11 @@ def test_algorithm_6_splits_a_line_leaving_the_reach_and_re_enters_it():
     store = LineStore(Task([seg((-0.01, 0.0), (0.05, 0.0))]))
     cfg = PlannerConfig(mode="user", reach_radius_m=0.02, reach_margin_m=0.002, f_user=0.0, join_m=0.003)
     dut = TacticalPlanner(store, cfg, start_pos=w(-0.01, 0.0))
-    log = run(dut, lambda t: w(0.0, 0.0), t_end=5.0)
+    log = run(dut, lambda t: w(0.0, 0.0), t_end=5.0, until=lambda: dut.n_reentries > 0)
     # drawn from the start up to the reach boundary at x = 0.018: s = 28 / 60
     p = store.progress[0]
     assert p.s == pytest.approx(0.028 / 0.06, abs=1e-4) and p.e == 0.0 and not p.completed
-    assert dut.n_reentries >= 1
+    assert dut.n_reentries == 1 and dut.phase == Phase.SELECT
     # the remaining part was re-entered with its own ends
     assert 0 in store.tree and 1 in store.tree
     assert store.tree.position(0) == pytest.approx(w(0.018, 0.0), abs=1e-6)
@@ -117,8 +117,12 @@ def test_algorithm_6_splits_a_line_leaving_the_reach_and_re_enters_it():
     # progress events only ever grow
     s = [e[1] for _, out, _ in log for e in out.events]
     assert s == sorted(s) and len(s) > 10
+    # with the hand still, the line left at the reach boundary is not taken and dropped
+    # again every step (hysteresis): the planner waits, pen up, above its entry
+    wait = run(dut, lambda t: w(0.0, 0.0), t_end=3.0)
+    assert dut.n_reentries == 1 and dut.phase == Phase.TRANSIT and not wait[-1][1].tool_on
     # the hand moves right: the line is taken again and completed
-    dut2_log = run(dut, lambda t: w(0.035, 0.0), t_end=10.0)
+    dut2_log = run(dut, lambda t: w(0.033, 0.0), t_end=10.0)
     assert dut.phase == Phase.DONE and store.progress[0].completed
     assert dut2_log[-1][1].events[-1][3] is True
 
