@@ -321,4 +321,10 @@ class TacticalPlanner:
         events.append(self._event(line))
         if prog.completed:
             self._release(events)
-            self.phase = Phase.SELECT if not store.all_done else Phase.DONE
+            if store.all_done:
+                # finished: lift the pen off the last line and stay there
+                self.phase = Phase.DONE
+                self.pen = self.pen + cfg.lift_m * self.normal
+                self.pen_down = False
+            else:
+                self.phase = Phase.SELECT

@@ -101,3 +101,32 @@ def test_planner_process_completes_a_task_over_the_bus(lcm_url, repo):
     status = [msgs.process_status_t.decode(d) for d in got["RIG_STATUS"]]
     assert status and status[-1].process == "hhr-drawing-planner"
     assert dict(zip(status[-1].counter_name, status[-1].counter_value))["lines_completed"] == 2
+
+
+def tip(utime, pos):
+    m = msgs.rigid_body_t()
+    m.utime, m.body, m.pos, m.quat, m.tracked = utime, "TIP", list(pos), [1.0, 0, 0, 0], True
+    return m
+
+
+def test_node_uses_the_measured_tip_and_holds_while_it_lags():
+    cfg = load_config(None, ["planner.mode=user", "reach.tip_source=truth",
+                             "reach.body_to_centre_m=[0.0, 0.0, -0.1]"])
+    task = Task([Line("line", [[0, 0], [0.02, 0]])], WorkPlane())
+    out = []
+    dut = DrawingNode(cfg, task, lambda ch, m: out.append((ch, m)))
+    # a tip stuck 10 mm off whatever the target is: the line never progresses
+    t = 0
+    for _ in range(300):
+        dut.on_tip(tip(t, [0.01, 0.01, 0.0]))
+        dut.on_state(state(t, [0.01, 0.0, 0.1]))
+        t += 10_000
+    assert dut.counters["tip_in"] == 300
+    assert not [m for ch, m in out if ch == "LINE_PROGRESS"]
+    # a stale tip (older than tip_timeout_s) is ignored: the clamped target stands in, drawing proceeds
+    while not dut.done and t < 20_000_000:
+        dut.on_state(state(t, [0.01, 0.0, 0.1]))
+        t += 10_000
+    assert dut.done
+    last = [m for ch, m in out if ch == "EE_TARGET"][-1]
+    assert not last.tool_on and last.pos[2] == __import__("pytest").approx(cfg.planner.lift_m)
