@@ -21,20 +21,13 @@ HEATMAP_STEP_M = 1e-3
 
 
 class LineStore:
-    def __init__(self, task: Task, margin_m: float = 0.5, leaf_size: int = 8):
+    def __init__(self, task: Task, margin_m: float = 0.01, leaf_size: int = 8):
         if not task.lines:
             raise ValueError("task has no lines")
         self.task = task
         self.n = len(task.lines)
         self.progress = [Progress() for _ in task.lines]
         self.lengths = np.array([l.length for l in task.lines])
-        ends = np.array([[l.start, l.end] for l in task.lines]).reshape(-1, 2)
-        w = task.plane.to_world(ends)
-        # The cube must hold every end point and every reach centre it is asked
-        # about is outside-tolerant (queries may lie anywhere); margin for ends only.
-        self.tree = Octree(w.min(axis=0) - margin_m, w.max(axis=0) + margin_m, 2 * self.n, leaf_size=leaf_size)
-        self.tree.insert_many(np.arange(2 * self.n), w)
-        self.taken: set[int] = set()
         # heatmap stepping: per line, segment mid points (plane), lengths, mid fractions
         self._steps = []
         for l in task.lines:
@@ -42,8 +35,18 @@ class LineStore:
             p = l.point_at(f)
             self._steps.append((0.5 * (p[1:] + p[:-1]), np.linalg.norm(np.diff(p, axis=0), axis=1),
                                 0.5 * (f[1:] + f[:-1])))
-        allp = np.concatenate([m for m, _, _ in self._steps])
+        ends = np.array([[l.start, l.end] for l in task.lines]).reshape(-1, 2)
+        allp = np.concatenate([m for m, _, _ in self._steps] + [ends])
         self._lo, self._hi = allp.min(axis=0), allp.max(axis=0)
+        # The cube must hold every point of every line (a re-entered end can be
+        # anywhere along it, and a curve bulges beyond its ends); queries may lie
+        # anywhere. The margin only keeps the root cube from being degenerate.
+        box = task.plane.to_world(np.array([[self._lo[0], self._lo[1]], [self._hi[0], self._lo[1]],
+                                            [self._lo[0], self._hi[1]], [self._hi[0], self._hi[1]]]))
+        self.tree = Octree(box.min(axis=0) - margin_m, box.max(axis=0) + margin_m, 2 * self.n,
+                           leaf_size=leaf_size)
+        self.tree.insert_many(np.arange(2 * self.n), task.plane.to_world(ends))
+        self.taken: set[int] = set()
 
     # --- queries -----------------------------------------------------------------
     def line_of(self, end_id: int) -> tuple[int, bool]:
