@@ -55,7 +55,6 @@ class PlannerConfig:
     n_bias: int = 7              # bias points of the built-in layouts (W_1..W_7 in Figure 8.3)
     bias_margin_m: float = 0.05  # how far outside the task box the built-in bias points sit
     bias_points: list[list[float]] = field(default_factory=list)  # "points": plane x, y (m)
-    k: int = 8                   # neighbours fetched per selection (the first passing one is used)
     reach_radius_m: float = 0.04     # radius of the reach sphere of the pen tip
     reach_margin_m: float = 0.002    # draw on within radius - margin; start a line within radius - 2 margins
     draw_speed_mps: float = 0.011    # fixed drawing speed, pen down
@@ -78,8 +77,6 @@ class PlannerConfig:
         for k in ("reach_radius_m", "draw_speed_mps", "transit_speed_mps", "replan_s"):
             if getattr(self, k) <= 0:
                 raise ValueError(f"{k} must be > 0")
-        if self.k < 1:
-            raise ValueError("k must be >= 1")
         if self.bias == "points":
             if not self.bias_points or len(self.bias_points) > 15 or any(len(p) != 2 for p in self.bias_points):
                 raise ValueError("bias_points needs 1..15 points [x, y] when bias = 'points'")
@@ -192,7 +189,7 @@ class TacticalPlanner:
         p = self.store.progress[line]
         return (int(line), float(p.s), float(p.e), bool(p.completed))
 
-    def _release(self, events):
+    def _release(self):
         """Give the current line back (incomplete: its remaining ends re-enter the octree)."""
         if self.line is None:
             return
@@ -280,7 +277,7 @@ class TacticalPlanner:
         prog = store.progress[line]
         if not self.reachable(self.pen, centre):
             # the line has left the reach: split it, re-enter its remaining ends, select again
-            self._release(events)
+            self._release()
             self.phase = Phase.SELECT
             return
         d = ee - self.pen
@@ -312,7 +309,7 @@ class TacticalPlanner:
                 self.pen = p_new
                 self.t_draw += dt * step / dfrac
                 events.append(self._event(line))
-            self._release(events)
+            self._release()
             self.phase = Phase.SELECT
             return
         prog.advance(self.from_start, step)
@@ -320,7 +317,7 @@ class TacticalPlanner:
         self.t_draw += dt * min(1.0, step / dfrac)
         events.append(self._event(line))
         if prog.completed:
-            self._release(events)
+            self._release()
             if store.all_done:
                 # finished: lift the pen off the last line and stay there
                 self.phase = Phase.DONE
