@@ -38,6 +38,15 @@ def brute_knn(P, q, k):
     return idx, d[idx]
 
 
+def weighted_brute(P, anchors, weights, k, centre, radius):
+    keys = np.linalg.norm(P[:, None, :] - anchors[None], axis=2) @ weights
+    idx = np.arange(len(P))
+    if centre is not None:
+        idx = idx[np.linalg.norm(P - centre, axis=1) <= radius]
+    order = idx[np.argsort(keys[idx])][:k]
+    return order, keys[order]
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__)
     ap.add_argument("--sizes", default="1000,10000,100000")
@@ -119,6 +128,24 @@ def main(argv=None):
                 print(json.dumps({"bench": "octree", "impl": impl, "n": n, "k": k, "build_ms": round(bm, 4),
                                   "query_us": round(qu, 3), "insert_us": round(iu, 3), "remove_us": round(ru, 3),
                                   "exact": ex}), flush=True)
+        # the planners' metrics (eq. 8.1 with the reach filter, eq. 8.2 with 7 bias points), k = 8
+        W = np.column_stack([np.full(7, 0.45), np.linspace(0, 0.4, 7), np.zeros(7)])
+        R = 0.04
+        metrics = {
+            "eq8.1_reach": lambda q: (np.array([q, q + [0.01, 0.0, 0.0]]), np.array([0.5, 0.5]), q, R),
+            "eq8.2_right_to_left": lambda q: (np.vstack([q, W]), np.r_[0.5, np.full(7, 0.5 / 7)], None, np.inf),
+        }
+        for name, make in metrics.items():
+            args_m = [make(q) for q in Q]
+            ok = True
+            for a, w, c, r in args_m[:nq_brute]:
+                gi, gk = tree.knn_weighted(a, w, 8, within_center=c, within_radius=r)
+                bi, bk = weighted_brute(P, a, w, 8, c, r)
+                ok &= bool(np.allclose(gk, bk, rtol=0, atol=1e-12) and set(gi) == set(bi))
+            qu = per_call_us(lambda a, w, c, r: tree.knn_weighted(a, w, 8, within_center=c, within_radius=r),
+                             args_m, args.repeats)
+            print(json.dumps({"bench": "octree", "impl": "hhr", "metric": name, "n": n, "k": 8,
+                              "query_us": round(qu, 3), "exact": ok}), flush=True)
     # the sparse heatmap of each phrase task, pixels the size of the reach (2 x 0.04 m radius)
     for phrase in PHRASES:
         store = LineStore(phrase_task(phrase))
