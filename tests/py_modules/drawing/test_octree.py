@@ -38,7 +38,10 @@ def test_knn_and_radius_equal_brute_force(clustered):
     ids = np.arange(len(pts))
     for q in rng.random((60, 3)):
         for k in (1, 8, 50):
-            assert_same_knn(dut.knn(*q, k), brute_knn(pts, ids, q, [1.0], k))
+            got = dut.knn(*q, k)
+            assert_same_knn(got, brute_knn(pts, ids, q, [1.0], k))
+            # each returned key is the true distance of the returned id (ties cannot hide a wrong id)
+            assert np.linalg.norm(pts[got[0]] - q, axis=1) == pytest.approx(got[1], abs=1e-12)
         r = rng.uniform(0.01, 0.3)
         assert np.sort(dut.radius(*q, r)) == pytest.approx(brute_radius(pts, ids, q, r))
 
