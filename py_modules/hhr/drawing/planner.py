@@ -240,13 +240,12 @@ class TacticalPlanner:
                 self.line = None
                 pick = choose(self.store, cfg, ee, centre, self.bias_world)
                 self._t_replan = t
-                if pick == was:
+                if pick == was:   # still the best: keep going to it
                     self.line, self.from_start = pick
                     self.store.take(self.line)
-                else:
+                else:             # a better line: a new transit from where the tip is
                     self.pen_down = False
                     self._select(t, ee, centre)
-                    entry = self._waypoints[-1] if self.phase == Phase.TRANSIT else entry
             if self.phase == Phase.TRANSIT:
                 self._move_transit(dt, centre)
         elif self.phase == Phase.DRAW:
