@@ -55,8 +55,14 @@ def delta_forward(alpha, g: FiveAxisGeometry) -> np.ndarray:
     # |x - C_i|^2 = L^2 for all i  ->  2 (C_i - C_0) . x = |C_i|^2 - |C_0|^2
     A = 2 * (C[1:] - C[0])
     rhs = np.sum(C[1:] ** 2, axis=1) - np.sum(C[0] ** 2)
-    x0 = np.linalg.lstsq(A, rhs, rcond=None)[0]
-    n = np.cross(A[0], A[1])
+    # minimum-norm solution of the 2x3 system, x0 = A^T (A A^T)^-1 rhs (what
+    # lstsq returns, without its per-call overhead: the simulator calls this at 200 Hz)
+    G = A @ A.T
+    det = G[0, 0] * G[1, 1] - G[0, 1] * G[1, 0]
+    y = np.array([G[1, 1] * rhs[0] - G[0, 1] * rhs[1], G[0, 0] * rhs[1] - G[1, 0] * rhs[0]]) / det
+    x0 = A.T @ y
+    a0, a1 = A[0], A[1]
+    n = np.array([a0[1] * a1[2] - a0[2] * a1[1], a0[2] * a1[0] - a0[0] * a1[2], a0[0] * a1[1] - a0[1] * a1[0]])
     n /= np.linalg.norm(n)
     # |x0 + t n - C_0|^2 = L^2
     w = x0 - C[0]

@@ -151,6 +151,7 @@ class RobotConfig:
     nozzle_offset_m: Vec3 = (0.10, 0.0, 0.0)  # nozzle at gantry centre, body frame
     gantry_axis: Vec3 = (0.0, 1.0, 0.0)       # gantry direction, body frame
     trigger: list[list[float]] = field(default_factory=list)  # [[t_on_s, t_off_s], ...] trigger held
+    geometry: str = "config/robots/five_axis.toml"  # five-axis: the robot's geometry, for the true tip pose
 
     def validate(self):
         if self.kind not in ("none", "single_axis", "five_axis"):
@@ -206,6 +207,33 @@ class _OU:
         w = self.rng.standard_normal(len(self.x))
         self.x = [self.a * x + self.b * float(n) for x, n in zip(self.x, w)]
         return self.x
+
+
+def _five_axis_tip_fk(geometry_path: str):
+    """joints -> (tip position, tool quaternion) in the body frame, from the robot's
+    geometry file, with hhr.kinematics' independent forward model (not the IK's
+    code, so the simulated truth checks the IK rather than agreeing with it).
+    The tool quaternion maps the tool frame (+z = pen axis) to the body frame."""
+    from pathlib import Path
+
+    from hhr import REPO_ROOT
+    from hhr.kinematics.five_axis import FiveAxisGeometry, five_axis_forward
+    path = Path(geometry_path)
+    if not path.is_absolute():
+        path = REPO_ROOT / path
+    try:
+        g = FiveAxisGeometry.from_toml(path)
+    except (OSError, KeyError, ValueError) as e:
+        raise ConfigError(f"robot.geometry {geometry_path!r}: {e}") from None
+    R_bd, t_bd = g.T_body_delta[:3, :3], g.T_body_delta[:3, 3]
+
+    def fk(joints):
+        j = [float(x) for x in joints]
+        tip_d, _ = five_axis_forward(j, g)
+        cp, sp, cy, sy = math.cos(j[3]), math.sin(j[3]), math.cos(j[4]), math.sin(j[4])
+        R_tool = np.array([[cp, 0, sp], [0, 1, 0], [-sp, 0, cp]]) @ np.array([[1, 0, 0], [0, cy, sy], [0, -sy, cy]])
+        return tuple(R_bd @ tip_d + t_bd), rot.quat_from_matrix(R_bd @ R_tool)
+    return fk
 
 
 class World:
@@ -272,7 +300,7 @@ class World:
         self.trigger_pressed = False
         self.counters = {"imu": 0, "mocap": 0, "mocap_dropped": 0, "joint_cmd": 0, "bad_joint_cmd": 0,
                          "gantry_cmd": 0, "valve_schedule": 0, "ee_target": 0}
-        self.tip_fk = None                     # five-axis FK hook: joints -> (pos, quat) in the body frame
+        self.tip_fk = _five_axis_tip_fk(r.geometry) if r.kind == "five_axis" else None
 
     # -- inputs -------------------------------------------------------------
     def on_joint_cmd(self, m):
@@ -488,7 +516,7 @@ class World:
             if tip is not None:
                 tm = self.msgs.rigid_body_t()
                 tm.utime = tm.utime_recv = self.utime
-                tm.body, tm.tracked, tm.frame = "TIP", True, self.tick
+                tm.body, tm.tracked, tm.frame = "TIP", True, self.tick // self.joint_every
                 tm.pos, tm.quat = list(tip[0]), list(tip[1])
                 out.append(("TRUTH_TIP", tm))
 
