@@ -24,6 +24,16 @@ inline std::string lcm_url(const std::string& from_cli) {
   return "udpm://239.255.76.67:7667?ttl=0&recv_buf_size=4194304";
 }
 
+// LCM queues 30 messages per subscription by default: 30 ms at the 1 kHz IMU
+// rate, less than a loaded machine can deschedule a process for, and what is
+// dropped there is gone without a trace. Every hhr subscription gets a deep
+// queue instead (the same depth as hhr.bus.SUBSCRIPTION_QUEUE).
+constexpr int kSubscriptionQueue = 10000;
+inline lcm::Subscription* deep_queue(lcm::Subscription* sub) {
+  if (sub) sub->setQueueCapacity(kSubscriptionQueue);
+  return sub;
+}
+
 // Set by SIGINT/SIGTERM so the main loop can exit cleanly.
 inline volatile std::sig_atomic_t& stop_requested() {
   static volatile std::sig_atomic_t flag = 0;

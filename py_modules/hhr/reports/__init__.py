@@ -1,0 +1,1 @@
+"""Reports computed from rig logs (what `make demo` and the benchmarks print)."""
