@@ -4,7 +4,7 @@ SHELL := /bin/bash
 VENV  := .venv
 PY    := $(VENV)/bin/python
 BUILD := build
-RIG   ?= sim-world
+RIG   ?= drawing
 
 .PHONY: setup build test demo spy clean
 .DEFAULT_GOAL := help

@@ -7,7 +7,7 @@ def register(sub):
     p = sub.add_parser("demo", help="run a simulated rig with a progress bar and a summary",
                        description="Run a simulated rig for a stretch of sim time, show progress, "
                        "and summarise what it did from its log (written to logs/<rig>-<timestamp>/).")
-    p.add_argument("rig", nargs="?", default="sim-world", choices=sorted(RIGS), help="which rig (default sim-world)")
+    p.add_argument("rig", nargs="?", default="drawing", choices=sorted(RIGS), help="which rig (default drawing)")
     p.add_argument("--seconds", type=float, help="sim seconds to run (default: the rig's)")
     p.add_argument("--speed", type=float, help="sim seconds per wall second (default: the rig's)")
     p.set_defaults(func=lambda a: __import__("hhr.demo", fromlist=["run_demo"]).run_demo(a.rig, a.seconds, a.speed))
