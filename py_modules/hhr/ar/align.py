@@ -698,6 +698,7 @@ class OnlineAligner:
         self._vo_pos: list[np.ndarray] = []
         self._vo_q: list[np.ndarray] = []
         self._n_kept = 0
+        self._kept_t: list[float] = []
         self._last_kept = None
         self._pending: deque = deque()
         if p.known_marker_pos is not None and p.known_marker_quat is not None:
@@ -735,6 +736,7 @@ class OnlineAligner:
         self._vo_q.append(quat)
         if self._last_kept is None or np.sum((pos - self._last_kept) ** 2) >= self.p.holdoff_m ** 2:
             self._last_kept = pos
+            self._kept_t.append(t_s)
             self._n_kept += 1
             self.counters["pairs_collected"] = self._n_kept
         return self._maybe_calibrate()
@@ -742,8 +744,12 @@ class OnlineAligner:
     def _maybe_calibrate(self) -> list:
         if self._n_kept < self.p.n_samples or not self._mc_t:
             return []
-        if self._mc_t[-1] < self._vo_t[-1] + self.p.max_offset_s:
-            return []                                   # wait until mocap covers every offset
+        # a pair is usable once mocap covers its instant for every offset in the search range
+        lo = self._mc_t[0] + self.p.max_offset_s
+        hi = self._mc_t[-1] - self.p.max_offset_s
+        usable = bisect.bisect_right(self._kept_t, hi) - bisect.bisect_left(self._kept_t, lo)
+        if usable < self.p.n_samples:
+            return []
         vo = PoseSeries(self._vo_t, self._vo_pos, self._vo_q)
         mc = PoseSeries(self._mc_t, self._mc_pos, self._mc_q)
         p = self.p
@@ -759,6 +765,7 @@ class OnlineAligner:
             keep = max(0, len(self._mc_t) - 2)
             del self._mc_t[:keep], self._mc_pos[:keep], self._mc_q[:keep]
             self._n_kept, self._last_kept = 0, None
+            self._kept_t.clear()
             return [("failed", self.last_error)]
         self.counters["calibrations"] += 1
         self.calibration = cal
@@ -772,6 +779,7 @@ class OnlineAligner:
             if t > cal.t_last_s:
                 self._pending.append((t, ps, q))
         self._vo_t.clear(); self._vo_pos.clear(); self._vo_q.clear()
+        self._kept_t.clear()
         return [("calibrated", cal)] + self._drain_pending()
 
     def _drain_pending(self) -> list:
