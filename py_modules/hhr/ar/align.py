@@ -15,8 +15,8 @@ Contents:
 
 * ``fit_rigid``: weighted Kabsch/Umeyama point-set alignment with the
   reflection correction eq. 4.5 omits (the *SVD method*, ch. 4.2, 4.3.1).
-* ``estimate_time_offset``: the clock offset between the two streams from the
-  cross-correlation of their angular speeds (frame-independent).
+* ``estimate_time_offset``: a coarse search for the clock offset between the
+  two streams (the start for the joint solve, which refines it).
 * ``calibrate``: the *time series method* (ch. 4.3.2): hold-off sampling,
   SVD initialisation (eq. 4.11-4.13), then a robust nonlinear least squares
   over both transforms and the time offset with weighted SE(3) residuals.
@@ -268,67 +268,76 @@ def holdoff_select(pos, holdoff_m: float = 0.005) -> np.ndarray:
 
 # --------------------------------------------------------------------------- time offset
 
-def angular_speed(series: PoseSeries) -> tuple[np.ndarray, np.ndarray]:
-    """(midpoint times, |angular velocity| rad/s) from consecutive orientations.
+def _project_so3(M: np.ndarray) -> np.ndarray:
+    """The rotation nearest (Frobenius) to a 3x3 matrix: the chordal mean of summed rotations."""
+    U, _, Vt = np.linalg.svd(M)
+    return U @ np.diag([1.0, 1.0, np.sign(np.linalg.det(U @ Vt)) or 1.0]) @ Vt
 
-    The magnitude is the same for every frame rigidly attached to the head,
-    so the marker and the optical centre can be compared without knowing the
-    offset between them.
+
+def _init_fit(p_h, Rh, p_r, Rr, rounds: int = 3):
+    """SVD start (eq. 4.11-4.13) refined by alternation; returns (T_w, T_m, pos rms, rot rms).
+
+    Rh, Rr: (n, 3, 3) rotation matrices. The thesis starts from the SVD on
+    positions alone (marker at the optical centre) and ``T_ro = I``. Here the
+    marker offset is then averaged from ``P_r^-1 T_ho P_h`` and the SVD
+    redone on the optical centre seen through the marker, a few rounds, so
+    the start is already close.
     """
-    R = series.rot
-    ang = (R[:-1].inv() * R[1:]).magnitude()
-    dt = np.diff(series.t_s)
-    return 0.5 * (series.t_s[1:] + series.t_s[:-1]), ang / dt
+    T_w = fit_rigid(p_h, p_r).T
+    RrT = np.transpose(Rr, (0, 2, 1))
+    for _ in range(rounds):
+        R_w, t_w = T_w[:3, :3], T_w[:3, 3]
+        R_mi = RrT @ (R_w @ Rh)                       # T_ro_i = P_r^-1 T_ho P_h
+        t_mi = np.einsum("nij,nj->ni", RrT, p_h @ R_w.T + t_w - p_r)
+        R_m = _project_so3(R_mi.sum(axis=0))
+        T_m = make_T(R_m, t_mi.mean(axis=0))
+        p_opt = p_r + Rr @ T_m[:3, 3]                 # optical centre seen through the marker
+        fit = fit_rigid(p_h, p_opt)
+        T_w = fit.T
+    cos = np.clip((np.einsum("nij,ij->n", R_mi, R_m) - 1) / 2, -1, 1)   # trace(R_m^T R_mi)
+    rot_rms = float(np.sqrt(np.mean(np.arccos(cos) ** 2)))
+    return T_w, T_m, fit.rms, rot_rms
 
 
 def estimate_time_offset(vo: PoseSeries, mocap: PoseSeries, max_offset_s: float = 0.2,
-                         step_s: float = 0.001, smooth_s: float = 0.05) -> float:
-    """Headset stamp minus mocap stamp for the same instant, s, by angular-speed correlation.
+                         step_s: float = 0.02, pos_sigma_m: float = 0.001, rot_sigma_rad: float = 0.002,
+                         max_pairs: int = 100, max_gap_s: float = 0.05) -> float:
+    """Headset stamp minus mocap stamp for the same instant, s: a coarse 1-D search.
 
-    Both angular speeds are resampled on a common grid, smoothed with a
-    ``smooth_s`` moving average (differencing amplifies per-frame noise), and
-    the lag with the highest normalised correlation over ``±max_offset_s``
-    is refined with a parabola through its neighbours.
+    ``vo`` holds the headset poses to pair (already hold-off selected). For
+    each candidate offset on a ``step_s`` grid over ``±max_offset_s`` the
+    pairs at that offset get the alternating SVD start (``_init_fit``); the
+    offset whose start fits best (position and rotation RMS in sigma units)
+    wins, refined by a parabola through its neighbours. A wrong offset shows
+    as a misfit proportional to the head's speed (20 ms at 0.8 m/s is 16 mm),
+    so this brackets the truth well within the joint solve's reach, which
+    then refines it. At most ``max_pairs`` evenly spread pairs are used.
+    (Correlating the two streams' angular speeds, which are frame-independent,
+    was tried first: with 1 mrad noise its peak was off by up to 30 ms on
+    10 s walks and unusable on 1 s ones.)
     """
-    if len(vo) < 10 or len(mocap) < 10:
-        raise DegenerateError(f"time offset: need >= 10 poses per stream, got {len(vo)} and {len(mocap)}")
-    tv, wv = angular_speed(vo)
-    tm, wm = angular_speed(mocap)
-    dt = min(np.median(np.diff(vo.t_s)), np.median(np.diff(mocap.t_s)))
-    # compare on the VO window shrunk by the search range so every lag has mocap data
-    t0 = max(tv[0], tm[0] + max_offset_s)
-    t1 = min(tv[-1], tm[-1] + max_offset_s)
-    if t1 - t0 < 20 * dt:
-        raise DegenerateError("time offset: the streams overlap for too short a time")
-    grid = np.arange(t0, t1, dt)
-    k = max(1, int(round(smooth_s / dt)))
-    kern = np.ones(k) / k
-    a = np.convolve(np.interp(grid, tv, wv), kern, mode="same")
-    a = a - a.mean()
-    if np.std(a) < 1e-3:
-        raise DegenerateError("time offset: the headset does not rotate, nothing to correlate")
-    km = max(1, int(round(smooth_s / np.median(np.diff(tm)))))
-    wm_s = np.convolve(wm, np.ones(km) / km, mode="same")
-    na = np.linalg.norm(a)
+    interp = Interpolator(mocap, max_gap_s=max_gap_s)
+    sel = np.unique(np.linspace(0, len(vo) - 1, min(len(vo), max_pairs)).round().astype(int))
+    t = vo.t_s[sel]
+    ok = interp.valid(t - max_offset_s) & interp.valid(t + max_offset_s)
+    if np.count_nonzero(ok) < 10:
+        raise DegenerateError(f"time offset: only {np.count_nonzero(ok)} headset poses have mocap "
+                              f"within ±{max_offset_s} s; need 10")
+    t, p_h, Rh = t[ok], vo.pos[sel][ok], vo.rot[sel[ok]].as_matrix()
 
-    def score(lag):                          # mocap speed at the instant the headset stamped t
-        b = np.interp(grid - lag, tm, wm_s)
-        b = b - b.mean()
-        return (a @ b) / (na * np.linalg.norm(b) + 1e-12)
+    def cost(off):
+        p_r, R_r = interp(t - off)
+        _, _, e_p, e_r = _init_fit(p_h, Rh, p_r, R_r.as_matrix(), rounds=2)
+        return (e_p / pos_sigma_m) ** 2 + (e_r / rot_sigma_rad) ** 2
 
-    # coarse search over the whole range (5 ms, finer than the correlation peak's
-    # width of about smooth_s), then ``step_s`` around the best coarse lag
-    coarse = np.arange(-max_offset_s, max_offset_s + 1e-9, 0.005)
-    c = np.array([score(l) for l in coarse])
-    best = coarse[int(np.argmax(c))]
-    lags = np.arange(best - 0.006, best + 0.006 + step_s / 2, step_s)
-    sc = np.array([score(l) for l in lags])
-    j = int(np.argmax(sc))
+    lags = np.arange(-max_offset_s, max_offset_s + step_s / 2, step_s)
+    c = np.array([cost(l) for l in lags])
+    j = int(np.argmin(c))
     off = lags[j]
     if 0 < j < len(lags) - 1:
-        y0, y1, y2 = sc[j - 1], sc[j], sc[j + 1]
+        y0, y1, y2 = c[j - 1], c[j], c[j + 1]
         den = y0 - 2 * y1 + y2
-        if den < 0:
+        if den > 0:
             off += 0.5 * step_s * (y0 - y2) / den
     return float(off)
 
@@ -406,10 +415,6 @@ def _jr_inv(e: np.ndarray) -> np.ndarray:
     return np.eye(3) + 0.5 * S + c[:, None, None] * (S @ S)
 
 
-def _average_T(Rs: Rotation, ts: np.ndarray) -> np.ndarray:
-    return make_T(Rs.mean(), ts.mean(axis=0))
-
-
 def calibrate(vo: PoseSeries, mocap: PoseSeries, *, n_samples: int | None = None,
               holdoff_m: float = 0.005, pos_sigma_m: float = 0.001, rot_sigma_rad: float = 0.002,
               loss: str = "soft_l1", f_scale: float = 3.0, max_offset_s: float = 0.2,
@@ -421,12 +426,11 @@ def calibrate(vo: PoseSeries, mocap: PoseSeries, *, n_samples: int | None = None
     1. Pairs: headset poses at least ``holdoff_m`` apart (the first
        ``n_samples`` of them), each matched with the mocap pose interpolated
        at the same instant (headset stamp minus the time offset).
-    2. Time offset: from angular-speed correlation (``estimate_time_offset``)
-       unless ``time_offset_s`` is given.
+    2. Time offset: a coarse search (``estimate_time_offset``) unless
+       ``time_offset_s`` is given; refined with everything else in step 4.
     3. Initialisation: SVD on positions (eq. 4.11-4.13, marker assumed at
-       the optical centre), then the marker offset as the mean of
-       ``P_r^-1 T_ho P_h`` and the SVD redone on the corrected positions, a few
-       rounds (the thesis starts the marker offset at identity instead).
+       the optical centre), refined by alternation (``_init_fit``; the thesis
+       starts the marker offset at identity instead).
     4. Robust nonlinear least squares (``scipy.optimize.least_squares``,
        trust-region reflective) over 13 parameters: right-multiplied SE(3)
        increments of both transforms and the time offset. Residual of pair i:
@@ -476,9 +480,9 @@ def calibrate(vo: PoseSeries, mocap: PoseSeries, *, n_samples: int | None = None
     if time_offset_s is not None:
         dt0 = float(time_offset_s)
     elif estimate_offset:
-        win_vo = vo.window(t_h[0] - 1.0, t_h[-1] + 1.0)
-        win_mc = mocap.window(t_h[0] - 1.0 - max_offset_s, t_h[-1] + 1.0 + max_offset_s)
-        dt0 = estimate_time_offset(win_vo, win_mc, max_offset_s=max_offset_s)
+        dt0 = estimate_time_offset(PoseSeries(t_h, p_h, R_h.as_quat(scalar_first=True)), mocap,
+                                   max_offset_s=max_offset_s, pos_sigma_m=pos_sigma_m,
+                                   rot_sigma_rad=rot_sigma_rad, max_gap_s=max_gap_s)
     else:
         dt0 = 0.0
 
@@ -491,17 +495,7 @@ def calibrate(vo: PoseSeries, mocap: PoseSeries, *, n_samples: int | None = None
 
     # --- initialisation: SVD on positions (eq. 4.11-4.13), refined by alternation
     p_r, R_r = interp(t_h - dt0)
-    fit = fit_rigid(p_h, p_r)
-    T_w = fit.T
-    T_m = np.eye(4)
-    for _ in range(3):
-        R_w = Rotation.from_matrix(T_w[:3, :3])
-        # T_ro_i = P_r^-1 T_ho P_h
-        R_mi = R_r.inv() * R_w * R_h
-        t_mi = R_r.inv().apply(R_w.apply(p_h) + T_w[:3, 3] - p_r)
-        T_m = _average_T(R_mi, t_mi)
-        p_opt = p_r + R_r.apply(T_m[:3, 3])          # optical centre seen through the marker
-        T_w = fit_rigid(p_h, p_opt).T
+    T_w, T_m, _, _ = _init_fit(p_h, R_h.as_matrix(), p_r, R_r.as_matrix())
     T_w_init, T_m_init = T_w.copy(), T_m.copy()
 
     R_w0, t_w0 = T_w[:3, :3].copy(), T_w[:3, 3].copy()
