@@ -9,7 +9,8 @@ Frames and names (eq. 4.9, ``T_ho P_h = P_r T_ro``):
 
 Transforms are 4x4 homogeneous matrices ``T_a_b`` mapping b coordinates to a;
 series of poses are ``PoseSeries`` (times in s, positions (N, 3) m, unit
-quaternions (N, 4) w, x, y, z). Rotations use ``scipy.spatial.transform``.
+quaternions (N, 4) w, x, y, z). The solver works on plain rotation matrices
+(scipy's ``Rotation`` costs about 1 ms a call, too much inside a 50 ms solve).
 
 Contents:
 
@@ -73,6 +74,15 @@ def pos_quat_from_T(T: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """(pos (3,), quat w,x,y,z (4,) with w >= 0) of a 4x4 transform."""
     q = Rotation.from_matrix(T[:3, :3]).as_quat(scalar_first=True)
     return T[:3, 3].copy(), q if q[0] >= 0 else -q
+
+
+def quat_to_matrix(q: np.ndarray) -> np.ndarray:
+    """Unit quaternions (N, 4) w, x, y, z -> rotation matrices (N, 3, 3)."""
+    w, x, y, z = np.moveaxis(np.asarray(q, float), -1, 0)
+    return np.stack([
+        np.stack([1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)], -1),
+        np.stack([2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)], -1),
+        np.stack([2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)], -1)], -2)
 
 
 def transform_error(T_est: np.ndarray, T_true: np.ndarray) -> tuple[float, float]:
@@ -197,6 +207,11 @@ class PoseSeries:
     def rot(self) -> Rotation:
         return Rotation.from_quat(self.quat, scalar_first=True)
 
+    @property
+    def R(self) -> np.ndarray:
+        """Rotation matrices (N, 3, 3) (plain numpy: scipy's Rotation costs ~1 ms a call)."""
+        return quat_to_matrix(self.quat)
+
     def select(self, idx) -> "PoseSeries":
         return PoseSeries(self.t_s[idx], self.pos[idx], self.quat[idx])
 
@@ -219,30 +234,36 @@ class Interpolator:
         if len(series) < 2:
             raise DegenerateError(f"need at least 2 poses to interpolate, got {len(series)}")
         self.s = series
-        self.R = series.rot
+        self.R = series.R
         self.dt = np.diff(series.t_s)
-        self.seg_rv = (self.R[:-1].inv() * self.R[1:]).as_rotvec()
+        self.seg_rv = _log_so3(np.transpose(self.R[:-1], (0, 2, 1)) @ self.R[1:])
         self.max_gap_s = max_gap_s
+
+    def _index(self, t):
+        return np.clip(np.searchsorted(self.s.t_s, t, side="right") - 1, 0, len(self.dt) - 1)
 
     def valid(self, t) -> np.ndarray:
         t = np.asarray(t, float)
-        i = np.clip(np.searchsorted(self.s.t_s, t, side="right") - 1, 0, len(self.dt) - 1)
+        i = self._index(t)
         return (t >= self.s.t_s[0]) & (t <= self.s.t_s[-1]) & (self.dt[i] <= self.max_gap_s)
 
-    def rates(self, t) -> tuple[np.ndarray, np.ndarray]:
-        """(velocity (N,3) m/s in the world, angular velocity (N,3) rad/s in the body) at t."""
+    def __call__(self, t) -> tuple[np.ndarray, np.ndarray]:
+        """(positions (N, 3), rotation matrices (N, 3, 3)) at times t."""
         t = np.asarray(t, float)
-        i = np.clip(np.searchsorted(self.s.t_s, t, side="right") - 1, 0, len(self.dt) - 1)
-        v = (self.s.pos[i + 1] - self.s.pos[i]) / self.dt[i][:, None]
-        return v, self.seg_rv[i] / self.dt[i][:, None]
-
-    def __call__(self, t) -> tuple[np.ndarray, Rotation]:
-        t = np.asarray(t, float)
-        i = np.clip(np.searchsorted(self.s.t_s, t, side="right") - 1, 0, len(self.dt) - 1)
+        i = self._index(t)
         u = np.clip((t - self.s.t_s[i]) / self.dt[i], 0.0, 1.0)
         pos = self.s.pos[i] + u[:, None] * (self.s.pos[i + 1] - self.s.pos[i])
-        rot = self.R[i] * Rotation.from_rotvec(u[:, None] * self.seg_rv[i])
-        return pos, rot
+        return pos, self.R[i] @ _exp_so3(u[:, None] * self.seg_rv[i])
+
+    def with_rates(self, t):
+        """As ``__call__`` plus velocity (N, 3) m/s (world) and angular velocity (N, 3) rad/s (body)."""
+        t = np.asarray(t, float)
+        i = self._index(t)
+        u = np.clip((t - self.s.t_s[i]) / self.dt[i], 0.0, 1.0)
+        dp = self.s.pos[i + 1] - self.s.pos[i]
+        pos = self.s.pos[i] + u[:, None] * dp
+        R = self.R[i] @ _exp_so3(u[:, None] * self.seg_rv[i])
+        return pos, R, dp / self.dt[i][:, None], self.seg_rv[i] / self.dt[i][:, None]
 
 
 def holdoff_select(pos, holdoff_m: float = 0.005) -> np.ndarray:
@@ -301,7 +322,8 @@ def _init_fit(p_h, Rh, p_r, Rr, rounds: int = 3):
 
 def estimate_time_offset(vo: PoseSeries, mocap: PoseSeries, max_offset_s: float = 0.2,
                          step_s: float = 0.02, pos_sigma_m: float = 0.001, rot_sigma_rad: float = 0.002,
-                         max_pairs: int = 100, max_gap_s: float = 0.05) -> float:
+                         max_pairs: int = 100, max_gap_s: float = 0.05,
+                         interp: "Interpolator | None" = None) -> float:
     """Headset stamp minus mocap stamp for the same instant, s: a coarse 1-D search.
 
     ``vo`` holds the headset poses to pair (already hold-off selected). For
@@ -316,18 +338,18 @@ def estimate_time_offset(vo: PoseSeries, mocap: PoseSeries, max_offset_s: float 
     was tried first: with 1 mrad noise its peak was off by up to 30 ms on
     10 s walks and unusable on 1 s ones.)
     """
-    interp = Interpolator(mocap, max_gap_s=max_gap_s)
+    interp = interp or Interpolator(mocap, max_gap_s=max_gap_s)
     sel = np.unique(np.linspace(0, len(vo) - 1, min(len(vo), max_pairs)).round().astype(int))
     t = vo.t_s[sel]
     ok = interp.valid(t - max_offset_s) & interp.valid(t + max_offset_s)
     if np.count_nonzero(ok) < 10:
         raise DegenerateError(f"time offset: only {np.count_nonzero(ok)} headset poses have mocap "
                               f"within ±{max_offset_s} s; need 10")
-    t, p_h, Rh = t[ok], vo.pos[sel][ok], vo.rot[sel[ok]].as_matrix()
+    t, p_h, Rh = t[ok], vo.pos[sel][ok], quat_to_matrix(vo.quat[sel][ok])
 
     def cost(off):
         p_r, R_r = interp(t - off)
-        _, _, e_p, e_r = _init_fit(p_h, Rh, p_r, R_r.as_matrix(), rounds=2)
+        _, _, e_p, e_r = _init_fit(p_h, Rh, p_r, R_r, rounds=2)
         return (e_p / pos_sigma_m) ** 2 + (e_r / rot_sigma_rad) ** 2
 
     lags = np.arange(-max_offset_s, max_offset_s + step_s / 2, step_s)
@@ -361,11 +383,12 @@ class Calibration:
     solve_s: float               # wall time of the solve (informational; not for tests)
     T_world_init: np.ndarray = dataclasses.field(repr=False, default=None)
     T_marker_init: np.ndarray = dataclasses.field(repr=False, default=None)
+    pair_t_s: np.ndarray = dataclasses.field(repr=False, default=None)   # headset stamps of the pairs
 
 
-def _rot_spread(R: Rotation) -> np.ndarray:
-    """Principal spreads (rad, descending) of a set of orientations about their mean."""
-    rv = (R.mean().inv() * R).as_rotvec()
+def _rot_spread(R: np.ndarray) -> np.ndarray:
+    """Principal spreads (rad, descending) of orientations (N, 3, 3) about their chordal mean."""
+    rv = _log_so3(_project_so3(R.sum(axis=0)).T @ R)
     ev = np.linalg.eigvalsh(np.cov(rv.T)) if len(rv) > 2 else np.zeros(3)
     return np.sqrt(np.clip(ev[::-1], 0, None))
 
@@ -453,8 +476,6 @@ def calibrate(vo: PoseSeries, mocap: PoseSeries, *, n_samples: int | None = None
     if len(vo) < min_samples or len(mocap) < 2:
         raise DegenerateError(f"need at least {min_samples} headset poses and 2 mocap poses, "
                               f"got {len(vo)} and {len(mocap)}")
-    interp = Interpolator(mocap, max_gap_s=max_gap_s)
-
     # pairs by hold-off on the headset's own positions (independent of the unknowns)
     idx = holdoff_select(vo.pos, holdoff_m)
     # only pairs whose mocap match exists for any offset in the search range
@@ -468,7 +489,9 @@ def calibrate(vo: PoseSeries, mocap: PoseSeries, *, n_samples: int | None = None
                               f"(need {min_samples}): walk further while calibrating")
     t_h = vo.t_s[idx]
     p_h = vo.pos[idx]
-    R_h = vo.rot[idx]
+    R_h = quat_to_matrix(vo.quat[idx])
+    margin = (max_offset_s if time_offset_s is None else abs(time_offset_s)) + 0.1
+    interp = Interpolator(mocap.window(t_h[0] - margin, t_h[-1] + margin), max_gap_s=max_gap_s)
 
     spread = _rot_spread(R_h)
     if spread[1] < min_rot_spread_rad:
@@ -480,9 +503,9 @@ def calibrate(vo: PoseSeries, mocap: PoseSeries, *, n_samples: int | None = None
     if time_offset_s is not None:
         dt0 = float(time_offset_s)
     elif estimate_offset:
-        dt0 = estimate_time_offset(PoseSeries(t_h, p_h, R_h.as_quat(scalar_first=True)), mocap,
+        dt0 = estimate_time_offset(PoseSeries(t_h, p_h, vo.quat[idx]), mocap,
                                    max_offset_s=max_offset_s, pos_sigma_m=pos_sigma_m,
-                                   rot_sigma_rad=rot_sigma_rad, max_gap_s=max_gap_s)
+                                   rot_sigma_rad=rot_sigma_rad, max_gap_s=max_gap_s, interp=interp)
     else:
         dt0 = 0.0
 
@@ -495,32 +518,22 @@ def calibrate(vo: PoseSeries, mocap: PoseSeries, *, n_samples: int | None = None
 
     # --- initialisation: SVD on positions (eq. 4.11-4.13), refined by alternation
     p_r, R_r = interp(t_h - dt0)
-    T_w, T_m, _, _ = _init_fit(p_h, R_h.as_matrix(), p_r, R_r.as_matrix())
+    T_w, T_m, _, _ = _init_fit(p_h, R_h, p_r, R_r)
     T_w_init, T_m_init = T_w.copy(), T_m.copy()
 
     R_w0, t_w0 = T_w[:3, :3].copy(), T_w[:3, 3].copy()
     R_m0, t_m0 = T_m[:3, :3].copy(), T_m[:3, 3].copy()
-    Rh = R_h.as_matrix()                             # (n, 3, 3)
+    Rh = R_h                                         # (n, 3, 3)
     RhT = np.transpose(Rh, (0, 2, 1))
-    Rmc = interp.R.as_matrix()
-    mc_t, mc_pos, seg_rv, seg_dt = mocap.t_s, mocap.pos, interp.seg_rv, interp.dt
 
     def unpack(x):
         R_w = R_w0 @ _exp_so3(x[0:3])
         R_m = R_m0 @ _exp_so3(x[6:9])
         return R_w, t_w0 + x[3:6], R_m, t_m0 + x[9:12], dt0 + x[12] * 1e-3   # offset step in ms
 
-    def mocap_at(tq):
-        i = np.clip(np.searchsorted(mc_t, tq, side="right") - 1, 0, len(seg_dt) - 1)
-        u = np.clip((tq - mc_t[i]) / seg_dt[i], 0.0, 1.0)
-        pr = mc_pos[i] + u[:, None] * (mc_pos[i + 1] - mc_pos[i])
-        Rr = Rmc[i] @ _exp_so3(u[:, None] * seg_rv[i])
-        v = (mc_pos[i + 1] - mc_pos[i]) / seg_dt[i][:, None]
-        return pr, Rr, v, seg_rv[i] / seg_dt[i][:, None]
-
     def parts(x):
         R_w, t_w, R_m, t_m, dt = unpack(x)
-        pr, Rr, v, w_b = mocap_at(t_h - dt)
+        pr, Rr, v, w_b = interp.with_rates(t_h - dt)
         Ra = R_w @ Rh                                # optical via the headset: T_ho P_h
         pa = p_h @ R_w.T + t_w
         Rb = Rr @ R_m                                # optical via the marker: P_r T_ro
@@ -593,7 +606,7 @@ def calibrate(vo: PoseSeries, mocap: PoseSeries, *, n_samples: int | None = None
         residual_rot_rad=float(np.sqrt(np.mean(np.sum(e_rot[inl] ** 2, axis=1)))),
         inlier_fraction=float(np.mean(inl)), t_first_s=float(t_h[0]), t_last_s=float(t_h[-1]),
         std=std, nfev=int(sol.nfev), solve_s=time.perf_counter() - t_start,
-        T_world_init=T_w_init, T_marker_init=T_m_init)
+        T_world_init=T_w_init, T_marker_init=T_m_init, pair_t_s=t_h)
 
 
 # --------------------------------------------------------------------------- online
