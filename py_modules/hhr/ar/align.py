@@ -634,22 +634,23 @@ class WorldOffsetFilter:
             raise AlignmentError(f"filter coefficient f = {f}: expected 0 < f <= 1")
         self.f = f
         self.m = None if T0 is None else T0[:3, 3].copy()
-        self.R = None if T0 is None else Rotation.from_matrix(T0[:3, :3])
+        self.R = None if T0 is None else T0[:3, :3].copy()
         self.n = 0
 
     def reset(self, T0: np.ndarray):
         self.m = T0[:3, 3].copy()
-        self.R = Rotation.from_matrix(T0[:3, :3])
+        self.R = T0[:3, :3].copy()
 
     def update(self, T_meas: np.ndarray) -> np.ndarray:
-        m = T_meas[:3, 3]
-        R = Rotation.from_matrix(T_meas[:3, :3])
+        m, R = T_meas[:3, 3], T_meas[:3, :3]
         self.n += 1
         if self.m is None:
-            self.m, self.R = m.copy(), R
+            self.m, self.R = m.copy(), R.copy()
         else:
-            self.m = (1 - self.f) * self.m + self.f * m                             # eq. 4.18
-            self.R = self.R * Rotation.from_rotvec(self.f * (self.R.inv() * R).as_rotvec())  # eq. 4.19
+            self.m = (1 - self.f) * self.m + self.f * m                                  # eq. 4.18
+            # slerp(Q_hat, Q, f) = Q_hat exp(f log(Q_hat^-1 Q)), the short way round   # eq. 4.19
+            step = _log_so3((self.R.T @ R)[None])[0]
+            self.R = _project_so3(self.R @ _exp_so3(self.f * step))   # re-orthonormalised
         return self.T
 
     @property
@@ -806,13 +807,13 @@ class OnlineAligner:
                 t0, t1 = self._mc_t[i], self._mc_t[i + 1]
                 u = (t_m - t0) / (t1 - t0)
                 p_r = self._mc_pos[i] + u * (self._mc_pos[i + 1] - self._mc_pos[i])
-                R0 = Rotation.from_quat(self._mc_q[i], scalar_first=True)
-                R1 = Rotation.from_quat(self._mc_q[i + 1], scalar_first=True)
-                R_r = R0 * Rotation.from_rotvec(u * (R0.inv() * R1).as_rotvec())
+                R0, R1 = quat_to_matrix(np.array([self._mc_q[i], self._mc_q[i + 1]]))
+                R_r = R0 @ _exp_so3(u * _log_so3((R0.T @ R1)[None])[0])
             else:
                 p_r = self._mc_pos[i]
-                R_r = Rotation.from_quat(self._mc_q[i], scalar_first=True)
-            T_meas = world_offset(T_from_pos_quat(pos, quat), make_T(R_r, p_r), self.T_marker)
+                R_r = quat_to_matrix(self._mc_q[i])
+            P_h = make_T(quat_to_matrix(quat), pos)
+            T_meas = world_offset(P_h, make_T(R_r, p_r), self.T_marker)
             T_hat = self.filter.update(T_meas)
             self.status = STATUS_ALIGNED
             self.counters["online_updates"] += 1
