@@ -9,8 +9,11 @@ offset), prints one JSON line per method with the median over the walks of
   truth at the middle of the calibration window (the world drifts),
 * marker_pos_mm / marker_rot_mrad: error of T_marker_optical,
 * offset_ms: |estimated - true| clock offset (hhr only: OpenCV has none),
-* solve_ms: wall time of the solve (hhr: offset search + init + least squares;
-  OpenCV: the calibrateRobotWorldHandEye call).
+* solve_ms: CPU time of the solving thread (hhr: offset search + init + least
+  squares; OpenCV: the calibrateRobotWorldHandEye call, OpenCV and BLAS held to
+  one thread). CPU time, because the benchmark machine is shared: under a load
+  of 6 on 2 cores wall times were 3-5x the CPU times, for both libraries alike.
+  The median wall times are printed on stderr.
 
 OpenCV gets exactly the pose pairs hhr used, matched at hhr's estimated clock
 offset (it cannot estimate one; with the raw stamps its errors are tens of mm,
@@ -34,6 +37,7 @@ from hhr.ar.align import Interpolator, calibrate, inv_T, make_T, transform_error
 from hhr.ar.settings import DEFAULT_CONFIG, AlignmentConfig  # noqa: E402
 from hhr.ar.sim import simulate  # noqa: E402
 
+cv2.setNumThreads(1)
 METHODS = {"shah": cv2.CALIB_ROBOT_WORLD_HAND_EYE_SHAH, "li": cv2.CALIB_ROBOT_WORLD_HAND_EYE_LI}
 
 
@@ -47,14 +51,14 @@ def opencv_solve(vo, mocap, pair_t, offset_s, method):
     # gripper = marker
     A = [inv_T(make_T(Rh[i], vo.pos[idx[i]])) for i in range(len(idx))]      # cTw = P_h^-1
     B = [inv_T(make_T(Rr[i], pr[i])) for i in range(len(idx))]                # gTb = P_r^-1
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.thread_time()
     R_bw, t_bw, R_gc, t_gc = cv2.calibrateRobotWorldHandEye(
         [a[:3, :3] for a in A], [a[:3, 3].reshape(3, 1) for a in A],
         [b[:3, :3] for b in B], [b[:3, 3].reshape(3, 1) for b in B], method=method)
-    dt = time.perf_counter() - t0
+    dt, cpu = time.perf_counter() - t0, time.thread_time() - c0
     T_world = inv_T(make_T(R_bw, t_bw.ravel()))        # wTb = T_hw_mw -> T_mw_hw
     T_marker = inv_T(make_T(R_gc, t_gc.ravel()))       # cTg = T_opt_marker -> T_marker_opt
-    return T_world, T_marker, dt
+    return T_world, T_marker, cpu, dt
 
 
 def main(argv=None) -> int:
@@ -84,12 +88,14 @@ def main(argv=None) -> int:
             T_true_w, T_true_m = rec.walk.T_mw_hw(t_mid), rec.walk.T_marker_opt
             rows["hhr", n].append((*transform_error(cal.T_world, T_true_w),
                                    *transform_error(cal.T_marker, T_true_m),
-                                   abs(cal.time_offset_s - walk.time_offset_s), cal.solve_s))
+                                   abs(cal.time_offset_s - walk.time_offset_s), cal.solve_cpu_s,
+                                   cal.solve_s))
             off = 0.0 if args.raw else cal.time_offset_s
             for name, m in METHODS.items():
-                Tw, Tm, dt = opencv_solve(rec.vo, rec.mocap, cal.pair_t_s, off, m)
+                Tw, Tm, cpu, dt = opencv_solve(rec.vo, rec.mocap, cal.pair_t_s, off, m)
                 rows[name, n].append((*transform_error(Tw, T_true_w), *transform_error(Tm, T_true_m),
-                                      float("nan"), dt))
+                                      float("nan"), cpu, dt))
+    walls = []
     for n in counts:
         for m in ("hhr", *METHODS):
             med = np.median(np.array(rows[m, n]), axis=0)
@@ -100,9 +106,11 @@ def main(argv=None) -> int:
                 line["offset_ms"] = round(med[4] * 1e3, 3)
             line["solve_ms"] = round(med[5] * 1e3, 1)
             print(json.dumps(line), flush=True)
+            walls.append(f"{m}@{n} {med[6] * 1e3:.0f}")
     print(f"medians over {args.walks} walks (seeds {args.seed}..{args.seed + args.walks - 1}); "
           f"OpenCV {cv2.__version__} given hhr's pairs at "
-          f"{'the raw stamps' if args.raw else 'hhr-estimated offset'}", file=sys.stderr)
+          f"{'the raw stamps' if args.raw else 'hhr-estimated offset'}; median wall ms: "
+          + ", ".join(walls), file=sys.stderr)
     return 0
 
 

@@ -381,6 +381,7 @@ class Calibration:
     std: np.ndarray              # 1-sigma of (world rot 3, world pos 3, marker rot 3, marker pos 3, offset s)
     nfev: int
     solve_s: float               # wall time of the solve (informational; not for tests)
+    solve_cpu_s: float           # CPU time of the calling thread during the solve
     T_world_init: np.ndarray = dataclasses.field(repr=False, default=None)
     T_marker_init: np.ndarray = dataclasses.field(repr=False, default=None)
     pair_t_s: np.ndarray = dataclasses.field(repr=False, default=None)   # headset stamps of the pairs
@@ -470,7 +471,7 @@ def calibrate(vo: PoseSeries, mocap: PoseSeries, *, n_samples: int | None = None
     too few pairs, positions on a line, or orientations that vary about one
     axis only (the marker offset along that axis is then unobservable).
     """
-    t_start = time.perf_counter()
+    t_start, cpu_start = time.perf_counter(), time.thread_time()
     if loss not in ROBUST_LOSSES:
         raise AlignmentError(f"loss {loss!r}: expected one of {', '.join(ROBUST_LOSSES)}")
     if len(vo) < min_samples or len(mocap) < 2:
@@ -606,6 +607,7 @@ def calibrate(vo: PoseSeries, mocap: PoseSeries, *, n_samples: int | None = None
         residual_rot_rad=float(np.sqrt(np.mean(np.sum(e_rot[inl] ** 2, axis=1)))),
         inlier_fraction=float(np.mean(inl)), t_first_s=float(t_h[0]), t_last_s=float(t_h[-1]),
         std=std, nfev=int(sol.nfev), solve_s=time.perf_counter() - t_start,
+        solve_cpu_s=time.thread_time() - cpu_start,
         T_world_init=T_w_init, T_marker_init=T_m_init, pair_t_s=t_h)
 
 
