@@ -78,7 +78,7 @@ def test_rig_calibrates_tracks_and_logs(lcm_url, tmp_path):
     # let hhr-align subscribe before the walk starts (it would calibrate later otherwise)
     listener.spin_until(lambda: False, guard_s=2.0)
     sim = start([program("hhr-sim-headset"), "--config", "config/alignment.toml",
-                 "--speed", "4", "--duration", "16"], lcm_url)
+                 "--speed", "3", "--duration", "16"], lcm_url)
     assert listener.spin_until(lambda: sim.poll() is not None), "hhr-sim-headset did not finish"
     listener.spin_until(lambda: False, guard_s=1.0)
     rc_sim, err_sim = stop(sim)

@@ -482,17 +482,17 @@ def calibrate(vo: PoseSeries, mocap: PoseSeries, *, n_samples: int | None = None
     # only pairs whose mocap match exists for any offset in the search range
     lo, hi = (mocap.t_s[0] + max_offset_s, mocap.t_s[-1] - max_offset_s) if time_offset_s is None \
         else (mocap.t_s[0] + time_offset_s, mocap.t_s[-1] + time_offset_s)
-    idx = idx[(vo.t_s[idx] >= lo) & (vo.t_s[idx] <= hi)]
-    if n_samples is not None:
-        idx = idx[:n_samples]
+    idx_all = idx[(vo.t_s[idx] >= lo) & (vo.t_s[idx] <= hi)]
+    idx = idx_all if n_samples is None else idx_all[:n_samples]
     if len(idx) < min_samples:
         raise DegenerateError(f"only {len(idx)} pose pairs after the {holdoff_m * 1000:g} mm hold-off "
                               f"(need {min_samples}): walk further while calibrating")
     t_h = vo.t_s[idx]
     p_h = vo.pos[idx]
     R_h = quat_to_matrix(vo.quat[idx])
+    cand = idx_all[:2 * len(idx)]                      # pairs that may fill in for unmatched ones
     margin = (max_offset_s if time_offset_s is None else abs(time_offset_s)) + 0.1
-    interp = Interpolator(mocap.window(t_h[0] - margin, t_h[-1] + margin), max_gap_s=max_gap_s)
+    interp = Interpolator(mocap.window(t_h[0] - margin, vo.t_s[cand[-1]] + margin), max_gap_s=max_gap_s)
 
     spread = _rot_spread(R_h)
     if spread[1] < min_rot_spread_rad:
@@ -510,11 +510,14 @@ def calibrate(vo: PoseSeries, mocap: PoseSeries, *, n_samples: int | None = None
     else:
         dt0 = 0.0
 
-    ok = interp.valid(t_h - dt0)
-    if np.count_nonzero(ok) < min_samples:
-        raise DegenerateError(f"only {np.count_nonzero(ok)} pairs have a mocap pose at the same instant "
+    # the first n pairs with a mocap pose at the same instant (tracking gaps and lost
+    # messages drop pairs; the following ones fill in)
+    ok = interp.valid(vo.t_s[cand] - dt0)
+    idx = cand[ok][:len(idx)]
+    if len(idx) < min_samples:
+        raise DegenerateError(f"only {len(idx)} pairs have a mocap pose at the same instant "
                               f"(tracking gaps?); need {min_samples}")
-    t_h, p_h, R_h = t_h[ok], p_h[ok], R_h[ok]
+    t_h, p_h, R_h = vo.t_s[idx], vo.pos[idx], quat_to_matrix(vo.quat[idx])
     n = len(t_h)
 
     # --- initialisation: SVD on positions (eq. 4.11-4.13), refined by alternation

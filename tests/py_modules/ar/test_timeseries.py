@@ -154,3 +154,17 @@ def test_pose_series_rejects_bad_quaternions():
         PoseSeries([0, 1], [[0, 0, 0]] * 2, [[1, 0, 0, 0], [0.5, 0, 0, 0]])
     with pytest.raises(AlignmentError, match="NaN"):
         PoseSeries([0, 1], [[0, 0, np.nan]] * 2, [[1, 0, 0, 0]] * 2)
+
+
+def test_mocap_gaps_drop_pairs_and_later_ones_fill_in():
+    rec = simulate(12.0, seed=2)
+    t = rec.mocap.t_s
+    keep = ~(((t > 3.0) & (t < 3.3)) | ((t > 5.0) & (t < 5.2)))      # two tracking gaps
+    mc = rec.mocap.select(keep)
+    dut = calibrate(rec.vo, mc, n_samples=400)
+    assert dut.n_samples == 400
+    # no pair inside a gap: every pair's instant is bracketed by mocap at most 50 ms apart
+    inst = dut.pair_t_s - dut.time_offset_s
+    assert not np.any((inst > 3.0) & (inst < 3.3)) and not np.any((inst > 5.0) & (inst < 5.2))
+    e = errors(dut, rec)
+    assert e[0] < 1e-3 and e[2] < 1e-3
