@@ -375,7 +375,7 @@ class Calibration:
     n_samples: int               # pose pairs used
     residual_pos_m: float        # RMS position residual over the inliers, m
     residual_rot_rad: float      # RMS rotation residual over the inliers, rad
-    inlier_fraction: float       # pairs whose residual is within the robust scale
+    inlier_fraction: float       # pairs whose residuals are within 3 robust scales
     t_first_s: float             # headset time of the first and last pair
     t_last_s: float
     std: np.ndarray              # 1-sigma of (world rot 3, world pos 3, marker rot 3, marker pos 3, offset s)
@@ -519,6 +519,7 @@ def calibrate(vo: PoseSeries, mocap: PoseSeries, *, n_samples: int | None = None
                               f"(tracking gaps?); need {min_samples}")
     t_h, p_h, R_h = vo.t_s[idx], vo.pos[idx], quat_to_matrix(vo.quat[idx])
     n = len(t_h)
+    solve_dt = time_offset_s is None and estimate_offset
 
     # --- initialisation: SVD on positions (eq. 4.11-4.13), refined by alternation
     p_r, R_r = interp(t_h - dt0)
@@ -533,7 +534,8 @@ def calibrate(vo: PoseSeries, mocap: PoseSeries, *, n_samples: int | None = None
     def unpack(x):
         R_w = R_w0 @ _exp_so3(x[0:3])
         R_m = R_m0 @ _exp_so3(x[6:9])
-        return R_w, t_w0 + x[3:6], R_m, t_m0 + x[9:12], dt0 + x[12] * 1e-3   # offset step in ms
+        dt = dt0 + x[12] * 1e-3 if solve_dt else dt0                        # offset step in ms
+        return R_w, t_w0 + x[3:6], R_m, t_m0 + x[9:12], dt
 
     def parts(x):
         R_w, t_w, R_m, t_m, dt = unpack(x)
@@ -556,7 +558,7 @@ def calibrate(vo: PoseSeries, mocap: PoseSeries, *, n_samples: int | None = None
         R_w, R_m, Rr, v, w_b, rtm, e_pos, e_rot = parts(x)
         Jr_inv = _jr_inv(e_rot)
         Jl_inv = np.transpose(Jr_inv, (0, 2, 1))     # J_l^-1(e) = J_r^-1(e)^T on SO(3)
-        J = np.zeros((2, n, 3, 13))
+        J = np.zeros((2, n, 3, 13))  # the offset column is dropped below when it is given
         # position rows: e_p = Rr t_m + pr - R_w p_h - t_w
         J[0, :, :, 0:3] = R_w @ _skew(p_h)
         J[0, :, :, 3:6] = -np.eye(3)
@@ -569,21 +571,15 @@ def calibrate(vo: PoseSeries, mocap: PoseSeries, *, n_samples: int | None = None
         J[1, :, :, 12] = -np.einsum("nij,nj->ni", Jr_inv, w_b @ R_m) * 1e-3
         J[0] /= pos_sigma_m
         J[1] /= rot_sigma_rad
-        return J.reshape(6 * n, 13)
+        J = J.reshape(6 * n, 13)
+        return J if solve_dt else J[:, :12]
 
-    x0 = np.zeros(13)
-    if time_offset_s is not None or not estimate_offset:
-        # fixed offset: a zero-width variable would break the solver; freeze it via bounds
-        lb = np.full(13, -np.inf)
-        ub = np.full(13, np.inf)
-        lb[12], ub[12] = -1e-9, 1e-9
-        bounds = (lb, ub)
-    else:
-        lim = max_offset_s * 1e3
-        lb = np.full(13, -np.inf)
-        ub = np.full(13, np.inf)
-        lb[12], ub[12] = -lim - dt0 * 1e3, lim - dt0 * 1e3
-        bounds = (lb, ub)
+    n_par = 13 if solve_dt else 12
+    x0 = np.zeros(n_par)
+    lb, ub = np.full(n_par, -np.inf), np.full(n_par, np.inf)
+    if solve_dt:                                     # keep the offset inside the search range
+        lb[12], ub[12] = (-max_offset_s - dt0) * 1e3, (max_offset_s - dt0) * 1e3
+    bounds = (lb, ub)
     sol = least_squares(residuals, x0, jac=jacobian, loss=loss, f_scale=f_scale, bounds=bounds,
                         method="trf", x_scale="jac", xtol=1e-10, ftol=1e-10, max_nfev=200)
     R_w, t_w, R_m, t_m, dt = unpack(sol.x)
@@ -595,14 +591,14 @@ def calibrate(vo: PoseSeries, mocap: PoseSeries, *, n_samples: int | None = None
     e_rot = r[1] * rot_sigma_rad
     # covariance from the Jacobian at the solution (Gauss-Newton), in parameter units
     J = sol.jac
-    dof = max(1, 6 * n - 13)
+    dof = max(1, 6 * n - n_par)
     s2 = float(np.sum(sol.fun[np.tile(np.repeat(inl, 3), 2)] ** 2)) / dof
+    std = np.zeros(13)
     try:
-        cov = np.linalg.inv(J.T @ J) * s2
-        std = np.sqrt(np.clip(np.diag(cov), 0, None))
-        std[12] *= 1e-3
+        std[:n_par] = np.sqrt(np.clip(np.diag(np.linalg.inv(J.T @ J) * s2), 0, None))
     except np.linalg.LinAlgError:
-        std = np.full(13, np.inf)
+        std[:] = np.inf
+    std[12] *= 1e-3                                  # ms -> s (0 when the offset was given)
     return Calibration(
         T_world=make_T(R_w, t_w), T_marker=make_T(R_m, t_m), time_offset_s=float(dt),
         n_samples=n,
