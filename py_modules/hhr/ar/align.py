@@ -674,7 +674,9 @@ class AlignerParams:
     max_offset_s: float = 0.2
     max_gap_s: float = 0.05
     min_rot_spread_rad: float = 0.01
-    buffer_s: float = 5.0
+    buffer_s: float = 5.0           # mocap history kept while tracking
+    collect_window_s: float = 120.0  # while collecting, forget poses older than this (a user who
+    #                                  stood still for minutes starts a fresh walk)
     # a marker offset (and time offset) known from an earlier calibration: skip the walk
     known_marker_pos: tuple[float, float, float] | None = None
     known_marker_quat: tuple[float, float, float, float] | None = None
@@ -737,9 +739,14 @@ class OnlineAligner:
         quat = np.asarray(quat, float)
         if self.T_marker is not None:
             self._pending.append((t_s, pos, quat))
+            while self._pending[0][0] < t_s - self.p.buffer_s:   # mocap stopped: do not pile up
+                self._pending.popleft()
+                self.counters["vo_no_mocap"] += 1
             return self._drain_pending()
         if self._vo_t and t_s <= self._vo_t[-1]:
             return []
+        if self._vo_t and t_s - self._vo_t[0] > self.p.collect_window_s:
+            self._forget_before(t_s - self.p.collect_window_s)
         self._vo_t.append(t_s)
         self._vo_pos.append(pos)
         self._vo_q.append(quat)
@@ -749,6 +756,15 @@ class OnlineAligner:
             self._n_kept += 1
             self.counters["pairs_collected"] = self._n_kept
         return self._maybe_calibrate()
+
+    def _forget_before(self, t0: float):
+        i = bisect.bisect_left(self._vo_t, t0)
+        del self._vo_t[:i], self._vo_pos[:i], self._vo_q[:i]
+        k = bisect.bisect_left(self._kept_t, t0)
+        del self._kept_t[:k]
+        self._n_kept = len(self._kept_t)
+        j = max(0, min(bisect.bisect_left(self._mc_t, t0 - self.p.max_offset_s - 1.0), len(self._mc_t) - 2))
+        del self._mc_t[:j], self._mc_pos[:j], self._mc_q[:j]
 
     def _maybe_calibrate(self) -> list:
         if self._n_kept < self.p.n_samples or not self._mc_t:

@@ -32,7 +32,7 @@ class AlignSection(AlignerParams):
         if not 0 < self.filter_f <= 1:
             raise ValueError(f"filter_f must be in (0, 1], got {self.filter_f}")
         for name in ("pos_sigma_m", "rot_sigma_rad", "f_scale", "max_offset_s", "max_gap_s",
-                     "buffer_s", "publish_hz"):
+                     "buffer_s", "collect_window_s", "publish_hz"):
             if getattr(self, name) <= 0:
                 raise ValueError(f"{name} must be > 0, got {getattr(self, name)}")
         if self.loss not in ROBUST_LOSSES:

@@ -5,7 +5,6 @@ import json
 
 import lcm
 import numpy as np
-import pytest
 from scipy.spatial.transform import Rotation
 
 import hhr.msgs as msgs

@@ -129,3 +129,19 @@ def test_aligner_reports_a_degenerate_walk_and_collects_again():
     assert fails and "one axis" in fails[0]
     assert dut.status == STATUS_CALIBRATING
     assert dut.counters["calib_failed"] == len(fails)
+
+
+def test_aligner_forgets_old_poses_while_collecting_and_does_not_pile_up_without_mocap():
+    rec = simulate(30.0, seed=4)
+    dut = OnlineAligner(AlignerParams(n_samples=5000, collect_window_s=10.0))
+    feed(dut, rec)
+    assert dut.status == STATUS_CALIBRATING
+    # only the last 10 s of headset poses are kept (60 Hz)
+    assert len(dut._vo_t) <= 10 * 60 + 2 and dut.n_collected <= 10 * 60 + 2
+    # aligned, then the mocap stops: headset poses waiting for it are dropped, not hoarded
+    mp, mq = pos_quat_from_T(rec.walk.T_marker_opt)
+    dut = OnlineAligner(AlignerParams(known_marker_pos=tuple(mp), known_marker_quat=tuple(mq), buffer_s=1.0))
+    for k in range(len(rec.vo)):
+        dut.add_vo(rec.vo.t_s[k], rec.vo.pos[k], rec.vo.quat[k])
+    assert len(dut._pending) <= 62
+    assert dut.counters["vo_no_mocap"] >= len(rec.vo) - 62

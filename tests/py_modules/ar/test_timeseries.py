@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from hhr.ar.align import (AlignmentError, DegenerateError, PoseSeries, calibrate, estimate_time_offset,
-                          holdoff_select, inv_T, transform_error)
+                          holdoff_select, transform_error)
 from hhr.ar.sim import HeadsetWalk, WalkParams, simulate
 
 NOISELESS = WalkParams(mocap_pos_noise_m=0, mocap_rot_noise_rad=0, vo_pos_noise_m=0, vo_rot_noise_rad=0,
