@@ -105,7 +105,7 @@ def main(argv=None) -> int:
             if m == "hhr":
                 line["offset_ms"] = round(med[4] * 1e3, 3)
             line["solve_ms"] = round(med[5] * 1e3, 1)
-            print(json.dumps(line), flush=True)
+            print(json.dumps(line, separators=(",", ":")), flush=True)
             walls.append(f"{m}@{n} {med[6] * 1e3:.0f}")
     print(f"medians over {args.walks} walks (seeds {args.seed}..{args.seed + args.walks - 1}); "
           f"OpenCV {cv2.__version__} given hhr's pairs at "
