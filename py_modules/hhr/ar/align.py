@@ -15,7 +15,8 @@ quaternions (N, 4) w, x, y, z). The solver works on plain rotation matrices
 Contents:
 
 * ``fit_rigid``: weighted Kabsch/Umeyama point-set alignment with the
-  reflection correction eq. 4.5 omits (the *SVD method*, ch. 4.2, 4.3.1).
+  reflection correction eq. 4.5 omits (the *SVD method*, ch. 4.2, 4.3.1);
+  ``model_pose`` applies it to a tracked body (eq. 4.8).
 * ``estimate_time_offset``: a coarse search for the clock offset between the
   two streams (the start for the joint solve, which refines it).
 * ``calibrate``: the *time series method* (ch. 4.3.2): hold-off sampling,
@@ -167,6 +168,19 @@ def fit_rigid(A, B, weights=None, with_scale: bool = False,
     t = cb - scale * R @ ca                          # eq. 4.6
     res = np.linalg.norm(B - (scale * A @ R.T + t), axis=1)
     return RigidFit(R=R, t=t, scale=scale, residuals=res, rms=float(np.sqrt(w @ res ** 2)))
+
+
+def model_pose(T_world_con: np.ndarray, T_model_con: np.ndarray) -> np.ndarray:
+    """The pose of a body's meaningful model frame in the world (ch. 4.2).
+
+    ``T_world_con``: the constellation pose the mocap reports;
+    ``T_model_con``: ``fit_rigid(markers_in_constellation, markers_in_model).T``.
+    Returns ``T_world_model = T_world_con T_model_con^-1``. (The thesis's eq.
+    4.8, ``T_hhr = T_c T_con``, composes the two the other way round, which is
+    only right when T_c maps model to constellation coordinates, the inverse of
+    the R, t its eq. 4.6 computes.)
+    """
+    return T_world_con @ inv_T(T_model_con)
 
 
 # --------------------------------------------------------------------------- pose series

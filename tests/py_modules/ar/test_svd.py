@@ -116,3 +116,18 @@ def test_negative_weights_are_rejected():
     A, _, _, B = random_case()
     with pytest.raises(AlignmentError, match="weights"):
         fit_rigid(A, B, weights=-np.ones(len(A)))
+
+
+def test_constellation_to_model_frame_gives_the_model_pose_in_the_world():
+    from hhr.ar.align import inv_T, model_pose
+    rng = np.random.default_rng(7)
+    markers_model = rng.normal(scale=0.1, size=(5, 3))             # from CAD / a scan
+    T_con_model = make_T(Rotation.random(random_state=rng), rng.normal(size=3) * 0.1)  # arbitrary
+    markers_con = markers_model @ T_con_model[:3, :3].T + T_con_model[:3, 3]
+    T_world_model = make_T(Rotation.random(random_state=rng), rng.normal(size=3))
+    T_world_con = T_world_model @ inv_T(T_con_model)               # what the mocap reports
+    fit = fit_rigid(markers_con, markers_model)                    # T_model_con
+    dut = model_pose(T_world_con, fit.T)
+    np.testing.assert_allclose(dut, T_world_model, atol=1e-12)
+    # eq. 4.8 as printed (T_c T_con) is not it
+    assert not np.allclose(fit.T @ T_world_con, T_world_model, atol=1e-3)
