@@ -70,13 +70,14 @@ def tracking(out: Path):
             if kind2 == "calibrated":
                 cal = payload
             if kind2 == "updated":
-                t_bus = rec.vo.t_s[k] - dut.time_offset_s
+                t_bus, T_hat = payload
                 truth = rec.walk.T_mw_hw(t_bus)
-                P_h = make_T(rec.vo.rot[k], rec.vo.pos[k])
+                j = int(np.argmin(np.abs(rec.vo.t_s - dut.time_offset_s - t_bus)))   # its headset pose
+                P_h = make_T(rec.vo.rot[j], rec.vo.pos[j])
                 p_r, R_r = mocap_at(np.array([t_bus]))
                 P_r = make_T(R_r[0], p_r[0])
                 t_s.append(t_bus)
-                filt.append(transform_error(payload, truth))
+                filt.append(transform_error(T_hat, truth))
                 raw.append(transform_error(world_offset(P_h, P_r, dut.T_marker), truth))
                 frozen.append(transform_error(cal.T_world, truth))
     t_s = np.array(t_s)

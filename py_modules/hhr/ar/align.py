@@ -703,7 +703,8 @@ class OnlineAligner:
     Feed ``add_mocap`` / ``add_vo`` with each pose in arrival order (times in
     s; mocap in bus time, headset in its own stamp). ``add_vo`` returns a list
     of events (``("calibrated", Calibration)``, ``("failed", message)``,
-    ``("updated", T_world_hat)``). No LCM here; ``hhr.ar.process`` wraps it.
+    ``("updated", (t_bus_s, T_world_hat))`` with the bus time of the headset
+    pose it came from). No LCM here; ``hhr.ar.process`` wraps it.
     """
 
     def __init__(self, p: AlignerParams):
@@ -848,5 +849,5 @@ class OnlineAligner:
             T_hat = self.filter.update(T_meas)
             self.status = STATUS_ALIGNED
             self.counters["online_updates"] += 1
-            events.append(("updated", T_hat))
+            events.append(("updated", (t_m, T_hat)))
         return events

@@ -116,7 +116,8 @@ class AlignProcess:
                 self.status.message = payload
                 print(f"hhr-align: {payload}", file=sys.stderr)
             elif kind == "updated":
-                self._publish(payload, self.now_us)
+                t_bus_s, T_world = payload
+                self._publish(T_world, int(round(t_bus_s * 1e6)))
 
     def _publish(self, T_world, utime: int, force: bool = False):
         if not force and utime < self._next_pub_us:
