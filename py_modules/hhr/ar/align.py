@@ -470,8 +470,9 @@ def calibrate(vo: PoseSeries, mocap: PoseSeries, *, n_samples: int | None = None
        the optical centre), refined by alternation (``_init_fit``; the thesis
        starts the marker offset at identity instead).
     4. Robust nonlinear least squares (``scipy.optimize.least_squares``,
-       trust-region reflective) over 13 parameters: right-multiplied SE(3)
-       increments of both transforms and the time offset. Residual of pair i:
+       trust-region reflective) over 13 parameters: for both transforms a
+       rotation increment (``R exp(phi)``) and a translation increment, and
+       the time offset (left out when given). Residual of pair i:
        ``E_i = (T_ho P_h)^-1 (P_r(t_i - dt) T_ro)``; its position part in
        units of ``pos_sigma_m`` and its rotation vector in units of
        ``rot_sigma_rad`` (so 1 mm weighs as 2 mrad by default), with a

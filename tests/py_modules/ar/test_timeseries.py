@@ -168,3 +168,24 @@ def test_mocap_gaps_drop_pairs_and_later_ones_fill_in():
     assert not np.any((inst > 3.0) & (inst < 3.3)) and not np.any((inst > 5.0) & (inst < 5.2))
     e = errors(dut, rec)
     assert e[0] < 1e-3 and e[2] < 1e-3
+
+
+def test_analytic_jacobian_matches_finite_differences(monkeypatch):
+    from scipy.optimize._numdiff import approx_derivative
+
+    import hhr.ar.align as align_mod
+    seen = {}
+    real = align_mod.least_squares
+
+    def spy(fun, x0, jac=None, **kw):
+        x = np.random.default_rng(0).normal(scale=1e-4, size=x0.shape)
+        seen["analytic"], seen["numeric"] = jac(x), approx_derivative(fun, x, method="3-point")
+        return real(fun, x0, jac=jac, **kw)
+
+    monkeypatch.setattr(align_mod, "least_squares", spy)
+    rec = simulate(8.0, seed=1)
+    align_mod.calibrate(rec.vo, rec.mocap, n_samples=200)
+    Ja, Jn = seen["analytic"], seen["numeric"]
+    assert Ja.shape == Jn.shape == (6 * 200, 13)
+    scale = np.abs(Jn).max(axis=0)
+    assert np.all(np.abs(Ja - Jn).max(axis=0) <= 1e-3 * scale + 1e-6)
