@@ -67,7 +67,8 @@ def test_planner_process_completes_a_task_over_the_bus(lcm_url, repo):
         [sys.executable, "-m", "hhr.drawing.process", "--lcm-url", lcm_url, "--exit-when-done",
          "--set", "task.svg=data/svg/two_lines.svg", "--set", "plane.origin=[0.0, 0.0, 0.0]",
          "--set", "plane.ex=[1.0, 0.0, 0.0]", "--set", "plane.ey=[0.0, 1.0, 0.0]",
-         "--set", "reach.tip_source=model", "--set", "planner.draw_speed_mps=0.05"],
+         "--set", "reach.tip_source=model", "--set", "planner.draw_speed_mps=0.05",
+         "--set", "reach.body_to_centre_m=[0.0, 0.0, -0.15]"],
         cwd=repo, stderr=subprocess.PIPE, text=True)
     lc = lcm.LCM(lcm_url)
     got = {"EE_TARGET": [], "LINE_PROGRESS": [], "RIG_STATUS": []}
