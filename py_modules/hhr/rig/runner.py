@@ -38,7 +38,8 @@ _LEADING_ASSIGN = re.compile(r"""\s*([A-Za-z_]\w*=(?:"[^"]*"|'[^']*'|[^\s"'])*)(
 def expand_exec(exec_str: str, env: dict[str, str]) -> tuple[list[str], dict[str, str]]:
     """Split an exec string as procman's deputy does: leading ``VAR=value`` words set
     the environment; then ``$VAR``/``${VAR}`` expand from it (unset ones to nothing)
-    and the result is split into words, so an empty variable adds no argument."""
+    and the result is split into words, so an empty variable adds no argument
+    and one holding several words adds several."""
     env = dict(env)
     rest = exec_str
     while (m := _LEADING_ASSIGN.match(rest)) is not None:
@@ -47,10 +48,10 @@ def expand_exec(exec_str: str, env: dict[str, str]) -> tuple[list[str], dict[str
         env[k] = _VAR.sub(lambda mm: env.get(mm.group(1) or mm.group(2), ""), v)
         rest = rest[m.end():]
 
-    def sub(mm):
-        value = env.get(mm.group(1) or mm.group(2), "")
-        return shlex.quote(value) if value else ""
-    return shlex.split(_VAR.sub(sub, rest)), env
+    # Substitute first, then split (as procman's deputy does): a variable
+    # holding several words gives several arguments; quote it in the exec
+    # string ("$VAR") to keep it one.
+    return shlex.split(_VAR.sub(lambda mm: env.get(mm.group(1) or mm.group(2), ""), rest)), env
 
 
 def new_run_dir(rig: str, root: Path | None = None) -> Path:

@@ -19,8 +19,8 @@ def make(tmp_path, text, **kw):
 
 
 def test_expand_exec_like_procmans_deputy():
-    args, env = expand_exec('A=1 B=$A-x prog --a=$A "${B} y" $UNSET end', {"PATH": "/bin"})
-    assert args == ["prog", "--a=1", "1-x y", "end"]
+    args, env = expand_exec('A=1 B=$A-x prog --a=$A "${B} y" $UNSET $TWO "$TWO" end', {"TWO": "p q"})
+    assert args == ["prog", "--a=1", "1-x y", "p", "q", "p q", "end"]
     assert env["A"] == "1" and env["B"] == "1-x"
 
 
