@@ -6,6 +6,12 @@ add_library(hhr_eskf STATIC src/core.cpp src/filter.cpp)
 target_include_directories(hhr_eskf PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include)
 target_link_libraries(hhr_eskf PUBLIC Eigen3::Eigen)
 target_compile_options(hhr_eskf PRIVATE -Wall -Wextra)
+# Off by default: the binaries must run on any x86-64 (or ARM) machine. On: AVX2/FMA
+# for the 16x16 covariance algebra (README: about 1.6x faster updates).
+option(HHR_ESKF_NATIVE "build the ESKF library with -march=native" OFF)
+if(HHR_ESKF_NATIVE)
+  target_compile_options(hhr_eskf PUBLIC -march=native)
+endif()
 
 add_library(hhr_eskf_sim STATIC src/sim.cpp)
 target_link_libraries(hhr_eskf_sim PUBLIC hhr_eskf)

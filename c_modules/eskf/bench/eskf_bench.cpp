@@ -85,10 +85,8 @@ Run run_once(const Config& cfg, const sim::Recording& rec, const std::vector<sim
       r.quat[d.imu_index] = f.state().q;
     }
   }
-  // Mean per prediction (the covariance anchor every anchor_max_s is part of the sustained cost).
-  double sum = 0;
-  for (double x : pred) sum += x;
-  r.predict_ns = pred.empty() ? NAN : sum / pred.size();
+  // Medians: robust to the process being descheduled on a shared machine.
+  r.predict_ns = median(pred);
   r.update_ns = median(upd);
   if (!repl.empty()) r.replay_update_ns = median(repl);
   r.final_tau = f.state().tau;

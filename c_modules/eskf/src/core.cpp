@@ -106,16 +106,20 @@ FuseResult fuse_pose(const Nominal& x, MatN& P, const PoseMeas& z, const MarkerG
   Eigen::LLT<Mat6> llt(S);
   FuseResult r;
   if (llt.info() != Eigen::Success) return r;  // not positive definite: refuse, caller counts it
-  const Eigen::Matrix<double, 6, kN> W = llt.matrixL().solve(PHt.transpose());
-  const Vec6 e = llt.matrixL().solve(nu);
-  r.mahalanobis2 = e.squaredNorm();
+  // Explicit S^-1 (6x6) so that the rest are fixed-size products Eigen unrolls.
+  const Mat6 Sinv = llt.solve(Mat6::Identity());
+  const Vec6 Sinv_nu = Sinv * nu;
+  r.mahalanobis2 = nu.dot(Sinv_nu);
   if (gate2 > 0 && r.mahalanobis2 > gate2) return r;
   r.accepted = true;
-  r.dx.noalias() = W.transpose() * e;
+  r.dx.noalias() = PHt * Sinv_nu;
   if (!clock_state) r.dx(kTau) = 0;
-  // P <- P - K S K^T = P - W^T W, on the upper triangle then mirrored.
-  P.selfadjointView<Eigen::Upper>().rankUpdate(W.transpose(), -1.0);
-  P.triangularView<Eigen::StrictlyLower>() = P.transpose();
+  // P <- P - K S K^T = P - PHt S^-1 PHt^T, kept exactly symmetric.
+  // lazyProduct: at these sizes Eigen would otherwise take its blocked GEMM path,
+  // whose packing costs more than the arithmetic.
+  const Eigen::Matrix<double, kN, 6> gain = PHt.lazyProduct(Sinv);
+  P.noalias() -= gain.lazyProduct(PHt.transpose());
+  P.triangularView<Eigen::StrictlyLower>() = P.transpose();  // mirror: exactly symmetric
   return r;
 }
 

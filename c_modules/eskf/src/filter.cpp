@@ -120,7 +120,7 @@ ImuResult Filter::add_imu(const ImuSample& s) {
 
 void Filter::step_to(double t, const Vec3& a, const Vec3& w) {
   const double dt = t - cursor_.t;
-  if (dt > 0) integrate(cursor_.x, cursor_.a, cursor_.w, a, w, dt, Vec3(0, 0, -cfg_.gravity_mps2), sums_);
+  if (dt > 0) integrate(cursor_.x, cursor_.R, cursor_.a, cursor_.w, a, w, dt, Vec3(0, 0, -cfg_.gravity_mps2), sums_);
   cursor_.t = t;
   cursor_.a = a;
   cursor_.w = w;
@@ -164,6 +164,7 @@ void Filter::fuse_here(Meas& m, const Nominal& lin, const Vec3& omega_b, double 
   last_dx_ = r.dx;
   if (r.accepted) {
     inject(cursor_.x, r.dx);
+    cursor_.R = cursor_.x.q.toRotationMatrix();
     if (t_meas > last_fused_t_) last_fused_t_ = t_meas;
   }
   m.accepted = r.accepted;
@@ -346,7 +347,7 @@ bool Filter::try_init(const MocapSample& m) {
   while (k > slots_.begin_seq() && slots_.at(k).t > tm) --k;
   const Slot& s = slots_.at(k);
   x.p -= x.v * (tm - s.t);
-  cursor_ = Cursor{s.t, k, s.a, s.w, x};
+  cursor_ = Cursor{s.t, k, s.a, s.w, x, x.q.toRotationMatrix()};
   slots_.at(k).x = x;
   init_slot_ = k;
   P_.setZero();

@@ -31,12 +31,15 @@ inline Mat3 skew(const Vec3& w) {
   return m;
 }
 
-// Exp map R^3 -> unit quaternion, closed form (Solà eq. 101), series near 0.
+// Exp map R^3 -> unit quaternion, closed form (Solà eq. 101). Per IMU step the
+// angle is below 0.05 rad, where the 4-term Taylor series is exact to 1e-15 and
+// saves the sin/cos/sqrt.
 inline Quat quat_exp(const Vec3& phi) {
   const double a2 = phi.squaredNorm();
-  if (a2 < 1e-16) {
-    Quat q(1.0, 0.5 * phi.x(), 0.5 * phi.y(), 0.5 * phi.z());
-    return q.normalized();
+  if (a2 < 1e-2) {
+    const double c = 1.0 - a2 * (1.0 / 8 - a2 * (1.0 / 384 - a2 * (1.0 / 46080)));
+    const double s = 0.5 - a2 * (1.0 / 48 - a2 * (1.0 / 3840 - a2 * (1.0 / 645120)));
+    return Quat(c, s * phi.x(), s * phi.y(), s * phi.z());
   }
   const double a = std::sqrt(a2);
   const double s = std::sin(0.5 * a) / a;
@@ -80,25 +83,32 @@ struct TransitionSums {
 // Trapezoidal ("mid-point") integration of the nominal state from the IMU
 // sample (a0, w0) to (a1, w1) over dt, and accumulation of the transition sums.
 // The orientation is integrated exactly for the mean rate over the step.
-inline void integrate(Nominal& x, const Vec3& a0, const Vec3& w0, const Vec3& a1, const Vec3& w1,
+// R: rotation matrix of x.q, in (start) and out (end): cached between steps.
+inline void integrate(Nominal& x, Mat3& R, const Vec3& a0, const Vec3& w0, const Vec3& a1, const Vec3& w1,
                       double dt, const Vec3& gravity, TransitionSums& sums) {
-  const Mat3 R0 = x.q.toRotationMatrix();
+  const Mat3 R0 = R;
   const Vec3 w_mid = 0.5 * (w0 + w1) - x.bg;
   x.q = (x.q * quat_exp(w_mid * dt)).normalized();
-  const Mat3 R1 = x.q.toRotationMatrix();
-  const Vec3 f = 0.5 * (R0 * (a0 - x.ab) + R1 * (a1 - x.ab));
+  R = x.q.toRotationMatrix();
+  const Vec3 f = 0.5 * (R0 * (a0 - x.ab) + R * (a1 - x.ab));
   const Vec3 acc = f + gravity;
   x.p += (x.v + 0.5 * dt * acc) * dt;
   x.v += acc * dt;
 
-  const Mat3 R_mid = 0.5 * (R0 + R1);
-  sums.C_vg.noalias() += skew(f * dt) * sums.S_R;
+  const Vec3 fdt = f * dt;
+  for (int j = 0; j < 3; ++j) sums.C_vg.col(j) += fdt.cross(sums.S_R.col(j));   // [f dt]x S_R
   sums.C_pg += sums.C_vg * dt;
-  sums.S_R += R_mid * dt;
+  sums.S_R += (0.5 * dt) * (R0 + R);
   sums.S_RR += sums.S_R * dt;
-  sums.S_f += f * dt;
+  sums.S_f += fdt;
   sums.S_ff += sums.S_f * dt;
   sums.T += dt;
+}
+
+inline void integrate(Nominal& x, const Vec3& a0, const Vec3& w0, const Vec3& a1, const Vec3& w1, double dt,
+                      const Vec3& gravity, TransitionSums& sums) {
+  Mat3 R = x.q.toRotationMatrix();
+  integrate(x, R, a0, w0, a1, w1, dt, gravity, sums);
 }
 
 // Continuous noise densities (Solà §5.4.3), per sqrt(Hz) / random walks.

@@ -134,6 +134,7 @@ class Filter {
     uint64_t slot = 0;
     Vec3 a = Vec3::Zero(), w = Vec3::Zero();
     Nominal x;
+    Mat3 R = Mat3::Identity();   // x.q as a matrix, kept in step with x.q
   };
   struct Snapshot {
     Cursor c;
