@@ -121,9 +121,61 @@ std::string num(double v, int prec = 4) {
   return b;
 }
 
+// The filter's building blocks in isolation: best of 15 batches (the minimum is
+// the figure least disturbed by other processes on a shared machine).
+template <class F>
+double best_ns(F f, int n) {
+  double b = 1e18;
+  for (int r = 0; r < 15; ++r) {
+    const auto t0 = Clock::now();
+    f(n);
+    b = std::min(b, std::chrono::duration<double, std::nano>(Clock::now() - t0).count() / n);
+  }
+  return b;
+}
+
+void components() {
+  Nominal x;
+  x.q = quat_exp(Vec3(0.3, 0.2, 0.1));
+  x.v = Vec3(0.1, 0.2, 0.3);
+  const Vec3 a0(0.1, 0.2, 9.8), w0(1, 2, 3), a1(0.2, 0.1, 9.7), w1(1.1, 2.1, 2.9), g(0, 0, -9.81);
+  TransitionSums s;
+  Mat3 R = x.q.toRotationMatrix();
+  double sink = 0;
+  const double integ = best_ns([&](int n) {
+    for (int i = 0; i < n; ++i) {
+      integrate(x, R, a0, w0, a1, w1, 1e-3, g, s);
+      if ((i & 15) == 15) s.reset();
+    }
+  }, 20000);
+  s.reset();
+  for (int i = 0; i < 10; ++i) integrate(x, R, a0, w0, a1, w1, 1e-3, g, s);  // one 10 ms mocap interval
+  const MatN P0 = MatN::Identity() * 1e-4;
+  Noise nz;
+  const double prop = best_ns([&](int n) {
+    for (int i = 0; i < n; ++i) {
+      MatN P = P0;
+      propagate_covariance(P, s, nz, true);
+      sink += P(0, 0);
+    }
+  }, 2000);
+  MarkerGeometry gm;
+  gm.r_b = Vec3(0.02, -0.01, 0.05);
+  const PoseMeas z{x.p + x.q * gm.r_b + Vec3(1e-4, 0, 0), x.q};
+  const double fuse = best_ns([&](int n) {
+    for (int i = 0; i < n; ++i) {
+      MatN P = P0;
+      sink += fuse_pose(x, P, z, gm, w0, 2e-4, 1e-3, 27.86, true).dx(0);
+    }
+  }, 2000);
+  std::printf("{\"bench\":\"eskf_components\",\"integrate_ns\":%.1f,\"propagate_covariance_10ms_ns\":%.1f,"
+              "\"fuse_pose_ns\":%.1f,\"sink\":%.3g}\n", integ, prop, fuse, sink);
+}
+
 void usage() {
   std::puts(
       "usage: hhr-eskf-bench [--duration S] [--repeats N] [--seed N] [--scenario NAME|all] [--method NAME|all]\n"
+      "                      [--gate-chi2 X]  (0: no gating for every method)\n"
       "Runs the ESKF on a synthetic 1 kHz IMU + 100 Hz mocap recording of hand-held motion\n"
       "(peak 20 m/s^2, 10 rad/s) in the scenarios aligned, phase, jitter, clock, with the delay\n"
       "methods none, nearest, replay and the zero_latency reference; prints one JSON line each.");
@@ -136,6 +188,7 @@ int main(int argc, char** argv) {
   int repeats = 5;
   uint32_t seed = 1;
   std::string only_scenario = "all", only_method = "all";
+  double gate = -1;  // < 0: the filter's default (none runs ungated, as the thesis's baseline)
   for (int i = 1; i < argc; ++i) {
     const std::string a = argv[i];
     auto next = [&]() -> const char* {
@@ -151,6 +204,7 @@ int main(int argc, char** argv) {
     else if (a == "--seed") seed = static_cast<uint32_t>(std::atoi(next()));
     else if (a == "--scenario") only_scenario = next();
     else if (a == "--method") only_method = next();
+    else if (a == "--gate-chi2") gate = std::atof(next());
     else {
       std::fprintf(stderr, "hhr-eskf-bench: unknown argument %s (see --help)\n", a.c_str());
       return 2;
@@ -167,6 +221,7 @@ int main(int argc, char** argv) {
   sched_setaffinity(0, sizeof set, &set);
   const double overhead = clock_overhead_ns();
 
+  components();
   const sim::Trajectory traj(seed, duration, 20.0, 10.0);
   std::fprintf(stderr, "hhr-eskf-bench: trajectory peak accel %.1f m/s^2, peak rate %.1f rad/s, clock overhead %.0f ns\n",
                traj.peak_accel(), traj.peak_rate(), overhead);
@@ -194,8 +249,8 @@ int main(int argc, char** argv) {
       Config cfg;
       cfg.delay = m.d;
       cfg.marker = mm.marker;
-      if (std::getenv("ESKF_NO_CLOCK")) cfg.estimate_clock_offset = false;
       if (m.d == DelayMethod::None) cfg.gate_chi2 = 0;  // see README: gated, "none" rejects most poses and resets
+      if (gate >= 0) cfg.gate_chi2 = gate;
       std::vector<double> pr, up, rp;
       Run first;
       for (int k = 0; k < repeats; ++k) {
