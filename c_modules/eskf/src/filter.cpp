@@ -151,12 +151,14 @@ void Filter::advance_to(uint64_t seq) {
 }
 
 void Filter::anchor_here() {
+  p_changed_ = true;
   propagate_covariance(P_, sums_, cfg_.noise, clock_state());
   sums_.reset();
   snaps_.push_back(Snapshot{cursor_, P_, timeline_stamp_us_});
 }
 
 void Filter::fuse_here(Meas& m, const Nominal& lin, const Vec3& omega_b, double t_meas) {
+  p_changed_ = true;
   propagate_covariance(P_, sums_, cfg_.noise, clock_state());
   sums_.reset();
   const FuseResult r = fuse_pose(lin, P_, m.z, cfg_.marker, omega_b, cfg_.mocap_pos_std_m, cfg_.mocap_rot_std_rad,
@@ -386,13 +388,15 @@ void Filter::reset(bool /*diverged*/) {
   newest_stamp_us_ = INT64_MIN;
 }
 
-bool Filter::diverged() const {
+bool Filter::diverged() {
   const Nominal& x = cursor_.x;
   if (!x.p.allFinite() || !x.v.allFinite() || !x.q.coeffs().allFinite() || !x.ab.allFinite() || !x.bg.allFinite() ||
-      !std::isfinite(x.tau) || !P_.allFinite())
+      !std::isfinite(x.tau))
     return true;
-  if (x.v.norm() > cfg_.max_speed_mps) return true;
-  if (P_.diagonal().minCoeff() < 0) return true;
+  if (x.v.squaredNorm() > cfg_.max_speed_mps * cfg_.max_speed_mps) return true;
+  if (!p_changed_) return false;  // P only changes at fusions and anchors: check it then
+  p_changed_ = false;
+  if (!P_.allFinite() || P_.diagonal().minCoeff() < 0) return true;
   if (P_.diagonal().head<3>().maxCoeff() > cfg_.max_pos_std_m * cfg_.max_pos_std_m) return true;
   return false;
 }

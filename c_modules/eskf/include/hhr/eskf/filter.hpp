@@ -157,7 +157,7 @@ class Filter {
   void fuse_here(Meas& m, const Nominal& lin, const Vec3& omega_b, double t_meas);
   bool try_init(const MocapSample& m);
   void reset(bool diverged);
-  bool diverged() const;
+  bool diverged();
   int insert_meas(const Meas& m);   // index, or -1 if duplicate
 
   Config cfg_;
@@ -178,6 +178,7 @@ class Filter {
   bool reset_report_pending_ = false; // a reset happened: flag the next IMU sample STATUS_RESET
   int64_t reset_report_us_ = INT64_MIN;
   bool gated_divergence_ = false;     // too many consecutive gated poses
+  bool p_changed_ = false;            // P_ changed since the last divergence check
   int64_t last_imu_us_ = INT64_MIN;
   int32_t last_seq_ = 0;
   bool have_seq_ = false;
