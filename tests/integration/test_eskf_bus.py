@@ -156,7 +156,7 @@ class Listener:
         return dict(zip(last.counter_name, last.counter_value))
 
 
-def publish_paced(bus: Bus, deliveries, every=10, pause_s=0.002):
+def publish_paced(bus: Bus, deliveries, every=10, pause_s=0.003):
     """Publish in short bursts with pauses (so no socket buffer overflows), draining replies."""
     for i, (ch, m) in enumerate(deliveries):
         bus.publish(ch, m)
@@ -210,9 +210,10 @@ def test_eskf_tracks_a_hand_held_recording_over_the_bus(lcm_url, repo):
     for attempt in range(3):
         rx = _run_recording(url, repo, deliveries, truth)
         c = rx.counters()
-        if c["imu_dropped"] == 0 and c["imu_gaps"] == 0:
+        lossless = c["imu_dropped"] == 0 and c["imu_gaps"] == 0 and len(rx.states) >= 0.98 * n_imu
+        if lossless:
             break
-    assert c["imu_dropped"] == 0 and c["imu_gaps"] == 0, f"the bus lost IMU samples in 3 runs: {c}"
+    assert lossless, f"the bus lost datagrams in 3 runs: {len(rx.states)} of {n_imu} states, {c}"
     last = max(truth)
 
     # Every accepted IMU sample produced a state (the process's own count, exact); this
