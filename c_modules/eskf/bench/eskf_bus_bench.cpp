@@ -8,6 +8,8 @@
 //                  percentiles over its last 1 s report period, 1 us bins);
 //   round_trip_us: IMU published here -> STATE_ROBOT received here (two bus
 //                  hops plus the process: an upper bound).
+#include <sched.h>
+
 #include <algorithm>
 #include <atomic>
 #include <chrono>
@@ -93,6 +95,12 @@ int main(int argc, char** argv) {
     std::fprintf(stderr, "hhr-eskf-bus-bench: --duration must be >= 3\n");
     return 2;
   }
+  // Real-time priority where permitted (threads inherit it), so the bench's own
+  // scheduling on a shared machine disturbs the round trip as little as possible.
+  sched_param sp{};
+  sp.sched_priority = 40;
+  if (sched_setscheduler(0, SCHED_FIFO, &sp) != 0)
+    std::fprintf(stderr, "hhr-eskf-bus-bench: SCHED_FIFO not permitted; round trips include scheduling delays\n");
   lcm::LCM lcm(hhr::lcm_url(""));
   if (!lcm.good()) {
     std::fprintf(stderr, "hhr-eskf-bus-bench: cannot open the LCM bus\n");
