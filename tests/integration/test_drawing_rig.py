@@ -1,0 +1,51 @@
+"""The drawing rig end to end over the real bus, from its procman config: the
+simulated person, hhr-eskf, hhr-ik, the drawing planner and the logger draw a
+short two-line task, and the log shows every line completed, the pen on the
+lines, sane joint commands and the ESKF tracking the truth."""
+from __future__ import annotations
+
+import math
+import os
+import subprocess
+import sys
+
+import lcm
+import pytest
+
+from hhr import msgs
+from hhr.reports.drawing import analyse
+
+TASK = "task.svg=data/svg/two_lines.svg"
+
+
+def test_drawing_rig_completes_every_line(lcm_url, tmp_path, repo):
+    env = dict(os.environ, LCM_DEFAULT_URL=lcm_url, HHR_LOG_ROOT=str(tmp_path),
+               HHR_SIM_SPEED="2", HHR_SIM_DURATION="90", HHR_DRAWING_ARGS=f"--set {TASK}")
+    p = subprocess.run([sys.executable, "-m", "hhr.cli", "rig", "run", "procman/drawing-sim.procman",
+                        "--script", "start", "--until-exit", "planner", "--no-status"],
+                       cwd=repo, env=env, capture_output=True, text=True, timeout=240)
+    assert p.returncode == 0, p.stderr
+    (run_dir,) = [d for d in tmp_path.iterdir() if d.name.startswith("drawing-sim-")]
+    log = run_dir / "bus.lcmlog"
+    r = analyse(log, repo / "config/drawing.toml", [TASK])
+    assert r.n_lines == 2 and r.n_completed == 2, r
+    assert r.finish_s is not None and r.finish_s < 60
+    assert r.drawing_samples > 50
+    assert r.tip_err_mean_mm < 1.0, r
+    assert r.eskf_pos_err_mean_mm < 2.0, r
+    # every joint command finite and inside the limits the simulator enforces
+    lo = [-0.0699, -0.0699, -0.0699, -0.2619, -1.0473]
+    hi = [1.5709, 1.5709, 1.5709, 0.6110, 1.0473]
+    n = 0
+    for ev in lcm.EventLog(str(log)):
+        if ev.channel == "JOINT_CMD":
+            m = msgs.joint_cmd_t.decode(ev.data)
+            assert m.n == 5 and all(math.isfinite(a) for a in m.angle)
+            assert all(l <= a <= h for a, l, h in zip(m.angle, lo, hi)), m.angle
+            n += 1
+    assert n > 1000
+    # nobody lost messages on the way
+    from hhr.busstats import from_log
+    ch = from_log(log).summary()["channels"]
+    assert ch["IMU"]["missing"] == 0 and ch["MOCAP_ROBOT"]["missing"] == 0
+    assert ch["STATE_ROBOT"]["count"] >= 0.95 * ch["IMU"]["count"]
