@@ -1,0 +1,78 @@
+#include "simhw.h"
+
+#include <string.h>
+
+static void hw_write(void *ctx, const uint8_t *p, size_t n) {
+  fw_simhw_t *s = ctx;
+  if (s->obs.on_write) s->obs.on_write(s->obs.user, p, n);
+}
+static void hw_step(void *ctx, bool forward) {
+  fw_simhw_t *s = ctx;
+  s->carriage_steps += forward ? 1 : -1;
+  if (s->obs.on_step) s->obs.on_step(s->obs.user, s->now_us, s->carriage_steps);
+}
+static void hw_valve(void *ctx, bool open) {
+  fw_simhw_t *s = ctx;
+  s->valve = open;
+  if (s->obs.on_valve) s->obs.on_valve(s->obs.user, s->now_us, open);
+}
+static void hw_vibration(void *ctx, bool on) {
+  fw_simhw_t *s = ctx;
+  s->vibration = on;
+  if (s->obs.on_vibration) s->obs.on_vibration(s->obs.user, s->now_us, on);
+}
+static bool hw_endstop(void *ctx) {
+  fw_simhw_t *s = ctx;
+  const float x = fw_simhw_carriage_m(s);
+  return s->endstop_m < 0 ? x <= s->endstop_m : x >= s->endstop_m;
+}
+static bool hw_trigger(void *ctx) { return ((fw_simhw_t *)ctx)->trigger_raw; }
+static void hw_fire(void *ctx, const uint8_t mask[16]) {
+  fw_simhw_t *s = ctx;
+  s->fires++;
+  if (s->obs.on_fire) s->obs.on_fire(s->obs.user, s->now_us, mask);
+}
+static bool hw_imu(void *ctx, float accel[3], float gyro[3]) {
+  (void)ctx;
+  accel[0] = accel[1] = 0.0f;
+  accel[2] = 9.81f;  /* at rest, z up: specific force reads +g */
+  gyro[0] = gyro[1] = gyro[2] = 0.0f;
+  return true;
+}
+
+float fw_simhw_carriage_m(const fw_simhw_t *s) { return (float)s->carriage_steps / s->fw.cfg.steps_per_m; }
+
+void fw_simhw_init(fw_simhw_t *s, const fw_config_t *cfg, const fw_simhw_observer_t *obs, int64_t now_us,
+                   float start_m) {
+  memset(s, 0, sizeof *s);
+  if (obs) s->obs = *obs;
+  s->now_us = now_us;
+  s->endstop_m = cfg->endstop_pos_m;
+  s->carriage_steps = (int32_t)(start_m * cfg->steps_per_m);
+  fw_hal_t hal = {.ctx = s, .write = hw_write, .step = hw_step, .set_valve = hw_valve,
+                  .set_vibration = hw_vibration, .endstop = hw_endstop, .trigger = hw_trigger,
+                  .nozzle_fire = cfg->robot == FW_ROBOT_INKJET ? hw_fire : 0, .imu = hw_imu};
+  fw_init(&s->fw, cfg, &hal, now_us);
+  /* the core does not know where the carriage is until it homes: its count starts at 0 */
+  s->next_tick_us = now_us + FW_TICK_US;
+  s->next_step_us = now_us;
+}
+
+void fw_simhw_advance(fw_simhw_t *s, int64_t until_us) {
+  while (s->next_tick_us <= until_us || s->next_step_us <= until_us) {
+    if (s->next_step_us <= s->next_tick_us) {
+      s->now_us = s->next_step_us;
+      s->next_step_us += fw_step_isr(&s->fw);
+    } else {
+      s->now_us = s->next_tick_us;
+      fw_tick(&s->fw, s->now_us);
+      s->next_tick_us += FW_TICK_US;
+    }
+  }
+  if (until_us > s->now_us) s->now_us = until_us;
+}
+
+void fw_simhw_rx(fw_simhw_t *s, const uint8_t *p, size_t n, int64_t now_us) {
+  fw_simhw_advance(s, now_us);
+  fw_rx(&s->fw, p, n, now_us);
+}

@@ -1,0 +1,42 @@
+/* Simulated robot hardware around the real firmware core: a stepper carriage
+ * with an end stop, a valve, a vibration motor, a trigger, an inkjet head and
+ * an IMU at rest. Time is explicit: fw_simhw_advance() runs the step ISR and
+ * the control ticks in time order up to a given device time, exactly as the
+ * timers would, so host tests are deterministic and hhr-fw-sim can catch up in
+ * batches without changing what the core sees. */
+#ifndef HHR_FW_SIMHW_H
+#define HHR_FW_SIMHW_H
+#include <stdbool.h>
+#include <stdint.h>
+
+#include "hhr_fw/fw.h"
+
+typedef struct fw_simhw fw_simhw_t;
+typedef struct {
+  void *user;
+  void (*on_step)(void *user, int64_t t_us, int32_t pos_steps);
+  void (*on_valve)(void *user, int64_t t_us, bool open);
+  void (*on_vibration)(void *user, int64_t t_us, bool on);
+  void (*on_fire)(void *user, int64_t t_us, const uint8_t mask[16]);
+  void (*on_write)(void *user, const uint8_t *p, size_t n);
+} fw_simhw_observer_t;
+
+struct fw_simhw {
+  fw_t fw;
+  fw_simhw_observer_t obs;
+  int64_t now_us, next_tick_us, next_step_us;
+  int32_t carriage_steps;  /* where the carriage really is */
+  float endstop_m;         /* where the real end stop closes */
+  bool valve, vibration, trigger_raw;
+  uint32_t fires;
+};
+
+/* Boot the core at device time now_us with the carriage at start_m. */
+void fw_simhw_init(fw_simhw_t *s, const fw_config_t *cfg, const fw_simhw_observer_t *obs, int64_t now_us,
+                   float start_m);
+/* Run timers up to until_us (inclusive). */
+void fw_simhw_advance(fw_simhw_t *s, int64_t until_us);
+/* Bytes from the host arriving at device time now_us (advance to now_us first). */
+void fw_simhw_rx(fw_simhw_t *s, const uint8_t *p, size_t n, int64_t now_us);
+float fw_simhw_carriage_m(const fw_simhw_t *s);
+#endif

@@ -1,0 +1,1 @@
+"""Bridges between the LCM bus and robot hardware (serial firmware link, ...)."""
