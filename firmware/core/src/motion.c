@@ -30,6 +30,7 @@ void fw_motion_home(fw_motion_t *m, float speed_m_s) {
   m->home_failed = false;
   m->home_start_steps = m->pos_steps;
   m->endstop_hits = 0;
+  m->latched = false;
   m->guard = false;
 }
 
@@ -65,12 +66,14 @@ void fw_motion_tick(fw_motion_t *m, int64_t now_us, bool endstop_closed) {
   m->endstop_hits = endstop_closed ? (uint8_t)(m->endstop_hits < 255 ? m->endstop_hits + 1 : 255) : 0;
   if (m->endstop_hits >= 2) {
     if (m->mode == FW_MOTION_HOMING) {
-      /* found it: that is where the end stop is; then go to the centre */
-      m->pos_steps = (int32_t)lrintf(m->endstop_pos_m * m->steps_per_m);
+      /* found it: the count where it closed is the end stop's position; then go to the centre */
+      const int32_t past = m->latched ? m->pos_steps - m->latch_steps : 0;
+      m->pos_steps = (int32_t)lrintf(m->endstop_pos_m * m->steps_per_m) + past;
       m->v_m_s = 0.0f;
       m->homed = true;
       m->rate_steps_s = 0;
       fw_motion_track(m, 0.0f, now_us);
+      m->late_counted = true;  /* "as soon as possible" is never late */
       return;
     }
     if (m->v_m_s * m->endstop_pos_m > 0.0f) {
@@ -144,6 +147,10 @@ uint32_t fw_motion_step_isr(fw_motion_t *m, const fw_hal_t *hal) {
       if (!blocked) {
         hal->step(hal->ctx, fwd);
         m->pos_steps = p + (fwd ? 1 : -1);
+        if (m->mode == FW_MOTION_HOMING && !m->latched && hal->endstop && hal->endstop(hal->ctx)) {
+          m->latch_steps = m->pos_steps;
+          m->latched = true;
+        }
       }
       /* keep the remainder (below one interval) so the mean rate is exact */
       m->since_step_us -= interval;

@@ -40,6 +40,8 @@ typedef struct {
   uint32_t late_arrivals;
   int32_t home_start_steps;
   uint8_t endstop_hits;       /* consecutive closed samples (2 ticks rejects a single glitch) */
+  volatile bool latched;      /* homing: the step ISR saw the end stop close ... */
+  volatile int32_t latch_steps; /* ... at this count, so homing is exact to one step at any speed */
   int64_t last_tick_us;
 
   /* shared with the step ISR: 32-bit aligned, so single loads/stores are atomic on Cortex-M3 */
