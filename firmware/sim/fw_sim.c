@@ -1,0 +1,301 @@
+/* hhr-fw-sim: the real firmware core running as a device on a pseudo-terminal,
+ * with simulated hardware (simhw.c), so bridges, tests and benchmarks talk to
+ * the same code the MCU runs over a real tty. See --help. */
+#define _GNU_SOURCE
+#include <errno.h>
+#include <fcntl.h>
+#include <getopt.h>
+#include <math.h>
+#include <poll.h>
+#include <signal.h>
+#include <stdarg.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+#include <termios.h>
+#include <time.h>
+#include <unistd.h>
+
+#include "simhw.h"
+
+static const char *USAGE =
+    "usage: hhr-fw-sim --link PATH [options]\n"
+    "\n"
+    "Runs the hhr robot firmware core as a device on a pseudo-terminal; PATH becomes a\n"
+    "symlink to the pty (open it like a serial port). Simulated: stepper carriage with an\n"
+    "end stop, valve, vibration motor, trigger, Xaar 128 head, IMU at rest.\n"
+    "\n"
+    "  --robot single_axis|inkjet   which robot (default single_axis)\n"
+    "  --link PATH                  symlink to create for the device (required)\n"
+    "  --start-pos-m X              carriage position at boot, m from centre (default 0.02)\n"
+    "  --drift-ppm P                device clock runs P ppm fast (default 0)\n"
+    "  --corrupt P                  replace each byte (both directions) with a random one with probability P\n"
+    "  --drop P                     drop each byte (both directions) with probability P\n"
+    "  --seed N                     fault-injection random seed (default 1)\n"
+    "  --unplug-ms N                on SIGUSR1: unplug the device for N ms, then plug it in again (default 200)\n"
+    "  --imu-hz N                   IMU frames per second (default 0: none)\n"
+    "  --log FILE                   JSON lines of events (valve, fire, plug, unplug, rx errors) with CLOCK_MONOTONIC ns\n"
+    "  -h, --help                   this help\n"
+    "\n"
+    "Signals: SIGUSR1 unplug/replug, SIGUSR2 toggle the trigger, SIGINT/SIGTERM exit.\n";
+
+static volatile sig_atomic_t stop_flag = 0, unplug_flag = 0, trigger_flag = 0;
+static void on_stop(int s) { (void)s; stop_flag = 1; }
+static void on_usr1(int s) { (void)s; unplug_flag = 1; }
+static void on_usr2(int s) { (void)s; trigger_flag = 1; }
+
+typedef struct {
+  int master, slave;
+  const char *link;
+  FILE *log;
+  double corrupt, drop;
+  uint64_t rng;
+  int64_t mono0_ns;
+  double drift;
+  fw_simhw_t hw;
+  uint64_t tx_dropped_full;
+  int rx_first_after_plug;
+  uint32_t bad_seen;
+} sim_t;
+
+static sim_t SIM;
+
+static int64_t mono_ns(void) {
+  struct timespec ts;
+  clock_gettime(CLOCK_MONOTONIC, &ts);
+  return (int64_t)ts.tv_sec * 1000000000 + ts.tv_nsec;
+}
+/* Device clock: microseconds since boot, running (1 + drift) times as fast as the host's. */
+static int64_t dev_us(int64_t mono) { return (int64_t)((double)(mono - SIM.mono0_ns) * 1e-3 * (1.0 + SIM.drift)); }
+static int64_t mono_of_dev(int64_t dev) { return SIM.mono0_ns + (int64_t)((double)dev * 1e3 / (1.0 + SIM.drift)); }
+
+static double rnd(void) { /* xorshift64*: reproducible faults for a seed */
+  SIM.rng ^= SIM.rng >> 12;
+  SIM.rng ^= SIM.rng << 25;
+  SIM.rng ^= SIM.rng >> 27;
+  return (double)((SIM.rng * 2685821657736338717ull) >> 11) * 0x1.0p-53;
+}
+
+/* Faults on a byte stream, in place; returns the new length. */
+static size_t faults(uint8_t *p, size_t n) {
+  if (SIM.corrupt <= 0 && SIM.drop <= 0) return n;
+  size_t k = 0;
+  for (size_t i = 0; i < n; i++) {
+    if (SIM.drop > 0 && rnd() < SIM.drop) continue;
+    uint8_t b = p[i];
+    if (SIM.corrupt > 0 && rnd() < SIM.corrupt) b = (uint8_t)(rnd() * 256.0);
+    p[k++] = b;
+  }
+  return k;
+}
+
+static void logf_(const char *fmt, ...) __attribute__((format(printf, 1, 2)));
+static void logf_(const char *fmt, ...) {
+  if (!SIM.log) return;
+  va_list ap;
+  va_start(ap, fmt);
+  vfprintf(SIM.log, fmt, ap);
+  va_end(ap);
+  fputc('\n', SIM.log);
+  fflush(SIM.log);
+}
+
+static void on_write(void *u, const uint8_t *p, size_t n) {
+  (void)u;
+  if (SIM.master < 0) return;  /* unplugged: the USB CDC endpoint is gone, bytes go nowhere */
+  uint8_t buf[HHR_FRAME_MAX_ENCODED];
+  if (n > sizeof buf) n = sizeof buf;
+  memcpy(buf, p, n);
+  n = faults(buf, n);
+  ssize_t w = write(SIM.master, buf, n);
+  if (w < (ssize_t)n) SIM.tx_dropped_full++;  /* nobody reading and the tty buffer is full */
+}
+static void on_valve(void *u, int64_t t, bool open) {
+  (void)u;
+  logf_("{\"ev\":\"valve\",\"mono_ns\":%lld,\"dev_us\":%lld,\"open\":%d}", (long long)mono_ns(), (long long)t, open);
+}
+static void on_fire(void *u, int64_t t, const uint8_t mask[16]) {
+  (void)u;
+  int n = 0;
+  for (int i = 0; i < 16; i++) n += __builtin_popcount(mask[i]);
+  logf_("{\"ev\":\"fire\",\"mono_ns\":%lld,\"dev_us\":%lld,\"nozzles\":%d}", (long long)mono_ns(), (long long)t, n);
+}
+
+static int plug(void) {
+  int m = posix_openpt(O_RDWR | O_NOCTTY | O_NONBLOCK);
+  if (m < 0 || grantpt(m) || unlockpt(m)) {
+    perror("hhr-fw-sim: cannot open a pty");
+    return -1;
+  }
+  const char *name = ptsname(m);
+  /* hold the slave open ourselves: the master then never sees a hang-up while no host is attached */
+  int s = open(name, O_RDWR | O_NOCTTY | O_NONBLOCK);
+  struct termios t;
+  if (s < 0 || tcgetattr(s, &t)) {
+    perror("hhr-fw-sim: cannot open the pty slave");
+    close(m);
+    return -1;
+  }
+  cfmakeraw(&t);  /* bytes pass untouched: no echo, no CR/LF mapping, no line buffering */
+  tcsetattr(s, TCSANOW, &t);
+  char tmp[4096];
+  snprintf(tmp, sizeof tmp, "%s.tmp%d", SIM.link, (int)getpid());
+  unlink(tmp);
+  if (symlink(name, tmp) || rename(tmp, SIM.link)) {
+    fprintf(stderr, "hhr-fw-sim: cannot create the link %s: %s\n", SIM.link, strerror(errno));
+    close(s);
+    close(m);
+    return -1;
+  }
+  SIM.master = m;
+  SIM.slave = s;
+  SIM.rx_first_after_plug = 1;
+  logf_("{\"ev\":\"plug\",\"mono_ns\":%lld,\"pty\":\"%s\"}", (long long)mono_ns(), name);
+  return 0;
+}
+
+static void unplug(void) {
+  if (SIM.master < 0) return;
+  unlink(SIM.link);
+  close(SIM.master);
+  close(SIM.slave);
+  SIM.master = SIM.slave = -1;
+  fw_link_lost(&SIM.hw.fw);
+  logf_("{\"ev\":\"unplug\",\"mono_ns\":%lld}", (long long)mono_ns());
+}
+
+static int parse_double(const char *s, double lo, double hi, const char *what, double *out) {
+  char *end;
+  errno = 0;
+  double v = strtod(s, &end);
+  if (errno || *end || !(v >= lo && v <= hi)) {
+    fprintf(stderr, "hhr-fw-sim: %s must be a number in [%g, %g], got '%s'\n", what, lo, hi, s);
+    return -1;
+  }
+  *out = v;
+  return 0;
+}
+
+int main(int argc, char **argv) {
+  static const struct option opts[] = {
+      {"robot", required_argument, 0, 'r'},     {"link", required_argument, 0, 'l'},
+      {"start-pos-m", required_argument, 0, 'p'}, {"drift-ppm", required_argument, 0, 'd'},
+      {"corrupt", required_argument, 0, 'c'},   {"drop", required_argument, 0, 'x'},
+      {"seed", required_argument, 0, 's'},      {"unplug-ms", required_argument, 0, 'u'},
+      {"imu-hz", required_argument, 0, 'i'},    {"log", required_argument, 0, 'L'},
+      {"help", no_argument, 0, 'h'},            {0, 0, 0, 0}};
+  fw_robot_t robot = FW_ROBOT_SINGLE_AXIS;
+  double start = 0.02, ppm = 0, seed = 1, unplug_ms = 200, imu_hz = 0;
+  const char *log_path = NULL;
+  SIM.master = SIM.slave = -1;
+  int c;
+  while ((c = getopt_long(argc, argv, "h", opts, NULL)) != -1) {
+    int bad = 0;
+    switch (c) {
+      case 'r':
+        if (!strcmp(optarg, "single_axis")) robot = FW_ROBOT_SINGLE_AXIS;
+        else if (!strcmp(optarg, "inkjet")) robot = FW_ROBOT_INKJET;
+        else {
+          fprintf(stderr, "hhr-fw-sim: --robot must be single_axis or inkjet, got '%s'\n", optarg);
+          bad = 1;
+        }
+        break;
+      case 'l': SIM.link = optarg; break;
+      case 'p': bad = parse_double(optarg, -0.1, 0.1, "--start-pos-m", &start); break;
+      case 'd': bad = parse_double(optarg, -1000, 1000, "--drift-ppm", &ppm); break;
+      case 'c': bad = parse_double(optarg, 0, 1, "--corrupt", &SIM.corrupt); break;
+      case 'x': bad = parse_double(optarg, 0, 1, "--drop", &SIM.drop); break;
+      case 's': bad = parse_double(optarg, 0, 1e18, "--seed", &seed); break;
+      case 'u': bad = parse_double(optarg, 0, 600000, "--unplug-ms", &unplug_ms); break;
+      case 'i': bad = parse_double(optarg, 0, 1000, "--imu-hz", &imu_hz); break;
+      case 'L': log_path = optarg; break;
+      case 'h': fputs(USAGE, stdout); return 0;
+      default: fputs(USAGE, stderr); return 2;
+    }
+    if (bad) return 2;
+  }
+  if (!SIM.link || optind < argc) {
+    fprintf(stderr, "hhr-fw-sim: %s\n%s", SIM.link ? "unexpected argument" : "--link PATH is required", USAGE);
+    return 2;
+  }
+  if (log_path && !(SIM.log = fopen(log_path, "w"))) {
+    fprintf(stderr, "hhr-fw-sim: cannot write %s: %s\n", log_path, strerror(errno));
+    return 1;
+  }
+  SIM.rng = (uint64_t)seed * 0x9e3779b97f4a7c15ull + 1;
+  SIM.drift = ppm * 1e-6;
+  SIM.mono0_ns = mono_ns();
+
+  fw_config_t cfg = fw_default_config(robot);
+  if (imu_hz > 0) cfg.imu_period_us = (uint32_t)(1e6 / imu_hz);
+  fw_simhw_observer_t obs = {.on_write = on_write, .on_valve = on_valve, .on_fire = on_fire};
+  fw_simhw_init(&SIM.hw, &cfg, &obs, dev_us(mono_ns()), (float)start);
+
+  struct sigaction sa = {0};
+  sa.sa_handler = on_stop;
+  sigaction(SIGINT, &sa, NULL);
+  sigaction(SIGTERM, &sa, NULL);
+  sa.sa_handler = on_usr1;
+  sigaction(SIGUSR1, &sa, NULL);
+  sa.sa_handler = on_usr2;
+  sigaction(SIGUSR2, &sa, NULL);
+  signal(SIGPIPE, SIG_IGN);
+
+  if (plug()) return 1;
+  printf("hhr-fw-sim: %s device on %s\n", robot == FW_ROBOT_INKJET ? "inkjet" : "single_axis", SIM.link);
+  fflush(stdout);
+
+  int64_t replug_at_ns = -1;
+  uint8_t buf[4096];
+  while (!stop_flag) {
+    if (unplug_flag) {
+      unplug_flag = 0;
+      unplug();
+      replug_at_ns = mono_ns() + (int64_t)(unplug_ms * 1e6);
+    }
+    if (replug_at_ns >= 0 && mono_ns() >= replug_at_ns) {
+      replug_at_ns = -1;
+      if (plug()) return 1;
+    }
+    if (trigger_flag) {
+      trigger_flag = 0;
+      SIM.hw.trigger_raw = !SIM.hw.trigger_raw;
+    }
+    fw_simhw_advance(&SIM.hw, dev_us(mono_ns()));
+    /* sleep until the next timer event (or bytes arrive) */
+    int64_t next_dev = SIM.hw.next_tick_us < SIM.hw.next_step_us ? SIM.hw.next_tick_us : SIM.hw.next_step_us;
+    int64_t wait_ns = mono_of_dev(next_dev) - mono_ns();
+    if (wait_ns < 0) wait_ns = 0;
+    if (wait_ns > 1000000) wait_ns = 1000000;
+    struct timespec ts = {0, (long)wait_ns};
+    struct pollfd pf = {.fd = SIM.master, .events = POLLIN};
+    int r = ppoll(&pf, SIM.master >= 0 ? 1 : 0, &ts, NULL);
+    if (r > 0 && (pf.revents & POLLIN)) {
+      ssize_t n = read(SIM.master, buf, sizeof buf);
+      if (n > 0) {
+        size_t k = faults(buf, (size_t)n);
+        hhr_frame_counters_t before = SIM.hw.fw.rx.count;
+        int64_t now = dev_us(mono_ns());
+        fw_simhw_rx(&SIM.hw, buf, k, now);
+        const hhr_frame_counters_t *a = &SIM.hw.fw.rx.count;
+        uint32_t bad = (a->bad_cobs - before.bad_cobs) + (a->bad_crc - before.bad_crc) +
+                       (a->bad_length - before.bad_length) + (a->bad_version - before.bad_version) +
+                       (a->unknown_type - before.unknown_type);
+        if (bad) logf_("{\"ev\":\"rx_bad\",\"mono_ns\":%lld,\"n\":%u}", (long long)mono_ns(), bad);
+        if (a->ok != before.ok && SIM.rx_first_after_plug) {
+          SIM.rx_first_after_plug = 0;
+          logf_("{\"ev\":\"rx_first\",\"mono_ns\":%lld}", (long long)mono_ns());
+        }
+        if (a->ok != before.ok && bad == 0 && SIM.bad_seen) logf_("{\"ev\":\"rx_good_after_bad\",\"mono_ns\":%lld}", (long long)mono_ns());
+        SIM.bad_seen = bad ? 1 : 0;
+      }
+    }
+  }
+  const hhr_frame_counters_t *a = &SIM.hw.fw.rx.count;
+  logf_("{\"ev\":\"exit\",\"mono_ns\":%lld,\"rx_ok\":%u,\"rx_bad_cobs\":%u,\"rx_bad_crc\":%u,\"rx_bad_length\":%u,"
+        "\"rx_bad_version\":%u,\"rx_unknown_type\":%u,\"rx_rejected\":%u,\"watchdog_trips\":%u,\"tx_dropped\":%llu}",
+        (long long)mono_ns(), a->ok, a->bad_cobs, a->bad_crc, a->bad_length, a->bad_version, a->unknown_type,
+        SIM.hw.fw.rx_rejected, SIM.hw.fw.watchdog_trips, (unsigned long long)SIM.tx_dropped_full);
+  if (SIM.master >= 0) unlink(SIM.link);
+  return 0;
+}
