@@ -70,9 +70,10 @@ if(HHR_ARM_GCC AND HHR_ARM_SIZE AND HHR_ARM_OBJCOPY AND EXISTS ${CMAKE_CURRENT_S
               ${_mcu_sources} -T ${_mcu_dir}/lpc1768.ld -nostartfiles --specs=nano.specs --specs=nosys.specs
               -Wl,--gc-sections -Wl,-Map=${_mcu_out}/hhr-fw-${_robot}.map -lm -o ${_elf}
       COMMAND ${HHR_ARM_OBJCOPY} -O binary ${_elf} ${_mcu_out}/hhr-fw-${_robot}.bin
+      COMMAND ${Python3_EXECUTABLE} ${_mcu_dir}/checksum.py ${_mcu_out}/hhr-fw-${_robot}.bin
       COMMAND ${HHR_ARM_SIZE} ${_elf} > ${_mcu_out}/hhr-fw-${_robot}.size
       COMMAND ${HHR_ARM_SIZE} ${_elf}
-      DEPENDS ${_mcu_sources} ${_mcu_dir}/lpc1768.ld ${_mcu_dir}/lpc1768.h ${HHR_FW_GEN}/hhr_proto.h
+      DEPENDS ${_mcu_sources} ${_mcu_dir}/lpc1768.ld ${_mcu_dir}/lpc1768.h ${_mcu_dir}/hal_lpc1768.h ${_mcu_dir}/checksum.py ${HHR_FW_GEN}/hhr_proto.h
               ${CMAKE_CURRENT_SOURCE_DIR}/core/include/hhr_fw/fw.h
       COMMENT "Building the LPC1768 firmware (${_robot})"
       VERBATIM)
