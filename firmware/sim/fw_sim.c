@@ -241,6 +241,7 @@ int main(int argc, char **argv) {
   sigaction(SIGUSR2, &sa, NULL);
   signal(SIGPIPE, SIG_IGN);
 
+  logf_("{\"ev\":\"start\",\"mono0_ns\":%lld,\"drift\":%.9g}", (long long)SIM.mono0_ns, SIM.drift);
   if (plug()) return 1;
   printf("hhr-fw-sim: %s device on %s\n", robot == FW_ROBOT_INKJET ? "inkjet" : "single_axis", SIM.link);
   fflush(stdout);

@@ -269,6 +269,20 @@ static void test_new_schedule_replaces_pending_events_after_its_time(void) {
   CHECK(R.n_valve == 4 && R.valve_t[2] >= t0 + 70000 && R.valve_t[2] < t0 + 71000, "n %d", R.n_valve);
 }
 
+static void test_events_before_the_schedule_time_are_history_not_repeated(void) {
+  boot(FW_ROBOT_SINGLE_AXIS, 0.0f);
+  int64_t t0 = S.now_us;
+  const int64_t on[] = {t0 + 10000}, off[] = {t0 + 20000};
+  valve(t0, on, 1, off, 1);
+  keepalive_until(t0 + 30000);
+  CHECK(R.n_valve == 2, "n %d", R.n_valve);
+  /* when the planner restates the same schedule after both events passed */
+  valve(t0 + 30000, on, 1, off, 1);
+  keepalive_until(t0 + 60000);
+  /* then nothing is done again */
+  CHECK(R.n_valve == 2, "re-acted: n %d", R.n_valve);
+}
+
 static void test_unsorted_schedule_is_rejected_whole(void) {
   boot(FW_ROBOT_SINGLE_AXIS, 0.0f);
   int64_t t0 = S.now_us;
@@ -431,6 +445,7 @@ int main(void) {
   RUN(test_command_outside_travel_is_rejected);
   RUN(test_valve_acts_on_each_event_when_the_clock_passes_it_with_the_vibration_motor);
   RUN(test_new_schedule_replaces_pending_events_after_its_time);
+  RUN(test_events_before_the_schedule_time_are_history_not_repeated);
   RUN(test_unsorted_schedule_is_rejected_whole);
   RUN(test_schedule_buffer_keeps_the_earliest_when_full);
   RUN(test_watchdog_closes_the_valve_and_stops_the_motor_200ms_after_the_last_command);

@@ -153,12 +153,16 @@ void fw_handle(fw_t *fw, const hhr_msg_t *msg, int64_t now_us) {
       fed(fw, now_us);
       fw_sched_drop_after(&fw->valve, v->from_us);
       fw_event_t e = {0};
+      /* the schedule covers [from_us, ...): earlier events are history (a planner restating its
+         past), and acting on them again would re-open a valve that already closed */
       for (unsigned i = 0; i < v->n_on_us; i++) {
+        if (v->on_us[i] < v->from_us) continue;
         e.t_us = v->on_us[i];
         e.data[0] = 1;
         fw_sched_insert(&fw->valve, &e);
       }
       for (unsigned i = 0; i < v->n_off_us; i++) {
+        if (v->off_us[i] < v->from_us) continue;
         e.t_us = v->off_us[i];
         e.data[0] = 0;
         fw_sched_insert(&fw->valve, &e);
@@ -173,6 +177,7 @@ void fw_handle(fw_t *fw, const hhr_msg_t *msg, int64_t now_us) {
       fw_sched_drop_after(&fw->nozzle, s->from_us);
       fw_event_t e = {0};
       for (unsigned i = 0; i < s->n_t_us; i++) {
+        if (s->t_us[i] < s->from_us) continue;
         e.t_us = s->t_us[i];
         memcpy(e.data, &s->mask[i * HHR_PROTO_MASK_BYTES], HHR_PROTO_MASK_BYTES);
         fw_sched_insert(&fw->nozzle, &e);

@@ -1,0 +1,108 @@
+"""Host <-> device clock mapping from PING/PONG round trips, as NTP does.
+
+Each exchange gives four times: t1 host send, t2 device receive, t3 device
+send, t4 host receive. Then (RFC 5905)
+
+    offset  theta = ((t2 - t1) + (t3 - t4)) / 2      device clock minus host clock
+    delay   delta = (t4 - t1) - (t3 - t2)            round trip spent on the link
+
+and theta is exact when the two directions take equally long; its error is at
+most delta / 2. The device's crystal drifts (tens of ppm), so the offset is a
+line in host time: theta(h) = theta0 + drift * (h - h_ref), fitted by least
+squares over the recent exchanges with the smallest delays (NTP's clock
+filter keeps the low-delay samples because queueing only ever adds delay).
+A single exchange is enough to map times (drift then taken as the last known,
+else 0), so after a reconnect the link is usable after one round trip.
+
+Pure functions and a small class; no I/O.
+"""
+from __future__ import annotations
+
+from collections import deque
+from dataclasses import dataclass
+
+import numpy as np
+
+
+def offset_delay(t1: float, t2: float, t3: float, t4: float) -> tuple[float, float]:
+    """NTP offset (device - host) and round-trip delay of one exchange, in the inputs' unit."""
+    return ((t2 - t1) + (t3 - t4)) / 2.0, (t4 - t1) - (t3 - t2)
+
+
+def fit_offset_line(host_mid: np.ndarray, offset: np.ndarray, delay: np.ndarray,
+                    keep_fraction: float = 0.5) -> tuple[float, float, float]:
+    """Least-squares line offset = theta0 + drift * (host - h_ref) over the lowest-delay samples.
+
+    Arrays of shape (n,). Returns (theta0 at h_ref, drift (dimensionless), h_ref).
+    """
+    n = len(host_mid)
+    if n == 0:
+        raise ValueError("no samples")
+    k = max(1, int(np.ceil(n * keep_fraction)))
+    best = np.argsort(delay, kind="stable")[:k]
+    h, o = host_mid[best], offset[best]
+    h_ref = float(host_mid[-1])
+    if k < 3 or float(np.ptp(h)) < 1e5:  # under 3 samples or 0.1 s of span: no usable slope
+        return float(np.mean(o)), 0.0, float(np.mean(h))
+    A = np.stack([np.ones_like(h), h - h_ref], axis=1)
+    (theta0, drift), *_ = np.linalg.lstsq(A, o, rcond=None)
+    return float(theta0), float(drift), h_ref
+
+
+@dataclass
+class SyncState:
+    theta0_us: float
+    drift: float
+    h_ref_us: float
+    rtt_us: float
+    samples: int
+
+
+class ClockSync:
+    """Keeps the recent exchanges and the fitted mapping between host and device microseconds."""
+
+    def __init__(self, window: int = 64, max_age_us: float = 60e6):
+        self.window = window
+        self.max_age_us = max_age_us
+        self._s: deque = deque(maxlen=window)
+        self.state: SyncState | None = None
+        self._last_drift = 0.0
+
+    def reset(self):
+        """Forget the samples (the device may have rebooted), keep the drift as a prior."""
+        if self.state is not None:
+            self._last_drift = self.state.drift
+        self._s.clear()
+        self.state = None
+
+    @property
+    def synced(self) -> bool:
+        return self.state is not None
+
+    def add(self, t1: int, t2: int, t3: int, t4: int) -> SyncState:
+        theta, delta = offset_delay(t1, t2, t3, t4)
+        if delta < 0:
+            delta = 0.0  # the device's t3 - t2 exceeded the round trip: clocks ticking at different rates
+        self._s.append(((t1 + t4) / 2.0, theta, delta))
+        while self._s and self._s[-1][0] - self._s[0][0] > self.max_age_us:
+            self._s.popleft()
+        a = np.asarray(self._s, dtype=float)
+        theta0, drift, h_ref = fit_offset_line(a[:, 0], a[:, 1], a[:, 2])
+        if len(self._s) < 3:
+            drift = self._last_drift
+        self.state = SyncState(theta0, drift, h_ref, float(np.min(a[:, 2])), len(self._s))
+        return self.state
+
+    def host_to_dev(self, host_us: float) -> int:
+        s = self._need()
+        return int(round(host_us + s.theta0_us + s.drift * (host_us - s.h_ref_us)))
+
+    def dev_to_host(self, dev_us: float) -> int:
+        s = self._need()
+        # dev = h + theta0 + drift (h - h_ref)  ->  h = (dev - theta0 + drift h_ref) / (1 + drift)
+        return int(round((dev_us - s.theta0_us + s.drift * s.h_ref_us) / (1.0 + s.drift)))
+
+    def _need(self) -> SyncState:
+        if self.state is None:
+            raise RuntimeError("clock not synced yet")
+        return self.state

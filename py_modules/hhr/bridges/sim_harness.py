@@ -1,0 +1,117 @@
+"""Run hhr-fw-sim + hhr-serial-bridge on a real pty and LCM, for the integration tests and bench/serial.sh."""
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import signal
+import subprocess
+import time
+from pathlib import Path
+
+import lcm
+
+from hhr import msgs
+
+
+class SimDevice:
+    """hhr-fw-sim on a pty; its event log gives what the simulated hardware really did."""
+
+    def __init__(self, sim_path: str, tmp: Path, *args: str):
+        self.link = str(tmp / "ttyFW")
+        self.log = tmp / "fw-sim.jsonl"
+        self.proc = subprocess.Popen([sim_path, "--link", self.link, "--log", str(self.log), *args],
+                                     stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+        line = self.proc.stdout.readline()
+        assert "device on" in line, f"hhr-fw-sim did not start: {line!r} {self.proc.stderr.read() if self.proc.poll() is not None else ''}"
+        start = self.events("start")[0]
+        self.mono0_ns, self.drift = start["mono0_ns"], start["drift"]
+        # this process's wall clock minus CLOCK_MONOTONIC, to map bus times onto the device's true clock
+        self.wall_minus_mono_ns = time.time_ns() - time.monotonic_ns()
+
+    def events(self, kind: str | None = None) -> list[dict]:
+        out = []
+        for line in self.log.read_text().splitlines():
+            try:
+                e = json.loads(line)
+            except json.JSONDecodeError:
+                continue  # a line being written
+            if kind is None or e["ev"] == kind:
+                out.append(e)
+        return out
+
+    def true_dev_us(self, bus_utime: int) -> float:
+        """The device time at which the host's wall clock reads bus_utime (the sim's own clock model)."""
+        mono_ns = bus_utime * 1000 - self.wall_minus_mono_ns
+        return (mono_ns - self.mono0_ns) * 1e-3 * (1.0 + self.drift)
+
+    def signal(self, sig):
+        self.proc.send_signal(sig)
+
+    def stop(self):
+        if self.proc.poll() is None:
+            self.proc.send_signal(signal.SIGTERM)
+            try:
+                self.proc.wait(5)
+            except subprocess.TimeoutExpired:
+                self.proc.kill()
+
+
+class BusProbe:
+    """Subscribes to channels and keeps every decoded message with its arrival time."""
+
+    TYPES = {"JOINT_STATE": msgs.joint_state_t, "TRIGGER": msgs.trigger_t, "RIG_STATUS": msgs.process_status_t,
+             "IMU": msgs.imu_t}
+
+    def __init__(self, url: str):
+        self.lc = lcm.LCM(url)
+        self.got: dict[str, list] = {k: [] for k in self.TYPES}
+        for ch, cls in self.TYPES.items():
+            self.lc.subscribe(ch, lambda c, d, cls=cls: self.got[c].append(cls.decode(d)))
+
+    def spin(self, seconds: float, every=None, period_s: float = 0.1):
+        """Handle messages for ``seconds``; call ``every()`` each ``period_s`` (a 10 Hz planner)."""
+        end = time.monotonic() + seconds
+        nxt = 0.0
+        while time.monotonic() < end:
+            if every is not None and time.monotonic() >= nxt:
+                every()
+                nxt = time.monotonic() + period_s
+            self.lc.handle_timeout(5)
+
+    def wait_for(self, pred, timeout_s: float, every=None) -> bool:
+        end = time.monotonic() + timeout_s
+        while time.monotonic() < end:
+            if pred():
+                return True
+            self.spin(0.02, every)
+        return pred()
+
+    def status(self) -> dict:
+        """Counters of the last RIG_STATUS from the bridge."""
+        st = [s for s in self.got["RIG_STATUS"] if s.process == "serial-bridge"]
+        return dict(zip(st[-1].counter_name, st[-1].counter_value)) if st else {}
+
+    def publish(self, ch: str, m):
+        self.lc.publish(ch, m.encode())
+
+
+def now_us() -> int:
+    return time.time_ns() // 1000
+
+
+def start_bridge(exe: str, robot: str, port: str, url: str, *sets: str) -> subprocess.Popen:
+    env = dict(os.environ, LCM_DEFAULT_URL=url)
+    args = [exe, "--robot", robot, "--port", port]
+    for s in sets:
+        args += ["--set", s]
+    return subprocess.Popen(args, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+
+
+def stop(proc: subprocess.Popen):
+    if proc.poll() is None:
+        proc.send_signal(signal.SIGTERM)
+        try:
+            proc.wait(5)
+        except subprocess.TimeoutExpired:
+            proc.kill()

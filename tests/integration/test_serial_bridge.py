@@ -1,0 +1,176 @@
+"""hhr-serial-bridge against hhr-fw-sim (the real firmware core) on a real pty, driven from the real LCM bus.
+
+The simulator's event log says what the simulated hardware did and when, in
+the device's own clock, which runs 80 ppm fast so the clock sync is tested
+too. Timing checks compare device times (what the firmware did against when
+the bus asked for it), not how long the test took.
+"""
+import signal
+
+import pytest
+from conftest import program
+from hhr.bridges.sim_harness import BusProbe, SimDevice, now_us, start_bridge, stop
+
+from hhr import msgs
+from hhr.bridges import nozzles
+
+SYNC_TOL_US = 3000  # clock-sync error + the 1 ms control tick
+
+
+@pytest.fixture
+def rig(request, tmp_path, lcm_url):
+    robot, sim_args = request.param if hasattr(request, "param") else ("single_axis", ())
+    dev = SimDevice(program("hhr-fw-sim"), tmp_path, "--robot", robot, "--drift-ppm", "80", *sim_args)
+    br = start_bridge(program("hhr-serial-bridge"), robot, dev.link, lcm_url)
+    bus = BusProbe(lcm_url)
+    yield dev, bus
+    stop(br)
+    dev.stop()
+    out, err = br.communicate()
+    assert br.returncode == 0, f"bridge exited {br.returncode}: {err}"
+
+
+def homed(bus):
+    js = bus.got["JOINT_STATE"]
+    went = any(j.angle[0] < -0.1 for j in js)
+    return went and js and abs(js[-1].angle[0]) < 1e-4 and js[-1].vel[0] == 0.0
+
+
+def gantry(bus, pos, arrive):
+    m = msgs.gantry_cmd_t()
+    m.utime, m.pos_m, m.arrive_utime = now_us(), pos, arrive
+    bus.publish("GANTRY_CMD", m)
+
+
+def valve(bus, on, off, utime=None):
+    m = msgs.valve_schedule_t()
+    m.utime = now_us() if utime is None else utime
+    m.n_on, m.on_utime, m.n_off, m.off_utime = len(on), list(on), len(off), list(off)
+    bus.publish("VALVE_SCHEDULE", m)
+
+
+def test_gantry_reaches_the_commanded_position_at_the_commanded_bus_time(rig):
+    dev, bus = rig
+    # given the bridge homed the robot after connecting
+    assert bus.wait_for(lambda: homed(bus), 10), "robot never homed"
+    # when a 10 Hz planner asks for 40 mm at a time 0.6 s ahead
+    arrive = now_us() + 600_000
+    bus.spin(0.9, every=lambda: gantry(bus, 0.04, arrive))
+    # then JOINT_STATE (device times mapped onto bus time) shows it got there at that time, not before
+    js = [j for j in bus.got["JOINT_STATE"] if j.utime > arrive - 600_000]
+    there = [j for j in js if abs(j.angle[0] - 0.04) < 0.5e-3]
+    assert there, f"never reached 0.04 m: last {js[-1].angle[0] if js else None}"
+    assert there[0].utime >= arrive - 40_000, f"arrived {(arrive - there[0].utime) / 1e3:.1f} ms early"
+    assert there[0].utime <= arrive + 10_000, f"arrived {(there[0].utime - arrive) / 1e3:.1f} ms late"
+    st = bus.status()
+    assert st.get("dev_late_arrivals") == 0 and st.get("resyncs") == 1
+
+
+def test_valve_opens_and_closes_at_the_commanded_bus_times(rig):
+    dev, bus = rig
+    bus.spin(0.5)  # synced
+    t = now_us()
+    on, off = [t + 300_000, t + 500_000], [t + 400_000, t + 600_000]
+    bus.spin(0.8, every=lambda: valve(bus, on, off))
+    ev = [e for e in dev.events("valve") if e["dev_us"] > dev.true_dev_us(t)]
+    assert [e["open"] for e in ev] == [1, 0, 1, 0], ev
+    for e, want in zip(ev, [on[0], off[0], on[1], off[1]]):
+        err = e["dev_us"] - dev.true_dev_us(want)
+        assert -SYNC_TOL_US < err < SYNC_TOL_US, f"acted {err / 1e3:.2f} ms from the commanded time"
+
+
+def test_watchdog_shuts_the_valve_when_the_planner_stops(rig):
+    dev, bus = rig
+    bus.spin(0.5)
+    t = now_us()
+    on, off = [t + 100_000], [t + 5_000_000]
+    bus.spin(0.5, every=lambda: valve(bus, on, off))
+    last_cmd = now_us()
+    # when the planner stops (the bridge stops its keepalives 0.25 s later), the firmware's watchdog shuts the valve
+    assert bus.wait_for(lambda: len(dev.events("valve")) >= 3, 3), dev.events("valve")
+    closed = dev.events("valve")[-1]
+    assert closed["open"] == 0
+    assert closed["dev_us"] < dev.true_dev_us(off[0]) - 1_000_000, "closed by the schedule, not the watchdog"
+    assert closed["dev_us"] > dev.true_dev_us(last_cmd) + 200_000, "closed before the watchdog period"
+    assert bus.wait_for(lambda: bus.status().get("dev_watchdog_trips", 0) >= 1, 3)
+
+
+def test_trigger_press_reaches_the_bus_with_a_synced_time(rig):
+    dev, bus = rig
+    bus.spin(0.5)
+    t = now_us()
+    dev.signal(signal.SIGUSR2)
+    assert bus.wait_for(lambda: bus.got["TRIGGER"], 3), "no TRIGGER"
+    tr = bus.got["TRIGGER"][0]
+    assert tr.pressed
+    # debounced for 5 ms; the signal, the sim's 1 ms loop and the sync add a little
+    assert t - 5_000 < tr.utime < t + 100_000, (tr.utime - t) / 1e3
+    dev.signal(signal.SIGUSR2)
+    assert bus.wait_for(lambda: len(bus.got["TRIGGER"]) == 2, 3)
+    assert not bus.got["TRIGGER"][1].pressed
+
+
+def test_unplug_and_replug_reconnects_resyncs_and_acts_on_time_again(rig):
+    dev, bus = rig
+    assert bus.wait_for(lambda: bus.status().get("resyncs") == 1, 5)
+    dev.signal(signal.SIGUSR1)  # unplugged for 200 ms
+    assert bus.wait_for(lambda: bus.status().get("disconnects", 0) >= 1 and bus.status().get("resyncs") == 2, 5), bus.status()
+    n = len(bus.got["JOINT_STATE"])
+    bus.spin(0.3)
+    assert len(bus.got["JOINT_STATE"]) > n + 20, "joint state did not resume"
+    t = now_us()
+    on, off = [t + 200_000], [t + 300_000]
+    bus.spin(0.5, every=lambda: valve(bus, on, off))
+    ev = [e for e in dev.events("valve") if e["dev_us"] > dev.true_dev_us(t)]
+    assert [e["open"] for e in ev] == [1, 0]
+    assert abs(ev[0]["dev_us"] - dev.true_dev_us(on[0])) < SYNC_TOL_US
+
+
+@pytest.mark.parametrize("rig", [("single_axis", ("--corrupt", "0.01", "--drop", "0.01", "--seed", "7"))],
+                         indirect=True)
+def test_corrupted_and_dropped_bytes_never_cause_a_wrong_actuation(rig):
+    dev, bus = rig
+    bus.spin(0.5)
+    t0 = now_us()
+    # pulses every 50 ms for 1.5 s; each 10 Hz schedule restates the pending ones (lost schedules are made up)
+    on = [t0 + 300_000 + 50_000 * k for k in range(30)]
+    off = [x + 20_000 for x in on]
+
+    def plan():
+        t = now_us()
+        pend_on = [x for x in on if x > t][:8]
+        pend_off = [x for x in off if x > t][:8]
+        valve(bus, pend_on, pend_off, utime=t)
+
+    bus.spin(2.0, every=plan)
+    want = sorted([(dev.true_dev_us(x), 1) for x in on] + [(dev.true_dev_us(x), 0) for x in off])
+    acted = [e for e in dev.events("valve") if e["dev_us"] > dev.true_dev_us(t0)]
+    wrong = [e for e in acted
+             if not any(s == e["open"] and -SYNC_TOL_US < e["dev_us"] - w < SYNC_TOL_US for w, s in want)]
+    assert not wrong, f"{len(wrong)} wrong actuations: {wrong[:3]}"
+    assert len(acted) >= len(want) // 2, f"only {len(acted)} of {len(want)} events acted on"
+    st = bus.status()
+    assert sum(v for k, v in st.items() if k.startswith("rx_bad_")) > 0, st
+    assert sum(v for k, v in st.items() if k.startswith("dev_rx_bad_")) > 0, st
+
+
+@pytest.mark.parametrize("rig", [("inkjet", ())], indirect=True)
+def test_inkjet_fires_the_nozzles_under_the_commanded_position_while_the_valve_is_open(rig):
+    dev, bus = rig
+    bus.spin(0.5)
+    pos = nozzles.nozzle_pos_m(20)
+    want_n = len(nozzles.nozzles_at(pos, 0.5e-3))
+    t = now_us()
+    on, off = [t + 200_000], [t + 300_000]
+
+    def plan():
+        gantry(bus, pos, t)
+        valve(bus, on, off)
+
+    bus.spin(0.6, every=plan)
+    fires = [e for e in dev.events("fire") if e["dev_us"] > dev.true_dev_us(t)]
+    assert fires, "never fired"
+    assert {e["nozzles"] for e in fires} == {want_n}
+    assert abs(fires[0]["dev_us"] - dev.true_dev_us(on[0])) < SYNC_TOL_US
+    assert abs(fires[-1]["dev_us"] - dev.true_dev_us(off[0])) < SYNC_TOL_US
+    assert 90 <= len(fires) <= 102, f"{len(fires)} drops in 100 ms at 1 kHz"

@@ -1,0 +1,64 @@
+"""NTP-style offset and drift estimation."""
+import numpy as np
+import pytest
+
+from hhr.bridges.clock_sync import ClockSync, fit_offset_line, offset_delay
+
+
+def exchange(h1, offset0, drift, d_up, d_down, proc=20.0):
+    """One ping/pong with a device clock dev = h + offset0 + drift * h."""
+    dev = lambda h: h + offset0 + drift * h
+    t2 = dev(h1 + d_up)
+    t3 = t2 + proc * (1 + drift)
+    t4 = h1 + d_up + proc + d_down
+    return h1, t2, t3, t4
+
+
+def test_symmetric_exchange_gives_the_exact_offset():
+    theta, delta = offset_delay(*exchange(1e6, 5000.0, 0.0, 100.0, 100.0))
+    assert theta == pytest.approx(5000.0)
+    assert delta == pytest.approx(200.0)
+
+
+def test_asymmetric_delay_errs_by_at_most_half_the_round_trip():
+    theta, delta = offset_delay(*exchange(1e6, 5000.0, 0.0, 300.0, 100.0))
+    assert abs(theta - 5000.0) <= delta / 2 + 1e-9
+    assert theta == pytest.approx(5100.0)
+
+
+def test_drift_and_offset_recovered_despite_queueing_spikes():
+    rng = np.random.default_rng(3)
+    dut = ClockSync()
+    offset0, drift = -1.2e9, 80e-6
+    for k in range(64):
+        h1 = 1e6 + k * 100_000.0
+        up = 80 + rng.exponential(30) + (5000 if k % 7 == 0 else 0)  # some samples queued behind a burst
+        down = 80 + rng.exponential(30)
+        dut.add(*exchange(h1, offset0, drift, up, down))
+    assert dut.state.drift == pytest.approx(drift, abs=3e-6)
+    h = 1e6 + 70 * 100_000.0
+    true_dev = h + offset0 + drift * h
+    assert abs(dut.host_to_dev(h) - true_dev) < 60
+    assert abs(dut.dev_to_host(true_dev) - h) < 60
+
+
+def test_one_exchange_is_enough_to_map_and_reset_keeps_the_drift_prior():
+    dut = ClockSync()
+    with pytest.raises(RuntimeError):
+        dut.host_to_dev(0)
+    for k in range(20):
+        dut.add(*exchange(k * 200_000.0, 1000.0, 50e-6, 100, 100))
+    dut.reset()
+    assert not dut.synced
+    dut.add(*exchange(5e6, 9999.0, 50e-6, 100, 100))
+    assert dut.synced and dut.state.drift == pytest.approx(50e-6, rel=0.05)
+    assert abs(dut.host_to_dev(5e6) - (5e6 + 9999 + 50e-6 * 5e6)) < 5
+
+
+def test_fit_uses_the_low_delay_half():
+    h = np.arange(10) * 1e6
+    off = np.full(10, 100.0)
+    off[::2] += 400  # the slow half is biased
+    delay = np.where(np.arange(10) % 2 == 0, 900.0, 100.0)
+    theta0, drift, _ = fit_offset_line(h, off, delay)
+    assert theta0 == pytest.approx(100.0) and drift == pytest.approx(0.0, abs=1e-12)
