@@ -21,11 +21,14 @@ SYNC_TOL_US = 3000  # clock-sync error + the 1 ms control tick
 def rig(request, tmp_path, lcm_url):
     robot, sim_args = request.param if hasattr(request, "param") else ("single_axis", ())
     dev = SimDevice(program("hhr-fw-sim"), tmp_path, "--robot", robot, "--drift-ppm", "80", *sim_args)
-    br = start_bridge(program("hhr-serial-bridge"), robot, dev.link, lcm_url)
-    bus = BusProbe(lcm_url)
-    yield dev, bus
-    stop(br)
-    dev.stop()
+    br = None
+    try:
+        br = start_bridge(program("hhr-serial-bridge"), robot, dev.link, lcm_url)
+        yield dev, BusProbe(lcm_url)
+    finally:
+        if br is not None:
+            stop(br)
+        dev.stop()
     out, err = br.communicate()
     assert br.returncode == 0, f"bridge exited {br.returncode}: {err}"
 

@@ -23,7 +23,9 @@ class SimDevice:
         self.proc = subprocess.Popen([sim_path, "--link", self.link, "--log", str(self.log), *args],
                                      stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
         line = self.proc.stdout.readline()
-        assert "device on" in line, f"hhr-fw-sim did not start: {line!r} {self.proc.stderr.read() if self.proc.poll() is not None else ''}"
+        if "device on" not in line:
+            self.stop()
+            raise RuntimeError(f"hhr-fw-sim did not start: {line!r} {self.proc.stderr.read()}")
         start = self.events("start")[0]
         self.mono0_ns, self.drift = start["mono0_ns"], start["drift"]
         # this process's wall clock minus CLOCK_MONOTONIC, to map bus times onto the device's true clock
