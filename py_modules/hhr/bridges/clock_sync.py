@@ -93,6 +93,19 @@ class ClockSync:
         self.state = SyncState(theta0, drift, h_ref, float(np.min(a[:, 2])), len(self._s))
         return self.state
 
+    def consistent(self, t1: int, t2: int, t3: int, t4: int, tol_us: float = 20_000.0) -> bool:
+        """Whether an exchange agrees with the current mapping (within half its delay + tol_us).
+
+        After a reconnect this tells a device whose clock ran on (a cable
+        hiccup: keep the fitted mapping) from one that rebooted (start over).
+        """
+        if self.state is None:
+            return False
+        theta, delta = offset_delay(t1, t2, t3, t4)
+        h = (t1 + t4) / 2.0
+        s = self.state
+        return abs(theta - (s.theta0_us + s.drift * (h - s.h_ref_us))) <= max(delta, 0.0) / 2 + tol_us
+
     def host_to_dev(self, host_us: float) -> int:
         s = self._need()
         return int(round(host_us + s.theta0_us + s.drift * (host_us - s.h_ref_us)))

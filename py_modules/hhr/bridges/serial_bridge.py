@@ -84,7 +84,7 @@ class Bridge:
         self.last_flags: int | None = None
         self.trigger_pressed: bool | None = None
         self.homing_until = 0.0
-        self.home_sent = False
+        self.home_retry_at = 0.0
         self.dev_counters: dict = {}
         self.imu_seq = 0
         # inkjet model: where along the row the planner wants to spray, and its valve schedule
@@ -95,6 +95,7 @@ class Bridge:
         self.ink_valve_before = False
         self.next_ping = self.next_keepalive = 0.0
         self.burst = 0
+        self.resyncing = False
         bus.subscribe(cfg.channels.gantry_cmd, msgs.gantry_cmd_t, self.on_gantry)
         bus.subscribe(cfg.channels.valve_schedule, msgs.valve_schedule_t, self.on_valve)
 
@@ -106,7 +107,7 @@ class Bridge:
             print(f"{self.cfg.process}: {what} (counting further ones)", file=sys.stderr)
 
     def _ready(self) -> bool:
-        if not (self.link.connected and self.sync.synced):
+        if not (self.link.connected and self.sync.synced) or self.resyncing:
             self.status.count("inputs_dropped_link_down")
             return False
         return True
@@ -164,12 +165,19 @@ class Bridge:
     # ---------------------------------------------------------- robot -> bus
     def on_frame(self, msg, t4: int):
         if isinstance(msg, p.Pong):
-            self.sync.add(msg.t1_host_us, msg.t2_dev_us, msg.t3_dev_us, t4)
-            if self.link.connected_at is not None and self.sync.state.samples == 1:
+            x = (msg.t1_host_us, msg.t2_dev_us, msg.t3_dev_us, t4)
+            if self.resyncing:
+                # first exchange since (re)connecting: keep the fitted mapping if the device's clock ran on
+                self.resyncing = False
+                if not self.sync.consistent(*x):
+                    if self.sync.synced:
+                        self.status.count("device_clock_restarts")
+                    self.sync.reset()
                 self.status.count("resyncs")
-                self.resync_ms = (time.monotonic() - self.link.connected_at) * 1e3
+                self.status.counters["resync_us"] = int((time.monotonic() - self.link.connected_at) * 1e6)
+            self.sync.add(*x)
             return
-        if not self.sync.synced:
+        if not self.sync.synced or self.resyncing:
             self.status.count("rx_before_sync")
             return
         h = self.sync.dev_to_host
@@ -189,18 +197,22 @@ class Bridge:
 
     def on_state(self, s, utime: int):
         flags = s.flags
-        if self.cfg.auto_home and not self.inkjet and not flags & (p.FLAG_HOMED | p.FLAG_HOMING) and not self.home_sent:
+        mono = time.monotonic()
+        if (self.cfg.auto_home and not self.inkjet and not flags & (p.FLAG_HOMED | p.FLAG_HOMING)
+                and mono >= self.home_retry_at):
+            # home after boot/replug; again if a homing was cut short (e.g. by the watchdog)
             self.link.send(p.Home(speed_um_s=int(self.cfg.home_speed_m_s * 1e6)))
-            self.home_sent = True
-            self.homing_until = time.monotonic() + 1.0
+            self.home_retry_at = mono + 2.0
+            self.homing_until = mono + 1.0
             self.status.count("homes_requested")
         if flags & p.FLAG_HOMING:
             self.homing_until = time.monotonic() + 0.5
         pressed = bool(flags & p.FLAG_TRIGGER)
-        if self.trigger_pressed is not None and pressed != self.trigger_pressed:
+        if self.trigger_pressed is None:
+            self.publish_trigger(pressed, utime)  # the state as found on (re)connecting
+        elif pressed != self.trigger_pressed:
             self.status.count("trigger_recovered_from_state")  # its TRIGGER frame was lost
             self.publish_trigger(pressed, utime)
-        self.trigger_pressed = pressed if self.trigger_pressed is None else self.trigger_pressed
         self.last_flags = flags
         m = self.msgs.joint_state_t()
         m.utime, m.n = utime, 1
@@ -220,8 +232,8 @@ class Bridge:
 
     # ------------------------------------------------------------------ loop
     def on_connect(self):
-        self.sync.reset()  # the device may have rebooted: its clock restarted
-        self.home_sent = False
+        self.resyncing = True  # the device may have rebooted: the first pong tells (on_frame)
+        self.home_retry_at = 0.0
         self.trigger_pressed = None
         self.burst = 3     # a few pings at once: synced after the first round trip
         self.next_ping = 0.0
@@ -240,6 +252,8 @@ class Bridge:
             self.next_keepalive = mono + 1.0 / self.cfg.keepalive_hz
 
     def report(self):
+        if self.status._next_us is not None and now_us() < self.status._next_us:
+            return  # gather the counters only when a report is due (1 Hz)
         for k, v in self.link.health().items():
             self.status.counters[k] = v
         for k, v in self.dev_counters.items():

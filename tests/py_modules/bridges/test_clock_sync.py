@@ -62,3 +62,11 @@ def test_fit_uses_the_low_delay_half():
     delay = np.where(np.arange(10) % 2 == 0, 900.0, 100.0)
     theta0, drift, _ = fit_offset_line(h, off, delay)
     assert theta0 == pytest.approx(100.0) and drift == pytest.approx(0.0, abs=1e-12)
+
+
+def test_consistent_tells_a_clock_that_ran_on_from_a_restarted_one():
+    dut = ClockSync()
+    for k in range(20):
+        dut.add(*exchange(k * 100_000.0, 1e9, 30e-6, 100, 100))
+    assert dut.consistent(*exchange(2.5e6, 1e9, 30e-6, 100, 100))
+    assert not dut.consistent(*exchange(2.5e6, 0.0, 30e-6, 100, 100))  # rebooted: its clock starts at 0
