@@ -102,6 +102,12 @@ static void logf_(const char *fmt, ...) {
 
 static void on_write(void *u, const uint8_t *p, size_t n) {
   (void)u;
+  /* log what the firmware reports it actuated, with the scheduled time it acted on */
+  hhr_msg_t m;
+  if (n > 1 && hhr_frame_decode(p, n - 1, &m) == HHR_FRAME_OK && m.type == HHR_MSG_ACTUATION)
+    logf_("{\"ev\":\"actuation\",\"mono_ns\":%lld,\"dev_us\":%lld,\"sched_us\":%lld,\"open\":%d,\"nozzles\":%d}",
+          (long long)mono_ns(), (long long)m.u.actuation.t_us, (long long)m.u.actuation.sched_us, m.u.actuation.open,
+          m.u.actuation.mask_popcount);
   if (SIM.master < 0) return;  /* unplugged: the USB CDC endpoint is gone, bytes go nowhere */
   uint8_t buf[HHR_FRAME_MAX_ENCODED];
   if (n > sizeof buf) n = sizeof buf;
@@ -275,20 +281,34 @@ int main(int argc, char **argv) {
       ssize_t n = read(SIM.master, buf, sizeof buf);
       if (n > 0) {
         size_t k = faults(buf, (size_t)n);
-        hhr_frame_counters_t before = SIM.hw.fw.rx.count;
         int64_t now = dev_us(mono_ns());
-        fw_simhw_rx(&SIM.hw, buf, k, now);
-        const hhr_frame_counters_t *a = &SIM.hw.fw.rx.count;
-        uint32_t bad = (a->bad_cobs - before.bad_cobs) + (a->bad_crc - before.bad_crc) +
-                       (a->bad_length - before.bad_length) + (a->bad_version - before.bad_version) +
-                       (a->unknown_type - before.unknown_type);
-        if (bad) logf_("{\"ev\":\"rx_bad\",\"mono_ns\":%lld,\"n\":%u}", (long long)mono_ns(), bad);
-        if (a->ok != before.ok && SIM.rx_first_after_plug) {
-          SIM.rx_first_after_plug = 0;
-          logf_("{\"ev\":\"rx_first\",\"mono_ns\":%lld}", (long long)mono_ns());
+        /* frame by frame, so the log can tell when the framing recovered after a bad frame */
+        size_t at = 0;
+        while (at < k) {
+          size_t end = at;
+          while (end < k && buf[end] != 0) end++;
+          if (end < k) end++;  /* include the delimiter */
+          hhr_frame_counters_t before = SIM.hw.fw.rx.count;
+          fw_simhw_rx(&SIM.hw, buf + at, end - at, now);
+          at = end;
+          const hhr_frame_counters_t *a = &SIM.hw.fw.rx.count;
+          uint32_t bad = (a->bad_cobs - before.bad_cobs) + (a->bad_crc - before.bad_crc) +
+                         (a->bad_length - before.bad_length) + (a->bad_version - before.bad_version) +
+                         (a->unknown_type - before.unknown_type);
+          int good = a->ok != before.ok;
+          if (bad && !SIM.bad_seen) {
+            SIM.bad_seen = 1;
+            logf_("{\"ev\":\"rx_bad\",\"mono_ns\":%lld}", (long long)mono_ns());
+          }
+          if (good && SIM.bad_seen) {
+            SIM.bad_seen = 0;
+            logf_("{\"ev\":\"rx_good_after_bad\",\"mono_ns\":%lld}", (long long)mono_ns());
+          }
+          if (good && SIM.rx_first_after_plug) {
+            SIM.rx_first_after_plug = 0;
+            logf_("{\"ev\":\"rx_first\",\"mono_ns\":%lld}", (long long)mono_ns());
+          }
         }
-        if (a->ok != before.ok && bad == 0 && SIM.bad_seen) logf_("{\"ev\":\"rx_good_after_bad\",\"mono_ns\":%lld}", (long long)mono_ns());
-        SIM.bad_seen = bad ? 1 : 0;
       }
     }
   }
