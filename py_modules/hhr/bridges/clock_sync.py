@@ -9,8 +9,9 @@ send, t4 host receive. Then (RFC 5905)
 and theta is exact when the two directions take equally long; its error is at
 most delta / 2. The device's crystal drifts (tens of ppm), so the offset is a
 line in host time: theta(h) = theta0 + drift * (h - h_ref), fitted by least
-squares over the recent exchanges with the smallest delays (NTP's clock
-filter keeps the low-delay samples because queueing only ever adds delay).
+squares over the recent exchanges whose delay is near the minimum (NTP's
+clock filter keeps the low-delay samples because queueing only ever adds
+delay), once they span 5 s; until then the drift keeps its last value.
 A single exchange is enough to map times (drift then taken as the last known,
 else 0), so after a reconnect the link is usable after one round trip.
 
@@ -30,23 +31,29 @@ def offset_delay(t1: float, t2: float, t3: float, t4: float) -> tuple[float, flo
 
 
 def fit_offset_line(host_mid: np.ndarray, offset: np.ndarray, delay: np.ndarray,
-                    keep_fraction: float = 0.5) -> tuple[float, float, float]:
-    """Least-squares line offset = theta0 + drift * (host - h_ref) over the lowest-delay samples.
+                    prior_drift: float = 0.0, min_span_us: float = 5e6,
+                    slack_us: float = 100.0) -> tuple[float, float, float]:
+    """Offset line theta(h) = theta0 + drift * (h - h_ref) from the exchanges with near-minimal delay.
 
-    Arrays of shape (n,). Returns (theta0 at h_ref, drift (dimensionless), h_ref).
+    Arrays of shape (n,). Queueing only ever adds delay, and an exchange's
+    offset is wrong by at most half its delay, so only the exchanges within
+    ``slack_us`` (or half the minimum, if larger) of the minimum delay are
+    used. Their least-squares line gives the drift once they span
+    ``min_span_us``; before that the drift is ``prior_drift`` and the offset
+    is the minimum-delay exchange's. Returns (theta0 at h_ref, drift, h_ref).
     """
-    n = len(host_mid)
-    if n == 0:
+    if len(host_mid) == 0:
         raise ValueError("no samples")
-    k = max(1, int(np.ceil(n * keep_fraction)))
-    best = np.argsort(delay, kind="stable")[:k]
-    h, o = host_mid[best], offset[best]
+    dmin = float(np.min(delay))
+    good = delay <= dmin + max(slack_us, 0.5 * dmin)
+    h, o = host_mid[good], offset[good]
     h_ref = float(host_mid[-1])
-    if k < 3 or float(np.ptp(h)) < 1e5:  # under 3 samples or 0.1 s of span: no usable slope
-        return float(np.mean(o)), 0.0, float(np.mean(h))
-    A = np.stack([np.ones_like(h), h - h_ref], axis=1)
-    (theta0, drift), *_ = np.linalg.lstsq(A, o, rcond=None)
-    return float(theta0), float(drift), h_ref
+    if len(h) >= 4 and float(np.ptp(h)) >= min_span_us:
+        A = np.stack([np.ones_like(h), h - h_ref], axis=1)
+        (theta0, drift), *_ = np.linalg.lstsq(A, o, rcond=None)
+        return float(theta0), float(drift), h_ref
+    best = int(np.argmin(delay))
+    return float(offset[best] + prior_drift * (h_ref - host_mid[best])), prior_drift, h_ref
 
 
 @dataclass
@@ -87,9 +94,8 @@ class ClockSync:
         while self._s and self._s[-1][0] - self._s[0][0] > self.max_age_us:
             self._s.popleft()
         a = np.asarray(self._s, dtype=float)
-        theta0, drift, h_ref = fit_offset_line(a[:, 0], a[:, 1], a[:, 2])
-        if len(self._s) < 3:
-            drift = self._last_drift
+        prior = self.state.drift if self.state is not None else self._last_drift
+        theta0, drift, h_ref = fit_offset_line(a[:, 0], a[:, 1], a[:, 2], prior_drift=prior)
         self.state = SyncState(theta0, drift, h_ref, float(np.min(a[:, 2])), len(self._s))
         return self.state
 

@@ -46,7 +46,7 @@ def test_one_exchange_is_enough_to_map_and_reset_keeps_the_drift_prior():
     dut = ClockSync()
     with pytest.raises(RuntimeError):
         dut.host_to_dev(0)
-    for k in range(20):
+    for k in range(40):  # 8 s: long enough a span to fit the drift
         dut.add(*exchange(k * 200_000.0, 1000.0, 50e-6, 100, 100))
     dut.reset()
     assert not dut.synced
@@ -55,13 +55,24 @@ def test_one_exchange_is_enough_to_map_and_reset_keeps_the_drift_prior():
     assert abs(dut.host_to_dev(5e6) - (5e6 + 9999 + 50e-6 * 5e6)) < 5
 
 
-def test_fit_uses_the_low_delay_half():
+def test_fit_uses_only_the_low_delay_exchanges():
     h = np.arange(10) * 1e6
     off = np.full(10, 100.0)
-    off[::2] += 400  # the slow half is biased
+    off[::2] += 400  # the queued half is biased
     delay = np.where(np.arange(10) % 2 == 0, 900.0, 100.0)
     theta0, drift, _ = fit_offset_line(h, off, delay)
     assert theta0 == pytest.approx(100.0) and drift == pytest.approx(0.0, abs=1e-12)
+
+
+def test_no_slope_from_a_short_span_of_noisy_exchanges():
+    # 1 s of exchanges with a few ms of noise would give a slope of thousands of ppm
+    h = np.arange(10) * 1e5
+    off = 1000.0 + np.array([0, 3000, -2000, 0, 4000, 100, -3000, 0, 2000, 50.0])
+    delay = np.full(10, 8000.0)
+    delay[3] = 200.0
+    theta0, drift, h_ref = fit_offset_line(h, off, delay, prior_drift=40e-6)
+    assert drift == 40e-6
+    assert theta0 == pytest.approx(1000.0 + 40e-6 * (h_ref - h[3]))
 
 
 def test_consistent_tells_a_clock_that_ran_on_from_a_restarted_one():
