@@ -58,7 +58,7 @@ if(HHR_ARM_GCC AND HHR_ARM_SIZE AND HHR_ARM_OBJCOPY AND EXISTS ${CMAKE_CURRENT_S
   set(_mcu_dir ${CMAKE_CURRENT_SOURCE_DIR}/lpc1768)
   set(_mcu_out ${CMAKE_BINARY_DIR}/firmware/lpc1768)
   set(_mcu_sources ${HHR_FW_CORE_SOURCES} ${_mcu_dir}/startup.c ${_mcu_dir}/hal_lpc1768.c ${_mcu_dir}/main.c)
-  foreach(_robot single_axis inkjet)
+  foreach(_robot single_axis inkjet servos)
     set(_elf ${_mcu_out}/hhr-fw-${_robot}.elf)
     string(TOUPPER ${_robot} _ROBOT)
     add_custom_command(

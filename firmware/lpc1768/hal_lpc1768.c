@@ -4,6 +4,7 @@
  *   p26 P2.0  STEP       p25 P2.1  DIR        p24 P2.2 VALVE (MOSFET)  p23 P2.3 VIBRATION (MOSFET)
  *   p5  P0.9  END STOP (to ground, pull-up)   p6  P0.8 TRIGGER (to ground, pull-up)
  *   p7  P0.7  XAAR SCLK  p8  P0.6  XAAR DATA  p9  P0.0 XAAR FIRE
+ *   p22 P2.4  PITCH SERVO (PWM1.5)    p21 P2.5  YAW SERVO (PWM1.6)   (five-axis robot build)
  *   USBTX/USBRX: UART0 P0.2/P0.3 through the mbed interface chip (the host's /dev/ttyACM0)
  */
 #include "hal_lpc1768.h"
@@ -179,10 +180,30 @@ static void hal_nozzle_fire(void *ctx, const uint8_t mask[16]) {
   FIO_CLR(0) = XAAR_FIRE;
 }
 
+static void hal_servo(void *ctx, unsigned idx, uint16_t pulse_us) {
+  (void)ctx;
+  /* a 0 width holds the output low: no pulses, the servo goes limp */
+  if (idx == 0) PWM1_MR5 = pulse_us;
+  else PWM1_MR6 = pulse_us;
+  PWM1_LER = (1u << 5) | (1u << 6);  /* latch at the next period */
+}
+
+void lpc_servo_init(void) {
+  SC_PCONP |= PCONP_PWM1;
+  PINSEL4 = (PINSEL4 & ~(0xFu << 8)) | (0x5u << 8);  /* P2.4, P2.5: PWM1.5, PWM1.6 */
+  PWM1_PR = PCLK_HZ / 1000000u - 1u;                 /* 1 us per count */
+  PWM1_MR0 = 20000;                                  /* 50 Hz servo frame */
+  PWM1_MR5 = PWM1_MR6 = 0;
+  PWM1_MCR = 2;                                      /* reset on MR0 */
+  PWM1_PCR = (1u << 13) | (1u << 14);                /* single-edge outputs 5 and 6 */
+  PWM1_LER = 1u | (1u << 5) | (1u << 6);
+  PWM1_TCR = 0x09;                                   /* counter and PWM mode on */
+}
+
 fw_hal_t lpc_hal(void) {
   fw_hal_t h = {.ctx = 0, .write = hal_write, .step = hal_step, .set_valve = hal_valve,
                 .set_vibration = hal_vibration, .endstop = hal_endstop, .trigger = hal_trigger,
-                .nozzle_fire = hal_nozzle_fire, .imu = 0};
+                .nozzle_fire = hal_nozzle_fire, .set_servo = hal_servo, .imu = 0};
   return h;
 }
 

@@ -20,7 +20,20 @@
 #define PCONP_UART0 (1u << 3)
 #define PCONP_GPIO (1u << 15)
 
+#define PCONP_PWM1 (1u << 6)
+
+/* PWM1 (ch. 24) */
+#define PWM1_TCR REG(0x40018004u)
+#define PWM1_PR REG(0x4001800Cu)
+#define PWM1_MCR REG(0x40018014u)
+#define PWM1_MR0 REG(0x40018018u)
+#define PWM1_MR5 REG(0x40018044u)
+#define PWM1_MR6 REG(0x40018048u)
+#define PWM1_PCR REG(0x4001804Cu)
+#define PWM1_LER REG(0x40018050u)
+
 /* Pin connect (ch. 8) */
+#define PINSEL4 REG(0x4002C010u)
 #define PINSEL0 REG(0x4002C000u)
 #define PINMODE0 REG(0x4002C040u)
 

@@ -1,5 +1,5 @@
 /* hhr robot firmware for the mbed LPC1768: the core (firmware/core) on this board's HAL.
- * HHR_FW_ROBOT selects the robot at build time (FW_ROBOT_SINGLE_AXIS or FW_ROBOT_INKJET). */
+ * HHR_FW_ROBOT selects the robot at build time (FW_ROBOT_SINGLE_AXIS, FW_ROBOT_INKJET or FW_ROBOT_SERVOS). */
 #include "hal_lpc1768.h"
 #include "hhr_fw/fw.h"
 
@@ -13,6 +13,7 @@ static uint32_t step_isr(void *ctx) { return fw_step_isr((fw_t *)ctx); }
 
 int main(void) {
   lpc_init();
+  if (HHR_FW_ROBOT == FW_ROBOT_SERVOS) lpc_servo_init();
   fw_config_t cfg = fw_default_config(HHR_FW_ROBOT);
   fw_hal_t hal = lpc_hal();
   fw_init(&fw, &cfg, &hal, lpc_now_us());

@@ -51,6 +51,8 @@ VALID = [
     ("nozzle_schedule_one", "nozzle_schedule", 6, {"from_us": 10, "t_us": [20], "mask": [0xff] * 8 + [0] * 8}),
     ("nozzle_schedule_full", "nozzle_schedule", 7, {"from_us": 10, "t_us": list(range(100, 800, 100)), "mask": [(i * 37 + 1) & 0xff for i in range(112)]}),
     ("home", "home", 8, {"speed_um_s": 20_000}),
+    ("servo_cmd", "servo_cmd", 16, {"angle_urad": [-1_570_000, 250_000]}),
+    ("servo_state", "servo_state", 17, {"t_us": 123, "angle_urad": [0, -7], "powered": 1}),
     ("keepalive", "keepalive", 9, {}),
     ("pong", "pong", 10, {"t1_host_us": -5, "t2_dev_us": 1_000_001, "t3_dev_us": 1_000_050}),
     ("state", "state", 11, {"t_us": 42, "pos_um": -1, "vel_um_s": 250_000, "flags": 0x0105, "mask_popcount": 0}),

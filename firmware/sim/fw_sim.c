@@ -25,7 +25,7 @@ static const char *USAGE =
     "symlink to the pty (open it like a serial port). Simulated: stepper carriage with an\n"
     "end stop, valve, vibration motor, trigger, Xaar 128 head, IMU at rest.\n"
     "\n"
-    "  --robot single_axis|inkjet   which robot (default single_axis)\n"
+    "  --robot single_axis|inkjet|servos   which robot (default single_axis; servos: the five-axis pitch/yaw)\n"
     "  --link PATH                  symlink to create for the device (required)\n"
     "  --start-pos-m X              carriage position at boot, m from centre (default 0.02)\n"
     "  --drift-ppm P                device clock runs P ppm fast (default 0)\n"
@@ -127,6 +127,12 @@ static void on_fire(void *u, int64_t t, const uint8_t mask[16]) {
   logf_("{\"ev\":\"fire\",\"mono_ns\":%lld,\"dev_us\":%lld,\"nozzles\":%d}", (long long)mono_ns(), (long long)t, n);
 }
 
+static void on_servo(void *u, int64_t t, unsigned idx, uint16_t pulse_us) {
+  (void)u;
+  logf_("{\"ev\":\"servo\",\"mono_ns\":%lld,\"dev_us\":%lld,\"idx\":%u,\"pulse_us\":%u}", (long long)mono_ns(),
+        (long long)t, idx, pulse_us);
+}
+
 static int plug(void) {
   int m = posix_openpt(O_RDWR | O_NOCTTY | O_NONBLOCK);
   if (m < 0 || grantpt(m) || unlockpt(m)) {
@@ -201,8 +207,9 @@ int main(int argc, char **argv) {
       case 'r':
         if (!strcmp(optarg, "single_axis")) robot = FW_ROBOT_SINGLE_AXIS;
         else if (!strcmp(optarg, "inkjet")) robot = FW_ROBOT_INKJET;
+        else if (!strcmp(optarg, "servos")) robot = FW_ROBOT_SERVOS;
         else {
-          fprintf(stderr, "hhr-fw-sim: --robot must be single_axis or inkjet, got '%s'\n", optarg);
+          fprintf(stderr, "hhr-fw-sim: --robot must be single_axis, inkjet or servos, got '%s'\n", optarg);
           bad = 1;
         }
         break;
@@ -234,7 +241,8 @@ int main(int argc, char **argv) {
 
   fw_config_t cfg = fw_default_config(robot);
   if (imu_hz > 0) cfg.imu_period_us = (uint32_t)(1e6 / imu_hz);
-  fw_simhw_observer_t obs = {.on_write = on_write, .on_valve = on_valve, .on_fire = on_fire};
+  fw_simhw_observer_t obs = {.on_write = on_write, .on_valve = on_valve, .on_fire = on_fire,
+                             .on_servo = on_servo};
   fw_simhw_init(&SIM.hw, &cfg, &obs, dev_us(mono_ns()), (float)start);
 
   struct sigaction sa = {0};
@@ -249,7 +257,8 @@ int main(int argc, char **argv) {
 
   logf_("{\"ev\":\"start\",\"mono0_ns\":%lld,\"drift\":%.9g}", (long long)SIM.mono0_ns, SIM.drift);
   if (plug()) return 1;
-  printf("hhr-fw-sim: %s device on %s\n", robot == FW_ROBOT_INKJET ? "inkjet" : "single_axis", SIM.link);
+  printf("hhr-fw-sim: %s device on %s\n",
+         robot == FW_ROBOT_INKJET ? "inkjet" : robot == FW_ROBOT_SERVOS ? "servos" : "single_axis", SIM.link);
   fflush(stdout);
 
   int64_t replug_at_ns = -1;

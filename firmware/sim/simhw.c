@@ -32,6 +32,11 @@ static void hw_fire(void *ctx, const uint8_t mask[16]) {
   s->fires++;
   if (s->obs.on_fire) s->obs.on_fire(s->obs.user, s->now_us, mask);
 }
+static void hw_servo(void *ctx, unsigned idx, uint16_t pulse_us) {
+  fw_simhw_t *s = ctx;
+  if (idx < 2) s->servo_us[idx] = pulse_us;
+  if (s->obs.on_servo) s->obs.on_servo(s->obs.user, s->now_us, idx, pulse_us);
+}
 static bool hw_imu(void *ctx, float accel[3], float gyro[3]) {
   (void)ctx;
   accel[0] = accel[1] = 0.0f;
@@ -51,7 +56,8 @@ void fw_simhw_init(fw_simhw_t *s, const fw_config_t *cfg, const fw_simhw_observe
   s->carriage_steps = (int32_t)(start_m * cfg->steps_per_m);
   fw_hal_t hal = {.ctx = s, .write = hw_write, .step = hw_step, .set_valve = hw_valve,
                   .set_vibration = hw_vibration, .endstop = hw_endstop, .trigger = hw_trigger,
-                  .nozzle_fire = cfg->robot == FW_ROBOT_INKJET ? hw_fire : 0, .imu = hw_imu};
+                  .nozzle_fire = cfg->robot == FW_ROBOT_INKJET ? hw_fire : 0,
+                  .set_servo = cfg->robot == FW_ROBOT_SERVOS ? hw_servo : 0, .imu = hw_imu};
   fw_init(&s->fw, cfg, &hal, now_us);
   /* the core does not know where the carriage is until it homes: its count starts at 0 */
   s->next_tick_us = now_us + FW_TICK_US;

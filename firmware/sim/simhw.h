@@ -19,6 +19,7 @@ typedef struct {
   void (*on_vibration)(void *user, int64_t t_us, bool on);
   void (*on_fire)(void *user, int64_t t_us, const uint8_t mask[16]);
   void (*on_write)(void *user, const uint8_t *p, size_t n);
+  void (*on_servo)(void *user, int64_t t_us, unsigned idx, uint16_t pulse_us);
 } fw_simhw_observer_t;
 
 struct fw_simhw {
@@ -29,6 +30,7 @@ struct fw_simhw {
   float endstop_m;         /* where the real end stop closes */
   bool valve, vibration, trigger_raw;
   uint32_t fires;
+  uint16_t servo_us[2];    /* pulse widths being sent, 0 = none */
 };
 
 /* Boot the core at device time now_us with the carriage at start_m. */

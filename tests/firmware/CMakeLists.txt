@@ -24,6 +24,6 @@ if(HHR_FW_MCU_OUT)
   # The MCU image is part of the default build; this test fails if it did not
   # link or outgrew the LPC1768 (512 KiB flash, 32 KiB main SRAM), and shows the size.
   add_test(NAME firmware.mcu_size
-           COMMAND ${CMAKE_COMMAND} -DSIZE_FILES=${HHR_FW_MCU_OUT}/hhr-fw-single_axis.size$<SEMICOLON>${HHR_FW_MCU_OUT}/hhr-fw-inkjet.size
+           COMMAND ${CMAKE_COMMAND} -DSIZE_FILES=${HHR_FW_MCU_OUT}/hhr-fw-single_axis.size$<SEMICOLON>${HHR_FW_MCU_OUT}/hhr-fw-inkjet.size$<SEMICOLON>${HHR_FW_MCU_OUT}/hhr-fw-servos.size
                    -P ${CMAKE_CURRENT_SOURCE_DIR}/check_mcu_size.cmake)
 endif()

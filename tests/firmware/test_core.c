@@ -436,6 +436,32 @@ static void test_inkjet_watchdog_clears_the_mask(void) {
   CHECK(fires >= 199 && fires <= 202, "fired %d times in 200 ms", fires);
 }
 
+static void test_servos_follow_commands_within_limits_and_go_limp_on_the_watchdog(void) {
+  boot(FW_ROBOT_SERVOS, 0.0f);
+  CHECK(S.servo_us[0] == 0 && S.servo_us[1] == 0, "pulsing at boot");
+  hhr_msg_t m = {.type = HHR_MSG_SERVO_CMD};
+  m.u.servo_cmd.angle_urad[0] = 785398;   /* pi/4: 1500 + 500 us */
+  m.u.servo_cmd.angle_urad[1] = -1570796; /* -pi/2: 500 us */
+  int64_t t0 = S.now_us;
+  send_at(&m, t0);
+  CHECK(S.servo_us[0] == 2000 && S.servo_us[1] == 500, "pulses %u %u", S.servo_us[0], S.servo_us[1]);
+  fw_simhw_advance(&S, t0 + 20000);
+  const hhr_msg_t *st = last_out(HHR_MSG_SERVO_STATE);
+  CHECK(st && st->u.servo_state.angle_urad[0] == 785398 && st->u.servo_state.powered == 1, "servo_state");
+  /* out of range: refused whole */
+  m.u.servo_cmd.angle_urad[0] = 1600000;
+  send_at(&m, t0 + 30000);
+  CHECK(S.servo_us[0] == 2000 && S.fw.rx_rejected == 1, "took an out-of-range angle");
+  /* no command for 200 ms: the pulses stop */
+  fw_simhw_advance(&S, t0 + 250000);
+  CHECK(S.servo_us[0] == 0 && S.servo_us[1] == 0 && S.fw.watchdog_trips == 1, "still driven");
+  st = last_out(HHR_MSG_SERVO_STATE);
+  CHECK(st && st->u.servo_state.powered == 0, "powered after the trip");
+  /* and the other robots' commands mean nothing here */
+  gantry(0.0f, S.now_us);
+  CHECK(S.fw.rx_rejected == 2, "rejected %u", S.fw.rx_rejected);
+}
+
 int main(void) {
   RUN(test_homing_finds_the_end_stop_and_goes_to_the_centre);
   RUN(test_homing_gives_up_without_an_end_stop);
@@ -454,5 +480,6 @@ int main(void) {
   RUN(test_status_counts_bad_frames_and_they_are_never_acted_on);
   RUN(test_inkjet_masks_take_effect_in_time_and_fire_at_the_rate);
   RUN(test_inkjet_watchdog_clears_the_mask);
+  RUN(test_servos_follow_commands_within_limits_and_go_limp_on_the_watchdog);
   return check_failures ? EXIT_FAILURE : EXIT_SUCCESS;
 }

@@ -18,9 +18,13 @@ fw_config_t fw_default_config(fw_robot_t robot) {
       .status_period_us = 100000u, /* 10 Hz counters */
       .fire_period_us = 1000u,     /* 1 kHz drops: 0.5 mm apart at 0.5 m/s of hand motion */
       .imu_period_us = 0u,
+      .servo_center_us = 1500u,
+      .servo_us_per_rad = 636.62f, /* 1000 us per pi/2 */
   };
   return c;
 }
+
+static void servos_off(fw_t *fw);
 
 static void send(fw_t *fw, hhr_msg_t *msg) {
   uint8_t buf[HHR_FRAME_MAX_ENCODED];
@@ -40,6 +44,7 @@ uint16_t fw_flags(const fw_t *fw) {
   if (fw->motion.rate_steps_s != 0) f |= HHR_FLAG_MOVING;
   if (fw->motion.home_failed) f |= HHR_FLAG_HOME_FAILED;
   if (fw->cfg.robot == FW_ROBOT_INKJET) f |= HHR_FLAG_INKJET;
+  if (fw->cfg.robot == FW_ROBOT_SERVOS) f |= HHR_FLAG_SERVOS;
   return f;
 }
 
@@ -55,6 +60,7 @@ void fw_init(fw_t *fw, const fw_config_t *cfg, const fw_hal_t *hal, int64_t now_
   fw->watchdog_tripped = true;
   if (fw->hal.set_valve) fw->hal.set_valve(fw->hal.ctx, false);
   if (fw->hal.set_vibration) fw->hal.set_vibration(fw->hal.ctx, false);
+  servos_off(fw);
   fw->now_us = fw->last_cmd_us = fw->next_state_us = fw->next_status_us = now_us;
   fw->next_fire_us = fw->next_imu_us = now_us;
 }
@@ -114,6 +120,12 @@ static bool ascending(const int64_t *t, unsigned n) {
   return true;
 }
 
+static void servos_off(fw_t *fw) {
+  fw->servo_powered = false;
+  for (unsigned i = 0; i < 2; i++)
+    if (fw->hal.set_servo) fw->hal.set_servo(fw->hal.ctx, i, 0);
+}
+
 static void fed(fw_t *fw, int64_t now_us) {
   fw->last_cmd_us = now_us;
   fw->watchdog_tripped = false;
@@ -134,22 +146,35 @@ void fw_handle(fw_t *fw, const hhr_msg_t *msg, int64_t now_us) {
       fed(fw, now_us);
       return;
     case HHR_MSG_HOME:
-      if (inkjet || msg->u.home.speed_um_s < 0) break;
+      if (fw->cfg.robot != FW_ROBOT_SINGLE_AXIS || msg->u.home.speed_um_s < 0) break;
       fed(fw, now_us);
       fw_motion_home(&fw->motion, (float)msg->u.home.speed_um_s * 1e-6f);
       return;
     case HHR_MSG_GANTRY_CMD: {
       const float pos = (float)msg->u.gantry_cmd.pos_um * 1e-6f;
-      if (inkjet || !fw->motion.homed || fw->motion.mode == FW_MOTION_HOMING ||
+      if (fw->cfg.robot != FW_ROBOT_SINGLE_AXIS || !fw->motion.homed || fw->motion.mode == FW_MOTION_HOMING ||
           fabsf(pos) > 0.5f * fw->cfg.travel_m)
         break;
       fed(fw, now_us);
       fw_motion_track(&fw->motion, pos, msg->u.gantry_cmd.arrive_us);
       return;
     }
+    case HHR_MSG_SERVO_CMD: {
+      const int32_t *a = msg->u.servo_cmd.angle_urad;
+      const int32_t lim = 1570796;  /* pi/2 in urad */
+      if (fw->cfg.robot != FW_ROBOT_SERVOS || a[0] < -lim || a[0] > lim || a[1] < -lim || a[1] > lim) break;
+      fed(fw, now_us);
+      for (unsigned i = 0; i < 2; i++) {
+        fw->servo_urad[i] = a[i];
+        const float us = (float)fw->cfg.servo_center_us + (float)a[i] * 1e-6f * fw->cfg.servo_us_per_rad;
+        if (fw->hal.set_servo) fw->hal.set_servo(fw->hal.ctx, i, (uint16_t)lrintf(us));
+      }
+      fw->servo_powered = true;
+      return;
+    }
     case HHR_MSG_VALVE_SCHEDULE: {
       const hhr_valve_schedule_t *v = &msg->u.valve_schedule;
-      if (inkjet || !ascending(v->on_us, v->n_on_us) || !ascending(v->off_us, v->n_off_us)) break;
+      if (inkjet || fw->cfg.robot == FW_ROBOT_SERVOS || !ascending(v->on_us, v->n_on_us) || !ascending(v->off_us, v->n_off_us)) break;
       fed(fw, now_us);
       fw_sched_drop_after(&fw->valve, v->from_us);
       fw_event_t e = {0};
@@ -213,6 +238,7 @@ static void trip_watchdog(fw_t *fw, int64_t now_us) {
   static const uint8_t none[HHR_PROTO_MASK_BYTES] = {0};
   set_mask(fw, none, now_us, 0);
   fw_motion_stop(&fw->motion);
+  if (fw->cfg.robot == FW_ROBOT_SERVOS) servos_off(fw);  /* limp rather than holding a stale pose */
 }
 
 void fw_tick(fw_t *fw, int64_t now_us) {
@@ -253,6 +279,14 @@ void fw_tick(fw_t *fw, int64_t now_us) {
     m.u.state.flags = fw_flags(fw);
     m.u.state.mask_popcount = fw->mask_count;
     send(fw, &m);
+    if (fw->cfg.robot == FW_ROBOT_SERVOS) {
+      hhr_msg_t sv = {.type = HHR_MSG_SERVO_STATE};
+      sv.u.servo_state.t_us = now_us;
+      sv.u.servo_state.angle_urad[0] = fw->servo_urad[0];
+      sv.u.servo_state.angle_urad[1] = fw->servo_urad[1];
+      sv.u.servo_state.powered = fw->servo_powered;
+      send(fw, &sv);
+    }
     fw->next_state_us += fw->cfg.state_period_us;
     if (fw->next_state_us <= now_us) fw->next_state_us = now_us + fw->cfg.state_period_us;
   }

@@ -21,7 +21,7 @@
  * nozzle travel at 0.5 m/s), and the motion re-plans at 1 kHz. */
 #define FW_TICK_US 1000u
 
-typedef enum { FW_ROBOT_SINGLE_AXIS = 0, FW_ROBOT_INKJET = 1 } fw_robot_t;
+typedef enum { FW_ROBOT_SINGLE_AXIS = 0, FW_ROBOT_INKJET = 1, FW_ROBOT_SERVOS = 2 } fw_robot_t;
 
 typedef struct {
   fw_robot_t robot;
@@ -37,6 +37,9 @@ typedef struct {
   uint32_t status_period_us; /* STATUS frames */
   uint32_t fire_period_us;   /* inkjet: fire the active mask this often */
   uint32_t imu_period_us;    /* 0: no IMU frames */
+  /* Five-axis pitch/yaw hobby servos: 1500 us at the centre, 500..2500 us over +-pi/2. */
+  uint16_t servo_center_us;
+  float servo_us_per_rad;
 } fw_config_t;
 
 /* Defaults for the robot kind (the values in firmware/README.md). */
@@ -54,6 +57,8 @@ typedef struct {
   uint8_t mask[HHR_PROTO_MASK_BYTES];
   uint8_t mask_count;
   int64_t last_cmd_us, next_state_us, next_status_us, next_fire_us, next_imu_us;
+  int32_t servo_urad[2];
+  bool servo_powered;
   uint8_t tx_seq;
   uint32_t rx_rejected, watchdog_trips;
   int64_t now_us;  /* last time seen by fw_rx / fw_tick */

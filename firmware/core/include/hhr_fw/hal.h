@@ -21,6 +21,8 @@ typedef struct {
   bool (*trigger)(void *ctx);
   /* Inkjet: shift the 128-bit mask into the head and pulse fire once. NULL on the single-axis robot. */
   void (*nozzle_fire)(void *ctx, const uint8_t mask[16]);
+  /* Five-axis robot: servo idx (0 pitch, 1 yaw) pulse width in us at 50 Hz; 0 stops the pulses. NULL elsewhere. */
+  void (*set_servo)(void *ctx, unsigned idx, uint16_t pulse_us);
   /* IMU sample; returns false when none is ready. NULL when the board has no IMU. */
   bool (*imu)(void *ctx, float accel[3], float gyro[3]);
 } fw_hal_t;
