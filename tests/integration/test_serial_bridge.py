@@ -186,3 +186,25 @@ def test_inkjet_fires_the_nozzles_under_the_commanded_position_while_the_valve_i
     assert abs(fires[0]["dev_us"] - dev.true_dev_us(on[0])) < SYNC_TOL_US
     assert abs(fires[-1]["dev_us"] - dev.true_dev_us(off[0])) < SYNC_TOL_US
     assert 90 <= len(fires) <= 102, f"{len(fires)} drops in 100 ms at 1 kHz"
+
+
+@pytest.mark.parametrize("rig", [("servos", ())], indirect=True)
+def test_servos_follow_joint_cmd_and_go_limp_when_it_stops(rig):
+    dev, bus = rig
+    assert bus.wait_for(lambda: bus.status().get("resyncs", 0) >= 1, 10), "the bridge never synced"
+
+    def ik():
+        m = msgs.joint_cmd_t()
+        m.utime, m.n, m.angle = now_us(), 5, [0.1, 0.2, 0.3, 0.5, -0.25]
+        m.reachable, m.clamp_dist_m = True, 0.0
+        bus.publish("JOINT_CMD", m)
+
+    bus.spin(0.6, every=ik, period_s=0.01)
+    pulses = [e for e in dev.events("servo") if e["pulse_us"]]
+    assert pulses, "the servos were never driven"
+    assert {(e["idx"], e["pulse_us"]) for e in pulses[-2:]} == {(0, round(1500 + 0.5 * 636.62)),
+                                                               (1, round(1500 - 0.25 * 636.62))}
+    wrist = bus.got["JOINT_STATE_WRIST"]
+    assert wrist and list(wrist[-1].angle) == [0.5, -0.25]
+    # when the IK stops, the firmware's watchdog stops the pulses
+    assert bus.wait_for(lambda: dev.events("servo")[-1]["pulse_us"] == 0, 3)

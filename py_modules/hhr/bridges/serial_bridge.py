@@ -1,9 +1,11 @@
-"""hhr-serial-bridge: the LCM bus <-> the single-axis or inkjet robot's firmware over serial.
+"""hhr-serial-bridge: the LCM bus <-> the single-axis, inkjet or five-axis-servo firmware over serial.
 
 To the robot: GANTRY_CMD and VALVE_SCHEDULE (for the inkjet, turned into
 nozzle masks: nozzles.py), with bus times mapped onto the device clock.
 From the robot: TRIGGER, JOINT_STATE and IMU with device times mapped onto
-bus time. Clock sync by PING/PONG (clock_sync.py); keepalives only while the
+bus time. For the five-axis robot's pitch/yaw servos (``--robot servos``):
+JOINT_CMD's two wrist angles to the servos, their commanded angles back on
+JOINT_STATE_WRIST. Clock sync by PING/PONG (clock_sync.py); keepalives only while the
 planner's commands are fresh, so the firmware's 200 ms watchdog sees a planner
 that stopped, not just a bridge that is alive. Survives unplug/replug
 (reconnect, resync, re-home when the device lost its position) and reports
@@ -26,7 +28,7 @@ from hhr.bridges import protocol as p
 from hhr.bridges.clock_sync import ClockSync
 from hhr.bridges.serial_link import SerialLink
 
-ROBOTS = ("single_axis", "inkjet")
+ROBOTS = ("single_axis", "inkjet", "servos")
 
 
 @dataclass
@@ -37,6 +39,8 @@ class Channels:
     joint_state: str = "JOINT_STATE"
     imu: str = "IMU"
     status: str = "RIG_STATUS"
+    joint_cmd: str = "JOINT_CMD"              # servos: the five-axis IK's output
+    servo_state: str = "JOINT_STATE_WRIST"    # servos: the commanded pitch/yaw as joint_state_t
 
 
 @dataclass
@@ -52,6 +56,8 @@ class SerialBridgeConfig:
     home_speed_m_s: float = 0.0    # 0: the firmware's default
     travel_m: float = 0.2          # reject commands outside +-travel_m / 2 here, with a message
     inkjet_width_m: float = 0.5e-3  # inkjet: spray width, the nozzles within half of it fire
+    servo_joints: list[int] = field(default_factory=lambda: [3, 4])  # servos: pitch, yaw in joint_cmd_t.angle
+    servo_command_hz: float = 100.0  # servos: JOINT_CMD comes at IMU rate; hobby servos take 50 Hz
     process: str = "serial-bridge"
     channels: Channels = field(default_factory=Channels)
 
@@ -61,6 +67,8 @@ class SerialBridgeConfig:
         for name in ("ping_hz", "keepalive_hz", "input_timeout_s", "reconnect_poll_s", "travel_m", "inkjet_width_m"):
             if getattr(self, name) <= 0:
                 raise ValueError(f"{name}: must be > 0")
+        if len(self.servo_joints) != 2 or min(self.servo_joints) < 0:
+            raise ValueError(f"servo_joints: expected two joint indices, got {self.servo_joints}")
         if self.keepalive_hz * p.WATCHDOG_MS * 1e-3 < 2:
             raise ValueError(f"keepalive_hz: {self.keepalive_hz} gives under 2 keepalives per "
                              f"{p.WATCHDOG_MS} ms watchdog period")
@@ -96,8 +104,13 @@ class Bridge:
         self.next_ping = self.next_keepalive = 0.0
         self.burst = 0
         self.resyncing = False
-        bus.subscribe(cfg.channels.gantry_cmd, msgs.gantry_cmd_t, self.on_gantry)
-        bus.subscribe(cfg.channels.valve_schedule, msgs.valve_schedule_t, self.on_valve)
+        self.servo_pending: list[int] | None = None
+        self.next_servo = 0.0
+        if cfg.robot == "servos":
+            bus.subscribe(cfg.channels.joint_cmd, msgs.joint_cmd_t, self.on_joint_cmd)
+        else:
+            bus.subscribe(cfg.channels.gantry_cmd, msgs.gantry_cmd_t, self.on_gantry)
+            bus.subscribe(cfg.channels.valve_schedule, msgs.valve_schedule_t, self.on_valve)
 
     # ---------------------------------------------------------- bus -> robot
     def _reject(self, what: str):
@@ -147,6 +160,17 @@ class Bridge:
             d = self.sync.host_to_dev
             self.link.send(p.ValveSchedule(from_us=d(m.utime), on_us=[d(t) for t in on], off_us=[d(t) for t in off]))
 
+    def on_joint_cmd(self, m):
+        j = self.cfg.servo_joints
+        if m.n != len(m.angle) or m.n <= max(j):
+            return self._reject(f"JOINT_CMD with {m.n} angles has no joints {j}")
+        a = [m.angle[j[0]], m.angle[j[1]]]
+        if not all(math.isfinite(x) and abs(x) <= math.pi / 2 for x in a):
+            return self._reject(f"JOINT_CMD servo angles {a} outside +-pi/2")
+        self.status.count("joint_cmd_in")
+        self.last_input_us = now_us()
+        self.servo_pending = [int(round(x * 1e6)) for x in a]
+
     def send_masks(self):
         t = now_us()
         # drop valve events already acted on, carrying their state forward
@@ -194,11 +218,17 @@ class Bridge:
             self.dev_counters = {f"dev_{k}": v for k, v in msg.as_dict().items() if k != "t_us"}
         elif isinstance(msg, p.Actuation):
             self.status.count("actuations")
+        elif isinstance(msg, p.ServoState):
+            m = self.msgs.joint_state_t()
+            m.utime, m.n = h(msg.t_us), 2
+            m.angle, m.vel = [x * 1e-6 for x in msg.angle_urad], [0.0, 0.0]
+            self.bus.publish(self.cfg.channels.servo_state, m)
+            self.status.count("servo_state_out" if msg.powered else "servo_state_limp")
 
     def on_state(self, s, utime: int):
         flags = s.flags
         mono = time.monotonic()
-        if (self.cfg.auto_home and not self.inkjet and not flags & (p.FLAG_HOMED | p.FLAG_HOMING)
+        if (self.cfg.auto_home and self.cfg.robot == "single_axis" and not flags & (p.FLAG_HOMED | p.FLAG_HOMING)
                 and mono >= self.home_retry_at):
             # home after boot/replug; again if a homing was cut short (e.g. by the watchdog)
             self.link.send(p.Home(speed_um_s=int(self.cfg.home_speed_m_s * 1e6)))
@@ -214,6 +244,8 @@ class Bridge:
             self.status.count("trigger_recovered_from_state")  # its TRIGGER frame was lost
             self.publish_trigger(pressed, utime)
         self.last_flags = flags
+        if self.cfg.robot == "servos":
+            return  # their angles come as servo_state
         m = self.msgs.joint_state_t()
         m.utime, m.n = utime, 1
         if self.inkjet:  # the row's "carriage" is where the bridge last pointed the nozzles
@@ -246,6 +278,10 @@ class Bridge:
             self.link.send(p.Ping(t1_host_us=now_us()))
             self.burst = max(0, self.burst - 1)
             self.next_ping = mono + 1.0 / self.cfg.ping_hz
+        if self.servo_pending is not None and mono >= self.next_servo and self.sync.synced:
+            self.link.send(p.ServoCmd(angle_urad=self.servo_pending))
+            self.servo_pending = None
+            self.next_servo = mono + 1.0 / self.cfg.servo_command_hz
         fresh = now_us() - self.last_input_us < self.cfg.input_timeout_s * 1e6
         if (fresh or mono < self.homing_until) and mono >= self.next_keepalive:
             self.link.send(p.Keepalive())

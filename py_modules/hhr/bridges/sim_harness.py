@@ -62,7 +62,8 @@ class SimDevice:
 class BusProbe:
     """Subscribes to channels and keeps every decoded message with its arrival time."""
 
-    TYPES = {"JOINT_STATE": msgs.joint_state_t, "TRIGGER": msgs.trigger_t, "RIG_STATUS": msgs.process_status_t,
+    TYPES = {"JOINT_STATE": msgs.joint_state_t, "JOINT_STATE_WRIST": msgs.joint_state_t,
+             "TRIGGER": msgs.trigger_t, "RIG_STATUS": msgs.process_status_t,
              "IMU": msgs.imu_t}
 
     def __init__(self, url: str):

@@ -5,10 +5,11 @@ from hhr import config
 from hhr.bridges.serial_bridge import SerialBridgeConfig, main
 
 
-@pytest.mark.parametrize("name", ["single_axis_serial", "inkjet_serial"])
-def test_shipped_configs_load(repo, name):
+@pytest.mark.parametrize("name,robot", [("single_axis_serial", "single_axis"), ("inkjet_serial", "inkjet"),
+                                        ("five_axis_servos_serial", "servos")])
+def test_shipped_configs_load(repo, name, robot):
     cfg = config.load(SerialBridgeConfig, repo / "config" / "robots" / f"{name}.toml")
-    assert cfg.robot in name and cfg.port
+    assert cfg.robot == robot and cfg.port
 
 
 def test_bad_values_name_the_key(repo):
