@@ -143,17 +143,18 @@ def test_corrupted_and_dropped_bytes_never_cause_a_wrong_actuation(rig):
     dev, bus = rig
     ready(bus)
     t0 = now_us()
-    # pulses every 50 ms for 1.5 s; each 10 Hz schedule restates the pending ones (lost schedules are made up)
+    # pulses every 50 ms for 1.5 s; each 20 Hz schedule restates the next two pulses, so a lost one is made
+    # up by the next (short frames: at 2 % lost or corrupted bytes a 49-byte frame survives 37 % of the time)
     on = [t0 + 300_000 + 50_000 * k for k in range(30)]
     off = [x + 20_000 for x in on]
 
     def plan():
         t = now_us()
-        pend_on = [x for x in on if x > t][:8]
-        pend_off = [x for x in off if x > t][:8]
+        pend_on = [x for x in on if x > t][:2]
+        pend_off = [x for x in off if x > t][:2]
         valve(bus, pend_on, pend_off, utime=t)
 
-    bus.spin(2.0, every=plan)
+    bus.spin(2.0, every=plan, period_s=0.05)
     want = sorted([(dev.true_dev_us(x), 1) for x in on] + [(dev.true_dev_us(x), 0) for x in off])
     acted = [e for e in dev.events("valve") if e["dev_us"] > dev.true_dev_us(t0)]
     wrong = [e for e in acted
