@@ -281,6 +281,24 @@ static void test_events_before_the_schedule_time_are_history_not_repeated(void) 
   keepalive_until(t0 + 60000);
   /* then nothing is done again */
   CHECK(R.n_valve == 2, "re-acted: n %d", R.n_valve);
+  /* but an "open now" stamped a little before the schedule's time opens at once */
+  const int64_t on2[] = {t0 + 59000}, off2[] = {t0 + 80000};
+  valve(t0 + 60000, on2, 1, off2, 1);
+  CHECK(R.n_valve == 3 && R.valve_v[2], "did not open: n %d", R.n_valve);
+  keepalive_until(t0 + 90000);
+  CHECK(R.n_valve == 4 && !R.valve_v[3], "did not close: n %d", R.n_valve);
+}
+
+static void test_a_late_schedule_gives_the_state_for_now_without_zero_length_pulses(void) {
+  boot(FW_ROBOT_SINGLE_AXIS, 0.0f);
+  int64_t t0 = S.now_us;
+  fw_simhw_advance(&S, t0 + 50000);
+  /* a schedule from t0 arriving 50 ms late: pulse 10-20 ms is over, 40-70 ms is under way */
+  const int64_t on[] = {t0 + 10000, t0 + 40000}, off[] = {t0 + 20000, t0 + 70000};
+  valve(t0, on, 2, off, 2);
+  CHECK(R.n_valve == 1 && R.valve_v[0] && R.valve_t[0] == t0 + 50000, "n %d", R.n_valve);
+  keepalive_until(t0 + 80000);
+  CHECK(R.n_valve == 2 && !R.valve_v[1] && R.valve_t[1] >= t0 + 70000 && R.valve_t[1] < t0 + 71000, "n %d", R.n_valve);
 }
 
 static void test_unsorted_schedule_is_rejected_whole(void) {
@@ -472,6 +490,7 @@ int main(void) {
   RUN(test_valve_acts_on_each_event_when_the_clock_passes_it_with_the_vibration_motor);
   RUN(test_new_schedule_replaces_pending_events_after_its_time);
   RUN(test_events_before_the_schedule_time_are_history_not_repeated);
+  RUN(test_a_late_schedule_gives_the_state_for_now_without_zero_length_pulses);
   RUN(test_unsorted_schedule_is_rejected_whole);
   RUN(test_schedule_buffer_keeps_the_earliest_when_full);
   RUN(test_watchdog_closes_the_valve_and_stops_the_motor_200ms_after_the_last_command);

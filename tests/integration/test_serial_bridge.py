@@ -60,7 +60,7 @@ def valve(bus, on, off, utime=None):
 def test_gantry_reaches_the_commanded_position_at_the_commanded_bus_time(rig):
     dev, bus = rig
     # given the bridge homed the robot after connecting
-    assert bus.wait_for(lambda: homed(bus), 10), "robot never homed"
+    assert bus.wait_for(lambda: homed(bus), 20), "robot never homed"
     # when a 10 Hz planner asks for 40 mm at a time 0.6 s ahead
     arrive = now_us() + 600_000
     bus.spin(0.9, every=lambda: gantry(bus, 0.04, arrive))
@@ -156,12 +156,19 @@ def test_corrupted_and_dropped_bytes_never_cause_a_wrong_actuation(rig):
 
     bus.spin(2.0, every=plan, period_s=0.05)
     want = sorted([(dev.true_dev_us(x), 1) for x in on] + [(dev.true_dev_us(x), 0) for x in off])
+
+    def planned(x):  # the state the plan gives at device time x
+        past = [st for w, st in want if w <= x]
+        return past[-1] if past else 0
+
     acted = [e for e in dev.events("valve") if e["dev_us"] > dev.true_dev_us(t0)]
-    wrong = [e for e in acted
-             if not any(s == e["open"] and -SYNC_TOL_US < e["dev_us"] - w < SYNC_TOL_US for w, s in want)]
+    # wrong: the valve went to a state the plan does not give at that time (a schedule that arrived
+    # late opens late, inside its interval: late, not wrong)
+    wrong = [e for e in acted if e["open"] not in {planned(e["dev_us"] + d) for d in (-SYNC_TOL_US, 0, SYNC_TOL_US)}]
     assert not wrong, f"{len(wrong)} wrong actuations: {wrong[:3]}"
+    on_time = [e for e in acted if any(s == e["open"] and abs(e["dev_us"] - w) < SYNC_TOL_US for w, s in want)]
     # ~1/3 of the frames carry a corrupted or dropped byte; restated schedules make up most of them
-    assert len(acted) >= len(want) // 4, f"only {len(acted)} of {len(want)} events acted on"
+    assert len(on_time) >= len(want) // 4, f"only {len(on_time)} of {len(want)} events acted on on time"
     st = bus.status()
     assert sum(v for k, v in st.items() if k.startswith("rx_bad_")) > 0, st
     assert sum(v for k, v in st.items() if k.startswith("dev_rx_bad_")) > 0, st

@@ -103,15 +103,25 @@ static void set_mask(fw_t *fw, const uint8_t *mask, int64_t now_us, int64_t sche
 }
 
 static void run_schedules(fw_t *fw, int64_t now_us) {
+  /* Every event already due is consumed; only the last one's state is applied. Several are due
+     at once only when a schedule arrived late: the valve then takes the state the schedule gives
+     for now, without a zero-length pulse for events that are already over. */
   const fw_event_t *e;
+  fw_event_t last;
+  bool any = false;
   while ((e = fw_sched_due(&fw->valve, now_us)) != 0) {
-    set_valve(fw, e->data[0] != 0, now_us, e->t_us);
+    last = *e;
+    any = true;
     fw_sched_pop(&fw->valve);
   }
+  if (any) set_valve(fw, last.data[0] != 0, now_us, last.t_us);
+  any = false;
   while ((e = fw_sched_due(&fw->nozzle, now_us)) != 0) {
-    set_mask(fw, e->data, now_us, e->t_us);
+    last = *e;
+    any = true;
     fw_sched_pop(&fw->nozzle);
   }
+  if (any) set_mask(fw, last.data, now_us, last.t_us);
 }
 
 static bool ascending(const int64_t *t, unsigned n) {
@@ -177,21 +187,23 @@ void fw_handle(fw_t *fw, const hhr_msg_t *msg, int64_t now_us) {
       if (inkjet || fw->cfg.robot == FW_ROBOT_SERVOS || !ascending(v->on_us, v->n_on_us) || !ascending(v->off_us, v->n_off_us)) break;
       fed(fw, now_us);
       fw_sched_drop_after(&fw->valve, v->from_us);
-      fw_event_t e = {0};
-      /* the schedule covers [from_us, ...): earlier events are history (a planner restating its
-         past), and acting on them again would re-open a valve that already closed */
+      /* The schedule says what the valve does from from_us on. Of its events at or before
+         from_us only the latest counts: it is the state at from_us (an "open now" stamped a
+         little early still opens; a restated past pulse is not played again). */
+      fw_event_t e = {0}, last = {.t_us = INT64_MIN};
       for (unsigned i = 0; i < v->n_on_us; i++) {
-        if (v->on_us[i] < v->from_us) continue;
         e.t_us = v->on_us[i];
         e.data[0] = 1;
-        fw_sched_insert(&fw->valve, &e);
+        if (e.t_us > v->from_us) fw_sched_insert(&fw->valve, &e);
+        else if (e.t_us >= last.t_us) last = e;
       }
       for (unsigned i = 0; i < v->n_off_us; i++) {
-        if (v->off_us[i] < v->from_us) continue;
         e.t_us = v->off_us[i];
         e.data[0] = 0;
-        fw_sched_insert(&fw->valve, &e);
+        if (e.t_us > v->from_us) fw_sched_insert(&fw->valve, &e);
+        else if (e.t_us >= last.t_us) last = e;  /* an off at the same time as an on wins: ends closed */
       }
+      if (last.t_us != INT64_MIN) fw_sched_insert(&fw->valve, &last);
       run_schedules(fw, now_us);  /* an event already due acts now, not at the next tick */
       return;
     }
@@ -200,13 +212,14 @@ void fw_handle(fw_t *fw, const hhr_msg_t *msg, int64_t now_us) {
       if (!inkjet || s->n_mask != s->n_t_us * HHR_PROTO_MASK_BYTES || !ascending(s->t_us, s->n_t_us)) break;
       fed(fw, now_us);
       fw_sched_drop_after(&fw->nozzle, s->from_us);
-      fw_event_t e = {0};
+      fw_event_t e = {0}, last = {.t_us = INT64_MIN};
       for (unsigned i = 0; i < s->n_t_us; i++) {
-        if (s->t_us[i] < s->from_us) continue;
         e.t_us = s->t_us[i];
         memcpy(e.data, &s->mask[i * HHR_PROTO_MASK_BYTES], HHR_PROTO_MASK_BYTES);
-        fw_sched_insert(&fw->nozzle, &e);
+        if (e.t_us > s->from_us) fw_sched_insert(&fw->nozzle, &e);
+        else if (e.t_us >= last.t_us) last = e;  /* the mask in force at from_us */
       }
+      if (last.t_us != INT64_MIN) fw_sched_insert(&fw->nozzle, &last);
       run_schedules(fw, now_us);
       return;
     }

@@ -104,6 +104,7 @@ class Bridge:
         self.next_ping = self.next_keepalive = 0.0
         self.burst = 0
         self.resyncing = False
+        self.homing_phase = False
         self.servo_pending: list[int] | None = None
         self.next_servo = 0.0
         if cfg.robot == "servos":
@@ -153,8 +154,13 @@ class Bridge:
         if self.inkjet:
             # keep what the old schedule did up to m.utime (its state carries on), replace the rest
             self.ink_valve = [e for e in self.ink_valve if e[0] <= m.utime]
-            self.ink_valve = sorted(self.ink_valve + [(t, True) for t in on if t >= m.utime]
-                                    + [(t, False) for t in off if t >= m.utime])
+            # as the firmware does: of the new events up to m.utime only the latest counts, an off
+            # at the same time as an on comes after it
+            new = [(t, True) for t in on] + [(t, False) for t in off]
+            past = [e for e in new if e[0] <= m.utime]
+            keep = [max(past, key=lambda e: (e[0], not e[1]))] if past else []
+            self.ink_valve = sorted(self.ink_valve + keep + [e for e in new if e[0] > m.utime],
+                                    key=lambda e: (e[0], not e[1]))
             return self.send_masks()
         if self._ready():
             d = self.sync.host_to_dev
@@ -234,9 +240,14 @@ class Bridge:
             self.link.send(p.Home(speed_um_s=int(self.cfg.home_speed_m_s * 1e6)))
             self.home_retry_at = mono + 2.0
             self.homing_until = mono + 1.0
+            self.homing_phase = True
             self.status.count("homes_requested")
-        if flags & p.FLAG_HOMING:
-            self.homing_until = time.monotonic() + 0.5
+        if self.homing_phase:
+            # keep the watchdog fed through the whole homing: the search and the move back to the centre
+            if flags & p.FLAG_HOMING or flags & p.FLAG_MOVING:
+                self.homing_until = mono + 0.5
+            elif flags & p.FLAG_HOMED:
+                self.homing_phase = False
         pressed = bool(flags & p.FLAG_TRIGGER)
         if self.trigger_pressed is None:
             self.publish_trigger(pressed, utime)  # the state as found on (re)connecting
