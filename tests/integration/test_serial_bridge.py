@@ -34,8 +34,16 @@ def rig(request, tmp_path, lcm_url):
 
 
 def ready(bus):
-    """The bridge publishes JOINT_STATE only once it has synced the device's clock."""
-    assert bus.wait_for(lambda: len(bus.got["JOINT_STATE"]) > 5, 15), "the bridge never synced"
+    """The bridge has synced the device's clock well: 5 exchanges, the best within a 2 ms round trip.
+
+    (On a loaded machine the first exchanges can take several ms each way; the timing checks
+    below are about the firmware and the mapping, so they start once the mapping is good.)
+    """
+    def good():
+        st = bus.status()
+        return st.get("clock_samples", 0) >= 5 and st.get("clock_rtt_us", 1 << 30) < 2000
+    assert bus.wait_for(good, 15), f"the bridge never synced well: {bus.status()}"
+    assert bus.wait_for(lambda: len(bus.got["JOINT_STATE"]) > 5, 5)
 
 
 def homed(bus):

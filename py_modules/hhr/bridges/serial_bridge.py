@@ -309,7 +309,8 @@ class Bridge:
             s = self.sync.state
             self.status.counters["clock_offset_us"] = int(s.theta0_us)
             self.status.counters["clock_drift_ppb"] = int(s.drift * 1e9)
-            self.status.counters["clock_rtt_us"] = int(s.rtt_us)
+            self.status.counters["clock_rtt_us"] = int(s.rtt_us)  # the offset is right within half of it
+            self.status.counters["clock_samples"] = s.samples
         if not self.link.connected:
             self.status.message = self.link.last_error or f"waiting for {self.cfg.port}"
         elif self.status.message.startswith(("link lost", "waiting", "cannot open")):
