@@ -169,10 +169,14 @@ def test_corrupted_and_dropped_bytes_never_cause_a_wrong_actuation(rig):
         past = [st for w, st in want if w <= x]
         return past[-1] if past else 0
 
-    acted = [e for e in dev.events("valve") if e["dev_us"] > dev.true_dev_us(t0)]
+    acted = [e for e in dev.events("actuation") if e["dev_us"] > dev.true_dev_us(t0)]
     # wrong: the valve went to a state the plan does not give at that time (a schedule that arrived
-    # late opens late, inside its interval: late, not wrong)
-    wrong = [e for e in acted if e["open"] not in {planned(e["dev_us"] + d) for d in (-SYNC_TOL_US, 0, SYNC_TOL_US)}]
+    # late opens late, inside its interval: late, not wrong). The watchdog shutting the valve when
+    # no valid frame got through for 200 ms (sched_us 0) is the safe state, not a wrong actuation.
+    watchdog = [e for e in acted if e["sched_us"] == 0]
+    assert all(e["open"] == 0 for e in watchdog)
+    wrong = [e for e in acted if e["sched_us"] != 0
+             and e["open"] not in {planned(e["dev_us"] + d) for d in (-SYNC_TOL_US, 0, SYNC_TOL_US)}]
     assert not wrong, f"{len(wrong)} wrong actuations: {wrong[:3]}"
     on_time = [e for e in acted if any(s == e["open"] and abs(e["dev_us"] - w) < SYNC_TOL_US for w, s in want)]
     # ~1/3 of the frames carry a corrupted or dropped byte; restated schedules make up most of them
