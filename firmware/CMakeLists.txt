@@ -12,6 +12,13 @@ add_custom_command(
   DEPENDS ${HHR_FW_SCHEMA} ${HHR_FW_GENERATOR}
   COMMENT "Generating the serial protocol's C codec from schema.toml")
 add_custom_target(hhr_fw_proto_gen DEPENDS ${HHR_FW_GEN}/hhr_proto.h ${HHR_FW_GEN}/hhr_proto.c)
+# The message reference, from the same schema: build/firmware/protocol.md
+add_custom_command(
+  OUTPUT ${CMAKE_CURRENT_BINARY_DIR}/protocol.md
+  COMMAND ${Python3_EXECUTABLE} ${HHR_FW_GENERATOR} md --schema ${HHR_FW_SCHEMA} --out ${CMAKE_CURRENT_BINARY_DIR}/protocol.md
+  DEPENDS ${HHR_FW_SCHEMA} ${HHR_FW_GENERATOR}
+  COMMENT "Writing the serial protocol reference")
+add_custom_target(hhr_fw_proto_doc ALL DEPENDS ${CMAKE_CURRENT_BINARY_DIR}/protocol.md)
 
 set(HHR_FW_CORE_SOURCES
   ${CMAKE_CURRENT_SOURCE_DIR}/core/src/frame.c

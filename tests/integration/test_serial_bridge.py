@@ -7,6 +7,8 @@ the bus asked for it), not how long the test took.
 """
 import signal
 
+import numpy as np
+
 import pytest
 from conftest import program
 from hhr.bridges.sim_harness import BusProbe, SimDevice, now_us, start_bridge, stop
@@ -228,3 +230,15 @@ def test_servos_follow_joint_cmd_and_go_limp_when_it_stops(rig):
     assert wrist and list(wrist[-1].angle) == [0.5, -0.25]
     # when the IK stops, the firmware's watchdog stops the pulses
     assert bus.wait_for(lambda: dev.events("servo")[-1]["pulse_us"] == 0, 3)
+
+
+@pytest.mark.parametrize("rig", [("single_axis", ("--imu-hz", "200"))], indirect=True)
+def test_robot_imu_samples_reach_the_bus_with_synced_times(rig):
+    dev, bus = rig
+    ready(bus)
+    t = now_us()
+    assert bus.wait_for(lambda: len([m for m in bus.got["IMU"] if m.utime > t]) >= 40, 5), len(bus.got["IMU"])
+    imu = [m for m in bus.got["IMU"] if m.utime > t]
+    assert all(abs(m.accel[2] - 9.81) < 1e-4 and list(m.gyro) == [0.0, 0.0, 0.0] for m in imu)
+    dt = np.diff([m.utime for m in imu])
+    assert np.all(np.abs(dt - 5000) < 1000), dt  # 200 Hz of device time, mapped onto bus time
