@@ -224,6 +224,22 @@ void lpc_step_timer_start(uint32_t (*isr)(void *), void *ctx) {
   NVIC_ISER0 = BIT(IRQ_TIMER0);
 }
 
+void lpc_wdt_start(void) {
+  /* A hung main loop resets the chip within 50 ms; after reset every pin is an input, so the
+     valve/vibration MOSFETs (pulled down) turn off and the step pulses stop. */
+  WDT_CLKSEL = 0;      /* IRC: 4 MHz / 4 = 1 MHz */
+  WDT_TC = 50000;      /* 50 ms */
+  WDT_MOD = 0x03;      /* enable, reset on timeout */
+  lpc_wdt_feed();
+}
+
+void lpc_wdt_feed(void) {
+  __asm volatile("cpsid i");  /* the feed sequence must not be interrupted */
+  WDT_FEED = 0xAA;
+  WDT_FEED = 0x55;
+  __asm volatile("cpsie i");
+}
+
 void SysTick_Handler(void) { lpc_ticks++; }
 
 void lpc_systick_start(void) {

@@ -65,6 +65,12 @@
 #define TIM_MCR(n) REG(TIM_BASE(n) + 0x14u)
 #define TIM_MR0(n) REG(TIM_BASE(n) + 0x18u)
 
+/* Watchdog timer (ch. 28), clocked from the 4 MHz IRC through a fixed /4 */
+#define WDT_MOD REG(0x40000000u)
+#define WDT_TC REG(0x40000004u)
+#define WDT_FEED REG(0x40000008u)
+#define WDT_CLKSEL REG(0x40000010u)
+
 /* Cortex-M3 core */
 #define SYST_CSR REG(0xE000E010u)
 #define SYST_RVR REG(0xE000E014u)

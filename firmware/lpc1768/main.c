@@ -19,6 +19,7 @@ int main(void) {
   fw_init(&fw, &cfg, &hal, lpc_now_us());
   lpc_step_timer_start(step_isr, &fw);
   lpc_systick_start();
+  lpc_wdt_start();
   uint32_t seen = 0;
   uint8_t buf[64];
   for (;;) {
@@ -28,6 +29,7 @@ int main(void) {
     if (t != seen) {  /* one tick per millisecond; a late one runs once (the core uses the real time) */
       seen = t;
       fw_tick(&fw, lpc_now_us());
+      lpc_wdt_feed();  /* only a loop that still ticks keeps the chip alive */
     }
   }
 }
