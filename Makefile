@@ -25,6 +25,7 @@ build: setup
 	@lcm_dir=$$($(PY) -c 'import lcm, pathlib; print(pathlib.Path(lcm.__file__).parents[1] / "lib/lcm/cmake")'); \
 	  [ -f $(BUILD)/build.ninja ] || cmake -S . -B $(BUILD) -G Ninja -DCMAKE_BUILD_TYPE=Release -Dlcm_DIR=$$lcm_dir >/dev/null
 	cmake --build $(BUILD) -- -j2
+	py_modules/hhr/viewer/web/build.sh $(BUILD)
 
 test: build
 	tools/run-tests.sh

@@ -1,0 +1,258 @@
+"""hhr-viewer: the AR view's server. Bridges the hhr LCM channels to browsers
+over a WebSocket and serves the page (build/viewer/web, made by `make build`).
+
+Open the printed URL in a browser on this machine, or, with --host 0.0.0.0,
+in a headset's browser (WebXR immersive-ar needs HTTPS: give --cert/--key or
+accept the generated self-signed certificate once). Listening beyond
+localhost needs a token (--token SECRET, or --token auto to generate one);
+browsers without it see everything but cannot start or stop trials.
+"""
+from __future__ import annotations
+
+import argparse
+import asyncio
+import ipaddress
+import os
+import secrets
+import signal
+import ssl
+import sys
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from hhr import config as hcfg
+from hhr.viewer import encode, scene as hscene
+
+REPO = Path(__file__).resolve().parents[3]
+
+
+@dataclass
+class ServerConfig:
+    host: str = "127.0.0.1"       # localhost only; anything else needs a token and HTTPS
+    port: int = 8765
+    token: str = ""               # "" = generate one (localhost only); "auto" = generate one anywhere
+    cert: str = ""                # PEM certificate for HTTPS ("" = plain HTTP on localhost, self-signed elsewhere)
+    key: str = ""                 # PEM private key of cert
+    web_dir: str = ""             # the built page ("" = build/viewer/web/dist in the repository)
+
+    def validate(self):
+        if not 0 <= self.port <= 65535:
+            raise ValueError(f"port: {self.port} is not a TCP port")
+        if bool(self.cert) != bool(self.key):
+            raise ValueError("cert and key: give both or neither")
+
+
+@dataclass
+class ViewerConfig:
+    server: ServerConfig = field(default_factory=ServerConfig)
+    # One frame per pose channel per client at most this often: 100 Hz is
+    # above a headset's 60-90 Hz display, so the page always has a fresh pose
+    # and the browser never parses the estimator's full 1 kHz.
+    pose_hz: float = 100.0
+    scene: str = ""               # scene JSON (hhr.viewer.scene); "" = none
+    # channel -> kind (see hhr.viewer.encode.KINDS)
+    channels: dict = field(default_factory=lambda: dict(encode.DEFAULT_CHANNELS))
+
+    def validate(self):
+        if not 0 < self.pose_hz <= 1000:
+            raise ValueError(f"pose_hz: expected 0 < pose_hz <= 1000, got {self.pose_hz}")
+        for ch, kind in self.channels.items():
+            if kind not in encode.KINDS:
+                raise ValueError(f"channels.{ch}: unknown kind {kind!r} (known: {', '.join(encode.KINDS)})")
+
+
+def is_loopback(host: str) -> bool:
+    if host == "localhost":
+        return True
+    try:
+        return ipaddress.ip_address(host).is_loopback
+    except ValueError:
+        return False
+
+
+def self_signed(cert_dir: Path, host: str) -> tuple[Path, Path, str]:
+    """A self-signed certificate for this host (reused while valid, so a headset accepts it once).
+
+    Returns (cert path, key path, SHA-256 fingerprint).
+    """
+    import datetime
+    import socket
+
+    from cryptography import x509
+    from cryptography.hazmat.primitives import hashes, serialization
+    from cryptography.hazmat.primitives.asymmetric import ec
+    from cryptography.x509.oid import NameOID
+
+    cert_p, key_p = cert_dir / "viewer-cert.pem", cert_dir / "viewer-key.pem"
+    now = datetime.datetime.now(datetime.timezone.utc)
+    names = {"localhost", socket.gethostname()}
+    ips = {"127.0.0.1", "::1"}
+    if not is_loopback(host) and host not in ("0.0.0.0", "::"):
+        try:
+            ipaddress.ip_address(host)
+            ips.add(host)
+        except ValueError:
+            names.add(host)
+    if cert_p.exists() and key_p.exists():
+        cert = x509.load_pem_x509_certificate(cert_p.read_bytes())
+        try:
+            san = cert.extensions.get_extension_for_class(x509.SubjectAlternativeName).value
+            have = set(san.get_values_for_type(x509.DNSName)) | {str(i) for i in san.get_values_for_type(x509.IPAddress)}
+        except x509.ExtensionNotFound:
+            have = set()
+        if cert.not_valid_after_utc > now + datetime.timedelta(days=1) and names | ips <= have:
+            return cert_p, key_p, cert.fingerprint(hashes.SHA256()).hex(":")
+    key = ec.generate_private_key(ec.SECP256R1())
+    subject = x509.Name([x509.NameAttribute(NameOID.COMMON_NAME, f"hhr-viewer {socket.gethostname()}")])
+    san = [x509.DNSName(n) for n in sorted(names)] + [x509.IPAddress(ipaddress.ip_address(i)) for i in sorted(ips)]
+    cert = (x509.CertificateBuilder().subject_name(subject).issuer_name(subject)
+            .public_key(key.public_key()).serial_number(x509.random_serial_number())
+            .not_valid_before(now - datetime.timedelta(minutes=5))
+            .not_valid_after(now + datetime.timedelta(days=365))
+            .add_extension(x509.SubjectAlternativeName(san), critical=False)
+            .add_extension(x509.BasicConstraints(ca=False, path_length=None), critical=True)
+            .sign(key, hashes.SHA256()))
+    cert_dir.mkdir(parents=True, exist_ok=True)
+    key_p.write_bytes(key.private_bytes(serialization.Encoding.PEM, serialization.PrivateFormat.PKCS8,
+                                        serialization.NoEncryption()))
+    os.chmod(key_p, 0o600)
+    cert_p.write_bytes(cert.public_bytes(serialization.Encoding.PEM))
+    return cert_p, key_p, cert.fingerprint(hashes.SHA256()).hex(":")
+
+
+def parse_args(argv=None):
+    p = argparse.ArgumentParser(prog="hhr-viewer", description=__doc__,
+                                formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--config", help="TOML config (default: built-in defaults; see config/viewer.toml)")
+    p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                   help="override a config value, e.g. --set pose_hz=60 (repeatable)")
+    p.add_argument("--host", help="address to listen on (default 127.0.0.1; others need --token)")
+    p.add_argument("--port", type=int, help="TCP port (default 8765; 0 = any free port)")
+    p.add_argument("--token", help="control token; 'auto' generates one (printed). Required beyond localhost")
+    p.add_argument("--cert", help="PEM certificate for HTTPS")
+    p.add_argument("--key", help="PEM private key for --cert")
+    p.add_argument("--cert-dir", help="where a generated self-signed certificate is kept "
+                                      "(default $XDG_CACHE_HOME/hhr/viewer or ~/.cache/hhr/viewer)")
+    p.add_argument("--scene", help="scene JSON file: drawing lines, spray target mesh, trials (see hhr.viewer.scene)")
+    p.add_argument("--web-dir", help="the built page (default build/viewer/web/dist)")
+    p.add_argument("--lcm-url", help="LCM URL (default $LCM_DEFAULT_URL)")
+    return p.parse_args(argv)
+
+
+def main(argv=None) -> int:
+    args = parse_args(argv)
+    over = list(args.set)
+    for name in ("host", "port", "token", "cert", "key", "web_dir"):
+        v = getattr(args, name)
+        if v is not None:
+            over.append(f"server.{name}={v!r}" if isinstance(v, str) else f"server.{name}={v}")
+    if args.scene is not None:
+        over.append(f"scene={args.scene!r}")
+    try:
+        cfg = hcfg.load(ViewerConfig, args.config, over)
+        scene = hscene.load(cfg.scene) if cfg.scene else None
+    except (hcfg.ConfigError, hscene.SceneError) as e:
+        print(f"hhr-viewer: {e}", file=sys.stderr)
+        return 2
+    s = cfg.server
+    local = is_loopback(s.host)
+    if not local and not s.token:
+        print(f"hhr-viewer: listening on {s.host} (beyond localhost) needs a token: "
+              f"give --token SECRET or --token auto", file=sys.stderr)
+        return 2
+    token = secrets.token_urlsafe(16) if s.token in ("", "auto") else s.token
+    web_dir = Path(s.web_dir) if s.web_dir else REPO / "build" / "viewer" / "web" / "dist"
+    if not (web_dir / "index.html").exists():
+        print(f"hhr-viewer: no page in {web_dir}: run `make build` (it bundles the page with npm)", file=sys.stderr)
+        return 2
+    ssl_ctx = None
+    fingerprint = None
+    if s.cert or not local:
+        cert, key = Path(s.cert), Path(s.key)
+        if not s.cert:
+            cache = Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache")
+            cert, key, fingerprint = self_signed(Path(args.cert_dir) if args.cert_dir else cache / "hhr" / "viewer",
+                                                 s.host)
+        ssl_ctx = ssl.create_default_context(ssl.Purpose.CLIENT_AUTH)
+        try:
+            ssl_ctx.load_cert_chain(cert, key)
+        except (OSError, ssl.SSLError) as e:
+            print(f"hhr-viewer: cannot use certificate {cert} / key {key}: {e}", file=sys.stderr)
+            return 2
+    return asyncio.run(_serve(cfg, args.lcm_url, token, web_dir, scene, ssl_ctx, fingerprint))
+
+
+async def _serve(cfg: ViewerConfig, lcm_url, token, web_dir, scene, ssl_ctx, fingerprint) -> int:
+    from aiohttp import web
+
+    from hhr.bus import Bus, StatusReporter
+    from hhr.viewer.server import Bridge, make_app
+
+    bus = Bus(lcm_url, name="hhr-viewer")
+    status = StatusReporter(bus, "viewer")
+    try:
+        bridge = Bridge(bus, cfg.channels, cfg.pose_hz, status)
+    except ValueError as e:
+        print(f"hhr-viewer: {e}", file=sys.stderr)
+        return 2
+    app = make_app(bridge, token, web_dir, scene)
+    runner = web.AppRunner(app, access_log=None, handle_signals=False)
+    await runner.setup()
+    site = web.TCPSite(runner, cfg.server.host, cfg.server.port, ssl_context=ssl_ctx)
+    try:
+        await site.start()
+    except OSError as e:
+        print(f"hhr-viewer: cannot listen on {cfg.server.host}:{cfg.server.port}: {e}", file=sys.stderr)
+        await runner.cleanup()
+        return 2
+    port = site._server.sockets[0].getsockname()[1]
+    scheme = "https" if ssl_ctx else "http"
+    shown = "127.0.0.1" if cfg.server.host in ("0.0.0.0", "::") else cfg.server.host
+    print(f"hhr-viewer: serving {scheme}://{shown}:{port}/ (read-only) on {bus.url}", flush=True)
+    print(f"hhr-viewer: control URL {scheme}://{shown}:{port}/?token={token}", flush=True)
+    if fingerprint:
+        print(f"hhr-viewer: self-signed certificate SHA-256 {fingerprint}", flush=True)
+
+    loop = asyncio.get_running_loop()
+    stop = asyncio.Event()
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        loop.add_signal_handler(sig, stop.set)
+    failed: list[BaseException] = []
+
+    def on_readable():
+        try:
+            bus.drain(0)
+        except Exception as e:   # a handler bug: report and stop rather than spin
+            failed.append(e)
+            stop.set()
+    loop.add_reader(bus.fileno(), on_readable)
+
+    async def tick():
+        """1 Hz: channel rates to every client and RIG_STATUS (stamped with bus time)."""
+        while True:
+            await asyncio.sleep(1.0)
+            frame = bridge.rates_frame()
+            for c in list(bridge.clients):
+                if not c.ws.closed:
+                    try:
+                        await c.ws.send_str(frame)
+                    except (ConnectionResetError, RuntimeError):
+                        pass
+            status.counters["clients"] = len(bridge.clients)
+            status.counters["bad_paint_frames"] = bridge.bad_frames
+            for ch, n in bridge.counts.items():
+                status.counters[f"in:{ch}"] = n
+            status.publish(bridge.now_us())
+    ticker = asyncio.create_task(tick())
+    await stop.wait()
+    ticker.cancel()
+    loop.remove_reader(bus.fileno())
+    await runner.cleanup()
+    if failed:
+        print(f"hhr-viewer: {failed[0]!r}", file=sys.stderr)
+        return 1
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

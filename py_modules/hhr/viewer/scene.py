@@ -1,0 +1,239 @@
+"""Scene files: the geometry the bus does not carry (hhr-viewer ``--scene``).
+
+A scene is one JSON object, every coordinate in the mocap world frame (m):
+
+```
+{
+  "version": 1,
+  "lines":  [{"id": 0, "points": [[x, y, z], ...]}, ...],   # drawing task; id = line_progress_t.line_id
+  "work_plane": {"origin": [x,y,z], "x_axis": [..], "y_axis": [..]},   # the drawing plane (unit, orthogonal axes)
+  "heatmap": {"origin": [x,y,z], "cell_m": 0.06, "nx": 10, "ny": 8},  # grid on the work plane (origin = corner)
+  "meshes": [{"id": "target", "vertices": [[x,y,z], ...], "faces": [[i,j,k], ...]}],  # paint_state_t.mesh / cells
+  "robot":  {"reach_centre_body": [x,y,z], "reach_radius_m": 0.06, "tool_axis_body": [0,0,1]},
+  "trials": {"<task id>": {"view": "detailed", "start": [..], "end": [..], "press": [..],
+                           "release": [..], "up": [0,0,1], "height_m": 0.3, "speed_mps": 0.3}}
+}
+```
+
+Every key but ``version`` is optional. The drawing and spray planners write
+such files for their tasks; ``example_scene`` makes a small one for tests and
+benches. ``heatmap_density`` is the reference for the page's client-side
+heatmap (ch. 8.3.2: length of the remaining lines inside each pixel).
+"""
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+
+SCENE_VERSION = 1
+
+
+class SceneError(ValueError):
+    """A scene file that cannot be used; the message names the file and the key."""
+
+
+def _vec(v, where: str, n: int = 3) -> list[float]:
+    if not isinstance(v, (list, tuple)) or len(v) != n or not all(
+            isinstance(x, (int, float)) and not isinstance(x, bool) and math.isfinite(x) for x in v):
+        raise SceneError(f"{where}: expected {n} finite numbers, got {v!r}")
+    return [float(x) for x in v]
+
+
+def _num(v, where: str, positive: bool = True) -> float:
+    if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or (positive and v <= 0):
+        raise SceneError(f"{where}: expected a {'positive ' if positive else ''}number, got {v!r}")
+    return float(v)
+
+
+def validate(scene: dict, where: str = "scene") -> dict:
+    """Check a scene dict (raises ``SceneError`` naming the key); returns it unchanged."""
+    if not isinstance(scene, dict):
+        raise SceneError(f"{where}: expected a JSON object")
+    known = {"version", "lines", "work_plane", "heatmap", "meshes", "robot", "trials", "name"}
+    unknown = set(scene) - known
+    if unknown:
+        raise SceneError(f"{where}: unknown key(s) {', '.join(sorted(unknown))} (known: {', '.join(sorted(known))})")
+    if scene.get("version") != SCENE_VERSION:
+        raise SceneError(f"{where}.version: expected {SCENE_VERSION}, got {scene.get('version')!r}")
+    ids = set()
+    for i, line in enumerate(scene.get("lines", [])):
+        w = f"{where}.lines[{i}]"
+        if not isinstance(line, dict) or not isinstance(line.get("id"), int) or isinstance(line.get("id"), bool):
+            raise SceneError(f"{w}.id: expected an integer line id")
+        if line["id"] in ids:
+            raise SceneError(f"{w}.id: line id {line['id']} appears twice")
+        ids.add(line["id"])
+        pts = line.get("points")
+        if not isinstance(pts, list) or len(pts) < 2:
+            raise SceneError(f"{w}.points: expected at least 2 points")
+        for j, p in enumerate(pts):
+            _vec(p, f"{w}.points[{j}]")
+    if "work_plane" in scene:
+        wp = scene["work_plane"]
+        o, x, y = (_vec(wp.get(k), f"{where}.work_plane.{k}") for k in ("origin", "x_axis", "y_axis"))
+        x, y = np.array(x), np.array(y)
+        if abs(np.linalg.norm(x) - 1) > 1e-6 or abs(np.linalg.norm(y) - 1) > 1e-6 or abs(x @ y) > 1e-6:
+            raise SceneError(f"{where}.work_plane: x_axis and y_axis must be orthogonal unit vectors")
+    if "heatmap" in scene:
+        hm = scene["heatmap"]
+        if "work_plane" not in scene:
+            raise SceneError(f"{where}.heatmap: needs a work_plane")
+        _vec(hm.get("origin"), f"{where}.heatmap.origin")
+        _num(hm.get("cell_m"), f"{where}.heatmap.cell_m")
+        for k in ("nx", "ny"):
+            if not isinstance(hm.get(k), int) or not 0 < hm[k] <= 1024:
+                raise SceneError(f"{where}.heatmap.{k}: expected an integer in 1..1024")
+    for i, mesh in enumerate(scene.get("meshes", [])):
+        w = f"{where}.meshes[{i}]"
+        if not isinstance(mesh, dict) or not isinstance(mesh.get("id"), str):
+            raise SceneError(f"{w}.id: expected a string")
+        v = np.asarray(mesh.get("vertices"), dtype=float)
+        f = np.asarray(mesh.get("faces"))
+        if v.ndim != 2 or v.shape[1] != 3 or not np.all(np.isfinite(v)):
+            raise SceneError(f"{w}.vertices: expected a list of [x, y, z]")
+        if f.ndim != 2 or f.shape[1] != 3 or f.dtype.kind not in "iu":
+            raise SceneError(f"{w}.faces: expected a list of [i, j, k] vertex indices")
+        if f.size and (f.min() < 0 or f.max() >= len(v)):
+            raise SceneError(f"{w}.faces: vertex index out of range 0..{len(v) - 1}")
+    if "robot" in scene:
+        r = scene["robot"]
+        _vec(r.get("reach_centre_body"), f"{where}.robot.reach_centre_body")
+        _num(r.get("reach_radius_m"), f"{where}.robot.reach_radius_m")
+        if "tool_axis_body" in r:
+            _vec(r["tool_axis_body"], f"{where}.robot.tool_axis_body")
+    for task, t in scene.get("trials", {}).items():
+        w = f"{where}.trials[{task!r}]"
+        if not isinstance(t, dict):
+            raise SceneError(f"{w}: expected an object")
+        if t.get("view", "detailed") not in ("detailed", "basic"):
+            raise SceneError(f"{w}.view: expected 'detailed' or 'basic'")
+        for k in ("start", "end"):
+            _vec(t.get(k), f"{w}.{k}")
+        for k in ("press", "release", "up"):
+            if k in t:
+                _vec(t[k], f"{w}.{k}")
+        _num(t.get("speed_mps", 0.3), f"{w}.speed_mps")
+        _num(t.get("height_m", 0.3), f"{w}.height_m")
+    return scene
+
+
+def load(path: str | Path) -> dict:
+    p = Path(path)
+    try:
+        scene = json.loads(p.read_text())
+    except FileNotFoundError:
+        raise SceneError(f"{p}: no such scene file") from None
+    except json.JSONDecodeError as e:
+        raise SceneError(f"{p}: not JSON: {e}") from None
+    return validate(scene, str(p))
+
+
+def grid_mesh(corner, u, v, nu: int, nv: int) -> tuple[np.ndarray, np.ndarray]:
+    """A flat rectangle split into ``2 * nu * nv`` triangles; returns (vertices (N,3), faces (M,3))."""
+    corner, u, v = (np.asarray(a, float) for a in (corner, u, v))
+    i, j = np.meshgrid(np.arange(nu + 1), np.arange(nv + 1), indexing="ij")
+    verts = corner + (i[..., None] / nu) * u + (j[..., None] / nv) * v
+    idx = np.arange((nu + 1) * (nv + 1)).reshape(nu + 1, nv + 1)
+    a, b, c, d = idx[:-1, :-1], idx[1:, :-1], idx[1:, 1:], idx[:-1, 1:]
+    faces = np.concatenate([np.stack([a, b, c], -1).reshape(-1, 3), np.stack([a, c, d], -1).reshape(-1, 3)])
+    return verts.reshape(-1, 3), faces
+
+
+def example_scene(n_faces: int = 800, n_lines: int = 6) -> dict:
+    """A small drawing + spray scene (for tests, benches and a first look).
+
+    Drawing: a work plane 0.4 m in front of the world origin, facing -x, with
+    ``n_lines`` horizontal and diagonal lines and a circle-ish polyline.
+    Spray: a 0.6 x 0.4 m panel at x = 0.8 split into about ``n_faces`` triangles,
+    facing -x like a mannequin's front. One compliance trial ("sweep-0").
+    """
+    plane_o = np.array([0.4, 0.3, 0.9])
+    xa, ya = np.array([0.0, -1.0, 0.0]), np.array([0.0, 0.0, 1.0])   # plane axes: right, up (seen from -x)
+    lines = []
+    for k in range(n_lines):
+        if k == n_lines - 1:
+            th = np.linspace(0, 2 * np.pi, 33)
+            pts2 = np.stack([0.45 + 0.06 * np.cos(th), 0.15 + 0.06 * np.sin(th)], -1)
+        elif k % 2 == 0:
+            y = 0.05 + 0.05 * k
+            pts2 = np.array([[0.05, y], [0.35, y]])
+        else:
+            pts2 = np.array([[0.05, 0.02 + 0.05 * k], [0.2, 0.06 + 0.05 * k], [0.35, 0.02 + 0.05 * k]])
+        pts = plane_o + pts2[:, :1] * xa + pts2[:, 1:] * ya
+        lines.append({"id": k, "points": np.round(pts, 6).tolist()})
+    nu = max(1, int(round(math.sqrt(n_faces / 2 * 1.5))))
+    nv = max(1, int(round(n_faces / 2 / nu)))
+    verts, faces = grid_mesh([0.8, 0.3, 0.7], [0, -0.6, 0], [0, 0, 0.4], nu, nv)
+    return {
+        "version": SCENE_VERSION,
+        "name": "example",
+        "lines": lines,
+        "work_plane": {"origin": plane_o.tolist(), "x_axis": xa.tolist(), "y_axis": ya.tolist()},
+        # pixel the size of the reach (ch. 8.3.2): 2 * reach radius
+        "heatmap": {"origin": plane_o.tolist(), "cell_m": 0.06, "nx": 10, "ny": 6},
+        "meshes": [{"id": "target", "vertices": np.round(verts, 6).tolist(), "faces": faces.tolist()}],
+        "robot": {"reach_centre_body": [0.15, 0.0, 0.0], "reach_radius_m": 0.03, "tool_axis_body": [1.0, 0.0, 0.0]},
+        "trials": {"sweep-0": {"view": "detailed", "start": [0.6, 0.35, 1.0], "end": [0.6, -0.35, 1.0],
+                               "press": [0.6, 0.25, 1.0], "release": [0.6, -0.25, 1.0], "up": [0, 0, 1],
+                               "height_m": 0.3, "speed_mps": 0.3}},
+    }
+
+
+def _remaining_segments(points: np.ndarray, sc: float, ec: float) -> list[tuple[float, float]]:
+    """Arc-length interval still to draw of a polyline: [sc, 1 - ec] of its length (eq. 8.3-8.4)."""
+    a, b = max(0.0, sc), min(1.0, 1.0 - ec)
+    return [(a, b)] if b > a else []
+
+
+def heatmap_density(scene: dict, progress: dict[int, tuple[float, float, bool]] | None = None,
+                    step_m: float | None = None) -> np.ndarray:
+    """Length (m) of the still-to-draw lines inside each heatmap pixel, shape (nx, ny).
+
+    Steps along every line at ``step_m`` (default cell/20) and adds each
+    step's length to the pixel its midpoint projects to on the work plane,
+    as ch. 8.3.2 does for the lines its octree radius query returns (a
+    radius query only narrows the lines to step along; the sum is the same).
+    ``progress``: line id -> (start_completion, end_completion, completed).
+    """
+    hm, wp = scene["heatmap"], scene["work_plane"]
+    cell, nx, ny = hm["cell_m"], hm["nx"], hm["ny"]
+    o, xa, ya = (np.asarray(a, float) for a in (hm["origin"], wp["x_axis"], wp["y_axis"]))
+    step = step_m or cell / 20
+    dens = np.zeros((nx, ny))
+    progress = progress or {}
+    for line in scene.get("lines", []):
+        sc, ec, done = progress.get(line["id"], (0.0, 0.0, False))
+        if done:
+            continue
+        pts = np.asarray(line["points"], float)
+        seg = np.linalg.norm(np.diff(pts, axis=0), axis=1)
+        cum = np.concatenate([[0], np.cumsum(seg)])
+        total = cum[-1]
+        for a, b in _remaining_segments(pts, sc, ec):
+            la, lb = a * total, b * total
+            n = max(1, int(math.ceil((lb - la) / step)))
+            s = la + (np.arange(n) + 0.5) * (lb - la) / n   # midpoints of n equal steps
+            xyz = np.stack([np.interp(s, cum, pts[:, k]) for k in range(3)], -1)
+            rel = xyz - o
+            i = np.floor(rel @ xa / cell).astype(int)
+            j = np.floor(rel @ ya / cell).astype(int)
+            ok = (i >= 0) & (i < nx) & (j >= 0) & (j < ny)
+            np.add.at(dens, (i[ok], j[ok]), (lb - la) / n)
+    return dens
+
+
+def main(argv=None) -> int:
+    """hhr-viewer-scene: write the example scene (``--faces N --lines N -o FILE``)."""
+    import argparse
+    p = argparse.ArgumentParser(prog="hhr-viewer-scene", description="Write an example hhr-viewer scene JSON file")
+    p.add_argument("-o", "--output", required=True, help="file to write")
+    p.add_argument("--faces", type=int, default=800, help="approximate face count of the spray target")
+    p.add_argument("--lines", type=int, default=6, help="drawing lines")
+    a = p.parse_args(argv)
+    if a.faces < 2 or a.lines < 1:
+        p.error("--faces must be >= 2 and --lines >= 1")
+    Path(a.output).write_text(json.dumps(example_scene(a.faces, a.lines), separators=(",", ":")))
+    return 0

@@ -1,0 +1,279 @@
+"""The LCM <-> WebSocket bridge and the HTTP server of hhr-viewer (aiohttp).
+
+One asyncio loop does everything: LCM's socket is a reader on the loop, each
+message is decoded once and kept as an ``Outgoing`` whose frame is encoded
+lazily (a 1 kHz state stream rate-limited to 100 Hz per client is encoded
+100 times a second, not 1000), and each browser has a ``Client`` whose queue
+holds at most one message per key (``encode.latest_key``): when a client is
+slow, newer messages replace the unsent ones, so it never lags behind the bus,
+it only skips. Trial events are never replaced.
+"""
+from __future__ import annotations
+
+import asyncio
+import hmac
+import json
+import time
+from collections import Counter
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from aiohttp import WSMsgType, web
+
+from hhr import msgs
+from hhr.bus import Bus, StatusReporter
+from hhr.viewer import encode
+
+CONTROL_EVENTS = {"start": 1, "stop": 2, "abort": 3}   # trial_event_t.EVENT_*
+
+
+class Outgoing:
+    """One bus message on its way to the browsers; its frame is encoded at most once."""
+    __slots__ = ("channel", "kind", "msg", "id", "_frame")
+
+    def __init__(self, channel: str, kind: str, msg, mid: int):
+        self.channel, self.kind, self.msg, self.id, self._frame = channel, kind, msg, mid, None
+
+    @property
+    def frame(self) -> str | bytes:
+        if self._frame is None:
+            self._frame = encode.KINDS[self.kind][1](self.channel, self.id, self.msg)
+        return self._frame
+
+
+@dataclass(eq=False)   # identity: clients live in a set
+class Client:
+    ws: web.WebSocketResponse
+    control: bool
+    period_s: float                     # minimum interval between two frames of one pose key
+    pending: dict = field(default_factory=dict)
+    last_pose: dict = field(default_factory=dict)
+    wake: asyncio.Event = field(default_factory=asyncio.Event)
+    sent: int = 0
+    replaced: int = 0
+
+    def offer(self, key: tuple, out: Outgoing, pose: bool):
+        if key in self.pending:
+            self.replaced += 1
+            del self.pending[key]       # re-insert: keeps the queue in arrival order
+        self.pending[key] = (out, pose)
+        self.wake.set()
+
+    async def run(self):
+        """Send what is pending; a pose key waits until ``period_s`` after its last frame."""
+        loop = asyncio.get_running_loop()
+        timer = None
+        while not self.ws.closed:
+            await self.wake.wait()
+            self.wake.clear()
+            now = loop.time()
+            ready, next_due = [], None
+            for key, (out, pose) in list(self.pending.items()):
+                if pose:
+                    due = self.last_pose.get(key, -1e9) + self.period_s
+                    if now < due:
+                        next_due = due if next_due is None else min(next_due, due)
+                        continue
+                    self.last_pose[key] = now
+                ready.append(out)
+                del self.pending[key]
+            if next_due is not None and timer is None:
+                def _fire():
+                    nonlocal timer
+                    timer = None
+                    self.wake.set()
+                timer = loop.call_at(next_due, _fire)
+            for out in ready:
+                try:
+                    frame = out.frame
+                except Exception:   # a message the encoder rejects is counted by the bridge, never sent
+                    continue
+                try:
+                    if isinstance(frame, bytes):
+                        await self.ws.send_bytes(frame)
+                    else:
+                        await self.ws.send_str(frame)
+                except (ConnectionResetError, RuntimeError):
+                    return
+                self.sent += 1
+
+
+class Bridge:
+    """Subscribes the viewer's channels, fans messages out to clients, publishes control."""
+
+    def __init__(self, bus: Bus, channels: dict[str, str], pose_hz: float, status: StatusReporter):
+        self.bus, self.channels, self.status = bus, channels, status
+        self.period_s = 1.0 / pose_hz
+        self.clients: set[Client] = set()
+        self.latest: dict[tuple, Outgoing] = {}   # the newest message per key, sent to a client on connect
+        self.counts: Counter = Counter()          # channel -> messages received
+        self.bad_frames = 0
+        self.bus_now_us: int | None = None        # newest utime seen on a data channel
+        self._seq = 0
+        self.rates: dict[str, float] = {}
+        self._rate_prev: tuple[float, Counter] | None = None
+        for ch, kind in channels.items():
+            if kind not in encode.KINDS:
+                raise ValueError(f"channel {ch}: unknown kind {kind!r} (known: {', '.join(encode.KINDS)})")
+            cls = getattr(msgs, encode.KINDS[kind][0])
+            bus.subscribe(ch, cls, self._handler(ch, kind))
+
+    def _handler(self, ch: str, kind: str):
+        pose = encode.KINDS[kind][2]
+
+        def on_msg(m):
+            self._seq += 1
+            self.counts[ch] += 1
+            if kind != "status":   # RIG_STATUS from the runner is stamped with wall time
+                self.bus_now_us = m.utime if self.bus_now_us is None else max(self.bus_now_us, m.utime)
+            out = Outgoing(ch, kind, m, self._seq)
+            if kind == "paint":
+                try:
+                    out.frame   # encode now: a malformed state is counted here, once
+                except ValueError as e:
+                    self.bad_frames += 1
+                    self.status.message = str(e)
+                    return
+            key = encode.latest_key(kind, ch, m)
+            self.latest[key] = out
+            if kind == "trial":
+                key = (ch, self._seq)
+            for c in self.clients:
+                c.offer(key, out, pose)
+        return on_msg
+
+    def attach(self, client: Client):
+        self.clients.add(client)
+        for key, out in list(self.latest.items()):
+            client.offer(key, out, False)
+
+    def detach(self, client: Client):
+        self.clients.discard(client)
+
+    def now_us(self) -> int:
+        """Bus time for messages the viewer publishes: the newest utime seen, else the wall clock."""
+        return self.bus_now_us if self.bus_now_us is not None else int(time.time() * 1e6)
+
+    def publish_trial(self, req: dict) -> msgs.trial_event_t:
+        """Publish a TRIAL event from a control request (raises ValueError naming the bad field)."""
+        ev = req.get("event")
+        if ev not in CONTROL_EVENTS:
+            raise ValueError(f"event: expected one of {', '.join(CONTROL_EVENTS)}, got {ev!r}")
+        m = msgs.trial_event_t()
+        m.utime = self.now_us()
+        m.event = CONTROL_EVENTS[ev]
+        for k, tp in (("study", str), ("condition", str), ("task", str), ("detail", str),
+                      ("participant", int), ("trial", int)):
+            v = req.get(k, tp())
+            if not isinstance(v, tp) or isinstance(v, bool):
+                raise ValueError(f"{k}: expected {'a string' if tp is str else 'an integer'}, got {v!r}")
+            setattr(m, k, v)
+        self.bus.publish("TRIAL", m)
+        self.status.count("trial_events_published")
+        return m
+
+    def rates_frame(self) -> str:
+        """Messages per second of wall time on each channel since the previous call."""
+        now = time.monotonic()
+        if self._rate_prev is not None:
+            dt = now - self._rate_prev[0]
+            if dt > 0:
+                self.rates = {ch: (self.counts[ch] - self._rate_prev[1][ch]) / dt for ch in self.channels}
+        self._rate_prev = (now, Counter(self.counts))
+        return json.dumps({"t": "rates", "hz": {k: round(v, 1) for k, v in self.rates.items()},
+                           "clients": len(self.clients), "bus_now": self.bus_now_us})
+
+
+def make_app(bridge: Bridge, token: str, web_dir: Path, scene: dict | None) -> web.Application:
+    """The HTTP side: the page, /api/scene, /api/status, /api/trial (token) and /ws."""
+
+    def has_token(req: web.Request) -> bool | None:
+        """True: right token; False: a wrong one (refused); None: none given (read-only)."""
+        given = req.query.get("token")
+        auth = req.headers.get("Authorization", "")
+        if auth.startswith("Bearer "):
+            given = auth[7:]
+        if given is None or given == "":
+            return None
+        return hmac.compare_digest(given.encode(), token.encode())
+
+    async def ws_handler(req: web.Request):
+        ok = has_token(req)
+        if ok is False:
+            bridge.status.count("ws_refused")
+            raise web.HTTPForbidden(text="wrong token\n")
+        ws = web.WebSocketResponse(heartbeat=20, max_msg_size=1 << 16)
+        await ws.prepare(req)
+        client = Client(ws, control=bool(ok), period_s=bridge.period_s)
+        await ws.send_str(json.dumps({"t": "hello", "version": encode.PROTOCOL_VERSION,
+                                      "control": client.control, "scene": scene is not None,
+                                      "pose_hz": round(1 / bridge.period_s, 3),
+                                      "channels": bridge.channels}))
+        bridge.attach(client)
+        bridge.status.count("ws_clients")
+        sender = asyncio.create_task(client.run())
+        try:
+            async for msg in ws:
+                if msg.type != WSMsgType.TEXT:
+                    continue
+                try:
+                    req_msg = json.loads(msg.data)
+                    if not isinstance(req_msg, dict):
+                        raise ValueError("expected a JSON object")
+                    kind = req_msg.get("t")
+                    if kind == "trial":
+                        if not client.control:
+                            bridge.status.count("control_refused")
+                            await ws.send_str(json.dumps({"t": "error", "error": "control needs the token",
+                                                          "ref": req_msg.get("ref")}))
+                            continue
+                        m = bridge.publish_trial(req_msg)
+                        await ws.send_str(json.dumps({"t": "ok", "ref": req_msg.get("ref"), "utime": m.utime}))
+                    else:
+                        raise ValueError(f"t: unknown request {kind!r}")
+                except (ValueError, TypeError) as e:
+                    bridge.status.count("bad_requests")
+                    await ws.send_str(json.dumps({"t": "error", "error": str(e)}))
+        finally:
+            bridge.detach(client)
+            client.wake.set()
+            sender.cancel()
+        return ws
+
+    async def api_trial(req: web.Request):
+        if not has_token(req):
+            bridge.status.count("control_refused")
+            raise web.HTTPForbidden(text="control needs the token\n")
+        try:
+            body = await req.json()
+            if not isinstance(body, dict):
+                raise ValueError("expected a JSON object")
+            m = bridge.publish_trial(body)
+        except (ValueError, TypeError) as e:
+            raise web.HTTPBadRequest(text=f"{e}\n")
+        return web.json_response({"ok": True, "utime": m.utime})
+
+    async def api_scene(_req):
+        if scene is None:
+            raise web.HTTPNotFound(text="no scene (start hhr-viewer with --scene FILE)\n")
+        return web.Response(body=scene_bytes, content_type="application/json")
+
+    async def api_status(_req):
+        return web.json_response({"clients": len(bridge.clients), "counts": dict(bridge.counts),
+                                  "rates": bridge.rates, "bad_frames": bridge.bad_frames,
+                                  "bus_now": bridge.bus_now_us,
+                                  "sent": sum(c.sent for c in bridge.clients),
+                                  "replaced": sum(c.replaced for c in bridge.clients)})
+
+    async def index(_req):
+        return web.FileResponse(web_dir / "index.html", headers={"Cache-Control": "no-cache"})
+
+    scene_bytes = json.dumps(scene, separators=(",", ":")).encode() if scene is not None else b""
+    app = web.Application()
+    app.router.add_get("/", index)
+    app.router.add_get("/ws", ws_handler)
+    app.router.add_get("/api/scene", api_scene)
+    app.router.add_get("/api/status", api_status)
+    app.router.add_post("/api/trial", api_trial)
+    app.router.add_static("/static/", web_dir, show_index=False)
+    return app

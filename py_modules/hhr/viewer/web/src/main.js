@@ -1,0 +1,318 @@
+// The hhr AR view: the task state in the mocap world, for a laptop browser or a WebXR headset.
+import * as THREE from 'three';
+import { OrbitControls } from 'three/examples/jsm/controls/OrbitControls.js';
+import { ARButton } from 'three/examples/jsm/webxr/ARButton.js';
+import { decodePaint, PROTOCOL_VERSION } from './protocol.js';
+import { PaintView, LinesView, HeatmapView, SecondaryView, TrialView } from './views.js';
+import { Panel } from './panel.js';
+
+const params = new URLSearchParams(location.search);
+const token = params.get('token') || '';
+const nowMs = () => performance.timeOrigin + performance.now();   // epoch ms, sub-ms resolution
+
+// ------------------------------------------------------------------ renderer and world
+const view = document.getElementById('view');
+const renderer = new THREE.WebGLRenderer({ antialias: true, alpha: true });
+renderer.setPixelRatio(Math.min(2, window.devicePixelRatio || 1));
+renderer.xr.enabled = true;
+view.appendChild(renderer.domElement);
+const scene3 = new THREE.Scene();
+scene3.background = new THREE.Color(0x202428);
+const camera = new THREE.PerspectiveCamera(50, 1, 0.01, 50);
+const controls = new OrbitControls(camera, renderer.domElement);
+
+// Three.js is y up; mocap is z up. Without an alignment the mocap world is shown
+// rotated so z is up on screen; with one, root = T_headsetworld_mocap (the inverse of
+// alignment_t's T_mocap_headsetworld), so in a headset the content sits on the real objects.
+const Z_UP = new THREE.Matrix4().makeRotationX(-Math.PI / 2);
+const root = new THREE.Group();
+root.matrixAutoUpdate = false;
+root.matrix.copy(Z_UP);
+scene3.add(root);
+const grid = new THREE.GridHelper(2, 20, 0x555555, 0x383838);
+grid.rotation.x = Math.PI / 2;   // the floor z = 0 in mocap coordinates
+root.add(grid);
+const robotAxes = new THREE.AxesHelper(0.08);
+const truthAxes = new THREE.AxesHelper(0.05);
+truthAxes.material.transparent = true; truthAxes.material.opacity = 0.4;
+const eeMarker = new THREE.Mesh(new THREE.SphereGeometry(0.006, 12, 6), new THREE.MeshBasicMaterial({ color: 0xff00ff }));
+for (const o of [robotAxes, truthAxes, eeMarker]) { o.visible = false; root.add(o); }
+
+// ------------------------------------------------------------------ state
+const S = {
+  connected: false, control: false, hello: null, sceneLoaded: false, sceneError: null,
+  counts: {}, lastId: {}, errors: [], unknownLines: 0, frames: 0, fps: 0,
+  drawingView: params.get('view') === 'heatmap' ? 'heatmap' : 'lines',
+  trial: null, trialView: null, alignment: null, rates: {}, status: new Map(),
+  busU: null, busAtMs: null, joints: null,
+  applied: [],            // ring of {ch, id, u, recv, frame} (ms epoch): what was drawn when
+  pendingApplied: [],
+};
+const APPLIED_MAX = 5000;
+let sceneDef = null, paintViews = new Map(), linesView = null, heatmapView = null, secondary = null, trialView = null;
+let lastTip = null;
+
+function setDrawingView(v) {
+  S.drawingView = v;
+  if (linesView) linesView.object.visible = v === 'lines';
+  if (heatmapView) heatmapView.object.visible = v === 'heatmap';
+  panel.setDrawingView(v);
+}
+
+async function loadScene() {
+  const r = await fetch('/api/scene');
+  if (r.status === 404) return;
+  if (!r.ok) throw new Error(`/api/scene: HTTP ${r.status}`);
+  sceneDef = await r.json();
+  for (const m of sceneDef.meshes || []) {
+    const pv = new PaintView(m);
+    paintViews.set(m.id, pv);
+    root.add(pv.object);
+  }
+  if ((sceneDef.lines || []).length) {
+    linesView = new LinesView(sceneDef.lines);
+    root.add(linesView.object);
+  }
+  if (sceneDef.heatmap && sceneDef.work_plane) {
+    heatmapView = new HeatmapView(sceneDef);
+    root.add(heatmapView.object);
+  }
+  if (sceneDef.robot && sceneDef.work_plane) {
+    secondary = new SecondaryView(sceneDef);
+    root.add(secondary.object);
+  }
+  S.sceneLoaded = true;
+  setDrawingView(S.drawingView);
+  fit();
+  resize();
+}
+
+function fit() {
+  root.updateMatrixWorld(true);
+  const box = new THREE.Box3();
+  const visible = (o) => { for (let x = o; x && x !== root; x = x.parent) if (!x.visible) return false; return true; };
+  root.traverse((o) => {
+    if (o === grid || o === root || !o.geometry || !visible(o)) return;
+    if (!o.geometry.boundingBox) o.geometry.computeBoundingBox();
+    box.union(o.geometry.boundingBox.clone().applyMatrix4(o.matrixWorld));
+  });
+  if (box.isEmpty()) box.setFromCenterAndSize(new THREE.Vector3(0, 1, 0), new THREE.Vector3(1, 1, 1));
+  const c = box.getCenter(new THREE.Vector3()), size = box.getSize(new THREE.Vector3()).length();
+  // look along mocap +x (where a person holding the robot looks), from behind and a little above
+  const fwd = new THREE.Vector3(1, 0, 0).applyMatrix4(new THREE.Matrix4().extractRotation(root.matrix));
+  const up = new THREE.Vector3(0, 0, 1).applyMatrix4(new THREE.Matrix4().extractRotation(root.matrix));
+  camera.up.copy(up);
+  camera.position.copy(c).addScaledVector(fwd, -1.1 * size).addScaledVector(up, 0.25 * size);
+  controls.target.copy(c);
+  controls.update();
+}
+
+// ------------------------------------------------------------------ messages
+function busTime() {   // bus time now, s, extrapolated from the newest message by the browser clock
+  if (S.busU === null) return null;
+  return S.busU / 1e6 + (nowMs() - S.busAtMs) / 1000;
+}
+
+function poseOf(m) { return [m.p, m.q]; }
+
+const handlers = {
+  state(m) {
+    const [p, q] = poseOf(m);
+    if (p.includes(null) || q.includes(null)) return;
+    const axes = m.ch === 'TRUTH_ROBOT' ? truthAxes : robotAxes;
+    axes.position.set(p[0], p[1], p[2]);
+    axes.quaternion.set(q[1], q[2], q[3], q[0]);
+    axes.visible = true;
+    // the estimate drives the secondary view; the truth only when there is no estimator
+    if (secondary && (m.ch === 'STATE_ROBOT' || !S.lastId.STATE_ROBOT)) secondary.setPose(p, q);
+  },
+  body(m) {
+    if (m.ch === 'TRUTH_TIP' && !m.p.includes(null)) { lastTip = m.p; if (secondary) secondary.setTip(m.p); }
+  },
+  ee(m) {
+    if (m.p.includes(null)) return;
+    eeMarker.position.set(m.p[0], m.p[1], m.p[2]);
+    eeMarker.visible = true;
+    if (secondary && !lastTip) secondary.setTip(m.p);   // no tip truth: show where the planner wants it
+  },
+  joints(m) { S.joints = { reachable: m.r, clamp: m.c, status: m.s, n: m.a.length }; },
+  line(m) {
+    if (!linesView || !linesView.apply(m)) { S.unknownLines++; return; }
+    if (heatmapView) heatmapView.update(linesView.progress());
+    panel.setLines(m.nd, m.n);
+  },
+  paint(m) {
+    const pv = paintViews.get(m.mesh) || (paintViews.size === 1 ? [...paintViews.values()][0] : null);
+    if (!pv) { S.errors.push(`paint state for unknown mesh ${m.mesh}`); return; }
+    pv.apply(m);
+    panel.setPaint(m);
+  },
+  align(m) {
+    S.alignment = { status: m.s, p: m.p, q: m.q, rp: m.rp, rr: m.rr, n: m.n, u: m.u };
+    if (m.s >= 1 && !m.p.includes(null)) {
+      const T = new THREE.Matrix4().compose(new THREE.Vector3(...m.p), new THREE.Quaternion(m.q[1], m.q[2], m.q[3], m.q[0]),
+        new THREE.Vector3(1, 1, 1));
+      root.matrix.copy(T.invert());
+    } else {
+      root.matrix.copy(Z_UP);
+    }
+    root.matrixWorldNeedsUpdate = true;
+    panel.setAlignment(S.alignment);
+  },
+  trial(m) {
+    S.trial = m;
+    if (trialView) { root.remove(trialView.object); trialView = null; }
+    S.trialView = null;
+    const cond = Object.fromEntries((m.condition || '').split(',').filter((kv) => kv.includes('='))
+      .map((kv) => kv.split('=').map((s) => s.trim())));
+    if (cond.view === 'heatmap' || cond.view === 'lines') setDrawingView(cond.view);
+    if (m.event === 1) {   // EVENT_START
+      const desc = sceneDef?.trials?.[m.task];
+      if (desc) {
+        const v = cond.view === 'basic' || cond.view === 'detailed' ? cond.view : (desc.view || 'detailed');
+        trialView = new TrialView(desc, v);
+        trialView.t0 = m.u / 1e6;
+        root.add(trialView.object);
+        S.trialView = v;
+      }
+    }
+    panel.setTrial(m, S.trialView);
+  },
+  status(m) {
+    S.status.set(`${m.host}/${m.proc}/${m.rep}`, m);
+    panel.setStatus(S.status);
+  },
+};
+
+function onFrame(m) {
+  const h = handlers[m.t];
+  if (h) {
+    h(m);
+    S.counts[m.t] = (S.counts[m.t] || 0) + 1;
+    S.lastId[m.ch] = m.id;
+    if (m.t !== 'status' && typeof m.u === 'number' && (S.busU === null || m.u >= S.busU)) {
+      S.busU = m.u; S.busAtMs = nowMs();
+    }
+    S.pendingApplied.push({ ch: m.ch, id: m.id, u: m.u, recv: nowMs(), frame: null });
+    return;
+  }
+  switch (m.t) {
+    case 'hello':
+      if (m.version !== PROTOCOL_VERSION) S.errors.push(`server protocol ${m.version}, page ${PROTOCOL_VERSION}`);
+      S.hello = m; S.control = m.control; panel.setControl(m.control);
+      break;
+    case 'rates': S.rates = m.hz; panel.setRates(m.hz, m.clients); break;
+    case 'ok': panel.say(`ok (${m.ref ?? ''})`); break;
+    case 'error': S.errors.push(m.error); panel.say(`error: ${m.error}`); break;
+    default: S.errors.push(`unknown frame ${m.t}`);
+  }
+}
+
+let ws = null;
+function connect() {
+  const url = `${location.protocol === 'https:' ? 'wss' : 'ws'}://${location.host}/ws${token ? `?token=${encodeURIComponent(token)}` : ''}`;
+  ws = new WebSocket(url);
+  ws.binaryType = 'arraybuffer';
+  ws.onopen = () => { S.connected = true; panel.setConnected(true); };
+  ws.onclose = () => { S.connected = false; panel.setConnected(false); setTimeout(connect, 1000); };
+  ws.onmessage = (ev) => {
+    try {
+      onFrame(typeof ev.data === 'string' ? JSON.parse(ev.data) : decodePaint(ev.data));
+    } catch (e) {
+      S.errors.push(String(e));
+      if (S.errors.length > 100) S.errors.shift();
+    }
+  };
+}
+
+function sendControl(req) {
+  if (!ws || ws.readyState !== WebSocket.OPEN) return false;
+  ws.send(JSON.stringify({ t: 'trial', ref: Date.now(), ...req }));
+  return true;
+}
+
+// ------------------------------------------------------------------ panel, resize, loop
+const panel = new Panel(document.getElementById('panel'), { setDrawingView, sendControl, fit });
+
+function resize() {
+  const w = view.clientWidth || 1, h = view.clientHeight || 1;
+  renderer.setSize(w, h, false);
+  renderer.domElement.style.width = `${w}px`;
+  renderer.domElement.style.height = `${h}px`;
+  camera.aspect = w / h;
+  camera.updateProjectionMatrix();
+  if (linesView) linesView.setResolution(w, h);
+}
+window.addEventListener('resize', resize);
+
+let fpsCount = 0, fpsT0 = performance.now();
+renderer.setAnimationLoop(() => {
+  const t = busTime();
+  if (trialView && t !== null && trialView.t0 !== null) trialView.update(t - trialView.t0);
+  controls.update();
+  renderer.render(scene3, camera);
+  S.frames++;
+  const now = nowMs();
+  if (S.pendingApplied.length) {
+    for (const a of S.pendingApplied) { a.frame = now; S.applied.push(a); }
+    S.pendingApplied.length = 0;
+    if (S.applied.length > APPLIED_MAX) S.applied.splice(0, S.applied.length - APPLIED_MAX);
+  }
+  fpsCount++;
+  const el = performance.now() - fpsT0;
+  if (el >= 1000) { S.fps = (fpsCount * 1000) / el; fpsCount = 0; fpsT0 = performance.now(); panel.setFps(S.fps); }
+});
+
+// WebXR: the AR button only where the browser offers immersive-ar (Quest browser, HoloLens 2 Edge)
+if (navigator.xr && navigator.xr.isSessionSupported) {
+  navigator.xr.isSessionSupported('immersive-ar').then((ok) => {
+    if (!ok) return;
+    document.body.appendChild(ARButton.createButton(renderer, {
+      optionalFeatures: ['local-floor', 'dom-overlay'], domOverlay: { root: document.getElementById('panel') } }));
+    renderer.xr.addEventListener('sessionstart', () => { scene3.background = null; grid.visible = false; });
+    renderer.xr.addEventListener('sessionend', () => { scene3.background = new THREE.Color(0x202428); grid.visible = true; });
+  }).catch(() => {});
+}
+
+// ------------------------------------------------------------------ read-only debug view for tests and benches
+function copy(x) { return x === null || x === undefined ? x : JSON.parse(JSON.stringify(x)); }
+window.hhrViewerState = Object.freeze({
+  get connected() { return S.connected; },
+  get control() { return S.control; },
+  get sceneLoaded() { return S.sceneLoaded; },
+  get sceneError() { return S.sceneError; },
+  get counts() { return { ...S.counts }; },
+  get lastId() { return { ...S.lastId }; },
+  get errors() { return [...S.errors]; },
+  get unknownLines() { return S.unknownLines; },
+  get frames() { return S.frames; },
+  get fps() { return S.fps; },
+  get drawingView() { return S.drawingView; },
+  get trial() { return copy(S.trial); },
+  get trialView() { return S.trialView; },
+  get trialBars() { return trialView ? { offset: trialView.barOffset ?? null, n: trialView.bars.length } : null; },
+  get alignment() { return copy(S.alignment); },
+  get rootMatrix() { return [...root.matrix.elements]; },
+  get rates() { return { ...S.rates }; },
+  get processes() { return [...S.status.values()].map((m) => ({ proc: m.proc, state: m.state, host: m.host, rep: m.rep })); },
+  get lines() { return linesView ? linesView.snapshot() : []; },
+  get paint() { return [...paintViews.values()].map((p) => copy(p.state)); },
+  get heatmap() { return heatmapView ? { nx: heatmapView.nx, ny: heatmapView.ny, max: heatmapView.max, density: heatmapView.grid() } : null; },
+  get secondary() { return secondary ? copy(secondary.state) : null; },
+  get joints() { return copy(S.joints); },
+  // face colour (r, g, b in 0..1) of a paint mesh
+  faceColor(mesh, i) { const p = paintViews.get(mesh); return p ? [...p.faceRgb.slice(i * 3, i * 3 + 3)] : null; },
+  // applied messages since index k: [{ch, id, u, recv, frame}] (ms epoch)
+  appliedSince(k) { return S.applied.slice(k).map((a) => ({ ...a })); },
+  get appliedCount() { return S.applied.length; },
+  // where a mocap-world point is drawn, in CSS pixels of the page
+  project(p) {
+    root.updateMatrixWorld(true);
+    const v = new THREE.Vector3(p[0], p[1], p[2]).applyMatrix4(root.matrixWorld).project(camera);
+    const r = renderer.domElement.getBoundingClientRect();
+    return { x: r.left + (v.x + 1) / 2 * r.width, y: r.top + (1 - v.y) / 2 * r.height, visible: Math.abs(v.z) <= 1 };
+  },
+});
+
+resize();
+loadScene().catch((e) => { S.sceneError = String(e); S.errors.push(String(e)); }).finally(connect);

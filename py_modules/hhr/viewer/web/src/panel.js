@@ -1,0 +1,94 @@
+// The operator panel: rig processes (RIG_STATUS), channel rates, task state, trial controls.
+const STATES = ['stopped', 'starting', 'running', 'exited', 'failed', 'stopping'];
+const TRIAL_EVENTS = { 1: 'started', 2: 'stopped', 3: 'aborted', 4: 'questionnaire' };
+
+function el(tag, attrs = {}, ...kids) {
+  const e = document.createElement(tag);
+  for (const [k, v] of Object.entries(attrs)) {
+    if (k === 'on') for (const [ev, f] of Object.entries(v)) e.addEventListener(ev, f);
+    else e.setAttribute(k, v);
+  }
+  for (const k of kids) e.append(k);
+  return e;
+}
+
+export class Panel {
+  constructor(root, actions) {
+    this.root = root;
+    this.actions = actions;
+    const sec = (title, body) => el('section', {}, el('h2', {}, title), body);
+    this.conn = el('span', { id: 'conn', class: 'bad' }, 'connecting');
+    this.fps = el('span', { id: 'fps' }, '');
+    this.viewBtns = {
+      lines: el('button', { id: 'view-lines', on: { click: () => actions.setDrawingView('lines') } }, 'vector lines'),
+      heatmap: el('button', { id: 'view-heatmap', on: { click: () => actions.setDrawingView('heatmap') } }, 'heatmap'),
+    };
+    this.task = el('div', { id: 'task' }, '');
+    this.align = el('div', { id: 'align' }, 'alignment: none');
+    this.trial = el('div', { id: 'trial' }, 'no trial');
+    this.procs = el('tbody', { id: 'procs' });
+    this.rates = el('tbody', { id: 'rates' });
+    this.msg = el('div', { id: 'msg' }, '');
+    const input = (id, label, value, type = 'text') =>
+      el('label', {}, label, el('input', { id, value, type, size: type === 'number' ? 4 : 10 }));
+    this.form = el('div', { id: 'trial-form' },
+      input('f-study', 'study ', 'compliance'), input('f-participant', ' participant ', '0', 'number'),
+      input('f-trial', ' trial ', '0', 'number'), el('br'),
+      input('f-task', 'task ', 'sweep-0'), input('f-condition', ' condition ', 'view=detailed'), el('br'),
+      el('button', { id: 'trial-start', on: { click: () => this._send('start') } }, 'start trial'),
+      el('button', { id: 'trial-stop', on: { click: () => this._send('stop') } }, 'stop trial'),
+      el('button', { id: 'trial-abort', on: { click: () => this._send('abort') } }, 'abort'));
+    this.controlNote = el('div', { id: 'control-note' }, '');
+    root.append(
+      el('header', {}, el('b', {}, 'hhr viewer '), this.conn, ' ', this.fps,
+        el('button', { id: 'fit', on: { click: () => actions.fit() } }, 'fit')),
+      sec('drawing view', el('div', {}, this.viewBtns.lines, this.viewBtns.heatmap)),
+      sec('task', el('div', {}, this.task, this.align)),
+      sec('trial', el('div', {}, this.trial, this.form, this.controlNote, this.msg)),
+      sec('processes', el('table', {}, el('thead', {}, el('tr', {}, el('th', {}, 'process'), el('th', {}, 'state'),
+        el('th', {}, 'cpu %'), el('th', {}, 'message'))), this.procs)),
+      sec('channels (Hz)', el('table', {}, this.rates)));
+    this.setControl(false);
+  }
+
+  _send(event) {
+    const v = (id) => document.getElementById(id).value;
+    const ok = this.actions.sendControl({ event, study: v('f-study'), participant: parseInt(v('f-participant'), 10) || 0,
+      trial: parseInt(v('f-trial'), 10) || 0, task: v('f-task'), condition: v('f-condition'), detail: 'from the viewer' });
+    if (!ok) this.say('not connected');
+  }
+
+  say(text) { this.msg.textContent = text; }
+  setConnected(ok) { this.conn.textContent = ok ? 'connected' : 'disconnected'; this.conn.className = ok ? 'ok' : 'bad'; }
+  setFps(f) { this.fps.textContent = `${f.toFixed(0)} fps`; }
+  setControl(on) {
+    for (const b of this.form.querySelectorAll('button')) b.disabled = !on;
+    this.controlNote.textContent = on ? '' : 'read-only: open the control URL (with ?token=) to run trials';
+  }
+  setDrawingView(v) { for (const [k, b] of Object.entries(this.viewBtns)) b.classList.toggle('active', k === v); }
+  setLines(nd, n) { this.task.textContent = `lines drawn ${nd} / ${n}`; }
+  setPaint(m) {
+    this.task.textContent = `coverage ${(100 * m.coverage).toFixed(1)} %, overspray ${(100 * m.overspray).toFixed(1)} %, score ${m.score.toFixed(3)}`;
+  }
+  setAlignment(a) {
+    const names = ['none', 'calibrating', 'aligned'];
+    this.align.textContent = `alignment: ${names[a.status] ?? a.status}` +
+      (a.rp !== null && a.status > 0 ? ` (residual ${(1000 * a.rp).toFixed(1)} mm, ${a.n} samples)` : '');
+  }
+  setTrial(m, view) {
+    this.trial.textContent = `${m.study} p${m.participant} trial ${m.trial} ${m.task} [${m.condition}] ` +
+      `${TRIAL_EVENTS[m.event] ?? m.event}${view ? `, ${view} view` : ''}`;
+  }
+  setStatus(map) {
+    const rows = [...map.values()].sort((a, b) => (a.proc < b.proc ? -1 : 1)).map((m) =>
+      el('tr', { class: `st-${STATES[m.state] ?? m.state}` }, el('td', {}, m.proc + (m.rep === 'runner' ? ' (runner)' : '')),
+        el('td', {}, STATES[m.state] ?? String(m.state)), el('td', {}, m.cpu === null ? '' : m.cpu.toFixed(0)),
+        el('td', {}, m.msg)));
+    this.procs.replaceChildren(...rows);
+  }
+  setRates(hz, clients) {
+    const rows = Object.entries(hz).map(([ch, r]) => el('tr', {}, el('td', {}, ch), el('td', {}, r.toFixed(1))));
+    rows.push(el('tr', {}, el('td', {}, 'browsers'), el('td', {}, String(clients))));
+    this.rates.replaceChildren(...rows);
+  }
+}

@@ -1,0 +1,344 @@
+// The task views, each a THREE.Group in the mocap world frame (z up, m).
+import * as THREE from 'three';
+import { LineSegments2 } from 'three/examples/jsm/lines/LineSegments2.js';
+import { LineSegmentsGeometry } from 'three/examples/jsm/lines/LineSegmentsGeometry.js';
+import { LineMaterial } from 'three/examples/jsm/lines/LineMaterial.js';
+import { paintColor, heatColor, qualityColor, GREEN, RED } from './colors.js';
+
+const v3 = (a) => new THREE.Vector3(a[0], a[1], a[2]);
+
+// ---------------------------------------------------------------- spray (ch. 7.2.1)
+export class PaintView {
+  constructor(meshDef) {
+    this.id = meshDef.id;
+    const V = meshDef.vertices, F = meshDef.faces;
+    this.n = F.length;
+    const pos = new Float32Array(this.n * 9);
+    for (let i = 0; i < this.n; i++) {
+      for (let k = 0; k < 3; k++) {
+        const v = V[F[i][k]];
+        pos.set(v, i * 9 + k * 3);
+      }
+    }
+    this.colors = new Float32Array(this.n * 9).fill(0.85);   // light grey: no paint state yet
+    this.faceRgb = new Float32Array(this.n * 3).fill(0.85);
+    const g = new THREE.BufferGeometry();
+    g.setAttribute('position', new THREE.BufferAttribute(pos, 3));
+    this.colorAttr = new THREE.BufferAttribute(this.colors, 3);
+    this.colorAttr.setUsage(THREE.DynamicDrawUsage);
+    g.setAttribute('color', this.colorAttr);
+    g.computeBoundingBox();
+    // Unlit: the colour is the information, lighting would change it with the view.
+    this.object = new THREE.Mesh(g, new THREE.MeshBasicMaterial({ vertexColors: true, side: THREE.DoubleSide }));
+    this.object.name = `paint:${this.id}`;
+    this.state = null;
+  }
+
+  apply(ps) {
+    if (ps.n !== this.n) throw new Error(`paint state for ${ps.mesh}: ${ps.n} cells, mesh has ${this.n} faces`);
+    const c = this.faceRgb, col = this.colors, p = ps.paint, r = ps.required;
+    for (let i = 0; i < this.n; i++) {
+      paintColor(p[i], r[i], c, i * 3);
+      const o = i * 9, a = c[i * 3], b = c[i * 3 + 1], d = c[i * 3 + 2];
+      col[o] = col[o + 3] = col[o + 6] = a;
+      col[o + 1] = col[o + 4] = col[o + 7] = b;
+      col[o + 2] = col[o + 5] = col[o + 8] = d;
+    }
+    this.colorAttr.needsUpdate = true;
+    this.state = { mesh: ps.mesh, n: ps.n, u: ps.u, id: ps.id, coverage: ps.coverage, mse: ps.mse,
+                   overspray: ps.overspray, score: ps.score };
+  }
+
+  faceCentre(i, V, F) {
+    const a = V[F[i][0]], b = V[F[i][1]], c = V[F[i][2]];
+    return [(a[0] + b[0] + c[0]) / 3, (a[1] + b[1] + c[1]) / 3, (a[2] + b[2] + c[2]) / 3];
+  }
+}
+
+// ---------------------------------------------------------------- drawing lines (ch. 8.3.1)
+// A polyline with its cumulative arc length, split at the completion points.
+class Polyline {
+  constructor(points) {
+    this.pts = points.map(v3);
+    this.cum = [0];
+    for (let i = 1; i < this.pts.length; i++) this.cum.push(this.cum[i - 1] + this.pts[i].distanceTo(this.pts[i - 1]));
+    this.length = this.cum[this.cum.length - 1];
+  }
+  at(s) {   // point at arc length s
+    let i = 1;
+    while (i < this.cum.length - 1 && this.cum[i] < s) i++;
+    const seg = this.cum[i] - this.cum[i - 1];
+    const t = seg > 0 ? (s - this.cum[i - 1]) / seg : 0;
+    return this.pts[i - 1].clone().lerp(this.pts[i], Math.min(1, Math.max(0, t)));
+  }
+  // segments [a, b] in arc length, as flat [x,y,z, x,y,z, ...] pairs
+  segments(a, b, out) {
+    if (b <= a) return;
+    let prev = this.at(a);
+    for (let i = 1; i < this.cum.length; i++) {
+      if (this.cum[i] <= a) continue;
+      if (this.cum[i] >= b) break;
+      out.push(prev.x, prev.y, prev.z, this.pts[i].x, this.pts[i].y, this.pts[i].z);
+      prev = this.pts[i];
+    }
+    const end = this.at(b);
+    out.push(prev.x, prev.y, prev.z, end.x, end.y, end.z);
+  }
+}
+
+export class LinesView {
+  constructor(lines, widthPx = 4) {
+    this.object = new THREE.Group();
+    this.object.name = 'lines';
+    this.material = new LineMaterial({ vertexColors: true, linewidth: widthPx, worldUnits: false });
+    this.lines = new Map();
+    for (const l of lines) {
+      const poly = new Polyline(l.points);
+      const obj = new LineSegments2(new LineSegmentsGeometry(), this.material);
+      obj.name = `line:${l.id}`;
+      this.object.add(obj);
+      const entry = { id: l.id, poly, obj, sc: 0, ec: 0, done: false, u: null };
+      this.lines.set(l.id, entry);
+      this._rebuild(entry);
+    }
+  }
+
+  setResolution(w, h) { this.material.resolution.set(w, h); }
+
+  // eq. 8.3-8.4: drawn from the start up to sc, from the end back to ec; the rest is to draw
+  _rebuild(e) {
+    const L = e.poly.length, pos = [], col = [];
+    const a = e.done ? L : Math.min(L, Math.max(0, e.sc) * L);
+    const b = e.done ? L : Math.max(a, L - Math.max(0, e.ec) * L);
+    const add = (s0, s1, c) => {
+      const before = pos.length;
+      e.poly.segments(s0, s1, pos);
+      for (let i = before; i < pos.length; i += 3) col.push(c[0], c[1], c[2]);
+    };
+    add(0, a, GREEN);
+    add(a, b, RED);
+    add(b, L, GREEN);
+    const g = new LineSegmentsGeometry();
+    g.setPositions(pos);
+    g.setColors(col);
+    e.obj.geometry.dispose();
+    e.obj.geometry = g;
+  }
+
+  apply(m) {
+    const e = this.lines.get(m.l);
+    if (!e) return false;   // a line the scene does not have: counted by the caller
+    e.sc = m.sc ?? 0; e.ec = m.ec ?? 0; e.done = !!m.done; e.u = m.u;
+    this._rebuild(e);
+    return true;
+  }
+
+  progress() {
+    const out = {};
+    for (const [id, e] of this.lines) out[id] = [e.sc, e.ec, e.done];
+    return out;
+  }
+
+  snapshot() {
+    return [...this.lines.values()].map((e) => {
+      const drawn = e.done ? 1 : Math.min(1, Math.max(0, e.sc) + Math.max(0, e.ec));
+      return { id: e.id, sc: e.sc, ec: e.ec, done: e.done, green: drawn, red: 1 - drawn, length: e.poly.length };
+    });
+  }
+}
+
+// ---------------------------------------------------------------- heatmap (ch. 8.3.2)
+// Density of the still-to-draw line length per pixel of the work plane, by stepping
+// along the lines (the reference is hhr.viewer.scene.heatmap_density).
+export class HeatmapView {
+  constructor(scene) {
+    const hm = scene.heatmap, wp = scene.work_plane;
+    this.nx = hm.nx; this.ny = hm.ny; this.cell = hm.cell_m;
+    this.o = v3(hm.origin); this.xa = v3(wp.x_axis); this.ya = v3(wp.y_axis);
+    this.lines = (scene.lines || []).map((l) => ({ id: l.id, poly: new Polyline(l.points) }));
+    this.density = new Float64Array(this.nx * this.ny);
+    this.pixels = new Uint8Array(this.nx * this.ny * 4);
+    this.texture = new THREE.DataTexture(this.pixels, this.nx, this.ny, THREE.RGBAFormat);
+    this.texture.magFilter = THREE.NearestFilter;
+    this.texture.minFilter = THREE.NearestFilter;
+    const W = this.nx * this.cell, H = this.ny * this.cell;
+    const c = [this.o, this.o.clone().addScaledVector(this.xa, W),
+               this.o.clone().addScaledVector(this.xa, W).addScaledVector(this.ya, H),
+               this.o.clone().addScaledVector(this.ya, H)];
+    const g = new THREE.BufferGeometry();
+    g.setAttribute('position', new THREE.BufferAttribute(new Float32Array(c.flatMap((p) => [p.x, p.y, p.z])), 3));
+    g.setAttribute('uv', new THREE.BufferAttribute(new Float32Array([0, 0, 1, 0, 1, 1, 0, 1]), 2));
+    g.setIndex([0, 1, 2, 0, 2, 3]);
+    this.object = new THREE.Mesh(g, new THREE.MeshBasicMaterial({ map: this.texture, transparent: true,
+      side: THREE.DoubleSide, depthWrite: false }));
+    this.object.name = 'heatmap';
+    this.max = 0;      // the full task's densest pixel: colours fade as lines get drawn
+    this.update({});
+    this.max = Math.max(...this.density);
+    this.update({});
+  }
+
+  update(progress) {
+    const d = this.density, cell = this.cell, step = cell / 20;
+    d.fill(0);
+    const p = new THREE.Vector3();
+    for (const l of this.lines) {
+      const [sc, ec, done] = progress[l.id] || [0, 0, false];
+      if (done) continue;
+      const L = l.poly.length, a = Math.max(0, sc) * L, b = Math.min(1, 1 - ec) * L;
+      if (b <= a) continue;
+      const n = Math.max(1, Math.ceil((b - a) / step)), ds = (b - a) / n;
+      for (let k = 0; k < n; k++) {
+        p.copy(l.poly.at(a + (k + 0.5) * ds)).sub(this.o);
+        const i = Math.floor(p.dot(this.xa) / cell), j = Math.floor(p.dot(this.ya) / cell);
+        if (i >= 0 && i < this.nx && j >= 0 && j < this.ny) d[j * this.nx + i] += ds;
+      }
+    }
+    const max = this.max > 0 ? this.max : 1;
+    for (let k = 0; k < d.length; k++) heatColor(d[k] / max, this.pixels, k * 4);
+    this.texture.needsUpdate = true;
+  }
+
+  // density[i][j] like the Python reference (shape nx, ny)
+  grid() {
+    const out = [];
+    for (let i = 0; i < this.nx; i++) {
+      const row = [];
+      for (let j = 0; j < this.ny; j++) row.push(this.density[j * this.nx + i]);
+      out.push(row);
+    }
+    return out;
+  }
+}
+
+// ---------------------------------------------------------------- secondary view (ch. 8.3.3)
+function circlePoints(n = 96) {
+  const pts = [];
+  for (let i = 0; i < n; i++) {
+    const a = (i / n) * Math.PI * 2;
+    pts.push(Math.cos(a), Math.sin(a), 0);
+  }
+  return new Float32Array(pts);
+}
+
+export class SecondaryView {
+  constructor(scene) {
+    const r = scene.robot, wp = scene.work_plane;
+    this.R = r.reach_radius_m;
+    this.centreBody = v3(r.reach_centre_body);
+    this.toolAxisBody = r.tool_axis_body ? v3(r.tool_axis_body).normalize() : null;
+    this.planeO = v3(wp.origin);
+    this.planeN = v3(wp.x_axis).cross(v3(wp.y_axis)).normalize();
+    this.planeQ = new THREE.Quaternion().setFromUnitVectors(new THREE.Vector3(0, 0, 1), this.planeN);
+    this.object = new THREE.Group();
+    this.object.name = 'secondary';
+    const mat = (c, o) => new THREE.MeshBasicMaterial({ color: c, transparent: true, opacity: o, depthWrite: false });
+    this.sphere = new THREE.Mesh(new THREE.SphereGeometry(this.R, 32, 16), mat(0x3070ff, 0.15));
+    this.centre = new THREE.Mesh(new THREE.SphereGeometry(this.R * 0.12, 16, 8), mat(0xffffff, 0.5));
+    const circ = () => {
+      const g = new THREE.BufferGeometry();
+      g.setAttribute('position', new THREE.BufferAttribute(circlePoints(), 3));
+      return g;
+    };
+    this.maxCircle = new THREE.LineLoop(circ(), new THREE.LineBasicMaterial({ color: 0x3070ff }));
+    this.interCircle = new THREE.LineLoop(circ(), new THREE.LineBasicMaterial({ color: 0xff0000 }));
+    for (const c of [this.maxCircle, this.interCircle]) c.quaternion.copy(this.planeQ);
+    const s = this.R * 0.25;   // end-effector cross: three orthogonal bars
+    const cg = new THREE.BufferGeometry();
+    cg.setAttribute('position', new THREE.BufferAttribute(new Float32Array(
+      [-s, 0, 0, s, 0, 0, 0, -s, 0, 0, s, 0, 0, 0, -s, 0, 0, s]), 3));
+    this.cross = new THREE.LineSegments(cg, new THREE.LineBasicMaterial({ color: 0xffff00 }));
+    this.object.add(this.sphere, this.centre, this.maxCircle, this.interCircle, this.cross);
+    for (const o of this.object.children) o.visible = false;
+    this.state = { quality: null, r_int: null, dist: null, cross: null };
+  }
+
+  setPose(p, q) {   // robot body pose (state_t): p world, q w,x,y,z body -> world
+    const quat = new THREE.Quaternion(q[1], q[2], q[3], q[0]);
+    const c = this.centreBody.clone().applyQuaternion(quat).add(v3(p));
+    this.sphere.position.copy(c); this.centre.position.copy(c);
+    this.sphere.visible = this.centre.visible = true;
+    const d = c.clone().sub(this.planeO).dot(this.planeN);           // signed distance to the plane
+    const foot = c.clone().addScaledVector(this.planeN, -d);
+    this.maxCircle.position.copy(foot);
+    this.maxCircle.scale.setScalar(this.R);
+    this.maxCircle.visible = true;
+    const rInt = Math.abs(d) < this.R ? Math.sqrt(this.R * this.R - d * d) : 0;
+    // well placed: the intersection as large as the sphere allows, tool square to the plane
+    let q01 = rInt / this.R;
+    if (this.toolAxisBody) q01 *= Math.abs(this.toolAxisBody.clone().applyQuaternion(quat).dot(this.planeN));
+    this.interCircle.position.copy(foot);
+    this.interCircle.scale.setScalar(Math.max(rInt, 1e-6));
+    this.interCircle.visible = rInt > 0;
+    const col = qualityColor(q01);
+    this.interCircle.material.color.setRGB(col[0], col[1], col[2]);
+    this.state.quality = q01; this.state.r_int = rInt; this.state.dist = d;
+    this.state.centre = [c.x, c.y, c.z];
+  }
+
+  setTip(p) {
+    this.cross.position.copy(v3(p));
+    this.cross.visible = true;
+    this.state.cross = [...p];
+  }
+}
+
+// ---------------------------------------------------------------- compliance trials (ch. 5.2)
+export class TrialView {
+  constructor(desc, view) {
+    this.desc = desc; this.view = view;
+    const s = v3(desc.start), e = v3(desc.end);
+    this.start = s; this.dir = e.clone().sub(s); this.length = this.dir.length(); this.dir.normalize();
+    this.speed = desc.speed_mps ?? 0.3;
+    const up = v3(desc.up || [0, 0, 1]).normalize();
+    const h = desc.height_m ?? 0.3;
+    this.object = new THREE.Group();
+    this.object.name = `trial:${view}`;
+    this.bars = [];
+    if (view === 'detailed') {
+      // the plane to sweep: along the path, height h about it
+      const a = s.clone().addScaledVector(up, -h / 2), b = e.clone().addScaledVector(up, -h / 2);
+      const c = e.clone().addScaledVector(up, h / 2), d = s.clone().addScaledVector(up, h / 2);
+      const g = new THREE.BufferGeometry();
+      g.setAttribute('position', new THREE.BufferAttribute(new Float32Array([a, b, c, d].flatMap((p) => [p.x, p.y, p.z])), 3));
+      g.setIndex([0, 1, 2, 0, 2, 3]);
+      this.plane = new THREE.Mesh(g, new THREE.MeshBasicMaterial({ color: 0x40a0ff, transparent: true, opacity: 0.25,
+        side: THREE.DoubleSide, depthWrite: false }));
+      this.object.add(this.plane);
+      const marker = (p, color) => {
+        const m = new THREE.Mesh(new THREE.SphereGeometry(0.02, 16, 8), new THREE.MeshBasicMaterial({ color }));
+        m.position.copy(v3(p));
+        return m;
+      };
+      if (desc.press) { this.press = marker(desc.press, 0x00cc22); this.object.add(this.press); }
+      if (desc.release) { this.release = marker(desc.release, 0xff2020); this.object.add(this.release); }
+      // bars 0.1 m apart sliding along the path at the requested speed, like a conveyor
+      this.spacing = 0.1;
+      const nb = Math.max(1, Math.floor(this.length / this.spacing));
+      const bg = new THREE.BoxGeometry(0.008, 0.008, h);
+      bg.applyQuaternion(new THREE.Quaternion().setFromUnitVectors(new THREE.Vector3(0, 0, 1), up));
+      for (let i = 0; i < nb; i++) {
+        const bar = new THREE.Mesh(bg, new THREE.MeshBasicMaterial({ color: 0xffffff }));
+        this.bars.push(bar); this.object.add(bar);
+      }
+    } else {
+      // basic: direction only
+      const mid = s.clone().addScaledVector(this.dir, this.length / 2);
+      this.arrow = new THREE.ArrowHelper(this.dir, mid.addScaledVector(this.dir, -0.1), 0.2, 0x40a0ff, 0.06, 0.04);
+      this.object.add(this.arrow);
+    }
+    this.t0 = null;
+  }
+
+  // t_s: seconds since the trial started (bus time)
+  update(t_s) {
+    if (!this.bars.length) return;
+    const offset = ((t_s * this.speed) % this.spacing + this.spacing) % this.spacing;
+    this.bars.forEach((b, i) => {
+      const s = offset + i * this.spacing;
+      b.position.copy(this.start).addScaledVector(this.dir, Math.min(s, this.length));
+      b.visible = s <= this.length;
+    });
+    this.barOffset = offset;
+  }
+}
