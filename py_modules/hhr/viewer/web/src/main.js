@@ -6,6 +6,7 @@ import { decodePaint, PROTOCOL_VERSION } from './protocol.js';
 import { PaintView, LinesView, HeatmapView, SecondaryView, TrialView } from './views.js';
 import { Panel } from './panel.js';
 
+THREE.ColorManagement.enabled = false;   // colours are screen values (see outputColorSpace)
 const params = new URLSearchParams(location.search);
 const token = params.get('token') || '';
 const nowMs = () => performance.timeOrigin + performance.now();   // epoch ms, sub-ms resolution
@@ -15,6 +16,9 @@ const view = document.getElementById('view');
 const renderer = new THREE.WebGLRenderer({ antialias: true, alpha: true });
 renderer.setPixelRatio(Math.min(2, window.devicePixelRatio || 1));
 renderer.xr.enabled = true;
+// The colour schemes are screen colours (ch. 7.2.1's blue/green/red): write them
+// unconverted, so a pixel shows exactly what colors.js says.
+renderer.outputColorSpace = THREE.LinearSRGBColorSpace;
 view.appendChild(renderer.domElement);
 const scene3 = new THREE.Scene();
 scene3.background = new THREE.Color(0x202428);
@@ -290,7 +294,10 @@ window.hhrViewerState = Object.freeze({
   get drawingView() { return S.drawingView; },
   get trial() { return copy(S.trial); },
   get trialView() { return S.trialView; },
-  get trialBars() { return trialView ? { offset: trialView.barOffset ?? null, n: trialView.bars.length } : null; },
+  get trialBars() {
+    return trialView ? { offset: trialView.barOffset ?? null, t: trialView.barTime ?? null, n: trialView.bars.length,
+                         visible: trialView.bars.filter((b) => b.visible).length, speed: trialView.speed } : null;
+  },
   get alignment() { return copy(S.alignment); },
   get rootMatrix() { return [...root.matrix.elements]; },
   get rates() { return { ...S.rates }; },

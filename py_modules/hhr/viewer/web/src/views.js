@@ -314,7 +314,7 @@ export class TrialView {
       if (desc.release) { this.release = marker(desc.release, 0xff2020); this.object.add(this.release); }
       // bars 0.1 m apart sliding along the path at the requested speed, like a conveyor
       this.spacing = 0.1;
-      const nb = Math.max(1, Math.floor(this.length / this.spacing));
+      const nb = Math.floor(this.length / this.spacing + 1e-6) + 1;   // enough to fill the path at any offset
       const bg = new THREE.BoxGeometry(0.008, 0.008, h);
       bg.applyQuaternion(new THREE.Quaternion().setFromUnitVectors(new THREE.Vector3(0, 0, 1), up));
       for (let i = 0; i < nb; i++) {
@@ -340,5 +340,6 @@ export class TrialView {
       b.visible = s <= this.length;
     });
     this.barOffset = offset;
+    this.barTime = t_s;
   }
 }

@@ -1,0 +1,311 @@
+"""The page in a real browser (Debian's chromium under Playwright) against a
+running hhr-viewer on a private bus: messages published on the bus change what
+is drawn (state via window.hhrViewerState, colours via screenshot pixels).
+Screenshots go to test-output/viewer/."""
+from __future__ import annotations
+
+import io
+import math
+import time
+from pathlib import Path
+
+import lcm
+import numpy as np
+import pytest
+from PIL import Image
+
+from hhr import msgs
+from hhr.viewer import example_scene, feed, heatmap_density
+from integration.viewer_util import CHROMIUM, CHROMIUM_ARGS, Viewer
+
+OUT = Path(__file__).resolve().parents[2] / "test-output" / "viewer"
+pytestmark = pytest.mark.skipif(not Path(CHROMIUM).exists(), reason="needs Debian's chromium (tools/apt-packages.txt)")
+
+
+@pytest.fixture(scope="module")
+def browser():
+    from playwright.sync_api import sync_playwright
+    with sync_playwright() as p:
+        b = p.chromium.launch(executable_path=CHROMIUM, args=CHROMIUM_ARGS, headless=True)
+        yield b
+        b.close()
+
+
+class Session:
+    """A viewer process, a page on it and a publisher on the same private bus."""
+
+    def __init__(self, browser, lcm_url, tmp_path, scene, control=False, query=""):
+        self.scene = scene
+        self.viewer = Viewer(lcm_url, scene, tmp_path)
+        self.lc = lcm.LCM(lcm_url)
+        self.page = browser.new_page(viewport={"width": 1280, "height": 720})
+        self.errors = []
+        self.page.on("pageerror", lambda e: self.errors.append(str(e)))
+        url = self.viewer.control_url if control else self.viewer.url
+        self.page.goto(url + (("&" if control else "?") + query if query else ""))
+        self.page.wait_for_function("window.hhrViewerState && hhrViewerState.connected && hhrViewerState.sceneLoaded",
+                                    timeout=15000)
+
+    def state(self, expr: str):
+        return self.page.evaluate(f"hhrViewerState.{expr}")
+
+    def publish(self, channel, msg):
+        self.lc.publish(channel, msg.encode())
+
+    def wait(self, js: str, timeout=10000):
+        self.page.wait_for_function(js, timeout=timeout)
+
+    def settle(self):
+        """Wait until two more frames have been drawn (what was applied is on screen)."""
+        f = self.state("frames")
+        self.wait(f"hhrViewerState.frames >= {f + 2}")
+
+    def shot(self, name: str) -> np.ndarray:
+        OUT.mkdir(parents=True, exist_ok=True)
+        png = self.page.screenshot(path=str(OUT / f"{name}.png"))
+        return np.asarray(Image.open(io.BytesIO(png)).convert("RGB")).astype(int)
+
+    def px(self, img, p, r=1) -> np.ndarray:
+        """Median colour (0..255) of a (2r+1)^2 patch around where mocap point p is drawn."""
+        s = self.page.evaluate("p => hhrViewerState.project(p)", list(p))
+        x, y = int(round(s["x"])), int(round(s["y"]))
+        patch = img[y - r:y + r + 1, x - r:x + r + 1].reshape(-1, 3)
+        return np.median(patch, axis=0)
+
+    def close(self):
+        self.page.close()
+        rc, err = self.viewer.close()
+        assert not self.errors, self.errors
+        assert rc == 0, err
+
+
+@pytest.fixture
+def session(browser, lcm_url, tmp_path):
+    made = []
+
+    def make(scene, **kw):
+        s = Session(browser, lcm_url, tmp_path, scene, **kw)
+        made.append(s)
+        return s
+    yield make
+    for s in made:
+        s.close()
+
+
+def is_red(c):
+    return c[0] > 180 and c[1] < 90 and c[2] < 90
+
+
+def is_green(c):
+    return c[1] > 150 and c[0] < 90 and c[2] < 110
+
+
+def is_blue(c):
+    return c[2] > 180 and c[0] < 90 and c[1] < 120
+
+
+def is_white(c):
+    return min(c) > 220
+
+
+def line_point(scene, lid, frac):
+    pts = np.array(next(l for l in scene["lines"] if l["id"] == lid)["points"])
+    seg = np.linalg.norm(np.diff(pts, axis=0), axis=1)
+    cum = np.concatenate([[0], np.cumsum(seg)])
+    s = frac * cum[-1]
+    return [float(np.interp(s, cum, pts[:, k])) for k in range(3)]
+
+
+def test_lines_turn_green_as_progress_arrives(session):
+    sc = example_scene()
+    sc.pop("meshes")                      # nothing behind the lines
+    s = session(sc)
+    assert all(l["red"] == 1 for l in s.state("lines"))
+    img = s.shot("lines-before")
+    assert is_red(s.px(img, line_point(sc, 0, 0.5))), s.px(img, line_point(sc, 0, 0.5))
+
+    s.publish("LINE_PROGRESS", feed.line(1_000_000, 0, 1.0, 0.0, 6, 1))      # line 0 drawn
+    s.publish("LINE_PROGRESS", feed.line(1_000_001, 2, 0.5, 0.0, 6, 1))      # line 2 half, from its start
+    s.publish("LINE_PROGRESS", feed.line(1_000_002, 4, 0.0, 0.25, 6, 1))     # line 4 a quarter, from its end
+    s.wait("hhrViewerState.lines.find(l => l.id === 4).ec === 0.25")
+    s.settle()
+    lines = {l["id"]: l for l in s.state("lines")}
+    assert lines[0]["done"] and lines[0]["green"] == 1
+    assert lines[2]["green"] == pytest.approx(0.5) and not lines[2]["done"]
+    assert lines[1]["red"] == 1
+    img = s.shot("lines-after")
+    assert is_green(s.px(img, line_point(sc, 0, 0.5)))
+    assert is_green(s.px(img, line_point(sc, 2, 0.2))) and is_red(s.px(img, line_point(sc, 2, 0.8)))
+    assert is_red(s.px(img, line_point(sc, 4, 0.3))) and is_green(s.px(img, line_point(sc, 4, 0.9)))
+    assert is_red(s.px(img, line_point(sc, 1, 0.5)))
+    assert s.state("unknownLines") == 0
+
+
+def _region_of_faces(mesh):
+    """Faces of the example panel split into thirds along y (left, middle, right seen from -x)."""
+    v = np.array(mesh["vertices"])
+    c = v[np.array(mesh["faces"])].mean(axis=1)
+    return np.digitize(c[:, 1], [0.1, -0.1][::-1]), c   # 0: y < -0.1, 1: middle, 2: y > 0.1
+
+
+def test_paint_colours_follow_paint_state(session):
+    sc = example_scene(n_faces=2000)
+    sc.pop("lines")
+    mesh = sc["meshes"][0]
+    region, centres = _region_of_faces(mesh)
+    nf = len(region)
+    s = session(sc)
+    # target pattern: the lower half of the panel (z < 0.9); above it is outside the target
+    req = (centres[:, 2] < 0.9).astype(np.float32)
+    # right third (y > 0.1): no paint yet; middle: the right dose; left: twice the dose
+    dose = np.choose(region, [2.0, 1.0, 0.0]).astype(np.float32) * req
+    s.publish("PAINT_STATE", feed.paint(2_000_000, "target", dose, req))
+    s.wait("hhrViewerState.paint[0] && hhrViewerState.paint[0].u === 2000000")
+    s.settle()
+    probe = {name: np.array([0.8, y, 0.8]) for name, y in (("right", 0.2), ("mid", 0.0), ("left", -0.2))}
+    img = s.shot("paint-1")
+    assert is_blue(s.px(img, probe["right"], 2)), s.px(img, probe["right"], 2)
+    assert is_green(s.px(img, probe["mid"], 2)), s.px(img, probe["mid"], 2)
+    assert is_red(s.px(img, probe["left"], 2)), s.px(img, probe["left"], 2)
+    assert is_white(s.px(img, [0.8, 0.0, 1.0], 2))        # outside the target, unpainted
+    i_right = int(np.argmin(np.linalg.norm(centres - probe["right"], axis=1)))
+    assert s.page.evaluate(f"hhrViewerState.faceColor('target', {i_right})") == pytest.approx([0, 0.2, 1], abs=1e-6)
+
+    # the next state: the right third gets its dose, overspray lands outside the target
+    dose2 = np.where(req > 0, 1.0, 1.0).astype(np.float32)
+    s.publish("PAINT_STATE", feed.paint(2_100_000, "target", dose2, req))
+    s.wait("hhrViewerState.paint[0].u === 2100000")
+    s.settle()
+    img = s.shot("paint-2")
+    assert is_green(s.px(img, probe["right"], 2)) and is_green(s.px(img, probe["left"], 2))
+    assert is_red(s.px(img, [0.8, 0.0, 1.0], 2))          # outside the target at a full dose: red
+    assert s.state("paint[0].n") == nf
+
+
+def test_heatmap_matches_reference_density(session):
+    sc = example_scene()
+    sc.pop("meshes")
+    s = session(sc)
+    s.page.click("#view-heatmap")
+    assert s.state("drawingView") == "heatmap"
+    progress = {0: (1.0, 0.0, True), 1: (0.3, 0.2, False), 5: (0.0, 0.5, False)}
+    for lid, (a, b, done) in progress.items():
+        s.publish("LINE_PROGRESS", feed.line(3_000_000 + lid, lid, a, b, 6, 1))
+    s.wait("hhrViewerState.lines.find(l => l.id === 5).ec === 0.5")
+    s.settle()
+    hm = s.state("heatmap")
+    ref = heatmap_density(sc, progress)
+    got = np.array(hm["density"])
+    assert got.shape == ref.shape == (sc["heatmap"]["nx"], sc["heatmap"]["ny"])
+    assert ref.sum() > 0.5
+    # the same stepping on both sides: equal up to float rounding of the step points
+    np.testing.assert_allclose(got, ref, atol=2e-3 * sc["heatmap"]["cell_m"] + 1e-9)
+    full = heatmap_density(sc)
+    assert hm["max"] == pytest.approx(full.max(), rel=1e-6)
+    img = s.shot("heatmap")
+    # the densest pixel still to draw is drawn warm, an empty one shows the background
+    wp = sc["work_plane"]
+    o, xa, ya, cell = (np.array(sc["heatmap"]["origin"]), np.array(wp["x_axis"]), np.array(wp["y_axis"]),
+                       sc["heatmap"]["cell_m"])
+    i, j = np.unravel_index(np.argmax(ref), ref.shape)
+    hot = s.px(img, o + (i + 0.5) * cell * xa + (j + 0.5) * cell * ya, 2)
+    ie, je = np.argwhere(ref == 0)[0]
+    empty = s.px(img, o + (ie + 0.5) * cell * xa + (je + 0.5) * cell * ya, 2)
+    assert hot[0] > 150 and hot[0] > hot[2], hot
+    assert np.all(np.abs(empty - img[5, 5]) < 12), (empty, img[5, 5])   # the background
+
+
+def test_secondary_view_follows_the_robot_pose(session):
+    sc = example_scene()
+    s = session(sc)
+    wp, robot = sc["work_plane"], sc["robot"]
+    R = robot["reach_radius_m"]
+    centre_on_plane = np.array(wp["origin"]) + [0, -0.2, 0.15]
+    # reach centre is 0.15 m ahead of the body along body x (identity orientation)
+    body = centre_on_plane - np.array(robot["reach_centre_body"])
+    s.publish("STATE_ROBOT", feed.state(4_000_000, body))
+    s.publish("TRUTH_TIP", feed.rigid_body(4_000_000, centre_on_plane))
+    s.wait("hhrViewerState.secondary && hhrViewerState.secondary.quality !== null")
+    sec = s.state("secondary")
+    assert sec["quality"] == pytest.approx(1.0, abs=1e-6) and sec["r_int"] == pytest.approx(R, abs=1e-6)
+    assert sec["cross"] == pytest.approx(list(centre_on_plane))
+    s.settle()
+    s.shot("secondary-well-placed")
+    # 2/3 of the radius too far and turned 30 degrees: smaller circle, tool not square to the plane
+    yaw = math.radians(30)
+    q = feed.quat_z(yaw)
+    offset = R * 2 / 3
+    rc = np.array([math.cos(yaw), math.sin(yaw), 0]) * robot["reach_centre_body"][0]
+    body2 = centre_on_plane - [offset, 0, 0] - rc
+    s.publish("STATE_ROBOT", feed.state(4_010_000, body2, q))
+    s.wait("hhrViewerState.secondary.quality < 0.99")
+    sec = s.state("secondary")
+    r_int = math.sqrt(R * R - offset ** 2)
+    assert sec["r_int"] == pytest.approx(r_int, abs=1e-6)
+    assert sec["quality"] == pytest.approx(r_int / R * math.cos(yaw), abs=1e-6)
+    s.settle()
+    s.shot("secondary-poorly-placed")
+
+
+def test_trial_controls_and_views(session, lcm_url):
+    sc = example_scene()
+    got = []
+    lc = lcm.LCM(lcm_url)
+    lc.subscribe("TRIAL", lambda ch, data: got.append(msgs.trial_event_t.decode(data)))
+    # read-only page: the controls are disabled
+    ro = session(sc)
+    assert ro.page.is_disabled("#trial-start") and not ro.state("control")
+    ro.page.close()
+    s = session(sc, control=True)
+    assert s.state("control") and not s.page.is_disabled("#trial-start")
+    s.page.fill("#f-task", "sweep-0")
+    s.page.fill("#f-condition", "view=detailed")
+    s.page.fill("#f-participant", "3")
+    s.page.click("#trial-start")
+    deadline = time.monotonic() + 5
+    while not got and time.monotonic() < deadline:
+        lc.handle_timeout(50)
+    assert got and got[0].event == msgs.trial_event_t.EVENT_START and got[0].participant == 3
+    # the viewer hears its own event back on the bus and shows the detailed view
+    s.wait("hhrViewerState.trialView === 'detailed'")
+    # bars 0.1 m apart slide along the 0.7 m path at the trial's 0.3 m/s of bus time
+    s.publish("STATE_ROBOT", feed.state(got[0].utime + 1_000_000, [0, 0, 1]))   # bus time moves on
+    s.wait("hhrViewerState.lastId.STATE_ROBOT > 0")
+    s.settle()
+    b1 = s.state("trialBars")
+    assert b1["visible"] in (7, 8) and b1["speed"] == 0.3
+    assert b1["t"] >= 1.0 and b1["offset"] == pytest.approx((b1["t"] * 0.3) % 0.1, abs=1e-9)
+    s.settle()
+    b2 = s.state("trialBars")
+    assert b2["t"] > b1["t"]               # moving between frames, extrapolated from the newest bus time
+    s.shot("trial-detailed")
+    # basic view: direction only (published by a study runner, not the page)
+    s.publish("TRIAL", feed.trial(got[0].utime + 2_000_000, msgs.trial_event_t.EVENT_START, "sweep-0", "view=basic", 1))
+    s.wait("hhrViewerState.trialView === 'basic'")
+    assert s.state("trialBars")["n"] == 0
+    s.settle()
+    s.shot("trial-basic")
+    s.page.click("#trial-stop")
+    s.wait("hhrViewerState.trialView === null && hhrViewerState.trial.event === 2")
+    # the operator panel lists the rig's processes from RIG_STATUS (the viewer reports itself)
+    s.wait("hhrViewerState.processes.some(p => p.proc === 'viewer')")
+    assert s.page.inner_text("#procs").count("viewer") >= 1
+
+
+def test_alignment_places_the_world(session):
+    sc = example_scene()
+    s = session(sc)
+    before = np.array(s.state("rootMatrix")).reshape(4, 4).T
+    m = msgs.alignment_t()
+    m.utime, m.status = 5_000_000, msgs.alignment_t.STATUS_ALIGNED
+    m.pos, m.quat = [0.5, -0.2, 0.1], [math.cos(0.3), 0, 0, math.sin(0.3)]
+    m.marker_quat = [1, 0, 0, 0]
+    s.publish("AR_ALIGNMENT", m)
+    s.wait("hhrViewerState.alignment && hhrViewerState.alignment.status === 2")
+    T = np.array(s.state("rootMatrix")).reshape(4, 4).T   # three.js stores column-major
+    # T = inverse(T_mocap_headsetworld): a point at the alignment's origin lands on the headset-world origin
+    p = T @ np.array([0.5, -0.2, 0.1, 1])
+    np.testing.assert_allclose(p[:3], 0, atol=1e-9)
+    assert not np.allclose(T, before)
+    s.settle()
+    s.shot("aligned")
