@@ -34,11 +34,11 @@ def browser():
 class Session:
     """A viewer process, a page on it and a publisher on the same private bus."""
 
-    def __init__(self, browser, lcm_url, tmp_path, scene, control=False, query=""):
+    def __init__(self, browser, lcm_url, tmp_path, scene, control=False, query="aa=0"):
         self.scene = scene
         self.viewer = Viewer(lcm_url, scene, tmp_path)
         self.lc = lcm.LCM(lcm_url)
-        self.page = browser.new_page(viewport={"width": 1280, "height": 720})
+        self.page = browser.new_page(viewport={"width": 960, "height": 540})
         self.errors = []
         self.page.on("pageerror", lambda e: self.errors.append(str(e)))
         url = self.viewer.control_url if control else self.viewer.url
@@ -58,7 +58,7 @@ class Session:
     def settle(self):
         """Wait until two more frames have been drawn (what was applied is on screen)."""
         f = self.state("frames")
-        self.wait(f"hhrViewerState.frames >= {f + 2}")
+        self.wait(f"hhrViewerState.frames >= {f + 2} && hhrViewerState.pending === 0")
 
     def shot(self, name: str) -> np.ndarray:
         OUT.mkdir(parents=True, exist_ok=True)

@@ -13,7 +13,8 @@ const nowMs = () => performance.timeOrigin + performance.now();   // epoch ms, s
 
 // ------------------------------------------------------------------ renderer and world
 const view = document.getElementById('view');
-const renderer = new THREE.WebGLRenderer({ antialias: true, alpha: true });
+// ?aa=0 turns antialiasing off (software rendering: multisampling costs more than the scene)
+const renderer = new THREE.WebGLRenderer({ antialias: params.get('aa') !== '0', alpha: true });
 renderer.setPixelRatio(Math.min(2, window.devicePixelRatio || 1));
 renderer.xr.enabled = true;
 // The colour schemes are screen colours (ch. 7.2.1's blue/green/red): write them
@@ -45,7 +46,7 @@ for (const o of [robotAxes, truthAxes, eeMarker]) { o.visible = false; root.add(
 // ------------------------------------------------------------------ state
 const S = {
   connected: false, control: false, hello: null, sceneLoaded: false, sceneError: null,
-  counts: {}, lastId: {}, errors: [], unknownLines: 0, frames: 0, fps: 0,
+  counts: {}, lastId: {}, errors: [], unknownLines: 0, frames: 0, renders: 0, fps: 0,
   drawingView: params.get('view') === 'heatmap' ? 'heatmap' : 'lines',
   trial: null, trialView: null, alignment: null, rates: {}, status: new Map(),
   busU: null, busAtMs: null, joints: null,
@@ -53,6 +54,7 @@ const S = {
   pendingApplied: [],
 };
 const APPLIED_MAX = 5000;
+let dirty = true;   // something changed since the last rendered frame
 let sceneDef = null, paintViews = new Map(), linesView = null, heatmapView = null, secondary = null, trialView = null;
 let lastTip = null;
 
@@ -61,6 +63,7 @@ function setDrawingView(v) {
   if (linesView) linesView.object.visible = v === 'lines';
   if (heatmapView) heatmapView.object.visible = v === 'heatmap';
   panel.setDrawingView(v);
+  dirty = true;
 }
 
 async function loadScene() {
@@ -109,6 +112,7 @@ function fit() {
   camera.position.copy(c).addScaledVector(fwd, -1.1 * size).addScaledVector(up, 0.25 * size);
   controls.target.copy(c);
   controls.update();
+  dirty = true;
 }
 
 // ------------------------------------------------------------------ messages
@@ -246,23 +250,34 @@ function resize() {
   camera.aspect = w / h;
   camera.updateProjectionMatrix();
   if (linesView) linesView.setResolution(w, h);
+  dirty = true;
 }
 window.addEventListener('resize', resize);
 
+// Render on demand: a frame only when something changed (a message, the camera, a
+// moving trial view) or in a headset, so an idle operator page costs nothing on the
+// rig's machine. fps counts rendered frames: under a live bus it is the page's frame rate.
+const markDirty = () => { dirty = true; };
+controls.addEventListener('change', markDirty);
 let fpsCount = 0, fpsT0 = performance.now();
 renderer.setAnimationLoop(() => {
-  const t = busTime();
-  if (trialView && t !== null && trialView.t0 !== null) trialView.update(t - trialView.t0);
-  controls.update();
-  renderer.render(scene3, camera);
   S.frames++;
-  const now = nowMs();
-  if (S.pendingApplied.length) {
-    for (const a of S.pendingApplied) { a.frame = now; S.applied.push(a); }
-    S.pendingApplied.length = 0;
-    if (S.applied.length > APPLIED_MAX) S.applied.splice(0, S.applied.length - APPLIED_MAX);
+  const t = busTime();
+  if (trialView && t !== null && trialView.t0 !== null) { trialView.update(t - trialView.t0); dirty = true; }
+  controls.update();
+  if (S.pendingApplied.length) dirty = true;
+  if (dirty || renderer.xr.isPresenting) {
+    dirty = false;
+    renderer.render(scene3, camera);
+    S.renders++;
+    fpsCount++;
+    const now = nowMs();
+    if (S.pendingApplied.length) {
+      for (const a of S.pendingApplied) { a.frame = now; S.applied.push(a); }
+      S.pendingApplied.length = 0;
+      if (S.applied.length > APPLIED_MAX) S.applied.splice(0, S.applied.length - APPLIED_MAX);
+    }
   }
-  fpsCount++;
   const el = performance.now() - fpsT0;
   if (el >= 1000) { S.fps = (fpsCount * 1000) / el; fpsCount = 0; fpsT0 = performance.now(); panel.setFps(S.fps); }
 });
@@ -289,7 +304,9 @@ window.hhrViewerState = Object.freeze({
   get lastId() { return { ...S.lastId }; },
   get errors() { return [...S.errors]; },
   get unknownLines() { return S.unknownLines; },
-  get frames() { return S.frames; },
+  get frames() { return S.frames; },          // animation-loop ticks
+  get renders() { return S.renders; },        // frames actually drawn
+  get pending() { return S.pendingApplied.length; },
   get fps() { return S.fps; },
   get drawingView() { return S.drawingView; },
   get trial() { return copy(S.trial); },
