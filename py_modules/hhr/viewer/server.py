@@ -51,6 +51,22 @@ class Client:
     wake: asyncio.Event = field(default_factory=asyncio.Event)
     sent: int = 0
     replaced: int = 0
+    acked: int = -1            # frames the page says it has applied; -1: the page does not ack
+    window: int = 24           # frames in flight before the sender waits for an ack
+
+    def ack(self, n: int):
+        if n > self.acked:
+            self.acked = n
+            self.wake.set()
+
+    def _can_send(self) -> bool:
+        # The browser's network thread drains the socket whatever its main thread
+        # is doing, so TCP back-pressure never reaches us when the page is slow
+        # to apply: frames would queue inside the browser and it would lag. The
+        # page acknowledges what it has applied each frame; with at most
+        # `window` frames unacknowledged, the backlog stays here, in `pending`,
+        # where newer messages replace older ones.
+        return self.acked < 0 or self.sent - self.acked < self.window
 
     def offer(self, key: tuple, out: Outgoing, pose: bool):
         if key in self.pending:
@@ -60,30 +76,34 @@ class Client:
         self.wake.set()
 
     async def run(self):
-        """Send what is pending; a pose key waits until ``period_s`` after its last frame."""
+        """Send what is pending, oldest first; a pose key waits until ``period_s`` after its last frame."""
         loop = asyncio.get_running_loop()
         timer = None
+
+        def _fire():
+            nonlocal timer
+            timer = None
+            self.wake.set()
+
         while not self.ws.closed:
             await self.wake.wait()
             self.wake.clear()
-            now = loop.time()
-            ready, next_due = [], None
-            for key, (out, pose) in list(self.pending.items()):
+            next_due = None
+            for key in list(self.pending):
+                if not self._can_send():
+                    break                        # the ack wakes us
+                item = self.pending.get(key)
+                if item is None:
+                    continue
+                out, pose = item
+                now = loop.time()
                 if pose:
                     due = self.last_pose.get(key, -1e9) + self.period_s
                     if now < due:
                         next_due = due if next_due is None else min(next_due, due)
                         continue
                     self.last_pose[key] = now
-                ready.append(out)
                 del self.pending[key]
-            if next_due is not None and timer is None:
-                def _fire():
-                    nonlocal timer
-                    timer = None
-                    self.wake.set()
-                timer = loop.call_at(next_due, _fire)
-            for out in ready:
                 try:
                     frame = out.frame
                 except Exception:   # a message the encoder rejects is counted by the bridge, never sent
@@ -96,6 +116,8 @@ class Client:
                 except (ConnectionResetError, RuntimeError):
                     return
                 self.sent += 1
+            if next_due is not None and timer is None:
+                timer = loop.call_at(next_due, _fire)
 
 
 class Bridge:
@@ -221,6 +243,12 @@ def make_app(bridge: Bridge, token: str, web_dir: Path, scene: dict | None) -> w
                     if not isinstance(req_msg, dict):
                         raise ValueError("expected a JSON object")
                     kind = req_msg.get("t")
+                    if kind == "ack":
+                        n = req_msg.get("n")
+                        if not isinstance(n, int) or isinstance(n, bool):
+                            raise ValueError("ack: n must be an integer")
+                        client.ack(n)
+                        continue
                     if kind == "trial":
                         if not client.control:
                             bridge.status.count("control_refused")

@@ -13,8 +13,20 @@ const nowMs = () => performance.timeOrigin + performance.now();   // epoch ms, s
 
 // ------------------------------------------------------------------ renderer and world
 const view = document.getElementById('view');
-// ?aa=0 turns antialiasing off (software rendering: multisampling costs more than the scene)
-const renderer = new THREE.WebGLRenderer({ antialias: params.get('aa') !== '0', alpha: true });
+// Antialiasing: on with a GPU; off on a software renderer (SwiftShader, llvmpipe),
+// where multisampling costs more than the whole scene (make bench-viewer: 10 vs 22 fps).
+// ?aa=1 / ?aa=0 force it.
+function softwareRenderer() {
+  try {
+    const gl = document.createElement('canvas').getContext('webgl2');
+    const ext = gl && gl.getExtension('WEBGL_debug_renderer_info');
+    const name = ext ? gl.getParameter(ext.UNMASKED_RENDERER_WEBGL) : '';
+    gl?.getExtension('WEBGL_lose_context')?.loseContext();
+    return /swiftshader|llvmpipe|software/i.test(name);
+  } catch (e) { return false; }
+}
+const antialias = params.has('aa') ? params.get('aa') !== '0' : !softwareRenderer();
+const renderer = new THREE.WebGLRenderer({ antialias, alpha: true });
 renderer.setPixelRatio(Math.min(2, window.devicePixelRatio || 1));
 renderer.xr.enabled = true;
 // The colour schemes are screen colours (ch. 7.2.1's blue/green/red): write them
@@ -47,6 +59,8 @@ for (const o of [robotAxes, truthAxes, eeMarker]) { o.visible = false; root.add(
 const S = {
   connected: false, control: false, hello: null, sceneLoaded: false, sceneError: null,
   counts: {}, lastId: {}, errors: [], unknownLines: 0, frames: 0, renders: 0, fps: 0,
+  dataFrames: 0, acked: 0, timing: { render: { n: 0, ms: 0 } },   // main-thread ms per kind
+    // data frames applied / acknowledged to the server (its flow control)
   drawingView: params.get('view') === 'heatmap' ? 'heatmap' : 'lines',
   trial: null, trialView: null, alignment: null, rates: {}, status: new Map(),
   busU: null, busAtMs: null, joints: null,
@@ -195,13 +209,17 @@ const handlers = {
 function onFrame(m) {
   const h = handlers[m.t];
   if (h) {
+    const t0 = performance.now();
     h(m);
+    const tm = S.timing[m.t] || (S.timing[m.t] = { n: 0, ms: 0 });
+    tm.n++; tm.ms += performance.now() - t0;
     S.counts[m.t] = (S.counts[m.t] || 0) + 1;
     S.lastId[m.ch] = m.id;
     if (m.t !== 'status' && typeof m.u === 'number' && (S.busU === null || m.u >= S.busU)) {
       S.busU = m.u; S.busAtMs = nowMs();
     }
     S.pendingApplied.push({ ch: m.ch, id: m.id, u: m.u, recv: nowMs(), frame: null });
+    S.dataFrames++;
     return;
   }
   switch (m.t) {
@@ -221,7 +239,7 @@ function connect() {
   const url = `${location.protocol === 'https:' ? 'wss' : 'ws'}://${location.host}/ws${token ? `?token=${encodeURIComponent(token)}` : ''}`;
   ws = new WebSocket(url);
   ws.binaryType = 'arraybuffer';
-  ws.onopen = () => { S.connected = true; panel.setConnected(true); };
+  ws.onopen = () => { S.connected = true; S.dataFrames = 0; S.acked = 0; panel.setConnected(true); };
   ws.onclose = () => { S.connected = false; panel.setConnected(false); setTimeout(connect, 1000); };
   ws.onmessage = (ev) => {
     try {
@@ -268,7 +286,9 @@ renderer.setAnimationLoop(() => {
   if (S.pendingApplied.length) dirty = true;
   if (dirty || renderer.xr.isPresenting) {
     dirty = false;
+    const t0 = performance.now();
     renderer.render(scene3, camera);
+    S.timing.render.n++; S.timing.render.ms += performance.now() - t0;
     S.renders++;
     fpsCount++;
     const now = nowMs();
@@ -276,6 +296,12 @@ renderer.setAnimationLoop(() => {
       for (const a of S.pendingApplied) { a.frame = now; S.applied.push(a); }
       S.pendingApplied.length = 0;
       if (S.applied.length > APPLIED_MAX) S.applied.splice(0, S.applied.length - APPLIED_MAX);
+    }
+    // tell the server what is on screen: it sends at most a small window beyond, and
+    // keeps only the newest of the rest, so a slow page skips instead of lagging
+    if (S.dataFrames !== S.acked && ws && ws.readyState === WebSocket.OPEN) {
+      ws.send(JSON.stringify({ t: 'ack', n: S.dataFrames }));
+      S.acked = S.dataFrames;
     }
   }
   const el = performance.now() - fpsT0;
@@ -308,6 +334,9 @@ window.hhrViewerState = Object.freeze({
   get renders() { return S.renders; },        // frames actually drawn
   get pending() { return S.pendingApplied.length; },
   get fps() { return S.fps; },
+  get antialias() { return antialias; },
+  // mean main-thread ms per applied message kind and per render, since the page loaded
+  get timing() { return Object.fromEntries(Object.entries(S.timing).map(([k, v]) => [k, { n: v.n, mean_ms: v.n ? v.ms / v.n : 0 }])); },
   get drawingView() { return S.drawingView; },
   get trial() { return copy(S.trial); },
   get trialView() { return S.trialView; },

@@ -20,11 +20,12 @@ export class PaintView {
         pos.set(v, i * 9 + k * 3);
       }
     }
-    this.colors = new Float32Array(this.n * 9).fill(0.85);   // light grey: no paint state yet
+    // 8-bit colours (normalised): a quarter of the upload of float ones at each update
+    this.colors = new Uint8Array(this.n * 9).fill(217);   // light grey: no paint state yet
     this.faceRgb = new Float32Array(this.n * 3).fill(0.85);
     const g = new THREE.BufferGeometry();
     g.setAttribute('position', new THREE.BufferAttribute(pos, 3));
-    this.colorAttr = new THREE.BufferAttribute(this.colors, 3);
+    this.colorAttr = new THREE.BufferAttribute(this.colors, 3, true);
     this.colorAttr.setUsage(THREE.DynamicDrawUsage);
     g.setAttribute('color', this.colorAttr);
     g.computeBoundingBox();
@@ -39,7 +40,7 @@ export class PaintView {
     const c = this.faceRgb, col = this.colors, p = ps.paint, r = ps.required;
     for (let i = 0; i < this.n; i++) {
       paintColor(p[i], r[i], c, i * 3);
-      const o = i * 9, a = c[i * 3], b = c[i * 3 + 1], d = c[i * 3 + 2];
+      const o = i * 9, a = Math.round(c[i * 3] * 255), b = Math.round(c[i * 3 + 1] * 255), d = Math.round(c[i * 3 + 2] * 255);
       col[o] = col[o + 3] = col[o + 6] = a;
       col[o + 1] = col[o + 4] = col[o + 7] = b;
       col[o + 2] = col[o + 5] = col[o + 8] = d;

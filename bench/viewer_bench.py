@@ -1,0 +1,136 @@
+"""The viewer benchmark (run by bench/viewer.sh; --help for the knobs).
+
+A publisher on a private LCM port sends STATE_ROBOT and TRUTH_TIP at 100 Hz and
+PAINT_STATE of a ~20k-face mesh at 10 Hz, each stamped with the wall clock
+(utime = publish time, us). The page logs, for every message it applied, the
+time of the first frame drawn after it (hhrViewerState.appliedSince), on the
+same clock (performance.timeOrigin + now()). Latency = that frame - utime:
+LCM, hhr-viewer's decode/encode, the WebSocket, the page's apply and the
+render. Frame rate = frames rendered per second while the load runs (the page
+renders on demand, and under this load every frame has something new), the
+median of the per-second figures.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+import tempfile
+import threading
+import time
+from pathlib import Path
+
+import numpy as np
+
+REPO = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(REPO / "tests"))
+
+from integration.viewer_util import CHROMIUM, CHROMIUM_ARGS, Viewer  # noqa: E402
+
+
+def publisher(lc, mesh_id, nf, seconds, stop):
+    from hhr.viewer import feed
+    req = (np.arange(nf) % 5 < 3).astype(np.float32)
+    base = np.linspace(0, 2, nf, dtype=np.float32)
+    t0 = time.monotonic()
+    k = 0
+    while not stop.is_set():
+        due = t0 + k * 0.01
+        now = time.monotonic()
+        if now - t0 > seconds:
+            break
+        if due > now:
+            time.sleep(due - now)
+        u = time.time_ns() // 1000
+        t = k * 0.01
+        pos = [0.25 + 0.02 * math.sin(t), 0.1 * math.sin(0.5 * t), 1.05]
+        lc.publish("STATE_ROBOT", feed.state(u, pos).encode())
+        lc.publish("TRUTH_TIP", feed.rigid_body(u, [pos[0] + 0.15, pos[1], pos[2]]).encode())
+        if k % 10 == 0:
+            paint = (base + 0.05 * (k // 10)) % 2.5
+            m = feed.paint(time.time_ns() // 1000, mesh_id, paint, req)
+            lc.publish("PAINT_STATE", m.encode())
+        k += 1
+
+
+def run_once(browser, url, lc, mesh_id, nf, seconds, warmup_s, query, viewport):
+    page = browser.new_page(viewport=viewport)
+    page.goto(f"{url}?{query}")
+    page.wait_for_function("window.hhrViewerState && hhrViewerState.connected && hhrViewerState.sceneLoaded",
+                           timeout=30000)
+    stop = threading.Event()
+    th = threading.Thread(target=publisher, args=(lc, mesh_id, nf, seconds, stop), daemon=True)
+    th.start()
+    time.sleep(warmup_s)
+    k0 = page.evaluate("hhrViewerState.appliedCount")
+    fps = []
+    t_end = time.monotonic() + seconds - warmup_s - 0.5
+    while time.monotonic() < t_end:
+        time.sleep(1.0)
+        fps.append(page.evaluate("hhrViewerState.fps"))
+    applied = page.evaluate(f"hhrViewerState.appliedSince({k0})")
+    errors = page.evaluate("hhrViewerState.errors")
+    aa = page.evaluate("hhrViewerState.antialias")
+    print("viewer bench: page main-thread ms:", json.dumps(page.evaluate("hhrViewerState.timing")), file=sys.stderr)
+    stop.set()
+    th.join()
+    page.close()
+    lat = {ch: [a["frame"] - a["u"] / 1000 for a in applied if a["ch"] == ch]
+           for ch in ("STATE_ROBOT", "TRUTH_TIP", "PAINT_STATE")}
+    return lat, fps, errors, aa
+
+
+def main(argv=None) -> int:
+    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--faces", type=int, default=20000, help="spray target faces (default 20000)")
+    p.add_argument("--seconds", type=float, default=12.0, help="load duration per run (default 12)")
+    p.add_argument("--repeats", type=int, default=2, help="runs; figures are medians over runs (default 2)")
+    p.add_argument("--width", type=int, default=1280)
+    p.add_argument("--height", type=int, default=720)
+    p.add_argument("--aa", choices=["auto", "on", "off"], default="auto",
+                   help="antialiasing (the page's default, auto: off on a software renderer)")
+    a = p.parse_args(argv)
+    import lcm
+    from playwright.sync_api import sync_playwright
+
+    from hhr.viewer import example_scene
+    url = f"udpm://239.255.76.67:{7700 + (int(time.time()) % 200)}?ttl=0&recv_buf_size=4194304"
+    sc = example_scene(n_faces=a.faces)
+    mesh = sc["meshes"][0]
+    nf = len(mesh["faces"])
+    tmp = Path(tempfile.mkdtemp(prefix="hhr-bench-viewer-"))
+    viewer = Viewer(url, sc, tmp)
+    lc = lcm.LCM(url)
+    runs = []
+    try:
+        with sync_playwright() as pw:
+            browser = pw.chromium.launch(executable_path=CHROMIUM, args=CHROMIUM_ARGS, headless=True)
+            for _ in range(a.repeats):
+                runs.append(run_once(browser, viewer.url, lc, mesh["id"], nf, a.seconds, 2.0,
+                                     {"auto": "", "on": "aa=1", "off": "aa=0"}[a.aa], {"width": a.width, "height": a.height}))
+            browser.close()
+    finally:
+        rc, err = viewer.close()
+    med = lambda xs: float(np.median(xs)) if xs else None
+    pct = lambda xs, q: float(np.percentile(xs, q)) if xs else None
+    p50, p99, p99_paint, p50_paint, fps, n = [], [], [], [], [], 0
+    for lat, f, errors, aa in runs:
+        if errors:
+            print(f"viewer bench: page errors: {errors[:3]}", file=sys.stderr)
+        allv = lat["STATE_ROBOT"] + lat["TRUTH_TIP"] + lat["PAINT_STATE"]
+        n += len(allv)
+        p50.append(pct(allv, 50)); p99.append(pct(allv, 99))
+        p50_paint.append(pct(lat["PAINT_STATE"], 50)); p99_paint.append(pct(lat["PAINT_STATE"], 99))
+        fps.append(med(f))
+    r = lambda x: None if x is None or any(v is None for v in [x]) else round(x, 1)
+    print(json.dumps({"bench": "viewer", "latency_p50_ms": r(med(p50)), "latency_p99_ms": r(med(p99)),
+                      "fps": r(med(fps)), "paint_latency_p50_ms": r(med(p50_paint)),
+                      "paint_latency_p99_ms": r(med(p99_paint)), "faces": nf, "samples": n,
+                      "repeats": a.repeats, "viewport": f"{a.width}x{a.height}", "antialias": runs[-1][3],
+                      "renderer": "swiftshader (headless, --disable-gpu)"}))
+    return 0 if rc == 0 else 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())
