@@ -134,6 +134,8 @@ def parse_args(argv=None):
     p.add_argument("--cert-dir", help="where a generated self-signed certificate is kept "
                                       "(default $XDG_CACHE_HOME/hhr/viewer or ~/.cache/hhr/viewer)")
     p.add_argument("--scene", help="scene JSON file: drawing lines, spray target mesh, trials (see hhr.viewer.scene)")
+    p.add_argument("--example-scene", action="store_true",
+                   help="serve the built-in example scene (hhr.viewer.scene.example_scene) when no --scene is given")
     p.add_argument("--web-dir", help="the built page (default build/viewer/web/dist)")
     p.add_argument("--lcm-url", help="LCM URL (default $LCM_DEFAULT_URL)")
     return p.parse_args(argv)
@@ -150,7 +152,7 @@ def main(argv=None) -> int:
         over.append(f"scene={args.scene!r}")
     try:
         cfg = hcfg.load(ViewerConfig, args.config, over)
-        scene = hscene.load(cfg.scene) if cfg.scene else None
+        scene = hscene.load(cfg.scene) if cfg.scene else (hscene.example_scene() if args.example_scene else None)
     except (hcfg.ConfigError, hscene.SceneError) as e:
         print(f"hhr-viewer: {e}", file=sys.stderr)
         return 2

@@ -66,3 +66,31 @@ def test_poses_rate_limited_but_other_keys_not():
     loop_s = 100 * 0.002 + 0.12
     assert 2 <= len(states) <= loop_s / 0.05 + 2
     assert '"u":99' in states[-1]                 # the newest pose is sent once its slot comes
+
+
+def test_page_acks_bound_frames_in_flight():
+    """A page that acknowledges gets at most `window` frames ahead; the rest wait here, latest-wins."""
+    async def run():
+        ws = SlowWs(0.0)
+        dut = Client(ws, control=False, period_s=0.0, window=3)
+        dut.ack(0)                      # the page acknowledges (it has applied nothing yet)
+        task = asyncio.create_task(dut.run())
+        for i in range(5):
+            dut.offer(("TRIAL", i), _out("trial", "TRIAL", feed.trial(i, 1, "t", "c"), i), False)
+        for i in range(5):
+            dut.offer(("STATE_ROBOT",), _out("state", "STATE_ROBOT", feed.state(100 + i, [0, 0, 0]), i), True)
+        await asyncio.sleep(0.05)
+        first = list(ws.sent)
+        dut.ack(3)                      # the page drew those three
+        await asyncio.sleep(0.05)
+        second = list(ws.sent)
+        dut.ack(6)
+        await asyncio.sleep(0.05)
+        ws.closed = True
+        dut.wake.set()
+        await asyncio.wait_for(task, 1)
+        return first, second, list(ws.sent)
+    first, second, final = asyncio.run(run())
+    assert len(first) == 3 and len(second) == 6
+    # 5 events + only the newest of the 5 poses
+    assert len(final) == 6 and '"u":104' in final[-1]
