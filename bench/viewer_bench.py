@@ -2,11 +2,12 @@
 
 A publisher on a private LCM port sends STATE_ROBOT and TRUTH_TIP at 100 Hz and
 PAINT_STATE of a ~20k-face mesh at 10 Hz, each stamped with the wall clock
-(utime = publish time, us). The page logs, for every message it applied, the
-time of the first frame drawn after it (hhrViewerState.appliedSince), on the
-same clock (performance.timeOrigin + now()). Latency = that frame - utime:
-LCM, hhr-viewer's decode/encode, the WebSocket, the page's apply and the
-render. Frame rate = frames rendered per second while the load runs (the page
+(utime = publish time, us). The page logs, for every message it applied, when
+it applied it and when the next frame was drawn (hhrViewerState.appliedSince),
+on the same clock (performance.timeOrigin + now()). latency = the time the page's
+handler finished applying it - utime (LCM, hhr-viewer's decode/encode, the
+WebSocket, the page's decode and apply); drawn latency adds the wait for and
+the time of the next rendered frame. Frame rate = frames rendered per second while the load runs (the page
 renders on demand, and under this load every frame has something new), the
 median of the per-second figures.
 """
@@ -76,9 +77,12 @@ def run_once(browser, url, lc, mesh_id, nf, seconds, warmup_s, query, viewport):
     stop.set()
     th.join()
     page.close()
-    lat = {ch: [a["frame"] - a["u"] / 1000 for a in applied if a["ch"] == ch]
-           for ch in ("STATE_ROBOT", "TRUTH_TIP", "PAINT_STATE")}
-    return lat, fps, errors, aa
+    chans = ("STATE_ROBOT", "TRUTH_TIP", "PAINT_STATE")
+    # applied: the page's handler has run (the scene objects are updated);
+    # drawn: the first frame rendered after that
+    lat = {ch: [a["recv"] - a["u"] / 1000 for a in applied if a["ch"] == ch] for ch in chans}
+    drawn = {ch: [a["frame"] - a["u"] / 1000 for a in applied if a["ch"] == ch] for ch in chans}
+    return lat, drawn, fps, errors, aa
 
 
 def main(argv=None) -> int:
@@ -114,21 +118,29 @@ def main(argv=None) -> int:
         rc, err = viewer.close()
     med = lambda xs: float(np.median(xs)) if xs else None
     pct = lambda xs, q: float(np.percentile(xs, q)) if xs else None
-    p50, p99, p99_paint, p50_paint, fps, n = [], [], [], [], [], 0
-    for lat, f, errors, aa in runs:
+    fig = {k: [] for k in ("p50", "p99", "paint_p50", "paint_p99", "drawn_p50", "drawn_p99", "fps")}
+    n = 0
+    for lat, drawn, f, errors, aa in runs:
         if errors:
             print(f"viewer bench: page errors: {errors[:3]}", file=sys.stderr)
-        allv = lat["STATE_ROBOT"] + lat["TRUTH_TIP"] + lat["PAINT_STATE"]
+        allv = sum(lat.values(), [])
+        alld = sum(drawn.values(), [])
         n += len(allv)
-        p50.append(pct(allv, 50)); p99.append(pct(allv, 99))
-        p50_paint.append(pct(lat["PAINT_STATE"], 50)); p99_paint.append(pct(lat["PAINT_STATE"], 99))
-        fps.append(med(f))
-    r = lambda x: None if x is None or any(v is None for v in [x]) else round(x, 1)
-    print(json.dumps({"bench": "viewer", "latency_p50_ms": r(med(p50)), "latency_p99_ms": r(med(p99)),
-                      "fps": r(med(fps)), "paint_latency_p50_ms": r(med(p50_paint)),
-                      "paint_latency_p99_ms": r(med(p99_paint)), "faces": nf, "samples": n,
-                      "repeats": a.repeats, "viewport": f"{a.width}x{a.height}", "antialias": runs[-1][3],
-                      "renderer": "swiftshader (headless, --disable-gpu)"}))
+        fig["p50"].append(pct(allv, 50)); fig["p99"].append(pct(allv, 99))
+        fig["paint_p50"].append(pct(lat["PAINT_STATE"], 50)); fig["paint_p99"].append(pct(lat["PAINT_STATE"], 99))
+        fig["drawn_p50"].append(pct(alld, 50)); fig["drawn_p99"].append(pct(alld, 99))
+        fig["fps"].append(med(f))
+    r = lambda xs: None if not xs or any(x is None for x in xs) else round(med(xs), 1)
+    try:
+        load1 = round(__import__("os").getloadavg()[0], 1)
+    except OSError:
+        load1 = None
+    print(json.dumps({"bench": "viewer", "latency_p50_ms": r(fig["p50"]), "latency_p99_ms": r(fig["p99"]),
+                      "fps": r(fig["fps"]), "paint_latency_p50_ms": r(fig["paint_p50"]),
+                      "paint_latency_p99_ms": r(fig["paint_p99"]), "drawn_latency_p50_ms": r(fig["drawn_p50"]),
+                      "drawn_latency_p99_ms": r(fig["drawn_p99"]), "faces": nf, "samples": n,
+                      "repeats": a.repeats, "viewport": f"{a.width}x{a.height}", "antialias": runs[-1][4],
+                      "renderer": "swiftshader (headless, --disable-gpu)", "loadavg_1min": load1}))
     return 0 if rc == 0 else 1
 
 

@@ -52,7 +52,7 @@ class Client:
     sent: int = 0
     replaced: int = 0
     acked: int = -1            # frames the page says it has applied; -1: the page does not ack
-    window: int = 24           # frames in flight before the sender waits for an ack
+    window: int = 8            # frames in flight before the sender waits for an ack (about one per channel)
 
     def ack(self, n: int):
         if n > self.acked:
