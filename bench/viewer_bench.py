@@ -88,8 +88,9 @@ def run_once(browser, url, lc, mesh_id, nf, seconds, warmup_s, query, viewport):
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--faces", type=int, default=20000, help="spray target faces (default 20000)")
-    p.add_argument("--seconds", type=float, default=12.0, help="load duration per run (default 12)")
+    p.add_argument("--seconds", type=float, default=10.0, help="load duration per run (default 10)")
     p.add_argument("--repeats", type=int, default=2, help="runs; figures are medians over runs (default 2)")
+    p.add_argument("--baseline-faces", type=int, default=2000, help="faces of the baseline run's mesh (default 2000)")
     p.add_argument("--width", type=int, default=1280)
     p.add_argument("--height", type=int, default=720)
     p.add_argument("--aa", choices=["auto", "on", "off"], default="auto",
@@ -99,49 +100,67 @@ def main(argv=None) -> int:
     from playwright.sync_api import sync_playwright
 
     from hhr.viewer import example_scene
-    url = f"udpm://239.255.76.67:{7700 + (int(time.time()) % 200)}?ttl=0&recv_buf_size=4194304"
-    sc = example_scene(n_faces=a.faces)
-    mesh = sc["meshes"][0]
-    nf = len(mesh["faces"])
+    port = 7700 + (int(time.time()) % 200)
     tmp = Path(tempfile.mkdtemp(prefix="hhr-bench-viewer-"))
-    viewer = Viewer(url, sc, tmp)
-    lc = lcm.LCM(url)
-    runs = []
+    # the load, and a baseline in the same run: the same load with a tenth of the mesh
+    # (interleaved, so both see the same machine), which says what the mesh size costs
+    setups = []
+    for i, faces in enumerate((a.faces, a.baseline_faces)):
+        url = f"udpm://239.255.76.67:{port + i}?ttl=0&recv_buf_size=4194304"
+        sc = example_scene(n_faces=faces)
+        (tmp / str(i)).mkdir()
+        setups.append({"url": url, "scene": sc, "viewer": Viewer(url, sc, tmp / str(i)), "lc": lcm.LCM(url),
+                       "runs": []})
+    rcs = []
     try:
         with sync_playwright() as pw:
             browser = pw.chromium.launch(executable_path=CHROMIUM, args=CHROMIUM_ARGS, headless=True)
             for _ in range(a.repeats):
-                runs.append(run_once(browser, viewer.url, lc, mesh["id"], nf, a.seconds, 2.0,
-                                     {"auto": "", "on": "aa=1", "off": "aa=0"}[a.aa], {"width": a.width, "height": a.height}))
+                for st in setups:
+                    mesh = st["scene"]["meshes"][0]
+                    st["runs"].append(run_once(browser, st["viewer"].url, st["lc"], mesh["id"], len(mesh["faces"]),
+                                               a.seconds, 2.0, {"auto": "", "on": "aa=1", "off": "aa=0"}[a.aa],
+                                               {"width": a.width, "height": a.height}))
             browser.close()
     finally:
-        rc, err = viewer.close()
+        for st in setups:
+            rcs.append(st["viewer"].close()[0])
     med = lambda xs: float(np.median(xs)) if xs else None
     pct = lambda xs, q: float(np.percentile(xs, q)) if xs else None
-    fig = {k: [] for k in ("p50", "p99", "paint_p50", "paint_p99", "drawn_p50", "drawn_p99", "fps")}
-    n = 0
-    for lat, drawn, f, errors, aa in runs:
-        if errors:
-            print(f"viewer bench: page errors: {errors[:3]}", file=sys.stderr)
-        allv = sum(lat.values(), [])
-        alld = sum(drawn.values(), [])
-        n += len(allv)
-        fig["p50"].append(pct(allv, 50)); fig["p99"].append(pct(allv, 99))
-        fig["paint_p50"].append(pct(lat["PAINT_STATE"], 50)); fig["paint_p99"].append(pct(lat["PAINT_STATE"], 99))
-        fig["drawn_p50"].append(pct(alld, 50)); fig["drawn_p99"].append(pct(alld, 99))
-        fig["fps"].append(med(f))
     r = lambda xs: None if not xs or any(x is None for x in xs) else round(med(xs), 1)
+
+    def summary(runs):
+        fig = {k: [] for k in ("p50", "p99", "paint_p50", "paint_p99", "drawn_p50", "drawn_p99", "fps")}
+        n = 0
+        for lat, drawn, f, errors, aa in runs:
+            if errors:
+                print(f"viewer bench: page errors: {errors[:3]}", file=sys.stderr)
+            allv = sum(lat.values(), [])
+            alld = sum(drawn.values(), [])
+            n += len(allv)
+            fig["p50"].append(pct(allv, 50)); fig["p99"].append(pct(allv, 99))
+            fig["paint_p50"].append(pct(lat["PAINT_STATE"], 50)); fig["paint_p99"].append(pct(lat["PAINT_STATE"], 99))
+            fig["drawn_p50"].append(pct(alld, 50)); fig["drawn_p99"].append(pct(alld, 99))
+            fig["fps"].append(med(f))
+        return {k: r(v) for k, v in fig.items()}, n
+    main_fig, n = summary(setups[0]["runs"])
+    base_fig, _ = summary(setups[1]["runs"])
     try:
         load1 = round(__import__("os").getloadavg()[0], 1)
     except OSError:
         load1 = None
-    print(json.dumps({"bench": "viewer", "latency_p50_ms": r(fig["p50"]), "latency_p99_ms": r(fig["p99"]),
-                      "fps": r(fig["fps"]), "paint_latency_p50_ms": r(fig["paint_p50"]),
-                      "paint_latency_p99_ms": r(fig["paint_p99"]), "drawn_latency_p50_ms": r(fig["drawn_p50"]),
-                      "drawn_latency_p99_ms": r(fig["drawn_p99"]), "faces": nf, "samples": n,
-                      "repeats": a.repeats, "viewport": f"{a.width}x{a.height}", "antialias": runs[-1][4],
+    print(json.dumps({"bench": "viewer", "latency_p50_ms": main_fig["p50"], "latency_p99_ms": main_fig["p99"],
+                      "fps": main_fig["fps"], "paint_latency_p50_ms": main_fig["paint_p50"],
+                      "paint_latency_p99_ms": main_fig["paint_p99"], "drawn_latency_p50_ms": main_fig["drawn_p50"],
+                      "drawn_latency_p99_ms": main_fig["drawn_p99"],
+                      "faces": len(setups[0]["scene"]["meshes"][0]["faces"]), "samples": n,
+                      "baseline_faces": len(setups[1]["scene"]["meshes"][0]["faces"]),
+                      "baseline_fps": base_fig["fps"], "baseline_latency_p50_ms": base_fig["p50"],
+                      "baseline_latency_p99_ms": base_fig["p99"],
+                      "repeats": a.repeats, "viewport": f"{a.width}x{a.height}",
+                      "antialias": setups[0]["runs"][-1][4],
                       "renderer": "swiftshader (headless, --disable-gpu)", "loadavg_1min": load1}))
-    return 0 if rc == 0 else 1
+    return 0 if all(rc == 0 for rc in rcs) else 1
 
 
 if __name__ == "__main__":
