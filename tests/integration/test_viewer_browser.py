@@ -309,3 +309,25 @@ def test_alignment_places_the_world(session):
     assert not np.allclose(T, before)
     s.settle()
     s.shot("aligned")
+
+
+def test_page_follows_the_simulated_world(session, lcm_url):
+    """With hhr-sim on the bus (no estimator), the robot's true pose drives the secondary view."""
+    import subprocess
+    import sys
+    s = session(example_scene())
+    sim = subprocess.Popen([sys.executable, "-m", "hhr.sim.process", "--config", "config/sim/world.toml",
+                            "--duration", "30", "--quiet", "--lcm-url", lcm_url],
+                           cwd=Path(__file__).resolve().parents[2], stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+    try:
+        s.wait("(hhrViewerState.lastId.TRUTH_ROBOT || 0) > 0", timeout=20000)
+        c1 = s.state("secondary.centre")
+        # the hand moves the robot: the reach sphere follows
+        s.page.wait_for_function("c1 => hhrViewerState.secondary.centre.some((v, i) => Math.abs(v - c1[i]) > 1e-6)",
+                                 arg=c1, timeout=10000)
+        s.settle()
+        s.shot("sim-world")
+        assert s.state("counts.state") > 1
+    finally:
+        sim.terminate()
+        sim.wait(10)
