@@ -157,7 +157,7 @@ const handlers = {
     eeMarker.visible = true;
     if (secondary && !lastTip) secondary.setTip(m.p);   // no tip truth: show where the planner wants it
   },
-  joints(m) { S.joints = { reachable: m.r, clamp: m.c, status: m.s, n: m.a.length }; },
+  joints(m) { S.joints = { reachable: m.r, clamp: m.c, status: m.s, n: m.a.length }; panel.setJoints(S.joints); },
   line(m) {
     if (!linesView || !linesView.apply(m)) { S.unknownLines++; return; }
     if (heatmapView) heatmapView.update(linesView.progress());

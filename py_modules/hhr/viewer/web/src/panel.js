@@ -25,6 +25,7 @@ export class Panel {
     };
     this.task = el('div', { id: 'task' }, '');
     this.align = el('div', { id: 'align' }, 'alignment: none');
+    this.ik = el('div', { id: 'ik' }, '');
     this.trial = el('div', { id: 'trial' }, 'no trial');
     this.procs = el('tbody', { id: 'procs' });
     this.rates = el('tbody', { id: 'rates' });
@@ -43,7 +44,7 @@ export class Panel {
       el('header', {}, el('b', {}, 'hhr viewer '), this.conn, ' ', this.fps,
         el('button', { id: 'fit', on: { click: () => actions.fit() } }, 'fit')),
       sec('drawing view', el('div', {}, this.viewBtns.lines, this.viewBtns.heatmap)),
-      sec('task', el('div', {}, this.task, this.align)),
+      sec('task', el('div', {}, this.task, this.align, this.ik)),
       sec('trial', el('div', {}, this.trial, this.form, this.controlNote, this.msg)),
       sec('processes', el('table', {}, el('thead', {}, el('tr', {}, el('th', {}, 'process'), el('th', {}, 'state'),
         el('th', {}, 'cpu %'), el('th', {}, 'message'))), this.procs)),
@@ -69,6 +70,10 @@ export class Panel {
   setLines(nd, n) { this.task.textContent = `lines drawn ${nd} / ${n}`; }
   setPaint(m) {
     this.task.textContent = `coverage ${(100 * m.coverage).toFixed(1)} %, overspray ${(100 * m.overspray).toFixed(1)} %, score ${m.score.toFixed(3)}`;
+  }
+  setJoints(j) {
+    const st = ['ok', 'holding: no target', 'holding: state stale', 'holding: target invalid'][j.status] ?? j.status;
+    this.ik.textContent = `IK: ${j.reachable ? 'reachable' : `clamped ${(1000 * (j.clamp ?? 0)).toFixed(0)} mm`}, ${st}`;
   }
   setAlignment(a) {
     const names = ['none', 'calibrating', 'aligned'];
