@@ -6,6 +6,7 @@ set -euo pipefail
 here=$(cd "$(dirname "$0")" && pwd)
 build=$(mkdir -p "${1:-build}" && cd "${1:-build}" && pwd)
 out=$build/viewer/web
+command -v npm >/dev/null || { echo "viewer: npm not found (Debian package nodejs, tools/apt-packages.txt)" >&2; exit 1; }
 mkdir -p "$out/dist"
 if ! cmp -s "$here/package-lock.json" "$out/package-lock.json" || [ ! -x "$out/node_modules/.bin/esbuild" ]; then
   echo "viewer: npm ci (three, esbuild) into $out"
