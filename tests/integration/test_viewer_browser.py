@@ -331,3 +331,25 @@ def test_page_follows_the_simulated_world(session, lcm_url):
     finally:
         sim.terminate()
         sim.wait(10)
+
+
+@pytest.mark.parametrize("supported", [True, False])
+def test_ar_button_only_where_immersive_ar_is_offered(browser, lcm_url, tmp_path, supported):
+    """Headless chromium has no XR device: a stand-in navigator.xr says whether immersive-ar is offered."""
+    v = Viewer(lcm_url, example_scene(n_faces=50), tmp_path)
+    page = browser.new_page(viewport={"width": 640, "height": 360})
+    page.add_init_script(f"""Object.defineProperty(navigator, 'xr', {{ value: {{
+        isSessionSupported: async (mode) => mode === 'immersive-ar' && {str(supported).lower()},
+        addEventListener() {{}}, removeEventListener() {{}} }} }});""")
+    try:
+        page.goto(v.url + "?aa=0")
+        page.wait_for_function("window.hhrViewerState && hhrViewerState.connected")
+        if supported:
+            page.wait_for_function("document.querySelector('#ARButton')?.textContent === 'START AR'", timeout=5000)
+        else:
+            page.wait_for_timeout(300)   # the answer is a resolved promise: long since applied
+            assert page.query_selector("#ARButton") is None
+    finally:
+        page.close()
+        rc, err = v.close()
+        assert rc == 0, err
