@@ -85,6 +85,33 @@ def run_once(browser, url, lc, mesh_id, nf, seconds, warmup_s, query, viewport):
     return lat, drawn, fps, errors, aa
 
 
+def server_only(viewer_url, lc, mesh_id, nf, seconds):
+    """The server's share: the same load read by a Python WebSocket client (no page, no render)."""
+    import asyncio
+
+    import aiohttp
+    stop = threading.Event()
+    th = threading.Thread(target=publisher, args=(lc, mesh_id, nf, seconds + 1.0, stop), daemon=True)
+    lat = []
+
+    async def run():
+        async with aiohttp.ClientSession() as s, s.ws_connect(viewer_url.rstrip("/") + "/ws") as ws:
+            await ws.receive()
+            th.start()
+            t_end = time.monotonic() + seconds
+            while time.monotonic() < t_end:
+                msg = await ws.receive(timeout=5)
+                now_ms = time.time_ns() / 1e6
+                if msg.type == aiohttp.WSMsgType.TEXT:
+                    f = json.loads(msg.data)
+                    if f.get("t") in ("state", "body"):
+                        lat.append(now_ms - f["u"] / 1000)
+    asyncio.run(run())
+    stop.set()
+    th.join()
+    return lat
+
+
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--faces", type=int, default=20000, help="spray target faces (default 20000)")
@@ -122,6 +149,8 @@ def main(argv=None) -> int:
                                                a.seconds, 2.0, {"auto": "", "on": "aa=1", "off": "aa=0"}[a.aa],
                                                {"width": a.width, "height": a.height}))
             browser.close()
+        mesh = setups[0]["scene"]["meshes"][0]
+        srv = server_only(setups[0]["viewer"].url, setups[0]["lc"], mesh["id"], len(mesh["faces"]), 4.0)
     finally:
         for st in setups:
             rcs.append(st["viewer"].close()[0])
@@ -157,6 +186,8 @@ def main(argv=None) -> int:
                       "baseline_faces": len(setups[1]["scene"]["meshes"][0]["faces"]),
                       "baseline_fps": base_fig["fps"], "baseline_latency_p50_ms": base_fig["p50"],
                       "baseline_latency_p99_ms": base_fig["p99"],
+                      "server_latency_p50_ms": round(pct(srv, 50), 1) if srv else None,
+                      "server_latency_p99_ms": round(pct(srv, 99), 1) if srv else None,
                       "repeats": a.repeats, "viewport": f"{a.width}x{a.height}",
                       "antialias": setups[0]["runs"][-1][4],
                       "renderer": "swiftshader (headless, --disable-gpu)", "loadavg_1min": load1}))
