@@ -353,3 +353,19 @@ def test_ar_button_only_where_immersive_ar_is_offered(browser, lcm_url, tmp_path
         page.close()
         rc, err = v.close()
         assert rc == 0, err
+
+
+def test_heatmap_grid_derived_when_the_scene_has_none(session):
+    sc = example_scene()
+    sc.pop("meshes")
+    sc.pop("heatmap")
+    s = session(sc)
+    hm = s.state("heatmap")
+    grid = hm["grid"]
+    assert grid["cell_m"] == pytest.approx(2 * sc["robot"]["reach_radius_m"])
+    sc["heatmap"] = {k: grid[k] for k in ("origin", "cell_m", "nx", "ny")}
+    ref = heatmap_density(sc)
+    # every line inside the derived grid: the whole task's length is on the map
+    total = sum(np.linalg.norm(np.diff(np.array(l["points"]), axis=0), axis=1).sum() for l in sc["lines"])
+    assert ref.sum() == pytest.approx(total, rel=1e-6)
+    np.testing.assert_allclose(np.array(hm["density"]), ref, atol=2e-3 * grid["cell_m"] + 1e-9)

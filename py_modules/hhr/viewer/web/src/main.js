@@ -80,6 +80,24 @@ function setDrawingView(v) {
   dirty = true;
 }
 
+// No grid in the scene: cover the lines' extent on the work plane with pixels the
+// size of the reach (ch. 8.3.2: 2 x reach radius; 5 cm without a robot description).
+function defaultHeatmapGrid(sc) {
+  const wp = sc.work_plane, o = new THREE.Vector3(...wp.origin);
+  const xa = new THREE.Vector3(...wp.x_axis), ya = new THREE.Vector3(...wp.y_axis);
+  const cell = sc.robot ? 2 * sc.robot.reach_radius_m : 0.05;
+  let x0 = Infinity, x1 = -Infinity, y0 = Infinity, y1 = -Infinity;
+  for (const l of sc.lines) for (const p of l.points) {
+    const d = new THREE.Vector3(...p).sub(o);
+    const x = d.dot(xa), y = d.dot(ya);
+    x0 = Math.min(x0, x); x1 = Math.max(x1, x); y0 = Math.min(y0, y); y1 = Math.max(y1, y);
+  }
+  const nx = Math.min(1024, Math.max(1, Math.ceil((x1 - x0) / cell + 1e-9)));
+  const ny = Math.min(1024, Math.max(1, Math.ceil((y1 - y0) / cell + 1e-9)));
+  const origin = o.clone().addScaledVector(xa, x0).addScaledVector(ya, y0);
+  return { origin: [origin.x, origin.y, origin.z], cell_m: cell, nx, ny, derived: true };
+}
+
 async function loadScene() {
   const r = await fetch('/api/scene');
   if (r.status === 404) return;
@@ -93,6 +111,9 @@ async function loadScene() {
   if ((sceneDef.lines || []).length) {
     linesView = new LinesView(sceneDef.lines);
     root.add(linesView.object);
+  }
+  if (!sceneDef.heatmap && sceneDef.work_plane && (sceneDef.lines || []).length) {
+    sceneDef.heatmap = defaultHeatmapGrid(sceneDef);
   }
   if (sceneDef.heatmap && sceneDef.work_plane) {
     heatmapView = new HeatmapView(sceneDef);
@@ -350,7 +371,10 @@ window.hhrViewerState = Object.freeze({
   get processes() { return [...S.status.values()].map((m) => ({ proc: m.proc, state: m.state, host: m.host, rep: m.rep })); },
   get lines() { return linesView ? linesView.snapshot() : []; },
   get paint() { return [...paintViews.values()].map((p) => copy(p.state)); },
-  get heatmap() { return heatmapView ? { nx: heatmapView.nx, ny: heatmapView.ny, max: heatmapView.max, density: heatmapView.grid() } : null; },
+  get heatmap() {
+    return heatmapView ? { nx: heatmapView.nx, ny: heatmapView.ny, max: heatmapView.max, density: heatmapView.grid(),
+                           grid: copy(sceneDef.heatmap) } : null;
+  },
   get secondary() { return secondary ? copy(secondary.state) : null; },
   get joints() { return copy(S.joints); },
   // face colour (r, g, b in 0..1) of a paint mesh
