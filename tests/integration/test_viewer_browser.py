@@ -230,7 +230,9 @@ def test_secondary_view_follows_the_robot_pose(session):
     assert sec["quality"] == pytest.approx(1.0, abs=1e-6) and sec["r_int"] == pytest.approx(R, abs=1e-6)
     assert sec["cross"] == pytest.approx(list(centre_on_plane))
     s.settle()
-    s.shot("secondary-well-placed")
+    img = s.shot("secondary-well-placed")
+    on_circle = np.array(sec["foot"]) + sec["r_int"] * np.array(wp["x_axis"])
+    assert is_green(s.px(img, on_circle)), s.px(img, on_circle)
     # 2/3 of the radius too far and turned 30 degrees: smaller circle, tool not square to the plane
     yaw = math.radians(30)
     q = feed.quat_z(yaw)
@@ -244,7 +246,9 @@ def test_secondary_view_follows_the_robot_pose(session):
     assert sec["r_int"] == pytest.approx(r_int, abs=1e-6)
     assert sec["quality"] == pytest.approx(r_int / R * math.cos(yaw), abs=1e-6)
     s.settle()
-    s.shot("secondary-poorly-placed")
+    img = s.shot("secondary-poorly-placed")
+    c = s.px(img, np.array(sec["foot"]) + sec["r_int"] * np.array(wp["x_axis"]))
+    assert c[0] > 80 and c[1] > 80 and c[2] < 110, c     # between red and green: orange-yellow
 
 
 def test_trial_controls_and_views(session, lcm_url):

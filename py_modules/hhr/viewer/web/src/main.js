@@ -289,6 +289,7 @@ function resize() {
   camera.aspect = w / h;
   camera.updateProjectionMatrix();
   if (linesView) linesView.setResolution(w, h);
+  if (secondary) secondary.setResolution(w, h);
   dirty = true;
 }
 window.addEventListener('resize', resize);

@@ -236,23 +236,31 @@ export class SecondaryView {
     const mat = (c, o) => new THREE.MeshBasicMaterial({ color: c, transparent: true, opacity: o, depthWrite: false });
     this.sphere = new THREE.Mesh(new THREE.SphereGeometry(this.R, 32, 16), mat(0x3070ff, 0.15));
     this.centre = new THREE.Mesh(new THREE.SphereGeometry(this.R * 0.12, 16, 8), mat(0xffffff, 0.5));
-    const circ = () => {
-      const g = new THREE.BufferGeometry();
-      g.setAttribute('position', new THREE.BufferAttribute(circlePoints(), 3));
-      return g;
+    // fat lines (pixels wide, LineMaterial) so the red/green circle reads at a glance
+    const fat = (flat, color, widthPx) => {
+      const g = new LineSegmentsGeometry();
+      g.setPositions(flat);
+      const m = new LineMaterial({ color, linewidth: widthPx, worldUnits: false });
+      this.materials.push(m);
+      return new LineSegments2(g, m);
     };
-    this.maxCircle = new THREE.LineLoop(circ(), new THREE.LineBasicMaterial({ color: 0x3070ff }));
-    this.interCircle = new THREE.LineLoop(circ(), new THREE.LineBasicMaterial({ color: 0xff0000 }));
+    this.materials = [];
+    const ring = circlePoints(), segs = [];
+    for (let i = 0, n = ring.length / 3; i < n; i++) {
+      const j = (i + 1) % n;
+      segs.push(ring[i * 3], ring[i * 3 + 1], 0, ring[j * 3], ring[j * 3 + 1], 0);
+    }
+    this.maxCircle = fat(segs, 0x3070ff, 2);
+    this.interCircle = fat(segs, 0xff0000, 4);
     for (const c of [this.maxCircle, this.interCircle]) c.quaternion.copy(this.planeQ);
     const s = this.R * 0.25;   // end-effector cross: three orthogonal bars
-    const cg = new THREE.BufferGeometry();
-    cg.setAttribute('position', new THREE.BufferAttribute(new Float32Array(
-      [-s, 0, 0, s, 0, 0, 0, -s, 0, 0, s, 0, 0, 0, -s, 0, 0, s]), 3));
-    this.cross = new THREE.LineSegments(cg, new THREE.LineBasicMaterial({ color: 0xffff00 }));
+    this.cross = fat([-s, 0, 0, s, 0, 0, 0, -s, 0, 0, s, 0, 0, 0, -s, 0, 0, s], 0xffff00, 3);
     this.object.add(this.sphere, this.centre, this.maxCircle, this.interCircle, this.cross);
     for (const o of this.object.children) o.visible = false;
-    this.state = { quality: null, r_int: null, dist: null, cross: null };
+    this.state = { quality: null, r_int: null, dist: null, cross: null, color: null, foot: null };
   }
+
+  setResolution(w, h) { for (const m of this.materials) m.resolution.set(w, h); }
 
   setPose(p, q) {   // robot body pose (state_t): p world, q w,x,y,z body -> world
     const quat = new THREE.Quaternion(q[1], q[2], q[3], q[0]);
@@ -273,7 +281,8 @@ export class SecondaryView {
     this.interCircle.visible = rInt > 0;
     const col = qualityColor(q01);
     this.interCircle.material.color.setRGB(col[0], col[1], col[2]);
-    this.state.quality = q01; this.state.r_int = rInt; this.state.dist = d;
+    this.state.quality = q01; this.state.r_int = rInt; this.state.dist = d; this.state.color = col;
+    this.state.foot = [foot.x, foot.y, foot.z];
     this.state.centre = [c.x, c.y, c.z];
   }
 
