@@ -207,7 +207,7 @@ async def _serve(cfg: ViewerConfig, lcm_url, token, web_dir, scene, ssl_ctx, fin
         print(f"hhr-viewer: cannot listen on {cfg.server.host}:{cfg.server.port}: {e}", file=sys.stderr)
         await runner.cleanup()
         return 2
-    port = site._server.sockets[0].getsockname()[1]
+    port = runner.addresses[0][1]   # the bound port (--port 0 picks a free one)
     scheme = "https" if ssl_ctx else "http"
     shown = "127.0.0.1" if cfg.server.host in ("0.0.0.0", "::") else cfg.server.host
     print(f"hhr-viewer: serving {scheme}://{shown}:{port}/ (read-only) on {bus.url}", flush=True)

@@ -236,7 +236,8 @@ function onFrame(m) {
     tm.n++; tm.ms += performance.now() - t0;
     S.counts[m.t] = (S.counts[m.t] || 0) + 1;
     S.lastId[m.ch] = m.id;
-    if (m.t !== 'status' && typeof m.u === 'number' && (S.busU === null || m.u >= S.busU)) {
+    // bus time: the newest utime; a trial event resets it (a replay or a restarted sim goes back in time)
+    if (m.t !== 'status' && typeof m.u === 'number' && (S.busU === null || m.u >= S.busU || m.t === 'trial')) {
       S.busU = m.u; S.busAtMs = nowMs();
     }
     S.pendingApplied.push({ ch: m.ch, id: m.id, u: m.u, recv: nowMs(), frame: null });
