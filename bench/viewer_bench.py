@@ -55,7 +55,7 @@ def publisher(lc, mesh_id, nf, seconds, stop):
         k += 1
 
 
-def run_once(browser, url, lc, mesh_id, nf, seconds, warmup_s, query, viewport):
+def run_once(browser, url, lc, mesh_id, nf, seconds, warmup_s, query, viewport, viewer_pid=None):
     page = browser.new_page(viewport=viewport)
     page.goto(f"{url}?{query}")
     page.wait_for_function("window.hhrViewerState && hhrViewerState.connected && hhrViewerState.sceneLoaded",
@@ -65,11 +65,16 @@ def run_once(browser, url, lc, mesh_id, nf, seconds, warmup_s, query, viewport):
     th.start()
     time.sleep(warmup_s)
     k0 = page.evaluate("hhrViewerState.appliedCount")
+    import psutil
+    proc = psutil.Process(viewer_pid) if viewer_pid else None
+    if proc:
+        proc.cpu_percent()
     fps = []
     t_end = time.monotonic() + seconds - warmup_s - 0.5
     while time.monotonic() < t_end:
         time.sleep(1.0)
         fps.append(page.evaluate("hhrViewerState.fps"))
+    cpu = proc.cpu_percent() if proc else None
     applied = page.evaluate(f"hhrViewerState.appliedSince({k0})")
     errors = page.evaluate("hhrViewerState.errors")
     aa = page.evaluate("hhrViewerState.antialias")
@@ -82,7 +87,7 @@ def run_once(browser, url, lc, mesh_id, nf, seconds, warmup_s, query, viewport):
     # drawn: the first frame rendered after that
     lat = {ch: [a["recv"] - a["u"] / 1000 for a in applied if a["ch"] == ch] for ch in chans}
     drawn = {ch: [a["frame"] - a["u"] / 1000 for a in applied if a["ch"] == ch] for ch in chans}
-    return lat, drawn, fps, errors, aa
+    return lat, drawn, fps, errors, aa, cpu
 
 
 def server_only(viewer_url, lc, mesh_id, nf, seconds):
@@ -147,7 +152,7 @@ def main(argv=None) -> int:
                     mesh = st["scene"]["meshes"][0]
                     st["runs"].append(run_once(browser, st["viewer"].url, st["lc"], mesh["id"], len(mesh["faces"]),
                                                a.seconds, 2.0, {"auto": "", "on": "aa=1", "off": "aa=0"}[a.aa],
-                                               {"width": a.width, "height": a.height}))
+                                               {"width": a.width, "height": a.height}, st["viewer"].proc.pid))
             browser.close()
         mesh = setups[0]["scene"]["meshes"][0]
         srv = server_only(setups[0]["viewer"].url, setups[0]["lc"], mesh["id"], len(mesh["faces"]), 4.0)
@@ -161,7 +166,7 @@ def main(argv=None) -> int:
     def summary(runs):
         fig = {k: [] for k in ("p50", "p99", "paint_p50", "paint_p99", "drawn_p50", "drawn_p99", "fps")}
         n = 0
-        for lat, drawn, f, errors, aa in runs:
+        for lat, drawn, f, errors, aa, cpu in runs:
             if errors:
                 print(f"viewer bench: page errors: {errors[:3]}", file=sys.stderr)
             allv = sum(lat.values(), [])
@@ -186,6 +191,7 @@ def main(argv=None) -> int:
                       "baseline_faces": len(setups[1]["scene"]["meshes"][0]["faces"]),
                       "baseline_fps": base_fig["fps"], "baseline_latency_p50_ms": base_fig["p50"],
                       "baseline_latency_p99_ms": base_fig["p99"],
+                      "server_cpu_pct": r([run[5] for run in setups[0]["runs"]]),
                       "server_latency_p50_ms": round(pct(srv, 50), 1) if srv else None,
                       "server_latency_p99_ms": round(pct(srv, 99), 1) if srv else None,
                       "repeats": a.repeats, "viewport": f"{a.width}x{a.height}",
