@@ -142,7 +142,9 @@ def test_lines_turn_green_as_progress_arrives(session):
 
 
 def _region_of_faces(mesh):
-    """Faces of the example panel split into thirds along y (left, middle, right seen from -x)."""
+    """Faces of the example panel split into thirds along world y: 0 y < -0.1, 1 middle, 2 y > 0.1.
+
+    Seen from the viewer's default camera (looking along +x, z up), +y is on the left."""
     v = np.array(mesh["vertices"])
     c = v[np.array(mesh["faces"])].mean(axis=1)
     return np.digitize(c[:, 1], [0.1, -0.1][::-1]), c   # 0: y < -0.1, 1: middle, 2: y > 0.1
@@ -157,27 +159,27 @@ def test_paint_colours_follow_paint_state(session):
     s = session(sc)
     # target pattern: the lower half of the panel (z < 0.9); above it is outside the target
     req = (centres[:, 2] < 0.9).astype(np.float32)
-    # right third (y > 0.1): no paint yet; middle: the right dose; left: twice the dose
+    # y > 0.1: no paint yet; middle: the right dose; y < -0.1: twice the dose
     dose = np.choose(region, [2.0, 1.0, 0.0]).astype(np.float32) * req
     s.publish("PAINT_STATE", feed.paint(2_000_000, "target", dose, req))
     s.wait("hhrViewerState.paint[0] && hhrViewerState.paint[0].u === 2000000")
     s.settle()
-    probe = {name: np.array([0.8, y, 0.8]) for name, y in (("right", 0.2), ("mid", 0.0), ("left", -0.2))}
+    probe = {name: np.array([0.8, y, 0.8]) for name, y in (("y+", 0.2), ("mid", 0.0), ("y-", -0.2))}
     img = s.shot("paint-1")
-    assert is_blue(s.px(img, probe["right"], 2)), s.px(img, probe["right"], 2)
+    assert is_blue(s.px(img, probe["y+"], 2)), s.px(img, probe["y+"], 2)
     assert is_green(s.px(img, probe["mid"], 2)), s.px(img, probe["mid"], 2)
-    assert is_red(s.px(img, probe["left"], 2)), s.px(img, probe["left"], 2)
+    assert is_red(s.px(img, probe["y-"], 2)), s.px(img, probe["y-"], 2)
     assert is_white(s.px(img, [0.8, 0.0, 1.0], 2))        # outside the target, unpainted
-    i_right = int(np.argmin(np.linalg.norm(centres - probe["right"], axis=1)))
-    assert s.page.evaluate(f"hhrViewerState.faceColor('target', {i_right})") == pytest.approx([0, 0.2, 1], abs=1e-6)
+    i_unpainted = int(np.argmin(np.linalg.norm(centres - probe["y+"], axis=1)))
+    assert s.page.evaluate(f"hhrViewerState.faceColor('target', {i_unpainted})") == pytest.approx([0, 0.2, 1], abs=1e-6)
 
-    # the next state: the right third gets its dose, overspray lands outside the target
+    # the next state: the unpainted third gets its dose, the overdose is gone, overspray lands outside the target
     dose2 = np.where(req > 0, 1.0, 1.0).astype(np.float32)
     s.publish("PAINT_STATE", feed.paint(2_100_000, "target", dose2, req))
     s.wait("hhrViewerState.paint[0].u === 2100000")
     s.settle()
     img = s.shot("paint-2")
-    assert is_green(s.px(img, probe["right"], 2)) and is_green(s.px(img, probe["left"], 2))
+    assert is_green(s.px(img, probe["y+"], 2)) and is_green(s.px(img, probe["y-"], 2))
     assert is_red(s.px(img, [0.8, 0.0, 1.0], 2))          # outside the target at a full dose: red
     assert s.state("paint[0].n") == nf
 
