@@ -19,6 +19,13 @@ if [ "${#missing[@]}" -gt 0 ]; then
   DEBIAN_FRONTEND=noninteractive "${sudo_cmd[@]}" apt-get install -y -qq --no-install-recommends "${missing[@]}"
 fi
 
+# The viewer's page is bundled with npm. Debian's nodejs comes without npm (its
+# own npm package) while NodeSource's includes it; install npm only if missing.
+if ! command -v npm >/dev/null 2>&1; then
+  echo "setup: installing npm"
+  DEBIAN_FRONTEND=noninteractive "${sudo_cmd[@]}" apt-get install -y -qq --no-install-recommends npm
+fi
+
 PY=${PYTHON:-python3}
 if [ ! -x .venv/bin/python ]; then
   echo "setup: creating .venv"
