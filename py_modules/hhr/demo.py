@@ -81,9 +81,15 @@ def run_demo(rig: str, sim_seconds: float | None = None, speed: float | None = N
     bar = tqdm(total=total, unit=unit, file=out, mininterval=0.2 if tty else 10.0,
                bar_format="{l_bar}{bar}| {n:.0f}/{total:.0f} " + unit + " [{elapsed}]{postfix}")
     wall0 = time.monotonic()
+    viewer_said = [False]
 
     def tick(_r):
         bus.drain(0)
+        if not viewer_said[0] and (run_dir / "viewer.stdout").exists():
+            for line in (run_dir / "viewer.stdout").read_text().splitlines():
+                if "serving http" in line:
+                    bar.write(f"demo: watch it in a browser: {line.split('serving ', 1)[1].split(' ')[0]}", file=out)
+                    viewer_said[0] = True
         bar.n = done[0] if spec.progress == "lines" else min(sim_t[0], sim_seconds)
         wall = time.monotonic() - wall0
         post = f"sim {sim_t[0]:.1f} s"

@@ -20,7 +20,8 @@ TASK = "task.svg=data/svg/two_lines.svg"
 
 def test_drawing_rig_completes_every_line(lcm_url, tmp_path, repo):
     env = dict(os.environ, LCM_DEFAULT_URL=lcm_url, HHR_LOG_ROOT=str(tmp_path),
-               HHR_SIM_SPEED="2", HHR_SIM_DURATION="90", HHR_DRAWING_ARGS=f"--set {TASK}")
+               HHR_SIM_SPEED="2", HHR_SIM_DURATION="90", HHR_DRAWING_ARGS=f"--set {TASK}",
+               HHR_VIEWER_ARGS="--port 0")
     p = subprocess.run([sys.executable, "-m", "hhr.cli", "rig", "run", "procman/drawing-sim.procman",
                         "--script", "start", "--until-exit", "planner", "--no-status"],
                        cwd=repo, env=env, capture_output=True, text=True, timeout=240)
@@ -49,3 +50,6 @@ def test_drawing_rig_completes_every_line(lcm_url, tmp_path, repo):
     ch = from_log(log).summary()["channels"]
     assert ch["IMU"]["missing"] == 0 and ch["MOCAP_ROBOT"]["missing"] == 0
     assert ch["STATE_ROBOT"]["count"] >= 0.95 * ch["IMU"]["count"]
+    # the viewer ran beside the rig on the planner's scene
+    assert (run_dir / "scene.json").exists()
+    assert "serving http://127.0.0.1:" in (run_dir / "viewer.stdout").read_text()

@@ -227,6 +227,38 @@ class DrawingNode:
         return self.planner.phase == Phase.DONE
 
 
+SCENE_STEP_M = 0.001  # polyline spacing of curved lines in the viewer scene
+
+
+def viewer_scene(task: Task, cfg: DrawingConfig) -> dict:
+    """The task as hhr-viewer's scene (docs/viewer.md): each line a world polyline
+    sampled by arc length (so completion fractions map directly), the work plane,
+    and the reach the planner assumes (the tool works along body +x)."""
+    plane = task.plane
+    return {
+        "version": 1,
+        "name": task.name or cfg.task.phrase,
+        "lines": [{"id": i, "points": plane.to_world(line.sample(0, 1, SCENE_STEP_M)).tolist()}
+                  for i, line in enumerate(task.lines)],
+        "work_plane": {"origin": plane.origin.tolist(), "x_axis": plane.ex.tolist(), "y_axis": plane.ey.tolist()},
+        "robot": {"reach_centre_body": list(cfg.reach.body_to_centre_m),
+                  "reach_radius_m": cfg.planner.reach_radius_m, "tool_axis_body": [1.0, 0.0, 0.0]},
+    }
+
+
+def write_scene(scene: dict, path) -> None:
+    """Validate with the viewer's own checker, then write atomically."""
+    import json
+    import os
+
+    from hhr.viewer.scene import validate
+    validate(scene)
+    tmp = f"{path}.tmp"
+    with open(tmp, "w") as f:
+        json.dump(scene, f)
+    os.replace(tmp, path)
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(prog="hhr-drawing-planner", description=__doc__,
                                  formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -235,12 +267,19 @@ def main(argv=None) -> int:
                     help="override a config value, e.g. planner.mode=user (repeatable)")
     ap.add_argument("--lcm-url", default=None, help="LCM URL (default: $LCM_DEFAULT_URL)")
     ap.add_argument("--exit-when-done", action="store_true", help="exit 0 once every line is drawn")
+    ap.add_argument("--scene-out", metavar="FILE",
+                    help="write the task as a viewer scene (docs/viewer.md) to FILE before starting")
     args = ap.parse_args(argv)
     try:
         cfg = load_config(args.config, args.set)
         task = cfg.build_task(DEFAULT_CONFIG.parents[1])
+        if args.scene_out:
+            write_scene(viewer_scene(task, cfg), args.scene_out)
     except (hconfig.ConfigError, ValueError, FileNotFoundError) as e:
         print(f"hhr-drawing-planner: {e}", file=sys.stderr)
+        return 2
+    except OSError as e:
+        print(f"hhr-drawing-planner: cannot write the scene: {e}", file=sys.stderr)
         return 2
     from hhr import msgs
     from hhr.bus import Bus, StatusReporter
