@@ -18,7 +18,7 @@ from hhr import config as hcfg
 from hhr.bus import Bus, StatusReporter
 from hhr.sim.world import SimConfig, World
 
-SYNC_TICKS = 5   # check the wall clock and the bus every 5 ms of sim time
+SYNC_TICKS = 1   # serve the bus every tick: a command heard a tick late is a tick of lag in the loop
 
 
 def parse_args(argv=None):
