@@ -29,15 +29,19 @@ void propagate_covariance(MatN& P, const TransitionSums& s, const Noise& n, bool
   FP.middleRows<3>(kV).noalias() +=
       -Sf * P.middleRows<3>(kTh) - s.S_R * P.middleRows<3>(kAb) + s.C_vg * P.middleRows<3>(kBg);
   FP.middleRows<3>(kTh).noalias() -= s.S_R * P.middleRows<3>(kBg);
-  // P = FP * F^T, column blocks.
-  P = FP;
-  P.middleCols<3>(kP).noalias() += s.T * FP.middleCols<3>(kV) - FP.middleCols<3>(kTh) * Sff.transpose() -
-                                   FP.middleCols<3>(kAb) * s.S_RR.transpose() +
-                                   FP.middleCols<3>(kBg) * s.C_pg.transpose();
-  P.middleCols<3>(kV).noalias() += -FP.middleCols<3>(kTh) * Sf.transpose() -
-                                   FP.middleCols<3>(kAb) * s.S_R.transpose() +
-                                   FP.middleCols<3>(kBg) * s.C_vg.transpose();
-  P.middleCols<3>(kTh).noalias() -= FP.middleCols<3>(kBg) * s.S_R.transpose();
+  // P = FP * F^T. F^T only mixes columns p, v, theta (0..8), and the result is
+  // symmetric: compute the 9x9 top-left block, copy the rest from FP.
+  Eigen::Matrix<double, 9, 9> C;
+  const auto FPp = FP.block<9, 3>(0, kP), FPv = FP.block<9, 3>(0, kV), FPth = FP.block<9, 3>(0, kTh),
+             FPa = FP.block<9, 3>(0, kAb), FPg = FP.block<9, 3>(0, kBg);
+  C.middleCols<3>(0).noalias() = FPp + s.T * FPv - FPth * Sff.transpose() - FPa * s.S_RR.transpose() +
+                                 FPg * s.C_pg.transpose();
+  C.middleCols<3>(3).noalias() = FPv - FPth * Sf.transpose() - FPa * s.S_R.transpose() + FPg * s.C_vg.transpose();
+  C.middleCols<3>(6).noalias() = FPth - FPg * s.S_R.transpose();
+  P.topLeftCorner<9, 9>() = 0.5 * (C + C.transpose());
+  P.topRightCorner<9, 7>() = FP.topRightCorner<9, 7>();
+  P.bottomLeftCorner<7, 9>() = FP.topRightCorner<9, 7>().transpose();
+  // bottom-right 7x7 (biases, offset) is untouched by F: P keeps it.
   add_half_q(P, s, n, clock_state);
 }
 
