@@ -27,10 +27,10 @@ def repo() -> Path:
 
 
 def program(name: str) -> str:
-    """Path of a built or installed program; skips nothing: a missing program is a failure."""
-    p = BUILD_BIN / name
-    if p.exists():
-        return str(p)
+    """Path of a built or installed program (build/bin, .venv/bin, PATH); a missing one fails the test."""
+    for d in (BUILD_BIN, REPO / ".venv" / "bin"):
+        if (d / name).exists():
+            return str(d / name)
     found = shutil.which(name)
     assert found, f"{name} is neither in build/bin nor on PATH: run `make build`"
     return found

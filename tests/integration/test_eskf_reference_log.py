@@ -1,0 +1,79 @@
+"""hhr-eskf driven over the real bus from a committed simulator log
+(logs/reference/sim-world-6s.lcmlog, made by tools/record-reference-log.sh):
+lcm-logplayer replays IMU and mocap, the process estimates, and the estimate
+is scored against the log's ground truth, through a mocap dropout."""
+from __future__ import annotations
+
+import subprocess
+import time
+
+import lcm
+import numpy as np
+
+from conftest import program
+from hhr import msgs
+from hhr.sim import rotation as rot
+
+LOG = "logs/reference/sim-world-6s.lcmlog"
+MARKER = ["--set", "mocap.marker_pos_m=[0.03,0.02,0.06]",
+          "--set", "mocap.marker_quat=[0.988771,0.0,0.0,0.149438]"]
+
+
+def test_eskf_tracks_the_reference_log(lcm_url, repo):
+    truth, mocap = {}, []
+    for ev in lcm.EventLog(str(repo / LOG)):
+        if ev.channel == "TRUTH_ROBOT":
+            m = msgs.state_t.decode(ev.data)
+            truth[m.utime] = m
+        elif ev.channel == "MOCAP_ROBOT":
+            mocap.append(msgs.rigid_body_t.decode(ev.data))
+    untracked = [m.utime for m in mocap if not m.tracked]
+    runs, run = [], []
+    for u in untracked:   # contiguous dropouts (frames 10 ms apart)
+        if run and u - run[-1] > 10_000:
+            runs.append(run)
+            run = []
+        run.append(u)
+    runs.append(run)
+    gap = max(runs, key=len)
+    assert len(gap) >= 10, "the reference log should contain a mocap dropout of 0.1 s or more"
+
+    lc = lcm.LCM(lcm_url)
+    states = {}
+    sub = lc.subscribe("STATE_ROBOT", lambda ch, d: states.__setitem__(msgs.state_t.decode(d).utime,
+                                                                         msgs.state_t.decode(d)))
+    sub.set_queue_capacity(100000)
+    eskf = subprocess.Popen([program("hhr-eskf"), "--config", "config/eskf.toml", *MARKER, "--lcm-url", lcm_url],
+                            cwd=repo, stderr=subprocess.PIPE, text=True)
+    try:
+        time.sleep(0.5)
+        player = subprocess.Popen([program("lcm-logplayer"), "-e", "IMU|MOCAP_ROBOT", "-l", lcm_url,
+                                   str(repo / LOG)], stdout=subprocess.DEVNULL)
+        deadline = time.monotonic() + 30
+        while player.poll() is None and time.monotonic() < deadline:
+            lc.handle_timeout(50)
+        end = time.monotonic() + 1.0
+        while time.monotonic() < end:
+            lc.handle_timeout(50)
+        assert player.returncode == 0
+    finally:
+        eskf.terminate()
+        eskf.wait(timeout=10)
+    assert len(states) >= 5900, len(states)          # one state per IMU sample once started
+    t0 = min(truth)
+    pos_err, rot_err, stale = [], [], []
+    for u, t in truth.items():
+        s = states.get(u)
+        if s is None or u - t0 < 500_000:
+            continue
+        pos_err.append(np.linalg.norm(np.subtract(s.pos, t.pos)))
+        rot_err.append(rot.angle_between(tuple(s.quat), tuple(t.quat)))
+        if gap[0] + 80_000 <= u <= gap[-1]:
+            stale.append(s.status)
+    pos_err, rot_err = np.array(pos_err), np.array(rot_err)
+    assert np.mean(pos_err) < 0.5e-3, np.mean(pos_err)  # sub-millimetre through the dropout
+    assert np.max(pos_err) < 3e-3, np.max(pos_err)
+    assert np.mean(rot_err) < 2e-3
+    assert stale and all(s == msgs.state_t.STATUS_MOCAP_STALE for s in stale), stale
+    last = states[max(states)]
+    assert last.status == msgs.state_t.STATUS_OK       # recovered after the dropout
