@@ -1,0 +1,7 @@
+if(NOT TARGET hhr_mesh)
+  return()
+endif()
+include(GoogleTest)
+add_executable(test_mesh_tools test_mesh_tools.cpp)
+target_link_libraries(test_mesh_tools PRIVATE hhr_mesh GTest::gtest_main)
+gtest_discover_tests(test_mesh_tools)
