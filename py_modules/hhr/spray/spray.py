@@ -66,20 +66,22 @@ def expected_density(centroids: np.ndarray, normals: np.ndarray, pos: np.ndarray
     A face at distance ρ seen in direction r̂ = (1, u, w)/|(1, u, w)| (nozzle frame)
     subtends dΩ = A cos φ / ρ², i.e. du dw = dΩ (1+u²+w²)^{3/2} of the (u, w)
     Gaussian; so density = N(u)N(w) (1+u²+w²)^{3/2} cos φ / ρ². Faces behind the
-    nozzle, facing away or not ``visible`` receive nothing.
+    nozzle, facing away or not ``visible`` receive nothing. ``pos`` (3,) gives (F,);
+    (n,3) gives (n,F), one row per nozzle position.
     """
-    r = centroids - pos
-    local = r @ np.asarray(R_world_nozzle)          # (F,3): depth c, lateral a, b
-    c = local[:, 0]
+    pos = np.asarray(pos, float)
+    r = centroids - pos[..., None, :]               # (..., F, 3) for pos (..., 3)
+    local = r @ np.asarray(R_world_nozzle)          # depth c, lateral a, b
+    c = local[..., 0]
     ok = c > 1e-6
     cs = np.where(ok, c, 1.0)
-    u, w = local[:, 1] / cs, local[:, 2] / cs
-    rho2 = np.einsum("ij,ij->i", r, r)
-    cosphi = -np.einsum("ij,ij->i", normals, r) / np.sqrt(np.maximum(rho2, 1e-300))
+    u, w = local[..., 1] / cs, local[..., 2] / cs
+    rho2 = np.maximum(np.einsum("...j,...j->...", r, r), 1e-300)
+    cosphi = -np.einsum("...j,...j->...", r, normals) / np.sqrt(rho2)
     q2 = u * u + w * w
-    pdf = np.exp(-0.5 * q2 / sigma**2) / (2 * np.pi * sigma**2)
-    dens = pdf * (1 + q2) ** 1.5 * np.maximum(cosphi, 0) / np.maximum(rho2, 1e-300)
-    dens = np.where(ok & (cosphi > 0), dens, 0.0)
+    # exponent capped at 500: the result is ~0 either way, and float64 denormals are slow
+    pdf = np.exp(-np.minimum(0.5 * q2 / sigma**2, 500.0)) / (2 * np.pi * sigma**2)
+    dens = np.where(ok & (cosphi > 0), pdf * (1 + q2) ** 1.5 * cosphi / rho2, 0.0)
     if visible is not None:
         dens = np.where(visible, dens, 0.0)
     return dens
