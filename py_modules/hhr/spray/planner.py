@@ -169,15 +169,24 @@ class DensityMap:
 
     def __call__(self, g, t, field: str = "H"):
         """Bilinear sample of d(g,t) (or of ``field`` "U") at gantry g (m) and time t (s), broadcast."""
+        return self.sample(g, t, self.H if field == "H" else self.U)
+
+    def sample(self, g, t, *fields):
+        """Bilinear samples of each field at (g, t); one index computation for all of them."""
         g, t = np.broadcast_arrays(np.asarray(g, float), np.asarray(t, float))
-        H = self.H if field == "H" else self.U
-        fs = np.clip((g + self.vy * t - self.s0) / self.ds, 0, self.H.shape[0] - 1.000001)
+        n_s, n_t = self.H.shape
+        fs = np.clip((g + self.vy * t - self.s0) / self.ds, 0, n_s - 1.000001)
         dt = self.t[1] - self.t[0] if len(self.t) > 1 else 1.0
-        ft = np.clip(t / dt, 0, self.H.shape[1] - 1.000001)
-        i, j = fs.astype(int), ft.astype(int)
+        ft = np.clip(t / dt, 0, n_t - 1.000001)
+        i, j = fs.astype(np.intp), ft.astype(np.intp)
         x, y = fs - i, ft - j
-        return ((1 - x) * (1 - y) * H[i, j] + x * (1 - y) * H[i + 1, j]
-                + (1 - x) * y * H[i, j + 1] + x * y * H[i + 1, j + 1])
+        flat = i * n_t + j
+        w00, w10, w01, w11 = (1 - x) * (1 - y), x * (1 - y), (1 - x) * y, x * y
+        out = []
+        for F in fields:
+            Ff = F.ravel()
+            out.append(w00 * Ff[flat] + w10 * Ff[flat + n_t] + w01 * Ff[flat + 1] + w11 * Ff[flat + n_t + 1])
+        return out[0] if len(out) == 1 else out
 
 
 def density_map(scene: Scene, paint: np.ndarray, snap: Snapshot, cfg: PlannerConfig, nozzle: Nozzle) -> DensityMap:
@@ -261,14 +270,17 @@ def edge_weights(dmap: DensityMap, snap: Snapshot, cfg: PlannerConfig, nozzle: N
     # line; times c² to compare with d(g,t) (paint at unit distance): f = flow c / (√(2π) σ n)
     f = nozzle.flow * dmap.c_ref / (SQRT2PI * nozzle.sigma_rad * np.maximum(n, 1e-4))
     tk = (np.arange(K)[:, None] + fr[None, :]) * cfg.step_s                # (K, S)
-    d = dmap(g[None], tk[:, None, None, :])                                  # (K, J, D, S)
+    if cfg.edge_score == "need":
+        d = dmap(g[None], tk[:, None, None, :])                              # (K, J, D, S)
+    else:
+        d, u = dmap.sample(g[None], tk[:, None, None, :], dmap.H, dmap.U)
     ok = f[None, None, :, None] < d                                          # eq. 6.4: would not overdose
     if cfg.edge_score == "need":
         w = np.where(ok, d, 0.0)                                             # the thesis's score: the need
     else:
         # the paint this sample would place usefully, as the dense simulation scores it:
         # the fraction U on needy cells counts, the rest is punished; a net loss means valve off
-        u = np.clip(dmap(g[None], tk[:, None, None, :], "U"), 0.0, 1.0)
+        u = np.clip(u, 0.0, 1.0)
         w = np.where(ok, np.maximum(u - cfg.punish * (1 - u), 0.0), 0.0) * nozzle.flow * cfg.step_s / S
     W = w.mean(axis=3)                                                       # eq. 6.5
     W[:, ~valid[:, :, 0]] = -np.inf
@@ -304,12 +316,11 @@ def best_path(W: np.ndarray, j0: int, m0: int, speed_change: int, moves) -> tupl
             cand = V[:, allowed]
             best_mi = np.argmax(cand, axis=1)
             val = cand[np.arange(J), best_mi] + W[k, :, m]
-            step = moves[m]
-            for j in range(J):
-                je = j + step
-                if 0 <= je < J and val[j] > Vn[je, m]:
-                    Vn[je, m] = val[j]
-                    back[k, je, m] = (j, allowed[best_mi[j]])
+            # level m moves every start quantum by the same step: an injective shift, no conflicts
+            js = np.arange(max(0, -moves[m]), min(J, J - moves[m]))
+            Vn[js + moves[m], m] = val[js]
+            back[k, js + moves[m], m, 0] = js
+            back[k, js + moves[m], m, 1] = np.asarray(allowed)[best_mi[js]]
         V = Vn
     je, m = np.unravel_index(np.argmax(V), V.shape)
     total = float(V[je, m])
