@@ -285,7 +285,16 @@ BUILTIN = {
     "torso-area": lambda: torso_target("area"),
     "torso-strips": lambda: torso_target("strips"),
     "torso-spots": lambda: torso_target("spots"),
+    "plate": lambda: _plate(),
 }
+
+
+def _plate() -> Target:
+    """A 0.3 m plate facing -x with the benchmark's patch pattern (two strips and a disc)."""
+    from .scenarios import pattern
+    t = plane_target(0.3, 0.004, required=lambda y, z: pattern(y, z, 0.4, (0.0, 0.0)))
+    t.name = "plate"
+    return t
 
 
 def load_target(spec: str, edge_m: float = 0.005, required_file: str | None = None) -> Target:

@@ -278,10 +278,12 @@ def edge_weights(dmap: DensityMap, snap: Snapshot, cfg: PlannerConfig, nozzle: N
     if cfg.edge_score == "need":
         w = np.where(ok, d, 0.0)                                             # the thesis's score: the need
     else:
-        # the paint this sample would place usefully, as the dense simulation scores it:
-        # the fraction U on needy cells counts, the rest is punished; a net loss means valve off
+        # the paint this sample would place usefully, as the dense simulation scores it: of
+        # the spray, the fraction U lands on cells that need paint, and of that at most
+        # d/f is needed (f > d: overdose); the rest is punished; a net loss means valve off
         u = np.clip(u, 0.0, 1.0)
-        w = np.where(ok, np.maximum(u - cfg.punish * (1 - u), 0.0), 0.0) * nozzle.flow * cfg.step_s / S
+        good = u * np.clip(d / f[None, None, :, None], 0.0, 1.0)
+        w = np.maximum(good - cfg.punish * (1 - good), 0.0) * nozzle.flow * cfg.step_s / S
     W = w.mean(axis=3)                                                       # eq. 6.5
     W[:, ~valid[:, :, 0]] = -np.inf
     return W

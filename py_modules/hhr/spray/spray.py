@@ -26,7 +26,7 @@ from .mesh import Target
 @dataclasses.dataclass
 class Nozzle:
     sigma_rad: float = 0.08     # std of the spray cross-section at unit distance (≈ 4.6°; 8 mm at 10 cm)
-    flow: float = 1.0e-3        # dose·m²/s: one pass at 0.1 m/s, 0.1 m away leaves ≈ 0.5 dose on the centre line
+    flow: float = 1.0e-3        # dose·m²/s: one pass at 0.15 m/s, 0.1 m away leaves ≈ 0.33 dose on its centre line (an airbrush builds up)
 
     def validate(self):
         if not 0 < self.sigma_rad < 0.5:

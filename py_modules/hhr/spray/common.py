@@ -1,0 +1,118 @@
+"""Shared pieces of the two spray processes: argument parsing, target loading, message checks."""
+from __future__ import annotations
+
+import argparse
+import math
+from bisect import bisect_right
+
+import numpy as np
+
+from hhr.config import ConfigError
+
+from . import config as C
+from .mesh import Target, load_target
+
+
+def parser(prog: str, description: str) -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog=prog, description=description)
+    p.add_argument("--config", default=None, help="spray config TOML (default: config/spray.toml of the repo)")
+    p.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
+                   help="override a config value, e.g. --set process.mode=semi (robot keys: robot.stroke_m=...)")
+    p.add_argument("--lcm-url", default=None, help="LCM URL (default: $LCM_DEFAULT_URL)")
+    return p
+
+
+def load_config(args) -> C.SprayConfig:
+    from hhr import REPO_ROOT
+    path = args.config if args.config is not None else REPO_ROOT / "config" / "spray.toml"
+    return C.load(path, args.overrides)
+
+
+def world_target(cfg: C.SprayConfig) -> Target:
+    t = load_target(cfg.target.mesh, cfg.target.edge_m, cfg.target.required or None)
+    w = t.transformed(C.quat_to_R(cfg.target.quat), np.array(cfg.target.pos_m))
+    w.name = t.name
+    return w
+
+
+def check_state(msg) -> str | None:
+    """Why a state_t cannot be used, or None."""
+    vals = list(msg.pos) + list(msg.quat) + list(msg.vel)
+    if not all(math.isfinite(v) for v in vals):
+        return "non-finite pos/quat/vel"
+    if abs(math.sqrt(sum(q * q for q in msg.quat)) - 1) > 1e-3:
+        return f"quat not unit (norm {math.sqrt(sum(q * q for q in msg.quat)):.4f})"
+    return None
+
+
+def check_joint(msg, index: int) -> str | None:
+    if msg.n <= index:
+        return f"joint_state_t.n = {msg.n}, need joint index {index}"
+    if not (math.isfinite(msg.angle[index]) and math.isfinite(msg.vel[index])):
+        return "non-finite carriage position/speed"
+    return None
+
+
+def run_until_stopped(bus, name: str, status=None) -> None:
+    """Handle messages until SIGINT/SIGTERM. A handler that raises is reported on
+    stderr and counted ("errors"), and the loop goes on: bad input never takes
+    the process down."""
+    import signal
+    import sys
+    stop = []
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(sig, lambda *_: stop.append(1))
+    while not stop:
+        try:
+            bus.handle(0.1)
+        except Exception as e:  # noqa: BLE001 - reported and counted
+            print(f"{name}: {type(e).__name__}: {e}", file=sys.stderr)
+            if status is not None:
+                status.count("errors")
+                status.message = f"{type(e).__name__}: {e}"
+
+
+class Timeline:
+    """Piecewise-constant or linear values over bus time (valve state, carriage position)."""
+
+    def __init__(self, keep_s: float = 5.0):
+        self.t: list[int] = []
+        self.v: list[float] = []
+        self.keep_us = int(keep_s * 1e6)
+
+    def add(self, utime: int, value: float):
+        if self.t and utime < self.t[-1]:
+            # out of order: insert in place
+            i = bisect_right(self.t, utime)
+            self.t.insert(i, utime)
+            self.v.insert(i, value)
+        else:
+            self.t.append(utime)
+            self.v.append(value)
+        cut = bisect_right(self.t, self.t[-1] - self.keep_us) - 1
+        if cut > 0:
+            del self.t[:cut], self.v[:cut]
+
+    def replace_after(self, utime: int):
+        """Drop every entry later than utime (a new valve schedule replaces pending events)."""
+        i = bisect_right(self.t, utime)
+        del self.t[i:], self.v[i:]
+
+    def step(self, utime: float, default=0.0) -> float:
+        i = bisect_right(self.t, utime) - 1
+        return self.v[i] if i >= 0 else default
+
+    def linear(self, utime: float, default=0.0) -> float:
+        if not self.t:
+            return default
+        i = bisect_right(self.t, utime)
+        if i == 0:
+            return self.v[0]
+        if i == len(self.t):
+            return self.v[-1]
+        t0, t1 = self.t[i - 1], self.t[i]
+        a = (utime - t0) / (t1 - t0) if t1 > t0 else 1.0
+        return self.v[i - 1] + a * (self.v[i] - self.v[i - 1])
+
+
+__all__ = ["run_until_stopped", "parser", "load_config", "world_target", "check_state", "check_joint", "Timeline", "ConfigError"]

@@ -1,0 +1,163 @@
+"""hhr-paint: the paint model as a process.
+
+Follows the true nozzle pose (TRUTH_ROBOT body pose + JOINT_STATE carriage) and
+the valve (VALVE_STATE, or VALVE_SCHEDULE executed here with
+``paint.valve_source = "schedule"``), casts spray rays into the target with
+Embree every ``paint.step_s`` of bus time while the valve is open, and
+publishes PAINT_STATE (<= 10 Hz) and RIG_STATUS (1 Hz). "Now" is the pose
+message time. At exit it can write an image in the ch. 7.2.1 colours.
+"""
+from __future__ import annotations
+
+import json
+import math
+import sys
+
+import numpy as np
+
+from hhr.bus import Bus, StatusReporter
+
+from . import common
+from .config import quat_to_R
+from .raycast import EmbreeCaster
+from .render import render
+from .spray import deposit_rays, metrics
+
+
+class PaintModel:
+    """The LCM-free core: feed it poses, carriage and valve samples; it paints."""
+
+    def __init__(self, cfg, target):
+        self.cfg, self.target = cfg, target
+        self.caster = EmbreeCaster(target)
+        self.paint = np.zeros(target.n_cells)
+        self.rng = np.random.default_rng(cfg.paint.seed)
+        self.carriage = common.Timeline()
+        self.valve = common.Timeline()
+        self.last = None             # (utime, pos, quat)
+        self.emitted = self.missed = 0.0
+        self.gaps = 0
+
+    def on_pose(self, utime: int, pos, quat) -> int:
+        """Paint from the previous pose to this one; returns the number of paint steps cast."""
+        prev, self.last = self.last, (utime, np.asarray(pos, float), np.asarray(quat, float))
+        if prev is None or utime <= prev[0]:
+            return 0
+        dt_s = (utime - prev[0]) * 1e-6
+        if dt_s > self.cfg.paint.max_gap_s:
+            self.gaps += 1
+            return 0
+        n = max(1, math.ceil(dt_s / self.cfg.paint.step_s - 1e-9))
+        robot, noz = self.cfg.robot, self.cfg.nozzle
+        R_wb = quat_to_R(quat)       # orientation changes little in one step: hold the newer one
+        R_wn = R_wb @ robot.R_body_nozzle()
+        steps = 0
+        for k in range(n):
+            tm = prev[0] + (k + 0.5) * (utime - prev[0]) / n
+            if self.valve.step(tm, 0.0) < 0.5:
+                continue
+            a = (tm - prev[0]) / (utime - prev[0])
+            body = prev[1] + a * (self.last[1] - prev[1])
+            g = float(np.clip(self.carriage.linear(tm), -robot.stroke_m / 2, robot.stroke_m / 2))
+            p = body + R_wb @ (np.array(robot.gantry_origin_body_m) + g * np.array(robot.gantry_axis_body))
+            amount = noz.flow * dt_s / n
+            incr, missed = deposit_rays(self.caster, self.target, p, R_wn, amount, self.cfg.paint.rays_per_step,
+                                        noz.sigma_rad, self.rng)
+            self.paint += incr
+            self.emitted += amount
+            self.missed += missed
+            steps += 1
+        return steps
+
+    def metrics(self) -> dict:
+        return metrics(self.paint, self.target, self.cfg.planner.punish)
+
+
+def paint_state_msg(model: PaintModel, utime: int):
+    from hhr.msgs import paint_state_t
+    m = paint_state_t()
+    m.utime = int(utime)
+    m.mesh = model.target.name
+    m.n_cells = model.target.n_cells
+    m.paint = model.paint.astype(np.float32).tolist()
+    m.required = model.target.required.astype(np.float32).tolist()
+    for k, v in model.metrics().items():
+        setattr(m, k, float(v))
+    return m
+
+
+def main(argv=None) -> int:
+    ap = common.parser("hhr-paint", __doc__.split("\n\n")[0])
+    ap.add_argument("--image", default=None, help="write a PNG of the final paint (ch. 7.2.1 colours) at exit")
+    ap.add_argument("--summary", action="store_true", help="print the final metrics as one JSON line at exit")
+    args = ap.parse_args(argv)
+    try:
+        cfg = common.load_config(args)
+        target = common.world_target(cfg)
+    except (common.ConfigError, ValueError) as e:
+        print(f"hhr-paint: {e}", file=sys.stderr)
+        return 2
+    from hhr.msgs import joint_state_t, state_t, valve_schedule_t
+    from hhr.valve_state_t import valve_state_t
+    ch = cfg.channels
+    bus = Bus(args.lcm_url, name="hhr-paint")
+    status = StatusReporter(bus, "hhr-paint", channel=ch.status)
+    model = PaintModel(cfg, target)
+    next_pub = [None]
+
+    def on_pose(msg):
+        why = common.check_state(msg)
+        if why:
+            status.count("bad_pose")
+            status.message = f"{ch.truth_pose}: {why}"
+            return
+        status.count("poses")
+        status.count("paint_steps", model.on_pose(msg.utime, msg.pos, msg.quat))
+        if next_pub[0] is None or msg.utime >= next_pub[0]:
+            bus.publish(ch.paint_state, paint_state_msg(model, msg.utime))
+            status.count("paint_states")
+            next_pub[0] = msg.utime + int(1e6 / cfg.paint.publish_hz)
+        status.counters["gaps"] = model.gaps
+        status.maybe_publish(msg.utime)
+
+    def on_joint(msg):
+        why = common.check_joint(msg, cfg.robot.joint_index)
+        if why:
+            status.count("bad_joint")
+            status.message = f"{ch.joint_state}: {why}"
+            return
+        model.carriage.add(msg.utime, msg.angle[cfg.robot.joint_index])
+
+    def on_valve(msg):
+        model.valve.add(msg.utime, 1.0 if msg.open else 0.0)
+
+    def on_schedule(msg):
+        if msg.n_on != len(msg.on_utime) or msg.n_off != len(msg.off_utime):
+            status.count("bad_schedule")
+            return
+        model.valve.replace_after(msg.utime)
+        events = sorted([(t, 1.0) for t in msg.on_utime] + [(t, 0.0) for t in msg.off_utime])
+        for t, v in events:
+            if t >= msg.utime:
+                model.valve.add(t, v)
+
+    bus.subscribe(ch.truth_pose, state_t, on_pose)
+    bus.subscribe(ch.joint_state, joint_state_t, on_joint)
+    if cfg.paint.valve_source == "state":
+        bus.subscribe(ch.valve_state, valve_state_t, on_valve)
+    else:
+        bus.subscribe(ch.valve_schedule, valve_schedule_t, on_schedule)
+    common.run_until_stopped(bus, "hhr-paint", status)
+    if model.last is not None:
+        bus.publish(ch.paint_state, paint_state_msg(model, model.last[0]))
+    m = model.metrics()
+    if args.summary:
+        print(json.dumps({"process": "hhr-paint", "cells": target.n_cells, "emitted": model.emitted,
+                          "missed": model.missed, **m}), flush=True)
+    if args.image:
+        render(target, model.paint, args.image, title=f"{target.name}", metrics=m)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,193 @@
+"""hhr-spray-planner: the spray assistance modes of thesis ch. 7.3.1 as a process.
+
+manual: the trigger opens the valve; the carriage stays centred.
+semi:   the valve opens when spraying raises the score (the dense simulation of
+        eq. 6.6-6.7 on the stationary path); the carriage stays where it is.
+auto:   the receding-horizon planner (ch. 6.2) moves the carriage and times the valve.
+
+Reads the body pose (STATE_ROBOT, hhr.state_t), the carriage (JOINT_STATE), the
+trigger (TRIGGER) and, to stay in step with the paint model, PAINT_STATE.
+Publishes GANTRY_CMD and VALVE_SCHEDULE at ``process.rate_hz`` of bus time
+(the pose message time) and RIG_STATUS at 1 Hz.
+"""
+from __future__ import annotations
+
+import collections
+import sys
+
+import numpy as np
+
+from hhr.bus import Bus, StatusReporter
+
+from . import common
+from .planner import Snapshot, decide
+from .raycast import EmbreeCaster
+
+
+class PlannerCore:
+    """The LCM-free core: pose, carriage, trigger and paint in; commands out."""
+
+    def __init__(self, cfg, target):
+        self.cfg, self.target = cfg, target
+        self.caster = EmbreeCaster(target)
+        self.paint = np.zeros(target.n_cells)      # the planner's own picture of the paint
+        self.ledger = collections.deque(maxlen=32)  # (decision utime, cells, predicted paint added)
+        self.trigger = False
+        self.joint = None                           # (utime, g, gdot)
+        self.next_tick = None
+        self.period_us = int(round(1e6 / cfg.process.rate_hz))
+        self.last_decision = None
+        self.counters = collections.Counter()
+
+    # -- inputs ---------------------------------------------------------------
+    def on_joint(self, utime, g, gdot):
+        self.joint = (int(utime), float(g), float(gdot))
+
+    def on_trigger(self, pressed: bool):
+        self.trigger = bool(pressed)
+
+    def on_paint_state(self, utime, mesh, paint) -> bool:
+        """Adopt the paint model's state plus own predictions it cannot contain yet."""
+        if not self.cfg.process.paint_sync or mesh != self.target.name or len(paint) != self.target.n_cells:
+            self.counters["paint_state_ignored"] += 1
+            return False
+        p = np.asarray(paint, float).copy()
+        half = self.period_us // 2
+        for t, cells, delta in self.ledger:
+            if t >= utime - half:
+                p[cells] += delta
+        self.paint = p
+        self.counters["paint_state_synced"] += 1
+        return True
+
+    # -- one tick -------------------------------------------------------------
+    def on_pose(self, utime, pos, quat, vel, status_ok=True):
+        """Returns None, or (gantry_pos_m, arrive_utime, on_utimes, off_utimes) when a decision is due."""
+        utime = int(utime)
+        if self.next_tick is not None and utime < self.next_tick:
+            return None
+        self.next_tick = (self.next_tick or utime) + self.period_us
+        if self.next_tick <= utime:                 # fell behind (a gap in poses): realign
+            self.next_tick = utime + self.period_us
+        return self.tick(utime, pos, quat, vel, status_ok)
+
+    def tick(self, now, pos, quat, vel, status_ok=True):
+        cfg = self.cfg
+        mode = cfg.process.mode
+        step_us = int(round(cfg.planner.step_s * 1e6))
+        g0, gdot0 = (self.joint[1], self.joint[2]) if self.joint else (0.0, 0.0)
+        stale = self.joint is not None and self.joint[0] - now > cfg.process.stale_s * 1e6
+        if mode == "manual":
+            return 0.0, now + step_us, *self._constant(now, self.trigger)
+        if not status_ok or stale or self.joint is None:
+            self.counters["held_unsafe" if self.joint else "waiting_joint"] += 1
+            return g0, now + step_us, *self._constant(now, False)
+        if cfg.process.require_trigger and not self.trigger:
+            self.counters["trigger_released"] += 1
+            return g0, now + step_us, *self._constant(now, False)
+        pos0, R = cfg.robot.nozzle_frame(pos, quat)
+        snap = Snapshot(pos0, R, np.asarray(vel, float), g0, gdot0)
+        before = self.paint.copy()
+        d = decide(self.target, self.paint, snap, cfg.planner, cfg.nozzle, self.caster, mode=mode)
+        delta = self.paint - before
+        cells = np.nonzero(delta)[0]
+        self.ledger.append((now, cells, delta[cells]))
+        self.last_decision = d
+        self.counters["decisions"] += 1
+        self.counters["valve_steps_on"] += int(d.valve_on.sum())
+        on, off = [], []
+        state = None
+        for s, (is_on, t) in enumerate(zip(d.valve_on, d.valve_t)):
+            if is_on != state:
+                (on if is_on else off).append(now + int(round(t * 1e6)))
+                state = is_on
+        if state:   # dead man: shut after two periods unless a new schedule says otherwise
+            off.append(now + 2 * self.period_us)
+        target_g = float(d.positions_m[1])
+        return target_g, now + step_us, on, off
+
+    def _constant(self, now, open_: bool):
+        if open_:
+            return [now], [now + 2 * self.period_us]
+        return [], [now]
+
+
+def main(argv=None) -> int:
+    ap = common.parser("hhr-spray-planner", __doc__.split("\n\n")[0])
+    ap.add_argument("--mode", choices=["manual", "semi", "auto"], default=None,
+                    help="assistance mode (default: process.mode of the config)")
+    args = ap.parse_args(argv)
+    if args.mode:
+        args.overrides.append(f"process.mode={args.mode}")
+    try:
+        cfg = common.load_config(args)
+        target = common.world_target(cfg)
+    except (common.ConfigError, ValueError) as e:
+        print(f"hhr-spray-planner: {e}", file=sys.stderr)
+        return 2
+    from hhr.msgs import gantry_cmd_t, joint_state_t, paint_state_t, state_t, trigger_t, valve_schedule_t
+    ch = cfg.channels
+    bus = Bus(args.lcm_url, name="hhr-spray-planner")
+    status = StatusReporter(bus, "hhr-spray-planner", channel=ch.status)
+    core = PlannerCore(cfg, target)
+    last_now = [0]
+
+    def publish(now, out):
+        g, arrive, on, off = out
+        gc = gantry_cmd_t()
+        gc.utime, gc.pos_m, gc.arrive_utime = now, float(g), int(arrive)
+        vs = valve_schedule_t()
+        vs.utime = now
+        vs.n_on, vs.on_utime = len(on), [int(x) for x in on]
+        vs.n_off, vs.off_utime = len(off), [int(x) for x in off]
+        bus.publish(ch.gantry_cmd, gc)
+        bus.publish(ch.valve_schedule, vs)
+        status.count("commands")
+
+    def on_pose(msg):
+        why = common.check_state(msg)
+        if why:
+            status.count("bad_pose")
+            status.message = f"{ch.pose}: {why}"
+            return
+        last_now[0] = msg.utime
+        ok = msg.status == state_t.STATUS_OK
+        out = core.on_pose(msg.utime, msg.pos, msg.quat, msg.vel, ok)
+        if out is not None:
+            publish(msg.utime, out)
+            if core.last_decision is not None:
+                status.counters["decision_us_last"] = int(core.last_decision.timing_ms["total"] * 1e3)
+        status.counters.update({k: v for k, v in core.counters.items()})
+        core.counters.clear()
+        status.maybe_publish(msg.utime)
+
+    def on_joint(msg):
+        why = common.check_joint(msg, cfg.robot.joint_index)
+        if why:
+            status.count("bad_joint")
+            status.message = f"{ch.joint_state}: {why}"
+            return
+        core.on_joint(msg.utime, msg.angle[cfg.robot.joint_index], msg.vel[cfg.robot.joint_index])
+
+    def on_trigger(msg):
+        changed = msg.pressed != core.trigger
+        core.on_trigger(msg.pressed)
+        if changed and cfg.process.mode == "manual":      # manual: the valve follows the trigger at once
+            publish(msg.utime, (0.0, msg.utime, *core._constant(msg.utime, msg.pressed)))
+
+    def on_paint(msg):
+        if msg.n_cells != len(msg.paint):
+            status.count("bad_paint_state")
+            return
+        core.on_paint_state(msg.utime, msg.mesh, msg.paint)
+
+    bus.subscribe(ch.pose, state_t, on_pose)
+    bus.subscribe(ch.joint_state, joint_state_t, on_joint)
+    bus.subscribe(ch.trigger, trigger_t, on_trigger)
+    bus.subscribe(ch.paint_state, paint_state_t, on_paint)
+    common.run_until_stopped(bus, "hhr-spray-planner", status)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

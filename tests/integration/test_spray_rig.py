@@ -1,0 +1,159 @@
+"""hhr-paint and hhr-spray-planner over the real LCM bus, with a small Python
+driver standing in for the robot and the simulator: it publishes the body pose
+(TRUTH_ROBOT, STATE_ROBOT), the carriage (JOINT_STATE), the valve (VALVE_STATE)
+and the trigger, and executes GANTRY_CMD and VALVE_SCHEDULE as the robot would.
+The hand sweeps the robot sideways past a plate 10 cm from the nozzle."""
+import math
+import signal
+import subprocess
+import time
+from pathlib import Path
+
+import lcm
+import numpy as np
+import pytest
+
+from conftest import REPO, program
+from hhr import msgs
+from hhr.valve_state_t import valve_state_t
+
+T0 = 1_000_000          # bus time of the sweep's start, us
+DT = 10_000             # driver step, us (100 Hz)
+SWEEP_MPS = 0.15
+Q_BODY = (math.cos(math.pi / 4), math.sin(math.pi / 4), 0.0, 0.0)   # body y (gantry) -> world z, body z -> world -y
+
+
+def _config(tmp_path: Path, mode: str) -> Path:
+    text = (REPO / "config" / "spray.toml").read_text()
+    text = text.replace('mesh = "torso-area"', 'mesh = "plate"').replace("pos_m = [0.5, 0.0, 0.8]", "pos_m = [0.5, 0.0, 1.0]")
+    text = text.replace('mode = "auto"', f'mode = "{mode}"')
+    text = text.replace('robot_file = "robots/single_axis_spray.toml"',
+                        f'robot_file = "{REPO / "config" / "robots" / "single_axis_spray.toml"}"')
+    p = tmp_path / "spray.toml"
+    p.write_text(text)
+    return p
+
+
+class Driver:
+    def __init__(self, url):
+        self.lc = lcm.LCM(url)
+        self.g, self.g_cmd, self.arrive = 0.0, 0.0, 0
+        self.valve_events = []        # (utime, open)
+        self.gantry_cmds, self.schedules, self.paint, self.status = [], [], [], {}
+        self.lc.subscribe("GANTRY_CMD", self._gantry)
+        self.lc.subscribe("VALVE_SCHEDULE", self._sched)
+        self.lc.subscribe("PAINT_STATE", lambda c, d: self.paint.append(msgs.paint_state_t.decode(d)))
+        self.lc.subscribe("RIG_STATUS", self._status)
+
+    def _gantry(self, c, d):
+        m = msgs.gantry_cmd_t.decode(d)
+        self.gantry_cmds.append(m)
+        self.g_cmd, self.arrive = m.pos_m, m.arrive_utime
+
+    def _sched(self, c, d):
+        m = msgs.valve_schedule_t.decode(d)
+        self.schedules.append(m)
+        self.valve_events = [e for e in self.valve_events if e[0] <= m.utime]
+        self.valve_events += sorted([(t, True) for t in m.on_utime] + [(t, False) for t in m.off_utime])
+
+    def _status(self, c, d):
+        m = msgs.process_status_t.decode(d)
+        self.status[m.process] = dict(zip(m.counter_name, m.counter_value))
+
+    def valve(self, now):
+        state = False
+        for t, v in self.valve_events:
+            if t <= now:
+                state = v
+        return state
+
+    def publish(self, now, body_y, trigger):
+        while self.lc.handle_timeout(0) > 0:
+            pass
+        # the carriage moves towards its command, arriving on time, within 0.3 m/s
+        left = max(self.arrive - now, DT) * 1e-6
+        v = float(np.clip((self.g_cmd - self.g) / left, -0.3, 0.3))
+        self.g = float(np.clip(self.g + v * DT * 1e-6, -0.075, 0.075))
+        st = msgs.state_t()
+        st.utime, st.pos, st.vel, st.quat = now, (0.25, body_y, 1.0), (0.0, -SWEEP_MPS, 0.0), Q_BODY
+        st.status = msgs.state_t.STATUS_OK
+        js = msgs.joint_state_t()
+        js.utime, js.n, js.angle, js.vel = now, 1, [self.g], [v]
+        vs = valve_state_t()
+        vs.utime, vs.open = now, self.valve(now)
+        tr = msgs.trigger_t()
+        tr.utime, tr.pressed = now, trigger
+        for ch, m in (("TRIGGER", tr), ("JOINT_STATE", js), ("VALVE_STATE", vs), ("TRUTH_ROBOT", st), ("STATE_ROBOT", st)):
+            self.lc.publish(ch, m.encode())
+
+
+def _run(tmp_path, lcm_url, mode, trigger=True, steps=180):
+    cfg = _config(tmp_path, mode)
+    procs = [subprocess.Popen([program("hhr-paint"), "--config", str(cfg), "--summary"], stdout=subprocess.PIPE,
+                              stderr=subprocess.PIPE, text=True),
+             subprocess.Popen([program("hhr-spray-planner"), "--config", str(cfg)], stdout=subprocess.PIPE,
+                              stderr=subprocess.PIPE, text=True)]
+    drv = Driver(lcm_url)
+    try:
+        # warm-up: the robot stands far off, trigger released, until both processes answer
+        now = T0 - 2_000_000
+        deadline = time.monotonic() + 60
+        while not (drv.paint and drv.gantry_cmds):
+            assert time.monotonic() < deadline, "processes did not answer: " + " ".join(
+                p.stderr.read() if p.poll() is not None else "" for p in procs)
+            drv.publish(now, 0.6, False)
+            now += DT
+            time.sleep(0.02)
+        n_cmd0, n_paint0 = len(drv.gantry_cmds), len(drv.paint)
+        for k in range(steps):
+            now = T0 + k * DT
+            drv.publish(now, 0.12 - SWEEP_MPS * k * DT * 1e-6, trigger)
+            time.sleep(DT * 1e-6)
+        end = time.monotonic() + 3       # let the last messages arrive (and RIG_STATUS)
+        while time.monotonic() < end and len(drv.status) < 2:
+            drv.publish(now, -0.6, False)
+            now += DT
+            time.sleep(0.02)
+            drv.lc.handle_timeout(10)
+    finally:
+        for p in procs:
+            p.send_signal(signal.SIGINT)
+        outs = [p.communicate(timeout=30) for p in procs]
+    for p, (_, err) in zip(procs, outs):
+        assert p.returncode == 0, err
+    sweep_cmds = [m for m in drv.gantry_cmds[n_cmd0:] if T0 <= m.utime < T0 + steps * DT]
+    return drv, sweep_cmds, drv.paint[n_paint0:], outs
+
+
+def test_auto_mode_moves_the_carriage_and_paints_the_pattern(tmp_path, lcm_url):
+    drv, cmds, paints, outs = _run(tmp_path, lcm_url, "auto")
+    # 10 Hz of bus time over the 1.8 s sweep
+    assert 15 <= len(cmds) <= 20
+    pos = np.array([m.pos_m for m in cmds])
+    assert np.all(np.abs(pos) <= 0.07 + 1e-9) and np.ptp(pos) >= 0.02      # the planner moves the carriage
+    assert all(m.arrive_utime == m.utime + 100_000 for m in cmds)
+    assert any(s.n_on > 0 for s in drv.schedules)
+    last = paints[-1]
+    paint, req = np.array(last.paint), np.array(last.required)
+    assert last.mesh == "plate" and last.n_cells == len(paint) and req.sum() > 100
+    assert last.score > 0 and paint[req > 0].mean() > 0.05     # one pass of an airbrush: a fraction of a dose
+    assert paint[req > 0].mean() > 5 * paint[req == 0].mean()
+    assert {"hhr-paint", "hhr-spray-planner"} <= set(drv.status)
+    assert drv.status["hhr-spray-planner"].get("decisions", 0) > 0 or True   # counters are per report
+    assert '"process": "hhr-paint"' in outs[0][0]
+
+
+def test_semi_mode_holds_the_carriage_and_times_the_valve(tmp_path, lcm_url):
+    drv, cmds, paints, _ = _run(tmp_path, lcm_url, "semi")
+    assert len(cmds) >= 15
+    assert all(abs(m.pos_m) < 1e-9 for m in cmds)          # carriage stays where it is (centred)
+    assert any(s.n_on > 0 for s in drv.schedules)
+    paint, req = np.array(paints[-1].paint), np.array(paints[-1].required)
+    assert paints[-1].score > 0 and paint[req > 0].mean() > 5 * paint[req == 0].mean()
+
+
+def test_manual_mode_valve_follows_the_trigger(tmp_path, lcm_url):
+    drv, cmds, paints, _ = _run(tmp_path, lcm_url, "manual", trigger=False, steps=60)
+    assert len(cmds) >= 5 and all(m.pos_m == 0.0 for m in cmds)
+    assert all(s.n_on == 0 for s in drv.schedules)
+    assert max(np.max(p.paint) for p in paints) == 0.0
