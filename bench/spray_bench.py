@@ -11,6 +11,7 @@ first-segment simulation (+ face selection), for greedy its path generation.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import sys
 import time
@@ -32,9 +33,25 @@ def median_time(fn, repeats):
     return float(np.median(ts)) * 1e3, out
 
 
-def methods(n_scen: int, repeats: int, quick: bool):
-    cfg = P.PlannerConfig()     # the bench's settings are the defaults (see config/spray.toml)
-    noz = Nozzle()
+def configs(overrides):
+    """PlannerConfig and Nozzle with ``planner.key=value`` / ``nozzle.key=value`` overrides."""
+    from hhr.config import parse_override
+    cfg, noz = P.PlannerConfig(), Nozzle()   # the bench's settings are the defaults (= config/spray.toml)
+    for ov in overrides:
+        (section, key), value = parse_override(ov)
+        if section == "planner":
+            cfg = dataclasses.replace(cfg, **{key: value})
+        elif section == "nozzle":
+            noz = dataclasses.replace(noz, **{key: value})
+        else:
+            raise SystemExit(f"spray_bench: --set {ov}: only planner.* and nozzle.* keys")
+    cfg.validate()
+    noz.validate()
+    return cfg, noz
+
+
+def methods(n_scen: int, repeats: int, quick: bool, overrides=()):
+    cfg, noz = configs(overrides)
     base = S.plate()
     caster = EmbreeCaster(base)
     ks = sorted(set(np.linspace(0, 31, n_scen).round().astype(int).tolist()))
@@ -93,12 +110,14 @@ def main():
     ap.add_argument("--quick", action="store_true", help="a subset of the scenarios, under a minute")
     ap.add_argument("--raycast", action="store_true", help="compare the ray casters instead")
     ap.add_argument("--scenarios", type=int, default=None, help="number of scenarios (default 32, quick 6)")
+    ap.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
+                    help="planner.* or nozzle.* override, e.g. --set planner.edge_score=need")
     a = ap.parse_args()
     if a.raycast:
         raycast(a.quick)
         return 0
     n = a.scenarios or (6 if a.quick else 32)
-    methods(n, 5 if a.quick else 9, a.quick)
+    methods(n, 5 if a.quick else 9, a.quick, a.overrides)
     return 0
 
 

@@ -89,7 +89,8 @@ class Driver:
 
 def _run(tmp_path, lcm_url, mode, trigger=True, steps=180):
     cfg = _config(tmp_path, mode)
-    procs = [subprocess.Popen([program("hhr-paint"), "--config", str(cfg), "--summary"], stdout=subprocess.PIPE,
+    procs = [subprocess.Popen([program("hhr-paint"), "--config", str(cfg), "--summary",
+                               "--image", str(tmp_path / "paint.png")], stdout=subprocess.PIPE,
                               stderr=subprocess.PIPE, text=True),
              subprocess.Popen([program("hhr-spray-planner"), "--config", str(cfg)], stdout=subprocess.PIPE,
                               stderr=subprocess.PIPE, text=True)]
@@ -141,6 +142,8 @@ def test_auto_mode_moves_the_carriage_and_paints_the_pattern(tmp_path, lcm_url):
     assert {"hhr-paint", "hhr-spray-planner"} <= set(drv.status)
     assert drv.status["hhr-spray-planner"].get("decisions", 0) > 0 or True   # counters are per report
     assert '"process": "hhr-paint"' in outs[0][0]
+    png = tmp_path / "paint.png"     # the result in the ch. 7.2.1 colours
+    assert png.read_bytes()[:4] == b"\x89PNG"
 
 
 def test_semi_mode_holds_the_carriage_and_times_the_valve(tmp_path, lcm_url):
