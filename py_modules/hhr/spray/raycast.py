@@ -47,6 +47,17 @@ class EmbreeCaster:
         return face, dist
 
 
+    def blocked(self, origins: np.ndarray, dirs: np.ndarray, max_dist: np.ndarray) -> np.ndarray:
+        """(N,) bool: does any face lie on the ray within max_dist (|dir| units)?"""
+        o = np.ascontiguousarray(np.asarray(origins, float) - self.origin, dtype=np.float32)
+        d = np.ascontiguousarray(dirs, dtype=np.float32)
+        if len(o) == 0:
+            return np.zeros(0, bool)
+        dist = np.ascontiguousarray(np.broadcast_to(max_dist, (len(o),)), dtype=np.float32)
+        prim = self.scene.run(o, d, dists=dist)
+        return np.asarray(prim) >= 0
+
+
 def cgal_program() -> str:
     here = Path(__file__).resolve().parents[3] / "build" / "bin" / "hhr-raycast-cgal"
     if here.exists():

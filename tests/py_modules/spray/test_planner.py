@@ -187,3 +187,27 @@ def test_config_rejects_bad_values():
         P.PlannerConfig(divisions=4).validate()
     with pytest.raises(ValueError, match="edge_score"):
         P.PlannerConfig(edge_score="x").validate()
+
+
+def test_occluded_faces_are_not_painted_or_counted():
+    # a plate with a smaller plate 3 cm in front of it: the back plate's middle is hidden
+    back = S.plate()
+    front = M_plane(0.06).transformed(np.eye(3), [S.STANDOFF_M - 0.03, 0, 0])
+    v = np.vstack([back.vertices, front.vertices])
+    f = np.vstack([back.faces, front.faces + len(back.vertices)])
+    req = np.concatenate([np.ones(back.n_cells), np.zeros(front.n_cells)])
+    t = Target("two", v, f, req)
+    caster = EmbreeCaster(t)
+    snap = P.Snapshot(np.zeros(3), np.eye(3), np.array([0, 0, 0.15]))
+    scene = P.prepare(t, snap, P.PlannerConfig(), NOZ, caster)
+    on_back = scene.idx < back.n_cells
+    y, z = scene.centroids[:, 1], scene.centroids[:, 2]
+    hidden = on_back & (np.abs(y) < 0.028) & (np.abs(z) < 0.028)
+    shown = on_back & ((np.abs(y) > 0.032) | (np.abs(z) > 0.032))
+    assert hidden.sum() > 20 and not scene.visible[hidden].any()
+    assert scene.visible[shown].all() and scene.visible[~on_back].all()
+
+
+def M_plane(size):
+    from hhr.spray.mesh import plane_target
+    return plane_target(size, 0.004)
