@@ -47,7 +47,7 @@ class PlannerConfig:
     speed_change: int = 2           # max change of level at a node (>= divisions-1: unconstrained)
     edge_samples: int = 32          # samples of the map along an edge (eq. 6.5; thesis: 32)
     map_dt_s: float = 0.01          # time resolution of the rendered density map
-    map_ds_m: float = 0.0025        # gantry resolution of the rendered density map
+    map_ds_m: float = 0.005         # gantry resolution of the rendered map (spray footprint σ·c ≈ 8 mm; 2.5 mm ranks the same)
     fine_steps: int = 10            # dense simulation steps per layer (Algorithm 5)
     punish: float = 1.0             # eq. 6.6 punish factor P for overdosing paint
     edge_score: str = "paint"       # "need": eq. 6.4 as the thesis (w = d(g,t)); "paint": expected useful paint (README)
@@ -168,11 +168,11 @@ class DensityMap:
     H: np.ndarray
     vy: float
     c_ref: float    # paint-weighted standoff distance, m (eq. 6.3's unit-distance conversion)
-    U: np.ndarray | None = None   # fraction of the spray that lands on cells still needing paint
+    U: list | None = None   # per speed level: fraction of the spray that would land usefully
 
-    def __call__(self, g, t, field: str = "H"):
-        """Bilinear sample of d(g,t) (or of ``field`` "U") at gantry g (m) and time t (s), broadcast."""
-        return self.sample(g, t, self.H if field == "H" else self.U)
+    def __call__(self, g, t):
+        """Bilinear sample of d(g,t) at gantry g (m) and time t (s), broadcast."""
+        return self.sample(g, t, self.H)
 
     def sample(self, g, t, *fields):
         """Bilinear samples of each field at (g, t); one index computation for all of them."""
@@ -211,7 +211,8 @@ def density_map(scene: Scene, paint: np.ndarray, snap: Snapshot, cfg: PlannerCon
     live = (W != 0)
     if not live.any():
         z = np.zeros((len(s), len(t)))
-        return DensityMap(s0, cfg.map_ds_m, t, z, v[1], float(np.median(scene.c)) if len(scene.c) else 0.1, z)
+        return DensityMap(s0, cfg.map_ds_m, t, z, v[1], float(np.median(scene.c)) if len(scene.c) else 0.1,
+                          [z] * cfg.divisions)
     c = scene.c[live]
     # float32 throughout: 4x faster exp and half the product's cost; the map needs ~1e-6 relative
     f32 = np.float32
@@ -221,18 +222,35 @@ def density_map(scene: Scene, paint: np.ndarray, snap: Snapshot, cfg: PlannerCon
     # beyond 7.7 sigma the kernel is exactly 0: float32 denormals would make the product 10x slower
     Gs = np.where(xs < 30, np.exp(-np.minimum(xs, 30)), f32(0))
     Gt = np.where(xt < 30, np.exp(-np.minimum(xt, 30)), f32(0))
-    # both fields in one product: d(g,t), and the spray fraction on needy cells
-    # (Σ N N A cosφ / c² over cells with need > 0: the same sum without ρ² and need)
+    # all fields in one product: d(g,t) and, for edge_score "paint", per speed level m
+    # the fraction of the spray that lands usefully, U_m = Σ N N A cosφ / c² · min(1, need / dose_m)
+    # over cells with need > 0, where dose_m = flow / (c n_m √(2π) σ) is what one pass at
+    # level m's surface speed n_m leaves on its centre line (eq. 6.3 per cell)
     norm = 1.0 / (2 * np.pi * sig**2)
-    Wu = np.where(needy[live], scene.areas[live] * scene.cosphi[live] / c**2, 0.0)
-    rhs = np.empty((len(c), 2 * len(t)), f32)
-    rhs[:, : len(t)] = Gt * (W[live] * norm).astype(f32)[:, None]
-    rhs[:, len(t):] = Gt * (Wu * norm).astype(f32)[:, None]
+    cols = [W[live] * norm]
+    if cfg.edge_score == "paint":
+        n = surface_speeds(snap, cfg)
+        base = np.where(needy[live], scene.areas[live] * scene.cosphi[live] / c**2, 0.0) * norm
+        for nm in n:
+            dose = nozzle.flow / (c * max(nm, 1e-4) * SQRT2PI * sig)
+            cols.append(base * np.clip(need[live] / dose, 0.0, 1.0))
+    T_ = len(t)
+    rhs = np.empty((len(c), len(cols) * T_), f32)
+    for i, w in enumerate(cols):
+        rhs[:, i * T_:(i + 1) * T_] = Gt * w.astype(f32)[:, None]
     HU = (Gs @ rhs).astype(np.float64)
-    H, U = HU[:, : len(t)], HU[:, len(t):]
+    H = HU[:, :T_]
+    U = [HU[:, (i + 1) * T_:(i + 2) * T_] for i in range(len(cols) - 1)]
     pos = np.maximum(W[live], 0)
     c_ref = float((pos * c).sum() / pos.sum()) if pos.sum() > 0 else float(np.median(c))
     return DensityMap(s0, cfg.map_ds_m, t, H, v[1], c_ref, U)
+
+
+def surface_speeds(snap: Snapshot, cfg: PlannerConfig) -> np.ndarray:
+    """Eq. 6.2: the nozzle's speed over the surface at each speed level (m/s)."""
+    v = snap.R.T @ snap.vel
+    gdot = cfg.level_speeds() * cfg.gantry_quanta_m / cfg.step_s
+    return np.hypot(v[1] + gdot, v[2])
 
 
 def density_map_rays(target: Target, paint_full: np.ndarray, caster, snap: Snapshot, g: np.ndarray,
@@ -260,33 +278,28 @@ def edge_weights(dmap: DensityMap, snap: Snapshot, cfg: PlannerConfig, nozzle: N
     J, D, K, S = cfg.n_positions, cfg.divisions, cfg.horizon_steps, cfg.edge_samples
     gpos = cfg.positions()
     speeds = cfg.level_speeds()
-    v = snap.R.T @ snap.vel
     fr = (np.arange(S) + 0.5) / S
     j = np.arange(J)[:, None, None]
     jend = j + speeds[None, :, None]
     valid = (jend >= 0) & (jend < J)
     jend_c = np.clip(jend, 0, J - 1)
     g = gpos[j] + (gpos[jend_c] - gpos[j]) * fr[None, None, :]              # (J, D, S)
-    gdot = speeds * cfg.gantry_quanta_m / cfg.step_s                         # (D,)
-    n = np.hypot(v[1] + gdot, v[2])                                          # eq. 6.2, nozzle speed over the surface
+    n = surface_speeds(snap, cfg)                                            # eq. 6.2, (D,)
     # eq. 6.3 with units made explicit: a pass at speed n leaves flow / (c n √(2π) σ) on its centre
     # line; times c² to compare with d(g,t) (paint at unit distance): f = flow c / (√(2π) σ n)
     f = nozzle.flow * dmap.c_ref / (SQRT2PI * nozzle.sigma_rad * np.maximum(n, 1e-4))
     tk = (np.arange(K)[:, None] + fr[None, :]) * cfg.step_s                # (K, S)
     if cfg.edge_score == "need":
         d = dmap(g[None], tk[:, None, None, :])                              # (K, J, D, S)
+        w = np.where(f[None, None, :, None] < d, d, 0.0)                     # eq. 6.4: the need, if no overdose
     else:
-        d, u = dmap.sample(g[None], tk[:, None, None, :], dmap.H, dmap.U)
-    ok = f[None, None, :, None] < d                                          # eq. 6.4: would not overdose
-    if cfg.edge_score == "need":
-        w = np.where(ok, d, 0.0)                                             # the thesis's score: the need
-    else:
-        # the paint this sample would place usefully, as the dense simulation scores it: of
-        # the spray, the fraction U lands on cells that need paint, and of that at most
-        # d/f is needed (f > d: overdose); the rest is punished; a net loss means valve off
-        u = np.clip(u, 0.0, 1.0)
-        good = u * np.clip(d / f[None, None, :, None], 0.0, 1.0)
-        w = np.maximum(good - cfg.punish * (1 - good), 0.0) * nozzle.flow * cfg.step_s / S
+        # the paint this sample would place usefully, as the dense simulation scores it:
+        # the useful fraction U_m counts, the rest of the spray is punished, a net loss
+        # means the valve stays shut
+        w = np.empty((K, J, D, S))
+        for m in range(D):
+            u = np.clip(dmap.sample(g[None, :, m], tk[:, None, :], dmap.U[m]), 0.0, 1.0)  # (K, J, S)
+            w[:, :, m] = np.maximum(u - cfg.punish * (1 - u), 0.0) * nozzle.flow * cfg.step_s / S
     W = w.mean(axis=3)                                                       # eq. 6.5
     W[:, ~valid[:, :, 0]] = -np.inf
     return W
