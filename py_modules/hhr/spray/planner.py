@@ -46,7 +46,8 @@ class PlannerConfig:
     speed_step_quanta: int = 1      # quanta per layer between neighbouring levels (1 cm/0.1 s = 0.1 m/s)
     speed_change: int = 2           # max change of level at a node (>= divisions-1: unconstrained)
     edge_samples: int = 32          # samples of the map along an edge (eq. 6.5; thesis: 32)
-    map_dt_s: float = 0.01          # time resolution of the rendered density map
+    map_dt_s: float = 0.02          # time resolution of the rendered map, at most (also <= half the
+                                    # spray footprint's crossing time σc/v: 27 ms at 0.15 m/s, 10 cm)
     map_ds_m: float = 0.005         # gantry resolution of the rendered map (spray footprint σ·c ≈ 8 mm; 2.5 mm ranks the same)
     fine_steps: int = 10            # dense simulation steps per layer (Algorithm 5)
     punish: float = 1.0             # eq. 6.6 punish factor P for overdosing paint
@@ -201,7 +202,11 @@ def density_map(scene: Scene, paint: np.ndarray, snap: Snapshot, cfg: PlannerCon
     sig = nozzle.sigma_rad
     T = cfg.horizon_steps * cfg.step_s
     v = snap.R.T @ snap.vel
-    t = np.arange(0, T + 0.5 * cfg.map_dt_s, cfg.map_dt_s)
+    dt = cfg.map_dt_s
+    if len(scene.c) and abs(v[2]) > 1e-6:
+        dt = min(dt, max(0.005, 0.5 * sig * float(np.min(scene.c)) / abs(v[2])))
+    dt = T / max(1, int(np.ceil(T / dt - 1e-9)))          # a whole number of steps over the horizon
+    t = np.arange(0, T + 0.5 * dt, dt)
     g_hi = cfg.gantry_span_m / 2
     s0 = -g_hi + min(0.0, v[1] * T)
     s = np.arange(s0, g_hi + max(0.0, v[1] * T) + 0.5 * cfg.map_ds_m, cfg.map_ds_m)
