@@ -198,10 +198,10 @@ def torso_surface(n_z: int = 40, n_theta: int = 64) -> tuple[np.ndarray, np.ndar
     along x) with shoulders, waist and hips, closed by caps. Front faces -x."""
     z = np.linspace(0, TORSO_HEIGHT_M, n_z)
     s = z / TORSO_HEIGHT_M
-    # hips 0.16, waist 0.13 at 40 %, chest 0.17 at 75 %, rounding in to the neck line
-    a = 0.16 - 0.06 * np.exp(-((s - 0.4) / 0.15) ** 2) + 0.05 * np.exp(-((s - 0.78) / 0.12) ** 2)
-    a *= np.sqrt(np.clip(1.02 - s ** 8, 0.2, None))
-    b = 0.10 - 0.015 * np.exp(-((s - 0.4) / 0.15) ** 2) + 0.015 * np.exp(-((s - 0.7) / 0.12) ** 2)
+    # half-widths: hips 0.165, waist 0.13 at 42 %, chest 0.18 at 80 %, rounding in to the neck
+    a = 0.165 - 0.035 * np.exp(-((s - 0.42) / 0.18) ** 2) + 0.02 * np.exp(-((s - 0.8) / 0.15) ** 2)
+    a *= np.sqrt(np.clip(1.0 - s ** 16, 0.25, None))
+    b = 0.10 - 0.01 * np.exp(-((s - 0.42) / 0.18) ** 2) + 0.012 * np.exp(-((s - 0.72) / 0.12) ** 2)
     th = np.linspace(0, 2 * np.pi, n_theta, endpoint=False)
     X = -(b[:, None] * np.cos(th)[None])        # theta = 0 is the front (-x)
     Y = a[:, None] * np.sin(th)[None]

@@ -37,9 +37,9 @@ def render(target: Target, paint: np.ndarray, path: str, view_dir=(1.0, 0.0, 0.0
     from matplotlib.collections import PolyCollection
 
     d = np.asarray(view_dir, float) / np.linalg.norm(view_dir)
-    u = np.cross(np.asarray(up, float), d)
-    u = -u / np.linalg.norm(u)
-    v = np.cross(u, d) * -1
+    u = np.cross(d, np.asarray(up, float))          # the viewer's right
+    u /= np.linalg.norm(u)
+    v = np.cross(u, d)                              # the viewer's up
     facing = target.normals @ d < 0
     idx = np.nonzero(facing)[0]
     depth = target.centroids[idx] @ d
@@ -48,6 +48,7 @@ def render(target: Target, paint: np.ndarray, path: str, view_dir=(1.0, 0.0, 0.0
     xy = np.stack([tri @ u, tri @ v], axis=-1)
     cols = face_colours(paint, target.required)[idx]
     fig, ax = plt.subplots(figsize=(6, 6), dpi=110)
+    ax.set_facecolor((0.55, 0.55, 0.6))             # grey, so white (clean, off-target) cells show
     ax.add_collection(PolyCollection(xy, facecolors=cols, edgecolors=cols, linewidths=0.2))
     ax.set_xlim(xy[..., 0].min(), xy[..., 0].max())
     ax.set_ylim(xy[..., 1].min(), xy[..., 1].max())
