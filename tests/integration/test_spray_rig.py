@@ -11,7 +11,6 @@ from pathlib import Path
 
 import lcm
 import numpy as np
-import pytest
 
 from conftest import REPO, program
 from hhr import msgs
@@ -140,7 +139,7 @@ def test_auto_mode_moves_the_carriage_and_paints_the_pattern(tmp_path, lcm_url):
     assert last.score > 0 and paint[req > 0].mean() > 0.05     # one pass of an airbrush: a fraction of a dose
     assert paint[req > 0].mean() > 5 * paint[req == 0].mean()
     assert {"hhr-paint", "hhr-spray-planner"} <= set(drv.status)
-    assert drv.status["hhr-spray-planner"].get("decisions", 0) > 0 or True   # counters are per report
+    assert drv.status["hhr-spray-planner"].get("commands", 0) > 0
     assert '"process": "hhr-paint"' in outs[0][0]
     png = tmp_path / "paint.png"     # the result in the ch. 7.2.1 colours
     assert png.read_bytes()[:4] == b"\x89PNG"

@@ -306,6 +306,8 @@ def edge_weights(dmap: DensityMap, snap: Snapshot, cfg: PlannerConfig, nozzle: N
             u = np.clip(dmap.sample(g[None, :, m], tk[:, None, :], dmap.U[m]), 0.0, 1.0)  # (K, J, S)
             w[:, :, m] = np.maximum(u - cfg.punish * (1 - u), 0.0) * nozzle.flow * cfg.step_s / S
     W = w.mean(axis=3)                                                       # eq. 6.5
+    # ties (nothing to paint) go to standing still, not to drifting to one end of the stroke
+    W -= 1e-15 * np.abs(speeds)[None, None, :]
     W[:, ~valid[:, :, 0]] = -np.inf
     return W
 

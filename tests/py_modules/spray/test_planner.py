@@ -211,3 +211,11 @@ def test_occluded_faces_are_not_painted_or_counted():
 def M_plane(size):
     from hhr.spray.mesh import plane_target
     return plane_target(size, 0.004)
+
+
+def test_nothing_to_paint_keeps_the_carriage_still(plate, caster):
+    cfg = P.PlannerConfig()
+    t = Target("clean", plate.vertices, plate.faces, np.zeros(plate.n_cells))
+    snap = P.Snapshot(np.zeros(3), np.eye(3), np.array([0, 0, 0.15]), g0=0.02)
+    d = P.decide(t, np.zeros(t.n_cells), snap, cfg, NOZ, caster)
+    assert np.all(d.positions_m == pytest.approx(0.02)) and not d.valve_on.any()
