@@ -1,6 +1,6 @@
 """hhr-paint and hhr-spray-planner over the real LCM bus, with a small Python
 driver standing in for the robot and the simulator: it publishes the body pose
-(TRUTH_ROBOT, STATE_ROBOT), the carriage (JOINT_STATE), the valve (VALVE_STATE)
+(TRUTH_ROBOT, STATE_ROBOT), the carriage (JOINT_STATE), the valve (TRUTH_VALVE)
 and the trigger, and executes GANTRY_CMD and VALVE_SCHEDULE as the robot would.
 The hand sweeps the robot sideways past a plate 10 cm from the nozzle."""
 import math
@@ -74,15 +74,16 @@ class Driver:
         v = float(np.clip((self.g_cmd - self.g) / left, -0.3, 0.3))
         self.g = float(np.clip(self.g + v * DT * 1e-6, -0.075, 0.075))
         st = msgs.state_t()
-        st.utime, st.pos, st.vel, st.quat = now, (0.25, body_y, 1.0), (0.0, -SWEEP_MPS, 0.0), Q_BODY
+        st.utime, st.pos, st.vel, st.quat = now, (0.30, body_y, 1.0), (0.0, -SWEEP_MPS, 0.0), Q_BODY
         st.status = msgs.state_t.STATUS_OK
         js = msgs.joint_state_t()
         js.utime, js.n, js.angle, js.vel = now, 1, [self.g], [v]
         vs = valve_state_t()
         vs.utime, vs.open = now, self.valve(now)
+        vs.n_pending = sum(1 for t, _ in self.valve_events if t > now)
         tr = msgs.trigger_t()
         tr.utime, tr.pressed = now, trigger
-        for ch, m in (("TRIGGER", tr), ("JOINT_STATE", js), ("VALVE_STATE", vs), ("TRUTH_ROBOT", st), ("STATE_ROBOT", st)):
+        for ch, m in (("TRIGGER", tr), ("JOINT_STATE", js), ("TRUTH_VALVE", vs), ("TRUTH_ROBOT", st), ("STATE_ROBOT", st)):
             self.lc.publish(ch, m.encode())
 
 
@@ -109,8 +110,9 @@ def _run(tmp_path, lcm_url, mode, trigger=True, steps=180):
             now = T0 + k * DT
             drv.publish(now, 0.12 - SWEEP_MPS * k * DT * 1e-6, trigger)
             time.sleep(DT * 1e-6)
-        end = time.monotonic() + 3       # let the last messages arrive (and RIG_STATUS)
-        while time.monotonic() < end and len(drv.status) < 2:
+        # let the answers to the last poses arrive (at least 1 s), and both RIG_STATUS reports
+        settle, end = time.monotonic() + 1.0, time.monotonic() + 5.0
+        while time.monotonic() < settle or (time.monotonic() < end and len(drv.status) < 2):
             drv.publish(now, -0.6, False)
             now += DT
             time.sleep(0.02)

@@ -28,7 +28,7 @@ class RobotConfig:
     name: str = "single_axis_spray"
     nozzle_axis_body: list[float] = dataclasses.field(default_factory=lambda: [1.0, 0.0, 0.0])
     gantry_axis_body: list[float] = dataclasses.field(default_factory=lambda: [0.0, 1.0, 0.0])
-    gantry_origin_body_m: list[float] = dataclasses.field(default_factory=lambda: [0.15, 0.0, 0.0])
+    gantry_origin_body_m: list[float] = dataclasses.field(default_factory=lambda: [0.10, 0.0, 0.0])
     stroke_m: float = 0.15
     joint_index: int = 0
     max_speed_mps: float = 0.3
@@ -76,7 +76,7 @@ class Channels:
     pose: str = "STATE_ROBOT"           # planner: estimated body pose (hhr.state_t)
     truth_pose: str = "TRUTH_ROBOT"     # paint model: true body pose (hhr.state_t)
     joint_state: str = "JOINT_STATE"    # carriage position, angle[joint_index] in m (hhr.joint_state_t)
-    valve_state: str = "VALVE_STATE"    # the valve as driven (hhr.valve_state_t)
+    valve_state: str = "TRUTH_VALVE"    # paint model: the valve as it is (hhr.valve_state_t; VALVE_STATE on hardware)
     valve_schedule: str = "VALVE_SCHEDULE"
     gantry_cmd: str = "GANTRY_CMD"
     trigger: str = "TRIGGER"
@@ -89,7 +89,7 @@ class PaintConfig:
     rays_per_step: int = 2048     # rays per paint step: 400k rays/s at 200 Hz, ~6% of one core with Embree
     step_s: float = 0.005         # paint integration step, s of bus time (the nozzle moves ~1 mm)
     publish_hz: float = 10.0      # PAINT_STATE rate (<= 10 Hz by contract)
-    valve_source: str = "state"   # "state": follow VALVE_STATE; "schedule": execute VALVE_SCHEDULE itself
+    valve_source: str = "state"   # "state": follow channels.valve_state; "schedule": execute VALVE_SCHEDULE itself
     max_gap_s: float = 0.25       # a longer gap between poses is not painted across (counted)
     seed: int = 0
 

@@ -1,7 +1,7 @@
 """hhr-paint: the paint model as a process.
 
 Follows the true nozzle pose (TRUTH_ROBOT body pose + JOINT_STATE carriage) and
-the valve (VALVE_STATE, or VALVE_SCHEDULE executed here with
+the valve (TRUTH_VALVE from hhr-sim or VALVE_STATE from a robot, or VALVE_SCHEDULE executed here with
 ``paint.valve_source = "schedule"``), casts spray rays into the target with
 Embree every ``paint.step_s`` of bus time while the valve is open, and
 publishes PAINT_STATE (<= 10 Hz) and RIG_STATUS (1 Hz). "Now" is the pose

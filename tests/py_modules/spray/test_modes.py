@@ -27,7 +27,7 @@ def _sweep(core, n=12, trigger=True, y0=0.05):
     for k in range(n):
         now = 1_000_000 + k * 100_000
         core.on_joint(now, 0.0, 0.0)
-        out = core.on_pose(now, (0.25, y0 - 0.015 * k, 1.0), Q, (0.0, -0.15, 0.0))
+        out = core.on_pose(now, (0.30, y0 - 0.015 * k, 1.0), Q, (0.0, -0.15, 0.0))
         outs.append((now, out))
     return outs
 
@@ -73,7 +73,7 @@ def test_bad_state_status_holds_safe_output(target):
     core = _core(target, "auto")
     core.on_trigger(True)
     core.on_joint(1_000_000, 0.02, 0.0)
-    g, _, on, off = core.on_pose(1_000_000, (0.25, 0.0, 1.0), Q, (0, -0.15, 0), status_ok=False)
+    g, _, on, off = core.on_pose(1_000_000, (0.30, 0.0, 1.0), Q, (0, -0.15, 0), status_ok=False)
     assert g == 0.02 and on == [] and off == [1_000_000]
 
 
@@ -99,13 +99,13 @@ def test_paint_model_paints_only_while_valve_open_and_conserves(target):
     dut.valve.add(0, 0.0)
     dut.valve.add(500_000, 1.0)
     for k in range(11):
-        dut.on_pose(k * 100_000, (0.25, 0.05 - 0.015 * k, 1.0), Q)
+        dut.on_pose(k * 100_000, (0.30, 0.05 - 0.015 * k, 1.0), Q)
     # open for 0.5 s of the 1 s: half the flow's worth emitted, all of it landed or missed
     assert dut.emitted == pytest.approx(0.5 * cfg.nozzle.flow, rel=1e-9)
     assert (dut.paint * target.areas).sum() + dut.missed == pytest.approx(dut.emitted, rel=1e-9)
     painted_y = target.centroids[dut.paint > 0, 1]
     assert painted_y.max() < 0.05 - 0.015 * 5 + 0.05     # nothing where the nozzle was before opening (6σ tail)
-    dut.on_pose(5_000_000, (0.25, 0.0, 1.0), Q)            # a 4 s gap is not painted across
+    dut.on_pose(5_000_000, (0.30, 0.0, 1.0), Q)            # a 4 s gap is not painted across
     assert dut.gaps == 1
 
 
