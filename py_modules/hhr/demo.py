@@ -6,6 +6,9 @@ what it did from the rig's own log.
   line is drawn; prints finish time vs the lower bound, the pen tip's accuracy,
   the time at the workspace limit and the ESKF's error, and writes
   ``drawing.png`` and ``report.json`` to the run folder.
+* ``spray``: the single-axis spray robot on a plate, once per assistance mode
+  (manual, semi, auto); prints coverage, MSE per cell inside the target's
+  bounding box and over-spray, and writes the ch. 7.2.1 images.
 * ``sim-world``: the foundation's smoke rig, 20 s of sim time.
 """
 from __future__ import annotations
@@ -29,14 +32,80 @@ class DemoRig:
 
 
 RIGS = {
+    "spray": DemoRig("procman/spray-sim.procman", "start", "sim", 20.0, 1.0, "modes"),
     "drawing": DemoRig("procman/drawing-sim.procman", "start", "planner", 600.0, 2.0, "lines"),
     "sim-world": DemoRig("procman/sim-world.procman", "start", "sim", 20.0, 2.0, "sim"),
 }
 DRAWING_CONFIG = "config/drawing.toml"
 
 
+SPRAY_MODES = ("manual", "semi", "auto")
+SPRAY_SECONDS = 20.0
+SPRAY_PASS_S = 0.5 / 0.15          # config/sim/spray.toml: a 0.5 m sweep at 0.15 m/s
+
+
+def manual_trigger(seconds: float) -> str:
+    """The manual user's trigger: held while the nozzle passes over the plate
+    (|y| < 0.15 m of a +-0.25 m sweep), as a hhr-sim --set value."""
+    spans, k = [], 0
+    while k * SPRAY_PASS_S < seconds:
+        t = k * SPRAY_PASS_S
+        spans.append(f"[{t + 0.1 / 0.15:.3f},{t + 0.4 / 0.15:.3f}]")
+        k += 1
+    return "[" + ",".join(spans) + "]"
+
+
+def run_spray_demo(sim_seconds: float | None = None, speed: float | None = None, out=sys.stderr) -> int:
+    import json
+    import shutil
+
+    from hhr.rig import Runner, load, new_run_dir
+    sim_seconds = sim_seconds or SPRAY_SECONDS
+    speed = speed if speed is not None else 1.0
+    config = load(REPO_ROOT / "procman/spray-sim.procman")
+    top = new_run_dir("spray")
+    print(f"demo: spray: the simulated person sweeps the single-axis robot past a plate for "
+          f"{sim_seconds:g} s in each mode (x{speed:g}); run folder {top}", file=out)
+    results, rc = {}, 0
+    for mode in SPRAY_MODES:
+        run_dir = top / mode
+        run_dir.mkdir()
+        env = dict(os.environ, HHR_SIM_DURATION=str(sim_seconds), HHR_SIM_SPEED=str(speed),
+                   HHR_PLANNER_ARGS=f"--mode {mode}")
+        if mode == "manual":
+            env["HHR_SIM_ARGS"] = f"--set robot.trigger={manual_trigger(sim_seconds)}"
+        lines: list[str] = []
+        t0 = time.monotonic()
+        print(f"  {mode:<6} running ...", end="", file=out, flush=True)
+        r = Runner(config, run_dir, env=env, echo=lines.append, rig="spray-sim").run(
+            script="start", until_exit="sim", tick_s=0.05)
+        summary = None
+        for line in (run_dir / "paint.stdout").read_text().splitlines() if (run_dir / "paint.stdout").exists() else []:
+            if line.startswith("{"):
+                summary = json.loads(line)
+        print(f" {time.monotonic() - t0:.0f} s", file=out)
+        if r != 0 or summary is None:
+            print(f"  {mode}: the rig failed; see {run_dir}/*.stderr", file=out)
+            rc = 1
+            continue
+        results[mode] = summary
+        if (run_dir / "paint.png").exists():
+            shutil.copy(run_dir / "paint.png", top / f"{mode}.png")
+    print(f"\n{'mode':<8} {'coverage':>9} {'MSE/cell':>9} {'over-spray':>11} {'paint emitted':>14}", file=out)
+    for mode, s in results.items():
+        print(f"{mode:<8} {100 * s['coverage']:>8.1f}% {s['mse']:>9.4f} {100 * s['overspray']:>10.1f}% "
+              f"{s['emitted']:>14.5f}", file=out)
+    print(f"\nimages (blue: needs paint, green: done, red: overdosed; white->red outside the target): "
+          f"{', '.join(str(top / f'{m}.png') for m in results)}", file=out)
+    (top / "report.json").write_text(json.dumps(results, indent=1))
+    return rc
+
+
 def run_demo(rig: str, sim_seconds: float | None = None, speed: float | None = None, out=sys.stderr) -> int:
     from tqdm import tqdm
+
+    if rig == "spray":
+        return run_spray_demo(sim_seconds, speed, out)
 
     from hhr import msgs
     from hhr.bus import Bus

@@ -1,0 +1,51 @@
+"""The spray rig end to end over the real bus, from its procman config: the
+simulated person sweeps the single-axis robot past the plate, hhr-eskf
+estimates its pose, the planner (auto mode) moves the carriage and times the
+valve, the simulator's gantry and valve follow, and hhr-paint scores paint
+landing on the target."""
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+
+import lcm
+import numpy as np
+
+from hhr import msgs
+
+
+def test_spray_rig_auto_mode_paints_the_target(lcm_url, tmp_path, repo):
+    env = dict(os.environ, LCM_DEFAULT_URL=lcm_url, HHR_LOG_ROOT=str(tmp_path),
+               HHR_SIM_SPEED="1", HHR_SIM_DURATION="6", HHR_PLANNER_ARGS="--mode auto")
+    p = subprocess.run([sys.executable, "-m", "hhr.cli", "rig", "run", "procman/spray-sim.procman",
+                        "--script", "start", "--until-exit", "sim", "--no-status"],
+                       cwd=repo, env=env, capture_output=True, text=True, timeout=180)
+    assert p.returncode == 0, p.stderr
+    (run_dir,) = [d for d in tmp_path.iterdir() if d.name.startswith("spray-sim-")]
+    summary = json.loads((run_dir / "paint.stdout").read_text().strip().splitlines()[-1])
+    assert summary["emitted"] > 0            # two passes: paint landed, the target is not yet covered
+    assert (run_dir / "paint.png").stat().st_size > 10_000
+    gantry, sched, joints, valve_open, paint = [], [], [], [], []
+    for ev in lcm.EventLog(str(run_dir / "bus.lcmlog")):
+        if ev.channel == "GANTRY_CMD":
+            gantry.append(msgs.gantry_cmd_t.decode(ev.data))
+        elif ev.channel == "VALVE_SCHEDULE":
+            sched.append(msgs.valve_schedule_t.decode(ev.data))
+        elif ev.channel == "JOINT_STATE":
+            joints.append(msgs.joint_state_t.decode(ev.data).angle[0])
+        elif ev.channel == "TRUTH_VALVE":
+            valve_open.append(msgs.valve_state_t.decode(ev.data).open)
+        elif ev.channel == "PAINT_STATE":
+            paint.append(msgs.paint_state_t.decode(ev.data))
+    span_s = (gantry[-1].utime - gantry[0].utime) * 1e-6
+    assert (len(gantry) - 1) / span_s == __import__("pytest").approx(10, rel=0.1)   # 10 Hz of bus time
+    assert all(abs(g.pos_m) <= 0.075 for g in gantry)
+    assert np.ptp(joints) > 0.01            # the carriage moved (the planner used the gantry)
+    assert any(valve_open) and not all(valve_open)
+    assert len(sched) >= 0.9 * len(gantry)
+    assert paint and paint[-1].n_cells == summary["cells"]
+    req = np.asarray(paint[-1].required) > 0.5
+    on_target = np.asarray(paint[-1].paint)[req]
+    assert on_target.mean() > 0.02 and (on_target > 0.1).mean() > 0.05   # paint on the pattern
