@@ -164,27 +164,37 @@ def rel_orientation_error(t, pos, quat, tool_axis_body, window_s: float = 0.0, m
     return float(np.mean(np.abs(np.arcsin(np.clip(c, -1.0, 1.0)))))
 
 
+def pass_window(u) -> tuple[int, int]:
+    """The pass along the line from its parameter u (0 at S, 1 at E) per sample:
+    it ends at the first sample reaching u >= 1 (or at the largest u, if the
+    person stopped short) and starts after the last sample before that with
+    u <= 0 (where the person left the start plane). Returns (first, last) index."""
+    u = np.asarray(u, dtype=float)
+    if u.ndim != 1 or len(u) == 0:
+        raise ValueError("u: expected a non-empty (N,) array")
+    reached = np.flatnonzero(u >= 1.0)
+    k1 = int(reached[0]) if len(reached) else int(np.argmax(u))
+    before = np.flatnonzero(u[:k1 + 1] <= 0.0)
+    k0 = int(before[-1]) if len(before) else 0
+    return k0, k1
+
+
 def compliance_metrics(t, pos, quat, line_from, line_to, speed_mps, tool_axis_world,
                        tool_axis_body=(1.0, 0.0, 0.0), window_s: float = 0.1, min_speed_mps: float = 0.05,
                        clip_to_line: bool = True) -> dict:
     """Every ch. 5 metric of one trial, in the units of table 5.1.
 
-    With ``clip_to_line`` only the samples that project onto the segment S..E
-    count (the part of the sweep alongside the target line: the detailed
-    visualisation showed where to press and release the trigger).
+    With ``clip_to_line`` only the pass from the start to the end of the line
+    counts (see ``pass_window``): the detailed visualisation showed where to
+    press and release the trigger, and the hold before and after is no sweep.
     """
     p, q = _points(pos), np.asarray(quat, dtype=float)
     t = _times(t, len(p))
     if clip_to_line:
-        u = line_parameter(p, line_from, line_to)
-        keep = (u >= 0) & (u <= 1)
-        if keep.sum() < 3:
-            raise ValueError("fewer than 3 samples alongside the target line")
-        # the longest run inside (a person who comes back does not join two passes)
-        idx = np.flatnonzero(keep)
-        runs = np.split(idx, np.flatnonzero(np.diff(idx) > 1) + 1)
-        run = max(runs, key=len)
-        t, p, q = t[run], p[run], q[run]
+        k0, k1 = pass_window(line_parameter(p, line_from, line_to))
+        if k1 - k0 + 1 < 3:
+            raise ValueError("fewer than 3 samples in the pass along the target line")
+        t, p, q = t[k0:k1 + 1], p[k0:k1 + 1], q[k0:k1 + 1]
     return {
         "abs_position_mm": 1000 * abs_position_error(p, line_from, line_to),
         "rel_position_mm": 1000 * rel_position_error(p),

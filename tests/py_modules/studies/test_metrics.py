@@ -121,3 +121,9 @@ def test_finish_time_and_preferences():
     with pytest.raises(ValueError):
         m.preference_counts(["d"], ["a"])
     assert m.rating_summary([4, 5, 5, 5]) == pytest.approx((4.75, 0.5))
+
+
+def test_pass_window():
+    u = np.array([-0.1, 0.05, -0.02, 0.1, 0.5, 0.9, 1.01, 1.2, 0.98])
+    assert m.pass_window(u) == (2, 6)
+    assert m.pass_window(np.array([0.1, 0.5, 0.8, 0.7])) == (0, 2)   # stopped short of the end
