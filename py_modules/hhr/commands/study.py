@@ -1,0 +1,156 @@
+"""``hhr study list|plan|run|report|sim``: user studies on the rigs, analysed from the logs."""
+from __future__ import annotations
+
+import sys
+
+
+def register(sub):
+    p = sub.add_parser("study", help="run user studies on a rig and analyse them from the logs",
+                       description="A study is a TOML file under config/studies/ (or a path). Data goes to "
+                       "$HHR_STUDY_ROOT or logs/studies/<study>/p<NN>/.")
+    ss = p.add_subparsers(dest="study_command", metavar="SUBCOMMAND")
+
+    def common(sp, participants=True):
+        sp.add_argument("study", help="study id (config/studies/<id>.toml) or path to a study file")
+        sp.add_argument("--root", help="folder holding the studies' data (default $HHR_STUDY_ROOT or logs/studies)")
+        sp.add_argument("--tasks", help="only these tasks, comma-separated (e.g. a short pilot)")
+        if participants:
+            sp.add_argument("--participants", type=int, help="number of participants (default: the study file's)")
+
+    ls = ss.add_parser("list", help="the studies in config/studies")
+    ls.set_defaults(func=cmd_list)
+
+    pl = ss.add_parser("plan", help="show the counterbalancing orders and a participant's trials")
+    common(pl)
+    pl.add_argument("--participant", type=int, help="show this participant's trials")
+    pl.set_defaults(func=cmd_plan)
+
+    run = ss.add_parser("run", help="run one participant's trials on the rig",
+                        description="Steps through the participant's trials: starts the rig for each, "
+                        "publishes TRIAL events, stops it, asks the questionnaires. Ctrl-C aborts the "
+                        "running trial; --resume continues a stopped or crashed session.")
+    common(run)
+    run.add_argument("--participant", type=int, required=True, help="participant index, from 0")
+    run.add_argument("--resume", action="store_true", help="continue a stored session")
+    src = run.add_mutually_exclusive_group()
+    src.add_argument("--answers", metavar="JSON", help='questionnaire answers from a file: {"tlx": {"<trial>": '
+                     '{"ratings": {...}, "comparisons": {...}}}, "survey": {...}}')
+    src.add_argument("--simulate", action="store_true",
+                     help="a simulated participant (hand error and answers from the user model)")
+    run.add_argument("--speed", type=float, help="simulator speed (HHR_SIM_SPEED; 0 = unpaced)")
+    run.add_argument("--lcm-url", help="LCM URL (default $LCM_DEFAULT_URL)")
+    run.set_defaults(func=cmd_run)
+
+    rep = ss.add_parser("report", help="analyse the stored logs and answers into an HTML report")
+    common(rep)
+    rep.add_argument("--out", help="report folder (default <root>/<study>/report)")
+    rep.add_argument("--no-progress", action="store_true", help="no progress bar")
+    rep.set_defaults(func=cmd_report)
+
+    sim = ss.add_parser("sim", help="run the whole study with simulated participants, then the report")
+    common(sim)
+    sim.add_argument("--speed", type=float, default=0.0, help="simulator speed (default 0: unpaced)")
+    sim.add_argument("--resume", action="store_true", help="continue participants already stored")
+    sim.add_argument("--no-report", action="store_true")
+    sim.add_argument("--lcm-url", help="LCM URL (default $LCM_DEFAULT_URL)")
+    sim.set_defaults(func=cmd_sim)
+    p.set_defaults(func=lambda a: (p.print_help(), 2)[1])
+
+
+def _load(args):
+    from hhr.config import ConfigError
+    from hhr.studies import design, session
+    path = design.find(args.study)
+    try:
+        st = design.load(path)
+        tasks = [t.strip() for t in args.tasks.split(",")] if getattr(args, "tasks", None) else None
+        return session.restrict(st, tasks, getattr(args, "participants", None))
+    except (ConfigError, session.StudyError) as e:
+        print(f"hhr study: {e}", file=sys.stderr)
+        return None
+
+
+def cmd_list(args) -> int:
+    from hhr import REPO_ROOT
+    from hhr.config import ConfigError
+    from hhr.studies import design
+    for path in sorted((REPO_ROOT / "config" / "studies").glob("*.toml")):
+        try:
+            st = design.load(path)
+            print(f"{st.id:<20} ch. {st.chapter:<5} {st.participants:>3} participants  {len(st.orders)} orders  "
+                  f"rig {st.rig}  {st.title}")
+        except ConfigError as e:
+            print(f"{path.stem:<20} BROKEN: {e}")
+    return 0
+
+
+def cmd_plan(args) -> int:
+    st = _load(args)
+    if st is None:
+        return 2
+    print(f"{st.id}: {len(st.conditions)} conditions, {st.counterbalance}: {len(st.orders)} orders; "
+          f"{st.participants} participants")
+    for i, o in enumerate(st.orders):
+        print(f"  order {i}: {' -> '.join(st.condition_label(c) for c in o)}")
+    if args.participant is not None:
+        for t in st.plan(args.participant):
+            print(f"  trial {t.index:2d}  block {t.block}  {t.condition.label:<30} task {t.task.id:<12}"
+                  f"{'  + TLX' if t.questionnaire else ''}")
+    return 0
+
+
+def cmd_run(args) -> int:
+    from hhr.studies import session
+    from hhr.studies.questionnaires import AnswerError
+    st = _load(args)
+    if st is None:
+        return 2
+    try:
+        answers = None
+        if args.answers:
+            answers = session.Answers("file", args.answers)
+        s = session.Session(st, args.participant, root=args.root, answers=answers, simulate=args.simulate,
+                            speed=args.speed, lcm_url=args.lcm_url)
+        return s.run(resume=args.resume)
+    except (session.StudyError, AnswerError) as e:
+        print(f"hhr study: {e}", file=sys.stderr)
+        return 2
+
+
+def cmd_report(args) -> int:
+    from hhr.studies import report
+    st = _load(args)
+    if st is None:
+        return 2
+    path = report.build(st, args.root, args.out, progress=not args.no_progress)
+    print(f"hhr study: report in {path}")
+    return 0
+
+
+def cmd_sim(args) -> int:
+    from hhr.studies import report, session, storage
+    st = _load(args)
+    if st is None:
+        return 2
+    problems = session.rig_problems(st)
+    if problems:
+        print(f"hhr study sim: study {st.id} cannot run: its rig is not here yet:\n  " + "\n  ".join(problems),
+              file=sys.stderr)
+        return 2
+    root = storage.study_root(args.root)
+    for n in range(st.participants):
+        pdir = storage.participant_dir(root, st.id, n)
+        try:
+            s = session.Session(st, n, root=root, simulate=True, speed=args.speed, lcm_url=args.lcm_url)
+            rc = s.run(resume=args.resume or False)
+        except session.StudyError as e:
+            print(f"hhr study sim: {e}", file=sys.stderr)
+            return 2
+        if rc != 0:
+            print(f"hhr study sim: participant {n} stopped (exit {rc}); data in {pdir}; rerun with --resume",
+                  file=sys.stderr)
+            return rc
+    if not args.no_report:
+        path = report.build(st, root)
+        print(f"hhr study sim: report in {path}")
+    return 0

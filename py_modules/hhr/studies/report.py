@@ -1,0 +1,268 @@
+"""``hhr study report``: an HTML report with the thesis's tables and plots.
+
+Tables: per-condition mean and SD of every metric with the hypothesis test's
+p-value (table 5.1), the hypothesis tests per round (table 7.1), finish time
+with preference counts (table 8.1), survey ratings per level (tables 8.2,
+8.3), NASA-TLX per condition. Plots (matplotlib, PNG beside the HTML):
+boxplots of each metric by condition, by round where the hypotheses test per
+round (figs. 7.4, 7.6, 7.7, 8.7, 8.8), and TLX factor bars with the standard
+error of the mean (figs. 7.5, 8.9).
+"""
+from __future__ import annotations
+
+import datetime
+import html
+import math
+from pathlib import Path
+
+import numpy as np
+
+from hhr.studies import analysis, storage
+from hhr.studies import questionnaires as q
+from hhr.studies.design import Study, matches
+from hhr.studies.kinds import kind_of
+
+
+def _fmt(v, digits=3) -> str:
+    if v is None:
+        return ""
+    if isinstance(v, str):
+        return html.escape(v)
+    if isinstance(v, (int, np.integer)):
+        return str(int(v))
+    if not math.isfinite(v):
+        return "–"
+    if v != 0 and (abs(v) < 1e-2 or abs(v) >= 1e5):
+        return f"{v:.{digits - 1}e}"
+    return f"{v:.{digits}g}" if abs(v) < 1 else f"{v:.{max(digits, len(str(int(abs(v)))))}g}"
+
+
+def _table(head: list[str], rows: list[list], caption: str = "") -> str:
+    h = "".join(f"<th>{html.escape(x)}</th>" for x in head)
+    body = "".join("<tr>" + "".join(f"<td>{_fmt(c)}</td>" for c in r) + "</tr>" for r in rows)
+    cap = f"<caption>{html.escape(caption)}</caption>" if caption else ""
+    return f"<table>{cap}<thead><tr>{h}</tr></thead><tbody>{body}</tbody></table>\n"
+
+
+def _boxplot(path: Path, groups: list[tuple[str, list[float]]], title: str, ylabel: str):
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    fig, ax = plt.subplots(figsize=(max(4.0, 0.9 * len(groups) + 1.5), 3.6), dpi=100)
+    data = [g[1] if len(g[1]) else [np.nan] for g in groups]
+    ax.boxplot(data, showfliers=True)
+    ax.set_xticks(range(1, len(groups) + 1), [g[0] for g in groups], rotation=30 if len(groups) > 4 else 0,
+                  ha="right" if len(groups) > 4 else "center")
+    rng = np.random.default_rng(0)
+    for i, d in enumerate(data, 1):
+        d = np.asarray(d, float)
+        ax.plot(i + rng.uniform(-0.12, 0.12, len(d)), d, ".", color="0.35", alpha=0.7, ms=4)
+    ax.set_title(title)
+    ax.set_ylabel(ylabel)
+    ax.grid(axis="y", alpha=0.3)
+    fig.tight_layout()
+    fig.savefig(path)
+    plt.close(fig)
+
+
+def _tlx_bars(path: Path, qrows: list[dict], conditions: list[tuple[str, str]]):
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    fig, ax = plt.subplots(figsize=(7.5, 3.6), dpi=100)
+    width = 0.8 / max(1, len(conditions))
+    x = np.arange(len(q.SCALES))
+    for k, (label, short) in enumerate(conditions):
+        rows = [r for r in qrows if r["condition"] == label]
+        means, sems = [], []
+        for s in q.SCALES:
+            v = np.array([r[f"tlx_{s}"] for r in rows], float)
+            means.append(v.mean() if len(v) else np.nan)
+            sems.append(v.std(ddof=1) / math.sqrt(len(v)) if len(v) > 1 else 0.0)
+        ax.bar(x + (k - (len(conditions) - 1) / 2) * width, means, width, yerr=sems, capsize=2, label=short)
+    ax.set_xticks(x, [q.TITLES[s] for s in q.SCALES], rotation=20, ha="right")
+    ax.set_ylabel("rating (0-100), mean ± SEM")
+    ax.set_title("NASA-TLX factors by condition (unweighted)")
+    ax.legend(fontsize=8)
+    ax.grid(axis="y", alpha=0.3)
+    fig.tight_layout()
+    fig.savefig(path)
+    plt.close(fig)
+
+
+def build(study: Study, root: Path | None = None, out_dir: Path | None = None, progress: bool = True) -> Path:
+    """Analyse the study's stored data and write ``<out_dir>/index.html`` (+ PNGs)."""
+    from tqdm import tqdm
+    root = storage.study_root(root)
+    sd = analysis.collect(study, root, progress=progress)
+    out = Path(out_dir) if out_dir else root / study.id / "report"
+    out.mkdir(parents=True, exist_ok=True)
+    for old in out.glob("*.png"):
+        old.unlink()
+    kind = kind_of(study)
+    conds = [(c.label, study.condition_label(c)) for c in study.conditions]
+    labels = [c for c, _ in conds]
+    tests = analysis.test_hypotheses(sd)
+    parts: list[str] = []
+    figs: list[tuple[str, str]] = []
+
+    # --- table 5.1 style: every metric by condition, with its hypothesis' p-value
+    head = ["Metric", "Units"]
+    for _, short in conds:
+        head += [short, "SD"]
+    head += ["p-value", "n"]
+    rows = []
+    for metric in kind.metrics:
+        s = analysis.summary(sd.trials, metric, labels)
+        ps = [t for t in tests if t["metric"] == metric and t.get("task") is None and "p" in t]
+        row = [kind.titles.get(metric, metric), kind.units.get(metric, "")]
+        for c in labels:
+            row += [s[c][0], s[c][1]]
+        row += [ps[0]["p"] if ps else None, sum(s[c][2] for c in labels)]
+        rows.append(row)
+    hyp_text = "; ".join(f"{t['metric']}: {t['a']} {'<' if t['alternative'] == 'less' else '>' if t['alternative'] == 'greater' else '≠'} {t['b']} ({t['test']})"
+                         for t in tests if t.get("task") is None)
+    parts.append("<h2>Metrics by condition</h2>" + _table(head, rows, "Mean and SD over trials; p-value of "
+                                                           "the study's hypothesis on that metric: " + hyp_text))
+
+    # --- TLX by condition
+    if sd.questionnaires:
+        head = ["Condition", "n", "raw mean", "raw SD", "weighted mean", "weighted SD", "weighted median"]
+        rows = []
+        for c, short in conds:
+            v = np.array([r["tlx_raw"] for r in sd.questionnaires if r["condition"] == c])
+            w = np.array([r["tlx_weighted"] for r in sd.questionnaires if r["condition"] == c])
+            rows.append([short, len(w), v.mean() if len(v) else math.nan, v.std(ddof=1) if len(v) > 1 else math.nan,
+                         w.mean() if len(w) else math.nan, w.std(ddof=1) if len(w) > 1 else math.nan,
+                         float(np.median(w)) if len(w) else math.nan])
+        parts.append("<h2>NASA-TLX</h2>" + _table(head, rows, "Raw = mean of the six scales; weighted = with "
+                                                   "the 15 pairwise comparisons"))
+
+    # --- table 7.1 style: every test
+    if tests:
+        head = ["Metric", "Round", "a", "b", "Test", "Sided", "n a", "n b", "Statistic", "df", "p-value",
+                "Effect", "Effect size", "mean a", "mean b"]
+        rows = []
+        for t in tests:
+            if "error" in t:
+                rows.append([t["metric"], t["task"] or "all", t["a"], t["b"], t["test"], t["alternative"],
+                             None, None, None, None, None, "", t["error"], None, None])
+            else:
+                rows.append([t["metric"], t["task"] or "all", t["a"], t["b"], t["test"], t["alternative"],
+                             t["n_a"], t["n_b"], t["statistic"], t["df"], t["p"], t["effect_name"], t["effect"],
+                             t["mean_a"], t["mean_b"]])
+        parts.append("<h2>Hypothesis tests</h2>" + _table(head, rows, "t-tests give Cohen's d (independent) or "
+                                                          "d_z (paired); Wilcoxon the matched-pairs rank-biserial r"))
+
+    # --- table 8.1 style: finish time with preference counts
+    pref_items = [it for it in study.survey if it.kind == "choice" and set(it.options) == set(labels)]
+    if kind.metrics and study.kind == "drawing":
+        m0 = kind.metrics[0]
+        s = analysis.summary(sd.trials, m0, labels)
+        counts = {}
+        if pref_items and sd.surveys:
+            from hhr.studies.metrics import preference_counts
+            counts = preference_counts([sv[pref_items[0].id] for sv in sd.surveys.values()
+                                        if pref_items[0].id in sv], labels)
+        rows = [[short, s[c][0], s[c][1], s[c][2], counts.get(c, None)] for c, short in conds]
+        parts.append("<h2>Finish time and preference</h2>" +
+                     _table(["mode + vis", "mean (s)", "σ (s)", "n", "User preference"], rows))
+
+    # --- tables 8.2/8.3 style: survey ratings grouped by the factor they rate
+    lik = [it for it in study.survey if it.kind == "likert" and it.about]
+    if lik and sd.surveys:
+        from hhr.studies.metrics import rating_summary
+        by_factor: dict[str, list] = {}
+        for it in lik:
+            by_factor.setdefault(next(iter(it.about.split("="))), []).append(it)
+        for factor, items in by_factor.items():
+            levels = sorted({it.about for it in items})
+            props = sorted({it.id.split("_", 1)[-1] for it in items}, key=lambda p: [it.id.split("_", 1)[-1] for it in items].index(p))
+            head = ["Property"]
+            for lv in levels:
+                head += [f"{study.level_label(*lv.split('='))} mean", "σ"]
+            rows = []
+            for prop in props:
+                row = [prop]
+                for lv in levels:
+                    its = [it for it in items if it.about == lv and it.id.split("_", 1)[-1] == prop]
+                    vals = [sv[its[0].id] for sv in sd.surveys.values() if its and its[0].id in sv]
+                    mu, sg = rating_summary(vals) if vals else (math.nan, math.nan)
+                    row += [mu, sg]
+                rows.append(row)
+            parts.append(f"<h2>Survey ratings: {html.escape(factor)}</h2>" +
+                         _table(head, rows, "1-5, higher is more positive (appendix B)"))
+
+    # --- plots
+    jobs = []
+    for metric in kind.metrics:
+        by_task = any(h.metric == metric and h.by_task for h in study.hypotheses)
+        jobs.append((metric, by_task))
+    if sd.questionnaires:
+        jobs.append(("tlx_weighted", False))
+        jobs.append(("_tlx_bars", False))
+    for metric, by_task in tqdm(jobs, desc=f"{study.id}: plots", unit="plot", disable=not progress, leave=False):
+        if metric == "_tlx_bars":
+            path = out / "tlx_factors.png"
+            _tlx_bars(path, sd.questionnaires, conds)
+            figs.append((path.name, "NASA-TLX factors by condition, mean ± SEM (figs. 7.5, 8.9)"))
+            continue
+        rows = sd.questionnaires if metric.startswith("tlx") else sd.trials
+        title = "NASA-TLX (weighted)" if metric == "tlx_weighted" else kind.titles.get(metric, metric)
+        unit = kind.units.get(metric, "")
+        if by_task:
+            tasks = [t.id for t in study.tasks]
+            groups = [(f"{t}\n{short}", [r[metric] for r in rows if r["task"] == t and r["condition"] == c
+                                         and np.isfinite(r[metric])]) for t in tasks for c, short in conds]
+        else:
+            groups = [(short, [r[metric] for r in rows if r["condition"] == c and np.isfinite(r[metric])])
+                      for c, short in conds]
+        path = out / f"{metric}.png"
+        _boxplot(path, groups, f"{title} by condition" + (" and round" if by_task else ""),
+                 f"{title} ({unit})" if unit else title)
+        figs.append((path.name, title))
+
+    n_trials = len(sd.trials)
+    orders = study.orders
+    used = {}
+    for pid in sd.participants:
+        used.setdefault(" → ".join(study.condition_label(c) for c in study.order_for(pid)), []).append(pid)
+    order_rows = [[o, len(p), ", ".join(map(str, p))] for o, p in used.items()]
+    problems = "".join(f"<li>{html.escape(p)}</li>" for p in sd.problems) or "<li>none</li>"
+    fig_html = "".join(f'<figure><img src="{n}" alt="{html.escape(c)}"><figcaption>{html.escape(c)}</figcaption></figure>'
+                       for n, c in figs)
+    doc = f"""<!doctype html>
+<html><head><meta charset="utf-8"><title>{html.escape(study.title)}</title>
+<style>body{{font-family:sans-serif;max-width:70em;margin:2em auto;padding:0 1em}}
+table{{border-collapse:collapse;margin:1em 0}}td,th{{border:1px solid #bbb;padding:2px 8px;text-align:right}}
+th{{background:#eee}}caption{{caption-side:bottom;font-size:90%;color:#444;text-align:left}}
+figure{{display:inline-block;margin:0.5em}}img{{max-width:100%}}</style></head><body>
+<h1>{html.escape(study.title)}</h1>
+<p>Study <b>{html.escape(study.id)}</b> (thesis ch. {html.escape(study.chapter)}): {len(sd.participants)} participants,
+{n_trials} trials analysed from their logs, {len(sd.questionnaires)} questionnaires, {len(sd.surveys)} surveys.
+Counterbalancing: {html.escape(study.counterbalance)} ({len(orders)} orders), trials {html.escape(study.trials_layout)}.
+Written {datetime.datetime.now().isoformat(timespec="seconds")} from {html.escape(str(root / study.id))}.</p>
+{"".join(parts)}
+<h2>Plots</h2>{fig_html}
+<h2>Orders used</h2>{_table(["Order", "participants", "which"], order_rows)}
+<h2>Trials not analysed</h2><ul>{problems}</ul>
+</body></html>
+"""
+    tmp = out / ".index.html.tmp"
+    tmp.write_text(doc)
+    tmp.replace(out / "index.html")
+    storage.write_json(out / "data.json", _finite({"trials": sd.trials, "questionnaires": sd.questionnaires,
+                                           "surveys": {str(k): v for k, v in sd.surveys.items()},
+                                           "tests": tests, "problems": sd.problems}))
+    return out / "index.html"
+
+
+def _finite(x):
+    """NaN/inf -> None, so data.json is strict JSON."""
+    if isinstance(x, dict):
+        return {k: _finite(v) for k, v in x.items()}
+    if isinstance(x, (list, tuple)):
+        return [_finite(v) for v in x]
+    if isinstance(x, float) and not math.isfinite(x):
+        return None
+    return x
