@@ -6,7 +6,7 @@ PY    := $(VENV)/bin/python
 BUILD := build
 RIG   ?= sim-world
 
-.PHONY: setup build test demo spy clean
+.PHONY: setup build test demo spy clean study-sim
 .DEFAULT_GOAL := help
 
 help:
@@ -15,6 +15,7 @@ help:
 	@echo "make setup|build  set up the machine / build C, C++ and message bindings"
 	@echo "make bench-NAME   run bench/NAME (see bench/README.md)"
 	@echo "make spy          lcm-spy with the hhr types"
+	@echo "make study-sim STUDY=compliance|spray-assistance|drawing-control   a user study with simulated participants + report"
 
 setup: .stamps/setup
 .stamps/setup: tools/setup.sh tools/apt-packages.txt py_modules/pyproject.toml py_modules/requirements.lock
@@ -31,6 +32,10 @@ test: build
 
 demo: build
 	$(VENV)/bin/hhr demo $(RIG)
+
+study-sim: build
+	@[ -n "$(STUDY)" ] || { echo "make study-sim: say which, e.g. STUDY=compliance (see config/studies/)" >&2; exit 2; }
+	$(VENV)/bin/hhr study sim $(STUDY)
 
 bench-%: build
 	bench/run $*

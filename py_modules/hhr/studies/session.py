@@ -58,22 +58,23 @@ def restrict(study: Study, tasks: list[str] | None = None, participants: int | N
 def rig_problems(study: Study) -> list[str]:
     """What is missing for this study's rig: its procman config, or programs it needs."""
     from hhr.rig import ProcmanConfigError, load
-    path = REPO_ROOT / study.rig
-    if not path.exists():
-        return [f"the rig config {study.rig} is missing (study {study.id} needs it; "
-                f"it also needs {', '.join(study.requires) or 'nothing else'})"]
     problems = []
-    try:
-        config = load(path)
-    except ProcmanConfigError as e:
-        return [f"the rig config is broken: {e}"]
-    from hhr.commands.rig import check_config
-    problems += check_config(config)
     path_env = os.pathsep.join([str(REPO_ROOT / "build" / "bin"), str(Path(sys.executable).parent),
                                 os.environ.get("PATH", "")])
     missing = [p for p in study.requires if not shutil.which(p, path=path_env)]
     if missing:
         problems.append(f"program(s) not built or not on PATH: {', '.join(missing)}")
+    if study.sim_config and not (REPO_ROOT / study.sim_config).exists():
+        problems.append(f"the world config {study.sim_config} is missing ([rig].sim_config)")
+    path = REPO_ROOT / study.rig
+    if not path.exists():
+        return [f"the rig config {study.rig} is missing ([rig].config)"] + problems
+    try:
+        config = load(path)
+    except ProcmanConfigError as e:
+        return problems + [f"the rig config is broken: {e}"]
+    from hhr.commands.rig import check_config
+    problems += [p for p in check_config(config) if not any(f"'{m}'" in p for m in missing)]
     if study.until_exit and study.until_exit not in {c.id for c in config.commands}:
         problems.append(f"{study.rig} has no command {study.until_exit!r} ([rig].until_exit)")
     if study.script and study.script not in config.scripts:
@@ -138,7 +139,9 @@ class Session:
         self.speed = speed
         self.echo = echo or (lambda s: print(s, file=sys.stderr, flush=True))
         self.lcm_url = lcm_url
-        self.crash_after = crash_after     # tests: die (os._exit) after this many trials
+        # tests: die (os._exit) after this many trials, as a crash would (HHR_STUDY_CRASH_AFTER)
+        env_crash = os.environ.get("HHR_STUDY_CRASH_AFTER")
+        self.crash_after = crash_after if crash_after is not None else (int(env_crash) if env_crash else None)
         self.plan = study.plan(participant)
         self._stop = False
 

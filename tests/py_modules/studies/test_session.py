@@ -1,0 +1,109 @@
+"""The parts of running a study that need no rig: storage, trial setup, answers, the participant model."""
+from __future__ import annotations
+
+import json
+import math
+import tomllib
+
+import numpy as np
+import pytest
+
+from hhr.studies import design, kinds, participants, session, storage
+
+
+@pytest.fixture
+def compliance(repo):
+    return design.load(repo / "config/studies/compliance.toml")
+
+
+def test_write_json_is_atomic_and_replaces(tmp_path):
+    p = tmp_path / "a" / "s.json"
+    storage.write_json(p, {"x": 1})
+    storage.write_json(p, {"x": 2})
+    assert json.loads(p.read_text()) == {"x": 2}
+    assert [f.name for f in p.parent.iterdir()] == ["s.json"]    # no temporary left behind
+    with pytest.raises(TypeError):
+        storage.write_json(p, {"x": object()})
+    assert json.loads(p.read_text()) == {"x": 2}                 # a failed write leaves the old file
+
+
+def test_toml_writer_round_trips(tmp_path):
+    data = {"seed": 3, "hand": {"path": "waypoints", "waypoints": [[0.0, 1.0, 2.0, 3.0]], "error": {"x": 0.5}},
+            "flag": True}
+    storage.write_toml(tmp_path / "w.toml", data)
+    assert tomllib.loads((tmp_path / "w.toml").read_text()) == data
+    assert storage.merge_flat({"a": {"b": 1}}, {"a.c": 2, "d": 3}) == {"a": {"b": 1, "c": 2}, "d": 3}
+
+
+def test_compliance_trial_sweeps_the_requested_line(compliance):
+    trial = compliance.plan(0)[0]
+    sim, env = kinds.Compliance.setup(compliance, trial, speed_factor=0.5)
+    wp = sim["hand.waypoints"]
+    assert wp[1][1:] == [0.5, -0.3, 1.0] and wp[2][1:] == [0.5, 0.3, 1.0]
+    assert wp[2][0] - wp[1][0] == pytest.approx(0.6 / 0.15)        # 0.6 m at half of 0.3 m/s
+    assert float(env["HHR_SIM_DURATION"]) == pytest.approx(wp[-1][0] + 0.2)
+    assert sim["hand.attitude_rpy"] == pytest.approx([0, 0, 0])
+    # the world config the sim gets validates
+    from hhr.config import from_dict
+    from hhr.sim.world import SimConfig
+    cfg = storage.merge_flat({}, {**sim, **compliance.level_sim[("vis", "detailed")]})
+    from_dict(SimConfig, cfg)
+
+
+def test_participant_models_are_deterministic_and_experts_err_less(compliance):
+    a, b = participants.model_for(compliance, 3), participants.model_for(compliance, 3)
+    assert a == b
+    pop = participants.population(design.from_dict({**_raw(compliance)}), 400)
+    experts = [p.skill for p in pop if p.kind == "expert"]
+    novices = [p.skill for p in pop if p.kind == "novice"]
+    assert 120 < len(experts) < 280                                  # expert_fraction 0.5
+    assert np.mean(novices) == pytest.approx(1.0, abs=0.1)
+    assert np.std(novices) / np.mean(novices) == pytest.approx(participants.NOVICE_CV, abs=0.1)
+    assert np.mean(experts) == pytest.approx(participants.EXPERT_MEAN, abs=0.05)
+    nominal = compliance.level_sim[("vis", "basic")]
+    over = a.sim_overrides(compliance, compliance.plan(3)[0], nominal)
+    assert over["hand.error.pos_dev_m"] == pytest.approx(0.072 * a.skill)
+
+
+def _raw(study):
+    import tomllib
+    from pathlib import Path
+    return tomllib.loads(Path(study.path).read_text())
+
+
+def test_model_answers_are_valid(repo):
+    from hhr.studies import questionnaires as q
+    st = design.load(repo / "config/studies/drawing-control.toml")
+    m = participants.model_for(st, 5)
+    for t in st.plan(5):
+        s = q.score_tlx(m.tlx_answer(st, t))
+        assert 0 <= s["tlx_weighted"] <= 100
+    assert q.check_survey(st.survey, m.survey_answer(st))
+
+
+def test_answers_file_must_hold_each_trial(tmp_path, compliance):
+    f = tmp_path / "a.json"
+    f.write_text(json.dumps({"tlx": {}}))
+    a = session.Answers("file", str(f))
+    with pytest.raises(session.StudyError, match="no tlx answer for trial 0"):
+        a.tlx(compliance, compliance.plan(0)[0])
+    with pytest.raises(session.StudyError, match="--answers"):
+        session.Answers("file", str(tmp_path / "missing.json"))
+
+
+def test_missing_rig_is_named(repo):
+    st = design.load(repo / "config/studies/spray-assistance.toml")
+    problems = session.rig_problems(st)
+    from hhr import REPO_ROOT
+    if (REPO_ROOT / st.rig).exists():
+        pytest.skip("the spray rig is here now")
+    assert any("procman/spray-sim.procman is missing" in p for p in problems)
+
+
+def test_restrict_and_participant_range(compliance):
+    st = session.restrict(compliance, ["t2"], 2)
+    assert [t.id for t in st.tasks] == ["t2"] and st.participants == 2
+    with pytest.raises(session.StudyError, match="no task"):
+        session.restrict(compliance, ["t9"])
+    with pytest.raises(session.StudyError, match="participants 0..1"):
+        session.Session(st, 2, simulate=True)
