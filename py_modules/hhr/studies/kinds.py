@@ -163,7 +163,7 @@ class Drawing:
         if not msgs:
             raise AnalysisError(f"no {ch} messages in the trial")
         start = seg["_start_utime"] * 1e-6
-        n_lines = task.params.get("n_lines")
+        n_lines = task.params.get("n_lines") or (msgs[-1].n_lines if msgs[-1].n_lines > 0 else None)
         ft = m.finish_time(start, [x.utime * 1e-6 for x in msgs], [x.line_id for x in msgs],
                            [x.completed for x in msgs], n_lines)
         done = len({x.line_id for x in msgs if x.completed})
