@@ -112,7 +112,7 @@ def cmd_run(args) -> int:
         s = session.Session(st, args.participant, root=args.root, answers=answers, simulate=args.simulate,
                             speed=args.speed, lcm_url=args.lcm_url)
         return s.run(resume=args.resume)
-    except (session.StudyError, AnswerError) as e:
+    except (session.StudyError, AnswerError, RuntimeError) as e:
         print(f"hhr study: {e}", file=sys.stderr)
         return 2
 

@@ -8,10 +8,11 @@ so the same participant is the same person on every run and after a resume.
 
 Population (an assumption, documented in README.md): the between-person spread
 of ch. 5's absolute position error (SD 28.8 mm on a mean of 63.7 mm, CV 0.45)
-sets a log-normal skill factor. *Novices* have mean factor 1.0 and CV 0.45
-(the thesis's participants); *experts* (the author in ch. 8, near the fastest
-times in every mode) have mean 0.6 and CV 0.2. The fraction of experts comes
-from the study's ``[simulation].expert_fraction``.
+sets a log-normal skill factor. *Experts* (the author in ch. 8, near the
+fastest times in every mode) err 0.6 times as much as *novices*, with CV 0.2
+against the novices' 0.45; the novices' mean is chosen so the population's
+mean factor is 1, i.e. the simulated population reproduces the thesis's mean
+figures. The fraction of experts comes from ``[simulation].expert_fraction``.
 
 Questionnaire answers are a model too, not a measurement: the TLX overall
 level per condition comes from the study's ``[simulation].tlx_mean`` (the
@@ -138,7 +139,10 @@ def model_for(study: Study, index: int) -> ParticipantModel:
     rng = np.random.default_rng(_seed(study.id, index, "person"))
     frac = float(study.simulation.get("expert_fraction", 0.5))
     kind = "expert" if rng.random() < frac else "novice"
-    skill = _lognormal(rng, EXPERT_MEAN, EXPERT_CV) if kind == "expert" else _lognormal(rng, 1.0, NOVICE_CV)
+    # novices' mean is set so the population's mean skill is 1: the study's
+    # figures are the thesis participants' means
+    novice_mean = 1.0 / (1.0 - (1.0 - EXPERT_MEAN) * frac)
+    skill = novice_mean * (_lognormal(rng, EXPERT_MEAN, EXPERT_CV) if kind == "expert" else _lognormal(rng, 1.0, NOVICE_CV))
     sd = float(study.simulation.get("tlx_sd", 12.0))
     importance = {s: float(SCALE_PRIOR[s] * rng.gamma(4.0, 0.25)) for s in q.SCALES}
     return ParticipantModel(study.id, index, kind, skill, float(rng.normal(0, sd)), importance,

@@ -185,37 +185,47 @@ class Session:
         state = self.open(resume)
         old = {s: signal.signal(s, self._on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
         try:
-            done_now = 0
-            for trial in self.plan:
-                rec = state["trials"].get(str(trial.index), {})
-                if rec.get("status") == "done":
-                    continue
-                if rec.get("status") != "ran":
-                    self._run_trial(state, trial)
-                    if self._stop:
-                        self.echo(f"study: stopped during trial {trial.index}; `--resume` redoes it")
-                        return 130
-                    rec = state["trials"][str(trial.index)]
-                    if rec["status"] == "aborted":
-                        self.echo(f"study: trial {trial.index} aborted: {rec.get('detail', '')}")
-                        return 1
-                else:
-                    # the trial ran but its questionnaire was not stored: ask now (no rig running)
-                    self._questionnaire(state, trial, bus=None)
-                done_now += 1
-                if self.crash_after is not None and done_now >= self.crash_after:
-                    os._exit(99)     # simulate a crash (tests only)
-            if state.get("survey") == "pending":
-                ans = self.answers.survey(self.study)
-                storage.write_json(self.dir / "survey.json", ans)
-                state["survey"] = "done"
-                self._save(state)
-            self.echo(f"study: participant {self.participant} of {self.study.id}: all {len(self.plan)} trials done "
-                      f"({self.dir})")
-            return 0
+            return self._run_all(state)
+        except (KeyboardInterrupt, EOFError):
+            self.echo(f"\nstudy: interrupted; answers given so far are stored; `--resume` continues")
+            return 130
         finally:
             for s, h in old.items():
                 signal.signal(s, h)
+
+    def _run_all(self, state: dict) -> int:
+        done_now = 0
+        for trial in self.plan:
+            rec = state["trials"].get(str(trial.index), {})
+            if rec.get("status") == "done":
+                continue
+            if rec.get("status") != "ran":
+                self._run_trial(state, trial)
+                if self._stop:
+                    self.echo(f"study: stopped during trial {trial.index}; `--resume` redoes it")
+                    return 130
+                rec = state["trials"][str(trial.index)]
+                if rec["status"] == "aborted":
+                    self.echo(f"study: trial {trial.index} aborted: {rec.get('detail', '')}")
+                    return 1
+            else:
+                # the trial ran but its questionnaire was not stored: ask now (no rig running)
+                self._questionnaire(state, trial, bus=None)
+            done_now += 1
+            if self.crash_after is not None and done_now >= self.crash_after:
+                os._exit(99)     # simulate a crash (tests only)
+        if state.get("survey") == "pending":
+            prev = signal.signal(signal.SIGINT, signal.default_int_handler)
+            try:
+                ans = self.answers.survey(self.study)
+            finally:
+                signal.signal(signal.SIGINT, prev)
+            storage.write_json(self.dir / "survey.json", ans)
+            state["survey"] = "done"
+            self._save(state)
+        self.echo(f"study: participant {self.participant} of {self.study.id}: all {len(self.plan)} trials done "
+                  f"({self.dir})")
+        return 0
 
     def _on_signal(self, *_):
         self._stop = True
@@ -377,7 +387,13 @@ class Session:
         from hhr.msgs import trial_event_t as E
         rec = state["trials"][str(trial.index)]
         if trial.questionnaire:
-            ans = self.answers.tlx(self.study, trial)
+            # Ctrl-C while answering must interrupt the prompt (the trial stays "ran",
+            # so --resume asks again), not just set the stop flag
+            prev = signal.signal(signal.SIGINT, signal.default_int_handler)
+            try:
+                ans = self.answers.tlx(self.study, trial)
+            finally:
+                signal.signal(signal.SIGINT, prev)
             storage.write_json(self.dir / rec["dir"] / "answers.json", {"tlx": ans})
             if bus is not None:
                 self._event(bus, trial, E.EVENT_QUESTIONNAIRE, utime or rec.get("stop_utime", 0), "tlx")

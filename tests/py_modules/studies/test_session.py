@@ -57,12 +57,12 @@ def test_participant_models_are_deterministic_and_experts_err_less(compliance):
     experts = [p.skill for p in pop if p.kind == "expert"]
     novices = [p.skill for p in pop if p.kind == "novice"]
     assert 120 < len(experts) < 280                                  # expert_fraction 0.5
-    assert np.mean(novices) == pytest.approx(1.0, abs=0.1)
+    assert np.mean([p.skill for p in pop]) == pytest.approx(1.0, abs=0.05)   # the thesis's mean person
     assert np.std(novices) / np.mean(novices) == pytest.approx(participants.NOVICE_CV, abs=0.1)
-    assert np.mean(experts) == pytest.approx(participants.EXPERT_MEAN, abs=0.05)
+    assert np.mean(experts) / np.mean(novices) == pytest.approx(participants.EXPERT_MEAN, abs=0.05)
     nominal = compliance.level_sim[("vis", "basic")]
     over = a.sim_overrides(compliance, compliance.plan(3)[0], nominal)
-    assert over["hand.error.pos_dev_m"] == pytest.approx(0.072 * a.skill)
+    assert over["hand.error.pos_dev_m"] == pytest.approx(0.0995 * a.skill)
 
 
 def _raw(study):
