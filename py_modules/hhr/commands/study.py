@@ -52,7 +52,9 @@ def register(sub):
     sim.add_argument("--speed", type=float, default=0.0, help="simulator speed (default 0: unpaced)")
     sim.add_argument("--resume", action="store_true", help="continue participants already stored")
     sim.add_argument("--no-report", action="store_true")
-    sim.add_argument("--lcm-url", help="LCM URL (default $LCM_DEFAULT_URL)")
+    sim.add_argument("--lcm-url", help="LCM URL (default: a private port of this run, so other rigs on "
+                     "the machine cannot mix into the study's logs; --shared-bus for $LCM_DEFAULT_URL)")
+    sim.add_argument("--shared-bus", action="store_true", help="use $LCM_DEFAULT_URL (e.g. to watch in a viewer)")
     sim.set_defaults(func=cmd_sim)
     p.set_defaults(func=lambda a: (p.print_help(), 2)[1])
 
@@ -138,10 +140,14 @@ def cmd_sim(args) -> int:
               file=sys.stderr)
         return 2
     root = storage.study_root(args.root)
+    url = args.lcm_url
+    if url is None and not args.shared_bus:
+        import os
+        url = f"udpm://239.255.76.67:{30000 + os.getpid() % 20000}?ttl=0&recv_buf_size=4194304"
     for n in range(st.participants):
         pdir = storage.participant_dir(root, st.id, n)
         try:
-            s = session.Session(st, n, root=root, simulate=True, speed=args.speed, lcm_url=args.lcm_url)
+            s = session.Session(st, n, root=root, simulate=True, speed=args.speed, lcm_url=url)
             rc = s.run(resume=args.resume or False)
         except session.StudyError as e:
             print(f"hhr study sim: {e}", file=sys.stderr)

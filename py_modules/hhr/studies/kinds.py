@@ -63,8 +63,10 @@ class Compliance:
             "hand.attitude_rpy": _attitude_rpy(p["tool_axis"]),
             "hand.centre": a,
         }
-        # run a little past the end so the last samples reach the log
-        return over, {"HHR_SIM_DURATION": f"{t2 + lead_out + 0.2:.3f}"}
+        # hhr-sim's hand follows the waypoints on its own path clock, which its
+        # speed variation slows or speeds: give a slow person half as long again
+        # to finish (they then hold at the end, which the pass window ignores)
+        return over, {"HHR_SIM_DURATION": f"{lead_in + 1.5 * sweep_s + lead_out + 0.2:.3f}"}
 
     @staticmethod
     def channels(study: Study) -> tuple[str, ...]:

@@ -35,6 +35,7 @@ NOVICE_CV = 28.8 / 63.7     # ch. 5, table 5.1: between-trial SD / mean of the a
 EXPERT_MEAN, EXPERT_CV = 0.6, 0.2
 # the error terms a skill factor scales (keys of hhr-sim's [hand.error])
 SCALED = ("hand.error.pos_dev_m", "hand.error.rot_dev_rad", "hand.error.speed_var")
+SPEED_VAR_MAX = 0.45
 # relative importance of the TLX scales for a hand-held robot (figs. 7.5, 8.9: physical and effort dominate)
 SCALE_PRIOR = {"mental": 1.0, "physical": 1.6, "temporal": 0.8, "performance": 0.9, "effort": 1.5, "frustration": 0.9}
 
@@ -81,6 +82,9 @@ class ParticipantModel:
         for k in SCALED:
             if k in nominal:
                 out[k] = float(nominal[k]) * self.skill
+        if "hand.error.speed_var" in out:
+            # beyond ~0.5 the OU speed factor 1 + N(0, var) is often <= 0: the hand stops
+            out["hand.error.speed_var"] = min(out["hand.error.speed_var"], SPEED_VAR_MAX)
         return out
 
     def speed_factor(self, study: Study, trial: Trial) -> float:

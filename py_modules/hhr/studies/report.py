@@ -120,10 +120,13 @@ def build(study: Study, root: Path | None = None, out_dir: Path | None = None, p
             row += [s[c][0], s[c][1]]
         row += [ps[0]["p"] if ps else None, sum(s[c][2] for c in labels)]
         rows.append(row)
-    hyp_text = "; ".join(f"{t['metric']}: {t['a']} {'<' if t['alternative'] == 'less' else '>' if t['alternative'] == 'greater' else '≠'} {t['b']} ({t['test']})"
-                         for t in tests if t.get("task") is None)
-    parts.append("<h2>Metrics by condition</h2>" + _table(head, rows, "Mean and SD over trials; p-value of "
-                                                           "the study's hypothesis on that metric: " + hyp_text))
+    sym = {"less": "<", "greater": ">", "two-sided": "≠"}
+    hyp = "".join(f"<li>{html.escape(t['metric'])}: {html.escape(t['a'])} {sym[t['alternative']]} "
+                  f"{html.escape(t['b'])} ({html.escape(t['test'])}, {html.escape(t['alternative'])})</li>"
+                  for t in tests if t.get("task") is None)
+    parts.append("<h2>Metrics by condition</h2>" + _table(head, rows, "Mean and SD over trials; the p-value "
+                                                           "of the study's hypothesis on that metric:")
+                 + (f"<ul class=hyp>{hyp}</ul>" if hyp else ""))
 
     # --- TLX by condition
     if sd.questionnaires:
@@ -235,7 +238,7 @@ def build(study: Study, root: Path | None = None, out_dir: Path | None = None, p
 <html><head><meta charset="utf-8"><title>{html.escape(study.title)}</title>
 <style>body{{font-family:sans-serif;max-width:70em;margin:2em auto;padding:0 1em}}
 table{{border-collapse:collapse;margin:1em 0}}td,th{{border:1px solid #bbb;padding:2px 8px;text-align:right}}
-th{{background:#eee}}caption{{caption-side:bottom;font-size:90%;color:#444;text-align:left}}
+th{{background:#eee}}td:first-child{{text-align:left}}ul.hyp{{font-size:90%;color:#444;margin-top:-0.5em}}caption{{caption-side:bottom;font-size:90%;color:#444;text-align:left}}
 figure{{display:inline-block;margin:0.5em}}img{{max-width:100%}}</style></head><body>
 <h1>{html.escape(study.title)}</h1>
 <p>Study <b>{html.escape(study.id)}</b> (thesis ch. {html.escape(study.chapter)}): {len(sd.participants)} participants,

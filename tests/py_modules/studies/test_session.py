@@ -41,7 +41,7 @@ def test_compliance_trial_sweeps_the_requested_line(compliance):
     wp = sim["hand.waypoints"]
     assert wp[1][1:] == [0.5, -0.3, 1.0] and wp[2][1:] == [0.5, 0.3, 1.0]
     assert wp[2][0] - wp[1][0] == pytest.approx(0.6 / 0.15)        # 0.6 m at half of 0.3 m/s
-    assert float(env["HHR_SIM_DURATION"]) == pytest.approx(wp[-1][0] + 0.2)
+    assert float(env["HHR_SIM_DURATION"]) == pytest.approx(0.5 + 1.5 * 0.6 / 0.15 + 0.5 + 0.2)
     assert sim["hand.attitude_rpy"] == pytest.approx([0, 0, 0])
     # the world config the sim gets validates
     from hhr.config import from_dict
