@@ -187,7 +187,7 @@ class Session:
         try:
             return self._run_all(state)
         except (KeyboardInterrupt, EOFError):
-            self.echo(f"\nstudy: interrupted; answers given so far are stored; `--resume` continues")
+            self.echo(f"\nstudy: interrupted; finished trials and questionnaires are stored; `--resume` asks this one again")
             return 130
         finally:
             for s, h in old.items():

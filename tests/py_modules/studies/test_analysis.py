@@ -120,8 +120,8 @@ def test_spray_from_logs_with_tlx_per_block(tmp_path, repo):
         items, answers = [], {}
         for t in plan:
             mode = t.condition.level("mode")
-            # score ramps 0 -> 100 between 10 s and 50 s: 10 %..90 % takes 32 s
-            evs = [("PAINT_STATE", paint(T0 + int(s * 1e6), float(np.clip((s - 10) * 2.5, 0, 100)),
+            # score ramps 0 -> 100 between 10 s and 50 + pid s: 10 %..90 % takes 0.8 * (40 + pid) s
+            evs = [("PAINT_STATE", paint(T0 + int(s * 1e6), float(np.clip((s - 10) * 100 / (40 + pid), 0, 100)),
                                          mse_of[mode] * (1 + 0.1 * rng.standard_normal())))
                    for s in np.arange(0, 60.5, 0.5)]
             items.append((t, evs))
@@ -133,7 +133,7 @@ def test_spray_from_logs_with_tlx_per_block(tmp_path, repo):
     sd = analysis.collect(st, tmp_path, progress=False)
     assert len(sd.trials) == 54 and len(sd.questionnaires) == 18          # TLX once per mode block
     for r in sd.trials:
-        assert r["completion_s"] == pytest.approx(32.0)
+        assert r["completion_s"] == pytest.approx(0.8 * (40 + r["participant"]))
     tests = analysis.test_hypotheses(sd)
     mse_tests = [t for t in tests if t["metric"] == "mse"]
     assert len(mse_tests) == 6 and {t["task"] for t in mse_tests} == {"round0", "round1", "round2"}
