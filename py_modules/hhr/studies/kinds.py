@@ -142,21 +142,31 @@ class Spray:
 
 
 class Drawing:
-    """Ch. 8: drawing a phrase; finish time from LINE_PROGRESS."""
+    """Ch. 8: drawing a phrase; finish time from LINE_PROGRESS. The trial ends
+    when LINE_PROGRESS says every line is done (the runner stops it then)."""
     metrics = ("finish_time_s", "lines_completed")
     units = {"finish_time_s": "s", "lines_completed": ""}
     titles = {"finish_time_s": "Finish time", "lines_completed": "Lines completed"}
 
     @staticmethod
     def setup(study: Study, trial: Trial, speed_factor: float = 1.0) -> tuple[dict, dict]:
-        env = {}
-        if "duration_s" in trial.task.params:
-            env["HHR_SIM_DURATION"] = str(float(trial.task.params["duration_s"]))
-        return {}, env
+        # the simulated person gives up after duration_s (default: the study's max_trial_s)
+        return {}, {"HHR_SIM_DURATION": str(float(trial.task.params.get("duration_s", study.max_trial_s)))}
 
     @staticmethod
     def channels(study: Study) -> tuple[str, ...]:
         return (study.analysis.get("progress_channel", "LINE_PROGRESS"),)
+
+    done_type = "line_progress_t"
+
+    @staticmethod
+    def done_channel(study: Study) -> str:
+        """The trial ends (STOP) when a message on this channel says the task is done."""
+        return study.analysis.get("progress_channel", "LINE_PROGRESS")
+
+    @staticmethod
+    def is_done(msg) -> bool:
+        return msg.n_lines > 0 and msg.n_completed >= msg.n_lines
 
     @staticmethod
     def analyse(study: Study, task: Task, seg: dict) -> dict:

@@ -307,6 +307,17 @@ class Session:
                 clock["last"] = u
         sub = bus.lc.subscribe(self.study.clock_channel, on_clock)
         sub.set_queue_capacity(10000)
+        kind = kind_of(self.study)
+        task_done = {"utime": None}
+        done_sub = None
+        if hasattr(kind, "done_channel"):
+            from hhr import msgs as _msgs
+
+            def on_done(m):
+                if task_done["utime"] is None and kind.is_done(m):
+                    task_done["utime"] = m.utime
+            done_ch = kind.done_channel(self.study)
+            done_sub = bus.subscribe(done_ch, getattr(_msgs, kind.done_type), on_done)
 
         log = open(run_dir / "runner.log", "a")
         runner = Runner(load(REPO_ROOT / self.study.rig), run_dir, env=env, bus=bus,
@@ -337,6 +348,9 @@ class Session:
                     self._save(state)
                 if self._stop:
                     outcome, detail = E.EVENT_ABORT, "stopped by the experimenter (signal)"
+                    break
+                if task_done["utime"] is not None:
+                    detail = "task done"
                     break
                 ue = self.study.until_exit
                 if ue:
@@ -381,6 +395,8 @@ class Session:
         finally:
             runner.stop_all()
             bus.unsubscribe(sub)
+            if done_sub is not None:
+                bus.unsubscribe(done_sub)
             log.close()
 
     def _questionnaire(self, state: dict, trial: Trial, bus=None, utime: int = 0):
