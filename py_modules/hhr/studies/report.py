@@ -23,6 +23,11 @@ from hhr.studies.design import Study, matches
 from hhr.studies.kinds import kind_of
 
 
+# the thesis's figure each plot corresponds to
+FIGURES = {("spray", "tlx_weighted"): "7.4", ("spray", "completion_s"): "7.6", ("spray", "mse"): "7.7",
+           ("drawing", "finish_time_s"): "8.7", ("drawing", "tlx_weighted"): "8.8"}
+
+
 def _fmt(v, digits=3) -> str:
     if v is None:
         return ""
@@ -223,7 +228,9 @@ def build(study: Study, root: Path | None = None, out_dir: Path | None = None, p
         path = out / f"{metric}.png"
         _boxplot(path, groups, f"{title} by condition" + (" and round" if by_task else ""),
                  f"{title} ({unit})" if unit else title)
-        figs.append((path.name, title))
+        ref = FIGURES.get((study.kind, metric))
+        figs.append((path.name, f"{title}, boxplot per " + ("round and condition" if by_task else "condition")
+                     + (f" (as fig. {ref})" if ref else "")))
 
     n_trials = len(sd.trials)
     orders = study.orders

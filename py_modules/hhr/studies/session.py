@@ -27,7 +27,7 @@ from typing import Callable
 from hhr import REPO_ROOT
 from hhr.studies import questionnaires as q
 from hhr.studies import storage
-from hhr.studies.design import Study, Trial
+from hhr.studies.design import Study, Trial, flatten
 from hhr.studies.kinds import kind_of
 from hhr.studies.participants import ParticipantModel, model_for
 
@@ -239,13 +239,13 @@ class Session:
         for f, lv in trial.condition.levels:
             nominal.update(study.level_sim.get((f, lv), {}))
         nominal.update(trial.task.sim)
-        sim_over = dict(study.simulation.get("sim", {}))
-        sim_over = {k: v for k, v in _flat(sim_over).items()}
+        # later entries win: the study's world, the condition and task, the hand path, the person
+        sim_over = flatten(study.simulation.get("sim", {}))
         sim_over.update(nominal)
         sim_over.update(kind_sim)
         if self.model:
             sim_over.update(self.model.sim_overrides(study, trial, nominal))
-        sim_over["seed"] = int(storage_seed(study.id, self.participant, trial.index))
+        sim_over["seed"] = int(trial_seed(study.id, self.participant, trial.index))
         base = {}
         if study.sim_config:
             p = REPO_ROOT / study.sim_config
@@ -417,11 +417,6 @@ class Session:
         self._save(state)
 
 
-def _flat(d):
-    from hhr.studies.design import flatten
-    return flatten(d)
-
-
-def storage_seed(*parts) -> int:
+def trial_seed(*parts) -> int:
     from hhr.studies.participants import _seed
     return _seed(*parts) % (2**31 - 1)
