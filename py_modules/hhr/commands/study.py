@@ -50,7 +50,9 @@ def register(sub):
     sim = ss.add_parser("sim", help="run the whole study with simulated participants, then the report")
     common(sim)
     sim.add_argument("--speed", type=float, default=0.0, help="simulator speed (default 0: unpaced)")
-    sim.add_argument("--resume", action="store_true", help="continue participants already stored")
+    sim.add_argument("--fresh", action="store_true",
+                     help="delete the stored simulated participants first (otherwise finished ones are kept "
+                     "and unfinished ones resumed: a simulated person is the same on every run)")
     sim.add_argument("--no-report", action="store_true")
     sim.add_argument("--lcm-url", help="LCM URL (default: a private port of this run, so other rigs on "
                      "the machine cannot mix into the study's logs; --shared-bus for $LCM_DEFAULT_URL)")
@@ -144,16 +146,21 @@ def cmd_sim(args) -> int:
     if url is None and not args.shared_bus:
         import os
         url = f"udpm://239.255.76.67:{30000 + os.getpid() % 20000}?ttl=0&recv_buf_size=4194304"
+    if args.fresh:
+        import shutil
+        for _, pdir in storage.participants(root, st.id):
+            if (storage.read_json(pdir / "participant.json") or {}).get("simulated"):
+                shutil.rmtree(pdir)
     for n in range(st.participants):
         pdir = storage.participant_dir(root, st.id, n)
         try:
             s = session.Session(st, n, root=root, simulate=True, speed=args.speed, lcm_url=url)
-            rc = s.run(resume=args.resume or False)
+            rc = s.run(resume=True)
         except session.StudyError as e:
             print(f"hhr study sim: {e}", file=sys.stderr)
             return 2
         if rc != 0:
-            print(f"hhr study sim: participant {n} stopped (exit {rc}); data in {pdir}; rerun with --resume",
+            print(f"hhr study sim: participant {n} stopped (exit {rc}); data in {pdir}; rerun to continue",
                   file=sys.stderr)
             return rc
     if not args.no_report:
