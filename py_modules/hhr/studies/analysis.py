@@ -45,13 +45,17 @@ def read_trial_log(path: Path, channels: Iterable[str]) -> dict:
     return out
 
 
-def segment(data: dict, study_id: str, participant: int, trial: int) -> dict:
-    """The trial's part of the log: START..STOP by bus time."""
+def segment(data: dict, study_id: str, participant: int, trial: int, fallback: tuple | None = None) -> dict:
+    """The trial's part of the log: START..STOP by bus time. ``fallback``
+    (start, stop) utimes from the session record stand in when the logger
+    missed the events (the runner stamps both with the same bus clock)."""
     from hhr.msgs import trial_event_t as E
     evs = [m for _, m in data.get("TRIAL", []) if m.study == study_id and m.participant == participant
            and m.trial == trial]
     start = [m.utime for m in evs if m.event == E.EVENT_START]
     stop = [m.utime for m in evs if m.event in (E.EVENT_STOP, E.EVENT_ABORT)]
+    if (not start or not stop) and fallback is not None and None not in fallback:
+        start, stop = start or [fallback[0]], stop or [fallback[1]]
     if not start or not stop:
         raise AnalysisError(f"the log has no TRIAL START/STOP for participant {participant} trial {trial}")
     if any(m.event == E.EVENT_ABORT for m in evs):
@@ -103,7 +107,7 @@ def collect(study: Study, root: Path | None = None, progress: bool = True) -> St
         tdir = pdir / rec["dir"]
         try:
             data = read_trial_log(tdir / "bus.lcmlog", channels)
-            seg = segment(data, study.id, pid, idx)
+            seg = segment(data, study.id, pid, idx, (rec.get("start_utime"), rec.get("stop_utime")))
             met = kind.analyse(study, task, seg)
         except AnalysisError as e:
             problems.append(f"{where}: {e}")

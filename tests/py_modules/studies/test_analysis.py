@@ -180,3 +180,15 @@ def test_drawing_finish_time_preferences_and_ratings(tmp_path, repo):
     # table 8.1: 5 chose VL + RC, 3 chose VL + UC
     row = html.split("Finish time and preference")[1].split("<td>VL + RC</td>")[1].split("</tr>")[0]
     assert row.endswith("<td>5</td>")
+
+
+def test_session_times_stand_in_for_missing_trial_events(tmp_path, repo):
+    st = session.restrict(design.load(repo / "config/studies/compliance.toml"), ["t1"], 1)
+    store(tmp_path, st, 0, [(t, sweep(0.03, 0.3)) for t in st.plan(0)])
+    write_log(tmp_path / "compliance/p00/t00/bus.lcmlog", sweep(0.03, 0.3))    # the logger missed TRIAL
+    state = storage.read_json(tmp_path / "compliance/p00/session.json")
+    state["trials"]["0"].update(start_utime=T0, stop_utime=T0 + 10_000_000)
+    storage.write_json(tmp_path / "compliance/p00/session.json", state)
+    sd = analysis.collect(st, tmp_path, progress=False)
+    assert sd.problems == [] and len(sd.trials) == 2
+    assert sd.trials[0]["abs_position_mm"] == pytest.approx(30.0)
