@@ -136,7 +136,8 @@ class Spray:
             mse = float(last.mse)
         lo = float(study.analysis.get("completion_from", 0.1))
         hi = float(study.analysis.get("completion_to", 0.9))
-        return {"mse": mse, "completion_s": m.completion_time(t[keep], score, lo, hi),
+        return {"mse": mse, "mse_all_cells": m.cell_mse(paint, required),
+                "completion_s": m.completion_time(t[keep], score, lo, hi),
                 "coverage": float(last.coverage), "overspray": float(last.overspray),
                 "final_score": float(last.score), "cells": int(last.n_cells)}
 

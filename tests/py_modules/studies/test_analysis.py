@@ -134,6 +134,7 @@ def test_spray_from_logs_with_tlx_per_block(tmp_path, repo):
     assert len(sd.trials) == 54 and len(sd.questionnaires) == 18          # TLX once per mode block
     for r in sd.trials:
         assert r["completion_s"] == pytest.approx(0.8 * (40 + r["participant"]))
+        assert r["mse_all_cells"] == pytest.approx((3 * 0.25 + 3 * 0.25) / 6)   # from the per-cell arrays
     tests = analysis.test_hypotheses(sd)
     mse_tests = [t for t in tests if t["metric"] == "mse"]
     assert len(mse_tests) == 6 and {t["task"] for t in mse_tests} == {"round0", "round1", "round2"}
