@@ -4,7 +4,7 @@ SHELL := /bin/bash
 VENV  := .venv
 PY    := $(VENV)/bin/python
 BUILD := build
-RIG   ?= sim-world
+RIG   ?= drawing
 
 .PHONY: setup build test demo spy clean study-sim
 .DEFAULT_GOAL := help
@@ -26,6 +26,7 @@ build: setup
 	@lcm_dir=$$($(PY) -c 'import lcm, pathlib; print(pathlib.Path(lcm.__file__).parents[1] / "lib/lcm/cmake")'); \
 	  [ -f $(BUILD)/build.ninja ] || cmake -S . -B $(BUILD) -G Ninja -DCMAKE_BUILD_TYPE=Release -Dlcm_DIR=$$lcm_dir >/dev/null
 	cmake --build $(BUILD) -- -j2
+	py_modules/hhr/viewer/web/build.sh $(BUILD)
 
 test: build
 	tools/run-tests.sh
