@@ -127,6 +127,8 @@ class Study:
     max_trial_s: float
     sim_config: str
     requires: tuple[str, ...]   # programs the rig needs (checked before a run)
+    sim_command: str            # the rig command running hhr-sim: its --config becomes the trial's world
+    append_env: tuple[str, ...] # env keys whose level and task values are joined (e.g. planner options)
     survey: tuple[SurveyItem, ...]
     hypotheses: tuple[Hypothesis, ...]
     analysis: dict
@@ -388,6 +390,8 @@ def from_dict(data: dict, where: str = "study") -> Study:
     max_trial_s = float(r.get("max_trial_s", (int, float), 600.0))
     sim_config = r.get("sim_config", str, "")
     requires = tuple(r.get("requires", list, []))
+    sim_command = r.get("sim_command", str, "")
+    append_env = tuple(r.get("append_env", list, []))
     if max_trial_s <= 0:
         raise ConfigError(f"{r.where}.max_trial_s must be > 0")
     r.done()
@@ -434,7 +438,7 @@ def from_dict(data: dict, where: str = "study") -> Study:
     top.done()
     study = Study(sid, title, chapter, kind, where, participants, tuple(factors), tuple(tasks), cb, layout, tlx,
                   level_sim, level_env, rig, script, until_exit, clock, max_trial_s, sim_config, requires,
-                  tuple(survey), tuple(hyps), analysis, simulation)
+                  sim_command, append_env, tuple(survey), tuple(hyps), analysis, simulation)
     try:
         orders = study.orders
     except ValueError as e:

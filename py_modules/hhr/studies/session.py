@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import dataclasses
 import os
+import re
 import shutil
 import signal
 import struct
@@ -260,10 +261,15 @@ class Session:
         env.update({"HHR_STUDY": study.id, "HHR_PARTICIPANT": str(self.participant), "HHR_TRIAL": str(trial.index),
                     "HHR_CONDITION": trial.condition.label, "HHR_TASK": trial.task.id,
                     "HHR_TRIAL_SIM": str(sim_path)})
-        for f, lv in trial.condition.levels:
-            env.update(study.level_env.get((f, lv), {}))
-        env.update(trial.task.env)
-        env.update(kind_env)
+        parts = [study.level_env.get((f, lv), {}) for f, lv in trial.condition.levels] + [trial.task.env, kind_env]
+        set_here: set[str] = set()
+        for part in parts:
+            for k, v in part.items():
+                if k in study.append_env and k in set_here:
+                    env[k] = f"{env[k]} {v}"      # e.g. planner options from a level and from the task
+                else:
+                    env[k] = v
+                set_here.add(k)
         if self.speed is not None:
             env["HHR_SIM_SPEED"] = str(self.speed)
         return env, {"speed_factor": speed_factor}
@@ -320,7 +326,8 @@ class Session:
             done_sub = bus.subscribe(done_ch, getattr(_msgs, kind.done_type), on_done)
 
         log = open(run_dir / "runner.log", "a")
-        runner = Runner(load(REPO_ROOT / self.study.rig), run_dir, env=env, bus=bus,
+        config = with_trial_world(load(REPO_ROOT / self.study.rig), self.study.sim_command, env["HHR_TRIAL_SIM"])
+        runner = Runner(config, run_dir, env=env, bus=bus,
                         echo=lambda s: (log.write(s + "\n"), log.flush()), rig=Path(self.study.rig).stem)
         steps = runner.script_steps(self.study.script) if self.study.script else None
         if steps is None:
@@ -415,6 +422,30 @@ class Session:
                 self._event(bus, trial, E.EVENT_QUESTIONNAIRE, utime or rec.get("stop_utime", 0), "tlx")
         rec["status"] = "done"
         self._save(state)
+
+
+_CONFIG_ARG = re.compile(r"(--config[ =])(\S+)")
+
+
+def with_trial_world(config, sim_command: str, world_path: str):
+    """The rig config with command ``sim_command``'s ``--config PATH`` pointing at
+    the trial's world file, so a rig needs no change to run a study's trials
+    (its procman file stays as it is; the trial's world = its world + overrides)."""
+    if not sim_command:
+        return config
+    cmds = []
+    found = False
+    for c in config.commands:
+        if c.id == sim_command:
+            if not _CONFIG_ARG.search(c.exec):
+                raise StudyError(f"{config.path}: command {sim_command!r} has no --config PATH to point at the "
+                                 f"trial's world ([rig].sim_command)")
+            c = dataclasses.replace(c, exec=_CONFIG_ARG.sub(lambda m: m.group(1) + world_path, c.exec, count=1))
+            found = True
+        cmds.append(c)
+    if not found:
+        raise StudyError(f"{config.path}: no command {sim_command!r} ([rig].sim_command)")
+    return dataclasses.replace(config, commands=cmds)
 
 
 def trial_seed(*parts) -> int:

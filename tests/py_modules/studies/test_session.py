@@ -107,3 +107,25 @@ def test_restrict_and_participant_range(compliance):
         session.restrict(compliance, ["t9"])
     with pytest.raises(session.StudyError, match="participants 0..1"):
         session.Session(st, 2, simulate=True)
+
+
+def test_drawing_trial_joins_planner_options_and_points_the_sim_at_the_trial_world(repo, tmp_path):
+    from hhr.rig import load
+    from hhr.rig.runner import expand_exec
+    st = design.load(repo / "config/studies/drawing-control.toml")
+    s = session.Session(st, 0, root=tmp_path, simulate=True)
+    trial = [t for t in s.plan if t.condition.level("control") == "user"][0]
+    (tmp_path / "t").mkdir()
+    env, _ = s._trial_env(trial, tmp_path / "t")
+    assert env["HHR_DRAWING_CONTROL"] == "user"
+    if not (repo / st.rig).exists():
+        pytest.skip("the drawing rig is not in this tree")
+    cfg = session.with_trial_world(load(repo / st.rig), "sim", env["HHR_TRIAL_SIM"])
+    planner, _ = expand_exec(cfg.command("planner").exec, env)
+    assert planner[-4:] == ["--set", "planner.mode=user", "--set", f'task.phrase="{trial.task.title}"']
+    assert cfg.command("sim").exec.split("--config ")[1].split()[0] == env["HHR_TRIAL_SIM"]
+    world = tomllib.loads((tmp_path / "t" / "sim.toml").read_text())
+    assert world["robot"]["kind"] == "five_axis"                       # the rig's world, plus the level's
+    assert world["hand"]["steer_tau_s"] == (0.45 if trial.condition.level("vis") == "heatmap" else 0.3)
+    with pytest.raises(session.StudyError, match="no command 'nope'"):
+        session.with_trial_world(load(repo / st.rig), "nope", "x.toml")
