@@ -71,7 +71,7 @@ def run_spray_demo(sim_seconds: float | None = None, speed: float | None = None,
         run_dir = top / mode
         run_dir.mkdir()
         env = dict(os.environ, HHR_SIM_DURATION=str(sim_seconds), HHR_SIM_SPEED=str(speed),
-                   HHR_PLANNER_ARGS=f"--mode {mode}")
+                   HHR_SPRAY_MODE=mode)
         if mode == "manual":
             env["HHR_SIM_ARGS"] = f"--set robot.trigger={manual_trigger(sim_seconds)}"
         lines: list[str] = []

@@ -22,8 +22,22 @@ def parser(prog: str, description: str) -> argparse.ArgumentParser:
     return p
 
 
+# Patterns the spray-sim rig can run (procman/spray-sim.procman sprays the plate;
+# the torso patterns need a sweep placed for the torso, not done yet).
+RIG_PATTERNS = ("plate",)
+
+
 def load_config(args) -> C.SprayConfig:
+    """The config file plus --set overrides. $HHR_SPRAY_PATTERN (set by a study's
+    task) must name a pattern the rig can run: anything else is refused loudly
+    rather than silently spraying another target."""
+    import os
+
     from hhr import REPO_ROOT
+    pattern = os.environ.get("HHR_SPRAY_PATTERN")
+    if pattern and pattern not in RIG_PATTERNS:
+        raise ConfigError(f"$HHR_SPRAY_PATTERN={pattern!r}: the spray rig can run only "
+                          f"{', '.join(RIG_PATTERNS)} so far")
     path = args.config if args.config is not None else REPO_ROOT / "config" / "spray.toml"
     return C.load(path, args.overrides)
 

@@ -115,8 +115,15 @@ class PlannerCore:
 def main(argv=None) -> int:
     ap = common.parser("hhr-spray-planner", __doc__.split("\n\n")[0])
     ap.add_argument("--mode", choices=["manual", "semi", "auto"], default=None,
-                    help="assistance mode (default: process.mode of the config)")
+                    help="assistance mode (default: $HHR_SPRAY_MODE, else process.mode of the config)")
     args = ap.parse_args(argv)
+    import os
+    env_mode = os.environ.get("HHR_SPRAY_MODE")
+    if args.mode is None and env_mode:
+        if env_mode not in ("manual", "semi", "auto"):
+            print(f"hhr-spray-planner: $HHR_SPRAY_MODE={env_mode!r}: expected manual, semi or auto", file=sys.stderr)
+            return 2
+        args.mode = env_mode
     if args.mode:
         args.overrides.append(f"process.mode={args.mode}")
     try:
