@@ -98,8 +98,9 @@ def parse_override(text: str) -> tuple[list[str], object]:
     return key.strip().split("."), value
 
 
-def load(cls, path: str | Path | None, overrides: list[str] = ()):
-    """Load ``cls`` from a TOML file (or defaults when ``path`` is None) plus overrides."""
+def load_data(path: str | Path | None, overrides: list[str] = ()) -> tuple[dict, str]:
+    """The raw TOML table of ``path`` (empty when None) with ``--set`` overrides
+    applied, and the name to report errors under."""
     data: dict = {}
     where = "defaults"
     if path is not None:
@@ -119,4 +120,10 @@ def load(cls, path: str | Path | None, overrides: list[str] = ()):
             if not isinstance(d, dict):
                 raise ConfigError(f"override {ov!r}: {k} is not a table")
         d[keys[-1]] = value
+    return data, where
+
+
+def load(cls, path: str | Path | None, overrides: list[str] = ()):
+    """Load ``cls`` from a TOML file (or defaults when ``path`` is None) plus overrides."""
+    data, where = load_data(path, overrides)
     return from_dict(cls, data, where)

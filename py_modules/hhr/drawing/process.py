@@ -113,26 +113,7 @@ class DrawingConfig:
 
 def load_config(path, overrides=()) -> DrawingConfig:
     """Load config/drawing.toml; its [plane] table maps to the ``plane_`` field."""
-    import tomllib
-    data = {}
-    where = "defaults"
-    if path is not None:
-        p = Path(path)
-        where = str(p)
-        try:
-            data = tomllib.loads(p.read_text())
-        except FileNotFoundError:
-            raise hconfig.ConfigError(f"{p}: no such config file") from None
-        except tomllib.TOMLDecodeError as e:
-            raise hconfig.ConfigError(f"{p}: {e}") from None
-    for ov in overrides:
-        keys, value = hconfig.parse_override(ov)
-        d = data
-        for k in keys[:-1]:
-            d = d.setdefault(k, {})
-            if not isinstance(d, dict):
-                raise hconfig.ConfigError(f"override {ov!r}: {k} is not a table")
-        d[keys[-1]] = value
+    data, where = hconfig.load_data(path, overrides)
     if "plane" in data:
         data["plane_"] = data.pop("plane")
     return hconfig.from_dict(DrawingConfig, data, where)
