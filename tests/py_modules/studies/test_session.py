@@ -91,13 +91,16 @@ def test_answers_file_must_hold_each_trial(tmp_path, compliance):
         session.Answers("file", str(tmp_path / "missing.json"))
 
 
-def test_missing_rig_is_named(repo):
-    st = design.load(repo / "config/studies/spray-assistance.toml")
-    problems = session.rig_problems(st)
-    from hhr import REPO_ROOT
-    if (REPO_ROOT / st.rig).exists():
-        pytest.skip("the spray rig is here now")
-    assert any("procman/spray-sim.procman is missing" in p for p in problems)
+def test_missing_rig_is_named(repo, tmp_path):
+    text = (repo / "config/studies/spray-assistance.toml").read_text()
+    text = text.replace('config = "procman/spray-sim.procman"', 'config = "procman/no-such-rig.procman"')
+    text = text.replace('"hhr-paint"]', '"hhr-no-such-program"]')
+    f = tmp_path / "study.toml"
+    f.write_text(text)
+    problems = session.rig_problems(design.load(f))
+    assert any("procman/no-such-rig.procman is missing" in p for p in problems), problems
+    assert any("hhr-no-such-program" in p for p in problems), problems
+    assert session.rig_problems(design.load(repo / "config/studies/spray-assistance.toml")) == []
 
 
 def test_restrict_and_participant_range(compliance):
