@@ -281,35 +281,49 @@ class Runner:
     def request_stop(self, *_):
         self._stop_requested = True
 
+    def begin(self, script: str | None = None):
+        """Start the run: every command, or the first steps of ``script``."""
+        self._steps = self.script_steps(script) if script else None
+        self._waiting: Callable[[], bool] | None = None
+        if self._steps is None:
+            for c in self.config.commands:
+                self.start(c.id)
+        self.step()
+
+    def step(self):
+        """One turn of the run: reap/respawn/escalate, advance the script past every
+        step whose wait is over, and report status once a second."""
+        self.poll()
+        while self._steps is not None and (self._waiting is None or self._waiting()):
+            self._waiting = next(self._steps, None)
+            if self._waiting is None:
+                self._steps = None
+        now = time.monotonic()
+        if now >= self._next_status:
+            self._next_status = now + 1.0
+            self.sample_usage()
+            self.publish_status()
+
+    def exit_code(self, cid: str) -> int | None:
+        """The exit code of a command that has exited for good (not about to respawn), else None."""
+        p = self.procs[cid]
+        if p.popen is None and p.respawn_at is None and p.exit_code is not None:
+            return p.exit_code
+        return None
+
     def run(self, script: str | None = None, for_s: float | None = None, until_exit: str | None = None,
             on_tick: Callable[["Runner"], None] | None = None, tick_s: float = 0.1) -> int:
         """Run until Ctrl-C, ``for_s`` wall seconds, or ``until_exit`` exits; returns an exit code."""
         old = {s: signal.signal(s, self.request_stop) for s in (signal.SIGINT, signal.SIGTERM)}
         t_end = time.monotonic() + for_s if for_s else None
-        steps = self.script_steps(script) if script else None
-        waiting: Callable[[], bool] | None = None
-        if steps is None:
-            for c in self.config.commands:
-                self.start(c.id)
         try:
+            self.begin(script)
             while not self._stop_requested:
-                self.poll()
-                if steps is not None:
-                    while waiting is None or waiting():
-                        waiting = next(steps, None)
-                        if waiting is None:
-                            steps = None
-                            break
-                if until_exit is not None and self.procs[until_exit].state in ("exited", "failed", "stopped") \
-                        and self.procs[until_exit].respawn_at is None and self.procs[until_exit].exit_code is not None:
+                self.step()
+                if until_exit is not None and self.exit_code(until_exit) is not None:
                     break
                 if t_end is not None and time.monotonic() >= t_end:
                     break
-                now = time.monotonic()
-                if now >= self._next_status:
-                    self._next_status = now + 1.0
-                    self.sample_usage()
-                    self.publish_status()
                 if on_tick:
                     on_tick(self)
                 time.sleep(tick_s)

@@ -329,24 +329,13 @@ class Session:
         config = with_trial_world(load(REPO_ROOT / self.study.rig), self.study.sim_command, env["HHR_TRIAL_SIM"])
         runner = Runner(config, run_dir, env=env, bus=bus,
                         echo=lambda s: (log.write(s + "\n"), log.flush()), rig=Path(self.study.rig).stem)
-        steps = runner.script_steps(self.study.script) if self.study.script else None
-        if steps is None:
-            for c in runner.config.commands:
-                runner.start(c.id)
-        waiting = None
+        runner.begin(self.study.script or None)
         t_end = time.monotonic() + self.study.max_trial_s
-        next_status = 0.0
         started = False
         outcome, detail = E.EVENT_STOP, ""
         try:
             while True:
-                runner.poll()
-                if steps is not None:
-                    while waiting is None or waiting():
-                        waiting = next(steps, None)
-                        if waiting is None:
-                            steps = None
-                            break
+                runner.step()
                 bus.handle(0.02)
                 if not started and clock["first"] is not None:
                     self._event(bus, trial, E.EVENT_START, clock["first"])
@@ -360,12 +349,10 @@ class Session:
                     detail = "task done"
                     break
                 ue = self.study.until_exit
-                if ue:
-                    p = runner.procs[ue]
-                    if p.exit_code is not None and p.popen is None and p.respawn_at is None:
-                        if p.exit_code != 0:
-                            outcome, detail = E.EVENT_ABORT, f"{ue} exited with code {p.exit_code}"
-                        break
+                if ue and (rc := runner.exit_code(ue)) is not None:
+                    if rc != 0:
+                        outcome, detail = E.EVENT_ABORT, f"{ue} exited with code {rc}"
+                    break
                 failed = [p.cmd.id for p in runner.procs.values() if p.state == "failed" and p.want_running
                           and not p.cmd.auto_respawn]
                 if failed and (not ue or ue not in failed):
@@ -375,11 +362,6 @@ class Session:
                     if ue:
                         outcome, detail = E.EVENT_ABORT, f"no end within max_trial_s = {self.study.max_trial_s}"
                     break
-                now = time.monotonic()
-                if now >= next_status:
-                    next_status = now + 1.0
-                    runner.sample_usage()
-                    runner.publish_status()
             bus.drain(0.05)
             if clock["first"] is None:
                 outcome = E.EVENT_ABORT
