@@ -137,8 +137,11 @@ def test_bad_messages_are_counted_and_the_process_keeps_running(lcm_url):
         return m
 
     def report():
-        return [m for m in listener.got["RIG_STATUS"] if m.process == "hhr-align" and
-                dict(zip(m.counter_name, m.counter_value)).get("bad_pose", 0) >= 2]
+        # wait for a report that has counted both kinds: the loop keeps sending both
+        def counted(m):
+            c = dict(zip(m.counter_name, m.counter_value))
+            return c.get("bad_pose", 0) >= 2 and c.get("bad:HEADSET_VO", 0) >= 1
+        return [m for m in listener.got["RIG_STATUS"] if m.process == "hhr-align" and counted(m)]
 
     t = 1_000_000_000
     k = 0
