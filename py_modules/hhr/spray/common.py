@@ -27,6 +27,17 @@ def parser(prog: str, description: str) -> argparse.ArgumentParser:
 RIG_PATTERNS = ("plate",)
 
 
+def config_and_target(args, prog: str):
+    """(config, target in the world), or None after saying on stderr what is wrong."""
+    import sys
+    try:
+        cfg = load_config(args)
+        return cfg, world_target(cfg)
+    except (ConfigError, ValueError) as e:
+        print(f"{prog}: {e}", file=sys.stderr)
+        return None
+
+
 def load_config(args) -> C.SprayConfig:
     """The config file plus --set overrides. $HHR_SPRAY_PATTERN (set by a study's
     task) must name a pattern the rig can run: anything else is refused loudly

@@ -91,12 +91,10 @@ def main(argv=None) -> int:
     ap.add_argument("--image", default=None, help="write a PNG of the final paint (ch. 7.2.1 colours) at exit")
     ap.add_argument("--summary", action="store_true", help="print the final metrics as one JSON line at exit")
     args = ap.parse_args(argv)
-    try:
-        cfg = common.load_config(args)
-        target = common.world_target(cfg)
-    except (common.ConfigError, ValueError) as e:
-        print(f"hhr-paint: {e}", file=sys.stderr)
+    loaded = common.config_and_target(args, "hhr-paint")
+    if loaded is None:
         return 2
+    cfg, target = loaded
     from hhr.msgs import joint_state_t, state_t, valve_schedule_t
     from hhr.valve_state_t import valve_state_t
     ch = cfg.channels

@@ -126,12 +126,10 @@ def main(argv=None) -> int:
         args.mode = env_mode
     if args.mode:
         args.overrides.append(f"process.mode={args.mode}")
-    try:
-        cfg = common.load_config(args)
-        target = common.world_target(cfg)
-    except (common.ConfigError, ValueError) as e:
-        print(f"hhr-spray-planner: {e}", file=sys.stderr)
+    loaded = common.config_and_target(args, "hhr-spray-planner")
+    if loaded is None:
         return 2
+    cfg, target = loaded
     from hhr.msgs import gantry_cmd_t, joint_state_t, paint_state_t, state_t, trigger_t, valve_schedule_t
     ch = cfg.channels
     bus = Bus(args.lcm_url, name="hhr-spray-planner")
