@@ -10,7 +10,8 @@ import pytest
 
 REPO = Path(__file__).resolve().parents[1]
 BUILD_BIN = REPO / "build" / "bin"
-_ports = itertools.count(int(os.environ.get("HHR_TEST_PORT_BASE", str(20000 + os.getpid() % 400 * 100))) + 1)
+# below the ephemeral range (32768+), where a port may already be taken (tools/run-tests.sh)
+_ports = itertools.count(int(os.environ.get("HHR_TEST_PORT_BASE", str(10000 + os.getpid() % 100 * 200))) + 1)
 
 
 @pytest.fixture

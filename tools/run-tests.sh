@@ -14,7 +14,9 @@ if ! ip route show 2>/dev/null | grep -q '^239.255.0.0/16 dev lo'; then
   fi
 fi
 
-export HHR_TEST_PORT_BASE=${HHR_TEST_PORT_BASE:-$(( 20000 + ($$ % 400) * 100 ))}
+# Ports stay below the kernel's ephemeral range (32768+), where another
+# program's socket could already hold the number and LCM's bind would fail.
+export HHR_TEST_PORT_BASE=${HHR_TEST_PORT_BASE:-$(( 10000 + ($$ % 100) * 200 ))}
 export LCM_DEFAULT_URL="udpm://239.255.76.67:${HHR_TEST_PORT_BASE}?ttl=0&recv_buf_size=4194304"
 export PATH="$PWD/.venv/bin:$PWD/build/bin:$PATH"
 mkdir -p test-output

@@ -66,6 +66,9 @@ class Bus:
             except BaseException as e:  # never throw through LCM's C callback
                 self._handler_error = e
         sub = self.lc.subscribe(channel, _cb)
+        if sub is None:  # liblcm could not set up its receive socket (it printed why)
+            raise RuntimeError(f"cannot subscribe to {channel!r} on {self.url}: LCM refused "
+                               f"(is another program bound to its port?)")
         # LCM queues 30 messages per subscription by default: 30 ms at 1 kHz,
         # less than a busy machine can deschedule us for. Messages are small.
         sub.set_queue_capacity(SUBSCRIPTION_QUEUE)

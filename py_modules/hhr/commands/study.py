@@ -145,7 +145,8 @@ def cmd_sim(args) -> int:
     url = args.lcm_url
     if url is None and not args.shared_bus:
         import os
-        url = f"udpm://239.255.76.67:{30000 + os.getpid() % 20000}?ttl=0&recv_buf_size=4194304"
+        # a private port below the ephemeral range (32768+) and the test suite's (10000-30200)
+        url = f"udpm://239.255.76.67:{30300 + os.getpid() % 2400}?ttl=0&recv_buf_size=4194304"
     if args.fresh:
         import shutil
         for _, pdir in storage.participants(root, st.id):
