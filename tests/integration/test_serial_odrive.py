@@ -34,29 +34,41 @@ def test_delta_motors_follow_joint_cmd_and_the_drive_watchdog_idles_them_when_co
             st = [s for s in got["RIG_STATUS"] if s.process == "odrive-bridge"]
             return dict(zip(st[-1].counter_name, st[-1].counter_value)) if st else {}
 
-        # a 100 Hz JOINT_CMD: a slow sine on each joint
-        t0 = time.time()
-        closed_loop_seen = False
-        while time.time() - t0 < 2.5:
-            closed_loop_seen |= all(counters().get(f"axis{i}_state") == 8 for i in range(3))
-            t = time.time() - t0
+        def command(angles):
             m = msgs.joint_cmd_t()
             m.utime = int(time.time() * 1e6)
-            m.n, m.angle = 5, [0.2 * math.sin(t), -0.1 + 0.05 * t, 0.3, 0.0, 0.0]
+            m.n, m.angle = 5, list(angles) + [0.0] * (5 - len(angles))
             m.reachable, m.clamp_dist_m = True, 0.0
             lc.publish("JOINT_CMD", m.encode())
             end = time.time() + 0.01
             while time.time() < end:
                 lc.handle_timeout(2)
-        last = m
+
+        # A 100 Hz JOINT_CMD, a slow sine on joint 0 and a ramp on joint 1, until the drives are in
+        # closed loop and the read-back has followed the sine. Deadlines, not lags: a loaded machine
+        # only makes this slower, never wrong.
+        t0 = time.time()
+        closed_loop_seen = False
+        seen0 = []
+        while time.time() - t0 < 20 and not (closed_loop_seen and seen0 and max(seen0) - min(seen0) > 0.1):
+            closed_loop_seen |= all(counters().get(f"axis{i}_state") == 8 for i in range(3))
+            t = time.time() - t0
+            command([0.2 * math.sin(t), -0.1 + 0.05 * t, 0.3])
+            seen0 = [j.angle[0] for j in got["JOINT_STATE"]]
         assert got["JOINT_STATE"], "no JOINT_STATE"
-        j = min(got["JOINT_STATE"], key=lambda x: abs(x.utime - last.utime))
-        assert j.n == 3
-        # the drives follow within their 10 ms lag plus the bus and the 100 Hz read-back
-        assert abs(j.angle[2] - 0.3) < 1e-3
-        assert abs(j.angle[1] - last.angle[1]) < 0.01
-        assert abs(j.angle[0] - last.angle[0]) < 0.05  # a 0.2 rad sine: within a fraction, load allowing
+        assert got["JOINT_STATE"][-1].n == 3
         assert closed_loop_seen, f"the drives never reported closed-loop control: {counters()}"
+        assert max(seen0) - min(seen0) > 0.1, f"joint 0 never followed the 0.2 rad sine: {min(seen0)}..{max(seen0)}"
+        # a held command: every joint's read-back settles on it (gearing and offset undone exactly)
+        hold = [0.15, -0.05, 0.3]
+        end = time.time() + 20
+        while time.time() < end:
+            command(hold)
+            j = got["JOINT_STATE"][-1]
+            if all(abs(j.angle[i] - hold[i]) < 1e-3 for i in range(3)):
+                break
+        j = got["JOINT_STATE"][-1]
+        assert all(abs(j.angle[i] - hold[i]) < 1e-3 for i in range(3)), (list(j.angle), hold)
         # when JOINT_CMD stops, the bridge goes quiet and each drive's own watchdog idles it
         end = time.time() + 4
         while time.time() < end and not all(counters().get(f"axis{i}_state") == 1 for i in range(3)):
