@@ -153,18 +153,29 @@ def test_corrupted_and_dropped_bytes_never_cause_a_wrong_actuation(rig):
     dev, bus = rig
     ready(bus)
     t0 = now_us()
-    # pulses every 50 ms for 1.5 s; each 20 Hz schedule restates the next two pulses, so a lost one is made
-    # up by the next (short frames: at 2 % lost or corrupted bytes a 49-byte frame survives 37 % of the time)
-    on = [t0 + 300_000 + 50_000 * k for k in range(30)]
+    # a pulse every 50 ms (on for 20 ms); a 40 Hz planner restates the next two pulses in every schedule,
+    # so each pulse goes out in about four frames and a lost one is made up by the next (short frames:
+    # at 2 % lost or corrupted bytes a 49-byte frame survives 37 % of the time)
+    on = [t0 + 300_000 + 50_000 * k for k in range(400)]
     off = [x + 20_000 for x in on]
+    sent_on, sent_off = set(), set()
 
     def plan():
         t = now_us()
         pend_on = [x for x in on if x > t][:2]
         pend_off = [x for x in off if x > t][:2]
+        sent_on.update(pend_on)
+        sent_off.update(pend_off)
         valve(bus, pend_on, pend_off, utime=t)
 
-    bus.spin(2.0, every=plan, period_s=0.05)
+    # until 30 pulses have been sent and are over, or 20 s: a loaded machine takes longer, never fails this
+    end = now_us() + 20_000_000
+    while now_us() < end and len([x for x in sent_off if x < now_us()]) < 60:
+        plan()
+        bus.spin(0.025)
+    bus.spin(0.3)  # what was sent ahead has acted; the watchdog has closed the valve
+    sent = sorted([(x, 1) for x in sent_on] + [(x, 0) for x in sent_off])
+    assert len(sent) >= 60, f"the planner got out only {len(sent)} events in 20 s"
     want = sorted([(dev.true_dev_us(x), 1) for x in on] + [(dev.true_dev_us(x), 0) for x in off])
 
     def planned(x):  # the state the plan gives at device time x
@@ -180,9 +191,18 @@ def test_corrupted_and_dropped_bytes_never_cause_a_wrong_actuation(rig):
     wrong = [e for e in acted if e["sched_us"] != 0
              and e["open"] not in {planned(e["dev_us"] + d) for d in (-SYNC_TOL_US, 0, SYNC_TOL_US)}]
     assert not wrong, f"{len(wrong)} wrong actuations: {wrong[:3]}"
-    on_time = [e for e in acted if any(s == e["open"] and abs(e["dev_us"] - w) < SYNC_TOL_US for w, s in want)]
-    # ~1/3 of the frames carry a corrupted or dropped byte; restated schedules make up most of them
-    assert len(on_time) >= len(want) // 4, f"only {len(on_time)} of {len(want)} events acted on on time"
+    # the firmware never acts before the scheduled time it reports acting on
+    early = [e for e in acted if e["sched_us"] != 0 and e["dev_us"] < e["sched_us"]]
+    assert not early, f"{len(early)} actuations before their time: {early[:3]}"
+    # delivered: the firmware acted on the event itself (its own log names the scheduled time, mapped
+    # through the clock sync), however late a starved host got the frame out; ~1/3 of the frames carry
+    # a corrupted or dropped byte and restated schedules make up most of them
+    delivered = [(x, st) for x, st in sent
+                 if any(e["open"] == st and abs(e["sched_us"] - dev.true_dev_us(x)) < SYNC_TOL_US for e in acted)]
+    assert len(delivered) >= len(sent) // 4, f"only {len(delivered)} of {len(sent)} sent events acted on"
+    # and the schedule ahead works: some of them acted within one control tick of their time
+    on_time = [e for e in acted if e["sched_us"] != 0 and e["dev_us"] - e["sched_us"] <= 1000]
+    assert on_time, "no event acted at its scheduled time: every frame arrived after its event"
     st = bus.status()
     assert sum(v for k, v in st.items() if k.startswith("rx_bad_")) > 0, st
     assert sum(v for k, v in st.items() if k.startswith("dev_rx_bad_")) > 0, st

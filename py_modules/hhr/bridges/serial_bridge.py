@@ -317,17 +317,39 @@ class Bridge:
             self.status.message = ""
         self.status.maybe_publish(now_us())
 
-    def step(self, timeout_s: float):
+    def next_due(self) -> float:
+        """time.monotonic() of the next timed action (ping, keepalive, servo command, report, reconnect)."""
+        mono = time.monotonic()
+        if not self.link.connected:
+            return self.link.next_try
+        due = [mono if self.burst > 0 else self.next_ping]
+        if self.servo_pending is not None and self.sync.synced:
+            due.append(self.next_servo)
+        fresh_until = mono + (self.last_input_us + self.cfg.input_timeout_s * 1e6 - now_us()) * 1e-6
+        if fresh_until > mono or self.homing_until > mono:
+            due.append(self.next_keepalive)
+        if self.status._next_us is not None:
+            due.append(mono + (self.status._next_us - now_us()) * 1e-6)
+        return min(due)
+
+    def step(self, max_wait_s: float = 0.1):
+        """One pass of the loop: sleep in select() until the bus or the device has data or a timed
+        action is due, then handle everything that is ready. Single-threaded, no polling: the
+        command path is LCM socket -> this select -> the handler -> the serial write."""
         if self.link.try_connect():
             self.on_connect()
         fds = [self.bus.fileno()]
         sfd = self.link.fileno()
         if sfd is not None:
             fds.append(sfd)
-        r, _, _ = select.select(fds, [], [], timeout_s)
+        wait = min(max_wait_s, max(0.0, self.next_due() - time.monotonic()))
+        try:
+            r, _, _ = select.select(fds, [], [], wait)
+        except InterruptedError:
+            r = []
         if self.bus.fileno() in r:
-            self.bus.drain()
-        if sfd is not None:
+            self.bus.drain()  # every message already queued, not one per wake-up
+        if sfd is not None and sfd in r:
             for _, msg in self.link.read():
                 self.on_frame(msg, now_us())
         self.periodic()
@@ -373,8 +395,7 @@ def main(argv=None) -> int:
     signal.signal(signal.SIGINT, lambda *_: stop.append(1))
     print(f"hhr-serial-bridge: {cfg.robot} on {cfg.port}", flush=True)
     while not stop:
-        # 2 ms: the reconnect poll and the keepalive timing; the selects wake at once on data
-        bridge.step(0.002 if not link.connected else 0.005)
+        bridge.step()
     link.close()
     return 0
 

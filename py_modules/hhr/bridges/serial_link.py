@@ -24,7 +24,7 @@ class SerialLink:
         self.counts: Counter = Counter()
         self.last_error = ""
         self._seq = 0
-        self._next_try = 0.0
+        self.next_try = 0.0  # time.monotonic() of the next attempt to open the port while it is closed
         self.connected_at: float | None = None  # time.monotonic() of the last (re)connect
 
     @property
@@ -39,9 +39,9 @@ class SerialLink:
         if self.ser is not None:
             return False
         now = time.monotonic()
-        if now < self._next_try:
+        if now < self.next_try:
             return False
-        self._next_try = now + self.reconnect_poll_s
+        self.next_try = now + self.reconnect_poll_s
         if not os.path.exists(self.port_name):
             return False
         try:
@@ -72,7 +72,7 @@ class SerialLink:
             pass
         self.ser = None
         self.reader.reset()
-        self._next_try = time.monotonic() + self.reconnect_poll_s
+        self.next_try = time.monotonic() + self.reconnect_poll_s
 
     def send(self, msg) -> bool:
         """Encode and write one message; False (and counted) when the link is down or the write failed."""
