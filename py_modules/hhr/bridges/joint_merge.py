@@ -1,0 +1,146 @@
+"""hhr-joint-merge: several drivers' partial joint states -> one JOINT_STATE with every joint.
+
+The five-axis robot's joints come from two drivers: hhr-odrive-bridge reads
+the delta motors (alpha1..alpha3) and hhr-serial-bridge the wrist servos
+(pitch, yaw). The rest of hhr expects one ``JOINT_STATE`` with all five in
+``joint_cmd_t`` order (ARCHITECTURE.md), so the drivers publish on their own
+channels and this process merges them.
+
+Each message of the first source (the ``clock``: the drives at 100 Hz) makes
+one output with the clock's utime, its joints, and the latest message of each
+other source. "Now" is the clock message's time: another source whose latest
+message is more than ``max_age_s`` older than that (or that has not been
+heard yet) holds the output back, counted per source and named in RIG_STATUS,
+so a consumer never gets a wrist angle from a stalled board presented as
+current. A source message with the wrong joint count or a non-finite value
+is rejected, counted and reported, never merged.
+"""
+from __future__ import annotations
+
+import argparse
+import math
+import signal
+import sys
+from dataclasses import dataclass, field
+
+from hhr import config as cfgmod
+
+
+@dataclass
+class Source:
+    channel: str = ""
+    joints: list[int] = field(default_factory=list)  # output index of each of the source's angles
+
+    def validate(self):
+        if not self.channel:
+            raise ValueError("channel: missing")
+        if not self.joints:
+            raise ValueError(f"joints: {self.channel} maps no joints")
+
+
+@dataclass
+class JointMergeConfig:
+    sources: list[Source] = field(default_factory=list)  # the first is the clock
+    output: str = "JOINT_STATE"
+    n: int = 5
+    max_age_s: float = 0.05     # 10 periods of the 200 Hz servo state; a stalled board is seen in 50 ms
+    process: str = "joint-merge"
+
+    def validate(self):
+        if len(self.sources) < 2:
+            raise ValueError("sources: at least two [[sources]] are needed (the first is the clock)")
+        seen: set[int] = set()
+        for s in self.sources:
+            if s.channel == self.output:
+                raise ValueError(f"sources: {s.channel} is also the output channel")
+            for j in s.joints:
+                if not 0 <= j < self.n:
+                    raise ValueError(f"sources: {s.channel} joint {j} outside 0..{self.n - 1}")
+                if j in seen:
+                    raise ValueError(f"sources: joint {j} comes from two sources")
+                seen.add(j)
+        if seen != set(range(self.n)):
+            raise ValueError(f"sources: joints {sorted(set(range(self.n)) - seen)} come from no source")
+        if self.max_age_s <= 0:
+            raise ValueError("max_age_s: must be > 0")
+
+
+class JointMerge:
+    def __init__(self, cfg: JointMergeConfig, bus):
+        from hhr import msgs
+        from hhr.bus import StatusReporter
+        self.cfg, self.bus, self.msgs = cfg, bus, msgs
+        self.status = StatusReporter(bus, cfg.process)
+        self.latest: dict[str, object] = {}
+        for k, s in enumerate(cfg.sources):
+            bus.subscribe(s.channel, msgs.joint_state_t, lambda m, s=s, k=k: self.on_state(s, k == 0, m))
+
+    def on_state(self, src: Source, is_clock: bool, m):
+        n = len(src.joints)
+        if m.n != n or len(m.angle) != n or len(m.vel) != n:
+            return self._reject(f"{src.channel}: {m.n} joints, expected {n}")
+        if not all(math.isfinite(x) for x in (*m.angle, *m.vel)):
+            return self._reject(f"{src.channel}: non-finite angle or velocity")
+        self.latest[src.channel] = m
+        if not is_clock:
+            self.status.maybe_publish(m.utime)  # reports go on while the clock source is silent
+            return
+        out = self.msgs.joint_state_t()
+        out.utime, out.n = m.utime, self.cfg.n
+        angle, vel = [0.0] * self.cfg.n, [0.0] * self.cfg.n
+        for s in self.cfg.sources:
+            x = self.latest.get(s.channel)
+            age_s = None if x is None else (m.utime - x.utime) * 1e-6
+            if x is None or age_s > self.cfg.max_age_s:
+                self.status.count(f"held_{s.channel}")
+                self.status.message = (f"{s.channel}: nothing heard yet" if x is None else
+                                       f"{s.channel}: {age_s * 1e3:.0f} ms old (max {self.cfg.max_age_s * 1e3:.0f})")
+                self.status.maybe_publish(m.utime)
+                return
+            for i, j in enumerate(s.joints):
+                angle[j], vel[j] = x.angle[i], x.vel[i]
+        out.angle, out.vel = angle, vel
+        self.bus.publish(self.cfg.output, out)
+        self.status.count("joint_state_out")
+        if self.status.message.startswith(tuple(s.channel for s in self.cfg.sources)):
+            self.status.message = ""
+        self.status.maybe_publish(m.utime)
+
+    def _reject(self, why: str):
+        self.status.count("inputs_rejected")
+        self.status.message = why
+        if self.status.counters["inputs_rejected"] == 1:
+            print(f"{self.cfg.process}: {why} (counting further ones)", file=sys.stderr)
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(prog="hhr-joint-merge", description=__doc__,
+                                 formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--config", help="TOML config (e.g. config/robots/five_axis_joints.toml)")
+    ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="override a config key")
+    ap.add_argument("--lcm-url", help="LCM URL (default $LCM_DEFAULT_URL)")
+    a = ap.parse_args(argv)
+    try:
+        cfg = cfgmod.load(JointMergeConfig, a.config, a.set)
+    except cfgmod.ConfigError as e:
+        print(f"hhr-joint-merge: {e}", file=sys.stderr)
+        return 2
+    from hhr.bus import Bus
+    try:
+        bus = Bus(a.lcm_url, name=cfg.process)
+        merge = JointMerge(cfg, bus)
+    except RuntimeError as e:
+        print(f"hhr-joint-merge: {e}", file=sys.stderr)
+        return 1
+    stop = []
+    signal.signal(signal.SIGTERM, lambda *_: stop.append(1))
+    signal.signal(signal.SIGINT, lambda *_: stop.append(1))
+    print(f"hhr-joint-merge: {' + '.join(s.channel for s in cfg.sources)} -> {cfg.output}", flush=True)
+    while not stop:
+        bus.handle(0.5)
+    del merge
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
