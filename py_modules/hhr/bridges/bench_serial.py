@@ -2,14 +2,28 @@
 
 Per case (clean, corrupt_1pct, drop_1pct, unplug), repeated, medians printed as one JSON line:
 
-* latency_p50_ms / latency_p99_ms: command-to-actuation, from publishing a
-  VALVE_SCHEDULE "open/close now" on the bus to the simulated valve changing
-  (both stamped with CLOCK_MONOTONIC on this host): LCM, the bridge, the pty
-  and the firmware core. 50 Hz of alternating open/close commands.
-* latency_direct_p99_ms (clean only): the same without LCM and the bridge,
-  a pyserial writer straight to the pty: what the link and firmware add.
-* baseline_lcm_rtt_p99_ms (clean only): a bare LCM ping-pong between two
-  Python processes in the same run, the cost of the bus hop on this machine now.
+* latency_p50_ms / latency_p99_ms: host-side command-to-actuation latency.
+  Start: CLOCK_MONOTONIC read by the bench process immediately before it
+  publishes a VALVE_SCHEDULE "open/close now" on the LCM bus. End: the
+  CLOCK_MONOTONIC that hhr-fw-sim stamps in its event log when the simulated
+  valve pin changes. In between: LCM (UDP multicast on loopback, liblcm's
+  receive thread in the bridge), hhr-serial-bridge's select loop and handler,
+  the pty, and the firmware core. Not included: a real UART (35 B at
+  115 200 baud add 3 ms on the wire) and USB. 50 Hz of alternating
+  open/close, published on a fixed 20 ms grid.
+* latency_p99_unstalled_ms: the same p99 over only the commands during which
+  the machine did not stall (see stall_*): what the software path does when
+  it gets the CPU.
+* stall_ms_per_s / stalls_per_s / stall_max_ms: a probe process (SCHED_FIFO
+  when allowed, else normal) wakes every 1 ms on an absolute timer for the
+  whole case; a wake-up more than 1 ms late is a stall: the time when not even
+  a real-time process on this (virtual) machine got a CPU. Host-side
+  throttling of the VM shows up here, not in our code.
+* latency_direct_p99_ms (clean only): pyserial straight to the pty, no LCM,
+  no bridge: what the link and firmware add.
+* baseline_lcm_rtt_p99_ms / baseline_udp_rtt_p99_ms (clean only): a bare LCM
+  ping-pong between two Python processes, and the same over a plain Python
+  UDP multicast socket (no liblcm receive thread), in the same run.
 * frames_per_s: valid frames the device took per second from a direct
   pyserial writer sending KEEPALIVE frames as fast as it can for 1 s.
 * wrong_actuations: valve changes that are not what the last command asked
@@ -19,12 +33,14 @@ Per case (clean, corrupt_1pct, drop_1pct, unplug), repeated, medians printed as 
   at the next delimiter); unplug: median time from the device node
   reappearing to the device receiving the bridge's first valid frame (its
   clock-sync ping), over 3 unplug/replug cycles of 200 ms.
+* load_avg: the 1-minute load average at the end of the case.
 """
 from __future__ import annotations
 
 import argparse
 import json
 import os
+import select
 import signal
 import statistics
 import sys
@@ -47,6 +63,73 @@ CASES = {
     "drop_1pct": ("--drop", "0.01"),
     "unplug": (),
 }
+
+_PROBE = """
+import os, sys, time
+try:
+    os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(50))
+    fifo = 1
+except (PermissionError, OSError, AttributeError):
+    fifo = 0
+out = open(sys.argv[1], "w", buffering=1)
+out.write(f"fifo {fifo}\\n")
+t = time.monotonic_ns()
+while True:
+    t += 1_000_000
+    d = t - time.monotonic_ns()
+    if d > 0:
+        time.sleep(d / 1e9)
+    now = time.monotonic_ns()
+    if now - t > 1_000_000:
+        out.write(f"{t} {now}\\n")
+        t = now
+"""
+
+
+class StallProbe:
+    """Wakes every 1 ms (SCHED_FIFO when allowed); a wake-up over 1 ms late is a machine stall."""
+
+    def __init__(self, tmp: Path):
+        import subprocess
+        self.path = tmp / "stalls.txt"
+        self.t0 = time.monotonic_ns()
+        self.proc = subprocess.Popen([sys.executable, "-c", _PROBE, str(self.path)])
+
+    def stop(self) -> tuple[list[tuple[int, int]], bool]:
+        self.t1 = time.monotonic_ns()
+        self.proc.kill()
+        self.proc.wait()
+        lines = self.path.read_text().splitlines() if self.path.exists() else []
+        fifo = bool(lines) and lines[0] == "fifo 1"
+        self.stalls = [tuple(int(x) for x in ln.split()) for ln in lines[1:] if len(ln.split()) == 2]
+        return self.stalls, fifo
+
+    def summary(self) -> dict:
+        span_s = (self.t1 - self.t0) / 1e9
+        tot = sum(b - a for a, b in self.stalls) / 1e6
+        return {"stall_ms_per_s": tot / span_s, "stalls_per_s": len(self.stalls) / span_s,
+                "stall_max_ms": max(((b - a) / 1e6 for a, b in self.stalls), default=0.0)}
+
+
+def unstalled(samples: list[tuple[int, int]], stalls: list[tuple[int, int]]) -> list[float]:
+    """Latencies (ms) of the (start_ns, end_ns) samples that no stall overlapped."""
+    return [(b - a) / 1e6 for a, b in samples if not any(sa < b and sb > a for sa, sb in stalls)]
+
+
+def p99(v) -> float | None:
+    return float(np.percentile(v, 99)) if len(v) else None
+
+
+def pace(t0: float, k: int, period_s: float, spin=None):
+    """Wait for the k+1-th tick of a fixed grid (no drift), handling the bus meanwhile if ``spin``."""
+    while True:
+        left = t0 + (k + 1) * period_s - time.monotonic()
+        if left <= 0:
+            return
+        if spin is not None:
+            spin(left)
+        else:
+            time.sleep(left)
 
 
 def flood(dev: SimDevice, seconds: float) -> float:
@@ -91,8 +174,8 @@ def resync_after_bad(dev: SimDevice, since_ns: int) -> float | None:
     return float(np.percentile(gaps, 99)) if gaps else None
 
 
-def latency_run(dev: SimDevice, bus: BusProbe, n: int, unplug_at: set[int]) -> tuple[list[float], int, int]:
-    """n alternating open/close-now commands at 50 Hz from the bus; returns latencies (ms), wrong actuations, commands.
+def latency_run(dev: SimDevice, bus: BusProbe, n: int, unplug_at: set[int]) -> tuple[list[tuple[int, int]], int, int]:
+    """n alternating open/close-now commands at 50 Hz from the bus; returns (publish, actuation) ns pairs, wrong actuations, commands.
 
     The firmware reports each actuation with the scheduled time it acted on
     (the sim logs it): an actuation is right only if a command asked for that
@@ -101,6 +184,7 @@ def latency_run(dev: SimDevice, bus: BusProbe, n: int, unplug_at: set[int]) -> t
     """
     sent: list[tuple[int, int, int]] = []  # (mono_ns at publish, state asked, bus utime of the event)
     start_ns = time.monotonic_ns()
+    t0 = time.monotonic()
     for k in range(n):
         if k in unplug_at:
             dev.signal(signal.SIGUSR1)
@@ -110,10 +194,11 @@ def latency_run(dev: SimDevice, bus: BusProbe, n: int, unplug_at: set[int]) -> t
         m.utime = t
         m.n_on, m.on_utime = (1, [t]) if state else (0, [])
         m.n_off, m.off_utime = (0, []) if state else (1, [t])
+        data = m.encode()
         mono = time.monotonic_ns()
-        bus.publish("VALVE_SCHEDULE", m)
+        bus.lc.publish("VALVE_SCHEDULE", data)
         sent.append((mono, state, t))
-        bus.spin(0.02)
+        pace(t0, k, 0.02, bus.spin_for)
     bus.spin(0.1)
     acted = [e for e in dev.events("actuation") if e["mono_ns"] > start_ns]
     lat, wrong, used = [], 0, set()
@@ -127,24 +212,26 @@ def latency_run(dev: SimDevice, bus: BusProbe, n: int, unplug_at: set[int]) -> t
             wrong += 1
             continue
         used.add(match[0])
-        lat.append((e["mono_ns"] - sent[match[0]][0]) / 1e6)
+        lat.append((sent[match[0]][0], e["mono_ns"]))
     return lat, wrong, len(sent)
 
 
-def direct_latency(dev: SimDevice, n: int) -> list[float]:
+def direct_latency(dev: SimDevice, n: int) -> list[tuple[int, int]]:
     """Latency without LCM and the bridge: a pyserial writer sending open/close-now frames straight to the pty."""
     s = serial.Serial(dev.link, timeout=0)
     start_ns = time.monotonic_ns()
     sent = []
+    t0 = time.monotonic()
     for k in range(n):
         state = 1 - k % 2
         f = p.encode_frame(p.ValveSchedule(from_us=0, on_us=[0] if state else [], off_us=[] if state else [0]), k)
         sent.append(time.monotonic_ns())
         s.write(f)
-        end = time.monotonic() + 0.01
-        while time.monotonic() < end:
+
+        def drain(left):
+            select.select([s.fileno()], [], [], left)
             s.read(65536)
-            time.sleep(0.001)
+        pace(t0, k, 0.01, drain)
     time.sleep(0.05)
     s.close()
     acted = [e for e in dev.events("valve") if e["mono_ns"] > start_ns]
@@ -152,11 +239,11 @@ def direct_latency(dev: SimDevice, n: int) -> list[float]:
     for e in acted:
         before = [m for m in sent if m <= e["mono_ns"]]
         if before:
-            out.append((e["mono_ns"] - before[-1]) / 1e6)
+            out.append((before[-1], e["mono_ns"]))
     return out
 
 
-_ECHO = """
+_ECHO_LCM = """
 import lcm, sys
 lc = lcm.LCM(sys.argv[1])
 lc.subscribe("BENCH_PING", lambda c, d: lc.publish("BENCH_PONG", d))
@@ -164,40 +251,108 @@ while True:
     lc.handle()
 """
 
+_ECHO_UDP = """
+import socket, struct, sys
+grp, port = sys.argv[1], int(sys.argv[2])
+s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+s.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+s.bind(("", port))
+s.setsockopt(socket.IPPROTO_IP, socket.IP_ADD_MEMBERSHIP, struct.pack("4s4s", socket.inet_aton(grp), socket.inet_aton("127.0.0.1")))
+s.setsockopt(socket.IPPROTO_IP, socket.IP_MULTICAST_TTL, 0)
+while True:
+    d = s.recv(64)
+    if d[:4] == b"PING":
+        s.sendto(b"PONG" + d[4:], (grp, port))
+"""
 
-def lcm_baseline(port: int, n: int = 200) -> float:
-    """p99 of a bare LCM round trip between two Python processes (ms): what the bus hop alone costs here, now."""
+GROUP = "239.255.76.67"
+
+
+def lcm_baseline(port: int, n: int = 200) -> list[tuple[int, int]]:
+    """A bare LCM round trip between two Python processes at 50 Hz: what the bus hop alone costs here, now."""
+    import lcm
     import subprocess
-    url = f"udpm://239.255.76.67:{port}?ttl=0"
-    echo = subprocess.Popen([sys.executable, "-c", _ECHO, url])
+    url = f"udpm://{GROUP}:{port}?ttl=0"
+    echo = subprocess.Popen([sys.executable, "-c", _ECHO_LCM, url])
     try:
-        import lcm
         lc = lcm.LCM(url)
         got = []
-        lc.subscribe("BENCH_PONG", lambda c, d: got.append(time.monotonic_ns() - int(d)))
-        time.sleep(0.5)
-        for _ in range(n):
+        lc.subscribe("BENCH_PONG", lambda c, d: got.append((int(d), time.monotonic_ns())))
+        end = time.monotonic() + 10  # until the echo answers (its start-up is not the bus's latency)
+        while not got and time.monotonic() < end:
             lc.publish("BENCH_PING", str(time.monotonic_ns()).encode())
-            end = time.monotonic() + 0.02
-            while time.monotonic() < end:
-                lc.handle_timeout(5)
+            lc.handle_timeout(100)
+        time.sleep(0.2)
+        lc.handle_timeout(0)
+        got.clear()
+        t0 = time.monotonic()
+        for k in range(n):
+            lc.publish("BENCH_PING", str(time.monotonic_ns()).encode())
+            pace(t0, k, 0.02, lambda left: lc.handle_timeout(max(1, int(left * 1000))))
     finally:
         echo.kill()
         echo.wait()
-    return float(np.percentile(np.array(got) / 1e6, 99)) if got else float("nan")
+    return got
+
+
+def udp_baseline(port: int, n: int = 200) -> list[tuple[int, int]]:
+    """The same round trip over plain Python UDP multicast sockets: no liblcm, no receive thread."""
+    import socket
+    import struct
+    import subprocess
+    echo = subprocess.Popen([sys.executable, "-c", _ECHO_UDP, GROUP, str(port)])
+    s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    got = []
+    try:
+        s.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+        s.bind(("", port))
+        s.setsockopt(socket.IPPROTO_IP, socket.IP_ADD_MEMBERSHIP,
+                     struct.pack("4s4s", socket.inet_aton(GROUP), socket.inet_aton("127.0.0.1")))
+        s.setsockopt(socket.IPPROTO_IP, socket.IP_MULTICAST_TTL, 0)
+        s.setblocking(False)
+
+        def recv(left):
+            select.select([s], [], [], left)
+            while True:
+                try:
+                    d = s.recv(64)
+                except BlockingIOError:
+                    return
+                if d[:4] == b"PONG":
+                    got.append((int(d[4:]), time.monotonic_ns()))
+        end = time.monotonic() + 10  # until the echo answers
+        while not got and time.monotonic() < end:
+            s.sendto(b"PING" + str(time.monotonic_ns()).encode(), (GROUP, port))
+            recv(0.1)
+        time.sleep(0.2)
+        recv(0)
+        got.clear()
+        t0 = time.monotonic()
+        for k in range(n):
+            s.sendto(b"PING" + str(time.monotonic_ns()).encode(), (GROUP, port))
+            pace(t0, k, 0.02, recv)
+    finally:
+        echo.kill()
+        echo.wait()
+        s.close()
+    return got
 
 
 def run_case(case: str, sim: str, bridge: str, n: int, tmp: Path, port: int) -> dict:
-    url = f"udpm://239.255.76.67:{port}?ttl=0"
+    url = f"udpm://{GROUP}:{port}?ttl=0"
     args = ["--seed", str(port), *CASES[case]]
     if case == "unplug":
         args += ["--unplug-ms", "200"]
+    probe = StallProbe(tmp)
     dev = SimDevice(sim, tmp, *args)
+    direct, lcm_rtt, udp_rtt = [], [], []
     try:
         t_flood = time.monotonic_ns()
         fps = flood(dev, 1.0)
-        direct = direct_latency(dev, 100) if case == "clean" else []
-        baseline = lcm_baseline(port + 500) if case == "clean" else None
+        if case == "clean":
+            direct = direct_latency(dev, 100)
+            lcm_rtt = lcm_baseline(port + 500)
+            udp_rtt = udp_baseline(port + 600)
         resync = resync_after_bad(dev, t_flood) if case in ("corrupt_1pct", "drop_1pct") else 0.0
         br = start_bridge(bridge, "single_axis", dev.link, url, "auto_home=false")
         bus = BusProbe(url)
@@ -216,12 +371,19 @@ def run_case(case: str, sim: str, bridge: str, n: int, tmp: Path, port: int) -> 
             stop(br)
     finally:
         dev.stop()
-    return {"latency_p50_ms": float(np.percentile(lat, 50)) if lat else None,
-            "latency_p99_ms": float(np.percentile(lat, 99)) if lat else None,
+        stalls, fifo = probe.stop()
+    ms = [(b - a) / 1e6 for a, b in lat]
+    return {"latency_p50_ms": float(np.percentile(ms, 50)) if ms else None, "latency_p99_ms": p99(ms),
+            "latency_p99_unstalled_ms": p99(unstalled(lat, stalls)),
             "frames_per_s": fps, "wrong_actuations": wrong, "resync_ms": resync,
             "acted": len(lat), "commands": sent,
-            "direct_p99_ms": float(np.percentile(direct, 99)) if direct else None,
-            "lcm_rtt_p99_ms": baseline}
+            "direct_p99_ms": p99([(b - a) / 1e6 for a, b in direct]),
+            "direct_p99_unstalled_ms": p99(unstalled(direct, stalls)),
+            "lcm_rtt_p99_ms": p99([(b - a) / 1e6 for a, b in lcm_rtt]),
+            "lcm_rtt_p99_unstalled_ms": p99(unstalled(lcm_rtt, stalls)),
+            "udp_rtt_p99_ms": p99([(b - a) / 1e6 for a, b in udp_rtt]),
+            "udp_rtt_p99_unstalled_ms": p99(unstalled(udp_rtt, stalls)),
+            "probe_fifo": fifo, **probe.summary(), "load_avg": os.getloadavg()[0]}
 
 
 def main(argv=None) -> int:
@@ -231,7 +393,16 @@ def main(argv=None) -> int:
     ap.add_argument("--commands", type=int, default=200, help="latency probes per repeat (50 Hz)")
     ap.add_argument("--sim", default="hhr-fw-sim")
     ap.add_argument("--bridge", default="hhr-serial-bridge")
+    ap.add_argument("--rt", action="store_true",
+                    help="run the bench, hhr-fw-sim, the bridge and the echo processes as SCHED_FIFO (they "
+                         "inherit it): the path as deployed with real-time priority, free of other users' load")
     a = ap.parse_args(argv)
+    if a.rt:
+        try:
+            os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(40))
+        except (PermissionError, OSError) as e:
+            print(f"bench-serial: --rt: cannot get SCHED_FIFO ({e}); needs root or CAP_SYS_NICE", file=sys.stderr)
+            return 2
     import shutil
     sim, bridge = shutil.which(a.sim), shutil.which(a.bridge)
     if not sim or not bridge:
@@ -254,14 +425,16 @@ def main(argv=None) -> int:
             v = [x[k] for x in runs if x[k] is not None]
             return round(statistics.median(v), 3) if v else None
 
-        print(json.dumps({"bench": "serial", "case": case, "latency_p50_ms": med("latency_p50_ms"),
-                          "latency_p99_ms": med("latency_p99_ms"), "frames_per_s": med("frames_per_s"),
-                          "wrong_actuations": sum(x["wrong_actuations"] for x in runs),
-                          "resync_ms": med("resync_ms"), "repeats": a.repeats,
-                          **({"latency_direct_p99_ms": med("direct_p99_ms"),
-                              "baseline_lcm_rtt_p99_ms": med("lcm_rtt_p99_ms")} if case == "clean" else {}),
-                          "acted_per_commands": f"{sum(x['acted'] for x in runs)}/{sum(x['commands'] for x in runs)}"}),
-              flush=True)
+        keys = ["latency_p50_ms", "latency_p99_ms", "latency_p99_unstalled_ms", "frames_per_s", "resync_ms",
+                "stall_ms_per_s", "stalls_per_s", "stall_max_ms", "load_avg"]
+        if case == "clean":
+            keys += ["direct_p99_ms", "direct_p99_unstalled_ms", "lcm_rtt_p99_ms", "lcm_rtt_p99_unstalled_ms",
+                     "udp_rtt_p99_ms", "udp_rtt_p99_unstalled_ms"]
+        out = {"bench": "serial", "case": case, **{k: med(k) for k in keys},
+               "wrong_actuations": sum(x["wrong_actuations"] for x in runs), "repeats": a.repeats,
+               "acted_per_commands": f"{sum(x['acted'] for x in runs)}/{sum(x['commands'] for x in runs)}",
+               "probe_fifo": all(x["probe_fifo"] for x in runs), "rt": a.rt}
+        print(json.dumps(out), flush=True)
     return 0
 
 

@@ -3,6 +3,7 @@ from __future__ import annotations
 
 import json
 import os
+import select
 import signal
 import subprocess
 import time
@@ -80,6 +81,17 @@ class BusProbe:
                 every()
                 nxt = time.monotonic() + period_s
             self.lc.handle_timeout(5)
+
+    def spin_for(self, seconds: float):
+        """Handle messages until ``seconds`` from now, sleeping in select() (no polling)."""
+        end = time.monotonic() + seconds
+        while True:
+            left = end - time.monotonic()
+            if left <= 0:
+                return
+            r, _, _ = select.select([self.lc.fileno()], [], [], left)
+            if r:
+                self.lc.handle_timeout(0)
 
     def wait_for(self, pred, timeout_s: float, every=None) -> bool:
         end = time.monotonic() + timeout_s
