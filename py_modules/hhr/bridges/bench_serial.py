@@ -417,7 +417,10 @@ def main(argv=None) -> int:
     for case in cases:
         runs = []
         for r in range(a.repeats):
-            with tempfile.TemporaryDirectory(prefix="hhr-bench-serial-") as tmp:
+            # the simulator's event log on tmpfs when there is one: a disk write stalling behind other
+            # users' I/O would delay the simulated device, not the path measured
+            shm = "/dev/shm" if os.access("/dev/shm", os.W_OK) else None
+            with tempfile.TemporaryDirectory(prefix="hhr-bench-serial-", dir=shm) as tmp:
                 port += 1
                 runs.append(run_case(case, sim, bridge, a.commands, Path(tmp), port))
 
