@@ -70,3 +70,105 @@ def test_rigid_bodies_reach_the_bus_in_the_hhr_frame_with_capture_and_receive_ti
 def pytest_approx(x):
     import pytest
     return pytest.approx(x, abs=1e-6)
+
+
+class FakeMotive:
+    """A NatNet server on loopback, synthesised: answers the command channel (connect -> server info,
+    model definitions) on its own UDP port and streams frames to the data port, as Motive does."""
+
+    def __init__(self, data_port: int, natnet=(4, 1, 0, 0), clock_hz=1_000_000):
+        import threading
+        self.cmd = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        self.cmd.bind(("127.0.0.1", 0))
+        self.cmd.settimeout(0.05)
+        self.port = self.cmd.getsockname()[1]
+        self.data_port, self.natnet, self.clock_hz = data_port, natnet, clock_hz
+        self.defs = []
+        self.requests = []
+        self.stop = False
+        self.thread = threading.Thread(target=self.serve, daemon=True)
+        self.thread.start()
+
+    def serve(self):
+        while not self.stop:
+            try:
+                data, peer = self.cmd.recvfrom(2048)
+            except (socket.timeout, OSError):
+                continue
+            msg_id = int.from_bytes(data[:2], "little")
+            self.requests.append(msg_id)
+            if msg_id == nn.NAT_CONNECT:
+                self.cmd.sendto(nn.encode_server_info("Motive", self.natnet, self.clock_hz, data_port=self.data_port), peer)
+            elif msg_id == nn.NAT_REQUEST_MODELDEF:
+                self.cmd.sendto(nn.encode_model_defs(list(self.defs), ["all"], tuple(self.natnet[:2])), peer)
+
+    def close(self):
+        self.stop = True
+        self.thread.join(2)
+        self.cmd.close()
+
+
+def test_body_names_and_clock_rate_come_from_the_server_over_the_command_channel(lcm_url):
+    port = free_udp_port()
+    motive = FakeMotive(port)
+    motive.defs = [nn.RigidBodyDef("Robot", 7, -1, (0, 0, 0), 4), nn.RigidBodyDef("Wand", 12, -1, (0, 0, 0), 3)]
+    # the config names the robot by its Motive name, not its id; the clock rate in the config is wrong
+    proc = subprocess.Popen([program("hhr-natnet"), "--set", 'multicast_group=""', "--set", f"data_port={port}",
+                             "--set", 'interface="127.0.0.1"', "--set", 'server_address="127.0.0.1"',
+                             "--set", f"command_port={motive.port}", "--set", "command_retry_s=0.2",
+                             "--set", "hires_clock_hz=1e9", "--set", 'bodies={"Robot" = "ROBOT"}'],
+                            env=dict(os.environ, LCM_DEFAULT_URL=lcm_url), stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True)
+    try:
+        assert "commands to 127.0.0.1" in proc.stdout.readline()
+        lc = lcm.LCM(lcm_url)
+        got = {"MOCAP_ROBOT": [], "MOCAP_WAND": [], "RIG_STATUS": []}
+        for ch in ("MOCAP_ROBOT", "MOCAP_WAND"):
+            lc.subscribe(ch, lambda c, d: got[c].append(msgs.rigid_body_t.decode(d)))
+        lc.subscribe("RIG_STATUS", lambda c, d: got[c].append(msgs.process_status_t.decode(d)))
+
+        def counters():
+            st = got["RIG_STATUS"][-1] if got["RIG_STATUS"] else None
+            return dict(zip(st.counter_name, st.counter_value)) if st else {}
+
+        tx = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        k = [0]
+
+        def stream(bodies, until, changed=lambda: False):
+            end = time.monotonic() + 20
+            while time.monotonic() < end and not until():
+                # 5 ms from exposure to transmit at the server's 1 MHz clock
+                pkt = nn.encode_frame(k[0], bodies, k[0] / 100, (1_000_000, 1_002_000, 1_005_000), changed())
+                tx.sendto(pkt, ("127.0.0.1", port))
+                k[0] += 1
+                lc.handle_timeout(10)
+            return until()
+
+        bodies = [nn.RigidBody(7, (0.2, 1.5, -0.1), (0, 0, 0, 1), 0.0003, True),
+                  nn.RigidBody(12, (0.0, 1.0, 0.0), (0, 0, 0, 1), 0.0002, True)]
+        assert stream(bodies, lambda: got["MOCAP_ROBOT"] and got["MOCAP_WAND"]), \
+            f"no named bodies from the server's model definitions: {counters()} {motive.requests}"
+        assert nn.NAT_CONNECT in motive.requests and nn.NAT_REQUEST_MODELDEF in motive.requests
+        rb = got["MOCAP_ROBOT"][-1]
+        assert rb.body == "ROBOT" and list(rb.pos) == [pytest_approx(-0.1), pytest_approx(0.2), pytest_approx(1.5)]
+        assert rb.utime_recv - rb.utime == 5_000  # the server's 1 MHz clock, not the config's 1 GHz
+        assert got["MOCAP_WAND"][-1].body == "WAND"  # a body only the server names goes out under its name
+
+        # Motive renumbers the robot and flags it in a frame: the bridge asks again and follows
+        motive.defs = [nn.RigidBodyDef("Robot", 3, -1, (0, 0, 0), 4)]
+        n_before = len(got["MOCAP_ROBOT"])
+        moved = [nn.RigidBody(3, (0.5, 1.5, 0.0), (0, 0, 0, 1), 0.0003, True)]
+        flagged = iter(range(3))
+        assert stream(moved, lambda: any(m.pos[1] == pytest_approx(0.5) for m in got["MOCAP_ROBOT"][n_before:]),
+                      changed=lambda: next(flagged, None) is not None), \
+            f"the renumbered robot never came through: {counters()}"
+        end = time.monotonic() + 5
+        while time.monotonic() < end and counters().get("models_changed", 0) < 1:
+            lc.handle_timeout(50)
+        c = counters()
+        assert c["models_changed"] >= 1 and c["model_defs"] >= 2 and c["server_info"] >= 1, c
+    finally:
+        proc.terminate()
+        proc.wait(5)
+        motive.close()
+    assert proc.returncode == 0, proc.stderr.read()

@@ -1,15 +1,26 @@
 """hhr-natnet: OptiTrack NatNet rigid bodies -> MOCAP_<BODY> (hhr.rigid_body_t) on the bus.
 
-Listens for Motive's frame-of-data packets (multicast by default), maps
-rigid-body ids to body names from the config, changes Motive's frame to the
-hhr world frame (z up), and publishes each body with its capture time
-(receive time minus the server's own exposure-to-transmit latency) and its
-receive time. A driver: "now" is the host clock. Malformed packets are
-counted and reported in RIG_STATUS, never passed on.
+Listens for Motive's frame-of-data packets (multicast by default), changes
+Motive's frame to the hhr world frame (z up), and publishes each rigid body
+as MOCAP_<NAME> with its capture time (receive time minus the server's own
+exposure-to-transmit latency) and its receive time.
+
+Names: with ``server_address`` set, the bridge uses NatNet's command channel
+(NAT_CONNECT -> server info: NatNet version and clock rate; NAT_REQUEST_MODELDEF
+-> the rigid bodies' names and ids, requested again when a frame says the
+models changed). ``bodies`` maps a Motive streaming id ("1") or a Motive
+rigid-body name ("Robot") to the hhr name; with ``use_server_names`` any
+other body the server names goes out under its own name (upper case, A-Z 0-9 _).
+Without a server address, only ids from ``bodies`` are published, and the
+version and clock rate come from the config.
+
+A driver: "now" is the host clock. Malformed packets are counted and
+reported in RIG_STATUS, never passed on.
 """
 from __future__ import annotations
 
 import argparse
+import re
 import select
 import signal
 import socket
@@ -32,6 +43,10 @@ class NatNetConfig:
     hires_clock_hz: float = 1e7               # the server's high-resolution clock (ServerInfo)
     fixed_latency_us: int = 0                 # added to the measured latency (network, Motive < 2.2: all of it)
     bodies: dict = field(default_factory=lambda: {"1": "ROBOT", "2": "HEADSET", "3": "TARGET"})
+    server_address: str = ""                  # Motive's address for the command channel; "" for none
+    command_port: int = 1510                  # Motive's default command port
+    command_retry_s: float = 1.0              # resend an unanswered request this often (also the keep-alive)
+    use_server_names: bool = True             # publish bodies the server names but `bodies` does not map
     process: str = "natnet"
 
     def validate(self):
@@ -46,8 +61,28 @@ class NatNetConfig:
         except ValueError:
             raise ValueError(f"natnet_version: expected like '3.1', got {self.natnet_version!r}") from None
         for k, v in self.bodies.items():
-            if not k.isdigit() or not isinstance(v, str) or not v:
-                raise ValueError(f"bodies: expected \"<rigid body id>\" = \"NAME\", got {k!r} = {v!r}")
+            if not k or not isinstance(v, str) or not re.fullmatch(r"[A-Z0-9_]+", v):
+                raise ValueError(f"bodies: expected \"<rigid body id or Motive name>\" = \"NAME\" "
+                                 f"(NAME in A-Z 0-9 _), got {k!r} = {v!r}")
+        if not 0 < self.command_port < 65536:
+            raise ValueError(f"command_port: {self.command_port} is not a port")
+        if self.command_retry_s <= 0:
+            raise ValueError("command_retry_s: must be > 0")
+
+
+def hhr_name(motive_name: str) -> str:
+    """A Motive rigid-body name as an hhr body name: upper case, runs of other characters as _."""
+    return re.sub(r"[^A-Z0-9]+", "_", motive_name.upper()).strip("_") or "UNNAMED"
+
+
+def open_command_socket(cfg: NatNetConfig) -> socket.socket | None:
+    """The command channel's socket: requests go to the server's command port, replies come back here."""
+    if not cfg.server_address:
+        return None
+    s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM, socket.IPPROTO_UDP)
+    s.bind((cfg.interface, 0))
+    s.setblocking(False)
+    return s
 
 
 def open_socket(cfg: NatNetConfig) -> socket.socket:
@@ -69,9 +104,73 @@ class NatNetBridge:
         from hhr.bus import StatusReporter
         self.cfg, self.bus, self.msgs = cfg, bus, msgs
         self.version = tuple(int(x) for x in cfg.natnet_version.split("."))
-        self.names = {int(k): v for k, v in cfg.bodies.items()}
+        self.clock_hz = cfg.hires_clock_hz
+        self.by_id = {int(k): v for k, v in cfg.bodies.items() if k.isdigit()}
+        self.by_motive_name = {k: v for k, v in cfg.bodies.items() if not k.isdigit()}
+        self.names = dict(self.by_id)
         self.status = StatusReporter(bus, cfg.process)
         self.last_frame: int | None = None
+        self.server: natnet.ServerInfo | None = None
+        self.models: natnet.ModelDefs | None = None
+        self.want_models = True
+        self.next_request = 0.0
+
+    # ------------------------------------------------------------ command channel
+    def request(self, mono: float) -> bytes | None:
+        """The request to send now on the command channel, if one is due."""
+        if mono < self.next_request:
+            return None
+        self.next_request = mono + self.cfg.command_retry_s
+        if self.server is None:
+            self.status.count("connect_requests")
+            return natnet.encode_request(natnet.NAT_CONNECT, "Ping")
+        if self.want_models:
+            self.status.count("model_requests")
+            return natnet.encode_request(natnet.NAT_REQUEST_MODELDEF)
+        return natnet.encode_request(natnet.NAT_KEEPALIVE)
+
+    def on_command_reply(self, data: bytes, recv_us: int):
+        try:
+            r = natnet.parse_command_reply(data, self.version)
+        except natnet.NatNetError as e:
+            self.status.count("bad_command_replies")
+            self.status.message = f"malformed NatNet command reply: {e}"
+            return
+        if isinstance(r, natnet.ServerInfo):
+            self.server = r
+            self.status.count("server_info")
+            if r.natnet_version[0] > 0:
+                self.version = tuple(r.natnet_version[:2])
+            if r.hires_clock_hz:
+                self.clock_hz = float(r.hires_clock_hz)
+            self.next_request = 0.0  # ask for the models at once
+        elif isinstance(r, natnet.ModelDefs):
+            self.models = r
+            self.want_models = False
+            self.status.count("model_defs")
+            self.names = self.resolve(r)
+            self.status.counters["bodies_defined"] = len(r.bodies)
+            self.status.message = ""
+        self.status.maybe_publish(recv_us)
+
+    def resolve(self, models: natnet.ModelDefs) -> dict[int, str]:
+        """id -> hhr name: the config's ids, then its Motive names, then the server's own names."""
+        names = dict(self.by_id)
+        for rb in models.bodies:
+            if rb.id in names:
+                continue
+            if rb.name in self.by_motive_name:
+                names[rb.id] = self.by_motive_name[rb.name]
+            elif self.cfg.use_server_names:
+                names[rb.id] = hhr_name(rb.name)
+        return names
+
+    def summary(self) -> str:
+        if self.server is None:
+            return ""
+        v = ".".join(str(x) for x in self.server.natnet_version[:2])
+        return (f"{self.server.app_name} (NatNet {v}, clock {self.clock_hz:.0f} Hz): " +
+                ", ".join(f"{i}={n}" for i, n in sorted(self.names.items())))
 
     def on_packet(self, data: bytes, recv_us: int):
         try:
@@ -84,12 +183,16 @@ class NatNetBridge:
             self.status.count("other_packets")
             return
         self.status.count("frames_in")
+        if f.models_changed and not self.want_models:
+            self.want_models = True  # Motive added, removed or renamed a body: ask again
+            self.next_request = 0.0
+            self.status.count("models_changed")
         if self.last_frame is not None and f.frame_number > self.last_frame + 1:
             self.status.count("frames_missed", f.frame_number - self.last_frame - 1)
         self.last_frame = f.frame_number
         latency_us = self.cfg.fixed_latency_us
         if f.stamp_transmit > f.stamp_mid_exposure > 0:
-            latency_us += (f.stamp_transmit - f.stamp_mid_exposure) / self.cfg.hires_clock_hz * 1e6
+            latency_us += (f.stamp_transmit - f.stamp_mid_exposure) / self.clock_hz * 1e6
         for rb in f.bodies:
             name = self.names.get(rb.id)
             if name is None:
@@ -124,6 +227,7 @@ def main(argv=None) -> int:
     try:
         bus = Bus(a.lcm_url, name=cfg.process)
         sock = open_socket(cfg)
+        cmd = open_command_socket(cfg)
     except (RuntimeError, OSError) as e:
         print(f"hhr-natnet: {e}", file=sys.stderr)
         return 1
@@ -131,18 +235,42 @@ def main(argv=None) -> int:
     stop = []
     signal.signal(signal.SIGTERM, lambda *_: stop.append(1))
     signal.signal(signal.SIGINT, lambda *_: stop.append(1))
-    print(f"hhr-natnet: listening on {cfg.multicast_group or cfg.interface}:{cfg.data_port}", flush=True)
+    print(f"hhr-natnet: listening on {cfg.multicast_group or cfg.interface}:{cfg.data_port}"
+          + (f", commands to {cfg.server_address}:{cfg.command_port}" if cmd else ""), flush=True)
+    told = ""
     while not stop:
-        r, _, _ = select.select([sock], [], [], 0.1)
+        if cmd is not None:
+            req = bridge.request(time.monotonic())
+            if req is not None:
+                try:
+                    cmd.sendto(req, (cfg.server_address, cfg.command_port))
+                except OSError as e:  # no route yet: try again at the next retry
+                    bridge.status.count("command_send_errors")
+                    bridge.status.message = f"command channel: {e}"
+        socks = [sock] + ([cmd] if cmd is not None else [])
+        r, _, _ = select.select(socks, [], [], min(0.1, cfg.command_retry_s))
         if not r:
             bridge.status.maybe_publish(time.time_ns() // 1000)
             continue
-        while True:
-            try:
-                data = sock.recv(65536)
-            except BlockingIOError:
-                break
-            bridge.on_packet(data, time.time_ns() // 1000)
+        for s in r:
+            while True:
+                try:
+                    data = s.recv(65536)
+                except BlockingIOError:
+                    break
+                except OSError as e:  # e.g. ICMP port unreachable from a server not yet up
+                    bridge.status.count("command_send_errors")
+                    bridge.status.message = f"command channel: {e}"
+                    break
+                if s is sock:
+                    bridge.on_packet(data, time.time_ns() // 1000)
+                else:
+                    bridge.on_command_reply(data, time.time_ns() // 1000)
+        if bridge.summary() != told:
+            told = bridge.summary()
+            print(f"hhr-natnet: {told}", flush=True)
+    if cmd is not None:
+        cmd.close()
     sock.close()
     return 0
 

@@ -40,3 +40,57 @@ def test_y_up_maps_motive_up_to_hhr_z_and_keeps_rotations_proper():
     assert q == pytest.approx([s, 0, 0, s])
     p, _ = nn.to_world((1, 2, 3), (0, 0, 0, 1), "z")
     assert p == pytest.approx([1, 2, 3])
+
+
+# ------------------------------------------------------------------ the command channel
+
+@pytest.mark.parametrize("version", [(3, 0), (3, 1), (4, 0), (4, 1)])
+def test_model_definitions_round_trip_names_and_ids_in_each_layout(version):
+    defs = [nn.RigidBodyDef("Robot", 7, -1, (0.0, 0.01, 0.0), 4), nn.RigidBodyDef("Head set", 8, -1, (0, 0, 0), 3)]
+    m = nn.parse_command_reply(nn.encode_model_defs(defs, ["all"], version), version)
+    assert isinstance(m, nn.ModelDefs)
+    assert [(b.name, b.id, b.markers) for b in m.bodies] == [("Robot", 7, 4 if version >= (3, 0) else 0),
+                                                            ("Head set", 8, 3 if version >= (3, 0) else 0)]
+    assert m.marker_sets == ["all"]
+    assert m.bodies[0].offset == pytest.approx((0.0, 0.01, 0.0))
+
+
+def test_a_4_1_description_of_an_unknown_kind_is_skipped_by_its_size_but_not_before_4_1():
+    rb = nn.encode_model_defs([nn.RigidBodyDef("Robot", 1, -1, (0, 0, 0), 0)], version=(4, 1))
+    body = rb[4:]
+    (n,) = struct.unpack_from("<i", body)
+    extra = struct.pack("<ii", 99, 6) + b"\x01" * 6  # kind 99, 6 bytes
+    pkt = struct.pack("<HH", nn.NAT_MODELDEF, len(body) + len(extra)) + struct.pack("<i", n + 1) + body[4:] + extra
+    m = nn.parse_command_reply(pkt, (4, 1))
+    assert [b.name for b in m.bodies] == ["Robot"] and m.other == 1
+    old = struct.pack("<i", 1) + struct.pack("<i", 99)
+    with pytest.raises(nn.NatNetError, match="unknown data description type 99"):
+        nn.parse_command_reply(struct.pack("<HH", nn.NAT_MODELDEF, len(old)) + old, (3, 1))
+
+
+def test_server_info_gives_version_and_clock_and_bad_replies_are_errors():
+    info = nn.parse_command_reply(nn.encode_server_info("Motive", (4, 1, 0, 0), 1_000_000, data_port=1511,
+                                                        multicast_group="239.255.42.99"))
+    assert info.app_name == "Motive" and info.natnet_version == (4, 1, 0, 0)
+    assert info.hires_clock_hz == 1_000_000 and info.multicast and info.multicast_group == "239.255.42.99"
+    short = nn.encode_server_info("Motive")[:4 + 264]  # an old server: name and versions only
+    short = struct.pack("<HH", nn.NAT_SERVERINFO, 264) + short[4:]
+    assert nn.parse_command_reply(short).hires_clock_hz is None
+    with pytest.raises(nn.NatNetError, match="server info of 10 B"):
+        nn.parse_command_reply(struct.pack("<HH", nn.NAT_SERVERINFO, 10) + b"\0" * 10)
+    defs = nn.encode_model_defs([nn.RigidBodyDef("Robot", 1, -1, (0, 0, 0), 2)])
+    with pytest.raises(nn.NatNetError):
+        nn.parse_command_reply(struct.pack("<HH", nn.NAT_MODELDEF, len(defs) - 12) + defs[4:-8])
+    with pytest.raises(nn.NatNetError, match="did not recognise"):
+        nn.parse_command_reply(struct.pack("<HH", nn.NAT_UNRECOGNIZED_REQUEST, 0))
+    assert nn.parse_command_reply(nn.encode_request(nn.NAT_MESSAGESTRING, "hello")) == "hello"
+
+
+def test_frames_carry_the_models_changed_flag():
+    assert nn.parse_packet(nn.encode_frame(1, [], models_changed=True)).models_changed
+    assert not nn.parse_packet(nn.encode_frame(1, [])).models_changed
+
+
+def test_motive_names_become_hhr_names():
+    from hhr.bridges.natnet_bridge import hhr_name
+    assert hhr_name("Robot") == "ROBOT" and hhr_name("head set-2") == "HEAD_SET_2" and hhr_name("##") == "UNNAMED"
