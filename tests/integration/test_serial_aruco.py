@@ -62,3 +62,53 @@ def test_robot_pose_in_the_target_frame_from_a_rendered_clip(tmp_path, lcm_url):
         assert m.utime_recv >= m.utime
     dt = np.diff([m.utime for m in got])
     assert np.all(np.abs(dt - 1e6 / 30) <= 1), dt  # capture times from the clip's frame rate
+
+
+def test_robot_pose_from_the_stored_mjpg_clip_matches_its_ground_truth(lcm_url):
+    """data/aruco_clip: rendered at known poses, lens-distorted, noisy, a hand over the board, then MJPG-encoded."""
+    import csv
+    from pathlib import Path
+    clip = Path(__file__).resolve().parents[2] / "data" / "aruco_clip"
+    rig = json.loads((clip / "rig.json").read_text())
+    rows = list(csv.DictReader(open(clip / "poses.csv")))
+    lc = lcm.LCM(lcm_url)
+    got = []
+    lc.subscribe("MOCAP_ROBOT", lambda c, d: got.append(msgs.rigid_body_t.decode(d)))
+    b = rig["board"]
+    vec = lambda v: "[" + ", ".join(repr(float(x)) for x in v) + "]"  # noqa: E731
+    sets = [f'source="{clip / "clip.avi"}"', f'intrinsics="{clip / "camera.json"}"', f"fps={rig['fps']}",
+            f"board_in_target_xyz={vec(rig['board_in_target_xyz'])}",
+            f"board_in_target_rpy={vec(rig['board_in_target_rpy'])}",
+            f"camera_on_robot_xyz={vec(rig['camera_on_robot_xyz'])}",
+            f"camera_on_robot_rpy={vec(rig['camera_on_robot_rpy'])}",
+            f'board.dictionary="{b["dictionary"]}"', f"board.markers_x={b['markers_x']}",
+            f"board.markers_y={b['markers_y']}", f"board.marker_m={b['marker_m']}",
+            f"board.separation_m={b['separation_m']}"]
+    args = [program("hhr-aruco")] + sum((["--set", s] for s in sets), [])
+    p = subprocess.Popen(args, env=dict(os.environ, LCM_DEFAULT_URL=lcm_url), stderr=subprocess.PIPE, text=True)
+    end = time.monotonic() + 60
+    while time.monotonic() < end and (p.poll() is None or len(got) < len(rows)):
+        lc.handle_timeout(20)
+    assert p.wait(5) == 0, p.stderr.read()
+    assert len(got) == len(rows) == 36
+    enough = 0
+    for r, m in zip(rows, got):
+        n_view = int(r["markers_in_view"])
+        if n_view == 0:
+            assert not m.tracked, r["frame"]  # nothing in view: no pose, not a guess
+            continue
+        T = np.eye(4)
+        T[:3, :3] = Rotation.from_quat([float(r[k]) for k in ("qx", "qy", "qz", "qw")]).as_matrix()
+        T[:3, 3] = [float(r[k]) for k in ("x_m", "y_m", "z_m")]
+        if not m.tracked:
+            assert n_view < 8, f"frame {r['frame']}: {n_view} markers in view but no pose"
+            continue
+        dp = np.linalg.norm(np.array(m.pos) - T[:3, 3])
+        w, x, y, z = m.quat
+        dr = np.linalg.norm((Rotation.from_quat([x, y, z, w]).inv() * Rotation.from_matrix(T[:3, :3])).as_rotvec())
+        if n_view >= 8:  # enough of the board: the 1 mm / 5 mrad target at 30 cm
+            enough += 1
+            assert dp < 1e-3 and dr < 5e-3, (r["frame"], n_view, dp, dr)
+        else:  # 4-7 markers, a small patch of the board: looser, but never a wrong pose
+            assert dp < 3e-3 and dr < 10e-3, (r["frame"], n_view, dp, dr)
+    assert enough >= 25, f"only {enough} frames with enough markers"

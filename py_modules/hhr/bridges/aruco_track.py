@@ -109,21 +109,56 @@ class BoardPose:
 
 class Tracker:
     def __init__(self, spec: BoardSpec, K: np.ndarray, dist: np.ndarray, min_markers: int = 4,
-                 max_reproj_px: float = 1.5):
+                 max_reproj_px: float = 1.5, edge_margin_px: float = 3.0, outlier_factor: float = 3.0,
+                 outlier_floor_px: float = 0.5):
         self.spec, self.board = spec, spec.board()
         self.K, self.dist = np.asarray(K, float).reshape(3, 3), np.asarray(dist, float).ravel()
         self.min_markers, self.max_reproj_px = min_markers, max_reproj_px
+        self.edge_margin_px = edge_margin_px      # a marker with a corner this close to the border is left out
+        self.outlier_factor = outlier_factor      # a marker reprojecting this many times the median is dropped...
+        self.outlier_floor_px = outlier_floor_px  # ...if also worse than this (noise-level spread is kept)
         params = cv2.aruco.DetectorParameters()
         params.cornerRefinementMethod = cv2.aruco.CORNER_REFINE_SUBPIX  # sub-pixel corners: the 1 mm target needs them
         self.detector = cv2.aruco.ArucoDetector(self.board.getDictionary(), params)
 
     def board_pose(self, image: np.ndarray) -> BoardPose | None:
-        """The board's pose in the camera frame, or None when the frame cannot be trusted."""
+        """The board's pose in the camera frame, or None when the frame cannot be trusted.
+
+        Two guards against markers the detector accepts with a wrong corner (found on the
+        MJPG clip in data/aruco_clip: a marker cut by the frame edge or half under a hand
+        decodes, but one corner sits on the cut, and 3 such markers of 20 moved the pose
+        by 7-9 mm): markers touching the image border are left out, and after a first fit
+        any marker reprojecting much worse than the others is dropped and the pose refitted.
+        """
         gray = image if image.ndim == 2 else cv2.cvtColor(image, cv2.COLOR_BGR2GRAY)
         corners, ids, _ = self.detector.detectMarkers(gray)
-        if ids is None or len(ids) < self.min_markers:
+        if ids is None:
             return None
-        obj, img = self.board.matchImagePoints(corners, ids)
+        h, w = gray.shape[:2]
+        m = self.edge_margin_px
+        keep = [k for k, c in enumerate(corners)
+                if np.all((c[..., 0] >= m) & (c[..., 0] <= w - 1 - m) & (c[..., 1] >= m) & (c[..., 1] <= h - 1 - m))]
+        corners, ids = [corners[k] for k in keep], ids[keep]
+        fit = self._fit(corners, ids)
+        if fit is None:
+            return None
+        rvec, tvec, per_marker = fit
+        bad = per_marker > max(self.outlier_factor * float(np.median(per_marker)), self.outlier_floor_px)
+        if bad.any():
+            fit = self._fit([c for c, b in zip(corners, bad) if not b], ids[~bad])
+            if fit is None:
+                return None
+            rvec, tvec, per_marker = fit
+        err = float(np.sqrt(np.mean(per_marker ** 2)))
+        if err > self.max_reproj_px or float(np.ravel(tvec)[2]) <= 0:
+            return None
+        return BoardPose(transform(cv2.Rodrigues(rvec)[0], tvec), len(per_marker), err)
+
+    def _fit(self, corners, ids):
+        """IPPE + Levenberg-Marquardt over the markers; (rvec, tvec, RMS reprojection px per marker) or None."""
+        if len(corners) < self.min_markers:
+            return None
+        obj, img = self.board.matchImagePoints(corners, np.asarray(ids).reshape(-1, 1))
         if obj is None or len(obj) < 4 * self.min_markers:
             return None
         ok, rvec, tvec = cv2.solvePnP(obj, img, self.K, self.dist, flags=cv2.SOLVEPNP_IPPE)
@@ -131,10 +166,8 @@ class Tracker:
             return None
         rvec, tvec = cv2.solvePnPRefineLM(obj, img, self.K, self.dist, rvec, tvec)
         proj, _ = cv2.projectPoints(obj, rvec, tvec, self.K, self.dist)
-        err = float(np.sqrt(np.mean(np.sum((proj.reshape(-1, 2) - img.reshape(-1, 2)) ** 2, axis=1))))
-        if err > self.max_reproj_px or float(np.ravel(tvec)[2]) <= 0:
-            return None
-        return BoardPose(transform(cv2.Rodrigues(rvec)[0], tvec), len(ids), err)
+        d2 = np.sum((proj.reshape(-1, 2) - img.reshape(-1, 2)) ** 2, axis=1).reshape(-1, 4)
+        return rvec, tvec, np.sqrt(np.mean(d2, axis=1))
 
 
 def robot_in_target(T_cam_board: np.ndarray, T_target_board: np.ndarray, T_robot_cam: np.ndarray) -> np.ndarray:
