@@ -24,6 +24,12 @@ Per case (clean, corrupt_1pct, drop_1pct, unplug), repeated, medians printed as 
 * baseline_lcm_rtt_p99_ms / baseline_udp_rtt_p99_ms (clean only): a bare LCM
   ping-pong between two Python processes, and the same over a plain Python
   UDP multicast socket (no liblcm receive thread), in the same run.
+* pty_p99_ms / pipe_p99_ms (clean only): one byte from one process to
+  another over a bare raw-mode pty, and over a pipe, at 100 Hz. Linux hands
+  pty data to the reading side through a kernel workqueue (a kworker at
+  normal priority), a pipe wakes the reader directly: the difference is what
+  the simulated device's pty costs under load (a real USB-serial adapter's
+  host-to-device path has no such hop).
 * frames_per_s: valid frames the device took per second from a direct
   pyserial writer sending KEEPALIVE frames as fast as it can for 1 s.
 * wrong_actuations: valve changes that are not what the last command asked
@@ -338,6 +344,66 @@ def udp_baseline(port: int, n: int = 200) -> list[tuple[int, int]]:
     return got
 
 
+_READER = """
+import os, sys, time
+fd, out = int(sys.argv[1]), int(sys.argv[2])
+os.write(out, b"ready\\n")
+while True:
+    d = os.read(fd, 64)
+    if not d:
+        break
+    os.write(out, f"{time.monotonic_ns()}\\n".encode())
+"""
+
+
+def one_way(kind: str, n: int = 300) -> list[tuple[int, int]]:
+    """One byte from this process to a reader process over a bare raw-mode pty or a pipe, at 100 Hz:
+    the pty's own cost (the kernel hands pty data to the reader through a workqueue) against a pipe's."""
+    import pty
+    import subprocess
+    import tty
+    if kind == "pty":
+        m, sl = pty.openpty()
+        tty.setraw(m)
+        tty.setraw(sl)
+        wfd, rfd = m, sl
+    else:
+        rfd, wfd = os.pipe()
+    ro, wo = os.pipe()
+    p = subprocess.Popen([sys.executable, "-c", _READER, str(rfd), str(wo)], pass_fds=(rfd, wo))
+    os.close(wo)
+    buf, out = b"", []
+
+    def line(timeout):
+        nonlocal buf
+        end = time.monotonic() + timeout
+        while b"\n" not in buf:
+            left = end - time.monotonic()
+            r, _, _ = select.select([ro], [], [], max(0.0, left))
+            if not r:
+                return None
+            buf += os.read(ro, 4096)
+        ln, buf = buf.split(b"\n", 1)
+        return ln
+    try:
+        if line(10) != b"ready":
+            return []
+        t0 = time.monotonic()
+        for k in range(n):
+            t = time.monotonic_ns()
+            os.write(wfd, b"x")
+            ln = line(1.0)
+            if ln is not None:
+                out.append((t, int(ln)))
+            pace(t0, k, 0.01)
+    finally:
+        p.kill()
+        p.wait()
+        for fd in {rfd, wfd, ro}:
+            os.close(fd)
+    return out
+
+
 def run_case(case: str, sim: str, bridge: str, n: int, tmp: Path, port: int) -> dict:
     url = f"udpm://{GROUP}:{port}?ttl=0"
     args = ["--seed", str(port), *CASES[case]]
@@ -345,7 +411,7 @@ def run_case(case: str, sim: str, bridge: str, n: int, tmp: Path, port: int) -> 
         args += ["--unplug-ms", "200"]
     probe = StallProbe(tmp)
     dev = SimDevice(sim, tmp, *args)
-    direct, lcm_rtt, udp_rtt = [], [], []
+    direct, lcm_rtt, udp_rtt, pty1, pipe1 = [], [], [], [], []
     try:
         t_flood = time.monotonic_ns()
         fps = flood(dev, 1.0)
@@ -353,6 +419,7 @@ def run_case(case: str, sim: str, bridge: str, n: int, tmp: Path, port: int) -> 
             direct = direct_latency(dev, 100)
             lcm_rtt = lcm_baseline(port + 500)
             udp_rtt = udp_baseline(port + 600)
+            pty1, pipe1 = one_way("pty"), one_way("pipe")
         resync = resync_after_bad(dev, t_flood) if case in ("corrupt_1pct", "drop_1pct") else 0.0
         br = start_bridge(bridge, "single_axis", dev.link, url, "auto_home=false")
         bus = BusProbe(url)
@@ -383,6 +450,10 @@ def run_case(case: str, sim: str, bridge: str, n: int, tmp: Path, port: int) -> 
             "lcm_rtt_p99_unstalled_ms": p99(unstalled(lcm_rtt, stalls)),
             "udp_rtt_p99_ms": p99([(b - a) / 1e6 for a, b in udp_rtt]),
             "udp_rtt_p99_unstalled_ms": p99(unstalled(udp_rtt, stalls)),
+            "pty_p99_ms": p99([(b - a) / 1e6 for a, b in pty1]),
+            "pty_p99_unstalled_ms": p99(unstalled(pty1, stalls)),
+            "pipe_p99_ms": p99([(b - a) / 1e6 for a, b in pipe1]),
+            "pipe_p99_unstalled_ms": p99(unstalled(pipe1, stalls)),
             "probe_fifo": fifo, **probe.summary(), "load_avg": os.getloadavg()[0]}
 
 
@@ -432,7 +503,8 @@ def main(argv=None) -> int:
                 "stall_ms_per_s", "stalls_per_s", "stall_max_ms", "load_avg"]
         if case == "clean":
             keys += ["direct_p99_ms", "direct_p99_unstalled_ms", "lcm_rtt_p99_ms", "lcm_rtt_p99_unstalled_ms",
-                     "udp_rtt_p99_ms", "udp_rtt_p99_unstalled_ms"]
+                     "udp_rtt_p99_ms", "udp_rtt_p99_unstalled_ms", "pty_p99_ms", "pty_p99_unstalled_ms",
+                     "pipe_p99_ms", "pipe_p99_unstalled_ms"]
         out = {"bench": "serial", "case": case, **{k: med(k) for k in keys},
                "wrong_actuations": sum(x["wrong_actuations"] for x in runs), "repeats": a.repeats,
                "acted_per_commands": f"{sum(x['acted'] for x in runs)}/{sum(x['commands'] for x in runs)}",
