@@ -404,13 +404,15 @@ def one_way(kind: str, n: int = 300) -> list[tuple[int, int]]:
     return out
 
 
-def run_case(case: str, sim: str, bridge: str, n: int, tmp: Path, port: int) -> dict:
+def run_case(case: str, sim: str, bridge: str, n: int, tmp: Path, port: int, bridge_rt: int = 0) -> dict:
     url = f"udpm://{GROUP}:{port}?ttl=0"
     args = ["--seed", str(port), *CASES[case]]
     if case == "unplug":
         args += ["--unplug-ms", "200"]
     probe = StallProbe(tmp)
     dev = SimDevice(sim, tmp, *args)
+    if bridge_rt:  # the simulated device stands in for an MCU, which does not share the host's CPUs
+        os.sched_setscheduler(dev.proc.pid, os.SCHED_FIFO, os.sched_param(bridge_rt))
     direct, lcm_rtt, udp_rtt, pty1, pipe1 = [], [], [], [], []
     try:
         t_flood = time.monotonic_ns()
@@ -421,7 +423,8 @@ def run_case(case: str, sim: str, bridge: str, n: int, tmp: Path, port: int) -> 
             udp_rtt = udp_baseline(port + 600)
             pty1, pipe1 = one_way("pty"), one_way("pipe")
         resync = resync_after_bad(dev, t_flood) if case in ("corrupt_1pct", "drop_1pct") else 0.0
-        br = start_bridge(bridge, "single_axis", dev.link, url, "auto_home=false")
+        br = start_bridge(bridge, "single_axis", dev.link, url, "auto_home=false",
+                          *([f"realtime_priority={bridge_rt}"] if bridge_rt else []))
         bus = BusProbe(url)
         try:
             if not bus.wait_for(lambda: bus.status().get("resyncs", 0) >= 1, 10):
@@ -467,7 +470,13 @@ def main(argv=None) -> int:
     ap.add_argument("--rt", action="store_true",
                     help="run the bench, hhr-fw-sim, the bridge and the echo processes as SCHED_FIFO (they "
                          "inherit it): the path as deployed with real-time priority, free of other users' load")
+    ap.add_argument("--bridge-rt", action="store_true",
+                    help="only the bridge (its realtime_priority config) and the simulated device as SCHED_FIFO; "
+                         "the bench publishing at normal priority, as a planner would")
     a = ap.parse_args(argv)
+    if a.rt and a.bridge_rt:
+        print("bench-serial: --rt or --bridge-rt, not both", file=sys.stderr)
+        return 2
     if a.rt:
         try:
             os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(40))
@@ -493,7 +502,7 @@ def main(argv=None) -> int:
             shm = "/dev/shm" if os.access("/dev/shm", os.W_OK) else None
             with tempfile.TemporaryDirectory(prefix="hhr-bench-serial-", dir=shm) as tmp:
                 port += 1
-                runs.append(run_case(case, sim, bridge, a.commands, Path(tmp), port))
+                runs.append(run_case(case, sim, bridge, a.commands, Path(tmp), port, 40 if a.bridge_rt else 0))
 
         def med(k):
             v = [x[k] for x in runs if x[k] is not None]
@@ -508,7 +517,7 @@ def main(argv=None) -> int:
         out = {"bench": "serial", "case": case, **{k: med(k) for k in keys},
                "wrong_actuations": sum(x["wrong_actuations"] for x in runs), "repeats": a.repeats,
                "acted_per_commands": f"{sum(x['acted'] for x in runs)}/{sum(x['commands'] for x in runs)}",
-               "probe_fifo": all(x["probe_fifo"] for x in runs), "rt": a.rt}
+               "probe_fifo": all(x["probe_fifo"] for x in runs), "rt": "all" if a.rt else "bridge+device" if a.bridge_rt else "none"}
         print(json.dumps(out), flush=True)
     return 0
 

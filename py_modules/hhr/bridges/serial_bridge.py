@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import argparse
 import math
+import os
 import select
 import signal
 import sys
@@ -58,6 +59,7 @@ class SerialBridgeConfig:
     inkjet_width_m: float = 0.5e-3  # inkjet: spray width, the nozzles within half of it fire
     servo_joints: list[int] = field(default_factory=lambda: [3, 4])  # servos: pitch, yaw in joint_cmd_t.angle
     servo_command_hz: float = 100.0  # servos: JOINT_CMD comes at IMU rate; hobby servos take 50 Hz
+    realtime_priority: int = 0     # > 0: run as SCHED_FIFO at this priority (1-99); a hardware driver on a shared host
     process: str = "serial-bridge"
     channels: Channels = field(default_factory=Channels)
 
@@ -67,6 +69,8 @@ class SerialBridgeConfig:
         for name in ("ping_hz", "keepalive_hz", "input_timeout_s", "reconnect_poll_s", "travel_m", "inkjet_width_m"):
             if getattr(self, name) <= 0:
                 raise ValueError(f"{name}: must be > 0")
+        if not 0 <= self.realtime_priority <= 99:
+            raise ValueError(f"realtime_priority: 0 (off) or 1-99, got {self.realtime_priority}")
         if len(self.servo_joints) != 2 or min(self.servo_joints) < 0:
             raise ValueError(f"servo_joints: expected two joint indices, got {self.servo_joints}")
         if self.keepalive_hz * p.WATCHDOG_MS * 1e-3 < 2:
@@ -382,6 +386,15 @@ def main(argv=None) -> int:
     if not cfg.port:
         print("hhr-serial-bridge: no serial port: give --port DEV or port in the config", file=sys.stderr)
         return 2
+    if cfg.realtime_priority:
+        # before the bus exists, so liblcm's receive thread (created at subscribe) inherits it: under
+        # other load, each wake-up on the command path then takes the CPU at once (bench/README.md)
+        try:
+            os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(cfg.realtime_priority))
+        except (PermissionError, OSError) as e:
+            print(f"hhr-serial-bridge: realtime_priority: cannot run as SCHED_FIFO {cfg.realtime_priority}: {e} "
+                  "(needs root or CAP_SYS_NICE, or an rtprio limit)", file=sys.stderr)
+            return 1
     from hhr.bus import Bus
     try:
         bus = Bus(a.lcm_url, name=cfg.process)

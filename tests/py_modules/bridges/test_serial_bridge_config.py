@@ -19,6 +19,8 @@ def test_bad_values_name_the_key(repo):
         config.load(SerialBridgeConfig, None, ["keepalive_hz=5"])
     with pytest.raises(config.ConfigError, match="unknown key"):
         config.load(SerialBridgeConfig, None, ["baud_rate=9600"])
+    with pytest.raises(config.ConfigError, match="realtime_priority"):
+        config.load(SerialBridgeConfig, None, ["realtime_priority=100"])
 
 
 def test_cli_refuses_a_missing_port_and_a_bad_config(capsys):
