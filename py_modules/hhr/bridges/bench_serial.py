@@ -14,11 +14,12 @@ Per case (clean, corrupt_1pct, drop_1pct, unplug), repeated, medians printed as 
 * latency_p99_unstalled_ms: the same p99 over only the commands during which
   the machine did not stall (see stall_*): what the software path does when
   it gets the CPU.
-* stall_ms_per_s / stalls_per_s / stall_max_ms: a probe process (SCHED_FIFO
-  when allowed, else normal) wakes every 1 ms on an absolute timer for the
-  whole case; a wake-up more than 1 ms late is a stall: the time when not even
-  a real-time process on this (virtual) machine got a CPU. Host-side
-  throttling of the VM shows up here, not in our code.
+* stall_ms_per_s / stalls_per_s / stall_max_ms: one probe process per CPU,
+  pinned to it (SCHED_FIFO when allowed, else normal), wakes every 1 ms on an
+  absolute timer for the whole case; a wake-up more than 1 ms late is a stall
+  of that CPU: the time when not even a real-time process got it (the host
+  not running that vCPU). Per CPU, averaged; a latency sample is "stalled"
+  if a stall of any CPU overlaps it.
 * latency_direct_p99_ms (clean only): pyserial straight to the pty, no LCM,
   no bridge: what the link and firmware add.
 * baseline_lcm_rtt_p99_ms / baseline_udp_rtt_p99_ms (clean only): a bare LCM
@@ -72,6 +73,7 @@ CASES = {
 
 _PROBE = """
 import os, sys, time
+os.sched_setaffinity(0, {int(sys.argv[2])})
 try:
     os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(50))
     fifo = 1
@@ -93,27 +95,36 @@ while True:
 
 
 class StallProbe:
-    """Wakes every 1 ms (SCHED_FIFO when allowed); a wake-up over 1 ms late is a machine stall."""
+    """One probe per CPU, pinned, waking every 1 ms (SCHED_FIFO when allowed): a wake-up over 1 ms late is a
+    stall of that CPU (the host not running that vCPU); the union over the CPUs is what the path could have met."""
 
     def __init__(self, tmp: Path):
         import subprocess
-        self.path = tmp / "stalls.txt"
         self.t0 = time.monotonic_ns()
-        self.proc = subprocess.Popen([sys.executable, "-c", _PROBE, str(self.path)])
+        self.paths, self.procs = [], []
+        for cpu in sorted(os.sched_getaffinity(0)):
+            path = tmp / f"stalls{cpu}.txt"
+            self.paths.append(path)
+            self.procs.append(subprocess.Popen([sys.executable, "-c", _PROBE, str(path), str(cpu)]))
 
     def stop(self) -> tuple[list[tuple[int, int]], bool]:
         self.t1 = time.monotonic_ns()
-        self.proc.kill()
-        self.proc.wait()
-        lines = self.path.read_text().splitlines() if self.path.exists() else []
-        fifo = bool(lines) and lines[0] == "fifo 1"
-        self.stalls = [tuple(int(x) for x in ln.split()) for ln in lines[1:] if len(ln.split()) == 2]
+        fifo = True
+        self.per_cpu = []
+        for proc, path in zip(self.procs, self.paths):
+            proc.kill()
+            proc.wait()
+            lines = path.read_text().splitlines() if path.exists() else []
+            fifo &= bool(lines) and lines[0] == "fifo 1"
+            self.per_cpu.append([tuple(int(x) for x in ln.split()) for ln in lines[1:] if len(ln.split()) == 2])
+        self.stalls = sorted(iv for c in self.per_cpu for iv in c)
         return self.stalls, fifo
 
     def summary(self) -> dict:
         span_s = (self.t1 - self.t0) / 1e9
+        n_cpu = max(1, len(self.per_cpu))
         tot = sum(b - a for a, b in self.stalls) / 1e6
-        return {"stall_ms_per_s": tot / span_s, "stalls_per_s": len(self.stalls) / span_s,
+        return {"stall_ms_per_s": tot / span_s / n_cpu, "stalls_per_s": len(self.stalls) / span_s / n_cpu,
                 "stall_max_ms": max(((b - a) / 1e6 for a, b in self.stalls), default=0.0)}
 
 
