@@ -33,8 +33,11 @@ Per case (clean, corrupt_1pct, drop_1pct, unplug), repeated, medians printed as 
   host-to-device path has no such hop).
 * frames_per_s: valid frames the device took per second from a direct
   pyserial writer sending KEEPALIVE frames as fast as it can for 1 s.
-* wrong_actuations: valve changes that are not what the last command asked
-  for (a corrupted frame acted on would show up here).
+* wrong_actuations: valve changes that are not what a command asked for, in
+  state, or in time beyond the bridge's own stated clock uncertainty (half its
+  best clock-sync round trip, ``sync_rtt_us``, + 2 ms, at least 3 ms): a
+  corrupted frame acted on would show up here. The latency run starts once
+  the mapping is good (5 exchanges, best round trip < 2 ms; 15 s at most).
 * resync_ms: clean/corrupt/drop: p99 time from a frame the device dropped as
   bad to the next frame it accepted, during the flood (the framing recovers
   at the next delimiter); unplug: median time from the device node
@@ -191,7 +194,8 @@ def resync_after_bad(dev: SimDevice, since_ns: int) -> float | None:
     return float(np.percentile(gaps, 99)) if gaps else None
 
 
-def latency_run(dev: SimDevice, bus: BusProbe, n: int, unplug_at: set[int]) -> tuple[list[tuple[int, int]], int, int]:
+def latency_run(dev: SimDevice, bus: BusProbe, n: int, unplug_at: set[int],
+                tol_us: float = SYNC_TOL_US) -> tuple[list[tuple[int, int]], int, int]:
     """n alternating open/close-now commands at 50 Hz from the bus; returns (publish, actuation) ns pairs, wrong actuations, commands.
 
     The firmware reports each actuation with the scheduled time it acted on
@@ -224,7 +228,7 @@ def latency_run(dev: SimDevice, bus: BusProbe, n: int, unplug_at: set[int]) -> t
             wrong += e["open"] != 0
             continue
         match = [i for i, (mono, state, t) in enumerate(sent)
-                 if state == e["open"] and i not in used and abs(dev.true_dev_us(t) - e["sched_us"]) < SYNC_TOL_US]
+                 if state == e["open"] and i not in used and abs(dev.true_dev_us(t) - e["sched_us"]) < tol_us]
         if not match:
             wrong += 1
             continue
@@ -440,9 +444,16 @@ def run_case(case: str, sim: str, bridge: str, n: int, tmp: Path, port: int, bri
         try:
             if not bus.wait_for(lambda: bus.status().get("resyncs", 0) >= 1, 10):
                 raise RuntimeError(f"{case}: the bridge never synced")
+            # as the tests do: start once the clock mapping is good (5 exchanges, the best within a 2 ms
+            # round trip); on a loaded machine that can take a while, and until then the mapping is
+            # uncertain by half the best round trip, which would show up as mistimed actuations
+            bus.wait_for(lambda: bus.status().get("clock_samples", 0) >= 5
+                         and bus.status().get("clock_rtt_us", 1 << 30) < 2000, 15)
+            rtt_us = bus.status().get("clock_rtt_us", 0)
+            tol_us = max(SYNC_TOL_US, rtt_us / 2 + 2000)  # the bridge's own stated uncertainty + a tick
             unplug_at = {n // 4, n // 2, 3 * n // 4} if case == "unplug" else set()
             t_lat = time.monotonic_ns()
-            lat, wrong, sent = latency_run(dev, bus, n, unplug_at)
+            lat, wrong, sent = latency_run(dev, bus, n, unplug_at, tol_us)
             if case == "unplug":
                 ev = [e for e in dev.events() if e["ev"] in ("plug", "rx_first") and e["mono_ns"] > t_lat]
                 gaps = [(b["mono_ns"] - a["mono_ns"]) / 1e6 for a, b in zip(ev, ev[1:])
@@ -457,7 +468,7 @@ def run_case(case: str, sim: str, bridge: str, n: int, tmp: Path, port: int, bri
     return {"latency_p50_ms": float(np.percentile(ms, 50)) if ms else None, "latency_p99_ms": p99(ms),
             "latency_p99_unstalled_ms": p99(unstalled(lat, stalls)),
             "frames_per_s": fps, "wrong_actuations": wrong, "resync_ms": resync,
-            "acted": len(lat), "commands": sent,
+            "acted": len(lat), "commands": sent, "sync_rtt_us": rtt_us,
             "direct_p99_ms": p99([(b - a) / 1e6 for a, b in direct]),
             "direct_p99_unstalled_ms": p99(unstalled(direct, stalls)),
             "lcm_rtt_p99_ms": p99([(b - a) / 1e6 for a, b in lcm_rtt]),
@@ -520,6 +531,7 @@ def main(argv=None) -> int:
             return round(statistics.median(v), 3) if v else None
 
         keys = ["latency_p50_ms", "latency_p99_ms", "latency_p99_unstalled_ms", "frames_per_s", "resync_ms",
+                "sync_rtt_us",
                 "stall_ms_per_s", "stalls_per_s", "stall_max_ms", "load_avg"]
         if case == "clean":
             keys += ["direct_p99_ms", "direct_p99_unstalled_ms", "lcm_rtt_p99_ms", "lcm_rtt_p99_unstalled_ms",
