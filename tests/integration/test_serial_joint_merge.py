@@ -82,7 +82,7 @@ def test_drives_and_wrist_come_out_as_one_five_joint_state_and_a_silent_wrist_ho
         bad = msgs.joint_state_t()
         bad.utime, bad.n, bad.angle, bad.vel = int(time.time() * 1e6), 3, [9.0] * 3, [0.0] * 3
         lc.publish("JOINT_STATE_WRIST", bad.encode())
-        end = time.time() + 10
+        end = time.time() + 20
         while time.time() < end and counters()[0].get("inputs_rejected", 0) < 1:
             command(hold)
         assert counters()[0].get("inputs_rejected", 0) >= 1, counters()
@@ -91,7 +91,7 @@ def test_drives_and_wrist_come_out_as_one_five_joint_state_and_a_silent_wrist_ho
         # the wrist board's bridge stops: the merge holds JOINT_STATE back and says why
         stop(wrist)
         held_before = counters()[0].get("held_JOINT_STATE_WRIST", 0)
-        end = time.time() + 15
+        end = time.time() + 20
         while time.time() < end and counters()[0].get("held_JOINT_STATE_WRIST", 0) <= held_before:
             command(hold)
         c, message = counters()

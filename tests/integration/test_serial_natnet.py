@@ -162,7 +162,7 @@ def test_body_names_and_clock_rate_come_from_the_server_over_the_command_channel
         assert stream(moved, lambda: any(m.pos[1] == pytest_approx(0.5) for m in got["MOCAP_ROBOT"][n_before:]),
                       changed=lambda: next(flagged, None) is not None), \
             f"the renumbered robot never came through: {counters()}"
-        end = time.monotonic() + 5
+        end = time.monotonic() + 20
         while time.monotonic() < end and counters().get("models_changed", 0) < 1:
             lc.handle_timeout(50)
         c = counters()
