@@ -49,6 +49,7 @@ def test_poses_rate_limited_but_other_keys_not():
         ws = SlowWs(0.0)
         dut = Client(ws, control=False, period_s=0.05)   # 20 Hz
         task = asyncio.create_task(dut.run())
+        t0 = asyncio.get_running_loop().time()
         for i in range(100):            # 0.2 s of 500 Hz poses and one trial event per 10 poses
             dut.offer(("STATE_ROBOT",), _out("state", "STATE_ROBOT", feed.state(i, [0, 0, 0]), i), True)
             if i % 10 == 0:
@@ -56,14 +57,14 @@ def test_poses_rate_limited_but_other_keys_not():
             await asyncio.sleep(0.002)
         await asyncio.sleep(0.12)
         ws.closed = True
+        elapsed = asyncio.get_running_loop().time() - t0
         dut.wake.set()
         await asyncio.wait_for(task, 1)
-        return ws
-    ws = asyncio.run(run())
+        return ws, elapsed
+    ws, loop_s = asyncio.run(run())   # the time it really took: a loaded machine sleeps longer
     states = [s for s in ws.sent if '"t":"state"' in s]
     trials = [s for s in ws.sent if '"t":"trial"' in s]
     assert len(trials) == 10                      # events are never merged
-    loop_s = 100 * 0.002 + 0.12
     assert 2 <= len(states) <= loop_s / 0.05 + 2
     assert '"u":99' in states[-1]                 # the newest pose is sent once its slot comes
 
