@@ -46,15 +46,19 @@ def test_eskf_tracks_the_reference_log(lcm_url, repo):
     eskf = subprocess.Popen([program("hhr-eskf"), "--config", "config/eskf.toml", *MARKER, "--lcm-url", lcm_url],
                             cwd=repo, stderr=subprocess.PIPE, text=True)
     try:
-        time.sleep(0.5)
+        line = eskf.stderr.readline()   # printed once it is subscribed: nothing played is missed
+        assert "listening on" in line, line
         player = subprocess.Popen([program("lcm-logplayer"), "-e", "IMU|MOCAP_ROBOT", "-l", lcm_url,
                                    str(repo / LOG)], stdout=subprocess.DEVNULL)
         deadline = time.monotonic() + 30
         while player.poll() is None and time.monotonic() < deadline:
             lc.handle_timeout(50)
-        end = time.monotonic() + 1.0
-        while time.monotonic() < end:
+        # drain until the filter has gone quiet for a second (a loaded machine lags, never loses)
+        quiet_since, n, end = time.monotonic(), -1, time.monotonic() + 30
+        while time.monotonic() - quiet_since < 1.0 and time.monotonic() < end:
             lc.handle_timeout(50)
+            if len(states) != n:
+                n, quiet_since = len(states), time.monotonic()
         assert player.returncode == 0
     finally:
         eskf.terminate()
