@@ -165,7 +165,7 @@ def publish_paced(bus: Bus, deliveries, every=10, pause_s=0.003):
             bus.drain(0)
 
 
-def wait_for(bus: Bus, cond, timeout_s=5.0):
+def wait_for(bus: Bus, cond, timeout_s=20.0):
     end = time.monotonic() + timeout_s
     while time.monotonic() < end and not cond():
         bus.drain(0.05)

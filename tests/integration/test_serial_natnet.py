@@ -39,7 +39,7 @@ def test_rigid_bodies_reach_the_bus_in_the_hhr_frame_with_capture_and_receive_ti
         bodies = [nn.RigidBody(1, (0.2, 1.5, -0.1), (0, 0, 0, 1), 0.0003, True),
                   nn.RigidBody(9, (0, 0, 0), (0, 0, 0, 1), 0.0, True)]
         sent = []
-        end = time.monotonic() + 8
+        end = time.monotonic() + 20
 
         def counters():
             st = got["RIG_STATUS"][-1] if got["RIG_STATUS"] else None

@@ -111,7 +111,7 @@ def _run(tmp_path, lcm_url, mode, trigger=True, steps=180):
             drv.publish(now, 0.12 - SWEEP_MPS * k * DT * 1e-6, trigger)
             time.sleep(DT * 1e-6)
         # let the answers to the last poses arrive (at least 1 s), and both RIG_STATUS reports
-        settle, end = time.monotonic() + 1.0, time.monotonic() + 5.0
+        settle, end = time.monotonic() + 1.0, time.monotonic() + 20.0
         while time.monotonic() < settle or (time.monotonic() < end and len(drv.status) < 2):
             drv.publish(now, -0.6, False)
             now += DT

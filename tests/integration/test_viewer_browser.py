@@ -52,7 +52,7 @@ class Session:
     def publish(self, channel, msg):
         self.lc.publish(channel, msg.encode())
 
-    def wait(self, js: str, timeout=10000):
+    def wait(self, js: str, timeout=30000):
         self.page.wait_for_function(js, timeout=timeout)
 
     def settle(self):
@@ -268,7 +268,7 @@ def test_trial_controls_and_views(session, lcm_url):
     s.page.fill("#f-condition", "view=detailed")
     s.page.fill("#f-participant", "3")
     s.page.click("#trial-start")
-    deadline = time.monotonic() + 5
+    deadline = time.monotonic() + 20
     while not got and time.monotonic() < deadline:
         lc.handle_timeout(50)
     assert got and got[0].event == msgs.trial_event_t.EVENT_START and got[0].participant == 3

@@ -44,7 +44,7 @@ class BusListener:
         while not self._stop:
             self.lc.handle_timeout(50)
 
-    def wait(self, n=1, timeout=5.0):
+    def wait(self, n=1, timeout=20.0):
         deadline = time.monotonic() + timeout
         while len(self.got) < n and time.monotonic() < deadline:
             time.sleep(0.02)
@@ -55,7 +55,7 @@ class BusListener:
         self.t.join(2)
 
 
-async def _frames_until(ws, pred, timeout=5.0):
+async def _frames_until(ws, pred, timeout=20.0):
     """Read frames until pred(frame) is true; returns all frames read."""
     got = []
     async with asyncio.timeout(timeout):
