@@ -16,7 +16,7 @@ from conftest import REPO, program
 from hhr import msgs
 from hhr.valve_state_t import valve_state_t
 
-T0 = 1_000_000          # bus time of the sweep's start, us
+T_WARM = 1_000_000      # bus time the warm-up starts at, us (the sweep starts when the processes answer)
 DT = 10_000             # driver step, us (100 Hz)
 SWEEP_MPS = 0.15
 Q_BODY = (math.cos(math.pi / 4), math.sin(math.pi / 4), 0.0, 0.0)   # body y (gantry) -> world z, body z -> world -y
@@ -39,6 +39,7 @@ class Driver:
         self.g, self.g_cmd, self.arrive = 0.0, 0.0, 0
         self.valve_events = []        # (utime, open)
         self.gantry_cmds, self.schedules, self.paint, self.status = [], [], [], {}
+        self.status_utime = {}        # process -> bus time of its newest report
         self.lc.subscribe("GANTRY_CMD", self._gantry)
         self.lc.subscribe("VALVE_SCHEDULE", self._sched)
         self.lc.subscribe("PAINT_STATE", lambda c, d: self.paint.append(msgs.paint_state_t.decode(d)))
@@ -58,6 +59,7 @@ class Driver:
     def _status(self, c, d):
         m = msgs.process_status_t.decode(d)
         self.status[m.process] = dict(zip(m.counter_name, m.counter_value))
+        self.status_utime[m.process] = m.utime
 
     def valve(self, now):
         state = False
@@ -97,7 +99,7 @@ def _run(tmp_path, lcm_url, mode, trigger=True, steps=180):
     drv = Driver(lcm_url)
     try:
         # warm-up: the robot stands far off, trigger released, until both processes answer
-        now = T0 - 2_000_000
+        now = T_WARM
         deadline = time.monotonic() + 60
         while not (drv.paint and drv.gantry_cmds):
             assert time.monotonic() < deadline, "processes did not answer: " + " ".join(
@@ -106,13 +108,19 @@ def _run(tmp_path, lcm_url, mode, trigger=True, steps=180):
             now += DT
             time.sleep(0.02)
         n_cmd0, n_paint0 = len(drv.gantry_cmds), len(drv.paint)
+        t0 = now + DT      # bus time only moves on: a slow start-up delays the sweep, never rewinds it
         for k in range(steps):
-            now = T0 + k * DT
+            now = t0 + k * DT
             drv.publish(now, 0.12 - SWEEP_MPS * k * DT * 1e-6, trigger)
             time.sleep(DT * 1e-6)
-        # let the answers to the last poses arrive (at least 1 s), and both RIG_STATUS reports
-        settle, end = time.monotonic() + 1.0, time.monotonic() + 20.0
-        while time.monotonic() < settle or (time.monotonic() < end and len(drv.status) < 2):
+        # let the answers to the last poses arrive: both processes report from past the sweep's end
+        # in bus time (a loaded machine takes longer to work through its queue, but loses nothing)
+        sweep_end = t0 + steps * DT
+
+        def caught_up():
+            return all(drv.status_utime.get(p, 0) > sweep_end for p in ("hhr-paint", "hhr-spray-planner"))
+        settle, end = time.monotonic() + 1.0, time.monotonic() + 60.0
+        while time.monotonic() < settle or (time.monotonic() < end and not caught_up()):
             drv.publish(now, -0.6, False)
             now += DT
             time.sleep(0.02)
@@ -123,7 +131,7 @@ def _run(tmp_path, lcm_url, mode, trigger=True, steps=180):
         outs = [p.communicate(timeout=30) for p in procs]
     for p, (_, err) in zip(procs, outs):
         assert p.returncode == 0, err
-    sweep_cmds = [m for m in drv.gantry_cmds[n_cmd0:] if T0 <= m.utime < T0 + steps * DT]
+    sweep_cmds = [m for m in drv.gantry_cmds[n_cmd0:] if t0 <= m.utime < t0 + steps * DT]
     return drv, sweep_cmds, drv.paint[n_paint0:], outs
 
 
