@@ -87,11 +87,17 @@ def run_until_stopped(bus, name: str, status=None) -> None:
     stop = []
     for sig in (signal.SIGINT, signal.SIGTERM):
         signal.signal(sig, lambda *_: stop.append(1))
+    import traceback
+    seen = set()
     while not stop:
         try:
             bus.handle(0.1)
         except Exception as e:  # noqa: BLE001 - reported and counted
             print(f"{name}: {type(e).__name__}: {e}", file=sys.stderr)
+            where = traceback.extract_tb(e.__traceback__)[-1]
+            if (where.filename, where.lineno) not in seen:   # the first time from each place: where it was
+                seen.add((where.filename, where.lineno))
+                traceback.print_exception(e, file=sys.stderr)
             if status is not None:
                 status.count("errors")
                 status.message = f"{type(e).__name__}: {e}"

@@ -152,10 +152,12 @@ def prepare(target: Target, snap: Snapshot, cfg: PlannerConfig, nozzle: Nozzle, 
         # one ray per face, from just in front of it back along the spray axis to the
         # nozzle's plane: anything in between hides it. (Rays leaving a surface mostly
         # escape at once: 5x cheaper than casting from the nozzle and checking the first hit.)
-        back = -R[:, 0]
-        eps = 1e-6 + 1e-6 * np.abs(target.centroids[ti]).max()
-        origins = target.centroids[ti] + eps * back
-        visible[test] = ~caster.blocked(origins, np.broadcast_to(back, origins.shape), c0[ti] - eps)
+        # (None to test -- the first segment reaches nothing and all else is done -- is no error.)
+        if len(ti):
+            back = -R[:, 0]
+            eps = 1e-6 + 1e-6 * np.abs(target.centroids[ti]).max()
+            origins = target.centroids[ti] + eps * back
+            visible[test] = ~caster.blocked(origins, np.broadcast_to(back, origins.shape), c0[ti] - eps)
     return Scene(idx, target.centroids[idx], target.normals[idx], target.areas[idx], target.required[idx],
                  a[idx], b[idx], c[idx], cosphi[idx], visible)
 

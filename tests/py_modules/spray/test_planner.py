@@ -219,3 +219,13 @@ def test_nothing_to_paint_keeps_the_carriage_still(plate, caster):
     snap = P.Snapshot(np.zeros(3), np.eye(3), np.array([0, 0, 0.15]), g0=0.02)
     d = P.decide(t, np.zeros(t.n_cells), snap, cfg, NOZ, caster)
     assert np.all(d.positions_m == pytest.approx(0.02)) and not d.valve_on.any()
+
+
+def test_prepare_with_nothing_left_to_test_in_the_first_segment(plate, caster):
+    """The plate still ahead of the first segment and already painted as required: no face needs a
+    line-of-sight test. (This raised "zero-size array" in the rig and the planner sprayed nothing.)"""
+    cfg = P.PlannerConfig()
+    t, snap, _ = S.scenario(2, target=plate)
+    snap.pos0 = np.array([0.0, 0.0, -0.2])          # 20 cm before the plate along the sweep
+    scene = P.prepare(t, snap, cfg, NOZ, caster, paint=t.required.copy())
+    assert len(scene.idx) > 0 and np.all(scene.visible)
