@@ -55,6 +55,15 @@ def manual_trigger(seconds: float) -> str:
     return "[" + ",".join(spans) + "]"
 
 
+def viewer_url(run_dir) -> str | None:
+    """The page's URL once the rig's viewer says it is serving (its viewer.stdout)."""
+    p = run_dir / "viewer.stdout"
+    for line in p.read_text().splitlines() if p.exists() else []:
+        if "serving http" in line:
+            return line.split("serving ", 1)[1].split(" ")[0]
+    return None
+
+
 def run_spray_demo(sim_seconds: float | None = None, speed: float | None = None, out=sys.stderr) -> int:
     import json
     import shutil
@@ -77,8 +86,15 @@ def run_spray_demo(sim_seconds: float | None = None, speed: float | None = None,
         lines: list[str] = []
         t0 = time.monotonic()
         print(f"  {mode:<6} running ...", end="", file=out, flush=True)
+        said = []
+
+        def tell_viewer(_r, run_dir=run_dir, said=said):
+            url = None if said else viewer_url(run_dir)
+            if url:
+                print(f" watch it live: {url} ...", end="", file=out, flush=True)
+                said.append(url)
         r = Runner(config, run_dir, env=env, echo=lines.append, rig="spray-sim").run(
-            script="start", until_exit="sim", tick_s=0.05)
+            script="start", until_exit="sim", tick_s=0.05, on_tick=tell_viewer)
         summary = None
         for line in (run_dir / "paint.stdout").read_text().splitlines() if (run_dir / "paint.stdout").exists() else []:
             if line.startswith("{"):

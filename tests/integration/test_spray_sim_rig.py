@@ -18,7 +18,8 @@ from hhr import msgs
 
 def test_spray_rig_auto_mode_paints_the_target(lcm_url, tmp_path, repo):
     env = dict(os.environ, LCM_DEFAULT_URL=lcm_url, HHR_LOG_ROOT=str(tmp_path),
-               HHR_SIM_SPEED="1", HHR_SIM_DURATION="6", HHR_SPRAY_MODE="auto")
+               HHR_SIM_SPEED="1", HHR_SIM_DURATION="6", HHR_SPRAY_MODE="auto",
+               HHR_VIEWER_ARGS="--port 0")   # the rig's viewer: any free port
     p = subprocess.run([sys.executable, "-m", "hhr.cli", "rig", "run", "procman/spray-sim.procman",
                         "--script", "start", "--until-exit", "sim", "--no-status"],
                        cwd=repo, env=env, capture_output=True, text=True, timeout=180)
