@@ -26,6 +26,7 @@ import numpy as np
 
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO / "tests"))
+sys.path.insert(0, str(REPO / "bench"))
 
 from integration.viewer_util import CHROMIUM, CHROMIUM_ARGS, Viewer  # noqa: E402
 
@@ -55,7 +56,7 @@ def publisher(lc, mesh_id, nf, seconds, stop):
         k += 1
 
 
-def run_once(browser, url, lc, mesh_id, nf, seconds, warmup_s, query, viewport, viewer_pid=None):
+def run_once(browser, url, lc, mesh_id, nf, seconds, warmup_s, query, viewport, viewer_pid=None, trace=None):
     page = browser.new_page(viewport=viewport)
     page.goto(f"{url}?{query}")
     page.wait_for_function("window.hhrViewerState && hhrViewerState.connected && hhrViewerState.sceneLoaded",
@@ -69,11 +70,23 @@ def run_once(browser, url, lc, mesh_id, nf, seconds, warmup_s, query, viewport, 
     proc = psutil.Process(viewer_pid) if viewer_pid else None
     if proc:
         proc.cpu_percent()
-    fps = []
+    fps, raf = [], []
+    if trace:
+        from viewer_trace import CATEGORIES
+        browser.start_tracing(page=page, path=trace, categories=CATEGORIES.split(","))
     t_end = time.monotonic() + seconds - warmup_s - 0.5
+    f0 = page.evaluate("[hhrViewerState.renders, hhrViewerState.frames, performance.now()]")
     while time.monotonic() < t_end:
         time.sleep(1.0)
-        fps.append(page.evaluate("hhrViewerState.fps"))
+        # frames drawn with something new in them per second (the page renders on demand),
+        # and animation-frame callbacks per second (the rate the browser offers frames)
+        f1 = page.evaluate("[hhrViewerState.renders, hhrViewerState.frames, performance.now()]")
+        dt = (f1[2] - f0[2]) / 1000
+        fps.append((f1[0] - f0[0]) / dt)
+        raf.append((f1[1] - f0[1]) / dt)
+        f0 = f1
+    if trace:
+        browser.stop_tracing()
     cpu = proc.cpu_percent() if proc else None
     applied = page.evaluate(f"hhrViewerState.appliedSince({k0})")
     errors = page.evaluate("hhrViewerState.errors")
@@ -87,7 +100,7 @@ def run_once(browser, url, lc, mesh_id, nf, seconds, warmup_s, query, viewport, 
     # drawn: the first frame rendered after that
     lat = {ch: [a["recv"] - a["u"] / 1000 for a in applied if a["ch"] == ch] for ch in chans}
     drawn = {ch: [a["frame"] - a["u"] / 1000 for a in applied if a["ch"] == ch] for ch in chans}
-    return lat, drawn, fps, errors, aa, cpu
+    return lat, drawn, fps, errors, aa, cpu, raf
 
 
 def server_only(viewer_url, lc, mesh_id, nf, seconds):
@@ -127,6 +140,8 @@ def main(argv=None) -> int:
     p.add_argument("--height", type=int, default=720)
     p.add_argument("--aa", choices=["auto", "on", "off"], default="auto",
                    help="antialiasing (the page's default, auto: off on a software renderer)")
+    p.add_argument("--trace", metavar="DIR", help="after the measured runs, one more run per setup with a "
+                   "Chromium trace into DIR, summarised on stderr (bench/viewer_trace.py); tracing slows the page")
     a = p.parse_args(argv)
     import lcm
     from playwright.sync_api import sync_playwright
@@ -153,6 +168,16 @@ def main(argv=None) -> int:
                     st["runs"].append(run_once(browser, st["viewer"].url, st["lc"], mesh["id"], len(mesh["faces"]),
                                                a.seconds, 2.0, {"auto": "", "on": "aa=1", "off": "aa=0"}[a.aa],
                                                {"width": a.width, "height": a.height}, st["viewer"].proc.pid))
+            if a.trace:
+                from viewer_trace import summarise
+                Path(a.trace).mkdir(parents=True, exist_ok=True)
+                for i, st in enumerate(setups):
+                    mesh = st["scene"]["meshes"][0]
+                    path = str(Path(a.trace) / f"viewer-{len(mesh['faces'])}-faces.json")
+                    run_once(browser, st["viewer"].url, st["lc"], mesh["id"], len(mesh["faces"]), min(a.seconds, 6.0),
+                             2.0, {"auto": "", "on": "aa=1", "off": "aa=0"}[a.aa],
+                             {"width": a.width, "height": a.height}, trace=path)
+                    print(f"viewer bench: trace {path}:", json.dumps(summarise(path)), file=sys.stderr)
             browser.close()
         mesh = setups[0]["scene"]["meshes"][0]
         srv = server_only(setups[0]["viewer"].url, setups[0]["lc"], mesh["id"], len(mesh["faces"]), 4.0)
@@ -164,9 +189,9 @@ def main(argv=None) -> int:
     r = lambda xs: None if not xs or any(x is None for x in xs) else round(med(xs), 1)
 
     def summary(runs):
-        fig = {k: [] for k in ("p50", "p99", "paint_p50", "paint_p99", "drawn_p50", "drawn_p99", "fps")}
+        fig = {k: [] for k in ("p50", "p99", "paint_p50", "paint_p99", "drawn_p50", "drawn_p99", "fps", "raf_hz")}
         n = 0
-        for lat, drawn, f, errors, aa, cpu in runs:
+        for lat, drawn, f, errors, aa, cpu, raf in runs:
             if errors:
                 print(f"viewer bench: page errors: {errors[:3]}", file=sys.stderr)
             allv = sum(lat.values(), [])
@@ -176,6 +201,7 @@ def main(argv=None) -> int:
             fig["paint_p50"].append(pct(lat["PAINT_STATE"], 50)); fig["paint_p99"].append(pct(lat["PAINT_STATE"], 99))
             fig["drawn_p50"].append(pct(alld, 50)); fig["drawn_p99"].append(pct(alld, 99))
             fig["fps"].append(med(f))
+            fig["raf_hz"].append(med(raf))
         return {k: r(v) for k, v in fig.items()}, n
     main_fig, n = summary(setups[0]["runs"])
     base_fig, _ = summary(setups[1]["runs"])
@@ -184,12 +210,12 @@ def main(argv=None) -> int:
     except OSError:
         load1 = None
     print(json.dumps({"bench": "viewer", "latency_p50_ms": main_fig["p50"], "latency_p99_ms": main_fig["p99"],
-                      "fps": main_fig["fps"], "paint_latency_p50_ms": main_fig["paint_p50"],
+                      "fps": main_fig["fps"], "raf_hz": main_fig["raf_hz"], "paint_latency_p50_ms": main_fig["paint_p50"],
                       "paint_latency_p99_ms": main_fig["paint_p99"], "drawn_latency_p50_ms": main_fig["drawn_p50"],
                       "drawn_latency_p99_ms": main_fig["drawn_p99"],
                       "faces": len(setups[0]["scene"]["meshes"][0]["faces"]), "samples": n,
                       "baseline_faces": len(setups[1]["scene"]["meshes"][0]["faces"]),
-                      "baseline_fps": base_fig["fps"], "baseline_latency_p50_ms": base_fig["p50"],
+                      "baseline_fps": base_fig["fps"], "baseline_raf_hz": base_fig["raf_hz"], "baseline_latency_p50_ms": base_fig["p50"],
                       "baseline_latency_p99_ms": base_fig["p99"],
                       "server_cpu_pct": r([run[5] for run in setups[0]["runs"]]),
                       "server_latency_p50_ms": round(pct(srv, 50), 1) if srv else None,

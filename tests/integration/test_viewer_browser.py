@@ -194,14 +194,17 @@ def test_heatmap_matches_reference_density(session):
     for lid, (a, b, done) in progress.items():
         s.publish("LINE_PROGRESS", feed.line(3_000_000 + lid, lid, a, b, 6, 1))
     s.wait("hhrViewerState.lines.find(l => l.id === 5).ec === 0.5")
+    # hhr-viewer computes the map with the octree's radius query (hhr/viewer/heatmap.py) and
+    # sends it after the progress that changed it; the page shows what it got
+    s.wait("hhrViewerState.heatmap.u === 3000005")
     s.settle()
     hm = s.state("heatmap")
-    ref = heatmap_density(sc, progress)
+    ref = heatmap_density(sc, progress)     # the brute-force reference: every line stepped, no octree
     got = np.array(hm["density"])
     assert got.shape == ref.shape == (sc["heatmap"]["nx"], sc["heatmap"]["ny"])
     assert ref.sum() > 0.5
-    # the same stepping on both sides: equal up to float rounding of the step points
-    np.testing.assert_allclose(got, ref, atol=2e-3 * sc["heatmap"]["cell_m"] + 1e-9)
+    assert not np.allclose(got, heatmap_density(sc))   # the progress is on the map
+    np.testing.assert_allclose(got, ref, atol=1e-6)
     full = heatmap_density(sc)
     assert hm["max"] == pytest.approx(full.max(), rel=1e-6)
     img = s.shot("heatmap")
@@ -370,8 +373,10 @@ def test_heatmap_grid_derived_when_the_scene_has_none(session):
     grid = hm["grid"]
     assert grid["cell_m"] == pytest.approx(2 * sc["robot"]["reach_radius_m"])
     sc["heatmap"] = {k: grid[k] for k in ("origin", "cell_m", "nx", "ny")}
+    s.wait("hhrViewerState.heatmap.max > 0")
+    hm = s.state("heatmap")
     ref = heatmap_density(sc)
     # every line inside the derived grid: the whole task's length is on the map
     total = sum(np.linalg.norm(np.diff(np.array(l["points"]), axis=0), axis=1).sum() for l in sc["lines"])
     assert ref.sum() == pytest.approx(total, rel=1e-6)
-    np.testing.assert_allclose(np.array(hm["density"]), ref, atol=2e-3 * grid["cell_m"] + 1e-9)
+    np.testing.assert_allclose(np.array(hm["density"]), ref, atol=1e-6)

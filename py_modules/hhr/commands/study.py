@@ -34,7 +34,11 @@ def register(sub):
     run.add_argument("--resume", action="store_true", help="continue a stored session")
     src = run.add_mutually_exclusive_group()
     src.add_argument("--answers", metavar="JSON", help='questionnaire answers from a file: {"tlx": {"<trial>": '
-                     '{"ratings": {...}, "comparisons": {...}}}, "survey": {...}}')
+                     '{"ratings": {...}, "comparisons": {...}}}, "survey": {...}}; or "viewer": the participant '
+                     'fills a form in hhr-viewer (see --viewer)')
+    run.add_argument("--viewer", metavar="URL", default=None,
+                     help="with --answers viewer: the viewer's control URL (with ?token=, or the token in "
+                     "$HHR_VIEWER_TOKEN); default $HHR_VIEWER_URL, else http://127.0.0.1:8765/")
     src.add_argument("--simulate", action="store_true",
                      help="a simulated participant (hand error and answers from the user model)")
     run.add_argument("--speed", type=float, help="simulator speed (HHR_SIM_SPEED; 0 = unpaced)")
@@ -111,7 +115,11 @@ def cmd_run(args) -> int:
         return 2
     try:
         answers = None
-        if args.answers:
+        if args.answers == "viewer":
+            import os
+            answers = session.Answers("viewer", args.viewer or os.environ.get("HHR_VIEWER_URL")
+                                      or "http://127.0.0.1:8765/")
+        elif args.answers:
             answers = session.Answers("file", args.answers)
         s = session.Session(st, args.participant, root=args.root, answers=answers, simulate=args.simulate,
                             speed=args.speed, lcm_url=args.lcm_url)

@@ -85,12 +85,14 @@ def rig_problems(study: Study) -> list[str]:
 
 # -- answers ----------------------------------------------------------------------
 class Answers:
-    """Where questionnaire answers come from: the terminal, a JSON file, or a model."""
+    """Where questionnaire answers come from: the terminal, a JSON file, a model, or a
+    form in the viewer (mode "viewer", ``path`` = the viewer's control URL)."""
 
     def __init__(self, mode: str = "terminal", path: str | None = None, model: ParticipantModel | None = None,
                  read: Callable[[str], str] = input, write: Callable[[str], None] = print):
         self.mode, self.model, self.read, self.write = mode, model, read, write
         self.data = {}
+        self.path = path
         if mode == "file":
             import json
             try:
@@ -105,6 +107,9 @@ class Answers:
             ans = self.data.get("tlx", {}).get(str(trial.index))
             if ans is None:
                 raise StudyError(f"answers file: no tlx answer for trial {trial.index}")
+        elif self.mode == "viewer":
+            from hhr.viewer.questionnaire import ask_study
+            ans = ask_study(self.path, "tlx", study, trial, write=self.write)
         else:
             self.write(f"\n--- questionnaire after trial {trial.index} ({trial.condition.label}, task {trial.task.id})")
             ans = q.ask_tlx(self.read, self.write)
@@ -118,6 +123,9 @@ class Answers:
             ans = self.data.get("survey")
             if ans is None:
                 raise StudyError("answers file: no survey answers")
+        elif self.mode == "viewer":
+            from hhr.viewer.questionnaire import ask_study
+            ans = ask_study(self.path, "survey", study, write=self.write)
         else:
             self.write("\n--- end of the experiment: survey")
             ans = q.ask_survey(study.survey, self.read, self.write)

@@ -153,6 +153,9 @@ def main(argv=None) -> int:
     try:
         cfg = hcfg.load(ViewerConfig, args.config, over)
         scene = hscene.load(cfg.scene) if cfg.scene else (hscene.example_scene() if args.example_scene else None)
+        if scene is not None and scene.get("lines") and scene.get("work_plane") and not scene.get("heatmap"):
+            from hhr.viewer.heatmap import default_grid
+            scene["heatmap"] = default_grid(scene)   # served with the scene: the page draws this grid
     except (hcfg.ConfigError, hscene.SceneError) as e:
         print(f"hhr-viewer: {e}", file=sys.stderr)
         return 2
@@ -192,8 +195,18 @@ async def _serve(cfg: ViewerConfig, lcm_url, token, web_dir, scene, ssl_ctx, fin
 
     bus = Bus(lcm_url, name="hhr-viewer")
     status = StatusReporter(bus, "viewer")
+    heat = None
+    if scene is not None and scene.get("lines") and scene.get("heatmap"):
+        from hhr.viewer.heatmap import LiveHeatmap
+        try:
+            heat = LiveHeatmap(scene)
+        except ImportError as e:   # the octree extension is built by `make build`
+            print(f"hhr-viewer: no heatmap: {e}", file=sys.stderr)
+            return 2
     try:
-        bridge = Bridge(bus, cfg.channels, cfg.pose_hz, status)
+        bridge = Bridge(bus, cfg.channels, cfg.pose_hz, status, heatmap=heat)
+        if heat is not None:
+            bridge.send_heat()    # the whole task, before any progress
     except ValueError as e:
         print(f"hhr-viewer: {e}", file=sys.stderr)
         return 2

@@ -22,7 +22,7 @@ from aiohttp import WSMsgType, web
 
 from hhr import msgs
 from hhr.bus import Bus, StatusReporter
-from hhr.viewer import encode
+from hhr.viewer import encode, questionnaire
 
 CONTROL_EVENTS = {"start": 1, "stop": 2, "abort": 3}   # trial_event_t.EVENT_*
 
@@ -123,8 +123,17 @@ class Client:
 class Bridge:
     """Subscribes the viewer's channels, fans messages out to clients, publishes control."""
 
-    def __init__(self, bus: Bus, channels: dict[str, str], pose_hz: float, status: StatusReporter):
+    HEAT_PERIOD_S = 0.05   # the heatmap is recomputed at most 20 times a second (a burst of progress: once)
+
+    def __init__(self, bus: Bus, channels: dict[str, str], pose_hz: float, status: StatusReporter,
+                 heatmap=None):
         self.bus, self.channels, self.status = bus, channels, status
+        self.heatmap = heatmap                    # hhr.viewer.heatmap.LiveHeatmap of the scene, or None
+        self._heat_due = False
+        self._heat_last = -1e9
+        self._heat_u = 0
+        self.forms = questionnaire.Forms()
+        self.form_events: dict[int, asyncio.Event] = {}
         self.period_s = 1.0 / pose_hz
         self.clients: set[Client] = set()
         self.latest: dict[tuple, Outgoing] = {}   # the newest message per key, sent to a client on connect
@@ -162,7 +171,62 @@ class Bridge:
                 key = (ch, self._seq)
             for c in self.clients:
                 c.offer(key, out, pose)
+            if kind == "line" and self.heatmap is not None:
+                if self.heatmap.update(m.line_id, m.start_completion, m.end_completion, m.completed):
+                    self._heat_u = max(self._heat_u, m.utime)
+                    self._schedule_heat()
         return on_msg
+
+    def _schedule_heat(self):
+        if self._heat_due:
+            return
+        self._heat_due = True
+        try:
+            loop = asyncio.get_running_loop()
+        except RuntimeError:          # no loop (unit tests drive the bridge by hand): now
+            self.send_heat()
+            return
+        wait = self._heat_last + self.HEAT_PERIOD_S - loop.time()
+        loop.call_later(max(0.0, wait), self.send_heat)
+
+    def send_heat(self):
+        """Recompute the heatmap (octree radius queries) and offer it to every client."""
+        self._heat_due = False
+        try:
+            self._heat_last = asyncio.get_running_loop().time()
+        except RuntimeError:
+            pass
+        self.heatmap.compute()
+        self._seq += 1
+        self.broadcast(("HEATMAP",), self.heatmap.frame(self._seq + 1, self._heat_u))
+        self.status.count("heatmaps_sent")
+
+    def broadcast(self, key: tuple, frame: str, keep: bool = True):
+        """A frame made here (not from the bus) to every client; ``keep``: also to those connecting later."""
+        self._seq += 1
+        out = Outgoing(key[0], "made", None, self._seq)
+        out._frame = frame
+        if keep:
+            self.latest[key] = out
+        else:
+            self.latest.pop(key, None)
+        for c in self.clients:
+            c.offer(key, out, False)
+
+    def open_form(self, request) -> dict:
+        """A questionnaire form from the study runner, shown in every page with the token."""
+        form = self.forms.open(questionnaire.check_request(request))
+        self.form_events[form["fid"]] = asyncio.Event()
+        self.broadcast(("FORM", form["fid"]), questionnaire.frame(form))
+        self.status.count("forms_opened")
+        return form
+
+    def answer_form(self, fid, answer) -> dict:
+        stored = self.forms.answer(fid, answer)
+        self.form_events[fid].set()
+        self.broadcast(("FORM", fid), json.dumps({"t": "form", "fid": fid, "done": True}), keep=False)
+        self.status.count("forms_answered")
+        return stored
 
     def attach(self, client: Client):
         self.clients.add(client)
@@ -238,6 +302,7 @@ def make_app(bridge: Bridge, token: str, web_dir: Path, scene: dict | None) -> w
             async for msg in ws:
                 if msg.type != WSMsgType.TEXT:
                     continue
+                req_msg = None
                 try:
                     req_msg = json.loads(msg.data)
                     if not isinstance(req_msg, dict):
@@ -257,11 +322,26 @@ def make_app(bridge: Bridge, token: str, web_dir: Path, scene: dict | None) -> w
                             continue
                         m = bridge.publish_trial(req_msg)
                         await ws.send_str(json.dumps({"t": "ok", "ref": req_msg.get("ref"), "utime": m.utime}))
+                    elif kind == "answer":
+                        if not client.control:
+                            bridge.status.count("control_refused")
+                            await ws.send_str(json.dumps({"t": "error", "error": "answers need the token",
+                                                          "fid": req_msg.get("fid")}))
+                            continue
+                        try:
+                            bridge.answer_form(req_msg.get("fid"), req_msg.get("answer"))
+                        except KeyError as e:
+                            raise ValueError(e.args[0]) from None
+                        await ws.send_str(json.dumps({"t": "ok", "ref": f"form {req_msg.get('fid')}",
+                                                      "fid": req_msg.get("fid")}))
                     else:
                         raise ValueError(f"t: unknown request {kind!r}")
-                except (ValueError, TypeError) as e:
+                except (ValueError, TypeError) as e:   # (AnswerError is a ValueError)
                     bridge.status.count("bad_requests")
-                    await ws.send_str(json.dumps({"t": "error", "error": str(e)}))
+                    err = {"t": "error", "error": str(e)}
+                    if isinstance(req_msg, dict) and req_msg.get("t") == "answer":
+                        err["fid"] = req_msg.get("fid")
+                    await ws.send_str(json.dumps(err))
         finally:
             bridge.detach(client)
             client.wake.set()
@@ -280,6 +360,37 @@ def make_app(bridge: Bridge, token: str, web_dir: Path, scene: dict | None) -> w
         except (ValueError, TypeError) as e:
             raise web.HTTPBadRequest(text=f"{e}\n")
         return web.json_response({"ok": True, "utime": m.utime})
+
+    async def api_form(req: web.Request):
+        if not has_token(req):
+            bridge.status.count("control_refused")
+            raise web.HTTPForbidden(text="questionnaires need the token\n")
+        try:
+            form = bridge.open_form(await req.json())
+        except (ValueError, TypeError) as e:
+            raise web.HTTPBadRequest(text=f"{e}\n")
+        return web.json_response({"fid": form["fid"]})
+
+    async def api_form_answer(req: web.Request):
+        """The answer to form ID once given: {"answered": true, "answer"}; after ?wait=S s without, false."""
+        if not has_token(req):
+            bridge.status.count("control_refused")
+            raise web.HTTPForbidden(text="questionnaires need the token\n")
+        try:
+            fid = int(req.match_info["fid"])
+            wait = min(60.0, max(0.0, float(req.query.get("wait", "0"))))
+        except ValueError:
+            raise web.HTTPBadRequest(text="form id and ?wait= must be numbers\n") from None
+        if fid not in bridge.forms.forms:
+            raise web.HTTPNotFound(text=f"no form {fid}\n")
+        if fid not in bridge.forms.answers and wait > 0:
+            try:
+                await asyncio.wait_for(bridge.form_events[fid].wait(), wait)
+            except asyncio.TimeoutError:
+                pass
+        if fid in bridge.forms.answers:
+            return web.json_response({"answered": True, "answer": bridge.forms.answers[fid]})
+        return web.json_response({"answered": False})
 
     async def api_scene(_req):
         if scene is None:
@@ -303,5 +414,7 @@ def make_app(bridge: Bridge, token: str, web_dir: Path, scene: dict | None) -> w
     app.router.add_get("/api/scene", api_scene)
     app.router.add_get("/api/status", api_status)
     app.router.add_post("/api/trial", api_trial)
+    app.router.add_post("/api/questionnaire", api_form)
+    app.router.add_get("/api/questionnaire/{fid}", api_form_answer)
     app.router.add_static("/static/", web_dir, show_index=False)
     return app

@@ -12,15 +12,16 @@ const clamp01 = (x) => (x < 0 ? 0 : x > 1 ? 1 : x);
 // the dose; a cell outside the target goes white -> red as paint reaches the
 // typical correct dose (1.0). Writes r, g, b into out at offset o.
 export function paintColor(paint, required, out, o) {
-  let c;
+  // no allocation: called for every face of every paint state (20k faces at 10 Hz)
+  let a, b, t;
   if (!(paint >= 0)) paint = 0;   // NaN / negative: no paint
   if (required > 0) {
     const d = paint / required;
-    c = d <= 1 ? lerp(BLUE, GREEN, d) : lerp(GREEN, RED, clamp01(d - 1));
+    if (d <= 1) { a = BLUE; b = GREEN; t = d; } else { a = GREEN; b = RED; t = clamp01(d - 1); }
   } else {
-    c = lerp(WHITE, RED, clamp01(paint));
+    a = WHITE; b = RED; t = clamp01(paint);
   }
-  out[o] = c[0]; out[o + 1] = c[1]; out[o + 2] = c[2];
+  out[o] = a[0] + (b[0] - a[0]) * t; out[o + 1] = a[1] + (b[1] - a[1]) * t; out[o + 2] = a[2] + (b[2] - a[2]) * t;
 }
 
 // Heatmap (ch. 8.3.2): 0 -> transparent, then blue (sparse) -> red (dense).

@@ -5,6 +5,7 @@ import { ARButton } from 'three/examples/jsm/webxr/ARButton.js';
 import { decodePaint, PROTOCOL_VERSION } from './protocol.js';
 import { PaintView, LinesView, HeatmapView, SecondaryView, TrialView } from './views.js';
 import { Panel } from './panel.js';
+import { FormView } from './form.js';
 
 THREE.ColorManagement.enabled = false;   // colours are screen values (see outputColorSpace)
 const params = new URLSearchParams(location.search);
@@ -25,9 +26,13 @@ function softwareRenderer() {
     return /swiftshader|llvmpipe|software/i.test(name);
   } catch (e) { return false; }
 }
-const antialias = params.has('aa') ? params.get('aa') !== '0' : !softwareRenderer();
-const renderer = new THREE.WebGLRenderer({ antialias, alpha: true });
-renderer.setPixelRatio(Math.min(2, window.devicePixelRatio || 1));
+const software = softwareRenderer();
+const antialias = params.has('aa') ? params.get('aa') !== '0' : !software;
+// An opaque canvas (the scene has a background; WebXR gives its own layer with alpha for
+// passthrough), so the compositor need not blend it; one pixel per CSS pixel on a
+// software renderer, at most two on a GPU.
+const renderer = new THREE.WebGLRenderer({ antialias, alpha: false, powerPreference: 'high-performance' });
+renderer.setPixelRatio(software ? 1 : Math.min(2, window.devicePixelRatio || 1));
 renderer.xr.enabled = true;
 // The colour schemes are screen colours (ch. 7.2.1's blue/green/red): write them
 // unconverted, so a pixel shows exactly what colors.js says.
@@ -68,6 +73,12 @@ const S = {
   pendingApplied: [],
 };
 const APPLIED_MAX = 5000;
+let appliedTotal = 0;   // entries ever logged (S.applied keeps the newest APPLIED_MAX or so)
+function logApplied(a) {
+  S.applied.push(a);
+  appliedTotal++;
+  if (S.applied.length > APPLIED_MAX + 500) S.applied.splice(0, S.applied.length - APPLIED_MAX);
+}
 let dirty = true;   // something changed since the last rendered frame
 let sceneDef = null, paintViews = new Map(), linesView = null, heatmapView = null, secondary = null, trialView = null;
 let lastTip = null;
@@ -78,24 +89,6 @@ function setDrawingView(v) {
   if (heatmapView) heatmapView.object.visible = v === 'heatmap';
   panel.setDrawingView(v);
   dirty = true;
-}
-
-// No grid in the scene: cover the lines' extent on the work plane with pixels the
-// size of the reach (ch. 8.3.2: 2 x reach radius; 5 cm without a robot description).
-function defaultHeatmapGrid(sc) {
-  const wp = sc.work_plane, o = new THREE.Vector3(...wp.origin);
-  const xa = new THREE.Vector3(...wp.x_axis), ya = new THREE.Vector3(...wp.y_axis);
-  const cell = sc.robot ? 2 * sc.robot.reach_radius_m : 0.05;
-  let x0 = Infinity, x1 = -Infinity, y0 = Infinity, y1 = -Infinity;
-  for (const l of sc.lines) for (const p of l.points) {
-    const d = new THREE.Vector3(...p).sub(o);
-    const x = d.dot(xa), y = d.dot(ya);
-    x0 = Math.min(x0, x); x1 = Math.max(x1, x); y0 = Math.min(y0, y); y1 = Math.max(y1, y);
-  }
-  const nx = Math.min(1024, Math.max(1, Math.ceil((x1 - x0) / cell + 1e-9)));
-  const ny = Math.min(1024, Math.max(1, Math.ceil((y1 - y0) / cell + 1e-9)));
-  const origin = o.clone().addScaledVector(xa, x0).addScaledVector(ya, y0);
-  return { origin: [origin.x, origin.y, origin.z], cell_m: cell, nx, ny, derived: true };
 }
 
 async function loadScene() {
@@ -112,10 +105,8 @@ async function loadScene() {
     linesView = new LinesView(sceneDef.lines);
     root.add(linesView.object);
   }
-  if (!sceneDef.heatmap && sceneDef.work_plane && (sceneDef.lines || []).length) {
-    sceneDef.heatmap = defaultHeatmapGrid(sceneDef);
-  }
-  if (sceneDef.heatmap && sceneDef.work_plane) {
+  // the grid comes with the scene (hhr-viewer derives one when the scene file has none)
+  if (sceneDef.heatmap && sceneDef.work_plane && (sceneDef.lines || []).length) {
     heatmapView = new HeatmapView(sceneDef);
     root.add(heatmapView.object);
   }
@@ -170,7 +161,8 @@ const handlers = {
     if (secondary && (m.ch === 'STATE_ROBOT' || !S.lastId.STATE_ROBOT)) secondary.setPose(p, q);
   },
   body(m) {
-    if (m.ch === 'TRUTH_TIP' && !m.p.includes(null)) { lastTip = m.p; if (secondary) secondary.setTip(m.p); }
+    if (m.ch === 'TRUTH_TIP' && !m.p.includes(null)) { lastTip = m.p; if (secondary) { secondary.setTip(m.p); return true; } }
+    return false;
   },
   ee(m) {
     if (m.p.includes(null)) return;
@@ -178,17 +170,18 @@ const handlers = {
     eeMarker.visible = true;
     if (secondary && !lastTip) secondary.setTip(m.p);   // no tip truth: show where the planner wants it
   },
-  joints(m) { S.joints = { reachable: m.r, clamp: m.c, status: m.s, n: m.a.length }; panel.setJoints(S.joints); },
+  joints(m) { S.joints = { reachable: m.r, clamp: m.c, status: m.s, n: m.a.length }; panel.setJoints(S.joints); return false; },
   line(m) {
     if (!linesView || !linesView.apply(m)) { S.unknownLines++; return; }
-    if (heatmapView) heatmapView.update(linesView.progress());
     panel.setLines(m.nd, m.n);
   },
+  heat(m) { if (!heatmapView) return false; heatmapView.apply(m); return heatmapView.object.visible; },
+  form(m) { forms.apply(m); return false; },   // a DOM overlay, not the 3D scene
   paint(m) {
     const pv = paintViews.get(m.mesh) || (paintViews.size === 1 ? [...paintViews.values()][0] : null);
     if (!pv) { S.errors.push(`paint state for unknown mesh ${m.mesh}`); return; }
-    pv.apply(m);
     panel.setPaint(m);
+    return pv.apply(m);   // false: no face changed colour
   },
   align(m) {
     S.alignment = { status: m.s, p: m.p, q: m.q, rp: m.rp, rr: m.rr, n: m.n, u: m.u };
@@ -224,6 +217,7 @@ const handlers = {
   status(m) {
     S.status.set(`${m.host}/${m.proc}/${m.rep}`, m);
     panel.setStatus(S.status);
+    return false;
   },
 };
 
@@ -231,27 +225,31 @@ function onFrame(m) {
   const h = handlers[m.t];
   if (h) {
     const t0 = performance.now();
-    h(m);
+    const changed = h(m) !== false;   // handlers say false when nothing in the 3D scene changed
+    const t1 = performance.now();
     const tm = S.timing[m.t] || (S.timing[m.t] = { n: 0, ms: 0 });
-    tm.n++; tm.ms += performance.now() - t0;
+    tm.n++; tm.ms += t1 - t0;
     S.counts[m.t] = (S.counts[m.t] || 0) + 1;
     S.lastId[m.ch] = m.id;
     // bus time: the newest utime; a trial event resets it (a replay or a restarted sim goes back in time)
     if (m.t !== 'status' && typeof m.u === 'number' && (S.busU === null || m.u >= S.busU || m.t === 'trial')) {
       S.busU = m.u; S.busAtMs = nowMs();
     }
-    S.pendingApplied.push({ ch: m.ch, id: m.id, u: m.u, recv: nowMs(), frame: null });
+    const rec = { ch: m.ch, id: m.id, u: m.u, recv: nowMs(), frame: null };
+    if (changed) { dirty = true; S.pendingApplied.push(rec); } else { rec.frame = rec.recv; logApplied(rec); }
     S.dataFrames++;
     return;
   }
   switch (m.t) {
     case 'hello':
       if (m.version !== PROTOCOL_VERSION) S.errors.push(`server protocol ${m.version}, page ${PROTOCOL_VERSION}`);
-      S.hello = m; S.control = m.control; panel.setControl(m.control);
+      S.hello = m; S.control = m.control; panel.setControl(m.control); forms.setControl(m.control);
       break;
     case 'rates': S.rates = m.hz; panel.setRates(m.hz, m.clients); break;
-    case 'ok': panel.say(`ok (${m.ref ?? ''})`); break;
-    case 'error': S.errors.push(m.error); panel.say(`error: ${m.error}`); break;
+    case 'ok': panel.say(`ok (${m.ref ?? ''})`); if (m.fid !== undefined) forms.answered(m.fid); break;
+    case 'error':
+      if (m.fid !== undefined) { forms.refused(m.fid, m.error); break; }   // a form answer the server refused
+      S.errors.push(m.error); panel.say(`error: ${m.error}`); break;
     default: S.errors.push(`unknown frame ${m.t}`);
   }
 }
@@ -270,6 +268,15 @@ function connect() {
       S.errors.push(String(e));
       if (S.errors.length > 100) S.errors.shift();
     }
+    // Tell the server what has been applied, as soon as it is: it sends at most a small
+    // window beyond, and keeps only the newest of the rest, so a slow page skips
+    // instead of lagging (frames would otherwise queue inside the browser). Acking
+    // here, not after the next rendered frame, keeps a message from waiting at the
+    // server for a frame the page is still drawing.
+    if (S.dataFrames !== S.acked && ws.readyState === WebSocket.OPEN) {
+      ws.send(`{"t":"ack","n":${S.dataFrames}}`);
+      S.acked = S.dataFrames;
+    }
   };
 }
 
@@ -281,6 +288,11 @@ function sendControl(req) {
 
 // ------------------------------------------------------------------ panel, resize, loop
 const panel = new Panel(document.getElementById('panel'), { setDrawingView, sendControl, fit });
+const forms = new FormView(document.body, (msg) => {
+  if (!ws || ws.readyState !== WebSocket.OPEN) return false;
+  ws.send(JSON.stringify(msg));
+  return true;
+});
 
 function resize() {
   const w = view.clientWidth || 1, h = view.clientHeight || 1;
@@ -316,15 +328,8 @@ renderer.setAnimationLoop(() => {
     fpsCount++;
     const now = nowMs();
     if (S.pendingApplied.length) {
-      for (const a of S.pendingApplied) { a.frame = now; S.applied.push(a); }
+      for (const a of S.pendingApplied) { a.frame = now; logApplied(a); }
       S.pendingApplied.length = 0;
-      if (S.applied.length > APPLIED_MAX) S.applied.splice(0, S.applied.length - APPLIED_MAX);
-    }
-    // tell the server what is on screen: it sends at most a small window beyond, and
-    // keeps only the newest of the rest, so a slow page skips instead of lagging
-    if (S.dataFrames !== S.acked && ws && ws.readyState === WebSocket.OPEN) {
-      ws.send(JSON.stringify({ t: 'ack', n: S.dataFrames }));
-      S.acked = S.dataFrames;
     }
   }
   const el = performance.now() - fpsT0;
@@ -374,16 +379,17 @@ window.hhrViewerState = Object.freeze({
   get lines() { return linesView ? linesView.snapshot() : []; },
   get paint() { return [...paintViews.values()].map((p) => copy(p.state)); },
   get heatmap() {
-    return heatmapView ? { nx: heatmapView.nx, ny: heatmapView.ny, max: heatmapView.max, density: heatmapView.grid(),
+    return heatmapView ? { nx: heatmapView.nx, ny: heatmapView.ny, max: heatmapView.max, u: heatmapView.u, density: heatmapView.grid(),
                            grid: copy(sceneDef.heatmap) } : null;
   },
   get secondary() { return secondary ? copy(secondary.state) : null; },
   get joints() { return copy(S.joints); },
+  get form() { return forms.state; },          // the open questionnaire form, or null
   // face colour (r, g, b in 0..1) of a paint mesh
   faceColor(mesh, i) { const p = paintViews.get(mesh); return p ? [...p.faceRgb.slice(i * 3, i * 3 + 3)] : null; },
   // applied messages since index k: [{ch, id, u, recv, frame}] (ms epoch)
-  appliedSince(k) { return S.applied.slice(k).map((a) => ({ ...a })); },
-  get appliedCount() { return S.applied.length; },
+  appliedSince(k) { return S.applied.slice(Math.max(0, k - (appliedTotal - S.applied.length))).map((a) => ({ ...a })); },
+  get appliedCount() { return appliedTotal; },
   // where a mocap-world point is drawn, in CSS pixels of the page
   project(p) {
     root.updateMatrixWorld(true);

@@ -38,16 +38,29 @@ export class PaintView {
   apply(ps) {
     if (ps.n !== this.n) throw new Error(`paint state for ${ps.mesh}: ${ps.n} cells, mesh has ${this.n} faces`);
     const c = this.faceRgb, col = this.colors, p = ps.paint, r = ps.required;
+    // Only the faces whose 8-bit colour changed are written, and only the range
+    // between the first and the last of them is uploaded (a spray pass changes a
+    // band of the mesh, not all of it).
+    let lo = -1, hi = -1;
     for (let i = 0; i < this.n; i++) {
       paintColor(p[i], r[i], c, i * 3);
       const o = i * 9, a = Math.round(c[i * 3] * 255), b = Math.round(c[i * 3 + 1] * 255), d = Math.round(c[i * 3 + 2] * 255);
+      if (col[o] === a && col[o + 1] === b && col[o + 2] === d) continue;
       col[o] = col[o + 3] = col[o + 6] = a;
       col[o + 1] = col[o + 4] = col[o + 7] = b;
       col[o + 2] = col[o + 5] = col[o + 8] = d;
+      if (lo < 0) lo = i;
+      hi = i;
     }
-    this.colorAttr.needsUpdate = true;
+    if (lo >= 0) {
+      this.colorAttr.clearUpdateRanges();
+      this.colorAttr.addUpdateRange(lo * 9, (hi - lo + 1) * 9);
+      this.colorAttr.needsUpdate = true;
+    }
+    this.changed = lo < 0 ? 0 : hi - lo + 1;   // faces in the uploaded range
     this.state = { mesh: ps.mesh, n: ps.n, u: ps.u, id: ps.id, coverage: ps.coverage, mse: ps.mse,
-                   overspray: ps.overspray, score: ps.score };
+                   overspray: ps.overspray, score: ps.score, changed: this.changed };
+    return lo >= 0;
   }
 
   faceCentre(i, V, F) {
@@ -149,15 +162,15 @@ export class LinesView {
 }
 
 // ---------------------------------------------------------------- heatmap (ch. 8.3.2)
-// Density of the still-to-draw line length per pixel of the work plane, by stepping
-// along the lines (the reference is hhr.viewer.scene.heatmap_density).
+// The density of the still-to-draw line length per pixel of the work plane. hhr-viewer
+// computes it with the octree's radius query and stepping along the lines
+// (py_modules/hhr/viewer/heatmap.py) and sends it as a "heat" frame; the page colours it.
 export class HeatmapView {
   constructor(scene) {
     const hm = scene.heatmap, wp = scene.work_plane;
     this.nx = hm.nx; this.ny = hm.ny; this.cell = hm.cell_m;
     this.o = v3(hm.origin); this.xa = v3(wp.x_axis); this.ya = v3(wp.y_axis);
-    this.lines = (scene.lines || []).map((l) => ({ id: l.id, poly: new Polyline(l.points) }));
-    this.density = new Float64Array(this.nx * this.ny);
+    this.density = new Float64Array(this.nx * this.ny);   // x major: density[i * ny + j]
     this.pixels = new Uint8Array(this.nx * this.ny * 4);
     this.texture = new THREE.DataTexture(this.pixels, this.nx, this.ny, THREE.RGBAFormat);
     this.texture.magFilter = THREE.NearestFilter;
@@ -173,41 +186,31 @@ export class HeatmapView {
     this.object = new THREE.Mesh(g, new THREE.MeshBasicMaterial({ map: this.texture, transparent: true,
       side: THREE.DoubleSide, depthWrite: false }));
     this.object.name = 'heatmap';
-    this.max = 0;      // the full task's densest pixel: colours fade as lines get drawn
-    this.update({});
-    this.max = Math.max(...this.density);
-    this.update({});
+    this.max = 0;      // the full task's densest pixel (from the server): colours fade as lines get drawn
+    this.u = null;
+    this.apply(null);
   }
 
-  update(progress) {
-    const d = this.density, cell = this.cell, step = cell / 20;
-    d.fill(0);
-    const p = new THREE.Vector3();
-    for (const l of this.lines) {
-      const [sc, ec, done] = progress[l.id] || [0, 0, false];
-      if (done) continue;
-      const L = l.poly.length, a = Math.max(0, sc) * L, b = Math.min(1, 1 - ec) * L;
-      if (b <= a) continue;
-      const n = Math.max(1, Math.ceil((b - a) / step)), ds = (b - a) / n;
-      for (let k = 0; k < n; k++) {
-        p.copy(l.poly.at(a + (k + 0.5) * ds)).sub(this.o);
-        const i = Math.floor(p.dot(this.xa) / cell), j = Math.floor(p.dot(this.ya) / cell);
-        if (i >= 0 && i < this.nx && j >= 0 && j < this.ny) d[j * this.nx + i] += ds;
+  // m: {nx, ny, max, d: [density x major]}, or null (nothing received yet: transparent)
+  apply(m) {
+    if (m) {
+      if (m.nx !== this.nx || m.ny !== this.ny || m.d.length !== this.nx * this.ny) {
+        throw new Error(`heat frame ${m.nx} x ${m.ny} (${m.d.length} values) for a ${this.nx} x ${this.ny} grid`);
       }
+      this.density.set(m.d);
+      this.max = m.max; this.u = m.u;
     }
     const max = this.max > 0 ? this.max : 1;
-    for (let k = 0; k < d.length; k++) heatColor(d[k] / max, this.pixels, k * 4);
+    for (let i = 0; i < this.nx; i++) {
+      for (let j = 0; j < this.ny; j++) heatColor(this.density[i * this.ny + j] / max, this.pixels, (j * this.nx + i) * 4);
+    }
     this.texture.needsUpdate = true;
   }
 
   // density[i][j] like the Python reference (shape nx, ny)
   grid() {
     const out = [];
-    for (let i = 0; i < this.nx; i++) {
-      const row = [];
-      for (let j = 0; j < this.ny; j++) row.push(this.density[j * this.nx + i]);
-      out.push(row);
-    }
+    for (let i = 0; i < this.nx; i++) out.push(Array.from(this.density.subarray(i * this.ny, (i + 1) * this.ny)));
     return out;
   }
 }
