@@ -23,6 +23,7 @@ import time
 from pathlib import Path
 
 import numpy as np
+import psutil
 
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO / "tests"))
@@ -66,7 +67,6 @@ def run_once(browser, url, lc, mesh_id, nf, seconds, warmup_s, query, viewport, 
     th.start()
     time.sleep(warmup_s)
     k0 = page.evaluate("hhrViewerState.appliedCount")
-    import psutil
     proc = psutil.Process(viewer_pid) if viewer_pid else None
     if proc:
         proc.cpu_percent()
@@ -75,7 +75,20 @@ def run_once(browser, url, lc, mesh_id, nf, seconds, warmup_s, query, viewport, 
         from viewer_trace import CATEGORIES
         browser.start_tracing(page=page, path=trace, categories=CATEGORIES.split(","))
     t_end = time.monotonic() + seconds - warmup_s - 0.5
+    chrome = [c for c in psutil.Process().children(recursive=True) if "chrom" in c.name()]
+
+    def chrome_cpu_s():
+        tot = 0.0
+        for c in chrome:
+            try:
+                t = c.cpu_times()
+                tot += t.user + t.system
+            except psutil.Error:
+                pass
+        return tot
+    cpu0 = chrome_cpu_s()
     f0 = page.evaluate("[hhrViewerState.renders, hhrViewerState.frames, performance.now()]")
+    fstart = f0
     while time.monotonic() < t_end:
         time.sleep(1.0)
         # frames drawn with something new in them per second (the page renders on demand),
@@ -85,6 +98,9 @@ def run_once(browser, url, lc, mesh_id, nf, seconds, warmup_s, query, viewport, 
         fps.append((f1[0] - f0[0]) / dt)
         raf.append((f1[1] - f0[1]) / dt)
         f0 = f1
+    # the browser's CPU time (all its processes: page, GPU/SwiftShader, compositor) per frame
+    # drawn: what a frame costs, whatever share of the machine the browser got
+    cpu_ms_per_frame = 1000 * (chrome_cpu_s() - cpu0) / max(1, f0[0] - fstart[0])
     if trace:
         browser.stop_tracing()
     cpu = proc.cpu_percent() if proc else None
@@ -100,7 +116,7 @@ def run_once(browser, url, lc, mesh_id, nf, seconds, warmup_s, query, viewport, 
     # drawn: the first frame rendered after that
     lat = {ch: [a["recv"] - a["u"] / 1000 for a in applied if a["ch"] == ch] for ch in chans}
     drawn = {ch: [a["frame"] - a["u"] / 1000 for a in applied if a["ch"] == ch] for ch in chans}
-    return lat, drawn, fps, errors, aa, cpu, raf
+    return lat, drawn, fps, errors, aa, cpu, raf, cpu_ms_per_frame
 
 
 def server_only(viewer_url, lc, mesh_id, nf, seconds):
@@ -140,6 +156,9 @@ def main(argv=None) -> int:
     p.add_argument("--height", type=int, default=720)
     p.add_argument("--aa", choices=["auto", "on", "off"], default="auto",
                    help="antialiasing (the page's default, auto: off on a software renderer)")
+    p.add_argument("--compare", metavar="QUERY", action="append", default=[],
+                   help="also run the main load with these page options (e.g. loop=raf: draw in the animation "
+                   "frame, the old way), interleaved; its figures are compare_*")
     p.add_argument("--trace", metavar="DIR", help="after the measured runs, one more run per setup with a "
                    "Chromium trace into DIR, summarised on stderr (bench/viewer_trace.py); tracing slows the page")
     a = p.parse_args(argv)
@@ -152,12 +171,16 @@ def main(argv=None) -> int:
     # the load, and a baseline in the same run: the same load with a tenth of the mesh
     # (interleaved, so both see the same machine), which says what the mesh size costs
     setups = []
-    for i, faces in enumerate((a.faces, a.baseline_faces)):
+    aa_q = {"auto": "", "on": "aa=1", "off": "aa=0"}[a.aa]
+    variants = [(a.faces, aa_q), (a.baseline_faces, aa_q)]
+    for c in a.compare:     # the main load again with other page options (e.g. loop=raf), same run
+        variants.append((a.faces, "&".join(x for x in (aa_q, c) if x)))
+    for i, (faces, query) in enumerate(variants):
         url = f"udpm://239.255.76.67:{port + i}?ttl=0&recv_buf_size=4194304"
         sc = example_scene(n_faces=faces)
         (tmp / str(i)).mkdir()
         setups.append({"url": url, "scene": sc, "viewer": Viewer(url, sc, tmp / str(i)), "lc": lcm.LCM(url),
-                       "runs": []})
+                       "runs": [], "query": query})
     rcs = []
     try:
         with sync_playwright() as pw:
@@ -166,17 +189,16 @@ def main(argv=None) -> int:
                 for st in setups:
                     mesh = st["scene"]["meshes"][0]
                     st["runs"].append(run_once(browser, st["viewer"].url, st["lc"], mesh["id"], len(mesh["faces"]),
-                                               a.seconds, 2.0, {"auto": "", "on": "aa=1", "off": "aa=0"}[a.aa],
+                                               a.seconds, 2.0, st["query"],
                                                {"width": a.width, "height": a.height}, st["viewer"].proc.pid))
             if a.trace:
                 from viewer_trace import summarise
                 Path(a.trace).mkdir(parents=True, exist_ok=True)
                 for i, st in enumerate(setups):
                     mesh = st["scene"]["meshes"][0]
-                    path = str(Path(a.trace) / f"viewer-{len(mesh['faces'])}-faces.json")
+                    path = str(Path(a.trace) / f"viewer-{i}-{len(mesh['faces'])}-faces.json")
                     run_once(browser, st["viewer"].url, st["lc"], mesh["id"], len(mesh["faces"]), min(a.seconds, 6.0),
-                             2.0, {"auto": "", "on": "aa=1", "off": "aa=0"}[a.aa],
-                             {"width": a.width, "height": a.height}, trace=path)
+                             2.0, st["query"], {"width": a.width, "height": a.height}, trace=path)
                     print(f"viewer bench: trace {path}:", json.dumps(summarise(path)), file=sys.stderr)
             browser.close()
         mesh = setups[0]["scene"]["meshes"][0]
@@ -189,9 +211,9 @@ def main(argv=None) -> int:
     r = lambda xs: None if not xs or any(x is None for x in xs) else round(med(xs), 1)
 
     def summary(runs):
-        fig = {k: [] for k in ("p50", "p99", "paint_p50", "paint_p99", "drawn_p50", "drawn_p99", "fps", "raf_hz")}
+        fig = {k: [] for k in ("p50", "p99", "paint_p50", "paint_p99", "drawn_p50", "drawn_p99", "fps", "raf_hz", "cpu_ms_per_frame")}
         n = 0
-        for lat, drawn, f, errors, aa, cpu, raf in runs:
+        for lat, drawn, f, errors, aa, cpu, raf, cpf in runs:
             if errors:
                 print(f"viewer bench: page errors: {errors[:3]}", file=sys.stderr)
             allv = sum(lat.values(), [])
@@ -202,24 +224,31 @@ def main(argv=None) -> int:
             fig["drawn_p50"].append(pct(alld, 50)); fig["drawn_p99"].append(pct(alld, 99))
             fig["fps"].append(med(f))
             fig["raf_hz"].append(med(raf))
+            fig["cpu_ms_per_frame"].append(cpf)
         return {k: r(v) for k, v in fig.items()}, n
     main_fig, n = summary(setups[0]["runs"])
     base_fig, _ = summary(setups[1]["runs"])
+    cmp_figs = [summary(st["runs"])[0] for st in setups[2:]]
     try:
         load1 = round(__import__("os").getloadavg()[0], 1)
     except OSError:
         load1 = None
     print(json.dumps({"bench": "viewer", "latency_p50_ms": main_fig["p50"], "latency_p99_ms": main_fig["p99"],
-                      "fps": main_fig["fps"], "raf_hz": main_fig["raf_hz"], "paint_latency_p50_ms": main_fig["paint_p50"],
+                      "fps": main_fig["fps"], "raf_hz": main_fig["raf_hz"],
+                      "browser_cpu_ms_per_frame": main_fig["cpu_ms_per_frame"], "paint_latency_p50_ms": main_fig["paint_p50"],
                       "paint_latency_p99_ms": main_fig["paint_p99"], "drawn_latency_p50_ms": main_fig["drawn_p50"],
                       "drawn_latency_p99_ms": main_fig["drawn_p99"],
                       "faces": len(setups[0]["scene"]["meshes"][0]["faces"]), "samples": n,
                       "baseline_faces": len(setups[1]["scene"]["meshes"][0]["faces"]),
-                      "baseline_fps": base_fig["fps"], "baseline_raf_hz": base_fig["raf_hz"], "baseline_latency_p50_ms": base_fig["p50"],
+                      "baseline_fps": base_fig["fps"], "baseline_raf_hz": base_fig["raf_hz"],
+                      "baseline_browser_cpu_ms_per_frame": base_fig["cpu_ms_per_frame"], "baseline_latency_p50_ms": base_fig["p50"],
                       "baseline_latency_p99_ms": base_fig["p99"],
                       "server_cpu_pct": r([run[5] for run in setups[0]["runs"]]),
                       "server_latency_p50_ms": round(pct(srv, 50), 1) if srv else None,
                       "server_latency_p99_ms": round(pct(srv, 99), 1) if srv else None,
+                      **({"compare": [{"query": c, "latency_p50_ms": f["p50"], "latency_p99_ms": f["p99"],
+                                       "fps": f["fps"], "browser_cpu_ms_per_frame": f["cpu_ms_per_frame"]}
+                                      for c, f in zip(a.compare, cmp_figs)]} if a.compare else {}),
                       "repeats": a.repeats, "viewport": f"{a.width}x{a.height}",
                       "antialias": setups[0]["runs"][-1][4],
                       "renderer": "swiftshader (headless, --disable-gpu)", "loadavg_1min": load1}))

@@ -56,9 +56,11 @@ class Session:
         self.page.wait_for_function(js, timeout=timeout)
 
     def settle(self):
-        """Wait until two more frames have been drawn (what was applied is on screen)."""
-        f = self.state("frames")
-        self.wait(f"hhrViewerState.frames >= {f + 2} && hhrViewerState.pending === 0")
+        """Wait until what was applied is drawn, and two more animation frames have gone by
+        (the page draws only when something changed; the drawn frame is then on screen)."""
+        r = self.state("renders")   # (a moving view is never idle: then two more drawn frames)
+        self.wait(f"hhrViewerState.pending === 0 && (!hhrViewerState.drawPending || hhrViewerState.renders >= {r + 2})")
+        self.page.evaluate("new Promise((r) => requestAnimationFrame(() => requestAnimationFrame(r)))")
 
     def shot(self, name: str) -> np.ndarray:
         OUT.mkdir(parents=True, exist_ok=True)
@@ -380,3 +382,37 @@ def test_heatmap_grid_derived_when_the_scene_has_none(session):
     total = sum(np.linalg.norm(np.diff(np.array(l["points"]), axis=0), axis=1).sum() for l in sc["lines"])
     assert ref.sum() == pytest.approx(total, rel=1e-6)
     np.testing.assert_allclose(np.array(hm["density"]), ref, atol=1e-6)
+
+
+def test_layered_drawing_shows_what_a_full_redraw_shows(session, lcm_url):
+    """On a software renderer the page keeps the static layer (the mesh, lines, grid)
+    and redraws only around what moves: the picture must be the one a full redraw
+    draws, and frames with only poses new must not draw the mesh again."""
+    sc = example_scene(n_faces=2000)
+    full = session(sc, query="aa=0&layers=0")
+    lay = session(sc, query="aa=0&layers=1")
+    assert lay.state("layered") and not full.state("layered")
+    nf = len(sc["meshes"][0]["faces"])
+    req = (np.arange(nf) % 5 < 3).astype(np.float32)
+    lc = lcm.LCM(lcm_url)
+    lc.publish("PAINT_STATE", feed.paint(5_000_000, "target", np.linspace(0, 2, nf, dtype=np.float32), req).encode())
+    for s in (full, lay):
+        s.wait("hhrViewerState.paint[0] !== null")
+    d0 = lay.state("staticDraws")
+    r0 = lay.state("renders")
+    wp = sc["work_plane"]
+    for k in range(40):   # the robot moves in front of the plate; nothing static changes
+        p = np.array(wp["origin"]) + [-0.15, -0.1 - 0.004 * k, 0.1]
+        lc.publish("STATE_ROBOT", feed.state(5_100_000 + 10_000 * k, p).encode())
+        lc.publish("TRUTH_TIP", feed.rigid_body(5_100_000 + 10_000 * k, p + [0.15, 0, 0]).encode())
+        time.sleep(0.01)
+    for s in (full, lay):
+        s.wait("hhrViewerState.lastId.STATE_ROBOT > 0 && hhrViewerState.secondary.centre !== undefined")
+        s.wait(f"hhrViewerState.secondary.centre[1] < {float(np.array(wp['origin'])[1] - 0.1 - 0.004 * 39) + 1e-6}")
+        s.settle()
+    assert lay.state("renders") > r0 and lay.state("staticDraws") - d0 <= 2, (lay.state("renders"), r0,
+                                                                             lay.state("staticDraws"), d0)
+    w = 960 - 320   # the canvas, left of the panel
+    a, b = full.shot("layers-off")[:, :w], lay.shot("layers-on")[:, :w]
+    diff = np.abs(a - b).sum(axis=2)
+    assert (diff > 30).mean() < 0.002, (diff > 30).mean()

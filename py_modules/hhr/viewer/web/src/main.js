@@ -28,10 +28,14 @@ function softwareRenderer() {
 }
 const software = softwareRenderer();
 const antialias = params.has('aa') ? params.get('aa') !== '0' : !software;
+// Layered drawing (drawLayered) on a software renderer; a GPU draws the whole scene in
+// well under a millisecond and needs none. ?layers=0|1 forces.
+const layered = params.has('layers') ? params.get('layers') !== '0' : software;
 // An opaque canvas (the scene has a background; WebXR gives its own layer with alpha for
 // passthrough), so the compositor need not blend it; one pixel per CSS pixel on a
 // software renderer, at most two on a GPU.
-const renderer = new THREE.WebGLRenderer({ antialias, alpha: false, powerPreference: 'high-performance' });
+const renderer = new THREE.WebGLRenderer({ antialias, alpha: params.get('alpha') === '1', powerPreference: 'high-performance',
+  preserveDrawingBuffer: layered });
 renderer.setPixelRatio(software ? 1 : Math.min(2, window.devicePixelRatio || 1));
 renderer.xr.enabled = true;
 // The colour schemes are screen colours (ch. 7.2.1's blue/green/red): write them
@@ -60,11 +64,25 @@ truthAxes.material.transparent = true; truthAxes.material.opacity = 0.4;
 const eeMarker = new THREE.Mesh(new THREE.SphereGeometry(0.006, 12, 6), new THREE.MeshBasicMaterial({ color: 0xff00ff }));
 for (const o of [robotAxes, truthAxes, eeMarker]) { o.visible = false; root.add(o); }
 
+// Two layers: what moves with the 100 Hz poses (the robot's axes, the target dot, the
+// secondary view, a running trial view) is DYNAMIC; the rest (the spray target mesh,
+// the lines, the heatmap, the floor grid) changes only with its own messages or the
+// camera. The static layer is drawn into a render target when it changes, and each
+// frame copies it (colour and depth) to the canvas and draws the dynamic objects over
+// it. On a software renderer a 20k-face mesh costs ~13 ms a frame to rasterise
+// (profileDraw); poses arrive ten times as often as paint states, so most frames
+// need not draw it again. ?layers=0 draws everything every frame.
+const STATIC = 0, DYNAMIC = 1;
+const dynamicLayer = (o) => { o.traverse((c) => c.layers.set(DYNAMIC)); return o; };
+for (const o of [robotAxes, truthAxes, eeMarker]) dynamicLayer(o);
+let staticDirty = true;        // the static layer must be drawn again
+const markStatic = () => { staticDirty = true; return true; };
+
 // ------------------------------------------------------------------ state
 const S = {
   connected: false, control: false, hello: null, sceneLoaded: false, sceneError: null,
   counts: {}, lastId: {}, errors: [], unknownLines: 0, frames: 0, renders: 0, fps: 0,
-  dataFrames: 0, acked: 0, timing: { render: { n: 0, ms: 0 } },   // main-thread ms per kind
+  dataFrames: 0, acked: 0, staticDraws: 0, timing: { render: { n: 0, ms: 0 } },   // main-thread ms per kind
     // data frames applied / acknowledged to the server (its flow control)
   drawingView: params.get('view') === 'heatmap' ? 'heatmap' : 'lines',
   trial: null, trialView: null, alignment: null, rates: {}, status: new Map(),
@@ -88,7 +106,8 @@ function setDrawingView(v) {
   if (linesView) linesView.object.visible = v === 'lines';
   if (heatmapView) heatmapView.object.visible = v === 'heatmap';
   panel.setDrawingView(v);
-  dirty = true;
+  staticDirty = true;
+  requestDraw();
 }
 
 async function loadScene() {
@@ -112,7 +131,7 @@ async function loadScene() {
   }
   if (sceneDef.robot && sceneDef.work_plane) {
     secondary = new SecondaryView(sceneDef);
-    root.add(secondary.object);
+    root.add(dynamicLayer(secondary.object));
   }
   S.sceneLoaded = true;
   setDrawingView(S.drawingView);
@@ -138,7 +157,7 @@ function fit() {
   camera.position.copy(c).addScaledVector(fwd, -1.1 * size).addScaledVector(up, 0.25 * size);
   controls.target.copy(c);
   controls.update();
-  dirty = true;
+  requestDraw();
 }
 
 // ------------------------------------------------------------------ messages
@@ -172,16 +191,17 @@ const handlers = {
   },
   joints(m) { S.joints = { reachable: m.r, clamp: m.c, status: m.s, n: m.a.length }; panel.setJoints(S.joints); return false; },
   line(m) {
-    if (!linesView || !linesView.apply(m)) { S.unknownLines++; return; }
+    if (!linesView || !linesView.apply(m)) { S.unknownLines++; return false; }
     panel.setLines(m.nd, m.n);
+    return markStatic();
   },
-  heat(m) { if (!heatmapView) return false; heatmapView.apply(m); return heatmapView.object.visible; },
+  heat(m) { if (!heatmapView) return false; heatmapView.apply(m); return heatmapView.object.visible && markStatic(); },
   form(m) { forms.apply(m); return false; },   // a DOM overlay, not the 3D scene
   paint(m) {
     const pv = paintViews.get(m.mesh) || (paintViews.size === 1 ? [...paintViews.values()][0] : null);
     if (!pv) { S.errors.push(`paint state for unknown mesh ${m.mesh}`); return; }
     panel.setPaint(m);
-    return pv.apply(m);   // false: no face changed colour
+    return pv.apply(m) && markStatic();   // false: no face changed colour
   },
   align(m) {
     S.alignment = { status: m.s, p: m.p, q: m.q, rp: m.rp, rr: m.rr, n: m.n, u: m.u };
@@ -194,6 +214,7 @@ const handlers = {
     }
     root.matrixWorldNeedsUpdate = true;
     panel.setAlignment(S.alignment);
+    return markStatic();
   },
   trial(m) {
     S.trial = m;
@@ -208,7 +229,7 @@ const handlers = {
         const v = cond.view === 'basic' || cond.view === 'detailed' ? cond.view : (desc.view || 'detailed');
         trialView = new TrialView(desc, v);
         trialView.t0 = m.u / 1e6;
-        root.add(trialView.object);
+        root.add(dynamicLayer(trialView.object));
         S.trialView = v;
       }
     }
@@ -236,7 +257,7 @@ function onFrame(m) {
       S.busU = m.u; S.busAtMs = nowMs();
     }
     const rec = { ch: m.ch, id: m.id, u: m.u, recv: nowMs(), frame: null };
-    if (changed) { dirty = true; S.pendingApplied.push(rec); } else { rec.frame = rec.recv; logApplied(rec); }
+    if (changed) { S.pendingApplied.push(rec); requestDraw(); } else { rec.frame = rec.recv; logApplied(rec); }
     S.dataFrames++;
     return;
   }
@@ -296,6 +317,7 @@ const forms = new FormView(document.body, (msg) => {
 
 function resize() {
   const w = view.clientWidth || 1, h = view.clientHeight || 1;
+  lastRect = null;
   renderer.setSize(w, h, false);
   renderer.domElement.style.width = `${w}px`;
   renderer.domElement.style.height = `${h}px`;
@@ -303,38 +325,203 @@ function resize() {
   camera.updateProjectionMatrix();
   if (linesView) linesView.setResolution(w, h);
   if (secondary) secondary.setResolution(w, h);
-  dirty = true;
+  requestDraw();
 }
 window.addEventListener('resize', resize);
 
 // Render on demand: a frame only when something changed (a message, the camera, a
 // moving trial view) or in a headset, so an idle operator page costs nothing on the
-// rig's machine. fps counts rendered frames: under a live bus it is the page's frame rate.
-const markDirty = () => { dirty = true; };
+// rig's machine; at most one frame per animation frame (a second one before the
+// browser has taken the first would never be seen).
+//
+// Where: in a task of its own right after the change, not in requestAnimationFrame
+// (?loop=raf draws there, for comparison). Without GPU compositing (a software
+// renderer, e.g. headless chromium with --disable-gpu) the browser reads every WebGL
+// frame back when it commits the next one, in BeginMainFrame just after the rAF
+// callbacks, and the main thread waits there until the GPU process has finished
+// drawing (make bench-viewer --trace: GLES2::ReadPixels under Commit was ~70 % of the
+// main thread). Drawn in a task, the frame is rasterised while the main thread handles
+// messages, and the commit only copies it.
+const loopMode = params.get('loop') === 'raf' ? 'raf' : 'task';
+const markDirty = () => requestDraw();
 controls.addEventListener('change', markDirty);
 let fpsCount = 0, fpsT0 = performance.now();
-renderer.setAnimationLoop(() => {
+let rafPending = false, taskPending = false, drawnThisFrame = false;
+const chan = new MessageChannel();
+chan.port1.onmessage = () => { taskPending = false; if (dirty && !drawnThisFrame) drawFrame(); };
+
+function requestDraw() {
+  dirty = true;
+  if (renderer.xr.isPresenting) return;                // the XR loop draws every XR frame
+  if (loopMode === 'task' && !drawnThisFrame && !taskPending) { taskPending = true; chan.port2.postMessage(0); }
+  if (!rafPending) { rafPending = true; requestAnimationFrame(onAnimationFrame); }
+}
+
+let staticRT = null;
+const staticView = { cam: new THREE.Matrix4(), proj: new THREE.Matrix4(), root: new THREE.Matrix4() };
+const drawSize = new THREE.Vector2();
+
+function staticChanged() {   // the camera or the world's placement moved since the static layer was drawn
+  camera.updateMatrixWorld();
+  root.updateMatrixWorld();
+  return !staticView.cam.equals(camera.matrixWorld) || !staticView.proj.equals(camera.projectionMatrix) ||
+    !staticView.root.equals(root.matrixWorld);
+}
+
+// the static layer onto the canvas: one full-screen quad writes its colour and depth
+const compMat = new THREE.ShaderMaterial({
+  glslVersion: THREE.GLSL3,
+  uniforms: { tColor: { value: null }, tDepth: { value: null } },
+  vertexShader: 'out vec2 vUv; void main() { vUv = uv; gl_Position = vec4(position.xy, 0.0, 1.0); }',
+  fragmentShader: 'precision highp float; uniform sampler2D tColor; uniform sampler2D tDepth; in vec2 vUv;\n' +
+    'out vec4 outColor;\n' +
+    'void main() { outColor = texture(tColor, vUv); gl_FragDepth = texture(tDepth, vUv).x; }',
+  depthTest: true, depthWrite: true, depthFunc: THREE.AlwaysDepth,
+});
+const compQuad = new THREE.Mesh(new THREE.PlaneGeometry(2, 2), compMat);
+compQuad.frustumCulled = false;
+const compScene = new THREE.Scene();
+compScene.add(compQuad);
+const compCam = new THREE.OrthographicCamera(-1, 1, 1, -1, 0, 1);
+
+// Where on the canvas (drawing-buffer pixels, [x0, y0, x1, y1], y up) the dynamic objects
+// are drawn; null: anywhere (something straddles the camera plane).
+const _box = new THREE.Box3(), _v = new THREE.Vector3();
+function dynamicRect(w, h) {
+  let x0 = Infinity, y0 = Infinity, x1 = -Infinity, y1 = -Infinity;
+  const visit = (o) => {
+    if (!o.visible) return true;
+    if (o.geometry) {
+      if (!o.geometry.boundingBox) o.geometry.computeBoundingBox();
+      _box.copy(o.geometry.boundingBox).applyMatrix4(o.matrixWorld);
+      for (let k = 0; k < 8; k++) {
+        _v.set(k & 1 ? _box.max.x : _box.min.x, k & 2 ? _box.max.y : _box.min.y, k & 4 ? _box.max.z : _box.min.z);
+        _v.applyMatrix4(camera.matrixWorldInverse);
+        if (_v.z > -camera.near) return false;            // at or behind the camera: no rectangle
+        _v.applyMatrix4(camera.projectionMatrix);
+        const x = (_v.x + 1) / 2 * w, y = (_v.y + 1) / 2 * h;
+        x0 = Math.min(x0, x); x1 = Math.max(x1, x); y0 = Math.min(y0, y); y1 = Math.max(y1, y);
+      }
+    }
+    for (const c of o.children) if (!visit(c)) return false;
+    return true;
+  };
+  for (const o of root.children) if (o.layers.mask & (1 << DYNAMIC) && !visit(o)) return null;
+  if (x0 > x1) return [0, 0, 0, 0];
+  const m = 6;   // fat lines are drawn up to 4 px wide about their geometry
+  return [Math.max(0, Math.floor(x0) - m), Math.max(0, Math.floor(y0) - m), Math.min(w, Math.ceil(x1) + m),
+          Math.min(h, Math.ceil(y1) + m)];
+}
+let lastRect = null;        // where the dynamic objects were drawn last frame (null: the whole canvas)
+
+function drawLayered() {
+  renderer.getDrawingBufferSize(drawSize);
+  const w = drawSize.x, h = drawSize.y;
+  if (!staticRT) {
+    const depth = new THREE.DepthTexture(w, h);
+    depth.type = THREE.UnsignedIntType;
+    staticRT = new THREE.WebGLRenderTarget(w, h, { depthBuffer: true, depthTexture: depth,
+      minFilter: THREE.NearestFilter, magFilter: THREE.NearestFilter });
+    compMat.uniforms.tColor.value = staticRT.texture;
+    compMat.uniforms.tDepth.value = staticRT.depthTexture;
+    staticDirty = true;
+  } else if (staticRT.width !== w || staticRT.height !== h) {
+    staticRT.setSize(w, h);
+    staticDirty = true;
+  }
+  let full = lastRect === null;
+  if (staticDirty || staticChanged()) {
+    camera.layers.set(STATIC);
+    renderer.setRenderTarget(staticRT);
+    renderer.render(scene3, camera);
+    renderer.setRenderTarget(null);
+    staticView.cam.copy(camera.matrixWorld); staticView.proj.copy(camera.projectionMatrix);
+    staticView.root.copy(root.matrixWorld);
+    staticDirty = false;
+    S.staticDraws++;
+    full = true;
+  }
+  root.updateMatrixWorld();
+  const now = dynamicRect(w, h);
+  // The canvas keeps the last frame (preserveDrawingBuffer): only the rectangle where
+  // the dynamic objects were or are is restored from the static layer and drawn again.
+  let r = null;
+  if (!full && now) {
+    const empty = (q) => q[2] <= q[0] || q[3] <= q[1];
+    r = empty(now) ? lastRect : empty(lastRect) ? now
+      : [Math.min(now[0], lastRect[0]), Math.min(now[1], lastRect[1]), Math.max(now[2], lastRect[2]),
+         Math.max(now[3], lastRect[3])];
+  }
+  lastRect = now;
+  const pr = renderer.getPixelRatio();
+  if (r) {
+    if (r[2] <= r[0] || r[3] <= r[1]) { S.rectPx = 0; return true; }   // nothing moved anywhere visible
+    renderer.setScissor(r[0] / pr, r[1] / pr, (r[2] - r[0]) / pr, (r[3] - r[1]) / pr);
+    renderer.setScissorTest(true);
+  }
+  S.rectPx = r ? (r[2] - r[0]) * (r[3] - r[1]) : w * h;
+  renderer.autoClear = false;
+  renderer.render(compScene, compCam);
+  camera.layers.set(DYNAMIC);
+  const bg = scene3.background;
+  scene3.background = null;
+  renderer.render(scene3, camera);
+  renderer.autoClear = true;
+  scene3.background = bg;
+  camera.layers.enableAll();
+  renderer.setScissorTest(false);
+  return true;
+}
+
+function drawFrame() {
+  dirty = false;
+  const t0 = performance.now();
+  if (!(layered && !renderer.xr.isPresenting && drawLayered())) {
+    camera.layers.enableAll();
+    renderer.render(scene3, camera);
+  }
+  S.timing.render.n++; S.timing.render.ms += performance.now() - t0;
+  S.renders++;
+  fpsCount++;
+  drawnThisFrame = true;
+  const now = nowMs();
+  if (S.pendingApplied.length) {
+    for (const a of S.pendingApplied) { a.frame = now; logApplied(a); }
+    S.pendingApplied.length = 0;
+  }
+}
+
+function tickFps() {
+  const el = performance.now() - fpsT0;
+  if (el >= 1000) { S.fps = (fpsCount * 1000) / el; fpsCount = 0; fpsT0 = performance.now(); panel.setFps(S.fps); }
+}
+
+function onAnimationFrame() {
+  rafPending = false;
+  if (renderer.xr.isPresenting) return;
   S.frames++;
+  drawnThisFrame = false;                               // a new frame: one more draw allowed
   const t = busTime();
   if (trialView && t !== null && trialView.t0 !== null) { trialView.update(t - trialView.t0); dirty = true; }
   controls.update();
-  if (S.pendingApplied.length) dirty = true;
-  if (dirty || renderer.xr.isPresenting) {
-    dirty = false;
-    const t0 = performance.now();
-    renderer.render(scene3, camera);
-    S.timing.render.n++; S.timing.render.ms += performance.now() - t0;
-    S.renders++;
-    fpsCount++;
-    const now = nowMs();
-    if (S.pendingApplied.length) {
-      for (const a of S.pendingApplied) { a.frame = now; logApplied(a); }
-      S.pendingApplied.length = 0;
-    }
+  if (dirty) {
+    if (loopMode === 'raf') drawFrame();
+    else if (!taskPending) { taskPending = true; chan.port2.postMessage(0); }   // right after this frame's commit
   }
-  const el = performance.now() - fpsT0;
-  if (el >= 1000) { S.fps = (fpsCount * 1000) / el; fpsCount = 0; fpsT0 = performance.now(); panel.setFps(S.fps); }
-});
+  tickFps();
+  // keep the frames coming while something moves; an idle page asks for none
+  if (dirty || trialView) { rafPending = true; requestAnimationFrame(onAnimationFrame); }
+}
+
+// in a headset the XR session gives the frames: draw each (the head moves)
+renderer.xr.addEventListener('sessionstart', () => renderer.setAnimationLoop(() => {
+  S.frames++;
+  const t = busTime();
+  if (trialView && t !== null && trialView.t0 !== null) trialView.update(t - trialView.t0);
+  drawFrame();
+  tickFps();
+}));
+renderer.xr.addEventListener('sessionend', () => { renderer.setAnimationLoop(null); requestDraw(); });
 
 // WebXR: the AR button only where the browser offers immersive-ar (Quest browser, HoloLens 2 Edge)
 if (navigator.xr && navigator.xr.isSessionSupported) {
@@ -360,7 +547,11 @@ window.hhrViewerState = Object.freeze({
   get unknownLines() { return S.unknownLines; },
   get frames() { return S.frames; },          // animation-loop ticks
   get renders() { return S.renders; },        // frames actually drawn
+  get staticDraws() { return S.staticDraws; }, // of them, frames that drew the static layer again
+  get rectPx() { return S.rectPx; },           // pixels the last layered frame drew
+  get layered() { return layered; },
   get pending() { return S.pendingApplied.length; },
+  get drawPending() { return dirty; },        // something changed that is not drawn yet
   get fps() { return S.fps; },
   get antialias() { return antialias; },
   // mean main-thread ms per applied message kind and per render, since the page loaded
@@ -390,6 +581,44 @@ window.hhrViewerState = Object.freeze({
   // applied messages since index k: [{ch, id, u, recv, frame}] (ms epoch)
   appliedSince(k) { return S.applied.slice(Math.max(0, k - (appliedTotal - S.applied.length))).map((a) => ({ ...a })); },
   get appliedCount() { return appliedTotal; },
+  // For the bench: ms per frame drawn and finished (a 1-pixel readback waits for the GPU),
+  // with everything, then with each of the views hidden in turn: what each view costs.
+  profileDraw(n = 30) {
+    const gl = renderer.getContext(), px = new Uint8Array(4);
+    const time = (draw = () => renderer.render(scene3, camera)) => {   // the first quartile of n frames
+      draw(); gl.readPixels(0, 0, 1, 1, gl.RGBA, gl.UNSIGNED_BYTE, px);
+      const ts = [];
+      for (let i = 0; i < n; i++) {
+        const t0 = performance.now();
+        draw(); gl.readPixels(0, 0, 1, 1, gl.RGBA, gl.UNSIGNED_BYTE, px);
+        ts.push(performance.now() - t0);
+      }
+      ts.sort((a, b) => a - b);
+      return ts[Math.floor(n / 4)];
+    };
+    camera.layers.enableAll();
+    const out = { all: time() };
+    for (const o of root.children) {
+      if (!o.visible) continue;
+      o.visible = false;
+      out[`without ${o.name || o.type}`] = time();
+      o.visible = true;
+    }
+    const vis = root.children.map((o) => o.visible);
+    root.children.forEach((o) => { o.visible = false; });
+    out.nothing = time();
+    root.children.forEach((o, i) => { o.visible = vis[i]; });
+    if (layered) {
+      out.layered_static_redrawn = time(() => { staticDirty = true; drawLayered(); });
+      out.layered_dynamic_full = time(() => { lastRect = null; drawLayered(); });
+      out.layered_dynamic_rect = time(() => drawLayered());
+    }
+    camera.layers.enableAll();
+    staticDirty = true;
+    lastRect = null;
+    requestDraw();
+    return out;
+  },
   // where a mocap-world point is drawn, in CSS pixels of the page
   project(p) {
     root.updateMatrixWorld(true);
