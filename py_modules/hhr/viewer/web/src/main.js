@@ -294,11 +294,17 @@ function connect() {
     // instead of lagging (frames would otherwise queue inside the browser). Acking
     // here, not after the next rendered frame, keeps a message from waiting at the
     // server for a frame the page is still drawing.
-    if (S.dataFrames !== S.acked && ws.readyState === WebSocket.OPEN) {
-      ws.send(`{"t":"ack","n":${S.dataFrames}}`);
-      S.acked = S.dataFrames;
-    }
+    if (!ackOnFrame) sendAck();
   };
+}
+
+// ?ack=frame acknowledges after each drawn frame instead (the old way, for comparison)
+const ackOnFrame = params.get('ack') === 'frame';
+function sendAck() {
+  if (S.dataFrames !== S.acked && ws && ws.readyState === WebSocket.OPEN) {
+    ws.send(`{"t":"ack","n":${S.dataFrames}}`);
+    S.acked = S.dataFrames;
+  }
 }
 
 function sendControl(req) {
@@ -489,6 +495,7 @@ function drawFrame() {
     for (const a of S.pendingApplied) { a.frame = now; logApplied(a); }
     S.pendingApplied.length = 0;
   }
+  if (ackOnFrame) sendAck();
 }
 
 function tickFps() {
