@@ -31,8 +31,12 @@ def viewer_url(run_dir: Path) -> str | None:
 
 def test_paint_is_shown_live_on_the_running_spray_rig(lcm_url, tmp_path, repo):
     from playwright.sync_api import sync_playwright
+    from hhr.demo import manual_trigger
+    # manual mode: the simulated person holds the trigger over the plate (as make demo's
+    # manual run), so paint lands whatever the planner decides
     env = dict(os.environ, LCM_DEFAULT_URL=lcm_url, HHR_LOG_ROOT=str(tmp_path), HHR_SIM_SPEED="1",
-               HHR_SIM_DURATION="60", HHR_SPRAY_MODE="auto", HHR_VIEWER_ARGS="--port 0")
+               HHR_SIM_DURATION="60", HHR_SPRAY_MODE="manual", HHR_VIEWER_ARGS="--port 0",
+               HHR_SIM_ARGS=f"--set robot.trigger={manual_trigger(60.0)}")
     rig = subprocess.Popen([sys.executable, "-m", "hhr.cli", "rig", "run", "procman/spray-sim.procman",
                             "--script", "start", "--until-exit", "sim", "--no-status"],
                            cwd=repo, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
