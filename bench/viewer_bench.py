@@ -150,7 +150,7 @@ def main(argv=None) -> int:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--faces", type=int, default=20000, help="spray target faces (default 20000)")
     p.add_argument("--seconds", type=float, default=10.0, help="load duration per run (default 10)")
-    p.add_argument("--repeats", type=int, default=2, help="runs; figures are medians over runs (default 2)")
+    p.add_argument("--repeats", type=int, default=3, help="runs; figures are medians over runs (default 3)")
     p.add_argument("--baseline-faces", type=int, default=2000, help="faces of the baseline run's mesh (default 2000)")
     p.add_argument("--width", type=int, default=1280)
     p.add_argument("--height", type=int, default=720)

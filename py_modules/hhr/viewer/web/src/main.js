@@ -615,6 +615,10 @@ window.hhrViewerState = Object.freeze({
     root.children.forEach((o) => { o.visible = false; });
     out.nothing = time();
     root.children.forEach((o, i) => { o.visible = vis[i]; });
+    {   // what the compositor does with every frame of a software-composited WebGL canvas: read it all back
+      const w = renderer.domElement.width, h = renderer.domElement.height, buf = new Uint8Array(w * h * 4);
+      out.full_readback = time(() => gl.readPixels(0, 0, w, h, gl.RGBA, gl.UNSIGNED_BYTE, buf));
+    }
     if (layered) {
       out.layered_static_redrawn = time(() => { staticDirty = true; drawLayered(); });
       out.layered_dynamic_full = time(() => { lastRect = null; drawLayered(); });
