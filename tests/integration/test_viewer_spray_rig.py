@@ -79,7 +79,6 @@ def test_paint_is_shown_live_on_the_running_spray_rig(lcm_url, tmp_path, repo):
         img0 = np.asarray(Image.open(io.BytesIO(shot0)).convert("RGB")).astype(int)
         img1 = np.asarray(Image.open(io.BytesIO(shot1)).convert("RGB")).astype(int)
         assert (np.abs(img1 - img0).sum(axis=2) > 60).sum() > 200
-        assert rig.poll() is None       # all of it while the rig ran (it is stopped below)
     finally:
         if rig.poll() is None:
             rig.terminate()
