@@ -49,7 +49,8 @@ def register(sub):
 
     sim = ss.add_parser("sim", help="run the whole study with simulated participants, then the report")
     common(sim)
-    sim.add_argument("--speed", type=float, default=0.0, help="simulator speed (default 0: unpaced)")
+    sim.add_argument("--speed", type=float, default=None,
+                     help="simulator speed (default: the study's [simulation].speed, else 0: unpaced)")
     sim.add_argument("--fresh", action="store_true",
                      help="delete the stored simulated participants first (otherwise finished ones are kept "
                      "and unfinished ones resumed: a simulated person is the same on every run)")
@@ -152,10 +153,11 @@ def cmd_sim(args) -> int:
         for _, pdir in storage.participants(root, st.id):
             if (storage.read_json(pdir / "participant.json") or {}).get("simulated"):
                 shutil.rmtree(pdir)
+    speed = args.speed if args.speed is not None else float(st.simulation.get("speed", 0.0))
     for n in range(st.participants):
         pdir = storage.participant_dir(root, st.id, n)
         try:
-            s = session.Session(st, n, root=root, simulate=True, speed=args.speed, lcm_url=url)
+            s = session.Session(st, n, root=root, simulate=True, speed=speed, lcm_url=url)
             rc = s.run(resume=True)
         except session.StudyError as e:
             print(f"hhr study sim: {e}", file=sys.stderr)

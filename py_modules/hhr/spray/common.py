@@ -22,9 +22,18 @@ def parser(prog: str, description: str) -> argparse.ArgumentParser:
     return p
 
 
-# Patterns the spray-sim rig can run (procman/spray-sim.procman sprays the plate;
-# the torso patterns need a sweep placed for the torso, not done yet).
-RIG_PATTERNS = ("plate",)
+# The patterns a study's task can ask for by $HHR_SPRAY_PATTERN, and the target
+# each one sprays: the benchmark's plate (where config/sim/spray.toml sweeps),
+# and the three patterns of fig. 7.3 on the mannequin torso, placed where
+# config/spray.toml puts the torso (target.pos_m, target.quat; the study's world
+# config/sim/spray-torso.toml sweeps in front of it). (mesh, position or None =
+# the config's target placement.)
+RIG_PATTERNS = {
+    "plate": ("plate", [0.5, 0.0, 1.0]),
+    "area": ("torso-area", None),        # fig. 7.3 a: area fill
+    "strips": ("torso-strips", None),    # b: detailed strips
+    "patches": ("torso-spots", None),    # c: small isolated areas
+}
 
 
 def config_and_target(args, prog: str):
@@ -40,17 +49,43 @@ def config_and_target(args, prog: str):
 
 def load_config(args) -> C.SprayConfig:
     """The config file plus --set overrides. $HHR_SPRAY_PATTERN (set by a study's
-    task) must name a pattern the rig can run: anything else is refused loudly
-    rather than silently spraying another target."""
+    task) picks the target, after the overrides: the rig's default target (the
+    plate, in procman/spray-sim.procman) gives way to the pattern the trial asks
+    for. A name not in RIG_PATTERNS is refused loudly rather than silently
+    spraying another target."""
     import os
-
-    from hhr import REPO_ROOT
+    path = args.config if args.config is not None else default_config_path()
+    overrides = list(args.overrides)
     pattern = os.environ.get("HHR_SPRAY_PATTERN")
-    if pattern and pattern not in RIG_PATTERNS:
-        raise ConfigError(f"$HHR_SPRAY_PATTERN={pattern!r}: the spray rig can run only "
-                          f"{', '.join(RIG_PATTERNS)} so far")
-    path = args.config if args.config is not None else REPO_ROOT / "config" / "spray.toml"
-    return C.load(path, args.overrides)
+    if pattern:
+        overrides += pattern_overrides(pattern, path, args.overrides)
+    return C.load(path, overrides)
+
+
+def default_config_path():
+    from hhr import REPO_ROOT
+    return REPO_ROOT / "config" / "spray.toml"
+
+
+def pattern_overrides(pattern: str, path=None, overrides=()) -> list[str]:
+    """The --set overrides that make the target the named rig pattern."""
+    if pattern not in RIG_PATTERNS:
+        raise ConfigError(f"$HHR_SPRAY_PATTERN={pattern!r}: the spray rig runs {', '.join(RIG_PATTERNS)}")
+    mesh, pos = RIG_PATTERNS[pattern]
+    out = [f"target.mesh={mesh}"]
+    if pos is None:
+        # the config file's own placement of the torso, not a --set meant for the plate
+        base = C.load(path or default_config_path(), [o for o in overrides if not o.startswith("target.")])
+        pos = base.target.pos_m
+        out.append(f"target.quat=[{', '.join(repr(float(x)) for x in base.target.quat)}]")
+    out.append(f"target.pos_m=[{', '.join(repr(float(x)) for x in pos)}]")
+    return out
+
+
+def pattern_target(pattern: str, path=None) -> Target:
+    """The rig pattern's target in the world, as hhr-paint and the planner load it."""
+    p = path or default_config_path()
+    return world_target(C.load(p, pattern_overrides(pattern, p)))
 
 
 def world_target(cfg: C.SprayConfig) -> Target:
@@ -78,10 +113,12 @@ def check_joint(msg, index: int) -> str | None:
     return None
 
 
-def run_until_stopped(bus, name: str, status=None) -> None:
+def run_until_stopped(bus, name: str, status=None, after_drain=None) -> None:
     """Handle messages until SIGINT/SIGTERM. A handler that raises is reported on
     stderr and counted ("errors"), and the loop goes on: bad input never takes
-    the process down."""
+    the process down. With ``after_drain``, every message already waiting is
+    handled first and then ``after_drain()`` is called: work done there (a
+    planning decision) sees the newest input instead of queueing behind it."""
     import signal
     import sys
     stop = []
@@ -89,7 +126,11 @@ def run_until_stopped(bus, name: str, status=None) -> None:
         signal.signal(sig, lambda *_: stop.append(1))
     while not stop:
         try:
-            bus.handle(0.1)
+            if bus.handle(0.1) and after_drain is not None:
+                for _ in range(10000):       # bounded: a flood cannot starve the work
+                    if not bus.handle(0):
+                        break
+                after_drain()
         except Exception as e:  # noqa: BLE001 - reported and counted
             print(f"{name}: {type(e).__name__}: {e}", file=sys.stderr)
             if status is not None:

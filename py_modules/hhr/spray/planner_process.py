@@ -149,11 +149,24 @@ def main(argv=None) -> int:
         bus.publish(ch.valve_schedule, vs)
         status.count("commands")
 
+    pending = [None]
+
     def on_pose(msg):
         why = common.check_state(msg)
         if why:
             status.count("bad_pose")
             status.message = f"{ch.pose}: {why}"
+            return
+        if pending[0] is not None:
+            status.count("poses_superseded")     # a newer pose came before it was acted on
+        pending[0] = msg
+
+    def act():
+        # the newest pose only: a planner that fell behind (a loaded machine, a
+        # simulator faster than real time) decides on where the robot is now,
+        # not on a queue of poses that are already history
+        msg, pending[0] = pending[0], None
+        if msg is None:
             return
         last_now[0] = msg.utime
         ok = msg.status == state_t.STATUS_OK
@@ -190,7 +203,7 @@ def main(argv=None) -> int:
     bus.subscribe(ch.joint_state, joint_state_t, on_joint)
     bus.subscribe(ch.trigger, trigger_t, on_trigger)
     bus.subscribe(ch.paint_state, paint_state_t, on_paint)
-    common.run_until_stopped(bus, "hhr-spray-planner", status)
+    common.run_until_stopped(bus, "hhr-spray-planner", status, after_drain=act)
     return 0
 
 

@@ -47,7 +47,7 @@ class Compliance:
             raise ValueError(f"task {task.id}: speed_mps must be > 0")
 
     @staticmethod
-    def setup(study: Study, trial: Trial, speed_factor: float = 1.0) -> tuple[dict, dict]:
+    def setup(study: Study, trial: Trial, speed_factor: float = 1.0, model=None) -> tuple[dict, dict]:
         """(sim overrides, env) that make the simulated hand sweep the task's line."""
         task = trial.task
         Compliance.check_task(task)
@@ -103,11 +103,39 @@ class Spray:
               "coverage": "Coverage", "overspray": "Overspray", "final_score": "Final score"}
 
     @staticmethod
-    def setup(study: Study, trial: Trial, speed_factor: float = 1.0) -> tuple[dict, dict]:
+    def setup(study: Study, trial: Trial, speed_factor: float = 1.0, model=None) -> tuple[dict, dict]:
+        """The trial's length, and in a manual-mode trial (the condition's env says
+        HHR_SPRAY_MODE=manual) the simulated person's trigger presses over the
+        task's pattern (spray_person.py) along the world's raster, which a
+        person's speed misjudgement (speed_factor) stretches or shortens."""
         env = {}
+        duration = float(trial.task.params.get("duration_s", study.max_trial_s))
         if "duration_s" in trial.task.params:
-            env["HHR_SIM_DURATION"] = str(float(trial.task.params["duration_s"]))
-        return {}, env
+            env["HHR_SIM_DURATION"] = str(duration)
+        over = {}
+        world = _base_world(study)
+        wps = world.get("hand", {}).get("waypoints")
+        if wps and speed_factor != 1.0:
+            wps = [[w[0] / speed_factor, *w[1:]] for w in wps]
+            over["hand.waypoints"] = wps
+        cond_env = {}
+        for f, lv in trial.condition.levels:
+            cond_env.update(study.level_env.get((f, lv), {}))
+        cond_env.update(trial.task.env)
+        if cond_env.get("HHR_SPRAY_MODE") == "manual":
+            pattern = cond_env.get("HHR_SPRAY_PATTERN")
+            if not wps or not pattern:
+                raise ValueError(f"study {study.id}: a manual spray trial needs the world's hand.waypoints "
+                                 f"([rig].sim_config) and the task's HHR_SPRAY_PATTERN")
+            from hhr.studies import spray_person
+            from hhr.studies.session import trial_seed
+            sim = study.simulation
+            rng = np.random.default_rng(trial_seed(study.id, model.index if model else -1, trial.index, "trigger"))
+            over["robot.trigger"] = spray_person.manual_trigger(
+                wps, _pattern_target(pattern), duration, rng,
+                passes=int(sim.get("manual_passes", 3)), delay_s=float(sim.get("trigger_delay_s", 0.12)),
+                sd_s=float(sim.get("trigger_sd_s", 0.08)), skill=model.skill if model else 1.0)
+        return over, env
 
     @staticmethod
     def channels(study: Study) -> tuple[str, ...]:
@@ -150,7 +178,7 @@ class Drawing:
     titles = {"finish_time_s": "Finish time", "lines_completed": "Lines completed"}
 
     @staticmethod
-    def setup(study: Study, trial: Trial, speed_factor: float = 1.0) -> tuple[dict, dict]:
+    def setup(study: Study, trial: Trial, speed_factor: float = 1.0, model=None) -> tuple[dict, dict]:
         # the simulated person gives up after duration_s (default: the study's max_trial_s)
         return {}, {"HHR_SIM_DURATION": str(float(trial.task.params.get("duration_s", study.max_trial_s)))}
 
@@ -181,6 +209,27 @@ class Drawing:
                            [x.completed for x in msgs], n_lines)
         done = len({x.line_id for x in msgs if x.completed})
         return {"finish_time_s": ft, "lines_completed": float(done)}
+
+
+_TARGETS: dict = {}
+
+
+def _pattern_target(pattern: str):
+    """The spray rig's target for a pattern (loaded once per process: a torso is 24 k cells)."""
+    if pattern not in _TARGETS:
+        from hhr.spray.common import pattern_target
+        _TARGETS[pattern] = pattern_target(pattern)
+    return _TARGETS[pattern]
+
+
+def _base_world(study: Study) -> dict:
+    import tomllib
+
+    from hhr import REPO_ROOT
+    if not study.sim_config:
+        return {}
+    p = REPO_ROOT / study.sim_config
+    return tomllib.loads(p.read_text()) if p.exists() else {}
 
 
 KINDS = {"compliance": Compliance, "spray": Spray, "drawing": Drawing}

@@ -235,7 +235,7 @@ class Session:
         study = self.study
         kind = kind_of(study)
         speed_factor = self.model.speed_factor(study, trial) if self.model else 1.0
-        kind_sim, kind_env = kind.setup(study, trial, speed_factor)
+        kind_sim, kind_env = kind.setup(study, trial, speed_factor, self.model)
         nominal = {}
         for f, lv in trial.condition.levels:
             nominal.update(study.level_sim.get((f, lv), {}))
@@ -327,6 +327,8 @@ class Session:
 
         log = open(run_dir / "runner.log", "a")
         config = with_trial_world(load(REPO_ROOT / self.study.rig), self.study.sim_command, env["HHR_TRIAL_SIM"])
+        if self.model is not None:
+            config = without_commands(config, self.study.simulation.get("leave_out", []))
         runner = Runner(config, run_dir, env=env, bus=bus,
                         echo=lambda s: (log.write(s + "\n"), log.flush()), rig=Path(self.study.rig).stem)
         runner.begin(self.study.script or None)
@@ -428,6 +430,17 @@ def with_trial_world(config, sim_command: str, world_path: str):
     if not found:
         raise StudyError(f"{config.path}: no command {sim_command!r} ([rig].sim_command)")
     return dataclasses.replace(config, commands=cmds)
+
+
+def without_commands(config, ids):
+    """The rig config without the commands ``ids``: what a simulated participant
+    does not need (``[simulation].leave_out``, e.g. the drawing rig's viewer, which
+    only a person looks at). Script steps naming them then select nothing."""
+    ids = list(ids)
+    unknown = [i for i in ids if i not in {c.id for c in config.commands}]
+    if unknown:
+        raise StudyError(f"{config.path}: [simulation].leave_out names no command {', '.join(map(repr, unknown))}")
+    return dataclasses.replace(config, commands=[c for c in config.commands if c.id not in ids])
 
 
 def trial_seed(*parts) -> int:
