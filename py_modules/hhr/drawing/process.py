@@ -142,7 +142,7 @@ class DrawingNode:
         self.tip_msg = None
         self.last_target = None
         self.counters = {"state_in": 0, "tip_in": 0, "ee_out": 0, "progress_out": 0, "state_rejected": 0,
-                         "tip_rejected": 0, "held_not_ok": 0}
+                         "tip_rejected": 0, "held_not_ok": 0, "state_superseded": 0}
         self.message = ""
 
     def on_tip(self, m) -> None:
@@ -269,7 +269,21 @@ def main(argv=None) -> int:
     node = DrawingNode(cfg, task, bus.publish)
     now = {"us": 0}
 
+    pending = {"state": None}
+
     def on_state(m):
+        if node._bad_state(m):
+            node.on_state(m)          # rejected and counted at once, never stepped
+            return
+        # keep only the newest: see the loop below
+        if pending["state"] is not None:
+            node.counters["state_superseded"] += 1
+        pending["state"] = m
+
+    def act():
+        m, pending["state"] = pending["state"], None
+        if m is None:
+            return
         node.on_state(m)
         now["us"] = int(m.utime)
         for k, v in node.counters.items():
@@ -292,7 +306,16 @@ def main(argv=None) -> int:
     signal.signal(signal.SIGINT, _stop)
     try:
         while not stop["now"]:
-            bus.handle(0.1)
+            # Handle everything already waiting, then step on the newest state only:
+            # a planner that fell behind (a loaded machine, a simulator faster than
+            # real time) answers where the robot is now instead of working through
+            # a queue of states that are history; with no backlog every state is
+            # stepped as it comes.
+            if bus.handle(0.1):
+                for _ in range(10000):
+                    if not bus.handle(0):
+                        break
+                act()
             if args.exit_when_done and node.done:
                 status.publish(now["us"])
                 return 0
