@@ -338,7 +338,12 @@ class Session:
         try:
             while True:
                 runner.step()
-                bus.handle(0.02)
+                # everything waiting (bounded): a 1 kHz clock channel on a rig faster
+                # than real time must not queue up behind runner.step()
+                if bus.handle(0.02):
+                    for _ in range(5000):
+                        if not bus.handle(0):
+                            break
                 if not started and clock["first"] is not None:
                     self._event(bus, trial, E.EVENT_START, clock["first"])
                     started = True
