@@ -496,13 +496,16 @@ class World:
                 _, state = self.valve_events.pop(0)
                 changed |= state != self.valve_open
                 self.valve_open = state
-            if changed or self.tick % round(self.cfg.imu.rate_hz / 10) == 0:
+            tenth = self.tick % round(self.cfg.imu.rate_hz / 10) == 0
+            if changed or tenth:
                 vm = self.msgs.valve_state_t()
                 vm.utime, vm.open, vm.n_pending = self.utime, self.valve_open, len(self.valve_events)
                 out.append(("TRUTH_VALVE", vm))
             t = self.t
             pressed = any(a <= t < b for a, b in r.trigger)
-            if pressed != self.trigger_pressed or self.tick == 0:
+            # on change and at 10 Hz: a process that starts late (a planner still
+            # loading its target) learns that the trigger is held
+            if pressed != self.trigger_pressed or tenth:
                 self.trigger_pressed = pressed
                 tm = self.msgs.trigger_t()
                 tm.utime, tm.pressed = self.utime, pressed

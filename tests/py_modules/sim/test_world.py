@@ -175,7 +175,9 @@ def test_gantry_arrives_on_time_and_valve_follows_schedule():
     opened = [t for t, o in valve if o]
     assert min(opened) == t0 + 200_000 and max(opened) < t0 + 350_000
     trig = [(m.utime - t0, m.pressed) for m in by_channel(out, "TRIGGER")]
-    assert trig == [(0, False), (100_000, True), (300_000, False)]
+    changes = [x for i, x in enumerate(trig) if i == 0 or x[1] != trig[i - 1][1]]
+    assert changes == [(0, False), (100_000, True), (300_000, False)]
+    assert [t for t, _ in trig] == [k * 100_000 for k in range(6)]   # and the state at 10 Hz
     tips = by_channel(out, "TRUTH_TIP")
     assert len(tips) == len(js)
 
