@@ -440,11 +440,9 @@ def with_trial_world(config, sim_command: str, world_path: str):
 def without_commands(config, ids):
     """The rig config without the commands ``ids``: what a simulated participant
     does not need (``[simulation].leave_out``, e.g. the drawing rig's viewer, which
-    only a person looks at). Script steps naming them then select nothing."""
-    ids = list(ids)
-    unknown = [i for i in ids if i not in {c.id for c in config.commands}]
-    if unknown:
-        raise StudyError(f"{config.path}: [simulation].leave_out names no command {', '.join(map(repr, unknown))}")
+    only a person looks at). Script steps naming them then select nothing; a rig
+    without such a command (a stand-in rig) has nothing to leave out."""
+    ids = set(ids)
     return dataclasses.replace(config, commands=[c for c in config.commands if c.id not in ids])
 
 
