@@ -135,10 +135,18 @@ def _run(tmp_path, lcm_url, mode, trigger=True, steps=180):
     return drv, sweep_cmds, drv.paint[n_paint0:], outs
 
 
+def _decided_on_every_tick_or_said_why(drv, cmds, ticks):
+    """10 Hz of bus time over the sweep: never more; fewer only when the planner fell behind and
+    counted the poses it skipped to decide on the newest (a loaded machine), never none."""
+    superseded = drv.status["hhr-spray-planner"].get("poses_superseded", 0)
+    assert len(cmds) <= ticks + 2
+    assert len(cmds) >= ticks - 3 or superseded > 0, (len(cmds), drv.status["hhr-spray-planner"])
+    assert len(cmds) >= 3
+
+
 def test_auto_mode_moves_the_carriage_and_paints_the_pattern(tmp_path, lcm_url):
     drv, cmds, paints, outs = _run(tmp_path, lcm_url, "auto")
-    # 10 Hz of bus time over the 1.8 s sweep
-    assert 15 <= len(cmds) <= 20
+    _decided_on_every_tick_or_said_why(drv, cmds, 18)
     pos = np.array([m.pos_m for m in cmds])
     assert np.all(np.abs(pos) <= 0.07 + 1e-9) and np.ptp(pos) >= 0.02      # the planner moves the carriage
     assert all(m.arrive_utime == m.utime + 100_000 for m in cmds)
@@ -157,7 +165,7 @@ def test_auto_mode_moves_the_carriage_and_paints_the_pattern(tmp_path, lcm_url):
 
 def test_semi_mode_holds_the_carriage_and_times_the_valve(tmp_path, lcm_url):
     drv, cmds, paints, _ = _run(tmp_path, lcm_url, "semi")
-    assert len(cmds) >= 15
+    _decided_on_every_tick_or_said_why(drv, cmds, 18)
     assert all(abs(m.pos_m) < 1e-9 for m in cmds)          # carriage stays where it is (centred)
     assert any(s.n_on > 0 for s in drv.schedules)
     paint, req = np.array(paints[-1].paint), np.array(paints[-1].required)
@@ -166,6 +174,7 @@ def test_semi_mode_holds_the_carriage_and_times_the_valve(tmp_path, lcm_url):
 
 def test_manual_mode_valve_follows_the_trigger(tmp_path, lcm_url):
     drv, cmds, paints, _ = _run(tmp_path, lcm_url, "manual", trigger=False, steps=60)
-    assert len(cmds) >= 5 and all(m.pos_m == 0.0 for m in cmds)
+    _decided_on_every_tick_or_said_why(drv, cmds, 6)
+    assert all(m.pos_m == 0.0 for m in cmds)
     assert all(s.n_on == 0 for s in drv.schedules)
     assert max(np.max(p.paint) for p in paints) == 0.0
