@@ -2,17 +2,9 @@
 // hhr-viewer sends {t: "form", fid, kind, ...} when `hhr study run --answers viewer`
 // asks (py_modules/hhr/viewer/questionnaire.py); a page holding the token shows it and
 // sends {t: "answer", fid, answer} back; the server checks it with the study's validators.
-const LIKERT = ['Strongly disagree', 'Disagree', 'Neutral', 'Agree', 'Strongly agree'];
+import { el } from './dom.js';
 
-function el(tag, attrs = {}, ...kids) {
-  const e = document.createElement(tag);
-  for (const [k, v] of Object.entries(attrs)) {
-    if (k === 'on') for (const [ev, f] of Object.entries(v)) e.addEventListener(ev, f);
-    else e.setAttribute(k, v);
-  }
-  for (const k of kids) e.append(k);
-  return e;
-}
+const LIKERT = ['Strongly disagree', 'Disagree', 'Neutral', 'Agree', 'Strongly agree'];
 
 export class FormView {
   constructor(parent, send) {

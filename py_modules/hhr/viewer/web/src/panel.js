@@ -1,16 +1,8 @@
 // The operator panel: rig processes (RIG_STATUS), channel rates, task state, trial controls.
+import { el } from './dom.js';
+
 const STATES = ['stopped', 'starting', 'running', 'exited', 'failed', 'stopping'];
 const TRIAL_EVENTS = { 1: 'started', 2: 'stopped', 3: 'aborted', 4: 'questionnaire' };
-
-function el(tag, attrs = {}, ...kids) {
-  const e = document.createElement(tag);
-  for (const [k, v] of Object.entries(attrs)) {
-    if (k === 'on') for (const [ev, f] of Object.entries(v)) e.addEventListener(ev, f);
-    else e.setAttribute(k, v);
-  }
-  for (const k of kids) e.append(k);
-  return e;
-}
 
 export class Panel {
   constructor(root, actions) {
