@@ -445,10 +445,12 @@ def run_case(case: str, sim: str, bridge: str, n: int, tmp: Path, port: int, bri
             if not bus.wait_for(lambda: bus.status().get("resyncs", 0) >= 1, 10):
                 raise RuntimeError(f"{case}: the bridge never synced")
             # as the tests do: start once the clock mapping is good (5 exchanges, the best within a 2 ms
-            # round trip); on a loaded machine that can take a while, and until then the mapping is
-            # uncertain by half the best round trip, which would show up as mistimed actuations
+            # round trip, the fit's last correction slewed in to 0.5 ms); on a loaded machine that can take
+            # a while, and until then the mapping is uncertain by half the best round trip (and what is
+            # left to slew in), which would show up as mistimed actuations
             bus.wait_for(lambda: bus.status().get("clock_samples", 0) >= 5
-                         and bus.status().get("clock_rtt_us", 1 << 30) < 2000, 15)
+                         and bus.status().get("clock_rtt_us", 1 << 30) < 2000
+                         and abs(bus.status().get("clock_slew_us", 1 << 30)) < 500, 15)
             rtt_us = bus.status().get("clock_rtt_us", 0)
             tol_us = max(SYNC_TOL_US, rtt_us / 2 + 2000)  # the bridge's own stated uncertainty + a tick
             unplug_at = {n // 4, n // 2, 3 * n // 4} if case == "unplug" else set()

@@ -315,6 +315,9 @@ class Bridge:
             self.status.counters["clock_drift_ppb"] = int(s.drift * 1e9)
             self.status.counters["clock_rtt_us"] = int(s.rtt_us)  # the offset is right within half of it
             self.status.counters["clock_samples"] = s.samples
+            # mapped times are continuous: corrections are slewed in (what is left of one now), larger ones stepped
+            self.status.counters["clock_slew_us"] = int(self.sync.correction_left_us(now_us()))
+            self.status.counters["clock_steps"] = self.sync.steps
         if not self.link.connected:
             self.status.message = self.link.last_error or f"waiting for {self.cfg.port}"
         elif self.status.message.startswith(("link lost", "waiting", "cannot open")):

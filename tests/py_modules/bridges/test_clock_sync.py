@@ -81,3 +81,69 @@ def test_consistent_tells_a_clock_that_ran_on_from_a_restarted_one():
         dut.add(*exchange(k * 100_000.0, 1e9, 30e-6, 100, 100))
     assert dut.consistent(*exchange(2.5e6, 1e9, 30e-6, 100, 100))
     assert not dut.consistent(*exchange(2.5e6, 0.0, 30e-6, 100, 100))  # rebooted: its clock starts at 0
+
+
+def imu_through_sync(dut, exchanges, offset0, drift, period_us=5000.0, until_us=12e6):
+    """Device times every period_us mapped to host time, with the exchanges added as their t4 passes
+    (as the bridge interleaves pongs and IMU frames). Returns the mapped and the true host times."""
+    dev = lambda h: h + offset0 + drift * h
+    host_of = lambda d: (d - offset0) / (1 + drift)
+    ex = list(exchanges)
+    d, mapped, true = dev(ex[0][0]), [], []
+    while not dut.synced or host_of(d) < until_us:
+        while ex and ex[0][3] <= host_of(d):
+            dut.add(*ex.pop(0))
+        if dut.synced:
+            mapped.append(dut.dev_to_host(d))
+            true.append(host_of(d))
+        d += period_us
+    return np.array(mapped), np.array(true)
+
+
+def test_mapped_times_stay_smooth_as_the_fit_moves():
+    # the first second of exchanges waits 1.4 ms in one direction (their offset is off by 0.7 ms), then
+    # the link is quiet; the drift (80 ppm) is fitted once the exchanges span 5 s. Each moves the fit:
+    # mapped through the fit itself, a 5 ms IMU period would come out as 4.3 ms once (and jump again
+    # when the drift fit takes over); slewed in, every period stays within 0.1 % of the true one
+    offset0, drift = 2.5e9, 80e-6
+    ex = [exchange(1e5 * k, offset0, drift, 1500.0 if k < 10 else 100.0, 100.0) for k in range(120)]
+    dut = ClockSync()
+    mapped, true = imu_through_sync(dut, ex, offset0, drift)
+    dt = np.diff(mapped)
+    want = 5000.0 / (1 + drift)
+    assert np.all(np.abs(dt - want) < 6), f"period off by up to {np.max(np.abs(dt - want)):.0f} us"
+    assert dut.steps == 0
+    # and the slewing got there: the last second is mapped right (within the fit's error)
+    assert np.all(np.abs(mapped[-200:] - true[-200:]) < 20), np.max(np.abs(mapped[-200:] - true[-200:]))
+    assert abs(dut.correction_left_us(true[-1])) < 1
+
+
+def test_a_large_error_is_stepped_at_once_and_counted():
+    # a start-up on a loaded host: the first exchange waited 40 ms (its offset is off by 20 ms), the next
+    # is quick. Slewing 20 ms in at 500 ppm would leave commands mistimed for 40 s: step, and say so
+    offset0, drift = 1e9, 0.0
+    dut = ClockSync()
+    dut.add(*exchange(0.0, offset0, drift, 40_000.0, 100.0))
+    assert abs(dut.host_to_dev(50_000.0) - (50_000.0 + offset0)) > 19_000
+    dut.add(*exchange(100_000.0, offset0, drift, 100.0, 100.0))
+    assert dut.steps == 1
+    assert abs(dut.host_to_dev(200_000.0) - (200_000.0 + offset0)) < 2
+    assert abs(dut.dev_to_host(200_000.0 + offset0) - 200_000.0) < 2
+
+
+def test_the_two_directions_stay_inverse_and_monotonic_while_slewing():
+    offset0, drift = -3e8, -40e-6
+    dut = ClockSync()
+    dut.add(*exchange(0.0, offset0, drift, 1800.0, 100.0))  # 0.85 ms off
+    for k in range(1, 5):
+        dut.add(*exchange(1e5 * k, offset0, drift, 100.0, 100.0))
+    assert dut.steps == 0 and abs(dut.correction_left_us(5e5)) > 500
+    hs = np.arange(-2e5, 4e6, 997.0)
+    devs = [dut.host_to_dev(h) for h in hs]
+    assert np.all(np.diff(devs) > 0)
+    assert max(abs(dut.dev_to_host(d) - h) for d, h in zip(devs, hs)) <= 1
+    # a mapped sample stamped before the latest exchange maps as it did before it
+    d = dut.host_to_dev(3.5e5)
+    before = dut.dev_to_host(d)
+    dut.add(*exchange(5e5, offset0, drift, 100.0, 100.0))
+    assert abs(dut.dev_to_host(d) - before) <= 1
