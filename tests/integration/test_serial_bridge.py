@@ -36,14 +36,16 @@ def rig(request, tmp_path, lcm_url):
 
 
 def ready(bus):
-    """The bridge has synced the device's clock well: 5 exchanges, the best within a 2 ms round trip.
+    """The bridge has synced the device's clock well: 5 exchanges, the best within a 2 ms round trip,
+    and the published mapping has slewed in all but 0.5 ms of the fit's last correction.
 
     (On a loaded machine the first exchanges can take several ms each way; the timing checks
     below are about the firmware and the mapping, so they start once the mapping is good.)
     """
     def good():
         st = bus.status()
-        return st.get("clock_samples", 0) >= 5 and st.get("clock_rtt_us", 1 << 30) < 2000
+        return (st.get("clock_samples", 0) >= 5 and st.get("clock_rtt_us", 1 << 30) < 2000
+                and abs(st.get("clock_slew_us", 1 << 30)) < 500)
     assert bus.wait_for(good, 15), f"the bridge never synced well: {bus.status()}"
     assert bus.wait_for(lambda: len(bus.got["JOINT_STATE"]) > 5, 5)
 
@@ -260,5 +262,17 @@ def test_robot_imu_samples_reach_the_bus_with_synced_times(rig):
     assert bus.wait_for(lambda: len([m for m in bus.got["IMU"] if m.utime > t]) >= 40, 5), len(bus.got["IMU"])
     imu = [m for m in bus.got["IMU"] if m.utime > t]
     assert all(abs(m.accel[2] - 9.81) < 1e-4 and list(m.gyro) == [0.0, 0.0, 0.0] for m in imu)
-    dt = np.diff([m.utime for m in imu])
-    assert np.all(np.abs(dt - 5000) < 1000), dt  # 200 Hz of device time, mapped onto bus time
+    # every sample the bridge published arrived, once and in order
+    seq = np.array([m.seq for m in imu])
+    assert np.all(np.diff(seq) == 1), f"bridge seq jumps at {[(a, b) for a, b in zip(seq, seq[1:]) if b != a + 1][:5]}"
+    # 200 Hz of device time, mapped onto bus time: a whole number of 5 ms periods apart (more than one only
+    # where frames were lost on the link, which the bridge counts), never a step in the clock mapping
+    u = np.array([m.utime for m in imu])
+    dt = np.diff(u)
+    k = np.rint(dt / 5000)
+    off = np.nonzero((k < 1) | (np.abs(dt - 5000 * k) >= 1000))[0]
+    assert not len(off), f"{len(off)} of {len(dt)} intervals off: " + ", ".join(
+        f"seq {seq[i]}->{seq[i + 1]}: {dt[i]} us" for i in off[:8])
+    missing = int(np.sum(k - 1))
+    if missing:
+        assert bus.wait_for(lambda: bus.status().get("rx_lost", 0) >= missing, 5), (missing, bus.status())

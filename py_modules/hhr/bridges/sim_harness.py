@@ -12,6 +12,7 @@ from pathlib import Path
 import lcm
 
 from hhr import msgs
+from hhr.bus import SUBSCRIPTION_QUEUE
 
 
 class SimDevice:
@@ -70,7 +71,10 @@ class BusProbe:
         self.lc = lcm.LCM(url)
         self.got: dict[str, list] = {k: [] for k in self.TYPES}
         for ch, cls in self.TYPES.items():
-            self.lc.subscribe(ch, lambda c, d, cls=cls: self.got[c].append(cls.decode(d)))
+            sub = self.lc.subscribe(ch, lambda c, d, cls=cls: self.got[c].append(cls.decode(d)))
+            # liblcm keeps 30 messages per subscription by default and drops the rest: 150 ms of 200 Hz
+            # IMU, less than a loaded machine deschedules a test for (as hhr.bus.Bus does)
+            sub.set_queue_capacity(SUBSCRIPTION_QUEUE)
 
     def spin(self, seconds: float, every=None, period_s: float = 0.1):
         """Handle messages for ``seconds``; call ``every()`` each ``period_s`` (a 10 Hz planner)."""
