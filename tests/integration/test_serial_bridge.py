@@ -104,14 +104,29 @@ def test_watchdog_shuts_the_valve_when_the_planner_stops(rig):
     ready(bus)
     t = now_us()
     on, off = [t + 100_000], [t + 5_000_000]
-    bus.spin(0.5, every=lambda: valve(bus, on, off))
-    last_cmd = now_us()
-    # when the planner stops (the bridge stops its keepalives 0.25 s later), the firmware's watchdog shuts the valve
-    assert bus.wait_for(lambda: len(dev.events("valve")) >= 3, 3), dev.events("valve")
+    sent = []  # when each command went out
+
+    def plan():
+        valve(bus, on, off)
+        sent.append(now_us())
+
+    bus.spin(0.5, every=plan)
+    last_cmd = sent[-1]  # the device got it after this, and is fed for 200 ms from then at least
+    # when the planner stops (the bridge stops its keepalives 0.25 s later), the firmware's watchdog shuts
+    # the valve. On a loaded host the watchdog may also have shut it mid-way (a bridge descheduled for
+    # over 200 ms: the safe state) and the next command reopened it, so wait for the final close: every
+    # command through the bridge, the valve shut since the last was sent
+    def shut_for_good():
+        ev = dev.events("valve")
+        return (bus.status().get("valve_schedule_in") == len(sent) and ev and ev[-1]["open"] == 0
+                and ev[-1]["dev_us"] > dev.true_dev_us(last_cmd))
+    assert bus.wait_for(shut_for_good, 20), (len(sent), bus.status().get("valve_schedule_in"), dev.events("valve"))
     closed = dev.events("valve")[-1]
-    assert closed["open"] == 0
     assert closed["dev_us"] < dev.true_dev_us(off[0]) - 1_000_000, "closed by the schedule, not the watchdog"
     assert closed["dev_us"] > dev.true_dev_us(last_cmd) + 200_000, "closed before the watchdog period"
+    # the firmware says it acted on no schedule (sched_us 0: the watchdog)
+    acted = [e for e in dev.events("actuation") if e["dev_us"] == closed["dev_us"] and e["open"] == 0]
+    assert acted and acted[-1]["sched_us"] == 0, acted
     assert bus.wait_for(lambda: bus.status().get("dev_watchdog_trips", 0) >= 1, 3)
 
 
