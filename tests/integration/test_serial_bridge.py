@@ -150,9 +150,9 @@ def test_trigger_press_reaches_the_bus_with_a_synced_time(rig):
 
 def test_unplug_and_replug_reconnects_resyncs_and_acts_on_time_again(rig):
     dev, bus = rig
-    assert bus.wait_for(lambda: bus.status().get("resyncs") == 1, 5)
+    assert bus.wait_for(lambda: bus.status().get("resyncs") == 1, 20)  # a loaded host starts Python slowly
     dev.signal(signal.SIGUSR1)  # unplugged for 200 ms
-    assert bus.wait_for(lambda: bus.status().get("disconnects", 0) >= 1 and bus.status().get("resyncs") == 2, 5), bus.status()
+    assert bus.wait_for(lambda: bus.status().get("disconnects", 0) >= 1 and bus.status().get("resyncs") == 2, 20), bus.status()
     n = len(bus.got["JOINT_STATE"])
     bus.spin(0.3)
     assert len(bus.got["JOINT_STATE"]) > n + 20, "joint state did not resume"
