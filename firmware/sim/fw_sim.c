@@ -273,11 +273,13 @@ int main(int argc, char **argv) {
       replug_at_ns = -1;
       if (plug()) return 1;
     }
+    /* catch up to now before applying a press: a sim descheduled for a while replays the ticks it
+       missed, and a press seen now must not reach back into them (it would be stamped before it happened) */
+    fw_simhw_advance(&SIM.hw, dev_us(mono_ns()));
     if (trigger_flag) {
       trigger_flag = 0;
       SIM.hw.trigger_raw = !SIM.hw.trigger_raw;
     }
-    fw_simhw_advance(&SIM.hw, dev_us(mono_ns()));
     /* sleep until the next timer event (or bytes arrive) */
     int64_t next_dev = SIM.hw.next_tick_us < SIM.hw.next_step_us ? SIM.hw.next_tick_us : SIM.hw.next_step_us;
     int64_t wait_ns = mono_of_dev(next_dev) - mono_ns();
