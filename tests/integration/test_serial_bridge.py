@@ -36,14 +36,16 @@ def rig(request, tmp_path, lcm_url):
 
 
 def ready(bus):
-    """The bridge has synced the device's clock well: 5 exchanges, the best within a 2 ms round trip.
+    """The bridge has synced the device's clock well: 5 exchanges, the best within a 2 ms round trip,
+    and the published mapping has slewed in all but 0.5 ms of the fit's last correction.
 
     (On a loaded machine the first exchanges can take several ms each way; the timing checks
     below are about the firmware and the mapping, so they start once the mapping is good.)
     """
     def good():
         st = bus.status()
-        return st.get("clock_samples", 0) >= 5 and st.get("clock_rtt_us", 1 << 30) < 2000
+        return (st.get("clock_samples", 0) >= 5 and st.get("clock_rtt_us", 1 << 30) < 2000
+                and abs(st.get("clock_slew_us", 1 << 30)) < 500)
     assert bus.wait_for(good, 15), f"the bridge never synced well: {bus.status()}"
     assert bus.wait_for(lambda: len(bus.got["JOINT_STATE"]) > 5, 5)
 
@@ -102,14 +104,29 @@ def test_watchdog_shuts_the_valve_when_the_planner_stops(rig):
     ready(bus)
     t = now_us()
     on, off = [t + 100_000], [t + 5_000_000]
-    bus.spin(0.5, every=lambda: valve(bus, on, off))
-    last_cmd = now_us()
-    # when the planner stops (the bridge stops its keepalives 0.25 s later), the firmware's watchdog shuts the valve
-    assert bus.wait_for(lambda: len(dev.events("valve")) >= 3, 3), dev.events("valve")
+    sent = []  # when each command went out
+
+    def plan():
+        valve(bus, on, off)
+        sent.append(now_us())
+
+    bus.spin(0.5, every=plan)
+    last_cmd = sent[-1]  # the device got it after this, and is fed for 200 ms from then at least
+    # when the planner stops (the bridge stops its keepalives 0.25 s later), the firmware's watchdog shuts
+    # the valve. On a loaded host the watchdog may also have shut it mid-way (a bridge descheduled for
+    # over 200 ms: the safe state) and the next command reopened it, so wait for the final close: every
+    # command through the bridge, the valve shut since the last was sent
+    def shut_for_good():
+        ev = dev.events("valve")
+        return (bus.status().get("valve_schedule_in") == len(sent) and ev and ev[-1]["open"] == 0
+                and ev[-1]["dev_us"] > dev.true_dev_us(last_cmd))
+    assert bus.wait_for(shut_for_good, 20), (len(sent), bus.status().get("valve_schedule_in"), dev.events("valve"))
     closed = dev.events("valve")[-1]
-    assert closed["open"] == 0
     assert closed["dev_us"] < dev.true_dev_us(off[0]) - 1_000_000, "closed by the schedule, not the watchdog"
     assert closed["dev_us"] > dev.true_dev_us(last_cmd) + 200_000, "closed before the watchdog period"
+    # the firmware says it acted on no schedule (sched_us 0: the watchdog)
+    acted = [e for e in dev.events("actuation") if e["dev_us"] == closed["dev_us"] and e["open"] == 0]
+    assert acted and acted[-1]["sched_us"] == 0, acted
     assert bus.wait_for(lambda: bus.status().get("dev_watchdog_trips", 0) >= 1, 3)
 
 
@@ -133,9 +150,9 @@ def test_trigger_press_reaches_the_bus_with_a_synced_time(rig):
 
 def test_unplug_and_replug_reconnects_resyncs_and_acts_on_time_again(rig):
     dev, bus = rig
-    assert bus.wait_for(lambda: bus.status().get("resyncs") == 1, 5)
+    assert bus.wait_for(lambda: bus.status().get("resyncs") == 1, 20)  # a loaded host starts Python slowly
     dev.signal(signal.SIGUSR1)  # unplugged for 200 ms
-    assert bus.wait_for(lambda: bus.status().get("disconnects", 0) >= 1 and bus.status().get("resyncs") == 2, 5), bus.status()
+    assert bus.wait_for(lambda: bus.status().get("disconnects", 0) >= 1 and bus.status().get("resyncs") == 2, 20), bus.status()
     n = len(bus.got["JOINT_STATE"])
     bus.spin(0.3)
     assert len(bus.got["JOINT_STATE"]) > n + 20, "joint state did not resume"
@@ -260,5 +277,17 @@ def test_robot_imu_samples_reach_the_bus_with_synced_times(rig):
     assert bus.wait_for(lambda: len([m for m in bus.got["IMU"] if m.utime > t]) >= 40, 5), len(bus.got["IMU"])
     imu = [m for m in bus.got["IMU"] if m.utime > t]
     assert all(abs(m.accel[2] - 9.81) < 1e-4 and list(m.gyro) == [0.0, 0.0, 0.0] for m in imu)
-    dt = np.diff([m.utime for m in imu])
-    assert np.all(np.abs(dt - 5000) < 1000), dt  # 200 Hz of device time, mapped onto bus time
+    # every sample the bridge published arrived, once and in order
+    seq = np.array([m.seq for m in imu])
+    assert np.all(np.diff(seq) == 1), f"bridge seq jumps at {[(a, b) for a, b in zip(seq, seq[1:]) if b != a + 1][:5]}"
+    # 200 Hz of device time, mapped onto bus time: a whole number of 5 ms periods apart (more than one only
+    # where frames were lost on the link, which the bridge counts), never a step in the clock mapping
+    u = np.array([m.utime for m in imu])
+    dt = np.diff(u)
+    k = np.rint(dt / 5000)
+    off = np.nonzero((k < 1) | (np.abs(dt - 5000 * k) >= 1000))[0]
+    assert not len(off), f"{len(off)} of {len(dt)} intervals off: " + ", ".join(
+        f"seq {seq[i]}->{seq[i + 1]}: {dt[i]} us" for i in off[:8])
+    missing = int(np.sum(k - 1))
+    if missing:
+        assert bus.wait_for(lambda: bus.status().get("rx_lost", 0) >= missing, 5), (missing, bus.status())
