@@ -66,6 +66,10 @@ def run_once(browser, url, lc, mesh_id, nf, seconds, warmup_s, query, viewport, 
     th = threading.Thread(target=publisher, args=(lc, mesh_id, nf, seconds, stop), daemon=True)
     th.start()
     time.sleep(warmup_s)
+    # the machine's own stalls over the measurement (bench-serial's probe): a latency sample that
+    # one overlaps waited for the host, not for hhr; latency_p99_unstalled_ms leaves those out
+    from hhr.bridges.bench_serial import StallProbe
+    probe = StallProbe(Path(tempfile.mkdtemp(prefix="hhr-bench-viewer-stalls-")))
     k0 = page.evaluate("hhrViewerState.appliedCount")
     proc = psutil.Process(viewer_pid) if viewer_pid else None
     if proc:
@@ -105,6 +109,10 @@ def run_once(browser, url, lc, mesh_id, nf, seconds, warmup_s, query, viewport, 
         browser.stop_tracing()
     cpu = proc.cpu_percent() if proc else None
     applied = page.evaluate(f"hhrViewerState.appliedSince({k0})")
+    mono_to_wall_ns = time.time_ns() - time.monotonic_ns()
+    stalls, _ = probe.stop()
+    stalls = [(a + mono_to_wall_ns, b + mono_to_wall_ns) for a, b in stalls]
+    stall_fig = probe.summary()
     errors = page.evaluate("hhrViewerState.errors")
     aa = page.evaluate("hhrViewerState.antialias")
     print("viewer bench: page main-thread ms:", json.dumps(page.evaluate("hhrViewerState.timing")), file=sys.stderr)
@@ -116,7 +124,10 @@ def run_once(browser, url, lc, mesh_id, nf, seconds, warmup_s, query, viewport, 
     # drawn: the first frame rendered after that
     lat = {ch: [a["recv"] - a["u"] / 1000 for a in applied if a["ch"] == ch] for ch in chans}
     drawn = {ch: [a["frame"] - a["u"] / 1000 for a in applied if a["ch"] == ch] for ch in chans}
-    return lat, drawn, fps, errors, aa, cpu, raf, cpu_ms_per_frame
+    from hhr.bridges.bench_serial import unstalled
+    spans = [(int(a["u"] * 1000), int(a["recv"] * 1e6)) for a in applied if a["ch"] in chans]
+    stall_fig["unstalled"] = unstalled(spans, stalls)
+    return lat, drawn, fps, errors, aa, cpu, raf, cpu_ms_per_frame, stall_fig
 
 
 def server_only(viewer_url, lc, mesh_id, nf, seconds):
@@ -211,9 +222,10 @@ def main(argv=None) -> int:
     r = lambda xs: None if not xs or any(x is None for x in xs) else round(med(xs), 1)
 
     def summary(runs):
-        fig = {k: [] for k in ("p50", "p99", "paint_p50", "paint_p99", "drawn_p50", "drawn_p99", "fps", "raf_hz", "cpu_ms_per_frame")}
+        fig = {k: [] for k in ("p50", "p99", "paint_p50", "paint_p99", "drawn_p50", "drawn_p99", "fps", "raf_hz",
+                               "cpu_ms_per_frame", "p99_unstalled", "stall_ms_per_s", "stall_max_ms")}
         n = 0
-        for lat, drawn, f, errors, aa, cpu, raf, cpf in runs:
+        for lat, drawn, f, errors, aa, cpu, raf, cpf, stall in runs:
             if errors:
                 print(f"viewer bench: page errors: {errors[:3]}", file=sys.stderr)
             allv = sum(lat.values(), [])
@@ -225,6 +237,9 @@ def main(argv=None) -> int:
             fig["fps"].append(med(f))
             fig["raf_hz"].append(med(raf))
             fig["cpu_ms_per_frame"].append(cpf)
+            fig["p99_unstalled"].append(pct(stall["unstalled"], 99))
+            fig["stall_ms_per_s"].append(stall["stall_ms_per_s"])
+            fig["stall_max_ms"].append(stall["stall_max_ms"])
         return {k: r(v) for k, v in fig.items()}, n
     main_fig, n = summary(setups[0]["runs"])
     base_fig, _ = summary(setups[1]["runs"])
@@ -234,6 +249,8 @@ def main(argv=None) -> int:
     except OSError:
         load1 = None
     print(json.dumps({"bench": "viewer", "latency_p50_ms": main_fig["p50"], "latency_p99_ms": main_fig["p99"],
+                      "latency_p99_unstalled_ms": main_fig["p99_unstalled"],
+                      "stall_ms_per_s": main_fig["stall_ms_per_s"], "stall_max_ms": main_fig["stall_max_ms"],
                       "fps": main_fig["fps"], "raf_hz": main_fig["raf_hz"],
                       "browser_cpu_ms_per_frame": main_fig["cpu_ms_per_frame"], "paint_latency_p50_ms": main_fig["paint_p50"],
                       "paint_latency_p99_ms": main_fig["paint_p99"], "drawn_latency_p50_ms": main_fig["drawn_p50"],
@@ -246,7 +263,9 @@ def main(argv=None) -> int:
                       "server_cpu_pct": r([run[5] for run in setups[0]["runs"]]),
                       "server_latency_p50_ms": round(pct(srv, 50), 1) if srv else None,
                       "server_latency_p99_ms": round(pct(srv, 99), 1) if srv else None,
+                      "baseline_latency_p99_unstalled_ms": base_fig["p99_unstalled"],
                       **({"compare": [{"query": c, "latency_p50_ms": f["p50"], "latency_p99_ms": f["p99"],
+                                       "latency_p99_unstalled_ms": f["p99_unstalled"],
                                        "fps": f["fps"], "browser_cpu_ms_per_frame": f["cpu_ms_per_frame"]}
                                       for c, f in zip(a.compare, cmp_figs)]} if a.compare else {}),
                       "repeats": a.repeats, "viewport": f"{a.width}x{a.height}",
