@@ -47,6 +47,27 @@ def config_and_target(args, prog: str):
         return None
 
 
+def open_process(args, prog: str):
+    """(config, target, bus, status reporter) for a spray process, or None after saying on
+    stderr what is wrong with the config or target."""
+    loaded = config_and_target(args, prog)
+    if loaded is None:
+        return None
+    from hhr.bus import Bus, StatusReporter
+    cfg, target = loaded
+    bus = Bus(args.lcm_url, name=prog)
+    return cfg, target, bus, StatusReporter(bus, prog, channel=cfg.channels.status)
+
+
+def rejected(status, counter: str, channel: str, why: str | None) -> bool:
+    """Count and report a message check_state/check_joint found wrong; True if it was."""
+    if not why:
+        return False
+    status.count(counter)
+    status.message = f"{channel}: {why}"
+    return True
+
+
 def load_config(args) -> C.SprayConfig:
     """The config file plus --set overrides. $HHR_SPRAY_PATTERN (set by a study's
     task) picks the target, after the overrides: the rig's default target (the
@@ -187,4 +208,4 @@ class Timeline:
         return self.v[i - 1] + a * (self.v[i] - self.v[i - 1])
 
 
-__all__ = ["run_until_stopped", "parser", "load_config", "world_target", "check_state", "check_joint", "Timeline", "ConfigError"]
+__all__ = ["run_until_stopped", "parser", "open_process", "rejected", "load_config", "world_target", "check_state", "check_joint", "Timeline", "ConfigError"]

@@ -15,7 +15,6 @@ import sys
 
 import numpy as np
 
-from hhr.bus import Bus, StatusReporter
 
 from . import common
 from .config import quat_to_R
@@ -91,23 +90,18 @@ def main(argv=None) -> int:
     ap.add_argument("--image", default=None, help="write a PNG of the final paint (ch. 7.2.1 colours) at exit")
     ap.add_argument("--summary", action="store_true", help="print the final metrics as one JSON line at exit")
     args = ap.parse_args(argv)
-    loaded = common.config_and_target(args, "hhr-paint")
-    if loaded is None:
+    opened = common.open_process(args, "hhr-paint")
+    if opened is None:
         return 2
-    cfg, target = loaded
+    cfg, target, bus, status = opened
     from hhr.msgs import joint_state_t, state_t, valve_schedule_t
     from hhr.valve_state_t import valve_state_t
     ch = cfg.channels
-    bus = Bus(args.lcm_url, name="hhr-paint")
-    status = StatusReporter(bus, "hhr-paint", channel=ch.status)
     model = PaintModel(cfg, target)
     next_pub = [None]
 
     def on_pose(msg):
-        why = common.check_state(msg)
-        if why:
-            status.count("bad_pose")
-            status.message = f"{ch.truth_pose}: {why}"
+        if common.rejected(status, "bad_pose", ch.truth_pose, common.check_state(msg)):
             return
         status.count("poses")
         status.count("paint_steps", model.on_pose(msg.utime, msg.pos, msg.quat))
@@ -119,10 +113,7 @@ def main(argv=None) -> int:
         status.maybe_publish(msg.utime)
 
     def on_joint(msg):
-        why = common.check_joint(msg, cfg.robot.joint_index)
-        if why:
-            status.count("bad_joint")
-            status.message = f"{ch.joint_state}: {why}"
+        if common.rejected(status, "bad_joint", ch.joint_state, common.check_joint(msg, cfg.robot.joint_index)):
             return
         model.carriage.add(msg.utime, msg.angle[cfg.robot.joint_index])
 

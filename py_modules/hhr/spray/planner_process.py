@@ -17,7 +17,6 @@ import sys
 
 import numpy as np
 
-from hhr.bus import Bus, StatusReporter
 
 from . import common
 from .planner import Snapshot, decide
@@ -126,14 +125,12 @@ def main(argv=None) -> int:
         args.mode = env_mode
     if args.mode:
         args.overrides.append(f"process.mode={args.mode}")
-    loaded = common.config_and_target(args, "hhr-spray-planner")
-    if loaded is None:
+    opened = common.open_process(args, "hhr-spray-planner")
+    if opened is None:
         return 2
-    cfg, target = loaded
+    cfg, target, bus, status = opened
     from hhr.msgs import gantry_cmd_t, joint_state_t, paint_state_t, state_t, trigger_t, valve_schedule_t
     ch = cfg.channels
-    bus = Bus(args.lcm_url, name="hhr-spray-planner")
-    status = StatusReporter(bus, "hhr-spray-planner", channel=ch.status)
     core = PlannerCore(cfg, target)
     last_now = [0]
 
@@ -152,10 +149,7 @@ def main(argv=None) -> int:
     pending = [None]
 
     def on_pose(msg):
-        why = common.check_state(msg)
-        if why:
-            status.count("bad_pose")
-            status.message = f"{ch.pose}: {why}"
+        if common.rejected(status, "bad_pose", ch.pose, common.check_state(msg)):
             return
         if pending[0] is not None:
             status.count("poses_superseded")     # a newer pose came before it was acted on
@@ -180,10 +174,7 @@ def main(argv=None) -> int:
         status.maybe_publish(msg.utime)
 
     def on_joint(msg):
-        why = common.check_joint(msg, cfg.robot.joint_index)
-        if why:
-            status.count("bad_joint")
-            status.message = f"{ch.joint_state}: {why}"
+        if common.rejected(status, "bad_joint", ch.joint_state, common.check_joint(msg, cfg.robot.joint_index)):
             return
         core.on_joint(msg.utime, msg.angle[cfg.robot.joint_index], msg.vel[cfg.robot.joint_index])
 
