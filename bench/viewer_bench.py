@@ -170,6 +170,9 @@ def main(argv=None) -> int:
     p.add_argument("--compare", metavar="QUERY", action="append", default=[],
                    help="also run the main load with these page options (e.g. loop=raf: draw in the animation "
                    "frame, the old way), interleaved; its figures are compare_*")
+    p.add_argument("--compare-web", metavar="DIR", action="append", default=[],
+                   help="also run the main load against another build of the page (a build/viewer/web/dist "
+                   "of another revision), interleaved; its figures are compare_* with query web:DIR")
     p.add_argument("--trace", metavar="DIR", help="after the measured runs, one more run per setup with a "
                    "Chromium trace into DIR, summarised on stderr (bench/viewer_trace.py); tracing slows the page")
     a = p.parse_args(argv)
@@ -184,13 +187,19 @@ def main(argv=None) -> int:
     setups = []
     aa_q = {"auto": "", "on": "aa=1", "off": "aa=0"}[a.aa]
     variants = [(a.faces, aa_q), (a.baseline_faces, aa_q)]
+    variants = [v + (None,) for v in variants]
     for c in a.compare:     # the main load again with other page options (e.g. loop=raf), same run
-        variants.append((a.faces, "&".join(x for x in (aa_q, c) if x)))
-    for i, (faces, query) in enumerate(variants):
+        variants.append((a.faces, "&".join(x for x in (aa_q, c) if x), None))
+    for d in a.compare_web:  # ... or with another revision's page
+        if not (Path(d) / "index.html").is_file():
+            p.error(f"--compare-web {d}: no index.html there (a build/viewer/web/dist)")
+        variants.append((a.faces, aa_q, str(Path(d).resolve())))
+    for i, (faces, query, web) in enumerate(variants):
         url = f"udpm://239.255.76.67:{port + i}?ttl=0&recv_buf_size=4194304"
         sc = example_scene(n_faces=faces)
         (tmp / str(i)).mkdir()
-        setups.append({"url": url, "scene": sc, "viewer": Viewer(url, sc, tmp / str(i)), "lc": lcm.LCM(url),
+        extra = ("--web-dir", web) if web else ()
+        setups.append({"url": url, "scene": sc, "viewer": Viewer(url, sc, tmp / str(i), *extra), "lc": lcm.LCM(url),
                        "runs": [], "query": query})
     rcs = []
     try:
@@ -266,8 +275,10 @@ def main(argv=None) -> int:
                       "baseline_latency_p99_unstalled_ms": base_fig["p99_unstalled"],
                       **({"compare": [{"query": c, "latency_p50_ms": f["p50"], "latency_p99_ms": f["p99"],
                                        "latency_p99_unstalled_ms": f["p99_unstalled"],
+                                       "drawn_latency_p50_ms": f["drawn_p50"], "drawn_latency_p99_ms": f["drawn_p99"],
                                        "fps": f["fps"], "browser_cpu_ms_per_frame": f["cpu_ms_per_frame"]}
-                                      for c, f in zip(a.compare, cmp_figs)]} if a.compare else {}),
+                                      for c, f in zip(a.compare + [f"web:{d}" for d in a.compare_web], cmp_figs)]}
+                         if a.compare or a.compare_web else {}),
                       "repeats": a.repeats, "viewport": f"{a.width}x{a.height}",
                       "antialias": setups[0]["runs"][-1][4],
                       "renderer": "swiftshader (headless, --disable-gpu)", "loadavg_1min": load1}))

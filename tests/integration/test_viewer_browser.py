@@ -45,6 +45,7 @@ class Session:
         self.page.goto(url + (("&" if control else "?") + query if query else ""))
         self.page.wait_for_function("window.hhrViewerState && hhrViewerState.connected && hhrViewerState.sceneLoaded",
                                     timeout=15000)
+        self.settle()   # the scene's first frame is on screen
 
     def state(self, expr: str):
         return self.page.evaluate(f"hhrViewerState.{expr}")
@@ -390,13 +391,15 @@ def test_layered_drawing_shows_what_a_full_redraw_shows(session, lcm_url):
     draws, and frames with only poses new must not draw the mesh again."""
     sc = example_scene(n_faces=2000)
     full = session(sc, query="aa=0&layers=0")
-    lay = session(sc, query="aa=0&layers=1")
+    lay = session(sc, query="aa=0&layers=1")                     # shown through readbacks into a 2D canvas
+    direct = session(sc, query="aa=0&layers=1&present=canvas")   # layered on the WebGL canvas itself
     assert lay.state("layered") and not full.state("layered")
+    assert lay.state("readback") and not direct.state("readback") and direct.state("layered")
     nf = len(sc["meshes"][0]["faces"])
     req = (np.arange(nf) % 5 < 3).astype(np.float32)
     lc = lcm.LCM(lcm_url)
     lc.publish("PAINT_STATE", feed.paint(5_000_000, "target", np.linspace(0, 2, nf, dtype=np.float32), req).encode())
-    for s in (full, lay):
+    for s in (full, lay, direct):
         s.wait("hhrViewerState.paint[0] !== null")
     d0 = lay.state("staticDraws")
     r0 = lay.state("renders")
@@ -406,7 +409,7 @@ def test_layered_drawing_shows_what_a_full_redraw_shows(session, lcm_url):
         lc.publish("STATE_ROBOT", feed.state(5_100_000 + 10_000 * k, p).encode())
         lc.publish("TRUTH_TIP", feed.rigid_body(5_100_000 + 10_000 * k, p + [0.15, 0, 0]).encode())
         time.sleep(0.01)
-    for s in (full, lay):
+    for s in (full, lay, direct):
         s.wait("hhrViewerState.lastId.STATE_ROBOT > 0 && hhrViewerState.secondary.centre !== undefined")
         s.wait(f"hhrViewerState.secondary.centre[1] < {float(np.array(wp['origin'])[1] - 0.1 - 0.004 * 39) + 1e-6}")
         s.settle()
@@ -414,5 +417,7 @@ def test_layered_drawing_shows_what_a_full_redraw_shows(session, lcm_url):
                                                                              lay.state("staticDraws"), d0)
     w = 960 - 320   # the canvas, left of the panel
     a, b = full.shot("layers-off")[:, :w], lay.shot("layers-on")[:, :w]
-    diff = np.abs(a - b).sum(axis=2)
-    assert (diff > 30).mean() < 0.002, (diff > 30).mean()
+    c = direct.shot("layers-on-canvas")[:, :w]
+    for other in (b, c):
+        diff = np.abs(a - other).sum(axis=2)
+        assert (diff > 30).mean() < 0.002, (diff > 30).mean()

@@ -31,21 +31,35 @@ const antialias = params.has('aa') ? params.get('aa') !== '0' : !software;
 // Layered drawing (drawLayered) on a software renderer; a GPU draws the whole scene in
 // well under a millisecond and needs none. ?layers=0|1 forces.
 const layered = params.has('layers') ? params.get('layers') !== '0' : software;
+// Presenting on a software renderer (?present=readback|canvas). Without GPU compositing
+// the browser reads a WebGL canvas back at every commit, on the page's main thread, which
+// waits there until the renderer has finished the frame (make bench-viewer --trace:
+// Commit -> GLES2::ReadPixels was two thirds of the main thread) and messages wait behind
+// it. So the frame is drawn into a render target instead, only the rectangle that changed
+// is read back asynchronously (a pixel buffer and a fence: renderer.readRenderTargetPixelsAsync)
+// and put into a plain 2D canvas, which is what the page shows. The main thread never waits
+// for the renderer. With a GPU (and in WebXR) the WebGL canvas is shown as usual.
+let readback = layered && params.get('present') !== 'canvas';   // false from presentOnCanvas() on
 // An opaque canvas (the scene has a background; WebXR gives its own layer with alpha for
 // passthrough), so the compositor need not blend it; one pixel per CSS pixel on a
 // software renderer, at most two on a GPU.
 const renderer = new THREE.WebGLRenderer({ antialias, alpha: params.get('alpha') === '1', powerPreference: 'high-performance',
-  preserveDrawingBuffer: layered });
+  preserveDrawingBuffer: layered });   // layered on the canvas: it keeps the last frame
 renderer.setPixelRatio(software ? 1 : Math.min(2, window.devicePixelRatio || 1));
-renderer.xr.enabled = true;
+renderer.xr.enabled = !readback;
 // The colour schemes are screen colours (ch. 7.2.1's blue/green/red): write them
 // unconverted, so a pixel shows exactly what colors.js says.
 renderer.outputColorSpace = THREE.LinearSRGBColorSpace;
-view.appendChild(renderer.domElement);
+// what the page shows: the WebGL canvas, or the 2D canvas the readbacks are put into. The
+// readback rows come bottom up, so that canvas is shown flipped (a CSS transform, free).
+let display = readback ? document.createElement('canvas') : renderer.domElement;
+let display2d = readback ? display.getContext('2d', { alpha: false }) : null;
+if (readback) display.style.transform = 'scaleY(-1)';
+view.appendChild(display);
 const scene3 = new THREE.Scene();
 scene3.background = new THREE.Color(0x202428);
 const camera = new THREE.PerspectiveCamera(50, 1, 0.01, 50);
-const controls = new OrbitControls(camera, renderer.domElement);
+const controls = new OrbitControls(camera, display);
 
 // Three.js is y up; mocap is z up. Without an alignment the mocap world is shown
 // rotated so z is up on screen; with one, root = T_headsetworld_mocap (the inverse of
@@ -67,13 +81,21 @@ for (const o of [robotAxes, truthAxes, eeMarker]) { o.visible = false; root.add(
 // Two layers: what moves with the 100 Hz poses (the robot's axes, the target dot, the
 // secondary view, a running trial view) is DYNAMIC; the rest (the spray target mesh,
 // the lines, the heatmap, the floor grid) changes only with its own messages or the
-// camera. The static layer is drawn into a render target when it changes, and each
-// frame copies it (colour and depth) to the canvas and draws the dynamic objects over
-// it. On a software renderer a 20k-face mesh costs ~13 ms a frame to rasterise
-// (profileDraw); poses arrive ten times as often as paint states, so most frames
-// need not draw it again. ?layers=0 draws everything every frame.
+// camera. On a software renderer a 20k-face mesh costs ~11 ms a frame to rasterise
+// (profileDraw) and poses arrive ten times as often as paint states, so the static
+// layer is drawn only when it changes (drawLayered) and most frames redraw only where
+// the dynamic objects are. ?layers=0 draws everything every frame.
 const STATIC = 0, DYNAMIC = 1;
-const dynamicLayer = (o) => { o.traverse((c) => c.layers.set(DYNAMIC)); return o; };
+// Drawn layered, dynamic objects test against the static layer's depth but never write
+// it, so the canvas's depth buffer always holds the static layer's and a frame need
+// only restore colour where they were.
+const dynamicLayer = (o) => {
+  o.traverse((c) => {
+    c.layers.set(DYNAMIC);
+    if (layered && c.material) for (const m of [c.material].flat()) m.depthWrite = false;
+  });
+  return o;
+};
 for (const o of [robotAxes, truthAxes, eeMarker]) dynamicLayer(o);
 let staticDirty = true;        // the static layer must be drawn again
 const markStatic = () => { staticDirty = true; return true; };
@@ -82,13 +104,14 @@ const markStatic = () => { staticDirty = true; return true; };
 const S = {
   connected: false, control: false, hello: null, sceneLoaded: false, sceneError: null,
   counts: {}, lastId: {}, errors: [], unknownLines: 0, frames: 0, renders: 0, fps: 0,
-  dataFrames: 0, acked: 0, staticDraws: 0, timing: { render: { n: 0, ms: 0 } },   // main-thread ms per kind
+  dataFrames: 0, acked: 0, staticDraws: 0, timing: {},   // ms per kind: main thread, but readback_wait
     // data frames applied / acknowledged to the server (its flow control)
   drawingView: params.get('view') === 'heatmap' ? 'heatmap' : 'lines',
   trial: null, trialView: null, alignment: null, rates: {}, status: new Map(),
   busU: null, busAtMs: null, joints: null,
   applied: [],            // ring of {ch, id, u, recv, frame} (ms epoch): what was drawn when
-  pendingApplied: [],
+  pendingApplied: [],     // applied, not drawn yet
+  inFlight: [],           // drawn, being read back to be shown (readback)
 };
 const APPLIED_MAX = 5000;
 let appliedTotal = 0;   // entries ever logged (S.applied keeps the newest APPLIED_MAX or so)
@@ -242,14 +265,17 @@ const handlers = {
   },
 };
 
+function time(kind, ms) {
+  const tm = S.timing[kind] || (S.timing[kind] = { n: 0, ms: 0 });
+  tm.n++; tm.ms += ms;
+}
+
 function onFrame(m) {
   const h = handlers[m.t];
   if (h) {
     const t0 = performance.now();
     const changed = h(m) !== false;   // handlers say false when nothing in the 3D scene changed
-    const t1 = performance.now();
-    const tm = S.timing[m.t] || (S.timing[m.t] = { n: 0, ms: 0 });
-    tm.n++; tm.ms += t1 - t0;
+    time(m.t, performance.now() - t0);
     S.counts[m.t] = (S.counts[m.t] || 0) + 1;
     S.lastId[m.ch] = m.id;
     // bus time: the newest utime; a trial event resets it (a replay or a restarted sim goes back in time)
@@ -325,8 +351,12 @@ function resize() {
   const w = view.clientWidth || 1, h = view.clientHeight || 1;
   lastRect = null;
   renderer.setSize(w, h, false);
-  renderer.domElement.style.width = `${w}px`;
-  renderer.domElement.style.height = `${h}px`;
+  if (readback) {
+    const b = renderer.getDrawingBufferSize(new THREE.Vector2());
+    display.width = b.x; display.height = b.y;
+  }
+  display.style.width = `${w}px`;
+  display.style.height = `${h}px`;
   camera.aspect = w / h;
   camera.updateProjectionMatrix();
   if (linesView) linesView.setResolution(w, h);
@@ -363,9 +393,10 @@ function requestDraw() {
   if (!rafPending) { rafPending = true; requestAnimationFrame(onAnimationFrame); }
 }
 
-let staticRT = null;
+let staticTex = null;   // the canvas's colour right after the static layer was drawn on it
 const staticView = { cam: new THREE.Matrix4(), proj: new THREE.Matrix4(), root: new THREE.Matrix4() };
 const drawSize = new THREE.Vector2();
+const opaqueCanvas = params.get('alpha') !== '1';
 
 function staticChanged() {   // the camera or the world's placement moved since the static layer was drawn
   camera.updateMatrixWorld();
@@ -374,15 +405,15 @@ function staticChanged() {   // the camera or the world's placement moved since 
     !staticView.root.equals(root.matrixWorld);
 }
 
-// the static layer onto the canvas: one full-screen quad writes its colour and depth
+// the kept static layer back onto the canvas (scissored to where the dynamic objects were)
 const compMat = new THREE.ShaderMaterial({
   glslVersion: THREE.GLSL3,
-  uniforms: { tColor: { value: null }, tDepth: { value: null } },
+  uniforms: { tColor: { value: null } },
   vertexShader: 'out vec2 vUv; void main() { vUv = uv; gl_Position = vec4(position.xy, 0.0, 1.0); }',
-  fragmentShader: 'precision highp float; uniform sampler2D tColor; uniform sampler2D tDepth; in vec2 vUv;\n' +
+  fragmentShader: 'precision highp float; uniform sampler2D tColor; in vec2 vUv;\n' +
     'out vec4 outColor;\n' +
-    'void main() { outColor = texture(tColor, vUv); gl_FragDepth = texture(tDepth, vUv).x; }',
-  depthTest: true, depthWrite: true, depthFunc: THREE.AlwaysDepth,
+    'void main() { outColor = texture(tColor, vUv); }',
+  depthTest: false, depthWrite: false,
 });
 const compQuad = new THREE.Mesh(new THREE.PlaneGeometry(2, 2), compMat);
 compQuad.frustumCulled = false;
@@ -420,82 +451,122 @@ function dynamicRect(w, h) {
 }
 let lastRect = null;        // where the dynamic objects were drawn last frame (null: the whole canvas)
 
+// A layered frame, drawn into frameRT (readback) or onto the canvas. When the static layer
+// changed (a paint state, line progress, the camera, the alignment) it is drawn whole
+// (colour and depth) and its colour copied into staticTex; otherwise the target still
+// holds the last frame and only the rectangle where the dynamic objects were or are now
+// is restored from staticTex. Then the dynamic objects are drawn over it. Returns the
+// rectangle that changed ([x0, y0, x1, y1] drawing-buffer pixels, y up).
+let frameRT = null;
 function drawLayered() {
   renderer.getDrawingBufferSize(drawSize);
   const w = drawSize.x, h = drawSize.y;
-  if (!staticRT) {
-    const depth = new THREE.DepthTexture(w, h);
-    depth.type = THREE.UnsignedIntType;
-    staticRT = new THREE.WebGLRenderTarget(w, h, { depthBuffer: true, depthTexture: depth,
-      minFilter: THREE.NearestFilter, magFilter: THREE.NearestFilter });
-    compMat.uniforms.tColor.value = staticRT.texture;
-    compMat.uniforms.tDepth.value = staticRT.depthTexture;
-    staticDirty = true;
-  } else if (staticRT.width !== w || staticRT.height !== h) {
-    staticRT.setSize(w, h);
+  if (!staticTex || staticTex.image.width !== w || staticTex.image.height !== h) {
+    if (staticTex) staticTex.dispose();
+    staticTex = new THREE.FramebufferTexture(w, h);
+    // copyTexSubImage2D needs the target's own format: RGB8 for the opaque canvas
+    const rgb = !readback && opaqueCanvas;
+    staticTex.format = rgb ? THREE.RGBFormat : THREE.RGBAFormat;
+    staticTex.internalFormat = rgb ? 'RGB8' : 'RGBA8';
+    compMat.uniforms.tColor.value = staticTex;
+    if (readback) {
+      if (frameRT) frameRT.dispose();
+      frameRT = new THREE.WebGLRenderTarget(w, h, { depthBuffer: true, minFilter: THREE.NearestFilter,
+        magFilter: THREE.NearestFilter });
+    }
     staticDirty = true;
   }
-  let full = lastRect === null;
-  if (staticDirty || staticChanged()) {
+  renderer.setRenderTarget(readback ? frameRT : null);
+  const redraw = staticDirty || staticChanged();
+  root.updateMatrixWorld();
+  const now = dynamicRect(w, h);
+  let r = [0, 0, w, h];
+  if (redraw) {
     camera.layers.set(STATIC);
-    renderer.setRenderTarget(staticRT);
     renderer.render(scene3, camera);
-    renderer.setRenderTarget(null);
+    renderer.copyFramebufferToTexture(staticTex);
     staticView.cam.copy(camera.matrixWorld); staticView.proj.copy(camera.projectionMatrix);
     staticView.root.copy(root.matrixWorld);
     staticDirty = false;
     S.staticDraws++;
-    full = true;
-  }
-  root.updateMatrixWorld();
-  const now = dynamicRect(w, h);
-  // The canvas keeps the last frame (preserveDrawingBuffer): only the rectangle where
-  // the dynamic objects were or are is restored from the static layer and drawn again.
-  let r = null;
-  if (!full && now) {
-    const empty = (q) => q[2] <= q[0] || q[3] <= q[1];
-    r = empty(now) ? lastRect : empty(lastRect) ? now
-      : [Math.min(now[0], lastRect[0]), Math.min(now[1], lastRect[1]), Math.max(now[2], lastRect[2]),
-         Math.max(now[3], lastRect[3])];
-  }
-  lastRect = now;
-  const pr = renderer.getPixelRatio();
-  if (r) {
-    if (r[2] <= r[0] || r[3] <= r[1]) { S.rectPx = 0; return true; }   // nothing moved anywhere visible
+  } else {
+    if (lastRect && now) {   // else the whole target
+      const empty = (q) => q[2] <= q[0] || q[3] <= q[1];
+      r = empty(now) ? lastRect : empty(lastRect) ? now
+        : [Math.min(now[0], lastRect[0]), Math.min(now[1], lastRect[1]), Math.max(now[2], lastRect[2]),
+           Math.max(now[3], lastRect[3])];
+      if (empty(r)) { lastRect = now; S.rectPx = 0; renderer.setRenderTarget(null); return r; }   // nothing visible moved
+    }
+    const pr = renderer.getPixelRatio();
     renderer.setScissor(r[0] / pr, r[1] / pr, (r[2] - r[0]) / pr, (r[3] - r[1]) / pr);
     renderer.setScissorTest(true);
+    renderer.autoClear = false;
+    renderer.render(compScene, compCam);
+    renderer.autoClear = true;
   }
-  S.rectPx = r ? (r[2] - r[0]) * (r[3] - r[1]) : w * h;
-  renderer.autoClear = false;
-  renderer.render(compScene, compCam);
+  S.rectPx = (r[2] - r[0]) * (r[3] - r[1]);
+  lastRect = now;
   camera.layers.set(DYNAMIC);
   const bg = scene3.background;
   scene3.background = null;
+  renderer.autoClear = false;
   renderer.render(scene3, camera);
   renderer.autoClear = true;
   scene3.background = bg;
   camera.layers.enableAll();
   renderer.setScissorTest(false);
-  return true;
+  renderer.setRenderTarget(null);
+  return r;
+}
+
+// The readback in flight (at most one; the next frame is drawn when it has been shown), with
+// the messages the frame shows.
+let presenting = null;
+async function present(r, shows) {
+  const w = r[2] - r[0], h = r[3] - r[1];
+  if (w > 0 && h > 0) {
+    const px = new Uint8ClampedArray(w * h * 4);
+    const t0 = performance.now();
+    await renderer.readRenderTargetPixelsAsync(frameRT, r[0], r[1], w, h, px);
+    const t1 = performance.now();
+    if (display2d) display2d.putImageData(new ImageData(px, w, h), r[0], r[1]);   // rows bottom up: the canvas is shown flipped
+    time('readback_wait', t1 - t0);   // drawn and read back: wall time, the renderer's (the main thread is free)
+    time('put', performance.now() - t1);
+  }
+  frameShown(shows);
+}
+
+function frameShown(shows) {
+  const now = nowMs();
+  for (const a of shows) { a.frame = now; logApplied(a); }
+  S.renders++;
+  fpsCount++;
+  if (ackOnFrame) sendAck();
 }
 
 function drawFrame() {
+  if (presenting) return;   // drawn when the frame being read back has been shown (dirty stays set)
   dirty = false;
   const t0 = performance.now();
-  if (!(layered && !renderer.xr.isPresenting && drawLayered())) {
+  if (secondary) secondary.fitWidths(renderer.xr.isPresenting ? null : camera, view.clientHeight);
+  let rect = null;
+  if (layered && !renderer.xr.isPresenting) {
+    rect = drawLayered();
+  } else {
     camera.layers.enableAll();
     renderer.render(scene3, camera);
   }
-  S.timing.render.n++; S.timing.render.ms += performance.now() - t0;
-  S.renders++;
-  fpsCount++;
+  time('render', performance.now() - t0);
   drawnThisFrame = true;
-  const now = nowMs();
-  if (S.pendingApplied.length) {
-    for (const a of S.pendingApplied) { a.frame = now; logApplied(a); }
-    S.pendingApplied.length = 0;
-  }
-  if (ackOnFrame) sendAck();
+  const shows = S.pendingApplied.splice(0);
+  if (!readback) { frameShown(shows); return; }
+  S.inFlight = shows;
+  presenting = present(rect, shows).catch((e) => { S.errors.push(`readback: ${e}`); })
+    .finally(() => {
+      presenting = null;
+      S.inFlight = [];
+      if (dirty) requestDraw();
+    });
 }
 
 function tickFps() {
@@ -530,10 +601,25 @@ renderer.xr.addEventListener('sessionstart', () => renderer.setAnimationLoop(() 
 }));
 renderer.xr.addEventListener('sessionend', () => { renderer.setAnimationLoop(null); requestDraw(); });
 
+// WebXR needs the WebGL canvas itself: a page presenting through readbacks switches to it
+function presentOnCanvas() {
+  if (!readback) return;
+  readback = false;
+  display.replaceWith(renderer.domElement);
+  display = renderer.domElement;
+  display2d = null;
+  controls.disconnect();
+  controls.connect(display);
+  renderer.xr.enabled = true;
+  if (staticTex) { staticTex.dispose(); staticTex = null; }   // made again in the canvas's format
+  resize();
+}
+
 // WebXR: the AR button only where the browser offers immersive-ar (Quest browser, HoloLens 2 Edge)
 if (navigator.xr && navigator.xr.isSessionSupported) {
   navigator.xr.isSessionSupported('immersive-ar').then((ok) => {
     if (!ok) return;
+    presentOnCanvas();
     document.body.appendChild(ARButton.createButton(renderer, {
       optionalFeatures: ['local-floor', 'dom-overlay'], domOverlay: { root: document.getElementById('panel') } }));
     renderer.xr.addEventListener('sessionstart', () => { scene3.background = null; grid.visible = false; });
@@ -557,8 +643,9 @@ window.hhrViewerState = Object.freeze({
   get staticDraws() { return S.staticDraws; }, // of them, frames that drew the static layer again
   get rectPx() { return S.rectPx; },           // pixels the last layered frame drew
   get layered() { return layered; },
-  get pending() { return S.pendingApplied.length; },
-  get drawPending() { return dirty; },        // something changed that is not drawn yet
+  get pending() { return S.pendingApplied.length + S.inFlight.length; },   // applied, not on screen yet
+  get drawPending() { return dirty || presenting !== null; },   // something changed that is not shown yet
+  get readback() { return readback; },         // shown through an asynchronous readback (software renderer)
   get fps() { return S.fps; },
   get antialias() { return antialias; },
   // mean main-thread ms per applied message kind and per render, since the page loaded
@@ -611,10 +698,26 @@ window.hhrViewerState = Object.freeze({
       out[`without ${o.name || o.type}`] = time();
       o.visible = true;
     }
-    const vis = root.children.map((o) => o.visible);
-    root.children.forEach((o) => { o.visible = false; });
+    // each view alone, and each part of a view made of parts alone: what it costs over nothing
+    const shown = [];
+    root.traverse((o) => { if (o !== root && o.visible) shown.push(o); });
+    const hideAll = () => shown.forEach((o) => { o.visible = false; });
+    hideAll();
     out.nothing = time();
-    root.children.forEach((o, i) => { o.visible = vis[i]; });
+    for (const o of root.children) {
+      if (!shown.includes(o)) continue;
+      const label = o.name || o.type;
+      const parts = o.children.filter((c) => shown.includes(c));
+      o.visible = true;
+      parts.forEach((c) => { c.visible = true; });
+      out[`only ${label}`] = time();
+      if (o.isGroup && parts.length > 1) {
+        parts.forEach((c) => { c.visible = false; });
+        parts.forEach((c, i) => { c.visible = true; out[`only ${label}/${c.name || c.type}#${i}`] = time(); c.visible = false; });
+      }
+      hideAll();
+    }
+    shown.forEach((o) => { o.visible = true; });
     {   // what the compositor does with every frame of a software-composited WebGL canvas: read it all back
       const w = renderer.domElement.width, h = renderer.domElement.height, buf = new Uint8Array(w * h * 4);
       out.full_readback = time(() => gl.readPixels(0, 0, w, h, gl.RGBA, gl.UNSIGNED_BYTE, buf));
@@ -634,7 +737,7 @@ window.hhrViewerState = Object.freeze({
   project(p) {
     root.updateMatrixWorld(true);
     const v = new THREE.Vector3(p[0], p[1], p[2]).applyMatrix4(root.matrixWorld).project(camera);
-    const r = renderer.domElement.getBoundingClientRect();
+    const r = display.getBoundingClientRect();
     return { x: r.left + (v.x + 1) / 2 * r.width, y: r.top + (1 - v.y) / 2 * r.height, visible: Math.abs(v.z) <= 1 };
   },
 });

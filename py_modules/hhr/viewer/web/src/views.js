@@ -6,6 +6,7 @@ import { LineMaterial } from 'three/examples/jsm/lines/LineMaterial.js';
 import { paintColor, heatColor, qualityColor, GREEN, RED } from './colors.js';
 
 const v3 = (a) => new THREE.Vector3(a[0], a[1], a[2]);
+const _w1 = new THREE.Vector3(), _w2 = new THREE.Vector3();
 
 // ---------------------------------------------------------------- spray (ch. 7.2.1)
 export class PaintView {
@@ -20,12 +21,15 @@ export class PaintView {
         pos.set(v, i * 9 + k * 3);
       }
     }
-    // 8-bit colours (normalised): a quarter of the upload of float ones at each update
-    this.colors = new Uint8Array(this.n * 9).fill(217);   // light grey: no paint state yet
+    // 8-bit colours (normalised): a quarter of the upload of float ones at each update. RGBA,
+    // alpha always 1: a 3-byte vertex format is not one Vulkan offers, so ANGLE (SwiftShader)
+    // converts the whole buffer after each upload (make bench-viewer: paint frames 72 -> 53 ms).
+    this.colors = new Uint8Array(this.n * 12).fill(217);   // light grey: no paint state yet
+    for (let k = 3; k < this.colors.length; k += 4) this.colors[k] = 255;
     this.faceRgb = new Float32Array(this.n * 3).fill(0.85);
     const g = new THREE.BufferGeometry();
     g.setAttribute('position', new THREE.BufferAttribute(pos, 3));
-    this.colorAttr = new THREE.BufferAttribute(this.colors, 3, true);
+    this.colorAttr = new THREE.BufferAttribute(this.colors, 4, true);
     this.colorAttr.setUsage(THREE.DynamicDrawUsage);
     g.setAttribute('color', this.colorAttr);
     g.computeBoundingBox();
@@ -44,17 +48,17 @@ export class PaintView {
     let lo = -1, hi = -1;
     for (let i = 0; i < this.n; i++) {
       paintColor(p[i], r[i], c, i * 3);
-      const o = i * 9, a = Math.round(c[i * 3] * 255), b = Math.round(c[i * 3 + 1] * 255), d = Math.round(c[i * 3 + 2] * 255);
+      const o = i * 12, a = Math.round(c[i * 3] * 255), b = Math.round(c[i * 3 + 1] * 255), d = Math.round(c[i * 3 + 2] * 255);
       if (col[o] === a && col[o + 1] === b && col[o + 2] === d) continue;
-      col[o] = col[o + 3] = col[o + 6] = a;
-      col[o + 1] = col[o + 4] = col[o + 7] = b;
-      col[o + 2] = col[o + 5] = col[o + 8] = d;
+      col[o] = col[o + 4] = col[o + 8] = a;
+      col[o + 1] = col[o + 5] = col[o + 9] = b;
+      col[o + 2] = col[o + 6] = col[o + 10] = d;
       if (lo < 0) lo = i;
       hi = i;
     }
     if (lo >= 0) {
       this.colorAttr.clearUpdateRanges();
-      this.colorAttr.addUpdateRange(lo * 9, (hi - lo + 1) * 9);
+      this.colorAttr.addUpdateRange(lo * 12, (hi - lo + 1) * 12);
       this.colorAttr.needsUpdate = true;
     }
     this.changed = lo < 0 ? 0 : hi - lo + 1;   // faces in the uploaded range
@@ -216,13 +220,43 @@ export class HeatmapView {
 }
 
 // ---------------------------------------------------------------- secondary view (ch. 8.3.3)
-function circlePoints(n = 96) {
-  const pts = [];
-  for (let i = 0; i < n; i++) {
-    const a = (i / n) * Math.PI * 2;
-    pts.push(Math.cos(a), Math.sin(a), 0);
+// A circle in its own xy plane drawn as a flat band of triangles, width w about radius r
+// (both m). Not fat lines (LineSegments2): a software renderer (SwiftShader) draws each of
+// their instanced segments as a draw of its own, ~2.4 ms for a 96-segment ring a frame
+// (hhrViewerState.profileDraw), while this band of 192 triangles costs ~0.1 ms.
+class RingBand {
+  constructor(color, n = 96) {
+    this.n = n;
+    this.pos = new Float32Array(n * 6);
+    const g = new THREE.BufferGeometry();
+    g.setAttribute('position', new THREE.BufferAttribute(this.pos, 3).setUsage(THREE.DynamicDrawUsage));
+    const idx = [];
+    for (let i = 0; i < n; i++) {
+      const j = (i + 1) % n;
+      idx.push(2 * i, 2 * i + 1, 2 * j, 2 * j, 2 * i + 1, 2 * j + 1);
+    }
+    g.setIndex(idx);
+    // drawn on the work plane, where the task's lines and mesh also lie: pulled towards the
+    // camera in depth so it wins over them there, still hidden by what is really in front
+    this.mesh = new THREE.Mesh(g, new THREE.MeshBasicMaterial({ color, side: THREE.DoubleSide, polygonOffset: true,
+      polygonOffsetFactor: -2, polygonOffsetUnits: -8 }));
+    this.r = null; this.w = null;
+    this.set(1, 0.01);
   }
-  return new Float32Array(pts);
+
+  set(r, w) {   // rebuilt only when the radius or the width changes by more than a hair
+    if (this.r !== null && Math.abs(r - this.r) <= 1e-6 && Math.abs(w - this.w) <= 0.02 * this.w) return;
+    this.r = r; this.w = w;
+    const a = Math.max(0, r - w / 2), b = r + w / 2;
+    for (let i = 0; i < this.n; i++) {
+      const t = (i / this.n) * Math.PI * 2, c = Math.cos(t), s = Math.sin(t);
+      this.pos.set([a * c, a * s, 0, b * c, b * s, 0], i * 6);
+    }
+    const g = this.mesh.geometry;
+    g.attributes.position.needsUpdate = true;
+    g.computeBoundingBox();
+    g.computeBoundingSphere();
+  }
 }
 
 export class SecondaryView {
@@ -248,13 +282,14 @@ export class SecondaryView {
       return new LineSegments2(g, m);
     };
     this.materials = [];
-    const ring = circlePoints(), segs = [];
-    for (let i = 0, n = ring.length / 3; i < n; i++) {
-      const j = (i + 1) % n;
-      segs.push(ring[i * 3], ring[i * 3 + 1], 0, ring[j * 3], ring[j * 3 + 1], 0);
-    }
-    this.maxCircle = fat(segs, 0x3070ff, 2);
-    this.interCircle = fat(segs, 0xff0000, 4);
+    // the largest possible intersection 2 px wide, the actual one 4 px (widths set per frame
+    // from the view: fitWidths)
+    this.maxRing = new RingBand(0x3070ff);
+    this.interRing = new RingBand(0xff0000);
+    this.maxCircle = this.maxRing.mesh;
+    this.interCircle = this.interRing.mesh;
+    this.rInt = 0;
+    this.mPerPx = 0.001;
     for (const c of [this.maxCircle, this.interCircle]) c.quaternion.copy(this.planeQ);
     const s = this.R * 0.25;   // end-effector cross: three orthogonal bars
     this.cross = fat([-s, 0, 0, s, 0, 0, 0, -s, 0, 0, s, 0, 0, 0, -s, 0, 0, s], 0xffff00, 3);
@@ -265,6 +300,19 @@ export class SecondaryView {
 
   setResolution(w, h) { for (const m of this.materials) m.resolution.set(w, h); }
 
+  // Ring widths in screen pixels for a camera (perspective, or null in a headset: 3 mm) and the
+  // view's height in CSS pixels, at the rings' distance from it.
+  fitWidths(camera, heightPx) {
+    if (camera && camera.isPerspectiveCamera && heightPx > 0) {
+      const d = camera.getWorldPosition(_w1).distanceTo(this.maxCircle.getWorldPosition(_w2));
+      this.mPerPx = (2 * d * Math.tan(THREE.MathUtils.degToRad(camera.fov) / 2)) / heightPx;
+    } else {
+      this.mPerPx = 0.0015;
+    }
+    this.maxRing.set(this.R, 2 * this.mPerPx);
+    this.interRing.set(Math.max(this.rInt, 1e-6), 4 * this.mPerPx);
+  }
+
   setPose(p, q) {   // robot body pose (state_t): p world, q w,x,y,z body -> world
     const quat = new THREE.Quaternion(q[1], q[2], q[3], q[0]);
     const c = this.centreBody.clone().applyQuaternion(quat).add(v3(p));
@@ -273,14 +321,15 @@ export class SecondaryView {
     const d = c.clone().sub(this.planeO).dot(this.planeN);           // signed distance to the plane
     const foot = c.clone().addScaledVector(this.planeN, -d);
     this.maxCircle.position.copy(foot);
-    this.maxCircle.scale.setScalar(this.R);
+    this.maxRing.set(this.R, 2 * this.mPerPx);
     this.maxCircle.visible = true;
     const rInt = Math.abs(d) < this.R ? Math.sqrt(this.R * this.R - d * d) : 0;
     // well placed: the intersection as large as the sphere allows, tool square to the plane
     let q01 = rInt / this.R;
     if (this.toolAxisBody) q01 *= Math.abs(this.toolAxisBody.clone().applyQuaternion(quat).dot(this.planeN));
     this.interCircle.position.copy(foot);
-    this.interCircle.scale.setScalar(Math.max(rInt, 1e-6));
+    this.rInt = rInt;
+    this.interRing.set(Math.max(rInt, 1e-6), 4 * this.mPerPx);
     this.interCircle.visible = rInt > 0;
     const col = qualityColor(q01);
     this.interCircle.material.color.setRGB(col[0], col[1], col[2]);
