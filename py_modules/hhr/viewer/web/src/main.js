@@ -97,8 +97,11 @@ const dynamicLayer = (o) => {
   return o;
 };
 for (const o of [robotAxes, truthAxes, eeMarker]) dynamicLayer(o);
-let staticDirty = true;        // the static layer must be drawn again
-const markStatic = () => { staticDirty = true; return true; };
+let staticDirty = true;        // the static layer must be drawn again: where staticDamage says,
+const staticDamage = new Set(); // the objects that changed (their screen rectangles), or all of it
+let staticAll = true;           // (the camera, the alignment, the view switched, the canvas resized)
+// a static object changed (e.g. a paint state): only where it is drawn; none given: everything
+const markStatic = (o) => { staticDirty = true; if (o) staticDamage.add(o); else staticAll = true; return true; };
 
 // ------------------------------------------------------------------ state
 const S = {
@@ -129,7 +132,7 @@ function setDrawingView(v) {
   if (linesView) linesView.object.visible = v === 'lines';
   if (heatmapView) heatmapView.object.visible = v === 'heatmap';
   panel.setDrawingView(v);
-  staticDirty = true;
+  markStatic();
   requestDraw();
 }
 
@@ -216,15 +219,15 @@ const handlers = {
   line(m) {
     if (!linesView || !linesView.apply(m)) { S.unknownLines++; return false; }
     panel.setLines(m.nd, m.n);
-    return markStatic();
+    return markStatic(linesView.object);
   },
-  heat(m) { if (!heatmapView) return false; heatmapView.apply(m); return heatmapView.object.visible && markStatic(); },
+  heat(m) { if (!heatmapView) return false; heatmapView.apply(m); return heatmapView.object.visible && markStatic(heatmapView.object); },
   form(m) { forms.apply(m); return false; },   // a DOM overlay, not the 3D scene
   paint(m) {
     const pv = paintViews.get(m.mesh) || (paintViews.size === 1 ? [...paintViews.values()][0] : null);
     if (!pv) { S.errors.push(`paint state for unknown mesh ${m.mesh}`); return; }
     panel.setPaint(m);
-    return pv.apply(m) && markStatic();   // false: no face changed colour
+    return pv.apply(m) && markStatic(pv.object);   // false: no face changed colour
   },
   align(m) {
     S.alignment = { status: m.s, p: m.p, q: m.q, rp: m.rp, rr: m.rr, n: m.n, u: m.u };
@@ -421,10 +424,10 @@ const compScene = new THREE.Scene();
 compScene.add(compQuad);
 const compCam = new THREE.OrthographicCamera(-1, 1, 1, -1, 0, 1);
 
-// Where on the canvas (drawing-buffer pixels, [x0, y0, x1, y1], y up) the dynamic objects
-// are drawn; null: anywhere (something straddles the camera plane).
+// Where on the canvas (drawing-buffer pixels, [x0, y0, x1, y1], y up) objects are drawn;
+// null: anywhere (something straddles the camera plane).
 const _box = new THREE.Box3(), _v = new THREE.Vector3();
-function dynamicRect(w, h) {
+function screenRect(objects, w, h) {
   let x0 = Infinity, y0 = Infinity, x1 = -Infinity, y1 = -Infinity;
   const visit = (o) => {
     if (!o.visible) return true;
@@ -443,11 +446,19 @@ function dynamicRect(w, h) {
     for (const c of o.children) if (!visit(c)) return false;
     return true;
   };
-  for (const o of root.children) if (o.layers.mask & (1 << DYNAMIC) && !visit(o)) return null;
+  for (const o of objects) if (!visit(o)) return null;
   if (x0 > x1) return [0, 0, 0, 0];
   const m = 6;   // fat lines are drawn up to 4 px wide about their geometry
   return [Math.max(0, Math.floor(x0) - m), Math.max(0, Math.floor(y0) - m), Math.min(w, Math.ceil(x1) + m),
           Math.min(h, Math.ceil(y1) + m)];
+}
+const dynamicRect = (w, h) => screenRect(root.children.filter((o) => o.layers.mask & (1 << DYNAMIC)), w, h);
+const emptyRect = (q) => q[2] <= q[0] || q[3] <= q[1];
+function unionRect(a, b) {   // null (everywhere) wins; an empty one adds nothing
+  if (!a || !b) return null;
+  if (emptyRect(a)) return b;
+  if (emptyRect(b)) return a;
+  return [Math.min(a[0], b[0]), Math.min(a[1], b[1]), Math.max(a[2], b[2]), Math.max(a[3], b[3])];
 }
 let lastRect = null;        // where the dynamic objects were drawn last frame (null: the whole canvas)
 
@@ -458,6 +469,7 @@ let lastRect = null;        // where the dynamic objects were drawn last frame (
 // is restored from staticTex. Then the dynamic objects are drawn over it. Returns the
 // rectangle that changed ([x0, y0, x1, y1] drawing-buffer pixels, y up).
 let frameRT = null;
+const _region = new THREE.Box2(), _at = new THREE.Vector2();
 function drawLayered() {
   renderer.getDrawingBufferSize(drawSize);
   const w = drawSize.x, h = drawSize.y;
@@ -469,6 +481,7 @@ function drawLayered() {
     staticTex.format = rgb ? THREE.RGBFormat : THREE.RGBAFormat;
     staticTex.internalFormat = rgb ? 'RGB8' : 'RGBA8';
     compMat.uniforms.tColor.value = staticTex;
+    staticAll = true;
     if (readback) {
       if (frameRT) frameRT.dispose();
       frameRT = new THREE.WebGLRenderTarget(w, h, { depthBuffer: true, minFilter: THREE.NearestFilter,
@@ -477,29 +490,42 @@ function drawLayered() {
     staticDirty = true;
   }
   renderer.setRenderTarget(readback ? frameRT : null);
-  const redraw = staticDirty || staticChanged();
+  const moved = staticChanged();
   root.updateMatrixWorld();
   const now = dynamicRect(w, h);
-  let r = [0, 0, w, h];
-  if (redraw) {
+  const all = [0, 0, w, h];
+  // what changes this frame: where the dynamic objects were and are, and where static ones changed
+  let r = unionRect(lastRect, now);
+  if (staticDirty || moved) {
+    if (staticAll || moved || !readback) {
+      r = all;   // (on the canvas the static layer is kept whole: copyFramebufferToTexture copies all of it)
+    } else {
+      for (const o of staticDamage) r = unionRect(r, screenRect([o], w, h));
+    }
+    r = r || all;
+  } else if (r && emptyRect(r)) {
+    lastRect = now; S.rectPx = 0; renderer.setRenderTarget(null); return r;   // nothing visible moved
+  }
+  r = r || all;
+  const pr = renderer.getPixelRatio();
+  renderer.setScissor(r[0] / pr, r[1] / pr, (r[2] - r[0]) / pr, (r[3] - r[1]) / pr);
+  renderer.setScissorTest(true);
+  if (staticDirty || moved) {
+    // the static layer again where it changed (the clear is scissored too), and kept there
     camera.layers.set(STATIC);
     renderer.render(scene3, camera);
-    renderer.copyFramebufferToTexture(staticTex);
+    if (readback) {
+      _region.min.set(r[0], r[1]); _region.max.set(r[2], r[3]);
+      renderer.copyTextureToTexture(frameRT.texture, staticTex, _region, _at.set(r[0], r[1]));
+    } else {
+      renderer.copyFramebufferToTexture(staticTex);
+    }
     staticView.cam.copy(camera.matrixWorld); staticView.proj.copy(camera.projectionMatrix);
     staticView.root.copy(root.matrixWorld);
-    staticDirty = false;
+    staticDirty = false; staticAll = false; staticDamage.clear();
     S.staticDraws++;
   } else {
-    if (lastRect && now) {   // else the whole target
-      const empty = (q) => q[2] <= q[0] || q[3] <= q[1];
-      r = empty(now) ? lastRect : empty(lastRect) ? now
-        : [Math.min(now[0], lastRect[0]), Math.min(now[1], lastRect[1]), Math.max(now[2], lastRect[2]),
-           Math.max(now[3], lastRect[3])];
-      if (empty(r)) { lastRect = now; S.rectPx = 0; renderer.setRenderTarget(null); return r; }   // nothing visible moved
-    }
-    const pr = renderer.getPixelRatio();
-    renderer.setScissor(r[0] / pr, r[1] / pr, (r[2] - r[0]) / pr, (r[3] - r[1]) / pr);
-    renderer.setScissorTest(true);
+    // the kept static layer back where the dynamic objects were and are
     renderer.autoClear = false;
     renderer.render(compScene, compCam);
     renderer.autoClear = true;
@@ -723,12 +749,18 @@ window.hhrViewerState = Object.freeze({
       out.full_readback = time(() => gl.readPixels(0, 0, w, h, gl.RGBA, gl.UNSIGNED_BYTE, buf));
     }
     if (layered) {
-      out.layered_static_redrawn = time(() => { staticDirty = true; drawLayered(); });
+      out.layered_static_redrawn = time(() => { markStatic(); drawLayered(); });
+      for (const pv of paintViews.values()) {   // a paint state: its colours uploaded, its part of the layer redrawn
+        out[`layered_paint_${pv.id}`] = time(() => {
+          pv.colorAttr.clearUpdateRanges(); pv.colorAttr.needsUpdate = true; markStatic(pv.object); drawLayered();
+        });
+        out[`layered_paint_${pv.id}_no_upload`] = time(() => { markStatic(pv.object); drawLayered(); });
+      }
       out.layered_dynamic_full = time(() => { lastRect = null; drawLayered(); });
       out.layered_dynamic_rect = time(() => drawLayered());
     }
     camera.layers.enableAll();
-    staticDirty = true;
+    markStatic();
     lastRect = null;
     requestDraw();
     return out;
