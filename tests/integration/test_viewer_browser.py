@@ -358,9 +358,15 @@ def test_ar_button_only_where_immersive_ar_is_offered(browser, lcm_url, tmp_path
         page.wait_for_function("window.hhrViewerState && hhrViewerState.connected")
         if supported:
             page.wait_for_function("document.querySelector('#ARButton')?.textContent === 'START AR'", timeout=5000)
+            # WebXR needs the WebGL canvas itself: a page shown through readbacks switches to it
+            assert not page.evaluate("hhrViewerState.readback")
+            assert page.evaluate("document.querySelector('#view canvas').getContext('webgl2') !== null")
         else:
             page.wait_for_timeout(300)   # the answer is a resolved promise: long since applied
             assert page.query_selector("#ARButton") is None
+            # headless chromium renders with SwiftShader: the page shows readbacks in a 2D canvas
+            assert page.evaluate("hhrViewerState.readback")
+            assert page.evaluate("document.querySelector('#view canvas').getContext('2d') !== null")
     finally:
         page.close()
         rc, err = v.close()
