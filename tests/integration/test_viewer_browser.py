@@ -427,3 +427,24 @@ def test_layered_drawing_shows_what_a_full_redraw_shows(session, lcm_url):
     for other in (b, c):
         diff = np.abs(a - other).sum(axis=2)
         assert (diff > 30).mean() < 0.002, (diff > 30).mean()
+    # a resized window: the layered pages draw all of it again (a 2D canvas is cleared when sized)
+    for s in (full, lay, direct):
+        r = s.state("renders")
+        s.page.set_viewport_size({"width": 800, "height": 500})
+        s.wait(f"hhrViewerState.renders > {r}")
+        s.settle()
+    w = 800 - 320
+    a = full.shot("layers-off-resized")[:, :w]
+    for name, s in (("layers-on-resized", lay), ("layers-on-canvas-resized", direct)):
+        diff = np.abs(a - s.shot(name)[:, :w]).sum(axis=2)
+        assert (diff > 30).mean() < 0.002, (name, (diff > 30).mean())
+    # a paint state as the last change: its frame redraws the plate's rectangle and must still
+    # show the robot's objects over it
+    lc.publish("PAINT_STATE", feed.paint(6_000_000, "target", np.linspace(2, 0, nf, dtype=np.float32), req).encode())
+    for s in (full, lay, direct):
+        s.wait("hhrViewerState.paint[0].u === 6000000")
+        s.settle()
+    a = full.shot("layers-off-painted")[:, :w]
+    for name, s in (("layers-on-painted", lay), ("layers-on-canvas-painted", direct)):
+        diff = np.abs(a - s.shot(name)[:, :w]).sum(axis=2)
+        assert (diff > 30).mean() < 0.002, (name, (diff > 30).mean())

@@ -354,9 +354,9 @@ function resize() {
   const w = view.clientWidth || 1, h = view.clientHeight || 1;
   lastRect = null;
   renderer.setSize(w, h, false);
-  if (readback) {
+  if (readback) {   // (setting a canvas's size clears it, even to the same size: then all of it again)
     const b = renderer.getDrawingBufferSize(new THREE.Vector2());
-    display.width = b.x; display.height = b.y;
+    if (display.width !== b.x || display.height !== b.y) { display.width = b.x; display.height = b.y; markStatic(); }
   }
   display.style.width = `${w}px`;
   display.style.height = `${h}px`;
@@ -517,6 +517,7 @@ function drawLayered() {
     if (readback) {
       _region.min.set(r[0], r[1]); _region.max.set(r[2], r[3]);
       renderer.copyTextureToTexture(frameRT.texture, staticTex, _region, _at.set(r[0], r[1]));
+      renderer.setRenderTarget(frameRT);   // the copy leaves the canvas's framebuffer bound
     } else {
       renderer.copyFramebufferToTexture(staticTex);
     }
