@@ -186,8 +186,7 @@ def main(argv=None) -> int:
     # (interleaved, so both see the same machine), which says what the mesh size costs
     setups = []
     aa_q = {"auto": "", "on": "aa=1", "off": "aa=0"}[a.aa]
-    variants = [(a.faces, aa_q), (a.baseline_faces, aa_q)]
-    variants = [v + (None,) for v in variants]
+    variants = [(a.faces, aa_q, None), (a.baseline_faces, aa_q, None)]   # (faces, page query, page build)
     for c in a.compare:     # the main load again with other page options (e.g. loop=raf), same run
         variants.append((a.faces, "&".join(x for x in (aa_q, c) if x), None))
     for d in a.compare_web:  # ... or with another revision's page

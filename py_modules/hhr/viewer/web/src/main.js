@@ -43,7 +43,8 @@ let readback = layered && params.get('present') !== 'canvas';   // false from pr
 // An opaque canvas (the scene has a background; WebXR gives its own layer with alpha for
 // passthrough), so the compositor need not blend it; one pixel per CSS pixel on a
 // software renderer, at most two on a GPU.
-const renderer = new THREE.WebGLRenderer({ antialias, alpha: params.get('alpha') === '1', powerPreference: 'high-performance',
+const opaqueCanvas = params.get('alpha') !== '1';
+const renderer = new THREE.WebGLRenderer({ antialias, alpha: !opaqueCanvas, powerPreference: 'high-performance',
   preserveDrawingBuffer: layered });   // layered on the canvas: it keeps the last frame
 renderer.setPixelRatio(software ? 1 : Math.min(2, window.devicePixelRatio || 1));
 renderer.xr.enabled = !readback;
@@ -355,7 +356,7 @@ function resize() {
   lastRect = null;
   renderer.setSize(w, h, false);
   if (readback) {   // (setting a canvas's size clears it, even to the same size: then all of it again)
-    const b = renderer.getDrawingBufferSize(new THREE.Vector2());
+    const b = renderer.getDrawingBufferSize(drawSize);
     if (display.width !== b.x || display.height !== b.y) { display.width = b.x; display.height = b.y; markStatic(); }
   }
   display.style.width = `${w}px`;
@@ -396,10 +397,9 @@ function requestDraw() {
   if (!rafPending) { rafPending = true; requestAnimationFrame(onAnimationFrame); }
 }
 
-let staticTex = null;   // the canvas's colour right after the static layer was drawn on it
+let staticTex = null;   // the static layer's colour as last drawn, to restore where dynamic objects were
 const staticView = { cam: new THREE.Matrix4(), proj: new THREE.Matrix4(), root: new THREE.Matrix4() };
 const drawSize = new THREE.Vector2();
-const opaqueCanvas = params.get('alpha') !== '1';
 
 function staticChanged() {   // the camera or the world's placement moved since the static layer was drawn
   camera.updateMatrixWorld();
@@ -495,14 +495,14 @@ function drawLayered() {
   const now = dynamicRect(w, h);
   const all = [0, 0, w, h];
   // what changes this frame: where the dynamic objects were and are, and where static ones changed
+  const redraw = staticDirty || moved;
   let r = unionRect(lastRect, now);
-  if (staticDirty || moved) {
+  if (redraw) {
     if (staticAll || moved || !readback) {
       r = all;   // (on the canvas the static layer is kept whole: copyFramebufferToTexture copies all of it)
     } else {
       for (const o of staticDamage) r = unionRect(r, screenRect([o], w, h));
     }
-    r = r || all;
   } else if (r && emptyRect(r)) {
     lastRect = now; S.rectPx = 0; renderer.setRenderTarget(null); return r;   // nothing visible moved
   }
@@ -510,7 +510,7 @@ function drawLayered() {
   const pr = renderer.getPixelRatio();
   renderer.setScissor(r[0] / pr, r[1] / pr, (r[2] - r[0]) / pr, (r[3] - r[1]) / pr);
   renderer.setScissorTest(true);
-  if (staticDirty || moved) {
+  if (redraw) {
     // the static layer again where it changed (the clear is scissored too), and kept there
     camera.layers.set(STATIC);
     renderer.render(scene3, camera);

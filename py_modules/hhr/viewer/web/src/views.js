@@ -289,7 +289,6 @@ export class SecondaryView {
     this.maxCircle = this.maxRing.mesh;
     this.interCircle = this.interRing.mesh;
     this.rInt = 0;
-    this.mPerPx = 0.001;
     for (const c of [this.maxCircle, this.interCircle]) c.quaternion.copy(this.planeQ);
     const s = this.R * 0.25;   // end-effector cross: three orthogonal bars
     this.cross = fat([-s, 0, 0, s, 0, 0, 0, -s, 0, 0, s, 0, 0, 0, -s, 0, 0, s], 0xffff00, 3);
@@ -300,17 +299,17 @@ export class SecondaryView {
 
   setResolution(w, h) { for (const m of this.materials) m.resolution.set(w, h); }
 
-  // Ring widths in screen pixels for a camera (perspective, or null in a headset: 3 mm) and the
-  // view's height in CSS pixels, at the rings' distance from it.
+  // The rings for the next frame (drawFrame calls this before each): 2 and 4 screen pixels wide
+  // for a camera (perspective) and the view's height in CSS pixels, at the rings' distance from
+  // it; with no camera (in a headset) 1.5 mm a pixel.
   fitWidths(camera, heightPx) {
+    let mPerPx = 0.0015;
     if (camera && camera.isPerspectiveCamera && heightPx > 0) {
       const d = camera.getWorldPosition(_w1).distanceTo(this.maxCircle.getWorldPosition(_w2));
-      this.mPerPx = (2 * d * Math.tan(THREE.MathUtils.degToRad(camera.fov) / 2)) / heightPx;
-    } else {
-      this.mPerPx = 0.0015;
+      mPerPx = (2 * d * Math.tan(THREE.MathUtils.degToRad(camera.fov) / 2)) / heightPx;
     }
-    this.maxRing.set(this.R, 2 * this.mPerPx);
-    this.interRing.set(Math.max(this.rInt, 1e-6), 4 * this.mPerPx);
+    this.maxRing.set(this.R, 2 * mPerPx);
+    this.interRing.set(Math.max(this.rInt, 1e-6), 4 * mPerPx);
   }
 
   setPose(p, q) {   // robot body pose (state_t): p world, q w,x,y,z body -> world
@@ -321,15 +320,13 @@ export class SecondaryView {
     const d = c.clone().sub(this.planeO).dot(this.planeN);           // signed distance to the plane
     const foot = c.clone().addScaledVector(this.planeN, -d);
     this.maxCircle.position.copy(foot);
-    this.maxRing.set(this.R, 2 * this.mPerPx);
     this.maxCircle.visible = true;
     const rInt = Math.abs(d) < this.R ? Math.sqrt(this.R * this.R - d * d) : 0;
     // well placed: the intersection as large as the sphere allows, tool square to the plane
     let q01 = rInt / this.R;
     if (this.toolAxisBody) q01 *= Math.abs(this.toolAxisBody.clone().applyQuaternion(quat).dot(this.planeN));
     this.interCircle.position.copy(foot);
-    this.rInt = rInt;
-    this.interRing.set(Math.max(rInt, 1e-6), 4 * this.mPerPx);
+    this.rInt = rInt;   // the ring itself is sized in fitWidths
     this.interCircle.visible = rInt > 0;
     const col = qualityColor(q01);
     this.interCircle.material.color.setRGB(col[0], col[1], col[2]);
