@@ -22,10 +22,14 @@ void FiveAxisKinematics::clamp_pitch_yaw(double* pitch, double* yaw) const {
   // Directions form a longitude (pitch) / latitude (yaw) box. Outside the
   // pitch range the closest direction lies on the limiting meridian, at the
   // foot of the great-circle perpendicular: tan(yaw') = tan(yaw) / cos(dpitch).
+  // Pitch is an angle: the nearer limit is the nearer one around the circle
+  // (a pitch of -175 deg is 150 deg from +35 but 160 deg from -15).
   if (*pitch < t.pitch_min_rad || *pitch > t.pitch_max_rad) {
-    const double lim = *pitch < t.pitch_min_rad ? t.pitch_min_rad : t.pitch_max_rad;
-    double dp = *pitch - lim;
-    dp = std::remainder(dp, 2.0 * M_PI);
+    const double to_min = std::remainder(*pitch - t.pitch_min_rad, 2.0 * M_PI);
+    const double to_max = std::remainder(*pitch - t.pitch_max_rad, 2.0 * M_PI);
+    const bool min_nearer = std::fabs(to_min) <= std::fabs(to_max);
+    const double lim = min_nearer ? t.pitch_min_rad : t.pitch_max_rad;
+    const double dp = min_nearer ? to_min : to_max;
     *yaw = std::atan2(std::sin(*yaw), std::cos(*yaw) * std::cos(dp));
     *pitch = lim;
   }

@@ -112,7 +112,7 @@ class Node {
     std::copy(m->pos, m->pos + 3, t.pos);
     std::copy(m->axis, m->axis + 3, t.axis);
     t.tool_on = m->tool_on;
-    if (!proc_.on_target(t)) status_.message("rejected a malformed EE_TARGET (non-finite or zero axis)");
+    if (!proc_.on_target(t)) status_.message(std::string("rejected EE_TARGET: ") + hhr::ik::target_problem(t));
   }
 
   void on_state(const lcm::ReceiveBuffer*, const std::string&, const hhr::state_t* m) {
@@ -124,6 +124,8 @@ class Node {
     std::copy(m->pos_std, m->pos_std + 3, s.pos_std);
     s.status = m->status;
     const hhr::ik::CmdOut o = proc_.on_state(s);
+    if (o.status == hhr::ik::kCmdHoldStale)
+      if (const char* why = hhr::ik::state_problem(s)) status_.message(std::string("rejected STATE_ROBOT: ") + why);
     cmd_.utime = o.utime;
     cmd_.n = o.n;
     cmd_.angle.assign(o.angle, o.angle + o.n);

@@ -12,11 +12,8 @@ bool finite(const double* v, int n) {
   return true;
 }
 
-// Positions farther than this from the world origin are not physical (any
-// mocap volume is a few metres) and would overflow the arithmetic.
-constexpr double kMaxCoordM = 1e4;
-bool plausible(const double* v) {
-  return finite(v, 3) && std::fabs(v[0]) < kMaxCoordM && std::fabs(v[1]) < kMaxCoordM && std::fabs(v[2]) < kMaxCoordM;
+bool within_world(const double* v) {
+  return std::fabs(v[0]) < kMaxCoordM && std::fabs(v[1]) < kMaxCoordM && std::fabs(v[2]) < kMaxCoordM;
 }
 
 Eigen::Quaterniond quat(const StateIn& s) { return Eigen::Quaterniond(s.quat[0], s.quat[1], s.quat[2], s.quat[3]); }
@@ -68,6 +65,24 @@ class SingleAxisRobot final : public Robot {
 
 }  // namespace
 
+const char* state_problem(const StateIn& s) {
+  if (!finite(s.pos, 3)) return "position not finite";
+  if (!within_world(s.pos)) return "position beyond 10 km (1e4 m) of the world origin on some axis";
+  if (!finite(s.quat, 4)) return "quaternion not finite";
+  const double qn2 = s.quat[0] * s.quat[0] + s.quat[1] * s.quat[1] + s.quat[2] * s.quat[2] + s.quat[3] * s.quat[3];
+  if (!(qn2 > 0.25 && qn2 < 4.0)) return "quaternion norm squared outside (0.25, 4)";
+  return nullptr;
+}
+
+const char* target_problem(const TargetIn& t) {
+  if (!finite(t.pos, 3)) return "position not finite";
+  if (!within_world(t.pos)) return "position beyond 10 km (1e4 m) of the world origin on some axis";
+  if (!finite(t.axis, 3)) return "axis not finite";
+  const double n2 = t.axis[0] * t.axis[0] + t.axis[1] * t.axis[1] + t.axis[2] * t.axis[2];
+  if (!(n2 > 1e-12) || !std::isfinite(n2)) return "axis of zero length";
+  return nullptr;
+}
+
 std::unique_ptr<Robot> make_five_axis(const FiveAxisConfig& cfg) { return std::make_unique<FiveAxisRobot>(cfg); }
 std::unique_ptr<Robot> make_single_axis(const SingleAxisConfig& cfg) { return std::make_unique<SingleAxisRobot>(cfg); }
 
@@ -77,8 +92,7 @@ IkProcessor::IkProcessor(std::unique_ptr<Robot> robot, const ProcessConfig& cfg)
 
 bool IkProcessor::on_target(const TargetIn& t) {
   ++c_.target_in;
-  const double n2 = t.axis[0] * t.axis[0] + t.axis[1] * t.axis[1] + t.axis[2] * t.axis[2];
-  if (!plausible(t.pos) || !finite(t.axis, 3) || !(n2 > 1e-12) || !std::isfinite(n2)) {
+  if (target_problem(t)) {
     ++c_.target_rejected;
     target_bad_ = true;
     return false;
@@ -107,8 +121,7 @@ CmdOut IkProcessor::hold(int64_t utime, CmdStatus why) {
 
 CmdOut IkProcessor::on_state(const StateIn& s) {
   ++c_.state_in;
-  const double qn2 = s.quat[0] * s.quat[0] + s.quat[1] * s.quat[1] + s.quat[2] * s.quat[2] + s.quat[3] * s.quat[3];
-  if (!plausible(s.pos) || !finite(s.quat, 4) || !(qn2 > 0.25 && qn2 < 4.0)) {
+  if (state_problem(s)) {
     ++c_.state_rejected;
     return hold(s.utime, kCmdHoldStale);
   }

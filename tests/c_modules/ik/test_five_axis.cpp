@@ -176,6 +176,39 @@ TEST(FiveAxis, OrientationBeyondTheServosGoesToTheClosestDirection) {
   EXPECT_NEAR(s.clamp_rot_rad, 25 * kDeg, 1e-12);
 }
 
+// Pitch wraps: a target axis pointing backwards (pitch near +-180 deg) is
+// nearer the +35 deg limit than the -15 deg one for pitches in (-180, -170).
+// Comparing unwrapped angles clamped those to -15 (up to 4.1 deg off).
+TEST(FiveAxis, OrientationClampComparesPitchAroundTheCircle) {
+  const FiveAxisConfig cfg;
+  const FiveAxisKinematics dut(cfg);
+  double worst_excess = 0.0;
+  for (double p0 = -180.0; p0 <= 180.0; p0 += 5.0) {
+    for (double y0 = -80.0; y0 <= 80.0; y0 += 20.0) {
+      const Eigen::Vector3d want(std::cos(y0 * kDeg) * std::sin(p0 * kDeg), std::sin(y0 * kDeg),
+                                 std::cos(y0 * kDeg) * std::cos(p0 * kDeg));
+      double p = 0, y = 0;
+      FiveAxisKinematics::axis_to_pitch_yaw(want, &p, &y);
+      dut.clamp_pitch_yaw(&p, &y);
+      ASSERT_GE(p, cfg.tool.pitch_min_rad);
+      ASSERT_LE(p, cfg.tool.pitch_max_rad);
+      const Eigen::Vector3d got(std::cos(y) * std::sin(p), std::sin(y), std::cos(y) * std::cos(p));
+      double best = 1e9;
+      for (double pp = cfg.tool.pitch_min_rad; pp <= cfg.tool.pitch_max_rad + 1e-12; pp += 0.5 * kDeg)
+        for (double yy = cfg.tool.yaw_min_rad; yy <= cfg.tool.yaw_max_rad + 1e-12; yy += 0.5 * kDeg)
+          best = std::min(best, angle_between(want, Eigen::Vector3d(std::cos(yy) * std::sin(pp), std::sin(yy),
+                                                                    std::cos(yy) * std::cos(pp))));
+      worst_excess = std::max(worst_excess, angle_between(want, got) - best);
+      EXPECT_LE(angle_between(want, got), best + 1e-9) << "pitch " << p0 << " yaw " << y0 << " deg";
+    }
+  }
+  EXPECT_LE(worst_excess, 1e-9);
+  // the case from the defect report: -175 deg goes to the +35 deg limit
+  double p = -175 * kDeg, y = 0.3;
+  dut.clamp_pitch_yaw(&p, &y);
+  EXPECT_NEAR(p, 35 * kDeg, 1e-15);
+}
+
 TEST(FiveAxis, MalformedTargetsAreRefused) {
   const FiveAxisKinematics dut{FiveAxisConfig{}};
   EXPECT_EQ(dut.solve_delta(Eigen::Vector3d(0, 0, 0.25), Eigen::Vector3d::Zero()).status, SolveStatus::kInvalidInput);

@@ -2,6 +2,7 @@
 
 #include <cmath>
 #include <random>
+#include <string>
 
 #include "hhr/ik/processor.hpp"
 
@@ -77,6 +78,32 @@ TEST(Processor, MalformedTargetIsCountedAndHoldsTheLastCommand) {
   // a valid target resumes
   ASSERT_TRUE(dut.on_target(target(0.0, 0.0, 0.255)));
   EXPECT_EQ(dut.on_state(state(12)).status, kCmdOk);
+}
+
+// Each rejection names the limit it hit; 10 km is the documented bound on
+// positions (hhr::ik::kMaxCoordM), for states and targets alike.
+TEST(Processor, RejectionsNameTheLimitThatWasHit) {
+  EXPECT_EQ(target_problem(target(0.0, 0.0, 0.25)), nullptr);
+  EXPECT_STREQ(target_problem(target(NAN, 0, 0.25)), "position not finite");
+  const char* far = target_problem(target(0.0, 1.5e4, 0.25));
+  ASSERT_NE(far, nullptr);
+  EXPECT_NE(std::string(far).find("10 km"), std::string::npos) << far;
+  EXPECT_EQ(target_problem(target(0.0, 0.99 * kMaxCoordM, 0.25)), nullptr);
+  TargetIn zero = target(0, 0, 0.25);
+  zero.axis[0] = zero.axis[1] = zero.axis[2] = 0;
+  EXPECT_STREQ(target_problem(zero), "axis of zero length");
+  StateIn s = state(1);
+  EXPECT_EQ(state_problem(s), nullptr);
+  s.pos[2] = -2e4;
+  ASSERT_NE(state_problem(s), nullptr);
+  EXPECT_NE(std::string(state_problem(s)).find("10 km"), std::string::npos);
+  s = state(1);
+  s.quat[0] = 3.0;
+  EXPECT_STREQ(state_problem(s), "quaternion norm squared outside (0.25, 4)");
+  // and the processor rejects what the check names
+  IkProcessor dut = five_axis();
+  EXPECT_FALSE(dut.on_target(target(0.0, 1.5e4, 0.25)));
+  EXPECT_EQ(dut.counters().target_rejected, 1);
 }
 
 TEST(Processor, StaleOrInvalidStatesHold) {

@@ -34,6 +34,16 @@ struct TargetIn {
 
 constexpr int kMaxJoints = 5;
 
+// Positions farther than this from the world origin on any axis are not
+// physical (a mocap volume is a few metres) and would overflow the arithmetic:
+// a state or target beyond it is rejected like a non-finite one.
+constexpr double kMaxCoordM = 1e4;
+
+// Why a message cannot be used, or nullptr if it can. The text names the
+// limit that was hit, for RIG_STATUS and the README's rule table.
+const char* state_problem(const StateIn& s);
+const char* target_problem(const TargetIn& t);
+
 struct CmdOut {
   int64_t utime = 0;
   int32_t n = 0;
@@ -77,6 +87,7 @@ class IkProcessor {
 
   // A target message; false (and counted) if malformed. A malformed target
   // replaces the previous one: commands hold until a valid target arrives.
+  // target_problem() says why.
   bool on_target(const TargetIn& t);
   // A state message: the command to publish for it (always finite, in limits).
   CmdOut on_state(const StateIn& s);
