@@ -2,7 +2,7 @@
 # allocation per sample). hhr_eskf_sim: synthetic motion/IMU/mocap for the
 # tests and the bench. hhr-eskf: the thin LCM process. hhr-eskf-bench: the
 # bench harness (no LCM). hhr-eskf-bus-bench: process latency over the bus.
-add_library(hhr_eskf STATIC src/core.cpp src/filter.cpp)
+add_library(hhr_eskf STATIC src/core.cpp src/filter.cpp src/delay_methods.cpp)
 target_include_directories(hhr_eskf PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include)
 target_link_libraries(hhr_eskf PUBLIC Eigen3::Eigen)
 target_compile_options(hhr_eskf PRIVATE -Wall -Wextra)

@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <cmath>
 #include <cstring>
+#include <optional>
 #include <sstream>
 
 namespace hhr::eskf {
@@ -202,6 +203,24 @@ int Filter::insert_meas(const Meas& m) {
 }
 
 MocapResult Filter::add_mocap(const MocapSample& in) {
+  MocapSample m;
+  if (const std::optional<MocapResult> answered = screen_mocap(in, &m)) return *answered;
+  const int i = insert_meas(Meas{m.stamp_us, PoseMeas{m.pos, m.quat}, false, false});
+  MocapResult result = MocapResult::Fused;
+  switch (cfg_.delay) {
+    case DelayMethod::None: result = fuse_at_newest(i); break;
+    case DelayMethod::Nearest: result = fuse_at_nearest(i); break;
+    case DelayMethod::Replay: result = fuse_by_replay(i); break;
+  }
+  if (result == MocapResult::Pending || result == MocapResult::TooOld) return result;
+  if (gated_divergence_ || diverged()) {
+    reset(true);
+    return MocapResult::Reset;
+  }
+  return result;
+}
+
+std::optional<MocapResult> Filter::screen_mocap(const MocapSample& in, MocapSample* out) {
   ++counters_.mocap_in;
   const double qn = in.quat.norm();
   if (!in.pos.allFinite() || !in.quat.coeffs().allFinite() || std::abs(qn - 1.0) > 1e-2) {
@@ -213,7 +232,8 @@ MocapResult Filter::add_mocap(const MocapSample& in) {
     return MocapResult::Untracked;
   }
   if (static_cast<double>(in.recv_us - in.stamp_us) * 1e-6 > cfg_.late_after_s) ++counters_.mocap_late;
-  MocapSample m = in;
+  MocapSample& m = *out;
+  m = in;
   m.quat.normalize();
   if (!have_t0_) {
     ++counters_.mocap_before_init;
@@ -224,9 +244,7 @@ MocapResult Filter::add_mocap(const MocapSample& in) {
     ++counters_.mocap_before_init;
     return MocapResult::Initialising;
   }
-  Meas meas{m.stamp_us, PoseMeas{m.pos, m.quat}, false, false};
-  const double tm = meas_time(meas);
-  if (cursor_.t - tm > cfg_.max_delay_s) {
+  if (cursor_.t - meas_time(Meas{m.stamp_us, {}, false, false}) > cfg_.max_delay_s) {
     ++counters_.mocap_too_old;
     return MocapResult::TooOld;
   }
@@ -245,82 +263,7 @@ MocapResult Filter::add_mocap(const MocapSample& in) {
   } else {
     newest_stamp_us_ = m.stamp_us;
   }
-
-  MocapResult result = MocapResult::Fused;
-  switch (cfg_.delay) {
-    case DelayMethod::None: {
-      const int i = insert_meas(meas);
-      fuse_here(meas_[i], cursor_.x, cursor_.w - cursor_.x.bg, cursor_.t);
-      result = meas_[i].accepted ? MocapResult::Fused : MocapResult::Gated;
-      break;
-    }
-    case DelayMethod::Nearest: {
-      const int i = insert_meas(meas);
-      // Eq. 3.19: the buffered state nearest the capture time (no interpolation).
-      const uint64_t lo = std::max(slots_.begin_seq(), init_slot_);
-      uint64_t best = cursor_.slot;
-      for (uint64_t k = cursor_.slot;; --k) {
-        if (std::abs(slots_.at(k).t - tm) < std::abs(slots_.at(best).t - tm)) best = k;
-        if (slots_.at(k).t <= tm || k == lo) break;
-      }
-      const Slot& s = slots_.at(best);
-      const Nominal lin = s.x;  // copy: fuse_here writes the cursor, the slot may be the head
-      fuse_here(meas_[i], lin, s.w - lin.bg, tm);
-      result = meas_[i].accepted ? MocapResult::Fused : MocapResult::Gated;
-      if (meas_[i].accepted) {
-        // Eq. 3.20 applied to the buffered states after the capture time too: with
-        // 13 ms latency and 10 ms between poses, the next pose is compared with a
-        // state captured before this correction was applied, and would count the
-        // same error twice (overshoot, then gating and resets).
-        const VecN dx = last_dx_;
-        for (uint64_t k = best + 1; k < cursor_.slot; ++k) inject(slots_.at(k).x, dx);
-        slots_.at(cursor_.slot).x = cursor_.x;
-      }
-      break;
-    }
-    case DelayMethod::Replay: {
-      const int i = insert_meas(meas);
-      if (tm > cursor_.t) return MocapResult::Pending;  // captured after the newest IMU sample
-      // Rewind to the newest snapshot before the capture time.
-      uint64_t k = snaps_.end_seq();
-      bool found = false;
-      while (k > snaps_.begin_seq()) {
-        --k;
-        if (snaps_.at(k).c.t < tm) {
-          found = true;
-          break;
-        }
-      }
-      if (!found || !slots_.contains(snaps_.at(k).c.slot)) {
-        for (int j = i + 1; j < n_meas_; ++j) meas_[j - 1] = meas_[j];
-        --n_meas_;
-        if (next_meas_ > i) --next_meas_;
-        ++counters_.mocap_too_old;
-        return MocapResult::TooOld;
-      }
-      const Snapshot& snap = snaps_.at(k);
-      cursor_ = snap.c;
-      P_ = snap.P;
-      sums_.reset();
-      snaps_.truncate_after(k);
-      // Re-fuse every pose after the snapshot's; the ones before are in it already.
-      timeline_stamp_us_ = snap.fused_stamp_us;
-      next_meas_ = 0;
-      while (next_meas_ < n_meas_ && meas_[next_meas_].stamp_us <= timeline_stamp_us_) ++next_meas_;
-      const int64_t stamp = m.stamp_us;
-      advance_to(slots_.end_seq() - 1);
-      ++counters_.replays;
-      result = MocapResult::Gated;
-      for (int j = 0; j < n_meas_; ++j)
-        if (meas_[j].stamp_us == stamp && meas_[j].accepted) result = MocapResult::Fused;
-      break;
-    }
-  }
-  if (gated_divergence_ || diverged()) {
-    reset(true);
-    return MocapResult::Reset;
-  }
-  return result;
+  return std::nullopt;
 }
 
 bool Filter::try_init(const MocapSample& m) {

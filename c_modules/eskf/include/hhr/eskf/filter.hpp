@@ -17,6 +17,7 @@
 
 #include <array>
 #include <cstdint>
+#include <optional>
 #include <string>
 
 #include "hhr/eskf/core.hpp"
@@ -156,9 +157,16 @@ class Filter {
   void anchor_here();
   void fuse_here(Meas& m, const Nominal& lin, const Vec3& omega_b, double t_meas);
   bool try_init(const MocapSample& m);
+  // add_mocap's steps: checks and counters common to every delay method (a
+  // value means the pose is answered and not fused), then one method each
+  // (src/delay_methods.cpp) fusing the pose buffered at meas_[i].
+  std::optional<MocapResult> screen_mocap(const MocapSample& in, MocapSample* out);
+  MocapResult fuse_at_newest(int i);
+  MocapResult fuse_at_nearest(int i);
+  MocapResult fuse_by_replay(int i);
   void reset(bool diverged);
   bool diverged();
-  int insert_meas(const Meas& m);   // index, or -1 if duplicate
+  int insert_meas(const Meas& m);   // its index, in capture-time order
 
   Config cfg_;
   RingBuffer<Slot, kSlots> slots_;
