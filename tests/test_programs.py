@@ -44,9 +44,17 @@ def test_unknown_option_is_refused(name):
     assert p.stderr.strip(), "refused without saying why"
 
 
-def test_every_hhr_subcommand_has_help():
+def hhr_subcommands() -> list[str]:
     from hhr.cli import build_parser
     parser = build_parser()
     sub = next(a for a in parser._actions if a.__class__.__name__ == "_SubParsersAction")
-    for name, sp in sub.choices.items():
-        assert sp.format_help(), name
+    return sorted(sub.choices)
+
+
+@pytest.mark.parametrize("sub", hhr_subcommands())
+def test_every_hhr_subcommand_has_help(sub):
+    """`hhr SUB --help` runs, exits 0 and prints that subcommand's own usage."""
+    p = subprocess.run([resolve("hhr"), sub, "--help"], capture_output=True, text=True, timeout=30,
+                       stdin=subprocess.DEVNULL)
+    assert p.returncode == 0, p.stderr
+    assert f"usage: hhr {sub}" in p.stdout, p.stdout[:300]
