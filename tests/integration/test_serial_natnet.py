@@ -8,10 +8,12 @@ import subprocess
 import time
 
 import lcm
+import pytest
 from conftest import program
 
 from hhr import msgs
 from hhr.bridges import natnet as nn
+from hhr.bridges.motive_sim import MotiveSim, SimBody
 
 
 def free_udp_port() -> int:
@@ -72,50 +74,15 @@ def pytest_approx(x):
     return pytest.approx(x, abs=1e-6)
 
 
-class FakeMotive:
-    """A NatNet server on loopback, synthesised: answers the command channel (connect -> server info,
-    model definitions) on its own UDP port and streams frames to the data port, as Motive does."""
-
-    def __init__(self, data_port: int, natnet=(4, 1, 0, 0), clock_hz=1_000_000):
-        import threading
-        self.cmd = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-        self.cmd.bind(("127.0.0.1", 0))
-        self.cmd.settimeout(0.05)
-        self.port = self.cmd.getsockname()[1]
-        self.data_port, self.natnet, self.clock_hz = data_port, natnet, clock_hz
-        self.defs = []
-        self.requests = []
-        self.stop = False
-        self.thread = threading.Thread(target=self.serve, daemon=True)
-        self.thread.start()
-
-    def serve(self):
-        while not self.stop:
-            try:
-                data, peer = self.cmd.recvfrom(2048)
-            except (socket.timeout, OSError):
-                continue
-            msg_id = int.from_bytes(data[:2], "little")
-            self.requests.append(msg_id)
-            if msg_id == nn.NAT_CONNECT:
-                self.cmd.sendto(nn.encode_server_info("Motive", self.natnet, self.clock_hz, data_port=self.data_port), peer)
-            elif msg_id == nn.NAT_REQUEST_MODELDEF:
-                self.cmd.sendto(nn.encode_model_defs(list(self.defs), ["all"], tuple(self.natnet[:2])), peer)
-
-    def close(self):
-        self.stop = True
-        self.thread.join(2)
-        self.cmd.close()
-
-
 def test_body_names_and_clock_rate_come_from_the_server_over_the_command_channel(lcm_url):
     port = free_udp_port()
-    motive = FakeMotive(port)
-    motive.defs = [nn.RigidBodyDef("Robot", 7, -1, (0, 0, 0), 4), nn.RigidBodyDef("Wand", 12, -1, (0, 0, 0), 3)]
+    # Motive 3.1 (NatNet 4.1) with a 1 MHz clock, 5 ms from exposure to transmit
+    motive = MotiveSim(("127.0.0.1", port), (4, 1), clock_hz=1_000_000, latency_s=0.005).start()
+    motive.set_bodies([SimBody(7, "Robot", 4), SimBody(12, "Wand", 3)])
     # the config names the robot by its Motive name, not its id; the clock rate in the config is wrong
     proc = subprocess.Popen([program("hhr-natnet"), "--set", 'multicast_group=""', "--set", f"data_port={port}",
                              "--set", 'interface="127.0.0.1"', "--set", 'server_address="127.0.0.1"',
-                             "--set", f"command_port={motive.port}", "--set", "command_retry_s=0.2",
+                             "--set", f"command_port={motive.command_port}", "--set", "command_retry_s=0.2",
                              "--set", "hires_clock_hz=1e9", "--set", 'bodies={"Robot" = "ROBOT"}'],
                             env=dict(os.environ, LCM_DEFAULT_URL=lcm_url), stdout=subprocess.PIPE,
                             stderr=subprocess.PIPE, text=True)
@@ -131,16 +98,10 @@ def test_body_names_and_clock_rate_come_from_the_server_over_the_command_channel
             st = got["RIG_STATUS"][-1] if got["RIG_STATUS"] else None
             return dict(zip(st.counter_name, st.counter_value)) if st else {}
 
-        tx = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-        k = [0]
-
-        def stream(bodies, until, changed=lambda: False):
+        def stream(bodies, until):
             end = time.monotonic() + 20
             while time.monotonic() < end and not until():
-                # 5 ms from exposure to transmit at the server's 1 MHz clock
-                pkt = nn.encode_frame(k[0], bodies, k[0] / 100, (1_000_000, 1_002_000, 1_005_000), changed())
-                tx.sendto(pkt, ("127.0.0.1", port))
-                k[0] += 1
+                motive.send_frame(bodies)
                 lc.handle_timeout(10)
             return until()
 
@@ -154,19 +115,91 @@ def test_body_names_and_clock_rate_come_from_the_server_over_the_command_channel
         assert rb.utime_recv - rb.utime == 5_000  # the server's 1 MHz clock, not the config's 1 GHz
         assert got["MOCAP_WAND"][-1].body == "WAND"  # a body only the server names goes out under its name
 
-        # Motive renumbers the robot and flags it in a frame: the bridge asks again and follows
-        motive.defs = [nn.RigidBodyDef("Robot", 3, -1, (0, 0, 0), 4)]
+        # Motive renumbers the robot and flags it in the next frames: the bridge asks again and follows
+        motive.set_bodies([SimBody(3, "Robot", 4)])
         n_before = len(got["MOCAP_ROBOT"])
         moved = [nn.RigidBody(3, (0.5, 1.5, 0.0), (0, 0, 0, 1), 0.0003, True)]
-        flagged = iter(range(3))
-        assert stream(moved, lambda: any(m.pos[1] == pytest_approx(0.5) for m in got["MOCAP_ROBOT"][n_before:]),
-                      changed=lambda: next(flagged, None) is not None), \
+        assert stream(moved, lambda: any(m.pos[1] == pytest_approx(0.5) for m in got["MOCAP_ROBOT"][n_before:])), \
             f"the renumbered robot never came through: {counters()}"
         end = time.monotonic() + 20
         while time.monotonic() < end and counters().get("models_changed", 0) < 1:
             lc.handle_timeout(50)
         c = counters()
         assert c["models_changed"] >= 1 and c["model_defs"] >= 2 and c["server_info"] >= 1, c
+    finally:
+        proc.terminate()
+        proc.wait(5)
+        motive.close()
+    assert proc.returncode == 0, proc.stderr.read()
+
+
+def run_natnet(lcm_url, port, *args):
+    return subprocess.Popen([program("hhr-natnet"), "--set", 'multicast_group=""', "--set", f"data_port={port}",
+                             "--set", 'interface="127.0.0.1"', "--set", "command_retry_s=0.2", *args],
+                            env=dict(os.environ, LCM_DEFAULT_URL=lcm_url), stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True)
+
+
+@pytest.mark.parametrize("version", [(3, 0), (3, 1), (4, 0), (4, 1), (4, 2)])
+def test_the_robot_comes_through_from_a_motive_streaming_labeled_markers_in_each_natnet_version(lcm_url, version):
+    """The simulated Motive streams as Motive does by default (a marker set and labeled markers per body,
+    stray unlabeled markers); the bridge takes the version from the server info and gives the robot's
+    world pose."""
+    port = free_udp_port()
+    motive = MotiveSim(("127.0.0.1", port), version).start()
+    motive.set_bodies([SimBody(1, "Robot", 5), SimBody(2, "Headset", 3)])
+    proc = run_natnet(lcm_url, port, "--set", 'server_address="127.0.0.1"', "--set",
+                      f"command_port={motive.command_port}")
+    try:
+        assert "commands to" in proc.stdout.readline()
+        lc = lcm.LCM(lcm_url)
+        got = {"MOCAP_ROBOT": [], "RIG_STATUS": []}
+        lc.subscribe("MOCAP_ROBOT", lambda c, d: got[c].append(msgs.rigid_body_t.decode(d)))
+        lc.subscribe("RIG_STATUS", lambda c, d: got[c].append(msgs.process_status_t.decode(d)))
+        pose = ((0.4, -0.2, 1.1), (0.9238795, 0.0, 0.0, 0.38268343))   # 45 deg about hhr's z
+        end = time.monotonic() + 20
+        while time.monotonic() < end and len(got["MOCAP_ROBOT"]) < 5:
+            motive.send_world({1: pose, 2: ((0, 0, 1.7), (1, 0, 0, 0))})
+            lc.handle_timeout(10)
+        st = got["RIG_STATUS"][-1] if got["RIG_STATUS"] else None
+        c = dict(zip(st.counter_name, st.counter_value)) if st else {}
+        assert len(got["MOCAP_ROBOT"]) >= 5, f"no robot from a NatNet {version} Motive: {c}"
+        rb = got["MOCAP_ROBOT"][-1]
+        assert list(rb.pos) == [pytest_approx(x) for x in pose[0]]
+        assert list(rb.quat) == [pytest_approx(x) for x in pose[1]]
+        assert not any(k.startswith("bad_packets") for k in c), c
+    finally:
+        proc.terminate()
+        proc.wait(5)
+        motive.close()
+    assert proc.returncode == 0, proc.stderr.read()
+
+
+def test_frames_in_another_versions_layout_are_counted_by_reason_and_never_published(lcm_url):
+    port = free_udp_port()
+    motive = MotiveSim(("127.0.0.1", port), (4, 1))
+    motive.set_bodies([SimBody(1, "Robot", 4)])
+    # no command channel; the operator forces 3.1 while Motive streams 4.1
+    proc = run_natnet(lcm_url, port, "--natnet-version", "3.1")
+    try:
+        assert "listening" in proc.stdout.readline()
+        lc = lcm.LCM(lcm_url)
+        got = {"MOCAP_ROBOT": [], "RIG_STATUS": []}
+        lc.subscribe("MOCAP_ROBOT", lambda c, d: got[c].append(msgs.rigid_body_t.decode(d)))
+        lc.subscribe("RIG_STATUS", lambda c, d: got[c].append(msgs.process_status_t.decode(d)))
+
+        def counters():
+            st = got["RIG_STATUS"][-1] if got["RIG_STATUS"] else None
+            return dict(zip(st.counter_name, st.counter_value)) if st else {}
+        end = time.monotonic() + 20
+        while time.monotonic() < end and counters().get("bad_packets", 0) < 20:
+            motive.send_world({1: ((0, 0, 1), (1, 0, 0, 0))})
+            lc.handle_timeout(10)
+        c = counters()
+        assert c.get("bad_packets", 0) >= 20, c
+        assert sum(v for k, v in c.items() if k.startswith("bad_packets:")) == c["bad_packets"], c
+        assert "NatNet 3.1 packet not read" in got["RIG_STATUS"][-1].message
+        assert got["MOCAP_ROBOT"] == [] and "frames_in" not in c
     finally:
         proc.terminate()
         proc.wait(5)

@@ -12,7 +12,7 @@ capture = receive - (transmit - mid_exposure) / clock_hz.
 from __future__ import annotations
 
 import struct
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -33,7 +33,11 @@ DD_MARKERSET, DD_RIGIDBODY, DD_SKELETON, DD_FORCEPLATE, DD_DEVICE, DD_CAMERA, DD
 
 
 class NatNetError(ValueError):
-    pass
+    """A packet that cannot be read; ``reason`` names the kind (the bridge counts packets by it)."""
+
+    def __init__(self, message: str, reason: str = "malformed"):
+        super().__init__(message)
+        self.reason = reason
 
 
 @dataclass
@@ -54,6 +58,27 @@ class Frame:
     stamp_received: int
     stamp_transmit: int
     models_changed: bool = False     # frame params bit 1: the server's model definitions changed
+    skeletons: list = field(default_factory=list)   # (skeleton id, [bones as RigidBody])
+    assets: list = field(default_factory=list)      # (asset id, [RigidBody]) (4.1+)
+    marker_sets: int = 0             # how many of each were in the frame (read by the layout, not used)
+    unlabeled_markers: int = 0
+    labeled_markers: int = 0
+    force_plates: int = 0
+    devices: int = 0
+    precision_s: int = 0             # 4.1+: precision (e.g. PTP) timestamp, seconds and fraction
+    precision_frac: int = 0
+
+
+SUPPORTED_VERSIONS = ((3, 0), (3, 1), (4, 0), (4, 1), (4, 2))
+
+
+def check_version(version) -> tuple[int, int]:
+    """(major, minor) of a NatNet version this parser has the layout of; NatNetError otherwise."""
+    v = tuple(int(x) for x in tuple(version)[:2])
+    if v not in SUPPORTED_VERSIONS:
+        raise NatNetError(f"NatNet {v[0]}.{v[1]} is not supported (have "
+                          + ", ".join(f"{a}.{b}" for a, b in SUPPORTED_VERSIONS) + ")", "unsupported_version")
+    return v
 
 
 class _Reader:
@@ -64,61 +89,142 @@ class _Reader:
         try:
             v = struct.unpack_from("<" + fmt, self.b, self.at)
         except struct.error:
-            raise NatNetError(f"truncated at byte {self.at} reading {fmt}") from None
+            raise NatNetError(f"truncated at byte {self.at} reading {fmt}", "truncated") from None
         self.at += struct.calcsize("<" + fmt)
         return v
+
+    def skip(self, fmt: str):
+        n = struct.calcsize("<" + fmt)
+        if self.at + n > len(self.b):
+            raise NatNetError(f"truncated at byte {self.at} skipping {n} B", "truncated")
+        self.at += n
 
     def count(self, limit: int = 100_000) -> int:
         (n,) = self.take("i")
         if not 0 <= n <= limit:
-            raise NatNetError(f"implausible count {n} at byte {self.at - 4}")
+            raise NatNetError(f"implausible count {n} at byte {self.at - 4}", "implausible_count")
         return n
 
     def cstring(self) -> str:
         end = self.b.find(b"\0", self.at)
         if end < 0:
-            raise NatNetError("unterminated name")
+            raise NatNetError("unterminated name", "truncated")
         s = self.b[self.at:end].decode("utf-8", "replace")
         self.at = end + 1
         return s
 
 
+# Frame of data, per NatNet version (NaturalPoint's NatNet SDK, NatNetClient.py "__unpack_mocap_data" and
+# PacketClient.cpp "Unpack"; all little-endian):
+#   frame number                                   int32
+#   marker sets      count [, bytes 4.1+], each:   name\0, n int32, n x 3 float32
+#   unlabeled        count [, bytes 4.1+]:         n x 3 float32 ("legacy other markers")
+#   rigid bodies     count [, bytes 4.1+], each:   id int32, pos 3f, quat x y z w 4f, mean error f, params int16
+#   skeletons        count [, bytes 4.1+], each:   id int32, n int32, n rigid bodies (as above)
+#   assets (4.1+)    count, bytes, each:           id int32, n int32, n x (id, 3f, 4f, f, int16),
+#                                                  m int32, m x (id int32, 3f, size f, params int16, residual f)
+#   labeled markers  count [, bytes 4.1+], each:   id int32, pos 3f, size f, params int16, residual f (26 B)
+#   force plates     count [, bytes 4.1+], each:   id int32, channels int32, each: frames int32, frames x f
+#   devices          count [, bytes 4.1+], each:   (as force plates)
+#   timecode, subframe uint32 x 2; timestamp float64; mid-exposure, data-received, transmit uint64 x 3
+#   precision timestamp seconds, fraction uint32 x 2 (4.1+)
+#   params int16 (bit 0 recording, bit 1 tracked models changed), end-of-data int32 0
+# From 4.1 each section's byte count (after the count) lets a client skip it; here every section is read
+# by its layout and the byte count is checked against what the layout gave.
+_RB = "i3f4ffh"                    # a rigid body in a frame (3.0+): 38 B
+_ASSET_RB = "i3f4ffh"
+_ASSET_MARKER = "i3ffhf"
+_LABELED_MARKER = "i3ffhf"         # 26 B
+
+
+def _section(r: _Reader, v, name: str, body) -> int:
+    """Read one counted section: its count, (4.1+) its byte count, then ``body(r, count)``; returns count."""
+    n = r.count()
+    size = None
+    if v >= (4, 1):
+        (size,) = r.take("i")
+        if size < 0 or r.at + size > len(r.b):
+            raise NatNetError(f"{name}: section of {size} B at byte {r.at} overruns the packet", "section_size")
+    start = r.at
+    body(r, n)
+    if size is not None and r.at - start != size:
+        raise NatNetError(f"{name}: section says {size} B, its layout ({n} items) gives {r.at - start} B",
+                          "section_size")
+    return n
+
+
 def parse_packet(data: bytes, version: tuple[int, int] = (3, 1)) -> Frame | None:
-    """Parse one NatNet UDP packet; None for packets other than frame data; NatNetError if malformed."""
+    """Parse one NatNet UDP packet; None for packets other than frame data; NatNetError (with a .reason)
+    if it is malformed or of a version whose layout this parser does not have."""
     if len(data) < 4:
-        raise NatNetError(f"packet of {len(data)} B")
+        raise NatNetError(f"packet of {len(data)} B", "truncated")
     msg_id, size = struct.unpack_from("<HH", data, 0)
     if msg_id != NAT_FRAMEOFDATA:
         return None
+    v = check_version(version)
     if size + 4 > len(data):
-        raise NatNetError(f"packet says {size} B of payload, has {len(data) - 4}")
+        raise NatNetError(f"packet says {size} B of payload, has {len(data) - 4}", "truncated")
     r = _Reader(data[4:4 + size])
     (frame_number,) = r.take("i")
-    for _ in range(r.count()):            # marker sets: name, markers
-        r.cstring()
-        r.take(f"{3 * r.count()}f")
-    r.take(f"{3 * r.count()}f")           # unlabeled ("other") markers
-    bodies = []
-    for _ in range(r.count()):
-        bodies.append(_rigid_body(r))
-    for _ in range(r.count()):            # skeletons: id, rigid bodies
-        r.take("i")
-        for _ in range(r.count()):
-            _rigid_body(r)
-    for _ in range(r.count()):            # labeled markers: id, pos, size, params, residual
-        r.take("i3fhf" if version >= (3, 0) else "i3fh")
-    for _ in range(2):                    # force plates, then devices: id, channels of frames
-        for _ in range(r.count()):
-            r.take("i")
+    f = Frame(frame_number, [], 0.0, 0, 0, 0)
+
+    def marker_sets(r, n):
+        for _ in range(n):
+            r.cstring()
+            r.skip(f"{3 * r.count()}f")
+
+    def unlabeled(r, n):
+        r.skip(f"{3 * n}f")
+
+    def bodies(r, n):
+        f.bodies.extend(_rigid_body(r) for _ in range(n))
+
+    def skeletons(r, n):
+        for _ in range(n):
+            (sk_id,) = r.take("i")
+            f.skeletons.append((sk_id, [_rigid_body(r) for _ in range(r.count())]))
+
+    def assets(r, n):
+        for _ in range(n):
+            (asset_id,) = r.take("i")
+            f.assets.append((asset_id, [_rigid_body(r) for _ in range(r.count())]))
             for _ in range(r.count()):
-                r.take(f"{r.count()}f")
-    r.take("II")                          # timecode, subframe
-    (timestamp,) = r.take("d")
-    mid = recv = tx = 0
-    if version >= (3, 0):
-        mid, recv, tx = r.take("QQQ")
-    params = r.take("h")[0] if r.at + 2 <= len(r.b) else 0
-    return Frame(frame_number, bodies, timestamp, mid, recv, tx, bool(params & 0x02))
+                r.skip(_ASSET_MARKER)
+
+    def labeled(r, n):
+        for _ in range(n):
+            r.skip(_LABELED_MARKER)
+
+    def channels(r, n):
+        for _ in range(n):
+            r.skip("i")
+            for _ in range(r.count()):
+                r.skip(f"{r.count()}f")
+
+    f.marker_sets = _section(r, v, "marker sets", marker_sets)
+    f.unlabeled_markers = _section(r, v, "unlabeled markers", unlabeled)
+    _section(r, v, "rigid bodies", bodies)
+    _section(r, v, "skeletons", skeletons)
+    if v >= (4, 1):
+        _section(r, v, "assets", assets)
+    f.labeled_markers = _section(r, v, "labeled markers", labeled)
+    f.force_plates = _section(r, v, "force plates", channels)
+    f.devices = _section(r, v, "devices", channels)
+    r.skip("II")                          # timecode, subframe
+    (f.timestamp_s,) = r.take("d")
+    f.stamp_mid_exposure, f.stamp_received, f.stamp_transmit = r.take("QQQ")
+    if v >= (4, 1):
+        f.precision_s, f.precision_frac = r.take("II")
+    (params,) = r.take("h")
+    f.models_changed = bool(params & 0x02)
+    left = len(r.b) - r.at
+    if left == 4:
+        (end,) = r.take("i")
+        if end != 0:
+            raise NatNetError(f"end of data is {end}, not 0", "trailing_bytes")
+    elif left != 0:
+        raise NatNetError(f"{left} B after the frame's params (layout of NatNet {v[0]}.{v[1]})", "trailing_bytes")
+    return f
 
 
 @dataclass
@@ -139,6 +245,7 @@ class RigidBodyDef:
     parent_id: int
     offset: tuple[float, float, float]
     markers: int = 0
+    quat_xyzw: tuple[float, float, float, float] = (0.0, 0.0, 0.0, 1.0)   # 4.2+: rotation from the parent
 
 
 @dataclass
@@ -146,17 +253,18 @@ class ModelDefs:
     bodies: list[RigidBodyDef]         # the rigid bodies, including skeletons' bones
     marker_sets: list[str]
     skeletons: list[str]
-    other: int = 0                     # force plates, devices, cameras, assets (skipped)
+    other: int = 0                     # force plates, devices, cameras, assets (read, not used)
+    unknown_kinds: int = 0             # 4.1+: kinds with no layout here, skipped by their stated size
 
 
 def parse_command_reply(data: bytes, version: tuple[int, int] = (3, 1)):
     """One packet from the server's command channel: ServerInfo, ModelDefs, a str for a response or
     message string, or None for other ids; NatNetError if malformed."""
     if len(data) < 4:
-        raise NatNetError(f"packet of {len(data)} B")
+        raise NatNetError(f"packet of {len(data)} B", "truncated")
     msg_id, size = struct.unpack_from("<HH", data, 0)
     if size + 4 > len(data):
-        raise NatNetError(f"packet says {size} B of payload, has {len(data) - 4}")
+        raise NatNetError(f"packet says {size} B of payload, has {len(data) - 4}", "truncated")
     body = data[4:4 + size]
     if msg_id == NAT_SERVERINFO:
         return _server_info(body)
@@ -165,13 +273,13 @@ def parse_command_reply(data: bytes, version: tuple[int, int] = (3, 1)):
     if msg_id in (NAT_RESPONSE, NAT_MESSAGESTRING):
         return body.split(b"\0", 1)[0].decode("utf-8", "replace")
     if msg_id == NAT_UNRECOGNIZED_REQUEST:
-        raise NatNetError("the server did not recognise a request")
+        raise NatNetError("the server did not recognise a request", "unrecognized_request")
     return None
 
 
 def _server_info(b: bytes) -> ServerInfo:
     if len(b) < 264:
-        raise NatNetError(f"server info of {len(b)} B, expected >= 264")
+        raise NatNetError(f"server info of {len(b)} B, expected >= 264", "truncated")
     r = _Reader(b)
     r.at = 256
     info = ServerInfo(b[:256].split(b"\0", 1)[0].decode("utf-8", "replace"), r.take("4B"), r.take("4B"))
@@ -182,6 +290,10 @@ def _server_info(b: bytes) -> ServerInfo:
 
 
 def _model_defs(r: _Reader, version) -> ModelDefs:
+    """NAT_MODELDEF (NatNetClient.py "__unpack_data_descriptions"): count, then per description its type,
+    (4.1+) its byte count, and its layout. Every kind is read by its layout; from 4.1 the stated size is
+    checked against it (and lets a kind this parser has no layout for be skipped)."""
+    version = check_version(version)
     out = ModelDefs([], [], [])
     for _ in range(r.count(10_000)):
         (kind,) = r.take("i")
@@ -190,7 +302,8 @@ def _model_defs(r: _Reader, version) -> ModelDefs:
             (size,) = r.take("i")
             end = r.at + size
             if size < 0 or end > len(r.b):
-                raise NatNetError(f"description of {size} B at byte {r.at} overruns the packet")
+                raise NatNetError(f"description of {size} B at byte {r.at} overruns the packet", "section_size")
+        start = r.at
         if kind == DD_MARKERSET:
             out.marker_sets.append(r.cstring())
             for _ in range(r.count()):
@@ -202,42 +315,53 @@ def _model_defs(r: _Reader, version) -> ModelDefs:
             r.take("i")
             for _ in range(r.count()):
                 out.bodies.append(_rigid_body_def(r, version))
+        elif kind == DD_FORCEPLATE:  # id, serial, width, length, origin, 12x12 calibration, 4 corners, type,
+            r.take("i"), r.cstring(), r.skip(f"2f3f{144}f{12}f2i")   # channel data type, channel names
+            for _ in range(r.count()):
+                r.cstring()
+            out.other += 1
+        elif kind == DD_DEVICE:      # id, name, serial, type, channel data type, channel names
+            r.take("i"), r.cstring(), r.cstring(), r.skip("2i")
+            for _ in range(r.count()):
+                r.cstring()
+            out.other += 1
+        elif kind == DD_CAMERA:      # name, position, orientation
+            r.cstring(), r.skip("3f4f")
+            out.other += 1
+        elif kind == DD_ASSET:       # name, type, id, rigid bodies (as descriptions), markers
+            r.cstring(), r.skip("2i")
+            for _ in range(r.count()):
+                _rigid_body_def(r, version)
+            for _ in range(r.count()):   # marker: name, id, position, size, params
+                r.cstring(), r.skip("i3ffh")
+            out.other += 1
         elif end is not None:
             out.other += 1
-        elif kind == DD_FORCEPLATE:
-            r.take("i"), r.cstring(), r.take(f"2f3f{144}f{12}f2i")
-            for _ in range(r.count()):
-                r.cstring()
-            out.other += 1
-        elif kind == DD_DEVICE:
-            r.take("i"), r.cstring(), r.cstring(), r.take("2i")
-            for _ in range(r.count()):
-                r.cstring()
-            out.other += 1
-        elif kind == DD_CAMERA:
-            r.cstring(), r.take("3f4f")
-            out.other += 1
+            out.unknown_kinds += 1
+            r.at = end
         else:
             raise NatNetError(f"unknown data description type {kind} (NatNet {version[0]}.{version[1]} "
-                              "gives no size to skip it by)")
-        if end is not None:
-            if r.at > end:
-                raise NatNetError(f"description type {kind} longer than its stated size")
-            r.at = end
+                              "gives no size to skip it by)", "unknown_description")
+        if end is not None and r.at != end:
+            raise NatNetError(f"description type {kind} says {end - start} B, its layout gives {r.at - start} B",
+                              "section_size")
     return out
 
 
 def _rigid_body_def(r: _Reader, version) -> RigidBodyDef:
+    """name, id, parent id, offset 3f, (4.2+) rotation quaternion 4f, (3.0+) n markers, n x 3f offsets,
+    n x int32 active labels, (4.0+) n marker names."""
     name = r.cstring()
     rb_id, parent, x, y, z = r.take("ii3f")
-    n = 0
-    if version >= (3, 0):
-        n = r.count()
-        r.take(f"{3 * n}f{n}i")
-        if version >= (4, 0):
-            for _ in range(n):
-                r.cstring()
-    return RigidBodyDef(name, rb_id, parent, (x, y, z), n)
+    quat = (0.0, 0.0, 0.0, 1.0)
+    if version >= (4, 2):
+        quat = r.take("4f")
+    n = r.count()
+    r.skip(f"{3 * n}f{n}i")
+    if version >= (4, 0):
+        for _ in range(n):
+            r.cstring()
+    return RigidBodyDef(name, rb_id, parent, (x, y, z), n, tuple(quat))
 
 
 def encode_request(msg_id: int, text: str = "") -> bytes:
@@ -257,17 +381,20 @@ def encode_server_info(app_name: str, natnet_version=(3, 1, 0, 0), hires_clock_h
 
 
 def encode_model_defs(bodies: list[RigidBodyDef], marker_sets: list[str] = (), version=(3, 1)) -> bytes:
-    """A server's NAT_MODELDEF reply with marker sets and rigid bodies (NatNet 3.x-4.x layout)."""
+    """A server's NAT_MODELDEF reply with marker sets and rigid bodies in the given version's layout
+    (the simulated Motive's; the tests build theirs independently)."""
+    version = check_version(version)
     items = []
     for ms in marker_sets:
         items.append((DD_MARKERSET, ms.encode() + b"\0" + struct.pack("<i", 0)))
     for rb in bodies:
         d = rb.name.encode() + b"\0" + struct.pack("<ii3f", rb.id, rb.parent_id, *rb.offset)
-        if version >= (3, 0):
-            d += struct.pack("<i", rb.markers) + struct.pack(f"<{3 * rb.markers}f", *([0.0] * 3 * rb.markers))
-            d += struct.pack(f"<{rb.markers}i", *range(1, rb.markers + 1))
-            if version >= (4, 0):
-                d += b"".join(f"{rb.name}_{k + 1}".encode() + b"\0" for k in range(rb.markers))
+        if version >= (4, 2):
+            d += struct.pack("<4f", *rb.quat_xyzw)
+        d += struct.pack("<i", rb.markers) + struct.pack(f"<{3 * rb.markers}f", *([0.0] * 3 * rb.markers))
+        d += struct.pack(f"<{rb.markers}i", *range(1, rb.markers + 1))
+        if version >= (4, 0):
+            d += b"".join(f"{rb.name}_{k + 1}".encode() + b"\0" for k in range(rb.markers))
         items.append((DD_RIGIDBODY, d))
     b = struct.pack("<i", len(items))
     for kind, d in items:
@@ -306,18 +433,52 @@ def to_world(pos, quat_xyzw, up_axis: str) -> tuple[np.ndarray, np.ndarray]:
     return p, np.array([w, x, y, z])
 
 
+def from_world(pos, quat_wxyz, up_axis: str) -> tuple[np.ndarray, np.ndarray]:
+    """The inverse of to_world: a pose in the hhr world frame (position, quaternion w x y z) as Motive streams
+    it with the given up axis (position, quaternion x y z w). For the simulated Motive."""
+    from scipy.spatial.transform import Rotation
+    p = np.asarray(pos, dtype=float)
+    w, x, y, z = (float(c) for c in quat_wxyz)
+    q = Rotation.from_quat([x, y, z, w])
+    if up_axis == "y":
+        R = Rotation.from_matrix(_R_Y_UP)
+        p = _R_Y_UP.T @ p
+        q = R.inv() * q * R
+    elif up_axis != "z":
+        raise ValueError(f"up_axis must be 'y' or 'z', got {up_axis!r}")
+    return p, q.as_quat()
+
+
 def encode_frame(frame_number: int, bodies: list[RigidBody], timestamp_s: float = 0.0,
-                 stamps: tuple[int, int, int] = (0, 0, 0), models_changed: bool = False) -> bytes:
-    """A NatNet 3.x frame-of-data packet (for tests and recorded-stream synthesis)."""
+                 stamps: tuple[int, int, int] = (0, 0, 0), models_changed: bool = False, version=(3, 1),
+                 labeled_markers: list[tuple[int, tuple, float]] = (), unlabeled_markers: list[tuple] = (),
+                 marker_sets: dict[str, list[tuple]] | None = None, precision: tuple[int, int] = (0, 0)) -> bytes:
+    """A frame-of-data packet in the given version's layout (see parse_packet), as Motive sends it: a marker
+    set per named list of markers ("all" with every labeled marker if none given), the unlabeled markers,
+    the rigid bodies, no skeletons, (4.1+) no assets, the labeled markers (id, position, size), no force plates
+    or devices, then the time stamps. The simulated Motive's encoder; the tests build theirs independently."""
+    v = check_version(version)
+    if marker_sets is None:
+        marker_sets = {"all": [p for _, p, _ in labeled_markers]}
+
+    def section(count: int, payload: bytes) -> bytes:
+        return struct.pack("<i", count) + (struct.pack("<i", len(payload)) if v >= (4, 1) else b"") + payload
+
     b = struct.pack("<i", frame_number)
-    b += struct.pack("<i", 1) + b"all\0" + struct.pack("<i", 0)   # one empty marker set
-    b += struct.pack("<i", 0)                                      # no unlabeled markers
-    b += struct.pack("<i", len(bodies))
-    for rb in bodies:
-        b += struct.pack("<i3f4ffh", rb.id, *rb.pos, *rb.quat_xyzw, rb.mean_error_m, 1 if rb.tracked else 0)
-    b += struct.pack("<i", 0)                                      # skeletons
-    b += struct.pack("<i", 0)                                      # labeled markers
-    b += struct.pack("<ii", 0, 0)                                  # force plates, devices
+    b += section(len(marker_sets), b"".join(name.encode() + b"\0" + struct.pack("<i", len(ms))
+                                            + b"".join(struct.pack("<3f", *m) for m in ms)
+                                            for name, ms in marker_sets.items()))
+    b += section(len(unlabeled_markers), b"".join(struct.pack("<3f", *m) for m in unlabeled_markers))
+    b += section(len(bodies), b"".join(struct.pack("<i3f4ffh", rb.id, *rb.pos, *rb.quat_xyzw, rb.mean_error_m,
+                                                   1 if rb.tracked else 0) for rb in bodies))
+    b += section(0, b"")                                           # skeletons
+    if v >= (4, 1):
+        b += section(0, b"")                                       # assets
+    b += section(len(labeled_markers), b"".join(struct.pack("<i3ffhf", mid, *pos, size, 0, 0.0)
+                                                for mid, pos, size in labeled_markers))
+    b += section(0, b"") + section(0, b"")                         # force plates, devices
     b += struct.pack("<II", 0, 0) + struct.pack("<d", timestamp_s) + struct.pack("<QQQ", *stamps)
+    if v >= (4, 1):
+        b += struct.pack("<II", *precision)
     b += struct.pack("<hi", 2 if models_changed else 0, 0)        # params, end of data
     return struct.pack("<HH", NAT_FRAMEOFDATA, len(b)) + b

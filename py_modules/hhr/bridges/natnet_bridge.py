@@ -14,8 +14,14 @@ other body the server names goes out under its own name (upper case, A-Z 0-9 _).
 Without a server address, only ids from ``bodies`` are published, and the
 version and clock rate come from the config.
 
-A driver: "now" is the host clock. Malformed packets are counted and
-reported in RIG_STATUS, never passed on.
+NatNet 3.0, 3.1, 4.0, 4.1 and 4.2 frames are read by their own layouts (natnet.py).
+The version is the server's (from its server info: with ``server_address``
+set, no frame is read before it arrives), else ``natnet_version``;
+``--natnet-version`` fixes it whatever the server says.
+
+A driver: "now" is the host clock. Packets that cannot be read are counted by
+reason (``bad_packets`` and ``bad_packets:<reason>`` in RIG_STATUS), never
+passed on.
 """
 from __future__ import annotations
 
@@ -57,9 +63,12 @@ class NatNetConfig:
         if self.hires_clock_hz <= 0:
             raise ValueError("hires_clock_hz: must be > 0")
         try:
-            tuple(int(x) for x in self.natnet_version.split("."))
+            v = tuple(int(x) for x in self.natnet_version.split("."))[:2]
         except ValueError:
             raise ValueError(f"natnet_version: expected like '3.1', got {self.natnet_version!r}") from None
+        if v not in natnet.SUPPORTED_VERSIONS:
+            raise ValueError(f"natnet_version: {self.natnet_version!r} is not one of "
+                             + ", ".join(f"{a}.{b}" for a, b in natnet.SUPPORTED_VERSIONS))
         for k, v in self.bodies.items():
             if not k or not isinstance(v, str) or not re.fullmatch(r"[A-Z0-9_]+", v):
                 raise ValueError(f"bodies: expected \"<rigid body id or Motive name>\" = \"NAME\" "
@@ -99,11 +108,14 @@ def open_socket(cfg: NatNetConfig) -> socket.socket:
 
 
 class NatNetBridge:
-    def __init__(self, cfg: NatNetConfig, bus):
+    def __init__(self, cfg: NatNetConfig, bus, version_override: tuple[int, int] | None = None):
         from hhr import msgs
         from hhr.bus import StatusReporter
         self.cfg, self.bus, self.msgs = cfg, bus, msgs
-        self.version = tuple(int(x) for x in cfg.natnet_version.split("."))
+        self.version = tuple(int(x) for x in cfg.natnet_version.split("."))[:2]
+        self.version_override = version_override
+        if version_override is not None:
+            self.version = tuple(version_override)
         self.clock_hz = cfg.hires_clock_hz
         self.by_id = {int(k): v for k, v in cfg.bodies.items() if k.isdigit()}
         self.by_motive_name = {k: v for k, v in cfg.bodies.items() if not k.isdigit()}
@@ -139,8 +151,15 @@ class NatNetBridge:
         if isinstance(r, natnet.ServerInfo):
             self.server = r
             self.status.count("server_info")
-            if r.natnet_version[0] > 0:
-                self.version = tuple(r.natnet_version[:2])
+            said = tuple(r.natnet_version[:2])
+            if self.version_override is not None:
+                if said != self.version:
+                    self.status.message = (f"the server streams NatNet {said[0]}.{said[1]}, "
+                                           f"--natnet-version {self.version[0]}.{self.version[1]} is used")
+            elif said[0] > 0:
+                self.version = said
+                if said not in natnet.SUPPORTED_VERSIONS:
+                    self.status.message = f"the server streams NatNet {said[0]}.{said[1]}, which hhr-natnet cannot read"
             if r.hires_clock_hz:
                 self.clock_hz = float(r.hires_clock_hz)
             self.next_request = 0.0  # ask for the models at once
@@ -173,11 +192,18 @@ class NatNetBridge:
                 ", ".join(f"{i}={n}" for i, n in sorted(self.names.items())))
 
     def on_packet(self, data: bytes, recv_us: int):
+        if self.cfg.server_address and self.server is None and self.version_override is None:
+            # the layout depends on the version, which the server has not told yet: read nothing
+            self.status.count("packets_before_server_info")
+            self.status.maybe_publish(recv_us)
+            return
         try:
             f = natnet.parse_packet(data, self.version)
         except natnet.NatNetError as e:
             self.status.count("bad_packets")
-            self.status.message = f"malformed NatNet packet: {e}"
+            self.status.count(f"bad_packets:{e.reason}")
+            self.status.message = f"NatNet {self.version[0]}.{self.version[1]} packet not read: {e}"
+            self.status.maybe_publish(recv_us)
             return
         if f is None:
             self.status.count("other_packets")
@@ -217,12 +243,22 @@ def main(argv=None) -> int:
     ap.add_argument("--config", help="TOML config (e.g. config/robots/natnet.toml)")
     ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="override a config key")
     ap.add_argument("--lcm-url", help="LCM URL (default $LCM_DEFAULT_URL)")
+    ap.add_argument("--natnet-version", metavar="MAJOR.MINOR",
+                    help="read frames in this NatNet version's layout whatever the server says "
+                         f"(one of {', '.join(f'{a}.{b}' for a, b in natnet.SUPPORTED_VERSIONS)})")
     a = ap.parse_args(argv)
     try:
         cfg = cfgmod.load(NatNetConfig, a.config, a.set)
     except cfgmod.ConfigError as e:
         print(f"hhr-natnet: {e}", file=sys.stderr)
         return 2
+    override = None
+    if a.natnet_version is not None:
+        try:
+            override = natnet.check_version(tuple(int(x) for x in a.natnet_version.split(".")))
+        except (ValueError, natnet.NatNetError) as e:
+            print(f"hhr-natnet: --natnet-version {a.natnet_version!r}: {e}", file=sys.stderr)
+            return 2
     from hhr.bus import Bus
     try:
         bus = Bus(a.lcm_url, name=cfg.process)
@@ -231,7 +267,7 @@ def main(argv=None) -> int:
     except (RuntimeError, OSError) as e:
         print(f"hhr-natnet: {e}", file=sys.stderr)
         return 1
-    bridge = NatNetBridge(cfg, bus)
+    bridge = NatNetBridge(cfg, bus, override)
     stop = []
     signal.signal(signal.SIGTERM, lambda *_: stop.append(1))
     signal.signal(signal.SIGINT, lambda *_: stop.append(1))
