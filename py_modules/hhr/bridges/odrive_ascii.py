@@ -1,20 +1,40 @@
 """ODrive's ASCII serial protocol: command lines, optional XOR checksums, replies.
 
-Commands used (ODrive docs, "ASCII protocol"; firmware 0.5.x):
-    p <axis> <pos turns> <vel_ff turns/s> <torque_ff Nm>   position setpoint with feed-forward (feeds the watchdog)
-    f <axis>                                              feedback: replies "<pos turns> <vel turns/s>"
-    u <axis>                                              feed the axis watchdog
-    r <property>  /  w <property> <value>                 read / write a property
-A line may end in "*<checksum>", the XOR of every byte before the '*'; the
-ODrive then answers with one as well. Plain functions; no I/O.
+Commands used (firmware 0.5.6, Firmware/communication/ascii_protocol.cpp):
+    p <axis> <pos turns> <vel_ff turns/s> <torque_ff Nm>   position setpoint with feed-forward (feeds the
+                                                          watchdog); no reply
+    f <axis>                                              feedback: replies "%f %f" (pos turns, vel turns/s)
+    u <axis>                                              feed the axis watchdog; no reply
+    sc                                                    clear every error; no reply
+    r <property>  /  w <property> <value>                 read (the value, cut to 9 characters) / write
+                                                          (no reply when it took) a property
+A line may end in "*<checksum>", the decimal XOR of every byte before the '*';
+the ODrive then answers with one as well ("...*NN\r\n"); a line with a wrong
+checksum gets no answer at all. Refusals (REFUSALS) answer a command that
+otherwise has no reply. Plain functions; no I/O.
 """
 from __future__ import annotations
 
 import math
+import re
 
 
 class OdriveError(ValueError):
     pass
+
+
+# the firmware's refusals, in full; "invalid motor N" carries the number
+REFUSALS = ("invalid command format", "invalid property", "not implemented", "unknown command")
+_INVALID_MOTOR = re.compile(r"invalid motor \d+")
+
+
+def refusal(body: str) -> str | None:
+    """The refusal a reply is ("invalid motor" for "invalid motor N"), or None for an answer."""
+    if body in REFUSALS:
+        return body
+    if _INVALID_MOTOR.fullmatch(body):
+        return "invalid motor"
+    return None
 
 
 def checksum(body: str) -> int:

@@ -1,14 +1,31 @@
 """hhr-odrive-bridge: JOINT_CMD -> ODrive position commands, encoder read-back -> JOINT_STATE.
 
-For the five-axis robot's three delta motors on ODrive controllers, over
-ODrive's ASCII protocol (odrive_ascii.py). Each JOINT_CMD angle becomes a
-``p`` command in motor turns with a velocity feed-forward from the change
-since the previous command; ``f`` read-back at ``feedback_hz`` becomes
-JOINT_STATE. Safety is the drive's own watchdog: enabled at connect with
-``watchdog_timeout_s``, fed by every ``p``; when JOINT_CMD stops for
-``input_timeout_s`` the bridge stops sending and the drives drop to idle by
-themselves; when commands resume it asks for closed-loop control again.
-Survives unplug/replug of either drive. A driver: "now" is the host clock.
+For the five-axis robot's three delta motors on ODrive controllers (firmware
+0.5.6), over ODrive's ASCII protocol (odrive_ascii.py). Each JOINT_CMD angle
+becomes a ``p`` command in motor turns with a velocity feed-forward from the
+change since the previous command; ``f`` read-back becomes JOINT_STATE (a
+round of every axis at most every 1/``feedback_hz``).
+
+Replies are tied to their requests: one request that expects a reply is in
+flight per drive at a time (``p``, ``u``, ``sc``, ``w`` expect none and go out
+at once); a reply of another shape, a refusal ("invalid command format",
+"invalid motor N", "invalid property", "not implemented", "unknown command")
+or a reply with a bad checksum is counted and never applied; a request
+unanswered for ``reply_timeout_s`` is counted lost and the drive is resynced
+(a probe whose answer no other request can have, ``r hhr.sync`` ->
+"invalid property"; replies before it are discarded) before the next request.
+
+Safety is the drive's own watchdog: at connect the bridge writes
+``watchdog_timeout_s``, feeds it (enabling does not feed it) and enables it;
+every ``p`` feeds it. When JOINT_CMD stops for ``input_timeout_s`` the bridge
+stops sending and the drives drop to idle by themselves (and latch the
+watchdog error). When commands resume, or while commands flow and a drive
+reports an axis not in closed loop or an axis error, the bridge re-arms it:
+feed, ``sc`` (clear errors: writing requested_state clears only the
+invalid-state error), feed, ``requested_state`` closed loop; counted
+(``rearms``, ``axis<k>_rearms``) and said in RIG_STATUS's message, at most
+every ``rearm_interval_s``. Survives unplug/replug of either drive. A driver:
+"now" is the host clock.
 """
 from __future__ import annotations
 
@@ -57,9 +74,11 @@ class OdriveBridgeConfig:
     baud: int = 115200
     command_hz: float = 250.0      # 3 axes x ~30 B at 250 Hz fits USB CDC easily, UART at 921600
     feedback_hz: float = 100.0     # JOINT_STATE >= 100 Hz
-    state_poll_hz: float = 2.0     # axis state/error read-back for RIG_STATUS
+    state_poll_hz: float = 2.0     # axis state/error read-back for RIG_STATUS and the re-arm
     watchdog_timeout_s: float = 0.2
     input_timeout_s: float = 0.1   # JOINT_CMD older than this: stop commanding (the drives' watchdog trips)
+    reply_timeout_s: float = 0.05  # a request unanswered this long is lost (the drive is then resynced)
+    rearm_interval_s: float = 0.5  # at most one re-arm of a drive this often
     checksum: bool = True
     reconnect_poll_s: float = 0.01
     joint_cmd_channel: str = "JOINT_CMD"
@@ -74,22 +93,34 @@ class OdriveBridgeConfig:
             if (a.port, a.axis) in seen:
                 raise ValueError(f"axes: {a.port} axis {a.axis} listed twice")
             seen.add((a.port, a.axis))
-        for k in ("command_hz", "feedback_hz", "state_poll_hz", "watchdog_timeout_s", "input_timeout_s"):
+        for k in ("command_hz", "feedback_hz", "state_poll_hz", "watchdog_timeout_s", "input_timeout_s",
+                  "reply_timeout_s", "rearm_interval_s"):
             if getattr(self, k) <= 0:
                 raise ValueError(f"{k}: must be > 0")
 
 
-class OdrivePort:
-    """One ODrive on one serial device: line I/O, replies matched in order, reconnects."""
+SYNC_PROBE = "r hhr.sync"          # no such property: the only request answered "invalid property"
 
-    def __init__(self, path: str, baud: int, checksum: bool, poll_s: float):
+
+class OdrivePort:
+    """One ODrive on one serial device: line I/O, one reply-expecting request in flight, resync, reconnects.
+
+    ``request(kind, key, body)`` queues a request that expects a reply (kind "f": "<pos> <vel>"; any other
+    kind is a read: one value); ``send(body)`` writes a command that expects none. ``replies()`` returns (kind, key, body)
+    for each request answered, and (kind, key, None) for each one lost or refused.
+    """
+
+    def __init__(self, path: str, baud: int, checksum: bool, poll_s: float, reply_timeout_s: float = 0.05):
         self.path, self.baud, self.cs, self.poll_s = path, baud, checksum, poll_s
+        self.reply_timeout_s = reply_timeout_s
         self.ser: serial.Serial | None = None
         self.buf = b""
-        self.pending: deque = deque()  # (kind, key, sent monotonic) awaiting a reply
+        self.queue: deque = deque()    # (kind, key, body) waiting to be sent
+        self.inflight = None           # (kind, key, body, sent monotonic)
+        self.need_sync = False
         self.counts: Counter = Counter()
+        self.last_refusal = ""
         self._next_try = 0.0
-        self.just_connected = False
 
     def try_connect(self) -> bool:
         if self.ser is not None or time.monotonic() < self._next_try:
@@ -103,7 +134,8 @@ class OdrivePort:
         except (serial.SerialException, OSError):
             self.ser = None
             return False
-        self.buf, self.pending = b"", deque()
+        self.buf, self.queue, self.inflight = b"", deque(), None
+        self.need_sync = True          # whatever the drive still had to say is not ours
         self.counts["connects"] += 1
         return True
 
@@ -115,56 +147,147 @@ class OdrivePort:
         except (serial.SerialException, OSError):
             pass
         self.ser = None
+        self.queue, self.inflight = deque(), None
 
-    def send(self, body: str, expect: tuple | None = None):
+    def _write(self, body: str) -> bool:
         if self.ser is None:
-            return
+            return False
         try:
             self.ser.write(oa.line(body, self.cs))
+            return True
         except serial.SerialTimeoutException:
             self.counts["tx_timeouts"] += 1
-            return
         except (serial.SerialException, OSError):
             self.lost()
+        return False
+
+    def send(self, body: str):
+        """A command without a reply (p, u, sc, w): out at once."""
+        self._write(body)
+
+    def request(self, kind: str, key, body: str) -> bool:
+        """Queue a request that expects a reply; False (counted) if the same one is still waiting."""
+        if self.ser is None:
+            return False
+        if (self.inflight is not None and self.inflight[:2] == (kind, key)) or \
+                any(q[:2] == (kind, key) for q in self.queue):
+            self.counts["requests_coalesced"] += 1
+            return False
+        self.queue.append((kind, key, body))
+        return True
+
+    def busy(self) -> bool:
+        return self.inflight is not None or bool(self.queue)
+
+    def _pump(self, out: list):
+        now = time.monotonic()
+        if self.inflight is not None and now - self.inflight[3] > self.reply_timeout_s:
+            kind, key, _, _ = self.inflight
+            self.inflight = None
+            self.need_sync = True
+            if kind == "sync":
+                self.counts["sync_timeouts"] += 1
+            else:
+                self.counts["lost_replies"] += 1
+                out.append((kind, key, None))
+        if self.inflight is None and self.ser is not None:
+            if self.need_sync:
+                if self._write(SYNC_PROBE):
+                    self.inflight = ("sync", None, SYNC_PROBE, now)
+                    self.counts["resyncs"] += 1
+            elif self.queue:
+                kind, key, body = self.queue.popleft()
+                if self._write(body):
+                    self.inflight = (kind, key, body, now)
+
+    def _matches(self, kind: str, body: str) -> bool:
+        if kind == "f":
+            try:
+                oa.parse_feedback(body)
+                return True
+            except oa.OdriveError:
+                return False
+        return body != "" and " " not in body      # a read: one value
+
+    def _on_line(self, raw: bytes, out: list):
+        try:
+            text = raw.decode("ascii")
+            body, cs = oa.split_checksum(text.strip())
+            if self.cs and cs is None:
+                raise oa.OdriveError(f"reply {text!r} without the checksum its request asked for")
+            body = oa.parse_reply(text)
+        except (UnicodeDecodeError, oa.OdriveError):
+            self.counts["bad_replies"] += 1
+            self._fail_inflight(out)   # it may have been the answer: the request is lost, resync
             return
-        if expect is not None:
-            self.pending.append((*expect, time.monotonic()))
+        infl = self.inflight
+        if infl is not None and infl[0] == "sync":
+            if body == "invalid property":
+                self.inflight, self.need_sync = None, False
+            else:
+                self.counts["replies_discarded_in_resync"] += 1
+            return
+        ref = oa.refusal(body)
+        if ref is not None:
+            self.last_refusal = body
+            if infl is not None and infl[0] != "f" and ref in ("invalid property", "not implemented"):
+                # the read's own refusal, or a write's before it: either way the read has no value
+                self.counts["reads_refused"] += 1
+                self._fail_inflight(out)
+            else:
+                self.counts[f"drive_refused:{ref}"] += 1   # answers a command that has no reply
+            return
+        if infl is None:
+            self.counts["unexpected_replies"] += 1
+            self.need_sync = True
+            return
+        if not self._matches(infl[0], body):
+            self.counts["unmatched_replies"] += 1
+            self._fail_inflight(out)
+            return
+        self.inflight = None
+        out.append((infl[0], infl[1], body))
+
+    def _fail_inflight(self, out: list):
+        if self.inflight is not None and self.inflight[0] != "sync":
+            out.append((self.inflight[0], self.inflight[1], None))
+        self.inflight = None
+        self.need_sync = True
 
     def replies(self) -> list:
-        """(kind, key, body) for each reply line that arrived, matched to its request."""
+        """(kind, key, body) for each request answered, (kind, key, None) for each lost; sends the next."""
+        out: list = []
         if self.ser is None:
-            return []
+            return out
         try:
-            self.buf += self.ser.read(self.ser.in_waiting or 1)
+            n = self.ser.in_waiting
+            if n:
+                self.buf += self.ser.read(n)
         except (serial.SerialException, OSError, TypeError):
             self.lost()
-            return []
-        out = []
-        now = time.monotonic()
-        while self.pending and now - self.pending[0][2] > 0.1:
-            self.pending.popleft()
-            self.counts["reply_timeouts"] += 1
+            return out
         while b"\n" in self.buf:
             raw, self.buf = self.buf.split(b"\n", 1)
-            try:
-                body = oa.parse_reply(raw.decode("ascii", "replace"))
-            except oa.OdriveError:
-                self.counts["bad_replies"] += 1
-                if self.pending:
-                    self.pending.popleft()
-                continue
-            if body in ("invalid command format", "unknown command", "invalid property", "invalid motor"):
-                self.counts["drive_refused"] += 1
-                continue  # answers a command that expects no reply: leaves the queue alone
-            if not self.pending:
-                self.counts["unexpected_replies"] += 1
-                continue
-            kind, key, _ = self.pending.popleft()
-            out.append((kind, key, body))
+            self._on_line(raw, out)
+        if len(self.buf) > 256:        # no line end in sight: noise
+            self.counts["bad_replies"] += 1
+            self.buf = b""
+            self._fail_inflight(out)
+        self._pump(out)
         return out
 
     def fileno(self):
         return self.ser.fileno() if self.ser is not None else None
+
+
+AXIS_ERRORS = {0x1: "invalid state", 0x2: "DC bus undervoltage", 0x4: "DC bus overvoltage",
+               0x20: "motor disarmed", 0x40: "motor failed", 0x100: "encoder failed", 0x200: "controller failed",
+               0x800: "watchdog timer expired"}
+
+
+def describe_error(err: int) -> str:
+    names = [n for bit, n in AXIS_ERRORS.items() if err & bit]
+    return f"0x{err:x}" + (f" ({', '.join(names)})" if names else "")
 
 
 class OdriveBridge:
@@ -172,17 +295,23 @@ class OdriveBridge:
         from hhr import msgs
         from hhr.bus import StatusReporter
         self.cfg, self.bus, self.msgs = cfg, bus, msgs
-        self.ports = {p: OdrivePort(p, cfg.baud, cfg.checksum, cfg.reconnect_poll_s)
+        self.ports = {p: OdrivePort(p, cfg.baud, cfg.checksum, cfg.reconnect_poll_s, cfg.reply_timeout_s)
                       for p in dict.fromkeys(a.port for a in cfg.axes)}
         self.status = StatusReporter(bus, cfg.process)
         self.last_cmd = None          # (host utime received, angles)
         self.prev_cmd = None          # (cmd utime, angles) for the feed-forward
         self.vel_ff = [0.0] * len(cfg.axes)
-        self.active = False           # closed loop requested since the commands (re)started
+        self.armed = {p: False for p in self.ports}   # closed loop requested since the commands (re)started
+        self.next_rearm = {p: 0.0 for p in self.ports}
         self.next_cmd = self.next_fb = self.next_poll = 0.0
         self.fb: dict = {}
+        self.fb_wait: set = set()     # axes of the feedback round still unanswered
+        self.fb_failed = False        # an axis of this round was lost: no JOINT_STATE from it
         self.fb_t = 0
+        self.poll_t: dict = {}        # (kind, axis) -> when the poll was queued
+        self.rearmed_at: dict = {}    # port -> when it was last re-armed
         self.axis_state: dict = {}
+        self.axis_error: dict = {}
         bus.subscribe(cfg.joint_cmd_channel, msgs.joint_cmd_t, self.on_joint_cmd)
 
     def on_joint_cmd(self, m):
@@ -205,66 +334,134 @@ class OdriveBridge:
         self.last_cmd = (time.time_ns() // 1000, angles)
         self.status.count("joint_cmd_in")
 
+    def axes_on(self, port: OdrivePort):
+        return [(i, a) for i, a in enumerate(self.cfg.axes) if a.port == port.path]
+
     def on_connect(self, port: OdrivePort):
-        for a in self.cfg.axes:
-            if a.port == port.path:
-                port.send(f"w axis{a.axis}.config.watchdog_timeout {self.cfg.watchdog_timeout_s}")
-                port.send(f"w axis{a.axis}.config.enable_watchdog 1")
-        self.active = False  # ask for closed loop again with the next command
+        # firmware 0.5.6: enabling the watchdog does not feed it (it would trip at once): set, feed, enable
+        for _, a in self.axes_on(port):
+            port.send(f"w axis{a.axis}.config.watchdog_timeout {self.cfg.watchdog_timeout_s}")
+            port.send(f"u {a.axis}")
+            port.send(f"w axis{a.axis}.config.enable_watchdog 1")
+        self.armed[port.path] = False  # ask for closed loop again with the next command
 
     def fresh(self) -> bool:
         return self.last_cmd is not None and time.time_ns() // 1000 - self.last_cmd[0] < self.cfg.input_timeout_s * 1e6
+
+    def rearm(self, port: OdrivePort, why: str):
+        """Feed, clear every error (sc), feed, request closed loop: what 0.5.6 needs after a watchdog trip."""
+        mono = time.monotonic()
+        self.next_rearm[port.path] = mono + self.cfg.rearm_interval_s
+        self.rearmed_at[port.path] = mono
+        axes = self.axes_on(port)
+        for _, a in axes:
+            port.send(f"u {a.axis}")
+        port.send("sc")
+        for i, a in axes:
+            port.send(f"u {a.axis}")
+            port.send(f"w axis{a.axis}.requested_state {CLOSED_LOOP}")
+            self.status.count(f"axis{i}_rearms")
+            self.axis_error.pop(i, None)
+            self.axis_state.pop(i, None)
+        self.armed[port.path] = True
+        self.status.count("rearms")
+        self.status.count("closed_loop_requests")
+        self.status.message = f"{os.path.basename(port.path)}: {why}: errors cleared (sc), closed loop requested"
+
+    def needs_rearm(self, port: OdrivePort) -> str | None:
+        if not self.armed[port.path]:
+            return "commands resumed"
+        for i, _ in self.axes_on(port):
+            if self.axis_error.get(i):
+                return f"axis {i} error {describe_error(self.axis_error[i])}"
+            if i in self.axis_state and self.axis_state[i] != CLOSED_LOOP:
+                return f"axis {i} in state {self.axis_state[i]}, not closed loop"
+        return None
 
     def periodic(self):
         mono = time.monotonic()
         if self.fresh() and mono >= self.next_cmd:
             self.next_cmd = mono + 1.0 / self.cfg.command_hz
-            if not self.active:
-                for a in self.cfg.axes:
-                    p = self.ports[a.port]
-                    p.send(f"w axis{a.axis}.error 0")
-                    p.send(f"w axis{a.axis}.requested_state {CLOSED_LOOP}")
-                self.active = True
-                self.status.count("closed_loop_requests")
+            for path, port in self.ports.items():
+                if port.ser is None:
+                    continue
+                why = self.needs_rearm(port)
+                if why is not None and mono >= self.next_rearm[path]:
+                    self.rearm(port, why)
             for i, a in enumerate(self.cfg.axes):
                 turns = oa.joint_to_turns(self.last_cmd[1][i], a.turns_per_rad, a.sign, a.offset_turns)
                 self.ports[a.port].send(oa.position_cmd(a.axis, turns, self.vel_ff[i]))
             self.status.count("commands_out")
-        elif not self.fresh() and self.active:
-            self.active = False  # gone quiet: the drives' watchdog takes them to idle
+        elif not self.fresh() and any(self.armed.values()):
+            for p in self.armed:
+                self.armed[p] = False  # gone quiet: the drives' watchdog takes them to idle
             self.status.count("input_timeouts")
         if mono >= self.next_fb:
-            self.next_fb = mono + 1.0 / self.cfg.feedback_hz
-            self.fb, self.fb_t = {}, time.time_ns() // 1000
-            for i, a in enumerate(self.cfg.axes):
-                self.ports[a.port].send(f"f {a.axis}", ("f", i))
+            if self.fb_wait:
+                self.status.count("feedback_rounds_late")   # the last round is still being answered
+                self.next_fb = mono + 0.2 / self.cfg.feedback_hz
+            else:
+                self.next_fb = mono + 1.0 / self.cfg.feedback_hz
+                self.fb, self.fb_failed, self.fb_t = {}, False, time.time_ns() // 1000
+                for i, a in enumerate(self.cfg.axes):
+                    if self.ports[a.port].request("f", i, f"f {a.axis}"):
+                        self.fb_wait.add(i)
+                    else:
+                        self.fb_failed = True   # that drive is down: no complete round
+                if not self.fb_wait:
+                    self.finish_round()
         if mono >= self.next_poll:
             self.next_poll = mono + 1.0 / self.cfg.state_poll_hz
             for i, a in enumerate(self.cfg.axes):
-                self.ports[a.port].send(f"r axis{a.axis}.current_state", ("state", i))
+                for kind, prop in (("state", "current_state"), ("error", "error")):
+                    if self.ports[a.port].request(kind, i, f"r axis{a.axis}.{prop}"):
+                        self.poll_t[(kind, i)] = mono
 
     def on_reply(self, kind, i, body):
         a = self.cfg.axes[i]
-        if kind == "state":
+        if kind in ("state", "error"):
+            if body is None:
+                return
+            if self.poll_t.get((kind, i), 0.0) < self.rearmed_at.get(a.port, -1.0):
+                self.status.count("stale_polls")   # asked before the last re-arm: says nothing now
+                return
             try:
-                self.axis_state[i] = int(float(body))
+                v = int(body)
             except ValueError:
                 self.status.count("bad_replies")
+                return
+            (self.axis_state if kind == "state" else self.axis_error)[i] = v
             return
-        try:
-            pos, vel = oa.parse_feedback(body)
-        except oa.OdriveError:
-            self.status.count("bad_feedback")
+        if i not in self.fb_wait:
+            self.status.count("unexpected_feedback")
             return
-        self.fb[i] = (oa.turns_to_joint(pos, a.turns_per_rad, a.sign, a.offset_turns), vel / (a.sign * a.turns_per_rad))
-        if len(self.fb) == len(self.cfg.axes):
+        self.fb_wait.discard(i)
+        if body is None:
+            self.status.count("feedback_lost")
+            self.fb_failed = True
+        else:
+            try:
+                pos, vel = oa.parse_feedback(body)
+                self.fb[i] = (oa.turns_to_joint(pos, a.turns_per_rad, a.sign, a.offset_turns),
+                              vel / (a.sign * a.turns_per_rad))
+            except oa.OdriveError:
+                self.status.count("bad_feedback")
+                self.fb_failed = True
+        if not self.fb_wait:
+            self.finish_round()
+
+    def finish_round(self):
+        """Every axis of the feedback round answered or lost: one JOINT_STATE if all answered."""
+        if self.fb_failed or len(self.fb) != len(self.cfg.axes):
+            self.status.count("joint_state_skipped")
+        else:
             m = self.msgs.joint_state_t()
             m.utime, m.n = self.fb_t, len(self.cfg.axes)
             m.angle = [self.fb[k][0] for k in range(m.n)]
             m.vel = [self.fb[k][1] for k in range(m.n)]
             self.bus.publish(self.cfg.joint_state_channel, m)
             self.status.count("joint_state_out")
-            self.fb = {}
+        self.fb, self.fb_failed = {}, False
 
     def step(self, timeout_s: float):
         for p in self.ports.values():
@@ -274,17 +471,26 @@ class OdriveBridge:
         r, _, _ = select.select(fds, [], [], timeout_s)
         if self.bus.fileno() in r:
             self.bus.drain()
+        self.periodic()
         for p in self.ports.values():
+            was_up = p.ser is not None
             for kind, i, body in p.replies():
                 self.on_reply(kind, i, body)
-        self.periodic()
+            if was_up and p.ser is None and self.fb_wait:   # unplugged mid-round: the round is lost
+                self.fb_wait -= {i for i, _ in self.axes_on(p)}
+                self.fb_failed = True
+                if not self.fb_wait:
+                    self.finish_round()
         now = time.time_ns() // 1000
         if self.status._next_us is None or now >= self.status._next_us:
             for path, p in self.ports.items():
                 for k, v in p.counts.items():
                     self.status.counters[f"{os.path.basename(path)}:{k}"] = v
+            self.status.counters["lost_replies"] = sum(p.counts["lost_replies"] for p in self.ports.values())
             for i, s in self.axis_state.items():
                 self.status.counters[f"axis{i}_state"] = s
+            for i, e in self.axis_error.items():
+                self.status.counters[f"axis{i}_error"] = e
             self.status.counters["drives_up"] = sum(p.ser is not None for p in self.ports.values())
             self.status.maybe_publish(now)
 
