@@ -44,6 +44,19 @@ Per case (clean, corrupt_1pct, drop_1pct, unplug), repeated, medians printed as 
   reappearing to the device receiving the bridge's first valid frame (its
   clock-sync ping), over 3 unplug/replug cycles of 200 ms.
 * load_avg: the 1-minute load average at the end of the case.
+
+The ODrive cases (odrive_clean, odrive_reply_drop_1pct; repeats alternate between them): hhr-odrive-bridge
+driving three joints on two hhr-odrive-sim drives (firmware 0.5.6, replies at 115 200 Bd) from a 100 Hz
+JOINT_CMD of slow sines around well-separated angles (0.3, -0.2, 0.1 rad), for --odrive-s seconds;
+in the drop case drive 0 loses 1 % of its replies.
+
+* wrong_axis: joint samples in JOINT_STATE that lie in another joint's band (a reply applied to the wrong
+  axis), after the first JOINT_STATE with every joint in its own band.
+* off_band: samples in no joint's band after that (a bad reading of any other kind).
+* wrong_actuation: axes whose last position setpoint (the drive's input_pos at the end) is not its own
+  joint's last command.
+* lost_replies_counted: the bridge's lost_replies (timeouts) summed; replies_dropped: what drive 0 dropped;
+  resyncs: the bridge's resyncs; joint_state_hz: JOINT_STATE per second.
 """
 from __future__ import annotations
 
@@ -72,7 +85,11 @@ CASES = {
     "corrupt_1pct": ("--corrupt", "0.01"),
     "drop_1pct": ("--drop", "0.01"),
     "unplug": (),
+    "odrive_clean": (),
+    "odrive_reply_drop_1pct": (),
 }
+ODRIVE_CASES = {"odrive_clean": 0.0, "odrive_reply_drop_1pct": 0.01}
+ODRIVE_CENTRES = (0.3, -0.2, 0.1)  # rad; bands of +-0.1 around each, sines of 0.05 inside them
 
 _PROBE = """
 import os, sys, time
@@ -484,11 +501,124 @@ def run_case(case: str, sim: str, bridge: str, n: int, tmp: Path, port: int, bri
             "probe_fifo": fifo, **probe.summary(), "load_avg": os.getloadavg()[0]}
 
 
+def run_odrive_case(drop: float, tmp: Path, port: int, seconds: float, seed: int) -> dict:
+    """hhr-odrive-bridge on two hhr-odrive-sim drives for ``seconds`` of JOINT_CMD; see the module doc."""
+    import math
+    import shutil
+    import subprocess
+
+    import lcm
+    url = f"udpm://{GROUP}:{port}?ttl=0"
+    sims = []
+    for k in range(2):
+        args = [shutil.which("hhr-odrive-sim"), "--link", str(tmp / f"odrive{k}"), "--report"]
+        if k == 0 and drop:
+            args += ["--drop-replies", str(drop), "--seed", str(seed)]
+        sims.append(subprocess.Popen(args, stdout=subprocess.PIPE, text=True))
+        if "ODrive on" not in sims[-1].stdout.readline():
+            raise RuntimeError("hhr-odrive-sim did not start")
+    gear, offset = 5.0, 0.25
+    cfg = tmp / "odrive.toml"
+    cfg.write_text("".join(f'[[axes]]\njoint = {j}\nport = "{tmp}/odrive{j // 2}"\naxis = {j % 2}\n'
+                           f"turns_per_rad = {gear}\noffset_turns = {offset}\n" for j in range(3)))
+    br = subprocess.Popen([shutil.which("hhr-odrive-bridge"), "--config", str(cfg)],
+                          env=dict(os.environ, LCM_DEFAULT_URL=url), stdout=subprocess.DEVNULL,
+                          stderr=subprocess.PIPE, text=True)
+    lc = lcm.LCM(url)
+    states, status = [], []
+    lc.subscribe("JOINT_STATE", lambda c, d: states.append(msgs.joint_state_t.decode(d)))
+    lc.subscribe("RIG_STATUS", lambda c, d: status.append(msgs.process_status_t.decode(d)))
+    last = None
+    try:
+        t0 = time.monotonic()
+        k = 0
+        while time.monotonic() - t0 < seconds:
+            t = time.monotonic() - t0
+            last = [c + 0.05 * math.sin(2 * math.pi * 0.5 * t + j) for j, c in enumerate(ODRIVE_CENTRES)]
+            m = msgs.joint_cmd_t()
+            m.utime = time.time_ns() // 1000
+            m.n, m.angle = 5, last + [0.0, 0.0]
+            m.reachable, m.clamp_dist_m = True, 0.0
+            lc.publish("JOINT_CMD", m.encode())
+            pace(t0, k, 0.01, lambda left: lc.handle_timeout(max(1, int(left * 1000))))
+            k += 1
+        end = time.monotonic() + 1.5   # the last RIG_STATUS after the run
+        n_status = len(status)
+        while time.monotonic() < end and len(status) < n_status + 2:
+            lc.handle_timeout(50)
+    finally:
+        br.terminate()
+        br.wait(10)
+        reports = []
+        for p in sims:
+            p.terminate()
+            out, _ = p.communicate(timeout=10)
+            reports.append(json.loads(out.strip().splitlines()[-1]))
+    mine = [s for s in status if s.process == "odrive-bridge"]
+    c = dict(zip(mine[-1].counter_name, mine[-1].counter_value)) if mine else {}
+    wrong = off = 0
+    settled = False
+    examples = []
+    for k, js in enumerate(states):
+        inband = [abs(js.angle[i] - ODRIVE_CENTRES[i]) < 0.1 for i in range(3)]
+        if not settled:
+            settled = all(inband)
+            if not settled:
+                continue
+        for i in range(3):
+            if inband[i]:
+                continue
+            if any(abs(js.angle[i] - ODRIVE_CENTRES[j]) < 0.1 for j in range(3) if j != i):
+                wrong += 1
+            else:
+                off += 1
+            if len(examples) < 3:
+                examples.append((k, len(states), i, [round(x, 4) for x in js.angle]))
+    if examples:
+        print(f"bench-serial: odrive (drop {drop}): samples out of their band (index, of, joint, angles): "
+              f"{examples}; bridge counters {c}", file=sys.stderr)
+    axes = [reports[0]["axes"][0], reports[0]["axes"][1], reports[1]["axes"][0]]
+    wrong_act = sum(abs(ax["input_pos"] - (gear * last[i] + offset)) > 1e-3 for i, ax in enumerate(axes))
+    return {"wrong_axis": wrong if settled else None, "off_band": off, "wrong_actuation": wrong_act,
+            "lost_replies_counted": c.get("lost_replies", 0), "replies_dropped": reports[0]["replies_dropped"],
+            "replies_dropped_busy": reports[0]["replies_dropped_busy"] + reports[1]["replies_dropped_busy"],
+            "resyncs": sum(v for k2, v in c.items() if k2.endswith(":resyncs")), "rearms": c.get("rearms", 0),
+            "joint_state_hz": len(states) / seconds, "load_avg": os.getloadavg()[0]}
+
+
+def odrive_cases(cases: list[str], repeats: int, seconds: float, port: int) -> None:
+    """The ODrive cases, repeats alternating between them; one JSON line each (medians, sums of counts)."""
+    runs = {c: [] for c in cases}
+    for r in range(repeats):
+        for case in cases:
+            port += 1
+            with tempfile.TemporaryDirectory(prefix="hhr-bench-odrive-") as tmp:
+                runs[case].append(run_odrive_case(ODRIVE_CASES[case], Path(tmp), port, seconds, 7 + r))
+    for case in cases:
+        rs = runs[case]
+
+        def med(k):
+            v = [x[k] for x in rs if x[k] is not None]
+            return round(statistics.median(v), 3) if v else None
+        print(json.dumps({"bench": "serial", "case": case,
+                          "wrong_axis": None if any(x["wrong_axis"] is None for x in rs)
+                          else sum(x["wrong_axis"] for x in rs),
+                          "lost_replies_counted": sum(x["lost_replies_counted"] for x in rs),
+                          "replies_dropped": sum(x["replies_dropped"] for x in rs),
+                          "replies_dropped_busy": sum(x["replies_dropped_busy"] for x in rs),
+                          "off_band": sum(x["off_band"] for x in rs),
+                          "wrong_actuation": sum(x["wrong_actuation"] for x in rs),
+                          "resyncs": sum(x["resyncs"] for x in rs), "rearms": sum(x["rearms"] for x in rs),
+                          "joint_state_hz": med("joint_state_hz"), "load_avg": med("load_avg"),
+                          "repeats": repeats, "seconds": seconds}), flush=True)
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--cases", default=",".join(CASES), help="comma-separated subset of " + ",".join(CASES))
     ap.add_argument("--repeats", type=int, default=3)
     ap.add_argument("--commands", type=int, default=200, help="latency probes per repeat (50 Hz)")
+    ap.add_argument("--odrive-s", type=float, default=10.0, help="seconds of JOINT_CMD per ODrive repeat")
     ap.add_argument("--sim", default="hhr-fw-sim")
     ap.add_argument("--bridge", default="hhr-serial-bridge")
     ap.add_argument("--rt", action="store_true",
@@ -518,7 +648,14 @@ def main(argv=None) -> int:
             print(f"bench-serial: unknown case {c!r} (have {', '.join(CASES)})", file=sys.stderr)
             return 2
     port = 26000 + os.getpid() % 1000
-    for case in cases:
+    od = [c for c in cases if c in ODRIVE_CASES]
+    if od:
+        import shutil as _sh
+        if not _sh.which("hhr-odrive-sim") or not _sh.which("hhr-odrive-bridge"):
+            print("bench-serial: need hhr-odrive-sim and hhr-odrive-bridge on PATH (make build)", file=sys.stderr)
+            return 2
+        odrive_cases(od, a.repeats, a.odrive_s, port + 700)
+    for case in [c for c in cases if c not in ODRIVE_CASES]:
         runs = []
         for r in range(a.repeats):
             # the simulator's event log on tmpfs when there is one: a disk write stalling behind other

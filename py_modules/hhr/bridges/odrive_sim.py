@@ -353,7 +353,10 @@ def serve_pty(sim: OdriveSim, link: str, stop: list, on_ready=None) -> None:
         on_ready()
     try:
         while not stop:
-            r, _, _ = select.select([master], [], [], 0.001)
+            wait = 0.001
+            if sim._out:   # wake when the next reply has gone out at the modelled baud
+                wait = min(wait, max(0.0, sim._out[0][0] - time.monotonic()))
+            r, _, _ = select.select([master], [], [], wait)
             now = time.monotonic()
             if r:
                 try:
