@@ -195,6 +195,9 @@ class NatNetBridge:
         if self.cfg.server_address and self.server is None and self.version_override is None:
             # the layout depends on the version, which the server has not told yet: read nothing
             self.status.count("packets_before_server_info")
+            self.status.message = (f"frames arrive but {self.cfg.server_address}:{self.cfg.command_port} has not "
+                                   "answered with its NatNet version yet; not read until it does "
+                                   "(--natnet-version X.Y reads them without it)")
             self.status.maybe_publish(recv_us)
             return
         try:
