@@ -280,7 +280,7 @@ class OdriveSim:
             if typ == "float":
                 v = float(value)
             else:  # booleans and enums are integers
-                v = int(value, 0)
+                v = int(value)
         except ValueError:
             return False
         if typ == "bool":

@@ -94,3 +94,12 @@ def test_frames_carry_the_models_changed_flag():
 def test_motive_names_become_hhr_names():
     from hhr.bridges.natnet_bridge import hhr_name
     assert hhr_name("Robot") == "ROBOT" and hhr_name("head set-2") == "HEAD_SET_2" and hhr_name("##") == "UNNAMED"
+
+
+@pytest.mark.parametrize("up", ["y", "z"])
+def test_from_world_is_the_inverse_of_to_world(up):
+    s = np.sqrt(0.5)
+    for pos, quat in (((0.4, -0.2, 1.1), (0.9238795, 0.0, 0.0, 0.38268343)), ((1, 2, 3), (s, s, 0, 0))):
+        p, q_xyzw = nn.from_world(pos, quat, up)
+        back_p, back_q = nn.to_world(p, q_xyzw, up)
+        assert back_p == pytest.approx(pos) and back_q == pytest.approx(quat)
