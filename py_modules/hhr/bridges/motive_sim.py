@@ -55,7 +55,8 @@ class MotiveSim:
     def __init__(self, data_address: tuple[str, int] = ("239.255.42.99", 1511), natnet_version=(4, 1),
                  command_address: tuple[str, int] = ("127.0.0.1", 0), clock_hz: int = 10_000_000,
                  up_axis: str = "y", app_name: str = "Motive", app_version: tuple | None = None,
-                 latency_s: float = 0.004, unlabeled_markers: int = 2, multicast_ttl: int = 1):
+                 latency_s: float = 0.004, unlabeled_markers: int = 2, multicast_ttl: int = 1,
+                 multicast_interface: str = ""):
         self.version = nn.check_version(natnet_version)
         self.data_address = (data_address[0], int(data_address[1]))
         self.clock_hz, self.up_axis, self.app_name = int(clock_hz), up_axis, app_name
@@ -76,6 +77,8 @@ class MotiveSim:
         if _is_multicast(self.data_address[0]):
             self.data.setsockopt(socket.IPPROTO_IP, socket.IP_MULTICAST_TTL, multicast_ttl)
             self.data.setsockopt(socket.IPPROTO_IP, socket.IP_MULTICAST_LOOP, 1)
+            if multicast_interface:   # the local address to send the group's frames from (Motive's "Local Interface")
+                self.data.setsockopt(socket.IPPROTO_IP, socket.IP_MULTICAST_IF, socket.inet_aton(multicast_interface))
 
     # ------------------------------------------------------------------ lifetime
     def start(self) -> "MotiveSim":
