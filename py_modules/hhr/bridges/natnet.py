@@ -1,13 +1,14 @@
-"""OptiTrack NatNet frame-of-data parsing (NatNet 3.0 - 4.0 streams) and the mocap frame change.
+"""OptiTrack NatNet parsing (NatNet 3.0, 3.1, 4.0, 4.1, 4.2: Motive 2.x and 3.x) and the mocap frame change.
 
 Pure functions over bytes and numbers; the UDP loop is in natnet_bridge.py.
-Layout as in OptiTrack's NatNet SDK (NatNetClient.py, "unpack_mocap_data"):
-frame number, marker sets, unlabeled markers, rigid bodies (id, position,
-quaternion x y z w, mean marker error, params bit 0 = tracked), skeletons,
-labeled markers, force plates, devices, timecode, timestamp (double s), and
-(3.0+) the camera mid-exposure, data-received and transmit stamps in ticks of
-the server's high-resolution clock, from which the capture time follows:
-capture = receive - (transmit - mid_exposure) / clock_hz.
+Layouts as in OptiTrack's NatNet SDK (the Python sample NatNetClient.py and the
+C++ PacketClient.cpp): the frame of data (written out above parse_packet),
+the model definitions (_model_defs, _rigid_body_def) and the server info. The
+camera mid-exposure, data-received and transmit stamps are in ticks of the
+server's high-resolution clock, from which the capture time follows:
+capture = receive - (transmit - mid_exposure) / clock_hz. The encoders at the
+end are the simulated Motive's (motive_sim.py); the tests build their packets
+independently of them.
 """
 from __future__ import annotations
 
