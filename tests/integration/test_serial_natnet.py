@@ -205,3 +205,11 @@ def test_frames_in_another_versions_layout_are_counted_by_reason_and_never_publi
         proc.wait(5)
         motive.close()
     assert proc.returncode == 0, proc.stderr.read()
+
+
+def test_an_unsupported_natnet_version_is_refused_at_start():
+    r = subprocess.run([program("hhr-natnet"), "--natnet-version", "2.9"], capture_output=True, text=True, timeout=60)
+    assert r.returncode == 2 and "NatNet 2.9 is not supported" in r.stderr, r.stderr
+    r = subprocess.run([program("hhr-natnet"), "--set", 'natnet_version="5.0"'], capture_output=True, text=True,
+                       timeout=60)
+    assert r.returncode == 2 and "natnet_version" in r.stderr, r.stderr
