@@ -106,7 +106,8 @@ class OdrivePort:
     """One ODrive on one serial device: line I/O, one reply-expecting request in flight, resync, reconnects.
 
     ``request(kind, key, body)`` queues a request that expects a reply (kind "f": "<pos> <vel>"; any other
-    kind is a read: one value); ``send(body)`` writes a command that expects none. ``replies()`` returns (kind, key, body)
+    kind is a read: one value); ``send(body)`` writes a command that expects none. ``replies()`` returns
+    (kind, key, body)
     for each request answered, and (kind, key, None) for each one lost or refused.
     """
 

@@ -128,7 +128,8 @@ def test_the_watchdog_is_checked_in_every_state_and_enabling_it_does_not_feed_it
 
 def test_a_latched_watchdog_error_disarms_every_cycle_until_sc_clears_it():
     d = Drive()
-    d.send("w axis0.config.watchdog_timeout 0.2", "u 0", "w axis0.config.enable_watchdog 1", "w axis0.requested_state 8")
+    d.send("w axis0.config.watchdog_timeout 0.2", "u 0", "w axis0.config.enable_watchdog 1",
+           "w axis0.requested_state 8")
     assert d.axis().state == 8
     d.run(0.3)                                       # no commands: tripped, idle
     assert d.axis().state == 1 and d.axis().error == 0x800
