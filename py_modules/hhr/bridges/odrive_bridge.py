@@ -107,8 +107,7 @@ class OdrivePort:
 
     ``request(kind, key, body)`` queues a request that expects a reply (kind "f": "<pos> <vel>"; any other
     kind is a read: one value); ``send(body)`` writes a command that expects none. ``replies()`` returns
-    (kind, key, body)
-    for each request answered, and (kind, key, None) for each one lost or refused.
+    (kind, key, body) for each request answered, and (kind, key, None) for each one lost or refused.
     """
 
     def __init__(self, path: str, baud: int, checksum: bool, poll_s: float, reply_timeout_s: float = 0.05):
