@@ -99,6 +99,7 @@ class OdriveBridgeConfig:
                 raise ValueError(f"{k}: must be > 0")
 
 
+REARM_SETTLE_S = 0.05            # polls asked this soon after a re-arm are not believed
 SYNC_PROBE = "r hhr.sync"          # no such property: the only request answered "invalid property"
 
 
@@ -422,8 +423,10 @@ class OdriveBridge:
         if kind in ("state", "error"):
             if body is None:
                 return
-            if self.poll_t.get((kind, i), 0.0) < self.rearmed_at.get(a.port, -1.0):
-                self.status.count("stale_polls")   # asked before the last re-arm: says nothing now
+            if self.poll_t.get((kind, i), 0.0) < self.rearmed_at.get(a.port, -1.0) + REARM_SETTLE_S:
+                # asked before the last re-arm, or so soon after it that the drive's state machine may not
+                # have taken the requested state yet: says nothing now
+                self.status.count("stale_polls")
                 return
             try:
                 v = int(body)
