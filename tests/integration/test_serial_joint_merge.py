@@ -66,7 +66,7 @@ def test_drives_and_wrist_come_out_as_one_five_joint_state_and_a_silent_wrist_ho
             return j is not None and all(abs(j.angle[i] - hold[i]) < 1e-3 for i in range(5))
 
         # deadlines, not lags: the drives reach closed loop and settle, the servo board syncs
-        end = time.time() + 30
+        end = time.time() + 60  # a Python bridge's start-up alone took 30 s at load average 40
         while time.time() < end and not settled():
             command(hold)
         assert got["JOINT_STATE"], f"no JOINT_STATE: {counters()}"
@@ -81,12 +81,16 @@ def test_drives_and_wrist_come_out_as_one_five_joint_state_and_a_silent_wrist_ho
         # a malformed wrist state is rejected and counted, never merged
         bad = msgs.joint_state_t()
         bad.utime, bad.n, bad.angle, bad.vel = int(time.time() * 1e6), 3, [9.0] * 3, [0.0] * 3
+        n_before_bad = len(got["JOINT_STATE"])
         lc.publish("JOINT_STATE_WRIST", bad.encode())
         end = time.time() + 20
         while time.time() < end and counters()[0].get("inputs_rejected", 0) < 1:
             command(hold)
         assert counters()[0].get("inputs_rejected", 0) >= 1, counters()
-        assert all(abs(m.angle[3] - hold[3]) < 1e-3 for m in got["JOINT_STATE"][-20:])
+        # none of its values reached JOINT_STATE (not "the wrist still holds": under load the test's
+        # 100 Hz commands can pause past the servo board's watchdog, which rightly lets the servos go limp)
+        after = got["JOINT_STATE"][n_before_bad:]
+        assert after and not any(abs(a - 9.0) < 1e-6 for m in after for a in m.angle), [m.angle for m in after[-5:]]
 
         # the wrist board's bridge stops: the merge holds JOINT_STATE back and says why
         stop(wrist)
