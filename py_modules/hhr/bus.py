@@ -3,7 +3,10 @@
 * ``Bus`` wraps ``lcm.LCM``: typed subscriptions that decode once, count and
   report malformed messages instead of raising through LCM's C callback.
 * ``StatusReporter`` publishes this process's ``RIG_STATUS`` once a second of
-  *bus* time (the clock the process takes from its input messages).
+  *bus* time (the clock the process takes from its input messages), with one
+  ``sub:<channel>`` counter per subscription (messages received on it), so a
+  rig can be checked for who reads what (``hhr.truth``: no TRUTH_* reader but
+  the declared scorers).
 """
 from __future__ import annotations
 
@@ -41,6 +44,7 @@ class Bus:
         self.received = Counter()     # channel -> messages decoded
         self.last_error = ""
         self._handler_error: BaseException | None = None
+        self.subscriptions: Counter = Counter()  # subscribed channel (or pattern) -> messages decoded
 
     def subscribe(self, channel: str, cls, handler: Callable, raw: bool = False):
         """Call ``handler(msg)`` (or ``handler(channel, msg)`` for regex channels) for each message.
@@ -58,6 +62,7 @@ class Bus:
                     print(f"{self.name}: {self.last_error} (counting further ones)", file=sys.stderr)
                 return
             self.received[ch] += 1
+            self.subscriptions[channel] += 1
             try:
                 if "*" in channel or "." in channel:
                     handler(ch, msg)
@@ -72,6 +77,7 @@ class Bus:
         # LCM queues 30 messages per subscription by default: 30 ms at 1 kHz,
         # less than a busy machine can deschedule us for. Messages are small.
         sub.set_queue_capacity(SUBSCRIPTION_QUEUE)
+        self.subscriptions[channel] += 0
         return sub
 
     def unsubscribe(self, sub):
@@ -141,10 +147,14 @@ class StatusReporter:
         m.uptime_s = time.monotonic() - self._t0
         m.message = self.message
         names = sorted(self.counters)
+        values = [int(self.counters[k]) for k in names]
         for ch, n in self.bus.bad.items():
             names.append(f"bad:{ch}")
+            values.append(int(n))
+        for ch, n in sorted(self.bus.subscriptions.items()):
+            names.append(f"sub:{ch}")
+            values.append(int(n))
         m.n_counters = len(names)
         m.counter_name = names
-        m.counter_value = [int(self.counters[k]) if not k.startswith("bad:") else int(self.bus.bad[k[4:]])
-                           for k in names]
+        m.counter_value = values
         self.bus.publish(self.channel, m)
