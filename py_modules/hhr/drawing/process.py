@@ -2,9 +2,14 @@
 
 Inputs: ``STATE_ROBOT`` (hhr.state_t) gives "now" and the robot body pose; the
 reach centre is the body pose times a configured body->reach-centre offset.
-The pen tip is read from ``TRUTH_TIP`` (hhr.rigid_body_t) when configured and
-fresh, else taken as the last target clamped to the reach sphere (what IK
-does). Outputs: ``EE_TARGET`` (hhr.ee_target_t) on every state message (IMU
+The pen tip is what the robot itself knows (``reach.tip_source = "model"``,
+the default): the forward kinematics of its own ``JOINT_STATE`` (the robot's
+geometry file, ``reach.geometry``) composed with the estimated body pose of
+``STATE_ROBOT``; while no fresh JOINT_STATE is at hand, the last target clamped
+to the reach sphere (what IK does). ``"target"`` uses only that clamp.
+``"truth"`` is an ORACLE for comparison, never for a robot: the simulator's
+``TRUTH_TIP`` (hhr.rigid_body_t) when fresh; the planner then says so on
+stderr and in RIG_STATUS (``oracle_truth_tip``), and reports name it. Outputs: ``EE_TARGET`` (hhr.ee_target_t) on every state message (IMU
 rate), ``LINE_PROGRESS`` (hhr.line_progress_t) on every change, ``RIG_STATUS``
 once a second of bus time. All parameters come from config/drawing.toml with
 ``--set section.key=value`` overrides.
@@ -15,6 +20,7 @@ import argparse
 import copy
 import math
 import sys
+import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -64,20 +70,26 @@ class ReachConfig:
     # Offset from the body (IMU) origin to the centre of the pen tip's reach
     # sphere, body frame, m: the delta stage's envelope centre plus the pen.
     body_to_centre_m: list[float] = field(default_factory=lambda: [0.0, 0.0, -0.15])
-    tip_source: str = "truth"       # "truth": TRUTH_TIP when fresh; "model": clamp of the target
-    tip_timeout_s: float = 0.05     # a TRUTH_TIP older than this (bus time) is not used
+    # "model": FK of JOINT_STATE composed with STATE_ROBOT; "target": the last target
+    # clamped to the reach; "truth": ORACLE, the simulator's TRUTH_TIP (comparison only)
+    tip_source: str = "model"
+    tip_timeout_s: float = 0.05     # a JOINT_STATE (or oracle TRUTH_TIP) older than this (bus time) is not used
+    geometry: str = "config/robots/five_axis.toml"  # the robot's geometry, for the model's FK (repo-relative)
 
     def validate(self):
         if len(self.body_to_centre_m) != 3:
             raise ValueError("body_to_centre_m needs 3 values")
-        if self.tip_source not in ("truth", "model"):
-            raise ValueError("tip_source must be truth or model")
+        if self.tip_source not in ("model", "target", "truth"):
+            raise ValueError(f"tip_source {self.tip_source!r}: expected model, target or truth (oracle)")
+        if not self.tip_timeout_s > 0:
+            raise ValueError("tip_timeout_s must be > 0")
 
 
 @dataclass
 class Channels:
     state: str = "STATE_ROBOT"
-    tip: str = "TRUTH_TIP"
+    joint_state: str = "JOINT_STATE"   # the robot's measured joints (alpha1..3, pitch, yaw)
+    tip: str = "TRUTH_TIP"             # read only by the oracle, reach.tip_source = "truth"
     ee_target: str = "EE_TARGET"
     progress: str = "LINE_PROGRESS"
     status: str = "RIG_STATUS"
@@ -132,8 +144,15 @@ def quat_rotate(q, v) -> np.ndarray:
 class DrawingNode:
     """The planner's LCM glue, testable without a bus: feed it messages, collect what it publishes."""
 
-    def __init__(self, cfg: DrawingConfig, task: Task, publish):
+    def __init__(self, cfg: DrawingConfig, task: Task, publish, geometry=None):
         self.cfg, self.publish = cfg, publish
+        if cfg.reach.tip_source == "model" and geometry is None:
+            from hhr import REPO_ROOT
+            from hhr.kinematics.five_axis import FiveAxisGeometry
+            gp = Path(cfg.reach.geometry)
+            geometry = FiveAxisGeometry.from_toml(gp if gp.is_absolute() else REPO_ROOT / gp)
+        self.geometry = geometry
+        self.joint_tip = None          # (utime, tip in the body frame) from the newest JOINT_STATE
         from hhr import msgs
         self.msgs = msgs
         self.store = LineStore(task)
@@ -142,7 +161,26 @@ class DrawingNode:
         self.tip_msg = None
         self.last_target = None
         self.counters = {"state_in": 0, "tip_in": 0, "ee_out": 0, "progress_out": 0, "state_rejected": 0,
-                         "tip_rejected": 0, "held_not_ok": 0, "state_superseded": 0}
+                         "tip_rejected": 0, "held_not_ok": 0, "state_superseded": 0, "joint_in": 0,
+                         "joint_rejected": 0, "tip_from_target": 0}
+        if cfg.reach.tip_source == "truth":
+            self.counters["oracle_truth_tip"] = 1   # named in RIG_STATUS: this run is not honest
+
+    def on_joint_state(self, m) -> None:
+        """The robot's own joints -> the tip in the body frame (FK once per JOINT_STATE)."""
+        from hhr.kinematics.five_axis import tip_in_body
+        if m.n != 5 or len(m.angle) != 5 or not all(math.isfinite(v) for v in m.angle):
+            self.counters["joint_rejected"] += 1
+            self.message = f"JOINT_STATE: expected 5 finite joints, got n={m.n}"
+            return
+        try:
+            tip = tip_in_body(m.angle, self.geometry)
+        except ValueError as e:   # joints the delta cannot be in
+            self.counters["joint_rejected"] += 1
+            self.message = f"JOINT_STATE: {e}"
+            return
+        self.counters["joint_in"] += 1
+        self.joint_tip = (int(m.utime), tip)
         self.message = ""
 
     def on_tip(self, m) -> None:
@@ -178,10 +216,14 @@ class DrawingNode:
                 self._publish_target(now_us, self.last_target.pos, self.last_target.axis, False)
             return
         tip = None
-        if (self.cfg.reach.tip_source == "truth" and self.tip_msg is not None
-                and abs(now_us - self.tip_msg.utime) <= self.cfg.reach.tip_timeout_s * 1e6):
+        src, timeout_us = self.cfg.reach.tip_source, self.cfg.reach.tip_timeout_s * 1e6
+        if src == "model" and self.joint_tip is not None and abs(now_us - self.joint_tip[0]) <= timeout_us:
+            tip = np.asarray(m.pos, float) + quat_rotate(m.quat, self.joint_tip[1])
+        elif (src == "truth" and self.tip_msg is not None
+                and abs(now_us - self.tip_msg.utime) <= timeout_us):
             tip = np.asarray(self.tip_msg.pos, float)
         if tip is None:
+            self.counters["tip_from_target"] += 1
             prev = self.planner.pen if self.last_target is None else self.last_target.pos
             tip = clamp_to_reach(np.asarray(prev, float), centre, R)
         out = self.planner.step(now_us * 1e-6, tip, centre)
@@ -254,6 +296,15 @@ def main(argv=None) -> int:
     try:
         cfg = load_config(args.config, args.set)
         task = cfg.build_task(DEFAULT_CONFIG.parents[1])
+        geometry = None
+        if cfg.reach.tip_source == "model":
+            from hhr.kinematics.five_axis import FiveAxisGeometry
+            gp = Path(cfg.reach.geometry)
+            gp = gp if gp.is_absolute() else DEFAULT_CONFIG.parents[1] / gp
+            try:
+                geometry = FiveAxisGeometry.from_toml(gp)
+            except (KeyError, TypeError, tomllib.TOMLDecodeError) as e:
+                raise ValueError(f"reach.geometry {cfg.reach.geometry!r}: not a five-axis geometry ({e})") from None
         if args.scene_out:
             write_scene(viewer_scene(task, cfg), args.scene_out)
     except (hconfig.ConfigError, ValueError, FileNotFoundError) as e:
@@ -266,7 +317,7 @@ def main(argv=None) -> int:
     from hhr.bus import Bus, StatusReporter
     bus = Bus(args.lcm_url, name="hhr-drawing-planner")
     status = StatusReporter(bus, "hhr-drawing-planner", channel=cfg.channels.status)
-    node = DrawingNode(cfg, task, bus.publish)
+    node = DrawingNode(cfg, task, bus.publish, geometry)
     now = {"us": 0}
 
     pending = {"state": None}
@@ -293,9 +344,15 @@ def main(argv=None) -> int:
         status.maybe_publish(now["us"])
 
     bus.subscribe(cfg.channels.state, msgs.state_t, on_state)
-    bus.subscribe(cfg.channels.tip, msgs.rigid_body_t, node.on_tip)
+    if cfg.reach.tip_source == "model":
+        bus.subscribe(cfg.channels.joint_state, msgs.joint_state_t, node.on_joint_state)
+    elif cfg.reach.tip_source == "truth":
+        print(f"hhr-drawing-planner: ORACLE: the pen tip is the simulator's {cfg.channels.tip} "
+              f"(reach.tip_source = \"truth\"), which no robot has; for comparison only",
+              file=sys.stderr, flush=True)
+        bus.subscribe(cfg.channels.tip, msgs.rigid_body_t, node.on_tip)
     print(f"hhr-drawing-planner: {task.name!r}: {len(task.lines)} lines, {task.total_length:.3f} m, "
-          f"mode {cfg.planner.mode}, lower bound {task.lower_bound_s(cfg.planner.draw_speed_mps):.1f} s",
+          f"mode {cfg.planner.mode}, tip {cfg.reach.tip_source}, lower bound {task.lower_bound_s(cfg.planner.draw_speed_mps):.1f} s",
           file=sys.stderr, flush=True)
     import signal
     stop = {"now": False}

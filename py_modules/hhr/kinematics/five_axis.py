@@ -85,3 +85,9 @@ def five_axis_forward(joints, g: FiveAxisGeometry) -> tuple[np.ndarray, np.ndarr
     Rx = np.array([[1, 0, 0], [0, cy, sy], [0, -sy, cy]])  # R_x(-yaw): +yaw turns +z towards +y
     tip = p + g.platform_to_pitch_m + Ry @ (g.pitch_to_yaw_m + Rx @ g.yaw_to_tip_m)
     return tip, Ry @ Rx @ np.array([0.0, 0.0, 1.0])
+
+
+def tip_in_body(joints, g: FiveAxisGeometry) -> np.ndarray:
+    """(5,) joints -> the tool tip (3,) in the body frame (T_body_delta applied)."""
+    tip_d, _ = five_axis_forward(joints, g)
+    return g.T_body_delta[:3, :3] @ tip_d + g.T_body_delta[:3, 3]

@@ -28,7 +28,7 @@ def state(utime, pos, status=1):
 
 
 def test_node_draws_a_task_and_reports_progress_without_a_bus():
-    cfg = load_config(None, ["planner.mode=user", "reach.tip_source=model",
+    cfg = load_config(None, ["planner.mode=user", "reach.tip_source=target",
                              "reach.body_to_centre_m=[0.0, 0.0, -0.1]"])
     task = Task([Line("line", [[0, 0], [0.02, 0]]), Line("line", [[0.0, 0.01], [0.02, 0.01]])], WorkPlane())
     out = []
@@ -67,7 +67,7 @@ def test_planner_process_completes_a_task_over_the_bus(lcm_url, repo):
         [sys.executable, "-m", "hhr.drawing.process", "--lcm-url", lcm_url, "--exit-when-done",
          "--set", "task.svg=data/svg/two_lines.svg", "--set", "plane.origin=[0.0, 0.0, 0.0]",
          "--set", "plane.ex=[1.0, 0.0, 0.0]", "--set", "plane.ey=[0.0, 1.0, 0.0]",
-         "--set", "reach.tip_source=model", "--set", "planner.draw_speed_mps=0.05",
+         "--set", "reach.tip_source=target", "--set", "planner.draw_speed_mps=0.05",
          "--set", "reach.body_to_centre_m=[0.0, 0.0, -0.15]"],
         cwd=repo, stderr=subprocess.PIPE, text=True)
     lc = lcm.LCM(lcm_url)
@@ -101,7 +101,11 @@ def test_planner_process_completes_a_task_over_the_bus(lcm_url, repo):
     assert len(targets) > 10 and any(m.tool_on for m in targets)
     status = [msgs.process_status_t.decode(d) for d in got["RIG_STATUS"]]
     assert status and status[-1].process == "hhr-drawing-planner"
-    assert dict(zip(status[-1].counter_name, status[-1].counter_value))["lines_completed"] == 2
+    counters = dict(zip(status[-1].counter_name, status[-1].counter_value))
+    assert counters["lines_completed"] == 2
+    # it reports what it reads, and reads no ground truth
+    assert counters["sub:STATE_ROBOT"] > 0
+    assert not [k for k in counters if k.startswith("sub:TRUTH_")]
 
 
 def tip(utime, pos):
@@ -131,3 +135,58 @@ def test_node_uses_the_measured_tip_and_holds_while_it_lags():
     assert dut.done
     last = [m for ch, m in out if ch == "EE_TARGET"][-1]
     assert not last.tool_on and last.pos[2] == __import__("pytest").approx(cfg.planner.lift_m)
+
+
+def joints(utime, angle):
+    m = msgs.joint_state_t()
+    m.utime, m.n, m.angle, m.vel = utime, 5, list(angle), [0.0] * 5
+    return m
+
+
+def test_model_tip_is_the_fk_of_the_robots_joints_composed_with_the_estimated_pose():
+    """The default tip: FK of JOINT_STATE in the body frame, placed by STATE_ROBOT;
+    a robot whose joints do not follow (stuck) makes no progress; stale joints
+    fall back to the clamped target."""
+    from hhr import REPO_ROOT
+    from hhr.kinematics.five_axis import FiveAxisGeometry, tip_in_body
+    g = FiveAxisGeometry.from_toml(REPO_ROOT / "config/robots/five_axis.toml")
+    stuck = [0.5, 0.5, 0.5, 0.0, 0.0]
+    tip_b = tip_in_body(stuck, g)
+    cfg = load_config(None, ["planner.mode=user"])
+    assert cfg.reach.tip_source == "model"          # the default: what a real robot has
+    # the reach centre 15 mm off the stuck tip, the line through the centre
+    body = [0.0, 0.0, 0.3]
+    tip_w = np.array(body) + tip_b
+    cfg.reach.body_to_centre_m = list(tip_b + [0.0, 0.015, 0.0])
+    c = tip_w + [0.0, 0.015, 0.0]
+    task = Task([Line("line", [[c[0] - 0.01, c[1]], [c[0] + 0.01, c[1]]])],
+                WorkPlane(origin=[0.0, 0.0, c[2]], ex=[1.0, 0.0, 0.0], ey=[0.0, 1.0, 0.0]))
+    out = []
+    dut = DrawingNode(cfg, task, lambda ch, m: out.append((ch, m)))
+    seen = []
+    real_step = dut.planner.step
+    dut.planner.step = lambda t, tip, centre: (seen.append(np.array(tip)), real_step(t, tip, centre))[1]
+    t = 0
+    for _ in range(300):
+        dut.on_joint_state(joints(t, stuck))
+        dut.on_state(state(t, body))
+        t += 10_000
+    assert dut.counters["joint_in"] == 300 and dut.counters["tip_from_target"] == 0
+    assert np.allclose(seen[-1], tip_w, atol=1e-9)
+    assert not [m for ch, m in out if ch == "LINE_PROGRESS" and m.end_completion > m.start_completion]
+    dut.on_joint_state(joints(t, [0.5, 0.5, float("nan"), 0.0, 0.0]))
+    assert dut.counters["joint_rejected"] == 1 and "JOINT_STATE" in dut.message
+    # stale joints: the clamped target stands in, and the line gets drawn
+    while not dut.done and t < 20_000_000:
+        dut.on_state(state(t, body))
+        t += 10_000
+    assert dut.done and dut.counters["tip_from_target"] > 0
+
+
+def test_oracle_tip_is_named():
+    cfg = load_config(None, ["reach.tip_source=truth"])
+    dut = DrawingNode(cfg, Task([Line("line", [[0, 0], [0.02, 0]])], WorkPlane()), lambda ch, m: None)
+    assert dut.counters["oracle_truth_tip"] == 1
+    p = subprocess.run([sys.executable, "-m", "hhr.drawing.process", "--set", "reach.tip_source=guess"],
+                       capture_output=True, text=True, timeout=60)
+    assert p.returncode == 2 and "tip_source" in p.stderr
