@@ -15,7 +15,12 @@ messages due on the bus at that moment, as ``(channel, message)`` pairs:
   (13 ms, with optional jitter) with noise and dropouts (``MOCAP_ROBOT``);
 * the **robot**: joints following ``JOINT_CMD`` under rate and range limits,
   or the single-axis gantry following ``GANTRY_CMD`` and its valve following
-  ``VALVE_SCHEDULE`` (``JOINT_STATE``, ``TRUTH_TIP``, ``TRUTH_VALVE``);
+  ``VALVE_SCHEDULE`` (``JOINT_STATE``, ``TRUTH_TIP``, ``TRUTH_VALVE``), and
+  the valve as the robot's firmware reports it (``VALVE_STATE``: each
+  transition stamped with the time the device switched, the bus time a bridge
+  maps the device clock to, arriving ``valve_report_latency_ms`` later (the
+  serial frame and the bridge), plus the 10 Hz state refresh; what a
+  controller may read, where ``TRUTH_VALVE`` is the valve as it is, for scoring);
 * ground truth: ``TRUTH_ROBOT`` (``state_t``) at ``truth_rate_hz``.
 
 Frames: world = mocap frame, z up. Body = the IMU frame, x forward, z up.
@@ -152,6 +157,10 @@ class RobotConfig:
     gantry_axis: Vec3 = (0.0, 1.0, 0.0)       # gantry direction, body frame
     trigger: list[list[float]] = field(default_factory=list)  # [[t_on_s, t_off_s], ...] trigger held
     geometry: str = "config/robots/five_axis.toml"  # five-axis: the robot's geometry, for the true tip pose
+    # single-axis: the firmware's valve reports (VALVE_STATE) reach the bus this much
+    # after the switch: a ~20-byte actuation frame at 115200 baud (1.7 ms) plus the bridge
+    valve_report_latency_ms: float = 2.0
+    valve_report_jitter_ms: float = 1.0   # extra, uniform in [0, jitter]
 
     def validate(self):
         if self.kind not in ("none", "single_axis", "five_axis"):
@@ -164,6 +173,8 @@ class RobotConfig:
                 raise ValueError("joint_min must be below joint_max")
         if self.stroke_m <= 0 or self.gantry_vmax <= 0 or self.gantry_amax <= 0:
             raise ValueError("stroke_m, gantry_vmax, gantry_amax must be > 0")
+        if self.valve_report_latency_ms < 0 or self.valve_report_jitter_ms < 0:
+            raise ValueError("valve_report_latency_ms and valve_report_jitter_ms must be >= 0")
         if any(len(t) != 2 or t[1] <= t[0] for t in self.trigger):
             raise ValueError("trigger: entries are [t_on_s, t_off_s] with t_off > t_on")
 
@@ -297,6 +308,9 @@ class World:
         self.gantry_goal = (0.0, None)         # (pos_m, arrive_utime)
         self.valve_open = False
         self.valve_events: list[tuple[int, bool]] = []
+        self.valve_reports: list = []          # heap of (bus arrival utime, seq, VALVE_STATE message)
+        self.valve_report_seq = 0
+        self.report_rng = np.random.default_rng([cfg.seed, 1])  # own stream: the world stays as it was
         self.trigger_pressed = False
         self.counters = {"imu": 0, "mocap": 0, "mocap_dropped": 0, "joint_cmd": 0, "bad_joint_cmd": 0,
                          "gantry_cmd": 0, "valve_schedule": 0, "ee_target": 0}
@@ -501,6 +515,15 @@ class World:
                 vm = self.msgs.valve_state_t()
                 vm.utime, vm.open, vm.n_pending = self.utime, self.valve_open, len(self.valve_events)
                 out.append(("TRUTH_VALVE", vm))
+                # the same event as the device reports it: stamped when it switched, heard later
+                rm = self.msgs.valve_state_t()
+                rm.utime, rm.open, rm.n_pending = self.utime, self.valve_open, len(self.valve_events)
+                lat = r.valve_report_latency_ms + (float(self.report_rng.uniform(0, r.valve_report_jitter_ms))
+                                                   if r.valve_report_jitter_ms > 0 else 0.0)
+                self.valve_report_seq += 1
+                heapq.heappush(self.valve_reports, (self.utime + round(lat * 1000), self.valve_report_seq, rm))
+            while self.valve_reports and self.valve_reports[0][0] <= self.utime:
+                out.append(("VALVE_STATE", heapq.heappop(self.valve_reports)[2]))
             t = self.t
             pressed = any(a <= t < b for a, b in r.trigger)
             # on change and at 10 Hz: a process that starts late (a planner still

@@ -174,6 +174,20 @@ def test_gantry_arrives_on_time_and_valve_follows_schedule():
     valve = [(m.utime, m.open) for m in by_channel(out, "TRUTH_VALVE")]
     opened = [t for t, o in valve if o]
     assert min(opened) == t0 + 200_000 and max(opened) < t0 + 350_000
+    # VALVE_STATE: the same transitions as the firmware reports them, stamped when the valve
+    # switched, on the bus 2-3 ms later (config valve_report_latency_ms + jitter), never the truth's instant
+    tick_utime = [m.utime for ch, m in out if ch == "IMU"]
+    heard = {}
+    k = -1
+    for i, (ch, m) in enumerate(out):
+        if ch == "IMU":
+            k += 1
+        elif ch == "VALVE_STATE":
+            heard.setdefault((m.utime, m.open), tick_utime[k])
+    reported = sorted(heard)
+    assert reported == sorted(set(valve)), "VALVE_STATE reports what TRUTH_VALVE shows"
+    lat = [heard[e] - e[0] for e in reported]
+    assert all(2_000 <= d <= 3_000 for d in lat), lat
     trig = [(m.utime - t0, m.pressed) for m in by_channel(out, "TRIGGER")]
     changes = [x for i, x in enumerate(trig) if i == 0 or x[1] != trig[i - 1][1]]
     assert changes == [(0, False), (100_000, True), (300_000, False)]
