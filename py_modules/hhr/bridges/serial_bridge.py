@@ -2,8 +2,10 @@
 
 To the robot: GANTRY_CMD and VALVE_SCHEDULE (for the inkjet, turned into
 nozzle masks: nozzles.py), with bus times mapped onto the device clock.
-From the robot: TRIGGER, JOINT_STATE and IMU with device times mapped onto
-bus time. For the five-axis robot's pitch/yaw servos (``--robot servos``):
+From the robot: TRIGGER, JOINT_STATE, IMU and VALVE_STATE (the valve's or
+nozzle mask's transitions as the firmware reports them in its actuation
+frames, stamped with the device time of the switch) with device times mapped
+onto bus time. For the five-axis robot's pitch/yaw servos (``--robot servos``):
 JOINT_CMD's two wrist angles to the servos, their commanded angles back on
 JOINT_STATE_WRIST. Clock sync by PING/PONG (clock_sync.py); keepalives only while the
 planner's commands are fresh, so the firmware's 200 ms watchdog sees a planner
@@ -39,6 +41,7 @@ class Channels:
     trigger: str = "TRIGGER"
     joint_state: str = "JOINT_STATE"
     imu: str = "IMU"
+    valve_state: str = "VALVE_STATE"          # the firmware's actuation reports (the paint model's valve)
     status: str = "RIG_STATUS"
     joint_cmd: str = "JOINT_CMD"              # servos: the five-axis IK's output
     servo_state: str = "JOINT_STATE_WRIST"    # servos: the commanded pitch/yaw as joint_state_t
@@ -228,6 +231,9 @@ class Bridge:
             self.dev_counters = {f"dev_{k}": v for k, v in msg.as_dict().items() if k != "t_us"}
         elif isinstance(msg, p.Actuation):
             self.status.count("actuations")
+            m = self.msgs.valve_state_t()
+            m.utime, m.open, m.n_pending = h(msg.t_us), bool(msg.open), 0
+            self.bus.publish(self.cfg.channels.valve_state, m)
         elif isinstance(msg, p.ServoState):
             m = self.msgs.joint_state_t()
             m.utime, m.n = h(msg.t_us), 2
