@@ -1,7 +1,7 @@
 """hhr-paint and hhr-spray-planner over the real LCM bus, with a small Python
 driver standing in for the robot and the simulator: it publishes the body pose
-(TRUTH_ROBOT, STATE_ROBOT), the carriage (JOINT_STATE), the valve (TRUTH_VALVE)
-and the trigger, and executes GANTRY_CMD and VALVE_SCHEDULE as the robot would.
+(TRUTH_ROBOT, STATE_ROBOT), the carriage (JOINT_STATE), the valve (VALVE_STATE as
+the robot reports it, and TRUTH_VALVE) and the trigger, and executes GANTRY_CMD and VALVE_SCHEDULE as the robot would.
 The hand sweeps the robot sideways past a plate 10 cm from the nozzle."""
 import math
 import signal
@@ -85,7 +85,7 @@ class Driver:
         vs.n_pending = sum(1 for t, _ in self.valve_events if t > now)
         tr = msgs.trigger_t()
         tr.utime, tr.pressed = now, trigger
-        for ch, m in (("TRIGGER", tr), ("JOINT_STATE", js), ("TRUTH_VALVE", vs), ("TRUTH_ROBOT", st), ("STATE_ROBOT", st)):
+        for ch, m in (("TRIGGER", tr), ("JOINT_STATE", js), ("VALVE_STATE", vs), ("TRUTH_VALVE", vs), ("TRUTH_ROBOT", st), ("STATE_ROBOT", st)):
             self.lc.publish(ch, m.encode())
 
 

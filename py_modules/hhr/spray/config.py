@@ -73,11 +73,13 @@ class TargetConfig:
 
 @dataclasses.dataclass
 class Channels:
-    pose: str = "STATE_ROBOT"           # planner: estimated body pose (hhr.state_t)
-    truth_pose: str = "TRUTH_ROBOT"     # paint model: true body pose (hhr.state_t)
+    pose: str = "STATE_ROBOT"           # planner and paint model: estimated body pose (hhr.state_t)
     joint_state: str = "JOINT_STATE"    # carriage position, angle[joint_index] in m (hhr.joint_state_t)
-    valve_state: str = "TRUTH_VALVE"    # paint model: the valve as it is (hhr.valve_state_t; VALVE_STATE on hardware)
+    valve_state: str = "VALVE_STATE"    # paint model: the valve's transitions as the firmware reports them
     valve_schedule: str = "VALVE_SCHEDULE"
+    truth_pose: str = "TRUTH_ROBOT"     # scorer (paint.inputs = "truth") only: true body pose
+    truth_valve: str = "TRUTH_VALVE"    # scorer only: the valve as it is (hhr-sim)
+    truth_paint_state: str = "TRUTH_PAINT_STATE"  # the scorer's paint; the planner's ORACLE option
     gantry_cmd: str = "GANTRY_CMD"
     trigger: str = "TRIGGER"
     paint_state: str = "PAINT_STATE"
@@ -91,9 +93,15 @@ class PaintConfig:
     publish_hz: float = 10.0      # PAINT_STATE rate (<= 10 Hz by contract)
     valve_source: str = "state"   # "state": follow channels.valve_state; "schedule": execute VALVE_SCHEDULE itself
     max_gap_s: float = 0.25       # a longer gap between poses is not painted across (counted)
+    lag_s: float = 0.02           # paint a pose once it is this old (bus time): late valve/carriage reports are in
+    inputs: str = "estimate"      # "estimate": STATE_ROBOT + VALVE_STATE -> PAINT_STATE; "truth": the scorer
     seed: int = 0
 
     def validate(self):
+        if self.inputs not in ("estimate", "truth"):
+            raise ValueError(f"inputs must be 'estimate' or 'truth' (the scorer), got {self.inputs!r}")
+        if not 0 <= self.lag_s <= 1:
+            raise ValueError(f"lag_s must be within 0..1 s, got {self.lag_s}")
         if self.valve_source not in ("state", "schedule"):
             raise ValueError(f"valve_source must be 'state' or 'schedule', got {self.valve_source!r}")
         if self.rays_per_step < 1 or not self.step_s > 0 or not 0 < self.publish_hz <= 10:
@@ -106,6 +114,9 @@ class ProcessConfig:
     rate_hz: float = 10.0         # decisions per second of bus time (one per layer)
     require_trigger: bool = True  # semi/auto spray only while the trigger is held (a dead man's switch)
     paint_sync: bool = True       # adopt PAINT_STATE (plus own predictions newer than it) when it matches
+    # "model": PAINT_STATE, the paint model on the estimates; "truth": ORACLE, the scorer's
+    # TRUTH_PAINT_STATE, for comparison only (named on stderr, in RIG_STATUS and reports)
+    paint_source: str = "model"
     stale_s: float = 0.3          # pose older than this (vs JOINT_STATE time) -> valve shut, carriage held
 
     def validate(self):
@@ -113,6 +124,8 @@ class ProcessConfig:
             raise ValueError(f"mode must be manual, semi or auto, got {self.mode!r}")
         if not 0 < self.rate_hz <= 100:
             raise ValueError("rate_hz must be in (0, 100]")
+        if self.paint_source not in ("model", "truth"):
+            raise ValueError(f"paint_source must be 'model' or 'truth' (oracle), got {self.paint_source!r}")
 
 
 @dataclasses.dataclass

@@ -1,17 +1,28 @@
 """hhr-paint: the paint model as a process.
 
-Follows the true nozzle pose (TRUTH_ROBOT body pose + JOINT_STATE carriage) and
-the valve (TRUTH_VALVE from hhr-sim or VALVE_STATE from a robot, or VALVE_SCHEDULE executed here with
-``paint.valve_source = "schedule"``), casts spray rays into the target with
-Embree every ``paint.step_s`` of bus time while the valve is open, and
-publishes PAINT_STATE (<= 10 Hz) and RIG_STATUS (1 Hz). "Now" is the pose
-message time. At exit it can write an image in the ch. 7.2.1 colours.
+Follows the nozzle pose (body pose + JOINT_STATE carriage) and the valve, casts
+spray rays into the target with Embree every ``paint.step_s`` of bus time while
+the valve is open, and publishes the paint (<= 10 Hz) and RIG_STATUS (1 Hz).
+"Now" is the pose message time; a pose is painted once it is ``paint.lag_s``
+old, so the valve and carriage reports that reach the bus after it (the
+device's latency) are in. At exit it can write an image in the ch. 7.2.1 colours.
+
+``paint.inputs`` says on what it paints:
+
+* ``"estimate"`` (default; what the planner plans on): what the robot knows,
+  the estimated pose STATE_ROBOT, the carriage's JOINT_STATE and the valve's
+  transitions as the firmware reports them (VALVE_STATE; or VALVE_SCHEDULE
+  executed here with ``paint.valve_source = "schedule"``); publishes PAINT_STATE.
+* ``"truth"`` (the scorer, simulated rigs only): TRUTH_ROBOT, JOINT_STATE and
+  TRUTH_VALVE, the paint as it really lands; publishes TRUTH_PAINT_STATE, which
+  reports, studies and benchmarks score (and no controller reads).
 """
 from __future__ import annotations
 
 import json
 import math
 import sys
+from collections import deque
 
 import numpy as np
 
@@ -34,6 +45,7 @@ class PaintModel:
         self.carriage = common.Timeline()
         self.valve = common.Timeline()
         self.last = None             # (utime, pos, quat)
+        self.pending: deque = deque()  # poses not yet paint.lag_s old
         self.emitted = self.missed = 0.0
         self.gaps = 0
 
@@ -68,6 +80,23 @@ class PaintModel:
             steps += 1
         return steps
 
+    def feed(self, utime: int, pos, quat) -> int:
+        """A pose as it arrives: buffered, painted (on_pose) once ``paint.lag_s`` of bus time
+        newer poses have come, so late valve/carriage reports are in. Returns the steps cast."""
+        self.pending.append((int(utime), pos, quat))
+        due = int(utime) - round(self.cfg.paint.lag_s * 1e6)
+        steps = 0
+        while self.pending and self.pending[0][0] <= due:
+            steps += self.on_pose(*self.pending.popleft())
+        return steps
+
+    def flush(self) -> int:
+        """Paint every buffered pose (at exit: nothing more will come)."""
+        steps = 0
+        while self.pending:
+            steps += self.on_pose(*self.pending.popleft())
+        return steps
+
     def metrics(self) -> dict:
         return metrics(self.paint, self.target, self.cfg.planner.punish)
 
@@ -97,18 +126,25 @@ def main(argv=None) -> int:
     from hhr.msgs import joint_state_t, state_t, valve_schedule_t
     from hhr.valve_state_t import valve_state_t
     ch = cfg.channels
+    truth = cfg.paint.inputs == "truth"
+    pose_ch, valve_ch = (ch.truth_pose, ch.truth_valve) if truth else (ch.pose, ch.valve_state)
+    out_ch = ch.truth_paint_state if truth else ch.paint_state
+    print(f"hhr-paint: painting on {'the TRUTH (scorer)' if truth else 'the estimates'}: {pose_ch}, "
+          f"{ch.joint_state}, {valve_ch if truth or cfg.paint.valve_source == 'state' else ch.valve_schedule} "
+          f"-> {out_ch}", file=sys.stderr, flush=True)
     model = PaintModel(cfg, target)
     next_pub = [None]
 
     def on_pose(msg):
-        if common.rejected(status, "bad_pose", ch.truth_pose, common.check_state(msg)):
+        if common.rejected(status, "bad_pose", pose_ch, common.check_state(msg)):
             return
         status.count("poses")
-        status.count("paint_steps", model.on_pose(msg.utime, msg.pos, msg.quat))
-        if next_pub[0] is None or msg.utime >= next_pub[0]:
-            bus.publish(ch.paint_state, paint_state_msg(model, msg.utime))
+        status.count("paint_steps", model.feed(msg.utime, msg.pos, msg.quat))
+        if model.last is not None and (next_pub[0] is None or model.last[0] >= next_pub[0]):
+            # stamped with the time painted up to (the planner adds its own predictions after it)
+            bus.publish(out_ch, paint_state_msg(model, model.last[0]))
             status.count("paint_states")
-            next_pub[0] = msg.utime + int(1e6 / cfg.paint.publish_hz)
+            next_pub[0] = model.last[0] + int(1e6 / cfg.paint.publish_hz)
         status.counters["gaps"] = model.gaps
         status.maybe_publish(msg.utime)
 
@@ -130,18 +166,20 @@ def main(argv=None) -> int:
             if t >= msg.utime:
                 model.valve.add(t, v)
 
-    bus.subscribe(ch.truth_pose, state_t, on_pose)
+    bus.subscribe(pose_ch, state_t, on_pose)
     bus.subscribe(ch.joint_state, joint_state_t, on_joint)
-    if cfg.paint.valve_source == "state":
-        bus.subscribe(ch.valve_state, valve_state_t, on_valve)
+    if truth or cfg.paint.valve_source == "state":
+        bus.subscribe(valve_ch, valve_state_t, on_valve)
     else:
         bus.subscribe(ch.valve_schedule, valve_schedule_t, on_schedule)
     common.run_until_stopped(bus, "hhr-paint", status)
+    model.flush()
     if model.last is not None:
-        bus.publish(ch.paint_state, paint_state_msg(model, model.last[0]))
+        bus.publish(out_ch, paint_state_msg(model, model.last[0]))
     m = model.metrics()
     if args.summary:
-        print(json.dumps({"process": "hhr-paint", "cells": target.n_cells, "emitted": model.emitted,
+        print(json.dumps({"process": "hhr-paint", "inputs": cfg.paint.inputs, "channel": out_ch,
+                          "cells": target.n_cells, "emitted": model.emitted,
                           "missed": model.missed, **m}), flush=True)
     if args.image:
         render(target, model.paint, args.image, title=f"{target.name}", metrics=m)

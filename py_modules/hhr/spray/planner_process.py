@@ -193,7 +193,13 @@ def main(argv=None) -> int:
     bus.subscribe(ch.pose, state_t, on_pose)
     bus.subscribe(ch.joint_state, joint_state_t, on_joint)
     bus.subscribe(ch.trigger, trigger_t, on_trigger)
-    bus.subscribe(ch.paint_state, paint_state_t, on_paint)
+    paint_ch = ch.paint_state
+    if cfg.process.paint_source == "truth":
+        paint_ch = ch.truth_paint_state
+        status.counters["oracle_truth_paint"] = 1   # named in RIG_STATUS: this run is not honest
+        print(f"hhr-spray-planner: ORACLE: planning on the scorer's {paint_ch} (process.paint_source = "
+              f"\"truth\"), which no robot has; for comparison only", file=sys.stderr, flush=True)
+    bus.subscribe(paint_ch, paint_state_t, on_paint)
     common.run_until_stopped(bus, "hhr-spray-planner", status, after_drain=act)
     return 0
 

@@ -96,7 +96,8 @@ class Compliance:
 
 
 class Spray:
-    """Ch. 7: spraying a target pattern; metrics from PAINT_STATE."""
+    """Ch. 7: spraying a target pattern; metrics from the scorer's TRUTH_PAINT_STATE
+    (analysis.paint_channel: the paint model on the truth, not the planner's)."""
     metrics = ("mse", "completion_s", "coverage", "overspray", "final_score")
     units = {"mse": "", "completion_s": "s", "coverage": "", "overspray": "", "final_score": ""}
     titles = {"mse": "MSE per cell (target bounding box)", "completion_s": "Completion time 10-90 %",
@@ -139,11 +140,11 @@ class Spray:
 
     @staticmethod
     def channels(study: Study) -> tuple[str, ...]:
-        return (study.analysis.get("paint_channel", "PAINT_STATE"),)
+        return (study.analysis.get("paint_channel", "TRUTH_PAINT_STATE"),)
 
     @staticmethod
     def analyse(study: Study, task: Task, seg: dict) -> dict:
-        ch = study.analysis.get("paint_channel", "PAINT_STATE")
+        ch = study.analysis.get("paint_channel", "TRUTH_PAINT_STATE")
         msgs = [x for _, x in seg.get(ch, [])]
         if len(msgs) < 2:
             raise AnalysisError(f"{len(msgs)} {ch} messages in the trial")
