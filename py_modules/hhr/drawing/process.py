@@ -165,6 +165,7 @@ class DrawingNode:
                          "joint_rejected": 0, "tip_from_target": 0}
         if cfg.reach.tip_source == "truth":
             self.counters["oracle_truth_tip"] = 1   # named in RIG_STATUS: this run is not honest
+        self.message = ""
 
     def on_joint_state(self, m) -> None:
         """The robot's own joints -> the tip in the body frame (FK once per JOINT_STATE)."""
@@ -181,7 +182,6 @@ class DrawingNode:
             return
         self.counters["joint_in"] += 1
         self.joint_tip = (int(m.utime), tip)
-        self.message = ""
 
     def on_tip(self, m) -> None:
         if not (m.tracked and all(math.isfinite(v) for v in m.pos)):

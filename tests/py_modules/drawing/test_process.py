@@ -187,6 +187,9 @@ def test_oracle_tip_is_named():
     cfg = load_config(None, ["reach.tip_source=truth"])
     dut = DrawingNode(cfg, Task([Line("line", [[0, 0], [0.02, 0]])], WorkPlane()), lambda ch, m: None)
     assert dut.counters["oracle_truth_tip"] == 1
+    dut.on_tip(tip(0, [0.0, 0.0, 0.0]))
+    dut.on_state(state(0, [0.0, 0.0, 0.1]))
+    assert dut.counters["tip_in"] == 1 and dut.counters["tip_from_target"] == 0
     p = subprocess.run([sys.executable, "-m", "hhr.drawing.process", "--set", "reach.tip_source=guess"],
                        capture_output=True, text=True, timeout=60)
     assert p.returncode == 2 and "tip_source" in p.stderr
