@@ -61,7 +61,7 @@ def trial(utime: int, event: int, task: str, condition: str, trial_i: int = 0) -
 
 
 def main(argv=None) -> int:
-    from hhr.bus import Bus
+    from hhr.bus import Bus, StatusReporter
     from hhr.viewer import scene as hscene
     p = argparse.ArgumentParser(prog="hhr-viewer-feed", description=__doc__,
                                 formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -75,6 +75,7 @@ def main(argv=None) -> int:
         print(f"hhr-viewer-feed: {e}", file=sys.stderr)
         return 2
     bus = Bus(a.lcm_url, name="hhr-viewer-feed")
+    status = StatusReporter(bus, "hhr-viewer-feed")   # a rig process says what it reads (nothing)
     mesh = (sc.get("meshes") or [None])[0]
     lines = sc.get("lines", [])
     nf = len(mesh["faces"]) if mesh else 0
@@ -96,6 +97,8 @@ def main(argv=None) -> int:
                 frac = 1.0 if j < i else (t / a.duration * len(lines) * 1.2) % 1
                 bus.publish("LINE_PROGRESS", line(u, ln["id"], frac, 0.0, len(lines), min(i, len(lines))))
         k += 1
+        status.count("frames")
+        status.maybe_publish(u)
         time.sleep(0.01)
     return 0
 
