@@ -245,8 +245,8 @@ int main(int argc, char** argv) {
   }
   // The filter holds its buffers inline (a few hundred kB): keep it off the stack.
   auto app = std::make_unique<App>(cfg, lcm);
-  hhr::deep_queue(lcm.subscribe(cfg.imu_channel, &App::on_imu, app.get()));
-  hhr::deep_queue(lcm.subscribe(cfg.mocap_channel, &App::on_mocap, app.get()));
+  hhr::deep_queue(lcm.subscribe(cfg.imu_channel, &App::on_imu, app.get()), cfg.imu_channel);
+  hhr::deep_queue(lcm.subscribe(cfg.mocap_channel, &App::on_mocap, app.get()), cfg.mocap_channel);
   std::fprintf(stderr, "hhr-eskf: delay method %s, listening on %s and %s\n", to_string(cfg.filter.delay),
                cfg.imu_channel.c_str(), cfg.mocap_channel.c_str());
   while (!hhr::stop_requested()) {

@@ -84,8 +84,8 @@ class Node {
       : lcm_(lcm), proc_(std::move(robot), pc), pc_(pc), status_(lcm, "hhr-ik") {
     // Raw subscriptions, decoded here, so undecodable payloads are counted
     // (a typed subscription would only print them).
-    hhr::deep_queue(lcm_.subscribe(pc.state_channel, &Node::on_state_raw, this));
-    hhr::deep_queue(lcm_.subscribe(pc.target_channel, &Node::on_target_raw, this));
+    hhr::deep_queue(lcm_.subscribe(pc.state_channel, &Node::on_state_raw, this), pc.state_channel);
+    hhr::deep_queue(lcm_.subscribe(pc.target_channel, &Node::on_target_raw, this), pc.target_channel);
   }
 
   void on_state_raw(const lcm::ReceiveBuffer* rb, const std::string& ch) {

@@ -6,6 +6,7 @@
 #include <cstdint>
 #include <cstdlib>
 #include <map>
+#include <set>
 #include <string>
 #include <unistd.h>
 
@@ -32,6 +33,20 @@ constexpr int kSubscriptionQueue = 10000;
 inline lcm::Subscription* deep_queue(lcm::Subscription* sub) {
   if (sub) sub->setQueueCapacity(kSubscriptionQueue);
   return sub;
+}
+
+// The channels this process subscribed to. Every StatusReporter reports them
+// as "sub:<channel>" counters in RIG_STATUS (as hhr.bus does), so a rig can be
+// checked for who reads what: no TRUTH_* reader but the declared scorers
+// (py_modules/hhr/truth.py).
+inline std::set<std::string>& subscriptions() {
+  static std::set<std::string> channels;
+  return channels;
+}
+// deep_queue() for a subscription to `channel`, recorded in subscriptions().
+inline lcm::Subscription* deep_queue(lcm::Subscription* sub, const std::string& channel) {
+  if (sub) subscriptions().insert(channel);
+  return deep_queue(sub);
 }
 
 // Set by SIGINT/SIGTERM so the main loop can exit cleanly.
@@ -83,11 +98,15 @@ class StatusReporter {
     m.pid = static_cast<int32_t>(getpid());
     m.uptime_s = start_us_ == INT64_MIN ? 0.0 : (now_us - start_us_) * 1e-6;
     m.message = message_;
-    m.n_counters = static_cast<int32_t>(counters_.size());
     for (const auto& [k, v] : counters_) {
       m.counter_name.push_back(k);
       m.counter_value.push_back(v);
     }
+    for (const auto& ch : subscriptions()) {
+      m.counter_name.push_back("sub:" + ch);
+      m.counter_value.push_back(1);
+    }
+    m.n_counters = static_cast<int32_t>(m.counter_name.size());
     lcm_.publish("RIG_STATUS", &m);
   }
 
