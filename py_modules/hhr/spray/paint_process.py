@@ -84,17 +84,22 @@ class PaintModel:
         """A pose as it arrives: buffered, painted (on_pose) once ``paint.lag_s`` of bus time
         newer poses have come, so late valve/carriage reports are in. Returns the steps cast."""
         self.pending.append((int(utime), pos, quat))
-        due = int(utime) - round(self.cfg.paint.lag_s * 1e6)
-        steps = 0
-        while self.pending and self.pending[0][0] <= due:
-            steps += self.on_pose(*self.pending.popleft())
-        return steps
+        return self._paint_until(int(utime) - round(self.cfg.paint.lag_s * 1e6))
 
     def flush(self) -> int:
         """Paint every buffered pose (at exit: nothing more will come)."""
+        return self._paint_until(None)
+
+    def _paint_until(self, due) -> int:
+        step_us = self.cfg.paint.step_s * 1e6
         steps = 0
-        while self.pending:
-            steps += self.on_pose(*self.pending.popleft())
+        while self.pending and (due is None or self.pending[0][0] <= due):
+            u, p, q = self.pending.popleft()
+            if self.last is not None and 0 < u - self.last[0] < step_us and (due is not None or self.pending):
+                # within one paint step of the last painted pose: the next one paints across it
+                # (STATE_ROBOT comes at the IMU's 1 kHz; casting at each would cost 5x the rays)
+                continue
+            steps += self.on_pose(u, p, q)
         return steps
 
     def metrics(self) -> dict:

@@ -109,6 +109,29 @@ def test_paint_model_paints_only_while_valve_open_and_conserves(target):
     assert dut.gaps == 1
 
 
+def test_paint_model_waits_for_late_valve_reports_and_casts_once_per_step(target):
+    """Poses at the IMU's 1 kHz; the valve's report (VALVE_STATE) comes 8 ms after it switched:
+    painted paint.lag_s late, the open is in before its poses are painted, and the rays are cast
+    once per paint step, not once per pose."""
+    def run(lag_s):
+        cfg = C.load(None, ["target.mesh=plate", "target.pos_m=[0.5, 0.0, 1.0]", f"paint.lag_s={lag_s}"])
+        dut = PaintModel(cfg, target)
+        dut.carriage.add(0, 0.0)
+        dut.valve.add(0, 0.0)
+        steps = 0
+        for k in range(1001):
+            u = k * 1000
+            if u == 508_000:
+                dut.valve.add(500_000, 1.0)      # heard now, stamped with when it opened
+            steps += dut.feed(u, (0.30, 0.05 - 0.15 * u * 1e-6, 1.0), Q)
+        return dut, steps + dut.flush(), cfg
+    dut, steps, cfg = run(0.02)
+    assert dut.emitted == pytest.approx(0.5 * cfg.nozzle.flow, rel=1e-9)
+    assert 99 <= steps <= 101                     # 0.5 s open / 5 ms steps
+    late, _, _ = run(0.0)                         # no lag: the first paint step of the open is lost
+    assert late.emitted < 0.5 * cfg.nozzle.flow * (1 - 0.004)
+
+
 def test_colours_follow_ch_7_2_1(tmp_path, target):
     req = np.array([1.0, 1.0, 1.0, 0.0, 0.0])
     paint = np.array([0.0, 1.0, 2.0, 0.0, 1.0])
