@@ -96,6 +96,8 @@ LOG_SYNC_WORD = bytes.fromhex("eda1da01")  # every lcm_eventlog event starts wit
 class BusStats:
     def __init__(self):
         self.channels: dict[str, ChannelStats] = {}
+        self.truth_readers: dict[str, set] = {}   # undeclared process -> TRUTH_* it subscribes to (hhr.truth)
+        self._declared = None
 
     def add(self, channel: str, log_us: int, data: bytes):
         if channel == "LCM_SELF_TEST":  # LCM's own start-up probe, not traffic
@@ -104,10 +106,30 @@ class BusStats:
         if cs is None:
             cs = self.channels[channel] = ChannelStats(channel)
         cs.add(log_us, data)
+        if channel == "RIG_STATUS":
+            self._status(data)
+
+    def _status(self, data: bytes):
+        """A RIG_STATUS: does its process read ground truth without being a declared reader?"""
+        from hhr import truth
+        try:
+            m = msgs.process_status_t.decode(data)
+        except Exception:
+            return
+        if self._declared is None:
+            try:
+                self._declared = truth.declared_readers()
+            except (OSError, ValueError):
+                self._declared = {}
+        for p, chans in truth.truth_readers([m], self._declared).items():
+            self.truth_readers.setdefault(p, set()).update(chans)
 
     def summary(self) -> dict:
+        from hhr.truth import label
+        readers = {p: sorted(c) for p, c in sorted(self.truth_readers.items())}
         return {"channels": {k: v.summary() for k, v in sorted(self.channels.items())},
-                "total": sum(c.count for c in self.channels.values())}
+                "total": sum(c.count for c in self.channels.values()),
+                "truth_readers": readers, "run": label(readers)}
 
 
 def from_log(path) -> BusStats:
@@ -154,6 +176,8 @@ def format_table(summary: dict) -> str:
         rows.append(f"{ch:<18} {d['type']:<18} {d['count']:>8} {f(d['bus_rate_hz'], '9.1f')} "
                     f"{f(d['log_rate_hz'], '9.1f')} {f(d['bus_span_s'], '10.2f')}  {lat_s}{bad}")
     rows.append(f"{summary['total']} messages")
+    if "run" in summary:   # whether ground truth was in a loop (RIG_STATUS sub: counters, hhr.truth)
+        rows.append(f"run: {summary['run']}")
     return "\n".join(rows)
 
 

@@ -17,6 +17,7 @@ import dataclasses
 import os
 import sys
 import time
+from pathlib import Path
 
 from hhr import REPO_ROOT
 
@@ -64,64 +65,191 @@ def viewer_url(run_dir) -> str | None:
     return None
 
 
-def run_spray_demo(sim_seconds: float | None = None, speed: float | None = None, out=sys.stderr) -> int:
+def _summary(path):
+    """The last JSON line a process printed (hhr-paint --summary), or None."""
+    import json
+    out = None
+    for line in path.read_text().splitlines() if path.exists() else []:
+        if line.startswith("{"):
+            out = json.loads(line)
+    return out
+
+
+def _spray_run(config, run_dir, mode, sim_seconds, speed, oracle, out):
+    """One spray-sim run; its scored result (the truth paint model), or None if the rig failed."""
+    from hhr.rig import Runner
+    from hhr.truth import label, readers_in_log
+    run_dir.mkdir()
+    env = dict(os.environ, HHR_SIM_DURATION=str(sim_seconds), HHR_SIM_SPEED=str(speed), HHR_SPRAY_MODE=mode)
+    if mode == "manual":
+        env["HHR_SIM_ARGS"] = f"--set robot.trigger={manual_trigger(sim_seconds)}"
+    if oracle:
+        # the planner adopts the scorer's paint (the truth) instead of the model on its estimates
+        env["HHR_PLANNER_ARGS"] = (env.get("HHR_PLANNER_ARGS", "") + " --set process.paint_source=truth").strip()
+    lines: list[str] = []
+    t0 = time.monotonic()
+    name = f"{mode} (oracle)" if oracle else mode
+    print(f"  {name:<15} running ...", end="", file=out, flush=True)
+    said = []
+
+    def tell_viewer(_r, run_dir=run_dir, said=said):
+        url = None if said else viewer_url(run_dir)
+        if url:
+            print(f" watch it live: {url} ...", end="", file=out, flush=True)
+            said.append(url)
+    r = Runner(config, run_dir, env=env, echo=lines.append, rig="spray-sim").run(
+        script="start", until_exit="sim", tick_s=0.05, on_tick=tell_viewer)
+    scored = _summary(run_dir / "paint-truth.stdout")
+    model = _summary(run_dir / "paint.stdout")
+    print(f" {time.monotonic() - t0:.0f} s", file=out)
+    if r != 0 or scored is None:
+        print(f"  {name}: the rig failed; see {run_dir}/*.stderr", file=out)
+        return None
+    log = run_dir / "bus.lcmlog"
+    scored["run"] = label(readers_in_log(log)) if log.exists() else "unknown (no log)"
+    scored["model_mse"] = model["mse"] if model else None   # what the planner's paint model believed
+    return scored
+
+
+def run_spray_demo(sim_seconds: float | None = None, speed: float | None = None, out=sys.stderr,
+                   oracle: bool = True) -> int:
+    """Each mode scored on the truth (the scorer hhr-paint, TRUTH_PAINT_STATE); beside it the
+    ORACLE run of the same seed, whose planner plans on the true paint (semi and auto: the
+    manual mode plans nothing, so its oracle would be the same run)."""
     import json
     import shutil
 
-    from hhr.rig import Runner, load, new_run_dir
+    from hhr.rig import load, new_run_dir
     sim_seconds = sim_seconds or SPRAY_SECONDS
     speed = speed if speed is not None else 1.0
     config = load(REPO_ROOT / "procman/spray-sim.procman")
     top = new_run_dir("spray")
     print(f"demo: spray: the simulated person sweeps the single-axis robot past a plate for "
-          f"{sim_seconds:g} s in each mode (x{speed:g}); run folder {top}", file=out)
-    results, rc = {}, 0
+          f"{sim_seconds:g} s in each mode (x{speed:g}); the planner plans on the paint model of its "
+          f"estimates (STATE_ROBOT, VALVE_STATE){'; beside it the oracle, planning on the true paint' if oracle else ''}"
+          f"; run folder {top}", file=out)
+    results, oracles, rc = {}, {}, 0
     for mode in SPRAY_MODES:
-        run_dir = top / mode
-        run_dir.mkdir()
-        env = dict(os.environ, HHR_SIM_DURATION=str(sim_seconds), HHR_SIM_SPEED=str(speed),
-                   HHR_SPRAY_MODE=mode)
-        if mode == "manual":
-            env["HHR_SIM_ARGS"] = f"--set robot.trigger={manual_trigger(sim_seconds)}"
-        lines: list[str] = []
-        t0 = time.monotonic()
-        print(f"  {mode:<6} running ...", end="", file=out, flush=True)
-        said = []
-
-        def tell_viewer(_r, run_dir=run_dir, said=said):
-            url = None if said else viewer_url(run_dir)
-            if url:
-                print(f" watch it live: {url} ...", end="", file=out, flush=True)
-                said.append(url)
-        r = Runner(config, run_dir, env=env, echo=lines.append, rig="spray-sim").run(
-            script="start", until_exit="sim", tick_s=0.05, on_tick=tell_viewer)
-        summary = None
-        for line in (run_dir / "paint.stdout").read_text().splitlines() if (run_dir / "paint.stdout").exists() else []:
-            if line.startswith("{"):
-                summary = json.loads(line)
-        print(f" {time.monotonic() - t0:.0f} s", file=out)
-        if r != 0 or summary is None:
-            print(f"  {mode}: the rig failed; see {run_dir}/*.stderr", file=out)
+        res = _spray_run(config, top / mode, mode, sim_seconds, speed, False, out)
+        if res is None:
             rc = 1
             continue
-        results[mode] = summary
-        if (run_dir / "paint.png").exists():
-            shutil.copy(run_dir / "paint.png", top / f"{mode}.png")
-    print(f"\n{'mode':<8} {'coverage':>9} {'MSE/cell':>9} {'over-spray':>11} {'paint emitted':>14}", file=out)
+        results[mode] = res
+        if (top / mode / "paint-truth.png").exists():
+            shutil.copy(top / mode / "paint-truth.png", top / f"{mode}.png")
+        if oracle and mode != "manual":
+            o = _spray_run(config, top / f"{mode}-oracle", mode, sim_seconds, speed, True, out)
+            if o is None:
+                rc = 1
+            else:
+                oracles[mode] = o
+    print(f"\nscored on the truth (the paint as it landed: hhr-paint on TRUTH_ROBOT, TRUTH_VALVE)", file=out)
+    print(f"{'mode':<8} {'coverage':>9} {'MSE/cell':>9} {'x manual':>9} {'over-spray':>11} {'emitted':>9} "
+          f"{'model MSE':>10} | {'ORACLE MSE':>10} {'x manual':>9}  run", file=out)
+    man = results.get("manual", {}).get("mse")
     for mode, s in results.items():
-        print(f"{mode:<8} {100 * s['coverage']:>8.1f}% {s['mse']:>9.4f} {100 * s['overspray']:>10.1f}% "
-              f"{s['emitted']:>14.5f}", file=out)
+        o = oracles.get(mode)
+        rel = f"{s['mse'] / man:.2f}" if man else "-"
+        orel = f"{o['mse'] / man:.2f}" if (o and man) else "-"
+        omse = f"{o['mse']:.4f}" if o else ("same run" if mode == "manual" and oracle else "-")
+        mm = f"{s['model_mse']:.4f}" if s.get("model_mse") is not None else "-"
+        print(f"{mode:<8} {100 * s['coverage']:>8.1f}% {s['mse']:>9.4f} {rel:>9} {100 * s['overspray']:>10.1f}% "
+              f"{s['emitted']:>9.5f} {mm:>10} | {omse:>10} {orel:>9}  {s['run']}"
+              + (f" / {o['run']}" if o else ""), file=out)
+    print("model MSE: what the planner's paint model (on the estimates) believed; target: semi and auto "
+          "MSE <= 0.6 x manual", file=out)
     print(f"\nimages (blue: needs paint, green: done, red: overdosed; white->red outside the target): "
           f"{', '.join(str(top / f'{m}.png') for m in results)}", file=out)
-    (top / "report.json").write_text(json.dumps(results, indent=1))
+    (top / "report.json").write_text(json.dumps({"honest": results, "oracle": oracles}, indent=1))
     return rc
 
 
-def run_demo(rig: str, sim_seconds: float | None = None, speed: float | None = None, out=sys.stderr) -> int:
-    from tqdm import tqdm
+ORACLE_DRAWING_ARGS = "--set reach.tip_source=truth"   # the planner steps on the simulator's TRUTH_TIP
 
+
+def _drawing_digest() -> str:
+    """What a drawing run's figures depend on (the planner's, the world's and the robot's
+    config): an oracle report is shown beside an honest run only when this matches."""
+    import hashlib
+    h = hashlib.sha256()
+    for f in (DRAWING_CONFIG, "config/sim/drawing.toml", "config/robots/five_axis.toml", "config/eskf.toml"):
+        h.update((REPO_ROOT / f).read_bytes())
+    return h.hexdigest()[:16]
+
+
+def _latest_oracle_report(digest: str):
+    """(report dict, its folder) of the newest oracle drawing run of this config, or None."""
+    import json
+    root = Path(os.environ.get("HHR_LOG_ROOT", REPO_ROOT / "logs"))
+    best = None
+    for rep in sorted(root.glob("drawing-*/report.json")):
+        try:
+            d = json.loads(rep.read_text())
+        except (OSError, ValueError):
+            continue
+        if d.get("config_digest") == digest and str(d.get("run", "")).startswith("ORACLE") \
+                and d.get("n_completed") == d.get("n_lines"):
+            best = (d, rep.parent)
+    return best
+
+
+def format_side_by_side(honest: dict, oracle: dict | None, oracle_dir=None) -> str:
+    """The honest figures with the oracle ones beside them, and the thesis's targets."""
+    def f(d, k, fmt):
+        v = d.get(k) if d else None
+        return "-" if v is None else format(v, fmt)
+    rows = [("finish / lower bound", "ratio", ".3f", "<= 1.15"),
+            ("pen tip mean (mm)", "tip_err_mean_mm", ".2f", "<= 0.5"),
+            ("pen tip worst (mm)", "tip_err_max_mm", ".2f", "<= 6"),
+            ("finish time (s)", "finish_s", ".1f", ""),
+            ("lines done", "n_completed", "d", "")]
+    out = [f"{'':<22} {'honest':>10} {'ORACLE':>10}   target (thesis)"]
+    for name, k, fmt, tgt in rows:
+        out.append(f"{name:<22} {f(honest, k, fmt):>10} {f(oracle, k, fmt):>10}   {tgt}")
+    out.append(f"honest: {honest.get('run')}")
+    if oracle:
+        out.append(f"ORACLE: the planner steps on the simulator's TRUTH_TIP ({ORACLE_DRAWING_ARGS}), "
+                   f"same seed and config; measured in {oracle_dir}")
+    else:
+        out.append("ORACLE: not measured for this config yet: `hhr demo drawing --oracle` runs it after the "
+                   "honest run (as long again)")
+    return "\n".join(out)
+
+
+def run_demo(rig: str, sim_seconds: float | None = None, speed: float | None = None, out=sys.stderr,
+             oracle: bool = False, spray_oracle: bool = True) -> int:
+    """The rig's demo. drawing: the honest run (the planner's tip from the robot's own joints
+    and the estimated pose), the newest oracle figures of the same config beside it; with
+    ``oracle`` the oracle run is measured now too. spray: honest and oracle per mode."""
     if rig == "spray":
-        return run_spray_demo(sim_seconds, speed, out)
+        return run_spray_demo(sim_seconds, speed, out, oracle=spray_oracle)
+    rc, result, run_dir = _run_rig_demo(rig, sim_seconds, speed, out)
+    if result is None or rig != "drawing":
+        return rc
+    import json
+    digest = _drawing_digest()
+    rep = json.loads((run_dir / "report.json").read_text())
+    rep["config_digest"] = digest
+    (run_dir / "report.json").write_text(json.dumps(rep, indent=1))
+    found = None
+    if oracle:
+        print("\ndemo: the same seed again with the ORACLE tip (the simulator's TRUTH_TIP) for comparison", file=out)
+        orc, oresult, odir = _run_rig_demo(rig, sim_seconds, speed, out, {"HHR_DRAWING_ARGS": ORACLE_DRAWING_ARGS})
+        rc = rc or orc
+        if oresult is not None:
+            orep = json.loads((odir / "report.json").read_text())
+            orep["config_digest"] = digest
+            (odir / "report.json").write_text(json.dumps(orep, indent=1))
+            found = (orep, odir)
+    else:
+        found = _latest_oracle_report(digest)
+    print("\n" + format_side_by_side(rep, found[0] if found else None, found[1] if found else None), file=out)
+    return rc
+
+
+def _run_rig_demo(rig: str, sim_seconds, speed, out, extra_env: dict | None = None):
+    """(rc, DrawingResult or None, run folder) of one run of a rig with a progress bar."""
+    from tqdm import tqdm
 
     from hhr import msgs
     from hhr.bus import Bus
@@ -133,13 +261,14 @@ def run_demo(rig: str, sim_seconds: float | None = None, speed: float | None = N
     speed = speed if speed is not None else spec.speed
     config = load(REPO_ROOT / spec.config)
     run_dir = new_run_dir(rig)
-    env = dict(os.environ, HHR_SIM_DURATION=str(sim_seconds), HHR_SIM_SPEED=str(speed))
+    env = dict(os.environ, HHR_SIM_DURATION=str(sim_seconds), HHR_SIM_SPEED=str(speed), **(extra_env or {}))
     bus = Bus(name="hhr demo")
     lines: list[str] = []
     runner = Runner(config, run_dir, env=env, bus=bus, echo=lines.append, rig=rig)
     t0_us, sim_t, done = [None], [0.0], [0, 0]
 
-    def on_truth(m):
+    def on_clock(m):
+        # progress in sim time from the estimate's stamps (the demo reads no TRUTH_*)
         if t0_us[0] is None:
             t0_us[0] = m.utime
         sim_t[0] = (m.utime - t0_us[0]) * 1e-6
@@ -147,19 +276,23 @@ def run_demo(rig: str, sim_seconds: float | None = None, speed: float | None = N
     def on_progress(m):
         done[0], done[1] = max(done[0], m.n_completed), m.n_lines
 
-    bus.subscribe("TRUTH_ROBOT", msgs.state_t, on_truth)
+    bus.subscribe("STATE_ROBOT", msgs.state_t, on_clock)
     bus.subscribe("LINE_PROGRESS", msgs.line_progress_t, on_progress)
     tty = getattr(out, "isatty", lambda: False)()
     lower = None
     if spec.progress == "lines":
         from hhr.drawing.process import load_config
-        dcfg = load_config(REPO_ROOT / DRAWING_CONFIG)
+        overrides = [a for a in (extra_env or {}).get("HHR_DRAWING_ARGS", "").split() if a != "--set"]
+        dcfg = load_config(REPO_ROOT / DRAWING_CONFIG, overrides)
         task = dcfg.build_task(REPO_ROOT)
         lower = task.lower_bound_s(dcfg.planner.draw_speed_mps)
         total, unit = len(task.lines), "lines"
+        tip = ("ORACLE: the simulator's TRUTH_TIP" if dcfg.reach.tip_source == "truth" else
+               "FK of the robot's joints on the estimated pose" if dcfg.reach.tip_source == "model" else
+               dcfg.reach.tip_source)
         print(f"demo: {rig}: the simulated expert draws {task.name or dcfg.task.phrase!r} "
-              f"({total} lines, lower bound {lower:.1f} s), robot control, x{speed:g}; run folder {run_dir}",
-              file=out)
+              f"({total} lines, lower bound {lower:.1f} s), robot control, pen tip: {tip}, x{speed:g}; "
+              f"run folder {run_dir}", file=out)
     else:
         total, unit = sim_seconds, "sim s"
         print(f"demo: {rig} for {sim_seconds:g} s of sim time at x{speed:g}; run folder {run_dir}", file=out)
@@ -194,8 +327,9 @@ def run_demo(rig: str, sim_seconds: float | None = None, speed: float | None = N
     log = run_dir / "bus.lcmlog"
     if not log.exists():
         print(f"demo: no log was written ({log}); see {run_dir}/*.stderr", file=out)
-        return 1
+        return 1, None, run_dir
     print("\n" + format_table(from_log(log).summary()), file=out)
+    result = None
     if spec.progress == "lines":
         from hhr.reports.drawing import analyse, format_summary, write_report
         result = analyse(log, REPO_ROOT / DRAWING_CONFIG)
@@ -207,4 +341,4 @@ def run_demo(rig: str, sim_seconds: float | None = None, speed: float | None = N
             rc = rc or 1
     print(f"\nlog: {log}\nreplay: HHR_LOG={log} hhr rig run procman/replay.procman --script start --until-exit player",
           file=out)
-    return rc
+    return rc, result, run_dir

@@ -34,6 +34,8 @@ def test_drawing_rig_completes_every_line(lcm_url, tmp_path, repo):
     assert r.drawing_samples > 50
     assert r.tip_err_mean_mm < 1.0, r
     assert r.eskf_pos_err_mean_mm < 2.0, r
+    # with the planner's tip from the robot's own joints: no TRUTH_* in the loop, and the report says so
+    assert r.truth_readers == {} and r.run_label == "honest", r.truth_readers
     # every joint command finite and inside the limits the simulator enforces
     lo = [-0.0699, -0.0699, -0.0699, -0.2619, -1.0473]
     hi = [1.5709, 1.5709, 1.5709, 0.6110, 1.0473]
@@ -50,6 +52,7 @@ def test_drawing_rig_completes_every_line(lcm_url, tmp_path, repo):
     ch = from_log(log).summary()["channels"]
     assert ch["IMU"]["missing"] == 0 and ch["MOCAP_ROBOT"]["missing"] == 0
     assert ch["STATE_ROBOT"]["count"] >= 0.95 * ch["IMU"]["count"]
+    assert from_log(log).summary()["run"] == "honest"
     # the viewer ran beside the rig on the planner's scene
     assert (run_dir / "scene.json").exists()
     assert "serving http://127.0.0.1:" in (run_dir / "viewer.stdout").read_text()

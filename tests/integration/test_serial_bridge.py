@@ -97,6 +97,11 @@ def test_valve_opens_and_closes_at_the_commanded_bus_times(rig):
     for e, want in zip(ev, [on[0], off[0], on[1], off[1]]):
         err = e["dev_us"] - dev.true_dev_us(want)
         assert -SYNC_TOL_US < err < SYNC_TOL_US, f"acted {err / 1e3:.2f} ms from the commanded time"
+    # and the bridge reports each switch on VALVE_STATE, stamped with the device's time of it on the bus clock
+    vs = [m for m in bus.got["VALVE_STATE"] if m.utime > t]
+    assert [m.open for m in vs] == [True, False, True, False], [(m.utime - t, m.open) for m in vs]
+    for m, want in zip(vs, [on[0], off[0], on[1], off[1]]):
+        assert abs(m.utime - want) < SYNC_TOL_US, f"VALVE_STATE {(m.utime - want) / 1e3:.2f} ms from the switch"
 
 
 def test_watchdog_shuts_the_valve_when_the_planner_stops(rig):

@@ -65,7 +65,7 @@ class BusProbe:
 
     TYPES = {"JOINT_STATE": msgs.joint_state_t, "JOINT_STATE_WRIST": msgs.joint_state_t,
              "TRIGGER": msgs.trigger_t, "RIG_STATUS": msgs.process_status_t,
-             "IMU": msgs.imu_t}
+             "IMU": msgs.imu_t, "VALVE_STATE": msgs.valve_state_t}
 
     def __init__(self, url: str):
         self.lc = lcm.LCM(url)

@@ -6,7 +6,11 @@
   the target has the pen down and the tip touches the plane);
 * the fraction of JOINT_CMD at the workspace limit (target clamped);
 * the ESKF's error against ground truth (STATE_ROBOT vs TRUTH_ROBOT at the
-  same utime), after its first second.
+  same utime), after its first second;
+* whether the run was honest: the processes that read TRUTH_* without being
+  declared readers (hhr.truth, from the RIG_STATUS in the log). A run with any
+  (e.g. the planner's oracle tip, ``reach.tip_source = "truth"``) is labelled
+  ORACLE in the summary and report.
 """
 from __future__ import annotations
 
@@ -19,6 +23,7 @@ import numpy as np
 
 from hhr import msgs
 from hhr.sim import rotation as rot
+from hhr.truth import label, truth_readers
 
 TOUCH_M = 0.001          # the tip is drawing when within 1 mm of the plane (pen down, lift is 5 mm)
 ESKF_SETTLE_S = 1.0      # skip the ESKF's initialisation when scoring it
@@ -41,18 +46,26 @@ class DrawingResult:
     eskf_pos_err_max_mm: float | None
     eskf_rot_err_mean_mrad: float | None
     sim_s: float
+    truth_readers: dict = dataclasses.field(default_factory=dict)  # process -> TRUTH_* channels it read
     tip_plane_xy: list = dataclasses.field(default_factory=list, repr=False)
 
     def summary(self) -> dict:
         d = dataclasses.asdict(self)
         d.pop("tip_plane_xy")
+        d["run"] = self.run_label
         return d
+
+    @property
+    def run_label(self) -> str:
+        """"honest", or "ORACLE: ..." naming who read the truth."""
+        return label(self.truth_readers)
 
 
 def _read(log_path):
     import lcm
     wanted = {"EE_TARGET": msgs.ee_target_t, "LINE_PROGRESS": msgs.line_progress_t, "TRUTH_TIP": msgs.rigid_body_t,
-              "JOINT_CMD": msgs.joint_cmd_t, "STATE_ROBOT": msgs.state_t, "TRUTH_ROBOT": msgs.state_t}
+              "JOINT_CMD": msgs.joint_cmd_t, "STATE_ROBOT": msgs.state_t, "TRUTH_ROBOT": msgs.state_t,
+              "RIG_STATUS": msgs.process_status_t}
     out = {k: [] for k in wanted}
     log = lcm.EventLog(str(log_path), "r")
     try:
@@ -122,7 +135,7 @@ def analyse(log_path, drawing_config_path, overrides=()) -> DrawingResult:
         eskf_pos_err_mean_mm=float(np.mean(pe) * 1e3) if pe else None,
         eskf_pos_err_max_mm=float(np.max(pe) * 1e3) if pe else None,
         eskf_rot_err_mean_mrad=float(np.mean(re) * 1e3) if re else None,
-        sim_s=sim_s, tip_plane_xy=xy)
+        sim_s=sim_s, truth_readers=truth_readers(ev["RIG_STATUS"]), tip_plane_xy=xy)
 
 
 def plot(result: DrawingResult, drawing_config_path, out_png, overrides=()):
@@ -147,7 +160,7 @@ def plot(result: DrawingResult, drawing_config_path, out_png, overrides=()):
     fin = f"{result.finish_s:.1f} s" if result.finish_s else "unfinished"
     err = f"{result.tip_err_mean_mm:.2f} mm mean, {result.tip_err_max_mm:.2f} mm worst" \
         if result.tip_err_mean_mm is not None else "no pen-down samples"
-    ax.set_title(f"{result.phrase}: {result.n_completed}/{result.n_lines} lines, {fin} "
+    ax.set_title(f"{'' if not result.truth_readers else 'ORACLE run: '}{result.phrase}: {result.n_completed}/{result.n_lines} lines, {fin} "
                  f"(bound {result.lower_bound_s:.1f} s); tip off the line {err}", fontsize=9)
     ax.legend(loc="upper right", fontsize=8, markerscale=10)
     fig.tight_layout()
@@ -166,6 +179,7 @@ def format_summary(r: DrawingResult) -> str:
     def f(v, fmt, unit=""):
         return "-" if v is None else format(v, fmt) + unit
     return "\n".join([
+        f"run             {r.run_label}",
         f"task            {r.phrase}: {r.n_completed}/{r.n_lines} lines",
         f"finish time     {f(r.finish_s, '.1f', ' s')}   lower bound {r.lower_bound_s:.1f} s   ratio {f(r.ratio, '.3f')}",
         f"pen tip         {f(r.tip_err_mean_mm, '.2f', ' mm')} mean, {f(r.tip_err_max_mm, '.2f', ' mm')} worst from the line "
