@@ -3,12 +3,22 @@ what it did from the rig's own log.
 
 * ``drawing`` (the main job): the simulated expert draws "Atropa Belladonna"
   with the robot in control of the tactical plan; the run ends when the last
-  line is drawn; prints finish time vs the lower bound, the pen tip's accuracy,
-  the time at the workspace limit and the ESKF's error, and writes
+  line is drawn; prints finish time vs the lower bound, the pen tip's accuracy
+  (scored on TRUTH_TIP), the time at the workspace limit and the ESKF's error, and writes
   ``drawing.png`` and ``report.json`` to the run folder.
 * ``spray``: the single-axis spray robot on a plate, once per assistance mode
   (manual, semi, auto); prints coverage, MSE per cell inside the target's
-  bounding box and over-spray, and writes the ch. 7.2.1 images.
+  bounding box and over-spray as scored on the truth (the scorer hhr-paint,
+  TRUTH_PAINT_STATE), what the planner's paint model on its estimates believed,
+  and beside semi and auto the ORACLE run of the same seed (the planner on the
+  true paint); writes the ch. 7.2.1 images.
+
+Every figure is honest (no TRUTH_* in any loop: the drawing planner's tip is
+the FK of the robot's joints on the estimated pose, the spray planner's paint
+model runs on STATE_ROBOT and VALVE_STATE); the oracle figures are printed
+beside them, labelled. ``hhr demo drawing --oracle`` measures the drawing
+oracle right after the honest run; without it the newest oracle run of the
+same config (a digest of the configs it depends on) is shown, or how to get one.
 * ``sim-world``: the foundation's smoke rig, 20 s of sim time.
 """
 from __future__ import annotations
