@@ -2,6 +2,9 @@
 
 * ``Bus`` wraps ``lcm.LCM``: typed subscriptions that decode once, count and
   report malformed messages instead of raising through LCM's C callback.
+* ``SeqGaps`` counts the messages a channel lost from its sequence number
+  (``seq``, or ``frame`` for rigid bodies); every ``Bus`` subscription keeps
+  one per channel, so every Python consumer reports ``missed:<CHANNEL>``.
 * ``StatusReporter`` publishes this process's ``RIG_STATUS`` once a second of
   *bus* time (the clock the process takes from its input messages).
 """
@@ -27,6 +30,52 @@ def lcm_url(url: str | None = None) -> str:
     return url or os.environ.get("LCM_DEFAULT_URL") or DEFAULT_URL
 
 
+def seq_of(msg):
+    """The message's sequence number (``seq``; ``frame`` of a rigid body), or None if its type has none."""
+    seq = getattr(msg, "seq", None)
+    if seq is None and type(msg).__name__ == "rigid_body_t":
+        seq = msg.frame
+    return seq
+
+
+class SeqGaps:
+    """Messages lost on one channel, from its sequence numbers (+1 per message).
+
+    ``missed``: numbers skipped after the first message seen; ``before_first``:
+    the first number seen (a publisher counts from 0, so a listener that was
+    there from the start missed that many); ``restarts``: the number went
+    back (the publisher started again); ``repeated``: the same number again.
+    """
+
+    __slots__ = ("first", "last", "missed", "restarts", "repeated")
+
+    def __init__(self):
+        self.first = self.last = None
+        self.missed = self.restarts = self.repeated = 0
+
+    def add(self, seq: int) -> int:
+        """Take one number; returns how many were lost just before it."""
+        seq = int(seq)
+        if self.last is None:
+            self.first = self.last = seq
+            return 0
+        if seq == self.last:
+            self.repeated += 1
+            return 0
+        if seq < self.last:
+            self.restarts += 1
+            self.last = seq
+            return 0
+        gap = seq - self.last - 1
+        self.missed += gap
+        self.last = seq
+        return gap
+
+    @property
+    def before_first(self) -> int:
+        return max(0, self.first) if self.first is not None else 0
+
+
 class Bus:
     """A typed view of one LCM instance."""
 
@@ -39,6 +88,7 @@ class Bus:
         self.name = name
         self.bad = Counter()          # channel -> malformed messages received
         self.received = Counter()     # channel -> messages decoded
+        self.seq: dict[str, SeqGaps] = {}   # channel -> its sequence gaps (types with a seq/frame field)
         self.last_error = ""
         self._handler_error: BaseException | None = None
 
@@ -58,6 +108,13 @@ class Bus:
                     print(f"{self.name}: {self.last_error} (counting further ones)", file=sys.stderr)
                 return
             self.received[ch] += 1
+            if not raw:
+                seq = seq_of(msg)
+                if seq is not None:
+                    gaps = self.seq.get(ch)
+                    if gaps is None:
+                        gaps = self.seq[ch] = SeqGaps()
+                    gaps.add(seq)
             try:
                 if "*" in channel or "." in channel:
                     handler(ch, msg)
@@ -140,11 +197,13 @@ class StatusReporter:
         m.pid = os.getpid()
         m.uptime_s = time.monotonic() - self._t0
         m.message = self.message
-        names = sorted(self.counters)
+        values = dict(self.counters)
         for ch, n in self.bus.bad.items():
-            names.append(f"bad:{ch}")
+            values[f"bad:{ch}"] = n
+        for ch, g in self.bus.seq.items():   # always there for a channel with numbers, 0 included
+            values[f"missed:{ch}"] = g.missed
+        names = sorted(values)
         m.n_counters = len(names)
         m.counter_name = names
-        m.counter_value = [int(self.counters[k]) if not k.startswith("bad:") else int(self.bus.bad[k[4:]])
-                           for k in names]
+        m.counter_value = [int(values[k]) for k in names]
         self.bus.publish(self.channel, m)

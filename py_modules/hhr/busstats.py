@@ -16,6 +16,7 @@ import math
 import numpy as np
 
 from hhr import msgs
+from hhr.bus import SeqGaps, seq_of
 
 
 @dataclasses.dataclass
@@ -31,8 +32,7 @@ class ChannelStats:
     bus_last_us: int | None = None
     latency_us: list[int] = dataclasses.field(default_factory=list)
     untracked: int = 0
-    last_seq: int | None = None   # imu_t.seq / rigid_body_t.frame: a jump means messages were lost
-    missing: int = 0
+    seq: SeqGaps | None = None    # types with a sequence number (imu_t.seq, paint_update_t.seq, rigid_body_t.frame)
 
     def add(self, log_us: int, data: bytes):
         self.count += 1
@@ -56,11 +56,11 @@ class ChannelStats:
                 self.bus_first_us = ut
             if self.bus_last_us is None or ut > self.bus_last_us:
                 self.bus_last_us = ut
-        seq = m.seq if cls is msgs.imu_t else m.frame if cls is msgs.rigid_body_t else None
+        seq = seq_of(m)
         if seq is not None:
-            if self.last_seq is not None and seq > self.last_seq + 1:
-                self.missing += seq - self.last_seq - 1
-            self.last_seq = seq if self.last_seq is None else max(seq, self.last_seq)
+            if self.seq is None:
+                self.seq = SeqGaps()
+            self.seq.add(seq)
         if cls is msgs.rigid_body_t:
             if m.tracked:
                 self.latency_us.append(m.utime_recv - m.utime)
@@ -80,7 +80,12 @@ class ChannelStats:
              "log_span_s": None if self.log_first_us is None else (self.log_last_us - self.log_first_us) * 1e-6,
              "bus_span_s": None if self.bus_first_us is None else (self.bus_last_us - self.bus_first_us) * 1e-6,
              "bus_first_us": self.bus_first_us, "bus_last_us": self.bus_last_us,
-             "bytes": self.bytes, "bad": self.bad, "missing": self.missing}
+             "bytes": self.bytes, "bad": self.bad,
+             # None: the type has no sequence number, so losses on it cannot be seen
+             "missing": None if self.seq is None else self.seq.missed,
+             "first_seq": None if self.seq is None else self.seq.first,
+             "last_seq": None if self.seq is None else self.seq.last,
+             "seq_restarts": None if self.seq is None else self.seq.restarts}
         if self.latency_us:
             lat = np.asarray(self.latency_us) * 1e-3
             d["latency_ms"] = {"mean": float(lat.mean()), "p50": float(np.median(lat)),
@@ -142,17 +147,26 @@ def format_table(summary: dict) -> str:
         if v is None or (isinstance(v, float) and math.isnan(v)):
             return "-".rjust(width)
         return format(v, fmt)
-    rows = [f"{'channel':<18} {'type':<18} {'count':>8} {'bus Hz':>9} {'log Hz':>9} {'bus span s':>10}  mocap latency ms (p50/p99/max)"]
+    rows = [f"{'channel':<18} {'type':<18} {'count':>8} {'bus Hz':>9} {'log Hz':>9} {'bus span s':>10}  "
+            f"{'seq gaps':<24} mocap latency ms (p50/p99/max)"]
     for ch, d in summary["channels"].items():
         lat = d.get("latency_ms")
         lat_s = f"{lat['p50']:.1f}/{lat['p99']:.1f}/{lat['max']:.1f}" if lat else ""
         if d.get("untracked"):
             lat_s += f"  ({d['untracked']} untracked)"
         bad = f"  {d['bad']} BAD" if d["bad"] else ""
-        if d.get("missing"):
-            bad += f"  {d['missing']} MISSING (sequence gaps)"
+        if d.get("missing") is None:
+            gaps = "no seq"
+        else:
+            gaps = f"{d['missing']} missed"
+            if d.get("first_seq"):
+                gaps += f", first seq {d['first_seq']}"
+            if d.get("seq_restarts"):
+                gaps += f", {d['seq_restarts']} restarts"
+            if d["missing"]:
+                gaps = gaps.upper()
         rows.append(f"{ch:<18} {d['type']:<18} {d['count']:>8} {f(d['bus_rate_hz'], '9.1f')} "
-                    f"{f(d['log_rate_hz'], '9.1f')} {f(d['bus_span_s'], '10.2f')}  {lat_s}{bad}")
+                    f"{f(d['log_rate_hz'], '9.1f')} {f(d['bus_span_s'], '10.2f')}  {gaps:<24} {lat_s}{bad}".rstrip())
     rows.append(f"{summary['total']} messages")
     return "\n".join(rows)
 

@@ -92,12 +92,16 @@ class PaintConfig:
     valve_source: str = "state"   # "state": follow channels.valve_state; "schedule": execute VALVE_SCHEDULE itself
     max_gap_s: float = 0.25       # a longer gap between poses is not painted across (counted)
     seed: int = 0
+    resend: int = 3               # PAINT_STATE repeats each changed cell in this many updates (hhr.paint_wire)
+    refresh_s: float = 2.0        # PAINT_STATE's rolling refresh covers every cell once in this time
 
     def validate(self):
         if self.valve_source not in ("state", "schedule"):
             raise ValueError(f"valve_source must be 'state' or 'schedule', got {self.valve_source!r}")
         if self.rays_per_step < 1 or not self.step_s > 0 or not 0 < self.publish_hz <= 10:
             raise ValueError("need rays_per_step >= 1, step_s > 0 and 0 < publish_hz <= 10")
+        if not 1 <= self.resend <= 100 or not self.refresh_s > 0:
+            raise ValueError(f"need 1 <= resend <= 100 and refresh_s > 0, got {self.resend} and {self.refresh_s}")
 
 
 @dataclasses.dataclass

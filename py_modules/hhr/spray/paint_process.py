@@ -4,7 +4,8 @@ Follows the true nozzle pose (TRUTH_ROBOT body pose + JOINT_STATE carriage) and
 the valve (TRUTH_VALVE from hhr-sim or VALVE_STATE from a robot, or VALVE_SCHEDULE executed here with
 ``paint.valve_source = "schedule"``), casts spray rays into the target with
 Embree every ``paint.step_s`` of bus time while the valve is open, and
-publishes PAINT_STATE (<= 10 Hz) and RIG_STATUS (1 Hz). "Now" is the pose
+publishes PAINT_STATE (<= 10 Hz; small quantised updates, hhr.paint_wire) and
+RIG_STATUS (1 Hz). "Now" is the pose
 message time. At exit it can write an image in the ch. 7.2.1 colours.
 """
 from __future__ import annotations
@@ -72,17 +73,30 @@ class PaintModel:
         return metrics(self.paint, self.target, self.cfg.planner.punish)
 
 
-def paint_state_msg(model: PaintModel, utime: int):
-    from hhr.msgs import paint_state_t
-    m = paint_state_t()
-    m.utime = int(utime)
-    m.mesh = model.target.name
-    m.n_cells = model.target.n_cells
-    m.paint = model.paint.astype(np.float32).tolist()
-    m.required = model.target.required.astype(np.float32).tolist()
-    for k, v in model.metrics().items():
-        setattr(m, k, float(v))
-    return m
+def paint_encoder(model: PaintModel):
+    """PAINT_STATE's encoding (hhr.paint_wire): small quantised updates whose
+    metrics are those of the published paint, so every consumer sees the same."""
+    from hhr.paint_wire import PaintEncoder
+    c = model.cfg.paint
+    return PaintEncoder(model.target.name, model.target.required,
+                        lambda p: metrics(p, model.target, model.cfg.planner.punish),
+                        refresh_updates=max(1, round(c.refresh_s * c.publish_hz)), resend=c.resend)
+
+
+def paint_state_msg(model: PaintModel, utime: int, encoder):
+    """The next PAINT_STATE update (an hhr.paint_update_t) of the model's paint."""
+    return encoder.update(model.paint, utime)
+
+
+def publish_paint(bus, channel: str, status, model: PaintModel, utime: int, encoder):
+    """Publish one update; counts it, its size and saturated cells in RIG_STATUS."""
+    data = paint_state_msg(model, utime, encoder).encode()
+    bus.lc.publish(channel, data)
+    status.count("paint_states")
+    status.counters["paint_seq"] = encoder.seq
+    status.counters["paint_bytes_last"] = len(data)
+    status.counters["paint_bytes_max"] = max(status.counters["paint_bytes_max"], len(data))
+    status.counters["paint_saturated"] = encoder.saturated
 
 
 def main(argv=None) -> int:
@@ -98,6 +112,7 @@ def main(argv=None) -> int:
     from hhr.valve_state_t import valve_state_t
     ch = cfg.channels
     model = PaintModel(cfg, target)
+    encoder = paint_encoder(model)
     next_pub = [None]
 
     def on_pose(msg):
@@ -106,8 +121,7 @@ def main(argv=None) -> int:
         status.count("poses")
         status.count("paint_steps", model.on_pose(msg.utime, msg.pos, msg.quat))
         if next_pub[0] is None or msg.utime >= next_pub[0]:
-            bus.publish(ch.paint_state, paint_state_msg(model, msg.utime))
-            status.count("paint_states")
+            publish_paint(bus, ch.paint_state, status, model, msg.utime, encoder)
             next_pub[0] = msg.utime + int(1e6 / cfg.paint.publish_hz)
         status.counters["gaps"] = model.gaps
         status.maybe_publish(msg.utime)
@@ -138,11 +152,12 @@ def main(argv=None) -> int:
         bus.subscribe(ch.valve_schedule, valve_schedule_t, on_schedule)
     common.run_until_stopped(bus, "hhr-paint", status)
     if model.last is not None:
-        bus.publish(ch.paint_state, paint_state_msg(model, model.last[0]))
+        publish_paint(bus, ch.paint_state, status, model, model.last[0], encoder)
     m = model.metrics()
     if args.summary:
         print(json.dumps({"process": "hhr-paint", "cells": target.n_cells, "emitted": model.emitted,
-                          "missed": model.missed, **m}), flush=True)
+                          "missed": model.missed,
+                          "paint_updates": encoder.seq + 1, **m}), flush=True)
     if args.image:
         render(target, model.paint, args.image, title=f"{target.name}", metrics=m)
     return 0

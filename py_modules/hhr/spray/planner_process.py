@@ -45,8 +45,13 @@ class PlannerCore:
     def on_trigger(self, pressed: bool):
         self.trigger = bool(pressed)
 
-    def on_paint_state(self, utime, mesh, paint) -> bool:
-        """Adopt the paint model's state plus own predictions it cannot contain yet."""
+    def on_paint_state(self, utime, mesh, paint, complete: bool = True) -> bool:
+        """Adopt the paint model's state plus own predictions it cannot contain yet.
+
+        ``complete`` False (updates were lost and the refresh has not yet
+        covered every cell): some cells are older than ``utime``; paint only
+        grows, so neither picture is too high by more than the planner's own
+        prediction error: take the larger of the two per cell."""
         if not self.cfg.process.paint_sync or mesh != self.target.name or len(paint) != self.target.n_cells:
             self.counters["paint_state_ignored"] += 1
             return False
@@ -55,6 +60,9 @@ class PlannerCore:
         for t, cells, delta in self.ledger:
             if t >= utime - half:
                 p[cells] += delta
+        if not complete:
+            p = np.maximum(p, self.paint)
+            self.counters["paint_state_incomplete"] += 1
         self.paint = p
         self.counters["paint_state_synced"] += 1
         return True
@@ -129,7 +137,7 @@ def main(argv=None) -> int:
     if opened is None:
         return 2
     cfg, target, bus, status = opened
-    from hhr.msgs import gantry_cmd_t, joint_state_t, paint_state_t, state_t, trigger_t, valve_schedule_t
+    from hhr.msgs import gantry_cmd_t, joint_state_t, paint_update_t, state_t, trigger_t, valve_schedule_t
     ch = cfg.channels
     core = PlannerCore(cfg, target)
     last_now = [0]
@@ -184,16 +192,21 @@ def main(argv=None) -> int:
         if changed and cfg.process.mode == "manual":      # manual: the valve follows the trigger at once
             publish(msg.utime, (0.0, msg.utime, *core._constant(msg.utime, msg.pressed)))
 
+    from hhr.paint_wire import PaintMirror
+    mirror = PaintMirror()
+
     def on_paint(msg):
-        if msg.n_cells != len(msg.paint):
+        if not mirror.apply(msg):
             status.count("bad_paint_state")
+            status.message = mirror.last_error
             return
-        core.on_paint_state(msg.utime, msg.mesh, msg.paint)
+        core.on_paint_state(msg.utime, mirror.mesh, mirror.paint, mirror.paint_complete)
+        status.counters.update(mirror.counters("paint"))
 
     bus.subscribe(ch.pose, state_t, on_pose)
     bus.subscribe(ch.joint_state, joint_state_t, on_joint)
     bus.subscribe(ch.trigger, trigger_t, on_trigger)
-    bus.subscribe(ch.paint_state, paint_state_t, on_paint)
+    bus.subscribe(ch.paint_state, paint_update_t, on_paint)
     common.run_until_stopped(bus, "hhr-spray-planner", status, after_drain=act)
     return 0
 

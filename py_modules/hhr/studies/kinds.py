@@ -142,6 +142,23 @@ class Spray:
         return (study.analysis.get("paint_channel", "PAINT_STATE"),)
 
     @staticmethod
+    def final_paint(msgs: list, ch: str):
+        """The last message and the paint and required density at its time: a
+        paint_update_t stream rebuilt as the viewer and planner rebuild it
+        (hhr.paint_wire), or an old log's whole paint_state_t."""
+        last = msgs[-1]
+        if hasattr(last, "paint"):
+            return last, np.asarray(last.paint, float), np.asarray(last.required, float)
+        from hhr.paint_wire import PaintMirror
+        mirror = PaintMirror()
+        for x in msgs:
+            mirror.apply(x)
+        if not mirror.complete:
+            raise AnalysisError(f"{ch}: the paint of the trial's end cannot be rebuilt ({mirror.missed} updates "
+                                f"missed, {mirror.bad} malformed, refresh incomplete)")
+        return last, mirror.paint.copy(), mirror.required.copy()
+
+    @staticmethod
     def analyse(study: Study, task: Task, seg: dict) -> dict:
         ch = study.analysis.get("paint_channel", "PAINT_STATE")
         msgs = [x for _, x in seg.get(ch, [])]
@@ -150,8 +167,7 @@ class Spray:
         t = np.array([x.utime for x in msgs], float) * 1e-6
         keep = np.r_[True, np.diff(t) > 0]
         score = np.array([x.score for x in msgs], float)[keep]
-        last = msgs[-1]
-        paint, required = np.asarray(last.paint, float), np.asarray(last.required, float)
+        last, paint, required = Spray.final_paint(msgs, ch)
         cells = study.analysis.get("cells_file")
         if cells:
             # cell centroids (N, 3) of the target mesh, in the paint model's cell order

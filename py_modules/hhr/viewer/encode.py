@@ -94,7 +94,8 @@ def status(ch: str, mid: int, m) -> str:
 
 
 def paint_state(ch: str, mid: int, m) -> bytes:
-    """paint_state_t -> one binary frame (see the module docstring)."""
+    """A whole paint state (hhr.paint_wire.PaintMirror.view(), or a paint_state_t) -> one binary frame
+    (see the module docstring)."""
     n = int(m.n_cells)
     paint = np.asarray(m.paint, dtype=np.float32)
     req = np.asarray(m.required, dtype=np.float32)
@@ -139,7 +140,7 @@ KINDS = {
     "ee": ("ee_target_t", ee_target, True),
     "joints": ("joint_cmd_t", joint_cmd, True),
     "line": ("line_progress_t", line_progress, False),
-    "paint": ("paint_state_t", paint_state, False),
+    "paint": ("paint_update_t", paint_state, False),   # rebuilt by the bridge (hhr.paint_wire), then encoded
     "align": ("alignment_t", alignment, False),
     "trial": ("trial_event_t", trial, False),
     "status": ("process_status_t", status, False),

@@ -34,15 +34,11 @@ def rigid_body(utime: int, pos, quat=(1, 0, 0, 0), body: str = "TIP") -> msgs.ri
     return m
 
 
-def paint(utime: int, mesh: str, paint_v, required_v, coverage: float = 0.0) -> msgs.paint_state_t:
-    m = msgs.paint_state_t()
-    m.utime, m.mesh = int(utime), mesh
-    p = np.asarray(paint_v, np.float32)
-    r = np.asarray(required_v, np.float32)
-    m.n_cells = len(p)
-    m.paint, m.required = p.tolist(), r.tolist()
-    m.coverage, m.mse, m.overspray, m.score = coverage, 0.0, 0.0, coverage
-    return m
+def paint(utime: int, mesh: str, paint_v, required_v, coverage: float = 0.0, seq: int = 0) -> msgs.paint_update_t:
+    """A PAINT_STATE update carrying every cell (quantised as hhr-paint's, hhr.paint_wire)."""
+    from hhr.paint_wire import full_update
+    return full_update(utime, mesh, paint_v, required_v, seq=seq,
+                       metrics={"coverage": coverage, "mse": 0.0, "overspray": 0.0, "score": coverage})
 
 
 def line(utime: int, line_id: int, sc: float, ec: float, n_lines: int, n_completed: int) -> msgs.line_progress_t:
@@ -89,7 +85,8 @@ def main(argv=None) -> int:
         bus.publish("STATE_ROBOT", state(u, pos))
         bus.publish("TRUTH_TIP", rigid_body(u, [pos[0] + 0.15, pos[1], pos[2]]))
         if k % 10 == 0 and mesh:
-            bus.publish("PAINT_STATE", paint(u, mesh["id"], req * min(2.0, t / 6) * (np.arange(nf) % 3 + 1) / 2, req))
+            bus.publish("PAINT_STATE", paint(u, mesh["id"], req * min(2.0, t / 6) * (np.arange(nf) % 3 + 1) / 2, req,
+                                               seq=k // 10))
         if k % 20 == 0 and lines:
             i = int(t / a.duration * len(lines) * 1.2)
             for j, ln in enumerate(lines[:i + 1]):

@@ -253,14 +253,23 @@ async def _serve(cfg: ViewerConfig, lcm_url, token, web_dir, scene, ssl_ctx, fin
                         await c.ws.send_str(frame)
                     except (ConnectionResetError, RuntimeError):
                         pass
-            status.counters["clients"] = len(bridge.clients)
-            status.counters["bad_paint_frames"] = bridge.bad_frames
-            for ch, n in bridge.counts.items():
-                status.counters[f"in:{ch}"] = n
-            status.publish(bridge.now_us())
+            report()
+
+    def report():
+        status.counters["clients"] = len(bridge.clients)
+        status.counters["bad_paint_frames"] = bridge.bad_frames
+        status.counters.update(bridge.paint_counters())
+        for ch, n in bridge.counts.items():
+            status.counters[f"in:{ch}"] = n
+        status.publish(bridge.now_us())
     ticker = asyncio.create_task(tick())
     await stop.wait()
     ticker.cancel()
+    try:
+        bus.drain(0)
+        report()      # the last word: what it received and missed, up to the end
+    except Exception as e:
+        print(f"hhr-viewer: final report failed: {e!r}", file=sys.stderr)
     loop.remove_reader(bus.fileno())
     await runner.cleanup()
     if failed:

@@ -139,6 +139,7 @@ class Bridge:
         self.latest: dict[tuple, Outgoing] = {}   # the newest message per key, sent to a client on connect
         self.counts: Counter = Counter()          # channel -> messages received
         self.bad_frames = 0
+        self.paint_mirrors: dict = {}            # paint channel -> hhr.paint_wire.PaintMirror
         self.bus_now_us: int | None = None        # newest utime seen on a data channel
         self._seq = 0
         self.rates: dict[str, float] = {}
@@ -157,6 +158,10 @@ class Bridge:
             self.counts[ch] += 1
             if kind != "status":   # RIG_STATUS from the runner is stamped with wall time
                 self.bus_now_us = m.utime if self.bus_now_us is None else max(self.bus_now_us, m.utime)
+            if kind == "paint":
+                m = self._paint_view(ch, m)
+                if m is None:
+                    return
             out = Outgoing(ch, kind, m, self._seq)
             if kind == "paint":
                 try:
@@ -176,6 +181,25 @@ class Bridge:
                     self._heat_u = max(self._heat_u, m.utime)
                     self._schedule_heat()
         return on_msg
+
+    def _paint_view(self, ch: str, m):
+        """Apply a paint update to this channel's mirror; the whole state to send, or None."""
+        from hhr.paint_wire import PaintMirror
+        mirror = self.paint_mirrors.get(ch)
+        if mirror is None:
+            mirror = self.paint_mirrors[ch] = PaintMirror()
+        if not mirror.apply(m):
+            self.bad_frames += 1
+            self.status.message = mirror.last_error
+            return None
+        return mirror.view()
+
+    def paint_counters(self) -> dict:
+        """Per paint channel: updates missed, recovered, ... (for RIG_STATUS)."""
+        out = {}
+        for ch, mirror in self.paint_mirrors.items():
+            out.update(mirror.counters(f"paint:{ch}"))
+        return out
 
     def _schedule_heat(self):
         if self._heat_due:

@@ -11,10 +11,20 @@ from hhr import msgs
 from hhr.viewer import encode, feed, scene as hscene
 
 
+def whole_state(utime, mesh, paint, required, coverage=0.0):
+    """A whole paint state as the bridge hands it to the encoder (hhr.paint_wire.PaintMirror.view() shape)."""
+    m = msgs.paint_state_t()
+    m.utime, m.mesh, m.n_cells = int(utime), mesh, len(paint)
+    m.paint = np.asarray(paint, np.float32).tolist()
+    m.required = np.asarray(required, np.float32).tolist()
+    m.coverage = m.score = coverage
+    return m
+
+
 def test_paint_frame_round_trip_uint8_when_required_is_binary():
     req = np.array([0, 1, 1, 0, 1], np.float32)
     paint = np.array([0.0, 0.5, 1.25, 2.0, np.nan], np.float32)
-    dut = encode.paint_state("PAINT_STATE", 42, feed.paint(123456789, "mannequin", paint, req, coverage=0.4))
+    dut = encode.paint_state("PAINT_STATE", 42, whole_state(123456789, "mannequin", paint, req, coverage=0.4))
     got = encode.decode_paint_frame(dut)
     assert got["id"] == 42 and got["u"] == 123456789 and got["mesh"] == "mannequin"
     np.testing.assert_array_equal(got["paint"], paint)
@@ -27,14 +37,14 @@ def test_paint_frame_round_trip_uint8_when_required_is_binary():
 
 def test_paint_frame_float_required_kept_exactly():
     req = np.array([0.5, 1.0, 0.25], np.float32)
-    dut = encode.paint_state("PAINT_STATE", 1, feed.paint(1, "m", [0.1, 0.2, 0.3], req))
+    dut = encode.paint_state("PAINT_STATE", 1, whole_state(1, "m", [0.1, 0.2, 0.3], req))
     got = encode.decode_paint_frame(dut)
     np.testing.assert_array_equal(got["required"], req)
     assert len(dut) == encode.PAINT_HEADER.size + 4 + 12 + 12
 
 
 def test_paint_frame_rejects_count_mismatch():
-    m = feed.paint(1, "m", [0.1, 0.2], [1, 1])
+    m = whole_state(1, "m", [0.1, 0.2], [1, 1])
     m.n_cells = 3
     with pytest.raises(ValueError, match="n_cells=3"):
         encode.paint_state("PAINT_STATE", 1, m)
