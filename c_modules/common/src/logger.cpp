@@ -6,16 +6,24 @@
 // machine at the 1 kHz IMU rate that drops messages (measured: 3221 of 20000
 // IMU samples lost with the simulator at x3 while a build ran). This logger
 // sets a deep queue and writes from the handler (buffered stdio), and reports
-// what it recorded when it stops.
+// what it recorded when it stops. It also counts, per channel whose type has a
+// sequence number (imu_t.seq, rigid_body_t.frame, paint_update_t.seq), the
+// messages it never got, and reports them (missed:<CHANNEL>) with its other
+// counters in RIG_STATUS once a second (wall clock: the logger has no bus time).
 #include <csignal>
 #include <cstdio>
 #include <cstring>
 #include <string>
 #include <sys/time.h>
 
+#include <map>
+
 #include <lcm/lcm.h>
 
+#include "hhr/imu_t.hpp"
+#include "hhr/paint_update_t.hpp"
 #include "hhr/process.hpp"
+#include "hhr/rigid_body_t.hpp"
 
 namespace {
 
@@ -24,7 +32,38 @@ struct Logger {
   long long events = 0;
   long long bytes = 0;
   long long failed = 0;
+  long long undecodable = 0;               // a known sequenced type that did not decode
+  std::map<std::string, hhr::SeqGaps> seq;  // channel -> gaps
+  hhr::imu_t imu{};
+  hhr::rigid_body_t body{};
+  hhr::paint_update_t paint{};
 };
+
+int64_t fingerprint(const void* data, uint32_t size) {
+  if (size < 8) return 0;
+  const auto* b = static_cast<const uint8_t*>(data);
+  uint64_t h = 0;
+  for (int i = 0; i < 8; ++i) h = (h << 8) | b[i];
+  return static_cast<int64_t>(h);
+}
+
+// The sequence number of a message whose type has one; false for other types.
+bool sequence_of(Logger& lg, const lcm_recv_buf_t* rb, int64_t& seq) {
+  const int64_t fp = fingerprint(rb->data, rb->data_size);
+  const int n = static_cast<int>(rb->data_size);
+  bool known = true, ok = false;
+  if (fp == hhr::imu_t::getHash()) {
+    ok = lg.imu.decode(rb->data, 0, n) == n, seq = lg.imu.seq;
+  } else if (fp == hhr::rigid_body_t::getHash()) {
+    ok = lg.body.decode(rb->data, 0, n) == n, seq = lg.body.frame;
+  } else if (fp == hhr::paint_update_t::getHash()) {
+    ok = lg.paint.decode(rb->data, 0, n) == n, seq = lg.paint.seq;
+  } else {
+    known = false;
+  }
+  if (known && !ok) ++lg.undecodable;
+  return known && ok;
+}
 
 void on_message(const lcm_recv_buf_t* rbuf, const char* channel, void* user) {
   auto* lg = static_cast<Logger*>(user);
@@ -40,6 +79,23 @@ void on_message(const lcm_recv_buf_t* rbuf, const char* channel, void* user) {
   }
   ++lg->events;
   lg->bytes += rbuf->data_size;
+  int64_t seq = 0;
+  if (sequence_of(*lg, rbuf, seq)) lg->seq[channel].add(seq);
+}
+
+void report(hhr::StatusReporter& status, const Logger& lg, int64_t now_us) {
+  status.set("events", lg.events);
+  status.set("bytes", lg.bytes);
+  status.set("write_failed", lg.failed);
+  status.set("undecodable", lg.undecodable);
+  for (const auto& [ch, g] : lg.seq) status.set("missed:" + ch, g.missed);
+  status.maybe_publish(now_us);
+}
+
+int64_t wall_us() {
+  timeval tv{};
+  gettimeofday(&tv, nullptr);
+  return static_cast<int64_t>(tv.tv_sec) * 1000000 + tv.tv_usec;
 }
 
 // Messages a subscription may queue before LCM drops: 20 s at 5000 msg/s.
@@ -101,10 +157,17 @@ int main(int argc, char** argv) {
   lcm_subscription_t* sub = lcm_subscribe(lcm, channels.c_str(), on_message, &lg);
   lcm_subscription_set_queue_capacity(sub, kQueueCapacity);
   hhr::install_stop_handlers();
+  lcm::LCM bus(lcm);   // the same instance, for the status reporter's publish
+  hhr::StatusReporter status(bus, "hhr-logger");
   long long since_flush = 0;
+  int64_t next_report_us = 0;
   while (!hhr::stop_requested()) {
     int rc = lcm_handle_timeout(lcm, 100);
     if (rc < 0) break;
+    if (const int64_t now = wall_us(); now >= next_report_us) {
+      report(status, lg, now);
+      next_report_us = now + 1000000;
+    }
     // flush at least every ~100 ms of traffic so a crash loses little
     if (rc == 0 || lg.events - since_flush > 500) {
       std::fflush(lg.log->f);
@@ -117,7 +180,11 @@ int main(int argc, char** argv) {
   lcm_unsubscribe(lcm, sub);
   lcm_destroy(lcm);
   lcm_eventlog_destroy(lg.log);
-  std::fprintf(stderr, "hhr-logger: %lld events, %lld bytes to %s%s\n", lg.events, lg.bytes, path.c_str(),
-               lg.failed ? " (some writes FAILED)" : "");
+  long long missed = 0;
+  for (const auto& [ch, g] : lg.seq) missed += g.missed;
+  std::fprintf(stderr, "hhr-logger: %lld events, %lld bytes to %s%s; %lld missed (sequence gaps)\n", lg.events,
+               lg.bytes, path.c_str(), lg.failed ? " (some writes FAILED)" : "", missed);
+  for (const auto& [ch, g] : lg.seq)
+    if (g.missed) std::fprintf(stderr, "hhr-logger:   %s: %lld missed\n", ch.c_str(), static_cast<long long>(g.missed));
   return lg.failed ? 1 : 0;
 }

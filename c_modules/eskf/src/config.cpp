@@ -108,6 +108,7 @@ std::vector<Key> keys(ProcessConfig& c, std::string& method) {
       str("channels.mocap", c.mocap_channel, "mocap input channel (hhr.rigid_body_t)"),
       str("channels.state", c.state_channel, "state output channel (hhr.state_t)"),
       str("process.name", c.process_name, "name in RIG_STATUS"),
+      integer("process.rt_priority", c.rt_priority, "SCHED_FIFO priority (1-99) if permitted, 0 = normal"),
       str("delay.method", method, "none | nearest | replay"),
       dbl("delay.max_delay_s", f.max_delay_s, "poses captured longer ago are too old"),
       dbl("delay.late_after_s", f.late_after_s, "arrival later than this after capture counts as late"),
@@ -196,6 +197,8 @@ std::string load_config(const std::string& path, const std::vector<std::string>&
   if (!parse_delay_method(method.c_str(), c.filter.delay))
     return "delay.method: expected none, nearest or replay (got '" + method + "')";
   if (std::string e = c.filter.validate(); !e.empty()) return (path.empty() ? "config" : path) + ": " + e;
+  if (c.rt_priority < 0 || c.rt_priority > 99)
+    return (path.empty() ? "config" : path) + ": process.rt_priority must be 0..99, got " + std::to_string(c.rt_priority);
   out = c;
   return "";
 }

@@ -40,6 +40,7 @@ const char* kUsage =
     "  --lcm-url URL     LCM URL (default: $LCM_DEFAULT_URL, else udpm loopback)\n"
     "  --print-config    print every key with its value and exit\n"
     "  --rt-priority N   run SCHED_FIFO at priority N (1-99) with memory locked, if permitted\n"
+    "                    (overrides process.rt_priority; 0 = normal; RIG_STATUS rt_priority says what it got)\n"
     "\n"
     "Channels (configurable): IMU in, MOCAP_ROBOT in, STATE_ROBOT out, RIG_STATUS out (1 Hz).\n";
 
@@ -75,6 +76,7 @@ struct App {
   LatencyHistogram latency;
   int64_t imu_malformed = 0, mocap_malformed = 0, state_out = 0;
   std::string last_error;
+  std::string rt_note;   // why real-time priority was refused, "" if granted or not asked
   hhr::state_t out{};
 
   App(const ProcessConfig& c, lcm::LCM& l) : cfg(c), lcm(l), filter(c.filter), status(l, c.process_name) {}
@@ -178,7 +180,8 @@ struct App {
     status.set("latency_p99_us", latency.percentile(0.99));
     static const char* names[] = {"initialising", "ok", "mocap stale", "reset"};
     const int st = std::clamp(static_cast<int>(out.status), 0, 3);
-    status.message(std::string("status ") + names[st] + (last_error.empty() ? "" : "; last error: " + last_error));
+    status.message(std::string("status ") + names[st] + (last_error.empty() ? "" : "; last error: " + last_error) +
+                   (rt_note.empty() ? "" : "; real-time priority " + rt_note));
     if (status.maybe_publish(now_us)) latency.clear();  // percentiles over the last report period
   }
 };
@@ -189,7 +192,7 @@ int main(int argc, char** argv) {
   std::string config_path, url;
   std::vector<std::string> overrides;
   bool print = false;
-  int rt_priority = 0;
+  int rt_priority = -1;
   for (int i = 1; i < argc; ++i) {
     const std::string a = argv[i];
     auto value = [&]() -> std::string {
@@ -210,8 +213,8 @@ int main(int argc, char** argv) {
       url = value();
     } else if (a == "--rt-priority") {
       rt_priority = std::atoi(value().c_str());
-      if (rt_priority < 1 || rt_priority > 99) {
-        std::fprintf(stderr, "hhr-eskf: --rt-priority must be 1..99\n");
+      if (rt_priority < 0 || rt_priority > 99) {
+        std::fprintf(stderr, "hhr-eskf: --rt-priority must be 0..99\n");
         return 2;
       }
     } else if (a == "--print-config") {
@@ -236,15 +239,12 @@ int main(int argc, char** argv) {
     return 1;
   }
   hhr::install_stop_handlers();
-  if (rt_priority > 0) {
-    sched_param sp{};
-    sp.sched_priority = rt_priority;
-    if (sched_setscheduler(0, SCHED_FIFO, &sp) != 0 || mlockall(MCL_CURRENT | MCL_FUTURE) != 0)
-      std::fprintf(stderr, "hhr-eskf: --rt-priority %d not permitted (%s); running normally\n", rt_priority,
-                   std::strerror(errno));
-  }
+  if (rt_priority >= 0) cfg.rt_priority = rt_priority;
+  const hhr::RealTime rt = hhr::request_realtime(cfg.rt_priority, "hhr-eskf");
   // The filter holds its buffers inline (a few hundred kB): keep it off the stack.
   auto app = std::make_unique<App>(cfg, lcm);
+  hhr::report_realtime(app->status, rt);
+  app->rt_note = rt.refused;
   hhr::deep_queue(lcm.subscribe(cfg.imu_channel, &App::on_imu, app.get()));
   hhr::deep_queue(lcm.subscribe(cfg.mocap_channel, &App::on_mocap, app.get()));
   std::fprintf(stderr, "hhr-eskf: delay method %s, listening on %s and %s\n", to_string(cfg.filter.delay),

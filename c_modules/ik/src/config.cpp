@@ -156,6 +156,9 @@ ProcessConfig read_process(const toml::table& root, const std::string& path) {
   p.hold_on_mocap_stale = t.boolean("hold_on_mocap_stale", p.hold_on_mocap_stale);
   p.target_timeout_s = t.number("target_timeout_s", p.target_timeout_s);
   t.check(p.target_timeout_s >= 0, "target_timeout_s", "must be >= 0");
+  const double rt = t.number("rt_priority", p.rt_priority);
+  t.check(rt == static_cast<int>(rt) && rt >= 0 && rt <= 99, "rt_priority", "must be an integer 0..99");
+  p.rt_priority = static_cast<int>(rt);
   t.done();
   return p;
 }

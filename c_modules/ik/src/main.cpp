@@ -41,7 +41,9 @@ const char* kUsage =
     "  --robot R      five_axis or single_axis\n"
     "  --config FILE  robot config (default: config/robots/R.toml of the source tree)\n"
     "  --set K=V      override a config value, e.g. --set workspace.radius_m=0.05\n"
-    "  --lcm-url URL  LCM URL (default $LCM_DEFAULT_URL)\n";
+    "  --lcm-url URL  LCM URL (default $LCM_DEFAULT_URL)\n"
+    "  --rt-priority N  SCHED_FIFO priority 1-99 if permitted, 0 = normal (default: process.rt_priority;\n"
+    "                 RIG_STATUS rt_priority says what it got)\n";
 
 std::string default_config(const std::string& robot) {
   // build/bin/hhr-ik -> <repo>/config/robots/<robot>.toml; else relative to the cwd.
@@ -87,6 +89,8 @@ class Node {
     hhr::deep_queue(lcm_.subscribe(pc.state_channel, &Node::on_state_raw, this));
     hhr::deep_queue(lcm_.subscribe(pc.target_channel, &Node::on_target_raw, this));
   }
+
+  void realtime(const hhr::RealTime& rt) { hhr::report_realtime(status_, rt); }
 
   void on_state_raw(const lcm::ReceiveBuffer* rb, const std::string& ch) {
     if (state_msg_.decode(rb->data, 0, static_cast<int>(rb->data_size)) != static_cast<int>(rb->data_size)) {
@@ -181,6 +185,7 @@ class Node {
 int main(int argc, char** argv) {
   std::string robot, config, url;
   std::vector<std::string> overrides;
+  int rt_priority = -1;
   for (int i = 1; i < argc; ++i) {
     const std::string a = argv[i];
     auto value = [&](const char* name) -> std::string {
@@ -197,7 +202,16 @@ int main(int argc, char** argv) {
     else if (a == "--config") config = value("--config");
     else if (a == "--set") overrides.push_back(value("--set"));
     else if (a == "--lcm-url") url = value("--lcm-url");
-    else {
+    else if (a == "--rt-priority") {
+      const std::string v = value("--rt-priority");
+      char* end = nullptr;
+      const long p = std::strtol(v.c_str(), &end, 10);
+      if (v.empty() || *end != 0 || p < 0 || p > 99) {
+        std::fprintf(stderr, "hhr-ik: --rt-priority must be 0..99 (got '%s')\n", v.c_str());
+        return 2;
+      }
+      rt_priority = static_cast<int>(p);
+    } else {
       std::fprintf(stderr, "hhr-ik: unknown argument '%s' (see --help)\n", a.c_str());
       return 2;
     }
@@ -231,7 +245,10 @@ int main(int argc, char** argv) {
     return 1;
   }
   hhr::install_stop_handlers();
+  if (rt_priority >= 0) pc.rt_priority = rt_priority;
+  const hhr::RealTime rt = hhr::request_realtime(pc.rt_priority, "hhr-ik");
   Node node(lcm, std::move(r), pc);
+  node.realtime(rt);
   while (!hhr::stop_requested()) lcm.handleTimeout(100);
   return 0;
 }

@@ -2,9 +2,15 @@
 // by SIGINT/SIGTERM, and the RIG_STATUS reporter. Libraries never include this.
 #pragma once
 
+#include <sched.h>
+#include <sys/mman.h>
+
+#include <cerrno>
 #include <csignal>
 #include <cstdint>
+#include <cstdio>
 #include <cstdlib>
+#include <cstring>
 #include <map>
 #include <string>
 #include <unistd.h>
@@ -99,5 +105,66 @@ class StatusReporter {
   int64_t start_us_ = INT64_MIN;
   std::map<std::string, int64_t> counters_;
 };
+
+// Messages lost on one channel, from its sequence number (+1 per message):
+// the same rules as hhr.bus.SeqGaps (a step back is a publisher restart).
+struct SeqGaps {
+  bool seen = false;
+  int64_t first = 0, last = 0, missed = 0, restarts = 0;
+  void add(int64_t seq) {
+    if (!seen) {
+      seen = true, first = last = seq;
+      return;
+    }
+    if (seq == last) return;
+    if (seq < last) {
+      ++restarts, last = seq;
+      return;
+    }
+    missed += seq - last - 1;
+    last = seq;
+  }
+};
+
+// Real-time priority for the 1 kHz path (hhr-eskf, hhr-ik): on a loaded
+// machine the IMU -> STATE_ROBOT -> JOINT_CMD chain waits behind every other
+// runnable process (p99 1.3 ms at load 8, ~120 us with SCHED_FIFO). Asked for
+// by the process itself (`process.rt_priority` / --rt-priority), so every
+// launcher (procman, the rig runner, a shell) gets the same; where the machine
+// refuses, the process runs normally and says so in RIG_STATUS.
+struct RealTime {
+  int asked = 0;          // priority asked for, 0 = none
+  int priority = 0;       // SCHED_FIFO priority in effect, 0 = normal scheduling
+  bool memory_locked = false;
+  std::string refused;    // why not, "" if granted or not asked
+};
+
+inline RealTime request_realtime(int priority, const char* program) {
+  RealTime r;
+  r.asked = priority;
+  if (priority <= 0) return r;
+  sched_param sp{};
+  sp.sched_priority = priority;
+  if (sched_setscheduler(0, SCHED_FIFO, &sp) != 0) {
+    r.refused = "SCHED_FIFO " + std::to_string(priority) + " refused (" + std::strerror(errno) +
+                "): running at normal priority; grant CAP_SYS_NICE or an rtprio limit (c_modules/eskf/README.md, real-time priority)";
+    std::fprintf(stderr, "%s: %s\n", program, r.refused.c_str());
+    return r;
+  }
+  r.priority = priority;
+  // No page faults on the 1 kHz path; not fatal when the memlock limit says no.
+  r.memory_locked = mlockall(MCL_CURRENT | MCL_FUTURE) == 0;
+  std::fprintf(stderr, "%s: SCHED_FIFO priority %d%s\n", program, priority,
+               r.memory_locked ? ", memory locked" : " (memory not locked: memlock limit)");
+  return r;
+}
+
+// rt_priority (0: normal scheduling) and rt_memory_locked in every report; the
+// reason in the message when it was asked for and refused.
+inline void report_realtime(StatusReporter& status, const RealTime& r) {
+  status.set("rt_priority", r.priority);
+  status.set("rt_memory_locked", r.memory_locked ? 1 : 0);
+  if (!r.refused.empty()) status.message("real-time priority " + r.refused);
+}
 
 }  // namespace hhr

@@ -16,6 +16,7 @@ struct ProcessConfig {
   std::string mocap_channel = "MOCAP_ROBOT";
   std::string state_channel = "STATE_ROBOT";
   std::string process_name = "hhr-eskf";
+  int rt_priority = 0;   // SCHED_FIFO priority to ask for (1-99), 0 = normal scheduling
 };
 
 // Loads `path` (empty: defaults only), then applies the overrides ("a.b=value";

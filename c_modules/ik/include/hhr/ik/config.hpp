@@ -25,6 +25,7 @@ struct ProcessConfig {
   double max_pos_std_m = 0.02;      // hold when the ESKF's position std (any axis) exceeds this
   bool hold_on_mocap_stale = false; // hold whenever the ESKF says mocap is stale
   double target_timeout_s = 0.0;    // > 0: hold when the target is older than this (bus time); 0: never
+  int rt_priority = 0;              // SCHED_FIFO priority to ask for (1-99), 0 = normal scheduling
 };
 
 struct FiveAxisFile {
