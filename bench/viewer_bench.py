@@ -52,7 +52,7 @@ def publisher(lc, mesh_id, nf, seconds, stop):
         lc.publish("TRUTH_TIP", feed.rigid_body(u, [pos[0] + 0.15, pos[1], pos[2]]).encode())
         if k % 10 == 0:
             paint = (base + 0.05 * (k // 10)) % 2.5
-            m = feed.paint(time.time_ns() // 1000, mesh_id, paint, req)
+            m = feed.paint(time.time_ns() // 1000, mesh_id, paint, req, seq=k // 10)
             lc.publish("PAINT_STATE", m.encode())
         k += 1
 

@@ -1,9 +1,9 @@
 """Paint state on the bus as small updates (``paint_update_t`` on PAINT_STATE).
 
 The whole state (paint and required density per cell, ~17k cells for the
-plate) was 134 kB a message: LCM's UDP multicast splits that into ~95
-datagrams, and one lost datagram loses the message; under load a third were
-lost, uncounted. An update instead carries
+plate) was 134 kB a message: over UDP's 64 kB, so LCM's multicast sends it in
+fragments and one lost fragment loses the message, and every consumer must
+drain 1.3 MB/s of it; under load a third were lost, uncounted. An update instead carries
 
 * the cells whose *published* (quantised) paint changed in the last
   ``resend`` updates, so losing fewer than ``resend`` updates in a row costs
@@ -108,8 +108,9 @@ class PaintMirror:
 
     Counters: ``received``, ``missed`` (updates lost: seq gaps, including those
     before the first one received), ``recovered`` (lost updates whose changes a
-    later update repeated), ``restarts`` (the publisher started again or the
-    mesh changed), ``bad`` (malformed updates, not applied).
+    later update repeated), ``restarts`` (the publisher started again: its seq
+    went back, or the mesh changed), ``duplicates`` (the same seq again:
+    ignored), ``bad`` (malformed updates, not applied).
     ``paint_complete``: every cell's paint is the publisher's; ``complete``:
     the required density too.
     """
@@ -124,7 +125,7 @@ class PaintMirror:
         self._paint_known = np.zeros(0, bool)
         self._req_known = np.zeros(0, bool)
         self.metrics = {"coverage": 0.0, "mse": 0.0, "overspray": 0.0, "score": 0.0}
-        self.received = self.missed = self.recovered = self.restarts = self.bad = 0
+        self.received = self.missed = self.recovered = self.restarts = self.bad = self.duplicates = 0
         self.last_error = ""
 
     @property
@@ -169,9 +170,12 @@ class PaintMirror:
             if self.mesh is not None:
                 self.restarts += 1
             self._reset(m.mesh, m.n_cells)
-        elif m.seq <= self.last_seq:          # the publisher started again: its paint is zero again
+        elif m.seq < self.last_seq:           # the publisher started again: its paint is zero again
             self.restarts += 1
             self._reset(m.mesh, m.n_cells)
+        elif m.seq == self.last_seq:          # the same update again (e.g. a log replayed twice)
+            self.duplicates += 1
+            return True
         gap = m.seq - self.last_seq - 1
         if gap > 0:
             self.missed += gap

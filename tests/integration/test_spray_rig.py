@@ -14,6 +14,7 @@ import numpy as np
 
 from conftest import REPO, program
 from hhr import msgs
+from hhr.paint_wire import PaintMirror
 from hhr.valve_state_t import valve_state_t
 
 T_WARM = 1_000_000      # bus time the warm-up starts at, us (the sweep starts when the processes answer)
@@ -42,8 +43,13 @@ class Driver:
         self.status_utime = {}        # process -> bus time of its newest report
         self.lc.subscribe("GANTRY_CMD", self._gantry)
         self.lc.subscribe("VALVE_SCHEDULE", self._sched)
-        self.lc.subscribe("PAINT_STATE", lambda c, d: self.paint.append(msgs.paint_state_t.decode(d)))
+        self.mirror = PaintMirror()   # PAINT_STATE rebuilt as every consumer rebuilds it
+        self.lc.subscribe("PAINT_STATE", self._paint)
         self.lc.subscribe("RIG_STATUS", self._status)
+
+    def _paint(self, c, d):
+        assert self.mirror.apply(msgs.paint_update_t.decode(d)), self.mirror.last_error
+        self.paint.append(self.mirror.view())
 
     def _gantry(self, c, d):
         m = msgs.gantry_cmd_t.decode(d)

@@ -28,7 +28,9 @@ def test_spray_rig_auto_mode_paints_the_target(lcm_url, tmp_path, repo):
     summary = json.loads((run_dir / "paint.stdout").read_text().strip().splitlines()[-1])
     assert summary["emitted"] > 0            # two passes: paint landed, the target is not yet covered
     assert (run_dir / "paint.png").stat().st_size > 10_000
+    from hhr.paint_wire import PaintMirror
     gantry, sched, joints, valve_open, paint = [], [], [], [], []
+    mirror = PaintMirror()
     for ev in lcm.EventLog(str(run_dir / "bus.lcmlog")):
         if ev.channel == "GANTRY_CMD":
             gantry.append(msgs.gantry_cmd_t.decode(ev.data))
@@ -39,7 +41,8 @@ def test_spray_rig_auto_mode_paints_the_target(lcm_url, tmp_path, repo):
         elif ev.channel == "TRUTH_VALVE":
             valve_open.append(msgs.valve_state_t.decode(ev.data).open)
         elif ev.channel == "PAINT_STATE":
-            paint.append(msgs.paint_state_t.decode(ev.data))
+            assert mirror.apply(msgs.paint_update_t.decode(ev.data)), mirror.last_error
+            paint.append(mirror.view())
     # 10 Hz of bus time at most, and on most ticks: a planner that falls behind on
     # a loaded machine decides on the newest pose instead of answering old ones,
     # so a starved one skips some ticks (8.5 Hz with the machine at load 13)
@@ -50,6 +53,8 @@ def test_spray_rig_auto_mode_paints_the_target(lcm_url, tmp_path, repo):
     assert any(valve_open) and not all(valve_open)
     assert len(sched) >= 0.9 * len(gantry)
     assert paint and paint[-1].n_cells == summary["cells"]
+    # every update the paint model published reached the logger, and rebuilds its paint
+    assert mirror.missed == 0 and mirror.complete and mirror.received == summary["paint_updates"]
     req = np.asarray(paint[-1].required) > 0.5
     on_target = np.asarray(paint[-1].paint)[req]
     assert on_target.mean() > 0.02 and (on_target > 0.1).mean() > 0.05   # paint on the pattern

@@ -24,10 +24,12 @@ def hhr(*args, env, timeout=600, cwd=None):
 def last_paint_state(log: Path):
     import lcm
     from hhr import msgs
-    last, trial = None, []
+    from hhr.paint_wire import PaintMirror
+    last, trial, mirror = None, [], PaintMirror()
     for ev in lcm.EventLog(str(log), "r"):
         if ev.channel == "PAINT_STATE":
-            last = msgs.paint_state_t.decode(ev.data)
+            mirror.apply(msgs.paint_update_t.decode(ev.data))
+            last = mirror.view()
         elif ev.channel == "TRIAL":
             trial.append(msgs.trial_event_t.decode(ev.data))
     return last, trial

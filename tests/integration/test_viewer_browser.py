@@ -178,7 +178,7 @@ def test_paint_colours_follow_paint_state(session):
 
     # the next state: the unpainted third gets its dose, the overdose is gone, overspray lands outside the target
     dose2 = np.where(req > 0, 1.0, 1.0).astype(np.float32)
-    s.publish("PAINT_STATE", feed.paint(2_100_000, "target", dose2, req))
+    s.publish("PAINT_STATE", feed.paint(2_100_000, "target", dose2, req, seq=1))
     s.wait("hhrViewerState.paint[0].u === 2100000")
     s.settle()
     img = s.shot("paint-2")
@@ -440,7 +440,7 @@ def test_layered_drawing_shows_what_a_full_redraw_shows(session, lcm_url):
         assert (diff > 30).mean() < 0.002, (name, (diff > 30).mean())
     # a paint state as the last change: its frame redraws the plate's rectangle and must still
     # show the robot's objects over it
-    lc.publish("PAINT_STATE", feed.paint(6_000_000, "target", np.linspace(2, 0, nf, dtype=np.float32), req).encode())
+    lc.publish("PAINT_STATE", feed.paint(6_000_000, "target", np.linspace(2, 0, nf, dtype=np.float32), req, seq=1).encode())
     for s in (full, lay, direct):
         s.wait("hhrViewerState.paint[0].u === 6000000")
         s.settle()

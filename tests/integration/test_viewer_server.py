@@ -17,6 +17,7 @@ import numpy as np
 import pytest
 
 from hhr import msgs
+from hhr.paint_wire import QUANTUM
 from hhr.viewer import decode_paint_frame, example_scene, feed
 from integration.viewer_util import Viewer
 
@@ -85,7 +86,8 @@ def test_frames_follow_the_bus(viewer, lcm_url):
             p = [f for f in got if "paint" in f]
             assert p, got
             assert p[0]["mesh"] == "target" and p[0]["u"] == 1_000_000
-            np.testing.assert_allclose(p[0]["paint"], paint)
+            # the bus carries paint quantised (hhr.paint_wire): within half a count
+            np.testing.assert_allclose(p[0]["paint"], paint, rtol=0, atol=QUANTUM / 2 + 1e-7)
             np.testing.assert_array_equal(p[0]["required"], req)
             line = got[-1]
             assert (line["l"], line["sc"], line["ec"], line["done"]) == (3, 0.25, 0.5, False)

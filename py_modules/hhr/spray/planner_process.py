@@ -201,7 +201,8 @@ def main(argv=None) -> int:
             status.message = mirror.last_error
             return
         core.on_paint_state(msg.utime, mirror.mesh, mirror.paint, mirror.paint_complete)
-        status.counters.update(mirror.counters("paint"))
+        for k, v in mirror.counters("paint").items():   # values, not increments (Counter.update adds)
+            status.counters[k] = v
 
     bus.subscribe(ch.pose, state_t, on_pose)
     bus.subscribe(ch.joint_state, joint_state_t, on_joint)

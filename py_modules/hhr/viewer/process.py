@@ -258,7 +258,8 @@ async def _serve(cfg: ViewerConfig, lcm_url, token, web_dir, scene, ssl_ctx, fin
     def report():
         status.counters["clients"] = len(bridge.clients)
         status.counters["bad_paint_frames"] = bridge.bad_frames
-        status.counters.update(bridge.paint_counters())
+        for k, v in bridge.paint_counters().items():   # values, not increments (Counter.update adds)
+            status.counters[k] = v
         for ch, n in bridge.counts.items():
             status.counters[f"in:{ch}"] = n
         status.publish(bridge.now_us())

@@ -111,3 +111,13 @@ def test_saturation_is_counted_not_wrapped():
     enc = encoder(np.ones(4))
     m = enc.update(np.array([0.0, 1.0, 9.0, 100.0]), 1)
     assert enc.saturated == 2 and max(m.changed_paint) == 32767 and min(m.changed_paint) >= 0
+
+
+def test_a_repeated_update_is_a_duplicate_not_a_restart():
+    req = np.ones(10)
+    mir = PaintMirror()
+    m = full_update(1, "m", np.full(10, 0.5), req, seq=3)
+    mir.apply(m)
+    mir.apply(m)
+    assert mir.duplicates == 1 and mir.restarts == 0 and mir.missed == 3
+    np.testing.assert_array_equal(mir.paint, np.full(10, 0.5))

@@ -1,0 +1,202 @@
+"""make bench-spray-rig: the whole rig under its own load, and beside two more CPU-bound processes.
+
+Each run starts a procman config with ``hhr rig run`` (the real processes, the
+simulator at --speed 1 for ``duration_s`` sim seconds, a private LCM port),
+optionally beside ``load`` busy-looping processes, and reads the figures from
+the rig's own log and RIG_STATUS:
+
+* ``decisions_per_s``: VALVE_SCHEDULE messages (one per planner decision; the
+  trigger is held throughout) per second of bus time, after the first second.
+* ``late_p50_ms`` / ``late_p99_ms``: how far the bus clock had moved past the
+  pose a valve schedule was decided for when the schedule reached the logger
+  (newest IMU sample time logged before it minus the schedule's utime): bus
+  time, so it holds when a loaded simulator runs slower than real time.
+* ``mse``: the last PAINT_STATE's MSE (ch. 7.3.2.3, the quantised paint every
+  consumer sees).
+* ``paint_published``: updates hhr-paint published while the rig ran (its
+  --summary count, minus the one it publishes at exit, after the viewer has
+  stopped); ``paint_logged``: of those, in the log; ``paint_viewer``: received
+  by the viewer (its last RIG_STATUS); ``*_missed``: what each consumer counted
+  as lost from the sequence numbers.
+* ``imu_to_state_p99_us`` (ESKF) and, on the drawing rig, ``imu_to_joint_cmd_p99_us``
+  (ESKF + IK): receive time of STATE_ROBOT / JOINT_CMD minus that of the IMU
+  sample with the same utime, at the logger (kernel receive timestamps).
+* ``rt_priority``: the SCHED_FIFO priority hhr-eskf / hhr-ik report (0: not granted);
+  ``*_process_p99_us``: their own receipt -> publish time; ``sim_speed``: the
+  simulator's achieved speed (below 1: the machine could not keep real time).
+  The bus-path figures are taken at the logger, itself an ordinary process: on
+  a loaded machine its own wake-ups add to them.
+
+QUICK=1: 15 s runs. The spray planner is today's (its CPU cost is issue 18 item 1).
+"""
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import signal
+import subprocess
+import sys
+import time
+from collections import defaultdict
+from pathlib import Path
+
+import numpy as np
+
+REPO = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(REPO / "py_modules"))
+
+
+def busy():
+    return subprocess.Popen([sys.executable, "-c", "while True: pass"])
+
+
+def run(rig: str, mode: str | None, load: int, duration_s: float, out: Path, port: int) -> Path:
+    run_dir = out / f"{rig}-{mode or 'draw'}-{load}busy"
+    if run_dir.exists():
+        shutil.rmtree(run_dir)
+    env = dict(os.environ)
+    env.update({"LCM_DEFAULT_URL": f"udpm://239.255.76.67:{port}?ttl=0&recv_buf_size=4194304",
+                "HHR_SIM_SPEED": "1", "HHR_SIM_DURATION": str(duration_s), "HHR_VIEWER_ARGS": "--port 0"})
+    if mode:
+        env["HHR_SPRAY_MODE"] = mode
+    hogs = [busy() for _ in range(load)]
+    # a loaded machine runs the simulator far slower than real time: wait long,
+    # then stop the rig as Ctrl-C does (the runner stops every command in order)
+    p = subprocess.Popen(["hhr", "rig", "run", f"procman/{rig}.procman", "--until-exit", "sim",
+                          "--run-dir", str(run_dir)], cwd=REPO, env=env, stdout=subprocess.DEVNULL,
+                         stderr=subprocess.PIPE, text=True)
+    try:
+        _, err = p.communicate(timeout=duration_s * 30 + 300)
+    except subprocess.TimeoutExpired:
+        p.send_signal(signal.SIGINT)
+        _, err = p.communicate(timeout=300)
+        print(f"spray-rig bench: {rig} {mode}: the simulator did not finish in time; stopped", file=sys.stderr)
+    finally:
+        for h in hogs:
+            h.kill()
+            h.wait()
+    if p.returncode != 0:
+        print(f"spray-rig bench: {rig} {mode} exited {p.returncode}: {err[-2000:]}", file=sys.stderr)
+    return run_dir
+
+
+def pct(v, q):
+    return None if len(v) == 0 else round(float(np.percentile(v, q)), 3)
+
+
+def analyse(run_dir: Path) -> dict:
+    import lcm
+    from hhr import msgs
+    imu_recv, state_recv, cmd_recv = {}, {}, {}
+    sched = []                  # (bus now at arrival, utime)
+    bus_now = 0                 # newest IMU sample time the logger has seen: the bus clock
+    paint_seqs, last_paint = set(), None
+    paint_bytes = 0
+    status = {}                 # process -> last own counters
+    log = lcm.EventLog(str(run_dir / "bus.lcmlog"), "r")
+    for ev in log:
+        ch = ev.channel
+        if ch == "IMU":
+            m = msgs.imu_t.decode(ev.data)
+            imu_recv[m.utime] = ev.timestamp
+            bus_now = max(bus_now, m.utime)
+        elif ch == "STATE_ROBOT":
+            m = msgs.state_t.decode(ev.data)
+            state_recv.setdefault(m.utime, ev.timestamp)
+        elif ch == "JOINT_CMD":
+            m = msgs.joint_cmd_t.decode(ev.data)
+            cmd_recv.setdefault(m.utime, ev.timestamp)
+        elif ch == "VALVE_SCHEDULE":
+            m = msgs.valve_schedule_t.decode(ev.data)
+            sched.append((bus_now, m.utime))
+        elif ch == "PAINT_STATE":
+            m = msgs.decode(ev.data)
+            paint_bytes = max(paint_bytes, len(ev.data))
+            if hasattr(m, "seq"):
+                paint_seqs.add(m.seq)
+            if last_paint is None or getattr(m, "seq", 0) >= getattr(last_paint, "seq", 0):
+                last_paint = m
+        elif ch == "RIG_STATUS":
+            m = msgs.process_status_t.decode(ev.data)
+            if m.reporter == m.process:
+                status[m.process] = dict(zip(m.counter_name, m.counter_value)) | {"_msg": m.message}
+    log.close()
+    d = {}
+
+    def lat(out):
+        v = [out[u] - imu_recv[u] for u in out if u in imu_recv]
+        return pct(v, 50), pct(v, 99), len(v)
+    d["imu_to_state_p50_us"], d["imu_to_state_p99_us"], _ = lat(state_recv)
+    if cmd_recv:
+        d["imu_to_joint_cmd_p50_us"], d["imu_to_joint_cmd_p99_us"], _ = lat(cmd_recv)
+    else:
+        d["imu_to_joint_cmd_p99_us"] = None      # no IK in this rig
+    if sched:
+        t0 = sched[0][1] + 1_000_000
+        mid = [u for _, u in sched if u >= t0]
+        span = (max(mid) - t0) * 1e-6 if mid else 0
+        d["decisions_per_s"] = round(len(mid) / span, 2) if span > 0 else None
+        late = [(now - u) * 1e-3 for now, u in sched]
+        d["late_p50_ms"], d["late_p99_ms"] = pct(late, 50), pct(late, 99)
+    if last_paint is not None:
+        d["mse"] = float(last_paint.mse)
+        d["paint_bytes_max"] = paint_bytes
+        summary = None
+        for line in (run_dir / "paint.stdout").read_text().splitlines() if (run_dir / "paint.stdout").exists() else []:
+            if line.startswith("{"):
+                summary = json.loads(line)
+        published = summary["paint_updates"] - 1 if summary and "paint_updates" in summary else len(paint_seqs)
+        d["paint_published"] = published
+        d["paint_logged"] = sum(1 for s in paint_seqs if s < published)
+        v = status.get("viewer", {})
+        d["paint_viewer"] = v.get("in:PAINT_STATE")
+        d["paint_viewer_missed"] = v.get("paint:PAINT_STATE_missed")
+        d["paint_planner_missed"] = status.get("planner", {}).get("paint_missed")
+        d["paint_logger_missed"] = status.get("logger", {}).get("missed:PAINT_STATE")
+    for proc in ("eskf", "ik"):
+        if proc in status:
+            d[f"{proc}_rt_priority"] = status[proc].get("rt_priority")
+    # the processes' own receipt -> publish time (last report period), beside the path through the bus
+    d["eskf_process_p99_us"] = status.get("eskf", {}).get("latency_p99_us")
+    if "ik" in status:
+        d["ik_process_p99_us"] = round(status["ik"].get("latency_p99_ns", 0) * 1e-3, 1)
+    d["sim_speed"] = sim_speed(run_dir)
+    d["imu_missed_eskf"] = status.get("eskf", {}).get("imu_dropped")
+    return d
+
+
+def sim_speed(run_dir: Path):
+    """The simulator's achieved speed (its last stderr line: "... (x0.07)")."""
+    import re
+    f = run_dir / "sim.stderr"
+    m = re.findall(r"\(x([0-9.]+)\)", f.read_text()) if f.exists() else []
+    return float(m[-1]) if m else None
+
+
+def main() -> int:
+    quick = os.environ.get("QUICK") == "1"
+    duration = 15.0 if quick else 60.0
+    out = REPO / "build/bench/spray_rig"
+    out.mkdir(parents=True, exist_ok=True)
+    port = 24000 + os.getpid() % 3000
+    cases = [("spray-sim", "auto", 0), ("spray-sim", "semi", 0), ("spray-sim", "auto", 2),
+             ("spray-sim", "semi", 2), ("drawing-sim", None, 0), ("drawing-sim", None, 2)]
+    print(f"spray-rig bench: {len(cases)} runs of {duration:.0f} s (+ start/stop, ~{len(cases) * (duration + 15) / 60:.0f} min)",
+          file=sys.stderr)
+    for rig, mode, load in cases:
+        t = time.monotonic()
+        run_dir = run(rig, mode, load, duration, out, port)
+        try:
+            figs = analyse(run_dir)
+        except Exception as e:      # a run that left no usable log: say so, go on
+            figs = {"error": f"{type(e).__name__}: {e}"}
+        line = {"bench": "spray_rig", "rig": rig, "mode": mode or "drawing",
+                "load": f"{load} busy" if load else "none", "duration_s": duration,
+                "wall_s": round(time.monotonic() - t, 1), "loadavg_1m": round(os.getloadavg()[0], 1), **figs}
+        print(json.dumps(line), flush=True)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
