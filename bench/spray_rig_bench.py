@@ -16,16 +16,21 @@ the rig's own log and RIG_STATUS:
 * ``paint_published``: updates hhr-paint published while the rig ran (its
   --summary count, minus the one it publishes at exit, after the viewer has
   stopped); ``paint_logged``: of those, in the log; ``paint_viewer``: received
-  by the viewer (its last RIG_STATUS); ``*_missed``: what each consumer counted
-  as lost from the sequence numbers.
+  by the viewer (its last RIG_STATUS); ``*_gaps``: what a consumer lost between
+  updates it got (from the sequence numbers), ``*_before_first``: published
+  before it had subscribed (a slow start), ``*_recovered``: lost ones whose
+  cells a later update repeated, ``*_incomplete``: 1 if its picture was not
+  the publisher's at its last report.
 * ``imu_to_state_p99_us`` (ESKF) and, on the drawing rig, ``imu_to_joint_cmd_p99_us``
   (ESKF + IK): receive time of STATE_ROBOT / JOINT_CMD minus that of the IMU
-  sample with the same utime, at the logger (kernel receive timestamps).
+  sample with the same utime, at a probe: a second hhr-logger the bench runs at
+  SCHED_FIFO 45 (``latency_probe``: "fifo", or "normal" where not permitted),
+  since LCM stamps a message when its receive thread reads it and an ordinary
+  process on a loaded machine reads late (the rig's own logger gave p99 0.5 s).
 * ``rt_priority``: the SCHED_FIFO priority hhr-eskf / hhr-ik report (0: not granted);
   ``*_process_p99_us``: their own receipt -> publish time; ``sim_speed``: the
   simulator's achieved speed (below 1: the machine could not keep real time).
-  The bus-path figures are taken at the logger, itself an ordinary process: on
-  a loaded machine its own wake-ups add to them.
+  The probe's own wake-ups (at FIFO, small) still add to the bus-path figures.
 
 QUICK=1: 15 s runs. The spray planner is today's (its CPU cost is issue 18 item 1).
 """
@@ -60,6 +65,14 @@ def run(rig: str, mode: str | None, load: int, duration_s: float, out: Path, por
                 "HHR_SIM_SPEED": "1", "HHR_SIM_DURATION": str(duration_s), "HHR_VIEWER_ARGS": "--port 0"})
     if mode:
         env["HHR_SPRAY_MODE"] = mode
+    # The latency probe: a second hhr-logger, at SCHED_FIFO where permitted (it is
+    # the bench's instrument, not part of the rig), so its receive times are not
+    # its own scheduling delays; it records only the 1 kHz path's channels.
+    probe_log = out / f"{run_dir.name}.probe.lcmlog"
+    probe_cmd = ["hhr-logger", "--force", "--channel", "IMU|STATE_ROBOT|JOINT_CMD", str(probe_log)]
+    if subprocess.run(["chrt", "-f", "1", "true"], capture_output=True).returncode == 0:
+        probe_cmd = ["chrt", "-f", "45", *probe_cmd]
+    probe = subprocess.Popen(probe_cmd, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     hogs = [busy() for _ in range(load)]
     # a loaded machine runs the simulator far slower than real time: wait long,
     # then stop the rig as Ctrl-C does (the runner stops every command in order)
@@ -76,6 +89,9 @@ def run(rig: str, mode: str | None, load: int, duration_s: float, out: Path, por
         for h in hogs:
             h.kill()
             h.wait()
+        probe.send_signal(signal.SIGINT)
+        probe.wait(timeout=60)
+    (out / f"{run_dir.name}.probe_rt").write_text("1" if probe_cmd[0] == "chrt" else "0")
     if p.returncode != 0:
         print(f"spray-rig bench: {rig} {mode} exited {p.returncode}: {err[-2000:]}", file=sys.stderr)
     return run_dir
@@ -123,6 +139,22 @@ def analyse(run_dir: Path) -> dict:
                 status[m.process] = dict(zip(m.counter_name, m.counter_value)) | {"_msg": m.message}
     log.close()
     d = {}
+    probe = run_dir.parent / f"{run_dir.name}.probe.lcmlog"
+    if probe.exists():      # the FIFO probe's receive times replace the rig logger's
+        imu_recv, state_recv, cmd_recv = {}, {}, {}
+        plog = lcm.EventLog(str(probe), "r")
+        for ev in plog:
+            if ev.channel == "IMU":
+                imu_recv[msgs.imu_t.decode(ev.data).utime] = ev.timestamp
+            elif ev.channel == "STATE_ROBOT":
+                state_recv.setdefault(msgs.state_t.decode(ev.data).utime, ev.timestamp)
+            elif ev.channel == "JOINT_CMD":
+                cmd_recv.setdefault(msgs.joint_cmd_t.decode(ev.data).utime, ev.timestamp)
+        plog.close()
+        rt = run_dir.parent / f"{run_dir.name}.probe_rt"
+        d["latency_probe"] = "fifo" if rt.exists() and rt.read_text() == "1" else "normal"
+    else:
+        d["latency_probe"] = "rig logger"
 
     def lat(out):
         v = [out[u] - imu_recv[u] for u in out if u in imu_recv]
@@ -151,8 +183,14 @@ def analyse(run_dir: Path) -> dict:
         d["paint_logged"] = sum(1 for s in paint_seqs if s < published)
         v = status.get("viewer", {})
         d["paint_viewer"] = v.get("in:PAINT_STATE")
-        d["paint_viewer_missed"] = v.get("paint:PAINT_STATE_missed")
-        d["paint_planner_missed"] = status.get("planner", {}).get("paint_missed")
+        # gaps: lost between two it got; before_first: published before it had subscribed
+        d["paint_viewer_gaps"] = v.get("missed:PAINT_STATE")
+        if v.get("paint:PAINT_STATE_missed") is not None and d["paint_viewer_gaps"] is not None:
+            d["paint_viewer_before_first"] = v["paint:PAINT_STATE_missed"] - d["paint_viewer_gaps"]
+        d["paint_viewer_incomplete"] = v.get("paint:PAINT_STATE_incomplete")
+        pl = status.get("planner", {})
+        d["paint_planner_gaps"] = pl.get("missed:PAINT_STATE")
+        d["paint_planner_recovered"] = pl.get("paint_recovered")
         d["paint_logger_missed"] = status.get("logger", {}).get("missed:PAINT_STATE")
     for proc in ("eskf", "ik"):
         if proc in status:
@@ -184,16 +222,18 @@ def main() -> int:
              ("spray-sim", "semi", 2), ("drawing-sim", None, 0), ("drawing-sim", None, 2)]
     print(f"spray-rig bench: {len(cases)} runs of {duration:.0f} s (+ start/stop, ~{len(cases) * (duration + 15) / 60:.0f} min)",
           file=sys.stderr)
+    only = os.environ.get("ANALYSE_ONLY") == "1"     # re-read the last runs' logs, start nothing
     for rig, mode, load in cases:
         t = time.monotonic()
-        run_dir = run(rig, mode, load, duration, out, port)
+        run_dir = (out / f"{rig}-{mode or 'draw'}-{load}busy") if only else run(rig, mode, load, duration, out, port)
         try:
             figs = analyse(run_dir)
         except Exception as e:      # a run that left no usable log: say so, go on
             figs = {"error": f"{type(e).__name__}: {e}"}
         line = {"bench": "spray_rig", "rig": rig, "mode": mode or "drawing",
                 "load": f"{load} busy" if load else "none", "duration_s": duration,
-                "wall_s": round(time.monotonic() - t, 1), "loadavg_1m": round(os.getloadavg()[0], 1), **figs}
+                **({} if only else {"wall_s": round(time.monotonic() - t, 1),
+                                    "loadavg_1m": round(os.getloadavg()[0], 1)}), **figs}
         print(json.dumps(line), flush=True)
     return 0
 

@@ -123,7 +123,6 @@ class Client:
 class Bridge:
     """Subscribes the viewer's channels, fans messages out to clients, publishes control."""
 
-    POSE_QUEUE = 50        # poses queued per pose channel (50 ms at 1 kHz); older ones are dropped by LCM
     HEAT_PERIOD_S = 0.05   # the heatmap is recomputed at most 20 times a second (a burst of progress: once)
 
     def __init__(self, bus: Bus, channels: dict[str, str], pose_hz: float, status: StatusReporter,
@@ -149,14 +148,7 @@ class Bridge:
             if kind not in encode.KINDS:
                 raise ValueError(f"channel {ch}: unknown kind {kind!r} (known: {', '.join(encode.KINDS)})")
             cls = getattr(msgs, encode.KINDS[kind][0])
-            sub = bus.subscribe(ch, cls, self._handler(ch, kind))
-            if encode.KINDS[kind][2]:
-                # A pose stream is latest-wins (a client gets <= pose_hz of it): a
-                # deep queue of 1 kHz poses only pins LCM's receive ring buffer
-                # while the viewer is descheduled, and when that fills LCM drops
-                # whatever arrives next, paint updates included (measured: 17 of
-                # 109 lost at load 23). Old poses are dropped instead.
-                sub.set_queue_capacity(self.POSE_QUEUE)
+            bus.subscribe(ch, cls, self._handler(ch, kind))
 
     def _handler(self, ch: str, kind: str):
         pose = encode.KINDS[kind][2]
