@@ -2,7 +2,8 @@
 
 Follows the nozzle pose (body pose + JOINT_STATE carriage) and the valve, casts
 spray rays into the target with Embree every ``paint.step_s`` of bus time while
-the valve is open, and publishes the paint (<= 10 Hz) and RIG_STATUS (1 Hz).
+the valve is open, and publishes the paint (<= 10 Hz; small quantised updates, hhr.paint_wire)
+and RIG_STATUS (1 Hz).
 "Now" is the pose message time; a pose is painted once it is ``paint.lag_s``
 old, so the valve and carriage reports that reach the bus after it (the
 device's latency) are in. At exit it can write an image in the ch. 7.2.1 colours.
@@ -106,17 +107,30 @@ class PaintModel:
         return metrics(self.paint, self.target, self.cfg.planner.punish)
 
 
-def paint_state_msg(model: PaintModel, utime: int):
-    from hhr.msgs import paint_state_t
-    m = paint_state_t()
-    m.utime = int(utime)
-    m.mesh = model.target.name
-    m.n_cells = model.target.n_cells
-    m.paint = model.paint.astype(np.float32).tolist()
-    m.required = model.target.required.astype(np.float32).tolist()
-    for k, v in model.metrics().items():
-        setattr(m, k, float(v))
-    return m
+def paint_encoder(model: PaintModel):
+    """PAINT_STATE's encoding (hhr.paint_wire): small quantised updates whose
+    metrics are those of the published paint, so every consumer sees the same."""
+    from hhr.paint_wire import PaintEncoder
+    c = model.cfg.paint
+    return PaintEncoder(model.target.name, model.target.required,
+                        lambda p: metrics(p, model.target, model.cfg.planner.punish),
+                        refresh_updates=max(1, round(c.refresh_s * c.publish_hz)), resend=c.resend)
+
+
+def paint_state_msg(model: PaintModel, utime: int, encoder):
+    """The next PAINT_STATE update (an hhr.paint_update_t) of the model's paint."""
+    return encoder.update(model.paint, utime)
+
+
+def publish_paint(bus, channel: str, status, model: PaintModel, utime: int, encoder):
+    """Publish one update; counts it, its size and saturated cells in RIG_STATUS."""
+    data = paint_state_msg(model, utime, encoder).encode()
+    bus.lc.publish(channel, data)
+    status.count("paint_states")
+    status.counters["paint_seq"] = encoder.seq
+    status.counters["paint_bytes_last"] = len(data)
+    status.counters["paint_bytes_max"] = max(status.counters["paint_bytes_max"], len(data))
+    status.counters["paint_saturated"] = encoder.saturated
 
 
 def main(argv=None) -> int:
@@ -138,6 +152,7 @@ def main(argv=None) -> int:
           f"{ch.joint_state}, {valve_ch if truth or cfg.paint.valve_source == 'state' else ch.valve_schedule} "
           f"-> {out_ch}", file=sys.stderr, flush=True)
     model = PaintModel(cfg, target)
+    encoder = paint_encoder(model)
     next_pub = [None]
 
     def on_pose(msg):
@@ -147,8 +162,7 @@ def main(argv=None) -> int:
         status.count("paint_steps", model.feed(msg.utime, msg.pos, msg.quat))
         if model.last is not None and (next_pub[0] is None or model.last[0] >= next_pub[0]):
             # stamped with the time painted up to (the planner adds its own predictions after it)
-            bus.publish(out_ch, paint_state_msg(model, model.last[0]))
-            status.count("paint_states")
+            publish_paint(bus, out_ch, status, model, model.last[0], encoder)
             next_pub[0] = model.last[0] + int(1e6 / cfg.paint.publish_hz)
         status.counters["gaps"] = model.gaps
         status.maybe_publish(msg.utime)
@@ -180,12 +194,12 @@ def main(argv=None) -> int:
     common.run_until_stopped(bus, "hhr-paint", status)
     model.flush()
     if model.last is not None:
-        bus.publish(out_ch, paint_state_msg(model, model.last[0]))
+        publish_paint(bus, out_ch, status, model, model.last[0], encoder)
     m = model.metrics()
     if args.summary:
         print(json.dumps({"process": "hhr-paint", "inputs": cfg.paint.inputs, "channel": out_ch,
                           "cells": target.n_cells, "emitted": model.emitted,
-                          "missed": model.missed, **m}), flush=True)
+                          "missed": model.missed, "paint_updates": encoder.seq + 1, **m}), flush=True)
     if args.image:
         render(target, model.paint, args.image, title=f"{target.name}", metrics=m)
     return 0
