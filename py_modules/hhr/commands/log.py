@@ -1,4 +1,4 @@
-"""``hhr log info LOG`` and ``hhr bus stats``."""
+"""``hhr log info LOG``, ``hhr log export LOG -o RUN.mcap`` and ``hhr bus stats``."""
 from __future__ import annotations
 
 import json
@@ -18,6 +18,20 @@ def register(sub):
     info.add_argument("log", help="an lcm-logger file, or a run folder containing bus.lcmlog")
     info.add_argument("--json", action="store_true", help="print one JSON object instead of a table")
     info.set_defaults(func=cmd_info)
+    ex = ls.add_parser("export", help="convert a log to MCAP for Foxglove / PlotJuggler",
+                       description="Write every channel of an lcm-logger log into an MCAP file: each hhr "
+                       "message as JSON with a JSON Schema generated from lcmtypes/*.lcm (log time = when the "
+                       "logger got it, publish time = its bus utime), plus Foxglove's well-known messages: "
+                       "/tf (world -> robot, mocap, truth; robot -> tool from JOINT_STATE), /scene/drawing and "
+                       "/scene/paint (from the run's scene.json), /log (RIG_STATUS). Streamed: memory stays "
+                       "flat whatever the log's size.")
+    ex.add_argument("log", help="an lcm-logger file, or a run folder containing bus.lcmlog")
+    ex.add_argument("-o", "--output", help="the MCAP file to write (default: LOG with .mcap)")
+    ex.add_argument("--scene", help="scene JSON for the task lines / spray mesh (default: scene.json beside "
+                    "the log, if any)")
+    ex.add_argument("--no-progress", action="store_true", help="no progress bar")
+    ex.add_argument("--json", action="store_true", help="print the counts as one JSON object")
+    ex.set_defaults(func=cmd_export)
     p.set_defaults(func=lambda a: (p.print_help(), 2)[1])
 
     b = sub.add_parser("bus", help="listen to the live bus")
@@ -54,6 +68,44 @@ def cmd_info(args) -> int:
     s = st.summary()
     s["log"] = str(path)
     print(json.dumps(s, sort_keys=True) if args.json else f"{path}\n" + format_table(s))
+    return 0
+
+
+def cmd_export(args) -> int:
+    from hhr.foxglove.export import export, find_scene
+    from hhr.viewer import scene as hscene
+    path = resolve_log(args.log)
+    if not path.exists():
+        print(f"hhr log export: {path}: no such log", file=sys.stderr)
+        return 2
+    out = Path(args.output) if args.output else path.with_suffix(".mcap")
+    scene_path = Path(args.scene) if args.scene else find_scene(path)
+    scene = None
+    if scene_path is not None:
+        try:
+            scene = hscene.load(scene_path)
+        except (OSError, hscene.SceneError) as e:
+            print(f"hhr log export: {e}", file=sys.stderr)
+            return 2
+    t0 = time.monotonic()
+    try:
+        r = export(path, out, scene=scene, progress=not args.no_progress and sys.stderr.isatty())
+    except OSError as e:
+        print(f"hhr log export: {e}", file=sys.stderr)
+        return 2
+    s = r.summary()
+    s.update(log=str(path), output=str(out), scene=str(scene_path) if scene_path else None,
+             export_s=round(time.monotonic() - t0, 3))
+    if args.json:
+        print(json.dumps(s, sort_keys=True))
+    else:
+        print(f"{out}: {r.messages_in} bus messages -> {r.messages_out} MCAP messages on {len(r.topics)} topics "
+              f"in {s['export_s']} s" + (f" (scene {scene_path})" if scene_path else ""))
+        for ch, n in sorted(r.undecoded.items()):
+            print(f"  {ch}: {n} messages not hhr types (unknown fingerprint or malformed), not exported",
+                  file=sys.stderr)
+        for k, n in sorted(r.derive_errors.items()):
+            print(f"  derived view failed {n}x: {k}", file=sys.stderr)
     return 0
 
 

@@ -1,0 +1,408 @@
+"""hhr LCM messages -> Foxglove messages: one converter for the MCAP export and the live server.
+
+For each bus message (channel, LCM payload, log time) ``Converter.convert``
+returns the messages to write:
+
+- the message itself on a topic named after its channel, as JSON with the
+  type's generated JSON Schema (``hhr.<type>``, see ``lcmschema``); its
+  publish time is the message's ``utime`` (bus time), its log time the
+  logger's;
+- where a Foxglove well-known schema fits, a derived message (protobuf,
+  encoded by the Foxglove SDK):
+
+  ``/tf`` (foxglove.FrameTransforms)
+      world -> ``robot`` from STATE_ROBOT (the ESKF estimate), world ->
+      ``truth/robot`` from TRUTH_ROBOT, world -> ``mocap/<body>`` from
+      MOCAP_<BODY> (any ``rigid_body_t`` channel: ``<channel lower-cased>``
+      with ``_`` -> ``/``), and the tool chain under ``robot`` from JOINT_STATE
+      through ``hhr.kinematics`` (five-axis: ``delta``, ``platform``,
+      ``pitch``, ``yaw``, ``tip``; single-axis: ``nozzle``). JOINT_CMD gives
+      the same chain under ``cmd/`` so commanded and measured tools show side
+      by side.
+  ``/scene/drawing`` (foxglove.SceneUpdate)
+      the task's lines from the run's scene file, each redrawn on its
+      LINE_PROGRESS with the drawn parts from both ends in green, and a
+      progress label.
+  ``/scene/paint`` (foxglove.SceneUpdate)
+      the spray target mesh from the scene file, coloured by PAINT_STATE.
+  ``/log`` (foxglove.Log)
+      RIG_STATUS (one line per report; level from the process state).
+  ``/hhr/eskf_error`` (JSON)
+      ESKF position error against TRUTH_ROBOT (simulated rigs: for scoring
+      only, nothing reads it back), and the tip error against EE_TARGET.
+"""
+from __future__ import annotations
+
+import bisect
+import math
+from collections import deque
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from hhr import msgs
+from hhr.foxglove import lcmschema
+
+REPO = Path(__file__).resolve().parents[3]
+WORLD = "world"
+
+
+@dataclass
+class Topic:
+    """One output channel: a topic with its schema (what MCAP and the WebSocket advertise)."""
+    topic: str
+    schema_name: str
+    schema_encoding: str        # "jsonschema" or "protobuf"
+    schema_data: bytes
+    message_encoding: str       # "json" or "protobuf"
+    metadata: dict = field(default_factory=dict)
+    key: tuple = ()
+
+
+def _ts(utime: int):
+    from foxglove.messages import Timestamp
+    return Timestamp(utime // 1_000_000, (utime % 1_000_000) * 1000)
+
+
+def _quat_R(w, x, y, z) -> np.ndarray:
+    return np.array([[1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
+                     [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
+                     [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)]])
+
+
+def _R_quat(R: np.ndarray) -> tuple[float, float, float, float]:
+    """Rotation matrix -> unit quaternion (w, x, y, z)."""
+    from scipy.spatial.transform import Rotation
+    x, y, z, w = Rotation.from_matrix(R).as_quat()
+    return float(w), float(x), float(y), float(z)
+
+
+class ToolChain:
+    """Joint angles -> the frames from ``robot`` to the tool, with hhr.kinematics' model."""
+
+    def __init__(self, five_axis_config: Path | None = None, single_axis_config: Path | None = None):
+        from hhr.kinematics import FiveAxisGeometry, load_T_body_nozzle
+        self.g = FiveAxisGeometry.from_toml(five_axis_config or REPO / "config/robots/five_axis.toml")
+        self.T_body_nozzle, _ = load_T_body_nozzle(single_axis_config or REPO / "config/robots/single_axis.toml")
+        self.q_delta = _R_quat(self.g.T_body_delta[:3, :3])
+        self.q_nozzle = _R_quat(self.T_body_nozzle[:3, :3])
+
+    def frames(self, angles, prefix: str = "") -> list[tuple[str, str, tuple, tuple]]:
+        """(parent, child, translation xyz, rotation wxyz) for each link; [] for an unknown robot."""
+        from hhr.kinematics import delta_forward
+        a = list(angles)
+        if len(a) == 5:
+            p = delta_forward(a[:3], self.g)
+            cp, sp, cy, sy = math.cos(a[3]), math.sin(a[3]), math.cos(a[4]), math.sin(a[4])
+            Ry = np.array([[cp, 0, sp], [0, 1, 0], [-sp, 0, cp]])
+            Rx = np.array([[1, 0, 0], [0, cy, sy], [0, -sy, cy]])   # as five_axis_forward: R_x(-yaw)
+            g = self.g
+            return [("robot", prefix + "delta", tuple(g.T_body_delta[:3, 3]), self.q_delta),
+                    (prefix + "delta", prefix + "platform", tuple(p), (1.0, 0.0, 0.0, 0.0)),
+                    (prefix + "platform", prefix + "pitch", tuple(g.platform_to_pitch_m), _R_quat(Ry)),
+                    (prefix + "pitch", prefix + "yaw", tuple(g.pitch_to_yaw_m), _R_quat(Rx)),
+                    (prefix + "yaw", prefix + "tip", tuple(g.yaw_to_tip_m), (1.0, 0.0, 0.0, 0.0))]
+        if len(a) == 1:
+            t = self.T_body_nozzle[:3, :3] @ np.array([0.0, 0.0, a[0]]) + self.T_body_nozzle[:3, 3]
+            return [("robot", prefix + "nozzle", tuple(t), self.q_nozzle)]
+        return []
+
+
+def _frame_for(channel: str) -> str:
+    if channel == "STATE_ROBOT":
+        return "robot"
+    return channel.lower().replace("_", "/", 1)
+
+
+def _lines_progress_entity(line: dict, sc: float, ec: float, done: bool, utime: int):
+    """One task line: grey, its drawn parts (from the start and from the end) green."""
+    from foxglove.messages import Color, LinePrimitive, LinePrimitiveLineType, Point3, SceneEntity
+    pts = np.asarray(line["points"], dtype=float)
+    seg = np.linalg.norm(np.diff(pts, axis=0), axis=1)
+    s = np.concatenate([[0.0], np.cumsum(seg)])
+    L = s[-1] if s[-1] > 0 else 1.0
+
+    def part(a: float, b: float) -> list:
+        """Points of the polyline between arc fractions a <= b."""
+        if b <= a:
+            return []
+        at = lambda f: [np.interp(f * L, s, pts[:, k]) for k in range(3)]  # noqa: E731
+        return [at(a), *(pts[i] for i in range(len(pts)) if a * L < s[i] < b * L), at(b)]
+
+    grey, green = Color(r=0.6, g=0.6, b=0.6, a=1.0), Color(r=0.1, g=0.8, b=0.2, a=1.0)
+    lines = [LinePrimitive(type=LinePrimitiveLineType.LineStrip, thickness=0.002,
+                           points=[Point3(x=float(p[0]), y=float(p[1]), z=float(p[2])) for p in pts],
+                           color=green if done else grey)]
+    if not done:
+        for a, b in ((0.0, min(sc, 1.0)), (max(0.0, 1.0 - ec), 1.0)):
+            ps = part(a, b)
+            if len(ps) >= 2:
+                lines.append(LinePrimitive(type=LinePrimitiveLineType.LineStrip, thickness=0.004,
+                                           points=[Point3(x=float(p[0]), y=float(p[1]), z=float(p[2]))
+                                                   for p in ps], color=green))
+    return SceneEntity(timestamp=_ts(utime), frame_id=WORLD, id=f"line/{line['id']}", lines=lines,
+                       metadata=[])
+
+
+class Converter:
+    """Turns bus messages into Foxglove output messages (see the module doc).
+
+    ``scene``: a scene dict (hhr.viewer.scene) for the drawing lines and spray
+    mesh, or None. Counters: ``undecoded`` (channel -> count of payloads that
+    are not hhr messages: unknown fingerprint or malformed), ``derive_errors``.
+    """
+
+    def __init__(self, scene: dict | None = None, lcm_dir: Path | None = None,
+                 five_axis_config: Path | None = None, single_axis_config: Path | None = None):
+        self.structs = lcmschema.load_structs(lcm_dir or lcmschema.LCMTYPES_DIR)
+        self.scene = scene
+        self.types = {}    # fingerprint -> (cls, to_dict, schema bytes, name)
+        cache: dict = {}
+        for name, cls in msgs.TYPES.items():
+            s = self.structs.get(name)
+            if s is None:
+                continue   # a binding without a .lcm here: its messages are counted as undecoded
+            import json
+            sch = json.dumps(lcmschema.json_schema(s, self.structs), indent=1).encode()
+            self.types[cls._get_packed_fingerprint()] = (cls, lcmschema.make_to_dict(s, self.structs, cache),
+                                                          sch, s.full_name)
+        self.topics: dict[tuple, Topic] = {}
+        self.undecoded: dict[str, int] = {}
+        self.derive_errors: dict[str, int] = {}
+        self._chain = None
+        self._chain_args = (five_axis_config, single_axis_config)
+        self._states: deque = deque(maxlen=64)      # recent (utime, pos) of STATE_ROBOT
+        self._state_utimes: deque = deque(maxlen=64)
+        self._tip: tuple | None = None               # latest measured tip in the world
+        self._lines = {l["id"]: l for l in (scene or {}).get("lines", [])}
+        self._meshes = {m["id"]: m for m in (scene or {}).get("meshes", [])}
+        self._scene_sent = False
+        self._last_robot: tuple | None = None        # (pos, quat) of STATE_ROBOT
+
+    # -- topics ---------------------------------------------------------------
+    def _json_topic(self, channel: str, fp: bytes) -> Topic:
+        key = (channel, fp)
+        t = self.topics.get(key)
+        if t is None:
+            cls, _, sch, name = self.types[fp]
+            t = Topic(channel, name, "jsonschema", sch, "json",
+                      {"lcm_channel": channel, "lcm_type": name, "lcm_fingerprint": fp.hex()}, key)
+            self.topics[key] = t
+        return t
+
+    def _wk_topic(self, topic: str, msg_cls) -> Topic:
+        key = (topic,)
+        t = self.topics.get(key)
+        if t is None:
+            s = msg_cls.get_schema()
+            t = Topic(topic, s.name, s.encoding, bytes(s.data), "protobuf", {}, key)
+            self.topics[key] = t
+        return t
+
+    def _custom_topic(self, topic: str, name: str, schema: dict) -> Topic:
+        key = (topic,)
+        t = self.topics.get(key)
+        if t is None:
+            import json
+            t = Topic(topic, name, "jsonschema", json.dumps(schema).encode(), "json", {}, key)
+            self.topics[key] = t
+        return t
+
+    # -- conversion -----------------------------------------------------------
+    def decode(self, channel: str, data: bytes):
+        """(message, fingerprint) or (None, None) counting the payload as undecoded."""
+        fp = data[:8]
+        ent = self.types.get(fp)
+        if ent is None:
+            self.undecoded[channel] = self.undecoded.get(channel, 0) + 1
+            return None, None
+        try:
+            return ent[0].decode(data), fp
+        except Exception:   # lcm-gen raises ValueError / struct.error on a truncated payload
+            self.undecoded[channel] = self.undecoded.get(channel, 0) + 1
+            return None, None
+
+    def convert(self, channel: str, data: bytes, log_ns: int) -> list[tuple[Topic, bytes, int]]:
+        """(topic, payload, publish time ns) for one bus message; [] if it is not an hhr message."""
+        m, fp = self.decode(channel, data)
+        if m is None:
+            return []
+        ent = self.types[fp]
+        utime = getattr(m, "utime", None)
+        pub_ns = utime * 1000 if isinstance(utime, int) and utime >= 0 else log_ns
+        out = [(self._json_topic(channel, fp), lcmschema.dumps(ent[1](m)), pub_ns)]
+        derive = self._DERIVE.get(ent[3])
+        if derive is not None:
+            try:
+                derive(self, channel, m, pub_ns, out)
+            except Exception as e:   # a derived view must never stop the export; counted
+                k = f"{channel}: {type(e).__name__}: {e}"[:200]
+                self.derive_errors[k] = self.derive_errors.get(k, 0) + 1
+        return out
+
+    def start(self, utime: int) -> list[tuple[Topic, bytes, int]]:
+        """The scene's static entities (task lines, target mesh), stamped ``utime``; once."""
+        if self._scene_sent or not self.scene:
+            return []
+        self._scene_sent = True
+        out: list = []
+        from foxglove.messages import SceneUpdate
+        if self._lines:
+            ents = [_lines_progress_entity(l, 0.0, 0.0, False, utime) for l in self._lines.values()]
+            out.append((self._wk_topic("/scene/drawing", SceneUpdate), SceneUpdate(entities=ents).encode(),
+                        utime * 1000))
+        for mid in self._meshes:
+            out.append((self._wk_topic("/scene/paint", SceneUpdate),
+                        self._mesh_update(mid, None, None, utime).encode(), utime * 1000))
+        return out
+
+    def _tf(self, out, pub_ns, utime, frames):
+        from foxglove.messages import FrameTransform, FrameTransforms, Quaternion, Vector3
+        ts = _ts(utime)
+        tfs = [FrameTransform(timestamp=ts, parent_frame_id=p, child_frame_id=c,
+                              translation=Vector3(x=float(t[0]), y=float(t[1]), z=float(t[2])),
+                              rotation=Quaternion(x=float(q[1]), y=float(q[2]), z=float(q[3]), w=float(q[0])))
+               for p, c, t, q in frames]
+        out.append((self._wk_topic("/tf", FrameTransforms), FrameTransforms(transforms=tfs).encode(), pub_ns))
+
+    def _d_state(self, channel, m, pub_ns, out):
+        self._tf(out, pub_ns, m.utime, [(WORLD, _frame_for(channel), m.pos, m.quat)])
+        if channel == "STATE_ROBOT":
+            self._state_utimes.append(m.utime)
+            self._states.append(m.pos)
+            self._last_robot = (m.pos, m.quat)
+        elif channel == "TRUTH_ROBOT" and self._state_utimes:
+            us = list(self._state_utimes)
+            i = bisect.bisect_left(us, m.utime)
+            j = min(range(max(0, i - 1), min(len(us), i + 1)), key=lambda k: abs(us[k] - m.utime))
+            if abs(us[j] - m.utime) <= 5000:
+                e = [a - b for a, b in zip(self._states[j], m.pos)]
+                self._error(out, pub_ns, {"utime": m.utime, "eskf_pos_err_m": e,
+                                          "eskf_pos_err_norm_m": math.sqrt(sum(x * x for x in e))})
+
+    def _d_rigid(self, channel, m, pub_ns, out):
+        self._tf(out, pub_ns, m.utime, [(WORLD, _frame_for(channel), m.pos, m.quat)])
+
+    def _chainer(self) -> ToolChain:
+        if self._chain is None:
+            self._chain = ToolChain(*self._chain_args)
+        return self._chain
+
+    def _d_joints(self, channel, m, pub_ns, out):
+        prefix = "cmd/" if channel == "JOINT_CMD" else ""
+        frames = self._chainer().frames(m.angle, prefix)
+        if frames:
+            self._tf(out, pub_ns, m.utime, frames)
+        if channel == "JOINT_STATE" and len(m.angle) == 5 and self._last_robot is not None:
+            from hhr.kinematics import five_axis_forward
+            g = self._chainer().g
+            tip_d, _ = five_axis_forward(m.angle, g)
+            tip_b = g.T_body_delta[:3, :3] @ tip_d + g.T_body_delta[:3, 3]
+            pos, q = self._last_robot
+            self._tip = tuple(_quat_R(*q) @ tip_b + np.asarray(pos))
+
+    def _d_target(self, channel, m, pub_ns, out):
+        if self._tip is not None:
+            e = [a - b for a, b in zip(self._tip, m.pos)]
+            self._error(out, pub_ns, {"utime": m.utime, "tip_err_m": e,
+                                      "tip_err_norm_m": math.sqrt(sum(x * x for x in e))})
+
+    _ERR_SCHEMA = {
+        "type": "object", "title": "hhr.foxglove.error",
+        "description": "Errors computed by the exporter/live server, for plots: ESKF estimate minus truth "
+                       "(simulated rigs; scoring only), measured tool tip minus EE_TARGET.",
+        "properties": {
+            "utime": {"type": "integer", "description": "bus time of the truth sample or target, us"},
+            "eskf_pos_err_m": {"type": "array", "items": {"type": "number"}, "minItems": 3, "maxItems": 3,
+                               "description": "STATE_ROBOT.pos - TRUTH_ROBOT.pos, m, world frame"},
+            "eskf_pos_err_norm_m": {"type": "number", "description": "|eskf_pos_err_m|, m"},
+            "tip_err_m": {"type": "array", "items": {"type": "number"}, "minItems": 3, "maxItems": 3,
+                          "description": "tip (JOINT_STATE through the kinematics, on STATE_ROBOT) - EE_TARGET.pos, "
+                                         "m, world frame"},
+            "tip_err_norm_m": {"type": "number", "description": "|tip_err_m|, m"},
+        },
+        "required": ["utime"], "additionalProperties": False,
+    }
+
+    def _error(self, out, pub_ns, d):
+        out.append((self._custom_topic("/hhr/error", "hhr.foxglove.error", self._ERR_SCHEMA),
+                    lcmschema.dumps(d), pub_ns))
+
+    def _d_progress(self, channel, m, pub_ns, out):
+        from foxglove.messages import Color, Point3, Pose, Quaternion, SceneEntity, SceneUpdate, TextPrimitive
+        ents = []
+        line = self._lines.get(m.line_id)
+        if line is not None:
+            ents.append(_lines_progress_entity(line, m.start_completion, m.end_completion, m.completed, m.utime))
+        anchor = next(iter(self._lines.values()))["points"][0] if self._lines else (0.0, 0.0, 0.0)
+        ents.append(SceneEntity(timestamp=_ts(m.utime), frame_id=WORLD, id="progress", texts=[TextPrimitive(
+            pose=Pose(position=Point3(x=float(anchor[0]), y=float(anchor[1]), z=float(anchor[2]) + 0.05),
+                      orientation=Quaternion(x=0, y=0, z=0, w=1)),
+            billboard=True, font_size=14, scale_invariant=True, color=Color(r=1, g=1, b=1, a=1),
+            text=f"{m.n_completed}/{m.n_lines} lines")]))
+        out.append((self._wk_topic("/scene/drawing", SceneUpdate), SceneUpdate(entities=ents).encode(), pub_ns))
+
+    def _mesh_update(self, mesh_id, paint, required, utime):
+        from foxglove.messages import Color, Point3, SceneEntity, SceneUpdate, TriangleListPrimitive
+        mesh = self._meshes[mesh_id]
+        V = np.asarray(mesh["vertices"], dtype=float)
+        F = np.asarray(mesh["faces"], dtype=int)
+        pts = V[F.reshape(-1)]
+        points = [Point3(x=float(p[0]), y=float(p[1]), z=float(p[2])) for p in pts]
+        if paint is None:
+            tri = TriangleListPrimitive(points=points, color=Color(r=0.8, g=0.8, b=0.8, a=1.0))
+        else:
+            p = np.clip(np.asarray(paint, dtype=float), 0.0, 1.5) / 1.5
+            req = np.asarray(required, dtype=float) if required is not None else np.ones_like(p)
+            # white: bare; blue with paint; a red tint where paint lands outside the pattern
+            cols = []
+            for pi, ri in zip(p, req):
+                c = Color(r=float(1 - pi * (0.9 if ri > 0 else 0.3)), g=float(1 - pi * 0.9),
+                          b=float(1 - pi * (0.2 if ri > 0 else 0.9)), a=1.0)
+                cols += (c, c, c)
+            tri = TriangleListPrimitive(points=points, colors=cols)
+        return SceneUpdate(entities=[SceneEntity(timestamp=_ts(utime), frame_id=WORLD, id=f"mesh/{mesh_id}",
+                                                 triangles=[tri])])
+
+    def _d_paint(self, channel, m, pub_ns, out):
+        from foxglove.messages import SceneUpdate
+        mesh_id = getattr(m, "mesh", None)
+        paint = getattr(m, "paint", None)
+        if mesh_id not in self._meshes or paint is None:
+            return
+        if len(paint) != len(self._meshes[mesh_id]["faces"]):
+            raise ValueError(f"PAINT_STATE has {len(paint)} cells, mesh {mesh_id} {len(self._meshes[mesh_id]['faces'])} faces")
+        out.append((self._wk_topic("/scene/paint", SceneUpdate),
+                    self._mesh_update(mesh_id, paint, getattr(m, "required", None), m.utime).encode(), pub_ns))
+
+    _STATE_NAMES = {0: "stopped", 1: "starting", 2: "running", 3: "exited", 4: "failed", 5: "stopping"}
+
+    def _d_status(self, channel, m, pub_ns, out):
+        from foxglove.messages import Log, LogLevel
+        level = {4: LogLevel.Error, 3: LogLevel.Warning}.get(m.state, LogLevel.Info)
+        text = f"{self._STATE_NAMES.get(m.state, m.state)} pid {m.pid}"
+        if m.restarts:
+            text += f" restarts {m.restarts}"
+        if m.state in (3, 4):
+            text += f" exit {m.exit_code}"
+        text += f" cpu {m.cpu_pct:.0f}% rss {m.rss_mb:.0f} MiB"
+        if m.message:
+            text += f": {m.message}"
+        if m.n_counters:
+            text += " [" + ", ".join(f"{k}={v}" for k, v in zip(m.counter_name, m.counter_value)) + "]"
+        name = "/".join(x for x in (m.rig, m.process) if x) + ("" if m.reporter in ("", m.process) else f" ({m.reporter})")
+        out.append((self._wk_topic("/log", Log),
+                    Log(timestamp=_ts(m.utime), level=level, message=text, name=name, file="", line=0).encode(),
+                    pub_ns))
+
+    _DERIVE = {
+        "hhr.state_t": _d_state,
+        "hhr.rigid_body_t": _d_rigid,
+        "hhr.joint_state_t": _d_joints,
+        "hhr.joint_cmd_t": _d_joints,
+        "hhr.ee_target_t": _d_target,
+        "hhr.line_progress_t": _d_progress,
+        "hhr.paint_state_t": _d_paint,
+        "hhr.process_status_t": _d_status,
+    }

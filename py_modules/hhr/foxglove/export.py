@@ -1,0 +1,139 @@
+"""``hhr log export LOG -o RUN.mcap``: an hhr bus log as MCAP for Foxglove (and PlotJuggler).
+
+Streamed: one pass over the log, one event in memory at a time; the MCAP
+writer (the ``mcap`` package) holds one chunk (1 MiB) before compressing it
+with zstd, so memory stays flat whatever the log's size. Every message keeps
+its log time (when the logger received it) as the MCAP log time and its bus
+``utime`` as the publish time.
+"""
+from __future__ import annotations
+
+import json
+import os
+import sys
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Iterator
+
+from hhr.foxglove.convert import Converter, Topic
+
+
+def read_log(path: Path | str) -> Iterator[tuple[int, str, bytes, int]]:
+    """(log utime us, channel, payload, byte offset after the event) for each event of an lcm-logger file.
+
+    The one place the exporter reads logs: swap in the shared reader (with
+    resync on corruption) here when there is one. A truncated last event
+    ends the iteration (lcm's reader stops there).
+    """
+    import lcm
+    log = lcm.EventLog(str(path), "r")
+    try:
+        while True:
+            ev = log.read_next_event()
+            if ev is None:
+                return
+            yield ev.timestamp, ev.channel, ev.data, log.tell()
+    finally:
+        log.close()
+
+
+@dataclass
+class ExportResult:
+    messages_in: int = 0            # bus messages read from the log
+    messages_out: int = 0           # MCAP messages written (bus messages + derived)
+    topics: dict = field(default_factory=dict)   # topic -> messages written
+    undecoded: dict = field(default_factory=dict)
+    derive_errors: dict = field(default_factory=dict)
+
+    def summary(self) -> dict:
+        return {"messages_in": self.messages_in, "messages_out": self.messages_out, "topics": self.topics,
+                "undecoded": self.undecoded, "derive_errors": self.derive_errors}
+
+
+class McapSink:
+    """Converter output -> an MCAP file through mcap.writer.Writer (schemas and channels registered once)."""
+
+    def __init__(self, out, chunk_size: int = 1 << 20):
+        from mcap.writer import CompressionType, Writer
+        self.w = Writer(out, chunk_size=chunk_size, compression=CompressionType.ZSTD)
+        self.w.start(profile="", library="hhr log export")
+        self.schemas: dict[tuple, int] = {}
+        self.channels: dict[tuple, int] = {}
+        self.seq: dict[int, int] = {}
+        self.counts: dict[str, int] = {}
+
+    def channel_id(self, t: Topic) -> int:
+        cid = self.channels.get(t.key)
+        if cid is None:
+            sk = (t.schema_name, t.schema_encoding, t.schema_data)
+            sid = self.schemas.get(sk)
+            if sid is None:
+                sid = self.w.register_schema(t.schema_name, t.schema_encoding, t.schema_data)
+                self.schemas[sk] = sid
+            cid = self.w.register_channel(t.topic, t.message_encoding, sid, dict(t.metadata))
+            self.channels[t.key] = cid
+            self.seq[cid] = 0
+            self.counts[t.topic] = 0
+        return cid
+
+    def write(self, t: Topic, data: bytes, log_ns: int, pub_ns: int):
+        cid = self.channel_id(t)
+        n = self.seq[cid] = self.seq[cid] + 1
+        self.counts[t.topic] += 1
+        self.w.add_message(cid, log_ns, data, pub_ns, n)
+
+    def finish(self, metadata: dict[str, str] | None = None):
+        if metadata:
+            self.w.add_metadata("hhr.export", metadata)
+        self.w.finish()
+
+
+def find_scene(log: Path) -> Path | None:
+    """The run folder's scene.json (written by the drawing / spray rigs beside bus.lcmlog), if any."""
+    p = log.parent / "scene.json"
+    return p if p.exists() else None
+
+
+def export(log: Path, out: Path, scene: dict | None = None, progress: bool = False,
+           converter: Converter | None = None) -> ExportResult:
+    """Write ``log`` as MCAP to ``out`` (see the module doc); returns the counts."""
+    conv = converter or Converter(scene=scene)
+    res = ExportResult()
+    size = os.path.getsize(log)
+    bar = None
+    if progress:
+        from tqdm import tqdm
+        bar = tqdm(total=size, unit="B", unit_scale=True, desc=f"export {log.name}", file=sys.stderr,
+                   mininterval=0.5)
+    tmp = out.with_name(out.name + ".part")
+    with open(tmp, "wb") as f:
+        sink = McapSink(f)
+        write = sink.write
+        convert = conv.convert
+        done = 0
+        n = 0
+        first = True
+        for log_us, channel, data, pos in read_log(log):
+            log_ns = log_us * 1000
+            if first:
+                first = False
+                for t, d, pub in conv.start(log_us):
+                    write(t, d, log_ns, pub)
+            for t, d, pub in convert(channel, data, log_ns):
+                write(t, d, log_ns, pub)
+            n += 1
+            if bar is not None and n & 0x3FFF == 0:
+                bar.update(pos - done)
+                done = pos
+        res.messages_in = n
+        res.undecoded = dict(conv.undecoded)
+        res.derive_errors = dict(conv.derive_errors)
+        sink.finish({"source_log": log.name, "messages_in": str(n),
+                     "undecoded": json.dumps(res.undecoded), "derive_errors": json.dumps(res.derive_errors)})
+        res.topics = dict(sink.counts)
+        res.messages_out = sum(sink.counts.values())
+    os.replace(tmp, out)
+    if bar is not None:
+        bar.update(size - done)
+        bar.close()
+    return res

@@ -1,0 +1,263 @@
+"""JSON Schemas for the hhr LCM types, generated from ``lcmtypes/*.lcm``.
+
+Each ``.lcm`` file is parsed for its struct, fields, array sizes, constants and
+``//`` comments; the comments (units, frames) become the schema's
+``description``s, and a field whose comment names ``the STATUS_* constants``
+lists them. The same parse gives a converter from a decoded LCM message (the
+bindings lcm-gen writes at build time) to the JSON object the schema describes,
+so a Foxglove panel or any JSON reader sees every field by its ``.lcm`` name.
+
+JSON has no NaN or infinity: a non-finite float field is written as ``null``
+(the schema allows ``null`` for every float field and says so).
+"""
+from __future__ import annotations
+
+import json
+import math
+import re
+from dataclasses import dataclass, field
+from pathlib import Path
+
+LCMTYPES_DIR = Path(__file__).resolve().parents[3] / "lcmtypes"
+
+_INT_RANGE = {"int8_t": (-2 ** 7, 2 ** 7 - 1), "int16_t": (-2 ** 15, 2 ** 15 - 1),
+              "int32_t": (-2 ** 31, 2 ** 31 - 1), "int64_t": (-2 ** 63, 2 ** 63 - 1), "byte": (0, 255)}
+_FLOATS = {"float", "double"}
+PRIMITIVES = set(_INT_RANGE) | _FLOATS | {"boolean", "string"}
+
+
+class LcmParseError(ValueError):
+    """A .lcm file this parser cannot read; the message names the file and line."""
+
+
+@dataclass
+class LcmField:
+    type: str                  # primitive name, or a struct's short name
+    name: str
+    dims: list[str]            # each an int literal (fixed) or another field's name (variable)
+    comment: str = ""
+
+
+@dataclass
+class LcmConst:
+    type: str
+    name: str
+    value: str
+    comment: str = ""
+
+
+@dataclass
+class LcmStruct:
+    package: str
+    name: str
+    comment: str = ""
+    fields: list[LcmField] = field(default_factory=list)
+    consts: list[LcmConst] = field(default_factory=list)
+    source: str = ""
+
+    @property
+    def full_name(self) -> str:
+        return f"{self.package}.{self.name}" if self.package else self.name
+
+
+_FIELD = re.compile(r"^\s*([A-Za-z_][\w.]*)\s+([A-Za-z_]\w*)\s*((?:\[\s*\w+\s*\]\s*)*);\s*(?://+\s*(.*))?$")
+_CONST = re.compile(r"^\s*const\s+(\w+)\s+([A-Za-z_]\w*)\s*=\s*([^;]+);\s*(?://+\s*(.*))?$")
+
+
+def parse_lcm(text: str, where: str = "<lcm>") -> list[LcmStruct]:
+    """Structs of one .lcm source (line oriented: one field or const per line, as hhr's files are)."""
+    package = ""
+    structs: list[LcmStruct] = []
+    pending: list[str] = []     # comment lines just above a struct
+    cur: LcmStruct | None = None
+    for n, raw in enumerate(text.splitlines(), 1):
+        line = raw.strip()
+        if not line:
+            if cur is None:
+                pending = []
+            continue
+        if cur is None:
+            if line.startswith("//"):
+                pending.append(line.lstrip("/").strip())
+            elif m := re.match(r"package\s+([\w.]+)\s*;", line):
+                package = m.group(1)
+            elif m := re.match(r"struct\s+(\w+)\s*(\{)?", line):
+                cur = LcmStruct(package, m.group(1), " ".join(pending), source=where)
+                pending = []
+            elif line == "{":
+                continue
+            else:
+                raise LcmParseError(f"{where}:{n}: expected package, struct or comment, got {line!r}")
+            continue
+        if line in ("{",):
+            continue
+        if line.startswith("}"):
+            structs.append(cur)
+            cur = None
+            continue
+        if line.startswith("//"):
+            continue
+        if m := _CONST.match(line):
+            cur.consts.append(LcmConst(m.group(1), m.group(2), m.group(3).strip(), (m.group(4) or "").strip()))
+        elif m := _FIELD.match(line):
+            dims = re.findall(r"\[\s*(\w+)\s*\]", m.group(3) or "")
+            cur.fields.append(LcmField(m.group(1), m.group(2), dims, (m.group(4) or "").strip()))
+        else:
+            raise LcmParseError(f"{where}:{n}: cannot read field {line!r}")
+    if cur is not None:
+        raise LcmParseError(f"{where}: struct {cur.name} is not closed")
+    return structs
+
+
+def load_structs(lcm_dir: Path | str = LCMTYPES_DIR) -> dict[str, LcmStruct]:
+    """Every struct of ``lcm_dir/*.lcm`` by short name (``state_t``)."""
+    out: dict[str, LcmStruct] = {}
+    files = sorted(Path(lcm_dir).glob("*.lcm"))
+    if not files:
+        raise LcmParseError(f"no .lcm files in {lcm_dir}")
+    for p in files:
+        for s in parse_lcm(p.read_text(), p.name):
+            out[s.name] = s
+    return out
+
+
+def _short(type_name: str) -> str:
+    return type_name.rsplit(".", 1)[-1]
+
+
+def _element_schema(f: LcmField, structs: dict[str, LcmStruct], defs: dict) -> dict:
+    t = f.type
+    if t in _INT_RANGE:
+        lo, hi = _INT_RANGE[t]
+        return {"type": "integer", "minimum": lo, "maximum": hi}
+    if t in _FLOATS:
+        return {"type": ["number", "null"]}
+    if t == "boolean":
+        return {"type": "boolean"}
+    if t == "string":
+        return {"type": "string"}
+    s = structs.get(_short(t))
+    if s is None:
+        raise LcmParseError(f"field {f.name}: unknown type {t}")
+    if s.name not in defs:
+        defs[s.name] = None   # recursion guard
+        defs[s.name] = _struct_schema(s, structs, defs)
+    return {"$ref": f"#/$defs/{s.name}"}
+
+
+def _field_description(f: LcmField, s: LcmStruct) -> str:
+    d = f.comment
+    m = re.search(r"\b([A-Z][A-Z0-9]*_)\*", d)
+    if m:
+        consts = [c for c in s.consts if c.name.startswith(m.group(1))]
+        if consts:
+            d += " (" + ", ".join(f"{c.value} = {c.name}" + (f": {c.comment}" if c.comment else "")
+                                  for c in consts) + ")"
+    if f.type in _FLOATS:
+        d += " [null = NaN or infinity]"
+    return d.strip()
+
+
+def _struct_schema(s: LcmStruct, structs: dict[str, LcmStruct], defs: dict) -> dict:
+    props = {}
+    for f in s.fields:
+        sch = _element_schema(f, structs, defs)
+        for d in reversed(f.dims):
+            arr: dict = {"type": "array", "items": sch}
+            if d.isdigit():
+                arr["minItems"] = arr["maxItems"] = int(d)
+            else:
+                arr["description"] = f"length {d}"
+            sch = arr
+        sch = dict(sch)
+        desc = _field_description(f, s)
+        if desc:
+            sch["description"] = desc if "description" not in sch else f"{desc} ({sch['description']})"
+        props[f.name] = sch
+    return {"type": "object", "title": s.full_name, "description": s.comment, "properties": props,
+            "required": [f.name for f in s.fields], "additionalProperties": False}
+
+
+def json_schema(s: LcmStruct, structs: dict[str, LcmStruct]) -> dict:
+    """The JSON Schema (draft 2020-12) of one LCM struct; nested structs go to ``$defs``."""
+    defs: dict = {}
+    sch = _struct_schema(s, structs, defs)
+    out = {"$schema": "https://json-schema.org/draft/2020-12/schema", **sch}
+    if s.consts:
+        out["$comment"] = "constants: " + ", ".join(f"{c.name} = {c.value}" for c in s.consts)
+    if defs:
+        out["$defs"] = defs
+    return out
+
+
+# --- decoded message -> JSON ---------------------------------------------------
+
+def _finite_or_none(x):
+    return x if math.isfinite(x) else None
+
+
+def make_to_dict(s: LcmStruct, structs: dict[str, LcmStruct], _cache: dict | None = None):
+    """A function: decoded lcm-gen message of ``s`` -> dict matching ``json_schema(s)``.
+
+    Generated once per type (a flat expression per field), because exporting a
+    long log calls it millions of times. Floats stay Python floats (non-finite
+    ones are mapped to None by ``dumps``, not here).
+    """
+    cache = {} if _cache is None else _cache
+    if s.name in cache:
+        return cache[s.name]
+    env: dict = {}
+    parts = []
+    for i, f in enumerate(s.fields):
+        acc = f"m.{f.name}"
+        if f.type in PRIMITIVES:
+            if f.type == "byte":
+                expr = f"list({acc})" if f.dims else acc
+            elif f.dims:
+                expr = f"list({acc})" if len(f.dims) == 1 else f"[list(r) for r in {acc}]"
+                if len(f.dims) > 2:
+                    expr = f"_deep({acc})"
+            else:
+                expr = acc
+        else:
+            sub = _short(f.type)
+            cache[s.name] = None
+            env[f"_c{i}"] = make_to_dict(structs[sub], structs, cache)
+            expr = f"_c{i}({acc})" if not f.dims else f"_map(_c{i}, {acc})"
+        parts.append(f"{f.name!r}: {expr}")
+    env["_deep"] = _deep
+    env["_map"] = _map
+    src = f"def to_dict(m):\n    return {{{', '.join(parts)}}}\n"
+    exec(compile(src, f"<to_dict {s.full_name}>", "exec"), env)
+    cache[s.name] = env["to_dict"]
+    return env["to_dict"]
+
+
+def _deep(v):
+    return [_deep(x) for x in v] if isinstance(v, (list, tuple)) else v
+
+
+def _map(fn, v):
+    return [_map(fn, x) for x in v] if isinstance(v, (list, tuple)) else fn(v)
+
+
+def _sanitize(v):
+    if isinstance(v, float):
+        return v if math.isfinite(v) else None
+    if isinstance(v, dict):
+        return {k: _sanitize(x) for k, x in v.items()}
+    if isinstance(v, (list, tuple)):
+        return [_sanitize(x) for x in v]
+    return v
+
+
+_enc = json.JSONEncoder(allow_nan=False, separators=(",", ":"), ensure_ascii=False).encode
+
+
+def dumps(d: dict) -> bytes:
+    """Compact UTF-8 JSON; NaN and infinities become null (JSON has neither)."""
+    try:
+        s = _enc(d)
+    except ValueError:
+        s = _enc(_sanitize(d))
+    return s.encode()

@@ -1,0 +1,180 @@
+"""hhr log export: the reference log into MCAP and back, read as a third party would (mcap reader,
+jsonschema, protobuf from the file's own schemas), compared with lcm-gen's decode of the log."""
+from __future__ import annotations
+
+import json
+import math
+import subprocess
+import sys
+
+import jsonschema
+import lcm
+import pytest
+
+from hhr import msgs
+from hhr.foxglove import lcmschema
+from hhr.foxglove.export import export, read_log
+from integration.fox_util import ProtoDecoder, read_mcap, ts_ns
+
+REF = "logs/reference/sim-world-6s.lcmlog"
+
+
+def lcm_fields(m) -> dict:
+    """A decoded lcm-gen message as plain Python values, field by field (its __slots__)."""
+    out = {}
+    for k in m.__slots__:
+        v = getattr(m, k)
+        out[k] = list(v) if isinstance(v, (list, tuple)) else v
+    return out
+
+
+@pytest.fixture(scope="module")
+def exported(tmp_path_factory, repo=None):
+    from conftest import REPO
+    out = tmp_path_factory.mktemp("export") / "ref.mcap"
+    res = export(REPO / REF, out)
+    return REPO / REF, out, res
+
+
+def test_every_message_round_trips_field_for_field(exported):
+    log, out, res = exported
+    events = [ev for ev in lcm.EventLog(str(log)) if msgs.type_of(ev.data) is not None]
+    assert len(events) > 7000
+    got = [(s, c, m) for s, c, m in read_mcap(out) if not c.topic.startswith("/")]
+    assert len(got) == len(events)
+    for ev, (schema, ch, m) in zip(events, got):
+        dec = msgs.decode(ev.data)
+        assert ch.topic == ev.channel
+        assert schema.name == f"hhr.{type(dec).__name__}" and schema.encoding == "jsonschema"
+        assert ch.message_encoding == "json"
+        assert ch.metadata["lcm_fingerprint"] == ev.data[:8].hex()
+        assert m.log_time == ev.timestamp * 1000, "log time: when the logger received it"
+        assert m.publish_time == dec.utime * 1000, "publish time: the bus utime"
+        want = lcm_fields(dec)
+        have = json.loads(m.data)
+        assert have.keys() == want.keys()
+        for k, v in want.items():
+            if isinstance(v, float) and not math.isfinite(v):
+                assert have[k] is None
+            else:
+                assert have[k] == v, (ev.channel, k)   # exact: floats survive JSON as repr
+    # what was not exported is counted, by channel
+    assert res.undecoded == {"LCM_SELF_TEST": 1}
+    assert res.messages_in == len(events) + 1
+
+
+def test_schemas_validate_every_message_and_carry_the_lcm_comments(exported):
+    _, out, _ = exported
+    validators = {}
+    n = 0
+    for schema, ch, m in read_mcap(out):
+        if schema.encoding != "jsonschema":
+            continue
+        v = validators.get(schema.id)
+        if v is None:
+            sch = json.loads(schema.data)
+            jsonschema.Draft202012Validator.check_schema(sch)
+            v = validators[schema.id] = jsonschema.Draft202012Validator(sch)
+        v.validate(json.loads(m.data))
+        n += 1
+    assert n > 7000
+    st = {s.name: json.loads(s.data) for s, _, _ in read_mcap(out) if s.encoding == "jsonschema"}["hhr.state_t"]
+    assert "m, world frame" in st["properties"]["pos"]["description"]
+    assert st["properties"]["pos"]["minItems"] == 3
+    assert "1 = STATUS_OK" in st["properties"]["status"]["description"]
+    assert "IMU rate" in st["description"]
+
+
+def test_a_message_the_schema_does_not_allow_is_rejected():
+    """The generated schema is not vacuous: a wrong type, a missing field, a short array all fail."""
+    structs = lcmschema.load_structs()
+    v = jsonschema.Draft202012Validator(lcmschema.json_schema(structs["imu_t"], structs))
+    good = {"utime": 1, "accel": [0.0, 0.0, 9.81], "gyro": [0.0, 0.0, 0.0], "seq": 3}
+    v.validate(good)
+    for bad in ({**good, "seq": 1.5}, {k: x for k, x in good.items() if k != "gyro"},
+                {**good, "accel": [0.0, 1.0]}, {**good, "extra": 1}, {**good, "seq": 2 ** 31}):
+        with pytest.raises(jsonschema.ValidationError):
+            v.validate(bad)
+
+
+def test_lcm_parse_matches_the_generated_bindings():
+    """Every .lcm struct parses to the fields lcm-gen generated, in order."""
+    structs = lcmschema.load_structs()
+    for name, cls in msgs.TYPES.items():
+        assert [f.name for f in structs[name].fields] == list(cls.__slots__), name
+
+
+def test_non_finite_floats_become_null(tmp_path):
+    m = msgs.state_t()
+    m.utime = 5
+    m.pos = (float("nan"), 1.0, float("inf"))
+    m.quat = (1.0, 0.0, 0.0, 0.0)
+    log = tmp_path / "nan.lcmlog"
+    w = lcm.EventLog(str(log), "w", overwrite=True)
+    w.write_event(1000, "STATE_ROBOT", m.encode())
+    w.write_event(2000, "STATE_ROBOT", b"\x00" * 4)          # too short for a fingerprint
+    w.write_event(3000, "STATE_ROBOT", m.encode()[:30])      # truncated
+    w.close()
+    res = export(log, tmp_path / "nan.mcap")
+    assert res.undecoded == {"STATE_ROBOT": 2}
+    (s, c, got), = [x for x in read_mcap(tmp_path / "nan.mcap") if x[1].topic == "STATE_ROBOT"]
+    d = json.loads(got.data)
+    assert d["pos"] == [None, 1.0, None]
+    jsonschema.validate(d, json.loads(s.data))
+
+
+def test_transforms_match_the_logs_poses(exported):
+    log, out, _ = exported
+    poses = {"mocap/robot": [], "truth/robot": []}
+    for ev in lcm.EventLog(str(log)):
+        if ev.channel in ("MOCAP_ROBOT", "TRUTH_ROBOT"):
+            m = msgs.decode(ev.data)
+            poses[ev.channel.lower().replace("_", "/")].append((m.utime, m.pos, m.quat))
+    pd = ProtoDecoder()
+    tfs = {"mocap/robot": [], "truth/robot": []}
+    for schema, ch, m in read_mcap(out):
+        if ch.topic == "/tf":
+            assert schema.name == "foxglove.FrameTransforms" and schema.encoding == "protobuf"
+            for t in pd.decode(schema.name, schema.data, m.data)["transforms"]:
+                assert t["parent_frame_id"] == "world"
+                tfs[t["child_frame_id"]].append(t)
+    for frame, want in poses.items():
+        assert len(tfs[frame]) == len(want) > 500
+        for (utime, pos, quat), t in zip(want, tfs[frame]):
+            assert ts_ns(t["timestamp"]) == utime * 1000
+            tr, r = t["translation"], t["rotation"]
+            assert [tr["x"], tr["y"], tr["z"]] == list(pos)
+            assert [r["w"], r["x"], r["y"], r["z"]] == list(quat)
+
+
+def test_rig_status_is_a_foxglove_log(exported):
+    log, out, _ = exported
+    pd = ProtoDecoder()
+    logs = [pd.decode(s.name, s.data, m.data) for s, c, m in read_mcap(out) if c.topic == "/log"]
+    status = [msgs.decode(ev.data) for ev in lcm.EventLog(str(log)) if ev.channel == "RIG_STATUS"]
+    assert len(logs) == len(status) > 0
+    for lg, st in zip(logs, status):
+        assert st.process in lg["name"]
+        assert lg["level"] in ("INFO", "WARNING", "ERROR")
+        assert ts_ns(lg["timestamp"]) == st.utime * 1000
+
+
+def test_read_log_is_the_lcm_event_stream(exported):
+    log, _, _ = exported
+    a = [(ev.timestamp, ev.channel, ev.data) for ev in lcm.EventLog(str(log))]
+    b = [(t, c, d) for t, c, d, _ in read_log(log)]
+    assert a == b
+
+
+def test_cli_exports_and_names_what_it_could_not(tmp_path):
+    from conftest import REPO
+    out = tmp_path / "x.mcap"
+    p = subprocess.run([sys.executable, "-m", "hhr.cli", "log", "export", str(REPO / REF), "-o", str(out), "--json"],
+                       capture_output=True, text=True, timeout=600, cwd=REPO)
+    assert p.returncode == 0, p.stderr
+    s = json.loads(p.stdout)
+    assert s["undecoded"] == {"LCM_SELF_TEST": 1} and s["topics"]["/tf"] > 1000
+    assert out.exists()
+    p = subprocess.run([sys.executable, "-m", "hhr.cli", "log", "export", str(tmp_path / "none.lcmlog")],
+                       capture_output=True, text=True, timeout=120, cwd=REPO)
+    assert p.returncode == 2 and "no such log" in p.stderr
