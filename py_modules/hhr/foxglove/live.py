@@ -1,0 +1,183 @@
+"""hhr-foxglove: the live bus over the Foxglove WebSocket protocol, for the Foxglove app.
+
+Every hhr message on the bus goes out on a topic named after its channel (JSON,
+with the JSON Schema generated from lcmtypes/*.lcm), plus the same derived
+topics as ``hhr log export`` (/tf, /scene/drawing, /scene/paint, /log,
+/hhr/error): one converter serves both. Message times are bus time (the
+messages' utime), and the server announces the bus time to the app.
+
+In Foxglove: Open connection -> Foxglove WebSocket -> ws://127.0.0.1:8766
+(the URL this prints), then import the layout config/foxglove/hhr.json.
+
+Listens on 127.0.0.1 by default, as hhr-viewer does. Any other address needs
+--token SECRET (or --token auto, printed): the server then speaks TLS (wss://,
+--cert/--key or a generated self-signed certificate, as hhr-viewer) and a
+connection must carry the token, as ``?token=SECRET`` in the URL or an
+``Authorization: Bearer`` header; others are refused with 403. (Foxglove has no
+read-only/control split to fall back on, as the viewer's pages have: everything
+it gets is the whole bus, so the token gates the connection itself.)
+"""
+from __future__ import annotations
+
+import argparse
+import os
+import signal
+import sys
+import time
+from pathlib import Path
+
+from hhr.foxglove.convert import Converter, Topic
+
+DEFAULT_PORT = 8766    # hhr-viewer has 8765 (and Foxglove's own default)
+
+
+class LiveSink:
+    """Converter output -> Foxglove SDK channels (created on first use, advertised to connected apps)."""
+
+    def __init__(self, context):
+        self.context = context
+        self.channels: dict[tuple, object] = {}
+
+    def channel(self, t: Topic):
+        ch = self.channels.get(t.key)
+        if ch is None:
+            from foxglove import Channel, Schema
+            ch = Channel(t.topic, schema=Schema(name=t.schema_name, encoding=t.schema_encoding, data=t.schema_data),
+                         message_encoding=t.message_encoding, context=self.context, metadata=dict(t.metadata))
+            self.channels[t.key] = ch
+        return ch
+
+    def write(self, t: Topic, data: bytes, pub_ns: int):
+        self.channel(t).log(data, log_time=pub_ns)
+
+
+def parse_args(argv=None):
+    p = argparse.ArgumentParser(prog="hhr-foxglove", description=__doc__,
+                                formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--host", default="127.0.0.1", help="address to listen on (default 127.0.0.1; others need --token)")
+    p.add_argument("--port", type=int, default=DEFAULT_PORT, help=f"TCP port (default {DEFAULT_PORT}; 0 = any free one)")
+    p.add_argument("--token", default="", help="connection token beyond localhost; 'auto' generates one (printed)")
+    p.add_argument("--cert", help="PEM certificate for wss:// (beyond localhost; default: self-signed)")
+    p.add_argument("--key", help="PEM private key for --cert")
+    p.add_argument("--cert-dir", help="where a generated self-signed certificate is kept (as hhr-viewer's)")
+    p.add_argument("--scene", help="scene JSON (task lines, spray target mesh) for /scene/*, e.g. the run's scene.json")
+    p.add_argument("--lcm-url", help="LCM URL (default $LCM_DEFAULT_URL)")
+    return p.parse_args(argv)
+
+
+def main(argv=None) -> int:
+    args = parse_args(argv)
+    from hhr.viewer.process import is_loopback
+    local = is_loopback(args.host)
+    if not 0 <= args.port <= 65535:
+        print(f"hhr-foxglove: --port {args.port} is not a TCP port", file=sys.stderr)
+        return 2
+    if not local and not args.token:
+        print(f"hhr-foxglove: listening on {args.host} (beyond localhost) needs a token: "
+              f"give --token SECRET or --token auto", file=sys.stderr)
+        return 2
+    if bool(args.cert) != bool(args.key):
+        print("hhr-foxglove: --cert and --key: give both or neither", file=sys.stderr)
+        return 2
+    scene = None
+    if args.scene:
+        from hhr.viewer import scene as hscene
+        try:
+            scene = hscene.load(args.scene)
+        except (OSError, hscene.SceneError) as e:
+            print(f"hhr-foxglove: {e}", file=sys.stderr)
+            return 2
+    import foxglove
+
+    from hhr.bus import SUBSCRIPTION_QUEUE, Bus, StatusReporter
+    try:
+        bus = Bus(args.lcm_url, name="hhr-foxglove")
+    except RuntimeError as e:
+        print(f"hhr-foxglove: {e}", file=sys.stderr)
+        return 2
+    status = StatusReporter(bus, "foxglove")
+    conv = Converter(scene=scene)
+    ctx = foxglove.Context()
+    sink = LiveSink(ctx)
+    # the SDK's server: on the asked address when local; behind the token gate (gate.py) otherwise
+    try:
+        server = foxglove.start_server(name="hhr", host="127.0.0.1" if not local else args.host,
+                                       port=args.port if local else 0, context=ctx,
+                                       capabilities=[foxglove.Capability.Time])
+    except Exception as e:   # the SDK raises RuntimeError on a taken port
+        print(f"hhr-foxglove: cannot listen on {args.host}:{args.port}: {e}", file=sys.stderr)
+        return 2
+    gate = None
+    if local:
+        url = f"ws://{args.host}:{server.port}"
+        print(f"hhr-foxglove: serving {url} on {bus.url}", flush=True)
+    else:
+        import secrets
+
+        from hhr.foxglove.gate import TokenGate
+        token = secrets.token_urlsafe(16) if args.token == "auto" else args.token
+        try:
+            gate = TokenGate(args.host, args.port, upstream_port=server.port, token=token,
+                             cert=args.cert, key=args.key, cert_dir=args.cert_dir, counters=status)
+            gate.start()
+        except (OSError, ValueError) as e:
+            print(f"hhr-foxglove: cannot listen on {args.host}:{args.port}: {e}", file=sys.stderr)
+            server.stop()
+            return 2
+        shown = "127.0.0.1" if args.host in ("0.0.0.0", "::") else args.host
+        print(f"hhr-foxglove: serving wss://{shown}:{gate.port}/?token={token} on {bus.url}", flush=True)
+        if gate.fingerprint:
+            print(f"hhr-foxglove: self-signed certificate SHA-256 {gate.fingerprint}", flush=True)
+
+    now_ns = [0]
+    convert, write = conv.convert, sink.write
+
+    def on_msg(channel: str, data: bytes):
+        t_ns = time.time_ns()
+        outs = convert(channel, data, t_ns)
+        if not outs:
+            status.count("undecoded")
+            return
+        for t, d, pub in outs:
+            write(t, d, pub)
+        now_ns[0] = max(now_ns[0], outs[0][2])
+
+    sub = bus.lc.subscribe(".*", on_msg)
+    if sub is None:
+        print(f"hhr-foxglove: cannot subscribe on {bus.url}", file=sys.stderr)
+        return 2
+    sub.set_queue_capacity(SUBSCRIPTION_QUEUE)
+    stop = [False]
+    for s in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(s, lambda *_: stop.__setitem__(0, True))
+    # the scene's static entities (task lines, target mesh) before any message
+    for t, d, pub in conv.start(0):
+        write(t, d, pub)
+    next_time_ns = 0
+    errors = 0
+    try:
+        while not stop[0]:
+            try:
+                bus.lc.handle_timeout(100)
+                errors = 0
+            except OSError:   # a signal interrupted liblcm's select(); a real fault repeats
+                errors += 1
+                if errors > 20:
+                    raise
+            t = now_ns[0]
+            if t >= next_time_ns and t > 0:
+                server.broadcast_time(t)            # bus time, for the app's clock
+                next_time_ns = t + 100_000_000
+                status.counters["clients_channels"] = sum(1 for c in sink.channels.values() if c.has_sinks())
+                for ch, n in conv.undecoded.items():
+                    status.counters[f"undecoded:{ch}"] = n
+                status.maybe_publish(t // 1000)
+    finally:
+        if gate is not None:
+            gate.stop()
+        server.stop()
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
