@@ -156,7 +156,7 @@ class Converter:
     def __init__(self, scene: dict | None = None, lcm_dir: Path | None = None,
                  five_axis_config: Path | None = None, single_axis_config: Path | None = None):
         self.structs = lcmschema.load_structs(lcm_dir or lcmschema.LCMTYPES_DIR)
-        self.scene = scene
+        self.scene = None
         self.types = {}    # fingerprint -> (cls, to_dict, schema bytes, name)
         cache: dict = {}
         for name, cls in msgs.TYPES.items():
@@ -175,10 +175,15 @@ class Converter:
         self._states: deque = deque(maxlen=64)      # recent (utime, pos) of STATE_ROBOT
         self._state_utimes: deque = deque(maxlen=64)
         self._tip: tuple | None = None               # latest measured tip in the world
+        self._last_robot: tuple | None = None        # (pos, quat) of STATE_ROBOT
+        self.set_scene(scene)
+
+    def set_scene(self, scene: dict | None):
+        """Use this scene from now on (a live rig's planner writes it after the server starts)."""
+        self.scene = scene
         self._lines = {l["id"]: l for l in (scene or {}).get("lines", [])}
         self._meshes = {m["id"]: m for m in (scene or {}).get("meshes", [])}
         self._scene_sent = False
-        self._last_robot: tuple | None = None        # (pos, quat) of STATE_ROBOT
 
     # -- topics ---------------------------------------------------------------
     def _json_topic(self, channel: str, fp: bytes) -> Topic:

@@ -20,7 +20,6 @@ it gets is the whole bus, so the token gates the connection itself.)
 from __future__ import annotations
 
 import argparse
-import os
 import signal
 import sys
 import time
@@ -56,6 +55,8 @@ def parse_args(argv=None):
                                 formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--host", default="127.0.0.1", help="address to listen on (default 127.0.0.1; others need --token)")
     p.add_argument("--port", type=int, default=DEFAULT_PORT, help=f"TCP port (default {DEFAULT_PORT}; 0 = any free one)")
+    p.add_argument("--fixed-port", action="store_true",
+                   help="fail if --port is taken (default: on localhost take the next free one of 20, printed)")
     p.add_argument("--token", default="", help="connection token beyond localhost; 'auto' generates one (printed)")
     p.add_argument("--cert", help="PEM certificate for wss:// (beyond localhost; default: self-signed)")
     p.add_argument("--key", help="PEM private key for --cert")
@@ -80,8 +81,8 @@ def main(argv=None) -> int:
         print("hhr-foxglove: --cert and --key: give both or neither", file=sys.stderr)
         return 2
     scene = None
-    if args.scene:
-        from hhr.viewer import scene as hscene
+    from hhr.viewer import scene as hscene
+    if args.scene and Path(args.scene).exists():
         try:
             scene = hscene.load(args.scene)
         except (OSError, hscene.SceneError) as e:
@@ -100,12 +101,19 @@ def main(argv=None) -> int:
     ctx = foxglove.Context()
     sink = LiveSink(ctx)
     # the SDK's server: on the asked address when local; behind the token gate (gate.py) otherwise
-    try:
-        server = foxglove.start_server(name="hhr", host="127.0.0.1" if not local else args.host,
-                                       port=args.port if local else 0, context=ctx,
-                                       capabilities=[foxglove.Capability.Time])
-    except Exception as e:   # the SDK raises RuntimeError on a taken port
-        print(f"hhr-foxglove: cannot listen on {args.host}:{args.port}: {e}", file=sys.stderr)
+    server = None
+    ports = [args.port] if not local or args.port == 0 or args.fixed_port else range(args.port, args.port + 20)
+    for port in ports:
+        try:
+            server = foxglove.start_server(name="hhr", host="127.0.0.1" if not local else args.host,
+                                           port=port if local else 0, context=ctx,
+                                           capabilities=[foxglove.Capability.Time])
+            break
+        except RuntimeError as e:   # the SDK's error on a taken port
+            err = e
+    if server is None:
+        print(f"hhr-foxglove: cannot listen on {args.host}:{args.port}"
+              f"{'' if len(ports) == 1 else f'..{ports[-1]}'}: {err}", file=sys.stderr)
         return 2
     gate = None
     if local:
@@ -150,9 +158,11 @@ def main(argv=None) -> int:
     stop = [False]
     for s in (signal.SIGINT, signal.SIGTERM):
         signal.signal(s, lambda *_: stop.__setitem__(0, True))
-    # the scene's static entities (task lines, target mesh) before any message
+    # the scene's static entities (task lines, target mesh) before any message; a scene file the
+    # rig's planner has not written yet is picked up when it appears
     for t, d, pub in conv.start(0):
         write(t, d, pub)
+    pending_scene = Path(args.scene) if args.scene and scene is None else None
     next_time_ns = 0
     errors = 0
     try:
@@ -165,6 +175,16 @@ def main(argv=None) -> int:
                 if errors > 20:
                     raise
             t = now_ns[0]
+            if pending_scene is not None and pending_scene.exists():
+                try:
+                    conv.set_scene(hscene.load(pending_scene))
+                    for tp, d, pub in conv.start(t // 1000):
+                        write(tp, d, pub)
+                    print(f"hhr-foxglove: scene {pending_scene}", flush=True)
+                except (OSError, ValueError) as e:   # half-written or bad: say so, keep serving the bus
+                    status.message = f"scene {pending_scene}: {e}"
+                    print(f"hhr-foxglove: {status.message}", file=sys.stderr, flush=True)
+                pending_scene = None
             if t >= next_time_ns and t > 0:
                 server.broadcast_time(t)            # bus time, for the app's clock
                 next_time_ns = t + 100_000_000
