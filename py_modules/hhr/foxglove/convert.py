@@ -6,9 +6,13 @@ returns the messages to write:
 - the message itself on a topic named after its channel, as JSON with the
   type's generated JSON Schema (``hhr.<type>``, see ``lcmschema``); its
   publish time is the message's ``utime`` (bus time), its log time the
-  logger's;
+  logger's (live: when hhr-foxglove received it);
 - where a Foxglove well-known schema fits, a derived message (protobuf,
-  encoded by the Foxglove SDK):
+  encoded by the Foxglove SDK), with the source's publish time and log time.
+  Its header ``timestamp`` is the log time, the clock Foxglove plays by: a
+  simulated rig's bus clock starts near 1000 s, not at the epoch, and a 3D
+  panel looking up transforms at playback time must find them there. The bus
+  time stays in the source message's JSON and in the publish time.
 
   ``/tf`` (foxglove.FrameTransforms)
       world -> ``robot`` from STATE_ROBOT (the ESKF estimate), world ->
@@ -60,9 +64,9 @@ class Topic:
     key: tuple = ()
 
 
-def _ts(utime: int):
+def _ts(ns: int):
     from foxglove.messages import Timestamp
-    return Timestamp(utime // 1_000_000, (utime % 1_000_000) * 1000)
+    return Timestamp(ns // 1_000_000_000, ns % 1_000_000_000)
 
 
 def _quat_R(w, x, y, z) -> np.ndarray:
@@ -115,7 +119,7 @@ def _frame_for(channel: str) -> str:
     return channel.lower().replace("_", "/", 1)
 
 
-def _lines_progress_entity(line: dict, sc: float, ec: float, done: bool, utime: int):
+def _lines_progress_entity(line: dict, sc: float, ec: float, done: bool, stamp_ns: int):
     """One task line: grey, its drawn parts (from the start and from the end) green."""
     from foxglove.messages import Color, LinePrimitive, LinePrimitiveLineType, Point3, SceneEntity
     pts = np.asarray(line["points"], dtype=float)
@@ -141,7 +145,7 @@ def _lines_progress_entity(line: dict, sc: float, ec: float, done: bool, utime: 
                 lines.append(LinePrimitive(type=LinePrimitiveLineType.LineStrip, thickness=0.004,
                                            points=[Point3(x=float(p[0]), y=float(p[1]), z=float(p[2]))
                                                    for p in ps], color=green))
-    return SceneEntity(timestamp=_ts(utime), frame_id=WORLD, id=f"line/{line['id']}", lines=lines,
+    return SceneEntity(timestamp=_ts(stamp_ns), frame_id=WORLD, id=f"line/{line['id']}", lines=lines,
                        metadata=[])
 
 
@@ -176,6 +180,7 @@ class Converter:
         self._state_utimes: deque = deque(maxlen=64)
         self._tip: tuple | None = None               # latest measured tip in the world
         self._last_robot: tuple | None = None        # (pos, quat) of STATE_ROBOT
+        self._stamp_ns = 0
         self.set_scene(scene)
 
     def set_scene(self, scene: dict | None):
@@ -233,6 +238,7 @@ class Converter:
         m, fp = self.decode(channel, data)
         if m is None:
             return []
+        self._stamp_ns = log_ns
         ent = self.types[fp]
         utime = getattr(m, "utime", None)
         pub_ns = utime * 1000 if isinstance(utime, int) and utime >= 0 else log_ns
@@ -246,25 +252,24 @@ class Converter:
                 self.derive_errors[k] = self.derive_errors.get(k, 0) + 1
         return out
 
-    def start(self, utime: int) -> list[tuple[Topic, bytes, int]]:
-        """The scene's static entities (task lines, target mesh), stamped ``utime``; once."""
+    def start(self, log_ns: int) -> list[tuple[Topic, bytes, int]]:
+        """The scene's static entities (task lines, target mesh), stamped ``log_ns``; once."""
         if self._scene_sent or not self.scene:
             return []
         self._scene_sent = True
         out: list = []
         from foxglove.messages import SceneUpdate
         if self._lines:
-            ents = [_lines_progress_entity(l, 0.0, 0.0, False, utime) for l in self._lines.values()]
-            out.append((self._wk_topic("/scene/drawing", SceneUpdate), SceneUpdate(entities=ents).encode(),
-                        utime * 1000))
+            ents = [_lines_progress_entity(l, 0.0, 0.0, False, log_ns) for l in self._lines.values()]
+            out.append((self._wk_topic("/scene/drawing", SceneUpdate), SceneUpdate(entities=ents).encode(), log_ns))
         for mid in self._meshes:
             out.append((self._wk_topic("/scene/paint", SceneUpdate),
-                        self._mesh_update(mid, None, None, utime).encode(), utime * 1000))
+                        self._mesh_update(mid, None, None, log_ns).encode(), log_ns))
         return out
 
     def _tf(self, out, pub_ns, utime, frames):
         from foxglove.messages import FrameTransform, FrameTransforms, Quaternion, Vector3
-        ts = _ts(utime)
+        ts = _ts(self._stamp_ns)
         tfs = [FrameTransform(timestamp=ts, parent_frame_id=p, child_frame_id=c,
                               translation=Vector3(x=float(t[0]), y=float(t[1]), z=float(t[2])),
                               rotation=Quaternion(x=float(q[1]), y=float(q[2]), z=float(q[3]), w=float(q[0])))
@@ -339,16 +344,17 @@ class Converter:
         ents = []
         line = self._lines.get(m.line_id)
         if line is not None:
-            ents.append(_lines_progress_entity(line, m.start_completion, m.end_completion, m.completed, m.utime))
+            ents.append(_lines_progress_entity(line, m.start_completion, m.end_completion, m.completed,
+                                               self._stamp_ns))
         anchor = next(iter(self._lines.values()))["points"][0] if self._lines else (0.0, 0.0, 0.0)
-        ents.append(SceneEntity(timestamp=_ts(m.utime), frame_id=WORLD, id="progress", texts=[TextPrimitive(
+        ents.append(SceneEntity(timestamp=_ts(self._stamp_ns), frame_id=WORLD, id="progress", texts=[TextPrimitive(
             pose=Pose(position=Point3(x=float(anchor[0]), y=float(anchor[1]), z=float(anchor[2]) + 0.05),
                       orientation=Quaternion(x=0, y=0, z=0, w=1)),
             billboard=True, font_size=14, scale_invariant=True, color=Color(r=1, g=1, b=1, a=1),
             text=f"{m.n_completed}/{m.n_lines} lines")]))
         out.append((self._wk_topic("/scene/drawing", SceneUpdate), SceneUpdate(entities=ents).encode(), pub_ns))
 
-    def _mesh_update(self, mesh_id, paint, required, utime):
+    def _mesh_update(self, mesh_id, paint, required, stamp_ns):
         from foxglove.messages import Color, Point3, SceneEntity, SceneUpdate, TriangleListPrimitive
         mesh = self._meshes[mesh_id]
         V = np.asarray(mesh["vertices"], dtype=float)
@@ -367,7 +373,7 @@ class Converter:
                           b=float(1 - pi * (0.2 if ri > 0 else 0.9)), a=1.0)
                 cols += (c, c, c)
             tri = TriangleListPrimitive(points=points, colors=cols)
-        return SceneUpdate(entities=[SceneEntity(timestamp=_ts(utime), frame_id=WORLD, id=f"mesh/{mesh_id}",
+        return SceneUpdate(entities=[SceneEntity(timestamp=_ts(stamp_ns), frame_id=WORLD, id=f"mesh/{mesh_id}",
                                                  triangles=[tri])])
 
     def _d_paint(self, channel, m, pub_ns, out):
@@ -379,7 +385,8 @@ class Converter:
         if len(paint) != len(self._meshes[mesh_id]["faces"]):
             raise ValueError(f"PAINT_STATE has {len(paint)} cells, mesh {mesh_id} {len(self._meshes[mesh_id]['faces'])} faces")
         out.append((self._wk_topic("/scene/paint", SceneUpdate),
-                    self._mesh_update(mesh_id, paint, getattr(m, "required", None), m.utime).encode(), pub_ns))
+                    self._mesh_update(mesh_id, paint, getattr(m, "required", None), self._stamp_ns).encode(),
+                    pub_ns))
 
     _STATE_NAMES = {0: "stopped", 1: "starting", 2: "running", 3: "exited", 4: "failed", 5: "stopping"}
 
@@ -398,7 +405,7 @@ class Converter:
             text += " [" + ", ".join(f"{k}={v}" for k, v in zip(m.counter_name, m.counter_value)) + "]"
         name = "/".join(x for x in (m.rig, m.process) if x) + ("" if m.reporter in ("", m.process) else f" ({m.reporter})")
         out.append((self._wk_topic("/log", Log),
-                    Log(timestamp=_ts(m.utime), level=level, message=text, name=name, file="", line=0).encode(),
+                    Log(timestamp=_ts(self._stamp_ns), level=level, message=text, name=name, file="", line=0).encode(),
                     pub_ns))
 
     _DERIVE = {

@@ -129,7 +129,7 @@ def test_transforms_match_the_logs_poses(exported):
     for ev in lcm.EventLog(str(log)):
         if ev.channel in ("MOCAP_ROBOT", "TRUTH_ROBOT"):
             m = msgs.decode(ev.data)
-            poses[ev.channel.lower().replace("_", "/")].append((m.utime, m.pos, m.quat))
+            poses[ev.channel.lower().replace("_", "/")].append((ev.timestamp, m.utime, m.pos, m.quat))
     pd = ProtoDecoder()
     tfs = {"mocap/robot": [], "truth/robot": []}
     for schema, ch, m in read_mcap(out):
@@ -137,11 +137,13 @@ def test_transforms_match_the_logs_poses(exported):
             assert schema.name == "foxglove.FrameTransforms" and schema.encoding == "protobuf"
             for t in pd.decode(schema.name, schema.data, m.data)["transforms"]:
                 assert t["parent_frame_id"] == "world"
-                tfs[t["child_frame_id"]].append(t)
+                tfs[t["child_frame_id"]].append((m, t))
     for frame, want in poses.items():
         assert len(tfs[frame]) == len(want) > 500
-        for (utime, pos, quat), t in zip(want, tfs[frame]):
-            assert ts_ns(t["timestamp"]) == utime * 1000
+        for (log_us, utime, pos, quat), (m, t) in zip(want, tfs[frame]):
+            # stamped with the log time (the clock Foxglove plays by); the bus time is the publish time
+            assert ts_ns(t["timestamp"]) == m.log_time == log_us * 1000
+            assert m.publish_time == utime * 1000
             tr, r = t["translation"], t["rotation"]
             assert [tr["x"], tr["y"], tr["z"]] == list(pos)
             assert [r["w"], r["x"], r["y"], r["z"]] == list(quat)
@@ -151,12 +153,12 @@ def test_rig_status_is_a_foxglove_log(exported):
     log, out, _ = exported
     pd = ProtoDecoder()
     logs = [pd.decode(s.name, s.data, m.data) for s, c, m in read_mcap(out) if c.topic == "/log"]
-    status = [msgs.decode(ev.data) for ev in lcm.EventLog(str(log)) if ev.channel == "RIG_STATUS"]
+    status = [(ev.timestamp, msgs.decode(ev.data)) for ev in lcm.EventLog(str(log)) if ev.channel == "RIG_STATUS"]
     assert len(logs) == len(status) > 0
-    for lg, st in zip(logs, status):
+    for lg, (log_us, st) in zip(logs, status):
         assert st.process in lg["name"]
         assert lg["level"] in ("INFO", "WARNING", "ERROR")
-        assert ts_ns(lg["timestamp"]) == st.utime * 1000
+        assert ts_ns(lg["timestamp"]) == log_us * 1000
 
 
 def test_read_log_is_the_lcm_event_stream(exported):
