@@ -161,11 +161,13 @@ def test_live_state_robot_at_the_bus_rate(lcm_url, tmp_path):
     run = [(t, json.loads(d)) for tp, t, d in got if tp == "STATE_ROBOT"]
     run = [(t, d) for t, d in run if d["utime"] >= 20_000_000]
     assert len(run) >= 2900, f"only {len(run)} of 3000 STATE_ROBOT messages arrived"
+    wall = time.time_ns()
     for t, d in run:
         v.validate(d)
-        assert t == d["utime"] * 1000, "message time is bus time"
+        assert wall - 600e9 < t <= wall, "message time: when hhr-foxglove received it (wall clock, ns)"
         i = (d["utime"] - 20_000_000) // 1000
         assert d["pos"] == [0.5, 0.25 + i * 1e-5, 1.0]
+    assert [t for t, _ in run] == sorted(t for t, _ in run)
     # the bus rate, in bus time: consecutive messages 1 ms apart, nearly none missing
     utimes = [d["utime"] for _, d in run]
     assert utimes == sorted(utimes)
@@ -176,13 +178,16 @@ def test_live_state_robot_at_the_bus_rate(lcm_url, tmp_path):
     assert tc["schemaName"] == "foxglove.FrameTransforms" and tc["encoding"] == "protobuf"
     pd = ProtoDecoder()
     schema = base64.b64decode(tc["schema"])
-    tfs = [pd.decode(tc["schemaName"], schema, d)["transforms"][0] for tp, _, d in got if tp == "/tf"]
-    tfs = [t for t in tfs if ts_ns(t["timestamp"]) >= 20_000_000_000]
+    tfs = [(ts, pd.decode(tc["schemaName"], schema, d)["transforms"][0]) for tp, ts, d in got if tp == "/tf"]
+    tfs = [(ts, t) for ts, t in tfs if t["translation"]["x"] == 0.5]   # the measured run's poses
     assert len(tfs) >= 2900
-    for t in tfs:
-        i = (ts_ns(t["timestamp"]) // 1000 - 20_000_000) // 1000
+    want = {d["utime"]: [0.5, d["pos"][1], 1.0] for _, d in run}
+    by_time = {t: d["utime"] for t, d in run}
+    for ts, t in tfs:
+        assert ts_ns(t["timestamp"]) == ts, "stamped with the message time"
         assert t["parent_frame_id"] == "world" and t["child_frame_id"] == "robot"
-        assert [t["translation"][k] for k in "xyz"] == [0.5, 0.25 + i * 1e-5, 1.0]
+        if ts in by_time:
+            assert [t["translation"][k] for k in "xyz"] == want[by_time[ts]]
         assert [t["rotation"][k] for k in "wxyz"] == [0.9238795325112867, 0.0, 0.0, 0.3826834323650898]
 
 

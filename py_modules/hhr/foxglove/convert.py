@@ -20,9 +20,9 @@ returns the messages to write:
       MOCAP_<BODY> (any ``rigid_body_t`` channel: ``<channel lower-cased>``
       with ``_`` -> ``/``), and the tool chain under ``robot`` from JOINT_STATE
       through ``hhr.kinematics`` (five-axis: ``delta``, ``platform``,
-      ``pitch``, ``yaw``, ``tip``; single-axis: ``nozzle``). JOINT_CMD gives
-      the same chain under ``cmd/`` so commanded and measured tools show side
-      by side.
+      ``pitch``, ``yaw``, ``tip``; single-axis: ``nozzle``). (Not JOINT_CMD:
+      at 1 kHz its chain cost more than the rest of the export together; the
+      layout plots commanded against measured angles instead.)
   ``/scene/drawing`` (foxglove.SceneUpdate)
       the task's lines from the run's scene file, each redrawn on its
       LINE_PROGRESS with the drawn parts from both ends in green, and a
@@ -90,6 +90,9 @@ class ToolChain:
         self.g = FiveAxisGeometry.from_toml(five_axis_config or REPO / "config/robots/five_axis.toml")
         self.T_body_nozzle, _ = load_T_body_nozzle(single_axis_config or REPO / "config/robots/single_axis.toml")
         self.q_delta = _R_quat(self.g.T_body_delta[:3, :3])
+        self.t_delta = tuple(self.g.T_body_delta[:3, 3])
+        self.t_pitch, self.t_yaw, self.t_tip = (tuple(self.g.platform_to_pitch_m), tuple(self.g.pitch_to_yaw_m),
+                                                tuple(self.g.yaw_to_tip_m))
         self.q_nozzle = _R_quat(self.T_body_nozzle[:3, :3])
 
     def frames(self, angles, prefix: str = "") -> list[tuple[str, str, tuple, tuple]]:
@@ -98,15 +101,15 @@ class ToolChain:
         a = list(angles)
         if len(a) == 5:
             p = delta_forward(a[:3], self.g)
-            cp, sp, cy, sy = math.cos(a[3]), math.sin(a[3]), math.cos(a[4]), math.sin(a[4])
-            Ry = np.array([[cp, 0, sp], [0, 1, 0], [-sp, 0, cp]])
-            Rx = np.array([[1, 0, 0], [0, cy, sy], [0, -sy, cy]])   # as five_axis_forward: R_x(-yaw)
             g = self.g
-            return [("robot", prefix + "delta", tuple(g.T_body_delta[:3, 3]), self.q_delta),
+            # as five_axis_forward: R_y(pitch), then R_x(-yaw), as quaternions (w, x, y, z)
+            q_pitch = (math.cos(a[3] / 2), 0.0, math.sin(a[3] / 2), 0.0)
+            q_yaw = (math.cos(a[4] / 2), -math.sin(a[4] / 2), 0.0, 0.0)
+            return [("robot", prefix + "delta", self.t_delta, self.q_delta),
                     (prefix + "delta", prefix + "platform", tuple(p), (1.0, 0.0, 0.0, 0.0)),
-                    (prefix + "platform", prefix + "pitch", tuple(g.platform_to_pitch_m), _R_quat(Ry)),
-                    (prefix + "pitch", prefix + "yaw", tuple(g.pitch_to_yaw_m), _R_quat(Rx)),
-                    (prefix + "yaw", prefix + "tip", tuple(g.yaw_to_tip_m), (1.0, 0.0, 0.0, 0.0))]
+                    (prefix + "platform", prefix + "pitch", self.t_pitch, q_pitch),
+                    (prefix + "pitch", prefix + "yaw", self.t_yaw, q_yaw),
+                    (prefix + "yaw", prefix + "tip", self.t_tip, (1.0, 0.0, 0.0, 0.0))]
         if len(a) == 1:
             t = self.T_body_nozzle[:3, :3] @ np.array([0.0, 0.0, a[0]]) + self.T_body_nozzle[:3, 3]
             return [("robot", prefix + "nozzle", tuple(t), self.q_nozzle)]
@@ -300,17 +303,18 @@ class Converter:
         return self._chain
 
     def _d_joints(self, channel, m, pub_ns, out):
-        prefix = "cmd/" if channel == "JOINT_CMD" else ""
-        frames = self._chainer().frames(m.angle, prefix)
+        if channel != "JOINT_STATE":
+            return
+        frames = self._chainer().frames(m.angle)
         if frames:
             self._tf(out, pub_ns, m.utime, frames)
-        if channel == "JOINT_STATE" and len(m.angle) == 5 and self._last_robot is not None:
-            from hhr.kinematics import five_axis_forward
-            g = self._chainer().g
-            tip_d, _ = five_axis_forward(m.angle, g)
-            tip_b = g.T_body_delta[:3, :3] @ tip_d + g.T_body_delta[:3, 3]
+        if len(frames) == 5 and self._last_robot is not None:
+            # the tip in the world: compose the chain just built on the latest ESKF pose
+            p = np.zeros(3)
+            for _, _, t, q in reversed(frames):
+                p = _quat_R(*q) @ p + np.asarray(t)
             pos, q = self._last_robot
-            self._tip = tuple(_quat_R(*q) @ tip_b + np.asarray(pos))
+            self._tip = tuple(float(x) for x in _quat_R(*q) @ p + np.asarray(pos))
 
     def _d_target(self, channel, m, pub_ns, out):
         if self._tip is not None:
@@ -340,7 +344,7 @@ class Converter:
                     lcmschema.dumps(d), pub_ns))
 
     def _d_progress(self, channel, m, pub_ns, out):
-        from foxglove.messages import Color, Point3, Pose, Quaternion, SceneEntity, SceneUpdate, TextPrimitive
+        from foxglove.messages import Color, Pose, Quaternion, SceneEntity, SceneUpdate, TextPrimitive, Vector3
         ents = []
         line = self._lines.get(m.line_id)
         if line is not None:
@@ -348,7 +352,7 @@ class Converter:
                                                self._stamp_ns))
         anchor = next(iter(self._lines.values()))["points"][0] if self._lines else (0.0, 0.0, 0.0)
         ents.append(SceneEntity(timestamp=_ts(self._stamp_ns), frame_id=WORLD, id="progress", texts=[TextPrimitive(
-            pose=Pose(position=Point3(x=float(anchor[0]), y=float(anchor[1]), z=float(anchor[2]) + 0.05),
+            pose=Pose(position=Vector3(x=float(anchor[0]), y=float(anchor[1]), z=float(anchor[2]) + 0.05),
                       orientation=Quaternion(x=0, y=0, z=0, w=1)),
             billboard=True, font_size=14, scale_invariant=True, color=Color(r=1, g=1, b=1, a=1),
             text=f"{m.n_completed}/{m.n_lines} lines")]))
@@ -412,7 +416,6 @@ class Converter:
         "hhr.state_t": _d_state,
         "hhr.rigid_body_t": _d_rigid,
         "hhr.joint_state_t": _d_joints,
-        "hhr.joint_cmd_t": _d_joints,
         "hhr.ee_target_t": _d_target,
         "hhr.line_progress_t": _d_progress,
         "hhr.paint_state_t": _d_paint,

@@ -12,8 +12,6 @@ JSON has no NaN or infinity: a non-finite float field is written as ``null``
 """
 from __future__ import annotations
 
-import json
-import math
 import re
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -192,10 +190,6 @@ def json_schema(s: LcmStruct, structs: dict[str, LcmStruct]) -> dict:
 
 # --- decoded message -> JSON ---------------------------------------------------
 
-def _finite_or_none(x):
-    return x if math.isfinite(x) else None
-
-
 def make_to_dict(s: LcmStruct, structs: dict[str, LcmStruct], _cache: dict | None = None):
     """A function: decoded lcm-gen message of ``s`` -> dict matching ``json_schema(s)``.
 
@@ -214,9 +208,7 @@ def make_to_dict(s: LcmStruct, structs: dict[str, LcmStruct], _cache: dict | Non
             if f.type == "byte":
                 expr = f"list({acc})" if f.dims else acc
             elif f.dims:
-                expr = f"list({acc})" if len(f.dims) == 1 else f"[list(r) for r in {acc}]"
-                if len(f.dims) > 2:
-                    expr = f"_deep({acc})"
+                expr = acc if len(f.dims) == 1 else f"_deep({acc})"   # orjson writes tuples as arrays
             else:
                 expr = acc
         else:
@@ -241,23 +233,9 @@ def _map(fn, v):
     return [_map(fn, x) for x in v] if isinstance(v, (list, tuple)) else fn(v)
 
 
-def _sanitize(v):
-    if isinstance(v, float):
-        return v if math.isfinite(v) else None
-    if isinstance(v, dict):
-        return {k: _sanitize(x) for k, x in v.items()}
-    if isinstance(v, (list, tuple)):
-        return [_sanitize(x) for x in v]
-    return v
-
-
-_enc = json.JSONEncoder(allow_nan=False, separators=(",", ":"), ensure_ascii=False).encode
-
-
 def dumps(d: dict) -> bytes:
-    """Compact UTF-8 JSON; NaN and infinities become null (JSON has neither)."""
-    try:
-        s = _enc(d)
-    except ValueError:
-        s = _enc(_sanitize(d))
-    return s.encode()
+    """Compact UTF-8 JSON (orjson: shortest round-trip floats); NaN and infinities become null."""
+    return _orjson_dumps(d)
+
+
+from orjson import dumps as _orjson_dumps  # noqa: E402  (kept beside its one use)

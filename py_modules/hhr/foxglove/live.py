@@ -3,8 +3,9 @@
 Every hhr message on the bus goes out on a topic named after its channel (JSON,
 with the JSON Schema generated from lcmtypes/*.lcm), plus the same derived
 topics as ``hhr log export`` (/tf, /scene/drawing, /scene/paint, /log,
-/hhr/error): one converter serves both. Message times are bus time (the
-messages' utime), and the server announces the bus time to the app.
+/hhr/error): one converter serves both. A message's time is when this server
+received it, as the logger's log time is in an export (bus time is in the
+message itself: its utime); RIG_STATUS is stamped with bus time.
 
 In Foxglove: Open connection -> Foxglove WebSocket -> ws://127.0.0.1:8766
 (the URL this prints), then import the layout config/foxglove/hhr.json.
@@ -46,8 +47,8 @@ class LiveSink:
             self.channels[t.key] = ch
         return ch
 
-    def write(self, t: Topic, data: bytes, pub_ns: int):
-        self.channel(t).log(data, log_time=pub_ns)
+    def write(self, t: Topic, data: bytes, log_ns: int):
+        self.channel(t).log(data, log_time=log_ns)
 
 
 def parse_args(argv=None):
@@ -137,7 +138,8 @@ def main(argv=None) -> int:
         if gate.fingerprint:
             print(f"hhr-foxglove: self-signed certificate SHA-256 {gate.fingerprint}", flush=True)
 
-    now_ns = [0]
+    now_ns = [0]     # receive time of the latest message
+    bus_us = [0]     # bus time (utime) of the latest message: RIG_STATUS is stamped with it
     convert, write = conv.convert, sink.write
 
     def on_msg(channel: str, data: bytes):
@@ -146,9 +148,10 @@ def main(argv=None) -> int:
         if not outs:
             status.count("undecoded")
             return
-        for t, d, pub in outs:
-            write(t, d, pub)
-        now_ns[0] = max(now_ns[0], outs[0][2])
+        for t, d, _pub in outs:
+            write(t, d, t_ns)
+        now_ns[0] = t_ns
+        bus_us[0] = max(bus_us[0], outs[0][2] // 1000)
 
     sub = bus.lc.subscribe(".*", on_msg)
     if sub is None:
@@ -160,9 +163,11 @@ def main(argv=None) -> int:
         signal.signal(s, lambda *_: stop.__setitem__(0, True))
     # the scene's static entities (task lines, target mesh) before any message; a scene file the
     # rig's planner has not written yet is picked up when it appears
-    for t, d, pub in conv.start(0):
+    for t, d, pub in conv.start(time.time_ns()):
         write(t, d, pub)
     pending_scene = Path(args.scene) if args.scene and scene is None else None
+    if scene is not None:
+        print(f"hhr-foxglove: scene {args.scene}", flush=True)
     next_time_ns = 0
     errors = 0
     try:
@@ -178,7 +183,7 @@ def main(argv=None) -> int:
             if pending_scene is not None and pending_scene.exists():
                 try:
                     conv.set_scene(hscene.load(pending_scene))
-                    for tp, d, pub in conv.start(t // 1000):
+                    for tp, d, pub in conv.start(time.time_ns()):
                         write(tp, d, pub)
                     print(f"hhr-foxglove: scene {pending_scene}", flush=True)
                 except (OSError, ValueError) as e:   # half-written or bad: say so, keep serving the bus
@@ -186,12 +191,12 @@ def main(argv=None) -> int:
                     print(f"hhr-foxglove: {status.message}", file=sys.stderr, flush=True)
                 pending_scene = None
             if t >= next_time_ns and t > 0:
-                server.broadcast_time(t)            # bus time, for the app's clock
+                server.broadcast_time(t)            # receive time of the latest message: the messages' clock
                 next_time_ns = t + 100_000_000
                 status.counters["clients_channels"] = sum(1 for c in sink.channels.values() if c.has_sinks())
                 for ch, n in conv.undecoded.items():
                     status.counters[f"undecoded:{ch}"] = n
-                status.maybe_publish(t // 1000)
+                status.maybe_publish(bus_us[0])
     finally:
         if gate is not None:
             gate.stop()

@@ -180,3 +180,93 @@ def test_cli_exports_and_names_what_it_could_not(tmp_path):
     p = subprocess.run([sys.executable, "-m", "hhr.cli", "log", "export", str(tmp_path / "none.lcmlog")],
                        capture_output=True, text=True, timeout=120, cwd=REPO)
     assert p.returncode == 2 and "no such log" in p.stderr
+
+
+def test_scene_lines_progress_and_paint(tmp_path):
+    """The example scene's lines and mesh, a LINE_PROGRESS and a PAINT_STATE become SceneUpdates
+    Foxglove can decode, with nothing failing on the way."""
+    from hhr.foxglove.convert import Converter
+    from hhr.viewer.scene import example_scene
+    sc = example_scene(n_faces=50, n_lines=3)
+    conv = Converter(scene=sc)
+    log = tmp_path / "scene.lcmlog"
+    w = lcm.EventLog(str(log), "w", overwrite=True)
+    lp = msgs.line_progress_t()
+    lp.utime, lp.line_id, lp.start_completion, lp.end_completion, lp.n_lines, lp.n_completed = 7, 1, 0.4, 0.3, 3, 0
+    w.write_event(1000, "LINE_PROGRESS", lp.encode())
+    mesh = sc["meshes"][0]
+    ps = msgs.paint_state_t()
+    ps.utime, ps.mesh, ps.n_cells = 8, mesh["id"], len(mesh["faces"])
+    ps.paint = [i / ps.n_cells for i in range(ps.n_cells)]
+    ps.required = [1.0] * ps.n_cells
+    w.write_event(2000, "PAINT_STATE", ps.encode())
+    w.close()
+    export(log, tmp_path / "s.mcap", converter=conv)
+    assert conv.derive_errors == {}
+    pd = ProtoDecoder()
+    ups = {}
+    for s, c, m in read_mcap(tmp_path / "s.mcap"):
+        if c.topic.startswith("/scene/"):
+            ups.setdefault(c.topic, []).append(pd.decode(s.name, s.data, m.data))
+    first, prog = ups["/scene/drawing"]
+    assert {e["id"] for e in first["entities"]} == {f"line/{l['id']}" for l in sc["lines"]}
+    (line1,) = [e for e in prog["entities"] if e["id"] == "line/1"]
+    assert len(line1["lines"]) == 3, "the whole line, and the parts drawn from its start and from its end"
+    (text,) = [e for e in prog["entities"] if e["id"] == "progress"]
+    assert text["texts"][0]["text"] == "0/3 lines"
+    bare, painted = ups["/scene/paint"]
+    tri = painted["entities"][0]["triangles"][0]
+    assert len(tri["points"]) == len(tri["colors"]) == 3 * ps.n_cells
+    assert tri["colors"][0] != tri["colors"][-1], "coloured by the paint"
+
+
+def test_tool_chain_composes_to_five_axis_forward():
+    """The /tf chain robot -> delta -> platform -> pitch -> yaw -> tip, composed, is the tip and
+    tool axis hhr.kinematics.five_axis_forward computes with its own algebra."""
+    import numpy as np
+    from hhr.foxglove.convert import ToolChain, _quat_R
+    from hhr.kinematics import five_axis_forward
+    dut = ToolChain()
+    g = dut.g
+    rng = np.random.default_rng(1)
+    for _ in range(50):
+        a = [*rng.uniform(0.2, 1.0, 3), rng.uniform(-0.25, 0.6), rng.uniform(-1.0, 1.0)]
+        frames = dut.frames(a)
+        assert [c for _, c, _, _ in frames] == ["delta", "platform", "pitch", "yaw", "tip"]
+        T = np.eye(4)
+        for _, _, t, q in frames:
+            L = np.eye(4)
+            L[:3, :3], L[:3, 3] = _quat_R(*q), t
+            T = T @ L
+        tip_d, axis_d = five_axis_forward(a, g)
+        R_bd, t_bd = g.T_body_delta[:3, :3], g.T_body_delta[:3, 3]
+        assert np.allclose(T[:3, 3], R_bd @ tip_d + t_bd, atol=1e-12)
+        assert np.allclose(T[:3, 2], R_bd @ axis_d, atol=1e-12), "the tip frame's z is the tool axis"
+    (_, child, t, _), = dut.frames([0.05])
+    assert child == "nozzle"
+    assert np.allclose(t, dut.T_body_nozzle[:3, :3] @ [0, 0, 0.05] + dut.T_body_nozzle[:3, 3])
+
+
+def test_error_topic_tip_against_target():
+    """/hhr/error: the measured tip (JOINT_STATE on STATE_ROBOT) minus EE_TARGET, valid against its schema."""
+    import numpy as np
+    from hhr.foxglove.convert import Converter, ToolChain
+    from hhr.kinematics import five_axis_forward
+    dut = Converter()
+    s = msgs.state_t()
+    s.utime, s.pos, s.quat = 1, (1.0, 2.0, 3.0), (1.0, 0.0, 0.0, 0.0)
+    dut.convert("STATE_ROBOT", s.encode(), 10)
+    j = msgs.joint_state_t()
+    j.utime, j.n, j.angle, j.vel = 1, 5, [0.5, 0.6, 0.4, 0.1, -0.2], [0.0] * 5
+    dut.convert("JOINT_STATE", j.encode(), 10)
+    e = msgs.ee_target_t()
+    e.utime, e.pos, e.axis = 2, (1.1, 2.0, 2.9), (0.0, 0.0, 1.0)
+    out = dut.convert("EE_TARGET", e.encode(), 20)
+    assert dut.derive_errors == {}
+    (t, data, _), = [o for o in out if o[0].topic == "/hhr/error"]
+    d = json.loads(data)
+    jsonschema.validate(d, json.loads(t.schema_data))
+    g = ToolChain().g
+    tip_d, _ = five_axis_forward(j.angle, g)
+    tip = g.T_body_delta[:3, :3] @ tip_d + g.T_body_delta[:3, 3] + np.array(s.pos)
+    assert np.allclose(d["tip_err_m"], tip - np.array(e.pos), atol=1e-12)

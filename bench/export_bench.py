@@ -1,0 +1,273 @@
+"""make bench-export: hhr log export on a drawing-rig-shaped log, and hhr-foxglove live latency.
+
+export: a synthetic log with the drawing rig's channel mix and rates (IMU,
+STATE_ROBOT, JOINT_CMD, EE_TARGET at 1 kHz; JOINT_STATE and TRUTH_TIP at
+200 Hz; MOCAP_ROBOT, TRUTH_ROBOT at 100 Hz; LINE_PROGRESS, RIG_STATUS; 4.1 k
+messages per second of run, so 10 minutes = 2.4 M messages), written with
+lcm's EventLog. The export runs in a child process (`hhr log export`), whose
+peak RSS is read from getrusage; alongside, in the same run, the stages alone:
+reading the log, reading + lcm decode, + JSON, so the line says where the
+time goes. Two log sizes show whether memory grows with the log.
+
+foxglove_live: hhr-foxglove on a private LCM URL, a publisher process sending
+STATE_ROBOT at 1 kHz with utime = its CLOCK_REALTIME, and a WebSocket client
+(websockets) subscribed as the Foxglove app is; latency = client receive
+time - utime. Baseline in the same run: a bare LCM subscriber in Python.
+"""
+from __future__ import annotations
+
+import argparse
+import asyncio
+import json
+import math
+import os
+import random
+import resource
+import statistics
+import struct
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import lcm
+
+from hhr import msgs
+
+REPO = Path(__file__).resolve().parents[1]
+RATES = {"IMU": 1000, "STATE_ROBOT": 1000, "JOINT_CMD": 1000, "EE_TARGET": 1000,
+         "JOINT_STATE": 200, "TRUTH_TIP": 200, "MOCAP_ROBOT": 100, "TRUTH_ROBOT": 100}
+
+
+def make_log(path: Path, seconds: float, seed: int = 1):
+    """A drawing-rig-shaped log of ``seconds`` of run; returns the number of messages."""
+    rnd = random.Random(seed)
+    w = lcm.EventLog(str(path), "w", overwrite=True)
+    t0 = 1_797_000_000_000_000
+    n = 0
+    imu, st, jc, ee, js, rb, pr, ps = (msgs.imu_t(), msgs.state_t(), msgs.joint_cmd_t(), msgs.ee_target_t(),
+                                       msgs.joint_state_t(), msgs.rigid_body_t(), msgs.line_progress_t(),
+                                       msgs.process_status_t())
+    jc.n = js.n = 5
+    rb.body = "ROBOT"
+    ps.rig, ps.process, ps.host, ps.reporter, ps.state = "drawing-sim", "eskf", "rig", "eskf", 2
+    x = [0.5, 0.1, 0.2]
+    for k in range(int(seconds * 1000)):
+        u = 1_000_000_000 + k * 1000
+        lt = t0 + k * 1000 + rnd.randint(50, 400)
+        x = [a + rnd.gauss(0, 1e-4) for a in x]
+        q = (math.cos(k * 1e-4), 0.0, math.sin(k * 1e-4), 0.0)
+        imu.utime, imu.accel, imu.gyro, imu.seq = u, [rnd.gauss(0, .1), rnd.gauss(0, .1), 9.81 + rnd.gauss(0, .1)], \
+            [rnd.gauss(0, .01) for _ in range(3)], k
+        w.write_event(lt, "IMU", imu.encode())
+        st.utime, st.pos, st.vel, st.quat = u, x, [rnd.gauss(0, .01) for _ in range(3)], q
+        st.ang_vel = st.accel_bias = st.gyro_bias = [rnd.gauss(0, .001) for _ in range(3)]
+        st.pos_std = st.rot_std = [1e-3, 1e-3, 1e-3]
+        st.status = 1
+        w.write_event(lt + 150, "STATE_ROBOT", st.encode())
+        jc.utime, jc.angle, jc.reachable, jc.tool_on = u, [0.5 + 0.1 * math.sin(k * 1e-3 + i) for i in range(3)] + \
+            [0.1, 0.05], True, True
+        w.write_event(lt + 300, "JOINT_CMD", jc.encode())
+        ee.utime, ee.pos, ee.axis, ee.tool_on = u, [a + 0.1 for a in x], [0.0, 0.0, -1.0], True
+        w.write_event(lt + 320, "EE_TARGET", ee.encode())
+        n += 4
+        if k % 5 == 0:
+            js.utime, js.angle, js.vel = u, list(jc.angle), [0.0] * 5
+            w.write_event(lt + 200, "JOINT_STATE", js.encode())
+            rb.utime = rb.utime_recv = u
+            rb.pos, rb.quat, rb.tracked = [a + 0.1 for a in x], q, True
+            w.write_event(lt + 210, "TRUTH_TIP", rb.encode())
+            n += 2
+        if k % 10 == 0:
+            rb.utime, rb.utime_recv, rb.pos, rb.frame = u - 13000, u, x, k // 10
+            w.write_event(lt + 220, "MOCAP_ROBOT", rb.encode())
+            st.utime = u
+            w.write_event(lt + 230, "TRUTH_ROBOT", st.encode())
+            n += 2
+        if k % 1000 == 0:
+            ps.utime, ps.uptime_s = u, k / 1000
+            w.write_event(lt + 240, "RIG_STATUS", ps.encode())
+            pr.utime, pr.line_id, pr.start_completion, pr.n_lines = u, 0, min(1.0, k / 600000), 12
+            w.write_event(lt + 250, "LINE_PROGRESS", pr.encode())
+            n += 2
+    w.close()
+    return n
+
+
+def stage_times(log: Path) -> dict:
+    """Seconds for the stages alone: read; read + lcm decode; read + decode + JSON."""
+    from hhr.foxglove.convert import Converter
+    from hhr.foxglove.export import read_log
+    from hhr.foxglove.lcmschema import dumps
+    conv = Converter()
+    out = {}
+    t = time.perf_counter()
+    for _ in read_log(log):
+        pass
+    out["read_s"] = time.perf_counter() - t
+    t = time.perf_counter()
+    for _, ch, data, _ in read_log(log):
+        conv.decode(ch, data)
+    out["read_decode_s"] = time.perf_counter() - t
+    t = time.perf_counter()
+    types = conv.types
+    for _, ch, data, _ in read_log(log):
+        m, fp = conv.decode(ch, data)
+        if m is not None:
+            dumps(types[fp][1](m))
+    out["read_decode_json_s"] = time.perf_counter() - t
+    return out
+
+
+def run_export(log: Path, out: Path) -> tuple[float, float, float]:
+    """(wall s, CPU s, peak RSS MB) of `hhr log export` in a child process."""
+    code = ("import resource,sys,time;from pathlib import Path;from hhr.foxglove.export import export;"
+            "t=time.perf_counter();c=time.process_time();export(Path(sys.argv[1]),Path(sys.argv[2]));"
+            "print(time.perf_counter()-t, time.process_time()-c)")
+    p = subprocess.run([sys.executable, "-c", code, str(log), str(out)], capture_output=True, text=True, check=True)
+    wall, cpu = map(float, p.stdout.split())
+    rss = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss / 1024
+    return wall, cpu, rss
+
+
+def bench_export(seconds_list, repeats):
+    with tempfile.TemporaryDirectory(prefix="bench-export-") as d:
+        for seconds in seconds_list:
+            log = Path(d) / f"drawing-{seconds:g}s.lcmlog"
+            n = make_log(log, seconds)
+            mb = log.stat().st_size / 1e6
+            walls, cpus, rsss, stages = [], [], [], []
+            for _ in range(repeats):
+                stages.append(stage_times(log))
+                w, c, r = run_export(log, Path(d) / "out.mcap")
+                walls.append(w)
+                cpus.append(c)
+                rsss.append(r)
+            med = statistics.median
+            st = {k: round(med(s[k] for s in stages), 2) for k in stages[0]}
+            ex = med(walls)
+            print(json.dumps({"bench": "export", "log_mb": round(mb, 1), "messages": n, "run_s": seconds,
+                              "export_s": round(ex, 2), "export_cpu_s": round(med(cpus), 2),
+                              "msgs_per_s": round(n / ex), "msgs_per_cpu_s": round(n / med(cpus)),
+                              "peak_rss_mb": round(max(rsss), 1), "mcap_mb": round((Path(d) / "out.mcap").stat().st_size / 1e6, 1),
+                              **st, "load_1min": round(os.getloadavg()[0], 1), "repeats": repeats}), flush=True)
+
+
+PUB = r"""
+import lcm, sys, time
+from hhr import msgs
+lc = lcm.LCM(sys.argv[1]); n = int(sys.argv[2]); rate = float(sys.argv[3])
+m = msgs.state_t(); m.quat = (1.0, 0.0, 0.0, 0.0); m.status = 1
+time.sleep(float(sys.argv[4]))
+t0 = time.monotonic()
+for i in range(n):
+    m.utime = time.time_ns() // 1000
+    m.pos = (0.1 * i, 0.0, 0.0)
+    lc.publish("STATE_ROBOT", m.encode())
+    d = t0 + (i + 1) / rate - time.monotonic()
+    if d > 0:
+        time.sleep(d)
+"""
+
+
+def pct(xs, p):
+    xs = sorted(xs)
+    return xs[min(len(xs) - 1, int(round(p / 100 * (len(xs) - 1))))]
+
+
+async def ws_latency(url, n_expected, timeout_s):
+    import websockets
+    lat, t_first, t_last = [], None, None
+    async with websockets.connect(url, subprotocols=["foxglove.sdk.v1"], max_size=None, ping_interval=None) as ws:
+        sid = None
+        deadline = time.monotonic() + timeout_s
+        while time.monotonic() < deadline and len(lat) < n_expected:
+            try:
+                m = await asyncio.wait_for(ws.recv(), 2)
+            except asyncio.TimeoutError:
+                if lat:
+                    break
+                continue
+            if isinstance(m, str):
+                d = json.loads(m)
+                if d["op"] == "advertise" and sid is None:
+                    for c in d["channels"]:
+                        if c["topic"] == "STATE_ROBOT":
+                            sid = c["id"]
+                            await ws.send(json.dumps({"op": "subscribe", "subscriptions": [{"id": 1, "channelId": sid}]}))
+            elif m[0] == 1 and struct.unpack_from("<I", m, 1)[0] == 1:
+                now = time.time_ns() // 1000
+                u = json.loads(m[13:])["utime"]
+                lat.append((now - u) / 1000)
+                t_first = t_first or time.monotonic()
+                t_last = time.monotonic()
+    return lat, (len(lat) - 1) / (t_last - t_first) if lat and t_last > t_first else 0.0
+
+
+def lcm_latency(url, n_expected, timeout_s):
+    lc = lcm.LCM(url)
+    lat = []
+    ts = []
+
+    def on(ch, data):
+        now = time.time_ns() // 1000
+        lat.append((now - msgs.state_t.decode(data).utime) / 1000)
+        ts.append(time.monotonic())
+    lc.subscribe("STATE_ROBOT", on).set_queue_capacity(10000)
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline and len(lat) < n_expected:
+        lc.handle_timeout(200)
+        if ts and time.monotonic() - ts[-1] > 2:
+            break
+    return lat, (len(lat) - 1) / (ts[-1] - ts[0]) if len(ts) > 1 else 0.0
+
+
+def bench_live(seconds, port):
+    url = f"udpm://239.255.76.67:{port}?ttl=0&recv_buf_size=4194304"
+    n = int(seconds * 1000)
+    srv = subprocess.Popen([sys.executable, "-m", "hhr.foxglove.live", "--port", "0", "--lcm-url", url],
+                           stdout=subprocess.PIPE, text=True)
+    try:
+        line = srv.stdout.readline()
+        ws_url = line.split("serving ", 1)[1].split(" on ")[0]
+        results = {}
+        for kind in ("lcm_python", "foxglove_ws", "lcm_python", "foxglove_ws"):   # alternating
+            pub = subprocess.Popen([sys.executable, "-c", PUB, url, str(n), "1000", "1.5"])
+            if kind == "foxglove_ws":
+                lat, rate = asyncio.run(ws_latency(ws_url, n, seconds + 60))
+            else:
+                lat, rate = lcm_latency(url, n, seconds + 60)
+            pub.wait()
+            results.setdefault(kind, []).append((lat, rate))
+    finally:
+        srv.terminate()
+        srv.wait(20)
+    out = {}
+    for kind, runs in results.items():
+        lat = [x for r in runs for x in r[0][100:]]   # skip the first 100 (subscription settling)
+        out[kind] = {"p50_ms": round(pct(lat, 50), 2), "p99_ms": round(pct(lat, 99), 2),
+                     "rate_hz": round(statistics.median(r[1] for r in runs), 1),
+                     "received": sum(len(r[0]) for r in runs), "sent": n * len(runs)}
+    fx = out["foxglove_ws"]
+    print(json.dumps({"bench": "foxglove_live", **fx, "baseline_lcm_python": out["lcm_python"],
+                      "load_1min": round(os.getloadavg()[0], 1)}), flush=True)
+
+
+def main(argv=None):
+    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--seconds", type=float, nargs="+", default=[30, 120],
+                   help="run lengths of the synthetic logs (s of rig time; 600 = the issue's 10-minute log)")
+    p.add_argument("--repeats", type=int, default=1)
+    p.add_argument("--live-seconds", type=float, default=10)
+    p.add_argument("--port", type=int, default=int(os.environ.get("HHR_TEST_PORT_BASE", "21000")) + 150)
+    p.add_argument("--only", choices=["export", "live"])
+    a = p.parse_args(argv)
+    if a.only != "live":
+        bench_export(a.seconds, a.repeats)
+    if a.only != "export":
+        bench_live(a.live_seconds, a.port)
+
+
+if __name__ == "__main__":
+    main()
