@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # make bench-export: hhr log export throughput / memory and hhr-foxglove live latency
 # (bench/export_bench.py --help). EXPORT_SECONDS="600" exports the 10-minute log
-# (default "30 120": two sizes, to show memory does not grow with the log); LIVE_SECONDS=10.
+# (default "20 60": two sizes, to show memory does not grow with the log); LIVE_SECONDS=10.
 set -euo pipefail
 args=()
 [ -n "${EXPORT_SECONDS:-}" ] && args+=(--seconds $EXPORT_SECONDS)

@@ -22,7 +22,6 @@ import json
 import math
 import os
 import random
-import resource
 import statistics
 import struct
 import subprocess
@@ -96,27 +95,42 @@ def make_log(path: Path, seconds: float, seed: int = 1):
 
 
 def stage_times(log: Path) -> dict:
-    """Seconds for the stages alone: read; read + lcm decode; read + decode + JSON."""
+    """CPU seconds of the stages alone (CPU, not wall: on a loaded machine wall time is mostly waiting):
+    read; read + lcm decode; read + decode + JSON; the MCAP writer alone on the ready output."""
     from hhr.foxglove.convert import Converter
     from hhr.foxglove.export import read_log
     from hhr.foxglove.lcmschema import dumps
     conv = Converter()
     out = {}
-    t = time.perf_counter()
+    t = time.process_time()
     for _ in read_log(log):
         pass
-    out["read_s"] = time.perf_counter() - t
-    t = time.perf_counter()
+    out["read_cpu_s"] = time.process_time() - t
+    t = time.process_time()
     for _, ch, data, _ in read_log(log):
         conv.decode(ch, data)
-    out["read_decode_s"] = time.perf_counter() - t
-    t = time.perf_counter()
+    out["read_decode_cpu_s"] = time.process_time() - t
+    t = time.process_time()
     types = conv.types
     for _, ch, data, _ in read_log(log):
         m, fp = conv.decode(ch, data)
         if m is not None:
             dumps(types[fp][1](m))
-    out["read_decode_json_s"] = time.perf_counter() - t
+    out["read_decode_json_cpu_s"] = time.process_time() - t
+    # the MCAP writer alone: as many ready payloads as the export writes, through mcap.writer.Writer
+    from hhr.foxglove.export import McapSink
+    payloads = []
+    for i, (lt, ch, data, _) in enumerate(read_log(log)):
+        for tp, d, pub in conv.convert(ch, data, lt * 1000):
+            payloads.append((tp, d, lt * 1000, pub))
+    with open(os.devnull, "wb") as f:
+        sink = McapSink(f)
+        t = time.process_time()
+        for tp, d, lt, pub in payloads:
+            sink.write(tp, d, lt, pub)
+        sink.finish()
+        out["mcap_write_only_cpu_s"] = time.process_time() - t
+    out["messages_out"] = len(payloads)
     return out
 
 
@@ -125,10 +139,14 @@ def run_export(log: Path, out: Path) -> tuple[float, float, float]:
     code = ("import resource,sys,time;from pathlib import Path;from hhr.foxglove.export import export;"
             "t=time.perf_counter();c=time.process_time();export(Path(sys.argv[1]),Path(sys.argv[2]));"
             "print(time.perf_counter()-t, time.process_time()-c)")
-    p = subprocess.run([sys.executable, "-c", code, str(log), str(out)], capture_output=True, text=True, check=True)
-    wall, cpu = map(float, p.stdout.split())
-    rss = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss / 1024
-    return wall, cpu, rss
+    p = subprocess.Popen([sys.executable, "-c", code, str(log), str(out)], stdout=subprocess.PIPE, text=True)
+    text = p.stdout.read()
+    _, status, ru = os.wait4(p.pid, 0)   # this child's own peak RSS
+    p.returncode = os.waitstatus_to_exitcode(status)
+    if p.returncode != 0:
+        raise RuntimeError(f"export failed ({p.returncode})")
+    wall, cpu = map(float, text.split())
+    return wall, cpu, ru.ru_maxrss / 1024
 
 
 def bench_export(seconds_list, repeats):
@@ -146,6 +164,7 @@ def bench_export(seconds_list, repeats):
                 rsss.append(r)
             med = statistics.median
             st = {k: round(med(s[k] for s in stages), 2) for k in stages[0]}
+            st["messages_out"] = int(st["messages_out"])
             ex = med(walls)
             print(json.dumps({"bench": "export", "log_mb": round(mb, 1), "messages": n, "run_s": seconds,
                               "export_s": round(ex, 2), "export_cpu_s": round(med(cpus), 2),
@@ -256,7 +275,7 @@ def bench_live(seconds, port):
 
 def main(argv=None):
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("--seconds", type=float, nargs="+", default=[30, 120],
+    p.add_argument("--seconds", type=float, nargs="+", default=[20, 60],
                    help="run lengths of the synthetic logs (s of rig time; 600 = the issue's 10-minute log)")
     p.add_argument("--repeats", type=int, default=1)
     p.add_argument("--live-seconds", type=float, default=10)
