@@ -115,7 +115,8 @@ def stage_times(log: Path) -> dict:
     for _, ch, data, _ in read_log(log):
         m, fp = conv.decode(ch, data)
         if m is not None:
-            dumps(types[fp][1](m))
+            td = types[fp][1]
+            dumps(m if td is None else td(m))
     out["read_decode_json_cpu_s"] = time.process_time() - t
     # the MCAP writer alone: as many ready payloads as the export writes, through mcap.writer.Writer
     from hhr.foxglove.export import McapSink
@@ -136,17 +137,16 @@ def stage_times(log: Path) -> dict:
 
 def run_export(log: Path, out: Path) -> tuple[float, float, float]:
     """(wall s, CPU s, peak RSS MB) of `hhr log export` in a child process."""
-    code = ("import resource,sys,time;from pathlib import Path;from hhr.foxglove.export import export;"
+    # peak RSS from the child's own VmHWM: getrusage's ru_maxrss would include the RSS this (large)
+    # parent had when it forked the child, which Linux carries over exec
+    code = ("import sys,time;from pathlib import Path;from hhr.foxglove.export import export;"
             "t=time.perf_counter();c=time.process_time();export(Path(sys.argv[1]),Path(sys.argv[2]));"
-            "print(time.perf_counter()-t, time.process_time()-c)")
-    p = subprocess.Popen([sys.executable, "-c", code, str(log), str(out)], stdout=subprocess.PIPE, text=True)
-    text = p.stdout.read()
-    _, status, ru = os.wait4(p.pid, 0)   # this child's own peak RSS
-    p.returncode = os.waitstatus_to_exitcode(status)
-    if p.returncode != 0:
-        raise RuntimeError(f"export failed ({p.returncode})")
-    wall, cpu = map(float, text.split())
-    return wall, cpu, ru.ru_maxrss / 1024
+            "w=time.perf_counter()-t;c=time.process_time()-c;"
+            "hwm=[l for l in open('/proc/self/status') if l.startswith('VmHWM')][0].split()[1];"
+            "print(w, c, int(hwm)/1024)")
+    p = subprocess.run([sys.executable, "-c", code, str(log), str(out)], capture_output=True, text=True, check=True)
+    wall, cpu, rss = map(float, p.stdout.split())
+    return wall, cpu, rss
 
 
 def bench_export(seconds_list, repeats):

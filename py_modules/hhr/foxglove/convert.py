@@ -164,16 +164,20 @@ class Converter:
                  five_axis_config: Path | None = None, single_axis_config: Path | None = None):
         self.structs = lcmschema.load_structs(lcm_dir or lcmschema.LCMTYPES_DIR)
         self.scene = None
-        self.types = {}    # fingerprint -> (cls, to_dict, schema bytes, name)
+        # fingerprint -> (decode: payload -> message, to_dict: message -> dict or None if it is one,
+        #                 schema bytes, type name); the generated decoder where the type allows, else lcm-gen's
+        self.types = {}
         cache: dict = {}
+        import json
         for name, cls in msgs.TYPES.items():
             s = self.structs.get(name)
             if s is None:
                 continue   # a binding without a .lcm here: its messages are counted as undecoded
-            import json
             sch = json.dumps(lcmschema.json_schema(s, self.structs), indent=1).encode()
-            self.types[cls._get_packed_fingerprint()] = (cls, lcmschema.make_to_dict(s, self.structs, cache),
-                                                          sch, s.full_name)
+            fast = lcmschema.make_decoder(s)
+            self.types[cls._get_packed_fingerprint()] = (
+                (fast, None) if fast is not None else (cls.decode, lcmschema.make_to_dict(s, self.structs, cache))
+            ) + (sch, s.full_name)
         self.topics: dict[tuple, Topic] = {}
         self.undecoded: dict[str, int] = {}
         self.derive_errors: dict[str, int] = {}
@@ -198,7 +202,7 @@ class Converter:
         key = (channel, fp)
         t = self.topics.get(key)
         if t is None:
-            cls, _, sch, name = self.types[fp]
+            _, _, sch, name = self.types[fp]
             t = Topic(channel, name, "jsonschema", sch, "json",
                       {"lcm_channel": channel, "lcm_type": name, "lcm_fingerprint": fp.hex()}, key)
             self.topics[key] = t
@@ -231,8 +235,8 @@ class Converter:
             self.undecoded[channel] = self.undecoded.get(channel, 0) + 1
             return None, None
         try:
-            return ent[0].decode(data), fp
-        except Exception:   # lcm-gen raises ValueError / struct.error on a truncated payload
+            return ent[0](data), fp
+        except Exception:   # ValueError / struct.error on a truncated payload
             self.undecoded[channel] = self.undecoded.get(channel, 0) + 1
             return None, None
 
@@ -245,7 +249,8 @@ class Converter:
         ent = self.types[fp]
         utime = getattr(m, "utime", None)
         pub_ns = utime * 1000 if isinstance(utime, int) and utime >= 0 else log_ns
-        out = [(self._json_topic(channel, fp), lcmschema.dumps(ent[1](m)), pub_ns)]
+        td = ent[1]
+        out = [(self._json_topic(channel, fp), lcmschema.dumps(m if td is None else td(m)), pub_ns)]
         derive = self._DERIVE.get(ent[3])
         if derive is not None:
             try:

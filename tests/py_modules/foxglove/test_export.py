@@ -270,3 +270,46 @@ def test_error_topic_tip_against_target():
     tip_d, _ = five_axis_forward(j.angle, g)
     tip = g.T_body_delta[:3, :3] @ tip_d + g.T_body_delta[:3, 3] + np.array(s.pos)
     assert np.allclose(d["tip_err_m"], tip - np.array(e.pos), atol=1e-12)
+
+
+def test_generated_decoder_matches_lcm_gen_on_every_type():
+    """For each hhr type, a message with variable arrays, strings and non-ASCII text decodes to
+    the same fields with the generated decoder as with lcm-gen's, and truncation is refused."""
+    import random
+    import struct
+    rnd = random.Random(3)
+    structs = lcmschema.load_structs()
+    for name, cls in msgs.TYPES.items():
+        s = structs[name]
+        dec = lcmschema.make_decoder(s)
+        assert dec is not None, name
+        m = cls()
+        sizes = {}
+        for f in s.fields:     # a size field first, then the arrays it sizes
+            if f.dims and not f.dims[0].isdigit():
+                sizes[f.dims[0]] = rnd.randint(0, 4)
+        for f in s.fields:
+            n = sizes.get(f.name)
+            if n is not None:
+                setattr(m, f.name, n)
+                continue
+            def val():
+                return {"string": lambda: rnd.choice(["", "x", "grün", "a b"]), "boolean": lambda: rnd.random() < .5,
+                        "double": lambda: rnd.gauss(0, 1e3), "float": lambda: struct.unpack("f", struct.pack("f", rnd.gauss(0, 1)))[0],
+                        "byte": lambda: rnd.randint(0, 255)}.get(f.type, lambda: rnd.randint(-100, 100))()
+            if f.dims:
+                k = int(f.dims[0]) if f.dims[0].isdigit() else sizes[f.dims[0]]
+                v = [val() for _ in range(k)]
+                setattr(m, f.name, bytes(v) if f.type == "byte" else v)
+            else:
+                setattr(m, f.name, val())
+        data = m.encode()
+        want, got = cls.decode(data), dec(data)
+        for k in cls.__slots__:
+            a, b = getattr(want, k), got[k]
+            assert (list(a) if isinstance(a, (list, tuple, bytes)) else a) == \
+                   (list(b) if isinstance(b, (list, tuple)) else b), (name, k)
+        for cut in (9, len(data) - 1):
+            if cut < len(data) and cut > 8:
+                with pytest.raises((ValueError, struct.error)):
+                    dec(data[:cut])
