@@ -270,6 +270,7 @@ def bench_live(seconds, port):
                      "received": sum(len(r[0]) for r in runs), "sent": n * len(runs)}
     fx = out["foxglove_ws"]
     print(json.dumps({"bench": "foxglove_live", **fx, "baseline_lcm_python": out["lcm_python"],
+                      "sched": "fifo" if os.sched_getscheduler(0) == os.SCHED_FIFO else "other",
                       "load_1min": round(os.getloadavg()[0], 1)}), flush=True)
 
 
@@ -281,10 +282,15 @@ def main(argv=None):
     p.add_argument("--live-seconds", type=float, default=10)
     p.add_argument("--port", type=int, default=int(os.environ.get("HHR_TEST_PORT_BASE", "21000")) + 150)
     p.add_argument("--only", choices=["export", "live"])
+    p.add_argument("--rt", action="store_true",
+                   help="live part as SCHED_FIFO 10 (this process, so the server, publisher and client all are): "
+                        "what the code does when the loaded machine lets it run")
     a = p.parse_args(argv)
     if a.only != "live":
         bench_export(a.seconds, a.repeats)
     if a.only != "export":
+        if a.rt:
+            os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(10))
         bench_live(a.live_seconds, a.port)
 
 

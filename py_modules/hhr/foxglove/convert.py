@@ -45,6 +45,10 @@ from pathlib import Path
 
 import numpy as np
 
+from foxglove.messages import (Color, FrameTransform, FrameTransforms, LinePrimitive, LinePrimitiveLineType, Log,
+                               LogLevel, Point3, Pose, Quaternion, SceneEntity, SceneUpdate, TextPrimitive, Timestamp,
+                               TriangleListPrimitive, Vector3)
+
 from hhr import msgs
 from hhr.foxglove import lcmschema
 
@@ -65,7 +69,6 @@ class Topic:
 
 
 def _ts(ns: int):
-    from foxglove.messages import Timestamp
     return Timestamp(ns // 1_000_000_000, ns % 1_000_000_000)
 
 
@@ -124,7 +127,6 @@ def _frame_for(channel: str) -> str:
 
 def _lines_progress_entity(line: dict, sc: float, ec: float, done: bool, stamp_ns: int):
     """One task line: grey, its drawn parts (from the start and from the end) green."""
-    from foxglove.messages import Color, LinePrimitive, LinePrimitiveLineType, Point3, SceneEntity
     pts = np.asarray(line["points"], dtype=float)
     seg = np.linalg.norm(np.diff(pts, axis=0), axis=1)
     s = np.concatenate([[0.0], np.cumsum(seg)])
@@ -188,6 +190,8 @@ class Converter:
         self._tip: tuple | None = None               # latest measured tip in the world
         self._last_robot: tuple | None = None        # (pos, quat) of STATE_ROBOT
         self._stamp_ns = 0
+        # topic -> bool: build /tf only when it is wanted (live: someone subscribes); None = always
+        self.wanted = None
         self.set_scene(scene)
 
     def set_scene(self, scene: dict | None):
@@ -266,7 +270,6 @@ class Converter:
             return []
         self._scene_sent = True
         out: list = []
-        from foxglove.messages import SceneUpdate
         if self._lines:
             ents = [_lines_progress_entity(l, 0.0, 0.0, False, log_ns) for l in self._lines.values()]
             out.append((self._wk_topic("/scene/drawing", SceneUpdate), SceneUpdate(entities=ents).encode(), log_ns))
@@ -276,13 +279,15 @@ class Converter:
         return out
 
     def _tf(self, out, pub_ns, utime, frames):
-        from foxglove.messages import FrameTransform, FrameTransforms, Quaternion, Vector3
+        topic = self._wk_topic("/tf", FrameTransforms)
+        if self.wanted is not None and not self.wanted(topic):
+            return
         ts = _ts(self._stamp_ns)
         tfs = [FrameTransform(timestamp=ts, parent_frame_id=p, child_frame_id=c,
                               translation=Vector3(x=float(t[0]), y=float(t[1]), z=float(t[2])),
                               rotation=Quaternion(x=float(q[1]), y=float(q[2]), z=float(q[3]), w=float(q[0])))
                for p, c, t, q in frames]
-        out.append((self._wk_topic("/tf", FrameTransforms), FrameTransforms(transforms=tfs).encode(), pub_ns))
+        out.append((topic, FrameTransforms(transforms=tfs).encode(), pub_ns))
 
     def _d_state(self, channel, m, pub_ns, out):
         self._tf(out, pub_ns, m.utime, [(WORLD, _frame_for(channel), m.pos, m.quat)])
@@ -349,7 +354,6 @@ class Converter:
                     lcmschema.dumps(d), pub_ns))
 
     def _d_progress(self, channel, m, pub_ns, out):
-        from foxglove.messages import Color, Pose, Quaternion, SceneEntity, SceneUpdate, TextPrimitive, Vector3
         ents = []
         line = self._lines.get(m.line_id)
         if line is not None:
@@ -364,7 +368,6 @@ class Converter:
         out.append((self._wk_topic("/scene/drawing", SceneUpdate), SceneUpdate(entities=ents).encode(), pub_ns))
 
     def _mesh_update(self, mesh_id, paint, required, stamp_ns):
-        from foxglove.messages import Color, Point3, SceneEntity, SceneUpdate, TriangleListPrimitive
         mesh = self._meshes[mesh_id]
         V = np.asarray(mesh["vertices"], dtype=float)
         F = np.asarray(mesh["faces"], dtype=int)
@@ -386,7 +389,6 @@ class Converter:
                                                  triangles=[tri])])
 
     def _d_paint(self, channel, m, pub_ns, out):
-        from foxglove.messages import SceneUpdate
         mesh_id = getattr(m, "mesh", None)
         paint = getattr(m, "paint", None)
         if mesh_id not in self._meshes or paint is None:
@@ -400,7 +402,6 @@ class Converter:
     _STATE_NAMES = {0: "stopped", 1: "starting", 2: "running", 3: "exited", 4: "failed", 5: "stopping"}
 
     def _d_status(self, channel, m, pub_ns, out):
-        from foxglove.messages import Log, LogLevel
         level = {4: LogLevel.Error, 3: LogLevel.Warning}.get(m.state, LogLevel.Info)
         text = f"{self._STATE_NAMES.get(m.state, m.state)} pid {m.pid}"
         if m.restarts:

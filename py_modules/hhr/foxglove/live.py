@@ -101,6 +101,12 @@ def main(argv=None) -> int:
     conv = Converter(scene=scene)
     ctx = foxglove.Context()
     sink = LiveSink(ctx)
+
+    def wanted(t: Topic) -> bool:
+        """/tf is built once (so it is advertised), then only while someone subscribes to it."""
+        ch = sink.channels.get(t.key)
+        return ch is None or ch.has_sinks()
+    conv.wanted = wanted
     # the SDK's server: on the asked address when local; behind the token gate (gate.py) otherwise
     server = None
     ports = [args.port] if not local or args.port == 0 or args.fixed_port else range(args.port, args.port + 20)
@@ -142,14 +148,28 @@ def main(argv=None) -> int:
     bus_us = [0]     # bus time (utime) of the latest message: RIG_STATUS is stamped with it
     convert, write = conv.convert, sink.write
 
+    # A channel whose outputs nobody subscribes to is not converted (an IMU at 1 kHz costs as much as
+    # STATE_ROBOT), except once a second: that keeps its topics advertised, lets a derived topic that
+    # needs other messages first (/hhr/error) appear, and refreshes the converter's state.
+    produced: dict[str, tuple] = {}     # channel -> (SDK channels of its last conversion, time of it)
+
     def on_msg(channel: str, data: bytes):
         t_ns = time.time_ns()
+        last = produced.get(channel)
+        if last is not None and t_ns - last[1] < 1_000_000_000 and not any(c.has_sinks() for c in last[0]):
+            status.count("not_subscribed")
+            return
         outs = convert(channel, data, t_ns)
         if not outs:
             status.count("undecoded")
             return
+        chans = []
         for t, d, _pub in outs:
-            write(t, d, t_ns)
+            ch = sink.channel(t)
+            ch.log(d, log_time=t_ns)
+            chans.append(ch)
+        if last is None or t_ns - last[1] >= 1_000_000_000 or len(chans) > len(last[0]):
+            produced[channel] = (tuple(chans), t_ns)
         now_ns[0] = t_ns
         bus_us[0] = max(bus_us[0], outs[0][2] // 1000)
 
