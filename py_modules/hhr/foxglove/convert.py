@@ -30,7 +30,9 @@ returns the messages to write:
   ``/scene/paint`` (foxglove.SceneUpdate)
       the spray target mesh from the scene file, coloured by PAINT_STATE.
   ``/log`` (foxglove.Log)
-      RIG_STATUS (one line per report; level from the process state).
+      RIG_STATUS (one line per report; level from the process state) and
+      procman's PM_OUTPUT (the commands' stdout/stderr), once procman's
+      wire types (``lcmtypes/procman_lcm/``) and their bindings are built.
   ``/hhr/eskf_error`` (JSON)
       ESKF position error against TRUTH_ROBOT (simulated rigs: for scoring
       only, nothing reads it back), and the tip error against EE_TARGET.
@@ -171,7 +173,15 @@ class Converter:
         self.types = {}
         cache: dict = {}
         import json
-        for name, cls in msgs.TYPES.items():
+        bindings = dict(msgs.TYPES)
+        import importlib
+        for key, s in self.structs.items():
+            if s.package != "hhr":   # another package's wire type with its bindings on the path (procman_lcm)
+                try:
+                    bindings[key] = getattr(importlib.import_module(f"{s.package}.{s.name}"), s.name)
+                except (ImportError, AttributeError):
+                    pass
+        for name, cls in bindings.items():
             s = self.structs.get(name)
             if s is None:
                 continue   # a binding without a .lcm here: its messages are counted as undecoded
@@ -418,6 +428,15 @@ class Converter:
                     Log(timestamp=_ts(self._stamp_ns), level=level, message=text, name=name, file="", line=0).encode(),
                     pub_ns))
 
+    def _d_pm_output(self, channel, m, pub_ns, out):
+        """procman's PM_OUTPUT: each command's stdout/stderr text as a /log line."""
+        for cid, text in zip(m.command_ids, m.text):
+            text = text.replace("\r\n", "\n").rstrip("\n")
+            if text:
+                out.append((self._wk_topic("/log", Log),
+                            Log(timestamp=_ts(self._stamp_ns), level=LogLevel.Info, message=text,
+                                name=f"{m.deputy_id}/{cid or '(deputy)'}", file="", line=0).encode(), pub_ns))
+
     _DERIVE = {
         "hhr.state_t": _d_state,
         "hhr.rigid_body_t": _d_rigid,
@@ -426,4 +445,5 @@ class Converter:
         "hhr.line_progress_t": _d_progress,
         "hhr.paint_state_t": _d_paint,
         "hhr.process_status_t": _d_status,
+        "procman_lcm.output_t": _d_pm_output,
     }

@@ -108,7 +108,8 @@ def parse_lcm(text: str, where: str = "<lcm>") -> list[LcmStruct]:
 
 
 def load_structs(lcm_dir: Path | str = LCMTYPES_DIR) -> dict[str, LcmStruct]:
-    """Every struct of ``lcm_dir/*.lcm`` by short name (``state_t``)."""
+    """Every struct of ``lcm_dir/*.lcm`` by short name (``state_t``), and of its subfolders
+    (other packages' wire types, e.g. procman's ``procman_lcm/``) by full name (``procman_lcm.output_t``)."""
     out: dict[str, LcmStruct] = {}
     files = sorted(Path(lcm_dir).glob("*.lcm"))
     if not files:
@@ -116,6 +117,9 @@ def load_structs(lcm_dir: Path | str = LCMTYPES_DIR) -> dict[str, LcmStruct]:
     for p in files:
         for s in parse_lcm(p.read_text(), p.name):
             out[s.name] = s
+    for p in sorted(Path(lcm_dir).glob("*/*.lcm")):
+        for s in parse_lcm(p.read_text(), f"{p.parent.name}/{p.name}"):
+            out[s.full_name] = s
     return out
 
 
@@ -134,7 +138,7 @@ def _element_schema(f: LcmField, structs: dict[str, LcmStruct], defs: dict) -> d
         return {"type": "boolean"}
     if t == "string":
         return {"type": "string"}
-    s = structs.get(_short(t))
+    s = structs.get(t) or structs.get(_short(t))
     if s is None:
         raise LcmParseError(f"field {f.name}: unknown type {t}")
     if s.name not in defs:

@@ -313,3 +313,51 @@ def test_generated_decoder_matches_lcm_gen_on_every_type():
             if cut < len(data) and cut > 8:
                 with pytest.raises((ValueError, struct.error)):
                     dec(data[:cut])
+
+
+# procman's published wire type for PM_OUTPUT (procman_lcm/output_t.lcm, as procman ships it)
+PM_OUTPUT_LCM = """package procman_lcm;
+
+struct output_t {
+    int64_t utime;
+    string deputy_id;
+    int16_t num_commands;
+    string command_ids[num_commands];
+    string text[num_commands];
+}
+"""
+
+
+def test_pm_output_becomes_log_lines(tmp_path, monkeypatch):
+    """With procman's type in lcmtypes/procman_lcm/ and its lcm-gen bindings on the path (as the
+    build makes them), PM_OUTPUT is exported as JSON and each command's text as a /log line."""
+    import shutil
+    from conftest import REPO, program
+    from hhr.foxglove.convert import Converter
+    lcm_dir = tmp_path / "lcmtypes"
+    shutil.copytree(REPO / "lcmtypes", lcm_dir, ignore=shutil.ignore_patterns("procman_lcm"))
+    (lcm_dir / "procman_lcm").mkdir()
+    (lcm_dir / "procman_lcm" / "output_t.lcm").write_text(PM_OUTPUT_LCM)
+    gen = tmp_path / "gen"
+    subprocess.run([program("lcm-gen"), "-p", "--ppath", str(gen), str(lcm_dir / "procman_lcm" / "output_t.lcm")],
+                   check=True)
+    monkeypatch.syspath_prepend(str(gen))
+    from procman_lcm.output_t import output_t
+    m = output_t()
+    m.utime, m.deputy_id, m.num_commands = 42, "localhost", 2
+    m.command_ids, m.text = ["eskf", "sim"], ["eskf: started\r\n", ""]
+    log = tmp_path / "pm.lcmlog"
+    w = lcm.EventLog(str(log), "w", overwrite=True)
+    w.write_event(1000, "PM_OUTPUT", m.encode())
+    w.close()
+    conv = Converter(lcm_dir=lcm_dir)
+    res = export(log, tmp_path / "pm.mcap", converter=conv)
+    assert res.undecoded == {} and conv.derive_errors == {}
+    got = {c.topic: (s, msg) for s, c, msg in read_mcap(tmp_path / "pm.mcap")}
+    s, msg = got["PM_OUTPUT"]
+    assert s.name == "procman_lcm.output_t"
+    assert json.loads(msg.data) == {"utime": 42, "deputy_id": "localhost", "num_commands": 2,
+                                    "command_ids": ["eskf", "sim"], "text": ["eskf: started\r\n", ""]}
+    s, msg = got["/log"]
+    lg = ProtoDecoder().decode(s.name, s.data, msg.data)
+    assert lg["name"] == "localhost/eskf" and lg["message"] == "eskf: started"
