@@ -90,12 +90,12 @@ class ChannelStats:
         return d
 
 
-LOG_SYNC_WORD = bytes.fromhex("eda1da01")  # every lcm_eventlog event starts with it
-
-
 class BusStats:
     def __init__(self):
         self.channels: dict[str, ChannelStats] = {}
+        self.problems: list = []        # hhr.lcmlog.Problem of a damaged log (from_log)
+        self.manifest = None            # the log's LOG_MANIFEST, decoded (from_log)
+        self.size = None
 
     def add(self, channel: str, log_us: int, data: bytes):
         if channel == "LCM_SELF_TEST":  # LCM's own start-up probe, not traffic
@@ -106,34 +106,57 @@ class BusStats:
         cs.add(log_us, data)
 
     def summary(self) -> dict:
-        return {"channels": {k: v.summary() for k, v in sorted(self.channels.items())},
-                "total": sum(c.count for c in self.channels.values())}
+        d = {"channels": {k: v.summary() for k, v in sorted(self.channels.items())},
+             "total": sum(c.count for c in self.channels.values()),
+             "problems": [dataclasses.asdict(p) for p in self.problems]}
+        if self.manifest is not None:
+            d["manifest"] = manifest_summary(self.manifest)
+        return d
 
 
 def from_log(path) -> BusStats:
-    """Stats of an lcm-logger file; raises ValueError naming the file if it is not one."""
-    import lcm
-    try:
-        with open(path, "rb") as f:
-            head = f.read(4)
-    except OSError as e:
-        raise ValueError(f"{path}: cannot read: {e.strerror}") from None
-    if head and head != LOG_SYNC_WORD:
-        raise ValueError(f"{path}: not an LCM log (starts with {head.hex()}, not the event sync word "
-                         f"{LOG_SYNC_WORD.hex()})")
-    try:
-        log = lcm.EventLog(str(path), "r")
-    except (IOError, OSError) as e:
-        raise ValueError(f"{path}: cannot open as an LCM log: {e}") from None
+    """Stats of an lcm-logger file, read with hhr.lcmlog: damaged stretches are
+    skipped and listed in ``problems``; raises hhr.lcmlog.LogError (a ValueError
+    naming the file) if it is not a log at all."""
+    from hhr import lcmlog
     st = BusStats()
-    try:
-        for ev in log:
-            st.add(ev.channel, ev.timestamp, ev.data)
-    except Exception as e:
-        raise ValueError(f"{path}: corrupt LCM log after {sum(c.count for c in st.channels.values())} events: {e}") from None
-    finally:
-        log.close()
+    with lcmlog.LogReader(path) as log:
+        st.size = log.size
+        for ts, ch, data in log.iter_raw():
+            if st.manifest is None and ch == lcmlog.MANIFEST_CHANNEL:
+                try:
+                    st.manifest = msgs.log_manifest_t.decode(data)
+                except Exception:
+                    pass
+            st.add(ch, ts, data)
+        st.problems = list(log.problems)
     return st
+
+
+def manifest_summary(m) -> dict:
+    """The manifest as plain data (file texts left out: ``hhr log info --manifest`` prints them)."""
+    return {"rig": m.rig, "rig_config_path": m.rig_config_path, "revision": m.revision, "host": m.host,
+            "started_utime": m.utime, "command_line": m.command_line, "seeds": m.seeds,
+            "versions": dict(zip(m.version_name, m.version_value)),
+            "files": [{"path": p, "bytes": len(t.encode())} for p, t in zip(m.file_path, m.file_text)]}
+
+
+def format_manifest(md: dict) -> str:
+    rows = [f"recorded: rig {md['rig'] or '?'} ({md['rig_config_path'] or 'no rig config given'}), "
+            f"revision {md['revision']}, host {md['host']}",
+            f"  seeds: {md['seeds'] or '-'}",
+            "  versions: " + ", ".join(f"{k} {v}" for k, v in md["versions"].items()),
+            f"  files ({len(md['files'])}): " + ", ".join(f["path"] for f in md["files"])]
+    return "\n".join(rows)
+
+
+def format_problems(summary: dict) -> str:
+    rows = []
+    for p in summary.get("problems", []):
+        lost = f", {p['lost_events']} event(s) lost" if p["lost_events"] > 0 else ""
+        rows.append(f"{p['kind'].upper()}: at byte {p['offset']}, {p['skipped']} bytes skipped{lost} ({p['detail']})"
+                    + ("; the events after it are summarised too" if p["kind"] == "corrupt" else ""))
+    return "\n".join(rows)
 
 
 def format_table(summary: dict) -> str:
@@ -154,6 +177,12 @@ def format_table(summary: dict) -> str:
         rows.append(f"{ch:<18} {d['type']:<18} {d['count']:>8} {f(d['bus_rate_hz'], '9.1f')} "
                     f"{f(d['log_rate_hz'], '9.1f')} {f(d['bus_span_s'], '10.2f')}  {lat_s}{bad}")
     rows.append(f"{summary['total']} messages")
+    if summary.get("manifest"):
+        rows.insert(0, format_manifest(summary["manifest"]))
+    elif "problems" in summary:   # from a log file
+        rows.insert(0, "no LOG_MANIFEST: this log does not say what recorded it")
+    if summary.get("problems"):
+        rows.append(format_problems(summary))
     return "\n".join(rows)
 
 

@@ -10,6 +10,7 @@
 from __future__ import annotations
 
 import json
+import os
 import sys
 
 
@@ -48,15 +49,16 @@ def _load_cfg(args):
 
 def read_log(path: str, vo_channel: str, mocap_channel: str, truth_channel: str = "TRUTH_ALIGNMENT"):
     """(vo PoseSeries, mocap PoseSeries, truth list of alignment_t, counts) from an lcm-logger log."""
-    import lcm
-
     import hhr.msgs as msgs
+    from hhr.lcmlog import LogError, LogReader
     from hhr.ar.align import PoseSeries
     from hhr.ar.process import check_pose
+    if not os.path.isfile(path):
+        raise FileNotFoundError(f"{path}: no such log")
     try:
-        log = lcm.EventLog(path, "r")
-    except (IOError, OSError) as e:
-        raise FileNotFoundError(f"{path}: cannot open as an LCM log: {e}") from None
+        log = LogReader(path)
+    except LogError as e:
+        raise FileNotFoundError(str(e)) from None
     rows = {vo_channel: ([], [], []), mocap_channel: ([], [], [])}
     truth = []
     counts = {"events": 0, "bad": 0, "untracked": 0}
@@ -88,6 +90,7 @@ def read_log(path: str, vo_channel: str, mocap_channel: str, truth_channel: str 
         p.append(m.pos)
         q.append(m.quat)
     log.close()
+    counts["problems"] = [str(x) for x in log.problems]
     counts["first_error"] = first_error
     series = {ch: PoseSeries(*r) for ch, r in rows.items()}
     return series[vo_channel], series[mocap_channel], truth, counts
@@ -106,6 +109,8 @@ def cmd_calibrate(args) -> int:
     except (FileNotFoundError, AlignmentError) as e:
         print(f"hhr align calibrate: {e}", file=sys.stderr)
         return 2
+    for prob in counts["problems"]:
+        print(f"hhr align calibrate: warning: {args.log}: damaged: {prob}", file=sys.stderr)
     if counts["bad"]:
         print(f"hhr align calibrate: skipped {counts['bad']} unusable messages, first: {counts['first_error']}",
               file=sys.stderr)

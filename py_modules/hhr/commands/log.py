@@ -17,6 +17,10 @@ def register(sub):
                          "and for rigid bodies the latency utime_recv - utime.")
     info.add_argument("log", help="an lcm-logger file, or a run folder containing bus.lcmlog")
     info.add_argument("--json", action="store_true", help="print one JSON object instead of a table")
+    info.add_argument("--strict", action="store_true",
+                      help="exit 1 if the log is damaged (truncated, or bytes that are no event)")
+    info.add_argument("--manifest", action="store_true",
+                      help="print the log's manifest in full (rig config and every recorded file's text)")
     info.set_defaults(func=cmd_info)
     p.set_defaults(func=lambda a: (p.print_help(), 2)[1])
 
@@ -51,9 +55,29 @@ def cmd_info(args) -> int:
     except ValueError as e:
         print(f"hhr log info: {e}", file=sys.stderr)
         return 2
+    if args.manifest:
+        return print_manifest(st.manifest, path)
     s = st.summary()
     s["log"] = str(path)
-    print(json.dumps(s, sort_keys=True) if args.json else f"{path}\n" + format_table(s))
+    s["bytes"] = st.size
+    print(json.dumps(s, sort_keys=True) if args.json else f"{path} ({st.size} bytes)\n" + format_table(s))
+    if st.problems:
+        print(f"hhr log info: {path} is damaged: {len(st.problems)} problem(s), "
+              f"{sum(p.skipped for p in st.problems)} bytes skipped", file=sys.stderr)
+        return 1 if args.strict else 0
+    return 0
+
+
+def print_manifest(m, path) -> int:
+    if m is None:
+        print(f"hhr log info: {path}: no LOG_MANIFEST in this log", file=sys.stderr)
+        return 1
+    from hhr.busstats import format_manifest, manifest_summary
+    print(format_manifest(manifest_summary(m)))
+    print(f"  logger: {m.command_line}")
+    print(f"\n== rig config {m.rig_config_path}\n{m.rig_config}")
+    for p, t in zip(m.file_path, m.file_text):
+        print(f"== {p}\n{t}")
     return 0
 
 

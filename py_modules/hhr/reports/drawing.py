@@ -50,18 +50,14 @@ class DrawingResult:
 
 
 def _read(log_path):
-    import lcm
+    from hhr.lcmlog import LogReader
     wanted = {"EE_TARGET": msgs.ee_target_t, "LINE_PROGRESS": msgs.line_progress_t, "TRUTH_TIP": msgs.rigid_body_t,
               "JOINT_CMD": msgs.joint_cmd_t, "STATE_ROBOT": msgs.state_t, "TRUTH_ROBOT": msgs.state_t}
     out = {k: [] for k in wanted}
-    log = lcm.EventLog(str(log_path), "r")
-    try:
-        for ev in log:
-            cls = wanted.get(ev.channel)
-            if cls is not None:
-                out[ev.channel].append(cls.decode(ev.data))
-    finally:
-        log.close()
+    with LogReader(log_path, channels=wanted) as log:
+        for _ts, ch, data in log.iter_raw():
+            out[ch].append(wanted[ch].decode(data))
+        out["_problems"] = [str(p) for p in log.problems]
     return out
 
 

@@ -23,24 +23,24 @@ from hhr.studies.kinds import AnalysisError, kind_of
 def read_trial_log(path: Path, channels: Iterable[str]) -> dict:
     """{channel: [(utime, msg)]} for the wanted channels plus TRIAL, decoding
     nothing else (the IMU at 1 kHz is most of a log and is skipped undecoded)."""
-    import lcm
     from hhr import msgs
+    from hhr.lcmlog import LogError, LogReader
     wanted = set(channels) | {"TRIAL"}
     out: dict[str, list] = {c: [] for c in wanted}
     try:
-        log = lcm.EventLog(str(path), "r")
-    except (OSError, IOError) as e:
-        raise AnalysisError(f"{path}: cannot open the log: {e}") from None
+        log = LogReader(path, channels=wanted)
+    except LogError as e:
+        raise AnalysisError(f"cannot open the log: {e}") from None
     bad = 0
-    for ev in log:
-        if ev.channel in wanted:
+    with log:
+        for ts, ch, data in log.iter_raw():
             try:
-                m = msgs.decode(ev.data)
+                m = msgs.decode(data)
             except msgs.DecodeError:
                 bad += 1
                 continue
-            out[ev.channel].append((ev.timestamp, m))
-    log.close()
+            out[ch].append((ts, m))
+        out["_problems"] = [f"{path}: {p}" for p in log.problems]
     out["_bad"] = bad
     return out
 
@@ -107,6 +107,7 @@ def collect(study: Study, root: Path | None = None, progress: bool = True) -> St
         tdir = pdir / rec["dir"]
         try:
             data = read_trial_log(tdir / "bus.lcmlog", channels)
+            problems.extend(f"{where}: damaged log: {p}" for p in data.get("_problems", []))
             seg = segment(data, study.id, pid, idx, (rec.get("start_utime"), rec.get("stop_utime")))
             met = kind.analyse(study, task, seg)
         except AnalysisError as e:
