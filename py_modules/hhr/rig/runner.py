@@ -66,6 +66,22 @@ def new_run_dir(rig: str, root: Path | None = None) -> Path:
     return path
 
 
+def stderr_tail(path: Path, lines: int = 8, max_bytes: int = 8192) -> str:
+    """The last ``lines`` lines of a command's stderr file, indented for the
+    runner's report ("" if there are none): a failure says why where the user
+    looks, not only which file to open."""
+    try:
+        with open(path, "rb") as f:
+            f.seek(0, os.SEEK_END)
+            size = f.tell()
+            f.seek(max(0, size - max_bytes))
+            text = f.read().decode("utf-8", "replace")
+    except OSError:
+        return ""
+    tail = [ln for ln in text.splitlines() if ln.strip()][-lines:]
+    return "".join(f"\n    | {ln}" for ln in tail)
+
+
 STATES = ("stopped", "starting", "running", "exited", "failed", "stopping")
 
 
@@ -191,7 +207,9 @@ class Runner:
                     else:
                         p.state = "exited" if rc == 0 else "failed"
                         p.message = f"exited with code {rc}" if rc >= 0 else f"killed by signal {-rc}"
-                        self.echo(f"[rig] {p.cmd.id}: {p.message} (see {self.run_dir}/{p.cmd.id}.stderr)")
+                        err = self.run_dir / f"{p.cmd.id}.stderr"
+                        self.echo(f"[rig] {p.cmd.id}: {p.message} (see {err})"
+                                  + (stderr_tail(err) if rc != 0 else ""))
                         if p.cmd.auto_respawn and p.want_running:
                             self._schedule_respawn(p)
                 elif p.kill_at is not None and now > p.kill_at:
