@@ -76,7 +76,27 @@ class StudyData:
     questionnaires: list[dict]  # one row per TLX answer: participant, trial, condition, block, tlx scores
     surveys: dict               # participant -> survey answers
     problems: list[str]         # trials that could not be analysed, and why
-    participants: list[int]
+    participants: list[int]     # the complete participants: the statistics are theirs alone
+    incomplete: dict = dataclasses.field(default_factory=dict)   # participant -> why left out (not finished)
+    simulated: dict = dataclasses.field(default_factory=dict)    # participant -> its user model (simulated ones)
+
+
+def completeness(pdir: Path, planned: list[int]) -> str | None:
+    """None if the participant finished every planned trial (the plan stored in
+    participant.json when the session began, else ``planned``) and the survey,
+    else what is missing."""
+    info = storage.read_json(pdir / "participant.json", {}) or {}
+    state = storage.read_json(pdir / "session.json", {}) or {}
+    planned = [t["index"] for t in info.get("trials", [])] or planned
+    recs = state.get("trials", {})
+    for idx in planned:
+        st = recs.get(str(idx), {}).get("status")
+        if st != "done":
+            return (f"stopped at trial {idx} of {len(planned)} ({st or 'not started'}); "
+                    f"{sum(1 for i in planned if recs.get(str(i), {}).get('status') == 'done')} trials done")
+    if state.get("survey") == "pending":
+        return "every trial done, but the end-of-study survey is missing"
+    return None
 
 
 def collect(study: Study, root: Path | None = None, progress: bool = True) -> StudyData:
@@ -84,7 +104,16 @@ def collect(study: Study, root: Path | None = None, progress: bool = True) -> St
     from tqdm import tqdm
     root = storage.study_root(root)
     kind = kind_of(study)
-    parts = storage.participants(root, study.id)
+    parts, incomplete, simulated = [], {}, {}
+    for pid, pdir in storage.participants(root, study.id):
+        info = storage.read_json(pdir / "participant.json", {}) or {}
+        if info.get("simulated"):
+            simulated[pid] = info.get("model") or {}
+        why = completeness(pdir, [t.index for t in study.plan(pid)])
+        if why is not None:
+            incomplete[pid] = why
+        else:
+            parts.append((pid, pdir))
     jobs = []
     for pid, pdir in parts:
         state = storage.read_json(pdir / "session.json", {})
@@ -127,7 +156,7 @@ def collect(study: Study, root: Path | None = None, progress: bool = True) -> St
         sv = storage.read_json(pdir / "survey.json")
         if sv is not None:
             surveys[pid] = sv
-    return StudyData(study, rows, qrows, surveys, problems, [p for p, _ in parts])
+    return StudyData(study, rows, qrows, surveys, problems, [p for p, _ in parts], incomplete, simulated)
 
 
 def _values(rows, metric, selector, task=None):

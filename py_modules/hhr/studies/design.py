@@ -133,6 +133,7 @@ class Study:
     hypotheses: tuple[Hypothesis, ...]
     analysis: dict
     simulation: dict
+    thesis: dict = dataclasses.field(default_factory=dict)  # the thesis's figures, set beside ours in the report
 
     # -- conditions and orders ------------------------------------------------
     @property
@@ -435,10 +436,11 @@ def from_dict(data: dict, where: str = "study") -> Study:
 
     analysis = top.get("analysis", dict, {})
     simulation = top.get("simulation", dict, {})
+    thesis = top.get("thesis", dict, {})
     top.done()
     study = Study(sid, title, chapter, kind, where, participants, tuple(factors), tuple(tasks), cb, layout, tlx,
                   level_sim, level_env, rig, script, until_exit, clock, max_trial_s, sim_config, requires,
-                  sim_command, append_env, tuple(survey), tuple(hyps), analysis, simulation)
+                  sim_command, append_env, tuple(survey), tuple(hyps), analysis, simulation, thesis)
     try:
         orders = study.orders
     except ValueError as e:

@@ -42,11 +42,96 @@ def _fmt(v, digits=3) -> str:
     return f"{v:.{digits}g}" if abs(v) < 1 else f"{v:.{max(digits, len(str(int(abs(v)))))}g}"
 
 
-def _table(head: list[str], rows: list[list], caption: str = "") -> str:
+def _table(head: list[str], rows: list[list], caption: str = "", label: str = "", cls: str = "") -> str:
+    """An HTML table; ``label`` is a warning printed above it and first in its caption
+    (the simulated-answers label of questionnaire tables)."""
     h = "".join(f"<th>{html.escape(x)}</th>" for x in head)
     body = "".join("<tr>" + "".join(f"<td>{_fmt(c)}</td>" for c in r) + "</tr>" for r in rows)
-    cap = f"<caption>{html.escape(caption)}</caption>" if caption else ""
-    return f"<table>{cap}<thead><tr>{h}</tr></thead><tbody>{body}</tbody></table>\n"
+    text = " ".join(x for x in (label, caption) if x)
+    cap = f"<caption>{html.escape(text)}</caption>" if text else ""
+    above = f'<p class="simlabel">{html.escape(label)}</p>' if label else ""
+    c = f' class="{cls}"' if cls else ""
+    return f"{above}<table{c}>{cap}<thead><tr>{h}</tr></thead><tbody>{body}</tbody></table>\n"
+
+
+def simulation_note(study: Study, sd) -> str:
+    """What is simulated in this study's data, and how it was modelled ("" if nothing is)."""
+    if not sd.simulated:
+        return ""
+    n_sim = len(sd.simulated)
+    n_all = len(sd.participants) + len(sd.incomplete)
+    sim = study.simulation
+    tlx = sim.get("tlx_mean")
+    tlx_s = ", ".join(f"{k} {v:g}" for k, v in tlx.items()) if isinstance(tlx, dict) else ""
+    experts = sim.get("expert_fraction")
+    return (f"SIMULATED DATA: {n_sim} of {n_all} participants are simulated persons, not people, and all of "
+            f"their questionnaire answers are modelled, not measured. The hand's errors come from the study's "
+            f"per-condition error figures scaled by a per-person log-normal skill factor (spread of ch. 5's "
+            f"absolute position error, CV {0.45:.2f}"
+            + (f"; {100 * float(experts):.0f} % experts erring 0.6 times as much" if experts is not None else "")
+            + "); the NASA-TLX ratings are drawn around the thesis's own figures"
+            + (f" ([simulation].tlx_mean: {tlx_s}; SD {sim.get('tlx_sd', '?')})" if tlx_s else "")
+            + ", the pairwise comparisons from a per-person ranking of the scales, the Likert ratings and "
+            "preferences from the same user model (hhr.studies.participants). Questionnaire results therefore "
+            "restate the model's inputs; only the metrics from the logs are outcomes of the simulated runs.")
+
+
+def questionnaire_label(sd) -> str:
+    if not sd.simulated:
+        return ""
+    return (f"Simulated answers ({len(sd.simulated)} simulated participants): modelled on the thesis's figures "
+            "by hhr.studies.participants, not given by people.")
+
+
+def thesis_rows(study: Study, sd, tests: list[dict]) -> list[list]:
+    """[what, condition/round, ours, thesis, difference, relative] for every figure of the study
+    file's [thesis] table that this study also measured."""
+    th = study.thesis
+    rows = []
+
+    def add(what, where, ours, ref):
+        ours = None if ours is None or (isinstance(ours, float) and not math.isfinite(ours)) else float(ours)
+        diff = None if ours is None else ours - float(ref)
+        rel = None if diff is None or float(ref) == 0 else f"{100 * diff / abs(float(ref)):+.0f} %"
+        rows.append([what, where, ours, float(ref), diff, rel])
+
+    def values(metric, sel):
+        src = sd.questionnaires if metric.startswith("tlx") else sd.trials
+        return np.array([r[metric] for r in src if matches(r["condition"], sel) and metric in r
+                         and np.isfinite(r[metric])], float)
+
+    for stat, fn in (("mean", lambda v: v.mean() if len(v) else math.nan),
+                     ("sd", lambda v: v.std(ddof=1) if len(v) > 1 else math.nan),
+                     ("median", lambda v: float(np.median(v)) if len(v) else math.nan)):
+        for metric, per in (th.get(stat) or {}).items():
+            for sel, ref in per.items():
+                add(f"{metric} {stat}", sel, fn(values(metric, sel)), ref)
+    for metric, ref in (th.get("p") or {}).items():
+        ps = [t for t in tests if t["metric"] == metric and t.get("task") is None and "p" in t]
+        add(f"{metric} p-value", "hypothesis", ps[0]["p"] if ps else None, ref)
+    for t_ref in th.get("tests") or []:
+        ours = [t for t in tests if t["metric"] == t_ref["metric"] and t["a"] == t_ref["a"]
+                and t["b"] == t_ref.get("b", t["b"]) and t.get("task") == t_ref.get("task") and "p" in t]
+        where = f"{t_ref['a']} vs {t_ref.get('b', '')}, {t_ref.get('task') or 'all'}"
+        if "statistic" in t_ref:
+            # the thesis states t as b - a (manual minus assisted); ours is a - b: compare magnitudes
+            add(f"{t_ref['metric']} |t|", where, abs(ours[0]["statistic"]) if ours else None, abs(t_ref["statistic"]))
+        if "p" in t_ref:
+            add(f"{t_ref['metric']} p-value", where, ours[0]["p"] if ours else None, t_ref["p"])
+    pref = th.get("preference") or {}
+    if pref:
+        items = [it for it in study.survey if it.kind == "choice" and set(it.options) >= set(pref)]
+        counts = {}
+        if items and sd.surveys:
+            from hhr.studies.metrics import preference_counts
+            counts = preference_counts([sv[items[0].id] for sv in sd.surveys.values() if items[0].id in sv],
+                                       items[0].options)
+        for sel, ref in pref.items():
+            add("user preference (count)", sel, counts.get(sel), ref)
+    for item, ref in (th.get("survey") or {}).items():
+        vals = [sv[item] for sv in sd.surveys.values() if item in sv]
+        add(f"survey {item} mean", "1-5", float(np.mean(vals)) if vals else None, ref)
+    return rows
 
 
 def _boxplot(path: Path, groups: list[tuple[str, list[float]]], title: str, ylabel: str):
@@ -132,6 +217,16 @@ def build(study: Study, root: Path | None = None, out_dir: Path | None = None, p
     parts.append("<h2>Metrics by condition</h2>" + _table(head, rows, "Mean and SD over trials; the p-value "
                                                            "of the study's hypothesis on that metric:")
                  + (f"<ul class=hyp>{hyp}</ul>" if hyp else ""))
+    qlabel = questionnaire_label(sd)
+
+    # --- beside the thesis
+    trows = thesis_rows(study, sd, tests)
+    if trows:
+        parts.append(f"<h2>Beside the thesis ({html.escape(str(study.thesis.get('source', '')))})</h2>"
+                     + _table(["Figure", "Condition / round", "this study", "thesis", "difference",
+                               "relative"], trows, "difference = this study − thesis",
+                              label=qlabel if any(r[0].startswith(("tlx", "survey", "user pref")) for r in trows)
+                              else "", cls="thesis"))
 
     # --- TLX by condition
     if sd.questionnaires:
@@ -144,7 +239,7 @@ def build(study: Study, root: Path | None = None, out_dir: Path | None = None, p
                          w.mean() if len(w) else math.nan, w.std(ddof=1) if len(w) > 1 else math.nan,
                          float(np.median(w)) if len(w) else math.nan])
         parts.append("<h2>NASA-TLX</h2>" + _table(head, rows, "Raw = mean of the six scales; weighted = with "
-                                                   "the 15 pairwise comparisons"))
+                                                   "the 15 pairwise comparisons", label=qlabel, cls="questionnaire"))
 
     # --- table 7.1 style: every test
     if tests:
@@ -174,7 +269,8 @@ def build(study: Study, root: Path | None = None, out_dir: Path | None = None, p
                                         if pref_items[0].id in sv], labels)
         rows = [[short, s[c][0], s[c][1], s[c][2], counts.get(c, None)] for c, short in conds]
         parts.append("<h2>Finish time and preference</h2>" +
-                     _table(["mode + vis", "mean (s)", "σ (s)", "n", "User preference"], rows))
+                     _table(["mode + vis", "mean (s)", "σ (s)", "n", "User preference"], rows,
+                            "User preference: from the end-of-study survey", label=qlabel, cls="questionnaire"))
 
     # --- tables 8.2/8.3 style: survey ratings grouped by the factor they rate
     lik = [it for it in study.survey if it.kind == "likert" and it.about]
@@ -199,7 +295,8 @@ def build(study: Study, root: Path | None = None, out_dir: Path | None = None, p
                     row += [mu, sg]
                 rows.append(row)
             parts.append(f"<h2>Survey ratings: {html.escape(factor)}</h2>" +
-                         _table(head, rows, "1-5, higher is more positive (appendix B)"))
+                         _table(head, rows, "1-5, higher is more positive (appendix B)", label=qlabel,
+                                cls="questionnaire"))
 
     # --- plots
     jobs = []
@@ -239,22 +336,29 @@ def build(study: Study, root: Path | None = None, out_dir: Path | None = None, p
         used.setdefault(" → ".join(study.condition_label(c) for c in study.order_for(pid)), []).append(pid)
     order_rows = [[o, len(p), ", ".join(map(str, p))] for o, p in used.items()]
     problems = "".join(f"<li>{html.escape(p)}</li>" for p in sd.problems) or "<li>none</li>"
+    left_out = "".join(f"<li>participant {pid}: {html.escape(why)}</li>" for pid, why in sorted(sd.incomplete.items()))
+    note = simulation_note(study, sd)
+    first = (f'<p class="simulated" id="simulated"><b>{html.escape(note)}</b></p>' if note else
+             '<p class="measured">Participants: real people (no simulated participant in this study\'s data).</p>')
     fig_html = "".join(f'<figure><img src="{n}" alt="{html.escape(c)}"><figcaption>{html.escape(c)}</figcaption></figure>'
                        for n, c in figs)
     doc = f"""<!doctype html>
-<html><head><meta charset="utf-8"><title>{html.escape(study.title)}</title>
+<html><head><meta charset="utf-8"><title>{"SIMULATED: " if note else ""}{html.escape(study.title)}</title>
 <style>body{{font-family:sans-serif;max-width:70em;margin:2em auto;padding:0 1em}}
 table{{border-collapse:collapse;margin:1em 0}}td,th{{border:1px solid #bbb;padding:2px 8px;text-align:right}}
 th{{background:#eee}}td:first-child{{text-align:left}}ul.hyp{{font-size:90%;color:#444;margin-top:-0.5em}}caption{{caption-side:bottom;font-size:90%;color:#444;text-align:left}}
-figure{{display:inline-block;margin:0.5em}}img{{max-width:100%}}</style></head><body>
+figure{{display:inline-block;margin:0.5em}}img{{max-width:100%}}p.simulated,p.simlabel{{background:#fff3cd;border:1px solid #d39e00;padding:4px 8px}}</style></head><body>
+{first}
 <h1>{html.escape(study.title)}</h1>
-<p>Study <b>{html.escape(study.id)}</b> (thesis ch. {html.escape(study.chapter)}): {len(sd.participants)} participants,
+<p>Study <b>{html.escape(study.id)}</b> (thesis ch. {html.escape(study.chapter)}): {len(sd.participants)} complete participants
+(the statistics are theirs alone; {len(sd.incomplete)} incomplete, listed below),
 {n_trials} trials analysed from their logs, {len(sd.questionnaires)} questionnaires, {len(sd.surveys)} surveys.
 Counterbalancing: {html.escape(study.counterbalance)} ({len(orders)} orders), trials {html.escape(study.trials_layout)}.
 Written {datetime.datetime.now().isoformat(timespec="seconds")} from {html.escape(str(root / study.id))}.</p>
 {"".join(parts)}
 <h2>Plots</h2>{fig_html}
 <h2>Orders used</h2>{_table(["Order", "participants", "which"], order_rows)}
+<h2>Participants left out (not finished; excluded from every statistic)</h2><ul>{left_out or "<li>none</li>"}</ul>
 <h2>Trials not analysed</h2><ul>{problems}</ul>
 </body></html>
 """
@@ -263,7 +367,9 @@ Written {datetime.datetime.now().isoformat(timespec="seconds")} from {html.escap
     tmp.replace(out / "index.html")
     storage.write_json(out / "data.json", _finite({"trials": sd.trials, "questionnaires": sd.questionnaires,
                                            "surveys": {str(k): v for k, v in sd.surveys.items()},
-                                           "tests": tests, "problems": sd.problems}))
+                                           "tests": tests, "problems": sd.problems,
+                                           "incomplete": {str(k): v for k, v in sd.incomplete.items()},
+                                           "simulated": sorted(sd.simulated), "thesis": trows}))
     return out / "index.html"
 
 
