@@ -114,16 +114,25 @@ def cmd_run(args) -> int:
     st = _load(args)
     if st is None:
         return 2
+    import os
     try:
         answers = None
         if args.answers == "viewer":
-            import os
             answers = session.Answers("viewer", args.viewer or os.environ.get("HHR_VIEWER_URL")
                                       or "http://127.0.0.1:8765/")
         elif args.answers:
             answers = session.Answers("file", args.answers)
+        from hhr.studies import eta, storage
+        root = storage.study_root(args.root)
+        state = storage.read_json(storage.participant_dir(root, st.id, args.participant) / "session.json", {}) or {}
+        todo = [(args.participant, t) for t in st.plan(args.participant)
+                if state.get("trials", {}).get(str(t.index), {}).get("status") != "done"]
+        speed = args.speed if args.speed is not None else float(os.environ.get("HHR_SIM_SPEED", "1") or 1)
+        prog = eta.Progress(st, todo, speed, root=root, echo=lambda m: print(m, file=sys.stderr, flush=True))
+        prog.start()
         s = session.Session(st, args.participant, root=args.root, answers=answers, simulate=args.simulate,
-                            speed=args.speed, lcm_url=args.lcm_url)
+                            speed=args.speed, lcm_url=args.lcm_url,
+                            on_trial=lambda p, t, w: prog.trial_done(p, t, w))
         return s.run(resume=args.resume)
     except (session.StudyError, AnswerError, RuntimeError) as e:
         print(f"hhr study: {e}", file=sys.stderr)
@@ -138,6 +147,21 @@ def cmd_report(args) -> int:
     path = report.build(st, args.root, args.out, progress=not args.no_progress)
     print(f"hhr study: report in {path}")
     return 0
+
+
+def rerun_command(args) -> str:
+    """The `hhr study sim` command line that continues this run (same options, no --fresh)."""
+    import shlex
+    words = ["./hhr", "study", "sim", args.study]
+    for opt, val in (("--root", args.root), ("--tasks", args.tasks), ("--participants", args.participants),
+                     ("--speed", args.speed), ("--lcm-url", args.lcm_url)):
+        if val is not None:
+            words += [opt, str(val)]
+    if args.shared_bus:
+        words.append("--shared-bus")
+    if args.no_report:
+        words.append("--no-report")
+    return shlex.join(words)
 
 
 def cmd_sim(args) -> int:
@@ -162,16 +186,25 @@ def cmd_sim(args) -> int:
             if (storage.read_json(pdir / "participant.json") or {}).get("simulated"):
                 shutil.rmtree(pdir)
     speed = args.speed if args.speed is not None else float(st.simulation.get("speed", 0.0))
+    from hhr.studies import eta
+    todo = []
+    for n in range(st.participants):
+        state = storage.read_json(storage.participant_dir(root, st.id, n) / "session.json", {}) or {}
+        todo += [(n, t) for t in st.plan(n) if state.get("trials", {}).get(str(t.index), {}).get("status") != "done"]
+    prog = eta.Progress(st, todo, speed, root=root, echo=lambda m: print(m, file=sys.stderr, flush=True))
+    prog.start()
+    hint = rerun_command(args)
     for n in range(st.participants):
         pdir = storage.participant_dir(root, st.id, n)
         try:
-            s = session.Session(st, n, root=root, simulate=True, speed=speed, lcm_url=url)
+            s = session.Session(st, n, root=root, simulate=True, speed=speed, lcm_url=url, resume_hint=hint,
+                                on_trial=lambda p, t, w: prog.trial_done(p, t, w))
             rc = s.run(resume=True)
         except session.StudyError as e:
             print(f"hhr study sim: {e}", file=sys.stderr)
             return 2
         if rc != 0:
-            print(f"hhr study sim: participant {n} stopped (exit {rc}); data in {pdir}; rerun to continue",
+            print(f"hhr study sim: participant {n} stopped (exit {rc}); data in {pdir}; to continue: {hint}",
                   file=sys.stderr)
             return rc
     if not args.no_report:

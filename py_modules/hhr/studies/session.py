@@ -137,8 +137,13 @@ class Session:
     def __init__(self, study: Study, participant: int, root: str | Path | None = None,
                  answers: Answers | None = None, simulate: bool = False, speed: float | None = None,
                  echo: Callable[[str], None] | None = None, lcm_url: str | None = None,
-                 crash_after: int | None = None):
+                 crash_after: int | None = None, resume_hint: str | None = None,
+                 on_trial: Callable[[int, int, float], None] | None = None):
         self.study, self.participant = study, participant
+        # the command that continues this session, printed when it stops (a command that works as printed)
+        self.resume_hint = resume_hint or (f"./hhr study run {study.id} --participant {participant} --resume"
+                                           + (" --simulate" if simulate else ""))
+        self.on_trial = on_trial     # (participant, trial, wall seconds) after each finished trial
         if participant < 0 or participant >= study.participants:
             raise StudyError(f"participant {participant}: study {study.id} has participants 0..{study.participants - 1}")
         self.root = storage.study_root(root)
@@ -196,7 +201,8 @@ class Session:
         try:
             return self._run_all(state)
         except (KeyboardInterrupt, EOFError):
-            self.echo(f"\nstudy: interrupted; finished trials and questionnaires are stored; `--resume` asks this one again")
+            self.echo(f"\nstudy: interrupted; finished trials and questionnaires are stored; to continue "
+                      f"(this one asked again): {self.resume_hint}")
             return 130
         finally:
             for s, h in old.items():
@@ -211,7 +217,8 @@ class Session:
             if rec.get("status") != "ran":
                 self._run_trial(state, trial)
                 if self._stop:
-                    self.echo(f"study: stopped during trial {trial.index}; `--resume` redoes it")
+                    self.echo(f"study: stopped during trial {trial.index}; to continue (it is redone): "
+                              f"{self.resume_hint}")
                     return 130
                 rec = state["trials"][str(trial.index)]
                 if rec["status"] == "aborted":
@@ -221,6 +228,10 @@ class Session:
                 # the trial ran but its questionnaire was not stored: ask now (no rig running)
                 self._questionnaire(state, trial, bus=None)
             done_now += 1
+            if self.on_trial is not None:
+                rec = state["trials"][str(trial.index)]
+                self.on_trial(self.participant, trial.index, rec.get("ended_wall", time.time()) -
+                              rec.get("started_wall", time.time()))
             if self.crash_after is not None and done_now >= self.crash_after:
                 os._exit(99)     # simulate a crash (tests only)
         if state.get("survey") == "pending":
@@ -387,6 +398,7 @@ class Session:
                 rec["start_utime"] = clock["first"]
             self._event(bus, trial, outcome, stop_u, detail)
             rec["stop_utime"] = stop_u
+            rec["ended_wall"] = time.time()
             if outcome == E.EVENT_ABORT:
                 rec["status"], rec["detail"] = "aborted", detail
                 self._save(state)
