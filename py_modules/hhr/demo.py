@@ -117,6 +117,19 @@ def run_spray_demo(sim_seconds: float | None = None, speed: float | None = None,
     return rc
 
 
+def replay_hint(log) -> str:
+    """The replay command for a log, as it works from the repository root (the ./hhr launcher)."""
+    import shlex
+    from pathlib import Path
+    try:
+        rel = Path(log).resolve().relative_to(REPO_ROOT)
+    except ValueError:
+        rel = Path(log)
+    return (f"inspect: ./hhr log info {shlex.quote(str(rel))}\n"
+            f"replay:  HHR_LOG={shlex.quote(str(rel))} ./hhr rig run procman/replay.procman --script start "
+            f"--until-exit player")
+
+
 def run_demo(rig: str, sim_seconds: float | None = None, speed: float | None = None, out=sys.stderr) -> int:
     from tqdm import tqdm
 
@@ -205,6 +218,5 @@ def run_demo(rig: str, sim_seconds: float | None = None, speed: float | None = N
         if result.n_completed < result.n_lines:
             print(f"demo: only {result.n_completed} of {result.n_lines} lines were drawn", file=out)
             rc = rc or 1
-    print(f"\nlog: {log}\nreplay: HHR_LOG={log} hhr rig run procman/replay.procman --script start --until-exit player",
-          file=out)
+    print(f"\nlog: {log}\n{replay_hint(log)}", file=out)
     return rc

@@ -41,6 +41,7 @@ class DrawingResult:
     eskf_pos_err_max_mm: float | None
     eskf_rot_err_mean_mrad: float | None
     sim_s: float
+    recorded: dict = dataclasses.field(default_factory=dict)   # from the log's manifest: rig, revision, seeds
     tip_plane_xy: list = dataclasses.field(default_factory=list, repr=False)
 
     def summary(self) -> dict:
@@ -66,6 +67,7 @@ def analyse(log_path, drawing_config_path, overrides=()) -> DrawingResult:
 
     from hhr import REPO_ROOT
     from hhr.drawing.process import load_config
+    recorded, drawing_config_path = _recorded_config(log_path, drawing_config_path, REPO_ROOT)
     cfg = load_config(drawing_config_path, overrides)
     task = cfg.build_task(REPO_ROOT)
     plane = task.plane
@@ -118,7 +120,32 @@ def analyse(log_path, drawing_config_path, overrides=()) -> DrawingResult:
         eskf_pos_err_mean_mm=float(np.mean(pe) * 1e3) if pe else None,
         eskf_pos_err_max_mm=float(np.max(pe) * 1e3) if pe else None,
         eskf_rot_err_mean_mrad=float(np.mean(re) * 1e3) if re else None,
-        sim_s=sim_s, tip_plane_xy=xy)
+        sim_s=sim_s, recorded=recorded, tip_plane_xy=xy)
+
+
+def _recorded_config(log_path, config_path, repo_root):
+    """What the log's manifest says about the run, and the drawing config the run
+    actually read: the manifest's copy when it differs from today's file (the
+    report scores the task that was drawn), else ``config_path``."""
+    import tempfile
+    from pathlib import Path
+    from hhr.lcmlog import read_manifest
+    man = read_manifest(log_path)
+    if man is None:
+        return {"manifest": False}, config_path
+    rec = {"manifest": True, "rig": man.rig, "revision": man.revision, "seeds": man.seeds}
+    p = Path(config_path)
+    try:
+        rel = str(p.resolve().relative_to(Path(repo_root).resolve()))
+    except ValueError:
+        rel = str(p)
+    texts = dict(zip(man.file_path, man.file_text))
+    if rel in texts and p.exists() and texts[rel] != p.read_text():
+        tmp = Path(tempfile.mkdtemp(prefix="hhr-report-")) / p.name
+        tmp.write_text(texts[rel])
+        rec["config"] = f"{rel} as recorded in the log (today's file differs)"
+        return rec, tmp
+    return rec, config_path
 
 
 def plot(result: DrawingResult, drawing_config_path, out_png, overrides=()):

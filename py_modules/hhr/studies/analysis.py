@@ -25,7 +25,7 @@ def read_trial_log(path: Path, channels: Iterable[str]) -> dict:
     nothing else (the IMU at 1 kHz is most of a log and is skipped undecoded)."""
     from hhr import msgs
     from hhr.lcmlog import LogError, LogReader
-    wanted = set(channels) | {"TRIAL"}
+    wanted = set(channels) | {"TRIAL", "LOG_MANIFEST"}
     out: dict[str, list] = {c: [] for c in wanted}
     try:
         log = LogReader(path, channels=wanted)
@@ -79,6 +79,7 @@ class StudyData:
     participants: list[int]     # the complete participants: the statistics are theirs alone
     incomplete: dict = dataclasses.field(default_factory=dict)   # participant -> why left out (not finished)
     simulated: dict = dataclasses.field(default_factory=dict)    # participant -> its user model (simulated ones)
+    revisions: dict = dataclasses.field(default_factory=dict)    # project revision (the logs' manifests) -> trials
 
 
 def completeness(pdir: Path, planned: list[int]) -> str | None:
@@ -120,7 +121,7 @@ def collect(study: Study, root: Path | None = None, progress: bool = True) -> St
         for key, rec in sorted(state.get("trials", {}).items(), key=lambda kv: int(kv[0])):
             jobs.append((pid, pdir, int(key), rec))
     rows, qrows, problems = [], [], []
-    surveys = {}
+    surveys, revisions = {}, {}
     channels = kind.channels(study)
     for pid, pdir, idx, rec in tqdm(jobs, desc=f"{study.id}: trials", unit="trial", disable=not progress,
                                     leave=False):
@@ -137,6 +138,9 @@ def collect(study: Study, root: Path | None = None, progress: bool = True) -> St
         try:
             data = read_trial_log(tdir / "bus.lcmlog", channels)
             problems.extend(f"{where}: damaged log: {p}" for p in data.get("_problems", []))
+            man = data.get("LOG_MANIFEST") or []
+            rev = man[0][1].revision if man else "(no manifest in the log)"
+            revisions[rev] = revisions.get(rev, 0) + 1
             seg = segment(data, study.id, pid, idx, (rec.get("start_utime"), rec.get("stop_utime")))
             met = kind.analyse(study, task, seg)
         except AnalysisError as e:
@@ -156,7 +160,8 @@ def collect(study: Study, root: Path | None = None, progress: bool = True) -> St
         sv = storage.read_json(pdir / "survey.json")
         if sv is not None:
             surveys[pid] = sv
-    return StudyData(study, rows, qrows, surveys, problems, [p for p, _ in parts], incomplete, simulated)
+    return StudyData(study, rows, qrows, surveys, problems, [p for p, _ in parts], incomplete, simulated,
+                     revisions)
 
 
 def _values(rows, metric, selector, task=None):

@@ -354,7 +354,8 @@ figure{{display:inline-block;margin:0.5em}}img{{max-width:100%}}p.simulated,p.si
 (the statistics are theirs alone; {len(sd.incomplete)} incomplete, listed below),
 {n_trials} trials analysed from their logs, {len(sd.questionnaires)} questionnaires, {len(sd.surveys)} surveys.
 Counterbalancing: {html.escape(study.counterbalance)} ({len(orders)} orders), trials {html.escape(study.trials_layout)}.
-Written {datetime.datetime.now().isoformat(timespec="seconds")} from {html.escape(str(root / study.id))}.</p>
+Written {datetime.datetime.now().isoformat(timespec="seconds")} from {html.escape(str(root / study.id))}.
+Recorded at project revision(s), from the logs' manifests: {html.escape(", ".join(f"{r} ({n} trials)" for r, n in sorted(sd.revisions.items())) or "-")}.</p>
 {"".join(parts)}
 <h2>Plots</h2>{fig_html}
 <h2>Orders used</h2>{_table(["Order", "participants", "which"], order_rows)}

@@ -178,7 +178,7 @@ class Session:
         if state is not None:
             if not resume:
                 raise StudyError(f"{self.dir} already holds participant {self.participant}'s session: "
-                                 "use --resume to continue it (or another --root)")
+                                 f"continue it with `{self.resume_hint}` (or use another --root)")
             old = storage.read_json(self.dir / "participant.json", {})
             for k in ("tasks", "order", "simulated"):
                 if old.get(k) != info[k]:
