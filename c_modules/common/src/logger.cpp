@@ -6,16 +6,19 @@
 // machine at the 1 kHz IMU rate that drops messages (measured: 3221 of 20000
 // IMU samples lost with the simulator at x3 while a build ran). This logger
 // sets a deep queue and writes from the handler (buffered stdio), and reports
-// what it recorded when it stops.
+// what it recorded when it stops. Its first event is the log's manifest
+// (LOG_MANIFEST, manifest.hpp): what the log was recorded from.
 #include <csignal>
 #include <cstdio>
 #include <cstring>
 #include <string>
+#include <vector>
 #include <sys/time.h>
 
 #include <lcm/lcm.h>
 
 #include "hhr/process.hpp"
+#include "manifest.hpp"
 
 namespace {
 
@@ -48,21 +51,27 @@ constexpr int kQueueCapacity = 100000;
 }  // namespace
 
 int main(int argc, char** argv) {
-  std::string url, path, channels = ".*";
+  std::string url, path, channels = ".*", rig_config;
   bool force = false;
   for (int i = 1; i < argc; ++i) {
     std::string a = argv[i];
     if (a == "-h" || a == "--help") {
       std::puts(
-          "usage: hhr-logger [--force] [--lcm-url URL] [--channel REGEX] FILE\n"
+          "usage: hhr-logger [--force] [--rig PROCMAN_FILE] [--lcm-url URL] [--channel REGEX] FILE\n"
           "Record every LCM message to FILE in lcm-logger's format (lcm-logplayer\n"
           "replays it), with a deep subscription queue so a busy machine loses\n"
-          "nothing. Stops on SIGINT/SIGTERM and prints what it recorded.");
+          "nothing. Stops on SIGINT/SIGTERM and prints what it recorded.\n"
+          "The first event is the log's manifest (channel LOG_MANIFEST, hhr.log_manifest_t):\n"
+          "the --rig config's text and the files it names (with $VARS expanded, and the\n"
+          "files those name), their seed lines, the git revision of the working directory,\n"
+          "versions. Run it from the repository root (as the rigs do).");
       return 0;
     } else if (a == "-f" || a == "--force") {
       force = true;
     } else if (a == "--lcm-url" && i + 1 < argc) {
       url = argv[++i];
+    } else if (a == "--rig" && i + 1 < argc) {
+      rig_config = argv[++i];
     } else if (a == "--channel" && i + 1 < argc) {
       channels = argv[++i];
     } else if (!a.empty() && a[0] == '-') {
@@ -91,6 +100,24 @@ int main(int argc, char** argv) {
   if (!lg.log) {
     std::fprintf(stderr, "hhr-logger: cannot create %s: %s\n", path.c_str(), std::strerror(errno));
     return 1;
+  }
+  {
+    hhr::log_manifest_t man = hhr::build_manifest(rig_config, argc, argv);
+    std::vector<uint8_t> buf(man.getEncodedSize());
+    man.encode(buf.data(), 0, static_cast<int>(buf.size()));
+    lcm_eventlog_event_t ev{};
+    ev.timestamp = man.utime;
+    ev.channellen = static_cast<int32_t>(std::strlen("LOG_MANIFEST"));
+    ev.datalen = static_cast<int32_t>(buf.size());
+    ev.channel = const_cast<char*>("LOG_MANIFEST");
+    ev.data = buf.data();
+    if (lcm_eventlog_write_event(lg.log, &ev) != 0) {
+      std::fprintf(stderr, "hhr-logger: cannot write the manifest to %s: %s\n", path.c_str(), std::strerror(errno));
+      return 1;
+    }
+    std::fflush(lg.log->f);
+    if (!rig_config.empty() && man.rig_config.rfind("(could not read", 0) == 0)
+      std::fprintf(stderr, "hhr-logger: warning: --rig %s: cannot read it; the manifest says so\n", rig_config.c_str());
   }
   url = hhr::lcm_url(url);
   lcm_t* lcm = lcm_create(url.c_str());

@@ -21,6 +21,7 @@
 #include "hhr/joint_cmd_t.hpp"
 #include "hhr/joint_state_t.hpp"
 #include "hhr/line_progress_t.hpp"
+#include "hhr/log_manifest_t.hpp"
 #include "hhr/paint_state_t.hpp"
 #include "hhr/process.hpp"
 #include "hhr/process_status_t.hpp"
@@ -63,6 +64,7 @@ const std::vector<Codec>& codecs() {
       codec<hhr::gantry_cmd_t>(),    codec<hhr::valve_schedule_t>(), codec<hhr::trigger_t>(),
       codec<hhr::line_progress_t>(), codec<hhr::paint_state_t>(),  codec<hhr::alignment_t>(),
       codec<hhr::trial_event_t>(),   codec<hhr::process_status_t>(), codec<hhr::valve_state_t>(),
+      codec<hhr::log_manifest_t>(),
   };
   return all;
 }
