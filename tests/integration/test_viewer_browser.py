@@ -448,3 +448,37 @@ def test_layered_drawing_shows_what_a_full_redraw_shows(session, lcm_url):
     for name, s in (("layers-on-painted", lay), ("layers-on-canvas-painted", direct)):
         diff = np.abs(a - s.shot(name)[:, :w]).sum(axis=2)
         assert (diff > 30).mean() < 0.002, (name, (diff > 30).mean())
+
+
+def _status(proc, state, exit_code, rig="spray-sim"):
+    m = msgs.process_status_t()
+    m.utime, m.rig, m.process, m.host, m.reporter = int(time.time() * 1e6), rig, proc, "localhost", "runner"
+    m.state, m.pid, m.restarts, m.exit_code, m.cpu_pct, m.rss_mb, m.uptime_s = state, 0, 0, exit_code, 0.0, 0.0, 0.0
+    m.message, m.n_counters, m.counter_name, m.counter_value = "", 0, [], []
+    return m
+
+
+def test_spray_rig_panel_shows_its_own_controls_and_a_one_shot_exit_is_not_an_error(session):
+    """On a spray scene (a mesh, no drawing lines): no drawing-view buttons, the trial form
+    preset to the spray study; viewer-scene's normal exit (code 0) is 'done', not red,
+    while a non-zero exit is."""
+    sc = example_scene(n_faces=500)
+    sc.pop("lines")
+    sc.pop("trials", None)
+    s = session(sc, control=True)
+    assert s.page.is_hidden("#drawing-view")
+    assert s.page.input_value("#f-study") == "spray-assistance"
+    T = msgs.process_status_t
+    s.publish("RIG_STATUS", _status("viewer-scene", T.STATE_EXITED, 0))
+    s.publish("RIG_STATUS", _status("paint", T.STATE_EXITED, 3))
+    s.wait("hhrViewerState.processes.some(p => p.proc === 'paint')")
+    s.wait("document.querySelectorAll('#procs tr').length >= 2")
+    ok = s.page.eval_on_selector("#procs tr.st-done", "e => getComputedStyle(e.cells[1]).color")
+    bad = s.page.eval_on_selector("#procs tr.st-exited-error", "e => getComputedStyle(e.cells[1]).color")
+    assert "done" in s.page.inner_text("#procs tr.st-done") and "viewer-scene" in s.page.inner_text("#procs tr.st-done")
+    assert bad == "rgb(238, 102, 102)" and ok != bad
+
+
+def test_drawing_scene_keeps_the_drawing_view(session):
+    s = session(example_scene())
+    assert not s.page.is_hidden("#drawing-view")

@@ -139,7 +139,7 @@ function setDrawingView(v) {
 
 async function loadScene() {
   const r = await fetch('/api/scene');
-  if (r.status === 404) return;
+  if (r.status === 404) { panel.setRigKind('none'); return; }
   if (!r.ok) throw new Error(`/api/scene: HTTP ${r.status}`);
   sceneDef = await r.json();
   for (const m of sceneDef.meshes || []) {
@@ -161,6 +161,7 @@ async function loadScene() {
     root.add(dynamicLayer(secondary.object));
   }
   S.sceneLoaded = true;
+  panel.setRigKind(linesView ? 'drawing' : sceneDef.trials ? 'compliance' : paintViews.size ? 'spray' : 'none');
   setDrawingView(S.drawingView);
   fit();
   resize();

@@ -3,6 +3,25 @@ import { el } from './dom.js';
 
 const STATES = ['stopped', 'starting', 'running', 'exited', 'failed', 'stopping'];
 const TRIAL_EVENTS = { 1: 'started', 2: 'stopped', 3: 'aborted', 4: 'questionnaire' };
+// the trial form's presets per rig kind (what the scene shows): a study of that rig
+const TRIAL_PRESETS = {
+  compliance: { study: 'compliance', task: 'sweep-0', condition: 'view=detailed' },   // the scene's trial names
+  spray: { study: 'spray-assistance', task: 'round0', condition: 'mode=manual' },
+  drawing: { study: 'drawing-control', task: 'atropa', condition: 'vis=vector,control=robot' },
+};
+
+// A process that has exited with code 0 ended as it should (a one-shot command such
+// as viewer-scene); only a non-zero exit or a failure is an error.
+export function statusClass(m) {
+  const name = STATES[m.state] ?? String(m.state);
+  if (name === 'exited') return m.exit === 0 ? 'st-done' : 'st-exited-error';
+  return `st-${name}`;
+}
+export function statusText(m) {
+  const name = STATES[m.state] ?? String(m.state);
+  if (name === 'exited') return m.exit === 0 ? 'done' : `exited (${m.exit})`;
+  return name;
+}
 
 export class Panel {
   constructor(root, actions) {
@@ -25,9 +44,9 @@ export class Panel {
     const input = (id, label, value, type = 'text') =>
       el('label', {}, label, el('input', { id, value, type, size: type === 'number' ? 4 : 10 }));
     this.form = el('div', { id: 'trial-form' },
-      input('f-study', 'study ', 'compliance'), input('f-participant', ' participant ', '0', 'number'),
+      input('f-study', 'study ', ''), input('f-participant', ' participant ', '0', 'number'),
       input('f-trial', ' trial ', '0', 'number'), el('br'),
-      input('f-task', 'task ', 'sweep-0'), input('f-condition', ' condition ', 'view=detailed'), el('br'),
+      input('f-task', 'task ', ''), input('f-condition', ' condition ', ''), el('br'),
       el('button', { id: 'trial-start', on: { click: () => this._send('start') } }, 'start trial'),
       el('button', { id: 'trial-stop', on: { click: () => this._send('stop') } }, 'stop trial'),
       el('button', { id: 'trial-abort', on: { click: () => this._send('abort') } }, 'abort'));
@@ -35,13 +54,26 @@ export class Panel {
     root.append(
       el('header', {}, el('b', {}, 'hhr viewer '), this.conn, ' ', this.fps,
         el('button', { id: 'fit', on: { click: () => actions.fit() } }, 'fit')),
-      sec('drawing view', el('div', {}, this.viewBtns.lines, this.viewBtns.heatmap)),
+      this.drawingSec = sec('drawing view', el('div', {}, this.viewBtns.lines, this.viewBtns.heatmap)),
       sec('task', el('div', {}, this.task, this.align, this.ik)),
       sec('trial', el('div', {}, this.trial, this.form, this.controlNote, this.msg)),
       sec('processes', el('table', {}, el('thead', {}, el('tr', {}, el('th', {}, 'process'), el('th', {}, 'state'),
         el('th', {}, 'cpu %'), el('th', {}, 'message'))), this.procs)),
       sec('channels (Hz)', el('table', {}, this.rates)));
     this.setControl(false);
+  }
+
+  // What the scene is (spray target, drawing task, compliance sweeps): only that rig's controls
+  setRigKind(kind) {
+    this.drawingSec.hidden = kind !== 'drawing';
+    this.drawingSec.id = 'drawing-view';
+    const p = TRIAL_PRESETS[kind];
+    if (p) {
+      for (const [k, v] of Object.entries(p)) {
+        const input = this.form.querySelector(`#f-${k}`);
+        if (input && !input.value) input.value = v;
+      }
+    }
   }
 
   _send(event) {
@@ -78,8 +110,8 @@ export class Panel {
   }
   setStatus(map) {
     const rows = [...map.values()].sort((a, b) => (a.proc < b.proc ? -1 : 1)).map((m) =>
-      el('tr', { class: `st-${STATES[m.state] ?? m.state}` }, el('td', {}, m.proc + (m.rep === 'runner' ? ' (runner)' : '')),
-        el('td', {}, STATES[m.state] ?? String(m.state)), el('td', {}, m.cpu === null ? '' : m.cpu.toFixed(0)),
+      el('tr', { class: statusClass(m) }, el('td', {}, m.proc + (m.rep === 'runner' ? ' (runner)' : '')),
+        el('td', {}, statusText(m)), el('td', {}, m.cpu === null ? '' : m.cpu.toFixed(0)),
         el('td', {}, m.msg)));
     this.procs.replaceChildren(...rows);
   }
