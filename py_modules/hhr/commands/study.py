@@ -59,6 +59,8 @@ def register(sub):
                      help="delete the stored simulated participants first (otherwise finished ones are kept "
                      "and unfinished ones resumed: a simulated person is the same on every run)")
     sim.add_argument("--no-report", action="store_true")
+    sim.add_argument("--estimate", action="store_true",
+                     help="print how long the run would take (the trials still to do) and exit")
     sim.add_argument("--lcm-url", help="LCM URL (default: a private port of this run, so other rigs on "
                      "the machine cannot mix into the study's logs; --shared-bus for $LCM_DEFAULT_URL)")
     sim.add_argument("--shared-bus", action="store_true", help="use $LCM_DEFAULT_URL (e.g. to watch in a viewer)")
@@ -193,6 +195,8 @@ def cmd_sim(args) -> int:
         todo += [(n, t) for t in st.plan(n) if state.get("trials", {}).get(str(t.index), {}).get("status") != "done"]
     prog = eta.Progress(st, todo, speed, root=root, echo=lambda m: print(m, file=sys.stderr, flush=True))
     prog.start()
+    if args.estimate:
+        return 0
     hint = rerun_command(args)
     for n in range(st.participants):
         pdir = storage.participant_dir(root, st.id, n)
