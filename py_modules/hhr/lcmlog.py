@@ -7,7 +7,10 @@ and walked event by event; nothing but the current event is held), and it
 never fails silently: a log cut off mid-event or with garbage in it yields
 every intact event and records each damaged stretch as a ``Problem`` (byte
 offset, bytes skipped, event numbers lost), resynchronising on the next sync
-word.
+word that starts a plausible event. An event is intact when its header is
+plausible and the next event's sync word (or the end of the file) follows it
+exactly; one with damaged bytes in it is counted in the damaged stretch, never
+yielded.
 
 File format (lcm_eventlog, big-endian), one record per event::
 
@@ -163,13 +166,15 @@ class LogReader:
                     pos = size
                     break
                 continue
-            if end < size and mm[end:end + 4] != SYNC_BYTES and size - end >= 4:
-                # this event is followed by no header: its lengths are wrong (garbage over it)
-                nxt = mm.find(SYNC_BYTES, pos + 4)
-                if 0 <= nxt < end:
-                    pos = self._resync(pos, f"event {num} overlaps the next header at byte {nxt}")
-                    pending = self.problems[-1]
-                    continue
+            if size - end >= 4 and mm[end:end + 4] != SYNC_BYTES:
+                # no header where the next event should start: this event's bytes (or the ones after
+                # it) are damaged; it is not yielded (a garbled payload must not pass for data)
+                pos = self._resync(pos, f"event {num} is not followed by an event header")
+                pending = self.problems[-1]
+                if pos < 0:
+                    pos = size
+                    break
+                continue
             if pending is not None:
                 # the first good event after a gap: the writer's counter says how many were lost
                 if last_num is not None:

@@ -136,3 +136,21 @@ def test_log_info_summarises_past_garbage(tmp_path):
     assert "CORRUPT" in r.stdout and "4" in r.stdout
     assert _info(p, "--strict").returncode == 1
     assert _info(write_log(tmp_path / "ok.lcmlog"), "--strict").returncode == 0
+
+
+def test_an_event_with_garbage_in_its_payload_is_not_yielded(tmp_path):
+    """The header is whole but the payload's end and what follows are garbage: the
+    event must count as damaged, not pass as data."""
+    p = write_log(tmp_path / "a.lcmlog")
+    offs = offsets(p)
+    raw = bytearray(p.read_bytes())
+    start = offs[101] - 8             # the last 8 bytes of event 100's payload, then on
+    raw[start:start + 1000] = bytes((i * 53 + 7) % 253 for i in range(1000))
+    p.write_bytes(bytes(raw))
+    with LogReader(p) as log:
+        evs = list(log)
+        (pr,) = log.problems
+    assert 100 not in [e.number for e in evs]
+    assert pr.offset == offs[100] and pr.kind == "corrupt"
+    for e in evs:                     # every yielded event is intact
+        assert msgs.imu_t.decode(e.data).seq == e.number
