@@ -133,7 +133,7 @@ def cmd_run(args) -> int:
         prog = eta.Progress(st, todo, speed, root=root, echo=lambda m: print(m, file=sys.stderr, flush=True))
         prog.start()
         s = session.Session(st, args.participant, root=args.root, answers=answers, simulate=args.simulate,
-                            speed=args.speed, lcm_url=args.lcm_url,
+                            speed=args.speed, lcm_url=args.lcm_url, resume_hint=run_resume_command(args),
                             on_trial=lambda p, t, w: prog.trial_done(p, t, w))
         return s.run(resume=args.resume)
     except (session.StudyError, AnswerError, RuntimeError) as e:
@@ -149,6 +149,20 @@ def cmd_report(args) -> int:
     path = report.build(st, args.root, args.out, progress=not args.no_progress)
     print(f"hhr study: report in {path}")
     return 0
+
+
+def run_resume_command(args) -> str:
+    """The `hhr study run` command line that continues this session (same options, --resume)."""
+    import shlex
+    words = ["./hhr", "study", "run", args.study, "--participant", str(args.participant)]
+    for opt, val in (("--root", args.root), ("--tasks", args.tasks), ("--participants", args.participants),
+                     ("--answers", args.answers), ("--viewer", args.viewer), ("--speed", args.speed),
+                     ("--lcm-url", args.lcm_url)):
+        if val is not None:
+            words += [opt, str(val)]
+    if args.simulate:
+        words.append("--simulate")
+    return shlex.join(words + ["--resume"])
 
 
 def rerun_command(args) -> str:

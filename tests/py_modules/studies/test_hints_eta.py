@@ -53,3 +53,11 @@ def test_drawing_estimate_uses_the_thesis_finish_times(repo):
     t = st.plan(0)[0]
     ref = [v for k, v in st.thesis["mean"]["finish_time_s"].items() if design.matches(t.condition.label, k)][0]
     assert eta.expected_sim_s(st, t) == ref
+
+
+def test_study_run_resume_hint_keeps_the_options(repo):
+    from hhr.commands.study import run_resume_command
+    args = cli.build_parser().parse_args(["study", "run", "compliance", "--participant", "1", "--tasks", "t1",
+                                          "--participants", "2", "--simulate", "--speed", "0"])
+    back = parses(run_resume_command(args))
+    assert back.resume and back.simulate and back.tasks == "t1" and back.participants == 2 and back.participant == 1
