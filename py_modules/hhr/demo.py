@@ -177,6 +177,19 @@ def run_spray_demo(sim_seconds: float | None = None, speed: float | None = None,
 ORACLE_DRAWING_ARGS = "--set reach.tip_source=truth"   # the planner steps on the simulator's TRUTH_TIP
 
 
+def replay_hint(log) -> str:
+    """The replay command for a log, as it works from the repository root (the ./hhr launcher)."""
+    import shlex
+    from pathlib import Path
+    try:
+        rel = Path(log).resolve().relative_to(REPO_ROOT)
+    except ValueError:
+        rel = Path(log)
+    return (f"inspect: ./hhr log info {shlex.quote(str(rel))}\n"
+            f"replay:  HHR_LOG={shlex.quote(str(rel))} ./hhr rig run procman/replay.procman --script start "
+            f"--until-exit player")
+
+
 def _drawing_digest() -> str:
     """What a drawing run's figures depend on (the planner's, the world's and the robot's
     config): an oracle report is shown beside an honest run only when this matches."""
@@ -349,6 +362,5 @@ def _run_rig_demo(rig: str, sim_seconds, speed, out, extra_env: dict | None = No
         if result.n_completed < result.n_lines:
             print(f"demo: only {result.n_completed} of {result.n_lines} lines were drawn", file=out)
             rc = rc or 1
-    print(f"\nlog: {log}\nreplay: HHR_LOG={log} hhr rig run procman/replay.procman --script start --until-exit player",
-          file=out)
+    print(f"\nlog: {log}\n{replay_hint(log)}", file=out)
     return rc, result, run_dir

@@ -23,24 +23,24 @@ from hhr.studies.kinds import AnalysisError, kind_of
 def read_trial_log(path: Path, channels: Iterable[str]) -> dict:
     """{channel: [(utime, msg)]} for the wanted channels plus TRIAL, decoding
     nothing else (the IMU at 1 kHz is most of a log and is skipped undecoded)."""
-    import lcm
     from hhr import msgs
-    wanted = set(channels) | {"TRIAL"}
+    from hhr.lcmlog import LogError, LogReader
+    wanted = set(channels) | {"TRIAL", "LOG_MANIFEST"}
     out: dict[str, list] = {c: [] for c in wanted}
     try:
-        log = lcm.EventLog(str(path), "r")
-    except (OSError, IOError) as e:
-        raise AnalysisError(f"{path}: cannot open the log: {e}") from None
+        log = LogReader(path, channels=wanted)
+    except LogError as e:
+        raise AnalysisError(f"cannot open the log: {e}") from None
     bad = 0
-    for ev in log:
-        if ev.channel in wanted:
+    with log:
+        for ts, ch, data in log.iter_raw():
             try:
-                m = msgs.decode(ev.data)
+                m = msgs.decode(data)
             except msgs.DecodeError:
                 bad += 1
                 continue
-            out[ev.channel].append((ev.timestamp, m))
-    log.close()
+            out[ch].append((ts, m))
+        out["_problems"] = [f"{path}: {p}" for p in log.problems]
     out["_bad"] = bad
     return out
 
@@ -76,7 +76,28 @@ class StudyData:
     questionnaires: list[dict]  # one row per TLX answer: participant, trial, condition, block, tlx scores
     surveys: dict               # participant -> survey answers
     problems: list[str]         # trials that could not be analysed, and why
-    participants: list[int]
+    participants: list[int]     # the complete participants: the statistics are theirs alone
+    incomplete: dict = dataclasses.field(default_factory=dict)   # participant -> why left out (not finished)
+    simulated: dict = dataclasses.field(default_factory=dict)    # participant -> its user model (simulated ones)
+    revisions: dict = dataclasses.field(default_factory=dict)    # project revision (the logs' manifests) -> trials
+
+
+def completeness(pdir: Path, planned: list[int]) -> str | None:
+    """None if the participant finished every planned trial (the plan stored in
+    participant.json when the session began, else ``planned``) and the survey,
+    else what is missing."""
+    info = storage.read_json(pdir / "participant.json", {}) or {}
+    state = storage.read_json(pdir / "session.json", {}) or {}
+    planned = [t["index"] for t in info.get("trials", [])] or planned
+    recs = state.get("trials", {})
+    for idx in planned:
+        st = recs.get(str(idx), {}).get("status")
+        if st != "done":
+            return (f"stopped at trial {idx} of {len(planned)} ({st or 'not started'}); "
+                    f"{sum(1 for i in planned if recs.get(str(i), {}).get('status') == 'done')} trials done")
+    if state.get("survey") == "pending":
+        return "every trial done, but the end-of-study survey is missing"
+    return None
 
 
 def collect(study: Study, root: Path | None = None, progress: bool = True) -> StudyData:
@@ -84,14 +105,23 @@ def collect(study: Study, root: Path | None = None, progress: bool = True) -> St
     from tqdm import tqdm
     root = storage.study_root(root)
     kind = kind_of(study)
-    parts = storage.participants(root, study.id)
+    parts, incomplete, simulated = [], {}, {}
+    for pid, pdir in storage.participants(root, study.id):
+        info = storage.read_json(pdir / "participant.json", {}) or {}
+        if info.get("simulated"):
+            simulated[pid] = info.get("model") or {}
+        why = completeness(pdir, [t.index for t in study.plan(pid)])
+        if why is not None:
+            incomplete[pid] = why
+        else:
+            parts.append((pid, pdir))
     jobs = []
     for pid, pdir in parts:
         state = storage.read_json(pdir / "session.json", {})
         for key, rec in sorted(state.get("trials", {}).items(), key=lambda kv: int(kv[0])):
             jobs.append((pid, pdir, int(key), rec))
     rows, qrows, problems = [], [], []
-    surveys = {}
+    surveys, revisions = {}, {}
     channels = kind.channels(study)
     for pid, pdir, idx, rec in tqdm(jobs, desc=f"{study.id}: trials", unit="trial", disable=not progress,
                                     leave=False):
@@ -107,6 +137,10 @@ def collect(study: Study, root: Path | None = None, progress: bool = True) -> St
         tdir = pdir / rec["dir"]
         try:
             data = read_trial_log(tdir / "bus.lcmlog", channels)
+            problems.extend(f"{where}: damaged log: {p}" for p in data.get("_problems", []))
+            man = data.get("LOG_MANIFEST") or []
+            rev = man[0][1].revision if man else "(no manifest in the log)"
+            revisions[rev] = revisions.get(rev, 0) + 1
             seg = segment(data, study.id, pid, idx, (rec.get("start_utime"), rec.get("stop_utime")))
             met = kind.analyse(study, task, seg)
         except AnalysisError as e:
@@ -126,7 +160,8 @@ def collect(study: Study, root: Path | None = None, progress: bool = True) -> St
         sv = storage.read_json(pdir / "survey.json")
         if sv is not None:
             surveys[pid] = sv
-    return StudyData(study, rows, qrows, surveys, problems, [p for p, _ in parts])
+    return StudyData(study, rows, qrows, surveys, problems, [p for p, _ in parts], incomplete, simulated,
+                     revisions)
 
 
 def _values(rows, metric, selector, task=None):
