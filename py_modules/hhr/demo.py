@@ -68,7 +68,7 @@ def run_spray_demo(sim_seconds: float | None = None, speed: float | None = None,
     import json
     import shutil
 
-    from hhr.rig import Runner, load, new_run_dir
+    from hhr.rig import Runner, load, new_run_dir, with_args
     sim_seconds = sim_seconds or SPRAY_SECONDS
     speed = speed if speed is not None else 1.0
     config = load(REPO_ROOT / "procman/spray-sim.procman")
@@ -81,8 +81,9 @@ def run_spray_demo(sim_seconds: float | None = None, speed: float | None = None,
         run_dir.mkdir()
         env = dict(os.environ, HHR_SIM_DURATION=str(sim_seconds), HHR_SIM_SPEED=str(speed),
                    HHR_SPRAY_MODE=mode)
-        if mode == "manual":
-            env["HHR_SIM_ARGS"] = f"--set robot.trigger={manual_trigger(sim_seconds)}"
+        # the manual mode's trigger presses: an argument of this run's sim (docs/rigs.md)
+        run_config = with_args(config, {"sim": f"--set robot.trigger={manual_trigger(sim_seconds)}"}
+                               if mode == "manual" else {})
         lines: list[str] = []
         t0 = time.monotonic()
         print(f"  {mode:<6} running ...", end="", file=out, flush=True)
@@ -93,7 +94,7 @@ def run_spray_demo(sim_seconds: float | None = None, speed: float | None = None,
             if url:
                 print(f" watch it live: {url} ...", end="", file=out, flush=True)
                 said.append(url)
-        r = Runner(config, run_dir, env=env, echo=lines.append, rig="spray-sim").run(
+        r = Runner(run_config, run_dir, env=env, echo=lines.append, rig="spray-sim").run(
             script="start", until_exit="sim", tick_s=0.05, on_tick=tell_viewer)
         summary = None
         for line in (run_dir / "paint.stdout").read_text().splitlines() if (run_dir / "paint.stdout").exists() else []:
@@ -136,7 +137,7 @@ def run_demo(rig: str, sim_seconds: float | None = None, speed: float | None = N
     env = dict(os.environ, HHR_SIM_DURATION=str(sim_seconds), HHR_SIM_SPEED=str(speed))
     bus = Bus(name="hhr demo")
     lines: list[str] = []
-    runner = Runner(config, run_dir, env=env, bus=bus, echo=lines.append, rig=rig)
+    runner = Runner(config, run_dir, env=env, bus=bus, echo=lines.append)  # rig: the config's name
     t0_us, sim_t, done = [None], [0.0], [0, 0]
 
     def on_truth(m):
@@ -205,6 +206,6 @@ def run_demo(rig: str, sim_seconds: float | None = None, speed: float | None = N
         if result.n_completed < result.n_lines:
             print(f"demo: only {result.n_completed} of {result.n_lines} lines were drawn", file=out)
             rc = rc or 1
-    print(f"\nlog: {log}\nreplay: HHR_LOG={log} hhr rig run procman/replay.procman --script start --until-exit player",
+    print(f"\nlog: {log}\nreplay: hhr rig run procman/replay.procman --script start --until-exit player --args player={log}",
           file=out)
     return rc

@@ -20,10 +20,10 @@ TASK = "task.svg=data/svg/two_lines.svg"
 
 def test_drawing_rig_completes_every_line(lcm_url, tmp_path, repo):
     env = dict(os.environ, LCM_DEFAULT_URL=lcm_url, HHR_LOG_ROOT=str(tmp_path),
-               HHR_SIM_SPEED="2", HHR_SIM_DURATION="90", HHR_DRAWING_ARGS=f"--set {TASK}",
-               HHR_VIEWER_ARGS="--port 0")
+               HHR_SIM_SPEED="2", HHR_SIM_DURATION="90")
     p = subprocess.run([sys.executable, "-m", "hhr.cli", "rig", "run", "procman/drawing-sim.procman",
-                        "--script", "start", "--until-exit", "planner", "--no-status"],
+                        "--script", "start", "--until-exit", "planner", "--no-status",
+                        "--args", f"planner=--set {TASK}", "--args", "viewer=--port=0"],
                        cwd=repo, env=env, capture_output=True, text=True, timeout=240)
     assert p.returncode == 0, p.stderr
     (run_dir,) = [d for d in tmp_path.iterdir() if d.name.startswith("drawing-sim-")]

@@ -71,9 +71,8 @@ def test_record_status_and_replay(rig_env, repo, tmp_path):
     assert (run_dir / "sim.stderr").read_text().strip().startswith("hhr-sim:")
 
     # --- replay into a monitor through the replay rig
-    replay_env = dict(rig_env, HHR_LOG=str(log))
     hhr("rig", "run", "procman/replay.procman", "--script", "start", "--until-exit", "player",
-        "--no-status", env=replay_env, cwd=repo, timeout=60)
+        "--no-status", "--args", f"player={log}", env=rig_env, cwd=repo, timeout=60)
     replay_dir = only_run_dir(tmp_path / "logs", "replay-")
     seen = json.loads((replay_dir / "monitor.json").read_text())["channels"]
     for name in ("IMU", "MOCAP_ROBOT", "TRUTH_ROBOT"):
@@ -82,11 +81,13 @@ def test_record_status_and_replay(rig_env, repo, tmp_path):
         # bus time is carried in the messages: identical
         assert seen[name]["bus_first_us"] == ch[name]["bus_first_us"]
         assert seen[name]["bus_last_us"] == ch[name]["bus_last_us"]
-        # wall timing is reproduced by lcm-logplayer at speed 1: never faster than recorded
+        # wall timing is reproduced by hhr log play at speed 1: never faster than recorded
         # (a loaded machine may stretch it, so the upper bound is loose)
         assert seen[name]["log_span_s"] >= ch[name]["log_span_s"] * 0.95 - 0.05
         assert seen[name]["log_span_s"] <= ch[name]["log_span_s"] * 2 + 1
     assert seen["MOCAP_ROBOT"]["latency_ms"]["p50"] == pytest.approx(13.0)
+    # the recorded rig's process reports are not replayed (hhr rig status would show them live)
+    assert "RIG_STATUS" not in seen and not any(c.startswith("PM_") for c in seen), sorted(seen)
 
 
 def test_log_info_rejects_a_file_that_is_not_a_log(tmp_path, rig_env, repo):

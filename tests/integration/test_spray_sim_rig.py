@@ -18,10 +18,10 @@ from hhr import msgs
 
 def test_spray_rig_auto_mode_paints_the_target(lcm_url, tmp_path, repo):
     env = dict(os.environ, LCM_DEFAULT_URL=lcm_url, HHR_LOG_ROOT=str(tmp_path),
-               HHR_SIM_SPEED="1", HHR_SIM_DURATION="6", HHR_SPRAY_MODE="auto",
-               HHR_VIEWER_ARGS="--port 0")   # the rig's viewer: any free port
+               HHR_SIM_SPEED="1", HHR_SIM_DURATION="6", HHR_SPRAY_MODE="auto")
     p = subprocess.run([sys.executable, "-m", "hhr.cli", "rig", "run", "procman/spray-sim.procman",
-                        "--script", "start", "--until-exit", "sim", "--no-status"],
+                        "--script", "start", "--until-exit", "sim", "--no-status",
+                        "--args", "viewer=--port=0"],   # the rig's viewer: any free port
                        cwd=repo, env=env, capture_output=True, text=True, timeout=180)
     assert p.returncode == 0, p.stderr
     (run_dir,) = [d for d in tmp_path.iterdir() if d.name.startswith("spray-sim-")]

@@ -35,10 +35,10 @@ def test_paint_is_shown_live_on_the_running_spray_rig(lcm_url, tmp_path, repo):
     # manual mode: the simulated person holds the trigger over the plate (as make demo's
     # manual run), so paint lands whatever the planner decides
     env = dict(os.environ, LCM_DEFAULT_URL=lcm_url, HHR_LOG_ROOT=str(tmp_path), HHR_SIM_SPEED="1",
-               HHR_SIM_DURATION="60", HHR_SPRAY_MODE="manual", HHR_VIEWER_ARGS="--port 0",
-               HHR_SIM_ARGS=f"--set robot.trigger={manual_trigger(60.0)}")
+               HHR_SIM_DURATION="60", HHR_SPRAY_MODE="manual")
     rig = subprocess.Popen([sys.executable, "-m", "hhr.cli", "rig", "run", "procman/spray-sim.procman",
-                            "--script", "start", "--until-exit", "sim", "--no-status"],
+                            "--script", "start", "--until-exit", "sim", "--no-status", "--args", "viewer=--port=0",
+                            "--args", f"sim=--set robot.trigger={manual_trigger(60.0)}"],
                            cwd=repo, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     try:
         url, run_dir, deadline = None, None, time.monotonic() + 90

@@ -18,6 +18,16 @@ def register(sub):
     info.add_argument("log", help="an lcm-logger file, or a run folder containing bus.lcmlog")
     info.add_argument("--json", action="store_true", help="print one JSON object instead of a table")
     info.set_defaults(func=cmd_info)
+    play = ls.add_parser("play", help="play a log onto the bus, without PM_* and RIG_STATUS",
+                         description="Publish a log's messages with their recorded timing. The procman "
+                         "channels (PM_*: a live deputy obeys recorded orders up to 60 s old) and the "
+                         "recorded rig's RIG_STATUS are never replayed; their counts are printed.")
+    play.add_argument("log", nargs="?", help="an lcm-logger file or a run folder (default with --latest: the newest)")
+    play.add_argument("--latest", action="store_true",
+                      help="without LOG: play the newest logs/*/bus.lcmlog ($HHR_LOG_ROOT)")
+    play.add_argument("--speed", type=float, default=1.0, help="playback speed factor (0: as fast as possible)")
+    play.add_argument("--lcm-url", help="LCM URL (default $LCM_DEFAULT_URL)")
+    play.set_defaults(func=cmd_play)
     p.set_defaults(func=lambda a: (p.print_help(), 2)[1])
 
     b = sub.add_parser("bus", help="listen to the live bus")
@@ -85,4 +95,40 @@ def cmd_bus_stats(args) -> int:
     if args.out:
         Path(args.out).write_text(json.dumps(s, sort_keys=True))
     print(json.dumps(s, sort_keys=True) if args.json else format_table(s))
+    return 0
+
+
+def cmd_play(args) -> int:
+    import lcm
+    from hhr.bus import lcm_url
+    from hhr.replay import latest_log, play
+    if args.log:
+        path = resolve_log(args.log)
+    elif args.latest:
+        path = latest_log()
+        if path is None:
+            print("hhr log play: --latest: no logs/*/bus.lcmlog found (give the log)", file=sys.stderr)
+            return 2
+    else:
+        print("hhr log play: give a LOG or --latest", file=sys.stderr)
+        return 2
+    if not path.is_file():
+        print(f"hhr log play: {path}: no such log", file=sys.stderr)
+        return 2
+    if args.speed < 0:
+        print(f"hhr log play: --speed {args.speed}: must be >= 0", file=sys.stderr)
+        return 2
+    lc = lcm.LCM(lcm_url(args.lcm_url))
+    stop = [False]
+    for s in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(s, lambda *_: stop.__setitem__(0, True))
+    print(f"hhr log play: {path} at x{args.speed:g}", file=sys.stderr, flush=True)
+    try:
+        n = play(path, lc.publish, args.speed, should_stop=lambda: stop[0])
+    except OSError as e:
+        print(f"hhr log play: {path}: {e}", file=sys.stderr)
+        return 1
+    skipped = ", ".join(f"{ch} {k}" for ch, k in sorted(n["skipped"].items())) or "none"
+    print(f"hhr log play: {n['played']} messages played; not replayed (procman/rig status): {skipped}",
+          file=sys.stderr)
     return 0

@@ -5,7 +5,11 @@ import shutil
 import sys
 import time
 
-from hhr.rig import ProcmanConfigError, Runner, load, new_run_dir
+from hhr.rig import ProcmanConfigError, Runner, dump, load, new_run_dir, with_args
+
+ARGS_HELP = ("append TEXT to command CMD's exec string for this run (repeatable), e.g. "
+             "--args planner='--set task.svg=data/svg/two_lines.svg': how a run passes optional "
+             "options, the config itself stays complete (docs/rigs.md)")
 
 
 def register(sub):
@@ -24,8 +28,26 @@ def register(sub):
                      help="stop the rig when command CMD exits (its exit code becomes the runner's)")
     run.add_argument("--run-dir", help="folder for this run's output (default: a new logs/<rig>-<timestamp>)")
     run.add_argument("--no-status", action="store_true", help="do not publish RIG_STATUS")
+    run.add_argument("--args", action="append", default=[], metavar="CMD=TEXT", help=ARGS_HELP)
     run.add_argument("--check", action="store_true", help="only parse and check the config, start nothing")
     run.set_defaults(func=cmd_run)
+
+    ck = rs.add_parser("check", help="check configs for what would break or differ under procman",
+                       description="Parse each config with procman's grammar and list what would fail or "
+                       "surprise under the real sheriff and deputy: programs not on PATH, a final "
+                       "one-character word (procman drops it), variables a plain deputy leaves unset "
+                       "(they reach the program literally), commands not naming themselves "
+                       "(HHR_RIG=... HHR_PROCESS=... prefixes), attributes procman ignores. Exit 1 if any.")
+    ck.add_argument("configs", nargs="+", metavar="CONFIG")
+    ck.set_defaults(func=cmd_check)
+
+    cf = rs.add_parser("config", help="write a config with extra arguments, for procman's sheriff",
+                       description="Print (or write with -o) CONFIG in procman's grammar with --args applied: "
+                       "what `hhr rig run CONFIG --args ...` runs, for `procman-sheriff` on a lab's machines.")
+    cf.add_argument("config")
+    cf.add_argument("--args", action="append", default=[], metavar="CMD=TEXT", help=ARGS_HELP)
+    cf.add_argument("-o", "--out", help="write here instead of stdout")
+    cf.set_defaults(func=cmd_config)
 
     st = rs.add_parser("status", help="show what a running rig's processes are doing (from RIG_STATUS)")
     st.add_argument("--wait", type=float, default=2.5, help="seconds to listen (default 2.5)")
@@ -34,27 +56,103 @@ def register(sub):
     p.set_defaults(func=lambda a: (p.print_help(), 2)[1])
 
 
+# What `hhr rig run` and `hhr rig deputy` give every command; any other variable is
+# unset under a deputy started with nothing set, and procman passes it on literally.
+PROVIDED_VARS = {"HHR_RUN_DIR"}
+
+
 def check_config(config) -> list[str]:
-    """Problems that would make commands fail at start: execs not found on PATH."""
-    from hhr.rig.runner import expand_exec
+    """Problems that would make commands fail at start or behave differently under
+    procman's deputy (see ``hhr rig check --help``)."""
     import os
+    import re
+    from pathlib import Path
+    from hhr.rig.runner import dropped_final_word, expand_exec, separate_args
     r = Runner(config, run_dir="/nonexistent", bus=None)
-    problems = []
+    rig = Path(config.path).stem
+    problems = list(config.warnings)
+    var = re.compile(r"\$\{?([A-Za-z_][A-Za-z_0-9]*)")
     for c in config.commands:
+        where = f"{config.path}:{c.line}: command {c.id!r}"
         args, env = expand_exec(c.exec, r.env)
+        words = separate_args(c.exec)
+        prefix = dict(w.split("=", 1) for w in words[:len(words) - len(args)])
         if not args:
-            problems.append(f"{config.path}:{c.line}: command {c.id!r}: empty exec")
+            problems.append(f"{where}: empty exec")
         elif not shutil.which(args[0], path=env.get("PATH", os.defpath)):
-            problems.append(f"{config.path}:{c.line}: command {c.id!r}: {args[0]!r} not found on PATH")
+            problems.append(f"{where}: {args[0]!r} not found on PATH")
+        if (w := dropped_final_word(c.exec)) is not None:
+            problems.append(f"{where}: procman's deputy drops the final one-character word {w!r} "
+                            f"(its bug): quote it or end with a longer word")
+        for name in sorted({m.group(1) for w in words[len(prefix):] for m in var.finditer(w)} - PROVIDED_VARS):
+            problems.append(f"{where}: uses ${{{name}}}: a deputy without it passes the text ${{{name}}} "
+                            "literally; pass options with --args or a config file instead (docs/rigs.md)")
+        if args and args[0].startswith("hhr"):
+            if prefix.get("HHR_PROCESS") != c.id:
+                problems.append(f"{where}: does not start with HHR_PROCESS={c.id} (under procman it would "
+                                f"report as {prefix.get('HHR_PROCESS') or 'its program name'})")
+            if prefix.get("HHR_RIG") != rig:
+                problems.append(f"{where}: does not start with HHR_RIG={rig} (under procman it would "
+                                f"report rig {prefix.get('HHR_RIG', '')!r})")
     return problems
+
+
+def parse_args_opts(items: list[str]) -> dict[str, str]:
+    out: dict[str, str] = {}
+    for item in items:
+        cid, sep, text = item.partition("=")
+        if not sep or not cid:
+            raise ValueError(f"--args {item!r}: expected CMD=TEXT")
+        out[cid] = f"{out[cid]} {text}".strip() if cid in out else text
+    return out
+
+
+def load_with_args(path: str, items: list[str]):
+    config = load(path)
+    return with_args(config, parse_args_opts(items))
+
+
+def cmd_check(args) -> int:
+    bad = 0
+    for path in args.configs:
+        try:
+            config = load(path)
+        except ProcmanConfigError as e:
+            print(f"hhr rig check: {e}", file=sys.stderr)
+            bad += 1
+            continue
+        problems = check_config(config)
+        for p in problems:
+            print(f"hhr rig check: {p}", file=sys.stderr)
+        bad += bool(problems)
+        print(f"{path}: {len(config.commands)} commands, {len(config.scripts)} scripts: "
+              f"{'ok' if not problems else f'{len(problems)} problem(s)'}")
+    return 1 if bad else 0
+
+
+def cmd_config(args) -> int:
+    try:
+        config = load_with_args(args.config, args.args)
+    except (ProcmanConfigError, KeyError, ValueError) as e:
+        print(f"hhr rig config: {e.args[0] if isinstance(e, KeyError) else e}", file=sys.stderr)
+        return 2
+    text = f"# {args.config} with: {' '.join(args.args)}\n" + dump(config)
+    if args.out:
+        from pathlib import Path
+        Path(args.out).write_text(text)
+    else:
+        sys.stdout.write(text)
+    return 0
 
 
 def cmd_run(args) -> int:
     try:
-        config = load(args.config)
-    except ProcmanConfigError as e:
-        print(f"hhr rig: {e}", file=sys.stderr)
+        config = load_with_args(args.config, args.args)
+    except (ProcmanConfigError, KeyError, ValueError) as e:
+        print(f"hhr rig: {e.args[0] if isinstance(e, KeyError) else e}", file=sys.stderr)
         return 2
+    for w in config.warnings:
+        print(f"hhr rig: warning: {w}", file=sys.stderr)
     if args.script and args.script not in config.scripts:
         print(f"hhr rig: {args.config}: no script {args.script!r} "
               f"(have: {', '.join(config.scripts) or 'none'})", file=sys.stderr)
@@ -63,7 +161,7 @@ def cmd_run(args) -> int:
         print(f"hhr rig: {args.config}: no command {args.until_exit!r}", file=sys.stderr)
         return 2
     if args.check:
-        problems = check_config(config)
+        problems = [p for p in check_config(config) if p not in config.warnings]
         for p in problems:
             print(f"hhr rig: warning: {p}", file=sys.stderr)
         print(f"{args.config}: {len(config.commands)} commands, {len(config.scripts)} scripts: ok")

@@ -1,5 +1,6 @@
 """Rigs: procman configs and the lone-ranger runner (``hhr rig run``)."""
-from hhr.rig.procman_config import Command, Config, ProcmanConfigError, load, parse
+from hhr.rig.procman_config import Command, Config, ProcmanConfigError, dump, load, parse, with_args
 from hhr.rig.runner import Runner, expand_exec, new_run_dir
 
-__all__ = ["Command", "Config", "ProcmanConfigError", "Runner", "expand_exec", "load", "new_run_dir", "parse"]
+__all__ = ["Command", "Config", "ProcmanConfigError", "Runner", "dump", "expand_exec", "load", "new_run_dir",
+           "parse", "with_args"]

@@ -35,7 +35,7 @@ class Command:
     id: str
     exec: str
     group: str = ""          # "a/b" for nested groups, "" at top level
-    deputy: str = "localhost"
+    deputy: str = "localhost"  # required in a config (the sheriff refuses a command without one)
     auto_respawn: bool = False
     stop_signal: int = 2     # the sheriff's default: SIGINT
     stop_time_allowed: int = 7
@@ -68,6 +68,7 @@ class Config:
     path: str
     commands: list[Command]
     scripts: dict[str, Script]
+    warnings: list[str] = dataclasses.field(default_factory=list)  # accepted, but likely not meant
 
     @property
     def groups(self) -> set[str]:
@@ -167,6 +168,7 @@ class _Parser:
         self.i = 0
         self.commands: list[Command] = []
         self.scripts: dict[str, Script] = {}
+        self.warnings: list[str] = []
 
     # -- token helpers
     def peek(self) -> _Tok:
@@ -180,6 +182,9 @@ class _Parser:
     def fail(self, tok: _Tok, msg: str):
         got = "end of file" if tok.kind == "eof" else repr(tok.val)
         raise ProcmanConfigError(self.path, tok.line, tok.col, f"{msg}, got {got}")
+
+    def warn(self, tok: _Tok, msg: str):
+        self.warnings.append(f"{self.path}:{tok.line}:{tok.col}: {msg}")
 
     def expect(self, kind: str, what: str) -> _Tok:
         t = self.next()
@@ -204,7 +209,7 @@ class _Parser:
             else:
                 self.script(t)
         self.check_ids()
-        return Config(self.path, self.commands, self.scripts)
+        return Config(self.path, self.commands, self.scripts, self.warnings)
 
     def group(self, parent: str):
         name_tok = self.expect("string", "group name string")
@@ -238,7 +243,8 @@ class _Parser:
             if name not in COMMAND_ATTRIBUTES:
                 self.fail(name_tok, "unknown command attribute (known: " + ", ".join(COMMAND_ATTRIBUTES) + ")")
             if name in attrs:
-                self.fail(name_tok, f"attribute {name} given twice")
+                # The sheriff keeps the last value; say so, since it is rarely meant.
+                self.warn(name_tok, f"attribute {name} given twice: the last value wins (as in procman)")
             self.expect("=", "'='")
             kind = COMMAND_ATTRIBUTES[name]
             if kind == "string":
@@ -249,24 +255,36 @@ class _Parser:
                 value = int(val_tok.val)
                 if value < 1:
                     self.fail(val_tok, f"{name} must be at least 1")
-            if name == "auto_respawn" and value not in ("true", "false"):
-                self.fail(val_tok, 'auto_respawn must be "true" or "false"')
+            if name == "group":
+                # procman's parser overwrites it with the enclosing group: the command
+                # stays where it is written.
+                self.warn(name_tok, f"group = {value!r} is ignored by procman (the command stays in "
+                                    f"{group or 'no group'!r}): write the command inside group {value!r} {{ ... }}")
+                value = None
+            elif name == "auto_respawn" and str(value).lower() not in ("true", "yes", "false", "no"):
+                self.warn(val_tok, f"auto_respawn = {value!r} means false to procman (true: \"true\" or \"yes\")")
             attrs[name] = value
             self.expect(";", "';'")
-        end = self.expect("}", "'}' or an attribute")
+        self.expect("}", "'}' or an attribute")
+        # The sheriff's load_config refuses these (sheriff.py _add_command).
         if not attrs.get("exec"):
             raise ProcmanConfigError(self.path, start.line, start.col,
-                                     f"command {cid!r} has no exec")
-        if attrs.get("group"):
-            group = "/".join(x for x in (group, str(attrs["group"])) if x)
+                                     f"command {cid!r} has no exec (procman: Invalid command)")
+        if not cid:
+            raise ProcmanConfigError(self.path, start.line, start.col,
+                                     f"command with exec {attrs['exec']!r} has no id: write cmd \"ID\" {{ ... }}"
+                                     " (procman: Invalid command id)")
+        if not attrs.get("deputy"):
+            raise ProcmanConfigError(self.path, start.line, start.col,
+                                     f"command {cid!r} has no deputy: add deputy = \"localhost\"; or the host's "
+                                     "deputy id (procman: Invalid deputy)")
         self.commands.append(Command(
-            id=cid or str(attrs["exec"]), exec=str(attrs["exec"]), group=group,
-            deputy=str(attrs.get("deputy", "localhost")),
-            auto_respawn=attrs.get("auto_respawn") == "true",
+            id=cid, exec=str(attrs["exec"]), group=group,
+            deputy=str(attrs["deputy"]),
+            auto_respawn=str(attrs.get("auto_respawn", "")).lower() in ("true", "yes"),
             stop_signal=int(attrs.get("stop_signal", 2)),
             stop_time_allowed=int(attrs.get("stop_time_allowed", 7)),
             line=start.line))
-        del end
 
     def script(self, start: _Tok):
         name_tok = self.expect("string", "script name string")
@@ -325,6 +343,19 @@ class _Parser:
                     bad = f"no script {a.ident!r}"
                 if bad:
                     raise ProcmanConfigError(self.path, a.line, a.col, f"script {s.name!r}: {bad}")
+        for s in self.scripts.values():
+            self.check_loop(s, [])
+
+    def check_loop(self, s: Script, path: list[str]):
+        """procman refuses a script that eventually runs itself ("Infinite loop")."""
+        for a in s.actions:
+            if a.kind != "run_script":
+                continue
+            if a.ident in path + [s.name]:
+                chain = " -> ".join(path + [s.name, a.ident])
+                raise ProcmanConfigError(self.path, a.line, a.col,
+                                         f"script {s.name!r}: infinite loop: {chain} (procman refuses it too)")
+            self.check_loop(self.scripts[a.ident], path + [s.name])
 
 
 def parse(text: str, path: str = "<config>") -> Config:
@@ -338,3 +369,68 @@ def load(path: str | Path) -> Config:
     except OSError as e:
         raise ProcmanConfigError(str(p), 0, 0, f"cannot read: {e.strerror}") from None
     return parse(text, str(p))
+
+
+def with_args(config: Config, extra: dict[str, str]) -> Config:
+    """A copy of ``config`` with text appended to some commands' exec strings.
+
+    This is how a run passes optional options (``hhr rig run --args planner='--set x=1'``):
+    the committed config stays complete on its own, and the derived config is what
+    runs, here or (written with ``dump``) under procman's sheriff."""
+    ids = {c.id for c in config.commands}
+    unknown = sorted(set(extra) - ids)
+    if unknown:
+        raise KeyError(f"{config.path}: no command {', '.join(map(repr, unknown))} to add arguments to "
+                       f"(have: {', '.join(sorted(ids))})")
+    cmds = [dataclasses.replace(c, exec=f"{c.exec} {extra[c.id]}".strip()) if extra.get(c.id, "").strip() else c
+            for c in config.commands]
+    return Config(config.path, cmds, dict(config.scripts), list(config.warnings))
+
+
+def _q(text: str) -> str:
+    """A string literal procman's tokenizer reads back as ``text``."""
+    out = text.replace("\\", "\\\\").replace('"', '\\"').replace("\n", "\\n").replace("\t", "\\t").replace("\r", "\\r")
+    return f'"{out}"'
+
+
+def dump(config: Config) -> str:
+    """The config in procman's grammar (parse(dump(c)) gives c back; the sheriff reads it)."""
+    tree: dict = {"cmds": [], "groups": {}}
+    for c in config.commands:
+        node = tree
+        for part in c.group.split("/") if c.group else []:
+            node = node["groups"].setdefault(part, {"cmds": [], "groups": {}})
+        node["cmds"].append(c)
+    lines: list[str] = []
+
+    def emit(node, indent):
+        pad = "    " * indent
+        for c in node["cmds"]:
+            lines.append(f"{pad}cmd {_q(c.id)} {{")
+            lines.append(f"{pad}    exec = {_q(c.exec)};")
+            lines.append(f"{pad}    deputy = {_q(c.deputy)};")
+            lines.append(f"{pad}    auto_respawn = {_q('true' if c.auto_respawn else 'false')};")
+            lines.append(f"{pad}    stop_signal = {c.stop_signal};")
+            lines.append(f"{pad}    stop_time_allowed = {c.stop_time_allowed};")
+            lines.append(f"{pad}}}")
+        for name, sub in node["groups"].items():
+            lines.append(f"{pad}group {_q(name)} {{")
+            emit(sub, indent + 1)
+            lines.append(f"{pad}}}")
+
+    emit(tree, 0)
+    for s in config.scripts.values():
+        lines.append(f"script {_q(s.name)} {{")
+        for a in s.actions:
+            if a.kind in ("start", "stop", "restart"):
+                what = "everything" if a.ident_type == "everything" else f"{a.ident_type} {_q(a.ident)}"
+                wait = f" wait {_q(a.wait)}" if a.wait else ""
+                lines.append(f"    {a.kind} {what}{wait};")
+            elif a.kind == "wait_ms":
+                lines.append(f"    wait ms {a.ms};")
+            elif a.kind == "wait_status":
+                lines.append(f"    wait {a.ident_type} {_q(a.ident)} status {_q(a.wait)};")
+            elif a.kind == "run_script":
+                lines.append(f"    run_script {_q(a.ident)};")
+        lines.append("}")
+    return "\n".join(lines) + "\n"

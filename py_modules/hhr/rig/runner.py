@@ -25,33 +25,132 @@ import psutil
 from hhr import REPO_ROOT
 from hhr.rig.procman_config import Action, Command, Config
 
-RESPAWN_DELAY_S = 1.0      # procman's deputy waits about a second before respawning
-RESPAWN_DELAY_MAX_S = 8.0  # doubled after each quick death, so a crash loop does not spin
+# procman's deputy (procman_deputy.cpp): the first respawn after 10 ms; each start less
+# than 1 s after the previous one doubles the delay, up to 1 s; a longer run halves it
+# once per second it lasted, down to 10 ms again.
+RESPAWN_MIN_MS = 10
+RESPAWN_MAX_MS = 1000
 
-_VAR = re.compile(r"\$(\w+)|\$\{(\w+)\}")
-_ASSIGN = re.compile(r"^[A-Za-z_]\w*=")
+
+def next_backoff_ms(backoff_ms: int, since_last_start_ms: float | None) -> int:
+    """The deputy's respawn delay after a start ``since_last_start_ms`` after the
+    previous one (None: the first start): doubled up to 1 s if that was under 1 s,
+    else halved once per whole second, down to 10 ms."""
+    if since_last_start_ms is not None and since_last_start_ms < RESPAWN_MAX_MS:
+        return min(RESPAWN_MAX_MS, backoff_ms * 2)
+    shift = 64 if since_last_start_ms is None else min(64, int(since_last_start_ms // RESPAWN_MAX_MS))
+    return max(RESPAWN_MIN_MS, backoff_ms >> shift)
 
 
-_LEADING_ASSIGN = re.compile(r"""\s*([A-Za-z_]\w*=(?:"[^"]*"|'[^']*'|[^\s"'])*)(?=\s|$)""")
+def separate_args(exec_str: str) -> list[str]:
+    """Words of an exec string exactly as procman's deputy separates them (its
+    ArgSeparator): whitespace separates, ``'…'``/``"…"`` group and may sit inside a
+    word, a backslash takes the next character literally. Its bug included: a final
+    word of one character is dropped (see ``dropped_final_word``)."""
+    out: list[str] = []
+    n, pos = len(exec_str), 0
+    while True:
+        # skip leading whitespace (reads one character past it)
+        c = ""
+        while pos < n:
+            c = exec_str[pos]
+            pos += 1
+            if not c.isspace():
+                break
+        else:
+            c = ""
+        if pos >= n:          # the deputy's `if (!HasChar()) return false;`: drops a last 1-char word
+            return out
+        arg: list[str] = []
+        quote = ""
+        while True:
+            if c == "\\":
+                if pos < n:
+                    arg.append(exec_str[pos])
+                    pos += 1
+                else:
+                    arg.append("\\")
+            elif not quote and c in "'\"":
+                quote = c
+            elif quote and c == quote:
+                quote = ""
+            elif not quote and c.isspace():
+                break
+            else:
+                arg.append(c)
+            if pos >= n:
+                break
+            c = exec_str[pos]
+            pos += 1
+        out.append("".join(arg))
+
+
+def dropped_final_word(exec_str: str) -> str | None:
+    """The last word procman's deputy would drop from this exec string (its bug with a
+    final one-character word), or None."""
+    got, meant = separate_args(exec_str), separate_args(exec_str + " ")
+    return meant[-1] if len(meant) > len(got) else None
+
+
+def _valid_var_char(c: str, k: int) -> bool:
+    return c.isascii() and (c.isalpha() or c == "_" or (k > 0 and c.isdigit()))
+
+
+def expand_variables(word: str, env: dict[str, str]) -> str:
+    """``$NAME`` and ``${NAME}`` in one word, as the deputy's VariableExpander does:
+    an unset name (or a malformed ``${``) stays as written; a backslash swallows the
+    character after it (the deputy's quirk: ``\\x`` becomes ``\\``)."""
+    out: list[str] = []
+    n, pos = len(word), 0
+    while pos < n:
+        c = word[pos]
+        pos += 1
+        if c == "\\":
+            if pos < n:
+                pos += 1
+            out.append("\\")
+            continue
+        if c != "$":
+            out.append(c)
+            continue
+        start = pos                    # just after the '$'
+        if pos >= n:
+            out.append("$")
+            break
+        braces = word[pos] == "{"
+        if braces:
+            pos += 1
+        name_start = pos
+        while pos < n and _valid_var_char(word[pos], pos - name_start):
+            pos += 1
+        name = word[name_start:pos]
+        ok = True
+        if braces:
+            if pos < n and word[pos] == "}":
+                pos += 1
+            else:
+                ok = False
+                pos = min(pos + 1, n)  # the deputy consumed the character it checked
+        ok = ok and bool(name) and name in env
+        out.append(env[name] if ok else word[start - 1:pos])
+    return "".join(out)
 
 
 def expand_exec(exec_str: str, env: dict[str, str]) -> tuple[list[str], dict[str, str]]:
-    """Split an exec string as procman's deputy does: leading ``VAR=value`` words set
-    the environment; then ``$VAR``/``${VAR}`` expand from it (unset ones to nothing)
-    and the result is split into words, so an empty variable adds no argument
-    and one holding several words adds several."""
-    env = dict(env)
-    rest = exec_str
-    while (m := _LEADING_ASSIGN.match(rest)) is not None:
-        (word,) = shlex.split(m.group(1))
-        k, v = word.split("=", 1)
-        env[k] = _VAR.sub(lambda mm: env.get(mm.group(1) or mm.group(2), ""), v)
-        rest = rest[m.end():]
-
-    # Substitute first, then split (as procman's deputy does): a variable
-    # holding several words gives several arguments; quote it in the exec
-    # string ("$VAR") to keep it one.
-    return shlex.split(_VAR.sub(lambda mm: env.get(mm.group(1) or mm.group(2), ""), rest)), env
+    """argv and environment of a command as procman's deputy builds them: split into
+    words first; leading words with a ``=`` set the child's environment (not
+    expanded); every other word has ``$VAR``/``${VAR}`` replaced from ``env`` (the
+    deputy's own environment, without those leading assignments). An unset variable
+    stays literal, an empty one leaves an empty argument, a value with spaces stays
+    one argument."""
+    args = separate_args(exec_str)
+    child_env = dict(env)
+    k = 0
+    while k < len(args) and "=" in args[k]:
+        name, value = args[k].split("=", 1)
+        child_env[name] = value
+        k += 1
+    return [expand_variables(w, env) for w in args[k:]], child_env
 
 
 def new_run_dir(rig: str, root: Path | None = None) -> Path:
@@ -81,7 +180,9 @@ class Proc:
     started_at: float = 0.0
     kill_at: float | None = None
     respawn_at: float | None = None
-    respawn_delay: float = RESPAWN_DELAY_S
+    respawn_backoff_ms: int = RESPAWN_MIN_MS
+    last_start: float = 0.0    # time.monotonic() of the last start, 0: never started
+    warned: bool = False
     message: str = ""
     ps: psutil.Process | None = None
     cpu_pct: float = 0.0
@@ -122,7 +223,18 @@ class Runner:
 
     def _spawn(self, p: Proc):
         args, env = expand_exec(p.cmd.exec, dict(self.env, HHR_PROCESS=p.cmd.id))
+        if not p.warned:
+            p.warned = True
+            if (w := dropped_final_word(p.cmd.exec)) is not None:
+                self.echo(f"[rig] {p.cmd.id}: WARNING: procman's deputy drops the final one-character word "
+                          f"{w!r} of this exec (its bug), and so does this runner: quote it (\"{w}\") "
+                          "or end the exec with a longer word")
         p.respawn_at = None
+        # The deputy's backoff, updated at each start from the time since the previous one.
+        now = time.monotonic()
+        p.respawn_backoff_ms = next_backoff_ms(p.respawn_backoff_ms,
+                                               (now - p.last_start) * 1000 if p.last_start else None)
+        p.last_start = now
         if cid_order := [c for c in self.start_order if c != p.cmd.id]:
             self.start_order = cid_order
         self.start_order.append(p.cmd.id)
@@ -173,9 +285,7 @@ class Runner:
         p.kill_at = time.monotonic() + p.cmd.stop_time_allowed
 
     def _schedule_respawn(self, p: Proc):
-        quick = time.monotonic() - p.started_at < 2 * RESPAWN_DELAY_MAX_S
-        p.respawn_delay = min(p.respawn_delay * 2, RESPAWN_DELAY_MAX_S) if quick and p.restarts else RESPAWN_DELAY_S
-        p.respawn_at = time.monotonic() + p.respawn_delay
+        p.respawn_at = time.monotonic() + p.respawn_backoff_ms / 1000
 
     def poll(self):
         """Reap exits, respawn, escalate overdue stops to SIGKILL."""

@@ -133,6 +133,7 @@ class Study:
     hypotheses: tuple[Hypothesis, ...]
     analysis: dict
     simulation: dict
+    args_env: dict = dataclasses.field(default_factory=dict)  # rig command -> env key whose value is appended to its exec
 
     # -- conditions and orders ------------------------------------------------
     @property
@@ -392,6 +393,7 @@ def from_dict(data: dict, where: str = "study") -> Study:
     requires = tuple(r.get("requires", list, []))
     sim_command = r.get("sim_command", str, "")
     append_env = tuple(r.get("append_env", list, []))
+    args_env = {str(k): str(v) for k, v in r.get("args_env", dict, {}).items()}
     if max_trial_s <= 0:
         raise ConfigError(f"{r.where}.max_trial_s must be > 0")
     r.done()
@@ -438,7 +440,7 @@ def from_dict(data: dict, where: str = "study") -> Study:
     top.done()
     study = Study(sid, title, chapter, kind, where, participants, tuple(factors), tuple(tasks), cb, layout, tlx,
                   level_sim, level_env, rig, script, until_exit, clock, max_trial_s, sim_config, requires,
-                  sim_command, append_env, tuple(survey), tuple(hyps), analysis, simulation)
+                  sim_command, append_env, tuple(survey), tuple(hyps), analysis, simulation, args_env)
     try:
         orders = study.orders
     except ValueError as e:

@@ -292,7 +292,7 @@ class Session:
     def _run_trial(self, state: dict, trial: Trial):
         from hhr.bus import Bus
         from hhr.msgs import trial_event_t as E
-        from hhr.rig import Runner, load
+        from hhr.rig import Runner
         key = str(trial.index)
         rec = state["trials"].get(key, {})
         run_dir = storage.trial_dir(self.dir, trial.index)
@@ -334,7 +334,7 @@ class Session:
             done_sub = bus.subscribe(done_ch, getattr(_msgs, kind.done_type), on_done)
 
         log = open(run_dir / "runner.log", "a")
-        config = with_trial_world(load(REPO_ROOT / self.study.rig), self.study.sim_command, env["HHR_TRIAL_SIM"])
+        config = trial_config(self.study, env)
         if self.model is not None:
             config = without_commands(config, self.study.simulation.get("leave_out", []))
         runner = Runner(config, run_dir, env=env, bus=bus,
@@ -422,6 +422,16 @@ class Session:
 
 
 _CONFIG_ARG = re.compile(r"(--config[ =])(\S+)")
+
+
+def trial_config(study, env: dict):
+    """The rig config a trial runs: its sim pointed at the trial's world, and the
+    options of ``[rig].args_env`` appended to their commands' exec strings (options
+    ride on the trial's config, not on the environment, so the rig's procman file
+    runs unchanged under procman; docs/rigs.md)."""
+    from hhr.rig import load, with_args
+    config = with_trial_world(load(REPO_ROOT / study.rig), study.sim_command, env["HHR_TRIAL_SIM"])
+    return with_args(config, {cmd: env[key] for cmd, key in study.args_env.items() if env.get(key)})
 
 
 def with_trial_world(config, sim_command: str, world_path: str):

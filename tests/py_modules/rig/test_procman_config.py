@@ -2,9 +2,11 @@
 refused with file:line:col."""
 from __future__ import annotations
 
+import dataclasses
+
 import pytest
 
-from hhr.rig import ProcmanConfigError, load, parse
+from hhr.rig import ProcmanConfigError, dump, load, parse, with_args
 
 GOOD = '''
 # a comment
@@ -12,12 +14,13 @@ cmd "top" { exec = "sleep 100"; deputy = "localhost"; }
 group "sensors" {
     cmd "imu" {
         exec = "FOO=1 imu-driver --rate 1000";
+        deputy = "robot";
         auto_respawn = "true";
         stop_signal = 15;
         stop_time_allowed = 3;
     }
     group "cams" {
-        cmd "cam" { exec = "cam \\"quoted arg\\""; }
+        cmd "cam" { exec = "cam \\"quoted arg\\""; deputy = "desk"; }
     }
 }
 script "go" {
@@ -59,16 +62,22 @@ def test_parses_commands_groups_and_scripts():
     ('cmd "a" { exec = "x"; stop_signal = "15"; }', (1, 37), "unquoted integer"),
     ('cmd "a" { exec = "x"; stop_signal = 0; }', (1, 37), "at least 1"),
     ('cmd "a" { deputy = "h"; }', (1, 1), "no exec"),
-    ('cmd "a" { exec = "x"; auto_respawn = "yes"; }', (1, 38), "auto_respawn"),
+    ('cmd "a" { exec = "x"; }', (1, 1), "no deputy"),
+    ('cmd { exec = "x"; deputy = "h"; }', (1, 1), "has no id"),
+    ('cmd "a" { exec = ""; deputy = "h"; }', (1, 1), "no exec"),
+    ('cmd "a" { exec = "x"; deputy = "h"; }\nscript "s" { run_script "t"; }\nscript "t" { run_script "s"; }',
+     (3, 14), "infinite loop: s -> t -> s"),
+    ('cmd "a" { exec = "x"; deputy = "h"; }\nscript "s" { start cmd "a"; run_script "s"; }', (2, 29),
+     "infinite loop: s -> s"),
     ('\n\n  group "g/h" { }', (3, 9), "'/' is not allowed"),
     ('cmd "a" { exec = "x; }', (1, 18), "unterminated string"),
-    ('cmd "a" { exec = "x"; }\ncmd "a" { exec = "y"; }', (2, 1), "also defined on line 1"),
+    ('cmd "a" { exec = "x"; deputy = "h"; }\ncmd "a" { exec = "y"; deputy = "h"; }', (2, 1), "also defined on line 1"),
     ('script "s" { start cmd "nope"; }', (1, 14), "no command 'nope'"),
     ('script "s" { wait ms "5"; }', (1, 22), "delay in milliseconds"),
     ('script "s" { run_script "t"; }', (1, 14), "no script 't'"),
-    ('cmd "a" { exec = "x"; } @', (1, 25), "invalid character"),
+    ('cmd "a" { exec = "x"; deputy = "h"; } @', (1, 39), "invalid character"),
     ('process "a" { }', (1, 1), "expected one of cmd, group, script"),
-    ('group "g" { cmd "a" { exec = "x"; }', (1, 36), "expected '}'"),
+    ('group "g" { cmd "a" { exec = "x"; deputy = "h"; }', (1, 50), "expected '}'"),
 ])
 def test_rejects_with_location(text, where, what):
     with pytest.raises(ProcmanConfigError) as e:
@@ -78,17 +87,48 @@ def test_rejects_with_location(text, where, what):
     assert str(e.value).startswith(f"bad.procman:{where[0]}:{where[1]}: ")
 
 
-def test_every_committed_config_loads(repo):
+def test_procmans_decisions_on_odd_configs():
+    dut = parse('''
+        group "g" {
+            cmd "a" { exec = "x"; deputy = "h"; group = "other"; auto_respawn = "TRUE"; }
+            cmd "b" { exec = "first"; exec = "second"; deputy = "h"; auto_respawn = "Yes"; }
+            cmd "c" { exec = "x"; deputy = "h"; auto_respawn = "on"; }
+        }''', "odd.procman")
+    a, b, c = dut.commands
+    assert a.group == "g"                        # group = "..." inside a cmd is ignored
+    assert a.auto_respawn and b.auto_respawn     # "true"/"yes" in any case
+    assert not c.auto_respawn                    # anything else is false
+    assert b.exec == "second"                    # a repeated attribute: the last wins
+    text = "\n".join(dut.warnings)
+    assert "group = 'other' is ignored" in text and "exec given twice" in text and "'on' means false" in text
+
+
+def test_dump_round_trips_and_with_args_appends():
+    dut = parse(GOOD, "good.procman")
+    again = parse(dump(dut), "again.procman")
+    assert again.commands == [dataclasses.replace(c, line=again.command(c.id).line) for c in dut.commands]
+    assert [(a.kind, a.ident_type, a.ident, a.wait, a.ms) for a in again.scripts["go"].actions] == \
+        [(a.kind, a.ident_type, a.ident, a.wait, a.ms) for a in dut.scripts["go"].actions]
+    more = with_args(dut, {"cam": "--set 'task.phrase=\"Two Words\"'"})
+    assert more.command("cam").exec == 'cam "quoted arg" --set \'task.phrase="Two Words"\''
+    assert dut.command("cam").exec == 'cam "quoted arg"'     # the loaded config is untouched
+    assert parse(dump(more)).command("cam").exec == more.command("cam").exec
+    with pytest.raises(KeyError, match="no command 'nope'"):
+        with_args(dut, {"nope": "--x"})
+
+
+def test_every_committed_config_loads_and_runs_unchanged_under_procman(repo):
+    from hhr.commands.rig import check_config
     configs = sorted((repo / "procman").glob("*.procman"))
     assert configs, "no procman configs committed"
     for path in configs:
         cfg = load(path)
         assert cfg.commands, path
-        for c in cfg.commands:
-            assert c.deputy, f"{path}: {c.id} has no deputy"
-            last = c.exec.split()[-1]
-            # real procman's deputy drops a one-character last argument
-            assert len(last) > 1, f"{path}: {c.id}: exec ends with a one-character argument"
+        assert not cfg.warnings, cfg.warnings
+        problems = [p for p in check_config(cfg) if "not found on PATH" not in p]
+        if "-hw" in path.stem:   # hardware rigs (issue 14): naming prefixes still to add there
+            problems = [p for p in problems if "HHR_PROCESS=" not in p and "HHR_RIG=" not in p]
+        assert not problems, "\n".join(problems)
 
 
 def test_missing_file():

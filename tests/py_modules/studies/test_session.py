@@ -123,7 +123,7 @@ def test_drawing_trial_joins_planner_options_and_points_the_sim_at_the_trial_wor
     assert env["HHR_DRAWING_CONTROL"] == "user"
     if not (repo / st.rig).exists():
         pytest.skip("the drawing rig is not in this tree")
-    cfg = session.with_trial_world(load(repo / st.rig), "sim", env["HHR_TRIAL_SIM"])
+    cfg = session.trial_config(st, env)
     planner, _ = expand_exec(cfg.command("planner").exec, env)
     assert planner[-4:] == ["--set", "planner.mode=user", "--set", f'task.phrase="{trial.task.title}"']
     assert cfg.command("sim").exec.split("--config ")[1].split()[0] == env["HHR_TRIAL_SIM"]
