@@ -28,3 +28,8 @@ if(Java_FOUND AND TARGET lcm-java)
   add_jar(hhr_lcmtypes_jar SOURCES ${hhr_java_sources} INCLUDE_JARS ${_lcm_jar}
           OUTPUT_NAME hhr_lcmtypes OUTPUT_DIR ${CMAKE_BINARY_DIR}/java)
 endif()
+
+# procman's wire types (procman_lcm/), Python only: hhr reads PM_INFO and PM_OUTPUT.
+file(GLOB PROCMAN_LCM_FILES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/procman_lcm/*.lcm)
+lcm_wrap_types(PYTHON_SOURCES procman_python_sources DESTINATION ${HHR_LCMTYPES_DIR} ${PROCMAN_LCM_FILES})
+add_custom_target(procman_lcmtypes_python ALL DEPENDS ${procman_python_sources})

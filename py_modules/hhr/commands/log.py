@@ -28,6 +28,14 @@ def register(sub):
     play.add_argument("--speed", type=float, default=1.0, help="playback speed factor (0: as fast as possible)")
     play.add_argument("--lcm-url", help="LCM URL (default $LCM_DEFAULT_URL)")
     play.set_defaults(func=cmd_play)
+    outp = ls.add_parser("output", help="print what commands wrote to stdout/stderr under procman (PM_OUTPUT)",
+                         description="procman's deputy publishes its children's output on PM_OUTPUT (there "
+                         "is no per-command file under a real deputy); the rig's logger records it. Print "
+                         "it from the log: every command's, prefixed with deputy/command, or one's.")
+    outp.add_argument("log", help="an lcm-logger file or a run folder")
+    outp.add_argument("command", nargs="?", help="only this command id (\"\": the deputy's own messages)")
+    outp.add_argument("--deputy", help="only commands of this deputy")
+    outp.set_defaults(func=cmd_output)
     p.set_defaults(func=lambda a: (p.print_help(), 2)[1])
 
     b = sub.add_parser("bus", help="listen to the live bus")
@@ -131,4 +139,41 @@ def cmd_play(args) -> int:
     skipped = ", ".join(f"{ch} {k}" for ch, k in sorted(n["skipped"].items())) or "none"
     print(f"hhr log play: {n['played']} messages played; not replayed (procman/rig status): {skipped}",
           file=sys.stderr)
+    return 0
+
+
+def cmd_output(args) -> int:
+    path = resolve_log(args.log)
+    if not path.is_file():
+        print(f"hhr log output: {path}: no such log", file=sys.stderr)
+        return 2
+    from hhr.rig import pm
+    n = 0
+    try:
+        at_line_start: dict[tuple[str, str], bool] = {}
+        last: list = [None, False]   # the last command written, and whether its line is open
+        for _utime, dep, cid, text in pm.command_output(path, args.command, args.deputy):
+            n += 1
+            if args.command is not None:
+                sys.stdout.write(text)
+                continue
+            key = (dep, cid)
+            # the deputy's pty ends lines with \r\n; a status line rewrites itself with \r
+            text = text.replace("\r\n", "\n").replace("\r", "\n")
+            for piece in text.splitlines(keepends=True):
+                if last[0] != key and last[1]:
+                    sys.stdout.write("\n")      # another command's unfinished line
+                    at_line_start[last[0]] = True
+                if at_line_start.get(key, True):
+                    sys.stdout.write(f"[{dep}/{cid or '(deputy)'}] ")
+                sys.stdout.write(piece)
+                at_line_start[key] = piece.endswith("\n")
+                last[:] = [key, not at_line_start[key]]
+    except OSError as e:
+        print(f"hhr log output: {path}: {e}", file=sys.stderr)
+        return 1
+    if n == 0:
+        what = f"command {args.command!r}" if args.command is not None else "any command"
+        print(f"hhr log output: {path}: no PM_OUTPUT of {what} (recorded under procman's deputy?)", file=sys.stderr)
+        return 1
     return 0
