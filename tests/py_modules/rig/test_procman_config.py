@@ -134,3 +134,24 @@ def test_every_committed_config_loads_and_runs_unchanged_under_procman(repo):
 def test_missing_file():
     with pytest.raises(ProcmanConfigError, match="cannot read"):
         load("/nonexistent/x.procman")
+
+
+def test_the_lab_rig_is_the_sim_rig_placed_on_two_deputies(repo):
+    """drawing-lab.procman may differ from drawing-sim.procman only in where commands
+    run, its name, the IK's target timeout and a planner that respawns and stays
+    (a lab's run), so the two cannot drift apart."""
+    sim, lab = load(repo / "procman/drawing-sim.procman"), load(repo / "procman/drawing-lab.procman")
+    assert [c.id for c in lab.commands] == [c.id for c in sim.commands]
+    assert {c.deputy for c in lab.commands} == {"robot", "desk"}
+    for s, l in zip(sim.commands, lab.commands):
+        want = s.exec.replace("HHR_RIG=drawing-sim", "HHR_RIG=drawing-lab")
+        if s.id == "ik":
+            want += " --set process.target_timeout_s=0.5"
+        if s.id == "planner":
+            want = want.replace(" --exit-when-done", "")
+            assert l.auto_respawn and not s.auto_respawn
+            l = dataclasses.replace(l, auto_respawn=False)
+        assert l.exec == want, s.id
+        assert dataclasses.replace(l, exec=s.exec, deputy=s.deputy, line=s.line) == s
+    assert [(a.kind, a.ident, a.wait, a.ms) for a in lab.scripts["start"].actions] == \
+        [(a.kind, a.ident, a.wait, a.ms) for a in sim.scripts["start"].actions]
