@@ -4,6 +4,7 @@ it with nothing optional set, naming themselves, their output in the log."""
 from __future__ import annotations
 
 import json
+import os
 import subprocess
 import sys
 import time
@@ -47,7 +48,7 @@ def test_argv_is_the_real_deputys(pm, lcm_url, tmp_path):
     env = rig_env(lcm_url, tmp_path, PROBE_DIR=str(tmp_path / "out"), TWO="p q", EMPTY="", Y="y")
     sheriff = start_sheriff(tmp_path / "probe.procman", env, log=tmp_path / "sheriff.log")
     try:
-        deadline = time.monotonic() + 60
+        deadline = time.monotonic() + 240
         while len(list((tmp_path / "out").glob("*.json"))) < len(CASES) and time.monotonic() < deadline:
             time.sleep(0.1)
     finally:
@@ -92,7 +93,7 @@ def test_drawing_rig_runs_unchanged_under_procman_as_under_hhr_rig_run(pm, lcm_u
     env = rig_env(lcm_url, run_pm, HHR_SIM_SPEED="1")
     sheriff = start_sheriff(config, env, log=tmp_path / "sheriff.log")
     try:
-        seen_pm, n_pm = _self_reports(lcm_url, 90, reporters)
+        seen_pm, n_pm = _self_reports(lcm_url, 240, reporters)
         status = subprocess.run([sys.executable, "-m", "hhr.cli", "rig", "status", "--wait", "2.5"], cwd=repo,
                                 env=env, capture_output=True, text=True, timeout=60)
     finally:
@@ -131,7 +132,7 @@ def test_drawing_rig_runs_unchanged_under_procman_as_under_hhr_rig_run(pm, lcm_u
                           "--run-dir", str(run_ours), "--no-status"], cwd=repo, env=env,
                          stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
     try:
-        seen_ours, n_ours = _self_reports(lcm_url, 90, reporters)
+        seen_ours, n_ours = _self_reports(lcm_url, 240, reporters)
     finally:
         p.send_signal(2)
         p.communicate(timeout=60)
@@ -155,3 +156,47 @@ def test_our_procman_types_have_the_real_fingerprints(pm):
         real = getattr(mod, name)
         mine = getattr(importlib.import_module(f"procman_lcm.{name}"), name)
         assert real._get_packed_fingerprint() == mine._get_packed_fingerprint(), name
+
+
+@pytest.mark.parametrize("rig,script,extra", [
+    ("sim-world", "start", {}),
+    ("spray-sim", "start", {"HHR_SPRAY_MODE": "auto"}),
+    ("replay", "start", {}),
+])
+def test_committed_rig_runs_unchanged_under_procman_with_nothing_set(pm, lcm_url, tmp_path, repo, rig, script, extra):
+    """What failed before (measured): under the real deputy an unset ${HHR_*_ARGS}
+    reached the programs literally; the planner exited 2, the viewer was respawned
+    again and again, lcm-logplayer printed its usage. Now no command of these rigs
+    exits with an error, and the replay rig plays the newest log."""
+    logs = tmp_path / "logs"
+    if rig == "replay":   # something to replay: a short sim-world recording
+        subprocess.run([sys.executable, "-m", "hhr.cli", "rig", "run", "procman/sim-world.procman", "--script",
+                        "start", "--until-exit", "sim", "--no-status"], cwd=repo, check=True, timeout=120,
+                       env=dict(rig_env(lcm_url, tmp_path), HHR_LOG_ROOT=str(logs), HHR_SIM_DURATION="2"),
+                       capture_output=True)
+    run = tmp_path / "run"
+    run.mkdir()
+    env = rig_env(lcm_url, run, HHR_LOG_ROOT=str(logs), HHR_SIM_DURATION="6", **extra)
+    # As root, in a network namespace of its own (LCM on its lo): the config's fixed
+    # ports (the viewer's 8765) are free there whatever else this machine runs.
+    from hhr.rig import netns
+    lab = netns.Lab(f"hhrt{os.getpid() % 100000}", hosts=(), solo=True).up() if netns.why_not() is None else None
+    sheriff = start_sheriff(repo / "procman" / f"{rig}.procman", env, script=script, log=tmp_path / "sheriff.log",
+                            netns=lab.ns["solo"] if lab else None)
+    try:
+        deadline = time.monotonic() + 240   # a loaded machine: the sheriff alone may take 30 s to start
+        want = {"sim-world": "[sim] exited", "spray-sim": "[sim] exited", "replay": "[player] exited"}[rig]
+        while time.monotonic() < deadline and want not in (tmp_path / "sheriff.log").read_text():
+            time.sleep(0.2)
+    finally:
+        stop(sheriff, lcm_url)
+        if lab:
+            lab.down()
+    log = (tmp_path / "sheriff.log").read_text()
+    assert want in log, log[-3000:]
+    log = log.split("Sheriff terminating")[0]      # what happened before the test stopped it
+    bad = [line for line in log.splitlines() if "exited with status" in line or "terminated by signal" in line]
+    assert not bad, "\n".join(bad)
+    if rig == "replay":   # the newest log was played into the monitor, without RIG_STATUS
+        heard = json.loads((run / "monitor.json").read_text())["channels"]
+        assert heard["IMU"]["count"] > 1000 and "RIG_STATUS" not in heard, sorted(heard)

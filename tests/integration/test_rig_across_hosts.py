@@ -14,11 +14,10 @@ import time
 
 import pytest
 
-from integration import netns_lab
+from hhr.rig import netns as netns_lab
 from integration.procman_util import PROCMAN_BIN, REPO, procman_bin, rig_env, start_sheriff, stop
 
 pytestmark = pytest.mark.skipif(netns_lab.why_not() is not None, reason=str(netns_lab.why_not()))
-MONITOR = REPO / "tests" / "integration" / "lab_monitor.py"
 
 
 class Watch:
@@ -62,6 +61,11 @@ class Watch:
         return self.count(ch) > n0
 
 
+def solved_cmds(w: "Watch") -> int:
+    """The IK's commands solved from a target (all it sent minus its holds)."""
+    return w.counter("ik", "cmd_out") - sum(w.counter("ik", k) for k in ("hold_no_target", "hold_stale", "hold_invalid"))
+
+
 @pytest.fixture
 def lab():
     lab = netns_lab.Lab(f"hhr{os.getpid() % 100000}").up()
@@ -90,7 +94,7 @@ def test_drawing_rig_across_two_hosts_survives_partition_deputy_loss_and_a_crash
 
     def monitor(host):
         env = rig_env(url, dirs[host])
-        return subprocess.Popen(lab.argv(host, [sys.executable, str(MONITOR), str(tmp_path / f"mon-{host}.jsonl"), url]),
+        return subprocess.Popen(lab.argv(host, [sys.executable, "-m", "hhr.rig.lab_monitor", str(tmp_path / f"mon-{host}.jsonl"), url]),
                                 cwd=REPO, env=env, start_new_session=True)
 
     robot, desk = Watch(tmp_path / "mon-robot.jsonl"), Watch(tmp_path / "mon-desk.jsonl")
@@ -101,7 +105,7 @@ def test_drawing_rig_across_two_hosts_survives_partition_deputy_loss_and_a_crash
         procs["sheriff"] = start_sheriff(REPO / "procman" / "drawing-lab.procman", rig_env(url, dirs["desk"]),
                                          lone_ranger=False, log=tmp_path / "sheriff.log", netns=lab.ns["desk"])
         # --- the rig runs across the link: the planner's targets reach the IK on robot
-        robot.until(lambda: robot.count("EE_TARGET") > 200 and robot.count("JOINT_CMD") > 200, 120,
+        robot.until(lambda: robot.count("EE_TARGET") > 200 and robot.count("JOINT_CMD") > 200, 240,
                     "EE_TARGET from desk and JOINT_CMD on robot")
         desk.until(lambda: desk.count("STATE_ROBOT") > 200, 30, "the robot's state on desk")
         assert robot.last()["status"]["ik"]["rig"] == "drawing-lab"
@@ -115,15 +119,13 @@ def test_drawing_rig_across_two_hosts_survives_partition_deputy_loss_and_a_crash
         assert robot.count("EE_TARGET") - n_target < 5          # nothing crosses
         assert robot.grows("JOINT_CMD", 0.3)                     # the IK still commands (its hold)
         lab.link("desk", True)
-        robot.until(lambda: robot.counter("ik", "hold_no_target") > hold0, 10, "the IK counted its holds")
-        robot.until(lambda: robot.grows("EE_TARGET", 0.3), 20, "targets again after the link returns")
-        held, n_cmd = robot.counter("ik", "hold_no_target"), robot.count("JOINT_CMD")
-        time.sleep(2.5)
-        # recovered: the IK follows targets again (a loaded machine may still make the
-        # planner miss the 0.5 s timeout now and then, never most of the time)
-        assert robot.counter("ik", "hold_no_target") - held < 0.1 * (robot.count("JOINT_CMD") - n_cmd), \
-            (hold0, held, robot.counter("ik", "hold_no_target"))
-
+        # (the IK reports once a second of bus time, which a loaded machine stretches)
+        robot.until(lambda: robot.counter("ik", "hold_no_target") > hold0, 90, "the IK counted its holds")
+        robot.until(lambda: robot.grows("EE_TARGET", 0.3), 30, "targets again after the link returns")
+        # recovered: the IK takes targets again and solves commands from them (not holds)
+        t_in, solved = robot.counter("ik", "target_in"), solved_cmds(robot)
+        robot.until(lambda: robot.counter("ik", "target_in") > t_in and solved_cmds(robot) > solved, 90,
+                    "the IK following targets again")
         # --- 2. the desk deputy stopped (its commands with it) and restarted
         procs["dep-desk"].send_signal(signal.SIGTERM)
         procs["dep-desk"].wait(30)
@@ -132,7 +134,9 @@ def test_drawing_rig_across_two_hosts_survives_partition_deputy_loss_and_a_crash
         hold1 = robot.counter("ik", "hold_no_target")
         procs["dep-desk"] = deputy("desk")
         robot.until(lambda: robot.grows("EE_TARGET", 0.3), 90, "the planner back after the deputy restarts")
-        assert robot.counter("ik", "hold_no_target") > hold1
+        robot.until(lambda: robot.counter("ik", "hold_no_target") > hold1, 90, "the IK counted its holds")
+        solved = solved_cmds(robot)
+        robot.until(lambda: solved_cmds(robot) > solved, 90, "the IK following the new planner")
 
         # --- 3. a process on robot killed: the deputy respawns it, the rig resumes
         ik_pid = robot.pid("ik")

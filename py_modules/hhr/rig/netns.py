@@ -26,10 +26,14 @@ def why_not() -> str | None:
 class Lab:
     """hosts[i] gets 10.<net>.0.<i+1>/24 on eth0, a veth to bridge br0 in ns <tag>-lan."""
 
-    def __init__(self, tag: str, hosts=("robot", "desk"), net: int = 77):
-        self.tag, self.hosts, self.net = tag, tuple(hosts), net
+    def __init__(self, tag: str, hosts=("robot", "desk"), net: int = 77, solo: bool = False):
+        """``solo``: also a host "solo" with no link at all, LCM on its loopback (as one
+        laptop runs a rig, the multicast route on lo), for same-run baselines."""
+        self.tag, self.hosts, self.net, self.solo = tag, tuple(hosts), net, solo
         self.lan = f"{tag}-lan"
         self.ns = {h: f"{tag}-{h}" for h in hosts}
+        if solo:
+            self.ns["solo"] = f"{tag}-solo"
 
     def addr(self, host: str) -> str:
         return f"10.{self.net}.0.{self.hosts.index(host) + 1}"
@@ -49,6 +53,10 @@ class Lab:
             _ip("-n", ns, "route", "add", "239.255.0.0/16", "dev", "eth0")
             _ip("-n", self.lan, "link", "set", f"port{i}", "master", "br0")
             _ip("-n", self.lan, "link", "set", f"port{i}", "up")
+        if self.solo:
+            _ip("netns", "add", self.ns["solo"])
+            _ip("-n", self.ns["solo"], "link", "set", "lo", "up", "multicast", "on")
+            _ip("-n", self.ns["solo"], "route", "add", "239.255.0.0/16", "dev", "lo")
         return self
 
     def routes(self, host: str) -> list[str]:

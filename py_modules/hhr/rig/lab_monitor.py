@@ -1,6 +1,8 @@
-"""Listens inside one host of a lab and appends a JSON line every 0.2 s to OUT:
-per channel the messages heard so far, and per process its last RIG_STATUS
-(pid, counters). Run as: python lab_monitor.py OUT [LCM_URL]."""
+"""Listens inside one host of a lab (hhr.rig.netns) and appends a JSON line every
+PERIOD s (default 0.2) to OUT: per channel the messages heard so far and when
+the last one came (wall time), and per process its last RIG_STATUS (pid,
+counters). Used by tests/integration/test_rig_across_hosts.py and
+bench/deploy_bench.py. Run as: python -m hhr.rig.lab_monitor OUT [LCM_URL [PERIOD]]."""
 import json
 import signal
 import sys
@@ -13,11 +15,14 @@ from hhr.msgs import process_status_t
 out = open(sys.argv[1], "a", buffering=1)
 bus = Bus(sys.argv[2] if len(sys.argv) > 2 else None, name="lab monitor")
 counts: Counter = Counter()
+last: dict = {}
 status: dict = {}
+period = float(sys.argv[3]) if len(sys.argv) > 3 else 0.2
 
 
 def on_any(ch, data):
     counts[ch] += 1
+    last[ch] = time.time()
     if ch == "RIG_STATUS":
         try:
             m = process_status_t.decode(data)
@@ -39,5 +44,5 @@ while not stop:
     except OSError:
         continue
     if time.monotonic() >= next_t:
-        next_t += 0.2
-        out.write(json.dumps({"t": time.time(), "counts": counts, "status": status}) + "\n")
+        next_t += period
+        out.write(json.dumps({"t": time.time(), "counts": counts, "last": last, "status": status}) + "\n")
