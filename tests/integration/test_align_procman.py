@@ -1,14 +1,14 @@
 """procman/alignment.procman as written: every command starts, and the rig aligns.
 
-The lead's runner is not in this tree yet, so the test runs each ``exec`` the
-way a deputy would (shell-free split, ${HHR_RUN_DIR} expanded, from the repo
-root) on the test's private bus, and stops them with each command's stop_signal.
+The test runs each ``exec`` the way procman's deputy builds its argv
+(hhr.rig.expand_exec: split, leading NAME=value words as the environment,
+${HHR_RUN_DIR} expanded; from the repo root) on the test's private bus, and
+stops them with each command's stop_signal.
 """
 from __future__ import annotations
 
 import os
 import re
-import shlex
 import signal
 import subprocess
 import tempfile
@@ -18,6 +18,7 @@ import lcm
 
 import hhr.msgs as msgs
 from conftest import REPO, program
+from hhr.rig import expand_exec
 
 RIG = REPO / "procman" / "alignment.procman"
 CMD = re.compile(r'cmd\s+"([^"]+)"\s*\{((?:[^{}"]|"[^"]*")*)\}', re.S)   # "${VAR}" inside quotes
@@ -34,7 +35,7 @@ def test_procman_commands_are_well_formed():
     for name, a in cmds.items():
         assert a["deputy"] == "localhost"
         assert int(a["stop_signal"]) == signal.SIGTERM
-        argv = shlex.split(a["exec"])
+        argv, _ = expand_exec(a["exec"], {"HHR_RUN_DIR": "/run"})
         assert len(argv[-1]) > 1, f"{name}: one-character last argument"
         program(argv[0])                     # on PATH or in build/bin
         for arg in argv:
@@ -50,9 +51,9 @@ def test_rig_from_the_procman_file_aligns(lcm_url, tmp_path):
     procs = {}
     try:
         for name, a in commands().items():
-            argv = [re.sub(r"\$\{(\w+)\}", lambda m: env[m.group(1)], x) for x in shlex.split(a["exec"])]
+            argv, child_env = expand_exec(a["exec"], env)
             err = tempfile.TemporaryFile(mode="w+")
-            procs[name] = (subprocess.Popen([program(argv[0]), *argv[1:]], cwd=REPO, env=env,
+            procs[name] = (subprocess.Popen([program(argv[0]), *argv[1:]], cwd=REPO, env=child_env,
                                             stdout=subprocess.DEVNULL, stderr=err, start_new_session=True),
                            err, int(a["stop_signal"]))
         # the config's 500 pairs at real time: about 9 s of walking; a guard, not an assertion

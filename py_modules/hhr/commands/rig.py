@@ -85,16 +85,17 @@ def register(sub):
 PROVIDED_VARS = {"HHR_RUN_DIR"}
 
 
-def check_config(config) -> list[str]:
-    """Problems that would make commands fail at start or behave differently under
-    procman's deputy (see ``hhr rig check --help``)."""
+def check_config(config, procman: bool = True) -> list[str]:
+    """Problems that would make commands fail at start (programs not on PATH, empty
+    execs) and, with ``procman``, what would behave differently under procman's
+    deputy (see ``hhr rig check --help``)."""
     import os
     import re
     from pathlib import Path
     from hhr.rig.runner import dropped_final_word, expand_exec, separate_args
     r = Runner(config, run_dir="/nonexistent", bus=None)
     rig = Path(config.path).stem
-    problems = list(config.warnings)
+    problems = list(config.warnings) if procman else []
     var = re.compile(r"\$\{?([A-Za-z_][A-Za-z_0-9]*)")
     for c in config.commands:
         where = f"{config.path}:{c.line}: command {c.id!r}"
@@ -105,6 +106,8 @@ def check_config(config) -> list[str]:
             problems.append(f"{where}: empty exec")
         elif not shutil.which(args[0], path=env.get("PATH", os.defpath)):
             problems.append(f"{where}: {args[0]!r} not found on PATH")
+        if not procman:
+            continue
         if (w := dropped_final_word(c.exec)) is not None:
             problems.append(f"{where}: procman's deputy drops the final one-character word {w!r} "
                             f"(its bug): quote it or end with a longer word")

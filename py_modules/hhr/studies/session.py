@@ -75,7 +75,7 @@ def rig_problems(study: Study) -> list[str]:
     except ProcmanConfigError as e:
         return problems + [f"the rig config is broken: {e}"]
     from hhr.commands.rig import check_config
-    problems += [p for p in check_config(config) if not any(f"'{m}'" in p for m in missing)]
+    problems += [p for p in check_config(config, procman=False) if not any(f"'{m}'" in p for m in missing)]
     if study.until_exit and study.until_exit not in {c.id for c in config.commands}:
         problems.append(f"{study.rig} has no command {study.until_exit!r} ([rig].until_exit)")
     if study.script and study.script not in config.scripts:
