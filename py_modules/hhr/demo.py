@@ -87,15 +87,17 @@ def _summary(path):
 
 def _spray_run(config, run_dir, mode, sim_seconds, speed, oracle, out):
     """One spray-sim run; its scored result (the truth paint model), or None if the rig failed."""
-    from hhr.rig import Runner
+    from hhr.rig import Runner, with_args
     from hhr.truth import label, readers_in_log
     run_dir.mkdir()
     env = dict(os.environ, HHR_SIM_DURATION=str(sim_seconds), HHR_SIM_SPEED=str(speed), HHR_SPRAY_MODE=mode)
+    args = {}   # options appended to this run's commands (docs/rigs.md, "How a config passes options")
     if mode == "manual":
-        env["HHR_SIM_ARGS"] = f"--set robot.trigger={manual_trigger(sim_seconds)}"
+        args["sim"] = f"--set robot.trigger={manual_trigger(sim_seconds)}"
     if oracle:
         # the planner adopts the scorer's paint (the truth) instead of the model on its estimates
-        env["HHR_PLANNER_ARGS"] = (env.get("HHR_PLANNER_ARGS", "") + " --set process.paint_source=truth").strip()
+        args["planner"] = "--set process.paint_source=truth"
+    config = with_args(config, args)
     lines: list[str] = []
     t0 = time.monotonic()
     name = f"{mode} (oracle)" if oracle else mode
@@ -107,7 +109,7 @@ def _spray_run(config, run_dir, mode, sim_seconds, speed, oracle, out):
         if url:
             print(f" watch it live: {url} ...", end="", file=out, flush=True)
             said.append(url)
-    r = Runner(config, run_dir, env=env, echo=lines.append, rig="spray-sim").run(
+    r = Runner(config, run_dir, env=env, echo=lines.append).run(
         script="start", until_exit="sim", tick_s=0.05, on_tick=tell_viewer)
     scored = _summary(run_dir / "paint-truth.stdout")
     model = _summary(run_dir / "paint.stdout")
@@ -186,8 +188,8 @@ def replay_hint(log) -> str:
     except ValueError:
         rel = Path(log)
     return (f"inspect: ./hhr log info {shlex.quote(str(rel))}\n"
-            f"replay:  HHR_LOG={shlex.quote(str(rel))} ./hhr rig run procman/replay.procman --script start "
-            f"--until-exit player")
+            f"replay:  ./hhr rig run procman/replay.procman --script start --until-exit player "
+            f"--args player={shlex.quote(str(rel))}")
 
 
 def _drawing_digest() -> str:
@@ -257,7 +259,7 @@ def run_demo(rig: str, sim_seconds: float | None = None, speed: float | None = N
     found = None
     if oracle:
         print("\ndemo: the same seed again with the ORACLE tip (the simulator's TRUTH_TIP) for comparison", file=out)
-        orc, oresult, odir = _run_rig_demo(rig, sim_seconds, speed, out, {"HHR_DRAWING_ARGS": ORACLE_DRAWING_ARGS})
+        orc, oresult, odir = _run_rig_demo(rig, sim_seconds, speed, out, {"planner": ORACLE_DRAWING_ARGS})
         rc = rc or orc
         if oresult is not None:
             orep = json.loads((odir / "report.json").read_text())
@@ -270,24 +272,25 @@ def run_demo(rig: str, sim_seconds: float | None = None, speed: float | None = N
     return rc
 
 
-def _run_rig_demo(rig: str, sim_seconds, speed, out, extra_env: dict | None = None):
+def _run_rig_demo(rig: str, sim_seconds, speed, out, extra_args: dict | None = None):
     """(rc, DrawingResult or None, run folder) of one run of a rig with a progress bar."""
     from tqdm import tqdm
 
     from hhr import msgs
     from hhr.bus import Bus
     from hhr.busstats import format_table, from_log
-    from hhr.rig import Runner, load, new_run_dir
+    from hhr.rig import Runner, load, new_run_dir, with_args
 
     spec = RIGS[rig]
     sim_seconds = sim_seconds or spec.sim_seconds
     speed = speed if speed is not None else spec.speed
-    config = load(REPO_ROOT / spec.config)
+    # extra_args: options appended to this run's commands (docs/rigs.md, "How a config passes options")
+    config = with_args(load(REPO_ROOT / spec.config), extra_args or {})
     run_dir = new_run_dir(rig)
-    env = dict(os.environ, HHR_SIM_DURATION=str(sim_seconds), HHR_SIM_SPEED=str(speed), **(extra_env or {}))
+    env = dict(os.environ, HHR_SIM_DURATION=str(sim_seconds), HHR_SIM_SPEED=str(speed))
     bus = Bus(name="hhr demo")
     lines: list[str] = []
-    runner = Runner(config, run_dir, env=env, bus=bus, echo=lines.append, rig=rig)
+    runner = Runner(config, run_dir, env=env, bus=bus, echo=lines.append)  # rig: the config's name
     t0_us, sim_t, done = [None], [0.0], [0, 0]
 
     def on_clock(m):
@@ -305,7 +308,7 @@ def _run_rig_demo(rig: str, sim_seconds, speed, out, extra_env: dict | None = No
     lower = None
     if spec.progress == "lines":
         from hhr.drawing.process import load_config
-        overrides = [a for a in (extra_env or {}).get("HHR_DRAWING_ARGS", "").split() if a != "--set"]
+        overrides = [a for a in (extra_args or {}).get("planner", "").split() if a != "--set"]
         dcfg = load_config(REPO_ROOT / DRAWING_CONFIG, overrides)
         task = dcfg.build_task(REPO_ROOT)
         lower = task.lower_bound_s(dcfg.planner.draw_speed_mps)
