@@ -62,7 +62,7 @@ def run(rig: str, mode: str | None, load: int, duration_s: float, out: Path, por
         shutil.rmtree(run_dir)
     env = dict(os.environ)
     env.update({"LCM_DEFAULT_URL": f"udpm://239.255.76.67:{port}?ttl=0&recv_buf_size=4194304",
-                "HHR_SIM_SPEED": "1", "HHR_SIM_DURATION": str(duration_s), "HHR_VIEWER_ARGS": "--port 0"})
+                "HHR_SIM_SPEED": "1", "HHR_SIM_DURATION": str(duration_s)})
     if mode:
         env["HHR_SPRAY_MODE"] = mode
     # The latency probe: a second hhr-logger, at SCHED_FIFO where permitted (it is
@@ -77,7 +77,7 @@ def run(rig: str, mode: str | None, load: int, duration_s: float, out: Path, por
     # a loaded machine runs the simulator far slower than real time: wait long,
     # then stop the rig as Ctrl-C does (the runner stops every command in order)
     p = subprocess.Popen(["hhr", "rig", "run", f"procman/{rig}.procman", "--until-exit", "sim",
-                          "--run-dir", str(run_dir)], cwd=REPO, env=env, stdout=subprocess.DEVNULL,
+                          "--run-dir", str(run_dir), "--args", "viewer=--port 0"], cwd=REPO, env=env, stdout=subprocess.DEVNULL,
                          stderr=subprocess.PIPE, text=True)
     try:
         _, err = p.communicate(timeout=duration_s * 30 + 300)

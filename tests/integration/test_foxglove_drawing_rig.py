@@ -41,9 +41,10 @@ def drawing_run(tmp_path_factory):
     tmp = tmp_path_factory.mktemp("rig")
     url = f"udpm://239.255.76.67:{next(_ports)}?ttl=0&recv_buf_size=4194304"
     env = dict(os.environ, LCM_DEFAULT_URL=url, HHR_LOG_ROOT=str(tmp), HHR_SIM_SPEED="2",
-               HHR_SIM_DURATION="90", HHR_DRAWING_ARGS=f"--set {TASK}", HHR_VIEWER_ARGS="--port 0")
+               HHR_SIM_DURATION="90")
     p = subprocess.run([sys.executable, "-m", "hhr.cli", "rig", "run", "procman/drawing-sim.procman",
-                        "--script", "start", "--until-exit", "planner", "--no-status"],
+                        "--script", "start", "--until-exit", "planner", "--no-status",
+                        "--args", f"planner=--set {TASK}", "--args", "viewer=--port 0"],
                        cwd=REPO, env=env, capture_output=True, text=True, timeout=400)
     assert p.returncode == 0, p.stderr
     (run_dir,) = [d for d in tmp.iterdir() if d.name.startswith("drawing-sim-")]

@@ -55,12 +55,18 @@ def test_is_truth_matches_channels_and_patterns():
     assert not is_truth("STATE_ROBOT") and not is_truth("MOCAP_.*") and not is_truth("PAINT_STATE")
 
 
-def run_rig(rig: str, tmp_path: Path, lcm_url: str, extra_env: dict | None = None) -> list:
-    """Run the rig from its procman config; the RIG_STATUS messages heard on its bus meanwhile."""
+def run_rig(rig: str, tmp_path: Path, lcm_url: str, extra_args: dict | None = None) -> list:
+    """Run the rig from its procman config (``extra_args``: command -> options appended for
+    this run, as ``hhr rig run --args``); the RIG_STATUS messages heard on its bus meanwhile."""
+    from hhr.rig import load
     script, until, env_add, _ = RIGS[rig]
-    env = dict(os.environ, LCM_DEFAULT_URL=lcm_url, HHR_LOG_ROOT=str(tmp_path), HHR_SIM_SPEED="1",
-               HHR_VIEWER_ARGS="--port 0", **env_add, **(extra_env or {}))
+    env = dict(os.environ, LCM_DEFAULT_URL=lcm_url, HHR_LOG_ROOT=str(tmp_path), HHR_SIM_SPEED="1", **env_add)
+    args = dict(extra_args or {})
+    if any(c.id == "viewer" for c in load(REPO / "procman" / f"{rig}.procman").commands):
+        args.setdefault("viewer", "--port 0")   # never the fixed port another run may hold
     cmd = [sys.executable, "-m", "hhr.cli", "rig", "run", f"procman/{rig}.procman", "--no-status"]
+    for k, v in args.items():
+        cmd += ["--args", f"{k}={v}"]
     cmd += ["--script", script] if script else []
     cmd += ["--until-exit", until] if until else ["--for", "8"]
     lc = lcm.LCM(lcm_url)
@@ -104,6 +110,6 @@ def test_the_check_fails_when_a_controller_reads_the_truth(tmp_path, lcm_url):
     """The drawing planner made to step on the simulator's TRUTH_TIP (its oracle option):
     the same check names it."""
     statuses = run_rig("drawing-sim", tmp_path, lcm_url,
-                       {"HHR_DRAWING_ARGS": "--set reach.tip_source=truth"})
+                       {"planner": "--set reach.tip_source=truth"})
     readers = truth_readers(statuses)
     assert readers == {"planner": ["TRUTH_TIP"]}, readers
