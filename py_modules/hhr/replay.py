@@ -30,24 +30,24 @@ def latest_log(root: Path | None = None) -> Path | None:
 def play(path: Path, publish, speed: float = 1.0, should_stop=lambda: False) -> dict:
     """Publish the log's events with their recorded spacing (divided by ``speed``;
     0 = as fast as possible) through ``publish(channel, data)``. Returns counts."""
-    import lcm
-    log = lcm.EventLog(str(path), "r")
+    from hhr.lcmlog import LogReader
     played, skipped = 0, Counter()
     t0_log = t0_wall = None
-    for ev in log:
-        if should_stop():
-            break
-        if NEVER_REPLAYED.match(ev.channel):
-            skipped[ev.channel] += 1
-            continue
-        if speed > 0:
-            if t0_log is None:
-                t0_log, t0_wall = ev.timestamp, time.monotonic()
-            due = t0_wall + (ev.timestamp - t0_log) / 1e6 / speed
-            delay = due - time.monotonic()
-            if delay > 0:
-                time.sleep(delay)
-        publish(ev.channel, ev.data)
-        played += 1
-    log.close()
-    return {"played": played, "skipped": dict(skipped)}
+    with LogReader(path) as log:
+        for ts, channel, data in log.iter_raw():
+            if should_stop():
+                break
+            if NEVER_REPLAYED.match(channel):
+                skipped[channel] += 1
+                continue
+            if speed > 0:
+                if t0_log is None:
+                    t0_log, t0_wall = ts, time.monotonic()
+                due = t0_wall + (ts - t0_log) / 1e6 / speed
+                delay = due - time.monotonic()
+                if delay > 0:
+                    time.sleep(delay)
+            publish(channel, data)
+            played += 1
+        problems = [str(p) for p in log.problems]   # a damaged log: said, the rest still played
+    return {"played": played, "skipped": dict(skipped), "problems": problems}

@@ -66,14 +66,10 @@ def truth_readers(statuses, declared: dict[str, str] | None = None) -> dict[str,
 
 def readers_in_log(log_path, declared: dict[str, str] | None = None) -> dict[str, list[str]]:
     """truth_readers() of the RIG_STATUS messages recorded in an LCM log."""
-    import lcm
-
+    from hhr.lcmlog import LogReader
     from hhr.msgs import process_status_t
-    log = lcm.EventLog(str(log_path), "r")
-    try:
-        statuses = [process_status_t.decode(ev.data) for ev in log if ev.channel == "RIG_STATUS"]
-    finally:
-        log.close()
+    with LogReader(log_path, channels={"RIG_STATUS"}) as log:
+        statuses = [process_status_t.decode(data) for _ts, _ch, data in log.iter_raw()]
     return truth_readers(statuses, declared)
 
 

@@ -209,12 +209,14 @@ def cmd_play(args) -> int:
     print(f"hhr log play: {path} at x{args.speed:g}", file=sys.stderr, flush=True)
     try:
         n = play(path, lc.publish, args.speed, should_stop=lambda: stop[0])
-    except OSError as e:
+    except (OSError, ValueError) as e:   # hhr.lcmlog.LogError: not a log at all
         print(f"hhr log play: {path}: {e}", file=sys.stderr)
         return 1
     skipped = ", ".join(f"{ch} {k}" for ch, k in sorted(n["skipped"].items())) or "none"
     print(f"hhr log play: {n['played']} messages played; not replayed (procman/rig status): {skipped}",
           file=sys.stderr)
+    for p in n["problems"]:
+        print(f"hhr log play: {path}: damaged log, {p}", file=sys.stderr)
     return 0
 
 
@@ -245,7 +247,7 @@ def cmd_output(args) -> int:
                 sys.stdout.write(piece)
                 at_line_start[key] = piece.endswith("\n")
                 last[:] = [key, not at_line_start[key]]
-    except OSError as e:
+    except (OSError, ValueError) as e:   # hhr.lcmlog.LogError: not a log at all
         print(f"hhr log output: {path}: {e}", file=sys.stderr)
         return 1
     if n == 0:

@@ -24,20 +24,15 @@ __all__ = ["DISCOVER", "INFO", "ORDERS", "OUTPUT", "deputy_info_t", "orders_t", 
 def command_output(log_path, command: str | None = None, deputy: str | None = None):
     """Yield (utime, deputy_id, command_id, text) of every PM_OUTPUT chunk in a log,
     optionally of one command and/or deputy (command "" = the deputy itself)."""
-    import lcm
-    log = lcm.EventLog(str(log_path), "r")
-    try:
-        for ev in log:
-            if ev.channel != OUTPUT:
-                continue
+    from hhr.lcmlog import LogReader
+    with LogReader(log_path, channels={OUTPUT}) as log:
+        for _ts, _ch, data in log.iter_raw():
             try:
-                m = output_t.decode(ev.data)
+                m = output_t.decode(data)
             except ValueError:
-                continue
+                continue   # not procman's output_t: counted by hhr log info (bad:PM_OUTPUT), not text
             if deputy is not None and m.deputy_id != deputy:
                 continue
             for cid, text in zip(m.command_ids, m.text):
                 if command is None or cid == command:
                     yield m.utime, m.deputy_id, cid, text
-    finally:
-        log.close()
