@@ -15,7 +15,8 @@ import pytest
 
 import hhr.msgs as msgs
 from conftest import REPO, program
-from hhr.ar.align import T_from_pos_quat, transform_error
+from hhr.ar.align import transform_error
+from hhr.rotation import pose_to_matrix
 
 WAIT_S = 120          # a guard against a hung process only; nothing asserts on wall time
 
@@ -97,13 +98,13 @@ def test_rig_calibrates_tracks_and_logs(lcm_url, tmp_path):
     first = aligned[0]
     assert first.n_samples == 300
     tr = nearest(truth, first.utime)
-    em = transform_error(T_from_pos_quat(first.marker_pos, first.marker_quat),
-                         T_from_pos_quat(tr.marker_pos, tr.marker_quat))
+    em = transform_error(pose_to_matrix(first.marker_pos, first.marker_quat),
+                         pose_to_matrix(tr.marker_pos, tr.marker_quat))
     assert em[0] < 1e-3 and em[1] < 2e-3, em
     assert abs(first.time_offset_s - tr.time_offset_s) < 2e-3
     # the online world offset stays aligned with the (drifting) truth
-    errs = np.array([transform_error(T_from_pos_quat(m.pos, m.quat),
-                                     T_from_pos_quat(nearest(truth, m.utime).pos, nearest(truth, m.utime).quat))
+    errs = np.array([transform_error(pose_to_matrix(m.pos, m.quat),
+                                     pose_to_matrix(nearest(truth, m.utime).pos, nearest(truth, m.utime).quat))
                      for m in aligned[len(aligned) // 2:]])
     assert errs[:, 0].max() < 2e-3 and errs[:, 1].max() < 3e-3, errs.max(axis=0)
 

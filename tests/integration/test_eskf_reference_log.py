@@ -12,7 +12,7 @@ import numpy as np
 
 from conftest import program
 from hhr import msgs
-from hhr.sim import rotation as rot
+from hhr import rotation as rot
 
 LOG = "logs/reference/sim-world-6s.lcmlog"
 MARKER = ["--set", "mocap.marker_pos_m=[0.03,0.02,0.06]",

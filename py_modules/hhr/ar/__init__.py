@@ -15,12 +15,11 @@ _os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 from hhr.ar.align import (  # noqa: E402, F401  (re-exports)
     AlignmentError, Calibration, DegenerateError, OnlineAligner, PoseSeries, RigidFit,
     WorldOffsetFilter, calibrate, estimate_time_offset, fit_rigid, holdoff_select, inv_T, make_T,
-    model_pose,
-    pos_quat_from_T, T_from_pos_quat, transform_error, world_offset,
+    model_pose, transform_error, world_offset,
 )
 
 __all__ = [
     "AlignmentError", "Calibration", "DegenerateError", "OnlineAligner", "PoseSeries", "RigidFit",
     "WorldOffsetFilter", "calibrate", "estimate_time_offset", "fit_rigid", "holdoff_select", "inv_T",
-    "make_T", "model_pose", "pos_quat_from_T", "T_from_pos_quat", "transform_error", "world_offset",
+    "make_T", "model_pose", "transform_error", "world_offset",
 ]

@@ -37,6 +37,8 @@ import numpy as np
 from scipy.optimize import least_squares
 from scipy.spatial.transform import Rotation
 
+from hhr.rotation import matrix_to_pose, pose_to_matrix, quat_to_matrix
+
 ROBUST_LOSSES = ("linear", "huber", "soft_l1", "cauchy", "arctan")
 
 
@@ -65,25 +67,6 @@ def inv_T(T: np.ndarray) -> np.ndarray:
     out[:3, :3] = R.T
     out[:3, 3] = -R.T @ t
     return out
-
-
-def T_from_pos_quat(pos, quat_wxyz) -> np.ndarray:
-    return make_T(Rotation.from_quat(np.asarray(quat_wxyz, float), scalar_first=True), pos)
-
-
-def pos_quat_from_T(T: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """(pos (3,), quat w,x,y,z (4,) with w >= 0) of a 4x4 transform."""
-    q = Rotation.from_matrix(T[:3, :3]).as_quat(scalar_first=True)
-    return T[:3, 3].copy(), q if q[0] >= 0 else -q
-
-
-def quat_to_matrix(q: np.ndarray) -> np.ndarray:
-    """Unit quaternions (N, 4) w, x, y, z -> rotation matrices (N, 3, 3)."""
-    w, x, y, z = np.moveaxis(np.asarray(q, float), -1, 0)
-    return np.stack([
-        np.stack([1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)], -1),
-        np.stack([2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)], -1),
-        np.stack([2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)], -1)], -2)
 
 
 def transform_error(T_est: np.ndarray, T_true: np.ndarray) -> tuple[float, float]:
@@ -729,7 +712,7 @@ class OnlineAligner:
         self._last_kept = None
         self._pending: deque = deque()
         if p.known_marker_pos is not None and p.known_marker_quat is not None:
-            self.T_marker = T_from_pos_quat(p.known_marker_pos, p.known_marker_quat)
+            self.T_marker = pose_to_matrix(p.known_marker_pos, p.known_marker_quat)
             self.time_offset_s = p.known_time_offset_s
             self.status = STATUS_NONE                   # aligned after the first matched pair
 

@@ -17,7 +17,8 @@ import sys
 import time
 
 from hhr import config
-from hhr.ar.align import STATUS_ALIGNED, STATUS_CALIBRATING, OnlineAligner, pos_quat_from_T
+from hhr.ar.align import STATUS_ALIGNED, STATUS_CALIBRATING, OnlineAligner
+from hhr.rotation import matrix_to_pose
 from hhr.ar.settings import DEFAULT_CONFIG, AlignmentConfig, AlignSection
 from hhr.bus import Bus, StatusReporter
 
@@ -43,11 +44,11 @@ def alignment_msg(aligner: OnlineAligner, T_world, utime: int, status: int):
     m.status = status
     m.n_samples = aligner.calibration.n_samples if aligner.calibration else aligner.n_collected
     if T_world is not None:
-        m.pos, m.quat = (list(map(float, v)) for v in pos_quat_from_T(T_world))
+        m.pos, m.quat = (list(map(float, v)) for v in matrix_to_pose(T_world))
     else:
         m.pos, m.quat = [0.0] * 3, [1.0, 0.0, 0.0, 0.0]
     if aligner.T_marker is not None:
-        m.marker_pos, m.marker_quat = (list(map(float, v)) for v in pos_quat_from_T(aligner.T_marker))
+        m.marker_pos, m.marker_quat = (list(map(float, v)) for v in matrix_to_pose(aligner.T_marker))
     else:
         m.marker_pos, m.marker_quat = [0.0] * 3, [1.0, 0.0, 0.0, 0.0]
     m.time_offset_s = float(aligner.time_offset_s)

@@ -20,7 +20,8 @@ import time
 import numpy as np
 
 from hhr import config
-from hhr.ar.align import STATUS_ALIGNED, pos_quat_from_T
+from hhr.ar.align import STATUS_ALIGNED
+from hhr.rotation import matrix_to_pose
 from hhr.ar.settings import DEFAULT_CONFIG, AlignmentConfig, SimSection
 from hhr.ar.sim import HeadsetWalk
 from hhr.bus import Bus, StatusReporter
@@ -54,8 +55,8 @@ def messages(cfg: SimSection, walk: HeadsetWalk, t0: float, t1: float, jitter_rn
     for t in np.arange(np.ceil(t0 / dt - 1e-9), np.ceil(t1 / dt - 1e-9)) * dt:
         m = alignment_t()
         m.utime = base + int(round(t * 1e6))
-        m.pos, m.quat = (list(map(float, v)) for v in pos_quat_from_T(walk.T_mw_hw(t)))
-        m.marker_pos, m.marker_quat = (list(map(float, v)) for v in pos_quat_from_T(walk.T_marker_opt))
+        m.pos, m.quat = (list(map(float, v)) for v in matrix_to_pose(walk.T_mw_hw(t)))
+        m.marker_pos, m.marker_quat = (list(map(float, v)) for v in matrix_to_pose(walk.T_marker_opt))
         m.time_offset_s = cfg.time_offset_s
         m.status = STATUS_ALIGNED
         out.append((float(t), cfg.truth_channel, m))

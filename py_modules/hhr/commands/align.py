@@ -97,7 +97,8 @@ def read_log(path: str, vo_channel: str, mocap_channel: str, truth_channel: str 
 
 
 def cmd_calibrate(args) -> int:
-    from hhr.ar.align import AlignmentError, calibrate, pos_quat_from_T, T_from_pos_quat, transform_error
+    from hhr.ar.align import AlignmentError, calibrate, transform_error
+    from hhr.rotation import matrix_to_pose, pose_to_matrix
     from hhr.config import ConfigError
     try:
         cfg = _load_cfg(args)
@@ -130,8 +131,8 @@ def cmd_calibrate(args) -> int:
     except AlignmentError as e:
         print(f"hhr align calibrate: calibration failed: {e}", file=sys.stderr)
         return 1
-    wp, wq = pos_quat_from_T(cal.T_world)
-    mp, mq = pos_quat_from_T(cal.T_marker)
+    wp, wq = matrix_to_pose(cal.T_world)
+    mp, mq = matrix_to_pose(cal.T_marker)
     out = {"n_samples": cal.n_samples, "world_pos": wp.tolist(), "world_quat": wq.tolist(),
            "marker_pos": mp.tolist(), "marker_quat": mq.tolist(), "time_offset_s": cal.time_offset_s,
            "residual_pos_mm": cal.residual_pos_m * 1e3, "residual_rot_mrad": cal.residual_rot_rad * 1e3,
@@ -142,8 +143,8 @@ def cmd_calibrate(args) -> int:
     if truth:
         t_mid_us = (0.5 * (cal.t_first_s + cal.t_last_s) - cal.time_offset_s) * 1e6
         tr = min(truth, key=lambda m: abs(m.utime - t_mid_us))
-        ew = transform_error(cal.T_world, T_from_pos_quat(tr.pos, tr.quat))
-        em = transform_error(cal.T_marker, T_from_pos_quat(tr.marker_pos, tr.marker_quat))
+        ew = transform_error(cal.T_world, pose_to_matrix(tr.pos, tr.quat))
+        em = transform_error(cal.T_marker, pose_to_matrix(tr.marker_pos, tr.marker_quat))
         out.update(world_err_mm=ew[0] * 1e3, world_err_mrad=ew[1] * 1e3, marker_err_mm=em[0] * 1e3,
                    marker_err_mrad=em[1] * 1e3, offset_err_ms=(cal.time_offset_s - tr.time_offset_s) * 1e3)
     if args.json:
@@ -186,14 +187,15 @@ def _read_points(path: str):
 def cmd_points(args) -> int:
     import numpy as np
 
-    from hhr.ar.align import AlignmentError, fit_rigid, pos_quat_from_T
+    from hhr.ar.align import AlignmentError, fit_rigid
+    from hhr.rotation import matrix_to_pose
     try:
         A, B = _read_points(args.a), _read_points(args.b)
         fit = fit_rigid(A, B, with_scale=args.scale)
     except (ValueError, AlignmentError) as e:
         print(f"hhr align points: {e}", file=sys.stderr)
         return 2
-    p, q = pos_quat_from_T(fit.T)
+    p, q = matrix_to_pose(fit.T)
     np.set_printoptions(precision=6, suppress=True)
     print("T_B_A =")
     print(fit.T)

@@ -78,7 +78,8 @@ def _arr(d: dict, key: str, shape, where: str) -> np.ndarray:
 
 def calibrate_single_axis(data: dict, method: str, where: str = "measurements"):
     """The nozzle frame in the constellation (body) frame from a parsed measurement file."""
-    from hhr.kinematics import nozzle_frame_from_markers, pose_to_matrix, svd_alignment
+    from hhr.kinematics import nozzle_frame_from_markers, svd_alignment
+    from hhr.rotation import pose_to_matrix
 
     if method == "svd":
         a = _arr(data, "constellation_m", (None, 3), where)
@@ -103,7 +104,7 @@ def calibrate_single_axis(data: dict, method: str, where: str = "measurements"):
 
 
 def nozzle_table(T: np.ndarray) -> str:
-    from hhr.kinematics import matrix_to_rpy_deg
+    from hhr.rotation import matrix_to_rpy_deg
     t = T[:3, 3]
     rpy = matrix_to_rpy_deg(T[:3, :3])
     fmt = lambda v: "[" + ", ".join(f"{x:.6f}" for x in v) + "]"  # noqa: E731

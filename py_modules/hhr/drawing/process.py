@@ -26,6 +26,8 @@ from pathlib import Path
 
 import numpy as np
 
+from hhr.rotation import quat_rotate
+
 from hhr import config as hconfig
 from hhr.drawing.planner import Phase, PlannerConfig, TacticalPlanner
 from hhr.drawing.sim import clamp_to_reach
@@ -129,16 +131,6 @@ def load_config(path, overrides=()) -> DrawingConfig:
     if "plane" in data:
         data["plane_"] = data.pop("plane")
     return hconfig.from_dict(DrawingConfig, data, where)
-
-
-def quat_rotate(q, v) -> np.ndarray:
-    """Rotate v by the unit quaternion q = (w, x, y, z) (body -> world)."""
-    w, x, y, z = (float(c) for c in q)
-    vx, vy, vz = (float(c) for c in v)
-    # t = 2 u x v; v' = v + w t + u x t (plain floats: np.cross costs ~20 us a call)
-    tx, ty, tz = 2 * (y * vz - z * vy), 2 * (z * vx - x * vz), 2 * (x * vy - y * vx)
-    return np.array([vx + w * tx + (y * tz - z * ty), vy + w * ty + (z * tx - x * tz),
-                     vz + w * tz + (x * ty - y * tx)])
 
 
 class DrawingNode:

@@ -13,42 +13,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-
-def pose_to_matrix(pos, quat_wxyz) -> np.ndarray:
-    """(3,) position and (4,) quaternion w, x, y, z -> (4, 4) transform."""
-    q = np.asarray(quat_wxyz, dtype=float)
-    if q.shape != (4,) or not np.all(np.isfinite(q)) or np.linalg.norm(q) < 1e-9:
-        raise ValueError(f"quaternion must be 4 finite numbers, not all zero: {quat_wxyz!r}")
-    T = np.eye(4)
-    T[:3, :3] = Rotation.from_quat([q[1], q[2], q[3], q[0]]).as_matrix()
-    T[:3, 3] = _vec3(pos, "position")
-    return T
-
-
-def matrix_to_pose(T: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """(4, 4) -> position (3,), quaternion w, x, y, z (4,) with w >= 0."""
-    x, y, z, w = Rotation.from_matrix(T[:3, :3]).as_quat()
-    q = np.array([w, x, y, z])
-    return T[:3, 3].copy(), q if w >= 0 else -q
-
-
-def rpy_deg_to_matrix(rpy_deg) -> np.ndarray:
-    """Roll, pitch, yaw in degrees -> R = Rz(yaw) Ry(pitch) Rx(roll) (the hhr-ik config convention)."""
-    r, p, y = np.radians(_vec3(rpy_deg, "rpy"))
-    return Rotation.from_euler("ZYX", [y, p, r]).as_matrix()
-
-
-def matrix_to_rpy_deg(R: np.ndarray) -> np.ndarray:
-    """Inverse of :func:`rpy_deg_to_matrix`."""
-    y, p, r = Rotation.from_matrix(R[:3, :3]).as_euler("ZYX")
-    return np.degrees([r, p, y])
-
-
-def _vec3(v, what: str) -> np.ndarray:
-    a = np.asarray(v, dtype=float)
-    if a.shape != (3,) or not np.all(np.isfinite(a)):
-        raise ValueError(f"{what} must be 3 finite numbers, got {v!r}")
-    return a
+from hhr.rotation import _vec3
 
 
 @dataclass

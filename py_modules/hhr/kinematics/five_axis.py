@@ -12,7 +12,7 @@ from pathlib import Path
 
 import numpy as np
 
-from hhr.kinematics.calibration import rpy_deg_to_matrix
+from hhr.rotation import rpy_deg_to_matrix
 
 
 @dataclass

@@ -22,7 +22,7 @@ from pathlib import Path
 import numpy as np
 
 from hhr import msgs
-from hhr.sim import rotation as rot
+from hhr import rotation as rot
 from hhr.truth import label, truth_readers
 
 TOUCH_M = 0.001          # the tip is drawing when within 1 mm of the plane (pen down, lift is 5 mm)

@@ -36,7 +36,7 @@ from dataclasses import field
 import numpy as np
 
 from hhr.config import ConfigError
-from hhr.sim import rotation as rot
+from hhr import rotation as rot
 
 GRAVITY = 9.81  # m/s^2; world gravity is (0, 0, -GRAVITY)
 DEVIATION_SMOOTH_S = 0.15  # s: the human deviation's smoothing, well below its 1.5 s correlation time

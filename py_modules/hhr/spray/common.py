@@ -111,7 +111,7 @@ def pattern_target(pattern: str, path=None) -> Target:
 
 def world_target(cfg: C.SprayConfig) -> Target:
     t = load_target(cfg.target.mesh, cfg.target.edge_m, cfg.target.required or None)
-    w = t.transformed(C.quat_to_R(cfg.target.quat), np.array(cfg.target.pos_m))
+    w = t.transformed(quat_to_matrix(cfg.target.quat), np.array(cfg.target.pos_m))
     w.name = t.name
     return w
 

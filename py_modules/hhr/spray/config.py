@@ -7,18 +7,12 @@ from pathlib import Path
 
 import numpy as np
 
+from hhr.rotation import quat_to_matrix
+
 from hhr import config as hcfg
 
 from .planner import PlannerConfig
 from .spray import Nozzle
-
-
-def quat_to_R(q) -> np.ndarray:
-    """Rotation matrix of a unit quaternion w, x, y, z (Hamilton; maps body -> world)."""
-    w, x, y, z = np.asarray(q, float) / np.linalg.norm(q)
-    return np.array([[1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
-                     [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
-                     [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)]])
 
 
 @dataclasses.dataclass
@@ -54,7 +48,7 @@ class RobotConfig:
 
     def nozzle_frame(self, pos, quat) -> tuple[np.ndarray, np.ndarray]:
         """(world position of the nozzle with the carriage at 0, R_world_nozzle) for a body pose."""
-        R_wb = quat_to_R(quat)
+        R_wb = quat_to_matrix(quat)
         return np.asarray(pos, float) + R_wb @ np.array(self.gantry_origin_body_m), R_wb @ self.R_body_nozzle()
 
 

@@ -29,7 +29,7 @@ import numpy as np
 
 
 from . import common
-from .config import quat_to_R
+from hhr.rotation import quat_to_matrix
 from .raycast import EmbreeCaster
 from .render import render
 from .spray import deposit_rays, metrics
@@ -61,7 +61,7 @@ class PaintModel:
             return 0
         n = max(1, math.ceil(dt_s / self.cfg.paint.step_s - 1e-9))
         robot, noz = self.cfg.robot, self.cfg.nozzle
-        R_wb = quat_to_R(quat)       # orientation changes little in one step: hold the newer one
+        R_wb = quat_to_matrix(quat)       # orientation changes little in one step: hold the newer one
         R_wn = R_wb @ robot.R_body_nozzle()
         steps = 0
         for k in range(n):

@@ -8,6 +8,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from hhr.rotation import quat_rotate
+
 # -- helpers ----------------------------------------------------------------
 
 
@@ -36,19 +38,6 @@ def _vec3(v, name) -> np.ndarray:
     if v.shape != (3,) or not np.all(np.isfinite(v)):
         raise ValueError(f"{name}: expected 3 finite numbers, got {v!r}")
     return v
-
-
-def quat_rotate(quat, v) -> np.ndarray:
-    """Rotate body vector ``v`` (3,) by each quaternion (N, 4) w,x,y,z -> (N, 3) world."""
-    q = np.asarray(quat, dtype=float)
-    if q.ndim != 2 or q.shape[1] != 4:
-        raise ValueError(f"quat: expected shape (N, 4), got {q.shape}")
-    q = q / np.linalg.norm(q, axis=1, keepdims=True)
-    w, u = q[:, :1], q[:, 1:]
-    v = np.broadcast_to(np.asarray(v, dtype=float), u.shape)
-    # v' = v + 2 w (u x v) + 2 u x (u x v)
-    c = np.cross(u, v)
-    return v + 2 * w * c + 2 * np.cross(u, c)
 
 
 # -- ch. 5: compliance --------------------------------------------------------

@@ -8,7 +8,7 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 
 import hhr.msgs as msgs
-from hhr.ar.align import pos_quat_from_T
+from hhr.rotation import matrix_to_pose
 from hhr.ar.sim import simulate
 from hhr.cli import main
 
@@ -26,8 +26,8 @@ def write_log(path, rec, start_us=1_000_000_000, extra=()):
     for t in np.arange(0, rec.mocap.t_s[-1], 0.5):
         m = msgs.alignment_t()
         m.utime = start_us + int(t * 1e6)
-        m.pos, m.quat = (list(v) for v in pos_quat_from_T(rec.walk.T_mw_hw(t)))
-        m.marker_pos, m.marker_quat = (list(v) for v in pos_quat_from_T(rec.walk.T_marker_opt))
+        m.pos, m.quat = (list(v) for v in matrix_to_pose(rec.walk.T_mw_hw(t)))
+        m.marker_pos, m.marker_quat = (list(v) for v in matrix_to_pose(rec.walk.T_marker_opt))
         m.time_offset_s = rec.walk.p.time_offset_s
         ev.append((t, "TRUTH_ALIGNMENT", m.encode()))
     ev += list(extra)

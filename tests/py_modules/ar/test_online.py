@@ -8,7 +8,8 @@ import pytest
 from scipy.spatial.transform import Rotation
 
 from hhr.ar.align import (STATUS_ALIGNED, STATUS_CALIBRATING, AlignerParams, AlignmentError, OnlineAligner,
-                          WorldOffsetFilter, inv_T, make_T, pos_quat_from_T, transform_error, world_offset)
+                          WorldOffsetFilter, inv_T, make_T, transform_error, world_offset)
+from hhr.rotation import matrix_to_pose
 from hhr.ar.sim import WalkParams, simulate
 
 
@@ -108,7 +109,7 @@ def test_aligner_calibrates_then_tracks_the_drifting_world():
 
 def test_aligner_with_known_marker_offset_skips_the_walk():
     rec = simulate(6.0, seed=3)
-    mp, mq = pos_quat_from_T(rec.walk.T_marker_opt)
+    mp, mq = matrix_to_pose(rec.walk.T_marker_opt)
     dut = OnlineAligner(AlignerParams(known_marker_pos=tuple(mp), known_marker_quat=tuple(mq),
                                       known_time_offset_s=0.02))
     events = feed(dut, rec)
@@ -139,7 +140,7 @@ def test_aligner_forgets_old_poses_while_collecting_and_does_not_pile_up_without
     # only the last 10 s of headset poses are kept (60 Hz)
     assert len(dut._vo_t) <= 10 * 60 + 2 and dut.n_collected <= 10 * 60 + 2
     # aligned, then the mocap stops: headset poses waiting for it are dropped, not hoarded
-    mp, mq = pos_quat_from_T(rec.walk.T_marker_opt)
+    mp, mq = matrix_to_pose(rec.walk.T_marker_opt)
     dut = OnlineAligner(AlignerParams(known_marker_pos=tuple(mp), known_marker_quat=tuple(mq), buffer_s=1.0))
     for k in range(len(rec.vo)):
         dut.add_vo(rec.vo.t_s[k], rec.vo.pos[k], rec.vo.quat[k])

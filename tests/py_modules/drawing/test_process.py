@@ -9,7 +9,8 @@ import lcm
 import numpy as np
 
 from hhr import msgs
-from hhr.drawing.process import DrawingNode, load_config, quat_rotate
+from hhr.drawing.process import DrawingNode, load_config
+from hhr.rotation import quat_rotate
 from hhr.drawing.task import Line, Task, WorkPlane
 
 

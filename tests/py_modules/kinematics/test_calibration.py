@@ -10,8 +10,8 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
-from hhr.kinematics import (matrix_to_rpy_deg, nozzle_frame_from_markers, pose_to_matrix, rpy_deg_to_matrix,
-                            svd_alignment)
+from hhr.kinematics import nozzle_frame_from_markers, svd_alignment
+from hhr.rotation import matrix_to_rpy_deg, pose_to_matrix, rpy_deg_to_matrix
 
 
 def random_T(rng) -> np.ndarray:

@@ -9,7 +9,7 @@ import pytest
 
 from hhr import msgs
 from hhr.config import ConfigError, from_dict, load
-from hhr.sim import rotation as rot
+from hhr import rotation as rot
 from hhr.sim.world import GRAVITY, SimConfig, World
 
 
