@@ -7,6 +7,7 @@
 #include <getopt.h>
 #include <math.h>
 #include <poll.h>
+#include <sys/socket.h>
 #include <signal.h>
 #include <stdarg.h>
 #include <stdio.h>
@@ -33,11 +34,18 @@ static const char *USAGE =
     "  --drop P                     drop each byte (both directions) with probability P\n"
     "  --seed N                     fault-injection random seed (default 1)\n"
     "  --unplug-ms N                on SIGUSR1: unplug the device for N ms, then plug it in again (default 200)\n"
-    "  --imu-hz N                   IMU frames per second (default 0: none)\n"
+    "  --imu-hz N                   IMU frames per second (default: the robot's, 1000 on servos, else 0: none)\n"
+    "  --plant-fd N                 the pins and sensors from/to a simulated world over the connected stream\n"
+    "                               socket on fd N (see below); without it the IMU is at rest, the trigger SIGUSR2's\n"
     "  --log FILE                   JSON lines of events (valve, fire, plug, unplug, rx errors) with CLOCK_MONOTONIC ns\n"
     "  -h, --help                   this help\n"
     "\n"
-    "Signals: SIGUSR1 unplug/replug, SIGUSR2 toggle the trigger, SIGINT/SIGTERM exit.\n";
+    "Signals: SIGUSR1 unplug/replug, SIGUSR2 toggle the trigger, SIGINT/SIGTERM exit.\n"
+    "\n"
+    "Plant socket (little-endian records): in 'I' i64 mono_ns, f32 accel[3], f32 gyro[3] (one IMU sample\n"
+    "taken at CLOCK_MONOTONIC mono_ns), 'T' u8 pressed (the trigger's raw level); out\n"
+    "'O' i64 mono_ns, i32 carriage_steps, u8 valve, u8 vibration, u16 servo_us[2], u32 fires, f32 steps_per_m:\n"
+    "what the pins did at mono_ns, on every valve or servo change and every 5 ms.\n";
 
 static volatile sig_atomic_t stop_flag = 0, unplug_flag = 0, trigger_flag = 0;
 static void on_stop(int s) { (void)s; stop_flag = 1; }
@@ -56,6 +64,10 @@ typedef struct {
   uint64_t tx_dropped_full;
   int rx_first_after_plug;
   uint32_t bad_seen;
+  int plant;                       /* stream socket to the simulated world, -1 without */
+  uint8_t plant_buf[4096];
+  size_t plant_n;
+  int64_t plant_next_ns;
 } sim_t;
 
 static sim_t SIM;
@@ -116,8 +128,30 @@ static void on_write(void *u, const uint8_t *p, size_t n) {
   ssize_t w = write(SIM.master, buf, n);
   if (w < (ssize_t)n) SIM.tx_dropped_full++;  /* nobody reading and the tty buffer is full */
 }
+static void plant_send(int64_t mono) {
+  if (SIM.plant < 0) return;
+  uint8_t b[1 + 8 + 4 + 1 + 1 + 2 + 2 + 4 + 4];
+  size_t k = 0;
+  b[k++] = 'O';
+  memcpy(b + k, &mono, 8); k += 8;
+  memcpy(b + k, &SIM.hw.carriage_steps, 4); k += 4;
+  b[k++] = SIM.hw.valve;
+  b[k++] = SIM.hw.vibration;
+  memcpy(b + k, SIM.hw.servo_us, 4); k += 4;
+  memcpy(b + k, &SIM.hw.fires, 4); k += 4;
+  memcpy(b + k, &SIM.hw.fw.cfg.steps_per_m, 4); k += 4;
+  /* a world that went away is not an error: the device runs on */
+  if (send(SIM.plant, b, k, MSG_DONTWAIT | MSG_NOSIGNAL) < 0 && errno != EAGAIN) {
+    close(SIM.plant);
+    SIM.plant = -1;
+  }
+  SIM.plant_next_ns = mono + 5000000;
+}
+static int64_t mono_of_dev(int64_t dev);
 static void on_valve(void *u, int64_t t, bool open) {
   (void)u;
+  SIM.hw.valve = open;  /* the observer runs before simhw records it */
+  plant_send(mono_of_dev(t));
   logf_("{\"ev\":\"valve\",\"mono_ns\":%lld,\"dev_us\":%lld,\"open\":%d}", (long long)mono_ns(), (long long)t, open);
 }
 static void on_fire(void *u, int64_t t, const uint8_t mask[16]) {
@@ -129,8 +163,46 @@ static void on_fire(void *u, int64_t t, const uint8_t mask[16]) {
 
 static void on_servo(void *u, int64_t t, unsigned idx, uint16_t pulse_us) {
   (void)u;
+  if (idx < 2) SIM.hw.servo_us[idx] = pulse_us;
+  plant_send(mono_of_dev(t));
   logf_("{\"ev\":\"servo\",\"mono_ns\":%lld,\"dev_us\":%lld,\"idx\":%u,\"pulse_us\":%u}", (long long)mono_ns(),
         (long long)t, idx, pulse_us);
+}
+
+/* Datagrams from the simulated world: IMU samples and the trigger's level. */
+static void plant_rx(void) {
+  ssize_t n = read(SIM.plant, SIM.plant_buf + SIM.plant_n, sizeof SIM.plant_buf - SIM.plant_n);
+  if (n == 0 || (n < 0 && errno != EAGAIN && errno != EINTR)) {  /* the world went away */
+    close(SIM.plant);
+    SIM.plant = -1;
+    return;
+  }
+  if (n < 0) return;
+  SIM.plant_n += (size_t)n;
+  size_t at = 0;
+  for (;;) {
+    const size_t left = SIM.plant_n - at;
+    const uint8_t *b = SIM.plant_buf + at;
+    if (left >= 1 + 8 + 24 && b[0] == 'I') {
+      int64_t mono;
+      float v[6];
+      memcpy(&mono, b + 1, 8);
+      memcpy(v, b + 9, 24);
+      fw_simhw_imu_push(&SIM.hw, dev_us(mono), v, v + 3);
+      at += 1 + 8 + 24;
+    } else if (left >= 2 && b[0] == 'T') {
+      fw_simhw_advance(&SIM.hw, dev_us(mono_ns()));  /* as for SIGUSR2: a level seen now acts from now */
+      SIM.hw.trigger_raw = b[1] != 0;
+      at += 2;
+    } else if (left >= 1 && b[0] != 'I' && b[0] != 'T') {
+      logf_("{\"ev\":\"plant_bad\",\"mono_ns\":%lld,\"byte\":%d}", (long long)mono_ns(), b[0]);
+      at += 1;  /* not a record: skip the byte */
+    } else {
+      break;  /* a record not complete yet */
+    }
+  }
+  memmove(SIM.plant_buf, SIM.plant_buf + at, SIM.plant_n - at);
+  SIM.plant_n -= at;
 }
 
 static int plug(void) {
@@ -195,11 +267,13 @@ int main(int argc, char **argv) {
       {"corrupt", required_argument, 0, 'c'},   {"drop", required_argument, 0, 'x'},
       {"seed", required_argument, 0, 's'},      {"unplug-ms", required_argument, 0, 'u'},
       {"imu-hz", required_argument, 0, 'i'},    {"log", required_argument, 0, 'L'},
+      {"plant-fd", required_argument, 0, 'P'},
       {"help", no_argument, 0, 'h'},            {0, 0, 0, 0}};
   fw_robot_t robot = FW_ROBOT_SINGLE_AXIS;
-  double start = 0.02, ppm = 0, seed = 1, unplug_ms = 200, imu_hz = 0;
+  double start = 0.02, ppm = 0, seed = 1, unplug_ms = 200, imu_hz = -1;
   const char *log_path = NULL;
-  SIM.master = SIM.slave = -1;
+  double plant_fd = -1;
+  SIM.master = SIM.slave = SIM.plant = -1;
   int c;
   while ((c = getopt_long(argc, argv, "h", opts, NULL)) != -1) {
     int bad = 0;
@@ -222,6 +296,7 @@ int main(int argc, char **argv) {
       case 'u': bad = parse_double(optarg, 0, 600000, "--unplug-ms", &unplug_ms); break;
       case 'i': bad = parse_double(optarg, 0, 1000, "--imu-hz", &imu_hz); break;
       case 'L': log_path = optarg; break;
+      case 'P': bad = parse_double(optarg, 0, 65535, "--plant-fd", &plant_fd); break;
       case 'h': fputs(USAGE, stdout); return 0;
       default: fputs(USAGE, stderr); return 2;
     }
@@ -240,7 +315,15 @@ int main(int argc, char **argv) {
   SIM.mono0_ns = mono_ns();
 
   fw_config_t cfg = fw_default_config(robot);
-  if (imu_hz > 0) cfg.imu_period_us = (uint32_t)(1e6 / imu_hz);
+  if (imu_hz >= 0) cfg.imu_period_us = imu_hz > 0 ? (uint32_t)(1e6 / imu_hz) : 0u;
+  if (plant_fd >= 0) {
+    SIM.plant = (int)plant_fd;
+    if (fcntl(SIM.plant, F_SETFL, fcntl(SIM.plant, F_GETFL) | O_NONBLOCK) < 0) {
+      fprintf(stderr, "hhr-fw-sim: --plant-fd %d is not an open descriptor: %s\n", SIM.plant, strerror(errno));
+      return 2;
+    }
+  }
+
   fw_simhw_observer_t obs = {.on_write = on_write, .on_valve = on_valve, .on_fire = on_fire,
                              .on_servo = on_servo};
   fw_simhw_init(&SIM.hw, &cfg, &obs, dev_us(mono_ns()), (float)start);
@@ -286,8 +369,20 @@ int main(int argc, char **argv) {
     if (wait_ns < 0) wait_ns = 0;
     if (wait_ns > 1000000) wait_ns = 1000000;
     struct timespec ts = {0, (long)wait_ns};
-    struct pollfd pf = {.fd = SIM.master, .events = POLLIN};
-    int r = ppoll(&pf, SIM.master >= 0 ? 1 : 0, &ts, NULL);
+    if (SIM.plant >= 0) {
+      const int64_t to_report = SIM.plant_next_ns - mono_ns();
+      if (to_report < wait_ns) wait_ns = to_report < 0 ? 0 : to_report;
+      ts.tv_nsec = (long)wait_ns;
+    }
+    struct pollfd pfs[2] = {{.fd = SIM.master, .events = POLLIN}, {.fd = SIM.plant, .events = POLLIN}};
+    /* an unplugged device (master -1) still hears its world: poll ignores a negative fd */
+    int r = ppoll(pfs, 2, &ts, NULL);
+    struct pollfd pf = pfs[0];
+    if (r > 0 && (pfs[1].revents & (POLLIN | POLLHUP))) plant_rx();
+    if (SIM.plant >= 0 && mono_ns() >= SIM.plant_next_ns) {
+      fw_simhw_advance(&SIM.hw, dev_us(mono_ns()));
+      plant_send(mono_ns());
+    }
     if (r > 0 && (pf.revents & POLLIN)) {
       ssize_t n = read(SIM.master, buf, sizeof buf);
       if (n > 0) {

@@ -37,12 +37,47 @@ static void hw_servo(void *ctx, unsigned idx, uint16_t pulse_us) {
   if (idx < 2) s->servo_us[idx] = pulse_us;
   if (s->obs.on_servo) s->obs.on_servo(s->obs.user, s->now_us, idx, pulse_us);
 }
-static bool hw_imu(void *ctx, float accel[3], float gyro[3]) {
-  (void)ctx;
+static bool hw_imu(void *ctx, float accel[3], float gyro[3], int64_t *t_us) {
+  fw_simhw_t *s = ctx;
+  if (s->imu_external) {
+    unsigned n = 0;
+    double a[3] = {0, 0, 0}, g[3] = {0, 0, 0};
+    while (s->imu_n > 0 && s->imu_fifo[s->imu_head].t_us <= s->now_us) {
+      const unsigned i = s->imu_head;
+      for (int k = 0; k < 3; k++) {
+        a[k] += s->imu_fifo[i].accel[k];
+        g[k] += s->imu_fifo[i].gyro[k];
+      }
+      if (n == 0) *t_us = s->imu_fifo[i].t_us;  /* a sample holds over [t, next): the mean starts at the first */
+      s->imu_head = (s->imu_head + 1) % 64u;
+      s->imu_n--;
+      n++;
+    }
+    for (int k = 0; n && k < 3; k++) {
+      accel[k] = (float)(a[k] / n);
+      gyro[k] = (float)(g[k] / n);
+    }
+    return n > 0;
+  }
+  (void)t_us;
   accel[0] = accel[1] = 0.0f;
   accel[2] = 9.81f;  /* at rest, z up: specific force reads +g */
   gyro[0] = gyro[1] = gyro[2] = 0.0f;
   return true;
+}
+
+void fw_simhw_imu_push(fw_simhw_t *s, int64_t t_us, const float accel[3], const float gyro[3]) {
+  s->imu_external = true;
+  if (s->imu_n == 64u) {  /* nobody read it for 64 samples: the oldest is overwritten */
+    s->imu_head = (s->imu_head + 1) % 64u;
+    s->imu_n--;
+    s->imu_overflows++;
+  }
+  const unsigned i = (s->imu_head + s->imu_n) % 64u;
+  s->imu_fifo[i].t_us = t_us;
+  memcpy(s->imu_fifo[i].accel, accel, sizeof s->imu_fifo[i].accel);
+  memcpy(s->imu_fifo[i].gyro, gyro, sizeof s->imu_fifo[i].gyro);
+  s->imu_n++;
 }
 
 float fw_simhw_carriage_m(const fw_simhw_t *s) { return (float)s->carriage_steps / s->fw.cfg.steps_per_m; }

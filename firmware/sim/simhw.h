@@ -31,6 +31,12 @@ struct fw_simhw {
   bool valve, vibration, trigger_raw;
   uint32_t fires;
   uint16_t servo_us[2];    /* pulse widths being sent, 0 = none */
+  /* IMU: at rest unless samples are pushed (fw_simhw_imu_push: a simulated world's IMU chip).
+     A read takes the mean of the samples due (the chip's FIFO, averaged) stamped with the last one's time. */
+  bool imu_external;
+  unsigned imu_head, imu_n;
+  struct { int64_t t_us; float accel[3], gyro[3]; } imu_fifo[64];
+  uint32_t imu_overflows;
 };
 
 /* Boot the core at device time now_us with the carriage at start_m. */
@@ -41,4 +47,6 @@ void fw_simhw_advance(fw_simhw_t *s, int64_t until_us);
 /* Bytes from the host arriving at device time now_us (advance to now_us first). */
 void fw_simhw_rx(fw_simhw_t *s, const uint8_t *p, size_t n, int64_t now_us);
 float fw_simhw_carriage_m(const fw_simhw_t *s);
+/* One sample of the simulated IMU chip taken at device time t_us (the oldest is lost when 64 wait). */
+void fw_simhw_imu_push(fw_simhw_t *s, int64_t t_us, const float accel[3], const float gyro[3]);
 #endif

@@ -98,9 +98,43 @@ def parse_override(text: str) -> tuple[list[str], object]:
     return key.strip().split("."), value
 
 
+OVERLAY_ENV = "HHR_CONFIG_OVERLAY"
+
+
+def _merge(base: dict, over: dict) -> dict:
+    """``over`` on top of ``base``: tables merge key by key, anything else (arrays too) replaces."""
+    out = dict(base)
+    for k, v in over.items():
+        out[k] = _merge(out[k], v) if isinstance(v, dict) and isinstance(out.get(k), dict) else v
+    return out
+
+
+def overlay_path(path: str | Path) -> Path | None:
+    """The overlay for config ``path``: ``$HHR_CONFIG_OVERLAY/<its path in the repository>``
+    (e.g. ``DIR/config/robots/natnet.toml``; a file outside it: ``DIR/<its name>``) when that exists.
+
+    A rig runs unchanged on hardware and against simulated devices: only where the
+    devices are (ports, addresses) differs, and that comes from an overlay folder
+    named by the environment (``hhr-sim-hw --write-overlay DIR``), never from the
+    rig's command lines."""
+    import os
+    d = os.environ.get(OVERLAY_ENV)
+    if not d:
+        return None
+    from hhr import REPO_ROOT
+    path = Path(path)
+    try:
+        rel = path.resolve().relative_to(REPO_ROOT.resolve())
+    except ValueError:
+        rel = Path(path.name)
+    p = Path(d) / rel
+    return p if p.is_file() else None
+
+
 def load_data(path: str | Path | None, overrides: list[str] = ()) -> tuple[dict, str]:
-    """The raw TOML table of ``path`` (empty when None) with ``--set`` overrides
-    applied, and the name to report errors under."""
+    """The raw TOML table of ``path`` (empty when None) with its overlay (see
+    ``overlay_path``) and ``--set`` overrides applied, and the name to report
+    errors under."""
     data: dict = {}
     where = "defaults"
     if path is not None:
@@ -112,6 +146,13 @@ def load_data(path: str | Path | None, overrides: list[str] = ()) -> tuple[dict,
             raise ConfigError(f"{p}: no such config file") from None
         except tomllib.TOMLDecodeError as e:
             raise ConfigError(f"{p}: {e}") from None
+        ov = overlay_path(p)
+        if ov is not None:
+            try:
+                data = _merge(data, tomllib.loads(ov.read_text()))
+            except tomllib.TOMLDecodeError as e:
+                raise ConfigError(f"{ov} (overlay of {p}): {e}") from None
+            where = f"{p} + {ov}"
     for ov in overrides:
         keys, value = parse_override(ov)
         d = data

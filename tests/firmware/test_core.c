@@ -480,6 +480,36 @@ static void test_servos_follow_commands_within_limits_and_go_limp_on_the_watchdo
   CHECK(S.fw.rx_rejected == 2, "rejected %u", S.fw.rx_rejected);
 }
 
+static void test_servo_board_streams_the_imu_with_each_samples_own_time(void) {
+  boot(FW_ROBOT_SERVOS, 0.0f);
+  CHECK(S.fw.cfg.imu_period_us == 2000, "servo board IMU period %u", S.fw.cfg.imu_period_us);
+  S.fw.cfg.imu_period_us = 1000;  /* read every tick here */
+  const int64_t t0 = S.now_us;
+  fw_simhw_advance(&S, t0 + 10000);
+  const hhr_msg_t *im = last_out(HHR_MSG_IMU);
+  CHECK(im && fabsf(im->u.imu.accel[2] - 9.81f) < 1e-6f, "no IMU at rest");
+  const hhr_msg_t *st = last_out(HHR_MSG_STATE);
+  CHECK(st && (st->u.state.flags & HHR_FLAG_IMU), "state flags lack IMU: %x", st ? st->u.state.flags : 0);
+  /* a world's IMU: samples taken 300 us before each tick; two due at one read are averaged */
+  R.n_out = 0;
+  const int64_t t1 = S.now_us + 1000 - 300;
+  const float a1[3] = {1, 2, 3}, g1[3] = {0.1f, 0.2f, 0.3f}, a2[3] = {3, 4, 5}, g2[3] = {0.3f, 0.4f, 0.5f};
+  fw_simhw_imu_push(&S, t1, a1, g1);
+  fw_simhw_imu_push(&S, t1 + 200, a2, g2);
+  fw_simhw_advance(&S, t1 + 1000);
+  CHECK(count_out(HHR_MSG_IMU) == 1, "IMU frames %d", count_out(HHR_MSG_IMU));
+  im = last_out(HHR_MSG_IMU);
+  CHECK(im->u.imu.t_us == t1, "stamped %lld, sample at %lld", (long long)im->u.imu.t_us, (long long)t1);
+  CHECK(fabsf(im->u.imu.accel[0] - 2.0f) < 1e-6f && fabsf(im->u.imu.gyro[2] - 0.4f) < 1e-6f, "not the mean");
+  /* nothing due: no frame (not a repeat of the last sample) */
+  fw_simhw_advance(&S, t1 + 5000);
+  CHECK(count_out(HHR_MSG_IMU) == 1, "IMU frames without samples %d", count_out(HHR_MSG_IMU));
+  /* the single-axis board has none */
+  boot(FW_ROBOT_SINGLE_AXIS, 0.0f);
+  fw_simhw_advance(&S, S.now_us + 10000);
+  CHECK(count_out(HHR_MSG_IMU) == 0 && !(last_out(HHR_MSG_STATE)->u.state.flags & HHR_FLAG_IMU), "single-axis IMU");
+}
+
 int main(void) {
   RUN(test_homing_finds_the_end_stop_and_goes_to_the_centre);
   RUN(test_homing_gives_up_without_an_end_stop);
@@ -500,5 +530,6 @@ int main(void) {
   RUN(test_inkjet_masks_take_effect_in_time_and_fire_at_the_rate);
   RUN(test_inkjet_watchdog_clears_the_mask);
   RUN(test_servos_follow_commands_within_limits_and_go_limp_on_the_watchdog);
+  RUN(test_servo_board_streams_the_imu_with_each_samples_own_time);
   return check_failures ? EXIT_FAILURE : EXIT_SUCCESS;
 }

@@ -17,7 +17,8 @@ fw_config_t fw_default_config(fw_robot_t robot) {
       .state_period_us = 5000u,    /* 200 Hz joint state (>= 100 Hz wanted by the bus) */
       .status_period_us = 100000u, /* 10 Hz counters */
       .fire_period_us = 1000u,     /* 1 kHz drops: 0.5 mm apart at 0.5 m/s of hand motion */
-      .imu_period_us = 0u,
+      /* the five-axis robot's IMU is on the wrist servo board: 500 Hz (at 42 B a frame: needs 460 800 baud) */
+      .imu_period_us = robot == FW_ROBOT_SERVOS ? 2000u : 0u,
       .servo_center_us = 1500u,
       .servo_us_per_rad = 636.62f, /* 1000 us per pi/2 */
   };
@@ -45,6 +46,7 @@ uint16_t fw_flags(const fw_t *fw) {
   if (fw->motion.home_failed) f |= HHR_FLAG_HOME_FAILED;
   if (fw->cfg.robot == FW_ROBOT_INKJET) f |= HHR_FLAG_INKJET;
   if (fw->cfg.robot == FW_ROBOT_SERVOS) f |= HHR_FLAG_SERVOS;
+  if (fw->cfg.imu_period_us && fw->hal.imu) f |= HHR_FLAG_IMU;
   return f;
 }
 
@@ -277,8 +279,9 @@ void fw_tick(fw_t *fw, int64_t now_us) {
 
   if (fw->cfg.imu_period_us && fw->hal.imu && now_us >= fw->next_imu_us) {
     hhr_msg_t m = {.type = HHR_MSG_IMU};
-    if (fw->hal.imu(fw->hal.ctx, m.u.imu.accel, m.u.imu.gyro)) {
-      m.u.imu.t_us = now_us;
+    int64_t t = now_us;
+    if (fw->hal.imu(fw->hal.ctx, m.u.imu.accel, m.u.imu.gyro, &t)) {
+      m.u.imu.t_us = t;
       send(fw, &m);
     }
     fw->next_imu_us = now_us + fw->cfg.imu_period_us;

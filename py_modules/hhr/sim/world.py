@@ -301,6 +301,10 @@ class World:
         self.counters = {"imu": 0, "mocap": 0, "mocap_dropped": 0, "joint_cmd": 0, "bad_joint_cmd": 0,
                          "gantry_cmd": 0, "valve_schedule": 0, "ee_target": 0}
         self.tip_fk = _five_axis_tip_fk(r.geometry) if r.kind == "five_axis" else None
+        # The robot's actuators as real devices (hhr.sim.devices): when set, an object whose
+        # actuate(world) sets self.joints, self.joint_vel and (single-axis) self.valve_open from what
+        # the simulated devices did, instead of following the commands heard on the bus.
+        self.devices = None
 
     # -- inputs -------------------------------------------------------------
     def on_joint_cmd(self, m):
@@ -470,12 +474,15 @@ class World:
     def _step_robot(self, out, body_pos, body_quat):
         r = self.cfg.robot
         dt = self.dt
-        if r.kind == "five_axis":
+        valve_before = self.valve_open
+        if self.devices is not None:
+            self.devices.actuate(self)
+        elif r.kind == "five_axis":
             for i, (g, vmax) in enumerate(zip(self.joint_goal, r.joint_rate_max)):
                 step = max(-vmax * dt, min(vmax * dt, g - self.joints[i]))
                 self.joints[i] += step
                 self.joint_vel[i] = step / dt
-        elif r.kind == "single_axis":
+        if r.kind == "single_axis" and self.devices is None:
             goal, arrive = self.gantry_goal
             x, v = self.joints[0], self.joint_vel[0]
             remaining = (arrive - self.utime) * 1e-6 if arrive is not None else 0.0
@@ -491,7 +498,8 @@ class World:
             if abs(x) >= half:
                 v = 0.0
             self.joints[0], self.joint_vel[0] = x, v
-            changed = False
+        if r.kind == "single_axis":
+            changed = self.valve_open != valve_before
             while self.valve_events and self.valve_events[0][0] <= self.utime:
                 _, state = self.valve_events.pop(0)
                 changed |= state != self.valve_open

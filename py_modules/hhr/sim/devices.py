@@ -1,0 +1,686 @@
+"""hhr-sim-hw: the simulated world behind the real devices' own interfaces.
+
+The same seeded world as ``hhr-sim`` (hhr.sim.world), shown to the rig ONLY
+through the interfaces the hardware has:
+
+* the mocap as a simulated Motive: NatNet over UDP (server info and model
+  definitions on the command port, frames to the data port at the world's
+  mocap rate with frame numbers, the camera mid-exposure and transmit stamps
+  of its high-resolution clock, Motive's Y-up frame);
+* each firmware board (the single-axis robot, the five-axis robot's wrist
+  servo board) as the real firmware core, ``hhr-fw-sim``, on a pty, its pins
+  and sensors wired to the world through ``--plant``: the IMU chip's samples
+  and the trigger in; the stepper's steps, the valve pin and the servo pulses
+  out;
+* the five-axis robot's delta motors as simulated ODrives (hhr.bridges.odrive_sim)
+  on ptys, served here so the world reads their encoder positions.
+
+The world moves the tool by what the devices did: the carriage where the
+steps put it, the valve as its pin switched (after the solenoid's delay), the
+delta angles where the drives are, the wrist where the hobby servos got to
+(a dead time and a slew limit after each pulse change). On the bus it
+publishes only ``TRUTH_*`` (for scoring); it listens to ``EE_TARGET`` only as
+the person watching the display (the ``steer`` hand). Bus time is the host
+clock, as on hardware: the world starts at the wall clock and runs paced at
+real time.
+
+Where the devices are comes from the rig's own bridge configs (their ports
+and addresses), read with the overlay of ``$HHR_CONFIG_OVERLAY``
+(hhr.config): ``hhr-sim-hw --write-overlay DIR`` writes that overlay (ptys
+and sockets in DIR, free UDP ports), then the rig and this program run with
+``HHR_CONFIG_OVERLAY=DIR``.
+
+    hhr-sim-hw --config config/sim/drawing.toml --devices config/sim/drawing-devices.toml
+"""
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import math
+import os
+import select
+import signal
+import socket
+import struct
+import subprocess
+import sys
+import time
+import tomllib
+from dataclasses import field
+from pathlib import Path
+
+from hhr import config as hcfg
+
+# ------------------------------------------------------------------ config
+
+
+@dataclasses.dataclass
+class MotiveConfig:
+    natnet: str = "config/robots/natnet.toml"   # the bridge's config: where Motive streams to
+    app_name: str = "Motive"
+    natnet_version: str = "3.1"                 # the version the simulated Motive speaks
+    clock_hz: int = 10_000_000                  # Motive's high-resolution clock (QPC ticks)
+    body_name: str = "Robot"                    # the rigid body's name in Motive
+    markers: int = 4
+
+    def validate(self):
+        if self.clock_hz <= 0 or self.markers < 3:
+            raise ValueError("clock_hz must be > 0 and markers >= 3")
+
+
+@dataclasses.dataclass
+class BoardConfig:
+    config: str = ""                  # the serial bridge's config: its port, its robot
+    name: str = "board"               # for the pty and socket names
+    imu: bool = False                 # this board carries the robot's IMU
+    imu_hz: float = 1000.0
+    drift_ppm: float = 30.0           # its crystal
+    servo_joints: list[int] = field(default_factory=lambda: [3, 4])  # world joints the servos move
+    servo_dead_s: float = 0.01        # a hobby servo starts moving this long after a pulse change
+    servo_rate_rps: float = 8.0       # and slews at most this fast
+    valve_delay_s: float = 0.003      # the solenoid opens/closes this long after its pin
+    unplug_ms: float = 1000.0         # hhr-fw-sim --unplug-ms: how long SIGUSR1 unplugs the cable
+
+    def validate(self):
+        if not self.config:
+            raise ValueError("config: the serial bridge's config file is needed")
+        if self.imu_hz <= 0 or self.servo_rate_rps <= 0 or self.servo_dead_s < 0 or self.valve_delay_s < 0:
+            raise ValueError("imu_hz, servo_rate_rps must be > 0; servo_dead_s, valve_delay_s >= 0")
+
+
+@dataclasses.dataclass
+class DrivesConfig:
+    config: str = ""                  # the ODrive bridge's config: ports, axes, gearing; "" for none
+    tau_s: float = 0.01               # each axis's position loop
+
+
+@dataclasses.dataclass
+class DevicesConfig:
+    motive: MotiveConfig = field(default_factory=MotiveConfig)
+    boards: list[BoardConfig] = field(default_factory=list)
+    drives: DrivesConfig = field(default_factory=DrivesConfig)
+    settle_s: float = 0.0             # the devices run this long before the world starts (the robot homes,
+                                      # the bridges connect) as a person waits before picking the robot up
+
+    def validate(self):
+        if self.settle_s < 0:
+            raise ValueError("settle_s must be >= 0")
+        if sum(b.imu for b in self.boards) != 1:
+            raise ValueError("boards: exactly one board carries the IMU (imu = true)")
+
+
+def _raw(path: str) -> dict:
+    """A bridge config as that bridge reads it (with the overlay), as a table."""
+    return hcfg.load_data(_repo_path(path))[0]
+
+
+def _repo_path(path: str) -> Path:
+    from hhr import REPO_ROOT
+    p = Path(path)
+    return p if p.is_absolute() or p.exists() else REPO_ROOT / p
+
+
+# ------------------------------------------------------------------ overlay
+
+
+def free_udp_port() -> int:
+    s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    s.bind(("127.0.0.1", 0))
+    port = s.getsockname()[1]
+    s.close()
+    return port
+
+
+def _toml_value(v) -> str:
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if isinstance(v, str):
+        return '"' + v.replace("\\", "\\\\").replace('"', '\\"') + '"'
+    if isinstance(v, (int, float)):
+        return repr(v)
+    if isinstance(v, list):
+        return "[" + ", ".join(_toml_value(x) for x in v) + "]"
+    raise TypeError(f"cannot write {v!r} as TOML")
+
+
+def _toml(d: dict, arrays: dict[str, list[dict]] = ()) -> str:
+    lines = [f"{k} = {_toml_value(v)}" for k, v in d.items()]
+    for name, tables in dict(arrays).items():
+        for t in tables:
+            lines += ["", f"[[{name}]]"] + [f"{k} = {_toml_value(v)}" for k, v in t.items()]
+    return "\n".join(lines) + "\n"
+
+
+def write_overlay(dcfg: DevicesConfig, out: Path) -> dict[str, Path]:
+    """Write the overlay that points the rig's bridges at the simulated devices:
+    ptys in ``out``, the simulated Motive on loopback at free ports. Returns the files."""
+    out.mkdir(parents=True, exist_ok=True)
+    files = {}
+
+    def at(config: str) -> Path:
+        f = out / config   # the overlay of config/x/y.toml is out/config/x/y.toml (hhr.config.overlay_path)
+        f.parent.mkdir(parents=True, exist_ok=True)
+        return f
+    m = dcfg.motive.natnet
+    files[m] = at(m)
+    files[m].write_text("# the simulated Motive (hhr-sim-hw) on loopback\n" + _toml({
+        "multicast_group": "239.255.42.99", "data_port": free_udp_port(), "interface": "127.0.0.1",
+        "server_address": "127.0.0.1", "command_port": free_udp_port()}))
+    for b in dcfg.boards:
+        name = b.config
+        files[name] = at(name)
+        files[name].write_text(f"# the simulated {b.name} board (hhr-fw-sim) on a pty\n"
+                               + _toml({"port": str(out / f"tty-{b.name}")}))
+    if dcfg.drives.config:
+        name = dcfg.drives.config
+        base = tomllib.loads(_repo_path(dcfg.drives.config).read_text())
+        ports = sorted({a["port"] for a in base.get("axes", [])})
+        axes = [dict(a, port=str(out / f"odrive{ports.index(a['port'])}")) for a in base.get("axes", [])]
+        files[name] = at(name)
+        files[name].write_text("# the simulated ODrives (hhr-sim-hw) on ptys\n" + _toml({}, {"axes": axes}))
+    return files
+
+
+# ------------------------------------------------------------------ Motive
+
+
+def encode_frame(frame_number, bodies, timestamp_s, stamps, version) -> bytes:
+    """One frame of data as Motive sends it. The one place the simulated Motive's
+    encoder is chosen (today hhr.bridges.natnet's NatNet 3.x layout)."""
+    from hhr.bridges import natnet
+    return natnet.encode_frame(frame_number, bodies, timestamp_s, stamps)
+
+
+# hhr (x, y, z) = Motive (z, x, y) with Motive's default Y up (hhr.bridges.natnet.to_world)
+def _to_motive(pos, quat_wxyz):
+    w, x, y, z = quat_wxyz
+    return (pos[1], pos[2], pos[0]), (y, z, x, w)
+
+
+class SimMotive:
+    """A Motive streaming one rigid body: answers the command channel, streams frames."""
+
+    def __init__(self, cfg: MotiveConfig, bridge: dict, rate_hz: float):
+        from hhr.bridges import natnet
+        self.nn, self.cfg, self.rate = natnet, cfg, rate_hz
+        self.version = tuple(int(x) for x in cfg.natnet_version.split("."))
+        ids = [int(k) for k, v in bridge.get("bodies", {}).items() if v == "ROBOT" and str(k).isdigit()]
+        self.body_id = ids[0] if ids else 1
+        self.group = bridge.get("multicast_group", "239.255.42.99")
+        self.data_port = int(bridge.get("data_port", 1511))
+        iface = bridge.get("interface", "0.0.0.0")
+        self.cmd = None
+        if bridge.get("server_address"):
+            self.cmd = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+            self.cmd.bind((bridge["server_address"], int(bridge.get("command_port", 1510))))
+            self.cmd.setblocking(False)
+        self.data = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        if self.group:
+            self.data.setsockopt(socket.IPPROTO_IP, socket.IP_MULTICAST_TTL, 1)
+            self.data.setsockopt(socket.IPPROTO_IP, socket.IP_MULTICAST_LOOP, 1)
+            if iface != "0.0.0.0":
+                self.data.setsockopt(socket.IPPROTO_IP, socket.IP_MULTICAST_IF, socket.inet_aton(iface))
+        self.dest = (self.group or iface, self.data_port)
+        self.counters = {"frames_sent": 0, "send_errors": 0, "requests": 0}
+        self.silent_until = 0.0       # fault: nothing sent before this time.monotonic()
+        self.inject: list[bytes] = []  # fault: raw packets sent before the next frame
+        self.frame_jump = 0            # fault: added to the frame numbers from now on
+
+    def fileno(self):
+        return self.cmd.fileno() if self.cmd else -1
+
+    def serve(self):
+        """Answer what arrived on the command port."""
+        if self.cmd is None:
+            return
+        while True:
+            try:
+                data, peer = self.cmd.recvfrom(4096)
+            except (BlockingIOError, OSError):
+                return
+            self.counters["requests"] += 1
+            msg_id = int.from_bytes(data[:2], "little") if len(data) >= 2 else -1
+            if msg_id == self.nn.NAT_CONNECT:
+                reply = self.nn.encode_server_info(self.cfg.app_name, (*self.version, 0, 0)[:4],
+                                                   self.cfg.clock_hz, data_port=self.data_port,
+                                                   multicast_group=self.group)
+            elif msg_id == self.nn.NAT_REQUEST_MODELDEF:
+                rb = self.nn.RigidBodyDef(self.cfg.body_name, self.body_id, -1, (0.0, 0.0, 0.0), self.cfg.markers)
+                reply = self.nn.encode_model_defs([rb], ["all"], self.version)
+            else:
+                continue  # keep-alives and the rest get no answer
+            try:
+                self.cmd.sendto(reply, peer)
+            except OSError:
+                self.counters["send_errors"] += 1
+
+    def send(self, m, capture_mono_ns: int):
+        """A MOCAP message of the world as the frame Motive transmits now."""
+        mono = time.monotonic()
+        if mono < self.silent_until:
+            return
+        for raw in self.inject:
+            self._sendto(raw)
+        self.inject = []
+        pos, quat = _to_motive(m.pos, m.quat)
+        rb = self.nn.RigidBody(self.body_id, pos, quat, m.residual_m, bool(m.tracked))
+        ticks = self.cfg.clock_hz / 1e9
+        mid = int(capture_mono_ns * ticks)
+        tx = int(time.monotonic_ns() * ticks)
+        frame = m.frame + self.frame_jump
+        self._sendto(encode_frame(frame, [rb], frame / self.rate, (mid, mid + 1, tx), self.version))
+        self.counters["frames_sent"] += 1
+
+    def _sendto(self, b: bytes):
+        try:
+            self.data.sendto(b, self.dest)
+        except OSError:
+            self.counters["send_errors"] += 1
+
+
+# ------------------------------------------------------------------ ODrives
+
+
+class OdriveDevice:
+    """One simulated ODrive (hhr.bridges.odrive_sim) on a pty, served from the world's loop."""
+
+    def __init__(self, link: str, tau_s: float):
+        import termios
+        import tty
+
+        from hhr.bridges import odrive_sim
+        self.sim = odrive_sim.Sim(tau_s)
+        self.master, slave = os.openpty()
+        tty.setraw(slave)
+        termios.tcsetattr(slave, termios.TCSANOW, termios.tcgetattr(slave))
+        self.slave = slave
+        os.set_blocking(self.master, False)
+        tmp = f"{link}.tmp{os.getpid()}"
+        if os.path.lexists(tmp):
+            os.unlink(tmp)
+        os.symlink(os.ttyname(slave), tmp)
+        os.replace(tmp, link)
+        self.link = link
+        self.buf = b""
+        self.last = time.monotonic()
+
+    def fileno(self):
+        return self.master
+
+    def step(self):
+        """The drive's control loop up to now."""
+        now = time.monotonic()
+        self.sim.step(now - self.last)
+        self.last = now
+
+    def serve(self):
+        """Answer the lines that arrived (called when the pty is readable)."""
+        self.step()
+        try:
+            self.buf += os.read(self.master, 4096)
+        except (BlockingIOError, OSError):
+            pass
+        while b"\n" in self.buf:
+            ln, self.buf = self.buf.split(b"\n", 1)
+            try:
+                reply = self.sim.handle(ln.decode("ascii", "replace"))
+            except ValueError:
+                self.sim.bad_lines += 1
+                reply = "invalid command format"
+            if reply is not None:
+                try:
+                    os.write(self.master, (reply + "\n").encode())
+                except OSError:
+                    pass
+
+    def close(self):
+        for fd in (self.master, self.slave):
+            try:
+                os.close(fd)
+            except OSError:
+                pass
+        if os.path.lexists(self.link):
+            os.unlink(self.link)
+
+
+# ------------------------------------------------------------------ firmware boards
+
+
+class Board:
+    """hhr-fw-sim (the firmware core) on a pty, its pins wired to the world over --plant."""
+
+    OUT = struct.Struct("<cqiBBHHIf")
+
+    def __init__(self, cfg: BoardConfig, bridge: dict, sock_dir: Path, log_dir: Path | None, fw_sim: str):
+        self.cfg = cfg
+        self.robot = bridge.get("robot", "single_axis")
+        self.port = bridge.get("port", "")
+        if not self.port:
+            raise hcfg.ConfigError(f"{cfg.config}: no port")
+        # the pins: a stream socket pair, the board's end inherited by hhr-fw-sim (--plant-fd)
+        self.sock, theirs = socket.socketpair(socket.AF_UNIX, socket.SOCK_STREAM)
+        self.sock.setblocking(False)
+        self.rx = b""
+        args = [fw_sim, "--robot", self.robot, "--link", self.port, "--plant-fd", str(theirs.fileno()),
+                "--drift-ppm", str(cfg.drift_ppm), "--imu-hz", str(cfg.imu_hz if cfg.imu else 0),
+                "--unplug-ms", str(cfg.unplug_ms)]
+        if log_dir is not None:
+            args += ["--log", str(log_dir / f"fw-{cfg.name}.jsonl")]
+        self.proc = subprocess.Popen(args, stdout=subprocess.PIPE, stderr=sys.stderr, text=True,
+                                     pass_fds=(theirs.fileno(),))
+        theirs.close()
+        line = self.proc.stdout.readline()
+        if "device on" not in line:
+            raise RuntimeError(f"hhr-fw-sim ({cfg.name}) did not start: {line!r}")
+        self.carriage_m = None
+        self.steps_per_m = None
+        self.valve_events: list[tuple[int, bool]] = []   # (mono_ns the pin switched, state)
+        self.servo_events: list[tuple[int, int, int]] = []  # (mono_ns, pulse0, pulse1)
+        self.servo_angle = [0.0, 0.0]
+        self.servo_target = [0.0, 0.0]
+        self.pulses = (0, 0)
+        self.valve = False
+        self.valve_pin = False
+        self.trigger_sent: bool | None = None
+        self.trigger_next = 0.0
+        self.counters = {"plant_in": 0, "plant_bad": 0, "send_errors": 0}
+
+    def fileno(self):
+        return self.sock.fileno()
+
+    def _send(self, b: bytes):
+        try:
+            if self.sock.send(b) != len(b):
+                self.counters["send_errors"] += 1
+        except OSError:
+            self.counters["send_errors"] += 1  # the board stopped reading: its pins stay as they were
+
+    def imu(self, mono_ns: int, accel, gyro):
+        self._send(b"I" + struct.pack("<q6f", mono_ns, *accel, *gyro))
+
+    def trigger(self, pressed: bool):
+        mono = time.monotonic()
+        if pressed != self.trigger_sent or mono >= self.trigger_next:
+            self._send(b"T" + bytes([1 if pressed else 0]))
+            self.trigger_sent, self.trigger_next = pressed, mono + 0.1
+
+    def serve(self):
+        try:
+            self.rx += self.sock.recv(65536)
+        except (BlockingIOError, OSError):
+            return
+        n = self.OUT.size
+        while len(self.rx) >= n:
+            b, self.rx = self.rx[:n], self.rx[n:]
+            if b[:1] != b"O":
+                self.counters["plant_bad"] += 1
+                continue
+            _, mono, steps, valve, _vib, p0, p1, _fires, spm = self.OUT.unpack(b)
+            self.counters["plant_in"] += 1
+            self.steps_per_m = spm
+            self.carriage_m = steps / spm
+            if bool(valve) != self.valve_pin:
+                self.valve_pin = bool(valve)
+                self.valve_events.append((mono, self.valve_pin))
+            if (p0, p1) != self.pulses:
+                self.pulses = (p0, p1)
+                self.servo_events.append((mono, p0, p1))
+
+    def valve_open(self, mono_ns: int) -> bool:
+        """The valve as the solenoid follows its pin, valve_delay_s behind."""
+        lag = int(self.cfg.valve_delay_s * 1e9)
+        while self.valve_events and self.valve_events[0][0] + lag <= mono_ns:
+            self.valve = self.valve_events.pop(0)[1]
+        return self.valve
+
+    def servos(self, mono_ns: int, dt: float) -> list[float]:
+        """Where the hobby servos are: toward the pulse's angle after the dead time, slew-limited;
+        without pulses (limp) they stay where they are."""
+        dead = int(self.cfg.servo_dead_s * 1e9)
+        while self.servo_events and self.servo_events[0][0] + dead <= mono_ns:
+            _, p0, p1 = self.servo_events.pop(0)
+            for i, pw in enumerate((p0, p1)):
+                if pw:
+                    self.servo_target[i] = (pw - 1500) / 636.62
+        step = self.cfg.servo_rate_rps * dt
+        for i in range(2):
+            if self.pulses[i] or self.servo_events:
+                d = self.servo_target[i] - self.servo_angle[i]
+                self.servo_angle[i] += max(-step, min(step, d))
+        return self.servo_angle
+
+    def stop(self):
+        if self.proc.poll() is None:
+            self.proc.send_signal(signal.SIGTERM)
+            try:
+                self.proc.wait(5)
+            except subprocess.TimeoutExpired:
+                self.proc.kill()
+        self.sock.close()
+
+
+# ------------------------------------------------------------------ the world's devices
+
+
+class Devices:
+    """Every simulated device of one robot, and the world's view of their actuators."""
+
+    def __init__(self, dcfg: DevicesConfig, world, sock_dir: Path, log_dir: Path | None, fw_sim: str):
+        self.world = world
+        self.wall_minus_mono_ns = time.time_ns() - time.monotonic_ns()
+        self.motive = SimMotive(dcfg.motive, _raw(dcfg.motive.natnet), world.cfg.mocap.rate_hz)
+        self.boards: list[Board] = []
+        self.drives: list[OdriveDevice] = []
+        self.axes = []
+        try:
+            for b in dcfg.boards:
+                self.boards.append(Board(b, _raw(b.config), sock_dir, log_dir, fw_sim))
+            if dcfg.drives.config:
+                od = _raw(dcfg.drives.config)
+                ports = sorted({a["port"] for a in od.get("axes", [])})
+                self.drives = [OdriveDevice(p, dcfg.drives.tau_s) for p in ports]
+                for a in od.get("axes", []):
+                    dev = self.drives[ports.index(a["port"])]
+                    tpr = float(a.get("turns_per_rad", 1 / (2 * math.pi)))
+                    ax = (int(a.get("joint", 0)), dev.sim.axes[int(a.get("axis", 0))], tpr,
+                          float(a.get("sign", 1.0)), float(a.get("offset_turns", 0.0)))
+                    self.axes.append(ax)
+                    # the arm where the world starts it (the drives were homed there)
+                    j, axis, tpr, sign, off = ax
+                    axis.pos = axis.setpoint = off + sign * tpr * world.joints[j]
+        except Exception:
+            self.close()
+            raise
+        self.imu_board = next(b for b, c in zip(self.boards, dcfg.boards) if c.imu)
+        self.counters = {"dropped": 0}
+
+    def mono_ns(self, utime: int) -> int:
+        """CLOCK_MONOTONIC at the host wall-clock time utime (bus time)."""
+        return utime * 1000 - self.wall_minus_mono_ns
+
+    def fds(self):
+        return [self.motive] * (self.motive.cmd is not None) + self.boards + self.drives
+
+    def serve(self, ready=None):
+        """Serve the devices whose sockets or ptys are readable (all when ready is None)."""
+        for d in self.fds() if ready is None else ready:
+            d.serve()
+
+    def route(self, channel: str, m) -> str | None:
+        """A message of the world: to its device (None), or the TRUTH_* channel it goes out on."""
+        if channel == "JOINT_STATE":
+            return "TRUTH_JOINT_STATE"  # where the joints really are (the devices report their own view)
+        if channel == "IMU":
+            self.imu_board.imu(self.mono_ns(m.utime), m.accel, m.gyro)
+        elif channel.startswith("MOCAP_"):
+            self.motive.send(m, self.mono_ns(m.utime))
+        elif channel == "TRIGGER":
+            for b in self.boards:
+                if b.robot != "servos":
+                    b.trigger(bool(m.pressed))
+        elif channel.startswith("TRUTH_"):
+            return channel
+        else:
+            self.counters["dropped"] += 1  # nothing else of the world's reaches the bus
+        return None
+
+    def actuate(self, world):
+        """World.devices hook: the robot's joints and valve from what the devices did."""
+        mono = self.mono_ns(world.utime)
+        prev = list(world.joints)
+        for d in self.drives:
+            d.step()
+        for j, axis, tpr, sign, off in self.axes:
+            world.joints[j] = (axis.pos - off) / (sign * tpr)
+        for b in self.boards:
+            if b.robot == "servos":
+                for j, a in zip(b.cfg.servo_joints, b.servos(mono, world.dt)):
+                    if j < len(world.joints):
+                        world.joints[j] = a
+            else:
+                if b.carriage_m is not None:
+                    world.joints[0] = b.carriage_m
+                world.valve_open = b.valve_open(mono)
+        world.joint_vel = [(a - p) / world.dt for a, p in zip(world.joints, prev)]
+
+    def close(self):
+        for b in self.boards:
+            b.stop()
+        for d in self.drives:
+            d.close()
+
+
+# ------------------------------------------------------------------ the program
+
+
+def parse_args(argv=None):
+    p = argparse.ArgumentParser(prog="hhr-sim-hw", description=__doc__,
+                                formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--config", help="TOML world config (as hhr-sim's)")
+    p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="override a world config value")
+    p.add_argument("--devices", required=True, help="TOML: the robot's devices and the bridge configs that say where")
+    p.add_argument("--write-overlay", metavar="DIR",
+                   help="write the overlay that points the rig's bridges at the simulated devices into DIR, then exit")
+    p.add_argument("--duration", type=float, help="stop after this many seconds (default: $HHR_SIM_DURATION or forever)")
+    p.add_argument("--lcm-url", help="LCM URL (default $LCM_DEFAULT_URL)")
+    p.add_argument("--fw-sim", default="hhr-fw-sim", help="the firmware simulator (default: hhr-fw-sim on PATH)")
+    p.add_argument("--quiet", action="store_true", help="no summary on stderr")
+    return p.parse_args(argv)
+
+
+def load_devices(path: str) -> DevicesConfig:
+    return hcfg.load(DevicesConfig, _repo_path(path))
+
+
+def main(argv=None) -> int:
+    args = parse_args(argv)
+    from hhr.sim.process import _env_float
+    from hhr.sim.world import SimConfig, World
+    try:
+        dcfg = load_devices(args.devices)
+        if args.write_overlay:
+            for name, f in write_overlay(dcfg, Path(args.write_overlay).resolve()).items():
+                print(f"hhr-sim-hw: wrote {f}")
+            return 0
+        cfg = hcfg.load(SimConfig, args.config, args.set)
+        duration = args.duration if args.duration is not None else _env_float("HHR_SIM_DURATION", None)
+        # bus time is the host clock: the world starts then (after settle_s), on a whole IMU tick
+        dt_us = round(1e6 / cfg.imu.rate_hz)
+        cfg.start_utime = (time.time_ns() // 1000 + round(dcfg.settle_s * 1e6)) // dt_us * dt_us
+        world = World(cfg)
+    except hcfg.ConfigError as e:
+        print(f"hhr-sim-hw: {e}", file=sys.stderr)
+        return 2
+    overlay = os.environ.get(hcfg.OVERLAY_ENV)
+    sock_dir = Path(overlay) if overlay else Path(os.environ.get("HHR_RUN_DIR", "."))
+    log_dir = Path(os.environ["HHR_RUN_DIR"]) if os.environ.get("HHR_RUN_DIR") else None
+    try:
+        devices = Devices(dcfg, world, sock_dir, log_dir, args.fw_sim)
+    except (hcfg.ConfigError, RuntimeError, OSError) as e:
+        print(f"hhr-sim-hw: {e}", file=sys.stderr)
+        return 1
+    world.devices = devices
+    from hhr import msgs
+    from hhr.bus import Bus
+    bus = Bus(args.lcm_url, name="hhr-sim-hw")
+    # the person watches the display: the steer hand follows the planner's target
+    bus.subscribe("EE_TARGET", msgs.ee_target_t, world.on_ee_target)
+    stop = [False]
+    signal.signal(signal.SIGTERM, lambda *_: stop.__setitem__(0, True))
+    signal.signal(signal.SIGINT, lambda *_: stop.__setitem__(0, True))
+    faults = FaultControl(devices)
+    signal.signal(signal.SIGUSR1, lambda *_: faults.next())
+    print(f"hhr-sim-hw: world at bus time {cfg.start_utime}; Motive on {devices.motive.dest[0]}:"
+          f"{devices.motive.dest[1]}; boards " + ", ".join(f"{b.cfg.name}={b.port}" for b in devices.boards)
+          + (f"; ODrives " + ", ".join(d.link for d in devices.drives) if devices.drives else ""), flush=True)
+    n_ticks = None if duration is None else round(duration * cfg.imu.rate_hz)
+    fds = devices.fds() + [bus]
+    while not stop[0] and time.time_ns() // 1000 < cfg.start_utime:  # settling: the devices run, the world waits
+        r, _, _ = select.select(fds, [], [], 0.002)
+        devices.serve([f for f in r if f is not bus])
+        bus.drain(0)
+    wall0 = time.monotonic() - (time.time_ns() // 1000 - cfg.start_utime) * 1e-6
+    lag_max, behind = 0.0, 0
+    try:
+        while not stop[0] and (n_ticks is None or world.tick < n_ticks):
+            for channel, m in world.step():
+                out = devices.route(channel, m)
+                if out is not None:
+                    bus.lc.publish(out, m.encode())
+            due = wall0 + world.t
+            while True:
+                left = due - time.monotonic()
+                r, _, _ = select.select(fds, [], [], max(0.0, left))
+                devices.serve([f for f in r if f is not bus])
+                if bus in r:
+                    bus.drain(0)
+                if left <= 0:
+                    break
+            late = time.monotonic() - due
+            if late > 0.005:
+                behind += 1
+                lag_max = max(lag_max, late)
+    finally:
+        devices.close()
+    if not args.quiet:
+        print(f"hhr-sim-hw: {world.t:.2f} s; lag max {lag_max * 1e3:.0f} ms ({behind} ticks > 5 ms late); "
+              f"world {world.counters}; motive {devices.motive.counters}; "
+              + "; ".join(f"{b.cfg.name} {b.counters}" for b in devices.boards), file=sys.stderr)
+    return 0
+
+
+class FaultControl:
+    """Device faults on SIGUSR1, from the file $HHR_RUN_DIR/faults (one per line, the next one per signal):
+    ``natnet_silent S`` (Motive sends nothing for S seconds), ``natnet_malformed`` (one truncated
+    frame), ``natnet_jump N`` (frame numbers jump by N), ``odrive_error AXIS`` (the first drive's
+    axis AXIS reports a motor error and disarms)."""
+
+    def __init__(self, devices: Devices):
+        self.devices = devices
+
+    def next(self):
+        path = Path(os.environ.get("HHR_RUN_DIR", ".")) / "faults"
+        try:
+            lines = [ln.split() for ln in path.read_text().splitlines() if ln.strip()]
+        except OSError:
+            return
+        if not lines:
+            return
+        cmd, *rest = lines[0]
+        path.write_text("".join(" ".join(ln) + "\n" for ln in lines[1:]))
+        m = self.devices.motive
+        if cmd == "natnet_silent":
+            m.silent_until = time.monotonic() + float(rest[0])
+        elif cmd == "natnet_malformed":
+            good = encode_frame(1, [], 0.0, (0, 0, 0), m.version)
+            m.inject.append(good[:len(good) // 2])  # cut in the middle: its counts promise more
+        elif cmd == "natnet_jump":
+            m.frame_jump += int(rest[0])
+        elif cmd == "odrive_error" and self.devices.drives:
+            ax = self.devices.drives[0].sim.axes[int(rest[0])]
+            ax.state, ax.error = 1, 0x1  # AXIS_ERROR_INVALID_STATE stands for a motor fault
+        print(f"hhr-sim-hw: fault {' '.join([cmd, *rest])}", file=sys.stderr, flush=True)
+
+
+if __name__ == "__main__":
+    sys.exit(main())
