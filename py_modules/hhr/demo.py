@@ -17,6 +17,7 @@ import dataclasses
 import os
 import sys
 import time
+from pathlib import Path
 
 from hhr import REPO_ROOT
 
@@ -29,13 +30,31 @@ class DemoRig:
     sim_seconds: float   # the simulator's duration (a cap when the run ends on its own)
     speed: float         # sim seconds per wall second
     progress: str        # "sim" (sim time) or "lines" (drawing progress)
+    devices: str = ""    # a hardware rig against simulated devices: hhr-sim-hw's devices config
 
 
 RIGS = {
     "spray": DemoRig("procman/spray-sim.procman", "start", "sim", 20.0, 1.0, "modes"),
     "drawing": DemoRig("procman/drawing-sim.procman", "start", "planner", 600.0, 2.0, "lines"),
     "sim-world": DemoRig("procman/sim-world.procman", "start", "sim", 20.0, 2.0, "sim"),
+    # the hardware rig, unchanged, against the simulated devices at the wire; real time (host clock)
+    "spray-hw-sim": DemoRig("procman/spray-hw.procman", "start-sim", "world", 20.0, 1.0, "modes",
+                            devices="config/sim/spray-devices.toml"),
+    "drawing-hw-sim": DemoRig("procman/drawing-hw.procman", "start-sim", "planner", 600.0, 1.0, "lines",
+                              devices="config/sim/drawing-devices.toml"),
 }
+
+
+def simulated_devices(spec: DemoRig, run_dir, env: dict) -> dict:
+    """For a hardware rig against simulated devices: the overlay that points its bridges at
+    them, written into the run folder, named in the environment every process gets."""
+    if not spec.devices:
+        return env
+    from hhr.config import OVERLAY_ENV
+    from hhr.sim.devices import load_devices, write_overlay
+    out = run_dir / "devices"
+    write_overlay(load_devices(spec.devices), out)
+    return dict(env, **{OVERLAY_ENV: str(out)})
 DRAWING_CONFIG = "config/drawing.toml"
 
 
@@ -64,24 +83,44 @@ def viewer_url(run_dir) -> str | None:
     return None
 
 
-def run_spray_demo(sim_seconds: float | None = None, speed: float | None = None, out=sys.stderr) -> int:
+def paint_summary(path):
+    """The JSON summary line hhr-paint --summary printed, or None."""
+    import json
+    for line in reversed(path.read_text().splitlines() if path.exists() else []):
+        if line.startswith("{"):
+            return json.loads(line)
+    return None
+
+
+def run_spray_demo(sim_seconds: float | None = None, speed: float | None = None, out=sys.stderr,
+                   rig: str = "spray", modes=SPRAY_MODES) -> int:
     import json
     import shutil
 
     from hhr.rig import Runner, load, new_run_dir
+    spec = RIGS[rig]
     sim_seconds = sim_seconds or SPRAY_SECONDS
     speed = speed if speed is not None else 1.0
-    config = load(REPO_ROOT / "procman/spray-sim.procman")
-    top = new_run_dir("spray")
-    print(f"demo: spray: the simulated person sweeps the single-axis robot past a plate for "
-          f"{sim_seconds:g} s in each mode (x{speed:g}); run folder {top}", file=out)
+    config = load(REPO_ROOT / spec.config)
+    top = new_run_dir(rig)
+    hw = bool(spec.devices)
+    how = "through the hardware rig against simulated devices (real time)" if hw else f"(x{speed:g})"
+    print(f"demo: {rig}: the simulated person sweeps the single-axis robot past a plate for "
+          f"{sim_seconds:g} s in each mode {how}; run folder {top}", file=out)
     results, rc = {}, 0
-    for mode in SPRAY_MODES:
+    for mode in modes:
         run_dir = top / mode
         run_dir.mkdir()
         env = dict(os.environ, HHR_SIM_DURATION=str(sim_seconds), HHR_SIM_SPEED=str(speed),
                    HHR_SPRAY_MODE=mode)
-        if mode == "manual":
+        env = simulated_devices(spec, run_dir, env)
+        if mode == "manual" and hw:
+            # the manual user's trigger, as an overlay of the world's config (the rig's lines stay as they are)
+            from hhr.config import OVERLAY_ENV
+            f = Path(env[OVERLAY_ENV]) / "config/sim/spray.toml"
+            f.parent.mkdir(parents=True, exist_ok=True)
+            f.write_text(f"[robot]\ntrigger = {manual_trigger(sim_seconds)}\n")
+        elif mode == "manual":
             env["HHR_SIM_ARGS"] = f"--set robot.trigger={manual_trigger(sim_seconds)}"
         lines: list[str] = []
         t0 = time.monotonic()
@@ -93,12 +132,13 @@ def run_spray_demo(sim_seconds: float | None = None, speed: float | None = None,
             if url:
                 print(f" watch it live: {url} ...", end="", file=out, flush=True)
                 said.append(url)
-        r = Runner(config, run_dir, env=env, echo=lines.append, rig="spray-sim").run(
-            script="start", until_exit="sim", tick_s=0.05, on_tick=tell_viewer)
-        summary = None
-        for line in (run_dir / "paint.stdout").read_text().splitlines() if (run_dir / "paint.stdout").exists() else []:
-            if line.startswith("{"):
-                summary = json.loads(line)
+        r = Runner(config, run_dir, env=env, echo=lines.append, rig=rig).run(
+            script=spec.script, until_exit=spec.until, tick_s=0.05, on_tick=tell_viewer)
+        # the score: the paint model on the truth (spray-sim: the rig's own; hardware rigs: the scorer's)
+        summary = paint_summary(run_dir / ("score.stdout" if hw else "paint.stdout"))
+        if hw and summary is not None:
+            est = paint_summary(run_dir / "paint.stdout")  # what the rig itself believed it painted
+            summary["estimated_mse"] = est["mse"] if est else None
         print(f" {time.monotonic() - t0:.0f} s", file=out)
         if r != 0 or summary is None:
             print(f"  {mode}: the rig failed; see {run_dir}/*.stderr", file=out)
@@ -120,8 +160,8 @@ def run_spray_demo(sim_seconds: float | None = None, speed: float | None = None,
 def run_demo(rig: str, sim_seconds: float | None = None, speed: float | None = None, out=sys.stderr) -> int:
     from tqdm import tqdm
 
-    if rig == "spray":
-        return run_spray_demo(sim_seconds, speed, out)
+    if RIGS[rig].progress == "modes":
+        return run_spray_demo(sim_seconds, speed, out, rig=rig)
 
     from hhr import msgs
     from hhr.bus import Bus
@@ -134,6 +174,7 @@ def run_demo(rig: str, sim_seconds: float | None = None, speed: float | None = N
     config = load(REPO_ROOT / spec.config)
     run_dir = new_run_dir(rig)
     env = dict(os.environ, HHR_SIM_DURATION=str(sim_seconds), HHR_SIM_SPEED=str(speed))
+    env = simulated_devices(spec, run_dir, env)
     bus = Bus(name="hhr demo")
     lines: list[str] = []
     runner = Runner(config, run_dir, env=env, bus=bus, echo=lines.append, rig=rig)
@@ -157,8 +198,10 @@ def run_demo(rig: str, sim_seconds: float | None = None, speed: float | None = N
         task = dcfg.build_task(REPO_ROOT)
         lower = task.lower_bound_s(dcfg.planner.draw_speed_mps)
         total, unit = len(task.lines), "lines"
+        how = (" through the hardware rig against simulated devices (real time)" if spec.devices
+               else f", x{speed:g}")
         print(f"demo: {rig}: the simulated expert draws {task.name or dcfg.task.phrase!r} "
-              f"({total} lines, lower bound {lower:.1f} s), robot control, x{speed:g}; run folder {run_dir}",
+              f"({total} lines, lower bound {lower:.1f} s), robot control{how}; run folder {run_dir}",
               file=out)
     else:
         total, unit = sim_seconds, "sim s"

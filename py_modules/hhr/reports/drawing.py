@@ -103,15 +103,31 @@ def analyse(log_path, drawing_config_path, overrides=()) -> DrawingResult:
     cmds = ev["JOINT_CMD"]
     at_limit = float(np.mean([not c.reachable for c in cmds])) if cmds else 0.0
     # ESKF vs truth
-    truth = {m.utime: m for m in ev["TRUTH_ROBOT"]}
+    # (on a simulated rig the estimate's times are the truth's; through the hardware path they are the
+    # IMU board's, mapped to bus time: the truth is interpolated to them, over at most one truth period)
+    truth = ev["TRUTH_ROBOT"]
+    truth_t = [m.utime for m in truth]
+    period = (truth_t[-1] - truth_t[0]) / max(1, len(truth_t) - 1) if len(truth_t) > 1 else 0
     first_state = ev["STATE_ROBOT"][0].utime if ev["STATE_ROBOT"] else None
     pe, re = [], []
     for s in ev["STATE_ROBOT"]:
-        t = truth.get(s.utime)
-        if t is None or (s.utime - first_state) * 1e-6 < ESKF_SETTLE_S:
+        if (s.utime - first_state) * 1e-6 < ESKF_SETTLE_S:
             continue
-        pe.append(np.linalg.norm(np.subtract(s.pos, t.pos)))
-        re.append(rot.angle_between(tuple(s.quat), tuple(t.quat)))
+        i = bisect.bisect_right(truth_t, s.utime) - 1
+        if i < 0:
+            continue
+        a = truth[i]
+        if a.utime == s.utime:
+            pos, quat = a.pos, a.quat
+        elif i + 1 < len(truth) and truth_t[i + 1] - a.utime <= 1.5 * period:
+            b = truth[i + 1]
+            u = (s.utime - a.utime) / (b.utime - a.utime)
+            pos = np.add(a.pos, u * np.subtract(b.pos, a.pos))
+            quat = rot.qslerp(tuple(a.quat), tuple(b.quat), u)
+        else:
+            continue
+        pe.append(np.linalg.norm(np.subtract(s.pos, pos)))
+        re.append(rot.angle_between(tuple(s.quat), tuple(quat)))
     sim_s = (ev["TRUTH_ROBOT"][-1].utime - ev["TRUTH_ROBOT"][0].utime) * 1e-6 if ev["TRUTH_ROBOT"] else 0.0
     return DrawingResult(
         phrase=task.name or cfg.task.phrase, n_lines=n_lines or len(task.lines), n_completed=n_done,
