@@ -45,6 +45,23 @@ RIGS = {
 }
 
 
+RIG_RT_PRIORITY = 5  # SCHED_FIFO of a hardware rig's processes against simulated devices (below the world's)
+
+
+def realtime_rig(spec: DemoRig, out=sys.stderr):
+    """A hardware rig's host processes run as on a dedicated host: this process (and so every
+    command the runner starts) becomes SCHED_FIFO at a low priority, over this machine's other
+    users' load; the simulated world and its boards run above it (hhr-sim-hw realtime_priority).
+    Without the right to it the rig runs at normal priority and says so."""
+    if not spec.devices:
+        return
+    try:
+        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(RIG_RT_PRIORITY))
+    except (PermissionError, OSError) as e:
+        print(f"demo: the rig runs at normal priority ({e}); on a loaded machine its bridges fall behind",
+              file=out)
+
+
 def simulated_devices(spec: DemoRig, run_dir, env: dict) -> dict:
     """For a hardware rig against simulated devices: the overlay that points its bridges at
     them, written into the run folder, named in the environment every process gets."""
@@ -104,6 +121,7 @@ def run_spray_demo(sim_seconds: float | None = None, speed: float | None = None,
     config = load(REPO_ROOT / spec.config)
     top = new_run_dir(rig)
     hw = bool(spec.devices)
+    realtime_rig(spec, out)
     how = "through the hardware rig against simulated devices (real time)" if hw else f"(x{speed:g})"
     print(f"demo: {rig}: the simulated person sweeps the single-axis robot past a plate for "
           f"{sim_seconds:g} s in each mode {how}; run folder {top}", file=out)
@@ -175,6 +193,7 @@ def run_demo(rig: str, sim_seconds: float | None = None, speed: float | None = N
     run_dir = new_run_dir(rig)
     env = dict(os.environ, HHR_SIM_DURATION=str(sim_seconds), HHR_SIM_SPEED=str(speed))
     env = simulated_devices(spec, run_dir, env)
+    realtime_rig(spec, out)
     bus = Bus(name="hhr demo")
     lines: list[str] = []
     runner = Runner(config, run_dir, env=env, bus=bus, echo=lines.append, rig=rig)

@@ -99,12 +99,16 @@ class DevicesConfig:
     motive: MotiveConfig = field(default_factory=MotiveConfig)
     boards: list[BoardConfig] = field(default_factory=list)
     drives: DrivesConfig = field(default_factory=DrivesConfig)
+    realtime_priority: int = 20       # SCHED_FIFO for the world and its boards (they stand in for hardware,
+                                      # which does not wait for a loaded host); 0: off
     settle_s: float = 0.0             # the devices run this long before the world starts (the robot homes,
                                       # the bridges connect) as a person waits before picking the robot up
 
     def validate(self):
         if self.settle_s < 0:
             raise ValueError("settle_s must be >= 0")
+        if not 0 <= self.realtime_priority <= 99:
+            raise ValueError("realtime_priority: 0 (off) or 1-99")
         if sum(b.imu for b in self.boards) != 1:
             raise ValueError("boards: exactly one board carries the IMU (imu = true)")
 
@@ -493,6 +497,7 @@ class Devices:
             raise
         self.imu_board = next(b for b, c in zip(self.boards, dcfg.boards) if c.imu)
         self.counters = {"dropped": 0}
+        self.last_good = list(world.joints)
 
     def mono_ns(self, utime: int) -> int:
         """CLOCK_MONOTONIC at the host wall-clock time utime (bus time)."""
@@ -541,6 +546,19 @@ class Devices:
                 if b.carriage_m is not None:
                     world.joints[0] = b.carriage_m
                 world.valve_open = b.valve_open(mono)
+        r = world.cfg.robot
+        if r.kind == "five_axis":
+            # the arms' mechanical stops (drives know no joint limits), and a pose the linkage cannot
+            # take (the forearms would have to stretch) is where it jams: it stays at the last one
+            world.joints[:] = [min(max(a, lo), hi) for a, lo, hi in zip(world.joints, r.joint_min, r.joint_max)]
+            # (checked where the world computes the tip, at its joint rate: the FK costs ~0.2 ms)
+            if world.tip_fk is not None and world.tick % world.joint_every == 0:
+                try:
+                    world.tip_fk(world.joints)
+                    self.last_good = list(world.joints)
+                except ValueError:
+                    world.joints[:] = self.last_good
+                    self.counters["linkage_jammed"] = self.counters.get("linkage_jammed", 0) + 1
         world.joint_vel = [(a - p) / world.dt for a, p in zip(world.joints, prev)]
 
     def close(self):
@@ -591,6 +609,14 @@ def main(argv=None) -> int:
     except hcfg.ConfigError as e:
         print(f"hhr-sim-hw: {e}", file=sys.stderr)
         return 2
+    if dcfg.realtime_priority:
+        # the simulated hardware keeps real time on a loaded host: a world that fell behind the wall
+        # clock would stamp its IMU and mocap in the past of the devices' (host-clock) reports
+        try:
+            os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(dcfg.realtime_priority))
+        except (PermissionError, OSError) as e:
+            print(f"hhr-sim-hw: no SCHED_FIFO ({e}): the world may fall behind real time on a loaded host",
+                  file=sys.stderr)
     overlay = os.environ.get(hcfg.OVERLAY_ENV)
     sock_dir = Path(overlay) if overlay else Path(os.environ.get("HHR_RUN_DIR", "."))
     log_dir = Path(os.environ["HHR_RUN_DIR"]) if os.environ.get("HHR_RUN_DIR") else None
