@@ -153,7 +153,7 @@ def run_spray_demo(sim_seconds: float | None = None, speed: float | None = None,
         r = Runner(config, run_dir, env=env, echo=lines.append, rig=rig).run(
             script=spec.script, until_exit=spec.until, tick_s=0.05, on_tick=tell_viewer)
         # the score: the paint model on the truth (spray-sim: the rig's own; hardware rigs: the scorer's)
-        summary = paint_summary(run_dir / ("score.stdout" if hw else "paint.stdout"))
+        summary = paint_summary(run_dir / ("paint-truth.stdout" if hw else "paint.stdout"))
         if hw and summary is not None:
             est = paint_summary(run_dir / "paint.stdout")  # what the rig itself believed it painted
             summary["estimated_mse"] = est["mse"] if est else None
