@@ -102,9 +102,16 @@ def test_the_world_reaches_the_bus_only_as_truth_and_the_devices_speak_their_pro
 def run_rig(repo, tmp_path, lcm_url, procman: str, until: str, dev: Path, timeout_s: float, env_extra=()):
     env = dict(os.environ, LCM_DEFAULT_URL=lcm_url, HHR_LOG_ROOT=str(tmp_path), HHR_SIM_DURATION="120",
                **{OVERLAY_ENV: str(dev)}, **dict(env_extra))
+    from hhr.demo import RIG_RT_PRIORITY
+
+    def rt():  # as `make demo RIG=*-hw-sim` runs it (hhr.demo.realtime_rig)
+        try:
+            os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(RIG_RT_PRIORITY))
+        except OSError:
+            pass
     p = subprocess.run([sys.executable, "-m", "hhr.cli", "rig", "run", procman, "--script", "start-sim",
                         "--until-exit", until, "--no-status"],
-                       cwd=repo, env=env, capture_output=True, text=True, timeout=timeout_s)
+                       cwd=repo, env=env, capture_output=True, text=True, timeout=timeout_s, preexec_fn=rt)
     (run_dir,) = [d for d in tmp_path.iterdir() if d.is_dir() and d.name != "devices"]
     return p, run_dir
 
@@ -131,3 +138,6 @@ def test_drawing_hw_rig_draws_against_simulated_devices(lcm_url, tmp_path, repo)
                "STATE_ROBOT"):
         assert counts.get(ch, 0) > 100, (ch, counts)
     assert n5
+    # and no process of the rig subscribed to ground truth
+    from hhr.truth import readers_in_log
+    assert readers_in_log(log) == {}

@@ -1,0 +1,6 @@
+#!/usr/bin/env bash
+# make bench-hil: the hardware rigs through the hardware path against simulated devices at the wire,
+# beside the oracle run of the same seeded world (see bench/hil_bench.py; --help).
+set -euo pipefail
+cd "$(dirname "$0")/.."
+exec python bench/hil_bench.py "$@"

@@ -1,0 +1,150 @@
+"""Faults at the device level, each against the real processes of a hardware rig's procman config
+(started by the rig runner, on real UDP, ptys and LCM), the devices simulated by hhr-sim-hw, the
+fault injected at the device (hhr-sim-hw's FaultControl: SIGUSR1 + $HHR_RUN_DIR/faults, or a
+signal to the board's hhr-fw-sim)."""
+from __future__ import annotations
+
+import dataclasses
+import math
+import os
+import signal
+import time
+from pathlib import Path
+
+import lcm
+import numpy as np
+import psutil
+
+from hhr import msgs
+from hhr.config import OVERLAY_ENV
+from hhr.rig import Runner, load
+from hhr.sim.devices import load_devices, write_overlay
+
+REPO = Path(__file__).resolve().parents[2]
+
+
+def rt_on():
+    """The rig's processes SCHED_FIFO as in `make demo RIG=*-hw-sim` (hhr.demo.realtime_rig): on this
+    shared machine other users' load would otherwise starve the bridges; children inherit it."""
+    from hhr.demo import RIG_RT_PRIORITY
+    try:
+        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(RIG_RT_PRIORITY))
+    except OSError:
+        pass
+
+
+def rt_off():
+    try:
+        os.sched_setscheduler(0, os.SCHED_OTHER, os.sched_param(0))
+    except OSError:
+        pass
+
+
+class Rig:
+    """Some commands of a rig's procman config, run by the rig runner, with a bus probe."""
+
+    def __init__(self, procman: str, devices: str, cmds: list[str], tmp: Path, url: str, overlay=()):
+        dev = tmp / "devices"
+        write_overlay(load_devices(devices), dev)
+        for rel, text in dict(overlay).items():
+            (dev / rel).parent.mkdir(parents=True, exist_ok=True)
+            (dev / rel).write_text(text)
+        cfg = load(REPO / procman)
+        cfg = dataclasses.replace(cfg, commands=[c for c in cfg.commands if c.id in cmds], scripts={})
+        self.run_dir = tmp / "run"
+        self.run_dir.mkdir()
+        env = dict(os.environ, LCM_DEFAULT_URL=url, HHR_SIM_DURATION="120", **{OVERLAY_ENV: str(dev)})
+        self.runner = Runner(cfg, self.run_dir, env=env, echo=lambda s: None)
+        rt_on()
+        self.lc = lcm.LCM(url)
+        self.got: dict[str, list] = {}
+        types = {"MOCAP_ROBOT": msgs.rigid_body_t, "STATE_ROBOT": msgs.state_t, "TRUTH_ROBOT": msgs.state_t,
+                 "JOINT_CMD": msgs.joint_cmd_t, "RIG_STATUS": msgs.process_status_t,
+                 "VALVE_STATE": msgs.valve_state_t, "TRUTH_VALVE": msgs.valve_state_t,
+                 "TRIGGER": msgs.trigger_t, "JOINT_STATE": msgs.joint_state_t}
+        for ch, cls in types.items():
+            self.got[ch] = []
+            sub = self.lc.subscribe(ch, lambda c, d, cls=cls: self.got[c].append((time.monotonic(), cls.decode(d))))
+            sub.set_queue_capacity(100000)
+        self.runner.begin(None)
+
+    def spin(self, seconds: float):
+        end = time.monotonic() + seconds
+        while time.monotonic() < end:
+            self.runner.step()
+            self.lc.handle_timeout(10)
+
+    def wait_for(self, pred, timeout_s: float = 60.0) -> bool:
+        end = time.monotonic() + timeout_s
+        while time.monotonic() < end:
+            if pred():
+                return True
+            self.spin(0.05)
+        return pred()
+
+    def status(self, process: str) -> dict:
+        st = [m for _, m in self.got["RIG_STATUS"] if m.process == process]
+        return dict(zip(st[-1].counter_name, st[-1].counter_value)) if st else {}
+
+    def fault(self, line: str):
+        """One device fault from hhr-sim-hw (see its FaultControl)."""
+        (self.run_dir / "faults").write_text(line + "\n")
+        self.runner.procs["world"].popen.send_signal(signal.SIGUSR1)
+
+    def stop(self):
+        self.runner.stop_all()
+        rt_off()
+
+
+def test_natnet_malformed_packet_and_frame_jump_are_counted_and_never_published(lcm_url, tmp_path):
+    rig = Rig("procman/drawing-hw.procman", "config/sim/drawing-devices.toml", ["world", "mocap"], tmp_path, lcm_url)
+    try:
+        assert rig.wait_for(lambda: len(rig.got["MOCAP_ROBOT"]) > 50), "no mocap through hhr-natnet"
+        before = rig.status("natnet")
+        rig.fault("natnet_malformed")
+        assert rig.wait_for(lambda: rig.status("natnet").get("bad_packets", 0) > before.get("bad_packets", 0))
+        missed0 = rig.status("natnet").get("frames_missed", 0)
+        n0 = len(rig.got["MOCAP_ROBOT"])
+        rig.fault("natnet_jump 500")
+        assert rig.wait_for(lambda: rig.status("natnet").get("frames_missed", 0) >= missed0 + 500)
+        assert rig.wait_for(lambda: len(rig.got["MOCAP_ROBOT"]) > n0 + 50), "mocap did not carry on after the jump"
+        # nothing published was anything but the robot's pose: every MOCAP_ROBOT within 5 cm of the truth
+        truth = [(m.utime, m.pos) for _, m in rig.got["TRUTH_ROBOT"]]
+        tt = np.array([t for t, _ in truth])
+        tp = np.array([p for _, p in truth])
+        for _, m in rig.got["MOCAP_ROBOT"]:
+            i = int(np.clip(np.searchsorted(tt, m.utime), 0, len(tt) - 1))
+            assert np.linalg.norm(np.subtract(m.pos, tp[i])) < 0.05, (m.utime, m.pos, tp[i])
+    finally:
+        rig.stop()
+
+
+def test_natnet_silent_for_2s_the_eskf_predicts_flags_stale_ik_holds_and_tracking_recovers(lcm_url, tmp_path):
+    rig = Rig("procman/drawing-hw.procman", "config/sim/drawing-devices.toml",
+              ["world", "mocap", "wrist", "drives", "joints", "eskf", "ik", "planner"], tmp_path, lcm_url)
+    OK, STALE = msgs.state_t.STATUS_OK, msgs.state_t.STATUS_MOCAP_STALE
+    try:
+        assert rig.wait_for(lambda: sum(m.status == OK for _, m in rig.got["STATE_ROBOT"]) > 500, 90), \
+            "the ESKF never tracked through the hardware path"
+        t_fault = time.monotonic()
+        rig.fault("natnet_silent 2")
+        rig.spin(2.0)
+        assert rig.wait_for(lambda: any(m.status == OK for t, m in rig.got["STATE_ROBOT"] if t > t_fault + 2.5), 30), \
+            "tracking did not recover"
+        rig.spin(1.0)
+        during = [m for t, m in rig.got["STATE_ROBOT"] if t_fault + 0.5 < t < t_fault + 1.8]
+        assert during and all(m.status != OK for m in during), "not flagged while Motive was silent"
+        assert any(m.status == STALE for m in during)
+        # it kept predicting from the IMU: a state for every IMU sample, near the truth at first
+        assert len(during) > 100
+        # IK: it was solving for the planner's target before, and holds the last command on a stale pose
+        HOLD = msgs.joint_cmd_t.STATUS_HOLD_STALE
+        before = [m for t, m in rig.got["JOINT_CMD"] if t < t_fault]
+        assert sum(m.status == 0 for m in before) > 100, "IK never solved for the planner's target"
+        cmds = [m for t, m in rig.got["JOINT_CMD"] if t_fault + 0.5 < t < t_fault + 1.8]
+        assert cmds and all(m.status == HOLD for m in cmds), "IK commanded the joints from a stale pose"
+        assert max(max(abs(a - b) for a, b in zip(m.angle, cmds[0].angle)) for m in cmds) == 0.0
+        after = [m for t, m in rig.got["STATE_ROBOT"] if t > t_fault + 3.0]
+        assert after and after[-1].status == OK
+    finally:
+        rig.stop()
