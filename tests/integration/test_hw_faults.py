@@ -100,13 +100,13 @@ def test_natnet_malformed_packet_and_frame_jump_are_counted_and_never_published(
     rig = Rig("procman/drawing-hw.procman", "config/sim/drawing-devices.toml", ["world", "mocap"], tmp_path, lcm_url)
     try:
         assert rig.wait_for(lambda: len(rig.got["MOCAP_ROBOT"]) > 50), "no mocap through hhr-natnet"
-        before = rig.status("natnet")
+        before = rig.status("mocap")
         rig.fault("natnet_malformed")
-        assert rig.wait_for(lambda: rig.status("natnet").get("bad_packets", 0) > before.get("bad_packets", 0))
-        missed0 = rig.status("natnet").get("frames_missed", 0)
+        assert rig.wait_for(lambda: rig.status("mocap").get("bad_packets", 0) > before.get("bad_packets", 0))
+        missed0 = rig.status("mocap").get("frames_missed", 0)
         n0 = len(rig.got["MOCAP_ROBOT"])
         rig.fault("natnet_jump 500")
-        assert rig.wait_for(lambda: rig.status("natnet").get("frames_missed", 0) >= missed0 + 500)
+        assert rig.wait_for(lambda: rig.status("mocap").get("frames_missed", 0) >= missed0 + 500)
         assert rig.wait_for(lambda: len(rig.got["MOCAP_ROBOT"]) > n0 + 50), "mocap did not carry on after the jump"
         # nothing published was anything but the robot's pose: every MOCAP_ROBOT within 5 cm of the truth
         truth = [(m.utime, m.pos) for _, m in rig.got["TRUTH_ROBOT"]]
@@ -146,5 +146,75 @@ def test_natnet_silent_for_2s_the_eskf_predicts_flags_stale_ik_holds_and_trackin
         assert max(max(abs(a - b) for a, b in zip(m.angle, cmds[0].angle)) for m in cmds) == 0.0
         after = [m for t, m in rig.got["STATE_ROBOT"] if t > t_fault + 3.0]
         assert after and after[-1].status == OK
+    finally:
+        rig.stop()
+
+
+SPRAY = ["paint-truth", "world", "mocap", "robot", "eskf", "paint", "planner"]
+
+
+def _events(path: Path, kind: str) -> list[dict]:
+    import json
+    out = []
+    for line in path.read_text().splitlines() if path.exists() else []:
+        try:
+            e = json.loads(line)
+        except ValueError:
+            continue
+        if e.get("ev") == kind:
+            out.append(e)
+    return out
+
+
+def test_serial_unplugged_mid_stroke_the_watchdog_closes_the_valve_the_bridge_reconnects_painting_resumes(
+        lcm_url, tmp_path, monkeypatch):
+    monkeypatch.setenv("HHR_SPRAY_MODE", "auto")
+    rig = Rig("procman/spray-hw.procman", "config/sim/spray-devices.toml", SPRAY, tmp_path, lcm_url)
+    try:
+        assert rig.wait_for(lambda: any(m.open for _, m in rig.got["VALVE_STATE"]), 90), "never painted"
+        world = psutil.Process(rig.runner.procs["world"].popen.pid)
+        (board,) = [c for c in world.children() if c.name() == "hhr-fw-sim"]
+        # unplug while spraying (the valve open, or about to be)
+        assert rig.wait_for(lambda: rig.got["VALVE_STATE"][-1][1].open, 30)
+        board.send_signal(signal.SIGUSR1)   # the cable out for unplug_ms (1 s)
+        log = rig.run_dir / "fw-robot.jsonl"
+        assert rig.wait_for(lambda: _events(log, "plug")[1:] != [], 30), "the board never came back"
+        unplug = _events(log, "unplug")[0]["mono_ns"]
+        replug = _events(log, "plug")[1]["mono_ns"]
+        valve = [(e["mono_ns"], e["open"]) for e in _events(log, "valve")]
+        # the firmware's watchdog (200 ms without a command) closed the valve, and it stayed shut while unplugged
+        shut = [t for t, o in valve if unplug <= t <= unplug + 300_000_000 and o == 0]
+        was_open = [o for t, o in valve if t < unplug][-1:] == [1]
+        assert shut or not was_open, valve
+        assert not [t for t, o in valve if unplug + 300_000_000 < t < replug and o == 1], "opened while unplugged"
+        # the bridge reconnects and painting resumes
+        assert rig.wait_for(lambda: rig.status("robot").get("connects", 0) >= 2, 30)
+        t_back = time.monotonic()
+        assert rig.wait_for(lambda: any(m.open for t, m in rig.got["VALVE_STATE"] if t > t_back), 60), \
+            "painting did not resume after the replug"
+    finally:
+        rig.stop()
+
+
+def test_trigger_released_mid_stroke_closes_the_valve_holds_the_carriage_and_resumes_only_on_a_fresh_press(
+        lcm_url, tmp_path, monkeypatch):
+    monkeypatch.setenv("HHR_SPRAY_MODE", "auto")
+    # the person lets go of the trigger 8 s into the sweep and presses it again at 12 s
+    rig = Rig("procman/spray-hw.procman", "config/sim/spray-devices.toml", SPRAY, tmp_path, lcm_url,
+              {"config/sim/spray.toml": "[robot]\ntrigger = [[0.3, 8.0], [12.0, 10000.0]]\n"})
+    try:
+        assert rig.wait_for(lambda: any(not m.pressed for t, m in rig.got["TRIGGER"][1:]), 90), "no release"
+        released = [m for _, m in rig.got["TRIGGER"][1:] if not m.pressed][0].utime
+        assert rig.wait_for(lambda: any(m.pressed and m.utime > released for _, m in rig.got["TRIGGER"]), 30)
+        pressed = [m for _, m in rig.got["TRIGGER"] if m.pressed and m.utime > released][0].utime
+        rig.spin(3.0)
+        period_us = 100_000  # the spray planner's control period (process.rate_hz = 10)
+        valve = [(m.utime, m.open) for _, m in rig.got["TRUTH_VALVE"]]
+        assert any(o for t, o in valve if t < released), "it never sprayed before the release"
+        # closed within one control period of the release, and shut until the fresh press
+        assert not [t for t, o in valve if released + period_us < t < pressed and o], "sprayed without the trigger"
+        # the carriage held (moved < 1 mm) from one period after the release until the press
+        car = [m.angle[0] for _, m in rig.got["JOINT_STATE"] if released + period_us < m.utime < pressed]
+        assert car and max(car) - min(car) < 1e-3, (min(car), max(car))
     finally:
         rig.stop()

@@ -111,8 +111,8 @@ def analyse(log_path, drawing_config_path, overrides=()) -> DrawingResult:
     first_state = ev["STATE_ROBOT"][0].utime if ev["STATE_ROBOT"] else None
     pe, re = [], []
     for s in ev["STATE_ROBOT"]:
-        if (s.utime - first_state) * 1e-6 < ESKF_SETTLE_S:
-            continue
+        if (s.utime - first_state) * 1e-6 < ESKF_SETTLE_S or s.status == s.STATUS_INITIALISING:
+            continue  # (an initialising filter has no estimate yet: e.g. after an IMU gap on hardware)
         i = bisect.bisect_right(truth_t, s.utime) - 1
         if i < 0:
             continue
