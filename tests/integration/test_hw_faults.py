@@ -108,13 +108,18 @@ def test_natnet_malformed_packet_and_frame_jump_are_counted_and_never_published(
         rig.fault("natnet_jump 500")
         assert rig.wait_for(lambda: rig.status("mocap").get("frames_missed", 0) >= missed0 + 500)
         assert rig.wait_for(lambda: len(rig.got["MOCAP_ROBOT"]) > n0 + 50), "mocap did not carry on after the jump"
-        # nothing published was anything but the robot's pose: every MOCAP_ROBOT within 5 cm of the truth
-        truth = [(m.utime, m.pos) for _, m in rig.got["TRUTH_ROBOT"]]
+        # nothing published was anything but the robot's pose: every MOCAP_ROBOT within 5 mm of the true
+        # marker frame (the body pose and the world's marker offset, config/sim/drawing.toml's defaults)
+        from hhr.sim import rotation as rot
+        from hhr.sim.world import MocapConfig
+        off = MocapConfig().marker_offset_m
+        truth = [(m.utime, np.add(m.pos, rot.qrotate(tuple(m.quat), off))) for _, m in rig.got["TRUTH_ROBOT"]]
         tt = np.array([t for t, _ in truth])
         tp = np.array([p for _, p in truth])
+        assert len(rig.got["MOCAP_ROBOT"]) > 100
         for _, m in rig.got["MOCAP_ROBOT"]:
             i = int(np.clip(np.searchsorted(tt, m.utime), 0, len(tt) - 1))
-            assert np.linalg.norm(np.subtract(m.pos, tp[i])) < 0.05, (m.utime, m.pos, tp[i])
+            assert np.linalg.norm(np.subtract(m.pos, tp[i])) < 0.005, (m.utime, m.pos, tp[i])
     finally:
         rig.stop()
 
@@ -216,5 +221,23 @@ def test_trigger_released_mid_stroke_closes_the_valve_holds_the_carriage_and_res
         # the carriage held (moved < 1 mm) from one period after the release until the press
         car = [m.angle[0] for _, m in rig.got["JOINT_STATE"] if released + period_us < m.utime < pressed]
         assert car and max(car) - min(car) < 1e-3, (min(car), max(car))
+    finally:
+        rig.stop()
+
+
+def test_an_odrive_axis_error_disarms_it_is_named_in_rig_status_and_the_rig_carries_on(lcm_url, tmp_path):
+    rig = Rig("procman/drawing-hw.procman", "config/sim/drawing-devices.toml",
+              ["world", "mocap", "wrist", "drives", "joints", "eskf", "ik", "planner"], tmp_path, lcm_url)
+    try:
+        assert rig.wait_for(lambda: rig.status("drives").get("commands_out", 0) > 200, 90), "the drives never ran"
+        rig.fault("odrive_error 0")   # the first ODrive's axis 0 (alpha1) reports a motor failure
+        # the bridge reads the error back and names the axis in RIG_STATUS
+        assert rig.wait_for(lambda: rig.status("drives").get("axis0_error", 0) != 0
+                            or any("axis 0" in m.message for _, m in rig.got["RIG_STATUS"] if m.process == "drives"),
+                            30), "RIG_STATUS never named the axis in error"
+        # nothing crashed: every process of the rig still runs, and the world still moves the others
+        rig.spin(3.0)
+        assert all(p.popen is not None and p.popen.poll() is None for p in rig.runner.procs.values()), \
+            {k: p.exit_code for k, p in rig.runner.procs.items()}
     finally:
         rig.stop()

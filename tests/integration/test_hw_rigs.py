@@ -71,7 +71,7 @@ def test_the_world_reaches_the_bus_only_as_truth_and_the_devices_speak_their_pro
         end = time.monotonic() + 20
         while len(frames) < 20 and time.monotonic() < end:
             try:
-                frames.append(natnet.parse_packet(rx.recv(65536)))
+                frames.append(natnet.parse_packet(rx.recv(65536), (4, 1)))
             except socket.timeout:
                 pass
         assert len(frames) >= 20, "no NatNet frames from the simulated Motive"
@@ -92,7 +92,8 @@ def test_the_world_reaches_the_bus_only_as_truth_and_the_devices_speak_their_pro
             assert os.path.exists(dev / name), name
         spin(lc, 3.0)
         assert seen.get("TRUTH_ROBOT", 0) > 100 and seen.get("TRUTH_TIP", 0) > 100
-        assert all(ch.startswith("TRUTH_") for ch in seen), sorted(seen)
+        # (LCM_SELF_TEST: liblcm's own, when a process opens the bus)
+        assert all(ch.startswith("TRUTH_") or ch == "LCM_SELF_TEST" for ch in seen), sorted(seen)
     finally:
         proc.terminate()
         out, err = proc.communicate(timeout=20)

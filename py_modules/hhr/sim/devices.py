@@ -58,7 +58,7 @@ from hhr import config as hcfg
 class MotiveConfig:
     natnet: str = "config/robots/natnet.toml"   # the bridge's config: where Motive streams to
     app_name: str = "Motive"
-    natnet_version: str = "3.1"                 # the version the simulated Motive speaks
+    natnet_version: str = "4.1"                 # the version the simulated Motive speaks (Motive 3.x)
     clock_hz: int = 10_000_000                  # Motive's high-resolution clock (QPC ticks)
     body_name: str = "Robot"                    # the rigid body's name in Motive
     markers: int = 4
@@ -192,7 +192,10 @@ def encode_frame(frame_number, bodies, timestamp_s, stamps, version) -> bytes:
     """One frame of data as Motive sends it. The one place the simulated Motive's
     encoder is chosen (today hhr.bridges.natnet's NatNet 3.x layout)."""
     from hhr.bridges import natnet
-    return natnet.encode_frame(frame_number, bodies, timestamp_s, stamps)
+    try:
+        return natnet.encode_frame(frame_number, bodies, timestamp_s, stamps, version=tuple(version))
+    except TypeError:  # an encoder of one layout only
+        return natnet.encode_frame(frame_number, bodies, timestamp_s, stamps)
 
 
 # hhr (x, y, z) = Motive (z, x, y) with Motive's default Y up (hhr.bridges.natnet.to_world)
@@ -282,6 +285,67 @@ class SimMotive:
             self.counters["send_errors"] += 1
 
 
+class ProtoMotive:
+    """hhr.bridges.motive_sim.MotiveSim (the simulated Motive that sends each NatNet version's real layout:
+    labeled markers, marker sets, 4.1+ section sizes) fed with the world's poses, with SimMotive's faults."""
+
+    def __init__(self, cfg: MotiveConfig, bridge: dict, rate_hz: float):
+        from hhr.bridges import natnet
+        from hhr.bridges.motive_sim import MotiveSim, SimBody
+        self.nn, self.cfg = natnet, cfg
+        self.version = tuple(int(x) for x in cfg.natnet_version.split("."))
+        ids = [int(k) for k, v in bridge.get("bodies", {}).items() if v == "ROBOT" and str(k).isdigit()]
+        self.body_id = ids[0] if ids else 1
+        group = bridge.get("multicast_group", "239.255.42.99")
+        iface = bridge.get("interface", "0.0.0.0")
+        self.dest = (group or iface, int(bridge.get("data_port", 1511)))
+        cmd = (bridge.get("server_address") or "127.0.0.1", int(bridge.get("command_port", 1510)))
+        self.sim = MotiveSim(self.dest, self.version, cmd, cfg.clock_hz, "y", cfg.app_name,
+                             multicast_interface=iface if group and iface != "0.0.0.0" else "")
+        self.sim.set_bodies([SimBody(self.body_id, cfg.body_name, cfg.markers)])
+        self.sim.start()
+        self.cmd = None   # its command channel is served on MotiveSim's own thread
+        self.counters = {"frames_sent": 0, "send_errors": 0}
+        self.silent_until = 0.0
+        self.inject: list[bytes] = []
+        self.frame_jump = 0
+
+    def serve(self):
+        pass
+
+    def send(self, m, capture_mono_ns: int):
+        if self.frame_jump:
+            with self.sim._lock:
+                self.sim.frames_sent += self.frame_jump
+            self.frame_jump = 0
+        if time.monotonic() < self.silent_until:
+            with self.sim._lock:
+                self.sim.frames_sent += 1   # Motive keeps capturing: its frame numbers run on
+            return
+        try:
+            for raw in self.inject:
+                self.sim.data.sendto(raw, self.sim.data_address)
+            self.inject = []
+            # the frame's exposure was at the world's capture instant
+            self.sim.latency_s = max(0.0, (time.monotonic_ns() - capture_mono_ns) * 1e-9)
+            self.sim.send_world({self.body_id: (tuple(m.pos), tuple(m.quat))}, bool(m.tracked), m.residual_m)
+            self.counters["frames_sent"] += 1
+        except OSError:
+            self.counters["send_errors"] += 1
+
+    def close(self):
+        self.sim.close()
+
+
+def make_motive(cfg: MotiveConfig, bridge: dict, rate_hz: float):
+    """The simulated Motive: proto's MotiveSim (every NatNet version's layout) where it exists."""
+    try:
+        import hhr.bridges.motive_sim  # noqa: F401
+    except ImportError:
+        return SimMotive(cfg, bridge, rate_hz)
+    return ProtoMotive(cfg, bridge, rate_hz)
+
+
 # ------------------------------------------------------------------ ODrives
 
 
@@ -293,7 +357,7 @@ class OdriveDevice:
         import tty
 
         from hhr.bridges import odrive_sim
-        self.sim = odrive_sim.Sim(tau_s)
+        self.sim = odrive_sim.OdriveSim(tau_s)   # ODrive firmware 0.5.6's protocol and axis state machine
         self.master, slave = os.openpty()
         tty.setraw(slave)
         termios.tcsetattr(slave, termios.TCSANOW, termios.tcgetattr(slave))
@@ -305,37 +369,30 @@ class OdriveDevice:
         os.symlink(os.ttyname(slave), tmp)
         os.replace(tmp, link)
         self.link = link
-        self.buf = b""
-        self.last = time.monotonic()
 
     def fileno(self):
         return self.master
 
     def step(self):
-        """The drive's control loop up to now."""
+        """The drive's control loop up to now, and the replies that have gone out by now."""
         now = time.monotonic()
-        self.sim.step(now - self.last)
-        self.last = now
+        self.sim.step(now)
+        out = self.sim.take_output(now)
+        if out:
+            try:
+                os.write(self.master, out)
+            except OSError:
+                pass
 
     def serve(self):
-        """Answer the lines that arrived (called when the pty is readable)."""
-        self.step()
+        """Take the bytes that arrived (called when the pty is readable)."""
         try:
-            self.buf += os.read(self.master, 4096)
+            data = os.read(self.master, 4096)
         except (BlockingIOError, OSError):
-            pass
-        while b"\n" in self.buf:
-            ln, self.buf = self.buf.split(b"\n", 1)
-            try:
-                reply = self.sim.handle(ln.decode("ascii", "replace"))
-            except ValueError:
-                self.sim.bad_lines += 1
-                reply = "invalid command format"
-            if reply is not None:
-                try:
-                    os.write(self.master, (reply + "\n").encode())
-                except OSError:
-                    pass
+            data = b""
+        if data:
+            self.sim.receive(data, time.monotonic())
+        self.step()
 
     def close(self):
         for fd in (self.master, self.slave):
@@ -472,7 +529,7 @@ class Devices:
     def __init__(self, dcfg: DevicesConfig, world, sock_dir: Path, log_dir: Path | None, fw_sim: str):
         self.world = world
         self.wall_minus_mono_ns = time.time_ns() - time.monotonic_ns()
-        self.motive = SimMotive(dcfg.motive, _raw(dcfg.motive.natnet), world.cfg.mocap.rate_hz)
+        self.motive = make_motive(dcfg.motive, _raw(dcfg.motive.natnet), world.cfg.mocap.rate_hz)
         self.boards: list[Board] = []
         self.drives: list[OdriveDevice] = []
         self.axes = []
@@ -491,7 +548,7 @@ class Devices:
                     self.axes.append(ax)
                     # the arm where the world starts it (the drives were homed there)
                     j, axis, tpr, sign, off = ax
-                    axis.pos = axis.setpoint = off + sign * tpr * world.joints[j]
+                    axis.pos = axis.input_pos = off + sign * tpr * world.joints[j]
         except Exception:
             self.close()
             raise
@@ -566,6 +623,8 @@ class Devices:
             b.stop()
         for d in self.drives:
             d.close()
+        if hasattr(self.motive, "close"):
+            self.motive.close()
 
 
 # ------------------------------------------------------------------ the program
@@ -626,6 +685,9 @@ def main(argv=None) -> int:
         print(f"hhr-sim-hw: {e}", file=sys.stderr)
         return 1
     world.devices = devices
+    # the world's clock starts now that its devices are up (starting the boards takes a while)
+    cfg.start_utime = (time.time_ns() // 1000 + round(dcfg.settle_s * 1e6)) // dt_us * dt_us
+    world.utime = cfg.start_utime
     from hhr import msgs
     from hhr.bus import Bus
     bus = Bus(args.lcm_url, name="hhr-sim-hw")
@@ -698,13 +760,13 @@ class FaultControl:
         if cmd == "natnet_silent":
             m.silent_until = time.monotonic() + float(rest[0])
         elif cmd == "natnet_malformed":
-            good = encode_frame(1, [], 0.0, (0, 0, 0), m.version)
+            good = encode_frame(1, [], 0.0, (0, 0, 0), m.version)  # a valid frame of its version, then cut
             m.inject.append(good[:len(good) // 2])  # cut in the middle: its counts promise more
         elif cmd == "natnet_jump":
             m.frame_jump += int(rest[0])
         elif cmd == "odrive_error" and self.devices.drives:
             ax = self.devices.drives[0].sim.axes[int(rest[0])]
-            ax.state, ax.error = 1, 0x1  # AXIS_ERROR_INVALID_STATE stands for a motor fault
+            ax.error |= 0x40  # AXIS_ERROR_MOTOR_FAILED (0.5.6): the axis disarms at its next cycle
         print(f"hhr-sim-hw: fault {' '.join([cmd, *rest])}", file=sys.stderr, flush=True)
 
 
