@@ -482,12 +482,11 @@ static void test_servos_follow_commands_within_limits_and_go_limp_on_the_watchdo
 
 static void test_servo_board_streams_the_imu_with_each_samples_own_time(void) {
   boot(FW_ROBOT_SERVOS, 0.0f);
-  CHECK(S.fw.cfg.imu_period_us == 2000, "servo board IMU period %u", S.fw.cfg.imu_period_us);
-  S.fw.cfg.imu_period_us = 1000;  /* read every tick here */
+  S.fw.cfg.imu_period_us = 1000;  /* the board carries the IMU: read every tick here */
   const int64_t t0 = S.now_us;
   fw_simhw_advance(&S, t0 + 10000);
   const hhr_msg_t *im = last_out(HHR_MSG_IMU);
-  CHECK(im && fabsf(im->u.imu.accel[2] - 9.81f) < 1e-6f, "no IMU at rest");
+  CHECK(im && fabsf(im->u.imu.accel[2] - 9.81f) < 1e-6f, "no IMU at rest");  /* fw_simhw's chip without a world */
   const hhr_msg_t *st = last_out(HHR_MSG_STATE);
   CHECK(st && (st->u.state.flags & HHR_FLAG_IMU), "state flags lack IMU: %x", st ? st->u.state.flags : 0);
   /* a world's IMU: samples taken 300 us before each tick; two due at one read are averaged */

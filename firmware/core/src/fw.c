@@ -17,8 +17,9 @@ fw_config_t fw_default_config(fw_robot_t robot) {
       .state_period_us = 5000u,    /* 200 Hz joint state (>= 100 Hz wanted by the bus) */
       .status_period_us = 100000u, /* 10 Hz counters */
       .fire_period_us = 1000u,     /* 1 kHz drops: 0.5 mm apart at 0.5 m/s of hand motion */
-      /* the five-axis robot's IMU is on the wrist servo board: 500 Hz (at 42 B a frame: needs 460 800 baud) */
-      .imu_period_us = robot == FW_ROBOT_SERVOS ? 2000u : 0u,
+      .imu_period_us = 0u,  /* a board that carries the robot's IMU sets its rate (the five-axis robot's:
+                               the wrist servo board, 2000 us in hhr-sim-hw's config; 42 B a frame at 500 Hz
+                               needs 460 800 baud) */
       .servo_center_us = 1500u,
       .servo_us_per_rad = 636.62f, /* 1000 us per pi/2 */
   };
