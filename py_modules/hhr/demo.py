@@ -40,13 +40,48 @@ class DemoRig:
     sim_seconds: float   # the simulator's duration (a cap when the run ends on its own)
     speed: float         # sim seconds per wall second
     progress: str        # "sim" (sim time) or "lines" (drawing progress)
+    devices: str = ""    # a hardware rig against simulated devices: hhr-sim-hw's devices config
 
 
 RIGS = {
     "spray": DemoRig("procman/spray-sim.procman", "start", "sim", 20.0, 1.0, "modes"),
     "drawing": DemoRig("procman/drawing-sim.procman", "start", "planner", 600.0, 2.0, "lines"),
     "sim-world": DemoRig("procman/sim-world.procman", "start", "sim", 20.0, 2.0, "sim"),
+    # the hardware rig, unchanged, against the simulated devices at the wire; real time (host clock)
+    "spray-hw-sim": DemoRig("procman/spray-hw.procman", "start-sim", "world", 20.0, 1.0, "modes",
+                            devices="config/sim/spray-devices.toml"),
+    "drawing-hw-sim": DemoRig("procman/drawing-hw.procman", "start-sim", "planner", 600.0, 1.0, "lines",
+                              devices="config/sim/drawing-devices.toml"),
 }
+
+
+RIG_RT_PRIORITY = 5  # SCHED_FIFO of a hardware rig's processes against simulated devices (below the world's)
+
+
+def realtime_rig(spec: DemoRig, out=sys.stderr):
+    """A hardware rig's host processes run as on a dedicated host: this process (and so every
+    command the runner starts) becomes SCHED_FIFO at a low priority, over this machine's other
+    users' load; the simulated world and its boards run above it (hhr-sim-hw realtime_priority).
+    Without the right to it the rig runs at normal priority and says so."""
+    if not spec.devices:
+        return
+    try:
+        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(RIG_RT_PRIORITY))
+    except (PermissionError, OSError) as e:
+        print(f"demo: the rig runs at normal priority ({e}); on a loaded machine its bridges fall behind",
+              file=out)
+
+
+def simulated_devices(spec: DemoRig, run_dir, env: dict) -> dict:
+    """For a hardware rig against simulated devices: the overlay that points its bridges at
+    them, written into the run folder, named in the environment every process gets."""
+    if not spec.devices:
+        return env
+    from hhr.config import OVERLAY_ENV
+    from hhr.sim.devices import load_devices, write_overlay
+    out = run_dir / "devices"
+    write_overlay(load_devices(spec.devices), out)
+    return dict(env, **{OVERLAY_ENV: str(out)})
 DRAWING_CONFIG = "config/drawing.toml"
 
 
@@ -85,14 +120,22 @@ def _summary(path):
     return out
 
 
-def _spray_run(config, run_dir, mode, sim_seconds, speed, oracle, out):
-    """One spray-sim run; its scored result (the truth paint model), or None if the rig failed."""
+def _spray_run(config, run_dir, mode, sim_seconds, speed, oracle, out, spec):
+    """One run of a spray rig (spray-sim, or spray-hw against simulated devices); its result
+    scored on the truth (the paint model on TRUTH_*, paint-truth), or None if the rig failed."""
     from hhr.rig import Runner, with_args
     from hhr.truth import label, readers_in_log
     run_dir.mkdir()
     env = dict(os.environ, HHR_SIM_DURATION=str(sim_seconds), HHR_SIM_SPEED=str(speed), HHR_SPRAY_MODE=mode)
+    env = simulated_devices(spec, run_dir, env)
     args = {}   # options appended to this run's commands (docs/rigs.md, "How a config passes options")
-    if mode == "manual":
+    if mode == "manual" and spec.devices:
+        # the manual user's trigger, as an overlay of the world's config (the rig's lines stay as they are)
+        from hhr.config import OVERLAY_ENV
+        f = Path(env[OVERLAY_ENV]) / "config/sim/spray.toml"
+        f.parent.mkdir(parents=True, exist_ok=True)
+        f.write_text(f"[robot]\ntrigger = {manual_trigger(sim_seconds)}\n")
+    elif mode == "manual":
         args["sim"] = f"--set robot.trigger={manual_trigger(sim_seconds)}"
     if oracle:
         # the planner adopts the scorer's paint (the truth) instead of the model on its estimates
@@ -110,7 +153,7 @@ def _spray_run(config, run_dir, mode, sim_seconds, speed, oracle, out):
             print(f" watch it live: {url} ...", end="", file=out, flush=True)
             said.append(url)
     r = Runner(config, run_dir, env=env, echo=lines.append).run(
-        script="start", until_exit="sim", tick_s=0.05, on_tick=tell_viewer)
+        script=spec.script, until_exit=spec.until, tick_s=0.05, on_tick=tell_viewer)
     scored = _summary(run_dir / "paint-truth.stdout")
     model = _summary(run_dir / "paint.stdout")
     print(f" {time.monotonic() - t0:.0f} s", file=out)
@@ -124,7 +167,7 @@ def _spray_run(config, run_dir, mode, sim_seconds, speed, oracle, out):
 
 
 def run_spray_demo(sim_seconds: float | None = None, speed: float | None = None, out=sys.stderr,
-                   oracle: bool = True) -> int:
+                   oracle: bool = True, rig: str = "spray", modes=SPRAY_MODES) -> int:
     """Each mode scored on the truth (the scorer hhr-paint, TRUTH_PAINT_STATE); beside it the
     ORACLE run of the same seed, whose planner plans on the true paint (semi and auto: the
     manual mode plans nothing, so its oracle would be the same run)."""
@@ -132,17 +175,20 @@ def run_spray_demo(sim_seconds: float | None = None, speed: float | None = None,
     import shutil
 
     from hhr.rig import load, new_run_dir
+    spec = RIGS[rig]
     sim_seconds = sim_seconds or SPRAY_SECONDS
     speed = speed if speed is not None else 1.0
-    config = load(REPO_ROOT / "procman/spray-sim.procman")
-    top = new_run_dir("spray")
-    print(f"demo: spray: the simulated person sweeps the single-axis robot past a plate for "
-          f"{sim_seconds:g} s in each mode (x{speed:g}); the planner plans on the paint model of its "
+    config = load(REPO_ROOT / spec.config)
+    top = new_run_dir(rig)
+    realtime_rig(spec, out)
+    how = "through the hardware rig against simulated devices (real time)" if spec.devices else f"(x{speed:g})"
+    print(f"demo: {rig}: the simulated person sweeps the single-axis robot past a plate for "
+          f"{sim_seconds:g} s in each mode {how}; the planner plans on the paint model of its "
           f"estimates (STATE_ROBOT, VALVE_STATE){'; beside it the oracle, planning on the true paint' if oracle else ''}"
           f"; run folder {top}", file=out)
     results, oracles, rc = {}, {}, 0
-    for mode in SPRAY_MODES:
-        res = _spray_run(config, top / mode, mode, sim_seconds, speed, False, out)
+    for mode in modes:
+        res = _spray_run(config, top / mode, mode, sim_seconds, speed, False, out, spec)
         if res is None:
             rc = 1
             continue
@@ -150,7 +196,7 @@ def run_spray_demo(sim_seconds: float | None = None, speed: float | None = None,
         if (top / mode / "paint-truth.png").exists():
             shutil.copy(top / mode / "paint-truth.png", top / f"{mode}.png")
         if oracle and mode != "manual":
-            o = _spray_run(config, top / f"{mode}-oracle", mode, sim_seconds, speed, True, out)
+            o = _spray_run(config, top / f"{mode}-oracle", mode, sim_seconds, speed, True, out, spec)
             if o is None:
                 rc = 1
             else:
@@ -246,8 +292,9 @@ def run_demo(rig: str, sim_seconds: float | None = None, speed: float | None = N
     """The rig's demo. drawing: the honest run (the planner's tip from the robot's own joints
     and the estimated pose), the newest oracle figures of the same config beside it; with
     ``oracle`` the oracle run is measured now too. spray: honest and oracle per mode."""
-    if rig == "spray":
-        return run_spray_demo(sim_seconds, speed, out, oracle=spray_oracle)
+    if RIGS[rig].progress == "modes":
+        # a hardware rig against simulated devices: its oracle is the simulated rig (make bench-hil)
+        return run_spray_demo(sim_seconds, speed, out, oracle=spray_oracle and not RIGS[rig].devices, rig=rig)
     rc, result, run_dir = _run_rig_demo(rig, sim_seconds, speed, out)
     if result is None or rig != "drawing":
         return rc
@@ -288,6 +335,8 @@ def _run_rig_demo(rig: str, sim_seconds, speed, out, extra_args: dict | None = N
     config = with_args(load(REPO_ROOT / spec.config), extra_args or {})
     run_dir = new_run_dir(rig)
     env = dict(os.environ, HHR_SIM_DURATION=str(sim_seconds), HHR_SIM_SPEED=str(speed))
+    env = simulated_devices(spec, run_dir, env)
+    realtime_rig(spec, out)
     bus = Bus(name="hhr demo")
     lines: list[str] = []
     runner = Runner(config, run_dir, env=env, bus=bus, echo=lines.append)  # rig: the config's name
@@ -316,8 +365,10 @@ def _run_rig_demo(rig: str, sim_seconds, speed, out, extra_args: dict | None = N
         tip = ("ORACLE: the simulator's TRUTH_TIP" if dcfg.reach.tip_source == "truth" else
                "FK of the robot's joints on the estimated pose" if dcfg.reach.tip_source == "model" else
                dcfg.reach.tip_source)
+        how = (" through the hardware rig against simulated devices (real time)" if spec.devices
+               else f", x{speed:g}")
         print(f"demo: {rig}: the simulated expert draws {task.name or dcfg.task.phrase!r} "
-              f"({total} lines, lower bound {lower:.1f} s), robot control, pen tip: {tip}, x{speed:g}; "
+              f"({total} lines, lower bound {lower:.1f} s), robot control, pen tip: {tip}{how}; "
               f"run folder {run_dir}", file=out)
     else:
         total, unit = sim_seconds, "sim s"
