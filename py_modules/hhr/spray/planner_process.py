@@ -51,10 +51,12 @@ class PlannerCore:
             self.counters["paint_state_ignored"] += 1
             return False
         p = np.asarray(paint, float).copy()
-        half = self.period_us // 2
+        # a decision at t predicted its layer's paint over [t, t + period]; the model has painted
+        # up to utime (its stamp), so re-add the part of each prediction after it
         for t, cells, delta in self.ledger:
-            if t >= utime - half:
-                p[cells] += delta
+            after = min(1.0, max(0.0, (t + self.period_us - utime) / self.period_us))
+            if after > 0:
+                p[cells] += after * delta
         self.paint = p
         self.counters["paint_state_synced"] += 1
         return True
