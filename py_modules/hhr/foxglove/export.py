@@ -117,7 +117,7 @@ def export(log: Path, out: Path, scene: dict | None = None, progress: bool = Fal
             log_ns = log_us * 1000
             if first:
                 first = False
-                for t, d, pub in conv.start(log_us):
+                for t, d, pub in conv.start(log_ns):
                     write(t, d, log_ns, pub)
             for t, d, pub in convert(channel, data, log_ns):
                 write(t, d, log_ns, pub)

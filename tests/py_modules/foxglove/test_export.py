@@ -207,7 +207,9 @@ def test_scene_lines_progress_and_paint(tmp_path):
     ups = {}
     for s, c, m in read_mcap(tmp_path / "s.mcap"):
         if c.topic.startswith("/scene/"):
-            ups.setdefault(c.topic, []).append(pd.decode(s.name, s.data, m.data))
+            d = pd.decode(s.name, s.data, m.data)
+            assert all(ts_ns(e["timestamp"]) == m.log_time for e in d["entities"]), "stamped with the log time"
+            ups.setdefault(c.topic, []).append(d)
     first, prog = ups["/scene/drawing"]
     assert {e["id"] for e in first["entities"]} == {f"line/{l['id']}" for l in sc["lines"]}
     (line1,) = [e for e in prog["entities"] if e["id"] == "line/1"]
