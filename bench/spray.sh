@@ -2,6 +2,9 @@
 # make bench-spray: the thesis's planner-vs-greedy comparison (ch. 6.3.1), one JSON
 # line per method. QUICK=1 runs a subset (under a minute); RAYCAST=1 instead
 # compares the ray casters (Embree vs CGAL's AABB tree). One core: BLAS threads off.
+# BASELINE_REV=<rev>: that revision is checked out into a temporary git worktree (and
+# its C++ planner extension built there, if it has one) and its planner is timed
+# alternately with today's in the same run; the planner line gains baseline_* and speedup.
 # Progress goes to stderr; stdout has only the JSON lines.
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -14,4 +17,22 @@ sets=()
 for kv in ${SPRAY_SET:-}; do sets+=(--set "$kv"); done
 quick=()
 [ "${QUICK:-0}" != 0 ] && quick=(--quick)
-exec python bench/spray_bench.py "${quick[@]}" "${sets[@]}"
+baseline=()
+if [ -n "${BASELINE_REV:-}" ]; then
+  rev=$(git rev-parse --verify --short "${BASELINE_REV}^{commit}") || {
+    echo "bench-spray: BASELINE_REV=$BASELINE_REV is not a revision of this repository" >&2; exit 2; }
+  tmp=$(mktemp -d "${TMPDIR:-/tmp}/hhr-spray-baseline.XXXXXX")
+  cleanup() { git worktree remove --force "$tmp/tree" >/dev/null 2>&1 || true; rm -rf "$tmp"; }
+  trap cleanup EXIT
+  git worktree add --detach --quiet "$tmp/tree" "$rev" >&2
+  if [ -d "$tmp/tree/c_modules/spray" ]; then
+    # that revision's planner has C++: build its extension there (the rest is not needed)
+    echo "bench-spray: building $rev's planner extension in $tmp/tree/build" >&2
+    lcm_dir=$(python -c 'import lcm, pathlib; print(pathlib.Path(lcm.__file__).parents[1] / "lib/lcm/cmake")')
+    cmake -S "$tmp/tree" -B "$tmp/tree/build" -G Ninja -DCMAKE_BUILD_TYPE=Release -Dlcm_DIR="$lcm_dir" \
+      -DPython_EXECUTABLE="$(command -v python)" >/dev/null
+    cmake --build "$tmp/tree/build" --target hhr_spray_ext >&2
+  fi
+  baseline=(--baseline "$tmp/tree" --baseline-rev "$rev")
+fi
+python bench/spray_bench.py "${quick[@]}" "${sets[@]}" "${baseline[@]}"

@@ -13,8 +13,11 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import json
+import os
+import subprocess
 import sys
 import time
+from pathlib import Path
 
 import numpy as np
 
@@ -50,16 +53,90 @@ def configs(overrides):
     return cfg, noz
 
 
-def methods(n_scen: int, repeats: int, quick: bool, overrides=()):
+class Worker:
+    """bench/spray_worker.py over a checkout's py_modules, in its own process."""
+
+    def __init__(self, tree: Path, overrides, n: int):
+        env = dict(os.environ, PYTHONPATH=str(tree / "py_modules"))
+        ext = tree / "build" / "python"
+        if ext.is_dir():
+            env["HHR_PYTHON_EXT"] = str(ext)
+        else:
+            env.pop("HHR_PYTHON_EXT", None)
+        here = Path(__file__).resolve().parent
+        self.p = subprocess.Popen([sys.executable, str(here / "spray_worker.py")], stdin=subprocess.PIPE,
+                                  stdout=subprocess.PIPE, text=True, env=env, cwd=str(tree))
+        self.hhr = self.ask({"cmd": "setup", "n": n, "overrides": list(overrides)})["hhr"]
+        if not Path(self.hhr).resolve().is_relative_to((tree / "py_modules").resolve()):
+            raise SystemExit(f"spray_bench: the worker for {tree} imported hhr from {self.hhr}")
+
+    def ask(self, req):
+        self.p.stdin.write(json.dumps(req) + "\n")
+        self.p.stdin.flush()
+        line = self.p.stdout.readline()
+        if not line:
+            raise SystemExit(f"spray_bench: worker exited (code {self.p.wait()})")
+        out = json.loads(line)
+        if "error" in out:
+            raise SystemExit(f"spray_bench: worker: {out['error']}")
+        return out
+
+    def close(self):
+        self.p.stdin.close()
+        self.p.wait(timeout=60)
+
+
+def compare(ks, repeats, overrides, baseline: Path, baseline_rev: str):
+    """Today's code and the baseline's, each in its own worker, one decision at a time,
+    alternating (ABBA order per repeat); per scenario the median of each, then the
+    median over scenarios. Returns (per-scenario levels of today's code, the figures)."""
+    root = Path(__file__).resolve().parents[1]
+    cur, old = Worker(root, overrides, 32), Worker(baseline, overrides, 32)
+    print(f"comparing {cur.hhr} with {old.hhr} ({baseline_rev})", file=sys.stderr)
+    fig = {w: {"cpu": [], "wall": [], "levels": [], "parts": []} for w in ("cur", "old")}
+    for k in ks:
+        per = {w: {"cpu": [], "wall": [], "levels": None, "parts": []} for w in fig}
+        for w, wk in (("cur", cur), ("old", old)):
+            wk.ask({"cmd": "decide", "k": k})            # warm: the scenario's target, caches
+        for r in range(repeats):
+            order = (("cur", cur), ("old", old)) if r % 2 == 0 else (("old", old), ("cur", cur))
+            for w, wk in order:
+                out = wk.ask({"cmd": "decide", "k": k})
+                per[w]["cpu"].append(out["cpu_ms"])
+                per[w]["wall"].append(out["wall_ms"])
+                per[w]["parts"].append(out["parts_ms"])
+                if per[w]["levels"] is not None and per[w]["levels"] != out["levels"]:
+                    raise SystemExit(f"spray_bench: scenario {k}: {w} decided differently on a repeat")
+                per[w]["levels"] = out["levels"]
+        for w in fig:
+            fig[w]["cpu"].append(float(np.median(per[w]["cpu"])))
+            fig[w]["wall"].append(float(np.median(per[w]["wall"])))
+            fig[w]["levels"].append(per[w]["levels"])
+            fig[w]["parts"].append({p: float(np.median([x[p] for x in per[w]["parts"]])) for p in per[w]["parts"][0]})
+        print(f"scenario {k:2d}: today {fig['cur']['cpu'][-1]:.2f} ms, {baseline_rev} {fig['old']['cpu'][-1]:.2f} ms CPU",
+              file=sys.stderr)
+    cur.close()
+    old.close()
+    return fig
+
+
+def methods(n_scen: int, repeats: int, quick: bool, overrides=(), baseline: Path | None = None,
+            baseline_rev: str = ""):
     cfg, noz = configs(overrides)
     base = S.plate()
     caster = EmbreeCaster(base)
     ks = sorted(set(np.linspace(0, 31, n_scen).round().astype(int).tolist()))
     res = {"planner": ([], []), "greedy": ([], [])}
     n_paths = []
-    for k in ks:
+    fig = compare(ks, repeats, overrides, baseline, baseline_rev) if baseline is not None else None
+    base_ranks = []
+    for i, k in enumerate(ks):
         t, snap, paint = S.scenario(k, 32, target=base)
-        ms, d = median_time(lambda: P.decide(t, paint.copy(), snap, cfg, noz, caster), repeats)
+        if fig is None:
+            ms, d = median_time(lambda: P.decide(t, paint.copy(), snap, cfg, noz, caster), repeats)
+            levels = d.levels
+        else:
+            ms, levels = fig["cur"]["cpu"][i], fig["cur"]["levels"][i]
         scene = P.prepare(t, snap, cfg, noz, caster)           # every face's line of sight, for the baselines
         j0, m0 = P.start_state(snap, cfg)
         pp = paint[scene.idx]
@@ -70,7 +147,9 @@ def methods(n_scen: int, repeats: int, quick: bool, overrides=()):
             sc = P.prepare(t, snap, cfg, noz, caster)
             return P.greedy_path(sc, paint[sc.idx], snap, j0, m0, cfg, noz)
         gms, (glev, _) = median_time(greedy, max(1, repeats // 3))
-        rp, rg = P.rank_fraction(scores, d.levels), P.rank_fraction(scores, glev)
+        rp, rg = P.rank_fraction(scores, levels), P.rank_fraction(scores, glev)
+        if fig is not None:
+            base_ranks.append(P.rank_fraction(scores, fig["old"]["levels"][i]))
         res["planner"][0].append(rp)
         res["planner"][1].append(ms)
         res["greedy"][0].append(rg)
@@ -79,9 +158,23 @@ def methods(n_scen: int, repeats: int, quick: bool, overrides=()):
               f"greedy rank {rg:.3f} ({gms:.1f} ms)", file=sys.stderr)
     for name, (ranks, times) in res.items():
         r = np.array(ranks)
-        print(json.dumps({"bench": "spray", "method": name, "scenarios": len(r),
-                          "mean_rank": round(float(r.mean()), 4), "median_rank": round(float(np.median(r)), 4),
-                          "worst_rank": round(float(r.max()), 4), "decision_ms": round(float(np.median(times)), 3)}, separators=(",", ":")))
+        line = {"bench": "spray", "method": name, "scenarios": len(r),
+                "mean_rank": round(float(r.mean()), 4), "median_rank": round(float(np.median(r)), 4),
+                "worst_rank": round(float(r.max()), 4), "decision_ms": round(float(np.median(times)), 3)}
+        if name == "planner" and fig is not None:
+            cur_ms, old_ms = float(np.median(fig["cur"]["cpu"])), float(np.median(fig["old"]["cpu"]))
+            cur_w, old_w = float(np.median(fig["cur"]["wall"])), float(np.median(fig["old"]["wall"]))
+            parts = lambda w: {p: round(float(np.median([x[p] for x in fig[w]["parts"]])), 3)
+                               for p in fig[w]["parts"][0]}
+            line.update({"decision_wall_ms": round(cur_w, 3), "baseline_rev": baseline_rev,
+                         "baseline_decision_ms": round(old_ms, 3), "baseline_decision_wall_ms": round(old_w, 3),
+                         "speedup": round(old_ms / cur_ms, 2), "speedup_wall": round(old_w / cur_w, 2),
+                         "speedup_per_scenario_median": round(float(np.median(
+                             np.array(fig["old"]["cpu"]) / np.array(fig["cur"]["cpu"]))), 2),
+                         "baseline_mean_rank": round(float(np.mean(base_ranks)), 4),
+                         "same_path_as_baseline": int(sum(a == b for a, b in zip(fig["cur"]["levels"], fig["old"]["levels"]))),
+                         "parts_ms": parts("cur"), "baseline_parts_ms": parts("old")})
+        print(json.dumps(line, separators=(",", ":")))
     print(f"paths per scenario: min {min(n_paths)} max {max(n_paths)}", file=sys.stderr)
 
 
@@ -112,12 +205,17 @@ def main():
     ap.add_argument("--scenarios", type=int, default=None, help="number of scenarios (default 32, quick 6)")
     ap.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
                     help="planner.* or nozzle.* override, e.g. --set planner.edge_score=need")
+    ap.add_argument("--baseline", type=Path, default=None, metavar="DIR",
+                    help="a checkout of another revision: time its planner alternately with today's (same run)")
+    ap.add_argument("--baseline-rev", default="", help="the revision's name for the output line")
     a = ap.parse_args()
+    if a.baseline is not None and not (a.baseline / "py_modules" / "hhr" / "spray" / "planner.py").is_file():
+        ap.error(f"--baseline {a.baseline}: no py_modules/hhr/spray/planner.py there")
     if a.raycast:
         raycast(a.quick)
         return 0
     n = a.scenarios or (6 if a.quick else 32)
-    methods(n, 5 if a.quick else 9, a.quick, a.overrides)
+    methods(n, 5 if a.quick else 9, a.quick, a.overrides, a.baseline, a.baseline_rev or str(a.baseline))
     return 0
 
 

@@ -107,12 +107,19 @@ class ProcessConfig:
     require_trigger: bool = True  # semi/auto spray only while the trigger is held (a dead man's switch)
     paint_sync: bool = True       # adopt PAINT_STATE (plus own predictions newer than it) when it matches
     stale_s: float = 0.3          # pose older than this (vs JOINT_STATE time) -> valve shut, carriage held
+    decision_budget_s: float = 0.05   # bus time a decision may take; costlier on average -> shorter horizon
+    late_s: float = 0.01          # a schedule published later than this after its pose counts as late
+    min_horizon_steps: int = 2    # the horizon is never shortened below this
 
     def validate(self):
         if self.mode not in ("manual", "semi", "auto"):
             raise ValueError(f"mode must be manual, semi or auto, got {self.mode!r}")
         if not 0 < self.rate_hz <= 100:
             raise ValueError("rate_hz must be in (0, 100]")
+        if not self.decision_budget_s > 0 or not self.late_s >= 0:
+            raise ValueError("decision_budget_s must be > 0 and late_s >= 0")
+        if self.min_horizon_steps < 1:
+            raise ValueError(f"min_horizon_steps must be >= 1, got {self.min_horizon_steps}")
 
 
 @dataclasses.dataclass

@@ -516,38 +516,288 @@ class Decision:
 
 
 def decide(target: Target, paint_full: np.ndarray, snap: Snapshot, cfg: PlannerConfig, nozzle: Nozzle,
-           caster=None, mode: str = "auto") -> Decision:
+           caster=None, mode: str = "auto", impl: str = "fast") -> Decision:
     """One planning cycle; updates ``paint_full`` with the first segment's simulated paint.
 
     mode "auto": the best path over the graph; "semi": the nozzle stays where it is
     (the stationary path) and only the valve is planned (ch. 7.3.1).
+    impl "fast": the C++ hot loops (hhr_spray_ext, c_modules/spray); "reference": the
+    numpy functions above. Both make the same decisions (test_planner_fast.py).
     """
+    if impl not in ("fast", "reference"):
+        raise ValueError(f"impl must be fast or reference, got {impl!r}")
+    if mode not in ("auto", "semi"):
+        raise ValueError(f"mode must be auto or semi, got {mode!r}")
+    if impl == "fast":
+        return _decide_fast(target, paint_full, snap, cfg, nozzle, caster, mode)
+    f_prepare, f_map, f_edges, f_path, f_segment = (prepare, density_map, edge_weights, best_path, simulate_segment)
     t0 = _clock()
-    scene = prepare(target, snap, cfg, nozzle, caster, paint_full)
+    scene = f_prepare(target, snap, cfg, nozzle, caster, paint_full)
     paint = paint_full[scene.idx]
     t1 = _clock()
     j0, m0 = start_state(snap, cfg)
     mid = (cfg.divisions - 1) // 2
     if mode == "auto":
-        dmap = density_map(scene, paint, snap, cfg, nozzle)
+        dmap = f_map(scene, paint, snap, cfg, nozzle)
         t2 = _clock()
-        W = edge_weights(dmap, snap, cfg, nozzle)
+        W = f_edges(dmap, snap, cfg, nozzle)
         t3 = _clock()
-        levels, _ = best_path(W, j0, m0, cfg.speed_change, cfg.level_speeds())
+        levels, _ = f_path(W, j0, m0, cfg.speed_change, cfg.level_speeds())
         t4 = _clock()
-    elif mode == "semi":
+    else:
         t2 = t3 = t4 = _clock()
         levels = [mid] * cfg.horizon_steps
-    else:
-        raise ValueError(f"mode must be auto or semi, got {mode!r}")
     gpos = cfg.positions()
     js = path_positions(levels, j0, cfg)
     g_start = gpos[j0] if mode == "auto" else float(np.clip(snap.g0, gpos[0], gpos[-1]))
     g_end = gpos[js[1]] if mode == "auto" else g_start
-    on, tt, score = simulate_segment(scene, paint, snap, g_start, g_end, 0, cfg, nozzle)
+    on, tt, score = f_segment(scene, paint, snap, g_start, g_end, 0, cfg, nozzle)
     paint_full[scene.idx] = paint
     t5 = _clock()
     pos = gpos[js] if mode == "auto" else np.full(len(js), g_start)
     timing = {"prepare": (t1 - t0) * 1e3, "map": (t2 - t1) * 1e3, "edges": (t3 - t2) * 1e3,
               "solve": (t4 - t3) * 1e3, "segment": (t5 - t4) * 1e3, "total": (t5 - t0) * 1e3}
     return Decision(levels, pos, on, tt, score, timing)
+
+
+# --- the fast path: the same functions over the C++ hot loops (c_modules/spray) --------
+
+def _load_ext():
+    """hhr_spray_ext, built by the top-level CMake into build/python (as hhr_octree_ext)."""
+    import importlib
+    import os
+    import sys
+    from pathlib import Path
+    candidates = []
+    if os.environ.get("HHR_PYTHON_EXT"):
+        candidates.append(Path(os.environ["HHR_PYTHON_EXT"]))
+    candidates.append(Path(__file__).resolve().parents[3] / "build" / "python")
+    for c in candidates:
+        if c.is_dir() and str(c) not in sys.path:
+            sys.path.insert(0, str(c))
+    try:
+        return importlib.import_module("hhr_spray_ext")
+    except ImportError as e:
+        raise ImportError(
+            "hhr.spray: the planner's C++ extension hhr_spray_ext is not built; run `make build` "
+            f"(looked in {', '.join(map(str, candidates))} and sys.path), or use impl='reference': {e}") from e
+
+
+_EXT = None
+
+
+def ext():
+    global _EXT
+    if _EXT is None:
+        _EXT = _load_ext()
+    return _EXT
+
+
+# A ray leaving a face whose plane has no vertex of the mesh in front of it cannot hit
+# the mesh: such faces need no line-of-sight ray. Only where the ray leaves at least this
+# steeply (cos of the angle to the normal), so that Embree's float32 geometry around the
+# ray's origin (1e-6 m in front of the face) cannot differ from the exact answer either.
+CLEAR_MIN_COSPHI = 0.2
+CLEAR_TOL_M = 1e-9
+
+
+def front_clear(target: Target) -> np.ndarray:
+    """(F,) bool per face: no vertex lies more than 1 nm in front of its plane (cached on the target)."""
+    fc = target.__dict__.get("_front_clear")
+    if fc is None or len(fc) != target.n_cells:
+        fc = ext().front_clear(target.vertices, target.centroids, target.normals, CLEAR_TOL_M)
+        target.__dict__["_front_clear"] = fc
+    return fc
+
+
+def prepare_fast(target: Target, snap: Snapshot, cfg: PlannerConfig, nozzle: Nozzle, caster=None,
+                 paint: np.ndarray | None = None) -> Scene:
+    """``prepare`` with the selection in C++ and no line-of-sight ray for faces that
+    nothing can hide (``front_clear``); the rest are cast exactly as ``prepare`` casts them."""
+    R = np.asarray(snap.R, float)
+    idx, a, b, c, c0, cosphi, first = ext().select_faces(
+        target.centroids, target.normals, snap.pos0, R, snap.vel, cfg.horizon_steps * cfg.step_s,
+        cfg.step_s, cfg.gantry_span_m / 2, cfg.footprint_sigmas * nozzle.sigma_rad)
+    visible = np.ones(len(idx), bool)
+    if cfg.occlusion and caster is not None and len(idx):
+        test = first | (target.required[idx] != paint[idx]) if paint is not None else np.ones(len(idx), bool)
+        cast = test & ~(front_clear(target)[idx] & (cosphi >= CLEAR_MIN_COSPHI))
+        if cast.any():
+            back = -R[:, 0]
+            eps = 1e-6 + 1e-6 * np.abs(target.centroids[idx[test]]).max()   # as prepare: over every tested face
+            ti = idx[cast]
+            origins = target.centroids[ti] + eps * back
+            visible[cast] = ~caster.blocked(origins, np.broadcast_to(back, origins.shape), c0[cast] - eps)
+    return Scene(idx, target.centroids[idx], target.normals[idx], target.areas[idx], target.required[idx],
+                 a, b, c, cosphi, visible)
+
+
+def _map_grid(scene: Scene, snap: Snapshot, cfg: PlannerConfig, nozzle: Nozzle):
+    """The density map's grid, as ``density_map`` builds it: (v, s0, s, t)."""
+    sig = nozzle.sigma_rad
+    T = cfg.horizon_steps * cfg.step_s
+    v = snap.R.T @ snap.vel
+    dt = cfg.map_dt_s
+    if len(scene.c) and abs(v[2]) > 1e-6:
+        dt = min(dt, max(0.005, 0.5 * sig * float(np.min(scene.c)) / abs(v[2])))
+    dt = T / max(1, int(np.ceil(T / dt - 1e-9)))
+    t = np.arange(0, T + 0.5 * dt, dt)
+    g_hi = cfg.gantry_span_m / 2
+    s0 = -g_hi + min(0.0, v[1] * T)
+    s = np.arange(s0, g_hi + max(0.0, v[1] * T) + 0.5 * cfg.map_ds_m, cfg.map_ds_m)
+    return v, s0, s, t
+
+
+def density_map_fast(scene: Scene, paint: np.ndarray, snap: Snapshot, cfg: PlannerConfig, nozzle: Nozzle) -> DensityMap:
+    """``density_map`` with the two Gaussian kernels from C++ (a recurrence: 4 exps per
+    face instead of one per sample) and the same float32 product."""
+    sig = nozzle.sigma_rad
+    v, s0, s, t = _map_grid(scene, snap, cfg, nozzle)
+    need = scene.required - paint
+    W = scene.areas * scene.cosphi * need * scene.visible
+    live = W != 0
+    if not live.any():
+        z = np.zeros((len(s), len(t)))
+        return DensityMap(s0, cfg.map_ds_m, t, z, v[1], float(np.median(scene.c)) if len(scene.c) else 0.1,
+                          [z] * cfg.divisions)
+    c = scene.c[live]
+    f32 = np.float32
+    T_ = len(t)
+    dt = t[1] - t[0] if T_ > 1 else 1.0
+    Gs, Gt = ext().density_kernels(scene.a[live], scene.b[live], c, sig, s0, cfg.map_ds_m, len(s), v[2], dt, T_)
+    norm = 1.0 / (2 * np.pi * sig**2)
+    Wl = W[live]
+    cols = [Wl * norm]
+    if cfg.edge_score == "paint":
+        n = surface_speeds(snap, cfg)
+        needy = (need[live] > 0) & scene.visible[live]
+        base = np.where(needy, scene.areas[live] * scene.cosphi[live] / c**2, 0.0) * norm
+        nl = need[live]
+        for nm in n:
+            dose = nozzle.flow / (c * max(nm, 1e-4) * SQRT2PI * sig)
+            cols.append(base * np.clip(nl / dose, 0.0, 1.0))
+    w32 = np.stack(cols, axis=1).astype(f32)                      # (F, fields)
+    rhs = (Gt[:, None, :] * w32[:, :, None]).reshape(len(c), len(cols) * T_)
+    HU = (Gs @ rhs).astype(np.float64)
+    H = HU[:, :T_]
+    U = [HU[:, (i + 1) * T_:(i + 2) * T_] for i in range(len(cols) - 1)]
+    pos = np.maximum(Wl, 0)
+    c_ref = float((pos * c).sum() / pos.sum()) if pos.sum() > 0 else float(np.median(c))
+    return DensityMap(s0, cfg.map_ds_m, t, H, v[1], c_ref, U)
+
+
+def edge_weights_fast(dmap: DensityMap, snap: Snapshot, cfg: PlannerConfig, nozzle: Nozzle) -> np.ndarray:
+    """``edge_weights`` in C++: the same samples, scores and tie-break."""
+    n = surface_speeds(snap, cfg)
+    f = nozzle.flow * dmap.c_ref / (SQRT2PI * nozzle.sigma_rad * np.maximum(n, 1e-4))
+    paint_score = cfg.edge_score == "paint"
+    fields = [np.ascontiguousarray(U) for U in dmap.U] if paint_score else [np.ascontiguousarray(dmap.H)]
+    dt = dmap.t[1] - dmap.t[0] if len(dmap.t) > 1 else 1.0
+    return ext().edge_weights(fields, dmap.s0, dmap.ds, dmap.vy, dt, cfg.horizon_steps, cfg.positions(),
+                              [int(x) for x in cfg.level_speeds()], cfg.edge_samples, cfg.step_s, paint_score,
+                              cfg.punish, nozzle.flow, f)
+
+
+def best_path_fast(W: np.ndarray, j0: int, m0: int, speed_change: int, moves) -> tuple[list[int], float]:
+    """``best_path`` in C++ (the same DP and the same tie-break: the first maximum)."""
+    return ext().best_path(W, int(j0), int(m0), int(speed_change), [int(x) for x in moves])
+
+
+def simulate_segment_fast(scene: Scene, paint: np.ndarray, snap: Snapshot, g_start: float, g_end: float,
+                          k: int, cfg: PlannerConfig, nozzle: Nozzle, update: bool = True):
+    """``simulate_segment`` in C++; ``paint`` (float64) is updated in place when ``update``."""
+    h = paint if (update and paint.dtype == np.float64 and paint.flags.c_contiguous) else np.array(paint, np.float64)
+    on, total = ext().simulate_segment(
+        scene.centroids, scene.normals, scene.areas, scene.required, scene.a, scene.b, scene.c,
+        scene.visible.view(np.uint8), h, snap.pos0, np.asarray(snap.R, float), snap.vel, float(g_start),
+        float(g_end), int(k), cfg.fine_steps, cfg.step_s, nozzle.sigma_rad, nozzle.flow, cfg.punish,
+        cfg.footprint_sigmas)
+    if update and h is not paint:
+        paint[:] = h
+    dt = cfg.step_s / cfg.fine_steps
+    return on, k * cfg.step_s + np.arange(cfg.fine_steps) * dt, total
+
+
+def session(target: Target):
+    """The C++ session of a target (its face arrays, borrowed, and ``front_clear``), cached on it."""
+    cached = target.__dict__.get("_session")
+    arrays = (target.centroids, target.normals, target.areas, target.required)
+    if cached is None or any(x is not y for x, y in zip(cached[0], arrays)):
+        s = ext().Session(*arrays, front_clear(target))
+        cached = (arrays, s)
+        target.__dict__["_session"] = cached
+    return cached[1]
+
+
+def _decide_fast(target, paint_full, snap, cfg, nozzle, caster, mode) -> Decision:
+    """decide(impl="fast"): the same steps as the reference, each in C++ over the target's
+    arrays (no per-face arrays in Python); Embree for the rays that matter, BLAS for the product."""
+    if not (isinstance(paint_full, np.ndarray) and paint_full.dtype == np.float64 and paint_full.flags.c_contiguous
+            and paint_full.shape == (target.n_cells,)):
+        raise ValueError(f"paint must be a contiguous float64 array of {target.n_cells} cells")
+    t0 = _clock()
+    sess = session(target)
+    R = np.asarray(snap.R, float)
+    pos0, vel = np.asarray(snap.pos0, float), np.asarray(snap.vel, float)
+    occl = bool(cfg.occlusion and caster is not None)
+    cast_idx, cast_c0, eps, n_sel, min_c = sess.select(
+        paint_full, pos0, R, vel, cfg.horizon_steps * cfg.step_s, cfg.step_s, cfg.gantry_span_m / 2,
+        cfg.footprint_sigmas * nozzle.sigma_rad, occl, CLEAR_MIN_COSPHI)
+    if len(cast_idx):
+        back = -R[:, 0]
+        origins = target.centroids[cast_idx] + eps * back
+        sess.set_hidden(caster.blocked(origins, np.broadcast_to(back, origins.shape), cast_c0 - eps))
+    t1 = _clock()
+    j0, m0 = start_state(snap, cfg)
+    mid = (cfg.divisions - 1) // 2
+    gpos = cfg.positions()
+    if mode == "auto":
+        dmap_args = _map_grid_fast(n_sel, min_c, snap, cfg, nozzle)
+        v, s0, n_s, t, dt = dmap_args
+        paint_score = cfg.edge_score == "paint"
+        speeds = surface_speeds(snap, cfg)
+        GsT, rhs, c_ref = sess.map_kernels(paint_full, nozzle.sigma_rad, nozzle.flow, s0, cfg.map_ds_m, n_s, dt,
+                                           len(t), v[2], paint_score, speeds)
+        if len(GsT):
+            HU = (GsT.T @ rhs).astype(np.float64)     # BLAS reads the transpose in place
+        else:                                   # nothing left to paint in reach: a zero map
+            HU = np.zeros((n_s, rhs.shape[1]))   # (c_ref is then irrelevant: every weight is 0)
+        t2 = _clock()
+        f = nozzle.flow * c_ref / (SQRT2PI * nozzle.sigma_rad * np.maximum(speeds, 1e-4))
+        W = ext().edge_weights_hu(HU, len(t), s0, cfg.map_ds_m, v[1], dt, cfg.horizon_steps, gpos,
+                                  [int(x) for x in cfg.level_speeds()], cfg.edge_samples, cfg.step_s, paint_score,
+                                  cfg.punish, nozzle.flow, f)
+        t3 = _clock()
+        levels, _ = ext().best_path(W, j0, m0, int(cfg.speed_change), [int(x) for x in cfg.level_speeds()])
+        t4 = _clock()
+    else:
+        t2 = t3 = t4 = _clock()
+        levels = [mid] * cfg.horizon_steps
+    js = path_positions(levels, j0, cfg)
+    g_start = gpos[j0] if mode == "auto" else float(np.clip(snap.g0, gpos[0], gpos[-1]))
+    g_end = gpos[js[1]] if mode == "auto" else g_start
+    on, score = sess.segment(paint_full, pos0, R, vel, float(g_start), float(g_end), 0, cfg.fine_steps, cfg.step_s,
+                             nozzle.sigma_rad, nozzle.flow, cfg.punish, cfg.footprint_sigmas)
+    tt = np.arange(cfg.fine_steps) * (cfg.step_s / cfg.fine_steps)
+    t5 = _clock()
+    pos = gpos[js] if mode == "auto" else np.full(len(js), g_start)
+    timing = {"prepare": (t1 - t0) * 1e3, "map": (t2 - t1) * 1e3, "edges": (t3 - t2) * 1e3,
+              "solve": (t4 - t3) * 1e3, "segment": (t5 - t4) * 1e3, "total": (t5 - t0) * 1e3}
+    return Decision(levels, pos, on, tt, score, timing)
+
+
+def _map_grid_fast(n_sel, min_c, snap, cfg, nozzle):
+    """The density map's grid as ``density_map`` builds it, from the selection's size and
+    least depth: (v, s0, len(s), t, dt)."""
+    sig = nozzle.sigma_rad
+    T = cfg.horizon_steps * cfg.step_s
+    v = snap.R.T @ snap.vel
+    dt = cfg.map_dt_s
+    if n_sel and abs(v[2]) > 1e-6:
+        dt = min(dt, max(0.005, 0.5 * sig * float(min_c) / abs(v[2])))
+    dt = T / max(1, int(np.ceil(T / dt - 1e-9)))
+    t = np.arange(0, T + 0.5 * dt, dt)
+    g_hi = cfg.gantry_span_m / 2
+    s0 = -g_hi + min(0.0, v[1] * T)
+    s = np.arange(s0, g_hi + max(0.0, v[1] * T) + 0.5 * cfg.map_ds_m, cfg.map_ds_m)
+    return v, s0, len(s), t, (t[1] - t[0] if len(t) > 1 else 1.0)

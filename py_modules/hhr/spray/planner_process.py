@@ -13,6 +13,7 @@ Publishes GANTRY_CMD and VALVE_SCHEDULE at ``process.rate_hz`` of bus time
 from __future__ import annotations
 
 import collections
+import dataclasses
 import sys
 
 import numpy as np
@@ -23,11 +24,69 @@ from .planner import Snapshot, decide
 from .raycast import EmbreeCaster
 
 
-class PlannerCore:
-    """The LCM-free core: pose, carriage, trigger and paint in; commands out."""
+class BusClock:
+    """Bus time now, between messages: the newest message time plus the wall time since it
+    arrived, scaled by the rate bus time has been advancing against wall time (a simulator
+    at --speed 2 runs it at 2). Only for judging how late a decision is; "now" for
+    planning is still the pose's own time."""
 
-    def __init__(self, cfg, target):
+    def __init__(self, wall=None):
+        import time
+        self.wall = wall or time.monotonic
+        self.last = None            # (utime, wall s) of the newest message
+        self.anchor = None          # (utime, wall s) where the rate was last measured from
+        self.rate = 1.0
+
+    def saw(self, utime):
+        w = self.wall()
+        utime = int(utime)
+        if self.last is not None and utime <= self.last[0]:
+            return
+        self.last = (utime, w)
+        if self.anchor is None:
+            self.anchor = (utime, w)
+        elif w - self.anchor[1] >= 1.0:
+            self.rate = float(np.clip((utime - self.anchor[0]) * 1e-6 / (w - self.anchor[1]), 0.05, 20.0))
+            self.anchor = (utime, w)
+
+    def __call__(self) -> int:
+        if self.last is None:
+            return 0
+        return int(round(self.last[0] + (self.wall() - self.last[1]) * 1e6 * self.rate))
+
+
+def trim_schedule(on, off, t_pub):
+    """Valve events before t_pub dropped; the valve state they leave at t_pub becomes an
+    explicit event at t_pub (a schedule never asks for a time already past). Returns
+    (on, off, dropped any)."""
+    events = sorted([(t, True) for t in on] + [(t, False) for t in off])
+    past = [e for e in events if e[0] < t_pub]
+    if not past:
+        return list(on), list(off), False
+    state = past[-1][1]
+    keep = [e for e in events if e[0] >= t_pub]
+    if not keep or keep[0][0] != t_pub:
+        keep.insert(0, (t_pub, state))
+    return [t for t, o in keep if o], [t for t, o in keep if not o], True
+
+
+class PlannerCore:
+    """The LCM-free core: pose, carriage, trigger and paint in; commands out.
+
+    ``clock`` (optional): bus time now in µs (``BusClock``), to see how late a decision
+    comes out. With it the planner degrades instead of sending stale commands: a schedule
+    never starts before the moment it is published (late ones are counted), a decision
+    whose first layer would be over before it is out is not sent (the last plan's next
+    segment is, valve shut), and when decisions cost more than ``decision_budget_s`` on
+    average the horizon is shortened (and lengthened again when they are cheap).
+    """
+
+    def __init__(self, cfg, target, clock=None):
         self.cfg, self.target = cfg, target
+        self.clock = clock
+        self.horizon = cfg.planner.horizon_steps
+        self.cost_us = None                         # running mean of a decision's bus-time cost
+        self.last_plan = None                       # (utime, positions_m) of the last decision sent
         self.caster = EmbreeCaster(target)
         self.paint = np.zeros(target.n_cells)      # the planner's own picture of the paint
         self.ledger = collections.deque(maxlen=32)  # (decision utime, cells, predicted paint added)
@@ -36,7 +95,8 @@ class PlannerCore:
         self.next_tick = None
         self.period_us = int(round(1e6 / cfg.process.rate_hz))
         self.last_decision = None
-        self.counters = collections.Counter()
+        self.counters = collections.Counter()      # added into RIG_STATUS's counters
+        self.gauges = {}                            # set in RIG_STATUS's counters (last values)
 
     # -- inputs ---------------------------------------------------------------
     def on_joint(self, utime, g, gdot):
@@ -77,22 +137,47 @@ class PlannerCore:
         g0, gdot0 = (self.joint[1], self.joint[2]) if self.joint else (0.0, 0.0)
         stale = self.joint is not None and self.joint[0] - now > cfg.process.stale_s * 1e6
         if mode == "manual":
-            return 0.0, now + step_us, *self._constant(now, self.trigger)
+            return self._out(0.0, now + step_us, *self._constant(now, self.trigger))
         if not status_ok or stale or self.joint is None:
             self.counters["held_unsafe" if self.joint else "waiting_joint"] += 1
-            return g0, now + step_us, *self._constant(now, False)
+            return self._out(g0, now + step_us, *self._constant(now, False))
         if cfg.process.require_trigger and not self.trigger:
             self.counters["trigger_released"] += 1
-            return g0, now + step_us, *self._constant(now, False)
+            return self._out(g0, now + step_us, *self._constant(now, False))
         pos0, R = cfg.robot.nozzle_frame(pos, quat)
         snap = Snapshot(pos0, R, np.asarray(vel, float), g0, gdot0)
+        start = self.clock() if self.clock else now
+        expected = self.cost_us or 0.0
+        if self.clock and start + expected - now >= step_us:
+            # the pose is so old that this decision's first layer would be over before it is
+            # out: send the last plan's next segment (valve shut) and decide on the next pose
+            self.counters["decisions_skipped_late"] += 1
+            g = g0
+            if self.last_plan is not None and now - self.last_plan[0] <= 2 * step_us and len(self.last_plan[1]) > 2:
+                g = float(self.last_plan[1][2])
+            return self._out(g, start + step_us, *self._constant(start, False))
+        planner = cfg.planner
+        if self.horizon != planner.horizon_steps:
+            planner = dataclasses.replace(planner, horizon_steps=self.horizon)
+            self.counters["decisions_short_horizon"] += 1
         before = self.paint.copy()
-        d = decide(self.target, self.paint, snap, cfg.planner, cfg.nozzle, self.caster, mode=mode)
+        d = decide(self.target, self.paint, snap, planner, cfg.nozzle, self.caster, mode=mode)
+        end = self.clock() if self.clock else now
+        self._adapt_horizon(end - start)
+        self.last_decision = d
+        self.counters["decisions"] += 1
+        if self.clock and end - now >= step_us:
+            # came out after its own first layer: none of it can happen, so none of its
+            # paint is predicted; the carriage goes on to where the plan is next
+            self.paint = before
+            self.counters["decisions_late_dropped"] += 1
+            self.gauges["late_us_last"] = int(end - now)
+            self.last_plan = (now, d.positions_m)
+            return self._out(float(d.positions_m[min(2, len(d.positions_m) - 1)]), end + step_us,
+                             *self._constant(end, False))
         delta = self.paint - before
         cells = np.nonzero(delta)[0]
         self.ledger.append((now, cells, delta[cells]))
-        self.last_decision = d
-        self.counters["decisions"] += 1
         self.counters["valve_steps_on"] += int(d.valve_on.sum())
         on, off = [], []
         state = None
@@ -102,8 +187,33 @@ class PlannerCore:
                 state = is_on
         if state:   # dead man: shut after two periods unless a new schedule says otherwise
             off.append(now + 2 * self.period_us)
-        target_g = float(d.positions_m[1])
-        return target_g, now + step_us, on, off
+        self.last_plan = (now, d.positions_m)
+        return self._out(float(d.positions_m[1]), now + step_us, on, off, late_from=now)
+
+    def _adapt_horizon(self, cost_us):
+        """Running mean of the decision cost (bus µs); over budget -> 2 layers shorter, under a
+        third of it -> one longer, between min_horizon_steps and the configured horizon."""
+        p = self.cfg.process
+        self.cost_us = cost_us if self.cost_us is None else 0.8 * self.cost_us + 0.2 * cost_us
+        budget = p.decision_budget_s * 1e6
+        full = self.cfg.planner.horizon_steps
+        if self.cost_us > budget and self.horizon > p.min_horizon_steps:
+            self.horizon = max(p.min_horizon_steps, self.horizon - 2)
+            self.cost_us *= self.horizon / (self.horizon + 2)       # expect the shorter one to be cheaper
+        elif self.cost_us < budget / 3 and self.horizon < full:
+            self.horizon += 1
+        self.gauges["horizon_steps"] = self.horizon
+
+    def _out(self, g, arrive, on, off, late_from=None):
+        """The command as sent: with a clock, no valve event before the moment of sending."""
+        if self.clock:
+            t_pub = self.clock()
+            on, off, dropped = trim_schedule(on, off, t_pub)
+            if late_from is not None and t_pub - late_from > self.cfg.process.late_s * 1e6:
+                self.counters["decisions_late"] += 1
+                self.gauges["late_us_last"] = int(t_pub - late_from)
+            arrive = max(arrive, t_pub)
+        return g, arrive, on, off
 
     def _constant(self, now, open_: bool):
         if open_:
@@ -131,7 +241,8 @@ def main(argv=None) -> int:
     cfg, target, bus, status = opened
     from hhr.msgs import gantry_cmd_t, joint_state_t, paint_state_t, state_t, trigger_t, valve_schedule_t
     ch = cfg.channels
-    core = PlannerCore(cfg, target)
+    clock = BusClock()
+    core = PlannerCore(cfg, target, clock=clock)
     last_now = [0]
 
     def publish(now, out):
@@ -149,6 +260,7 @@ def main(argv=None) -> int:
     pending = [None]
 
     def on_pose(msg):
+        clock.saw(msg.utime)
         if common.rejected(status, "bad_pose", ch.pose, common.check_state(msg)):
             return
         if pending[0] is not None:
@@ -171,9 +283,12 @@ def main(argv=None) -> int:
                 status.counters["decision_us_last"] = int(core.last_decision.timing_ms["total"] * 1e3)
         status.counters.update({k: v for k, v in core.counters.items()})
         core.counters.clear()
+        for k, v in core.gauges.items():
+            status.counters[k] = v
         status.maybe_publish(msg.utime)
 
     def on_joint(msg):
+        clock.saw(msg.utime)
         if common.rejected(status, "bad_joint", ch.joint_state, common.check_joint(msg, cfg.robot.joint_index)):
             return
         core.on_joint(msg.utime, msg.angle[cfg.robot.joint_index], msg.vel[cfg.robot.joint_index])
@@ -182,7 +297,7 @@ def main(argv=None) -> int:
         changed = msg.pressed != core.trigger
         core.on_trigger(msg.pressed)
         if changed and cfg.process.mode == "manual":      # manual: the valve follows the trigger at once
-            publish(msg.utime, (0.0, msg.utime, *core._constant(msg.utime, msg.pressed)))
+            publish(msg.utime, core._out(0.0, msg.utime, *core._constant(msg.utime, msg.pressed)))
 
     def on_paint(msg):
         if msg.n_cells != len(msg.paint):

@@ -1,0 +1,410 @@
+// See include/hhr/spray_planner.hpp. Each function mirrors the numpy function of the
+// same name in py_modules/hhr/spray/planner.py, operation for operation where the
+// result could depend on it (comparisons against thresholds, tie-breaking).
+#include "hhr/spray_planner.hpp"
+
+#include <algorithm>
+#include <cmath>
+#include <limits>
+
+namespace hhr::spray {
+
+namespace {
+
+constexpr double kInf = std::numeric_limits<double>::infinity();
+constexpr double kPi = 3.14159265358979323846;
+
+inline double Rc(const Snapshot& s, int i, int j) { return s.R[3 * i + j]; }
+
+// v = R^T vel: the body velocity in the nozzle frame.
+inline void nozzle_velocity(const Snapshot& s, double v[3]) {
+  for (int j = 0; j < 3; ++j) v[j] = Rc(s, 0, j) * s.vel[0] + Rc(s, 1, j) * s.vel[1] + Rc(s, 2, j) * s.vel[2];
+}
+
+}  // namespace
+
+void select_faces(int64_t n, const double* centroids, const double* normals, const Snapshot& snap,
+                  const SelectParams& p, Selection& out) {
+  out.idx.clear();
+  out.a.clear();
+  out.b.clear();
+  out.c.clear();
+  out.c0.clear();
+  out.cosphi.clear();
+  out.first.clear();
+  for (auto* vv : {&out.a, &out.b, &out.c, &out.c0, &out.cosphi}) vv->reserve(n / 2);
+  out.idx.reserve(n / 2);
+  out.first.reserve(n / 2);
+  double v[3];
+  nozzle_velocity(snap, v);
+  const double T = p.horizon_s;
+  const double ylo = -p.gantry_half_m + std::min(0.0, v[1] * T), yhi = p.gantry_half_m + std::max(0.0, v[1] * T);
+  const double zlo = std::min(0.0, v[2] * T), zhi = std::max(0.0, v[2] * T);
+  const double zs = std::max(0.0, v[2] * p.step_s), zf = std::min(0.0, v[2] * p.step_s);
+  const bool sweeping = std::abs(v[2]) > 1e-9;
+  for (int64_t i = 0; i < n; ++i) {
+    const double* x = centroids + 3 * i;
+    const double* nm = normals + 3 * i;
+    const double cosphi = -(nm[0] * Rc(snap, 0, 0) + nm[1] * Rc(snap, 1, 0) + nm[2] * Rc(snap, 2, 0));
+    if (!(cosphi > 0)) continue;
+    const double d0 = x[0] - snap.pos0[0], d1 = x[1] - snap.pos0[1], d2 = x[2] - snap.pos0[2];
+    const double c0 = d0 * Rc(snap, 0, 0) + d1 * Rc(snap, 1, 0) + d2 * Rc(snap, 2, 0);
+    const double a = d0 * Rc(snap, 0, 1) + d1 * Rc(snap, 1, 1) + d2 * Rc(snap, 2, 1);
+    const double b = d0 * Rc(snap, 0, 2) + d1 * Rc(snap, 1, 2) + d2 * Rc(snap, 2, 2);
+    const double tstar = sweeping ? std::clamp(b / v[2], 0.0, T) : 0.0;
+    const double c = c0 - v[0] * tstar;
+    const double pad = p.pad_per_m * std::max(c, 0.0);
+    if (!(c > 1e-3) || !(a > ylo - pad) || !(a < yhi + pad) || !(b > zlo - pad) || !(b < zhi + pad)) continue;
+    out.idx.push_back(i);
+    out.a.push_back(a);
+    out.b.push_back(b);
+    out.c.push_back(c);
+    out.c0.push_back(c0);
+    out.cosphi.push_back(cosphi);
+    out.first.push_back((b > zf - pad) && (b < zs + pad));
+  }
+}
+
+void front_clear(int64_t n_vertices, const double* vertices, int64_t n_faces, const double* centroids,
+                 const double* normals, double tol, uint8_t* out) {
+  for (int64_t f = 0; f < n_faces; ++f) {
+    const double* c = centroids + 3 * f;
+    const double* nm = normals + 3 * f;
+    const double off = nm[0] * c[0] + nm[1] * c[1] + nm[2] * c[2] + tol;
+    bool clear = true;
+    for (int64_t k = 0; k < n_vertices && clear; ++k) {
+      const double* v = vertices + 3 * k;
+      clear = nm[0] * v[0] + nm[1] * v[1] + nm[2] * v[2] <= off;
+    }
+    out[f] = clear;
+  }
+}
+
+void gauss_row(double x0, double delta, int n, double cutoff, float* out, int64_t stride) {
+  for (int k = 0; k < n; ++k) out[k * stride] = 0.0f;
+  if (n <= 0) return;
+  // the sample nearest the peak, then outwards each way: g_{k+1} = g_k r_k, r_{k+1} = r_k e^{-2δ²}
+  int kp = delta != 0 ? static_cast<int>(std::lround(-x0 / delta)) : 0;
+  kp = std::clamp(kp, 0, n - 1);
+  const double xp = x0 + kp * delta;
+  if (!(xp * xp < cutoff)) {
+    // even the nearest sample is beyond the cutoff: the rest is farther
+    return;
+  }
+  const double gp = std::exp(-xp * xp);
+  const double cst = std::exp(-2 * delta * delta);
+  for (int dir = -1; dir <= 1; dir += 2) {
+    const double d = dir * delta;            // step in x when k moves by dir
+    double g = gp, x = xp;
+    double r = std::exp(-(2 * x * d + d * d));
+    int k = kp;
+    if (dir < 0) {
+      out[k * stride] = static_cast<float>(gp);
+    }
+    while (true) {
+      k += dir;
+      if (k < 0 || k >= n) break;
+      x = x0 + k * delta;
+      if (!(x * x < cutoff)) break;          // monotone away from the peak: the rest is 0 too
+      g *= r;
+      r *= cst;
+      out[k * stride] = static_cast<float>(g);
+    }
+  }
+}
+
+void density_kernels(int64_t F, const double* a, const double* b, const double* c, double sigma, double s0,
+                     double ds, int nS, double vz, double dt, int nT, float* Gs, float* Gt) {
+  for (int64_t i = 0; i < F; ++i) {
+    const double k = 1.0 / (std::sqrt(2.0) * sigma * c[i]);
+    // x_n = (a - s_n) k with s_n = s0 + n ds: x0 = (a - s0) k, step -ds k
+    gauss_row((a[i] - s0) * k, -ds * k, nS, 30.0, Gs + i, F);
+    // x_l = (b - vz t_l) k with t_l = l dt
+    gauss_row(b[i] * k, -vz * dt * k, nT, 30.0, Gt + i * nT, 1);
+  }
+}
+
+double sample(const MapGrid& m, const double* F, double g, double t) {
+  const double fs = std::clamp((g + m.vy * t - m.s0) / m.ds, 0.0, m.nS - 1.000001);
+  const double ft = std::clamp(t / m.dt, 0.0, m.nT - 1.000001);
+  const int64_t i = static_cast<int64_t>(fs), j = static_cast<int64_t>(ft);
+  const double x = fs - i, y = ft - j;
+  const int64_t st = m.stride ? m.stride : m.nT;
+  const int64_t flat = i * st + j;
+  const double w00 = (1 - x) * (1 - y), w10 = x * (1 - y), w01 = (1 - x) * y, w11 = x * y;
+  return w00 * F[flat] + w10 * F[flat + st] + w01 * F[flat + 1] + w11 * F[flat + st + 1];
+}
+
+void edge_weights(const MapGrid& m, const double* const* fields, const EdgeParams& p, double* W) {
+  const int J = p.J, D = p.D, K = p.K, S = p.S;
+  for (int k = 0; k < K; ++k) {
+    for (int j = 0; j < J; ++j) {
+      for (int d = 0; d < D; ++d) {
+        double& out = W[(static_cast<int64_t>(k) * J + j) * D + d];
+        const int jend = j + p.moves[d];
+        if (jend < 0 || jend >= J) {
+          out = -kInf;
+          continue;
+        }
+        const double* F = p.paint_score ? fields[d] : fields[0];
+        double sum = 0;
+        for (int s = 0; s < S; ++s) {
+          const double fr = (s + 0.5) / S;
+          const double g = p.gpos[j] + (p.gpos[jend] - p.gpos[j]) * fr;
+          const double t = (k + fr) * p.step_s;
+          const double val = sample(m, F, g, t);
+          double w;
+          if (p.paint_score) {
+            const double u = std::clamp(val, 0.0, 1.0);
+            w = std::max(u - p.punish * (1 - u), 0.0) * p.flow * p.step_s / S;
+          } else {
+            w = p.f[d] < val ? val : 0.0;
+          }
+          sum += w;
+        }
+        out = sum / S - 1e-15 * std::abs(p.moves[d]);
+      }
+    }
+  }
+}
+
+double best_path(const double* W, int K, int J, int D, int j0, int m0, int speed_change, const int* moves,
+                 int* levels) {
+  std::vector<double> V(static_cast<size_t>(J) * D, -kInf), Vn(V.size());
+  std::vector<int> back_j(static_cast<size_t>(K) * J * D, 0), back_m(back_j.size(), 0);
+  V[static_cast<size_t>(j0) * D + m0] = 0.0;
+  for (int k = 0; k < K; ++k) {
+    std::fill(Vn.begin(), Vn.end(), -kInf);
+    for (int m = 0; m < D; ++m) {
+      const int lo = std::max(0, m - speed_change), hi = std::min(D - 1, m + speed_change);
+      for (int j = std::max(0, -moves[m]); j < std::min(J, J - moves[m]); ++j) {
+        // best incoming level (first of the maxima, as np.argmax)
+        int bm = lo;
+        double bv = V[static_cast<size_t>(j) * D + lo];
+        for (int mi = lo + 1; mi <= hi; ++mi) {
+          const double x = V[static_cast<size_t>(j) * D + mi];
+          if (x > bv) {
+            bv = x;
+            bm = mi;
+          }
+        }
+        const int je = j + moves[m];
+        Vn[static_cast<size_t>(je) * D + m] = bv + W[(static_cast<int64_t>(k) * J + j) * D + m];
+        back_j[(static_cast<size_t>(k) * J + je) * D + m] = j;
+        back_m[(static_cast<size_t>(k) * J + je) * D + m] = bm;
+      }
+    }
+    std::swap(V, Vn);
+  }
+  size_t best = 0;
+  for (size_t q = 1; q < V.size(); ++q)
+    if (V[q] > V[best]) best = q;
+  const double total = V[best];
+  if (!std::isfinite(total)) return total;
+  int je = static_cast<int>(best / D), m = static_cast<int>(best % D);
+  for (int k = K - 1; k >= 0; --k) {
+    levels[k] = m;
+    const size_t q = (static_cast<size_t>(k) * J + je) * D + m;
+    je = back_j[q];
+    m = back_m[q];
+  }
+  return total;
+}
+
+double simulate_segment(int64_t F, const double* centroids, const double* normals, const double* areas,
+                        const double* required, const double* a, const double* b, const double* c,
+                        const uint8_t* visible, double* paint, const Snapshot& snap, const SegmentParams& p,
+                        uint8_t* on) {
+  std::vector<int64_t> near;
+  return simulate_segment_on(static_cast<size_t>(F), nullptr, centroids, normals, areas, required, a, b, c, visible,
+                             paint, snap, p, on, near);
+}
+
+double simulate_segment_on(std::size_t F, const int64_t* idx, const double* centroids, const double* normals,
+                           const double* areas, const double* required, const double* a, const double* b,
+                           const double* c, const uint8_t* visible, double* paint, const Snapshot& snap,
+                           const SegmentParams& p, uint8_t* on, std::vector<int64_t>& ii) {
+  const int n = p.fine_steps;
+  const double dt = p.step_s / n;
+  const double t0 = p.layer * p.step_s;
+  double v[3];
+  nozzle_velocity(snap, v);
+  std::vector<double> tm(n), gm(n);
+  double lat_lo = kInf, lat_hi = -kInf, lon_lo = kInf, lon_hi = -kInf;
+  for (int s = 0; s < n; ++s) {
+    const double fr = (s + 0.5) / n;
+    tm[s] = t0 + fr * p.step_s;
+    gm[s] = p.g_start + (p.g_end - p.g_start) * fr;
+    const double lat = gm[s] + v[1] * tm[s], lon = v[2] * tm[s];
+    lat_lo = std::min(lat_lo, lat);
+    lat_hi = std::max(lat_hi, lat);
+    lon_lo = std::min(lon_lo, lon);
+    lon_hi = std::max(lon_hi, lon);
+  }
+  const double sig = p.sigma * p.footprint_sigmas;
+  // ii: positions q in the selection (a, b, c, visible are per q); face(q): the index into
+  // centroids, normals, areas, required and paint (idx[q], or q itself without idx)
+  ii.clear();
+  for (size_t q = 0; q < F; ++q) {
+    const double pad = sig * c[q];
+    if (a[q] > lat_lo - pad && a[q] < lat_hi + pad && b[q] > lon_lo - pad && b[q] < lon_hi + pad && visible[q])
+      ii.push_back(idx ? idx[q] : static_cast<int64_t>(q));
+  }
+  const size_t m = ii.size();
+  std::vector<double> h(m), dens(static_cast<size_t>(n) * m);
+  for (size_t q = 0; q < m; ++q) h[q] = paint[ii[q]];
+  const double amount = p.flow * dt;
+  const double norm = 2 * kPi * p.sigma * p.sigma;
+  const double sig2 = p.sigma * p.sigma;
+  for (int s = 0; s < n; ++s) {
+    double pos[3];
+    for (int d = 0; d < 3; ++d) pos[d] = snap.pos0[d] + tm[s] * snap.vel[d] + gm[s] * Rc(snap, d, 1);
+    for (size_t q = 0; q < m; ++q) {
+      const int64_t i = ii[q];
+      const double* C = centroids + 3 * i;
+      const double* N = normals + 3 * i;
+      const double r0 = C[0] - pos[0], r1 = C[1] - pos[1], r2 = C[2] - pos[2];
+      const double lc = r0 * Rc(snap, 0, 0) + r1 * Rc(snap, 1, 0) + r2 * Rc(snap, 2, 0);
+      const double l1 = r0 * Rc(snap, 0, 1) + r1 * Rc(snap, 1, 1) + r2 * Rc(snap, 2, 1);
+      const double l2 = r0 * Rc(snap, 0, 2) + r1 * Rc(snap, 1, 2) + r2 * Rc(snap, 2, 2);
+      double out = 0.0;
+      if (lc > 1e-6) {
+        const double u = l1 / lc, w = l2 / lc;
+        const double rho2 = std::max(r0 * r0 + r1 * r1 + r2 * r2, 1e-300);
+        const double cosphi = -(r0 * N[0] + r1 * N[1] + r2 * N[2]) / std::sqrt(rho2);
+        if (cosphi > 0) {
+          const double q2 = u * u + w * w;
+          const double pdf = std::exp(-std::min(0.5 * q2 / sig2, 500.0)) / norm;
+          const double f = 1 + q2;
+          out = pdf * (f * std::sqrt(f)) * cosphi / rho2;
+        }
+      }
+      dens[static_cast<size_t>(s) * m + q] = amount * out;
+    }
+  }
+  double total = 0;
+  for (int s = 0; s < n; ++s) {
+    const double* ds_ = dens.data() + static_cast<size_t>(s) * m;
+    double good = 0, bad = 0;
+    for (size_t q = 0; q < m; ++q) {
+      const double A = areas[ii[q]];
+      const double qv = ds_[q] * A;
+      const double useful = std::min(qv, std::max((required[ii[q]] - h[q]) * A, 0.0));
+      good += useful;
+      bad += qv - useful;
+    }
+    const double score = good - p.punish * bad;
+    on[s] = score > 0;
+    if (score > 0) {
+      total += score;
+      for (size_t q = 0; q < m; ++q) h[q] += ds_[q];
+    }
+  }
+  for (size_t q = 0; q < m; ++q) paint[ii[q]] = h[q];
+  return total;
+}
+
+double Session::select(const double* paint, const Snapshot& snap, const SelectParams& p, bool occlusion,
+                       double clear_min_cosphi, std::vector<int64_t>& cast_idx, std::vector<double>& cast_c0) {
+  select_faces(n_, C_, N_, snap, p, sel_);
+  const size_t m = sel_.idx.size();
+  visible_.assign(m, 1);
+  cast_.assign(m, 0);
+  cast_idx.clear();
+  cast_c0.clear();
+  double cmax = 0;
+  bool any_test = false;
+  if (occlusion) {
+    for (size_t q = 0; q < m; ++q) {
+      const int64_t i = sel_.idx[q];
+      const bool test = paint == nullptr || sel_.first[q] || P_[i] != paint[i];
+      if (!test) continue;
+      any_test = true;
+      for (int d = 0; d < 3; ++d) cmax = std::max(cmax, std::abs(C_[3 * i + d]));
+      if (clear_ && clear_[i] && sel_.cosphi[q] >= clear_min_cosphi) continue;
+      cast_[q] = 1;
+      cast_idx.push_back(i);
+      cast_c0.push_back(sel_.c0[q]);
+    }
+  }
+  return any_test ? 1e-6 + 1e-6 * cmax : 0.0;
+}
+
+void Session::set_hidden(const uint8_t* blocked) {
+  size_t k = 0;
+  for (size_t q = 0; q < cast_.size(); ++q)
+    if (cast_[q]) visible_[q] = !blocked[k++];
+}
+
+double Session::min_depth() const {
+  double m = kInf;
+  for (double c : sel_.c) m = std::min(m, c);
+  return m;
+}
+
+int64_t Session::live_faces(const double* paint) {
+  // as density_map: W = A cos(phi) need visible; live = W != 0
+  const size_t m = sel_.idx.size();
+  live_.clear();
+  Wl_.clear();
+  needl_.clear();
+  for (size_t q = 0; q < m; ++q) {
+    const int64_t i = sel_.idx[q];
+    const double need = P_[i] - paint[i];
+    const double W = A_[i] * sel_.cosphi[q] * need * static_cast<double>(visible_[q]);
+    if (W != 0) {
+      live_.push_back(static_cast<int64_t>(q));
+      Wl_.push_back(W);
+      needl_.push_back(need);
+    }
+  }
+  return static_cast<int64_t>(live_.size());
+}
+
+double Session::map_kernels(double sigma, double flow, double s0, double ds, int nS, double dt, int nT, double vz,
+                            bool paint_score, int n_speeds, const double* speeds, float* GsT, float* rhs) {
+  const int64_t L = static_cast<int64_t>(live_.size());
+  if (L == 0) return 0.0;
+  const int nf = paint_score ? 1 + n_speeds : 1;
+  std::vector<float> gt(nT);
+  const double norm = 1.0 / (2 * kPi * (sigma * sigma));
+  const double sq2pi = std::sqrt(2 * kPi);
+  double pos_c = 0, pos_sum = 0;
+  for (int64_t l = 0; l < L; ++l) {
+    const size_t q = static_cast<size_t>(live_[l]);
+    const int64_t i = sel_.idx[q];
+    const double c = sel_.c[q];
+    const double k = 1.0 / (std::sqrt(2.0) * sigma * c);
+    gauss_row((sel_.a[q] - s0) * k, -ds * k, nS, 30.0, GsT + l * nS, 1);
+    gauss_row(sel_.b[q] * k, -vz * dt * k, nT, 30.0, gt.data(), 1);
+    float* row = rhs + static_cast<size_t>(l) * nf * nT;
+    const float w0 = static_cast<float>(Wl_[l] * norm);
+    for (int t = 0; t < nT; ++t) row[t] = gt[t] * w0;
+    if (paint_score) {
+      const bool needy = needl_[l] > 0 && visible_[q];
+      const double base = (needy ? A_[i] * sel_.cosphi[q] / (c * c) : 0.0) * norm;
+      for (int f = 0; f < n_speeds; ++f) {
+        const double dose = flow / (c * std::max(speeds[f], 1e-4) * sq2pi * sigma);
+        const float w = static_cast<float>(base * std::clamp(needl_[l] / dose, 0.0, 1.0));
+        float* blk = row + static_cast<size_t>(1 + f) * nT;
+        for (int t = 0; t < nT; ++t) blk[t] = gt[t] * w;
+      }
+    }
+    const double pw = std::max(Wl_[l], 0.0);
+    pos_c += pw * c;
+    pos_sum += pw;
+  }
+  if (pos_sum > 0) return pos_c / pos_sum;
+  // the median depth of the live faces, as np.median
+  std::vector<double> cs(L);
+  for (int64_t l = 0; l < L; ++l) cs[l] = sel_.c[live_[l]];
+  std::sort(cs.begin(), cs.end());
+  return L % 2 ? cs[L / 2] : 0.5 * (cs[L / 2 - 1] + cs[L / 2]);
+}
+
+double Session::segment(double* paint, const Snapshot& snap, const SegmentParams& p, uint8_t* on) {
+  return simulate_segment_on(sel_.idx.size(), sel_.idx.data(), C_, N_, A_, P_, sel_.a.data(), sel_.b.data(),
+                             sel_.c.data(), visible_.data(), paint, snap, p, on, near_);
+}
+
+}  // namespace hhr::spray
