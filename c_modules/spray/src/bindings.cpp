@@ -181,7 +181,7 @@ struct PySession {
     need_shape(paint, {C.shape(0)}, "paint");
     if (nS < 1 || nT < 1) throw std::invalid_argument("map_kernels: nS and nT must be >= 1");
     const py::ssize_t L = s.live_faces(paint.data());
-    const py::ssize_t nf = paint_score ? 1 + speeds.size() : 1;
+    const py::ssize_t nf = paint_score ? speeds.size() : 1;
     py::array_t<float> gsT({L, static_cast<py::ssize_t>(nS)});
     py::array_t<float> r({L, nf * nT});
     const double c_ref = s.map_kernels(sigma, flow, s0, ds, nS, dt, nT, vz, paint_score,
@@ -204,19 +204,20 @@ struct PySession {
   }
 };
 
-// edge_weights over column blocks of one matrix HU (nS x fields*nT): field f is columns f*nT..
+// edge_weights over column blocks of one matrix HU (nS x fields*nT): field f is columns
+// f*nT.. ("paint": U_0 .. U_{D-1}; "need": H)
 py::array_t<double> edge_weights_hu(const Arr& HU, int nT, double s0, double ds, double vy, double dt, int K,
                                     const Arr& gpos, const std::vector<int>& moves, int S, double step_s,
                                     bool paint_score, double punish, double flow, const Arr& f) {
   need_shape(HU, {-1, -1}, "HU");
   const int nS = static_cast<int>(HU.shape(0));
   const int J = static_cast<int>(gpos.size()), D = static_cast<int>(moves.size());
-  const py::ssize_t need_cols = static_cast<py::ssize_t>(nT) * (paint_score ? 1 + D : 1);
+  const py::ssize_t need_cols = static_cast<py::ssize_t>(nT) * (paint_score ? D : 1);
   if (nT < 1 || HU.shape(1) < need_cols) throw std::invalid_argument("edge_weights_hu: HU has too few columns");
   if (!paint_score && f.size() != D) throw std::invalid_argument("edge_weights_hu: f needs one value per level");
   if (nS < 2 || K < 1 || S < 1) throw std::invalid_argument("edge_weights_hu: empty grid");
   std::vector<const double*> ptr;
-  for (int d = 0; d < (paint_score ? D : 1); ++d) ptr.push_back(HU.data() + static_cast<py::ssize_t>(paint_score ? 1 + d : 0) * nT);
+  for (int d = 0; d < (paint_score ? D : 1); ++d) ptr.push_back(HU.data() + static_cast<py::ssize_t>(d) * nT);
   sp::MapGrid m{s0, ds, vy, dt, nS, nT, HU.shape(1)};
   sp::EdgeParams p{J, D, K, S, gpos.data(), moves.data(), step_s, paint_score, punish, flow, f.data()};
   py::array_t<double> W({static_cast<py::ssize_t>(K), static_cast<py::ssize_t>(J), static_cast<py::ssize_t>(D)});
@@ -245,7 +246,7 @@ PYBIND11_MODULE(hhr_spray_ext, m) {
       .def("set_hidden", &PySession::set_hidden, py::arg("blocked"))
       .def("map_kernels", &PySession::map_kernels, py::arg("paint"), py::arg("sigma"), py::arg("flow"),
            py::arg("s0"), py::arg("ds"), py::arg("nS"), py::arg("dt"), py::arg("nT"), py::arg("vz"),
-           py::arg("paint_score"), py::arg("speeds"), "(GsT (L,nS), rhs (L,fields*nT), c_ref): the map is GsT.T @ rhs")
+           py::arg("paint_score"), py::arg("speeds"), "(GsT (L,nS), rhs (L,fields*nT), c_ref): the fields (U_m for paint, H for need) are GsT.T @ rhs")
       .def("segment", &PySession::segment, py::arg("paint"), py::arg("pos0"), py::arg("R"), py::arg("vel"),
            py::arg("g_start"), py::arg("g_end"), py::arg("layer"), py::arg("fine_steps"), py::arg("step_s"),
            py::arg("sigma"), py::arg("flow"), py::arg("punish"), py::arg("footprint_sigmas"),

@@ -365,7 +365,8 @@ double Session::map_kernels(double sigma, double flow, double s0, double ds, int
                             bool paint_score, int n_speeds, const double* speeds, float* GsT, float* rhs) {
   const int64_t L = static_cast<int64_t>(live_.size());
   if (L == 0) return 0.0;
-  const int nf = paint_score ? 1 + n_speeds : 1;
+  // "paint" scores read only the U_m fields, "need" only H: the other is not rendered
+  const int nf = paint_score ? n_speeds : 1;
   std::vector<float> gt(nT);
   const double norm = 1.0 / (2 * kPi * (sigma * sigma));
   const double sq2pi = std::sqrt(2 * kPi);
@@ -378,15 +379,16 @@ double Session::map_kernels(double sigma, double flow, double s0, double ds, int
     gauss_row((sel_.a[q] - s0) * k, -ds * k, nS, 30.0, GsT + l * nS, 1);
     gauss_row(sel_.b[q] * k, -vz * dt * k, nT, 30.0, gt.data(), 1);
     float* row = rhs + static_cast<size_t>(l) * nf * nT;
-    const float w0 = static_cast<float>(Wl_[l] * norm);
-    for (int t = 0; t < nT; ++t) row[t] = gt[t] * w0;
-    if (paint_score) {
+    if (!paint_score) {
+      const float w0 = static_cast<float>(Wl_[l] * norm);
+      for (int t = 0; t < nT; ++t) row[t] = gt[t] * w0;
+    } else {
       const bool needy = needl_[l] > 0 && visible_[q];
       const double base = (needy ? A_[i] * sel_.cosphi[q] / (c * c) : 0.0) * norm;
       for (int f = 0; f < n_speeds; ++f) {
         const double dose = flow / (c * std::max(speeds[f], 1e-4) * sq2pi * sigma);
         const float w = static_cast<float>(base * std::clamp(needl_[l] / dose, 0.0, 1.0));
-        float* blk = row + static_cast<size_t>(1 + f) * nT;
+        float* blk = row + static_cast<size_t>(f) * nT;
         for (int t = 0; t < nT; ++t) blk[t] = gt[t] * w;
       }
     }

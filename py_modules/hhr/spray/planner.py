@@ -751,6 +751,7 @@ def _decide_fast(target, paint_full, snap, cfg, nozzle, caster, mode) -> Decisio
     j0, m0 = start_state(snap, cfg)
     mid = (cfg.divisions - 1) // 2
     gpos = cfg.positions()
+    moves = [int(x) for x in cfg.level_speeds()]
     if mode == "auto":
         dmap_args = _map_grid_fast(n_sel, min_c, snap, cfg, nozzle)
         v, s0, n_s, t, dt = dmap_args
@@ -765,10 +766,10 @@ def _decide_fast(target, paint_full, snap, cfg, nozzle, caster, mode) -> Decisio
         t2 = _clock()
         f = nozzle.flow * c_ref / (SQRT2PI * nozzle.sigma_rad * np.maximum(speeds, 1e-4))
         W = ext().edge_weights_hu(HU, len(t), s0, cfg.map_ds_m, v[1], dt, cfg.horizon_steps, gpos,
-                                  [int(x) for x in cfg.level_speeds()], cfg.edge_samples, cfg.step_s, paint_score,
+                                  moves, cfg.edge_samples, cfg.step_s, paint_score,
                                   cfg.punish, nozzle.flow, f)
         t3 = _clock()
-        levels, _ = ext().best_path(W, j0, m0, int(cfg.speed_change), [int(x) for x in cfg.level_speeds()])
+        levels, _ = ext().best_path(W, j0, m0, int(cfg.speed_change), moves)
         t4 = _clock()
     else:
         t2 = t3 = t4 = _clock()
