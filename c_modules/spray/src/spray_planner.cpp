@@ -4,6 +4,7 @@
 #include "hhr/spray_planner.hpp"
 
 #include <algorithm>
+#include <utility>
 #include <cmath>
 #include <limits>
 
@@ -24,7 +25,7 @@ inline void nozzle_velocity(const Snapshot& s, double v[3]) {
 }  // namespace
 
 void select_faces(int64_t n, const double* centroids, const double* normals, const Snapshot& snap,
-                  const SelectParams& p, Selection& out) {
+                  const SelectParams& p, Selection& out, const uint8_t* mark) {
   out.idx.clear();
   out.a.clear();
   out.b.clear();
@@ -43,6 +44,7 @@ void select_faces(int64_t n, const double* centroids, const double* normals, con
   const double zs = std::max(0.0, v[2] * p.step_s), zf = std::min(0.0, v[2] * p.step_s);
   const bool sweeping = std::abs(v[2]) > 1e-9;
   for (int64_t i = 0; i < n; ++i) {
+    if (mark && !mark[i]) continue;
     const double* x = centroids + 3 * i;
     const double* nm = normals + 3 * i;
     const double cosphi = -(nm[0] * Rc(snap, 0, 0) + nm[1] * Rc(snap, 1, 0) + nm[2] * Rc(snap, 2, 0));
@@ -62,6 +64,67 @@ void select_faces(int64_t n, const double* centroids, const double* normals, con
     out.c0.push_back(c0);
     out.cosphi.push_back(cosphi);
     out.first.push_back((b > zf - pad) && (b < zs + pad));
+  }
+}
+
+void Buckets::build(int64_t n, const double* centroids, double cell_m) {
+  std::vector<std::pair<int64_t, int64_t>> keyed(n);   // (cell key, face)
+  for (int64_t i = 0; i < n; ++i) {
+    int64_t k[3];
+    for (int d = 0; d < 3; ++d) k[d] = static_cast<int64_t>(std::floor(centroids[3 * i + d] / cell_m)) & 0xfffff;
+    keyed[i] = {(k[0] << 40) | (k[1] << 20) | k[2], i};
+  }
+  std::sort(keyed.begin(), keyed.end());
+  centre.clear();
+  radius.clear();
+  start.clear();
+  faces.resize(n);
+  for (int64_t a = 0; a < n;) {
+    int64_t b = a;
+    double m[3] = {0, 0, 0};
+    while (b < n && keyed[b].first == keyed[a].first) {
+      faces[b] = keyed[b].second;
+      for (int d = 0; d < 3; ++d) m[d] += centroids[3 * keyed[b].second + d];
+      ++b;
+    }
+    for (double& x : m) x /= static_cast<double>(b - a);
+    double r = 0;
+    for (int64_t q = a; q < b; ++q) {
+      const double* x = centroids + 3 * faces[q];
+      r = std::max(r, std::sqrt((x[0] - m[0]) * (x[0] - m[0]) + (x[1] - m[1]) * (x[1] - m[1]) +
+                                (x[2] - m[2]) * (x[2] - m[2])));
+    }
+    start.push_back(a);
+    centre.insert(centre.end(), m, m + 3);
+    radius.push_back(r * (1 + 1e-9) + 1e-12);
+    a = b;
+  }
+  start.push_back(n);
+}
+
+void Buckets::cull(const Snapshot& snap, const SelectParams& p, uint8_t* mark) const {
+  double v[3];
+  nozzle_velocity(snap, v);
+  const double T = p.horizon_s;
+  const double ylo = -p.gantry_half_m + std::min(0.0, v[1] * T), yhi = p.gantry_half_m + std::max(0.0, v[1] * T);
+  const double zlo = std::min(0.0, v[2] * T), zhi = std::max(0.0, v[2] * T);
+  const double slack = 1e-9;   // beyond any rounding of the per-face values
+  const size_t B = radius.size();
+  for (size_t k = 0; k < B; ++k) {
+    const double* x = centre.data() + 3 * k;
+    const double d0 = x[0] - snap.pos0[0], d1 = x[1] - snap.pos0[1], d2 = x[2] - snap.pos0[2];
+    const double c0 = d0 * Rc(snap, 0, 0) + d1 * Rc(snap, 1, 0) + d2 * Rc(snap, 2, 0);
+    const double a = d0 * Rc(snap, 0, 1) + d1 * Rc(snap, 1, 1) + d2 * Rc(snap, 2, 1);
+    const double b = d0 * Rc(snap, 0, 2) + d1 * Rc(snap, 1, 2) + d2 * Rc(snap, 2, 2);
+    const double r = radius[k] + slack;
+    // a face of the bucket has c0, a, b within r of these (a rotation keeps distances),
+    // and c = c0 - v0 tstar with tstar in [0, T]
+    const double c_hi = c0 + r + std::max(0.0, -v[0] * T), c_hi2 = c0 + r + std::max(0.0, -v[0]) * T;
+    const double pad = p.pad_per_m * std::max(std::max(c_hi, c_hi2), 0.0) + slack;
+    const bool maybe = (c0 + r + std::abs(v[0]) * T > 1e-3) && (a - r < yhi + pad) && (a + r > ylo - pad) &&
+                       (b - r < zhi + pad) && (b + r > zlo - pad);
+    const uint8_t val = maybe ? 1 : 0;
+    for (int64_t q = start[k]; q < start[k + 1]; ++q) mark[faces[q]] = val;
   }
 }
 
@@ -306,7 +369,8 @@ double simulate_segment_on(std::size_t F, const int64_t* idx, const double* cent
 
 double Session::select(const double* paint, const Snapshot& snap, const SelectParams& p, bool occlusion,
                        double clear_min_cosphi, std::vector<int64_t>& cast_idx, std::vector<double>& cast_c0) {
-  select_faces(n_, C_, N_, snap, p, sel_);
+  buckets_.cull(snap, p, mark_.data());
+  select_faces(n_, C_, N_, snap, p, sel_, mark_.data());
   const size_t m = sel_.idx.size();
   visible_.assign(m, 1);
   cast_.assign(m, 0);

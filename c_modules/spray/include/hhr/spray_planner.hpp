@@ -35,8 +35,20 @@ struct Selection {
   std::vector<uint8_t> first;   // within the first segment's reach (line of sight matters there)
 };
 
+// mark (n,) or nullptr: only faces with mark[i] != 0 are looked at (a cull that can only
+// drop faces the test would reject anyway); the output stays in ascending face order.
 void select_faces(int64_t n, const double* centroids, const double* normals, const Snapshot& snap,
-                  const SelectParams& p, Selection& out);
+                  const SelectParams& p, Selection& out, const uint8_t* mark = nullptr);
+
+// Faces bucketed on a uniform grid of their centroids, each bucket with a bounding
+// sphere, so a selection can skip whole buckets out of the horizon's reach.
+struct Buckets {
+  std::vector<double> centre, radius;        // (B,3), (B,)
+  std::vector<int64_t> start, faces;         // faces of bucket k: faces[start[k] .. start[k+1])
+  void build(int64_t n, const double* centroids, double cell_m);
+  // mark[i] = 1 for the faces of every bucket that may hold a selected face
+  void cull(const Snapshot& snap, const SelectParams& p, uint8_t* mark) const;
+};
 
 // For each face: nothing of the mesh lies in front of its plane (every vertex v has
 // (v - centroid)·normal <= tol), so no ray leaving it to the front can hit the mesh.
@@ -108,7 +120,10 @@ class Session {
  public:
   Session(int64_t n, const double* centroids, const double* normals, const double* areas, const double* required,
           const uint8_t* front_clear)
-      : n_(n), C_(centroids), N_(normals), A_(areas), P_(required), clear_(front_clear) {}
+      : n_(n), C_(centroids), N_(normals), A_(areas), P_(required), clear_(front_clear) {
+    buckets_.build(n, centroids, 0.03);
+    mark_.resize(n);
+  }
 
   // prepare(): select the faces, and list those that need a line-of-sight ray (the
   // reference's test set minus the faces nothing can hide, at cos phi >= clear_min_cosphi).
@@ -142,6 +157,8 @@ class Session {
   std::vector<int64_t> live_;
   std::vector<double> Wl_, needl_;
   std::vector<int64_t> near_;
+  Buckets buckets_;
+  std::vector<uint8_t> mark_;
 };
 
 }  // namespace hhr::spray
