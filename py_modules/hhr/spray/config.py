@@ -116,6 +116,9 @@ class ProcessConfig:
     # TRUTH_PAINT_STATE, for comparison only (named on stderr, in RIG_STATUS and reports)
     paint_source: str = "model"
     stale_s: float = 0.3          # pose older than this (vs JOINT_STATE time) -> valve shut, carriage held
+    decision_budget_s: float = 0.05   # bus time a decision may take; costlier on average -> shorter horizon
+    late_s: float = 0.01          # a schedule published later than this after its pose counts as late
+    min_horizon_steps: int = 2    # the horizon is never shortened below this
 
     def validate(self):
         if self.mode not in ("manual", "semi", "auto"):
@@ -124,6 +127,10 @@ class ProcessConfig:
             raise ValueError("rate_hz must be in (0, 100]")
         if self.paint_source not in ("model", "truth"):
             raise ValueError(f"paint_source must be 'model' or 'truth' (oracle), got {self.paint_source!r}")
+        if not self.decision_budget_s > 0 or not self.late_s >= 0:
+            raise ValueError("decision_budget_s must be > 0 and late_s >= 0")
+        if self.min_horizon_steps < 1:
+            raise ValueError(f"min_horizon_steps must be >= 1, got {self.min_horizon_steps}")
 
 
 @dataclasses.dataclass
