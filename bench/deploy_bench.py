@@ -22,7 +22,6 @@ import argparse
 import json
 import os
 import signal
-import struct
 import subprocess
 import sys
 import time

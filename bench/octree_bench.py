@@ -77,7 +77,7 @@ def main(argv=None):
         b = []
         for _ in range(args.repeats):
             t0 = time.perf_counter()
-            Pb = P.copy()
+            _ = P.copy()   # what a brute-force 'build' costs: one copy of the points
             b.append((time.perf_counter() - t0) * 1e3)
         brute_build = float(np.median(b))
         # insert / remove one point

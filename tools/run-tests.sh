@@ -22,6 +22,8 @@ export PATH="$PWD/.venv/bin:$PWD/build/bin:$PATH"
 mkdir -p test-output
 
 status=0
+echo "== ruff (py_modules/pyproject.toml [tool.ruff])"
+.venv/bin/ruff check --config py_modules/pyproject.toml py_modules tests bench || status=1
 echo "== ctest"
 ctest --test-dir build --output-on-failure -j2 || status=1
 echo "== pytest"

@@ -201,7 +201,7 @@ def run_spray_demo(sim_seconds: float | None = None, speed: float | None = None,
                 rc = 1
             else:
                 oracles[mode] = o
-    print(f"\nscored on the truth (the paint as it landed: hhr-paint on TRUTH_ROBOT, TRUTH_VALVE)", file=out)
+    print("\nscored on the truth (the paint as it landed: hhr-paint on TRUTH_ROBOT, TRUTH_VALVE)", file=out)
     print(f"{'mode':<8} {'coverage':>9} {'MSE/cell':>9} {'x manual':>9} {'over-spray':>11} {'emitted':>9} "
           f"{'model MSE':>10} | {'ORACLE MSE':>10} {'x manual':>9}  run", file=out)
     man = results.get("manual", {}).get("mse")

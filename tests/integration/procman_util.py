@@ -81,7 +81,7 @@ def stop(proc: subprocess.Popen, lcm_url: str, timeout_s: float = 30):
             os.killpg(proc.pid, signal.SIGKILL)
             proc.wait(10)
     deadline = time.monotonic() + timeout_s
-    while (left := ours(lcm_url)) and time.monotonic() < deadline:
+    while ours(lcm_url) and time.monotonic() < deadline:
         time.sleep(0.2)
     for p in ours(lcm_url):
         try:

@@ -10,7 +10,6 @@ import subprocess
 import sys
 
 import lcm
-import pytest
 
 from hhr import msgs
 from hhr.reports.drawing import analyse

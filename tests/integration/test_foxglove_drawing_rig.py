@@ -15,7 +15,6 @@ import numpy as np
 import pytest
 
 from hhr import msgs
-from hhr.foxglove.export import export
 from integration.fox_util import ProtoDecoder, read_mcap
 
 TASK = "task.svg=data/svg/two_lines.svg"

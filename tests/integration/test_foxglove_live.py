@@ -9,7 +9,6 @@ import json
 import ssl
 import struct
 import subprocess
-import sys
 import threading
 import time
 

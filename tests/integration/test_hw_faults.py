@@ -5,7 +5,6 @@ signal to the board's hhr-fw-sim)."""
 from __future__ import annotations
 
 import dataclasses
-import math
 import os
 import signal
 import time

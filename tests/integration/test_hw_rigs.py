@@ -4,7 +4,6 @@ processes come from their procman configs; only the overlay in $HHR_CONFIG_OVERL
 the devices are."""
 from __future__ import annotations
 
-import math
 import os
 import socket
 import struct
@@ -14,7 +13,6 @@ import time
 from pathlib import Path
 
 import lcm
-import pytest
 
 from hhr import msgs
 from hhr.bridges import natnet

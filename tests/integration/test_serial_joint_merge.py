@@ -8,7 +8,7 @@ from pathlib import Path
 
 import lcm
 from conftest import program
-from hhr.bridges.sim_harness import SimDevice, start_bridge, stop
+from hhr.bridges.sim_harness import SimDevice, stop
 
 from hhr import msgs
 

@@ -37,7 +37,7 @@ import numpy as np
 from scipy.optimize import least_squares
 from scipy.spatial.transform import Rotation
 
-from hhr.rotation import matrix_to_pose, pose_to_matrix, quat_to_matrix
+from hhr.rotation import pose_to_matrix, quat_to_matrix
 
 ROBUST_LOSSES = ("linear", "huber", "soft_l1", "cauchy", "arctan")
 

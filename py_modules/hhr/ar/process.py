@@ -104,7 +104,6 @@ class AlignProcess:
         self._report()
 
     def _handle(self, events):
-        a = self.aligner
         for kind, payload in events:
             if kind == "calibrated":
                 c = payload

@@ -550,9 +550,9 @@ def run_odrive_case(drop: float, tmp: Path, port: int, seconds: float, seed: int
         br.terminate()
         br.wait(10)
         reports = []
-        for p in sims:
-            p.terminate()
-            out, _ = p.communicate(timeout=10)
+        for sim in sims:
+            sim.terminate()
+            out, _ = sim.communicate(timeout=10)
             reports.append(json.loads(out.strip().splitlines()[-1]))
     mine = [s for s in status if s.process == "odrive-bridge"]
     c = dict(zip(mine[-1].counter_name, mine[-1].counter_value)) if mine else {}

@@ -106,7 +106,6 @@ class ToolChain:
         a = list(angles)
         if len(a) == 5:
             p = delta_forward(a[:3], self.g)
-            g = self.g
             # as five_axis_forward: R_y(pitch), then R_x(-yaw), as quaternions (w, x, y, z)
             q_pitch = (math.cos(a[3] / 2), 0.0, math.sin(a[3] / 2), 0.0)
             q_yaw = (math.cos(a[4] / 2), -math.sin(a[4] / 2), 0.0, 0.0)

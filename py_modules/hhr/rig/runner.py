@@ -12,8 +12,6 @@ from __future__ import annotations
 import dataclasses
 import datetime
 import os
-import re
-import shlex
 import signal
 import sys
 import time

@@ -700,7 +700,7 @@ def main(argv=None) -> int:
     signal.signal(signal.SIGUSR1, lambda *_: faults.next())
     print(f"hhr-sim-hw: world at bus time {cfg.start_utime}; Motive on {devices.motive.dest[0]}:"
           f"{devices.motive.dest[1]}; boards " + ", ".join(f"{b.cfg.name}={b.port}" for b in devices.boards)
-          + (f"; ODrives " + ", ".join(d.link for d in devices.drives) if devices.drives else ""), flush=True)
+          + ("; ODrives " + ", ".join(d.link for d in devices.drives) if devices.drives else ""), flush=True)
     n_ticks = None if duration is None else round(duration * cfg.imu.rate_hz)
     fds = devices.fds() + [bus]
     while not stop[0] and time.time_ns() // 1000 < cfg.start_utime:  # settling: the devices run, the world waits

@@ -8,6 +8,7 @@ from bisect import bisect_right
 import numpy as np
 
 from hhr.config import ConfigError
+from hhr.rotation import quat_to_matrix
 
 from . import config as C
 from .mesh import Target, load_target

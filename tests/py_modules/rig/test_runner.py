@@ -1,13 +1,11 @@
 """The rig runner with real child processes (small shell commands)."""
 from __future__ import annotations
 
-import os
 import signal
 import subprocess
 import sys
 import time
 
-import pytest
 
 from hhr.rig import Runner, expand_exec, parse
 from hhr.rig.runner import dropped_final_word, next_backoff_ms, separate_args

@@ -4,7 +4,6 @@ works before their rigs exist, and each number in the report can be checked."""
 from __future__ import annotations
 
 import json
-import math
 
 import lcm
 import numpy as np

@@ -30,6 +30,7 @@ def test_paired_t_and_dz():
     a = np.array([10.0, 12.0, 9.0, 11.0, 13.0])
     b = np.array([11.0, 14.0, 9.5, 12.0, 15.5])
     d = a - b   # -1, -2, -0.5, -1, -2.5: mean -1.4, sd sqrt(0.675)
+    assert d.mean() == pytest.approx(-1.4) and d.std(ddof=1) == pytest.approx(math.sqrt(0.675))
     t = -1.4 / (math.sqrt(0.675) / math.sqrt(5))
     dut = stats.ttest_rel(a, b, alternative="less")
     assert dut.statistic == pytest.approx(t) and dut.df == 4
