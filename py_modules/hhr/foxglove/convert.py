@@ -192,6 +192,7 @@ class Converter:
         self.topics: dict[tuple, Topic] = {}
         self.undecoded: dict[str, int] = {}
         self.derive_errors: dict[str, int] = {}
+        self._paint_mirrors: dict = {}             # paint channel -> hhr.paint_wire.PaintMirror
         self._chain = None
         self._chain_args = (five_axis_config, single_axis_config)
         self._states: deque = deque(maxlen=64)      # recent (utime, pos) of STATE_ROBOT
@@ -408,6 +409,18 @@ class Converter:
                     self._mesh_update(mesh_id, paint, getattr(m, "required", None), self._stamp_ns).encode(),
                     pub_ns))
 
+    def _d_paint_update(self, channel, m, pub_ns, out):
+        """PAINT_STATE / TRUTH_PAINT_STATE as small updates (hhr.paint_wire): one mirror per
+        channel rebuilds the whole paint, which is drawn like a whole paint state."""
+        from hhr.paint_wire import PaintMirror
+        mirror = self._paint_mirrors.get(channel)
+        if mirror is None:
+            mirror = self._paint_mirrors[channel] = PaintMirror()
+        if not mirror.apply(m):
+            raise ValueError(f"{channel}: paint update not applied: {mirror.last_error}")
+        view = mirror.view()
+        self._d_paint(channel, view, pub_ns, out)
+
     _STATE_NAMES = {0: "stopped", 1: "starting", 2: "running", 3: "exited", 4: "failed", 5: "stopping"}
 
     def _d_status(self, channel, m, pub_ns, out):
@@ -443,6 +456,7 @@ class Converter:
         "hhr.ee_target_t": _d_target,
         "hhr.line_progress_t": _d_progress,
         "hhr.paint_state_t": _d_paint,
+        "hhr.paint_update_t": _d_paint_update,
         "hhr.process_status_t": _d_status,
         "procman_lcm.output_t": _d_pm_output,
     }

@@ -18,23 +18,16 @@ from typing import Iterator
 from hhr.foxglove.convert import Converter, Topic
 
 
-def read_log(path: Path | str) -> Iterator[tuple[int, str, bytes, int]]:
-    """(log utime us, channel, payload, byte offset after the event) for each event of an lcm-logger file.
-
-    The one place the exporter reads logs: swap in the shared reader (with
-    resync on corruption) here when there is one. A truncated last event
-    ends the iteration (lcm's reader stops there).
-    """
-    import lcm
-    log = lcm.EventLog(str(path), "r")
-    try:
-        while True:
-            ev = log.read_next_event()
-            if ev is None:
-                return
-            yield ev.timestamp, ev.channel, ev.data, log.tell()
-    finally:
-        log.close()
+def read_log(path: Path | str, problems: list | None = None) -> Iterator[tuple[int, str, bytes, int]]:
+    """(log utime us, channel, payload, byte offset after the event) for each event of an lcm-logger file,
+    through the project's one log reader (hhr.lcmlog): a truncated or corrupted stretch is
+    skipped and appended to ``problems`` (hhr.lcmlog.Problem), the rest is read."""
+    from hhr.lcmlog import LogReader
+    with LogReader(path) as log:
+        for ts, channel, data in log.iter_raw():
+            yield ts, channel, data, log.bytes_read
+        if problems is not None:
+            problems.extend(log.problems)
 
 
 @dataclass
@@ -44,10 +37,12 @@ class ExportResult:
     topics: dict = field(default_factory=dict)   # topic -> messages written
     undecoded: dict = field(default_factory=dict)
     derive_errors: dict = field(default_factory=dict)
+    log_problems: list = field(default_factory=list)   # damaged stretches of the log (hhr.lcmlog), skipped
 
     def summary(self) -> dict:
         return {"messages_in": self.messages_in, "messages_out": self.messages_out, "topics": self.topics,
-                "undecoded": self.undecoded, "derive_errors": self.derive_errors}
+                "undecoded": self.undecoded, "derive_errors": self.derive_errors,
+                "log_problems": self.log_problems}
 
 
 class McapSink:
@@ -113,7 +108,8 @@ def export(log: Path, out: Path, scene: dict | None = None, progress: bool = Fal
         done = 0
         n = 0
         first = True
-        for log_us, channel, data, pos in read_log(log):
+        problems: list = []
+        for log_us, channel, data, pos in read_log(log, problems):
             log_ns = log_us * 1000
             if first:
                 first = False
@@ -128,8 +124,12 @@ def export(log: Path, out: Path, scene: dict | None = None, progress: bool = Fal
         res.messages_in = n
         res.undecoded = dict(conv.undecoded)
         res.derive_errors = dict(conv.derive_errors)
+        res.log_problems = [str(pr) for pr in problems]
+        for pr in res.log_problems:
+            print(f"hhr log export: {log}: damaged log, {pr}", file=sys.stderr)
         sink.finish({"source_log": log.name, "messages_in": str(n),
-                     "undecoded": json.dumps(res.undecoded), "derive_errors": json.dumps(res.derive_errors)})
+                     "undecoded": json.dumps(res.undecoded), "derive_errors": json.dumps(res.derive_errors),
+                     "log_problems": json.dumps(res.log_problems)})
         res.topics = dict(sink.counts)
         res.messages_out = sum(sink.counts.values())
     os.replace(tmp, out)

@@ -222,6 +222,32 @@ def test_scene_lines_progress_and_paint(tmp_path):
     assert tri["colors"][0] != tri["colors"][-1], "coloured by the paint"
 
 
+def test_paint_updates_colour_the_mesh_as_the_mirror_rebuilds_them(tmp_path):
+    """PAINT_STATE as the rigs publish it (hhr.paint_update_t, small updates): the exporter rebuilds
+    the paint with hhr.paint_wire and draws it; an update of another mesh is counted, not drawn."""
+    from hhr.foxglove.convert import Converter
+    from hhr.paint_wire import full_update
+    from hhr.viewer.scene import example_scene
+    sc = example_scene(n_faces=50, n_lines=1)
+    conv = Converter(scene=sc)
+    mesh = sc["meshes"][0]
+    n = len(mesh["faces"])
+    log = tmp_path / "paint.lcmlog"
+    w = lcm.EventLog(str(log), "w", overwrite=True)
+    w.write_event(1000, "PAINT_STATE", full_update(8, mesh["id"], [i / n for i in range(n)], [1.0] * n).encode())
+    w.write_event(2000, "PAINT_STATE", full_update(9, mesh["id"], [0.5] * n, [1.0] * n, seq=1).encode())
+    w.close()
+    export(log, tmp_path / "p.mcap", converter=conv)
+    assert conv.derive_errors == {}
+    pd = ProtoDecoder()
+    painted = [pd.decode(s.name, s.data, m.data) for s, c, m in read_mcap(tmp_path / "p.mcap")
+               if c.topic == "/scene/paint"]
+    assert len(painted) == 3, "the bare mesh, then one picture per update"
+    first, second = (d["entities"][0]["triangles"][0]["colors"] for d in painted[1:])
+    assert first[0] != first[-1], "the gradient of the first update"
+    assert second[0] == second[-1], "the uniform paint of the second"
+
+
 def test_tool_chain_composes_to_five_axis_forward():
     """The /tf chain robot -> delta -> platform -> pitch -> yaw -> tip, composed, is the tip and
     tool axis hhr.kinematics.five_axis_forward computes with its own algebra."""
