@@ -355,6 +355,9 @@ class Runner:
     # -- scripts ----------------------------------------------------------
     def _status_of(self, ident_type: str, ident: str) -> str:
         procs = [self.procs[c.id] for c in self.config.select(ident_type, ident)]
+        if not procs:
+            # a group a study left empty (without_commands): any wait on it holds
+            return "empty"
         if all(p.state == "running" for p in procs):
             return "running"
         if all(p.state in ("stopped", "exited", "failed") for p in procs):
@@ -373,17 +376,17 @@ class Runner:
                 for c in reversed(cmds):
                     self.stop(c.id)
                 if a.kind == "restart":
-                    yield lambda: self._status_of(a.ident_type, a.ident) == "stopped"
+                    yield lambda: self._status_of(a.ident_type, a.ident) in ("stopped", "empty")
             if a.kind in ("start", "restart"):
                 for c in cmds:
                     self.start(c.id)
             if a.wait:
-                yield lambda: self._status_of(a.ident_type, a.ident) == a.wait
+                yield lambda: self._status_of(a.ident_type, a.ident) in (a.wait, "empty")
         elif a.kind == "wait_ms":
             t_end = time.monotonic() + a.ms / 1000
             yield lambda: time.monotonic() >= t_end
         elif a.kind == "wait_status":
-            yield lambda: self._status_of(a.ident_type, a.ident) == a.wait
+            yield lambda: self._status_of(a.ident_type, a.ident) in (a.wait, "empty")
         elif a.kind == "run_script":
             yield from self.script_steps(a.ident)
 

@@ -170,3 +170,23 @@ def test_cli_check_warns_about_missing_programs(tmp_path, repo):
                        capture_output=True, text=True, cwd=repo)
     assert p.returncode == 0
     assert "'definitely-not-a-program-hhr' not found on PATH" in p.stderr
+
+
+def test_a_wait_on_a_group_left_empty_holds(tmp_path):
+    # a study leaves commands out (studies.session.without_commands): the script's
+    # waits on their now empty group must not block the rest
+    import dataclasses
+    cfg = parse('''
+        group "scene" { cmd "scene" { deputy = "localhost"; exec = "sleep 30"; } }
+        cmd "after" { deputy = "localhost"; exec = "sh -c 'echo ran; sleep 30'"; }
+        script "s" { start group "scene" wait "stopped"; start cmd "after" wait "running"; }''',
+                str(tmp_path / "t.procman"))
+    cfg = dataclasses.replace(cfg, commands=[c for c in cfg.commands if c.id != "scene"])
+    dut = Runner(cfg, tmp_path, echo=lambda s: None)
+    dut.begin("s")
+    deadline = time.monotonic() + 20
+    while dut.procs["after"].state != "running" and time.monotonic() < deadline:
+        dut.step()
+        time.sleep(0.02)
+    dut.stop_all()
+    assert dut.procs["after"].pid > 0
