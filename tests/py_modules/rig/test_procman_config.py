@@ -126,8 +126,6 @@ def test_every_committed_config_loads_and_runs_unchanged_under_procman(repo):
         assert cfg.commands, path
         assert not cfg.warnings, cfg.warnings
         problems = [p for p in check_config(cfg) if "not found on PATH" not in p]
-        if "-hw" in path.stem:   # hardware rigs (issue 14): naming prefixes still to add there
-            problems = [p for p in problems if "HHR_PROCESS=" not in p and "HHR_RIG=" not in p]
         assert not problems, "\n".join(problems)
 
 
@@ -138,13 +136,14 @@ def test_missing_file():
 
 def test_the_lab_rig_is_the_sim_rig_placed_on_two_deputies(repo):
     """drawing-lab.procman may differ from drawing-sim.procman only in where commands
-    run, its name, the IK's target timeout and a planner that respawns and stays
+    run, its name (in HHR_RIG and the logger's --rig), the IK's target timeout and a planner that respawns and stays
     (a lab's run), so the two cannot drift apart."""
     sim, lab = load(repo / "procman/drawing-sim.procman"), load(repo / "procman/drawing-lab.procman")
     assert [c.id for c in lab.commands] == [c.id for c in sim.commands]
     assert {c.deputy for c in lab.commands} == {"robot", "desk"}
     for s, l in zip(sim.commands, lab.commands):
-        want = s.exec.replace("HHR_RIG=drawing-sim", "HHR_RIG=drawing-lab")
+        want = s.exec.replace("HHR_RIG=drawing-sim", "HHR_RIG=drawing-lab").replace(
+            "--rig procman/drawing-sim.procman", "--rig procman/drawing-lab.procman")   # the logger's manifest
         if s.id == "ik":
             want += " --set process.target_timeout_s=0.5"
         if s.id == "planner":
