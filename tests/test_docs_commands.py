@@ -79,7 +79,13 @@ def commands(doc: Path):
             if not line or line.startswith("#"):
                 continue
             cmd = _strip_comment(line)
-            _, prog = _program(shlex.split(cmd)) if cmd else ([], [])
+            try:
+                _, prog = _program(shlex.split(cmd)) if cmd else ([], [])
+            except ValueError:   # unbalanced quotes: a command is then reported broken, prose skipped
+                prog = cmd.split()[:1]
+                if prog and prog[0] in ("hhr", "./hhr", "make", "bench/run"):
+                    out.append(("doc", first_line + k, cmd, timeout))
+                continue
             if not prog or prog[0] not in ("hhr", "./hhr", "make", "bench/run"):
                 continue
             if not runnable and _PLACEHOLDER.search(raw.split("#", 1)[0]):
