@@ -17,14 +17,13 @@ add_library(hhr_eskf_sim STATIC src/sim.cpp)
 target_link_libraries(hhr_eskf_sim PUBLIC hhr_eskf)
 target_compile_options(hhr_eskf_sim PRIVATE -Wall -Wextra)
 
-find_package(PkgConfig REQUIRED)
-pkg_check_modules(TOMLPP REQUIRED IMPORTED_TARGET tomlplusplus)
+# config/eskf.toml's keys, read by the common checked-TOML reader (hhr_config).
 add_library(hhr_eskf_config STATIC src/config.cpp)
-target_link_libraries(hhr_eskf_config PUBLIC hhr_eskf PRIVATE PkgConfig::TOMLPP)
+target_link_libraries(hhr_eskf_config PUBLIC hhr_eskf PRIVATE hhr_config)
 target_compile_options(hhr_eskf_config PRIVATE -Wall -Wextra)
 
 add_executable(hhr-eskf src/main.cpp)
-target_link_libraries(hhr-eskf PRIVATE hhr_eskf hhr_eskf_config hhr_process)
+target_link_libraries(hhr-eskf PRIVATE hhr_eskf hhr_eskf_config hhr_process hhr_latency)
 target_compile_options(hhr-eskf PRIVATE -Wall -Wextra)
 
 add_executable(hhr-eskf-bench bench/eskf_bench.cpp)

@@ -21,6 +21,7 @@
 #include "hhr/eskf/config.hpp"
 #include "hhr/eskf/filter.hpp"
 #include "hhr/imu_t.hpp"
+#include "hhr/latency.hpp"
 #include "hhr/process.hpp"
 #include "hhr/rigid_body_t.hpp"
 #include "hhr/state_t.hpp"
@@ -43,36 +44,12 @@ const char* kUsage =
     "\n"
     "Channels (configurable): IMU in, MOCAP_ROBOT in, STATE_ROBOT out, RIG_STATUS out (1 Hz).\n";
 
-// Handling-time histogram in microseconds (fixed bins: no allocation per sample).
-class LatencyHistogram {
- public:
-  void add(double us) {
-    const int b = std::clamp(static_cast<int>(us), 0, kBins - 1);
-    ++bins_[b];
-    ++n_;
-  }
-  int64_t percentile(double p) const {
-    if (n_ == 0) return 0;
-    const int64_t want = static_cast<int64_t>(p * static_cast<double>(n_ - 1)) + 1;
-    int64_t acc = 0;
-    for (int b = 0; b < kBins; ++b)
-      if ((acc += bins_[b]) >= want) return b + 1;  // upper edge of the bin
-    return kBins;
-  }
-  void clear() { bins_.fill(0), n_ = 0; }
-
- private:
-  static constexpr int kBins = 10000;  // 0..10 ms in 1 us bins
-  std::array<int64_t, kBins> bins_{};
-  int64_t n_ = 0;
-};
-
 struct App {
   ProcessConfig cfg;
   lcm::LCM& lcm;
   Filter filter;
   hhr::StatusReporter status;
-  LatencyHistogram latency;
+  hhr::LatencyTracker latency;
   int64_t imu_malformed = 0, mocap_malformed = 0, state_out = 0;
   std::string last_error;
   hhr::state_t out{};
@@ -100,7 +77,7 @@ struct App {
       return;
     }
     publish_state();
-    latency.add(std::chrono::duration<double, std::micro>(std::chrono::steady_clock::now() - t_in).count());
+    latency.add_us(std::chrono::duration<double, std::micro>(std::chrono::steady_clock::now() - t_in).count());
     report(m.utime);
   }
 
@@ -174,8 +151,8 @@ struct App {
     status.set("resets", c.resets);
     status.set("inits", c.inits);
     status.set("state_out", state_out);
-    status.set("latency_p50_us", latency.percentile(0.5));
-    status.set("latency_p99_us", latency.percentile(0.99));
+    status.set("latency_p50_us", latency.percentile_us(0.5));
+    status.set("latency_p99_us", latency.percentile_us(0.99));
     static const char* names[] = {"initialising", "ok", "mocap stale", "reset"};
     const int st = std::clamp(static_cast<int>(out.status), 0, 3);
     status.message(std::string("status ") + names[st] + (last_error.empty() ? "" : "; last error: " + last_error));
@@ -186,56 +163,33 @@ struct App {
 }  // namespace
 
 int main(int argc, char** argv) {
-  std::string config_path, url;
-  std::vector<std::string> overrides;
+  hhr::CommonArgs args;
   bool print = false;
   int rt_priority = 0;
-  for (int i = 1; i < argc; ++i) {
-    const std::string a = argv[i];
-    auto value = [&]() -> std::string {
-      if (i + 1 >= argc) {
-        std::fprintf(stderr, "hhr-eskf: %s needs a value (see --help)\n", a.c_str());
-        std::exit(2);
-      }
-      return argv[++i];
-    };
-    if (a == "--help" || a == "-h") {
-      std::fputs(kUsage, stdout);
-      return 0;
-    } else if (a == "--config") {
-      config_path = value();
-    } else if (a == "--set") {
-      overrides.push_back(value());
-    } else if (a == "--lcm-url") {
-      url = value();
-    } else if (a == "--rt-priority") {
-      rt_priority = std::atoi(value().c_str());
-      if (rt_priority < 1 || rt_priority > 99) {
-        std::fprintf(stderr, "hhr-eskf: --rt-priority must be 1..99\n");
-        return 2;
-      }
-    } else if (a == "--print-config") {
-      print = true;
-    } else {
-      std::fprintf(stderr, "hhr-eskf: unknown argument '%s' (see --help)\n", a.c_str());
-      return 2;
-    }
-  }
+  const int rc = hhr::parse_common_args(
+      "hhr-eskf", kUsage, argc, argv, args,
+      [&](const std::string& a, const std::function<std::string()>& value, std::string& error) {
+        if (a == "--print-config") {
+          print = true;
+        } else if (a == "--rt-priority") {
+          rt_priority = std::atoi(value().c_str());
+          if (rt_priority < 1 || rt_priority > 99) error = "--rt-priority must be 1..99";
+        } else {
+          return false;
+        }
+        return true;
+      });
+  if (rc != hhr::kContinue) return rc;
   ProcessConfig cfg;
-  if (std::string e = load_config(config_path, overrides, cfg); !e.empty()) {
-    std::fprintf(stderr, "hhr-eskf: bad configuration: %s\n", e.c_str());
-    return 2;
-  }
+  if (std::string e = load_config(args.config_path, args.overrides, cfg); !e.empty())
+    return hhr::config_error("hhr-eskf", "bad configuration: " + e);
   if (print) {
     std::fputs(describe_config(cfg).c_str(), stdout);
     return 0;
   }
-  lcm::LCM lcm(hhr::lcm_url(url));
-  if (!lcm.good()) {
-    std::fprintf(stderr, "hhr-eskf: cannot open LCM bus %s\n", hhr::lcm_url(url).c_str());
-    return 1;
-  }
-  hhr::install_stop_handlers();
+  const std::unique_ptr<lcm::LCM> bus = hhr::open_bus("hhr-eskf", args.lcm_url);
+  if (!bus) return hhr::kExitBusError;
+  lcm::LCM& lcm = *bus;
   if (rt_priority > 0) {
     sched_param sp{};
     sp.sched_priority = rt_priority;
@@ -249,11 +203,5 @@ int main(int argc, char** argv) {
   hhr::deep_queue(lcm.subscribe(cfg.mocap_channel, &App::on_mocap, app.get()));
   std::fprintf(stderr, "hhr-eskf: delay method %s, listening on %s and %s\n", to_string(cfg.filter.delay),
                cfg.imu_channel.c_str(), cfg.mocap_channel.c_str());
-  while (!hhr::stop_requested()) {
-    if (lcm.handleTimeout(100) < 0 && !hhr::stop_requested()) {
-      std::fprintf(stderr, "hhr-eskf: LCM error, exiting\n");
-      return 1;
-    }
-  }
-  return 0;
+  return hhr::run_until_stopped("hhr-eskf", lcm);
 }

@@ -1,174 +1,69 @@
+// config/robots/{five_axis,single_axis}.toml: the keys of each robot, read by
+// the common checked-TOML reader (hhr/config.hpp, c_modules/common); the
+// checks that span keys follow the load.
 #include "hhr/ik/config.hpp"
 
 #include <cmath>
-#include <fstream>
 #include <set>
-#include <sstream>
-
-#include <toml++/toml.h>
 
 namespace hhr::ik {
 
 namespace {
 
+namespace cfg = hhr::config;
+
 constexpr double kDeg = M_PI / 180.0;
 
-// Reads one table, remembering the keys it used so the rest can be rejected.
-class Table {
- public:
-  Table(const toml::table* t, std::string where) : t_(t), where_(std::move(where)) {}
-  ~Table() = default;
+[[noreturn]] void fail(const std::string& path, const std::string& key, const std::string& why) {
+  throw ConfigError(cfg::error(path, key, why));
+}
+void check(bool ok, const std::string& path, const std::string& key, const std::string& why) {
+  if (!ok) fail(path, key, why);
+}
 
-  double number(const std::string& key, double def, bool required = false) {
-    used_.insert(key);
-    const toml::node* n = t_ ? t_->get(key) : nullptr;
-    if (!n) {
-      if (required) fail(key, "missing required key");
-      return def;
-    }
-    double v;
-    if (auto i = n->value_exact<int64_t>()) v = static_cast<double>(*i);
-    else if (auto f = n->value_exact<double>()) v = *f;
-    else fail(key, "expected a number");
-    if (!std::isfinite(v)) fail(key, "expected a finite number");
-    return v;
+// A rigid mount: [section] translation_m, rpy_deg (file units; converted by to_pose).
+struct PoseKeys {
+  double translation_m[3] = {0, 0, 0};
+  double rpy_deg[3] = {0, 0, 0};
+  void add(std::vector<cfg::Key>& ks, const std::string& section, const std::string& what) {
+    ks.push_back(cfg::numbers(section + ".translation_m", translation_m, 3, what + " origin in the body frame, m"));
+    ks.push_back(cfg::numbers(section + ".rpy_deg", rpy_deg, 3,
+                              what + " orientation in the body frame, roll pitch yaw (R = Rz Ry Rx), deg"));
   }
-  bool boolean(const std::string& key, bool def) {
-    used_.insert(key);
-    const toml::node* n = t_ ? t_->get(key) : nullptr;
-    if (!n) return def;
-    auto b = n->value_exact<bool>();
-    if (!b) fail(key, "expected true or false");
-    return *b;
+  Eigen::Isometry3d to_pose() const {
+    Eigen::Isometry3d T = Eigen::Isometry3d::Identity();
+    T.linear() = rpy_to_matrix(rpy_deg[0] * kDeg, rpy_deg[1] * kDeg, rpy_deg[2] * kDeg);
+    T.translation() = Eigen::Vector3d(translation_m[0], translation_m[1], translation_m[2]);
+    return T;
   }
-  std::string string(const std::string& key, const std::string& def) {
-    used_.insert(key);
-    const toml::node* n = t_ ? t_->get(key) : nullptr;
-    if (!n) return def;
-    auto s = n->value_exact<std::string>();
-    if (!s || s->empty()) fail(key, "expected a non-empty string");
-    return *s;
-  }
-  Eigen::Vector3d vec3(const std::string& key, const Eigen::Vector3d& def) {
-    used_.insert(key);
-    const toml::node* n = t_ ? t_->get(key) : nullptr;
-    if (!n) return def;
-    const toml::array* a = n->as_array();
-    if (!a || a->size() != 3) fail(key, "expected a list of 3 numbers");
-    Eigen::Vector3d v;
-    for (int i = 0; i < 3; ++i) {
-      const toml::node& e = *a->get(i);
-      if (auto x = e.value_exact<int64_t>()) v[i] = static_cast<double>(*x);
-      else if (auto y = e.value_exact<double>()) v[i] = *y;
-      else fail(key, "expected a list of 3 numbers");
-      if (!std::isfinite(v[i])) fail(key, "expected finite numbers");
-    }
-    return v;
-  }
-  // Every key of the table must have been read.
-  void done() const {
-    if (!t_) return;
-    for (const auto& [k, v] : *t_) {
-      if (!used_.count(std::string(k.str()))) {
-        std::string known;
-        for (const auto& u : used_) known += (known.empty() ? "" : ", ") + u;
-        fail(std::string(k.str()), "unknown key (known: " + known + ")");
-      }
-    }
-  }
-  [[noreturn]] void fail(const std::string& key, const std::string& why) const {
-    throw ConfigError(where_ + "." + key + ": " + why);
-  }
-  void check(bool ok, const std::string& key, const std::string& why) const {
-    if (!ok) fail(key, why);
-  }
-
- private:
-  const toml::table* t_;
-  std::string where_;
-  std::set<std::string> used_;
 };
 
-toml::table parse(const std::string& path, const std::vector<std::string>& overrides) {
-  toml::table root;
-  if (!std::ifstream(path).good()) throw ConfigError(path + ": no such config file (or not readable)");
-  try {
-    root = toml::parse_file(path);
-  } catch (const toml::parse_error& e) {
-    std::ostringstream os;
-    os << path << ": " << e.description() << " (line " << e.source().begin.line << ")";
-    throw ConfigError(os.str());
-  }
-  for (const std::string& ov : overrides) {
-    const auto eq = ov.find('=');
-    if (eq == std::string::npos) throw ConfigError("override '" + ov + "': expected key=value");
-    std::string key = ov.substr(0, eq), raw = ov.substr(eq + 1);
-    toml::table parsed;
-    try {
-      parsed = toml::parse("v = " + raw);
-    } catch (const toml::parse_error&) {
-      parsed = toml::table{{"v", raw}};
-    }
-    std::vector<std::string> parts;
-    std::stringstream ss(key);
-    for (std::string p; std::getline(ss, p, '.');) parts.push_back(p);
-    if (parts.empty() || parts.back().empty()) throw ConfigError("override '" + ov + "': empty key");
-    toml::table* t = &root;
-    for (size_t i = 0; i + 1 < parts.size(); ++i) {
-      toml::node* n = t->get(parts[i]);
-      if (!n) {
-        t->insert(parts[i], toml::table{});
-        n = t->get(parts[i]);
-      }
-      t = n->as_table();
-      if (!t) throw ConfigError("override '" + ov + "': " + parts[i] + " is not a table");
-    }
-    t->insert_or_assign(parts.back(), *parsed.get("v"));
-  }
-  return root;
+void process_keys(std::vector<cfg::Key>& ks, ProcessConfig& p) {
+  ks.push_back(cfg::string("process.state_channel", p.state_channel, "state input channel (hhr.state_t)"));
+  ks.push_back(cfg::string("process.target_channel", p.target_channel, "target input channel (hhr.ee_target_t)"));
+  ks.push_back(cfg::string("process.cmd_channel", p.cmd_channel, "command output channel (hhr.joint_cmd_t)"));
+  ks.push_back(cfg::number("process.max_pos_std_m", p.max_pos_std_m,
+                           "hold when the ESKF's position std (any axis) exceeds this, m"));
+  ks.push_back(cfg::boolean("process.hold_on_mocap_stale", p.hold_on_mocap_stale,
+                            "hold whenever the ESKF says mocap is stale"));
+  ks.push_back(cfg::number("process.target_timeout_s", p.target_timeout_s,
+                           "hold when the target is older than this (bus time), s; 0: never"));
 }
 
-const toml::table* sub(const toml::table& root, const std::string& path, const std::string& name) {
-  const toml::node* n = root.get(name);
-  if (!n) return nullptr;
-  const toml::table* t = n->as_table();
-  if (!t) throw ConfigError(path + "." + name + ": expected a table");
-  return t;
+void check_process(const ProcessConfig& p, const std::string& path) {
+  check(p.max_pos_std_m > 0, path, "process.max_pos_std_m", "must be > 0");
+  check(p.target_timeout_s >= 0, path, "process.target_timeout_s", "must be >= 0");
 }
 
-Eigen::Isometry3d read_pose(Table& t) {
-  const Eigen::Vector3d tr = t.vec3("translation_m", Eigen::Vector3d::Zero());
-  const Eigen::Vector3d rpy = t.vec3("rpy_deg", Eigen::Vector3d::Zero()) * kDeg;
-  Eigen::Isometry3d T = Eigen::Isometry3d::Identity();
-  T.linear() = rpy_to_matrix(rpy[0], rpy[1], rpy[2]);
-  T.translation() = tr;
-  return T;
-}
-
-ProcessConfig read_process(const toml::table& root, const std::string& path) {
-  Table t(sub(root, path, "process"), path + ": process");
-  ProcessConfig p;
-  p.state_channel = t.string("state_channel", p.state_channel);
-  p.target_channel = t.string("target_channel", p.target_channel);
-  p.cmd_channel = t.string("cmd_channel", p.cmd_channel);
-  p.max_pos_std_m = t.number("max_pos_std_m", p.max_pos_std_m);
-  t.check(p.max_pos_std_m > 0, "max_pos_std_m", "must be > 0");
-  p.hold_on_mocap_stale = t.boolean("hold_on_mocap_stale", p.hold_on_mocap_stale);
-  p.target_timeout_s = t.number("target_timeout_s", p.target_timeout_s);
-  t.check(p.target_timeout_s >= 0, "target_timeout_s", "must be >= 0");
-  t.done();
-  return p;
-}
-
-void check_top(const toml::table& root, const std::string& path, const std::string& kind,
-               std::initializer_list<const char*> sections) {
-  std::set<std::string> known(sections.begin(), sections.end());
-  known.insert("robot");
-  for (const auto& [k, v] : root)
-    if (!known.count(std::string(k.str()))) throw ConfigError(path + ": unknown section or key '" + std::string(k.str()) + "'");
-  auto r = root["robot"].value<std::string>();
-  if (!r) throw ConfigError(path + ".robot: missing (expected \"" + kind + "\")");
-  if (*r != kind) throw ConfigError(path + ".robot: is \"" + *r + "\", expected \"" + kind + "\"");
+// Loads the keys, then checks the file's `robot` names this robot.
+void load(const std::string& path, const std::vector<std::string>& overrides, std::vector<cfg::Key>& ks,
+          const std::string& kind) {
+  std::string robot;
+  ks.push_back(cfg::string("robot", robot, "which robot the file describes (five_axis | single_axis)"));
+  std::set<std::string> given;
+  if (std::string e = cfg::load(path, overrides, ks, &given); !e.empty()) throw ConfigError(e);
+  if (!given.count("robot")) fail(path, "robot", "missing (expected \"" + kind + "\")");
+  if (robot != kind) fail(path, "robot", "is \"" + robot + "\", expected \"" + kind + "\"");
 }
 
 }  // namespace
@@ -180,108 +75,91 @@ Eigen::Matrix3d rpy_to_matrix(double roll, double pitch, double yaw) {
 }
 
 std::string robot_kind(const std::string& path) {
-  toml::table root = parse(path, {});
-  auto r = root["robot"].value<std::string>();
-  if (!r) throw ConfigError(path + ".robot: missing (expected \"five_axis\" or \"single_axis\")");
-  return *r;
+  std::string kind;
+  if (std::string e = cfg::peek_string(path, "robot", kind); !e.empty()) throw ConfigError(e);
+  return kind;
 }
 
 FiveAxisFile load_five_axis(const std::string& path, const std::vector<std::string>& overrides) {
-  const toml::table root = parse(path, overrides);
-  check_top(root, path, "five_axis", {"mount", "delta", "tool", "workspace", "motor", "process"});
   FiveAxisFile f;
+  DeltaGeometry& g = f.kin.delta;
+  ToolGeometry& tool = f.kin.tool;
+  MotorConfig& m = f.motor;
+  PoseKeys mount;
+  double belt_teeth_arm = 89, belt_teeth_motor = 24;
+  std::vector<cfg::Key> ks;
+  mount.add(ks, "mount", "delta base frame D:");
+  ks.push_back(cfg::number("delta.base_side_m", g.base_side_m, "base triangle side (motor axes along the edges), m"));
+  ks.push_back(cfg::number("delta.effector_side_m", g.effector_side_m, "effector triangle side, m"));
+  ks.push_back(cfg::number("delta.upper_arm_m", g.upper_arm_m, "upper arm length L_A, m"));
+  ks.push_back(cfg::number("delta.forearm_m", g.forearm_m, "forearm length L_B, m"));
+  ks.push_back(cfg::number("delta.alpha_min_deg", g.alpha_min_rad, "upper arm angle lower limit, deg", kDeg));
+  ks.push_back(cfg::number("delta.alpha_max_deg", g.alpha_max_rad, "upper arm angle upper limit, deg", kDeg));
+  ks.push_back(cfg::number("delta.parallelogram_min_deg", g.parallelogram_min_rad,
+                           "least forearm angle from its elbow hinge axis, deg", kDeg));
+  ks.push_back(cfg::number("delta.min_conditioning", g.min_conditioning,
+                           "refuse poses closer than this to a singularity, 0..1"));
+  ks.push_back(cfg::numbers("tool.platform_to_pitch_m", tool.platform_to_pitch_m.data(), 3,
+                            "platform centre -> pitch axis, frame D, m"));
+  ks.push_back(cfg::numbers("tool.pitch_to_yaw_m", tool.pitch_to_yaw_m.data(), 3, "pitch axis -> yaw axis, pitched frame, m"));
+  ks.push_back(cfg::numbers("tool.yaw_to_tip_m", tool.yaw_to_tip_m.data(), 3, "yaw axis -> tool tip, tool frame, m"));
+  ks.push_back(cfg::number("tool.pitch_min_deg", tool.pitch_min_rad, "pitch lower limit, deg", kDeg));
+  ks.push_back(cfg::number("tool.pitch_max_deg", tool.pitch_max_rad, "pitch upper limit, deg", kDeg));
+  ks.push_back(cfg::number("tool.yaw_min_deg", tool.yaw_min_rad, "yaw lower limit, deg", kDeg));
+  ks.push_back(cfg::number("tool.yaw_max_deg", tool.yaw_max_rad, "yaw upper limit, deg", kDeg));
+  ks.push_back(cfg::numbers("workspace.centre_m", f.kin.sphere.centre_m.data(), 3, "workspace sphere centre D_c, frame D, m"));
+  ks.push_back(cfg::number("workspace.radius_m", f.kin.sphere.radius_m, "workspace sphere radius R, m; <= 0 disables it"));
+  ks.push_back(cfg::number("motor.counts_per_rev", m.counts_per_rev, "encoder counts per motor revolution"));
+  ks.push_back(cfg::number("motor.belt_teeth_arm", belt_teeth_arm, "belt teeth on the arm pulley"));
+  ks.push_back(cfg::number("motor.belt_teeth_motor", belt_teeth_motor, "belt teeth on the motor pulley"));
+  ks.push_back(cfg::numbers("motor.zero_counts", m.zero_counts, 3, "encoder counts at alpha = 0, per arm"));
+  ks.push_back(cfg::numbers("motor.direction", m.direction, 3, "+1 or -1 per arm: counts increase with alpha or against it"));
+  process_keys(ks, f.process);
+  load(path, overrides, ks, "five_axis");
+
+  f.kin.T_body_delta = mount.to_pose();
+  check(g.base_side_m > 0, path, "delta.base_side_m", "must be > 0");
+  check(g.effector_side_m > 0, path, "delta.effector_side_m", "must be > 0");
+  check(g.upper_arm_m > 0, path, "delta.upper_arm_m", "must be > 0");
+  check(g.forearm_m > 0, path, "delta.forearm_m", "must be > 0");
+  check(g.alpha_min_rad < g.alpha_max_rad, path, "delta.alpha_max_deg", "must exceed alpha_min_deg");
+  check(g.parallelogram_min_rad >= 0 && g.parallelogram_min_rad < M_PI / 2, path, "delta.parallelogram_min_deg",
+        "must be in [0, 90)");
+  check(g.min_conditioning >= 0 && g.min_conditioning < 1, path, "delta.min_conditioning", "must be in [0, 1)");
+  check(tool.pitch_min_rad <= tool.pitch_max_rad && tool.pitch_min_rad > -M_PI && tool.pitch_max_rad < M_PI, path,
+        "tool.pitch_max_deg", "need -180 < pitch_min_deg <= pitch_max_deg < 180");
+  check(tool.yaw_min_rad <= tool.yaw_max_rad && tool.yaw_min_rad > -M_PI / 2 && tool.yaw_max_rad < M_PI / 2, path,
+        "tool.yaw_max_deg", "need -90 < yaw_min_deg <= yaw_max_deg < 90 (yaw = +-90 is the chain's singularity)");
   {
-    Table t(sub(root, path, "mount"), path + ": mount");
-    f.kin.T_body_delta = read_pose(t);
-    t.done();
-  }
-  {
-    Table t(sub(root, path, "delta"), path + ": delta");
-    DeltaGeometry& g = f.kin.delta;
-    g.base_side_m = t.number("base_side_m", g.base_side_m);
-    g.effector_side_m = t.number("effector_side_m", g.effector_side_m);
-    g.upper_arm_m = t.number("upper_arm_m", g.upper_arm_m);
-    g.forearm_m = t.number("forearm_m", g.forearm_m);
-    g.alpha_min_rad = t.number("alpha_min_deg", g.alpha_min_rad / kDeg) * kDeg;
-    g.alpha_max_rad = t.number("alpha_max_deg", g.alpha_max_rad / kDeg) * kDeg;
-    g.parallelogram_min_rad = t.number("parallelogram_min_deg", g.parallelogram_min_rad / kDeg) * kDeg;
-    g.min_conditioning = t.number("min_conditioning", g.min_conditioning);
-    t.check(g.base_side_m > 0, "base_side_m", "must be > 0");
-    t.check(g.effector_side_m > 0, "effector_side_m", "must be > 0");
-    t.check(g.upper_arm_m > 0, "upper_arm_m", "must be > 0");
-    t.check(g.forearm_m > 0, "forearm_m", "must be > 0");
-    t.check(g.alpha_min_rad < g.alpha_max_rad, "alpha_max_deg", "must exceed alpha_min_deg");
-    t.check(g.parallelogram_min_rad >= 0 && g.parallelogram_min_rad < M_PI / 2, "parallelogram_min_deg",
-            "must be in [0, 90)");
-    t.check(g.min_conditioning >= 0 && g.min_conditioning < 1, "min_conditioning", "must be in [0, 1)");
-    t.done();
-  }
-  {
-    Table t(sub(root, path, "tool"), path + ": tool");
-    ToolGeometry& g = f.kin.tool;
-    g.platform_to_pitch_m = t.vec3("platform_to_pitch_m", g.platform_to_pitch_m);
-    g.pitch_to_yaw_m = t.vec3("pitch_to_yaw_m", g.pitch_to_yaw_m);
-    g.yaw_to_tip_m = t.vec3("yaw_to_tip_m", g.yaw_to_tip_m);
-    g.pitch_min_rad = t.number("pitch_min_deg", g.pitch_min_rad / kDeg) * kDeg;
-    g.pitch_max_rad = t.number("pitch_max_deg", g.pitch_max_rad / kDeg) * kDeg;
-    g.yaw_min_rad = t.number("yaw_min_deg", g.yaw_min_rad / kDeg) * kDeg;
-    g.yaw_max_rad = t.number("yaw_max_deg", g.yaw_max_rad / kDeg) * kDeg;
-    t.check(g.pitch_min_rad <= g.pitch_max_rad && g.pitch_min_rad > -M_PI && g.pitch_max_rad < M_PI, "pitch_max_deg",
-            "need -180 < pitch_min_deg <= pitch_max_deg < 180");
-    t.check(g.yaw_min_rad <= g.yaw_max_rad && g.yaw_min_rad > -M_PI / 2 && g.yaw_max_rad < M_PI / 2, "yaw_max_deg",
-            "need -90 < yaw_min_deg <= yaw_max_deg < 90 (yaw = +-90 is the chain's singularity)");
-    t.done();
-  }
-  {
-    Table t(sub(root, path, "workspace"), path + ": workspace");
-    f.kin.sphere.centre_m = t.vec3("centre_m", f.kin.sphere.centre_m);
-    f.kin.sphere.radius_m = t.number("radius_m", f.kin.sphere.radius_m);
-    t.done();
     double alpha[3], cond;
     DeltaKinematics dk(f.kin.delta);
     const DeltaStatus st = dk.inverse(f.kin.sphere.centre_m, alpha, &cond);
-    t.check(st == DeltaStatus::kOk, "centre_m",
-            std::string("the workspace centre must be reachable by the delta (it is: ") + to_string(st) + ")");
+    check(st == DeltaStatus::kOk, path, "workspace.centre_m",
+          std::string("the workspace centre must be reachable by the delta (it is: ") + to_string(st) + ")");
   }
-  {
-    Table t(sub(root, path, "motor"), path + ": motor");
-    MotorConfig& m = f.motor;
-    m.counts_per_rev = t.number("counts_per_rev", m.counts_per_rev);
-    const double arm = t.number("belt_teeth_arm", 89), mot = t.number("belt_teeth_motor", 24);
-    t.check(m.counts_per_rev > 0, "counts_per_rev", "must be > 0");
-    t.check(arm > 0 && mot > 0, "belt_teeth_arm", "tooth counts must be > 0");
-    m.reduction = arm / mot;
-    const Eigen::Vector3d z = t.vec3("zero_counts", Eigen::Vector3d::Zero());
-    const Eigen::Vector3d d = t.vec3("direction", Eigen::Vector3d::Ones());
-    for (int i = 0; i < 3; ++i) {
-      m.zero_counts[i] = z[i];
-      t.check(d[i] == 1.0 || d[i] == -1.0, "direction", "each entry must be 1 or -1");
-      m.direction[i] = d[i];
-    }
-    t.done();
-  }
-  f.process = read_process(root, path);
+  check(m.counts_per_rev > 0, path, "motor.counts_per_rev", "must be > 0");
+  check(belt_teeth_arm > 0 && belt_teeth_motor > 0, path, "motor.belt_teeth_arm", "tooth counts must be > 0");
+  m.reduction = belt_teeth_arm / belt_teeth_motor;
+  for (int i = 0; i < 3; ++i)
+    check(m.direction[i] == 1.0 || m.direction[i] == -1.0, path, "motor.direction", "each entry must be 1 or -1");
+  check_process(f.process, path);
   return f;
 }
 
 SingleAxisFile load_single_axis(const std::string& path, const std::vector<std::string>& overrides) {
-  const toml::table root = parse(path, overrides);
-  check_top(root, path, "single_axis", {"nozzle", "gantry", "process"});
   SingleAxisFile f;
-  {
-    Table t(sub(root, path, "nozzle"), path + ": nozzle");
-    f.kin.T_body_nozzle = read_pose(t);
-    t.done();
-  }
-  {
-    Table t(sub(root, path, "gantry"), path + ": gantry");
-    f.kin.stroke_m = t.number("stroke_m", f.kin.stroke_m);
-    f.kin.on_line_tol_m = t.number("on_line_tol_m", f.kin.on_line_tol_m);
-    t.check(f.kin.stroke_m > 0, "stroke_m", "must be > 0");
-    t.check(f.kin.on_line_tol_m >= 0, "on_line_tol_m", "must be >= 0");
-    t.done();
-  }
-  f.process = read_process(root, path);
+  PoseKeys nozzle;
+  std::vector<cfg::Key> ks;
+  nozzle.add(ks, "nozzle", "nozzle frame:");
+  ks.push_back(cfg::number("gantry.stroke_m", f.kin.stroke_m, "gantry travel, m"));
+  ks.push_back(cfg::number("gantry.on_line_tol_m", f.kin.on_line_tol_m,
+                           "a target this close to the reachable segment counts as reachable, m"));
+  process_keys(ks, f.process);
+  load(path, overrides, ks, "single_axis");
+  f.kin.T_body_nozzle = nozzle.to_pose();
+  check(f.kin.stroke_m > 0, path, "gantry.stroke_m", "must be > 0");
+  check(f.kin.on_line_tol_m >= 0, path, "gantry.on_line_tol_m", "must be >= 0");
+  check_process(f.process, path);
   return f;
 }
 

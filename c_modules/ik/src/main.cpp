@@ -15,6 +15,7 @@
 #include "hhr/ik/config.hpp"
 #include "hhr/ik/processor.hpp"
 #include "hhr/joint_cmd_t.hpp"
+#include "hhr/latency.hpp"
 #include "hhr/process.hpp"
 #include "hhr/state_t.hpp"
 
@@ -57,26 +58,6 @@ std::string default_config(const std::string& robot) {
   }
   return rel;
 }
-
-// Fixed-capacity ring of the last latencies, for the p50/p99 in RIG_STATUS.
-class LatencyRing {
- public:
-  void add(int64_t ns) {
-    buf_[i_++ % buf_.size()] = ns;
-    n_ = std::min<size_t>(n_ + 1, buf_.size());
-  }
-  int64_t percentile(double q) {
-    if (!n_) return 0;
-    std::copy(buf_.begin(), buf_.begin() + n_, tmp_.begin());
-    const size_t k = std::min(n_ - 1, static_cast<size_t>(q * (n_ - 1) + 0.5));
-    std::nth_element(tmp_.begin(), tmp_.begin() + k, tmp_.begin() + n_);
-    return tmp_[k];
-  }
-
- private:
-  std::array<int64_t, 2000> buf_{}, tmp_{};  // 2 s at the 1 kHz IMU rate
-  size_t i_ = 0, n_ = 0;
-};
 
 class Node {
  public:
@@ -132,7 +113,7 @@ class Node {
     cmd_.tool_on = o.tool_on;
     cmd_.status = o.status;
     lcm_.publish(pc_.cmd_channel, &cmd_);
-    lat_.add(std::chrono::duration_cast<std::chrono::nanoseconds>(std::chrono::steady_clock::now() - t0).count());
+    lat_.add_us(std::chrono::duration<double, std::micro>(std::chrono::steady_clock::now() - t0).count());
     report(m->utime);
   }
 
@@ -157,10 +138,11 @@ class Node {
     status_.set("guard_tripped", c.guard_tripped);
     status_.set("state_undecodable", state_undecodable_);
     status_.set("target_undecodable", target_undecodable_);
-    // The main's own time from receipt to publish (wall clock, for reporting only).
-    status_.set("latency_p50_ns", lat_.percentile(0.5));
-    status_.set("latency_p99_ns", lat_.percentile(0.99));
-    status_.maybe_publish(now_us);
+    // The main's own time from receipt to publish (wall clock, for reporting
+    // only), over the last report period.
+    status_.set("latency_p50_us", lat_.percentile_us(0.5));
+    status_.set("latency_p99_us", lat_.percentile_us(0.99));
+    if (status_.maybe_publish(now_us)) lat_.clear();
   }
 
  private:
@@ -169,7 +151,7 @@ class Node {
   hhr::ik::ProcessConfig pc_;
   hhr::StatusReporter status_;
   hhr::joint_cmd_t cmd_{};
-  LatencyRing lat_;
+  hhr::LatencyTracker lat_;
   int64_t next_report_us_ = INT64_MIN;
   hhr::state_t state_msg_{};
   hhr::ee_target_t target_msg_{};
@@ -179,59 +161,38 @@ class Node {
 }  // namespace
 
 int main(int argc, char** argv) {
-  std::string robot, config, url;
-  std::vector<std::string> overrides;
-  for (int i = 1; i < argc; ++i) {
-    const std::string a = argv[i];
-    auto value = [&](const char* name) -> std::string {
-      if (i + 1 >= argc) {
-        std::fprintf(stderr, "hhr-ik: %s needs a value (see --help)\n", name);
-        std::exit(2);
-      }
-      return argv[++i];
-    };
-    if (a == "--help" || a == "-h") {
-      std::fputs(kUsage, stdout);
-      return 0;
-    } else if (a == "--robot") robot = value("--robot");
-    else if (a == "--config") config = value("--config");
-    else if (a == "--set") overrides.push_back(value("--set"));
-    else if (a == "--lcm-url") url = value("--lcm-url");
-    else {
-      std::fprintf(stderr, "hhr-ik: unknown argument '%s' (see --help)\n", a.c_str());
-      return 2;
-    }
-  }
-  if (robot != "five_axis" && robot != "single_axis") {
-    std::fprintf(stderr, "hhr-ik: --robot must be five_axis or single_axis (got '%s')\n", robot.c_str());
-    return 2;
-  }
-  if (config.empty()) config = default_config(robot);
+  hhr::CommonArgs args;
+  std::string robot;
+  const int rc = hhr::parse_common_args(
+      "hhr-ik", kUsage, argc, argv, args,
+      [&](const std::string& a, const std::function<std::string()>& value, std::string&) {
+        if (a != "--robot") return false;
+        robot = value();
+        return true;
+      });
+  if (rc != hhr::kContinue) return rc;
+  if (robot != "five_axis" && robot != "single_axis")
+    return hhr::config_error("hhr-ik", "--robot must be five_axis or single_axis (got '" + robot + "')");
+  const std::string config = args.config_path.empty() ? default_config(robot) : args.config_path;
 
   std::unique_ptr<hhr::ik::Robot> r;
   hhr::ik::ProcessConfig pc;
   try {
     if (robot == "five_axis") {
-      const hhr::ik::FiveAxisFile f = hhr::ik::load_five_axis(config, overrides);
+      const hhr::ik::FiveAxisFile f = hhr::ik::load_five_axis(config, args.overrides);
       r = hhr::ik::make_five_axis(f.kin);
       pc = f.process;
     } else {
-      const hhr::ik::SingleAxisFile f = hhr::ik::load_single_axis(config, overrides);
+      const hhr::ik::SingleAxisFile f = hhr::ik::load_single_axis(config, args.overrides);
       r = hhr::ik::make_single_axis(f.kin);
       pc = f.process;
     }
   } catch (const hhr::ik::ConfigError& e) {
-    std::fprintf(stderr, "hhr-ik: bad config: %s\n", e.what());
-    return 1;
+    return hhr::config_error("hhr-ik", std::string("bad configuration: ") + e.what());
   }
 
-  lcm::LCM lcm(hhr::lcm_url(url));
-  if (!lcm.good()) {
-    std::fprintf(stderr, "hhr-ik: cannot open LCM at %s\n", hhr::lcm_url(url).c_str());
-    return 1;
-  }
-  hhr::install_stop_handlers();
-  Node node(lcm, std::move(r), pc);
-  while (!hhr::stop_requested()) lcm.handleTimeout(100);
-  return 0;
+  const std::unique_ptr<lcm::LCM> bus = hhr::open_bus("hhr-ik", args.lcm_url);
+  if (!bus) return hhr::kExitBusError;
+  Node node(*bus, std::move(r), pc);
+  return hhr::run_until_stopped("hhr-ik", *bus);
 }

@@ -29,13 +29,14 @@ TEST(Config, OverridesApplyWithBareStringsAndTomlValues) {
 
 TEST(Config, ErrorsNameTheKey) {
   ProcessConfig c;
-  EXPECT_NE(load_config("", {"mocap.bogus=1"}, c).find("unknown key 'mocap.bogus'"), std::string::npos);
+  EXPECT_NE(load_config("", {"mocap.bogus=1"}, c).find("mocap.bogus: unknown key (known in [mocap]: pos_std_m, "),
+            std::string::npos);
   EXPECT_NE(load_config("", {"noise.accel=\"loud\""}, c).find("noise.accel: expected a number"), std::string::npos);
   EXPECT_NE(load_config("", {"noise.accel=-1"}, c).find("noise.accel must be > 0"), std::string::npos);
   EXPECT_NE(load_config("", {"delay.method=fastest"}, c).find("delay.method"), std::string::npos);
   EXPECT_NE(load_config("", {"delay.max_delay_s=1.0"}, c).find("IMU ring"), std::string::npos);
   const std::string path = ::testing::TempDir() + "/eskf_bad.toml";
   std::ofstream(path) << "[mocap]\npos_std_m = [1\n";
-  EXPECT_NE(load_config(path, {}, c).find(path + ":"), std::string::npos);
+  EXPECT_NE(load_config(path, {}, c).find(path + ":2:"), std::string::npos);  // file:line:col
   EXPECT_NE(load_config("/nonexistent/eskf.toml", {}, c), "");
 }

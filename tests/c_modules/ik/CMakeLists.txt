@@ -12,8 +12,10 @@ gtest_discover_tests(test_ik)
 set(_ik_src ${CMAKE_SOURCE_DIR}/c_modules/ik/src)
 add_executable(test_ik_sanitized test_delta.cpp test_five_axis.cpp test_single_axis.cpp test_motor.cpp
                test_processor.cpp test_config.cpp ${_ik_src}/delta.cpp ${_ik_src}/five_axis.cpp
-               ${_ik_src}/single_axis.cpp ${_ik_src}/processor.cpp ${_ik_src}/config.cpp)
-target_include_directories(test_ik_sanitized PRIVATE ${CMAKE_SOURCE_DIR}/c_modules/ik/include)
+               ${_ik_src}/single_axis.cpp ${_ik_src}/processor.cpp ${_ik_src}/config.cpp
+               ${CMAKE_SOURCE_DIR}/c_modules/common/src/config.cpp)
+target_include_directories(test_ik_sanitized PRIVATE ${CMAKE_SOURCE_DIR}/c_modules/ik/include
+                           ${CMAKE_SOURCE_DIR}/c_modules/common/include)
 target_link_libraries(test_ik_sanitized PRIVATE Eigen3::Eigen tomlplusplus::tomlplusplus GTest::gtest_main)
 target_compile_definitions(test_ik_sanitized PRIVATE HHR_SOURCE_DIR="${CMAKE_SOURCE_DIR}")
 target_compile_options(test_ik_sanitized PRIVATE -O1 -g -fno-omit-frame-pointer -fsanitize=address,undefined

@@ -57,6 +57,10 @@ TEST(Config, ErrorsNameTheFileAndTheKey) {
             std::string::npos);
   EXPECT_NE(error_of(base, {"workspace.centre_m=[0, 0, 1.0]"}).find("workspace.centre_m"), std::string::npos);
   EXPECT_NE(error_of(base, {"robot=\"single_axis\""}).find("expected \"five_axis\""), std::string::npos);
-  EXPECT_NE(error_of(write_tmp("robot = \"five_axis\"\n[delta\n")).find("ik_cfg_"), std::string::npos);
+  EXPECT_NE(error_of(write_tmp("robot = \"five_axis\"\n[delta\n")).find(".toml:2:"), std::string::npos);  // file:line:col
+  EXPECT_NE(error_of(base, {"paint.colour=1"}).find("paint.colour: unknown key (known: delta, motor, mount, process,"),
+            std::string::npos);
+  EXPECT_NE(error_of(write_tmp("[delta]\nforearm_m = 0.1\n")).find("robot: missing (expected \"five_axis\")"),
+            std::string::npos);
   EXPECT_NE(error_of("/nonexistent/x.toml").find("/nonexistent/x.toml: no such config file"), std::string::npos);
 }

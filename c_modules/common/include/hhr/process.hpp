@@ -8,6 +8,10 @@
 #include <map>
 #include <string>
 #include <unistd.h>
+#include <cstdio>
+#include <functional>
+#include <memory>
+#include <vector>
 
 #include <lcm/lcm-cpp.hpp>
 
@@ -45,6 +49,87 @@ inline void install_stop_handlers() {
   std::signal(SIGTERM, handler);
 }
 
+// --- the thin main: command line, exit codes, opening and running the bus ---
+// Exit codes of every main (the same as the Python processes'): 0 done,
+// 1 the bus failed (cannot open, LCM error), 2 bad usage or configuration.
+constexpr int kExitOk = 0, kExitBusError = 1, kExitConfigError = 2;
+// parse_common_args: go on with the program.
+constexpr int kContinue = -1;
+
+// The options every main takes: --config FILE, --set key=value (repeatable),
+// --lcm-url URL, --help/-h (prints `usage`).
+struct CommonArgs {
+  std::string config_path, lcm_url;
+  std::vector<std::string> overrides;
+};
+
+// A program's own option: returns true if it takes `arg`, calling value() for
+// its argument; sets `error` (and returns true) for a bad argument.
+using ExtraOption =
+    std::function<bool(const std::string& arg, const std::function<std::string()>& value, std::string& error)>;
+
+// Says "program: why" on stderr and returns kExitConfigError (usage and configuration errors).
+inline int config_error(const char* program, const std::string& why) {
+  std::fprintf(stderr, "%s: %s\n", program, why.c_str());
+  return kExitConfigError;
+}
+
+// Parses the command line. Returns kContinue, or the exit code: kExitOk after
+// --help, kExitConfigError on a missing value or an unknown argument.
+inline int parse_common_args(const char* program, const char* usage, int argc, char** argv, CommonArgs& out,
+                             const ExtraOption& extra = {}) {
+  for (int i = 1; i < argc; ++i) {
+    const std::string a = argv[i];
+    bool missing = false;
+    auto value = [&]() -> std::string {
+      if (i + 1 >= argc) return missing = true, std::string();
+      return argv[++i];
+    };
+    std::string error;
+    bool taken = true;
+    if (a == "--help" || a == "-h") {
+      std::fputs(usage, stdout);
+      return kExitOk;
+    } else if (a == "--config") {
+      out.config_path = value();
+    } else if (a == "--set") {
+      out.overrides.push_back(value());
+    } else if (a == "--lcm-url") {
+      out.lcm_url = value();
+    } else {
+      taken = extra && extra(a, value, error);
+    }
+    if (missing) return config_error(program, a + " needs a value (see --help)");
+    if (!taken) return config_error(program, "unknown argument '" + a + "' (see --help)");
+    if (!error.empty()) return config_error(program, error);
+  }
+  return kContinue;
+}
+
+// Opens the bus (hhr::lcm_url) and installs the stop handlers; on failure says
+// so on stderr and returns nullptr (exit with kExitBusError).
+inline std::unique_ptr<lcm::LCM> open_bus(const char* program, const std::string& url_from_cli) {
+  const std::string url = lcm_url(url_from_cli);
+  auto lcm = std::make_unique<lcm::LCM>(url);
+  if (!lcm->good()) {
+    std::fprintf(stderr, "%s: cannot open LCM bus %s\n", program, url.c_str());
+    return nullptr;
+  }
+  install_stop_handlers();
+  return lcm;
+}
+
+// Handles messages until SIGINT/SIGTERM; returns the exit code (kExitBusError on an LCM error).
+inline int run_until_stopped(const char* program, lcm::LCM& lcm) {
+  while (!stop_requested()) {
+    if (lcm.handleTimeout(100) < 0 && !stop_requested()) {
+      std::fprintf(stderr, "%s: LCM error, exiting\n", program);
+      return kExitBusError;
+    }
+  }
+  return kExitOk;
+}
+
 // Publishes process_status_t on RIG_STATUS once per period of *bus* time
 // (the time of the messages the process consumes).
 class StatusReporter {
@@ -66,13 +151,15 @@ class StatusReporter {
   // Publishes when a period has passed since the last report; returns true if it did.
   bool maybe_publish(int64_t now_us) {
     if (next_us_ != INT64_MIN && now_us < next_us_) return false;
-    if (start_us_ == INT64_MIN) start_us_ = now_us;
     next_us_ = now_us + period_us_;
     publish(now_us);
     return true;
   }
 
+  // uptime_s: bus time since the first report (the runner reports wall time for
+  // the processes it started; hhr.bus.StatusReporter means the same).
   void publish(int64_t now_us) {
+    if (start_us_ == INT64_MIN) start_us_ = now_us;
     process_status_t m{};
     m.utime = now_us;
     m.rig = rig_;

@@ -7,16 +7,16 @@
 #include <string>
 #include <vector>
 
+#include "hhr/config.hpp"
 #include "hhr/ik/five_axis.hpp"
 #include "hhr/ik/motor.hpp"
 #include "hhr/ik/single_axis.hpp"
 
 namespace hhr::ik {
 
-// A config that cannot be used; what() names the file and the key.
-struct ConfigError : std::runtime_error {
-  using std::runtime_error::runtime_error;
-};
+// A config that cannot be used; what() names the file and the key (the
+// common reader's message, hhr/config.hpp).
+using ConfigError = hhr::config::ConfigError;
 
 struct ProcessConfig {
   std::string state_channel = "STATE_ROBOT";

@@ -347,8 +347,8 @@ int run_bus(int argc, char** argv) {
       +[](const lcm::ReceiveBuffer*, const std::string&, const hhr::process_status_t* m, int64_t* out) {
         if (m->process != "hhr-ik") return;
         for (int i = 0; i < m->n_counters; ++i) {
-          if (m->counter_name[i] == "latency_p50_ns") out[0] = m->counter_value[i];
-          if (m->counter_name[i] == "latency_p99_ns") out[1] = m->counter_value[i];
+          if (m->counter_name[i] == "latency_p50_us") out[0] = m->counter_value[i];
+          if (m->counter_name[i] == "latency_p99_us") out[1] = m->counter_value[i];
         }
       },
       proc_lat);
@@ -404,8 +404,8 @@ int run_bus(int argc, char** argv) {
   auto pct = [&](double q) { return lat.empty() ? 0.0 : lat[std::min(lat.size() - 1, size_t(q * (lat.size() - 1) + 0.5))]; };
   std::printf("{\"bench\":\"ik\",\"case\":\"bus_latency\",\"p50_us\":%.1f,\"p99_us\":%.1f,\"max_us\":%.1f,\"samples\":%zu,"
               "\"lost\":%ld,\"robot\":\"%s\",\"target_p99_us\":200,\"process_p50_us\":%.1f,\"process_p99_us\":%.1f}\n",
-              pct(0.5), pct(0.99), lat.empty() ? 0.0 : lat.back(), lat.size(), lost, robot.c_str(), proc_lat[0] * 1e-3,
-              proc_lat[1] * 1e-3);
+              pct(0.5), pct(0.99), lat.empty() ? 0.0 : lat.back(), lat.size(), lost, robot.c_str(),
+              static_cast<double>(proc_lat[0]), static_cast<double>(proc_lat[1]));
   return 0;
 }
 

@@ -1,0 +1,5 @@
+include(GoogleTest)
+add_executable(test_common test_config.cpp test_latency.cpp test_process.cpp)
+target_link_libraries(test_common PRIVATE hhr_config hhr_latency hhr_process GTest::gtest_main)
+target_compile_options(test_common PRIVATE -Wall -Wextra)
+gtest_discover_tests(test_common TEST_PREFIX "common." PROPERTIES TIMEOUT 60)
