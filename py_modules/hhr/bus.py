@@ -10,7 +10,6 @@ from __future__ import annotations
 import os
 import socket
 import sys
-import time
 from collections import Counter
 from typing import Callable
 
@@ -118,7 +117,7 @@ class StatusReporter:
         self.counters: Counter = Counter()
         self.message = ""
         self._next_us: int | None = None
-        self._t0 = time.monotonic()
+        self._start_us: int | None = None  # uptime_s: now_us since the first report
         self.host = socket.gethostname()
 
     def count(self, name: str, n: int = 1):
@@ -138,7 +137,12 @@ class StatusReporter:
         m.rig, m.process, m.host, m.reporter = self.rig, self.process, self.host, self.process
         m.state = self._cls.STATE_RUNNING if state is None else state
         m.pid = os.getpid()
-        m.uptime_s = time.monotonic() - self._t0
+        # uptime_s in the process's own time (bus time; a driver's clock), as
+        # hhr::StatusReporter: time since the first report. The rig runner's
+        # own status of the processes it started is wall time.
+        if self._start_us is None:
+            self._start_us = int(now_us)
+        m.uptime_s = (int(now_us) - self._start_us) * 1e-6
         m.message = self.message
         names = sorted(self.counters)
         for ch, n in self.bus.bad.items():

@@ -166,7 +166,7 @@ def test_help_and_bad_config(tmp_path):
     assert p.returncode == 0 and "--robot" in p.stdout
     p = subprocess.run([program("hhr-ik"), "--robot", "five_axis", "--set", "delta.forearm_m=-0.1"],
                        capture_output=True, text=True, timeout=10)
-    assert p.returncode == 1 and "delta.forearm_m: must be > 0" in p.stderr
+    assert p.returncode == 2 and "delta.forearm_m: must be > 0" in p.stderr  # config error: 2, as hhr-eskf
     p = subprocess.run([program("hhr-ik"), "--robot", "three_axis"], capture_output=True, text=True, timeout=10)
     assert p.returncode == 2 and "five_axis or single_axis" in p.stderr
 
