@@ -340,18 +340,24 @@ int run_bus(int argc, char** argv) {
       },
       &ctx);
   (void)sub;
-  // hhr-ik's own receipt -> publish time, from its RIG_STATUS counters.
-  int64_t proc_lat[2] = {-1, -1};
+  // hhr-ik's own receipt -> publish time, from its RIG_STATUS counters: one
+  // p50/p99 per report (each over the last second of bus time, 1000 states);
+  // the medians over the reports of the timed run (not the warm-up).
+  const int64_t base = 1000000;
+  struct ProcLat {
+    int64_t from_us, to_us;
+    std::vector<int64_t> p50, p99;
+  } proc{base + 1000, base + 1000 + (n - 1) * 1000, {}, {}};
   lcm.subscribeFunction(
       "RIG_STATUS",
-      +[](const lcm::ReceiveBuffer*, const std::string&, const hhr::process_status_t* m, int64_t* out) {
-        if (m->process != "hhr-ik") return;
+      +[](const lcm::ReceiveBuffer*, const std::string&, const hhr::process_status_t* m, ProcLat* out) {
+        if (m->process != "hhr-ik" || m->utime <= out->from_us || m->utime > out->to_us) return;
         for (int i = 0; i < m->n_counters; ++i) {
-          if (m->counter_name[i] == "latency_p50_us") out[0] = m->counter_value[i];
-          if (m->counter_name[i] == "latency_p99_us") out[1] = m->counter_value[i];
+          if (m->counter_name[i] == "latency_p50_us") out->p50.push_back(m->counter_value[i]);
+          if (m->counter_name[i] == "latency_p99_us") out->p99.push_back(m->counter_value[i]);
         }
       },
-      proc_lat);
+      &proc);
   hhr::ee_target_t t{};
   t.utime = 1;
   // Five-axis: a point ahead of the body, inside the workspace for the identity pose below.
@@ -365,7 +371,6 @@ int run_bus(int argc, char** argv) {
   s.status = hhr::state_t::STATUS_OK;
   std::vector<double> lat;
   long lost = 0;
-  const int64_t base = 1000000;
   // Warm-up: make sure hhr-ik is up and has the target.
   for (int i = 0; i < 500 && !got; ++i) {  // up to 10 s: a loaded machine starts hhr-ik slowly
     lcm.publish("EE_TARGET", &t);
@@ -395,17 +400,19 @@ int run_bus(int argc, char** argv) {
     lat.push_back(std::chrono::duration<double, std::micro>(t1 - t0).count());
     std::this_thread::sleep_for(std::chrono::microseconds(300));
   }
-  // one more second of bus time so hhr-ik reports on the whole run
-  s.utime = want = s.utime + 1000001;
-  got = false;
-  lcm.publish("STATE_ROBOT", &s);
-  for (int i = 0; i < 20; ++i) lcm.handleTimeout(10);
+  for (int i = 0; i < 20; ++i) lcm.handleTimeout(10);  // the last report
+  auto median = [](std::vector<int64_t> v) {
+    if (v.empty()) return -1.0;
+    std::sort(v.begin(), v.end());
+    return static_cast<double>(v[v.size() / 2]);
+  };
   std::sort(lat.begin(), lat.end());
   auto pct = [&](double q) { return lat.empty() ? 0.0 : lat[std::min(lat.size() - 1, size_t(q * (lat.size() - 1) + 0.5))]; };
   std::printf("{\"bench\":\"ik\",\"case\":\"bus_latency\",\"p50_us\":%.1f,\"p99_us\":%.1f,\"max_us\":%.1f,\"samples\":%zu,"
-              "\"lost\":%ld,\"robot\":\"%s\",\"target_p99_us\":200,\"process_p50_us\":%.1f,\"process_p99_us\":%.1f}\n",
+              "\"lost\":%ld,\"robot\":\"%s\",\"target_p99_us\":200,\"process_p50_us\":%.1f,\"process_p99_us\":%.1f,"
+              "\"process_reports\":%zu}\n",
               pct(0.5), pct(0.99), lat.empty() ? 0.0 : lat.back(), lat.size(), lost, robot.c_str(),
-              static_cast<double>(proc_lat[0]), static_cast<double>(proc_lat[1]));
+              median(proc.p50), median(proc.p99), proc.p50.size());
   return 0;
 }
 
