@@ -4,6 +4,9 @@ A log recorded under procman holds the sheriff's ``PM_ORDERS``, and a live deput
 with the same id obeys orders up to 60 s old; it also holds the recorded rig's
 ``RIG_STATUS``, which ``hhr rig status`` would show as live processes. So a replay
 publishes every channel except ``PM_*`` and ``RIG_STATUS`` (counted, not silent).
+The log's ``LOG_MANIFEST`` is not published either (a logger on the live bus would
+record a second, wrong one): the player prints it instead, so a replay says what
+it plays.
 Used by ``hhr log play`` (procman/replay.procman).
 """
 from __future__ import annotations
@@ -16,7 +19,7 @@ from pathlib import Path
 
 # Never replayed: the deputies' and sheriff's wire (PM_ORDERS, PM_INFO, PM_DISCOVER,
 # PM_OUTPUT) and the recorded rig's process reports.
-NEVER_REPLAYED = re.compile(r"^(PM_.*|RIG_STATUS)$")
+NEVER_REPLAYED = re.compile(r"^(PM_.*|RIG_STATUS|LOG_MANIFEST)$")
 
 
 def latest_log(root: Path | None = None) -> Path | None:

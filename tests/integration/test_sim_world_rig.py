@@ -88,6 +88,10 @@ def test_record_status_and_replay(rig_env, repo, tmp_path):
     assert seen["MOCAP_ROBOT"]["latency_ms"]["p50"] == pytest.approx(13.0)
     # the recorded rig's process reports are not replayed (hhr rig status would show them live)
     assert "RIG_STATUS" not in seen and not any(c.startswith("PM_") for c in seen), sorted(seen)
+    # nor its manifest (a live logger would record it as its own); the player says what it plays
+    assert "LOG_MANIFEST" not in seen, sorted(seen)
+    player_err = (replay_dir / "player.stderr").read_text()
+    assert "recorded: rig sim-world" in player_err, player_err[-2000:]
 
 
 def test_log_info_rejects_a_file_that_is_not_a_log(tmp_path, rig_env, repo):

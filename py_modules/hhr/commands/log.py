@@ -207,6 +207,15 @@ def cmd_play(args) -> int:
     for s in (signal.SIGINT, signal.SIGTERM):
         signal.signal(s, lambda *_: stop.__setitem__(0, True))
     print(f"hhr log play: {path} at x{args.speed:g}", file=sys.stderr, flush=True)
+    from hhr.busstats import format_manifest, manifest_summary
+    from hhr.lcmlog import read_manifest
+    try:
+        man = read_manifest(path)
+    except (OSError, ValueError) as e:   # hhr.lcmlog.LogError: not a log at all
+        print(f"hhr log play: {path}: {e}", file=sys.stderr)
+        return 1
+    print(format_manifest(manifest_summary(man)) if man is not None
+          else "no LOG_MANIFEST: this log does not say what recorded it", file=sys.stderr, flush=True)
     try:
         n = play(path, lc.publish, args.speed, should_stop=lambda: stop[0])
     except (OSError, ValueError) as e:   # hhr.lcmlog.LogError: not a log at all
