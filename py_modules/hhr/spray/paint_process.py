@@ -178,6 +178,15 @@ def main(argv=None) -> int:
     else:
         bus.subscribe(ch.valve_schedule, valve_schedule_t, on_schedule)
     common.run_until_stopped(bus, "hhr-paint", status)
+    # stopped (the run is over): paint what is still queued first, so the final figures cover the
+    # whole run even when a loaded machine left this process behind (bounded: the stop timeout is 10 s)
+    import time
+    end = time.monotonic() + 5.0
+    try:
+        while time.monotonic() < end and bus.handle(0):
+            pass
+    except Exception as e:  # noqa: BLE001 - a bad message at the end is reported, the summary still written
+        print(f"hhr-paint: {type(e).__name__}: {e}", file=sys.stderr)
     model.flush()
     if model.last is not None:
         bus.publish(out_ch, paint_state_msg(model, model.last[0]))
