@@ -121,7 +121,7 @@ def test_spray_from_logs_with_tlx_per_block(tmp_path, repo):
         for t in plan:
             mode = t.condition.level("mode")
             # score ramps 0 -> 100 between 10 s and 50 + pid s: 10 %..90 % takes 0.8 * (40 + pid) s
-            evs = [("PAINT_STATE", paint(T0 + int(s * 1e6), float(np.clip((s - 10) * 100 / (40 + pid), 0, 100)),
+            evs = [("TRUTH_PAINT_STATE", paint(T0 + int(s * 1e6), float(np.clip((s - 10) * 100 / (40 + pid), 0, 100)),
                                          mse_of[mode] * (1 + 0.1 * rng.standard_normal())))
                    for s in np.arange(0, 60.5, 0.5)]
             items.append((t, evs))
