@@ -21,6 +21,7 @@ import numpy as np
 
 from . import common
 from .planner import Snapshot, decide
+from .planner import session as planner_session
 from .raycast import EmbreeCaster
 
 
@@ -88,6 +89,8 @@ class PlannerCore:
         self.cost_us = None                         # running mean of a decision's bus-time cost
         self.last_plan = None                       # (utime, positions_m) of the last decision sent
         self.caster = EmbreeCaster(target)
+        if cfg.process.mode != "manual":
+            planner_session(target)          # the fast path's per-target set-up, not in the first decision
         self.paint = np.zeros(target.n_cells)      # the planner's own picture of the paint
         self.ledger = collections.deque(maxlen=32)  # (decision utime, cells, predicted paint added)
         self.trigger = False
@@ -147,8 +150,7 @@ class PlannerCore:
         pos0, R = cfg.robot.nozzle_frame(pos, quat)
         snap = Snapshot(pos0, R, np.asarray(vel, float), g0, gdot0)
         start = self.clock() if self.clock else now
-        expected = self.cost_us or 0.0
-        if self.clock and start + expected - now >= step_us:
+        if self.clock and start - now >= step_us:
             # the pose is so old that this decision's first layer would be over before it is
             # out: send the last plan's next segment (valve shut) and decide on the next pose
             self.counters["decisions_skipped_late"] += 1

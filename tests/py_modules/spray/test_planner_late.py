@@ -100,6 +100,9 @@ def test_a_decision_past_its_first_layer_is_not_sent_and_its_paint_not_predicted
     assert core.counters["decisions_skipped_late"] == 1
     assert g == pytest.approx(float(plan[2]))
     assert on == [] and min(off) >= now + 110_000
+    # and the next pose on time is decided again (one costly decision does not stop it)
+    _, out = _step(core, clock, 5, cost_us=1_000)
+    assert core.counters["decisions"] == before + 1 and core.counters["decisions_skipped_late"] == 1
 
 
 def test_costly_decisions_shorten_the_horizon_and_cheap_ones_restore_it(target):
