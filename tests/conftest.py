@@ -35,3 +35,25 @@ def program(name: str) -> str:
     found = shutil.which(name)
     assert found, f"{name} is neither in build/bin nor on PATH: run `make build`"
     return found
+
+
+def read_until(stream, text: str, timeout_s: float = 20.0) -> list[str]:
+    """Lines of a child's text ``stream`` up to and including the first that contains ``text``
+    (e.g. a process's "listening" line, after whatever it says first, such as its real-time
+    priority); AssertionError with what it did say if that line does not come in time or
+    the stream ends. Never blocks past the deadline."""
+    import select
+    import time
+    lines: list[str] = []
+    deadline = time.monotonic() + timeout_s
+    while True:
+        left = deadline - time.monotonic()
+        ready = select.select([stream], [], [], max(left, 0))[0] if left > 0 else []
+        if not ready:
+            raise AssertionError(f"no line with {text!r} within {timeout_s} s; said: {''.join(lines)!r}")
+        line = stream.readline()
+        if not line:
+            raise AssertionError(f"stream ended before a line with {text!r}; said: {''.join(lines)!r}")
+        lines.append(line)
+        if text in line:
+            return lines

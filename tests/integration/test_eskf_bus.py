@@ -10,7 +10,6 @@ and counts them.
 from __future__ import annotations
 
 import math
-import select
 import subprocess
 import time
 
@@ -18,7 +17,7 @@ import numpy as np
 import pytest
 
 import hhr.msgs as msgs
-from conftest import program
+from conftest import read_until, program
 from hhr.bus import Bus
 
 G = np.array([0.0, 0.0, -9.81])
@@ -126,11 +125,13 @@ class Eskf:
         for s in sets:
             args += ["--set", s]
         self.proc = subprocess.Popen(args, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-        # Ready when it says it is listening (its subscriptions exist from then on).
-        ready, _, _ = select.select([self.proc.stderr], [], [], 10)
-        assert ready, "hhr-eskf did not start"
-        line = self.proc.stderr.readline()
-        assert "listening" in line, line + self.proc.stderr.read()
+        # Ready when it says it is listening (its subscriptions exist from then on; it may
+        # first say what real-time priority it got).
+        try:
+            read_until(self.proc.stderr, "listening", timeout_s=20)
+        except AssertionError:
+            self.proc.kill()
+            raise
 
     def stop(self) -> str:
         self.proc.terminate()

@@ -10,7 +10,7 @@ import time
 import lcm
 import numpy as np
 
-from conftest import program
+from conftest import read_until, program
 from hhr import msgs
 from hhr import rotation as rot
 
@@ -46,8 +46,8 @@ def test_eskf_tracks_the_reference_log(lcm_url, repo):
     eskf = subprocess.Popen([program("hhr-eskf"), "--config", "config/eskf.toml", *MARKER, "--lcm-url", lcm_url],
                             cwd=repo, stderr=subprocess.PIPE, text=True)
     try:
-        line = eskf.stderr.readline()   # printed once it is subscribed: nothing played is missed
-        assert "listening on" in line, line
+        # printed once it is subscribed (after its real-time priority line): nothing played is missed
+        read_until(eskf.stderr, "listening on", timeout_s=20)
         player = subprocess.Popen([program("lcm-logplayer"), "-e", "IMU|MOCAP_ROBOT", "-l", lcm_url,
                                    str(repo / LOG)], stdout=subprocess.DEVNULL)
         deadline = time.monotonic() + 30
