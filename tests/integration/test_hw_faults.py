@@ -109,7 +109,7 @@ def test_natnet_malformed_packet_and_frame_jump_are_counted_and_never_published(
         assert rig.wait_for(lambda: len(rig.got["MOCAP_ROBOT"]) > n0 + 50), "mocap did not carry on after the jump"
         # nothing published was anything but the robot's pose: every MOCAP_ROBOT within 5 mm of the true
         # marker frame (the body pose and the world's marker offset, config/sim/drawing.toml's defaults)
-        from hhr.sim import rotation as rot
+        from hhr import rotation as rot
         from hhr.sim.world import MocapConfig
         off = MocapConfig().marker_offset_m
         truth = [(m.utime, np.add(m.pos, rot.qrotate(tuple(m.quat), off))) for _, m in rig.got["TRUTH_ROBOT"]]
