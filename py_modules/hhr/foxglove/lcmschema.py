@@ -127,7 +127,18 @@ def _short(type_name: str) -> str:
     return type_name.rsplit(".", 1)[-1]
 
 
-def _element_schema(f: LcmField, structs: dict[str, LcmStruct], defs: dict) -> dict:
+def resolve(type_name: str, package: str, structs: dict[str, LcmStruct]) -> LcmStruct | None:
+    """The struct a field's type names, as lcm-gen resolves it: an unqualified name is in the
+    field's own package (procman_lcm.cmd_desired_t's ``cmd_t`` is procman_lcm.cmd_t); hhr's
+    own types are kept by short name."""
+    for key in (type_name if "." in type_name else f"{package}.{type_name}", type_name, _short(type_name)):
+        st = structs.get(key)
+        if st is not None and (st.package == package or "." in type_name or key == type_name):
+            return st
+    return None
+
+
+def _element_schema(f: LcmField, structs: dict[str, LcmStruct], defs: dict, package: str = "hhr") -> dict:
     t = f.type
     if t in _INT_RANGE:
         lo, hi = _INT_RANGE[t]
@@ -138,7 +149,7 @@ def _element_schema(f: LcmField, structs: dict[str, LcmStruct], defs: dict) -> d
         return {"type": "boolean"}
     if t == "string":
         return {"type": "string"}
-    s = structs.get(t) or structs.get(_short(t))
+    s = resolve(t, package, structs)
     if s is None:
         raise LcmParseError(f"field {f.name}: unknown type {t}")
     if s.name not in defs:
@@ -163,7 +174,7 @@ def _field_description(f: LcmField, s: LcmStruct) -> str:
 def _struct_schema(s: LcmStruct, structs: dict[str, LcmStruct], defs: dict) -> dict:
     props = {}
     for f in s.fields:
-        sch = _element_schema(f, structs, defs)
+        sch = _element_schema(f, structs, defs, s.package)
         for d in reversed(f.dims):
             arr: dict = {"type": "array", "items": sch}
             if d.isdigit():
@@ -216,9 +227,11 @@ def make_to_dict(s: LcmStruct, structs: dict[str, LcmStruct], _cache: dict | Non
             else:
                 expr = acc
         else:
-            sub = _short(f.type)
+            sub = resolve(f.type, s.package, structs)
+            if sub is None:
+                raise LcmParseError(f"{s.full_name}.{f.name}: unknown type {f.type}")
             cache[s.name] = None
-            env[f"_c{i}"] = make_to_dict(structs[sub], structs, cache)
+            env[f"_c{i}"] = make_to_dict(sub, structs, cache)
             expr = f"_c{i}({acc})" if not f.dims else f"_map(_c{i}, {acc})"
         parts.append(f"{f.name!r}: {expr}")
     env["_deep"] = _deep

@@ -389,3 +389,18 @@ def test_pm_output_becomes_log_lines(tmp_path, monkeypatch):
     s, msg = got["/log"]
     lg = ProtoDecoder().decode(s.name, s.data, msg.data)
     assert lg["name"] == "localhost/eskf" and lg["message"] == "eskf: started"
+
+
+def test_every_lcm_type_gets_a_schema_and_a_dict_nested_types_in_their_own_package():
+    """procman_lcm's types nest unqualified names of their own package (orders_t's cmd_desired_t
+    holds a cmd_t): they resolve there, as lcm-gen resolves them. Failing this made hhr-foxglove
+    exit at start wherever procman's bindings are importable (under a real deputy)."""
+    from hhr.foxglove import lcmschema
+    structs = lcmschema.load_structs()
+    assert "procman_lcm.orders_t" in structs
+    for name, s in structs.items():
+        sch = lcmschema.json_schema(s, structs)
+        assert sch["properties"], name
+    orders = lcmschema.json_schema(structs["procman_lcm.orders_t"], structs)
+    assert {"cmd_desired_t", "cmd_t"} <= set(orders["$defs"])
+    lcmschema.make_to_dict(structs["procman_lcm.deputy_info_t"], structs, {})
