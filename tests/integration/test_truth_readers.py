@@ -29,6 +29,7 @@ REPO = Path(__file__).resolve().parents[2]
 # rig -> (script, the command whose exit ends the run, extra environment, commands that run once and exit)
 RIGS = {
     "drawing-sim": ("start", "sim", {"HHR_SIM_DURATION": "4"}, ()),
+    "drawing-lab": ("start", "sim", {"HHR_SIM_DURATION": "4"}, ()),   # drawing-sim on two deputies, all here
     "spray-sim": ("start", "sim", {"HHR_SIM_DURATION": "4", "HHR_SPRAY_MODE": "auto"}, ("viewer-scene",)),
     "sim-world": ("start", "sim", {"HHR_SIM_DURATION": "3"}, ()),
     "compliance-sim": ("start", "sim", {"HHR_SIM_DURATION": "3", "HHR_TRIAL_SIM": "config/sim/world.toml"}, ()),
@@ -39,8 +40,9 @@ RIGS = {
 NOT_RUN = {
     "drawing-hw": "hardware: needs the devices (run against simulated devices by the hardware-rig tests)",
     "spray-hw": "hardware: needs the devices (run against simulated devices by the hardware-rig tests)",
-    "inkjet-hw": "hardware: needs the devices (run against simulated devices by the hardware-rig tests)",
-    "replay": "plays a log back: its only process is lcm-logplayer, which subscribes to nothing",
+    "inkjet-hw": "hardware: needs the devices, and has no simulated devices yet (issue 14)",
+    "replay": "plays a log back: hhr log play subscribes to nothing; its monitor (hhr bus stats) listens to "
+              "every channel to count what arrived, as the logger does",
 }
 
 
