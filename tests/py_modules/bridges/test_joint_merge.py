@@ -13,7 +13,8 @@ REPO = Path(__file__).resolve().parents[3]
 class FakeBus:
     def __init__(self):
         self.subs, self.out = {}, []
-        self.bad = {}
+        # what hhr.bus.Bus keeps for the status reporter: malformed, sequence gaps, subscriptions
+        self.bad, self.seq, self.subscriptions = {}, {}, {}
 
     def subscribe(self, ch, cls, handler):
         self.subs[ch] = handler

@@ -6,7 +6,7 @@ from hhr.rig.runner import stderr_tail
 
 
 def test_failure_report_shows_the_stderr_tail(tmp_path):
-    text = 'cmd "player" { exec = "sh -c \'echo noise >&2; echo \\"cannot open log: No such file\\" >&2; exit 1\'"; }'
+    text = 'cmd "player" { exec = "sh -c \'echo noise >&2; echo \\"cannot open log: No such file\\" >&2; exit 1\'"; deputy = "localhost"; }'
     cfg = parse(text, str(tmp_path / "t.procman"))
     lines: list[str] = []
     Runner(cfg, tmp_path, echo=lines.append).run(until_exit="player", tick_s=0.02)
