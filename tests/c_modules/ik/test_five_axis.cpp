@@ -23,6 +23,16 @@ FiveAxisConfig mounted() {
 double angle_between(const Eigen::Vector3d& a, const Eigen::Vector3d& b) {
   return std::atan2(a.cross(b).norm(), a.dot(b));
 }
+
+// Brute force over the servo box: the smallest angle from `want` to any reachable tool axis.
+double nearest_reachable_angle(const FiveAxisConfig& cfg, const Eigen::Vector3d& want, double step_rad) {
+  double best = 1e9;
+  for (double pp = cfg.tool.pitch_min_rad; pp <= cfg.tool.pitch_max_rad + 1e-12; pp += step_rad)
+    for (double yy = cfg.tool.yaw_min_rad; yy <= cfg.tool.yaw_max_rad + 1e-12; yy += step_rad)
+      best = std::min(best, angle_between(want, Eigen::Vector3d(std::cos(yy) * std::sin(pp), std::sin(yy),
+                                                                std::cos(yy) * std::cos(pp))));
+  return best;
+}
 }  // namespace
 
 TEST(FiveAxis, HandCheckedStraightToolSitsOnTheAxis) {
@@ -159,12 +169,7 @@ TEST(FiveAxis, OrientationBeyondTheServosGoesToTheClosestDirection) {
     FiveAxisKinematics::axis_to_pitch_yaw(want, &p, &y);
     dut.clamp_pitch_yaw(&p, &y);
     const Eigen::Vector3d got(std::cos(y) * std::sin(p), std::sin(y), std::cos(y) * std::cos(p));
-    // brute force over the servo box
-    double best = 1e9;
-    for (double pp = cfg.tool.pitch_min_rad; pp <= cfg.tool.pitch_max_rad + 1e-12; pp += 0.25 * kDeg)
-      for (double yy = cfg.tool.yaw_min_rad; yy <= cfg.tool.yaw_max_rad + 1e-12; yy += 0.25 * kDeg)
-        best = std::min(best, angle_between(want, Eigen::Vector3d(std::cos(yy) * std::sin(pp), std::sin(yy),
-                                                                  std::cos(yy) * std::cos(pp))));
+    const double best = nearest_reachable_angle(cfg, want, 0.25 * kDeg);
     EXPECT_LE(angle_between(want, got), best + 1e-9) << want.transpose();
     EXPECT_GE(angle_between(want, got), best - 0.2 * kDeg);
   }
@@ -193,11 +198,7 @@ TEST(FiveAxis, OrientationClampComparesPitchAroundTheCircle) {
       ASSERT_GE(p, cfg.tool.pitch_min_rad);
       ASSERT_LE(p, cfg.tool.pitch_max_rad);
       const Eigen::Vector3d got(std::cos(y) * std::sin(p), std::sin(y), std::cos(y) * std::cos(p));
-      double best = 1e9;
-      for (double pp = cfg.tool.pitch_min_rad; pp <= cfg.tool.pitch_max_rad + 1e-12; pp += 0.5 * kDeg)
-        for (double yy = cfg.tool.yaw_min_rad; yy <= cfg.tool.yaw_max_rad + 1e-12; yy += 0.5 * kDeg)
-          best = std::min(best, angle_between(want, Eigen::Vector3d(std::cos(yy) * std::sin(pp), std::sin(yy),
-                                                                    std::cos(yy) * std::cos(pp))));
+      const double best = nearest_reachable_angle(cfg, want, 0.5 * kDeg);
       worst_excess = std::max(worst_excess, angle_between(want, got) - best);
       EXPECT_LE(angle_between(want, got), best + 1e-9) << "pitch " << p0 << " yaw " << y0 << " deg";
     }
