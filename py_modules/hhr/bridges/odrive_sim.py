@@ -237,16 +237,8 @@ class OdriveSim:
                 for a in self.axes:
                     a.error = 0
                 self.counters["cleared"] += 1
-        elif cmd == "r":
-            parts = text[1:].split()
-            if text[1:2] not in (" ", "\t") or not parts:
-                return r("invalid command format")
-            found = self._property(parts[0][:255])
-            if found is None:
-                return r("invalid property")
-            obj, attr, typ, _ = found
-            r(_to_string(getattr(obj, attr) if obj is not None else _ROOT_PROPS[attr], typ)[:9])
-        elif cmd == "w":
+        elif cmd in ("r", "w"):
+            # both name a property first: the same two refusals, in the firmware's order
             parts = text[1:].split()
             if text[1:2] not in (" ", "\t") or not parts:
                 return r("invalid command format")
@@ -254,6 +246,8 @@ class OdriveSim:
             if found is None:
                 return r("invalid property")
             obj, attr, typ, writable = found
+            if cmd == "r":
+                return r(_to_string(getattr(obj, attr) if obj is not None else _ROOT_PROPS[attr], typ)[:9])
             if not writable or len(parts) < 2 or not self._set(obj, attr, typ, parts[1]):
                 return r("not implemented")
         elif cmd == "e":

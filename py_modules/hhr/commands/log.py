@@ -76,11 +76,20 @@ def resolve_log(path: str) -> Path:
     return p
 
 
+def existing_log(path, program: str) -> Path | None:
+    """``path`` (a log, or a run folder holding bus.lcmlog) if it exists, else None after
+    saying so on stderr as ``program`` (whatever else is wrong with it the reader names)."""
+    p = resolve_log(path)
+    if not p.exists():
+        print(f"{program}: {p}: no such log", file=sys.stderr)
+        return None
+    return p
+
+
 def cmd_info(args) -> int:
     from hhr.busstats import format_table, from_log
-    path = resolve_log(args.log)
-    if not path.exists():
-        print(f"hhr log info: {path}: no such log", file=sys.stderr)
+    path = existing_log(args.log, "hhr log info")
+    if path is None:
         return 2
     try:
         st = from_log(path)
@@ -116,9 +125,8 @@ def print_manifest(m, path) -> int:
 def cmd_export(args) -> int:
     from hhr.foxglove.export import export, find_scene
     from hhr.viewer import scene as hscene
-    path = resolve_log(args.log)
-    if not path.exists():
-        print(f"hhr log export: {path}: no such log", file=sys.stderr)
+    path = existing_log(args.log, "hhr log export")
+    if path is None:
         return 2
     out = Path(args.output) if args.output else path.with_suffix(".mcap")
     scene_path = Path(args.scene) if args.scene else find_scene(path)
@@ -230,9 +238,8 @@ def cmd_play(args) -> int:
 
 
 def cmd_output(args) -> int:
-    path = resolve_log(args.log)
-    if not path.is_file():
-        print(f"hhr log output: {path}: no such log", file=sys.stderr)
+    path = existing_log(args.log, "hhr log output")
+    if path is None:
         return 2
     from hhr.rig import pm
     n = 0
