@@ -76,7 +76,7 @@ def run(rig: str, mode: str | None, load: int, duration_s: float, out: Path, por
     # a loaded machine runs the simulator far slower than real time: wait long,
     # then stop the rig as Ctrl-C does (the runner stops every command in order)
     p = subprocess.Popen(["hhr", "rig", "run", f"procman/{rig}.procman", "--until-exit", "sim",
-                          "--run-dir", str(run_dir), "--args", "viewer=--port 0"], cwd=REPO, env=env, stdout=subprocess.DEVNULL,
+                          "--run-dir", str(run_dir), "--args", "viewer=--port=0"], cwd=REPO, env=env, stdout=subprocess.DEVNULL,
                          stderr=subprocess.PIPE, text=True)
     try:
         _, err = p.communicate(timeout=duration_s * 30 + 300)

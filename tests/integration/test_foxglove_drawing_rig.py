@@ -43,7 +43,7 @@ def drawing_run(tmp_path_factory):
                HHR_SIM_DURATION="90")
     p = subprocess.run([sys.executable, "-m", "hhr.cli", "rig", "run", "procman/drawing-sim.procman",
                         "--script", "start", "--until-exit", "planner", "--no-status",
-                        "--args", f"planner=--set {TASK}", "--args", "viewer=--port 0"],
+                        "--args", f"planner=--set {TASK}", "--args", "viewer=--port=0"],
                        cwd=REPO, env=env, capture_output=True, text=True, timeout=400)
     assert p.returncode == 0, p.stderr
     (run_dir,) = [d for d in tmp.iterdir() if d.name.startswith("drawing-sim-")]

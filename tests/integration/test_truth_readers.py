@@ -65,7 +65,7 @@ def run_rig(rig: str, tmp_path: Path, lcm_url: str, extra_args: dict | None = No
     env = dict(os.environ, LCM_DEFAULT_URL=lcm_url, HHR_LOG_ROOT=str(tmp_path), HHR_SIM_SPEED="1", **env_add)
     args = dict(extra_args or {})
     if any(c.id == "viewer" for c in load(REPO / "procman" / f"{rig}.procman").commands):
-        args.setdefault("viewer", "--port 0")   # never the fixed port another run may hold
+        args.setdefault("viewer", "--port=0")   # never the fixed port another run may hold
     cmd = [sys.executable, "-m", "hhr.cli", "rig", "run", f"procman/{rig}.procman", "--no-status"]
     for k, v in args.items():
         cmd += ["--args", f"{k}={v}"]

@@ -371,6 +371,56 @@ def load(path: str | Path) -> Config:
     return parse(text, str(p))
 
 
+def separate_args(exec_str: str) -> list[str]:
+    """Words of an exec string exactly as procman's deputy separates them (its
+    ArgSeparator): whitespace separates, ``'…'``/``"…"`` group and may sit inside a
+    word, a backslash takes the next character literally. Its bug included: a final
+    word of one character is dropped (see ``dropped_final_word``)."""
+    out: list[str] = []
+    n, pos = len(exec_str), 0
+    while True:
+        # skip leading whitespace (reads one character past it)
+        c = ""
+        while pos < n:
+            c = exec_str[pos]
+            pos += 1
+            if not c.isspace():
+                break
+        else:
+            c = ""
+        if pos >= n:          # the deputy's `if (!HasChar()) return false;`: drops a last 1-char word
+            return out
+        arg: list[str] = []
+        quote = ""
+        while True:
+            if c == "\\":
+                if pos < n:
+                    arg.append(exec_str[pos])
+                    pos += 1
+                else:
+                    arg.append("\\")
+            elif not quote and c in "'\"":
+                quote = c
+            elif quote and c == quote:
+                quote = ""
+            elif not quote and c.isspace():
+                break
+            else:
+                arg.append(c)
+            if pos >= n:
+                break
+            c = exec_str[pos]
+            pos += 1
+        out.append("".join(arg))
+
+
+def dropped_final_word(exec_str: str) -> str | None:
+    """The last word procman's deputy would drop from this exec string (its bug with a
+    final one-character word), or None."""
+    got, meant = separate_args(exec_str), separate_args(exec_str + " ")
+    return meant[-1] if len(meant) > len(got) else None
+
+
 def with_args(config: Config, extra: dict[str, str]) -> Config:
     """A copy of ``config`` with text appended to some commands' exec strings.
 
@@ -384,6 +434,11 @@ def with_args(config: Config, extra: dict[str, str]) -> Config:
                        f"(have: {', '.join(sorted(ids))})")
     cmds = [dataclasses.replace(c, exec=f"{c.exec} {extra[c.id]}".strip()) if extra.get(c.id, "").strip() else c
             for c in config.commands]
+    for c in cmds:
+        if extra.get(c.id, "").strip() and (w := dropped_final_word(c.exec)) is not None:
+            raise ValueError(f"{config.path}: arguments for {c.id!r} ({extra[c.id].strip()!r}) end in the "
+                             f"one-character word {w!r}, which procman's deputy drops; write it joined "
+                             f"to its option (--port=0) or quoted")
     return Config(config.path, cmds, dict(config.scripts), list(config.warnings))
 
 

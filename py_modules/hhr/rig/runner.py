@@ -21,7 +21,7 @@ from typing import Callable, Iterator
 import psutil
 
 from hhr import REPO_ROOT
-from hhr.rig.procman_config import Action, Command, Config
+from hhr.rig.procman_config import Action, Command, Config, dropped_final_word, separate_args  # noqa: F401 (re-exported)
 
 # procman's deputy (procman_deputy.cpp): the first respawn after 10 ms; each start less
 # than 1 s after the previous one doubles the delay, up to 1 s; a longer run halves it
@@ -38,56 +38,6 @@ def next_backoff_ms(backoff_ms: int, since_last_start_ms: float | None) -> int:
         return min(RESPAWN_MAX_MS, backoff_ms * 2)
     shift = 64 if since_last_start_ms is None else min(64, int(since_last_start_ms // RESPAWN_MAX_MS))
     return max(RESPAWN_MIN_MS, backoff_ms >> shift)
-
-
-def separate_args(exec_str: str) -> list[str]:
-    """Words of an exec string exactly as procman's deputy separates them (its
-    ArgSeparator): whitespace separates, ``'…'``/``"…"`` group and may sit inside a
-    word, a backslash takes the next character literally. Its bug included: a final
-    word of one character is dropped (see ``dropped_final_word``)."""
-    out: list[str] = []
-    n, pos = len(exec_str), 0
-    while True:
-        # skip leading whitespace (reads one character past it)
-        c = ""
-        while pos < n:
-            c = exec_str[pos]
-            pos += 1
-            if not c.isspace():
-                break
-        else:
-            c = ""
-        if pos >= n:          # the deputy's `if (!HasChar()) return false;`: drops a last 1-char word
-            return out
-        arg: list[str] = []
-        quote = ""
-        while True:
-            if c == "\\":
-                if pos < n:
-                    arg.append(exec_str[pos])
-                    pos += 1
-                else:
-                    arg.append("\\")
-            elif not quote and c in "'\"":
-                quote = c
-            elif quote and c == quote:
-                quote = ""
-            elif not quote and c.isspace():
-                break
-            else:
-                arg.append(c)
-            if pos >= n:
-                break
-            c = exec_str[pos]
-            pos += 1
-        out.append("".join(arg))
-
-
-def dropped_final_word(exec_str: str) -> str | None:
-    """The last word procman's deputy would drop from this exec string (its bug with a
-    final one-character word), or None."""
-    got, meant = separate_args(exec_str), separate_args(exec_str + " ")
-    return meant[-1] if len(meant) > len(got) else None
 
 
 def _valid_var_char(c: str, k: int) -> bool:

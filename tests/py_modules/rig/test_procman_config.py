@@ -115,6 +115,10 @@ def test_dump_round_trips_and_with_args_appends():
     assert parse(dump(more)).command("cam").exec == more.command("cam").exec
     with pytest.raises(KeyError, match="no command 'nope'"):
         with_args(dut, {"nope": "--x"})
+    # procman's deputy drops a final one-character word: refused, not lost at run time
+    with pytest.raises(ValueError, match="one-character word '0'"):
+        with_args(dut, {"cam": "--port 0"})
+    assert with_args(dut, {"cam": "--port=0"}).command("cam").exec.endswith("--port=0")
 
 
 def test_every_committed_config_loads_and_runs_unchanged_under_procman(repo):
