@@ -6,7 +6,7 @@ PY    := $(VENV)/bin/python
 BUILD := build
 RIG   ?= drawing
 
-.PHONY: setup build test demo spy clean study-sim procman
+.PHONY: setup build test demo spy clean study-sim procman eskf-trace
 .DEFAULT_GOAL := help
 
 help:
@@ -15,6 +15,7 @@ help:
 	@echo "make setup|build  set up the machine / build C, C++ and message bindings"
 	@echo "make bench-NAME   run bench/NAME (see bench/README.md)"
 	@echo "make spy          lcm-spy with the hhr types"
+	@echo "make eskf-trace   rewrite the estimator's committed change-indication trace (commit the diff)"
 	@echo "make procman      build procman's sheriff and deputy (pinned commit; PROCMAN_SRC=tarball|dir offline)"
 	@echo "make study-sim STUDY=compliance|spray-assistance|drawing-control   a user study with simulated participants + report"
 
@@ -38,6 +39,10 @@ demo: build
 study-sim: build
 	@[ -n "$(STUDY)" ] || { echo "make study-sim: say which, e.g. STUDY=compliance (see config/studies/)" >&2; exit 2; }
 	$(VENV)/bin/hhr study sim $(STUDY)
+
+# rewrite the estimator's committed change-indication trace (tools/eskf-trace.sh)
+eskf-trace: build
+	tools/eskf-trace.sh
 
 # procman's real sheriff and deputy, for rigs across hosts (docs/rigs.md)
 procman: build

@@ -42,18 +42,28 @@ def read_until(stream, text: str, timeout_s: float = 20.0) -> list[str]:
     (e.g. a process's "listening" line, after whatever it says first, such as its real-time
     priority); AssertionError with what it did say if that line does not come in time or
     the stream ends. Never blocks past the deadline."""
+    import os
     import select
     import time
+    # Read the file descriptor itself: a text stream's readline() may buffer the next lines,
+    # which select() then never reports (the wait would run to the deadline with them in hand).
+    fd = stream.fileno()
     lines: list[str] = []
+    pending = b""
     deadline = time.monotonic() + timeout_s
     while True:
+        while b"\n" in pending:
+            raw, pending = pending.split(b"\n", 1)
+            lines.append(raw.decode(errors="replace") + "\n")
+            if text in lines[-1]:
+                return lines
         left = deadline - time.monotonic()
-        ready = select.select([stream], [], [], max(left, 0))[0] if left > 0 else []
+        ready = select.select([fd], [], [], max(left, 0))[0] if left > 0 else []
         if not ready:
-            raise AssertionError(f"no line with {text!r} within {timeout_s} s; said: {''.join(lines)!r}")
-        line = stream.readline()
-        if not line:
-            raise AssertionError(f"stream ended before a line with {text!r}; said: {''.join(lines)!r}")
-        lines.append(line)
-        if text in line:
-            return lines
+            raise AssertionError(f"no line with {text!r} within {timeout_s} s; said: "
+                                 f"{''.join(lines) + pending.decode(errors='replace')!r}")
+        chunk = os.read(fd, 65536)
+        if not chunk:
+            raise AssertionError(f"stream ended before a line with {text!r}; said: "
+                                 f"{''.join(lines) + pending.decode(errors='replace')!r}")
+        pending += chunk

@@ -81,3 +81,46 @@ def test_eskf_tracks_the_reference_log(lcm_url, repo):
     assert stale and all(s == msgs.state_t.STATUS_MOCAP_STALE for s in stale), stale
     last = states[max(states)]
     assert last.status == msgs.state_t.STATUS_OK       # recovered after the dropout
+
+
+TRACE = "tests/c_modules/eskf/change_indication/sim-world-6s.csv"
+
+
+def _read_trace(path):
+    rows, counters = [], None
+    for line in open(path):
+        if line.startswith("# counters:"):
+            counters = line.split(":", 1)[1].split()
+        elif line[0].isdigit():
+            rows.append([float(x) for x in line.split(",")])
+    return np.array(rows), counters
+
+
+def test_eskf_replay_matches_the_committed_change_indication_trace(repo, tmp_path):
+    """The filter's behaviour on the reference log, row for row: a change shows here and,
+    after `make eskf-trace`, as a diff of the committed CSV (PX4 ekf2's change_indication)."""
+    out = tmp_path / "trace.csv"
+    subprocess.run([str(repo / "tools/eskf-trace.sh"), str(out)], cwd=repo, check=True, timeout=60,
+                   capture_output=True)
+    again = tmp_path / "again.csv"
+    subprocess.run([str(repo / "tools/eskf-trace.sh"), str(again)], cwd=repo, check=True, timeout=60,
+                   capture_output=True)
+    assert out.read_bytes() == again.read_bytes(), "replay is not deterministic"
+    got, got_counters = _read_trace(out)
+    want, want_counters = _read_trace(repo / TRACE)
+    hint = f"the estimator's behaviour changed: if meant, run `make eskf-trace` and commit {TRACE}"
+    assert got.shape == want.shape and len(want) >= 100, (got.shape, want.shape, hint)
+    assert got_counters == want_counters, (got_counters, want_counters, hint)
+    assert np.array_equal(got[:, :2], want[:, :2]), hint               # sample times and statuses exactly
+    worst = np.max(np.abs(got[:, 2:] - want[:, 2:]), axis=0)
+    assert np.all(worst <= 2e-6), (dict(zip(open(repo / TRACE).readlines()[1].strip().split(",")[2:],
+                                             worst.round(9))), hint)   # a rounding step, no more
+
+
+def test_eskf_replay_names_a_missing_log(repo, tmp_path):
+    r = subprocess.run([program("hhr-eskf"), "--replay", str(tmp_path / "nope.lcmlog")], cwd=repo,
+                       capture_output=True, text=True, timeout=30)
+    assert r.returncode == 1 and "cannot read log" in r.stderr and "nope.lcmlog" in r.stderr, r.stderr
+    r = subprocess.run([program("hhr-eskf"), "--trace", str(tmp_path / "t.csv")], cwd=repo,
+                       capture_output=True, text=True, timeout=30)
+    assert r.returncode == 2 and "--trace needs --replay" in r.stderr, r.stderr

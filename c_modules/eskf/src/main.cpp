@@ -2,6 +2,9 @@
 //   IMU (hhr.imu_t)           -> Filter::add_imu -> STATE_ROBOT (hhr.state_t), every accepted sample
 //   MOCAP_ROBOT (rigid_body_t)-> Filter::add_mocap
 //   RIG_STATUS once per second of bus time (the IMU sample time) with the counters.
+// --replay LOG --trace CSV feeds a recorded log's IMU and mocap events, in log order, through
+// the same handlers with no bus and writes every Nth state: the committed reference trace
+// (tests/c_modules/eskf/change_indication/) shows any change of the filter's behaviour as a diff.
 // Malformed payloads are counted and reported, never thrown through LCM's C callback.
 #include <sched.h>
 #include <sys/mman.h>
@@ -42,6 +45,9 @@ const char* kUsage =
     "  --print-config    print every key with its value and exit\n"
     "  --rt-priority N   run SCHED_FIFO at priority N (1-99) with memory locked, if permitted\n"
     "                    (overrides process.rt_priority; 0 = normal; RIG_STATUS rt_priority says what it got)\n"
+    "  --replay LOG      no bus: feed LOG's IMU and mocap events (in log order) through the filter\n"
+    "  --trace CSV       with --replay: write every Nth state and the final counters to CSV\n"
+    "  --trace-every N   states between trace rows (default 50: 20 ms at 1 kHz)\n"
     "\n"
     "Channels (configurable): IMU in, MOCAP_ROBOT in, STATE_ROBOT out, RIG_STATUS out (1 Hz).\n";
 
@@ -55,6 +61,8 @@ struct App {
   std::string last_error;
   std::string rt_note;   // why real-time priority was refused, "" if granted or not asked
   hhr::state_t out{};
+  std::FILE* trace = nullptr;   // --replay: every trace_every-th state goes here
+  int64_t trace_every = 50;
 
   App(const ProcessConfig& c, lcm::LCM& l) : cfg(c), lcm(l), filter(c.filter), status(l, c.process_name) {}
 
@@ -121,7 +129,29 @@ struct App {
     out.clock_offset_s = o.x.tau;
     out.status = static_cast<int8_t>(o.status);
     lcm.publish(cfg.state_channel, &out);
+    if (trace && state_out % trace_every == 0) write_trace_row(o);
     ++state_out;
+  }
+
+  void write_trace_row(const Output& o) {
+    // Fixed precision: 0.1 um, 1 um/s, 1e-7 of a unit quaternion; enough to see any change.
+    std::fprintf(trace, "%lld,%d,%.7f,%.7f,%.7f,%.6f,%.6f,%.6f,%.7f,%.7f,%.7f,%.7f,%.6f,%.6f,%.6f,%.7f,%.7f,%.7f,%.7f\n",
+                 static_cast<long long>(o.t_us), static_cast<int>(o.status), o.x.p[0], o.x.p[1], o.x.p[2],
+                 o.x.v[0], o.x.v[1], o.x.v[2], o.x.q.w(), o.x.q.x(), o.x.q.y(), o.x.q.z(),
+                 o.x.ab[0], o.x.ab[1], o.x.ab[2], o.x.bg[0], o.x.bg[1], o.x.bg[2], o.x.tau);
+  }
+
+  void write_trace_counters() {
+    const Counters& c = filter.counters();
+    std::fprintf(trace,
+                 "# counters: imu_in=%lld imu_bad=%lld imu_out_of_order=%lld imu_gaps=%lld mocap_in=%lld "
+                 "mocap_untracked=%lld mocap_fused=%lld mocap_gated=%lld mocap_late=%lld mocap_duplicate=%lld "
+                 "mocap_too_old=%lld mocap_before_init=%lld replays=%lld resets=%lld inits=%lld state_out=%lld\n",
+                 (long long)c.imu_in, (long long)c.imu_bad, (long long)c.imu_out_of_order, (long long)c.imu_gaps,
+                 (long long)c.mocap_in, (long long)c.mocap_untracked, (long long)c.mocap_fused,
+                 (long long)c.mocap_gated, (long long)c.mocap_late, (long long)c.mocap_duplicate,
+                 (long long)c.mocap_too_old, (long long)c.mocap_before_init, (long long)c.replays,
+                 (long long)c.resets, (long long)c.inits, (long long)state_out);
   }
 
   int64_t next_report_us = INT64_MIN;
@@ -163,12 +193,52 @@ struct App {
   }
 };
 
+// --replay: the log's events through the bus handlers, in log order, with no bus traffic.
+int replay(App& app, const std::string& log_path, const std::string& trace_path) {
+  lcm::LogFile log(log_path, "r");
+  if (!log.good()) {
+    std::fprintf(stderr, "hhr-eskf: cannot read log %s: %s\n", log_path.c_str(), std::strerror(errno));
+    return 1;
+  }
+  std::FILE* f = trace_path.empty() ? nullptr : std::fopen(trace_path.c_str(), "w");
+  if (!trace_path.empty() && !f) {
+    std::fprintf(stderr, "hhr-eskf: cannot write trace %s: %s\n", trace_path.c_str(), std::strerror(errno));
+    return 1;
+  }
+  if (f) {
+    std::fprintf(f, "# hhr-eskf --replay: every %lld-th STATE_ROBOT of the log's %s and %s, delay method %s\n",
+                 static_cast<long long>(app.trace_every), app.cfg.imu_channel.c_str(), app.cfg.mocap_channel.c_str(),
+                 to_string(app.cfg.filter.delay));
+    std::fputs("t_us,status,px_m,py_m,pz_m,vx_mps,vy_mps,vz_mps,qw,qx,qy,qz,abx_mps2,aby_mps2,abz_mps2,"
+               "bgx_radps,bgy_radps,bgz_radps,clock_offset_s\n", f);
+  }
+  app.trace = f;
+  int64_t events = 0;
+  while (const lcm::LogEvent* ev = log.readNextEvent()) {
+    lcm::ReceiveBuffer rbuf{ev->data, static_cast<uint32_t>(ev->datalen), ev->timestamp};
+    if (ev->channel == app.cfg.imu_channel) app.on_imu(&rbuf, ev->channel);
+    else if (ev->channel == app.cfg.mocap_channel) app.on_mocap(&rbuf, ev->channel);
+    else continue;
+    ++events;
+  }
+  if (f) {
+    app.write_trace_counters();
+    std::fclose(f);
+  }
+  std::fprintf(stderr, "hhr-eskf: replayed %lld IMU/mocap events of %s, %lld states%s%s\n",
+               static_cast<long long>(events), log_path.c_str(), static_cast<long long>(app.state_out),
+               f ? ", trace in " : "", trace_path.c_str());
+  return events > 0 ? 0 : 1;
+}
+
 }  // namespace
 
 int main(int argc, char** argv) {
   hhr::CommonArgs args;
   bool print = false;
   int rt_priority = -1;   // -1: the config's process.rt_priority
+  std::string replay_log, trace_path;
+  long long trace_every = 50;
   const int rc = hhr::parse_common_args(
       "hhr-eskf", kUsage, argc, argv, args,
       [&](const std::string& a, const std::function<std::string()>& value, std::string& error) {
@@ -177,6 +247,13 @@ int main(int argc, char** argv) {
         } else if (a == "--rt-priority") {
           rt_priority = std::atoi(value().c_str());
           if (rt_priority < 0 || rt_priority > 99) error = "--rt-priority must be 0..99";
+        } else if (a == "--replay") {
+          replay_log = value();
+        } else if (a == "--trace") {
+          trace_path = value();
+        } else if (a == "--trace-every") {
+          trace_every = std::atoll(value().c_str());
+          if (trace_every < 1) error = "--trace-every must be a positive count";
         } else {
           return false;
         }
@@ -189,6 +266,14 @@ int main(int argc, char** argv) {
   if (print) {
     std::fputs(describe_config(cfg).c_str(), stdout);
     return 0;
+  }
+  if (!trace_path.empty() && replay_log.empty()) return hhr::config_error("hhr-eskf", "--trace needs --replay LOG");
+  if (!replay_log.empty()) {
+    lcm::LCM quiet("memq://");   // the handlers publish; in a replay nobody hears it
+    if (!quiet.good()) return hhr::kExitBusError;
+    auto app = std::make_unique<App>(cfg, quiet);
+    app->trace_every = trace_every;
+    return replay(*app, replay_log, trace_path);
   }
   const std::unique_ptr<lcm::LCM> bus = hhr::open_bus("hhr-eskf", args.lcm_url);
   if (!bus) return hhr::kExitBusError;
