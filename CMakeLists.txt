@@ -22,6 +22,8 @@ find_package(Eigen3 3.3 REQUIRED NO_MODULE)
 find_package(GTest REQUIRED)
 find_package(Threads REQUIRED)
 enable_testing()
+include(GoogleTest)
+include(${CMAKE_SOURCE_DIR}/cmake/hhr.cmake)
 
 # --- message bindings, generated at build time, never committed -------------
 add_subdirectory(lcmtypes)
