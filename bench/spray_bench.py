@@ -11,7 +11,6 @@ first-segment simulation (+ face selection), for greedy its path generation.
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import json
 import os
 import subprocess
@@ -24,7 +23,8 @@ import numpy as np
 from hhr.spray import planner as P
 from hhr.spray import scenarios as S
 from hhr.spray.raycast import CgalCaster, EmbreeCaster
-from hhr.spray.spray import Nozzle, spray_directions
+from hhr.spray.spray import spray_directions
+from spray_worker import configs   # bench/: the worker's option reading, one copy
 
 
 def median_time(fn, repeats):
@@ -34,23 +34,6 @@ def median_time(fn, repeats):
         out = fn()
         ts.append(time.thread_time() - t0)
     return float(np.median(ts)) * 1e3, out
-
-
-def configs(overrides):
-    """PlannerConfig and Nozzle with ``planner.key=value`` / ``nozzle.key=value`` overrides."""
-    from hhr.config import parse_override
-    cfg, noz = P.PlannerConfig(), Nozzle()   # the bench's settings are the defaults (= config/spray.toml)
-    for ov in overrides:
-        (section, key), value = parse_override(ov)
-        if section == "planner":
-            cfg = dataclasses.replace(cfg, **{key: value})
-        elif section == "nozzle":
-            noz = dataclasses.replace(noz, **{key: value})
-        else:
-            raise SystemExit(f"spray_bench: --set {ov}: only planner.* and nozzle.* keys")
-    cfg.validate()
-    noz.validate()
-    return cfg, noz
 
 
 class Worker:

@@ -16,6 +16,9 @@ import time
 
 
 def configs(overrides):
+    """PlannerConfig and Nozzle with ``planner.key=value`` / ``nozzle.key=value`` overrides
+    (the defaults = config/spray.toml), from whichever revision's ``hhr`` is imported;
+    bench/spray_bench.py uses it for today's tree too."""
     from hhr.config import parse_override
     from hhr.spray import planner as P
     from hhr.spray.spray import Nozzle
@@ -27,7 +30,7 @@ def configs(overrides):
         elif section == "nozzle":
             noz = dataclasses.replace(noz, **{key: value})
         else:
-            raise SystemExit(f"spray_worker: --set {ov}: only planner.* and nozzle.* keys")
+            raise SystemExit(f"spray bench: --set {ov}: only planner.* and nozzle.* keys")
     cfg.validate()
     noz.validate()
     return cfg, noz

@@ -13,16 +13,6 @@ from hhr.spray.spray import Nozzle
 NOZ = Nozzle()
 
 
-@pytest.fixture(scope="module")
-def plate():
-    return S.plate()
-
-
-@pytest.fixture(scope="module")
-def caster(plate):
-    return EmbreeCaster(plate)
-
-
 def test_rendered_density_map_matches_ray_brute_force_on_a_plane(plate, caster):
     cfg = P.PlannerConfig()
     t, snap, paint = S.scenario(7, target=plate)

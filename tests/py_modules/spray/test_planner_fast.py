@@ -17,16 +17,6 @@ NOZ = Nozzle()
 
 
 @pytest.fixture(scope="module")
-def plate():
-    return S.plate()
-
-
-@pytest.fixture(scope="module")
-def caster(plate):
-    return EmbreeCaster(plate)
-
-
-@pytest.fixture(scope="module")
 def torso():
     t = torso_target("area").transformed(np.eye(3), [0.5, 0.0, 0.8])
     return t, EmbreeCaster(t)
