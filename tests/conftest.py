@@ -67,3 +67,31 @@ def read_until(stream, text: str, timeout_s: float = 20.0) -> list[str]:
             raise AssertionError(f"stream ended before a line with {text!r}; said: "
                                  f"{''.join(lines) + pending.decode(errors='replace')!r}")
         pending += chunk
+
+
+class Heard:
+    """What a test hears on its bus: every message of the named channels, decoded, in order,
+    and RIG_STATUS always (``Heard(lcm_url, MOCAP_ROBOT=msgs.rigid_body_t)``)."""
+
+    def __init__(self, lcm_url: str, **channels):
+        import lcm
+
+        from hhr import msgs
+        channels.setdefault("RIG_STATUS", msgs.process_status_t)
+        self.lc = lcm.LCM(lcm_url)
+        self.got: dict[str, list] = {ch: [] for ch in channels}
+        for ch, cls in channels.items():
+            self.lc.subscribe(ch, lambda c, d, cls=cls: self.got[c].append(cls.decode(d)))
+
+    def status(self, process: str | None = None):
+        """The last RIG_STATUS (of ``process``, if named), or None."""
+        st = [s for s in self.got["RIG_STATUS"] if process is None or s.process == process]
+        return st[-1] if st else None
+
+    def counters(self, process: str | None = None) -> dict[str, int]:
+        st = self.status(process)
+        return dict(zip(st.counter_name, st.counter_value)) if st else {}
+
+    def handle(self, timeout_ms: int = 10) -> None:
+        self.lc.handle_timeout(timeout_ms)
+

@@ -6,8 +6,7 @@ import subprocess
 import time
 from pathlib import Path
 
-import lcm
-from conftest import program
+from conftest import Heard, program
 from hhr.bridges.sim_harness import SimDevice, stop
 
 from hhr import msgs
@@ -40,14 +39,12 @@ def test_drives_and_wrist_come_out_as_one_five_joint_state_and_a_silent_wrist_ho
         procs.append(merge)
         assert "JOINT_STATE_DELTA + JOINT_STATE_WRIST -> JOINT_STATE" in merge.stdout.readline()
 
-        lc = lcm.LCM(lcm_url)
-        got = {"JOINT_STATE": [], "RIG_STATUS": []}
-        lc.subscribe("JOINT_STATE", lambda c, d: got[c].append(msgs.joint_state_t.decode(d)))
-        lc.subscribe("RIG_STATUS", lambda c, d: got[c].append(msgs.process_status_t.decode(d)))
+        heard = Heard(lcm_url, JOINT_STATE=msgs.joint_state_t)
+        got, lc = heard.got, heard.lc
 
         def counters():
-            st = [s for s in got["RIG_STATUS"] if s.process == "joint-merge"]
-            return (dict(zip(st[-1].counter_name, st[-1].counter_value)), st[-1].message) if st else ({}, "")
+            st = heard.status("joint-merge")
+            return (heard.counters("joint-merge"), st.message) if st else ({}, "")
 
         hold = [0.15, -0.05, 0.3, 0.4, -0.2]
 

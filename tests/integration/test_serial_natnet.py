@@ -7,9 +7,8 @@ import socket
 import subprocess
 import time
 
-import lcm
 import pytest
-from conftest import program
+from conftest import Heard, program
 
 from hhr import msgs
 from hhr.bridges import natnet as nn
@@ -24,29 +23,26 @@ def free_udp_port() -> int:
     return port
 
 
-def test_rigid_bodies_reach_the_bus_in_the_hhr_frame_with_capture_and_receive_times(lcm_url):
-    port = free_udp_port()
-    proc = subprocess.Popen([program("hhr-natnet"), "--set", 'multicast_group=""', "--set", f"data_port={port}",
-                             "--set", 'interface="127.0.0.1"', "--set", "fixed_latency_us=1000"],
+def run_natnet(lcm_url, port, *args):
+    return subprocess.Popen([program("hhr-natnet"), "--set", 'multicast_group=""', "--set", f"data_port={port}",
+                             "--set", 'interface="127.0.0.1"', "--set", "command_retry_s=0.2", *args],
                             env=dict(os.environ, LCM_DEFAULT_URL=lcm_url), stdout=subprocess.PIPE,
                             stderr=subprocess.PIPE, text=True)
+
+
+def test_rigid_bodies_reach_the_bus_in_the_hhr_frame_with_capture_and_receive_times(lcm_url):
+    port = free_udp_port()
+    proc = run_natnet(lcm_url, port, "--set", "fixed_latency_us=1000")
     try:
         assert "listening" in proc.stdout.readline()
-        lc = lcm.LCM(lcm_url)
-        got = {"MOCAP_ROBOT": [], "RIG_STATUS": []}
-        lc.subscribe("MOCAP_ROBOT", lambda c, d: got[c].append(msgs.rigid_body_t.decode(d)))
-        lc.subscribe("RIG_STATUS", lambda c, d: got[c].append(msgs.process_status_t.decode(d)))
+        heard = Heard(lcm_url, MOCAP_ROBOT=msgs.rigid_body_t)
+        got, lc, counters = heard.got, heard.lc, heard.counters
         tx = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         # Motive: robot 1.5 m up (y), 10 ms from exposure to transmit at the 10 MHz clock; an unknown body 9
         bodies = [nn.RigidBody(1, (0.2, 1.5, -0.1), (0, 0, 0, 1), 0.0003, True),
                   nn.RigidBody(9, (0, 0, 0), (0, 0, 0, 1), 0.0, True)]
         sent = []
         end = time.monotonic() + 20
-
-        def counters():
-            st = got["RIG_STATUS"][-1] if got["RIG_STATUS"] else None
-            return dict(zip(st.counter_name, st.counter_value)) if st else {}
-
         k = 0
         while time.monotonic() < end and (len(got["MOCAP_ROBOT"]) < 20 or "bad_packets" not in counters()):
             tx.sendto(nn.encode_frame(k, bodies, k / 100, (1_000_000, 1_050_000, 1_100_000)), ("127.0.0.1", port))
@@ -80,23 +76,13 @@ def test_body_names_and_clock_rate_come_from_the_server_over_the_command_channel
     motive = MotiveSim(("127.0.0.1", port), (4, 1), clock_hz=1_000_000, latency_s=0.005).start()
     motive.set_bodies([SimBody(7, "Robot", 4), SimBody(12, "Wand", 3)])
     # the config names the robot by its Motive name, not its id; the clock rate in the config is wrong
-    proc = subprocess.Popen([program("hhr-natnet"), "--set", 'multicast_group=""', "--set", f"data_port={port}",
-                             "--set", 'interface="127.0.0.1"', "--set", 'server_address="127.0.0.1"',
-                             "--set", f"command_port={motive.command_port}", "--set", "command_retry_s=0.2",
-                             "--set", "hires_clock_hz=1e9", "--set", 'bodies={"Robot" = "ROBOT"}'],
-                            env=dict(os.environ, LCM_DEFAULT_URL=lcm_url), stdout=subprocess.PIPE,
-                            stderr=subprocess.PIPE, text=True)
+    proc = run_natnet(lcm_url, port, "--set", 'server_address="127.0.0.1"',
+                      "--set", f"command_port={motive.command_port}",
+                      "--set", "hires_clock_hz=1e9", "--set", 'bodies={"Robot" = "ROBOT"}')
     try:
         assert "commands to 127.0.0.1" in proc.stdout.readline()
-        lc = lcm.LCM(lcm_url)
-        got = {"MOCAP_ROBOT": [], "MOCAP_WAND": [], "RIG_STATUS": []}
-        for ch in ("MOCAP_ROBOT", "MOCAP_WAND"):
-            lc.subscribe(ch, lambda c, d: got[c].append(msgs.rigid_body_t.decode(d)))
-        lc.subscribe("RIG_STATUS", lambda c, d: got[c].append(msgs.process_status_t.decode(d)))
-
-        def counters():
-            st = got["RIG_STATUS"][-1] if got["RIG_STATUS"] else None
-            return dict(zip(st.counter_name, st.counter_value)) if st else {}
+        heard = Heard(lcm_url, MOCAP_ROBOT=msgs.rigid_body_t, MOCAP_WAND=msgs.rigid_body_t)
+        got, lc, counters = heard.got, heard.lc, heard.counters
 
         def stream(bodies, until):
             end = time.monotonic() + 20
@@ -133,13 +119,6 @@ def test_body_names_and_clock_rate_come_from_the_server_over_the_command_channel
     assert proc.returncode == 0, proc.stderr.read()
 
 
-def run_natnet(lcm_url, port, *args):
-    return subprocess.Popen([program("hhr-natnet"), "--set", 'multicast_group=""', "--set", f"data_port={port}",
-                             "--set", 'interface="127.0.0.1"', "--set", "command_retry_s=0.2", *args],
-                            env=dict(os.environ, LCM_DEFAULT_URL=lcm_url), stdout=subprocess.PIPE,
-                            stderr=subprocess.PIPE, text=True)
-
-
 @pytest.mark.parametrize("version", [(3, 0), (3, 1), (4, 0), (4, 1), (4, 2)])
 def test_the_robot_comes_through_from_a_motive_streaming_labeled_markers_in_each_natnet_version(lcm_url, version):
     """The simulated Motive streams as Motive does by default (a marker set and labeled markers per body,
@@ -152,17 +131,14 @@ def test_the_robot_comes_through_from_a_motive_streaming_labeled_markers_in_each
                       f"command_port={motive.command_port}")
     try:
         assert "commands to" in proc.stdout.readline()
-        lc = lcm.LCM(lcm_url)
-        got = {"MOCAP_ROBOT": [], "RIG_STATUS": []}
-        lc.subscribe("MOCAP_ROBOT", lambda c, d: got[c].append(msgs.rigid_body_t.decode(d)))
-        lc.subscribe("RIG_STATUS", lambda c, d: got[c].append(msgs.process_status_t.decode(d)))
+        heard = Heard(lcm_url, MOCAP_ROBOT=msgs.rigid_body_t)
+        got = heard.got
         pose = ((0.4, -0.2, 1.1), (0.9238795, 0.0, 0.0, 0.38268343))   # 45 deg about hhr's z
         end = time.monotonic() + 20
         while time.monotonic() < end and len(got["MOCAP_ROBOT"]) < 5:
             motive.send_world({1: pose, 2: ((0, 0, 1.7), (1, 0, 0, 0))})
-            lc.handle_timeout(10)
-        st = got["RIG_STATUS"][-1] if got["RIG_STATUS"] else None
-        c = dict(zip(st.counter_name, st.counter_value)) if st else {}
+            heard.handle(10)
+        c = heard.counters()
         assert len(got["MOCAP_ROBOT"]) >= 5, f"no robot from a NatNet {version} Motive: {c}"
         rb = got["MOCAP_ROBOT"][-1]
         assert list(rb.pos) == [pytest_approx(x) for x in pose[0]]
@@ -183,14 +159,8 @@ def test_frames_in_another_versions_layout_are_counted_by_reason_and_never_publi
     proc = run_natnet(lcm_url, port, "--natnet-version", "3.1")
     try:
         assert "listening" in proc.stdout.readline()
-        lc = lcm.LCM(lcm_url)
-        got = {"MOCAP_ROBOT": [], "RIG_STATUS": []}
-        lc.subscribe("MOCAP_ROBOT", lambda c, d: got[c].append(msgs.rigid_body_t.decode(d)))
-        lc.subscribe("RIG_STATUS", lambda c, d: got[c].append(msgs.process_status_t.decode(d)))
-
-        def counters():
-            st = got["RIG_STATUS"][-1] if got["RIG_STATUS"] else None
-            return dict(zip(st.counter_name, st.counter_value)) if st else {}
+        heard = Heard(lcm_url, MOCAP_ROBOT=msgs.rigid_body_t)
+        got, lc, counters = heard.got, heard.lc, heard.counters
         end = time.monotonic() + 20
         while time.monotonic() < end and counters().get("bad_packets", 0) < 20:
             motive.send_world({1: ((0, 0, 1), (1, 0, 0, 0))})
