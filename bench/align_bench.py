@@ -33,11 +33,13 @@ import cv2  # noqa: E402
 import numpy as np  # noqa: E402
 
 from hhr import config  # noqa: E402
+from hhr.benchtime import Plan, cpu_slowdown  # noqa: E402
 from hhr.ar.align import Interpolator, calibrate, inv_T, make_T, transform_error  # noqa: E402
 from hhr.ar.settings import DEFAULT_CONFIG, AlignmentConfig  # noqa: E402
 from hhr.ar.sim import simulate  # noqa: E402
 
 cv2.setNumThreads(1)
+CPU_PER_PAIR_S = 0.0005   # one walk's solves, CPU per pair (0.9 s for the default 1850 pairs, 21 Dec 2026)
 METHODS = {"shah": cv2.CALIB_ROBOT_WORLD_HAND_EYE_SHAH, "li": cv2.CALIB_ROBOT_WORLD_HAND_EYE_LI}
 
 
@@ -75,6 +77,11 @@ def main(argv=None) -> int:
     counts = [int(x) for x in args.samples.split(",")]
     duration = max(counts) / walk.vo_hz * 1.4 + 2.0     # hold-off drops a few; margin for the search
     rows = {(m, n): [] for m in ("hhr", *METHODS) for n in counts}
+    slow, why = cpu_slowdown()
+    plan = Plan("align", [(f"walk {w + 1}", CPU_PER_PAIR_S * sum(counts) * slow) for w in range(args.walks)],
+                f"{args.walks} walks, each solved with {sum(counts)} pairs in all by hhr and the two OpenCV "
+                f"methods, ~{CPU_PER_PAIR_S * 1e3:g} ms of CPU per pair, {why}",
+                quick="bench/run align --walks 2" if args.walks > 2 else "").start()
     for w in range(args.walks):
         rec = simulate(duration, seed=args.seed + w, params=walk)
         for n in counts:
@@ -95,6 +102,7 @@ def main(argv=None) -> int:
                 Tw, Tm, cpu, dt = opencv_solve(rec.vo, rec.mocap, cal.pair_t_s, off, m)
                 rows[name, n].append((*transform_error(Tw, T_true_w), *transform_error(Tm, T_true_m),
                                       float("nan"), cpu, dt))
+        plan.done()
     walls = []
     for n in counts:
         for m in ("hhr", *METHODS):

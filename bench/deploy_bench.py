@@ -65,6 +65,15 @@ def main():
         print(f"bench deploy: {why}", file=sys.stderr)
         return 2
     procman_bin()
+    from hhr.benchtime import Plan
+    # a hop probe: a Python start (~2 s here) + pings 2 ms apart; the rig: its start (up to
+    # ~20 s across the namespaces), 2 s settle, the window, the 2 s partition and recovery, stop
+    probe_s = 2.0 + args.pings * 0.003
+    plan = Plan("deploy", [("hop latency", 1.5 + args.rounds * 2 * probe_s),
+                           ("rig across two hosts", 20.0 + 2.0 + args.seconds + 2.0 + 5.0 + 10.0)],
+                f"{args.rounds} x 2 hop probes of {args.pings} pings, ~{probe_s:.0f} s each; the rig for "
+                f"{args.seconds:g} s + ~40 s start, partition and stop",
+                quick="bench/run deploy --seconds 10 --rounds 2" if args.seconds > 10 else "").start()
     url = f"udpm://239.255.76.67:{args.port}?ttl=1&recv_buf_size=4194304"
     lab = netns.Lab(f"hhrb{os.getpid() % 100000}", net=78, solo=True).up()
     work = Path(os.environ.get("TMPDIR", "/tmp")) / f"hhr-bench-deploy-{os.getpid()}"
@@ -106,6 +115,7 @@ def main():
         for p in procs:
             p.terminate()
         procs.clear()
+        plan.done()
 
         # --- the rig across the two hosts
         mon = {h: work / f"mon-{h}.jsonl" for h in lab.hosts}
@@ -171,6 +181,7 @@ def main():
                           "lost": lost, "partition_recover_s": None if rec is None else round(rec, 3),
                           "seconds": args.seconds}), flush=True)
         stop(sheriff, url)
+        plan.done()
     finally:
         for p in procs:
             if p.poll() is None:

@@ -11,16 +11,16 @@ from __future__ import annotations
 import argparse
 import json
 import statistics
-import sys
-import time
 from pathlib import Path
 
+from hhr.benchtime import Plan, cpu_slowdown
 from hhr.drawing.process import load_config
 from hhr.drawing.sim import HANDS, simulate
 from hhr.drawing.task import PHRASES, phrase_task
 
 ROOT = Path(__file__).resolve().parents[1]
 EXPECTED_RATIO = 1.3     # finish / lower bound, between the expert's ~1.1 and the novice's
+CPU_PER_SIM_S = 0.021    # CPU s per simulated s at dt 0.01 (one run of "Atropa Belladonna", 21 Dec 2026)
 
 
 def main(argv=None):
@@ -35,27 +35,25 @@ def main(argv=None):
     phrases = args.phrases.split(",")
     tasks = {p: phrase_task(p, cfg.task.cap_height_m, plane=cfg.plane()) for p in phrases}
     # the work about to be done, in simulated seconds: each run draws at least the lower bound
-    # (EXPECTED_RATIO x it, typically); wall per simulated second is measured on the first run
+    # (EXPECTED_RATIO x it, typically), at CPU_PER_SIM_S of CPU per simulated second at dt 0.01
     per_case = {p: t.lower_bound_s(cfg.planner.draw_speed_mps) * EXPECTED_RATIO for p, t in tasks.items()}
     n_runs = len(phrases) * 2 * 2 * args.seeds
     sim_left = sum(per_case.values()) * 2 * 2 * args.seeds
-    print(f"bench drawing: {n_runs} closed-loop runs ({len(phrases)} phrases x 2 modes x 2 users x {args.seeds} "
-          f"seeds), about {sim_left / 60:.0f} min of simulated drawing at dt {args.dt} s; the wall-clock estimate "
-          f"follows the first case", file=sys.stderr, flush=True)
-    wall, sim_done, k = 0.0, 0.0, 0
+    slow, why = cpu_slowdown()
+    cost = CPU_PER_SIM_S * 0.01 / args.dt * slow
+    steps = [(f"{p} {mode} {user}", per_case[p] * args.seeds * cost)
+             for p in phrases for mode in ("robot", "user") for user in ("expert", "novice")]
+    plan = Plan("drawing", steps, f"{n_runs} closed-loop runs ({len(phrases)} phrases x 2 modes x 2 users x "
+                f"{args.seeds} seeds), about {sim_left / 60:.0f} min of simulated drawing at dt {args.dt} s, "
+                f"{CPU_PER_SIM_S * 0.01 / args.dt * 1e3:.0f} ms of CPU per simulated s, {why}",
+                quick="" if args.seeds == 1 else "bench/run drawing --seeds 1").start()
     for phrase in phrases:
         task = tasks[phrase]
         for mode in ("robot", "user"):
             pc = cfg.planner_for(mode)
             for user in ("expert", "novice"):
-                t0 = time.monotonic()
                 runs = [simulate(task, pc, HANDS[user], seed=s, dt=args.dt) for s in range(args.seeds)]
-                wall += time.monotonic() - t0
-                sim_done += per_case[phrase] * args.seeds
-                sim_left -= per_case[phrase] * args.seeds
-                k += len(runs)
-                print(f"bench drawing: {k}/{n_runs} runs, {wall / 60:.1f} min, about "
-                      f"{wall / sim_done * sim_left / 60:.1f} min left", file=sys.stderr, flush=True)
+                plan.done()
                 done = [r.finish_s for r in runs if r.finish_s is not None]
                 lb = runs[0].lower_bound_s
                 finish = statistics.median(done) if len(done) == len(runs) else None

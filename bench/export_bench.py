@@ -149,6 +149,9 @@ def run_export(log: Path, out: Path) -> tuple[float, float, float]:
     return wall, cpu, rss
 
 
+EXPORT_CPU_PER_RUN_S = 0.75   # CPU s per second of rig log: make_log + stage_times + the export
+
+
 def bench_export(seconds_list, repeats):
     with tempfile.TemporaryDirectory(prefix="bench-export-") as d:
         for seconds in seconds_list:
@@ -286,12 +289,28 @@ def main(argv=None):
                    help="live part as SCHED_FIFO 10 (this process, so the server, publisher and client all are): "
                         "what the code does when the loaded machine lets it run")
     a = p.parse_args(argv)
+    # the work: writing each log, its stages alone and its export (CPU per second of rig time,
+    # measured 21 Dec: 12 k messages per CPU-s, 4 600 messages per rig second), then four live
+    # runs of live_seconds at 1 kHz beside a server start
+    from hhr.benchtime import Plan, cpu_slowdown
+    slow, why = cpu_slowdown()
+    steps = [] if a.only == "live" else [(f"export of a {x:g} s log", x * EXPORT_CPU_PER_RUN_S * a.repeats * slow)
+                                          for x in a.seconds]
+    if a.only != "export":
+        steps.append(("live", 4 * (a.live_seconds + 1.5 + 2.0) + 5.0))
+    plan = Plan("export", steps, f"~{EXPORT_CPU_PER_RUN_S:g} CPU-s per second of log (write, stages, export) "
+                f"x {a.repeats} repeat(s), {why}" + ("" if a.only == "export" else
+                                                     f"; live: 4 runs of {a.live_seconds:g} s"),
+                quick="bench/run export --seconds 10 --live-seconds 3" if max(a.seconds) > 10 else "").start()
     if a.only != "live":
-        bench_export(a.seconds, a.repeats)
+        for x in a.seconds:
+            bench_export([x], a.repeats)
+            plan.done()
     if a.only != "export":
         if a.rt:
             os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(10))
         bench_live(a.live_seconds, a.port)
+        plan.done()
 
 
 if __name__ == "__main__":

@@ -22,7 +22,33 @@ import sys
 import tempfile
 from pathlib import Path
 
+from hhr.benchtime import Plan
+
 ROOT = Path(__file__).resolve().parents[1]
+
+START_STOP_S = 25.0     # one rig run's start and stop (hardware rigs wait for their devices)
+FINISH_RATIO = 1.1      # the drawing's finish / lower bound (bench-hil 21 Dec: 1.10 and 1.05)
+
+
+def plan(args, rigs) -> Plan:
+    """The runs this bench is about to do, from the phrase the drawing rigs draw and the spray seconds."""
+    from hhr.demo import RIGS, SPRAY_MODES
+    from hhr.drawing.process import load_config
+    steps = []
+    for rig in rigs:
+        if rig == "drawing":
+            cfg = load_config(ROOT / "config/drawing.toml")
+            sim = cfg.build_task(ROOT).lower_bound_s(cfg.planner.draw_speed_mps) * FINISH_RATIO
+            steps.append(("drawing-hw and its oracle", sim / RIGS["drawing-hw-sim"].speed + START_STOP_S
+                          + sim / RIGS["drawing"].speed + START_STOP_S))
+        elif rig == "spray":
+            runs = len(SPRAY_MODES) + len([m for m in SPRAY_MODES if m != "manual"])   # + the oracle's
+            steps.append(("spray-hw and its oracle", len(SPRAY_MODES) * (args.spray_seconds + START_STOP_S)
+                          + runs * (args.spray_seconds + START_STOP_S)))
+    return Plan("hil", steps, f"the drawing {FINISH_RATIO:g} x its phrase's lower bound at the rigs' pace (x1 hardware "
+                f"path, x2 oracle), each spray mode {args.spray_seconds:g} s at x1, ~{START_STOP_S:g} s to start "
+                "and stop each run", quick="bench/run hil --rigs spray --spray-seconds 5"
+                if args.rigs != "spray" or args.spray_seconds > 5 else "")
 
 
 def _run(fn, log_root: Path, overlay: dict[str, str] | None = None, quiet=True):
@@ -103,15 +129,19 @@ def main(argv=None):
     ap.add_argument("--spray-seconds", type=float, default=20.0, help="sim seconds per spray mode (default 20)")
     ap.add_argument("--keep", help="keep the runs in this folder (default: a temporary one)")
     args = ap.parse_args(argv)
+    rigs = args.rigs.split(",")
+    for rig in rigs:
+        if rig not in ("drawing", "spray"):
+            ap.error(f"unknown rig {rig!r}")
     work = Path(args.keep) if args.keep else Path(tempfile.mkdtemp(prefix="hhr-bench-hil-"))
-    for rig in args.rigs.split(","):
+    p = plan(args, rigs).start()
+    for rig in rigs:
         if rig == "drawing":
             print(json.dumps(drawing(work, args)), flush=True)
         elif rig == "spray":
             for line in spray(work, args):
                 print(json.dumps(line), flush=True)
-        else:
-            ap.error(f"unknown rig {rig!r}")
+        p.done()
 
 
 if __name__ == "__main__":

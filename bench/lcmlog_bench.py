@@ -16,9 +16,14 @@ from pathlib import Path
 
 import lcm
 
+from hhr.benchtime import Plan, cpu_slowdown
 from hhr.lcmlog import LogReader
 
 N = 200_000
+ROUNDS = 5
+# CPU per event measured here (21 Dec 2026): liblcm writes one in ~1 us, a reader reads one in 1.5-1.8 us
+WRITE_CPU_PER_EVENT_S = 1e-6
+READ_CPU_PER_EVENT_S = 1.7e-6
 
 
 def make_log(path: Path):
@@ -56,19 +61,26 @@ def run_liblcm(path):
 
 
 def main() -> int:
+    readers = {"hhr_lcmlog_iter_raw": run_hhr, "hhr_lcmlog_events": run_hhr_events, "liblcm_eventlog": run_liblcm}
+    slow, why = cpu_slowdown()
+    plan = Plan("lcmlog", [("write the log", WRITE_CPU_PER_EVENT_S * N * slow)]
+                + [(f"round {r + 1}", READ_CPU_PER_EVENT_S * N * len(readers) * slow) for r in range(ROUNDS)],
+                f"{N} events written, then read {ROUNDS} times by {len(readers)} readers, ~"
+                f"{READ_CPU_PER_EVENT_S * 1e6:g} us of CPU per event read, {why}").start()
     with tempfile.TemporaryDirectory() as d:
         path = Path(d) / "bench.lcmlog"
         make_log(path)
-        readers = {"hhr_lcmlog_iter_raw": run_hhr, "hhr_lcmlog_events": run_hhr_events, "liblcm_eventlog": run_liblcm}
+        plan.done()
         times = {k: [] for k in readers}
         cpu = {k: [] for k in readers}
-        for _ in range(5):
+        for _ in range(ROUNDS):
             for name, fn in readers.items():
                 t0, c0 = time.perf_counter(), time.process_time()
                 n = fn(path)
                 times[name].append(time.perf_counter() - t0)
                 cpu[name].append(time.process_time() - c0)
                 assert n == N, (name, n)
+            plan.done()
         for name, ts in times.items():
             med, cmed = statistics.median(ts), statistics.median(cpu[name])
             # wall time includes waiting for a CPU on a loaded machine; CPU time is the reader's own cost

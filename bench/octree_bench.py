@@ -15,10 +15,17 @@ import time
 import numpy as np
 from scipy.spatial import cKDTree
 
+from hhr.benchtime import Plan, cpu_slowdown
 from hhr.drawing.octree import Octree
 from hhr.drawing.store import LineStore
 from hhr.drawing.task import PHRASES, phrase_task
 
+
+# CPU measured here (21 Dec 2026): a size's timings and exactness checks ~0.7 s per repeat at
+# 2000 queries, its builds ~5 us per point per repeat; a phrase's heatmap ~10 ms
+SIZE_CPU_S = 0.7
+BUILD_CPU_PER_POINT_S = 5e-6
+HEATMAP_CPU_S = 0.01
 
 def per_call_us(fn, args, repeats):
     """Median over `repeats` of the mean time of one call over all args, in us."""
@@ -55,7 +62,15 @@ def main(argv=None):
     ap.add_argument("--seed", type=int, default=0)
     args = ap.parse_args(argv)
     rng = np.random.default_rng(args.seed)
-    for n in [int(s) for s in args.sizes.split(",")]:
+    sizes = [int(s) for s in args.sizes.split(",")]
+    slow, why = cpu_slowdown()
+    q = args.queries / 2000
+    steps = [(f"n={n}", (SIZE_CPU_S * q + BUILD_CPU_PER_POINT_S * n) * args.repeats * slow) for n in sizes]
+    steps.append(("heatmaps", HEATMAP_CPU_S * len(PHRASES) * args.repeats * 4 * slow))
+    plan = Plan("octree", steps, f"{len(sizes)} sizes x {args.repeats} repeats of {args.queries} queries (~"
+                f"{SIZE_CPU_S:g} s of CPU per size and repeat at 2000 queries + the builds), then the heatmaps, {why}",
+                quick="bench/run octree --repeats 2" if args.repeats > 2 else "").start()
+    for n in sizes:
         # points on a 0.4 m x 0.4 m x 0.01 m slab: the end points of a drawing on a plane
         P = rng.random((n, 3)) * [0.4, 0.4, 0.01]
         Q = rng.random((args.queries, 3)) * [0.4, 0.4, 0.01]
@@ -146,6 +161,7 @@ def main(argv=None):
                              args_m, args.repeats)
             print(json.dumps({"bench": "octree", "impl": "hhr", "metric": name, "n": n, "k": 8,
                               "query_us": round(qu, 3), "exact": ok}), flush=True)
+        plan.done()
     # the sparse heatmap of each phrase task, pixels the size of the reach (2 x 0.04 m radius)
     for phrase in PHRASES:
         store = LineStore(phrase_task(phrase))
@@ -159,6 +175,7 @@ def main(argv=None):
                           "pixels": int(h.size), "lines": store.n, "ms": round(float(np.median(t)), 3),
                           "target_ms": 20.0, "length_m": round(float(h.sum()), 4),
                           "task_length_m": round(store.task.total_length, 4)}), flush=True)
+    plan.done()
 
 
 if __name__ == "__main__":

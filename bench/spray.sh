@@ -9,14 +9,14 @@
 set -euo pipefail
 cd "$(dirname "$0")/.."
 export OPENBLAS_NUM_THREADS=1 OMP_NUM_THREADS=1 MKL_NUM_THREADS=1
+quick=()
+[ "${QUICK:-0}" != 0 ] && quick=(--quick)
 if [ "${RAYCAST:-0}" = 1 ]; then
-  exec python bench/spray_bench.py --raycast
+  exec python bench/spray_bench.py --raycast "${quick[@]}"   # QUICK=1: 200 000 rays instead of 1 000 000
 fi
 # SPRAY_SET="planner.edge_score=need nozzle.flow=2.5e-3": the same comparison with other settings
 sets=()
 for kv in ${SPRAY_SET:-}; do sets+=(--set "$kv"); done
-quick=()
-[ "${QUICK:-0}" != 0 ] && quick=(--quick)
 baseline=()
 if [ -n "${BASELINE_REV:-}" ]; then
   rev=$(git rev-parse --verify --short "${BASELINE_REV}^{commit}") || {

@@ -21,10 +21,19 @@ from pathlib import Path
 
 import numpy as np
 
+from hhr.benchtime import Plan, cpu_slowdown
 from hhr.spray import planner as P
 from hhr.spray import scenarios as S
 from hhr.spray.raycast import CgalCaster, EmbreeCaster
 from hhr.spray.spray import Nozzle, spray_directions
+
+# CPU seconds measured here (21 Dec 2026): a scenario's exhaustive ranking of ~2187
+# paths dominates (planner and greedy decisions are milliseconds); the baseline
+# comparison starts two worker processes and decides each scenario (repeats + 1) x 2
+SCENARIO_CPU_S = 3.5
+COMPARE_START_CPU_S = 10.0
+COMPARE_DECISION_CPU_S = 0.03
+EMBREE_RAYS_PER_CPU_S, CGAL_RAYS_PER_CPU_S = 3.6e6, 0.26e6   # spray README, the torso
 
 
 def median_time(fn, repeats):
@@ -128,7 +137,16 @@ def methods(n_scen: int, repeats: int, quick: bool, overrides=(), baseline: Path
     ks = sorted(set(np.linspace(0, 31, n_scen).round().astype(int).tolist()))
     res = {"planner": ([], []), "greedy": ([], [])}
     n_paths = []
+    slow, why = cpu_slowdown()
+    steps = ([("baseline comparison", (COMPARE_START_CPU_S + len(ks) * (repeats + 1) * 2 * COMPARE_DECISION_CPU_S)
+               * slow)] if baseline is not None else [])
+    steps += [(f"scenario {k}", SCENARIO_CPU_S * slow) for k in ks]
+    plan = Plan("spray", steps, f"{len(ks)} scenarios ranked by exhaustive simulation, ~{SCENARIO_CPU_S:g} s of CPU "
+                f"each{', and the baseline timed alternately first' if baseline is not None else ''}, {why}",
+                quick="" if quick else "make bench-spray QUICK=1").start()
     fig = compare(ks, repeats, overrides, baseline, baseline_rev) if baseline is not None else None
+    if baseline is not None:
+        plan.done()
     base_ranks = []
     for i, k in enumerate(ks):
         t, snap, paint = S.scenario(k, 32, target=base)
@@ -156,6 +174,7 @@ def methods(n_scen: int, repeats: int, quick: bool, overrides=(), baseline: Path
         res["greedy"][1].append(gms)
         print(f"scenario {k:2d}: paths {len(scores)} planner rank {rp:.3f} ({ms:.2f} ms) "
               f"greedy rank {rg:.3f} ({gms:.1f} ms)", file=sys.stderr)
+        plan.done()
     for name, (ranks, times) in res.items():
         r = np.array(ranks)
         line = {"bench": "spray", "method": name, "scenarios": len(r),
@@ -185,12 +204,20 @@ def raycast(quick: bool):
     rng = np.random.default_rng(0)
     n = 200_000 if quick else 1_000_000
     pos = np.array([-0.25, 0.0, 0.35])
+    slow, why = cpu_slowdown()
+    plan = Plan("spray-raycast", [("embree", 3 * n / EMBREE_RAYS_PER_CPU_S * slow),
+                                  ("cgal", 3 * n / CGAL_RAYS_PER_CPU_S * slow)],
+                f"{n} rays 3 times into the torso with each caster, Embree ~{EMBREE_RAYS_PER_CPU_S / 1e6:g} M "
+                f"and CGAL ~{CGAL_RAYS_PER_CPU_S / 1e6:g} M rays per CPU s, {why}",
+                quick="" if quick else "make bench-spray RAYCAST=1 QUICK=1").start()
     d = spray_directions(np.eye(3), n, 0.15, rng)
     o = np.broadcast_to(pos, d.shape)
     e = EmbreeCaster(t)
     ems, (fe, de) = median_time(lambda: e.cast(o, d), 3)
+    plan.done()
     c = CgalCaster(t)
     fc, dc = c.cast(o, d, repeats=3)
+    plan.done()
     agree = float(np.mean(fe == fc))
     print(json.dumps({"bench": "spray-raycast", "caster": "embree", "faces": t.n_cells, "rays": n,
                       "rays_per_s": round(n / ems * 1e3), "agree_with_cgal": round(agree, 5)}, separators=(",", ":")))

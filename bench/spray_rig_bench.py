@@ -49,6 +49,10 @@ import numpy as np
 
 REPO = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(REPO / "py_modules"))
+from hhr.benchtime import Plan  # noqa: E402
+
+START_STOP_S = 15.0     # a rig's start (logger, then world) and orderly stop on this machine
+ANALYSE_S = 5.0         # reading a run's logs
 
 
 def busy():
@@ -219,9 +223,14 @@ def main() -> int:
     port = 24000 + os.getpid() % 3000
     cases = [("spray-sim", "auto", 0), ("spray-sim", "semi", 0), ("spray-sim", "auto", 2),
              ("spray-sim", "semi", 2), ("drawing-sim", None, 0), ("drawing-sim", None, 2)]
-    print(f"spray-rig bench: {len(cases)} runs of {duration:.0f} s (+ start/stop, ~{len(cases) * (duration + 15) / 60:.0f} min)",
-          file=sys.stderr)
     only = os.environ.get("ANALYSE_ONLY") == "1"     # re-read the last runs' logs, start nothing
+    # each run: duration_s of sim time at --speed 1 (real time, if the machine keeps up),
+    # plus the rig's start and stop, and reading its log
+    steps = [(f"{rig} {mode or 'drawing'} {load} busy", (0 if only else duration + START_STOP_S) + ANALYSE_S)
+             for rig, mode, load in cases]
+    plan = Plan("spray-rig", steps, f"{len(cases)} runs of {duration:.0f} s at x1 + ~{START_STOP_S:.0f} s start/stop "
+                f"and ~{ANALYSE_S:.0f} s reading each log",
+                quick="" if quick else "make bench-spray-rig QUICK=1").start()
     for rig, mode, load in cases:
         t = time.monotonic()
         run_dir = (out / f"{rig}-{mode or 'draw'}-{load}busy") if only else run(rig, mode, load, duration, out, port)
@@ -234,6 +243,7 @@ def main() -> int:
                 **({} if only else {"wall_s": round(time.monotonic() - t, 1),
                                     "loadavg_1m": round(os.getloadavg()[0], 1)}), **figs}
         print(json.dumps(line), flush=True)
+        plan.done()
     return 0
 
 

@@ -30,6 +30,10 @@ sys.path.insert(0, str(REPO / "tests"))
 sys.path.insert(0, str(REPO / "bench"))
 
 from integration.viewer_util import CHROMIUM, CHROMIUM_ARGS, Viewer  # noqa: E402
+from hhr.benchtime import Plan  # noqa: E402
+
+BROWSER_START_S = 10.0   # headless chromium's start on this machine
+PAGE_LOAD_S = 5.0        # a page's load (scene, mesh) before a run's warm-up
 
 
 def publisher(lc, mesh_id, nf, seconds, stop):
@@ -201,15 +205,27 @@ def main(argv=None) -> int:
         setups.append({"url": url, "scene": sc, "viewer": Viewer(url, sc, tmp / str(i), *extra), "lc": lcm.LCM(url),
                        "runs": [], "query": query})
     rcs = []
+    # the runs about to be done: each is its load's seconds + 2 s of warm-up + the page's load
+    steps = [("browser start", BROWSER_START_S)]
+    steps += [(f"run {r + 1} setup {i}", a.seconds + 2.0 + PAGE_LOAD_S) for r in range(a.repeats)
+              for i in range(len(setups))]
+    if a.trace:
+        steps += [(f"trace {i}", min(a.seconds, 6.0) + 2.0 + 2 * PAGE_LOAD_S) for i in range(len(setups))]
+    steps.append(("server alone", 4.0 + 1.0))
+    plan = Plan("viewer", steps, f"{a.repeats} x {len(setups)} page runs of {a.seconds:g} s + 2 s warm-up + "
+                f"~{PAGE_LOAD_S:g} s page load each, ~{BROWSER_START_S:g} s to start the browser",
+                quick="bench/run viewer --repeats 1 --seconds 4" if a.repeats > 1 or a.seconds > 4 else "").start()
     try:
         with sync_playwright() as pw:
             browser = pw.chromium.launch(executable_path=CHROMIUM, args=CHROMIUM_ARGS, headless=True)
+            plan.done()
             for _ in range(a.repeats):
                 for st in setups:
                     mesh = st["scene"]["meshes"][0]
                     st["runs"].append(run_once(browser, st["viewer"].url, st["lc"], mesh["id"], len(mesh["faces"]),
                                                a.seconds, 2.0, st["query"],
                                                {"width": a.width, "height": a.height}, st["viewer"].proc.pid))
+                    plan.done()
             if a.trace:
                 from viewer_trace import summarise
                 Path(a.trace).mkdir(parents=True, exist_ok=True)
@@ -219,9 +235,11 @@ def main(argv=None) -> int:
                     run_once(browser, st["viewer"].url, st["lc"], mesh["id"], len(mesh["faces"]), min(a.seconds, 6.0),
                              2.0, st["query"], {"width": a.width, "height": a.height}, trace=path)
                     print(f"viewer bench: trace {path}:", json.dumps(summarise(path)), file=sys.stderr)
+                    plan.done()
             browser.close()
         mesh = setups[0]["scene"]["meshes"][0]
         srv = server_only(setups[0]["viewer"].url, setups[0]["lc"], mesh["id"], len(mesh["faces"]), 4.0)
+        plan.done()
     finally:
         for st in setups:
             rcs.append(st["viewer"].close()[0])

@@ -613,6 +613,22 @@ def odrive_cases(cases: list[str], repeats: int, seconds: float, port: int) -> N
                           "repeats": repeats, "seconds": seconds}), flush=True)
 
 
+START_S = 8.0   # a repeat's processes started and the bridge's clock mapping good, then stopped
+
+
+def _plan(a, cases, od):
+    """The repeats about to run: commands at 50 Hz (the clean case also times its four baselines
+    the same length) or odrive_s of JOINT_CMD, each + START_S."""
+    from hhr.benchtime import Plan
+    steps = [("odrive cases", a.repeats * len(od) * (a.odrive_s + START_S))] if od else []
+    for case in (c for c in cases if c not in ODRIVE_CASES):
+        probe_s = a.commands / 50.0 * (5 if case == "clean" else 1)
+        steps += [(f"{case} {r + 1}/{a.repeats}", probe_s + START_S) for r in range(a.repeats)]
+    return Plan("serial", steps, f"{a.repeats} repeats of each case: {a.commands} commands at 50 Hz (clean: and "
+                f"4 baselines as long) or {a.odrive_s:g} s of JOINT_CMD to the ODrives, ~{START_S:g} s to start each",
+                quick="bench/run serial --repeats 1 --commands 100 --odrive-s 5" if a.repeats > 1 else "")
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--cases", default=",".join(CASES), help="comma-separated subset of " + ",".join(CASES))
@@ -649,12 +665,14 @@ def main(argv=None) -> int:
             return 2
     port = 26000 + os.getpid() % 1000
     od = [c for c in cases if c in ODRIVE_CASES]
+    plan = _plan(a, cases, od).start()
     if od:
         import shutil as _sh
         if not _sh.which("hhr-odrive-sim") or not _sh.which("hhr-odrive-bridge"):
             print("bench-serial: need hhr-odrive-sim and hhr-odrive-bridge on PATH (make build)", file=sys.stderr)
             return 2
         odrive_cases(od, a.repeats, a.odrive_s, port + 700)
+        plan.done()
     for case in [c for c in cases if c not in ODRIVE_CASES]:
         runs = []
         for r in range(a.repeats):
@@ -664,6 +682,7 @@ def main(argv=None) -> int:
             with tempfile.TemporaryDirectory(prefix="hhr-bench-serial-", dir=shm) as tmp:
                 port += 1
                 runs.append(run_case(case, sim, bridge, a.commands, Path(tmp), port, 40 if a.bridge_rt else 0))
+            plan.done()
 
         def med(k):
             v = [x[k] for x in runs if x[k] is not None]
