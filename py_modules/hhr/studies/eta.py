@@ -27,7 +27,7 @@ import statistics
 import time
 
 from hhr.studies import storage
-from hhr.studies.design import Study, Trial, matches
+from hhr.studies.design import Study, Trial
 
 OVERHEAD_S = 6.0            # per trial: rig start (logger, then world), settle, stop
 UNPACED_RATIO_GUESS = 0.5   # wall s per sim s when unpaced and nothing measured yet (~x2 on a 2-core machine)
