@@ -115,6 +115,20 @@ def make_targets() -> set[str]:
     return targets
 
 
+def bench_sources(name: str) -> str:
+    """The text of bench/NAME.sh and the Python it runs (bench/*.py, or a module run with -m)."""
+    sh = (REPO / "bench" / f"{name}.sh").read_text()
+    text = sh
+    for py in re.findall(r"bench/([A-Za-z0-9_]+\.py)", sh):
+        if (REPO / "bench" / py).is_file():
+            text += (REPO / "bench" / py).read_text()
+    for mod in re.findall(r"python -m (hhr(?:\.[A-Za-z0-9_]+)+)", sh):
+        f = REPO / "py_modules" / (mod.replace(".", "/") + ".py")
+        if f.is_file():
+            text += f.read_text()
+    return text
+
+
 def _parse(argv):
     """(args, None) or (None, argparse's complaint)."""
     import contextlib
@@ -146,9 +160,23 @@ def check_static(cmd: str) -> str | None:
     if prog[0] == "make":
         targets = [w for w in prog[1:] if not _ASSIGN.match(w) and not w.startswith("-")]
         missing = [t for t in targets if t not in make_targets()]
-        return f"no make target {missing}" if missing else None
+        if missing:
+            return f"no make target {missing}"
+        # a bench's variables (make bench-spray QUICK=1) must be ones its script reads
+        benches = [t[len("bench-"):] for t in targets if t.startswith("bench-")]
+        if len(benches) == 1:
+            src = bench_sources(benches[0])
+            unread = [w.split("=", 1)[0] for w in env_words + [w for w in prog[1:] if _ASSIGN.match(w)]
+                      if not re.search(rf"\b{w.split('=', 1)[0]}\b", src)]
+            if unread:
+                return f"bench/{benches[0]}.sh reads no {unread}"
+        return None
     if prog[0] == "bench/run":
-        return None if (REPO / "bench" / f"{prog[1]}.sh").exists() else f"no bench/{prog[1]}.sh"
+        if not (REPO / "bench" / f"{prog[1]}.sh").exists():
+            return f"no bench/{prog[1]}.sh"
+        src = bench_sources(prog[1])
+        unknown = [w.split("=", 1)[0] for w in prog[2:] if w.startswith("--") and w.split("=", 1)[0] not in src]
+        return f"bench {prog[1]} has no option {unknown}" if unknown else None
     argv = prog[1:]
     args, why = _parse(argv)
     if args is None:

@@ -58,3 +58,21 @@ def test_every_hhr_subcommand_has_help(sub):
                        stdin=subprocess.DEVNULL)
     assert p.returncode == 0, p.stderr
     assert f"usage: hhr {sub}" in p.stdout, p.stdout[:300]
+
+
+def test_the_hhr_parser_can_be_built_again_and_again():
+    # the calibrate group was kept in a table keyed by id(subparsers): a parser built after an
+    # earlier one was garbage-collected could get its id and then its group ("conflicting
+    # subparser: single-axis"), which broke the docs test's collection; the old table failed
+    # here within ~30 parsers
+    import argparse
+    import gc
+
+    from hhr.commands import calibrate
+    for _ in range(200):
+        p = argparse.ArgumentParser()
+        sub = p.add_subparsers(dest="command")
+        calibrate.register(sub)
+        assert p.parse_args(["calibrate", "single-axis", "m.toml"]).calibration == "single-axis"
+        del p, sub
+        gc.collect(0)

@@ -22,7 +22,7 @@ from pathlib import Path
 
 import numpy as np
 
-_GROUPS: dict[int, argparse._SubParsersAction] = {}  # top-level subparsers -> the calibrate group
+_GROUP_ATTR = "_hhr_calibrate_group"   # on the top-level subparsers: its calibrate group
 
 MEASUREMENT_FORMAT = """\
 Measurement file (TOML), --method markers (eq. 3.1-3.7):
@@ -40,13 +40,16 @@ Measurement file (TOML), --method markers (eq. 3.1-3.7):
 
 def calibration_group(subparsers) -> argparse._SubParsersAction:
     """The ``hhr calibrate`` subcommand group of this ``hhr`` parser, created on first use."""
-    key = id(subparsers)
-    if key not in _GROUPS:
+    # kept on the parser itself, not in a table keyed by id(): a later parser can get a
+    # garbage-collected one's id, and was then handed that parser's group (conflicting subparser)
+    group = getattr(subparsers, _GROUP_ATTR, None)
+    if group is None:
         p = subparsers.add_parser("calibrate", help="calibrate a robot or sensor frame",
                                   description="Calibration commands (run `hhr calibrate NAME --help`).")
         p.set_defaults(func=lambda args: (p.print_help(), 2)[1])
-        _GROUPS[key] = p.add_subparsers(dest="calibration", metavar="NAME")
-    return _GROUPS[key]
+        group = p.add_subparsers(dest="calibration", metavar="NAME")
+        setattr(subparsers, _GROUP_ATTR, group)
+    return group
 
 
 def register(subparsers) -> None:
