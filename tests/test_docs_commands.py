@@ -8,7 +8,7 @@ Two kinds of command are read out of the documents:
   with that time limit. A command that is still running at its limit fails
   the test: a documented command either ends on its own or takes a duration.
 * **documented** ones, every other line of a fenced ``sh`` block and every
-  inline code span that is a whole command (``./hhr …``, ``hhr …``, ``make …``,
+  inline code span that is a whole command (``./hhr …``, ``hhr …``, ``make …``, ``bench/run …``,
   with leading ``VAR=value`` words; spans with placeholders such as ``LOG``,
   ``…`` or ``<rig>`` are names, not commands): checked without running them.
   ``hhr`` must be written ``./hhr`` (the launcher at the top of the checkout:
@@ -100,9 +100,9 @@ def commands(doc: Path):
         except ValueError:
             continue
         _, prog = _program(words)
-        if len(prog) < 2 or prog[0] not in ("hhr", "./hhr", "make") or _PLACEHOLDER.search(span):
+        if len(prog) < 2 or prog[0] not in ("hhr", "./hhr", "make", "bench/run") or _PLACEHOLDER.search(span):
             continue
-        if prog[0] != "make" and (len(prog) < 3 or is_name_in_prose(span)):
+        if prog[0] in ("hhr", "./hhr") and (len(prog) < 3 or is_name_in_prose(span)):
             continue      # `hhr demo`, `hhr log info`: the name of a command in prose
         out.append(("doc", text.count("\n", 0, m.start()) + 1, span, 0))
     return out
@@ -175,7 +175,8 @@ def check_static(cmd: str) -> str | None:
         if not (REPO / "bench" / f"{prog[1]}.sh").exists():
             return f"no bench/{prog[1]}.sh"
         src = bench_sources(prog[1])
-        unknown = [w.split("=", 1)[0] for w in prog[2:] if w.startswith("--") and w.split("=", 1)[0] not in src]
+        unknown = [o for o in (w.split("=", 1)[0] for w in prog[2:] if w.startswith("--"))
+                   if not re.search(re.escape(o) + r"(?![\w-])", src)]
         return f"bench {prog[1]} has no option {unknown}" if unknown else None
     argv = prog[1:]
     args, why = _parse(argv)
