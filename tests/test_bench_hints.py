@@ -55,3 +55,18 @@ def test_hint_is_a_command_that_works(hint):
     assert r.returncode == 0, f"{hint!r}: bench/run {name} --help exited {r.returncode}: {r.stderr[-500:]}"
     for o in opts:
         assert o in r.stdout, f"{hint!r}: bench/run {name} has no option {o}"
+
+
+def test_the_demos_log_hints_are_commands_that_work():
+    # what `make demo` prints after a run: checked as the docs test checks a documented
+    # command (arguments parse, the config, its script and --until-exit command exist)
+    import sys
+    sys.path.insert(0, str(REPO / "tests"))
+    from test_docs_commands import check_static
+
+    from hhr.demo import replay_hint
+    lines = replay_hint(REPO / "logs" / "drawing-20261221-120000" / "bus.lcmlog").splitlines()
+    assert [ln.split(":", 1)[0] for ln in lines] == ["inspect", "replay"]
+    for ln in lines:
+        cmd = ln.split(":", 1)[1].strip()
+        assert cmd.startswith("./hhr ") and check_static(cmd) is None, cmd
