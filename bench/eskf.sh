@@ -9,7 +9,7 @@ repeats=${ESKF_BENCH_REPEATS:-5}
 scenarios=(aligned phase jitter clock)
 if [ $# -gt 0 ]; then scenarios=(given); fi   # options of hhr-eskf-bench given: one run with them
 # the work: per scenario, 4 methods x repeats x duration s of 1 kHz filtering at ~5.5 ms of CPU per
-# filtered second (measured here, 21 Dec 2026), slowed by what the load leaves of a core
+# filtered second (measured here, 21 Dec 2026), slowed by the share of a core a short probe gets
 read -r slow why < <(python -c 'from hhr.benchtime import cpu_slowdown; print(*cpu_slowdown())')
 per=$(python -c "print(4 * $repeats * $duration * 0.0055 * $slow + 2)")   # + 2 s: the harness starts and records
 steps=()

@@ -18,7 +18,7 @@ command -v taskset >/dev/null && pin="taskset -c 0"
 n_kin=${IK_BENCH_N:-1000000}
 n_bus=${IK_BENCH_BUS_N:-5000}
 # the work: n_kin random targets solved and checked (~1.8 us of CPU each, measured here 21 Dec
-# 2026, slowed by what the load leaves of a core), then n_bus round trips through hhr-ik
+# 2026, slowed by the share of a core a short probe gets), then n_bus round trips through hhr-ik
 # (~0.3 ms apart + the round trip, ~0.7 ms each here) after its start
 read -r slow why < <(python -c 'from hhr.benchtime import cpu_slowdown; print(*cpu_slowdown())')
 state=$(mktemp)

@@ -3,7 +3,9 @@
 A bench lists the steps it is about to do, each with its expected wall seconds
 computed from that step's work (seconds of a timed run, events to read, solves,
 simulated seconds; times a per-unit cost: a fixed pace where the step is
-paced by the clock, else a cost measured on this machine that the bench states).
+paced by the clock, else a CPU cost measured on this machine that the bench
+states, times ``cpu_slowdown()``: what a short busy-loop probe says one process
+gets of a core right now).
 ``start()`` prints, on stderr, the number of steps, the estimate and the time
 it should be done; ``done()`` after each step prints the steps done, the time
 elapsed and the time left: the remaining steps' expected seconds times what
@@ -36,17 +38,19 @@ def fmt_duration(s: float) -> str:
     return f"{s / 3600:.1f} h"
 
 
-def cpu_slowdown() -> tuple[float, str]:
-    """How much longer than its CPU time a CPU-bound step takes here now: with a
-    1-minute load average L on N cores a runnable process gets about N / (L + 1) of
-    a core (at least a whole one on a quiet machine). (factor, what it is from)."""
-    n = os.cpu_count() or 1
-    try:
-        load = os.getloadavg()[0]
-    except OSError:
-        return 1.0, "load unknown"
-    f = max(1.0, (load + 1.0) / n)
-    return f, f"CPU time x{f:.1f} at load {load:.0f} on {n} cores"
+def cpu_slowdown(probe_s: float = 0.4) -> tuple[float, str]:
+    """How much longer than its CPU time a CPU-bound step takes here now, measured: a
+    busy loop of ``probe_s`` wall seconds and the CPU time this thread got in it (a
+    share of a core on a loaded machine; at least a whole one). (factor, what it is from).
+    The load average was tried first and was off by 3x either way on this 2-core machine
+    (it counts other users' waiting threads, not what one process gets)."""
+    t0, c0 = time.monotonic(), time.thread_time()
+    x = 0
+    while time.monotonic() - t0 < probe_s:
+        x += 1
+    wall, cpu = time.monotonic() - t0, time.thread_time() - c0
+    f = max(1.0, wall / cpu) if cpu > 0 else 10.0
+    return f, f"CPU time x{f:.1f}: this process got {100 / f:.0f} % of a core in a {probe_s:g} s probe"
 
 
 class Plan:
