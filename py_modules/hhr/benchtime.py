@@ -22,7 +22,6 @@ from __future__ import annotations
 import datetime
 import json
 import math
-import os
 import sys
 import time
 
