@@ -8,7 +8,7 @@ Two kinds of command are read out of the documents:
   with that time limit. A command that is still running at its limit fails
   the test: a documented command either ends on its own or takes a duration.
 * **documented** ones, every other line of a fenced ``sh`` block and every
-  inline code span that is a whole command (``./hhr …``, ``hhr …``, ``make …``,
+  inline code span that is a whole command (``./hhr …``, ``hhr …``, ``make …``, ``bench/run …``,
   with leading ``VAR=value`` words; spans with placeholders such as ``LOG``,
   ``…`` or ``<rig>`` are names, not commands): checked without running them.
   ``hhr`` must be written ``./hhr`` (the launcher at the top of the checkout:
@@ -100,9 +100,9 @@ def commands(doc: Path):
         except ValueError:
             continue
         _, prog = _program(words)
-        if len(prog) < 2 or prog[0] not in ("hhr", "./hhr", "make") or _PLACEHOLDER.search(span):
+        if len(prog) < 2 or prog[0] not in ("hhr", "./hhr", "make", "bench/run") or _PLACEHOLDER.search(span):
             continue
-        if prog[0] != "make" and (len(prog) < 3 or is_name_in_prose(span)):
+        if prog[0] in ("hhr", "./hhr") and (len(prog) < 3 or is_name_in_prose(span)):
             continue      # `hhr demo`, `hhr log info`: the name of a command in prose
         out.append(("doc", text.count("\n", 0, m.start()) + 1, span, 0))
     return out
@@ -113,6 +113,20 @@ def make_targets() -> set[str]:
     targets = set(re.findall(r"^([A-Za-z0-9_.-]+)\s*:", text, re.M))
     targets |= {f"bench-{p.stem}" for p in (REPO / "bench").glob("*.sh")}
     return targets
+
+
+def bench_sources(name: str) -> str:
+    """The text of bench/NAME.sh and the Python it runs (bench/*.py, or a module run with -m)."""
+    sh = (REPO / "bench" / f"{name}.sh").read_text()
+    text = sh
+    for py in re.findall(r"bench/([A-Za-z0-9_]+\.py)", sh):
+        if (REPO / "bench" / py).is_file():
+            text += (REPO / "bench" / py).read_text()
+    for mod in re.findall(r"python -m (hhr(?:\.[A-Za-z0-9_]+)+)", sh):
+        f = REPO / "py_modules" / (mod.replace(".", "/") + ".py")
+        if f.is_file():
+            text += f.read_text()
+    return text
 
 
 def _parse(argv):
@@ -146,9 +160,24 @@ def check_static(cmd: str) -> str | None:
     if prog[0] == "make":
         targets = [w for w in prog[1:] if not _ASSIGN.match(w) and not w.startswith("-")]
         missing = [t for t in targets if t not in make_targets()]
-        return f"no make target {missing}" if missing else None
+        if missing:
+            return f"no make target {missing}"
+        # a bench's variables (make bench-spray QUICK=1) must be ones its script reads
+        benches = [t[len("bench-"):] for t in targets if t.startswith("bench-")]
+        if len(benches) == 1:
+            src = bench_sources(benches[0])
+            unread = [w.split("=", 1)[0] for w in env_words + [w for w in prog[1:] if _ASSIGN.match(w)]
+                      if not re.search(rf"\b{w.split('=', 1)[0]}\b", src)]
+            if unread:
+                return f"bench/{benches[0]}.sh reads no {unread}"
+        return None
     if prog[0] == "bench/run":
-        return None if (REPO / "bench" / f"{prog[1]}.sh").exists() else f"no bench/{prog[1]}.sh"
+        if not (REPO / "bench" / f"{prog[1]}.sh").exists():
+            return f"no bench/{prog[1]}.sh"
+        src = bench_sources(prog[1])
+        unknown = [o for o in (w.split("=", 1)[0] for w in prog[2:] if w.startswith("--"))
+                   if not re.search(re.escape(o) + r"(?![\w-])", src)]
+        return f"bench {prog[1]} has no option {unknown}" if unknown else None
     argv = prog[1:]
     args, why = _parse(argv)
     if args is None:
