@@ -2,7 +2,7 @@
 
 manual: the trigger opens the valve; the carriage stays centred.
 semi:   the valve opens when spraying raises the score (the dense simulation of
-        eq. 6.6-6.7 on the stationary path); the carriage stays where it is.
+        eq. 6.6-6.7 on the stationary path); the carriage is held at the centre.
 auto:   the receding-horizon planner (ch. 6.2) moves the carriage and times the valve.
 
 Reads the body pose (STATE_ROBOT, hhr.state_t), the carriage (JOINT_STATE), the
@@ -167,7 +167,7 @@ class PlannerCore:
             g = g0
             if self.last_plan is not None and now - self.last_plan[0] <= 2 * step_us and len(self.last_plan[1]) > 2:
                 g = float(self.last_plan[1][2])
-            return self._out(g, start + step_us, *self._constant(start, False))
+            return self._out(0.0 if mode == "semi" else g, start + step_us, *self._constant(start, False))
         planner = cfg.planner
         if self.horizon != planner.horizon_steps:
             planner = dataclasses.replace(planner, horizon_steps=self.horizon)
@@ -185,8 +185,8 @@ class PlannerCore:
             self.counters["decisions_late_dropped"] += 1
             self.gauges["late_us_last"] = int(end - now)
             self.last_plan = (now, d.positions_m)
-            return self._out(float(d.positions_m[min(2, len(d.positions_m) - 1)]), end + step_us,
-                             *self._constant(end, False))
+            g_next = 0.0 if mode == "semi" else float(d.positions_m[min(2, len(d.positions_m) - 1)])
+            return self._out(g_next, end + step_us, *self._constant(end, False))
         delta = self.paint - before
         cells = np.nonzero(delta)[0]
         self.ledger.append((now, cells, delta[cells]))
@@ -200,7 +200,10 @@ class PlannerCore:
         if state:   # dead man: shut after two periods unless a new schedule says otherwise
             off.append(now + 2 * self.period_us)
         self.last_plan = (now, d.positions_m)
-        return self._out(float(d.positions_m[1]), now + step_us, on, off, late_from=now)
+        # semi: the nozzle stays put on the robot at the gantry's centre, as in manual (ch. 7.3.1);
+        # the valve was planned for where the carriage is now (after homing it is elsewhere)
+        g_cmd = 0.0 if mode == "semi" else float(d.positions_m[1])
+        return self._out(g_cmd, now + step_us, on, off, late_from=now)
 
     def _adapt_horizon(self, cost_us):
         """Running mean of the decision cost (bus µs); over budget -> 2 layers shorter, under a

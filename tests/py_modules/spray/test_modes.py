@@ -49,6 +49,22 @@ def test_semi_holds_carriage_and_opens_valve_over_the_pattern(target):
     assert not all(o[2] for _, o in outs)          # ... but not everywhere
 
 
+def test_semi_parks_the_carriage_at_the_centre_wherever_it_is(target):
+    """Ch. 7.3.1: in semi mode the nozzle stays put on the robot, as in manual, at the gantry's
+    centre. On hardware the carriage is elsewhere after homing (hhr-fw-sim homes to the limit
+    switch): a semi planner that held it "where it is" parked it wherever the homing move was
+    when the first decision came (-60 mm on the spray-hw rig), spraying a line beside the one the
+    person aims. The valve is still planned for where the nozzle is now."""
+    core = _core(target, "semi")
+    core.on_trigger(True)
+    for k in range(4):
+        now = 1_000_000 + k * 100_000
+        core.on_joint(now, -0.06 + 0.01 * k, 0.1)        # on its way back from the home switch
+        g, _, _, _ = core.on_pose(now, (0.30, 0.05 - 0.015 * k, 1.0), Q, (0.0, -0.15, 0.0))
+        assert g == 0.0
+    assert core.last_decision.positions_m[0] == pytest.approx(-0.03)   # planned where it is
+
+
 def test_auto_moves_carriage_within_stroke_and_schedules_the_valve(target):
     core = _core(target, "auto")
     outs = _sweep(core)
