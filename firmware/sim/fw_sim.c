@@ -44,8 +44,10 @@ static const char *USAGE =
     "\n"
     "Plant socket (little-endian records): in 'I' i64 mono_ns, f32 accel[3], f32 gyro[3] (one IMU sample\n"
     "taken at CLOCK_MONOTONIC mono_ns), 'T' u8 pressed (the trigger's raw level); out\n"
-    "'O' i64 mono_ns, i32 carriage_steps, u8 valve, u8 vibration, u16 servo_us[2], u32 fires, f32 steps_per_m:\n"
-    "what the pins did at mono_ns, on every valve or servo change and every 5 ms.\n";
+    "'O' i64 mono_ns, i32 carriage_steps, u8 valve, u8 vibration, u16 servo_us[2], u32 fires, f32 steps_per_m,\n"
+    "u8 first_nozzle, u8 last_nozzle: what the pins did at mono_ns, on every valve, servo or nozzle-mask\n"
+    "change and every 5 ms (inkjet: valve = the head is firing; first/last: the mask's lowest and highest\n"
+    "nozzle, 255 when none fires).\n";
 
 static volatile sig_atomic_t stop_flag = 0, unplug_flag = 0, trigger_flag = 0;
 static void on_stop(int s) { (void)s; stop_flag = 1; }
@@ -112,11 +114,15 @@ static void logf_(const char *fmt, ...) {
   fflush(SIM.log);
 }
 
+static void plant_send(int64_t mono);
 static void on_write(void *u, const uint8_t *p, size_t n) {
   (void)u;
   /* log what the firmware reports it actuated, with the scheduled time it acted on */
   hhr_msg_t m;
-  if (n > 1 && hhr_frame_decode(p, n - 1, &m) == HHR_FRAME_OK && m.type == HHR_MSG_ACTUATION)
+  const bool actuation = n > 1 && hhr_frame_decode(p, n - 1, &m) == HHR_FRAME_OK && m.type == HHR_MSG_ACTUATION;
+  /* the inkjet's mask changed (the firmware reports each change): the world sees it at once */
+  if (actuation && SIM.hw.fw.cfg.robot == FW_ROBOT_INKJET) plant_send(mono_of_dev(m.u.actuation.t_us));
+  if (actuation)
     logf_("{\"ev\":\"actuation\",\"mono_ns\":%lld,\"dev_us\":%lld,\"sched_us\":%lld,\"open\":%d,\"nozzles\":%d}",
           (long long)mono_ns(), (long long)m.u.actuation.t_us, (long long)m.u.actuation.sched_us, m.u.actuation.open,
           m.u.actuation.mask_popcount);
@@ -130,16 +136,26 @@ static void on_write(void *u, const uint8_t *p, size_t n) {
 }
 static void plant_send(int64_t mono) {
   if (SIM.plant < 0) return;
-  uint8_t b[1 + 8 + 4 + 1 + 1 + 2 + 2 + 4 + 4];
+  uint8_t b[1 + 8 + 4 + 1 + 1 + 2 + 2 + 4 + 4 + 1 + 1];
   size_t k = 0;
+  /* the inkjet's "valve" is the head firing: a mask with nozzles in it (the firmware's own state) */
+  const bool inkjet = SIM.hw.fw.cfg.robot == FW_ROBOT_INKJET;
+  uint8_t first = 255, last = 255;
+  for (int i = 0; inkjet && i < 8 * HHR_PROTO_MASK_BYTES; i++)
+    if (SIM.hw.fw.mask[i / 8] & (1u << (i % 8))) {
+      if (first == 255) first = (uint8_t)i;
+      last = (uint8_t)i;
+    }
   b[k++] = 'O';
   memcpy(b + k, &mono, 8); k += 8;
   memcpy(b + k, &SIM.hw.carriage_steps, 4); k += 4;
-  b[k++] = SIM.hw.valve;
+  b[k++] = inkjet ? (first != 255) : SIM.hw.valve;
   b[k++] = SIM.hw.vibration;
   memcpy(b + k, SIM.hw.servo_us, 4); k += 4;
   memcpy(b + k, &SIM.hw.fires, 4); k += 4;
   memcpy(b + k, &SIM.hw.fw.cfg.steps_per_m, 4); k += 4;
+  b[k++] = first;
+  b[k++] = last;
   /* a world that went away is not an error: the device runs on */
   if (send(SIM.plant, b, k, MSG_DONTWAIT | MSG_NOSIGNAL) < 0 && errno != EAGAIN) {
     close(SIM.plant);

@@ -407,10 +407,17 @@ class OdriveDevice:
 # ------------------------------------------------------------------ firmware boards
 
 
+def nozzle_middle_m(first: int, last: int) -> float:
+    """The middle of nozzles first..last of the inkjet's row, m from the row's centre
+    (hhr.bridges.nozzles' geometry: 128 nozzles, 17.4 mm)."""
+    from hhr.bridges import nozzles
+    return 0.5 * (nozzles.nozzle_pos_m(first) + nozzles.nozzle_pos_m(last))
+
+
 class Board:
     """hhr-fw-sim (the firmware core) on a pty, its pins wired to the world over --plant."""
 
-    OUT = struct.Struct("<cqiBBHHIf")
+    OUT = struct.Struct("<cqiBBHHIfBB")   # hhr-fw-sim's 'O' record (fw_sim.c usage text)
 
     def __init__(self, cfg: BoardConfig, bridge: dict, sock_dir: Path, log_dir: Path | None, fw_sim: str):
         self.cfg = cfg
@@ -476,10 +483,18 @@ class Board:
             if b[:1] != b"O":
                 self.counters["plant_bad"] += 1
                 continue
-            _, mono, steps, valve, _vib, p0, p1, _fires, spm = self.OUT.unpack(b)
+            _, mono, steps, valve, _vib, p0, p1, _fires, spm, first, last = self.OUT.unpack(b)
             self.counters["plant_in"] += 1
-            self.steps_per_m = spm
-            self.carriage_m = steps / spm
+            if self.robot == "inkjet":
+                # the row has no carriage: the ink lands where the firing nozzles are (their middle);
+                # between masks it stays where the last one was
+                if first != 255:
+                    self.carriage_m = nozzle_middle_m(first, last)
+                elif self.carriage_m is None:
+                    self.carriage_m = 0.0
+            else:
+                self.steps_per_m = spm
+                self.carriage_m = steps / spm
             if bool(valve) != self.valve_pin:
                 self.valve_pin = bool(valve)
                 self.valve_events.append((mono, self.valve_pin))
