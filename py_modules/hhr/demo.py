@@ -41,15 +41,24 @@ class DemoRig:
     speed: float         # sim seconds per wall second
     progress: str        # "sim" (sim time) or "lines" (drawing progress)
     devices: str = ""    # a hardware rig against simulated devices: hhr-sim-hw's devices config
+    world: str = ""      # spray rigs: the demo's world (given to the `until` command as its later --config);
+                         # "" the rig's own
+    paint_config: str = "config/spray.toml"   # spray rigs: whose target the manual person aims at
+    aim_radius_m: float = 0.005                # ... within this of a cell that needs paint
+    what: str = "the single-axis robot over a plate in rows"
 
 
 RIGS = {
-    "spray": DemoRig("procman/spray-sim.procman", "start", "sim", 20.0, 1.0, "modes"),
+    "spray": DemoRig("procman/spray-sim.procman", "start", "sim", 45.0, 1.0, "modes",
+                     world="config/sim/spray-plate.toml"),
     "drawing": DemoRig("procman/drawing-sim.procman", "start", "planner", 600.0, 2.0, "lines"),
     "sim-world": DemoRig("procman/sim-world.procman", "start", "sim", 20.0, 2.0, "sim"),
     # the hardware rig, unchanged, against the simulated devices at the wire; real time (host clock)
-    "spray-hw-sim": DemoRig("procman/spray-hw.procman", "start-sim", "world", 20.0, 1.0, "modes",
-                            devices="config/sim/spray-devices.toml"),
+    "spray-hw-sim": DemoRig("procman/spray-hw.procman", "start-sim", "world", 45.0, 1.0, "modes",
+                            devices="config/sim/spray-devices.toml", world="config/sim/spray-plate.toml"),
+    "inkjet-hw-sim": DemoRig("procman/inkjet-hw.procman", "start-sim", "world", 30.0, 1.0, "modes",
+                             devices="config/sim/inkjet-devices.toml", paint_config="config/inkjet.toml",
+                             aim_radius_m=0.0005, what="the inkjet robot across a card"),
     "drawing-hw-sim": DemoRig("procman/drawing-hw.procman", "start-sim", "planner", 600.0, 1.0, "lines",
                               devices="config/sim/drawing-devices.toml"),
 }
@@ -86,13 +95,44 @@ DRAWING_CONFIG = "config/drawing.toml"
 
 
 SPRAY_MODES = ("manual", "semi", "auto")
-SPRAY_SECONDS = 20.0
 SPRAY_PASS_S = 0.5 / 0.15          # config/sim/spray.toml: a 0.5 m sweep at 0.15 m/s
 
 
+def demo_world(spec: DemoRig, config) -> str:
+    """The world config a spray rig's demo runs: the spec's, else the one its `until` command names."""
+    if spec.world:
+        return spec.world
+    import shlex
+    words = shlex.split(next(c.exec for c in config.commands if c.id == spec.until))
+    return words[words.index("--config") + 1]
+
+
+def demo_manual_trigger(seconds: float, world: str, paint_config: str = "config/spray.toml",
+                        radius_m: float = 0.005) -> str:
+    """The manual person's trigger along the demo world's path (hand.waypoints), as the spray
+    study's simulated person presses it (hhr.studies.spray_person: while the aim is within
+    radius_m of the pattern, 0.12 s late with 0.08 s spread, on the first three passes of a row;
+    seeded by the world's seed) at the target of paint_config, as a TOML value of robot.trigger."""
+    import json
+
+    import numpy as np
+
+    from hhr import config as hcfg
+    from hhr.sim.world import SimConfig
+    from hhr.spray import config as spray_config
+    from hhr.spray.common import world_target
+    from hhr.studies import spray_person
+    w = hcfg.load(SimConfig, REPO_ROOT / world, [])
+    target = world_target(spray_config.load(REPO_ROOT / paint_config))
+    presses = spray_person.manual_trigger(w.hand.waypoints, target, seconds, np.random.default_rng([w.seed, 7]),
+                                          radius_m=radius_m)
+    return json.dumps(presses or [[0.0, 0.0]], separators=(",", ":"))
+
+
 def manual_trigger(seconds: float) -> str:
-    """The manual user's trigger: held while the nozzle passes over the plate
-    (|y| < 0.15 m of a +-0.25 m sweep), as a hhr-sim --set value."""
+    """The rigs' own world's crude manual user (config/sim/spray.toml, one line across the plate):
+    the trigger held while the nozzle passes over the plate (|y| < 0.15 m of a +-0.25 m sweep),
+    as a hhr-sim --set value. Not the demo's (demo_manual_trigger)."""
     spans, k = [], 0
     while k * SPRAY_PASS_S < seconds:
         t = k * SPRAY_PASS_S
@@ -128,15 +168,21 @@ def _spray_run(config, run_dir, mode, sim_seconds, speed, oracle, out, spec):
     run_dir.mkdir()
     env = dict(os.environ, HHR_SIM_DURATION=str(sim_seconds), HHR_SIM_SPEED=str(speed), HHR_SPRAY_MODE=mode)
     env = simulated_devices(spec, run_dir, env)
-    args = {}   # options appended to this run's commands (docs/rigs.md, "How a config passes options")
-    if mode == "manual" and spec.devices:
-        # the manual user's trigger, as an overlay of the world's config (the rig's lines stay as they are)
-        from hhr.config import OVERLAY_ENV
-        f = Path(env[OVERLAY_ENV]) / "config/sim/spray.toml"
-        f.parent.mkdir(parents=True, exist_ok=True)
-        f.write_text(f"[robot]\ntrigger = {manual_trigger(sim_seconds)}\n")
-    elif mode == "manual":
-        args["sim"] = f"--set robot.trigger={manual_trigger(sim_seconds)}"
+    # options appended to this run's commands (docs/rigs.md, "How a config passes options"):
+    # the demo's world (spray: a raster over the plate) as the world's later --config
+    world = demo_world(spec, config)
+    args = {spec.until: f"--config {world}"} if spec.world else {}
+    if mode == "manual":
+        trigger = demo_manual_trigger(sim_seconds, world, spec.paint_config, spec.aim_radius_m)
+        if spec.devices:
+            # the manual person's trigger, as an overlay of that world's config in this run's own
+            # overlay folder (the devices'), so the rig's lines stay as they are
+            from hhr.config import OVERLAY_ENV
+            f = Path(env[OVERLAY_ENV]) / world
+            f.parent.mkdir(parents=True, exist_ok=True)
+            f.write_text(f"[robot]\ntrigger = {trigger}\n")
+        else:
+            args[spec.until] = f"{args.get(spec.until, '')} --set robot.trigger={trigger}".strip()
     if oracle:
         # the planner adopts the scorer's paint (the truth) instead of the model on its estimates
         args["planner"] = "--set process.paint_source=truth"
@@ -176,13 +222,13 @@ def run_spray_demo(sim_seconds: float | None = None, speed: float | None = None,
 
     from hhr.rig import load, new_run_dir
     spec = RIGS[rig]
-    sim_seconds = sim_seconds or SPRAY_SECONDS
+    sim_seconds = sim_seconds or spec.sim_seconds
     speed = speed if speed is not None else 1.0
     config = load(REPO_ROOT / spec.config)
     top = new_run_dir(rig)
     realtime_rig(spec, out)
     how = "through the hardware rig against simulated devices (real time)" if spec.devices else f"(x{speed:g})"
-    print(f"demo: {rig}: the simulated person sweeps the single-axis robot past a plate for "
+    print(f"demo: {rig}: the simulated person sweeps {spec.what} for "
           f"{sim_seconds:g} s in each mode {how}; the planner plans on the paint model of its "
           f"estimates (STATE_ROBOT, VALVE_STATE){'; beside it the oracle, planning on the true paint' if oracle else ''}"
           f"; run folder {top}", file=out)

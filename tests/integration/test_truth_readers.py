@@ -35,12 +35,17 @@ RIGS = {
     "compliance-sim": ("start", "sim", {"HHR_SIM_DURATION": "3", "HHR_TRIAL_SIM": "config/sim/world.toml"}, ()),
     "alignment": (None, None, {}, ()),
     "viewer": ("start", None, {}, ()),
+    # a hardware rig, unchanged, against simulated devices at the wire (its script "start-sim")
+    "inkjet-hw": ("start-sim", "world", {"HHR_SIM_DURATION": "4", "HHR_SPRAY_MODE": "auto"}, ("viewer-scene",)),
 }
+# hardware rigs run here against simulated devices: their hhr-sim-hw devices config, and the
+# commands that are the simulated devices, not the rig (the world shows itself only through the
+# devices' interfaces and TRUTH_*, and reports no RIG_STATUS)
+SIM_DEVICES = {"inkjet-hw": ("config/sim/inkjet-devices.toml", ("world",))}
 # Configs not run here, and why. A new rig must go in RIGS or here.
 NOT_RUN = {
     "drawing-hw": "hardware: needs the devices (run against simulated devices by the hardware-rig tests)",
     "spray-hw": "hardware: needs the devices (run against simulated devices by the hardware-rig tests)",
-    "inkjet-hw": "hardware: needs the devices, and has no simulated devices yet (issue 14)",
     "replay": "plays a log back: hhr log play subscribes to nothing; its monitor (hhr bus stats) listens to "
               "every channel to count what arrived, as the logger does",
 }
@@ -63,6 +68,11 @@ def run_rig(rig: str, tmp_path: Path, lcm_url: str, extra_args: dict | None = No
     from hhr.rig import load
     script, until, env_add, _ = RIGS[rig]
     env = dict(os.environ, LCM_DEFAULT_URL=lcm_url, HHR_LOG_ROOT=str(tmp_path), HHR_SIM_SPEED="1", **env_add)
+    if rig in SIM_DEVICES:
+        from hhr.config import OVERLAY_ENV
+        from hhr.sim.devices import load_devices, write_overlay
+        write_overlay(load_devices(SIM_DEVICES[rig][0]), tmp_path / "devices")
+        env[OVERLAY_ENV] = str(tmp_path / "devices")
     args = dict(extra_args or {})
     if any(c.id == "viewer" for c in load(REPO / "procman" / f"{rig}.procman").commands):
         args.setdefault("viewer", "--port=0")   # never the fixed port another run may hold
@@ -102,7 +112,7 @@ def test_no_process_but_the_declared_readers_subscribes_to_truth(rig, tmp_path, 
     declared = declared_readers()
     readers = truth_readers(statuses, declared)
     assert readers == {}, f"{rig}: TRUTH_* read in the loop by {readers} (declared: {sorted(declared)})"
-    once = set(RIGS[rig][3])
+    once = set(RIGS[rig][3]) | set(SIM_DEVICES.get(rig, ("", ()))[1])
     ids = {c.id for c in load(REPO / "procman" / f"{rig}.procman").commands}
     silent = ids - reported(statuses) - set(declared) - once
     assert not silent, f"{rig}: never reported their subscriptions in RIG_STATUS: {sorted(silent)}"

@@ -286,6 +286,7 @@ BUILTIN = {
     "torso-strips": lambda: torso_target("strips"),
     "torso-spots": lambda: torso_target("spots"),
     "plate": lambda: _plate(),
+    "inkjet-card": lambda: _inkjet_card(),
 }
 
 
@@ -294,6 +295,21 @@ def _plate() -> Target:
     from .scenarios import pattern
     t = plane_target(0.3, 0.004, required=lambda y, z: pattern(y, z, 0.4, (0.0, 0.0)))
     t.name = "plate"
+    return t
+
+
+INKJET_SCALE = 1.0 / 6.0
+
+
+def _inkjet_card() -> Target:
+    """A 50 mm card facing -x with the plate's pattern at 1/6 scale (strips 4.2 and 2 mm wide, a
+    6 mm disc): the inkjet robot's task (thesis appendix A: a 17.4 mm row of nozzles, "high
+    detail, small coverage area"), cells of ~0.7 mm as the plate's 4 mm at 1/6."""
+    from .scenarios import pattern
+    k = 1.0 / INKJET_SCALE
+    t = plane_target(0.3 * INKJET_SCALE, 0.004 * INKJET_SCALE,
+                     required=lambda y, z: pattern(k * y, k * z, 0.4, (0.0, 0.0)))
+    t.name = "inkjet-card"
     return t
 
 
