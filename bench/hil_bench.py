@@ -4,8 +4,11 @@ with the oracle run of the same seeded world in the same bench.
 * drawing-hw: `hhr demo drawing-hw-sim` (procman/drawing-hw.procman, script start-sim: hhr-sim-hw
   behind a simulated Motive, the firmware core on a pty, two simulated ODrives); the oracle is
   drawing-sim with the planner's oracle tip (reach.tip_source = "truth", TRUTH_TIP);
-* spray-hw: `hhr demo spray-hw-sim`, manual / semi / auto; the oracle is spray-sim with the
-  planner's oracle paint state (process.paint_source = "truth").
+* spray-hw: `hhr demo spray-hw-sim`, manual / semi / auto (the demo's task: a raster over the
+  plate, 45 s a mode); beside it `hhr demo spray`, the simulated rig on the same seeded world,
+  honest and with the planner's oracle paint state (process.paint_source = "truth");
+* inkjet-hw: `hhr demo inkjet-hw-sim`, manual / semi / auto, and its oracle through the same
+  hardware path (there is no simulated inkjet rig).
 
 Each run's figures come from the rig's own log and reports (hhr.reports.drawing on the log; the
 scorer's hhr-paint --summary); truth_readers is what hhr.truth finds in the log's RIG_STATUS
@@ -76,39 +79,74 @@ def drawing(work: Path, args) -> dict:
             "truth_readers": _readers(hw / "bus.lcmlog"), "rc": rc, "oracle_rc": orc, "run": str(hw)}
 
 
-def spray(work: Path, args) -> list[dict]:
-    from hhr.demo import run_spray_demo
-    rc, hw = _run(lambda out: run_spray_demo(args.spray_seconds, out=out, rig="spray-hw-sim"), work / "spray-hw")
-    res = json.loads((hw / "report.json").read_text()) if (hw / "report.json").exists() else {}
-    orc, od = _run(lambda out: run_spray_demo(args.spray_seconds, out=out, rig="spray"), work / "spray-oracle",
-                   {"config/spray.toml": '[process]\npaint_source = "truth"\n'})
-    ores = json.loads((od / "report.json").read_text()) if (od / "report.json").exists() else {}
-    manual = res.get("manual", {}).get("mse")
+def _report(run: Path) -> dict:
+    """run_spray_demo's report.json: {"honest": {mode: summary}, "oracle": {mode: summary}}."""
+    return json.loads((run / "report.json").read_text()) if (run / "report.json").exists() else {}
+
+
+def _world_late(run: Path) -> int | None:
+    """Ticks the simulated world ran > 5 ms late (hhr-sim-hw's summary): how far the machine kept it from real time."""
+    import re
+    p = run / "world.stderr"
+    m = re.search(r"\((\d+) ticks > 5 ms late\)", p.read_text()) if p.exists() else None
+    return int(m.group(1)) if m else None
+
+
+def _spray_lines(rig: str, hw: Path, rc: int, res: dict, sim: dict | None, orc: int | None) -> list[dict]:
+    """The semi and auto lines of a spray rig's run, with the manual run's and the comparison's figures."""
+    honest, oracle = res.get("honest", {}), (sim or res).get("oracle", {})
+    manual = honest.get("manual", {}).get("mse")
+    modes = [m for m in ("manual", "semi", "auto") if (hw / m / "bus.lcmlog").exists()]
+    readers = max((_readers(hw / m / "bus.lcmlog") for m in modes), default=None)
+
+    def rnd(x, n=4):
+        return None if x is None else round(x, n)
     out = []
     for mode in ("semi", "auto"):
-        s, o = res.get(mode, {}), ores.get(mode, {})
-        readers = max((_readers(hw / m / "bus.lcmlog") for m in res if (hw / m / "bus.lcmlog").exists()), default=None)
-        out.append({"bench": "hil", "rig": "spray-hw", "mode": mode, "mse": s.get("mse"), "manual_mse": manual,
-                    "ratio_to_manual": round(s["mse"] / manual, 3) if s.get("mse") is not None and manual else None,
-                    "overspray": s.get("overspray"), "coverage": s.get("coverage"),
-                    "estimated_mse": s.get("estimated_mse"), "oracle_mse": o.get("mse"),
-                    "oracle_manual_mse": ores.get("manual", {}).get("mse"),
-                    "truth_readers": readers, "rc": rc, "oracle_rc": orc, "run": str(hw)})
+        s, o = honest.get(mode, {}), oracle.get(mode, {})
+        line = {"bench": "hil", "rig": rig, "mode": mode, "mse": rnd(s.get("mse")), "manual_mse": rnd(manual),
+                "ratio_to_manual": round(s["mse"] / manual, 3) if s.get("mse") is not None and manual else None,
+                "overspray": rnd(s.get("overspray"), 3), "coverage": rnd(s.get("coverage"), 3),
+                "model_mse": rnd(s.get("model_mse")),
+                "manual_overspray": rnd(honest.get("manual", {}).get("overspray"), 3),
+                "oracle_mse": rnd(o.get("mse"))}
+        if sim is not None:   # the simulated rig on the same world: honest, and its manual
+            line["sim_mse"] = rnd(sim.get("honest", {}).get(mode, {}).get("mse"))
+            line["sim_manual_mse"] = rnd(sim.get("honest", {}).get("manual", {}).get("mse"))
+        line.update({"world_late_ticks": {m: _world_late(hw / m) for m in modes}, "truth_readers": readers,
+                     "rc": rc, "oracle_rc": orc, "run": str(hw)})
+        out.append(line)
     return out
+
+
+def spray(work: Path, args) -> list[dict]:
+    from hhr.demo import run_spray_demo
+    rc, hw = _run(lambda out: run_spray_demo(args.spray_seconds, out=out, rig="spray-hw-sim", oracle=False),
+                  work / "spray-hw")
+    orc, od = _run(lambda out: run_spray_demo(args.spray_seconds, out=out, rig="spray"), work / "spray-sim")
+    return _spray_lines("spray-hw", hw, rc, _report(hw), _report(od), orc)
+
+
+def inkjet(work: Path, args) -> list[dict]:
+    from hhr.demo import run_spray_demo
+    rc, hw = _run(lambda out: run_spray_demo(args.spray_seconds, out=out, rig="inkjet-hw-sim", oracle=True),
+                  work / "inkjet-hw")
+    return _spray_lines("inkjet-hw", hw, rc, _report(hw), None, None)
 
 
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--rigs", default="drawing,spray", help="which rigs (default drawing,spray)")
-    ap.add_argument("--spray-seconds", type=float, default=20.0, help="sim seconds per spray mode (default 20)")
+    ap.add_argument("--rigs", default="drawing,spray,inkjet", help="which rigs (default drawing,spray,inkjet)")
+    ap.add_argument("--spray-seconds", type=float, default=None,
+                    help="seconds per spray / inkjet mode (default the demo's: spray 45, inkjet 30)")
     ap.add_argument("--keep", help="keep the runs in this folder (default: a temporary one)")
     args = ap.parse_args(argv)
     work = Path(args.keep) if args.keep else Path(tempfile.mkdtemp(prefix="hhr-bench-hil-"))
     for rig in args.rigs.split(","):
         if rig == "drawing":
             print(json.dumps(drawing(work, args)), flush=True)
-        elif rig == "spray":
-            for line in spray(work, args):
+        elif rig in ("spray", "inkjet"):
+            for line in (spray if rig == "spray" else inkjet)(work, args):
                 print(json.dumps(line), flush=True)
         else:
             ap.error(f"unknown rig {rig!r}")
