@@ -43,8 +43,7 @@ class DemoRig:
     devices: str = ""    # a hardware rig against simulated devices: hhr-sim-hw's devices config
     world: str = ""      # spray rigs: the demo's world (given to the `until` command as its later --config);
                          # "" the rig's own
-    paint_config: str = "config/spray.toml"   # spray rigs: whose target the manual person aims at
-    aim_radius_m: float = 0.005                # ... within this of a cell that needs paint
+    aim_radius_m: float = 0.005   # spray rigs: the manual person aims within this of a cell that needs paint
     what: str = "the single-axis robot over a plate in rows"
 
 
@@ -57,8 +56,7 @@ RIGS = {
     "spray-hw-sim": DemoRig("procman/spray-hw.procman", "start-sim", "world", 45.0, 1.0, "modes",
                             devices="config/sim/spray-devices.toml", world="config/sim/spray-plate.toml"),
     "inkjet-hw-sim": DemoRig("procman/inkjet-hw.procman", "start-sim", "world", 30.0, 1.0, "modes",
-                             devices="config/sim/inkjet-devices.toml", paint_config="config/inkjet.toml",
-                             aim_radius_m=0.0005, what="the inkjet robot across a card"),
+                             devices="config/sim/inkjet-devices.toml", aim_radius_m=0.0005, what="the inkjet robot across a card"),
     "drawing-hw-sim": DemoRig("procman/drawing-hw.procman", "start-sim", "planner", 600.0, 1.0, "lines",
                               devices="config/sim/drawing-devices.toml"),
 }
@@ -98,35 +96,45 @@ SPRAY_MODES = ("manual", "semi", "auto")
 SPRAY_PASS_S = 0.5 / 0.15          # config/sim/spray.toml: a 0.5 m sweep at 0.15 m/s
 
 
+def _options(config, command: str) -> tuple[str | None, list[str]]:
+    """A rig command's --config and --set values, as its exec line gives them."""
+    import shlex
+    words = shlex.split(next(c.exec for c in config.commands if c.id == command))
+    path = words[words.index("--config") + 1] if "--config" in words else None
+    return path, [words[i + 1] for i, w in enumerate(words[:-1]) if w == "--set"]
+
+
 def demo_world(spec: DemoRig, config) -> str:
     """The world config a spray rig's demo runs: the spec's, else the one its `until` command names."""
-    if spec.world:
-        return spec.world
-    import shlex
-    words = shlex.split(next(c.exec for c in config.commands if c.id == spec.until))
-    return words[words.index("--config") + 1]
+    return spec.world or _options(config, spec.until)[0]
 
 
-def demo_manual_trigger(seconds: float, world: str, paint_config: str = "config/spray.toml",
-                        radius_m: float = 0.005) -> str:
+def rig_target(config):
+    """The target the rig's scorer (paint-truth) paints, from its own command line."""
+    from hhr.spray import config as spray_config
+    from hhr.spray.common import world_target
+    path, sets = _options(config, "paint-truth")
+    return world_target(spray_config.load(REPO_ROOT / path, sets))
+
+
+def demo_manual_trigger(seconds: float, world: str, target, radius_m: float = 0.005) -> str:
     """The manual person's trigger along the demo world's path (hand.waypoints), as the spray
     study's simulated person presses it (hhr.studies.spray_person: while the aim is within
-    radius_m of the pattern, 0.12 s late with 0.08 s spread, on the first three passes of a row;
-    seeded by the world's seed) at the target of paint_config, as a TOML value of robot.trigger."""
+    radius_m of the target's pattern, 0.12 s late with 0.08 s spread, on the first three passes
+    of a row; seeded by the world's seed), as a TOML value of robot.trigger."""
     import json
 
     import numpy as np
 
     from hhr import config as hcfg
     from hhr.sim.world import SimConfig
-    from hhr.spray import config as spray_config
-    from hhr.spray.common import world_target
     from hhr.studies import spray_person
     w = hcfg.load(SimConfig, REPO_ROOT / world, [])
-    target = world_target(spray_config.load(REPO_ROOT / paint_config))
     presses = spray_person.manual_trigger(w.hand.waypoints, target, seconds, np.random.default_rng([w.seed, 7]),
                                           radius_m=radius_m)
-    return json.dumps(presses or [[0.0, 0.0]], separators=(",", ":"))
+    if not presses:
+        raise ValueError(f"{world}: the manual person's aim never crosses {target.name}'s pattern")
+    return json.dumps(presses, separators=(",", ":"))
 
 
 def manual_trigger(seconds: float) -> str:
@@ -173,7 +181,7 @@ def _spray_run(config, run_dir, mode, sim_seconds, speed, oracle, out, spec):
     world = demo_world(spec, config)
     args = {spec.until: f"--config {world}"} if spec.world else {}
     if mode == "manual":
-        trigger = demo_manual_trigger(sim_seconds, world, spec.paint_config, spec.aim_radius_m)
+        trigger = demo_manual_trigger(sim_seconds, world, rig_target(config), spec.aim_radius_m)
         if spec.devices:
             # the manual person's trigger, as an overlay of that world's config in this run's own
             # overlay folder (the devices'), so the rig's lines stay as they are
