@@ -181,7 +181,11 @@ def _spray_run(config, run_dir, mode, sim_seconds, speed, oracle, out, spec):
     world = demo_world(spec, config)
     args = {spec.until: f"--config {world}"} if spec.world else {}
     if mode == "manual":
-        trigger = demo_manual_trigger(sim_seconds, world, rig_target(config), spec.aim_radius_m)
+        try:
+            trigger = demo_manual_trigger(sim_seconds, world, rig_target(config), spec.aim_radius_m)
+        except ValueError as e:   # e.g. a run too short for the person to reach the pattern
+            print(f"  {mode}: no manual run: {e} in {sim_seconds:g} s", file=out)
+            return None
         if spec.devices:
             # the manual person's trigger, as an overlay of that world's config in this run's own
             # overlay folder (the devices'), so the rig's lines stay as they are

@@ -38,3 +38,14 @@ def test_a_world_whose_aim_misses_the_pattern_is_refused(tmp_path):
     config = load(REPO_ROOT / RIGS["spray"].config)
     with pytest.raises(ValueError, match="never crosses"):
         demo_manual_trigger(5.0, str(world), rig_target(config))
+
+
+def test_a_manual_run_too_short_to_reach_the_pattern_says_so_and_starts_nothing(tmp_path):
+    import io
+
+    from hhr.demo import _spray_run
+    spec = RIGS["spray"]
+    out = io.StringIO()
+    assert _spray_run(load(REPO_ROOT / spec.config), tmp_path / "manual", "manual", 1.0, 1.0, False, out, spec) is None
+    assert "no manual run" in out.getvalue() and "never crosses" in out.getvalue()
+    assert not any((tmp_path / "manual").iterdir())     # no process ran
