@@ -27,6 +27,10 @@ SUBSCRIPTION_QUEUE = 10000
 DEFAULT_URL = "udpm://239.255.76.67:7667?ttl=0&recv_buf_size=4194304"
 
 
+class BusError(RuntimeError):
+    """The bus cannot be opened or subscribed to (every main exits 1 on it: hhr.process)."""
+
+
 def lcm_url(url: str | None = None) -> str:
     """The LCM URL: an explicit one, else $LCM_DEFAULT_URL, else LCM's default on loopback TTL 0."""
     return url or os.environ.get("LCM_DEFAULT_URL") or DEFAULT_URL
@@ -79,14 +83,15 @@ class SeqGaps:
 
 
 class Bus:
-    """A typed view of one LCM instance."""
+    """A typed view of one LCM instance. ``Bus("memq://")`` is LCM's in-process provider: what it
+    publishes it receives itself, with no socket (node tests share one with the program under test)."""
 
     def __init__(self, url: str | None = None, name: str = "hhr"):
         self.url = lcm_url(url)
         try:
             self.lc = lcm.LCM(self.url)
         except Exception as e:  # lcm raises a bare RuntimeError with little detail
-            raise RuntimeError(f"cannot open LCM bus {self.url!r}: {e}") from e
+            raise BusError(f"cannot open LCM bus {self.url!r}: {e}") from e
         self.name = name
         self.bad = Counter()          # channel -> malformed messages received
         self.received = Counter()     # channel -> messages decoded
@@ -94,6 +99,7 @@ class Bus:
         self.last_error = ""
         self._handler_error: BaseException | None = None
         self.subscriptions: Counter = Counter()  # subscribed channel (or pattern) -> messages decoded
+        self.closed = False
 
     def subscribe(self, channel: str, cls, handler: Callable, raw: bool = False):
         """Call ``handler(msg)`` (or ``handler(channel, msg)`` for regex channels) for each message.
@@ -128,7 +134,7 @@ class Bus:
                 self._handler_error = e
         sub = self.lc.subscribe(channel, _cb)
         if sub is None:  # liblcm could not set up its receive socket (it printed why)
-            raise RuntimeError(f"cannot subscribe to {channel!r} on {self.url}: LCM refused "
+            raise BusError(f"cannot subscribe to {channel!r} on {self.url}: LCM refused "
                                f"(is another program bound to its port?)")
         # LCM queues 30 messages per subscription by default: 30 ms at 1 kHz,
         # less than a busy machine can deschedule us for. Messages are small.
@@ -142,8 +148,15 @@ class Bus:
     def publish(self, channel: str, msg) -> None:
         self.lc.publish(channel, msg.encode())
 
+    def close(self) -> None:
+        """No more messages: ``handle`` returns False at once and every hhr.process loop on this
+        bus ends (a node test ends the program it runs on a shared ``memq://`` bus so)."""
+        self.closed = True
+
     def handle(self, timeout_s: float) -> bool:
         """Handle at most one message, waiting up to ``timeout_s``; re-raises handler errors here."""
+        if self.closed:
+            return False
         try:
             n = self.lc.handle_timeout(max(0, int(timeout_s * 1000)))
         except OSError:

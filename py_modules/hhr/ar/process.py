@@ -10,16 +10,14 @@ log exactly and runs at any simulator speed.
 """
 from __future__ import annotations
 
-import argparse
 import math
-import signal
 import sys
-import time
 
 from hhr import config
 from hhr.ar.align import STATUS_ALIGNED, STATUS_CALIBRATING, OnlineAligner
 from hhr.rotation import matrix_to_pose
 from hhr.ar.settings import DEFAULT_CONFIG, AlignmentConfig, AlignSection
+from hhr import process
 from hhr.bus import Bus, StatusReporter
 
 
@@ -135,50 +133,20 @@ class AlignProcess:
                              alignment_msg(self.aligner, None, self.now_us, STATUS_CALIBRATING))
 
 
-def build_parser(prog: str = "hhr-align") -> argparse.ArgumentParser:
-    ap = argparse.ArgumentParser(prog=prog, description=__doc__,
-                                 formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--config", default=str(DEFAULT_CONFIG), help="TOML config (default: %(default)s)")
-    ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
-                    help="override a config key, e.g. --set align.n_samples=300 (repeatable)")
-    ap.add_argument("--lcm-url", default=None, help="LCM URL (default: $LCM_DEFAULT_URL)")
-    return ap
+def build_parser(prog: str = "hhr-align"):
+    return process.parser(prog, __doc__, config_default=str(DEFAULT_CONFIG), set_example="align.n_samples=300")
 
 
-def main(argv: list[str] | None = None) -> int:
-    args = build_parser().parse_args(argv)
-    try:
-        cfg = config.load(AlignmentConfig, args.config, args.set).align
-    except config.ConfigError as e:
-        print(f"hhr-align: {e}", file=sys.stderr)
-        return 2
-    try:
-        bus = Bus(args.lcm_url, name="hhr-align")
-    except RuntimeError as e:
-        print(f"hhr-align: {e}", file=sys.stderr)
-        return 2
-    proc = AlignProcess(cfg, bus)
-    stop = []
-    for sig in (signal.SIGINT, signal.SIGTERM):
-        signal.signal(sig, lambda *_: stop.append(True))
-    lcm_errors = 0
-    while not stop:
-        try:
-            bus.handle(0.2)
-            lcm_errors = 0
-        except OSError as e:       # lcm_handle_timeout fails when a signal interrupts it
-            time.sleep(0.05)       # let a pending stop signal's handler run
-            lcm_errors += 1
-            if stop:
-                break
-            if lcm_errors >= 10:
-                print(f"hhr-align: the LCM bus keeps failing: {e}", file=sys.stderr)
-                return 1
-        except Exception as e:     # a bug on one message must not take the rig's alignment down
-            proc.status.count("errors")
-            proc.status.message = f"error handling a message: {type(e).__name__}: {e}"
-            print(f"hhr-align: {proc.status.message}", file=sys.stderr)
-    return 0
+def main(argv: list[str] | None = None, bus: Bus | None = None) -> int:
+    return process.main("hhr-align", build_parser(), run, argv, bus)
+
+
+def run(proc: process.Process, args) -> int:
+    cfg = config.load(AlignmentConfig, args.config, args.set).align
+    bus = proc.open_bus(args.lcm_url)
+    node = AlignProcess(cfg, bus)
+    # a bug on one message must not take the rig's alignment down: counted, the loop goes on
+    return proc.run(bus, node.status, timeout_s=0.2)
 
 
 if __name__ == "__main__":

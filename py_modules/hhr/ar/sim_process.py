@@ -11,9 +11,7 @@ As a driver it paces itself by the wall clock, ``--speed`` times real time.
 """
 from __future__ import annotations
 
-import argparse
 import heapq
-import signal
 import sys
 import time
 
@@ -24,7 +22,7 @@ from hhr.ar.align import STATUS_ALIGNED
 from hhr.rotation import matrix_to_pose
 from hhr.ar.settings import DEFAULT_CONFIG, AlignmentConfig, SimSection
 from hhr.ar.sim import HeadsetWalk
-from hhr.bus import Bus, StatusReporter
+from hhr import process
 
 CHUNK_S = 0.5   # simulated ahead in blocks of this much bus time (vectorised, then paced out)
 
@@ -63,44 +61,31 @@ def messages(cfg: SimSection, walk: HeadsetWalk, t0: float, t1: float, jitter_rn
     return out
 
 
-def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(prog="hhr-sim-headset", description=__doc__,
-                                 formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--config", default=str(DEFAULT_CONFIG), help="TOML config (default: %(default)s)")
-    ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
-                    help="override a config key, e.g. --set sim.seed=3 (repeatable)")
+def main(argv: list[str] | None = None, bus=None) -> int:
+    ap = process.parser("hhr-sim-headset", __doc__, config_default=str(DEFAULT_CONFIG), set_example="sim.seed=3")
     ap.add_argument("--speed", type=float, help="times real time (overrides sim.speed)")
     ap.add_argument("--duration", type=float, help="seconds of walk, 0 = until stopped (overrides sim.duration_s)")
     ap.add_argument("--seed", type=int, help="overrides sim.seed")
-    ap.add_argument("--lcm-url", default=None, help="LCM URL (default: $LCM_DEFAULT_URL)")
-    args = ap.parse_args(argv)
+    return process.main("hhr-sim-headset", ap, run, argv, bus)
+
+
+def run(proc: process.Process, args) -> int:
     overrides = list(args.set)
     for key, val in (("speed", args.speed), ("duration_s", args.duration), ("seed", args.seed)):
         if val is not None:
             overrides.append(f"sim.{key}={val}")
-    try:
-        cfg = config.load(AlignmentConfig, args.config, overrides).sim
-    except config.ConfigError as e:
-        print(f"hhr-sim-headset: {e}", file=sys.stderr)
-        return 2
-    try:
-        bus = Bus(args.lcm_url, name="hhr-sim-headset")
-    except RuntimeError as e:
-        print(f"hhr-sim-headset: {e}", file=sys.stderr)
-        return 2
+    cfg = config.load(AlignmentConfig, args.config, overrides).sim
+    bus = proc.open_bus(args.lcm_url)
     walk = HeadsetWalk(cfg.seed, cfg)
     jitter = np.random.default_rng([cfg.seed, 11])
-    status = StatusReporter(bus, "hhr-sim-headset", channel=cfg.status_channel)
-    stop = []
-    for sig in (signal.SIGINT, signal.SIGTERM):
-        signal.signal(sig, lambda *_: stop.append(True))
+    status = proc.status(bus, channel=cfg.status_channel)
 
     wall0 = time.monotonic()
     queue: list = []        # (arrival, seq, channel, msg); arrivals lag captures by < 1 chunk
     seq = 0
     t_gen = 0.0
     end = cfg.duration_s if cfg.duration_s > 0 else float("inf")
-    while not stop:
+    while not proc.stopped:
         # messages captured from t_gen on arrive after t_gen: the head is safe to send once it is <= t_gen
         while t_gen < end and (not queue or queue[0][0] > t_gen):
             t1 = min(t_gen + CHUNK_S, end)

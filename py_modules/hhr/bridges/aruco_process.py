@@ -10,9 +10,7 @@ without enough markers publish ``tracked = false`` and no pose.
 """
 from __future__ import annotations
 
-import argparse
 import json
-import signal
 import sys
 import time
 from dataclasses import dataclass, field
@@ -86,37 +84,25 @@ def frames(source: str, fps: float):
         i += 1
 
 
-def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(prog="hhr-aruco", description=__doc__,
-                                 formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--config", help="TOML config (e.g. config/robots/aruco.toml)")
-    ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="override a config key")
-    ap.add_argument("--lcm-url", help="LCM URL (default $LCM_DEFAULT_URL)")
-    a = ap.parse_args(argv)
-    try:
-        cfg = cfgmod.load(ArucoConfig, a.config, a.set)
-        K, dist = load_intrinsics(cfg.intrinsics)
-    except cfgmod.ConfigError as e:
-        print(f"hhr-aruco: {e}", file=sys.stderr)
-        return 2
+def main(argv=None, bus=None) -> int:
+    from hhr import process
+    ap = process.parser("hhr-aruco", __doc__, config_help="TOML config (e.g. config/robots/aruco.toml)")
+    return process.main("hhr-aruco", ap, run, argv, bus)
+
+
+def run(proc, a) -> int:
+    cfg = cfgmod.load(ArucoConfig, a.config, a.set)
+    K, dist = load_intrinsics(cfg.intrinsics)
     from hhr import msgs
-    from hhr.bus import Bus, StatusReporter
-    try:
-        bus = Bus(a.lcm_url, name=cfg.process)
-    except RuntimeError as e:
-        print(f"hhr-aruco: {e}", file=sys.stderr)
-        return 1
-    status = StatusReporter(bus, cfg.process)
+    bus = proc.open_bus(a.lcm_url, name=cfg.process)
+    status = proc.status(bus, cfg.process)
     tracker = at.Tracker(cfg.board, K, dist, cfg.min_markers, cfg.max_reproj_px)
     T_target_board = at.pose_from_xyz_rpy(cfg.board_in_target_xyz, cfg.board_in_target_rpy)
     T_robot_cam = at.pose_from_xyz_rpy(cfg.camera_on_robot_xyz, cfg.camera_on_robot_rpy)
-    stop = []
-    signal.signal(signal.SIGTERM, lambda *_: stop.append(1))
-    signal.signal(signal.SIGINT, lambda *_: stop.append(1))
     t0 = time.time_ns() // 1000
     try:
         for i, img, live in frames(cfg.source, cfg.fps):
-            if stop:
+            if proc.stopped:
                 break
             if live:
                 capture = time.time_ns() // 1000 - int(cfg.latency_s * 1e6)
@@ -141,8 +127,7 @@ def main(argv=None) -> int:
             bus.publish(f"MOCAP_{cfg.body}", m)
             status.maybe_publish(m.utime_recv)
     except (FileNotFoundError, ValueError) as e:
-        print(f"hhr-aruco: {e}", file=sys.stderr)
-        return 1
+        return proc.fail(str(e))
     status.publish(time.time_ns() // 1000)
     return 0
 

@@ -17,9 +17,7 @@ is rejected, counted and reported, never merged.
 """
 from __future__ import annotations
 
-import argparse
 import math
-import signal
 import sys
 from dataclasses import dataclass, field
 
@@ -113,33 +111,20 @@ class JointMerge:
             print(f"{self.cfg.process}: {why} (counting further ones)", file=sys.stderr)
 
 
-def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(prog="hhr-joint-merge", description=__doc__,
-                                 formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--config", help="TOML config (e.g. config/robots/five_axis_joints.toml)")
-    ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="override a config key")
-    ap.add_argument("--lcm-url", help="LCM URL (default $LCM_DEFAULT_URL)")
-    a = ap.parse_args(argv)
-    try:
-        cfg = cfgmod.load(JointMergeConfig, a.config, a.set)
-    except cfgmod.ConfigError as e:
-        print(f"hhr-joint-merge: {e}", file=sys.stderr)
-        return 2
-    from hhr.bus import Bus
-    try:
-        bus = Bus(a.lcm_url, name=cfg.process)
-        merge = JointMerge(cfg, bus)
-    except RuntimeError as e:
-        print(f"hhr-joint-merge: {e}", file=sys.stderr)
-        return 1
-    stop = []
-    signal.signal(signal.SIGTERM, lambda *_: stop.append(1))
-    signal.signal(signal.SIGINT, lambda *_: stop.append(1))
+def main(argv=None, bus=None) -> int:
+    from hhr import process
+    ap = process.parser("hhr-joint-merge", __doc__, config_help="TOML config (e.g. config/robots/five_axis_joints.toml)")
+    return process.main("hhr-joint-merge", ap, run, argv, bus)
+
+
+def run(proc, a) -> int:
+    cfg = cfgmod.load(JointMergeConfig, a.config, a.set)
+    bus = proc.open_bus(a.lcm_url, name=cfg.process)
+    merge = JointMerge(cfg, bus)
     print(f"hhr-joint-merge: {' + '.join(s.channel for s in cfg.sources)} -> {cfg.output}", flush=True)
-    while not stop:
-        bus.handle(0.5)
+    rc = proc.run(bus, merge.status, timeout_s=0.5)
     del merge
-    return 0
+    return rc
 
 
 if __name__ == "__main__":

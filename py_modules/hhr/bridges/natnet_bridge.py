@@ -25,10 +25,8 @@ passed on.
 """
 from __future__ import annotations
 
-import argparse
 import re
 import select
-import signal
 import socket
 import struct
 import sys
@@ -240,44 +238,34 @@ class NatNetBridge:
         self.status.maybe_publish(recv_us)
 
 
-def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(prog="hhr-natnet", description=__doc__,
-                                 formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--config", help="TOML config (e.g. config/robots/natnet.toml)")
-    ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="override a config key")
-    ap.add_argument("--lcm-url", help="LCM URL (default $LCM_DEFAULT_URL)")
+def main(argv=None, bus=None) -> int:
+    from hhr import process
+    ap = process.parser("hhr-natnet", __doc__, config_help="TOML config (e.g. config/robots/natnet.toml)")
     ap.add_argument("--natnet-version", metavar="MAJOR.MINOR",
                     help="read frames in this NatNet version's layout whatever the server says "
                          f"(one of {', '.join(f'{a}.{b}' for a, b in natnet.SUPPORTED_VERSIONS)})")
-    a = ap.parse_args(argv)
-    try:
-        cfg = cfgmod.load(NatNetConfig, a.config, a.set)
-    except cfgmod.ConfigError as e:
-        print(f"hhr-natnet: {e}", file=sys.stderr)
-        return 2
+    return process.main("hhr-natnet", ap, run, argv, bus)
+
+
+def run(proc, a) -> int:
+    cfg = cfgmod.load(NatNetConfig, a.config, a.set)
     override = None
     if a.natnet_version is not None:
         try:
             override = natnet.check_version(tuple(int(x) for x in a.natnet_version.split(".")))
         except (ValueError, natnet.NatNetError) as e:
-            print(f"hhr-natnet: --natnet-version {a.natnet_version!r}: {e}", file=sys.stderr)
-            return 2
-    from hhr.bus import Bus
+            raise cfgmod.ConfigError(f"--natnet-version {a.natnet_version!r}: {e}") from None
+    bus = proc.open_bus(a.lcm_url, name=cfg.process)
     try:
-        bus = Bus(a.lcm_url, name=cfg.process)
         sock = open_socket(cfg)
         cmd = open_command_socket(cfg)
-    except (RuntimeError, OSError) as e:
-        print(f"hhr-natnet: {e}", file=sys.stderr)
-        return 1
+    except OSError as e:
+        return proc.fail(str(e))
     bridge = NatNetBridge(cfg, bus, override)
-    stop = []
-    signal.signal(signal.SIGTERM, lambda *_: stop.append(1))
-    signal.signal(signal.SIGINT, lambda *_: stop.append(1))
     print(f"hhr-natnet: listening on {cfg.multicast_group or cfg.interface}:{cfg.data_port}"
           + (f", commands to {cfg.server_address}:{cfg.command_port}" if cmd else ""), flush=True)
     told = ""
-    while not stop:
+    while not proc.stopped:
         if cmd is not None:
             req = bridge.request(time.monotonic())
             if req is not None:

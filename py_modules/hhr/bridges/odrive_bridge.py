@@ -29,11 +29,9 @@ every ``rearm_interval_s``. Survives unplug/replug of either drive. A driver:
 """
 from __future__ import annotations
 
-import argparse
 import math
 import os
 import select
-import signal
 import sys
 import time
 from collections import Counter, deque
@@ -498,30 +496,19 @@ class OdriveBridge:
             self.status.maybe_publish(now)
 
 
-def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(prog="hhr-odrive-bridge", description=__doc__,
-                                 formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--config", required=True, help="TOML config with [[axes]] (config/robots/five_axis_odrive.toml)")
-    ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="override a config key")
-    ap.add_argument("--lcm-url", help="LCM URL (default $LCM_DEFAULT_URL)")
-    a = ap.parse_args(argv)
-    try:
-        cfg = cfgmod.load(OdriveBridgeConfig, a.config, a.set)
-    except cfgmod.ConfigError as e:
-        print(f"hhr-odrive-bridge: {e}", file=sys.stderr)
-        return 2
-    from hhr.bus import Bus
-    try:
-        bus = Bus(a.lcm_url, name=cfg.process)
-    except RuntimeError as e:
-        print(f"hhr-odrive-bridge: {e}", file=sys.stderr)
-        return 1
+def main(argv=None, bus=None) -> int:
+    from hhr import process
+    ap = process.parser("hhr-odrive-bridge", __doc__, config_required=True,
+                        config_help="TOML config with [[axes]] (config/robots/five_axis_odrive.toml)")
+    return process.main("hhr-odrive-bridge", ap, run, argv, bus)
+
+
+def run(proc, a) -> int:
+    cfg = cfgmod.load(OdriveBridgeConfig, a.config, a.set)
+    bus = proc.open_bus(a.lcm_url, name=cfg.process)
     bridge = OdriveBridge(cfg, bus)
-    stop = []
-    signal.signal(signal.SIGTERM, lambda *_: stop.append(1))
-    signal.signal(signal.SIGINT, lambda *_: stop.append(1))
     print(f"hhr-odrive-bridge: {len(cfg.axes)} axes on {', '.join(bridge.ports)}", flush=True)
-    while not stop:
+    while not proc.stopped:
         bridge.step(0.002)
     return 0
 

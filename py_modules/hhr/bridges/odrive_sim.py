@@ -33,17 +33,15 @@ final state as one JSON line on exit.
 
 API for other programs (stable): ``OdriveSim(tau_s, baud, drop_replies, seed)``; ``receive(bytes, now)``,
 ``step(now)``, ``take_output(now) -> bytes``; ``axes[k].pos / .vel / .input_pos / .state / .error``;
-``counters``; ``serve_pty(sim, link, stop_flag)`` runs it on a pty.
+``counters``; ``serve_pty(sim, link, stopped)`` runs it on a pty.
 """
 from __future__ import annotations
 
-import argparse
 import json
 import os
 import random
 import re
 import select
-import signal
 import sys
 import termios
 import time
@@ -332,8 +330,8 @@ class OdriveSim:
 Sim = OdriveSim
 
 
-def serve_pty(sim: OdriveSim, link: str, stop: list, on_ready=None) -> None:
-    """Run ``sim`` on a new raw pty whose slave ``link`` points to, until ``stop`` is non-empty;
+def serve_pty(sim: OdriveSim, link: str, stopped, on_ready=None) -> None:
+    """Run ``sim`` on a new raw pty whose slave ``link`` points to, until ``stopped()``;
     ``on_ready()`` is called once the link exists."""
     master, slave = os.openpty()
     tty.setraw(slave)
@@ -346,7 +344,7 @@ def serve_pty(sim: OdriveSim, link: str, stop: list, on_ready=None) -> None:
     if on_ready is not None:
         on_ready()
     try:
-        while not stop:
+        while not stopped():
             wait = 0.001
             if sim._out:   # wake when the next reply has gone out at the modelled baud
                 wait = min(wait, max(0.0, sim._out[0][0] - time.monotonic()))
@@ -367,8 +365,8 @@ def serve_pty(sim: OdriveSim, link: str, stop: list, on_ready=None) -> None:
 
 
 def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(prog="hhr-odrive-sim", description=__doc__,
-                                 formatter_class=argparse.RawDescriptionHelpFormatter)
+    from hhr import process
+    ap = process.parser("hhr-odrive-sim", __doc__, config=False, bus=False)
     ap.add_argument("--link", required=True, help="symlink to create for the simulated ODrive's pty")
     ap.add_argument("--tau-s", type=float, default=0.01, help="position loop time constant (default 0.01 s)")
     ap.add_argument("--baud", type=int, default=115200,
@@ -377,17 +375,18 @@ def main(argv=None) -> int:
     ap.add_argument("--drop-replies", type=float, default=0.0, metavar="P", help="drop this fraction of replies")
     ap.add_argument("--seed", type=int, default=0, help="random seed for --drop-replies")
     ap.add_argument("--report", action="store_true", help="print the final state as one JSON line on exit")
-    a = ap.parse_args(argv)
+    return process.main("hhr-odrive-sim", ap, lambda proc, a: run(proc, ap, a), argv)
+
+
+def run(proc, ap, a) -> int:
     if a.tau_s <= 0:
         ap.error("--tau-s must be > 0")
     if not 0 <= a.drop_replies < 1 or a.baud < 0:
         ap.error("--drop-replies must be in [0, 1) and --baud >= 0")
-    stop: list = []
-    signal.signal(signal.SIGTERM, lambda *_: stop.append(1))
-    signal.signal(signal.SIGINT, lambda *_: stop.append(1))
+    proc.install_stop_handlers()
     sim = OdriveSim(a.tau_s, a.baud, a.drop_replies, a.seed)
-    serve_pty(sim, a.link, stop, lambda: print(f"hhr-odrive-sim: ODrive on {a.link} "
-                                             f"(firmware {'.'.join(map(str, FIRMWARE))})", flush=True))
+    serve_pty(sim, a.link, lambda: proc.stopped, lambda: print(f"hhr-odrive-sim: ODrive on {a.link} "
+                                                              f"(firmware {'.'.join(map(str, FIRMWARE))})", flush=True))
     if a.report:
         print(json.dumps(sim.report()), flush=True)
     return 0

@@ -16,11 +16,9 @@ clock (bus time on hardware rigs).
 """
 from __future__ import annotations
 
-import argparse
 import math
 import os
 import select
-import signal
 import sys
 import time
 from dataclasses import dataclass, field
@@ -369,54 +367,42 @@ class Bridge:
         self.report()
 
 
-def build_parser() -> argparse.ArgumentParser:
-    ap = argparse.ArgumentParser(prog="hhr-serial-bridge", description=__doc__,
-                                 formatter_class=argparse.RawDescriptionHelpFormatter)
+def build_parser():
+    from hhr import process
+    ap = process.parser("hhr-serial-bridge", __doc__,
+                        config_help="TOML config (e.g. config/robots/single_axis_serial.toml)")
     ap.add_argument("--robot", choices=ROBOTS, help="which robot (overrides the config's robot)")
     ap.add_argument("--port", help="serial device, e.g. /dev/ttyACM0 or an hhr-fw-sim link")
-    ap.add_argument("--config", help="TOML config (e.g. config/robots/single_axis_serial.toml)")
-    ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="override a config key")
-    ap.add_argument("--lcm-url", help="LCM URL (default $LCM_DEFAULT_URL)")
     return ap
 
 
-def main(argv=None) -> int:
-    a = build_parser().parse_args(argv)
+def main(argv=None, bus=None) -> int:
+    from hhr import process
+    return process.main("hhr-serial-bridge", build_parser(), run, argv, bus)
+
+
+def run(proc, a) -> int:
     over = list(a.set)
     if a.robot:
         over.append(f"robot={a.robot}")
     if a.port:
         over.append(f'port="{a.port}"')
-    try:
-        cfg = cfgmod.load(SerialBridgeConfig, a.config, over)
-    except cfgmod.ConfigError as e:
-        print(f"hhr-serial-bridge: {e}", file=sys.stderr)
-        return 2
+    cfg = cfgmod.load(SerialBridgeConfig, a.config, over)
     if not cfg.port:
-        print("hhr-serial-bridge: no serial port: give --port DEV or port in the config", file=sys.stderr)
-        return 2
+        raise cfgmod.ConfigError("no serial port: give --port DEV or port in the config")
     if cfg.realtime_priority:
         # before the bus exists, so liblcm's receive thread (created at subscribe) inherits it: under
         # other load, each wake-up on the command path then takes the CPU at once (bench/README.md)
         try:
             os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(cfg.realtime_priority))
         except (PermissionError, OSError) as e:
-            print(f"hhr-serial-bridge: realtime_priority: cannot run as SCHED_FIFO {cfg.realtime_priority}: {e} "
-                  "(needs root or CAP_SYS_NICE, or an rtprio limit)", file=sys.stderr)
-            return 1
-    from hhr.bus import Bus
-    try:
-        bus = Bus(a.lcm_url, name=cfg.process)
-    except RuntimeError as e:
-        print(f"hhr-serial-bridge: {e}", file=sys.stderr)
-        return 1
+            return proc.fail(f"realtime_priority: cannot run as SCHED_FIFO {cfg.realtime_priority}: {e} "
+                             "(needs root or CAP_SYS_NICE, or an rtprio limit)")
+    bus = proc.open_bus(a.lcm_url, name=cfg.process)
     link = SerialLink(cfg.port, cfg.baud, cfg.reconnect_poll_s)
     bridge = Bridge(cfg, bus, link)
-    stop = []
-    signal.signal(signal.SIGTERM, lambda *_: stop.append(1))
-    signal.signal(signal.SIGINT, lambda *_: stop.append(1))
     print(f"hhr-serial-bridge: {cfg.robot} on {cfg.port}", flush=True)
-    while not stop:
+    while not proc.stopped:
         bridge.step()
     link.close()
     return 0

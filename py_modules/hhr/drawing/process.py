@@ -16,7 +16,6 @@ once a second of bus time. All parameters come from config/drawing.toml with
 """
 from __future__ import annotations
 
-import argparse
 import copy
 import math
 import sys
@@ -29,6 +28,7 @@ import numpy as np
 from hhr.rotation import quat_rotate
 
 from hhr import config as hconfig
+from hhr import process
 from hhr.drawing.planner import Phase, PlannerConfig, TacticalPlanner
 from hhr.drawing.sim import clamp_to_reach
 from hhr.drawing.store import LineStore
@@ -274,17 +274,16 @@ def write_scene(scene: dict, path) -> None:
     os.replace(tmp, path)
 
 
-def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(prog="hhr-drawing-planner", description=__doc__,
-                                 formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--config", default=str(DEFAULT_CONFIG), help="TOML config (default: config/drawing.toml)")
-    ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
-                    help="override a config value, e.g. planner.mode=user (repeatable)")
-    ap.add_argument("--lcm-url", default=None, help="LCM URL (default: $LCM_DEFAULT_URL)")
+def main(argv=None, bus=None) -> int:
+    ap = process.parser("hhr-drawing-planner", __doc__, config_default=str(DEFAULT_CONFIG),
+                        set_example="planner.mode=user")
     ap.add_argument("--exit-when-done", action="store_true", help="exit 0 once every line is drawn")
     ap.add_argument("--scene-out", metavar="FILE",
                     help="write the task as a viewer scene (docs/viewer.md) to FILE before starting")
-    args = ap.parse_args(argv)
+    return process.main("hhr-drawing-planner", ap, run, argv, bus)
+
+
+def run(proc: process.Process, args) -> int:
     try:
         cfg = load_config(args.config, args.set)
         task = cfg.build_task(DEFAULT_CONFIG.parents[1])
@@ -300,31 +299,27 @@ def main(argv=None) -> int:
         if args.scene_out:
             write_scene(viewer_scene(task, cfg), args.scene_out)
     except (hconfig.ConfigError, ValueError, FileNotFoundError) as e:
-        print(f"hhr-drawing-planner: {e}", file=sys.stderr)
-        return 2
+        return proc.fail(str(e), process.EXIT_CONFIG_ERROR)
     except OSError as e:
-        print(f"hhr-drawing-planner: cannot write the scene: {e}", file=sys.stderr)
-        return 2
+        return proc.fail(f"cannot write the scene: {e}", process.EXIT_CONFIG_ERROR)
     from hhr import msgs
-    from hhr.bus import Bus, StatusReporter
-    bus = Bus(args.lcm_url, name="hhr-drawing-planner")
-    status = StatusReporter(bus, "hhr-drawing-planner", channel=cfg.channels.status)
+    bus = proc.open_bus(args.lcm_url)
+    status = proc.status(bus, channel=cfg.channels.status)
     node = DrawingNode(cfg, task, bus.publish, geometry)
     now = {"us": 0}
-
-    pending = {"state": None}
+    # keep only the newest state: a planner that fell behind (a loaded machine, a simulator
+    # faster than real time) answers where the robot is now instead of working through a
+    # queue of states that are history; with no backlog every state is stepped as it comes
+    pending = process.Newest(node.counters, "state_superseded")
 
     def on_state(m):
         if node._bad_state(m):
             node.on_state(m)          # rejected and counted at once, never stepped
             return
-        # keep only the newest: see the loop below
-        if pending["state"] is not None:
-            node.counters["state_superseded"] += 1
-        pending["state"] = m
+        pending.put(m)
 
     def act():
-        m, pending["state"] = pending["state"], None
+        m = pending.take()
         if m is None:
             return
         node.on_state(m)
@@ -339,40 +334,18 @@ def main(argv=None) -> int:
     if cfg.reach.tip_source == "model":
         bus.subscribe(cfg.channels.joint_state, msgs.joint_state_t, node.on_joint_state)
     elif cfg.reach.tip_source == "truth":
-        print(f"hhr-drawing-planner: ORACLE: the pen tip is the simulator's {cfg.channels.tip} "
-              f"(reach.tip_source = \"truth\"), which no robot has; for comparison only",
-              file=sys.stderr, flush=True)
+        proc.say(f"ORACLE: the pen tip is the simulator's {cfg.channels.tip} "
+                 f"(reach.tip_source = \"truth\"), which no robot has; for comparison only")
         bus.subscribe(cfg.channels.tip, msgs.rigid_body_t, node.on_tip)
-    print(f"hhr-drawing-planner: {task.name!r}: {len(task.lines)} lines, {task.total_length:.3f} m, "
-          f"mode {cfg.planner.mode}, tip {cfg.reach.tip_source}, lower bound {task.lower_bound_s(cfg.planner.draw_speed_mps):.1f} s",
-          file=sys.stderr, flush=True)
-    import signal
-    stop = {"now": False}
-
-    def _stop(*_):
-        stop["now"] = True
-    signal.signal(signal.SIGTERM, _stop)
-    signal.signal(signal.SIGINT, _stop)
-    try:
-        while not stop["now"]:
-            # Handle everything already waiting, then step on the newest state only:
-            # a planner that fell behind (a loaded machine, a simulator faster than
-            # real time) answers where the robot is now instead of working through
-            # a queue of states that are history; with no backlog every state is
-            # stepped as it comes.
-            if bus.handle(0.1):
-                for _ in range(10000):
-                    if not bus.handle(0):
-                        break
-                act()
-            if args.exit_when_done and node.done:
-                status.publish(now["us"])
-                return 0
-    except Exception as e:  # a bug in a handler: say what, exit non-zero
-        print(f"hhr-drawing-planner: error: {e}", file=sys.stderr)
-        return 1
-    return 0
-
+    proc.say(f"{task.name!r}: {len(task.lines)} lines, {task.total_length:.3f} m, "
+             f"mode {cfg.planner.mode}, tip {cfg.reach.tip_source}, "
+             f"lower bound {task.lower_bound_s(cfg.planner.draw_speed_mps):.1f} s")
+    # a bug in a handler: said, then exit 1 (a planner that cannot plan must not look alive)
+    rc = proc.run(bus, status, after_drain=act, errors="exit",
+                  until=lambda: args.exit_when_done and node.done)
+    if rc == 0 and args.exit_when_done and node.done:
+        status.publish(now["us"])
+    return rc
 
 if __name__ == "__main__":
     sys.exit(main())

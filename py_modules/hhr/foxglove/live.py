@@ -20,8 +20,6 @@ it gets is the whole bus, so the token gates the connection itself.)
 """
 from __future__ import annotations
 
-import argparse
-import signal
 import sys
 import time
 from pathlib import Path
@@ -51,9 +49,9 @@ class LiveSink:
         self.channel(t).log(data, log_time=log_ns)
 
 
-def parse_args(argv=None):
-    p = argparse.ArgumentParser(prog="hhr-foxglove", description=__doc__,
-                                formatter_class=argparse.RawDescriptionHelpFormatter)
+def build_parser():
+    from hhr import process
+    p = process.parser("hhr-foxglove", __doc__, config=False)
     p.add_argument("--host", default="127.0.0.1", help="address to listen on (default 127.0.0.1; others need --token)")
     p.add_argument("--port", type=int, default=DEFAULT_PORT, help=f"TCP port (default {DEFAULT_PORT}; 0 = any free one)")
     p.add_argument("--fixed-port", action="store_true",
@@ -63,12 +61,15 @@ def parse_args(argv=None):
     p.add_argument("--key", help="PEM private key for --cert")
     p.add_argument("--cert-dir", help="where a generated self-signed certificate is kept (as hhr-viewer's)")
     p.add_argument("--scene", help="scene JSON (task lines, spray target mesh) for /scene/*, e.g. the run's scene.json")
-    p.add_argument("--lcm-url", help="LCM URL (default $LCM_DEFAULT_URL)")
-    return p.parse_args(argv)
+    return p
 
 
-def main(argv=None) -> int:
-    args = parse_args(argv)
+def main(argv=None, bus=None) -> int:
+    from hhr import process
+    return process.main("hhr-foxglove", build_parser(), run, argv, bus)
+
+
+def run(proc, args) -> int:
     from hhr.viewer.process import is_loopback
     local = is_loopback(args.host)
     if not 0 <= args.port <= 65535:
@@ -91,13 +92,9 @@ def main(argv=None) -> int:
             return 2
     import foxglove
 
-    from hhr.bus import SUBSCRIPTION_QUEUE, Bus, StatusReporter
-    try:
-        bus = Bus(args.lcm_url, name="hhr-foxglove")
-    except RuntimeError as e:
-        print(f"hhr-foxglove: {e}", file=sys.stderr)
-        return 2
-    status = StatusReporter(bus, "foxglove")
+    from hhr.bus import SUBSCRIPTION_QUEUE
+    bus = proc.open_bus(args.lcm_url)
+    status = proc.status(bus, "foxglove")
     conv = Converter(scene=scene)
     ctx = foxglove.Context()
     sink = LiveSink(ctx)
@@ -178,9 +175,6 @@ def main(argv=None) -> int:
         print(f"hhr-foxglove: cannot subscribe on {bus.url}", file=sys.stderr)
         return 2
     sub.set_queue_capacity(SUBSCRIPTION_QUEUE)
-    stop = [False]
-    for s in (signal.SIGINT, signal.SIGTERM):
-        signal.signal(s, lambda *_: stop.__setitem__(0, True))
     # the scene's static entities (task lines, target mesh) before any message; a scene file the
     # rig's planner has not written yet is picked up when it appears
     for t, d, pub in conv.start(time.time_ns()):
@@ -191,7 +185,7 @@ def main(argv=None) -> int:
     next_time_ns = 0
     errors = 0
     try:
-        while not stop[0]:
+        while not proc.stopped:
             try:
                 bus.lc.handle_timeout(100)
                 errors = 0

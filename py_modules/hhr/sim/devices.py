@@ -34,7 +34,6 @@ and sockets in DIR, free UDP ports), then the rig and this program run with
 """
 from __future__ import annotations
 
-import argparse
 import dataclasses
 import math
 import os
@@ -630,44 +629,41 @@ class Devices:
 # ------------------------------------------------------------------ the program
 
 
-def parse_args(argv=None):
-    p = argparse.ArgumentParser(prog="hhr-sim-hw", description=__doc__,
-                                formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("--config", help="TOML world config (as hhr-sim's)")
-    p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="override a world config value")
+def build_parser():
+    from hhr import process
+    p = process.parser("hhr-sim-hw", __doc__, config_help="TOML world config (as hhr-sim's)")
     p.add_argument("--devices", required=True, help="TOML: the robot's devices and the bridge configs that say where")
     p.add_argument("--write-overlay", metavar="DIR",
                    help="write the overlay that points the rig's bridges at the simulated devices into DIR, then exit")
     p.add_argument("--duration", type=float, help="stop after this many seconds (default: $HHR_SIM_DURATION or forever)")
-    p.add_argument("--lcm-url", help="LCM URL (default $LCM_DEFAULT_URL)")
     p.add_argument("--fw-sim", default="hhr-fw-sim", help="the firmware simulator (default: hhr-fw-sim on PATH)")
     p.add_argument("--quiet", action="store_true", help="no summary on stderr")
-    return p.parse_args(argv)
+    return p
 
 
 def load_devices(path: str) -> DevicesConfig:
     return hcfg.load(DevicesConfig, _repo_path(path))
 
 
-def main(argv=None) -> int:
-    args = parse_args(argv)
+def main(argv=None, bus=None) -> int:
+    from hhr import process
+    return process.main("hhr-sim-hw", build_parser(), run, argv, bus)
+
+
+def run(proc, args) -> int:
     from hhr.sim.process import _env_float
     from hhr.sim.world import SimConfig, World
-    try:
-        dcfg = load_devices(args.devices)
-        if args.write_overlay:
-            for name, f in write_overlay(dcfg, Path(args.write_overlay).resolve()).items():
-                print(f"hhr-sim-hw: wrote {f}")
-            return 0
-        cfg = hcfg.load(SimConfig, args.config, args.set)
-        duration = args.duration if args.duration is not None else _env_float("HHR_SIM_DURATION", None)
-        # bus time is the host clock: the world starts then (after settle_s), on a whole IMU tick
-        dt_us = round(1e6 / cfg.imu.rate_hz)
-        cfg.start_utime = (time.time_ns() // 1000 + round(dcfg.settle_s * 1e6)) // dt_us * dt_us
-        world = World(cfg)
-    except hcfg.ConfigError as e:
-        print(f"hhr-sim-hw: {e}", file=sys.stderr)
-        return 2
+    dcfg = load_devices(args.devices)
+    if args.write_overlay:
+        for name, f in write_overlay(dcfg, Path(args.write_overlay).resolve()).items():
+            print(f"hhr-sim-hw: wrote {f}")
+        return 0
+    cfg = hcfg.load(SimConfig, args.config, args.set)
+    duration = args.duration if args.duration is not None else _env_float("HHR_SIM_DURATION", None)
+    # bus time is the host clock: the world starts then (after settle_s), on a whole IMU tick
+    dt_us = round(1e6 / cfg.imu.rate_hz)
+    cfg.start_utime = (time.time_ns() // 1000 + round(dcfg.settle_s * 1e6)) // dt_us * dt_us
+    world = World(cfg)
     if dcfg.realtime_priority:
         # the simulated hardware keeps real time on a loaded host: a world that fell behind the wall
         # clock would stamp its IMU and mocap in the past of the devices' (host-clock) reports
@@ -682,20 +678,15 @@ def main(argv=None) -> int:
     try:
         devices = Devices(dcfg, world, sock_dir, log_dir, args.fw_sim)
     except (hcfg.ConfigError, RuntimeError, OSError) as e:
-        print(f"hhr-sim-hw: {e}", file=sys.stderr)
-        return 1
+        return proc.fail(str(e))
     world.devices = devices
     # the world's clock starts now that its devices are up (starting the boards takes a while)
     cfg.start_utime = (time.time_ns() // 1000 + round(dcfg.settle_s * 1e6)) // dt_us * dt_us
     world.utime = cfg.start_utime
     from hhr import msgs
-    from hhr.bus import Bus
-    bus = Bus(args.lcm_url, name="hhr-sim-hw")
+    bus = proc.open_bus(args.lcm_url)
     # the person watches the display: the steer hand follows the planner's target
     bus.subscribe("EE_TARGET", msgs.ee_target_t, world.on_ee_target)
-    stop = [False]
-    signal.signal(signal.SIGTERM, lambda *_: stop.__setitem__(0, True))
-    signal.signal(signal.SIGINT, lambda *_: stop.__setitem__(0, True))
     faults = FaultControl(devices)
     signal.signal(signal.SIGUSR1, lambda *_: faults.next())
     print(f"hhr-sim-hw: world at bus time {cfg.start_utime}; Motive on {devices.motive.dest[0]}:"
@@ -703,14 +694,14 @@ def main(argv=None) -> int:
           + ("; ODrives " + ", ".join(d.link for d in devices.drives) if devices.drives else ""), flush=True)
     n_ticks = None if duration is None else round(duration * cfg.imu.rate_hz)
     fds = devices.fds() + [bus]
-    while not stop[0] and time.time_ns() // 1000 < cfg.start_utime:  # settling: the devices run, the world waits
+    while not proc.stopped and time.time_ns() // 1000 < cfg.start_utime:  # settling: the devices run, the world waits
         r, _, _ = select.select(fds, [], [], 0.002)
         devices.serve([f for f in r if f is not bus])
         bus.drain(0)
     wall0 = time.monotonic() - (time.time_ns() // 1000 - cfg.start_utime) * 1e-6
     lag_max, behind = 0.0, 0
     try:
-        while not stop[0] and (n_ticks is None or world.tick < n_ticks):
+        while not proc.stopped and (n_ticks is None or world.tick < n_ticks):
             for channel, m in world.step():
                 out = devices.route(channel, m)
                 if out is not None:

@@ -9,29 +9,23 @@ runs unpaced, open loop).
 """
 from __future__ import annotations
 
-import argparse
-import signal
 import sys
 import time
 
 from hhr import config as hcfg
-from hhr.bus import Bus, StatusReporter
+from hhr import process
 from hhr.sim.world import SimConfig, World
 
 SYNC_TICKS = 1   # serve the bus every tick: a command heard a tick late is a tick of lag in the loop
 
 
-def parse_args(argv=None):
-    p = argparse.ArgumentParser(prog="hhr-sim", description=__doc__,
-                                formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("--config", help="TOML world config (default: built-in defaults)")
-    p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
-                   help="override a config value, e.g. --set hand.path=\"sweep\" (repeatable)")
+def build_parser():
+    p = process.parser("hhr-sim", __doc__, config_help="TOML world config (default: built-in defaults)",
+                       set_example='hand.path="sweep"')
     p.add_argument("--speed", type=float, help="sim seconds per wall second (default: $HHR_SIM_SPEED or 1; 0 = unpaced)")
     p.add_argument("--duration", type=float, help="stop after this many sim seconds (default: $HHR_SIM_DURATION or forever)")
-    p.add_argument("--lcm-url", help="LCM URL (default $LCM_DEFAULT_URL)")
     p.add_argument("--quiet", action="store_true", help="no progress on stderr")
-    return p.parse_args(argv)
+    return p
 
 
 def _env_float(name: str, default: float | None) -> float | None:
@@ -45,32 +39,28 @@ def _env_float(name: str, default: float | None) -> float | None:
         raise hcfg.ConfigError(f"${name}={v!r}: expected a number") from None
 
 
-def main(argv=None) -> int:
-    args = parse_args(argv)
-    try:
-        cfg = hcfg.load(SimConfig, args.config, args.set)
-        speed = args.speed if args.speed is not None else _env_float("HHR_SIM_SPEED", 1.0)
-        duration = args.duration if args.duration is not None else _env_float("HHR_SIM_DURATION", None)
-        if speed < 0 or (duration is not None and duration <= 0):
-            raise hcfg.ConfigError("--speed must be >= 0 and --duration > 0")
-        world = World(cfg)
-    except hcfg.ConfigError as e:
-        print(f"hhr-sim: {e}", file=sys.stderr)
-        return 2
+def main(argv=None, bus=None) -> int:
+    return process.main("hhr-sim", build_parser(), run, argv, bus)
+
+
+def run(proc: process.Process, args) -> int:
+    cfg = hcfg.load(SimConfig, args.config, args.set)
+    speed = args.speed if args.speed is not None else _env_float("HHR_SIM_SPEED", 1.0)
+    duration = args.duration if args.duration is not None else _env_float("HHR_SIM_DURATION", None)
+    if speed < 0 or (duration is not None and duration <= 0):
+        raise hcfg.ConfigError("--speed must be >= 0 and --duration > 0")
+    world = World(cfg)
     from hhr import msgs
-    bus = Bus(args.lcm_url, name="hhr-sim")
+    bus = proc.open_bus(args.lcm_url)
     bus.subscribe("JOINT_CMD", msgs.joint_cmd_t, world.on_joint_cmd)
     bus.subscribe("GANTRY_CMD", msgs.gantry_cmd_t, world.on_gantry_cmd)
     bus.subscribe("VALVE_SCHEDULE", msgs.valve_schedule_t, world.on_valve_schedule)
     bus.subscribe("EE_TARGET", msgs.ee_target_t, world.on_ee_target)
-    status = StatusReporter(bus, "sim")
-    stop = [False]
-    signal.signal(signal.SIGTERM, lambda *_: stop.__setitem__(0, True))
-    signal.signal(signal.SIGINT, lambda *_: stop.__setitem__(0, True))
+    status = proc.status(bus, "sim")
     n_ticks = None if duration is None else round(duration * cfg.imu.rate_hz)
     wall0 = time.monotonic()
     lag_max = 0.0
-    while not stop[0] and (n_ticks is None or world.tick < n_ticks):
+    while not proc.stopped and (n_ticks is None or world.tick < n_ticks):
         for channel, m in world.step():
             bus.lc.publish(channel, m.encode())
         if world.tick % SYNC_TICKS == 0:

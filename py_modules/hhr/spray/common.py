@@ -15,12 +15,11 @@ from .mesh import Target, load_target
 
 
 def parser(prog: str, description: str) -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog=prog, description=description)
-    p.add_argument("--config", default=None, help="spray config TOML (default: config/spray.toml of the repo)")
-    p.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
-                   help="override a config value, e.g. --set process.mode=semi (robot keys: robot.stroke_m=...)")
-    p.add_argument("--lcm-url", default=None, help="LCM URL (default: $LCM_DEFAULT_URL)")
-    return p
+    """hhr.process.parser with the spray config's default and examples."""
+    from hhr import process
+    return process.parser(prog, description, raw_description=False,
+                          config_help="spray config TOML (default: config/spray.toml of the repo)",
+                          set_example="process.mode=semi (robot keys: robot.stroke_m=...)")
 
 
 # The patterns a study's task can ask for by $HHR_SPRAY_PATTERN, and the target
@@ -37,27 +36,18 @@ RIG_PATTERNS = {
 }
 
 
-def config_and_target(args, prog: str):
-    """(config, target in the world), or None after saying on stderr what is wrong."""
-    import sys
+def open_process(proc, args):
+    """(config, target in the world, bus, status reporter) for a spray process; ConfigError (exit 2)
+    for a config or target that cannot be used."""
     try:
-        cfg = load_config(args)
-        return cfg, world_target(cfg)
-    except (ConfigError, ValueError) as e:
-        print(f"{prog}: {e}", file=sys.stderr)
-        return None
-
-
-def open_process(args, prog: str):
-    """(config, target, bus, status reporter) for a spray process, or None after saying on
-    stderr what is wrong with the config or target."""
-    loaded = config_and_target(args, prog)
-    if loaded is None:
-        return None
-    from hhr.bus import Bus, StatusReporter
-    cfg, target = loaded
-    bus = Bus(args.lcm_url, name=prog)
-    return cfg, target, bus, StatusReporter(bus, prog, channel=cfg.channels.status)
+        cfg = load_config(args.config, args.set)
+        target = world_target(cfg)
+    except ConfigError:
+        raise
+    except ValueError as e:       # a target mesh that cannot be used
+        raise ConfigError(str(e)) from e
+    bus = proc.open_bus(args.lcm_url)
+    return cfg, target, bus, proc.status(bus, channel=cfg.channels.status)
 
 
 def rejected(status, counter: str, channel: str, why: str | None) -> bool:
@@ -69,19 +59,19 @@ def rejected(status, counter: str, channel: str, why: str | None) -> bool:
     return True
 
 
-def load_config(args) -> C.SprayConfig:
+def load_config(config: str | None = None, overrides=()) -> C.SprayConfig:
     """The config file plus --set overrides. $HHR_SPRAY_PATTERN (set by a study's
     task) picks the target, after the overrides: the rig's default target (the
     plate, in procman/spray-sim.procman) gives way to the pattern the trial asks
     for. A name not in RIG_PATTERNS is refused loudly rather than silently
     spraying another target."""
     import os
-    path = args.config if args.config is not None else default_config_path()
-    overrides = list(args.overrides)
+    path = config if config is not None else default_config_path()
+    given = list(overrides)
     pattern = os.environ.get("HHR_SPRAY_PATTERN")
     if pattern:
-        overrides += pattern_overrides(pattern, path, args.overrides)
-    return C.load(path, overrides)
+        given += pattern_overrides(pattern, path, list(overrides))
+    return C.load(path, given)
 
 
 def default_config_path():
@@ -135,37 +125,6 @@ def check_joint(msg, index: int) -> str | None:
     return None
 
 
-def run_until_stopped(bus, name: str, status=None, after_drain=None) -> None:
-    """Handle messages until SIGINT/SIGTERM. A handler that raises is reported on
-    stderr and counted ("errors"), and the loop goes on: bad input never takes
-    the process down. With ``after_drain``, every message already waiting is
-    handled first and then ``after_drain()`` is called: work done there (a
-    planning decision) sees the newest input instead of queueing behind it."""
-    import signal
-    import sys
-    stop = []
-    for sig in (signal.SIGINT, signal.SIGTERM):
-        signal.signal(sig, lambda *_: stop.append(1))
-    import traceback
-    seen = set()
-    while not stop:
-        try:
-            if bus.handle(0.1) and after_drain is not None:
-                for _ in range(10000):       # bounded: a flood cannot starve the work
-                    if not bus.handle(0):
-                        break
-                after_drain()
-        except Exception as e:  # noqa: BLE001 - reported and counted
-            print(f"{name}: {type(e).__name__}: {e}", file=sys.stderr)
-            where = traceback.extract_tb(e.__traceback__)[-1]
-            if (where.filename, where.lineno) not in seen:   # the first time from each place: where it was
-                seen.add((where.filename, where.lineno))
-                traceback.print_exception(e, file=sys.stderr)
-            if status is not None:
-                status.count("errors")
-                status.message = f"{type(e).__name__}: {e}"
-
-
 class Timeline:
     """Piecewise-constant or linear values over bus time (valve state, carriage position)."""
 
@@ -209,4 +168,4 @@ class Timeline:
         return self.v[i - 1] + a * (self.v[i] - self.v[i - 1])
 
 
-__all__ = ["run_until_stopped", "parser", "open_process", "rejected", "load_config", "world_target", "check_state", "check_joint", "Timeline", "ConfigError"]
+__all__ = ["parser", "open_process", "rejected", "load_config", "world_target", "check_state", "check_joint", "Timeline", "ConfigError"]

@@ -28,8 +28,10 @@ from collections import deque
 import numpy as np
 
 
-from . import common
+from hhr import process
 from hhr.rotation import quat_to_matrix
+
+from . import common
 from .raycast import EmbreeCaster
 from .render import render
 from .spray import deposit_rays, metrics
@@ -133,15 +135,15 @@ def publish_paint(bus, channel: str, status, model: PaintModel, utime: int, enco
     status.counters["paint_saturated"] = encoder.saturated
 
 
-def main(argv=None) -> int:
+def main(argv=None, bus=None) -> int:
     ap = common.parser("hhr-paint", __doc__.split("\n\n")[0])
     ap.add_argument("--image", default=None, help="write a PNG of the final paint (ch. 7.2.1 colours) at exit")
     ap.add_argument("--summary", action="store_true", help="print the final metrics as one JSON line at exit")
-    args = ap.parse_args(argv)
-    opened = common.open_process(args, "hhr-paint")
-    if opened is None:
-        return 2
-    cfg, target, bus, status = opened
+    return process.main("hhr-paint", ap, run, argv, bus)
+
+
+def run(proc: process.Process, args) -> int:
+    cfg, target, bus, status = common.open_process(proc, args)
     from hhr.msgs import joint_state_t, state_t, valve_schedule_t
     from hhr.valve_state_t import valve_state_t
     ch = cfg.channels
@@ -191,7 +193,7 @@ def main(argv=None) -> int:
         bus.subscribe(valve_ch, valve_state_t, on_valve)
     else:
         bus.subscribe(ch.valve_schedule, valve_schedule_t, on_schedule)
-    common.run_until_stopped(bus, "hhr-paint", status)
+    proc.run(bus, status)
     # stopped (the run is over): paint what is still queued first, so the final figures cover the
     # whole run even when a loaded machine left this process behind (bounded: the stop timeout is 10 s)
     import time
@@ -200,7 +202,7 @@ def main(argv=None) -> int:
         while time.monotonic() < end and bus.handle(0):
             pass
     except Exception as e:  # noqa: BLE001 - a bad message at the end is reported, the summary still written
-        print(f"hhr-paint: {type(e).__name__}: {e}", file=sys.stderr)
+        proc.report_error(e, status)
     model.flush()
     if model.last is not None:
         publish_paint(bus, out_ch, status, model, model.last[0], encoder)

@@ -19,6 +19,9 @@ import sys
 import numpy as np
 
 
+from hhr import process
+from hhr.config import ConfigError
+
 from . import common
 from .planner import Snapshot, decide
 from .planner import session as planner_session
@@ -233,24 +236,23 @@ class PlannerCore:
         return [], [now]
 
 
-def main(argv=None) -> int:
+def main(argv=None, bus=None) -> int:
     ap = common.parser("hhr-spray-planner", __doc__.split("\n\n")[0])
     ap.add_argument("--mode", choices=["manual", "semi", "auto"], default=None,
                     help="assistance mode (default: $HHR_SPRAY_MODE, else process.mode of the config)")
-    args = ap.parse_args(argv)
+    return process.main("hhr-spray-planner", ap, run, argv, bus)
+
+
+def run(proc: process.Process, args) -> int:
     import os
     env_mode = os.environ.get("HHR_SPRAY_MODE")
     if args.mode is None and env_mode:
         if env_mode not in ("manual", "semi", "auto"):
-            print(f"hhr-spray-planner: $HHR_SPRAY_MODE={env_mode!r}: expected manual, semi or auto", file=sys.stderr)
-            return 2
+            raise ConfigError(f"$HHR_SPRAY_MODE={env_mode!r}: expected manual, semi or auto")
         args.mode = env_mode
     if args.mode:
-        args.overrides.append(f"process.mode={args.mode}")
-    opened = common.open_process(args, "hhr-spray-planner")
-    if opened is None:
-        return 2
-    cfg, target, bus, status = opened
+        args.set.append(f"process.mode={args.mode}")
+    cfg, target, bus, status = common.open_process(proc, args)
     from hhr.msgs import gantry_cmd_t, joint_state_t, paint_update_t, state_t, trigger_t, valve_schedule_t
     ch = cfg.channels
     clock = BusClock()
@@ -269,21 +271,19 @@ def main(argv=None) -> int:
         bus.publish(ch.valve_schedule, vs)
         status.count("commands")
 
-    pending = [None]
+    pending = process.Newest(status.counters, "poses_superseded")   # a newer pose came before it was acted on
 
     def on_pose(msg):
         clock.saw(msg.utime)
         if common.rejected(status, "bad_pose", ch.pose, common.check_state(msg)):
             return
-        if pending[0] is not None:
-            status.count("poses_superseded")     # a newer pose came before it was acted on
-        pending[0] = msg
+        pending.put(msg)
 
     def act():
         # the newest pose only: a planner that fell behind (a loaded machine, a
         # simulator faster than real time) decides on where the robot is now,
         # not on a queue of poses that are already history
-        msg, pending[0] = pending[0], None
+        msg = pending.take()
         if msg is None:
             return
         last_now[0] = msg.utime
@@ -333,8 +333,7 @@ def main(argv=None) -> int:
         print(f"hhr-spray-planner: ORACLE: planning on the scorer's {paint_ch} (process.paint_source = "
               f"\"truth\"), which no robot has; for comparison only", file=sys.stderr, flush=True)
     bus.subscribe(paint_ch, paint_update_t, on_paint)
-    common.run_until_stopped(bus, "hhr-spray-planner", status, after_drain=act)
-    return 0
+    return proc.run(bus, status, after_drain=act)
 
 
 if __name__ == "__main__":

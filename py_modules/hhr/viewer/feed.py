@@ -7,7 +7,6 @@ so the page can be looked at with no rig running.
 """
 from __future__ import annotations
 
-import argparse
 import math
 import sys
 import time
@@ -56,22 +55,22 @@ def trial(utime: int, event: int, task: str, condition: str, trial_i: int = 0) -
     return m
 
 
-def main(argv=None) -> int:
-    from hhr.bus import Bus, StatusReporter
-    from hhr.viewer import scene as hscene
-    p = argparse.ArgumentParser(prog="hhr-viewer-feed", description=__doc__,
-                                formatter_class=argparse.RawDescriptionHelpFormatter)
+def main(argv=None, bus=None) -> int:
+    from hhr import process
+    p = process.parser("hhr-viewer-feed", __doc__, config=False)
     p.add_argument("--scene", help="scene JSON (default: the example scene)")
     p.add_argument("--duration", type=float, default=20.0, help="seconds to run (default 20)")
-    p.add_argument("--lcm-url", help="LCM URL (default $LCM_DEFAULT_URL)")
-    a = p.parse_args(argv)
+    return process.main("hhr-viewer-feed", p, run, argv, bus)
+
+
+def run(proc, a) -> int:
+    from hhr.viewer import scene as hscene
     try:
         sc = hscene.load(a.scene) if a.scene else hscene.example_scene()
     except hscene.SceneError as e:
-        print(f"hhr-viewer-feed: {e}", file=sys.stderr)
-        return 2
-    bus = Bus(a.lcm_url, name="hhr-viewer-feed")
-    status = StatusReporter(bus, "hhr-viewer-feed")   # a rig process says what it reads (nothing)
+        return proc.fail(str(e), 2)
+    bus = proc.open_bus(a.lcm_url)
+    status = proc.status(bus)   # a rig process says what it reads (nothing)
     mesh = (sc.get("meshes") or [None])[0]
     lines = sc.get("lines", [])
     nf = len(mesh["faces"]) if mesh else 0
@@ -79,7 +78,7 @@ def main(argv=None) -> int:
     t0 = time.time()
     k = 0
     bus.publish("TRIAL", trial(int(t0 * 1e6), 1, "sweep-0", "view=detailed"))
-    while (t := time.time() - t0) < a.duration:
+    while (t := time.time() - t0) < a.duration and not proc.stopped:
         u = int(time.time() * 1e6)
         plane = sc.get("work_plane", {}).get("origin", [0.4, 0.3, 0.9])
         pos = [plane[0] - 0.15 - 0.02 * math.sin(t), plane[1] - 0.2 + 0.05 * math.sin(0.5 * t), plane[2] + 0.15]

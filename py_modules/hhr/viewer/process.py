@@ -9,7 +9,6 @@ browsers without it see everything but cannot start or stop trials.
 """
 from __future__ import annotations
 
-import argparse
 import asyncio
 import ipaddress
 import os
@@ -21,6 +20,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from hhr import config as hcfg
+from hhr import process
 from hhr.viewer import encode, scene as hscene
 
 REPO = Path(__file__).resolve().parents[3]
@@ -120,12 +120,9 @@ def self_signed(cert_dir: Path, host: str) -> tuple[Path, Path, str]:
     return cert_p, key_p, cert.fingerprint(hashes.SHA256()).hex(":")
 
 
-def parse_args(argv=None):
-    p = argparse.ArgumentParser(prog="hhr-viewer", description=__doc__,
-                                formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("--config", help="TOML config (default: built-in defaults; see config/viewer.toml)")
-    p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
-                   help="override a config value, e.g. --set pose_hz=60 (repeatable)")
+def build_parser():
+    p = process.parser("hhr-viewer", __doc__, set_example="pose_hz=60",
+                       config_help="TOML config (default: built-in defaults; see config/viewer.toml)")
     p.add_argument("--host", help="address to listen on (default 127.0.0.1; others need --token)")
     p.add_argument("--port", type=int, help="TCP port (default 8765; 0 = any free port)")
     p.add_argument("--token", help="control token; 'auto' generates one (printed). Required beyond localhost")
@@ -137,12 +134,14 @@ def parse_args(argv=None):
     p.add_argument("--example-scene", action="store_true",
                    help="serve the built-in example scene (hhr.viewer.scene.example_scene) when no --scene is given")
     p.add_argument("--web-dir", help="the built page (default build/viewer/web/dist)")
-    p.add_argument("--lcm-url", help="LCM URL (default $LCM_DEFAULT_URL)")
-    return p.parse_args(argv)
+    return p
 
 
-def main(argv=None) -> int:
-    args = parse_args(argv)
+def main(argv=None, bus=None) -> int:
+    return process.main("hhr-viewer", build_parser(), run, argv, bus)
+
+
+def run(proc: process.Process, args) -> int:
     over = list(args.set)
     for name in ("host", "port", "token", "cert", "key", "web_dir"):
         v = getattr(args, name)
@@ -157,19 +156,17 @@ def main(argv=None) -> int:
             from hhr.viewer.heatmap import default_grid
             scene["heatmap"] = default_grid(scene)   # served with the scene: the page draws this grid
     except (hcfg.ConfigError, hscene.SceneError) as e:
-        print(f"hhr-viewer: {e}", file=sys.stderr)
-        return 2
+        return proc.fail(str(e), process.EXIT_CONFIG_ERROR)
     s = cfg.server
     local = is_loopback(s.host)
     if not local and not s.token:
-        print(f"hhr-viewer: listening on {s.host} (beyond localhost) needs a token: "
-              f"give --token SECRET or --token auto", file=sys.stderr)
-        return 2
+        return proc.fail(f"listening on {s.host} (beyond localhost) needs a token: "
+                         f"give --token SECRET or --token auto", process.EXIT_CONFIG_ERROR)
     token = secrets.token_urlsafe(16) if s.token in ("", "auto") else s.token
     web_dir = Path(s.web_dir) if s.web_dir else REPO / "build" / "viewer" / "web" / "dist"
     if not (web_dir / "index.html").exists():
-        print(f"hhr-viewer: no page in {web_dir}: run `make build` (it bundles the page with npm)", file=sys.stderr)
-        return 2
+        return proc.fail(f"no page in {web_dir}: run `make build` (it bundles the page with npm)",
+                         process.EXIT_CONFIG_ERROR)
     ssl_ctx = None
     fingerprint = None
     if s.cert or not local:
@@ -182,34 +179,31 @@ def main(argv=None) -> int:
         try:
             ssl_ctx.load_cert_chain(cert, key)
         except (OSError, ssl.SSLError) as e:
-            print(f"hhr-viewer: cannot use certificate {cert} / key {key}: {e}", file=sys.stderr)
-            return 2
-    return asyncio.run(_serve(cfg, args.lcm_url, token, web_dir, scene, ssl_ctx, fingerprint))
+            return proc.fail(f"cannot use certificate {cert} / key {key}: {e}", process.EXIT_CONFIG_ERROR)
+    return asyncio.run(_serve(proc, cfg, args.lcm_url, token, web_dir, scene, ssl_ctx, fingerprint))
 
 
-async def _serve(cfg: ViewerConfig, lcm_url, token, web_dir, scene, ssl_ctx, fingerprint) -> int:
+async def _serve(proc: process.Process, cfg: ViewerConfig, lcm_url, token, web_dir, scene, ssl_ctx,
+                 fingerprint) -> int:
     from aiohttp import web
 
-    from hhr.bus import Bus, StatusReporter
     from hhr.viewer.server import Bridge, make_app
 
-    bus = Bus(lcm_url, name="hhr-viewer")
-    status = StatusReporter(bus, "viewer")
+    bus = proc.open_bus(lcm_url)
+    status = proc.status(bus, "viewer")
     heat = None
     if scene is not None and scene.get("lines") and scene.get("heatmap"):
         from hhr.viewer.heatmap import LiveHeatmap
         try:
             heat = LiveHeatmap(scene)
         except ImportError as e:   # the octree extension is built by `make build`
-            print(f"hhr-viewer: no heatmap: {e}", file=sys.stderr)
-            return 2
+            return proc.fail(f"no heatmap: {e}", process.EXIT_CONFIG_ERROR)
     try:
         bridge = Bridge(bus, cfg.channels, cfg.pose_hz, status, heatmap=heat)
         if heat is not None:
             bridge.send_heat()    # the whole task, before any progress
     except ValueError as e:
-        print(f"hhr-viewer: {e}", file=sys.stderr)
-        return 2
+        return proc.fail(str(e), process.EXIT_CONFIG_ERROR)
     app = make_app(bridge, token, web_dir, scene)
     runner = web.AppRunner(app, access_log=None, handle_signals=False)
     await runner.setup()
@@ -217,9 +211,8 @@ async def _serve(cfg: ViewerConfig, lcm_url, token, web_dir, scene, ssl_ctx, fin
     try:
         await site.start()
     except OSError as e:
-        print(f"hhr-viewer: cannot listen on {cfg.server.host}:{cfg.server.port}: {e}", file=sys.stderr)
         await runner.cleanup()
-        return 2
+        return proc.fail(f"cannot listen on {cfg.server.host}:{cfg.server.port}: {e}", process.EXIT_CONFIG_ERROR)
     port = runner.addresses[0][1]   # the bound port (--port 0 picks a free one)
     scheme = "https" if ssl_ctx else "http"
     shown = "127.0.0.1" if cfg.server.host in ("0.0.0.0", "::") else cfg.server.host
@@ -270,12 +263,11 @@ async def _serve(cfg: ViewerConfig, lcm_url, token, web_dir, scene, ssl_ctx, fin
         bus.drain(0)
         report()      # the last word: what it received and missed, up to the end
     except Exception as e:
-        print(f"hhr-viewer: final report failed: {e!r}", file=sys.stderr)
+        proc.say(f"final report failed: {e!r}")
     loop.remove_reader(bus.fileno())
     await runner.cleanup()
     if failed:
-        print(f"hhr-viewer: {failed[0]!r}", file=sys.stderr)
-        return 1
+        return proc.fail(f"{failed[0]!r}", process.EXIT_BUS_ERROR)
     return 0
 
 

@@ -229,10 +229,9 @@ def spray_scene(config: str | None = None, overrides: list[str] = ()) -> dict:
     """The spray rig's target as a scene: the mesh hhr-paint colours, in the world, with
     the id it publishes in ``paint_state_t.mesh`` (the same config and ``--set``
     overrides as hhr-paint give the same target: ``hhr.spray.common``)."""
-    import argparse
 
     from hhr.spray import common
-    cfg = common.load_config(argparse.Namespace(config=config, overrides=list(overrides)))
+    cfg = common.load_config(config, overrides)
     t = common.world_target(cfg)
     return {"version": SCENE_VERSION, "name": f"spray: {t.name}",
             "meshes": [{"id": t.name, "vertices": np.round(t.vertices, 6).tolist(), "faces": t.faces.tolist()}]}
@@ -249,28 +248,26 @@ def write(scene: dict, path: str | Path) -> None:
 
 def main(argv=None) -> int:
     """hhr-viewer-scene: write the example scene, or the spray rig's target (``--spray``)."""
-    import argparse
-    import sys
-    p = argparse.ArgumentParser(prog="hhr-viewer-scene", description="Write an hhr-viewer scene JSON file: the "
-                                "example scene, or with --spray the spray rig's target mesh (as hhr-paint loads it)")
+    from hhr import process
+    p = process.parser("hhr-viewer-scene", "Write an hhr-viewer scene JSON file: the example scene, or with "
+                       "--spray the spray rig's target mesh (as hhr-paint loads it)", bus=False, raw_description=False,
+                       config_help="with --spray: the spray config (default config/spray.toml)",
+                       set_example="target.mesh=plate: with --spray, as given to hhr-paint")
     p.add_argument("-o", "--output", required=True, help="file to write")
     p.add_argument("--faces", type=int, default=800, help="approximate face count of the example's spray target")
     p.add_argument("--lines", type=int, default=6, help="drawing lines of the example")
     p.add_argument("--spray", action="store_true", help="the spray rig's target instead of the example")
-    p.add_argument("--config", default=None, help="with --spray: the spray config (default config/spray.toml)")
-    p.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
-                   help="with --spray: a spray config override, as given to hhr-paint (repeatable)")
-    a = p.parse_args(argv)
-    if a.spray:
-        from hhr.config import ConfigError
-        try:
-            sc = spray_scene(a.config, a.overrides)
-        except (ConfigError, ValueError) as e:
-            print(f"hhr-viewer-scene: {e}", file=sys.stderr)
-            return 2
-    else:
-        if a.faces < 2 or a.lines < 1:
-            p.error("--faces must be >= 2 and --lines >= 1")
-        sc = example_scene(a.faces, a.lines)
-    write(sc, a.output)
-    return 0
+
+    def run(proc, a) -> int:
+        if a.spray:
+            try:
+                sc = spray_scene(a.config, a.set)
+            except ValueError as e:      # ConfigError (a ValueError) too: a target that cannot be used
+                return proc.fail(str(e), process.EXIT_CONFIG_ERROR)
+        else:
+            if a.faces < 2 or a.lines < 1:
+                p.error("--faces must be >= 2 and --lines >= 1")
+            sc = example_scene(a.faces, a.lines)
+        write(sc, a.output)
+        return 0
+    return process.main("hhr-viewer-scene", p, run, argv)

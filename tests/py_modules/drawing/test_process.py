@@ -1,14 +1,16 @@
-"""hhr-drawing-planner over the real LCM bus: it takes "now" and the pose from
-STATE_ROBOT, publishes EE_TARGET per state and LINE_PROGRESS until every line is
+"""hhr-drawing-planner on LCM's in-process bus (memq://: the real liblcm, no multicast): it
+takes "now" and the pose from STATE_ROBOT, publishes EE_TARGET per state and LINE_PROGRESS until every line is
 completed; bad configs are rejected with a message naming the key."""
 import subprocess
 import sys
+import threading
 import time
 
-import lcm
 import numpy as np
 
 from hhr import msgs
+from hhr.bus import Bus
+from hhr.process import MEMQ_URL
 from hhr.drawing.process import DrawingNode, load_config
 from hhr.rotation import quat_rotate
 from hhr.drawing.task import Line, Task, WorkPlane
@@ -62,48 +64,38 @@ def test_bad_config_is_rejected_naming_the_key():
     assert p.returncode == 2 and "nope" in p.stderr
 
 
-def test_planner_process_completes_a_task_over_the_bus(lcm_url, repo):
-    # a 20 mm line and a 10 mm line inside the reach of a robot held still
-    proc = subprocess.Popen(
-        [sys.executable, "-m", "hhr.drawing.process", "--lcm-url", lcm_url, "--exit-when-done",
-         "--set", "task.svg=data/svg/two_lines.svg", "--set", "plane.origin=[0.0, 0.0, 0.0]",
-         "--set", "plane.ex=[1.0, 0.0, 0.0]", "--set", "plane.ey=[0.0, 1.0, 0.0]",
-         "--set", "reach.tip_source=target", "--set", "planner.draw_speed_mps=0.05",
-         "--set", "reach.body_to_centre_m=[0.0, 0.0, -0.15]"],
-        cwd=repo, stderr=subprocess.PIPE, text=True)
-    lc = lcm.LCM(lcm_url)
-    got = {"EE_TARGET": [], "LINE_PROGRESS": [], "RIG_STATUS": []}
-    for ch in got:
-        lc.subscribe(ch, lambda c, d: got[c].append(d))
+def test_planner_process_completes_a_task_over_the_bus():
+    """The node test of a whole program, in this process: hhr-drawing-planner's main on one
+    in-process bus shared with the test, which plays the estimator (STATE_ROBOT)."""
+    from hhr.drawing import process as drawing
+    bus = Bus(MEMQ_URL)
+    progress, status, targets = [], [], []
+    bus.subscribe("EE_TARGET", msgs.ee_target_t, targets.append)
+    bus.subscribe("LINE_PROGRESS", msgs.line_progress_t, progress.append)
+    bus.subscribe("RIG_STATUS", msgs.process_status_t, status.append)
+    argv = ["--exit-when-done", "--set", "task.svg=data/svg/two_lines.svg",
+            "--set", "plane.origin=[0.0, 0.0, 0.0]", "--set", "plane.ex=[1.0, 0.0, 0.0]",
+            "--set", "plane.ey=[0.0, 1.0, 0.0]", "--set", "reach.tip_source=target",
+            "--set", "planner.draw_speed_mps=0.05", "--set", "reach.body_to_centre_m=[0.0, 0.0, -0.15]"]
+    rc = []
+    node = threading.Thread(target=lambda: rc.append(drawing.main(argv, bus)), daemon=True)
+    node.start()
     try:
-        time.sleep(1.5)  # let the process start and subscribe
-        t = 0
-        # the body is 0.15 m above the reach centre (body_to_centre_m = [0, 0, -0.15])
-        centre = [0.02, -0.012, 0.0]
-        body = [centre[0], centre[1], centre[2] + 0.15]
-        deadline = time.monotonic() + 60
-        while proc.poll() is None and time.monotonic() < deadline:
-            lc.publish("STATE_ROBOT", state(t, body).encode())
+        t, deadline = 0, time.monotonic() + 60
+        while node.is_alive() and time.monotonic() < deadline:
+            bus.publish("STATE_ROBOT", state(t, [0.02, -0.012, 0.15]))   # 0.15 m above the reach centre
             t += 10_000
             time.sleep(0.002)
-            while lc.handle_timeout(0):
-                pass
-        assert proc.wait(timeout=10) == 0, proc.stderr.read()
-        while lc.handle_timeout(200):
-            pass
+        node.join(timeout=10)
+        bus.drain(0)         # what it published last (its final report), still in the queue
     finally:
-        if proc.poll() is None:
-            proc.terminate()
-            proc.wait(timeout=10)
-    prog = [msgs.line_progress_t.decode(d) for d in got["LINE_PROGRESS"]]
-    assert {p.line_id for p in prog if p.completed} == {0, 1}
-    assert prog[-1].n_completed == prog[-1].n_lines == 2
-    targets = [msgs.ee_target_t.decode(d) for d in got["EE_TARGET"]]
+        bus.close()          # ends the program's loop if it is still running
+    assert rc == [0]
+    assert {p.line_id for p in progress if p.completed} == {0, 1}
+    assert progress[-1].n_completed == progress[-1].n_lines == 2
     assert len(targets) > 10 and any(m.tool_on for m in targets)
-    status = [msgs.process_status_t.decode(d) for d in got["RIG_STATUS"]]
-    assert status and status[-1].process == "hhr-drawing-planner"
     counters = dict(zip(status[-1].counter_name, status[-1].counter_value))
-    assert counters["lines_completed"] == 2
+    assert status[-1].process == "hhr-drawing-planner" and counters["lines_completed"] == 2
     # it reports what it reads, and reads no ground truth
     assert counters["sub:STATE_ROBOT"] > 0
     assert not [k for k in counters if k.startswith("sub:TRUTH_")]

@@ -1,5 +1,4 @@
 """$HHR_SPRAY_PATTERN: the study task's pattern picks the spray rig's target."""
-import argparse
 
 import pytest
 
@@ -12,7 +11,7 @@ def load(monkeypatch, pattern, overrides=()):
         monkeypatch.delenv("HHR_SPRAY_PATTERN", raising=False)
     else:
         monkeypatch.setenv("HHR_SPRAY_PATTERN", pattern)
-    return common.load_config(argparse.Namespace(config=None, overrides=list(overrides)))
+    return common.load_config(None, overrides)
 
 
 RIG = ["target.mesh=plate", "target.pos_m=[0.5,0.0,1.0]"]   # procman/spray-sim.procman's default target

@@ -1,0 +1,102 @@
+"""hhr.process, the skeleton of every Python main: options, exit codes, the stop flag, the
+drain-newest loop and its error handling; on LCM's in-process bus (``memq://``), no multicast."""
+from __future__ import annotations
+
+import subprocess
+import sys
+
+import pytest
+
+from hhr import msgs, process
+from hhr.bus import Bus
+from hhr.config import ConfigError
+
+
+def state(utime: int, pos=(0.0, 0.0, 0.0)) -> msgs.state_t:
+    m = msgs.state_t()
+    m.utime, m.pos, m.quat, m.status = utime, list(pos), [1.0, 0.0, 0.0, 0.0], msgs.state_t.STATUS_OK
+    return m
+
+
+def test_common_options():
+    ap = process.parser("dut", "a program", config_default="c.toml", set_example="a.b=1")
+    a = ap.parse_args(["--set", "a.b=1", "--set", "c=2", "--lcm-url", "memq://"])
+    assert (a.config, a.set, a.lcm_url) == ("c.toml", ["a.b=1", "c=2"], "memq://")
+    a = process.parser("dut", config=False, bus=False).parse_args([])
+    assert not hasattr(a, "config") and not hasattr(a, "lcm_url")
+
+
+def test_exit_codes_config_error_2_bus_error_1(capsys):
+    def run_config(proc, args):
+        raise ConfigError("x.toml: missing required key 'y'")
+
+    def run_bus(proc, args):
+        proc.open_bus("nosuchprovider://")
+        return 0
+
+    ap = process.parser("dut")
+    assert process.main("dut", ap, run_config, []) == process.EXIT_CONFIG_ERROR == 2
+    assert "dut: x.toml: missing required key 'y'" in capsys.readouterr().err
+    assert process.main("dut", ap, run_bus, []) == process.EXIT_BUS_ERROR == 1
+    assert "dut: cannot open LCM bus 'nosuchprovider://'" in capsys.readouterr().err
+
+
+def test_drain_newest_steps_once_on_the_newest_and_counts_the_rest():
+    """Five states waiting: all are handled, the work runs once, on the last."""
+    bus = Bus(process.MEMQ_URL)
+    proc = process.Process("dut", bus)
+    status = proc.status(bus)
+    newest = process.Newest(status.counters, "superseded")
+    bus.subscribe("STATE", msgs.state_t, newest.put)
+    stepped = []
+    for t in range(1, 6):
+        bus.publish("STATE", state(t))
+    assert proc.step(bus, 1.0, after_drain=lambda: stepped.append(newest.take().utime))
+    assert stepped == [5] and status.counters["superseded"] == 4
+    assert newest.take() is None
+    assert not proc.step(bus, 0.0, after_drain=lambda: stepped.append(0))   # nothing waiting: no work
+
+
+def test_a_handler_that_raises_is_counted_and_the_loop_goes_on(capsys):
+    bus = Bus(process.MEMQ_URL)
+    proc = process.Process("dut", bus)
+    status = proc.status(bus)
+    seen = []
+
+    def handler(m):
+        seen.append(m.utime)
+        if m.utime == 2:
+            raise ZeroDivisionError("bad input")
+    bus.subscribe("STATE", msgs.state_t, handler)
+    for t in (1, 2, 3):
+        bus.publish("STATE", state(t))
+    assert proc.run(bus, status, until=lambda: len(seen) == 3) == 0
+    assert status.counters["errors"] == 1 and "ZeroDivisionError: bad input" in status.message
+    assert "Traceback" in capsys.readouterr().err       # where it was, the first time
+    bus.publish("STATE", state(2))
+    assert proc.run(bus, status, errors="exit") == process.EXIT_BUS_ERROR
+
+
+def test_sigterm_stops_a_main_cleanly(repo):
+    """A real program's loop ends with exit 0 on SIGTERM (its stop flag, not an exception)."""
+    from conftest import read_until
+    p = subprocess.Popen([sys.executable, "-m", "hhr.bridges.joint_merge", "--lcm-url", process.MEMQ_URL,
+                          "--config", "config/robots/five_axis_joints.toml"],
+                         cwd=repo, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        read_until(p.stdout, "hhr-joint-merge:", 60)     # said after the bus is open and the handlers set
+        p.terminate()
+        assert p.wait(timeout=30) == 0, p.stderr.read()
+    finally:
+        if p.poll() is None:
+            p.kill()
+            p.wait()
+
+
+@pytest.mark.parametrize("module", ["hhr.spray.paint_process", "hhr.drawing.process", "hhr.sim.process",
+                                    "hhr.ar.process", "hhr.bridges.joint_merge"])
+def test_every_main_says_what_is_wrong_with_its_config_and_exits_2(module):
+    p = subprocess.run([sys.executable, "-m", module, "--set", "no_such_key_hhr=1", "--lcm-url", "memq://"],
+                       capture_output=True, text=True, timeout=120, stdin=subprocess.DEVNULL)
+    assert p.returncode == 2, p.stderr
+    assert "no_such_key_hhr" in p.stderr
