@@ -5,7 +5,7 @@ import shutil
 import sys
 import time
 
-from hhr.rig import ProcmanConfigError, Runner, dump, load, new_run_dir, with_args
+from hhr.rig import ProcmanConfigError, Runner, check_config, dump, load, new_run_dir, with_args
 
 ARGS_HELP = ("append TEXT to command CMD's exec string for this run (repeatable), e.g. "
              "--args planner='--set task.svg=data/svg/two_lines.svg': how a run passes optional "
@@ -78,50 +78,6 @@ def register(sub):
     st.add_argument("--lcm-url", help="LCM URL (default $LCM_DEFAULT_URL)")
     st.set_defaults(func=cmd_status)
     p.set_defaults(func=lambda a: (p.print_help(), 2)[1])
-
-
-# What `hhr rig run` and `hhr rig deputy` give every command; any other variable is
-# unset under a deputy started with nothing set, and procman passes it on literally.
-PROVIDED_VARS = {"HHR_RUN_DIR"}
-
-
-def check_config(config, procman: bool = True) -> list[str]:
-    """Problems that would make commands fail at start (programs not on PATH, empty
-    execs) and, with ``procman``, what would behave differently under procman's
-    deputy (see ``hhr rig check --help``)."""
-    import os
-    import re
-    from pathlib import Path
-    from hhr.rig.runner import dropped_final_word, expand_exec, separate_args
-    r = Runner(config, run_dir="/nonexistent", bus=None)
-    rig = Path(config.path).stem
-    problems = list(config.warnings) if procman else []
-    var = re.compile(r"\$\{?([A-Za-z_][A-Za-z_0-9]*)")
-    for c in config.commands:
-        where = f"{config.path}:{c.line}: command {c.id!r}"
-        args, env = expand_exec(c.exec, r.env)
-        words = separate_args(c.exec)
-        prefix = dict(w.split("=", 1) for w in words[:len(words) - len(args)])
-        if not args:
-            problems.append(f"{where}: empty exec")
-        elif not shutil.which(args[0], path=env.get("PATH", os.defpath)):
-            problems.append(f"{where}: {args[0]!r} not found on PATH")
-        if not procman:
-            continue
-        if (w := dropped_final_word(c.exec)) is not None:
-            problems.append(f"{where}: procman's deputy drops the final one-character word {w!r} "
-                            f"(its bug): quote it or end with a longer word")
-        for name in sorted({m.group(1) for w in words[len(prefix):] for m in var.finditer(w)} - PROVIDED_VARS):
-            problems.append(f"{where}: uses ${{{name}}}: a deputy without it passes the text ${{{name}}} "
-                            "literally; pass options with --args or a config file instead (docs/rigs.md)")
-        if args and args[0].startswith("hhr"):
-            if prefix.get("HHR_PROCESS") != c.id:
-                problems.append(f"{where}: does not start with HHR_PROCESS={c.id} (under procman it would "
-                                f"report as {prefix.get('HHR_PROCESS') or 'its program name'})")
-            if prefix.get("HHR_RIG") != rig:
-                problems.append(f"{where}: does not start with HHR_RIG={rig} (under procman it would "
-                                f"report rig {prefix.get('HHR_RIG', '')!r})")
-    return problems
 
 
 def parse_args_opts(items: list[str]) -> dict[str, str]:

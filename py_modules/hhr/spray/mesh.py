@@ -224,6 +224,19 @@ def torso_surface(n_z: int = 40, n_theta: int = 64) -> tuple[np.ndarray, np.ndar
     return m.vertices, m.faces
 
 
+def patch_pattern(y: np.ndarray, z: np.ndarray, angle: float, offset: tuple[float, float]) -> np.ndarray:
+    """The benchmark's patches (two strips of different widths and a disc) on a plane's (y, z), turned by
+    ``angle`` about the normal and shifted by ``offset``: the required density, 0 or 1 (hhr.spray.scenarios)."""
+    c, s = np.cos(angle), np.sin(angle)
+    yy, zz = y - offset[0], z - offset[1]
+    u, w = c * yy + s * zz, -s * yy + c * zz       # pattern coordinates
+    req = np.zeros_like(y)
+    req[(np.abs(w - 0.025) < 0.0125) & (np.abs(u) < 0.09)] = 1.0      # a 25 mm strip
+    req[(np.abs(w + 0.03) < 0.006) & (np.abs(u) < 0.07)] = 1.0        # a 12 mm strip
+    req[np.hypot(u - 0.05, w + 0.065) < 0.018] = 1.0                  # a 36 mm disc
+    return req
+
+
 def torso_pattern(kind: str, centroids: np.ndarray, normals: np.ndarray) -> np.ndarray:
     """Required density on the torso's front for the three patterns of fig. 7.3.
 
@@ -291,8 +304,7 @@ BUILTIN = {
 
 def _plate() -> Target:
     """A 0.3 m plate facing -x with the benchmark's patch pattern (two strips and a disc)."""
-    from .scenarios import pattern
-    t = plane_target(0.3, 0.004, required=lambda y, z: pattern(y, z, 0.4, (0.0, 0.0)))
+    t = plane_target(0.3, 0.004, required=lambda y, z: patch_pattern(y, z, 0.4, (0.0, 0.0)))
     t.name = "plate"
     return t
 

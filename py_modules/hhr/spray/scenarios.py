@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .mesh import Target, plane_target
+from .mesh import Target, patch_pattern, plane_target
 from .planner import Snapshot
 
 STANDOFF_M = 0.10
@@ -23,24 +23,13 @@ def plate(edge_m: float = 0.004) -> Target:
     return plane_target(PLATE_M, edge_m).transformed(np.eye(3), [STANDOFF_M, 0, 0])
 
 
-def pattern(y: np.ndarray, z: np.ndarray, angle: float, offset: tuple[float, float]) -> np.ndarray:
-    c, s = np.cos(angle), np.sin(angle)
-    yy, zz = y - offset[0], z - offset[1]
-    u, w = c * yy + s * zz, -s * yy + c * zz       # pattern coordinates
-    req = np.zeros_like(y)
-    req[(np.abs(w - 0.025) < 0.0125) & (np.abs(u) < 0.09)] = 1.0      # a 25 mm strip
-    req[(np.abs(w + 0.03) < 0.006) & (np.abs(u) < 0.07)] = 1.0        # a 12 mm strip
-    req[np.hypot(u - 0.05, w + 0.065) < 0.018] = 1.0                  # a 36 mm disc
-    return req
-
-
 def scenario(k: int, n: int = 32, target: Target | None = None, sweep_mps: float = 0.15):
     """(target with scenario k's required density, snapshot at t = 0, initial paint)."""
     t = plate() if target is None else target
     rng = np.random.default_rng(1000 + k)
     angle = np.pi * k / n
     offset = (rng.uniform(-0.03, 0.03), rng.uniform(0.02, 0.06))
-    t = Target(f"plate-{k}", t.vertices, t.faces, pattern(t.centroids[:, 1], t.centroids[:, 2], angle, offset))
+    t = Target(f"plate-{k}", t.vertices, t.faces, patch_pattern(t.centroids[:, 1], t.centroids[:, 2], angle, offset))
     # some of the pattern already painted, unevenly, as mid-task
     paint = np.where(t.required > 0, rng.uniform(0.0, 0.4) * (t.centroids[:, 1] > rng.uniform(-0.1, 0.1)), 0.0)
     g0 = rng.choice([-0.02, 0.0, 0.02])

@@ -129,7 +129,7 @@ class Spray:
                 raise ValueError(f"study {study.id}: a manual spray trial needs the world's hand.waypoints "
                                  f"([rig].sim_config) and the task's HHR_SPRAY_PATTERN")
             from hhr.studies import spray_person
-            from hhr.studies.session import trial_seed
+            from hhr.studies.participants import trial_seed
             sim = study.simulation
             rng = np.random.default_rng(trial_seed(study.id, model.index if model else -1, trial.index, "trigger"))
             over["robot.trigger"] = spray_person.manual_trigger(

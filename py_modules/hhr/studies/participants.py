@@ -155,3 +155,8 @@ def model_for(study: Study, index: int) -> ParticipantModel:
 
 def population(study: Study, n: int | None = None) -> list[ParticipantModel]:
     return [model_for(study, i) for i in range(study.participants if n is None else n)]
+
+
+def trial_seed(*parts) -> int:
+    """A trial's seed from its names and numbers (study, participant, trial, purpose): positive, 31 bits."""
+    return _seed(*parts) % (2**31 - 1)

@@ -29,14 +29,11 @@ from hhr import REPO_ROOT
 from hhr.studies import questionnaires as q
 from hhr.studies import storage
 from hhr.studies.design import Study, Trial, flatten
+from hhr.studies.errors import StudyError
 from hhr.studies.kinds import kind_of
-from hhr.studies.participants import ParticipantModel, model_for
+from hhr.studies.participants import ParticipantModel, model_for, trial_seed
 
 SETTLE_S = 0.3   # after STOP/QUESTIONNAIRE, before stopping the logger: it records what is in flight
-
-
-class StudyError(RuntimeError):
-    """A study that cannot run as asked (message says what and how to fix it)."""
 
 
 def restrict(study: Study, tasks: list[str] | None = None, participants: int | None = None) -> Study:
@@ -74,7 +71,7 @@ def rig_problems(study: Study) -> list[str]:
         config = load(path)
     except ProcmanConfigError as e:
         return problems + [f"the rig config is broken: {e}"]
-    from hhr.commands.rig import check_config
+    from hhr.rig import check_config
     problems += [p for p in check_config(config, procman=False) if not any(f"'{m}'" in p for m in missing)]
     if study.until_exit and study.until_exit not in {c.id for c in config.commands}:
         problems.append(f"{study.rig} has no command {study.until_exit!r} ([rig].until_exit)")
@@ -108,7 +105,7 @@ class Answers:
             if ans is None:
                 raise StudyError(f"answers file: no tlx answer for trial {trial.index}")
         elif self.mode == "viewer":
-            from hhr.viewer.questionnaire import ask_study
+            from hhr.studies.viewer_form import ask_study
             ans = ask_study(self.path, "tlx", study, trial, write=self.write)
         else:
             self.write(f"\n--- questionnaire after trial {trial.index} ({trial.condition.label}, task {trial.task.id})")
@@ -124,7 +121,7 @@ class Answers:
             if ans is None:
                 raise StudyError("answers file: no survey answers")
         elif self.mode == "viewer":
-            from hhr.viewer.questionnaire import ask_study
+            from hhr.studies.viewer_form import ask_study
             ans = ask_study(self.path, "survey", study, write=self.write)
         else:
             self.write("\n--- end of the experiment: survey")
@@ -474,8 +471,3 @@ def without_commands(config, ids):
     without such a command (a stand-in rig) has nothing to leave out."""
     ids = set(ids)
     return dataclasses.replace(config, commands=[c for c in config.commands if c.id not in ids])
-
-
-def trial_seed(*parts) -> int:
-    from hhr.studies.participants import _seed
-    return _seed(*parts) % (2**31 - 1)

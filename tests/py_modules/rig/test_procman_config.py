@@ -122,7 +122,7 @@ def test_dump_round_trips_and_with_args_appends():
 
 
 def test_every_committed_config_loads_and_runs_unchanged_under_procman(repo):
-    from hhr.commands.rig import check_config
+    from hhr.rig import check_config
     configs = sorted((repo / "procman").glob("*.procman"))
     assert configs, "no procman configs committed"
     for path in configs:
