@@ -472,6 +472,35 @@ def calibrate(vo: PoseSeries, mocap: PoseSeries, *, n_samples: int | None = None
     t_start, cpu_start = time.perf_counter(), time.thread_time()
     if loss not in ROBUST_LOSSES:
         raise AlignmentError(f"loss {loss!r}: expected one of {', '.join(ROBUST_LOSSES)}")
+    pairs = _pairs(vo, mocap, n_samples=n_samples, holdoff_m=holdoff_m, pos_sigma_m=pos_sigma_m,
+                   rot_sigma_rad=rot_sigma_rad, max_offset_s=max_offset_s, time_offset_s=time_offset_s,
+                   estimate_offset=estimate_offset, max_gap_s=max_gap_s, min_samples=min_samples,
+                   min_rot_spread_rad=min_rot_spread_rad)
+    # initialisation: SVD on positions (eq. 4.11-4.13), refined by alternation
+    p_r, R_r = pairs.interp(pairs.t_h - pairs.dt0)
+    T_w_init, T_m_init, _, _ = _init_fit(pairs.p_h, pairs.R_h, p_r, R_r)
+    problem = _Problem(pairs, T_w_init, T_m_init, pos_sigma_m, rot_sigma_rad,
+                       solve_dt=time_offset_s is None and estimate_offset)
+    sol = problem.solve(loss, f_scale, max_offset_s)
+    cal = problem.result(sol, loss, f_scale)
+    cal.solve_s, cal.solve_cpu_s = time.perf_counter() - t_start, time.thread_time() - cpu_start
+    return cal
+
+
+@dataclasses.dataclass
+class _PosePairs:
+    """The headset poses a calibration uses and where to find the mocap pose of each."""
+    t_h: np.ndarray              # headset stamps (n,)
+    p_h: np.ndarray              # headset positions (n, 3)
+    R_h: np.ndarray              # headset orientations (n, 3, 3)
+    interp: Interpolator         # mocap poses, at headset stamp minus the offset
+    dt0: float                   # the time offset to start from, s
+
+
+def _pairs(vo: PoseSeries, mocap: PoseSeries, *, n_samples, holdoff_m, pos_sigma_m, rot_sigma_rad, max_offset_s,
+           time_offset_s, estimate_offset, max_gap_s, min_samples, min_rot_spread_rad) -> _PosePairs:
+    """Steps 1 and 2 of ``calibrate``: the pairs by hold-off, the checks that they can determine
+    the transforms (DegenerateError), the coarse time offset, and the pairs that have a mocap pose."""
     if len(vo) < min_samples or len(mocap) < 2:
         raise DegenerateError(f"need at least {min_samples} headset poses and 2 mocap poses, "
                               f"got {len(vo)} and {len(mocap)}")
@@ -515,31 +544,35 @@ def calibrate(vo: PoseSeries, mocap: PoseSeries, *, n_samples: int | None = None
     if len(idx) < min_samples:
         raise DegenerateError(f"only {len(idx)} pairs have a mocap pose at the same instant "
                               f"(tracking gaps?); need {min_samples}")
-    t_h, p_h, R_h = vo.t_s[idx], vo.pos[idx], quat_to_matrix(vo.quat[idx])
-    n = len(t_h)
-    solve_dt = time_offset_s is None and estimate_offset
+    return _PosePairs(vo.t_s[idx], vo.pos[idx], quat_to_matrix(vo.quat[idx]), interp, dt0)
 
-    # --- initialisation: SVD on positions (eq. 4.11-4.13), refined by alternation
-    p_r, R_r = interp(t_h - dt0)
-    T_w, T_m, _, _ = _init_fit(p_h, R_h, p_r, R_r)
-    T_w_init, T_m_init = T_w.copy(), T_m.copy()
 
-    R_w0, t_w0 = T_w[:3, :3].copy(), T_w[:3, 3].copy()
-    R_m0, t_m0 = T_m[:3, :3].copy(), T_m[:3, 3].copy()
-    Rh = R_h                                         # (n, 3, 3)
-    RhT = np.transpose(Rh, (0, 2, 1))
+class _Problem:
+    """Step 4 of ``calibrate``: the robust least-squares problem over the pairs, around the initial
+    transforms: 12 parameters (rotation and translation increments of both transforms) and, with
+    ``solve_dt``, the time offset in ms."""
 
-    def unpack(x):
-        R_w = R_w0 @ _exp_so3(x[0:3])
-        R_m = R_m0 @ _exp_so3(x[6:9])
-        dt = dt0 + x[12] * 1e-3 if solve_dt else dt0                        # offset step in ms
-        return R_w, t_w0 + x[3:6], R_m, t_m0 + x[9:12], dt
+    def __init__(self, pairs: _PosePairs, T_w: np.ndarray, T_m: np.ndarray, pos_sigma_m: float,
+                 rot_sigma_rad: float, solve_dt: bool):
+        self.pairs, self.pos_sigma_m, self.rot_sigma_rad, self.solve_dt = pairs, pos_sigma_m, rot_sigma_rad, solve_dt
+        self.T_w_init, self.T_m_init = T_w.copy(), T_m.copy()
+        self.R_w0, self.t_w0 = T_w[:3, :3].copy(), T_w[:3, 3].copy()
+        self.R_m0, self.t_m0 = T_m[:3, :3].copy(), T_m[:3, 3].copy()
+        self.RhT = np.transpose(pairs.R_h, (0, 2, 1))
+        self.n = len(pairs.t_h)
+        self.n_par = 13 if solve_dt else 12
 
-    def parts(x):
-        R_w, t_w, R_m, t_m, dt = unpack(x)
-        pr, Rr, v, w_b = interp.with_rates(t_h - dt)
-        Ra = R_w @ Rh                                # optical via the headset: T_ho P_h
-        pa = p_h @ R_w.T + t_w
+    def unpack(self, x):
+        R_w = self.R_w0 @ _exp_so3(x[0:3])
+        R_m = self.R_m0 @ _exp_so3(x[6:9])
+        dt = self.pairs.dt0 + x[12] * 1e-3 if self.solve_dt else self.pairs.dt0    # offset step in ms
+        return R_w, self.t_w0 + x[3:6], R_m, self.t_m0 + x[9:12], dt
+
+    def parts(self, x):
+        R_w, t_w, R_m, t_m, dt = self.unpack(x)
+        pr, Rr, v, w_b = self.pairs.interp.with_rates(self.pairs.t_h - dt)
+        Ra = R_w @ self.pairs.R_h                    # optical via the headset: T_ho P_h
+        pa = self.pairs.p_h @ R_w.T + t_w
         Rb = Rr @ R_m                                # optical via the marker: P_r T_ro
         rtm = Rr @ t_m
         pb = rtm + pr
@@ -547,65 +580,71 @@ def calibrate(vo: PoseSeries, mocap: PoseSeries, *, n_samples: int | None = None
         e_pos = pb - pa                                       # in the mocap frame
         return R_w, R_m, Rr, v, w_b, rtm, e_pos, e_rot
 
-    def residuals(x):
-        *_, e_pos, e_rot = parts(x)
-        return np.concatenate([(e_pos / pos_sigma_m).ravel(), (e_rot / rot_sigma_rad).ravel()])
+    def residuals(self, x):
+        *_, e_pos, e_rot = self.parts(x)
+        return np.concatenate([(e_pos / self.pos_sigma_m).ravel(), (e_rot / self.rot_sigma_rad).ravel()])
 
-    def jacobian(x):
+    def jacobian(self, x):
         # analytic, 6n x 13, for right-multiplied increments (README "Solver")
-        R_w, R_m, Rr, v, w_b, rtm, e_pos, e_rot = parts(x)
+        R_w, R_m, Rr, v, w_b, rtm, e_pos, e_rot = self.parts(x)
+        n = self.n
         Jr_inv = _jr_inv(e_rot)
         Jl_inv = np.transpose(Jr_inv, (0, 2, 1))     # J_l^-1(e) = J_r^-1(e)^T on SO(3)
         J = np.zeros((2, n, 3, 13))  # the offset column is dropped below when it is given
         # position rows: e_p = Rr t_m + pr - R_w p_h - t_w
-        J[0, :, :, 0:3] = R_w @ _skew(p_h)
+        J[0, :, :, 0:3] = R_w @ _skew(self.pairs.p_h)
         J[0, :, :, 3:6] = -np.eye(3)
         J[0, :, :, 9:12] = Rr
         w_world = np.einsum("nij,nj->ni", Rr, w_b)
         J[0, :, :, 12] = -(v + np.cross(w_world, rtm)) * 1e-3
         # rotation rows: e_r = log(R_h^T R_w^T Rr R_m)
-        J[1, :, :, 0:3] = -Jl_inv @ RhT
+        J[1, :, :, 0:3] = -Jl_inv @ self.RhT
         J[1, :, :, 6:9] = Jr_inv
         J[1, :, :, 12] = -np.einsum("nij,nj->ni", Jr_inv, w_b @ R_m) * 1e-3
-        J[0] /= pos_sigma_m
-        J[1] /= rot_sigma_rad
+        J[0] /= self.pos_sigma_m
+        J[1] /= self.rot_sigma_rad
         J = J.reshape(6 * n, 13)
-        return J if solve_dt else J[:, :12]
+        return J if self.solve_dt else J[:, :12]
 
-    n_par = 13 if solve_dt else 12
-    x0 = np.zeros(n_par)
-    lb, ub = np.full(n_par, -np.inf), np.full(n_par, np.inf)
-    if solve_dt:                                     # keep the offset inside the search range
-        lb[12], ub[12] = (-max_offset_s - dt0) * 1e3, (max_offset_s - dt0) * 1e3
-    bounds = (lb, ub)
-    sol = least_squares(residuals, x0, jac=jacobian, loss=loss, f_scale=f_scale, bounds=bounds,
-                        method="trf", x_scale="jac", xtol=1e-10, ftol=1e-10, max_nfev=200)
-    R_w, t_w, R_m, t_m, dt = unpack(sol.x)
-    R_w, R_m = Rotation.from_matrix(R_w), Rotation.from_matrix(R_m)
-    r = sol.fun.reshape(2, n, 3)
-    norm_sig = np.sqrt(np.sum(r ** 2, axis=2))       # per pair, in sigmas
-    inl = np.all(norm_sig <= f_scale * 3, axis=0) if loss != "linear" else np.ones(n, bool)
-    e_pos = r[0] * pos_sigma_m
-    e_rot = r[1] * rot_sigma_rad
-    # covariance from the Jacobian at the solution (Gauss-Newton), in parameter units
-    J = sol.jac
-    dof = max(1, 6 * n - n_par)
-    s2 = float(np.sum(sol.fun[np.tile(np.repeat(inl, 3), 2)] ** 2)) / dof
-    std = np.zeros(13)
-    try:
-        std[:n_par] = np.sqrt(np.clip(np.diag(np.linalg.inv(J.T @ J) * s2), 0, None))
-    except np.linalg.LinAlgError:
-        std[:] = np.inf
-    std[12] *= 1e-3                                  # ms -> s (0 when the offset was given)
-    return Calibration(
-        T_world=make_T(R_w, t_w), T_marker=make_T(R_m, t_m), time_offset_s=float(dt),
-        n_samples=n,
-        residual_pos_m=float(np.sqrt(np.mean(np.sum(e_pos[inl] ** 2, axis=1)))),
-        residual_rot_rad=float(np.sqrt(np.mean(np.sum(e_rot[inl] ** 2, axis=1)))),
-        inlier_fraction=float(np.mean(inl)), t_first_s=float(t_h[0]), t_last_s=float(t_h[-1]),
-        std=std, nfev=int(sol.nfev), solve_s=time.perf_counter() - t_start,
-        solve_cpu_s=time.thread_time() - cpu_start,
-        T_world_init=T_w_init, T_marker_init=T_m_init, pair_t_s=t_h)
+    def solve(self, loss: str, f_scale: float, max_offset_s: float):
+        """``scipy.optimize.least_squares`` (trust-region reflective) from zero increments."""
+        x0 = np.zeros(self.n_par)
+        lb, ub = np.full(self.n_par, -np.inf), np.full(self.n_par, np.inf)
+        if self.solve_dt:                            # keep the offset inside the search range
+            lb[12], ub[12] = (-max_offset_s - self.pairs.dt0) * 1e3, (max_offset_s - self.pairs.dt0) * 1e3
+        return least_squares(self.residuals, x0, jac=self.jacobian, loss=loss, f_scale=f_scale, bounds=(lb, ub),
+                             method="trf", x_scale="jac", xtol=1e-10, ftol=1e-10, max_nfev=200)
+
+    def result(self, sol, loss: str, f_scale: float) -> Calibration:
+        """The solution as a Calibration: transforms, residuals over the inliers, 1-sigma from the
+        Jacobian (solve times are the caller's)."""
+        n, n_par = self.n, self.n_par
+        R_w, t_w, R_m, t_m, dt = self.unpack(sol.x)
+        R_w, R_m = Rotation.from_matrix(R_w), Rotation.from_matrix(R_m)
+        r = sol.fun.reshape(2, n, 3)
+        norm_sig = np.sqrt(np.sum(r ** 2, axis=2))   # per pair, in sigmas
+        inl = np.all(norm_sig <= f_scale * 3, axis=0) if loss != "linear" else np.ones(n, bool)
+        e_pos = r[0] * self.pos_sigma_m
+        e_rot = r[1] * self.rot_sigma_rad
+        # covariance from the Jacobian at the solution (Gauss-Newton), in parameter units
+        J = sol.jac
+        dof = max(1, 6 * n - n_par)
+        s2 = float(np.sum(sol.fun[np.tile(np.repeat(inl, 3), 2)] ** 2)) / dof
+        std = np.zeros(13)
+        try:
+            std[:n_par] = np.sqrt(np.clip(np.diag(np.linalg.inv(J.T @ J) * s2), 0, None))
+        except np.linalg.LinAlgError:
+            std[:] = np.inf
+        std[12] *= 1e-3                              # ms -> s (0 when the offset was given)
+        t_h = self.pairs.t_h
+        return Calibration(
+            T_world=make_T(R_w, t_w), T_marker=make_T(R_m, t_m), time_offset_s=float(dt),
+            n_samples=n,
+            residual_pos_m=float(np.sqrt(np.mean(np.sum(e_pos[inl] ** 2, axis=1)))),
+            residual_rot_rad=float(np.sqrt(np.mean(np.sum(e_rot[inl] ** 2, axis=1)))),
+            inlier_fraction=float(np.mean(inl)), t_first_s=float(t_h[0]), t_last_s=float(t_h[-1]),
+            std=std, nfev=int(sol.nfev), solve_s=0.0, solve_cpu_s=0.0,
+            T_world_init=self.T_w_init, T_marker_init=self.T_m_init, pair_t_s=t_h)
 
 
 # --------------------------------------------------------------------------- online
