@@ -10,6 +10,7 @@ error of the mean (figs. 7.5, 8.9).
 """
 from __future__ import annotations
 
+import dataclasses
 import datetime
 import html
 import math
@@ -180,30 +181,56 @@ def _tlx_bars(path: Path, qrows: list[dict], conditions: list[tuple[str, str]]):
     plt.close(fig)
 
 
+@dataclasses.dataclass
+class _Report:
+    """What every section of the report reads: the study, its analysed data and hypothesis tests."""
+    study: Study
+    sd: analysis.StudyData
+    kind: object                 # hhr.studies.kinds: metrics, titles, units of the study's kind
+    conds: list[tuple[str, str]]   # (condition label, short name) in the study's order
+    tests: list[dict]
+    qlabel: str                  # the questionnaires' label (simulated answers say so)
+
+    @property
+    def labels(self) -> list[str]:
+        return [c for c, _ in self.conds]
+
+
 def build(study: Study, root: Path | None = None, out_dir: Path | None = None, progress: bool = True) -> Path:
-    """Analyse the study's stored data and write ``<out_dir>/index.html`` (+ PNGs)."""
-    from tqdm import tqdm
+    """Analyse the study's stored data and write ``<out_dir>/index.html`` (+ PNGs and data.json)."""
     root = storage.study_root(root)
     sd = analysis.collect(study, root, progress=progress)
     out = Path(out_dir) if out_dir else root / study.id / "report"
     out.mkdir(parents=True, exist_ok=True)
     for old in out.glob("*.png"):
         old.unlink()
-    kind = kind_of(study)
-    conds = [(c.label, study.condition_label(c)) for c in study.conditions]
-    labels = [c for c, _ in conds]
-    tests = analysis.test_hypotheses(sd)
-    parts: list[str] = []
-    figs: list[tuple[str, str]] = []
+    r = _Report(study, sd, kind_of(study), [(c.label, study.condition_label(c)) for c in study.conditions],
+                analysis.test_hypotheses(sd), questionnaire_label(sd))
+    trows = thesis_rows(study, sd, r.tests)
+    parts = [_metrics_table(r), _thesis_table(r, trows), _tlx_table(r), _tests_table(r), _finish_and_preference(r),
+             *_survey_tables(r)]
+    figs = _plots(r, out, progress)
+    tmp = out / ".index.html.tmp"
+    tmp.write_text(_page(r, root, "".join(parts), figs))
+    tmp.replace(out / "index.html")
+    storage.write_json(out / "data.json", _finite({"trials": sd.trials, "questionnaires": sd.questionnaires,
+                                           "surveys": {str(k): v for k, v in sd.surveys.items()},
+                                           "tests": r.tests, "problems": sd.problems,
+                                           "incomplete": {str(k): v for k, v in sd.incomplete.items()},
+                                           "simulated": sorted(sd.simulated), "thesis": trows}))
+    return out / "index.html"
 
-    # --- table 5.1 style: every metric by condition, with its hypothesis' p-value
+
+def _metrics_table(r: _Report) -> str:
+    """Table 5.1 style: every metric by condition, with its hypothesis' p-value."""
+    kind, labels, tests = r.kind, r.labels, r.tests
     head = ["Metric", "Units"]
-    for _, short in conds:
+    for _, short in r.conds:
         head += [short, "SD"]
     head += ["p-value", "n"]
     rows = []
     for metric in kind.metrics:
-        s = analysis.summary(sd.trials, metric, labels)
+        s = analysis.summary(r.sd.trials, metric, labels)
         ps = [t for t in tests if t["metric"] == metric and t.get("task") is None and "p" in t]
         row = [kind.titles.get(metric, metric), kind.units.get(metric, "")]
         for c in labels:
@@ -214,91 +241,114 @@ def build(study: Study, root: Path | None = None, out_dir: Path | None = None, p
     hyp = "".join(f"<li>{html.escape(t['metric'])}: {html.escape(t['a'])} {sym[t['alternative']]} "
                   f"{html.escape(t['b'])} ({html.escape(t['test'])}, {html.escape(t['alternative'])})</li>"
                   for t in tests if t.get("task") is None)
-    parts.append("<h2>Metrics by condition</h2>" + _table(head, rows, "Mean and SD over trials; the p-value "
-                                                           "of the study's hypothesis on that metric:")
-                 + (f"<ul class=hyp>{hyp}</ul>" if hyp else ""))
-    qlabel = questionnaire_label(sd)
+    return ("<h2>Metrics by condition</h2>" + _table(head, rows, "Mean and SD over trials; the p-value "
+                                                     "of the study's hypothesis on that metric:")
+            + (f"<ul class=hyp>{hyp}</ul>" if hyp else ""))
 
-    # --- beside the thesis
-    trows = thesis_rows(study, sd, tests)
-    if trows:
-        parts.append(f"<h2>Beside the thesis ({html.escape(str(study.thesis.get('source', '')))})</h2>"
-                     + _table(["Figure", "Condition / round", "this study", "thesis", "difference",
-                               "relative"], trows, "difference = this study − thesis",
-                              label=qlabel if any(r[0].startswith(("tlx", "survey", "user pref")) for r in trows)
-                              else "", cls="thesis"))
 
-    # --- TLX by condition
-    if sd.questionnaires:
-        head = ["Condition", "n", "raw mean", "raw SD", "weighted mean", "weighted SD", "weighted median"]
-        rows = []
-        for c, short in conds:
-            v = np.array([r["tlx_raw"] for r in sd.questionnaires if r["condition"] == c])
-            w = np.array([r["tlx_weighted"] for r in sd.questionnaires if r["condition"] == c])
-            rows.append([short, len(w), v.mean() if len(v) else math.nan, v.std(ddof=1) if len(v) > 1 else math.nan,
-                         w.mean() if len(w) else math.nan, w.std(ddof=1) if len(w) > 1 else math.nan,
-                         float(np.median(w)) if len(w) else math.nan])
-        parts.append("<h2>NASA-TLX</h2>" + _table(head, rows, "Raw = mean of the six scales; weighted = with "
-                                                   "the 15 pairwise comparisons", label=qlabel, cls="questionnaire"))
+def _thesis_table(r: _Report, trows: list[list]) -> str:
+    """The study's figures beside the thesis's."""
+    if not trows:
+        return ""
+    return (f"<h2>Beside the thesis ({html.escape(str(r.study.thesis.get('source', '')))})</h2>"
+            + _table(["Figure", "Condition / round", "this study", "thesis", "difference",
+                      "relative"], trows, "difference = this study − thesis",
+                     label=r.qlabel if any(t[0].startswith(("tlx", "survey", "user pref")) for t in trows)
+                     else "", cls="thesis"))
 
-    # --- table 7.1 style: every test
-    if tests:
-        head = ["Metric", "Round", "a", "b", "Test", "Sided", "n a", "n b", "Statistic", "df", "p-value",
-                "Effect", "Effect size", "mean a", "mean b"]
-        rows = []
-        for t in tests:
-            if "error" in t:
-                rows.append([t["metric"], t["task"] or "all", t["a"], t["b"], t["test"], t["alternative"],
-                             None, None, None, None, None, "", t["error"], None, None])
-            else:
-                rows.append([t["metric"], t["task"] or "all", t["a"], t["b"], t["test"], t["alternative"],
-                             t["n_a"], t["n_b"], t["statistic"], t["df"], t["p"], t["effect_name"], t["effect"],
-                             t["mean_a"], t["mean_b"]])
-        parts.append("<h2>Hypothesis tests</h2>" + _table(head, rows, "t-tests give Cohen's d (independent) or "
-                                                          "d_z (paired); Wilcoxon the matched-pairs rank-biserial r"))
 
-    # --- table 8.1 style: finish time with preference counts
+def _tlx_table(r: _Report) -> str:
+    """NASA-TLX by condition."""
+    if not r.sd.questionnaires:
+        return ""
+    head = ["Condition", "n", "raw mean", "raw SD", "weighted mean", "weighted SD", "weighted median"]
+    rows = []
+    for c, short in r.conds:
+        v = np.array([q["tlx_raw"] for q in r.sd.questionnaires if q["condition"] == c])
+        w = np.array([q["tlx_weighted"] for q in r.sd.questionnaires if q["condition"] == c])
+        rows.append([short, len(w), v.mean() if len(v) else math.nan, v.std(ddof=1) if len(v) > 1 else math.nan,
+                     w.mean() if len(w) else math.nan, w.std(ddof=1) if len(w) > 1 else math.nan,
+                     float(np.median(w)) if len(w) else math.nan])
+    return "<h2>NASA-TLX</h2>" + _table(head, rows, "Raw = mean of the six scales; weighted = with "
+                                        "the 15 pairwise comparisons", label=r.qlabel, cls="questionnaire")
+
+
+def _tests_table(r: _Report) -> str:
+    """Table 7.1 style: every hypothesis test."""
+    if not r.tests:
+        return ""
+    head = ["Metric", "Round", "a", "b", "Test", "Sided", "n a", "n b", "Statistic", "df", "p-value",
+            "Effect", "Effect size", "mean a", "mean b"]
+    rows = []
+    for t in r.tests:
+        if "error" in t:
+            rows.append([t["metric"], t["task"] or "all", t["a"], t["b"], t["test"], t["alternative"],
+                         None, None, None, None, None, "", t["error"], None, None])
+        else:
+            rows.append([t["metric"], t["task"] or "all", t["a"], t["b"], t["test"], t["alternative"],
+                         t["n_a"], t["n_b"], t["statistic"], t["df"], t["p"], t["effect_name"], t["effect"],
+                         t["mean_a"], t["mean_b"]])
+    return "<h2>Hypothesis tests</h2>" + _table(head, rows, "t-tests give Cohen's d (independent) or "
+                                                "d_z (paired); Wilcoxon the matched-pairs rank-biserial r")
+
+
+def _finish_and_preference(r: _Report) -> str:
+    """Table 8.1 style: finish time with preference counts (drawing studies)."""
+    study, labels = r.study, r.labels
+    if not (r.kind.metrics and study.kind == "drawing"):
+        return ""
     pref_items = [it for it in study.survey if it.kind == "choice" and set(it.options) == set(labels)]
-    if kind.metrics and study.kind == "drawing":
-        m0 = kind.metrics[0]
-        s = analysis.summary(sd.trials, m0, labels)
-        counts = {}
-        if pref_items and sd.surveys:
-            from hhr.studies.metrics import preference_counts
-            counts = preference_counts([sv[pref_items[0].id] for sv in sd.surveys.values()
-                                        if pref_items[0].id in sv], labels)
-        rows = [[short, s[c][0], s[c][1], s[c][2], counts.get(c, None)] for c, short in conds]
-        parts.append("<h2>Finish time and preference</h2>" +
-                     _table(["mode + vis", "mean (s)", "σ (s)", "n", "User preference"], rows,
-                            "User preference: from the end-of-study survey", label=qlabel, cls="questionnaire"))
+    m0 = r.kind.metrics[0]
+    s = analysis.summary(r.sd.trials, m0, labels)
+    counts = {}
+    if pref_items and r.sd.surveys:
+        from hhr.studies.metrics import preference_counts
+        counts = preference_counts([sv[pref_items[0].id] for sv in r.sd.surveys.values()
+                                    if pref_items[0].id in sv], labels)
+    rows = [[short, s[c][0], s[c][1], s[c][2], counts.get(c, None)] for c, short in r.conds]
+    return ("<h2>Finish time and preference</h2>" +
+            _table(["mode + vis", "mean (s)", "σ (s)", "n", "User preference"], rows,
+                   "User preference: from the end-of-study survey", label=r.qlabel, cls="questionnaire"))
 
-    # --- tables 8.2/8.3 style: survey ratings grouped by the factor they rate
+
+def _survey_tables(r: _Report) -> list[str]:
+    """Tables 8.2/8.3 style: survey ratings grouped by the factor they rate."""
+    study, sd = r.study, r.sd
     lik = [it for it in study.survey if it.kind == "likert" and it.about]
-    if lik and sd.surveys:
-        from hhr.studies.metrics import rating_summary
-        by_factor: dict[str, list] = {}
-        for it in lik:
-            by_factor.setdefault(next(iter(it.about.split("="))), []).append(it)
-        for factor, items in by_factor.items():
-            levels = sorted({it.about for it in items})
-            props = sorted({it.id.split("_", 1)[-1] for it in items}, key=lambda p: [it.id.split("_", 1)[-1] for it in items].index(p))
-            head = ["Property"]
+    if not (lik and sd.surveys):
+        return []
+    from hhr.studies.metrics import rating_summary
+    by_factor: dict[str, list] = {}
+    for it in lik:
+        by_factor.setdefault(next(iter(it.about.split("="))), []).append(it)
+    out = []
+    for factor, items in by_factor.items():
+        levels = sorted({it.about for it in items})
+        props = sorted({it.id.split("_", 1)[-1] for it in items}, key=lambda p: [it.id.split("_", 1)[-1] for it in items].index(p))
+        head = ["Property"]
+        for lv in levels:
+            head += [f"{study.level_label(*lv.split('='))} mean", "σ"]
+        rows = []
+        for prop in props:
+            row = [prop]
             for lv in levels:
-                head += [f"{study.level_label(*lv.split('='))} mean", "σ"]
-            rows = []
-            for prop in props:
-                row = [prop]
-                for lv in levels:
-                    its = [it for it in items if it.about == lv and it.id.split("_", 1)[-1] == prop]
-                    vals = [sv[its[0].id] for sv in sd.surveys.values() if its and its[0].id in sv]
-                    mu, sg = rating_summary(vals) if vals else (math.nan, math.nan)
-                    row += [mu, sg]
-                rows.append(row)
-            parts.append(f"<h2>Survey ratings: {html.escape(factor)}</h2>" +
-                         _table(head, rows, "1-5, higher is more positive (appendix B)", label=qlabel,
-                                cls="questionnaire"))
+                its = [it for it in items if it.about == lv and it.id.split("_", 1)[-1] == prop]
+                vals = [sv[its[0].id] for sv in sd.surveys.values() if its and its[0].id in sv]
+                mu, sg = rating_summary(vals) if vals else (math.nan, math.nan)
+                row += [mu, sg]
+            rows.append(row)
+        out.append(f"<h2>Survey ratings: {html.escape(factor)}</h2>" +
+                   _table(head, rows, "1-5, higher is more positive (appendix B)", label=r.qlabel,
+                          cls="questionnaire"))
+    return out
 
-    # --- plots
+
+def _plots(r: _Report, out: Path, progress: bool) -> list[tuple[str, str]]:
+    """Boxplots of every metric (by round where the hypotheses test per round) and the TLX bars,
+    written into ``out``: (file name, caption) each."""
+    from tqdm import tqdm
+    study, sd, kind, conds = r.study, r.sd, r.kind, r.conds
+    figs: list[tuple[str, str]] = []
     jobs = []
     for metric in kind.metrics:
         by_task = any(h.metric == metric and h.by_task for h in study.hypotheses)
@@ -317,10 +367,10 @@ def build(study: Study, root: Path | None = None, out_dir: Path | None = None, p
         unit = kind.units.get(metric, "")
         if by_task:
             tasks = [t.id for t in study.tasks]
-            groups = [(f"{t}\n{short}", [r[metric] for r in rows if r["task"] == t and r["condition"] == c
-                                         and np.isfinite(r[metric])]) for t in tasks for c, short in conds]
+            groups = [(f"{t}\n{short}", [row[metric] for row in rows if row["task"] == t and row["condition"] == c
+                                         and np.isfinite(row[metric])]) for t in tasks for c, short in conds]
         else:
-            groups = [(short, [r[metric] for r in rows if r["condition"] == c and np.isfinite(r[metric])])
+            groups = [(short, [row[metric] for row in rows if row["condition"] == c and np.isfinite(row[metric])])
                       for c, short in conds]
         path = out / f"{metric}.png"
         _boxplot(path, groups, f"{title} by condition" + (" and round" if by_task else ""),
@@ -328,7 +378,13 @@ def build(study: Study, root: Path | None = None, out_dir: Path | None = None, p
         ref = FIGURES.get((study.kind, metric))
         figs.append((path.name, f"{title}, boxplot per " + ("round and condition" if by_task else "condition")
                      + (f" (as fig. {ref})" if ref else "")))
+    return figs
 
+
+def _page(r: _Report, root: Path, sections: str, figs: list[tuple[str, str]]) -> str:
+    """The whole HTML page: the simulated/measured label first, the summary, the sections, the plots,
+    the orders used and what was left out."""
+    study, sd = r.study, r.sd
     n_trials = len(sd.trials)
     orders = study.orders
     used = {}
@@ -342,7 +398,7 @@ def build(study: Study, root: Path | None = None, out_dir: Path | None = None, p
              '<p class="measured">Participants: real people (no simulated participant in this study\'s data).</p>')
     fig_html = "".join(f'<figure><img src="{n}" alt="{html.escape(c)}"><figcaption>{html.escape(c)}</figcaption></figure>'
                        for n, c in figs)
-    doc = f"""<!doctype html>
+    return f"""<!doctype html>
 <html><head><meta charset="utf-8"><title>{"SIMULATED: " if note else ""}{html.escape(study.title)}</title>
 <style>body{{font-family:sans-serif;max-width:70em;margin:2em auto;padding:0 1em}}
 table{{border-collapse:collapse;margin:1em 0}}td,th{{border:1px solid #bbb;padding:2px 8px;text-align:right}}
@@ -355,23 +411,14 @@ figure{{display:inline-block;margin:0.5em}}img{{max-width:100%}}p.simulated,p.si
 {n_trials} trials analysed from their logs, {len(sd.questionnaires)} questionnaires, {len(sd.surveys)} surveys.
 Counterbalancing: {html.escape(study.counterbalance)} ({len(orders)} orders), trials {html.escape(study.trials_layout)}.
 Written {datetime.datetime.now().isoformat(timespec="seconds")} from {html.escape(str(root / study.id))}.
-Recorded at project revision(s), from the logs' manifests: {html.escape(", ".join(f"{r} ({n} trials)" for r, n in sorted(sd.revisions.items())) or "-")}.</p>
-{"".join(parts)}
+Recorded at project revision(s), from the logs' manifests: {html.escape(", ".join(f"{rev} ({n} trials)" for rev, n in sorted(sd.revisions.items())) or "-")}.</p>
+{sections}
 <h2>Plots</h2>{fig_html}
 <h2>Orders used</h2>{_table(["Order", "participants", "which"], order_rows)}
 <h2>Participants left out (not finished; excluded from every statistic)</h2><ul>{left_out or "<li>none</li>"}</ul>
 <h2>Trials not analysed</h2><ul>{problems}</ul>
 </body></html>
 """
-    tmp = out / ".index.html.tmp"
-    tmp.write_text(doc)
-    tmp.replace(out / "index.html")
-    storage.write_json(out / "data.json", _finite({"trials": sd.trials, "questionnaires": sd.questionnaires,
-                                           "surveys": {str(k): v for k, v in sd.surveys.items()},
-                                           "tests": tests, "problems": sd.problems,
-                                           "incomplete": {str(k): v for k, v in sd.incomplete.items()},
-                                           "simulated": sorted(sd.simulated), "thesis": trows}))
-    return out / "index.html"
 
 
 def _finite(x):
