@@ -24,6 +24,8 @@ mkdir -p test-output
 status=0
 echo "== ruff (py_modules/pyproject.toml [tool.ruff])"
 .venv/bin/ruff check --config py_modules/pyproject.toml py_modules tests bench || status=1
+echo "== mypy (py_modules/pyproject.toml [tool.mypy])"
+(cd py_modules && ../.venv/bin/mypy) || status=1
 echo "== ctest"
 ctest --test-dir build --output-on-failure -j2 || status=1
 echo "== pytest"

@@ -17,9 +17,13 @@ import os
 import socket
 import sys
 from collections import Counter
-from typing import Callable
+from typing import Any, Callable, TypeVar, Union, cast
 
 import lcm
+
+M = TypeVar("M")   # a message type (an lcm-gen class: decode(bytes) -> M)
+# a handler of one channel, or of a pattern (its channel first)
+Handler = Union[Callable[[M], None], Callable[[str, M], None]]
 
 # TTL 0 keeps traffic on this host; a 4 MiB receive buffer absorbs a scheduling
 # hiccup of a busy receiver at the 1 kHz IMU rate (the kernel caps it at rmem_max).
@@ -93,23 +97,27 @@ class Bus:
         except Exception as e:  # lcm raises a bare RuntimeError with little detail
             raise BusError(f"cannot open LCM bus {self.url!r}: {e}") from e
         self.name = name
-        self.bad = Counter()          # channel -> malformed messages received
-        self.received = Counter()     # channel -> messages decoded
+        self.bad: Counter[str] = Counter()        # channel -> malformed messages received
+        self.received: Counter[str] = Counter()   # channel -> messages decoded
         self.seq: dict[str, SeqGaps] = {}   # channel -> its sequence gaps (types with a seq/frame field)
         self.last_error = ""
         self._handler_error: BaseException | None = None
         self.subscriptions: Counter = Counter()  # subscribed channel (or pattern) -> messages decoded
         self.closed = False
 
-    def subscribe(self, channel: str, cls, handler: Callable, raw: bool = False):
+    def subscribe(self, channel: str, cls: type[M], handler: Handler[M], raw: bool = False):
         """Call ``handler(msg)`` (or ``handler(channel, msg)`` for regex channels) for each message.
 
         A payload that does not decode as ``cls`` is counted in ``bad`` and
-        reported on stderr once per channel, never passed on.
+        reported on stderr once per channel, never passed on. Typed: ``handler`` takes ``cls``
+        (``bus.subscribe("IMU", imu_t, on_imu)`` with ``def on_imu(m: imu_t) -> None``).
         """
+        decode = cast(Any, cls).decode        # lcm-gen classes: decode(bytes) -> an instance
+        call = cast(Callable[..., None], handler)
+
         def _cb(ch, data):
             try:
-                msg = data if raw else cls.decode(data)
+                msg = data if raw else decode(data)
             except Exception as e:
                 self.bad[ch] += 1
                 self.last_error = f"malformed {cls.__name__} on {ch}: {e}"
@@ -127,15 +135,15 @@ class Bus:
                     gaps.add(seq)
             try:
                 if "*" in channel or "." in channel:
-                    handler(ch, msg)
+                    call(ch, msg)
                 else:
-                    handler(msg)
+                    call(msg)
             except BaseException as e:  # never throw through LCM's C callback
                 self._handler_error = e
         sub = self.lc.subscribe(channel, _cb)
         if sub is None:  # liblcm could not set up its receive socket (it printed why)
             raise BusError(f"cannot subscribe to {channel!r} on {self.url}: LCM refused "
-                               f"(is another program bound to its port?)")
+                           f"(is another program bound to its port?)")
         # LCM queues 30 messages per subscription by default: 30 ms at 1 kHz,
         # less than a busy machine can deschedule us for. Messages are small.
         sub.set_queue_capacity(SUBSCRIPTION_QUEUE)

@@ -131,7 +131,7 @@ def overlay_path(path: str | Path) -> Path | None:
     return p if p.is_file() else None
 
 
-def load_data(path: str | Path | None, overrides: list[str] = ()) -> tuple[dict, str]:
+def load_data(path: str | Path | None, overrides: typing.Sequence[str] = ()) -> tuple[dict, str]:
     """The raw TOML table of ``path`` (empty when None) with its overlay (see
     ``overlay_path``) and ``--set`` overrides applied, and the name to report
     errors under."""
@@ -153,18 +153,18 @@ def load_data(path: str | Path | None, overrides: list[str] = ()) -> tuple[dict,
             except tomllib.TOMLDecodeError as e:
                 raise ConfigError(f"{ov} (overlay of {p}): {e}") from None
             where = f"{p} + {ov}"
-    for ov in overrides:
-        keys, value = parse_override(ov)
+    for text in overrides:
+        keys, value = parse_override(text)
         d = data
         for k in keys[:-1]:
             d = d.setdefault(k, {})
             if not isinstance(d, dict):
-                raise ConfigError(f"override {ov!r}: {k} is not a table")
+                raise ConfigError(f"override {text!r}: {k} is not a table")
         d[keys[-1]] = value
     return data, where
 
 
-def load(cls, path: str | Path | None, overrides: list[str] = ()):
+def load(cls, path: str | Path | None, overrides: typing.Sequence[str] = ()):
     """Load ``cls`` from a TOML file (or defaults when ``path`` is None) plus overrides."""
     data, where = load_data(path, overrides)
     return from_dict(cls, data, where)

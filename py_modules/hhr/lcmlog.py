@@ -82,6 +82,7 @@ class LogReader:
 
     def __init__(self, path, channels: Iterable[str] | Callable[[str], bool] | None = None):
         self.path = Path(path)
+        self._want: Callable[[str], bool] | None
         if callable(channels):
             self._want = channels
         elif channels is not None:

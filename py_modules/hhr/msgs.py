@@ -6,11 +6,12 @@ from __future__ import annotations
 
 import importlib
 from pathlib import Path
+from typing import Any
 
 def _discover() -> tuple[str, ...]:
     """Every generated type module (``*_t.py``) on the package path."""
     import hhr
-    names = set()
+    names: set[str] = set()
     for d in hhr.__path__:
         names.update(p.stem for p in Path(d).glob("*_t.py"))
     if not names:
@@ -62,8 +63,11 @@ def type_of(data: bytes):
     return BY_FINGERPRINT.get(data[:8]) if len(data) >= 8 else None
 
 
-def _export():
-    return list(TYPES)
+def __getattr__(name: str) -> Any:
+    """Only for a name that is no generated type (those are set above, from the build). Declared so
+    that the type checker, which cannot see the build's bindings, takes ``msgs.imu_t`` as a type."""
+    raise AttributeError(f"module 'hhr.msgs' has no attribute {name!r} (not an hhr message type; "
+                         f"the types: {', '.join(TYPES)})")
 
 
 __all__ = ["TYPES", "BY_FINGERPRINT", "DecodeError", "decode", "type_of", *TYPES]

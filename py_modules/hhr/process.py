@@ -32,8 +32,7 @@ import argparse
 import signal
 import sys
 import traceback
-from collections import Counter
-from typing import Callable, Generic, TypeVar
+from typing import Callable, Generic, MutableMapping, TypeVar
 
 from hhr.bus import Bus, BusError, StatusReporter
 from hhr.config import ConfigError
@@ -159,11 +158,12 @@ class Process:
 
 
 class Newest(Generic[T]):
-    """The newest message of a stream, for drain-newest stepping: ``put`` in the handler keeps
+    """The newest message of type ``cls``, for drain-newest stepping: ``put`` in the handler keeps
     only the latest (counting each one it replaces as ``counters[superseded]``), ``take`` in
     ``after_drain`` returns it once."""
 
-    def __init__(self, counters: Counter, superseded: str):
+    def __init__(self, cls: type[T], counters: MutableMapping[str, int], superseded: str):
+        self.cls = cls
         self._msg: T | None = None
         self._counters, self._name = counters, superseded
 

@@ -46,7 +46,7 @@ def test_drain_newest_steps_once_on_the_newest_and_counts_the_rest():
     bus = Bus(process.MEMQ_URL)
     proc = process.Process("dut", bus)
     status = proc.status(bus)
-    newest = process.Newest(status.counters, "superseded")
+    newest = process.Newest(msgs.state_t, status.counters, "superseded")
     bus.subscribe("STATE", msgs.state_t, newest.put)
     stepped = []
     for t in range(1, 6):

@@ -18,6 +18,7 @@ import zlib
 from collections import Counter
 from pathlib import Path
 from types import ModuleType
+from typing import Any
 
 from cobs import cobs
 
@@ -47,6 +48,12 @@ DecodeError = _proto.DecodeError
 globals().update({k: v for k, v in _proto.__dict__.items() if not k.startswith("_") and k[0].isupper()})
 
 ERRORS = ("cobs", "crc", "length", "version", "unknown_type")
+
+
+def __getattr__(name: str) -> Any:
+    """Only for a name the schema does not define (its classes and constants are set above, generated
+    at import). Declared so that the type checker, which cannot see them, takes ``p.Status`` as a type."""
+    raise AttributeError(f"module 'hhr.bridges.protocol' has no attribute {name!r} (not in {SCHEMA.name})")
 
 
 class FrameError(ValueError):

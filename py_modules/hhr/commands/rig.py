@@ -4,6 +4,7 @@ from __future__ import annotations
 import shutil
 import sys
 import time
+from typing import Any
 
 from hhr.rig import ProcmanConfigError, Runner, check_config, dump, load, new_run_dir, with_args
 
@@ -263,9 +264,9 @@ def cmd_status(args) -> int:
     names = {T.STATE_STOPPED: "stopped", T.STATE_STARTING: "starting", T.STATE_RUNNING: "running",
              T.STATE_EXITED: "exited", T.STATE_FAILED: "failed", T.STATE_STOPPING: "stopping"}
     bus = Bus(args.lcm_url, name="hhr rig status")
-    runner_view: dict[tuple[str, str], object] = {}
-    own: dict[tuple[str, str], object] = {}
-    deputies: dict[str, object] = {}
+    runner_view: dict[tuple[str, str], Any] = {}
+    own: dict[tuple[str, str], Any] = {}
+    deputies: dict[str, Any] = {}
 
     def on_status(m):
         key = (m.rig, m.process)
@@ -281,7 +282,7 @@ def cmd_status(args) -> int:
     while time.monotonic() < t_end:
         bus.handle(0.1)
     # the deputies' commands: (rig, command id) -> (deputy id, cmd_status_t)
-    on_deputy: dict[tuple[str, str], tuple[str, object]] = {}
+    on_deputy: dict[tuple[str, str], tuple[str, Any]] = {}
     for dep_id, info in deputies.items():
         for cs in info.cmds:
             rig = _prefix_env(cs.cmd.exec_str).get("HHR_RIG", "")

@@ -29,7 +29,7 @@ from hhr.rotation import quat_rotate
 
 from hhr import config as hconfig
 from hhr import process
-from hhr.drawing.planner import Phase, PlannerConfig, TacticalPlanner
+from hhr.drawing.planner import Output, Phase, PlannerConfig, TacticalPlanner
 from hhr.drawing.sim import clamp_to_reach
 from hhr.drawing.store import LineStore
 from hhr.drawing.task import SVG_M_PER_PX, PHRASES, Task, WorkPlane, load_svg, phrase_task
@@ -107,7 +107,7 @@ class DrawingConfig:
 
     def plane(self) -> WorkPlane:
         p = self.plane_
-        return WorkPlane(p.origin, p.ex, p.ey)
+        return WorkPlane(np.asarray(p.origin, float), np.asarray(p.ex, float), np.asarray(p.ey, float))
 
     def planner_for(self, mode: str) -> PlannerConfig:
         c = copy.deepcopy(self.planner)
@@ -144,14 +144,14 @@ class DrawingNode:
             gp = Path(cfg.reach.geometry)
             geometry = FiveAxisGeometry.from_toml(gp if gp.is_absolute() else REPO_ROOT / gp)
         self.geometry = geometry
-        self.joint_tip = None          # (utime, tip in the body frame) from the newest JOINT_STATE
+        self.joint_tip: tuple[int, np.ndarray] | None = None   # (utime, tip in the body frame) from the newest JOINT_STATE
         from hhr import msgs
         self.msgs = msgs
         self.store = LineStore(task)
         self.planner = TacticalPlanner(self.store, cfg.planner)
         self.offset = np.asarray(cfg.reach.body_to_centre_m, float)
         self.tip_msg = None
-        self.last_target = None
+        self.last_target: Output | None = None
         self.counters = {"state_in": 0, "tip_in": 0, "ee_out": 0, "progress_out": 0, "state_rejected": 0,
                          "tip_rejected": 0, "held_not_ok": 0, "state_superseded": 0, "joint_in": 0,
                          "joint_rejected": 0, "tip_from_target": 0}
@@ -310,7 +310,7 @@ def run(proc: process.Process, args) -> int:
     # keep only the newest state: a planner that fell behind (a loaded machine, a simulator
     # faster than real time) answers where the robot is now instead of working through a
     # queue of states that are history; with no backlog every state is stepped as it comes
-    pending = process.Newest(node.counters, "state_superseded")
+    pending = process.Newest(msgs.state_t, node.counters, "state_superseded")
 
     def on_state(m):
         if node._bad_state(m):

@@ -18,7 +18,7 @@ def check_config(config, procman: bool = True) -> list[str]:
     """Problems that would make commands fail at start (programs not on PATH, empty
     execs) and, with ``procman``, what would behave differently under procman's
     deputy (see ``hhr rig check --help``)."""
-    r = Runner(config, run_dir="/nonexistent", bus=None)
+    r = Runner(config, run_dir=Path("/nonexistent"), bus=None)
     rig = Path(config.path).stem
     problems = list(config.warnings) if procman else []
     var = re.compile(r"\$\{?([A-Za-z_][A-Za-z_0-9]*)")

@@ -4,16 +4,16 @@ the last one came (wall time), and per process its last RIG_STATUS (pid,
 counters). Used by tests/integration/test_rig_across_hosts.py and
 bench/deploy_bench.py. Run as: python -m hhr.rig.lab_monitor OUT [LCM_URL [PERIOD]]."""
 import json
-import signal
 import sys
 import time
 from collections import Counter
 
-from hhr.bus import Bus
+from hhr.process import Process
 from hhr.msgs import process_status_t
 
 out = open(sys.argv[1], "a", buffering=1)
-bus = Bus(sys.argv[2] if len(sys.argv) > 2 else None, name="lab monitor")
+proc = Process("lab monitor")
+bus = proc.open_bus(sys.argv[2] if len(sys.argv) > 2 else None)
 counts: Counter = Counter()
 last: dict = {}
 status: dict = {}
@@ -35,10 +35,8 @@ def on_any(ch, data):
 
 sub = bus.lc.subscribe(".*", on_any)
 sub.set_queue_capacity(100000)
-stop = []
-signal.signal(signal.SIGTERM, lambda *_: stop.append(1))
 next_t = time.monotonic()
-while not stop:
+while not proc.stopped:
     try:
         bus.lc.handle_timeout(20)
     except OSError:

@@ -11,11 +11,13 @@ from __future__ import annotations
 
 import sys
 import time
+from typing import TypeVar
 
 from hhr import config as hcfg
 from hhr import process
 from hhr.sim.world import SimConfig, World
 
+D = TypeVar("D", float, None)
 SYNC_TICKS = 1   # serve the bus every tick: a command heard a tick late is a tick of lag in the loop
 
 
@@ -28,7 +30,7 @@ def build_parser():
     return p
 
 
-def _env_float(name: str, default: float | None) -> float | None:
+def _env_float(name: str, default: D) -> float | D:
     import os
     v = os.environ.get(name)
     if v is None or v == "":
@@ -62,7 +64,7 @@ def run(proc: process.Process, args) -> int:
     lag_max = 0.0
     while not proc.stopped and (n_ticks is None or world.tick < n_ticks):
         for channel, m in world.step():
-            bus.lc.publish(channel, m.encode())
+            bus.publish(channel, m)
         if world.tick % SYNC_TICKS == 0:
             if speed > 0:
                 due = wall0 + world.t / speed

@@ -3,6 +3,7 @@ config/robots/single_axis_spray.toml (geometry of the single-axis robot)."""
 from __future__ import annotations
 
 import dataclasses
+from typing import Sequence
 from pathlib import Path
 
 import numpy as np
@@ -145,7 +146,7 @@ class SprayConfig:
     robot: RobotConfig | None = None   # filled from robot_file by load()
 
 
-def load(path: str | Path | None, overrides: list[str] = ()) -> SprayConfig:
+def load(path: str | Path | None, overrides: Sequence[str] = ()) -> SprayConfig:
     """Load config/spray.toml (or defaults) and its robot file; every value checked."""
     own = [o for o in overrides if not o.startswith("robot.")]
     rob = [o[len("robot."):] for o in overrides if o.startswith("robot.")]

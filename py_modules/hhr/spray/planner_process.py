@@ -271,7 +271,7 @@ def run(proc: process.Process, args) -> int:
         bus.publish(ch.valve_schedule, vs)
         status.count("commands")
 
-    pending = process.Newest(status.counters, "poses_superseded")   # a newer pose came before it was acted on
+    pending = process.Newest(state_t, status.counters, "poses_superseded")   # a newer pose came before it was acted on
 
     def on_pose(msg):
         clock.saw(msg.utime)

@@ -10,7 +10,7 @@ from __future__ import annotations
 import dataclasses
 import math
 from pathlib import Path
-from typing import Iterable
+from typing import Any, Iterable
 
 import numpy as np
 
@@ -26,7 +26,7 @@ def read_trial_log(path: Path, channels: Iterable[str]) -> dict:
     from hhr import msgs
     from hhr.lcmlog import LogError, LogReader
     wanted = set(channels) | {"TRIAL", "LOG_MANIFEST"}
-    out: dict[str, list] = {c: [] for c in wanted}
+    out: dict[str, Any] = {c: [] for c in wanted}   # channel -> [(time, message)]; "_bad", "_problems"
     try:
         log = LogReader(path, channels=wanted)
     except LogError as e:
@@ -121,7 +121,8 @@ def collect(study: Study, root: Path | None = None, progress: bool = True) -> St
         for key, rec in sorted(state.get("trials", {}).items(), key=lambda kv: int(kv[0])):
             jobs.append((pid, pdir, int(key), rec))
     rows, qrows, problems = [], [], []
-    surveys, revisions = {}, {}
+    surveys: dict[int, dict] = {}
+    revisions: dict[str, int] = {}
     channels = kind.channels(study)
     for pid, pdir, idx, rec in tqdm(jobs, desc=f"{study.id}: trials", unit="trial", disable=not progress,
                                     leave=False):

@@ -283,7 +283,8 @@ class _Reader:
     def __init__(self, data, where: str):
         if not isinstance(data, dict):
             raise ConfigError(f"{where}: expected a table, got {type(data).__name__}")
-        self.data, self.where, self.used = data, where, set()
+        self.data, self.where = data, where
+        self.used: set[str] = set()
 
     def get(self, key, tp, default=dataclasses.MISSING):
         self.used.add(key)

@@ -115,7 +115,7 @@ class ParticipantModel:
         rng = self.rng("survey")
         means = study.simulation.get("survey_mean", {})
         tlx_mean = study.simulation.get("tlx_mean", {})
-        out = {}
+        out: dict[str, int | str] = {}     # item -> rating (likert) or the option chosen
         for it in study.survey:
             if it.kind == "likert":
                 m = float(_select(means, it.about, 3.5)) if it.about else 3.5

@@ -15,6 +15,7 @@ import datetime
 import html
 import math
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -145,8 +146,8 @@ def _boxplot(path: Path, groups: list[tuple[str, list[float]]], title: str, ylab
     ax.set_xticks(range(1, len(groups) + 1), [g[0] for g in groups], rotation=30 if len(groups) > 4 else 0,
                   ha="right" if len(groups) > 4 else "center")
     rng = np.random.default_rng(0)
-    for i, d in enumerate(data, 1):
-        d = np.asarray(d, float)
+    for i, values in enumerate(data, 1):
+        d = np.asarray(values, float)
         ax.plot(i + rng.uniform(-0.12, 0.12, len(d)), d, ".", color="0.35", alpha=0.7, ms=4)
     ax.set_title(title)
     ax.set_ylabel(ylabel)
@@ -186,7 +187,7 @@ class _Report:
     """What every section of the report reads: the study, its analysed data and hypothesis tests."""
     study: Study
     sd: analysis.StudyData
-    kind: object                 # hhr.studies.kinds: metrics, titles, units of the study's kind
+    kind: Any                    # the study's kind (hhr.studies.kinds): its metrics, titles, units
     conds: list[tuple[str, str]]   # (condition label, short name) in the study's order
     tests: list[dict]
     qlabel: str                  # the questionnaires' label (simulated answers say so)
@@ -387,7 +388,7 @@ def _page(r: _Report, root: Path, sections: str, figs: list[tuple[str, str]]) ->
     study, sd = r.study, r.sd
     n_trials = len(sd.trials)
     orders = study.orders
-    used = {}
+    used: dict[str, list[int]] = {}
     for pid in sd.participants:
         used.setdefault(" → ".join(study.condition_label(c) for c in study.order_for(pid)), []).append(pid)
     order_rows = [[o, len(p), ", ".join(map(str, p))] for o, p in used.items()]

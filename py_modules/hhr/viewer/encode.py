@@ -20,6 +20,7 @@ from __future__ import annotations
 import json
 import math
 import struct
+from typing import Callable
 
 import numpy as np
 
@@ -134,7 +135,8 @@ def decode_paint_frame(data: bytes) -> dict:
 
 
 # channel kind -> (lcm type name, encoder, is a pose stream rate-limited per client)
-KINDS = {
+# kind -> (message type, encoder (channel, message id, message) -> frame, latest only)
+KINDS: dict[str, tuple[str, Callable[..., str | bytes], bool]] = {
     "state": ("state_t", state, True),
     "body": ("rigid_body_t", rigid_body, True),
     "ee": ("ee_target_t", ee_target, True),

@@ -24,6 +24,7 @@ from __future__ import annotations
 
 import json
 import math
+from typing import Sequence
 from pathlib import Path
 
 import numpy as np
@@ -74,8 +75,8 @@ def validate(scene: dict, where: str = "scene") -> dict:
     if "work_plane" in scene:
         wp = scene["work_plane"]
         o, x, y = (_vec(wp.get(k), f"{where}.work_plane.{k}") for k in ("origin", "x_axis", "y_axis"))
-        x, y = np.array(x), np.array(y)
-        if abs(np.linalg.norm(x) - 1) > 1e-6 or abs(np.linalg.norm(y) - 1) > 1e-6 or abs(x @ y) > 1e-6:
+        ax, ay = np.array(x), np.array(y)
+        if abs(np.linalg.norm(ax) - 1) > 1e-6 or abs(np.linalg.norm(ay) - 1) > 1e-6 or abs(ax @ ay) > 1e-6:
             raise SceneError(f"{where}.work_plane: x_axis and y_axis must be orthogonal unit vectors")
     if "heatmap" in scene:
         hm = scene["heatmap"]
@@ -225,7 +226,7 @@ def heatmap_density(scene: dict, progress: dict[int, tuple[float, float, bool]] 
     return dens
 
 
-def spray_scene(config: str | None = None, overrides: list[str] = ()) -> dict:
+def spray_scene(config: str | None = None, overrides: Sequence[str] = ()) -> dict:
     """The spray rig's target as a scene: the mesh hhr-paint colours, in the world, with
     the id it publishes in ``paint_state_t.mesh`` (the same config and ``--set``
     overrides as hhr-paint give the same target: ``hhr.spray.common``)."""

@@ -32,7 +32,8 @@ class Outgoing:
     __slots__ = ("channel", "kind", "msg", "id", "_frame")
 
     def __init__(self, channel: str, kind: str, msg, mid: int):
-        self.channel, self.kind, self.msg, self.id, self._frame = channel, kind, msg, mid, None
+        self.channel, self.kind, self.msg, self.id = channel, kind, msg, mid
+        self._frame: str | bytes | None = None
 
     @property
     def frame(self) -> str | bytes:
@@ -295,9 +296,31 @@ class Bridge:
 
 
 def make_app(bridge: Bridge, token: str, web_dir: Path, scene: dict | None) -> web.Application:
-    """The HTTP side: the page, /api/scene, /api/status, /api/trial (token) and /ws."""
+    """The HTTP side: the page, /api/scene, /api/status, /api/trial and /api/questionnaire (token)
+    and /ws (see ``Routes``)."""
+    r = Routes(bridge, token, web_dir, scene)
+    app = web.Application()
+    app.router.add_get("/", r.index)
+    app.router.add_get("/ws", r.ws_handler)
+    app.router.add_get("/api/scene", r.api_scene)
+    app.router.add_get("/api/status", r.api_status)
+    app.router.add_post("/api/trial", r.api_trial)
+    app.router.add_post("/api/questionnaire", r.api_form)
+    app.router.add_get("/api/questionnaire/{fid}", r.api_form_answer)
+    app.router.add_static("/static/", web_dir, show_index=False)
+    return app
 
-    def has_token(req: web.Request) -> bool | None:
+
+class Routes:
+    """The request handlers of ``make_app``: the token check, the WebSocket (one reader per page:
+    acks, trial events, questionnaire answers) and the HTTP API."""
+
+    def __init__(self, bridge: Bridge, token: str, web_dir: Path, scene: dict | None):
+        self.bridge, self.token, self.web_dir, self.scene = bridge, token, web_dir, scene
+        self.scene_bytes = json.dumps(scene, separators=(",", ":")).encode() if scene is not None else b""
+
+    # --- the token
+    def has_token(self, req: web.Request) -> bool | None:
         """True: right token; False: a wrong one (refused); None: none given (read-only)."""
         given = req.query.get("token")
         auth = req.headers.get("Authorization", "")
@@ -305,10 +328,18 @@ def make_app(bridge: Bridge, token: str, web_dir: Path, scene: dict | None) -> w
             given = auth[7:]
         if given is None or given == "":
             return None
-        return hmac.compare_digest(given.encode(), token.encode())
+        return hmac.compare_digest(given.encode(), self.token.encode())
 
-    async def ws_handler(req: web.Request):
-        ok = has_token(req)
+    def require_token(self, req: web.Request, what: str) -> None:
+        """HTTP 403 ("<what> needs the token"), counted, unless the request carries the token."""
+        if not self.has_token(req):
+            self.bridge.status.count("control_refused")
+            raise web.HTTPForbidden(text=f"{what} the token\n")
+
+    # --- the WebSocket
+    async def ws_handler(self, req: web.Request):
+        bridge = self.bridge
+        ok = self.has_token(req)
         if ok is False:
             bridge.status.count("ws_refused")
             raise web.HTTPForbidden(text="wrong token\n")
@@ -316,7 +347,7 @@ def make_app(bridge: Bridge, token: str, web_dir: Path, scene: dict | None) -> w
         await ws.prepare(req)
         client = Client(ws, control=bool(ok), period_s=bridge.period_s)
         await ws.send_str(json.dumps({"t": "hello", "version": encode.PROTOCOL_VERSION,
-                                      "control": client.control, "scene": scene is not None,
+                                      "control": client.control, "scene": self.scene is not None,
                                       "pose_hz": round(1 / bridge.period_s, 3),
                                       "channels": bridge.channels}))
         bridge.attach(client)
@@ -324,82 +355,86 @@ def make_app(bridge: Bridge, token: str, web_dir: Path, scene: dict | None) -> w
         sender = asyncio.create_task(client.run())
         try:
             async for msg in ws:
-                if msg.type != WSMsgType.TEXT:
-                    continue
-                req_msg = None
-                try:
-                    req_msg = json.loads(msg.data)
-                    if not isinstance(req_msg, dict):
-                        raise ValueError("expected a JSON object")
-                    kind = req_msg.get("t")
-                    if kind == "ack":
-                        n = req_msg.get("n")
-                        if not isinstance(n, int) or isinstance(n, bool):
-                            raise ValueError("ack: n must be an integer")
-                        client.ack(n)
-                        continue
-                    if kind == "trial":
-                        if not client.control:
-                            bridge.status.count("control_refused")
-                            await ws.send_str(json.dumps({"t": "error", "error": "control needs the token",
-                                                          "ref": req_msg.get("ref")}))
-                            continue
-                        m = bridge.publish_trial(req_msg)
-                        await ws.send_str(json.dumps({"t": "ok", "ref": req_msg.get("ref"), "utime": m.utime}))
-                    elif kind == "answer":
-                        if not client.control:
-                            bridge.status.count("control_refused")
-                            await ws.send_str(json.dumps({"t": "error", "error": "answers need the token",
-                                                          "fid": req_msg.get("fid")}))
-                            continue
-                        try:
-                            bridge.answer_form(req_msg.get("fid"), req_msg.get("answer"))
-                        except KeyError as e:
-                            raise ValueError(e.args[0]) from None
-                        await ws.send_str(json.dumps({"t": "ok", "ref": f"form {req_msg.get('fid')}",
-                                                      "fid": req_msg.get("fid")}))
-                    else:
-                        raise ValueError(f"t: unknown request {kind!r}")
-                except (ValueError, TypeError) as e:   # (AnswerError is a ValueError)
-                    bridge.status.count("bad_requests")
-                    err = {"t": "error", "error": str(e)}
-                    if isinstance(req_msg, dict) and req_msg.get("t") == "answer":
-                        err["fid"] = req_msg.get("fid")
-                    await ws.send_str(json.dumps(err))
+                if msg.type == WSMsgType.TEXT:
+                    await self.ws_request(client, ws, msg.data)
         finally:
             bridge.detach(client)
             client.wake.set()
             sender.cancel()
         return ws
 
-    async def api_trial(req: web.Request):
-        if not has_token(req):
-            bridge.status.count("control_refused")
-            raise web.HTTPForbidden(text="control needs the token\n")
+    async def ws_request(self, client: Client, ws, text: str) -> None:
+        """One request from a page: ``ack``, ``trial`` or ``answer`` (the last two need the token);
+        a malformed one is answered with an error naming what is wrong, and counted."""
+        req_msg = None
+        try:
+            req_msg = json.loads(text)
+            if not isinstance(req_msg, dict):
+                raise ValueError("expected a JSON object")
+            kind = req_msg.get("t")
+            if kind == "ack":
+                n = req_msg.get("n")
+                if not isinstance(n, int) or isinstance(n, bool):
+                    raise ValueError("ack: n must be an integer")
+                client.ack(n)
+            elif kind == "trial":
+                await self._ws_trial(client, ws, req_msg)
+            elif kind == "answer":
+                await self._ws_answer(client, ws, req_msg)
+            else:
+                raise ValueError(f"t: unknown request {kind!r}")
+        except (ValueError, TypeError) as e:   # (AnswerError is a ValueError)
+            self.bridge.status.count("bad_requests")
+            err: dict[str, object] = {"t": "error", "error": str(e)}
+            if isinstance(req_msg, dict) and req_msg.get("t") == "answer":
+                err["fid"] = req_msg.get("fid")
+            await ws.send_str(json.dumps(err))
+
+    async def _ws_trial(self, client: Client, ws, req_msg: dict) -> None:
+        if not client.control:
+            self.bridge.status.count("control_refused")
+            await ws.send_str(json.dumps({"t": "error", "error": "control needs the token",
+                                          "ref": req_msg.get("ref")}))
+            return
+        m = self.bridge.publish_trial(req_msg)
+        await ws.send_str(json.dumps({"t": "ok", "ref": req_msg.get("ref"), "utime": m.utime}))
+
+    async def _ws_answer(self, client: Client, ws, req_msg: dict) -> None:
+        if not client.control:
+            self.bridge.status.count("control_refused")
+            await ws.send_str(json.dumps({"t": "error", "error": "answers need the token",
+                                          "fid": req_msg.get("fid")}))
+            return
+        try:
+            self.bridge.answer_form(req_msg.get("fid"), req_msg.get("answer"))
+        except KeyError as e:
+            raise ValueError(e.args[0]) from None
+        await ws.send_str(json.dumps({"t": "ok", "ref": f"form {req_msg.get('fid')}", "fid": req_msg.get("fid")}))
+
+    # --- the HTTP API
+    async def api_trial(self, req: web.Request):
+        self.require_token(req, "control needs")
         try:
             body = await req.json()
             if not isinstance(body, dict):
                 raise ValueError("expected a JSON object")
-            m = bridge.publish_trial(body)
+            m = self.bridge.publish_trial(body)
         except (ValueError, TypeError) as e:
             raise web.HTTPBadRequest(text=f"{e}\n")
         return web.json_response({"ok": True, "utime": m.utime})
 
-    async def api_form(req: web.Request):
-        if not has_token(req):
-            bridge.status.count("control_refused")
-            raise web.HTTPForbidden(text="questionnaires need the token\n")
+    async def api_form(self, req: web.Request):
+        self.require_token(req, "questionnaires need")
         try:
-            form = bridge.open_form(await req.json())
+            form = self.bridge.open_form(await req.json())
         except (ValueError, TypeError) as e:
             raise web.HTTPBadRequest(text=f"{e}\n")
         return web.json_response({"fid": form["fid"]})
 
-    async def api_form_answer(req: web.Request):
+    async def api_form_answer(self, req: web.Request):
         """The answer to form ID once given: {"answered": true, "answer"}; after ?wait=S s without, false."""
-        if not has_token(req):
-            bridge.status.count("control_refused")
-            raise web.HTTPForbidden(text="questionnaires need the token\n")
+        self.require_token(req, "questionnaires need")
+        bridge = self.bridge
         try:
             fid = int(req.match_info["fid"])
             wait = min(60.0, max(0.0, float(req.query.get("wait", "0"))))
@@ -416,29 +451,18 @@ def make_app(bridge: Bridge, token: str, web_dir: Path, scene: dict | None) -> w
             return web.json_response({"answered": True, "answer": bridge.forms.answers[fid]})
         return web.json_response({"answered": False})
 
-    async def api_scene(_req):
-        if scene is None:
+    async def api_scene(self, _req):
+        if self.scene is None:
             raise web.HTTPNotFound(text="no scene (start hhr-viewer with --scene FILE)\n")
-        return web.Response(body=scene_bytes, content_type="application/json")
+        return web.Response(body=self.scene_bytes, content_type="application/json")
 
-    async def api_status(_req):
-        return web.json_response({"clients": len(bridge.clients), "counts": dict(bridge.counts),
-                                  "rates": bridge.rates, "bad_frames": bridge.bad_frames,
-                                  "bus_now": bridge.bus_now_us,
-                                  "sent": sum(c.sent for c in bridge.clients),
-                                  "replaced": sum(c.replaced for c in bridge.clients)})
+    async def api_status(self, _req):
+        b = self.bridge
+        return web.json_response({"clients": len(b.clients), "counts": dict(b.counts),
+                                  "rates": b.rates, "bad_frames": b.bad_frames,
+                                  "bus_now": b.bus_now_us,
+                                  "sent": sum(c.sent for c in b.clients),
+                                  "replaced": sum(c.replaced for c in b.clients)})
 
-    async def index(_req):
-        return web.FileResponse(web_dir / "index.html", headers={"Cache-Control": "no-cache"})
-
-    scene_bytes = json.dumps(scene, separators=(",", ":")).encode() if scene is not None else b""
-    app = web.Application()
-    app.router.add_get("/", index)
-    app.router.add_get("/ws", ws_handler)
-    app.router.add_get("/api/scene", api_scene)
-    app.router.add_get("/api/status", api_status)
-    app.router.add_post("/api/trial", api_trial)
-    app.router.add_post("/api/questionnaire", api_form)
-    app.router.add_get("/api/questionnaire/{fid}", api_form_answer)
-    app.router.add_static("/static/", web_dir, show_index=False)
-    return app
+    async def index(self, _req):
+        return web.FileResponse(self.web_dir / "index.html", headers={"Cache-Control": "no-cache"})
