@@ -25,7 +25,7 @@ NEVER_REPLAYED = re.compile(r"^(PM_.*|RIG_STATUS|LOG_MANIFEST)$")
 def latest_log(root: Path | None = None) -> Path | None:
     """The newest ``<run folder>/bus.lcmlog`` under the log root ($HHR_LOG_ROOT or logs/)."""
     from hhr import REPO_ROOT
-    root = Path(root or os.environ.get("HHR_LOG_ROOT", REPO_ROOT / "logs"))
+    root = Path(root or os.environ.get("HHR_LOG_ROOT") or REPO_ROOT / "logs")
     logs = [p for p in root.glob("*/bus.lcmlog") if p.stat().st_size > 0]
     return max(logs, key=lambda p: p.stat().st_mtime) if logs else None
 
@@ -34,7 +34,7 @@ def play(path: Path, publish, speed: float = 1.0, should_stop=lambda: False) -> 
     """Publish the log's events with their recorded spacing (divided by ``speed``;
     0 = as fast as possible) through ``publish(channel, data)``. Returns counts."""
     from hhr.lcmlog import LogReader
-    played, skipped = 0, Counter()
+    played, skipped = 0, Counter[str]()
     t0_log = t0_wall = None
     with LogReader(path) as log:
         for ts, channel, data in log.iter_raw():

@@ -18,7 +18,7 @@ def _task(args):
 def _info(args) -> int:
     from hhr.drawing.store import LineStore
     cfg, task = _task(args)
-    kinds = {}
+    kinds: dict[str, int] = {}
     for ln in task.lines:
         kinds[ln.kind] = kinds.get(ln.kind, 0) + 1
     h, xe, ye = LineStore(task).heatmap(2 * cfg.planner.reach_radius_m)

@@ -20,7 +20,7 @@ PLATE_M = 0.30
 
 def plate(edge_m: float = 0.004) -> Target:
     """The plate in world: its face plane at x = STANDOFF_M, centred on y = z = 0."""
-    return plane_target(PLATE_M, edge_m).transformed(np.eye(3), [STANDOFF_M, 0, 0])
+    return plane_target(PLATE_M, edge_m).transformed(np.eye(3), np.array([STANDOFF_M, 0.0, 0.0]))
 
 
 def scenario(k: int, n: int = 32, target: Target | None = None, sweep_mps: float = 0.15):

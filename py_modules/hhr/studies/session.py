@@ -88,25 +88,36 @@ class Answers:
     def __init__(self, mode: str = "terminal", path: str | None = None, model: ParticipantModel | None = None,
                  read: Callable[[str], str] = input, write: Callable[[str], None] = print):
         self.mode, self.model, self.read, self.write = mode, model, read, write
-        self.data = {}
+        self.data: dict = {}
         self.path = path
         if mode == "file":
             import json
             try:
-                self.data = json.loads(Path(path).read_text())
+                self.data = json.loads(Path(self._path()).read_text())
             except (OSError, ValueError) as e:
                 raise StudyError(f"--answers {path}: {e}") from None
 
+    def _path(self) -> str:
+        """The answers file, or the viewer's control URL."""
+        if not self.path:
+            raise StudyError(f"--answers {self.mode}: needs a file or the viewer's URL")
+        return self.path
+
+    def _model(self) -> ParticipantModel:
+        if self.model is None:
+            raise StudyError("answers from a model: the study has no simulated participant model")
+        return self.model
+
     def tlx(self, study: Study, trial: Trial) -> dict:
         if self.mode == "model":
-            ans = self.model.tlx_answer(study, trial)
+            ans = self._model().tlx_answer(study, trial)
         elif self.mode == "file":
             ans = self.data.get("tlx", {}).get(str(trial.index))
             if ans is None:
                 raise StudyError(f"answers file: no tlx answer for trial {trial.index}")
         elif self.mode == "viewer":
             from hhr.studies.viewer_form import ask_study
-            ans = ask_study(self.path, "tlx", study, trial, write=self.write)
+            ans = ask_study(self._path(), "tlx", study, trial, write=self.write)
         else:
             self.write(f"\n--- questionnaire after trial {trial.index} ({trial.condition.label}, task {trial.task.id})")
             ans = q.ask_tlx(self.read, self.write)
@@ -114,15 +125,16 @@ class Answers:
         return ans
 
     def survey(self, study: Study) -> dict:
+        ans: dict | None
         if self.mode == "model":
-            ans = self.model.survey_answer(study)
+            ans = self._model().survey_answer(study)
         elif self.mode == "file":
             ans = self.data.get("survey")
             if ans is None:
                 raise StudyError("answers file: no survey answers")
         elif self.mode == "viewer":
             from hhr.studies.viewer_form import ask_study
-            ans = ask_study(self.path, "survey", study, write=self.write)
+            ans = ask_study(self._path(), "survey", study, write=self.write)
         else:
             self.write("\n--- end of the experiment: survey")
             ans = q.ask_survey(study.survey, self.read, self.write)
@@ -345,8 +357,10 @@ class Session:
         config = trial_config(self.study, env)
         if self.model is not None:
             config = without_commands(config, self.study.simulation.get("leave_out", []))
-        runner = Runner(config, run_dir, env=env, bus=bus,
-                        echo=lambda s: (log.write(s + "\n"), log.flush()), rig=Path(self.study.rig).stem)
+        def echo(line: str) -> None:
+            log.write(line + "\n")
+            log.flush()
+        runner = Runner(config, run_dir, env=env, bus=bus, echo=echo, rig=Path(self.study.rig).stem)
         runner.begin(self.study.script or None)
         t_end = time.monotonic() + self.study.max_trial_s
         started = False

@@ -104,12 +104,13 @@ def self_signed(cert_dir: Path, host: str) -> tuple[Path, Path, str]:
             return cert_p, key_p, cert.fingerprint(hashes.SHA256()).hex(":")
     key = ec.generate_private_key(ec.SECP256R1())
     subject = x509.Name([x509.NameAttribute(NameOID.COMMON_NAME, f"hhr-viewer {socket.gethostname()}")])
-    san = [x509.DNSName(n) for n in sorted(names)] + [x509.IPAddress(ipaddress.ip_address(i)) for i in sorted(ips)]
+    alt_names: list[x509.GeneralName] = [x509.DNSName(n) for n in sorted(names)]
+    alt_names += [x509.IPAddress(ipaddress.ip_address(i)) for i in sorted(ips)]
     cert = (x509.CertificateBuilder().subject_name(subject).issuer_name(subject)
             .public_key(key.public_key()).serial_number(x509.random_serial_number())
             .not_valid_before(now - datetime.timedelta(minutes=5))
             .not_valid_after(now + datetime.timedelta(days=365))
-            .add_extension(x509.SubjectAlternativeName(san), critical=False)
+            .add_extension(x509.SubjectAlternativeName(alt_names), critical=False)
             .add_extension(x509.BasicConstraints(ca=False, path_length=None), critical=True)
             .sign(key, hashes.SHA256()))
     cert_dir.mkdir(parents=True, exist_ok=True)

@@ -390,20 +390,22 @@ class Routes:
                 err["fid"] = req_msg.get("fid")
             await ws.send_str(json.dumps(err))
 
+    async def _refused(self, client: Client, ws, error: str, **ref) -> bool:
+        """True, after answering ``error`` (counted), when the page holds no control token."""
+        if client.control:
+            return False
+        self.bridge.status.count("control_refused")
+        await ws.send_str(json.dumps({"t": "error", "error": error, **ref}))
+        return True
+
     async def _ws_trial(self, client: Client, ws, req_msg: dict) -> None:
-        if not client.control:
-            self.bridge.status.count("control_refused")
-            await ws.send_str(json.dumps({"t": "error", "error": "control needs the token",
-                                          "ref": req_msg.get("ref")}))
+        if await self._refused(client, ws, "control needs the token", ref=req_msg.get("ref")):
             return
         m = self.bridge.publish_trial(req_msg)
         await ws.send_str(json.dumps({"t": "ok", "ref": req_msg.get("ref"), "utime": m.utime}))
 
     async def _ws_answer(self, client: Client, ws, req_msg: dict) -> None:
-        if not client.control:
-            self.bridge.status.count("control_refused")
-            await ws.send_str(json.dumps({"t": "error", "error": "answers need the token",
-                                          "fid": req_msg.get("fid")}))
+        if await self._refused(client, ws, "answers need the token", fid=req_msg.get("fid")):
             return
         try:
             self.bridge.answer_form(req_msg.get("fid"), req_msg.get("answer"))
