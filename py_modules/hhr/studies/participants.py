@@ -115,7 +115,7 @@ class ParticipantModel:
         rng = self.rng("survey")
         means = study.simulation.get("survey_mean", {})
         tlx_mean = study.simulation.get("tlx_mean", {})
-        out = {}
+        out: dict[str, int | str] = {}     # item -> rating (likert) or the option chosen
         for it in study.survey:
             if it.kind == "likert":
                 m = float(_select(means, it.about, 3.5)) if it.about else 3.5
@@ -155,3 +155,8 @@ def model_for(study: Study, index: int) -> ParticipantModel:
 
 def population(study: Study, n: int | None = None) -> list[ParticipantModel]:
     return [model_for(study, i) for i in range(study.participants if n is None else n)]
+
+
+def trial_seed(*parts) -> int:
+    """A trial's seed from its names and numbers (study, participant, trial, purpose): positive, 31 bits."""
+    return _seed(*parts) % (2**31 - 1)
