@@ -106,7 +106,11 @@ def _options(config, command: str) -> tuple[str | None, list[str]]:
 
 def demo_world(spec: DemoRig, config) -> str:
     """The world config a spray rig's demo runs: the spec's, else the one its `until` command names."""
-    return spec.world or _options(config, spec.until)[0]
+    world = spec.world or _options(config, spec.until)[0]
+    if world is None:
+        raise ValueError(f"{config.path}: command {spec.until!r} has no --config naming its world, "
+                         "and the demo names none")
+    return world
 
 
 def rig_target(config):
