@@ -28,6 +28,12 @@ build: setup
 	  [ -f $(BUILD)/build.ninja ] || cmake -S . -B $(BUILD) -G Ninja -DCMAKE_BUILD_TYPE=Release -Dlcm_DIR=$$lcm_dir >/dev/null
 	cmake --build $(BUILD) -- -j2
 	py_modules/hhr/viewer/web/build.sh $(BUILD)
+	@$(MAKE) --no-print-directory .stamps/hhr_mcap
+
+# hhr log export's MCAP writer (Rust, the official mcap crate); skipped with a note where there is no cargo
+.stamps/hhr_mcap: rust_modules/hhr_mcap/Cargo.toml rust_modules/hhr_mcap/Cargo.lock \
+                  rust_modules/hhr_mcap/pyproject.toml $(wildcard rust_modules/hhr_mcap/src/*.rs) .stamps/setup
+	tools/build-hhr-mcap.sh $(BUILD)
 
 test: build
 	tools/run-tests.sh

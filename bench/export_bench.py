@@ -124,11 +124,11 @@ def stage_times(log: Path) -> dict:
     for i, (lt, ch, data, _) in enumerate(read_log(log)):
         for tp, d, pub in conv.convert(ch, data, lt * 1000):
             payloads.append((tp, d, lt * 1000, pub))
-    with open(os.devnull, "wb") as f:
-        sink = McapSink(f)
+    with tempfile.TemporaryDirectory(prefix="bench-export-w-") as d:
+        sink = McapSink(Path(d) / "w.mcap")
         t = time.process_time()
-        for tp, d, lt, pub in payloads:
-            sink.write(tp, d, lt, pub)
+        for tp, dd, lt, pub in payloads:
+            sink.write(tp, dd, lt, pub)
         sink.finish()
         out["mcap_write_only_cpu_s"] = time.process_time() - t
     out["messages_out"] = len(payloads)

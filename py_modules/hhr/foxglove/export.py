@@ -45,17 +45,61 @@ class ExportResult:
                 "log_problems": self.log_problems}
 
 
-class McapSink:
-    """Converter output -> an MCAP file through mcap.writer.Writer (schemas and channels registered once)."""
+def native_writer():
+    """The compiled MCAP writer (``hhr_mcap``: the official ``mcap`` crate, built by ``make build``
+    from rust_modules/hhr_mcap), or None where it is not built (no cargo on the machine)."""
+    try:
+        import hhr_mcap
+    except ImportError:
+        return None
+    return hhr_mcap.Writer
 
-    def __init__(self, out, chunk_size: int = 1 << 20):
-        from mcap.writer import CompressionType, Writer
-        self.w = Writer(out, chunk_size=chunk_size, compression=CompressionType.ZSTD)
-        self.w.start(profile="", library="hhr log export")
+
+class McapSink:
+    """Converter output -> an MCAP file (schemas and channels registered once, sequence numbers per
+    channel from 1).
+
+    ``writer="native"`` (the default where it is built): ``hhr_mcap.Writer``, the official ``mcap``
+    crate, ~0.5 us a message; ``"python"``: the ``mcap`` package's ``Writer``, ~6-13 us a message
+    (it writes each record field by field into a BytesIO), the fallback where the native one is not
+    built. Both write the same records: zstd chunks of ``chunk_size`` uncompressed bytes, message
+    and chunk indexes, statistics, summary.
+    """
+
+    def __init__(self, path: Path | str, chunk_size: int = 1 << 20, writer: str | None = None):
+        native = native_writer()
+        if writer is None:
+            writer = "native" if native is not None else "python"
+        if writer == "native":
+            if native is None:
+                raise RuntimeError("the native MCAP writer (hhr_mcap) is not built: run make build "
+                                   "(it needs cargo), or use the mcap package's writer")
+            self.w = native(str(path), chunk_size=chunk_size, compression="zstd", library="hhr log export")
+            self._f = None
+            self._add_schema = self.w.add_schema
+            self._add_channel = self.w.add_channel
+            self.write_id = self.w.write            # (channel id, log ns, publish ns, data)
+        elif writer == "python":
+            from mcap.writer import CompressionType, Writer
+            self._f = open(path, "wb")
+            self.w = Writer(self._f, chunk_size=chunk_size, compression=CompressionType.ZSTD)
+            self.w.start(profile="", library="hhr log export")
+            self._add_schema = self.w.register_schema
+            self._add_channel = lambda sid, topic, enc, md: self.w.register_channel(topic, enc, sid, md)
+            seq = self._seq = {}
+            add = self.w.add_message
+
+            def write_id(cid, log_ns, pub_ns, data):
+                n = seq[cid] = seq.get(cid, 0) + 1
+                add(cid, log_ns, data, pub_ns, n)
+            self.write_id = write_id
+        else:
+            raise ValueError(f"MCAP writer {writer!r}: give 'native' or 'python'")
+        self.kind = writer
         self.schemas: dict[tuple, int] = {}
-        self.channels: dict[tuple, int] = {}
-        self.seq: dict[int, int] = {}
-        self.counts: dict[str, int] = {}
+        self.channels: dict[tuple, int] = {}     # Topic.key -> channel id
+        self._topic_of: dict[int, str] = {}
+        self.counts: dict[str, int] = {}         # topic -> messages written (after finish)
 
     def channel_id(self, t: Topic) -> int:
         cid = self.channels.get(t.key)
@@ -63,24 +107,32 @@ class McapSink:
             sk = (t.schema_name, t.schema_encoding, t.schema_data)
             sid = self.schemas.get(sk)
             if sid is None:
-                sid = self.w.register_schema(t.schema_name, t.schema_encoding, t.schema_data)
+                sid = self._add_schema(t.schema_name, t.schema_encoding, t.schema_data)
                 self.schemas[sk] = sid
-            cid = self.w.register_channel(t.topic, t.message_encoding, sid, dict(t.metadata))
+            cid = self._add_channel(sid, t.topic, t.message_encoding, dict(t.metadata))
             self.channels[t.key] = cid
-            self.seq[cid] = 0
-            self.counts[t.topic] = 0
+            self._topic_of[cid] = t.topic
         return cid
 
     def write(self, t: Topic, data: bytes, log_ns: int, pub_ns: int):
-        cid = self.channel_id(t)
-        n = self.seq[cid] = self.seq[cid] + 1
-        self.counts[t.topic] += 1
-        self.w.add_message(cid, log_ns, data, pub_ns, n)
+        cid = self.channels.get(t.key)
+        if cid is None:
+            cid = self.channel_id(t)
+        self.write_id(cid, log_ns, pub_ns, data)
 
     def finish(self, metadata: dict[str, str] | None = None):
         if metadata:
             self.w.add_metadata("hhr.export", metadata)
-        self.w.finish()
+        if self.kind == "native":
+            per_channel = self.w.finish()
+        else:
+            self.w.finish()
+            self._f.close()
+            per_channel = self._seq
+        self.counts = {}
+        for cid, n in per_channel.items():
+            topic = self._topic_of[cid]
+            self.counts[topic] = self.counts.get(topic, 0) + n
 
 
 def find_scene(log: Path) -> Path | None:
@@ -90,7 +142,7 @@ def find_scene(log: Path) -> Path | None:
 
 
 def export(log: Path, out: Path, scene: dict | None = None, progress: bool = False,
-           converter: Converter | None = None) -> ExportResult:
+           converter: Converter | None = None, writer: str | None = None) -> ExportResult:
     """Write ``log`` as MCAP to ``out`` (see the module doc); returns the counts."""
     conv = converter or Converter(scene=scene)
     res = ExportResult()
@@ -101,37 +153,36 @@ def export(log: Path, out: Path, scene: dict | None = None, progress: bool = Fal
         bar = tqdm(total=size, unit="B", unit_scale=True, desc=f"export {log.name}", file=sys.stderr,
                    mininterval=0.5)
     tmp = out.with_name(out.name + ".part")
-    with open(tmp, "wb") as f:
-        sink = McapSink(f)
-        write = sink.write
-        convert = conv.convert
-        done = 0
-        n = 0
-        first = True
-        problems: list = []
-        for log_us, channel, data, pos in read_log(log, problems):
-            log_ns = log_us * 1000
-            if first:
-                first = False
-                for t, d, pub in conv.start(log_ns):
-                    write(t, d, log_ns, pub)
-            for t, d, pub in convert(channel, data, log_ns):
+    sink = McapSink(tmp, writer=writer)
+    write = sink.write
+    convert = conv.convert
+    done = 0
+    n = 0
+    first = True
+    problems: list = []
+    for log_us, channel, data, pos in read_log(log, problems):
+        log_ns = log_us * 1000
+        if first:
+            first = False
+            for t, d, pub in conv.start(log_ns):
                 write(t, d, log_ns, pub)
-            n += 1
-            if bar is not None and n & 0x3FFF == 0:
-                bar.update(pos - done)
-                done = pos
-        res.messages_in = n
-        res.undecoded = dict(conv.undecoded)
-        res.derive_errors = dict(conv.derive_errors)
-        res.log_problems = [str(pr) for pr in problems]
-        for pr in res.log_problems:
-            print(f"hhr log export: {log}: damaged log, {pr}", file=sys.stderr)
-        sink.finish({"source_log": log.name, "messages_in": str(n),
-                     "undecoded": json.dumps(res.undecoded), "derive_errors": json.dumps(res.derive_errors),
-                     "log_problems": json.dumps(res.log_problems)})
-        res.topics = dict(sink.counts)
-        res.messages_out = sum(sink.counts.values())
+        for t, d, pub in convert(channel, data, log_ns):
+            write(t, d, log_ns, pub)
+        n += 1
+        if bar is not None and n & 0x3FFF == 0:
+            bar.update(pos - done)
+            done = pos
+    res.messages_in = n
+    res.undecoded = dict(conv.undecoded)
+    res.derive_errors = dict(conv.derive_errors)
+    res.log_problems = [str(pr) for pr in problems]
+    for pr in res.log_problems:
+        print(f"hhr log export: {log}: damaged log, {pr}", file=sys.stderr)
+    sink.finish({"source_log": log.name, "messages_in": str(n),
+                 "undecoded": json.dumps(res.undecoded), "derive_errors": json.dumps(res.derive_errors),
+                 "log_problems": json.dumps(res.log_problems)})
+    res.topics = dict(sink.counts)
+    res.messages_out = sum(sink.counts.values())
     os.replace(tmp, out)
     if bar is not None:
         bar.update(size - done)

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import math
+import shutil
 import subprocess
 import sys
 
@@ -13,7 +14,7 @@ import pytest
 
 from hhr import msgs
 from hhr.foxglove import lcmschema
-from hhr.foxglove.export import export, read_log
+from hhr.foxglove.export import McapSink, export, native_writer, read_log
 from integration.fox_util import ProtoDecoder, read_mcap, ts_ns
 
 REF = "logs/reference/sim-world-6s.lcmlog"
@@ -28,11 +29,24 @@ def lcm_fields(m) -> dict:
     return out
 
 
-@pytest.fixture(scope="module")
-def exported(tmp_path_factory, repo=None):
+def _writer_or_skip(kind: str) -> str:
+    """The native writer (hhr_mcap, built by make build with cargo) is required where cargo is;
+    only a machine without cargo exports with the mcap package's writer alone."""
+    if kind == "native" and native_writer() is None:
+        if shutil.which("cargo"):
+            pytest.fail("hhr_mcap is not built although cargo is here: run make build")
+        pytest.skip("no cargo on this machine: the native MCAP writer is not built")
+    return kind
+
+
+@pytest.fixture(scope="module", params=["native", "python"])
+def exported(request, tmp_path_factory):
+    """The reference log exported with each MCAP writer: the compiled one (the default) and the
+    mcap package's (the fallback); every test below holds for both."""
     from conftest import REPO
-    out = tmp_path_factory.mktemp("export") / "ref.mcap"
-    res = export(REPO / REF, out)
+    kind = _writer_or_skip(request.param)
+    out = tmp_path_factory.mktemp("export") / f"ref-{kind}.mcap"
+    res = export(REPO / REF, out, writer=kind)
     return REPO / REF, out, res
 
 
@@ -58,9 +72,45 @@ def test_every_message_round_trips_field_for_field(exported):
                 assert have[k] is None
             else:
                 assert have[k] == v, (ev.channel, k)   # exact: floats survive JSON as repr
+    # sequence numbers count each channel's messages from 1, in file order
+    seqs: dict = {}
+    for _, ch, m in read_mcap(out):
+        seqs[ch.id] = seqs.get(ch.id, 0) + 1
+        assert m.sequence == seqs[ch.id], ch.topic
+    # the counts the export reports are what the file holds, per topic
+    per_topic: dict = {}
+    for _, ch, _ in read_mcap(out):
+        per_topic[ch.topic] = per_topic.get(ch.topic, 0) + 1
+    assert res.topics == per_topic and res.messages_out == sum(per_topic.values())
     # what was not exported is counted, by channel
     assert res.undecoded == {"LCM_SELF_TEST": 1}
     assert res.messages_in == len(events) + 1
+
+
+def test_both_writers_write_the_same_file_content(tmp_path):
+    """The native writer and the mcap package's write the same schemas, channels, messages (times,
+    sequence, bytes), metadata and statistics; the summary is complete for a seeking reader."""
+    from mcap.reader import make_reader
+
+    from conftest import REPO
+    _writer_or_skip("native")
+    files = {k: tmp_path / f"{k}.mcap" for k in ("native", "python")}
+    for k, f in files.items():
+        export(REPO / REF, f, writer=k)
+    content = {}
+    for k, f in files.items():
+        with open(f, "rb") as fh:
+            r = make_reader(fh)
+            msgs_ = [(s.name, s.encoding, s.data, c.topic, c.message_encoding, dict(c.metadata), m.sequence,
+                      m.log_time, m.publish_time, m.data) for s, c, m in r.iter_messages(log_time_order=False)]
+            summ = r.get_summary()
+            meta = {m.name: dict(m.metadata) for m in r.iter_metadata()}
+            st = summ.statistics
+            content[k] = (msgs_, meta, st.message_count, dict(st.channel_message_counts),
+                          st.message_start_time, st.message_end_time, len(summ.chunk_indexes) > 0)
+    assert content["native"] == content["python"]
+    with pytest.raises(ValueError, match="writer"):
+        McapSink(tmp_path / "x.mcap", writer="fast")
 
 
 def test_schemas_validate_every_message_and_carry_the_lcm_comments(exported):
