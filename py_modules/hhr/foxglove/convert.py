@@ -47,14 +47,17 @@ from pathlib import Path
 
 import numpy as np
 
-from foxglove.messages import (Color, FrameTransform, FrameTransforms, LinePrimitive, LinePrimitiveLineType, Log,
+from foxglove.messages import (Color, FrameTransforms, LinePrimitive, LinePrimitiveLineType, Log,
                                LogLevel, Point3, Pose, Quaternion, SceneEntity, SceneUpdate, TextPrimitive, Timestamp,
                                TriangleListPrimitive, Vector3)
 
 from hhr import msgs
 from hhr.foxglove import lcmschema
+from hhr.foxglove.wire import FrameTransformsEncoder
+from hhr.rotation import qrotate, quat_from_matrix
 
 REPO = Path(__file__).resolve().parents[3]
+_dumps = lcmschema.dumps
 WORLD = "world"
 
 
@@ -80,43 +83,89 @@ def _quat_R(w, x, y, z) -> np.ndarray:
                      [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)]])
 
 
-def _R_quat(R: np.ndarray) -> tuple[float, float, float, float]:
-    """Rotation matrix -> unit quaternion (w, x, y, z)."""
-    from scipy.spatial.transform import Rotation
-    x, y, z, w = Rotation.from_matrix(R).as_quat()
-    return float(w), float(x), float(y), float(z)
-
-
 class ToolChain:
-    """Joint angles -> the frames from ``robot`` to the tool, with hhr.kinematics' model."""
+    """Joint angles -> the frames from ``robot`` to the tool, with hhr.kinematics' model.
+
+    The delta's forward kinematics is hhr.kinematics.delta_forward's algebra (sphere
+    elimination, minimum-norm solution plus null space, the assembly mode ahead of every elbow)
+    written out on scalars: numpy's per-call overhead made that function ~100 us, called at
+    JOINT_STATE's 200 Hz; this is ~8 us. Tests hold it to delta_forward / five_axis_forward to 1e-12.
+    """
 
     def __init__(self, five_axis_config: Path | None = None, single_axis_config: Path | None = None):
         from hhr.kinematics import FiveAxisGeometry, load_T_body_nozzle
         self.g = FiveAxisGeometry.from_toml(five_axis_config or REPO / "config/robots/five_axis.toml")
         self.T_body_nozzle, _ = load_T_body_nozzle(single_axis_config or REPO / "config/robots/single_axis.toml")
-        self.q_delta = _R_quat(self.g.T_body_delta[:3, :3])
-        self.t_delta = tuple(self.g.T_body_delta[:3, 3])
-        self.t_pitch, self.t_yaw, self.t_tip = (tuple(self.g.platform_to_pitch_m), tuple(self.g.pitch_to_yaw_m),
-                                                tuple(self.g.yaw_to_tip_m))
-        self.q_nozzle = _R_quat(self.T_body_nozzle[:3, :3])
+        self.q_delta = tuple(float(x) for x in quat_from_matrix(self.g.T_body_delta[:3, :3]))
+        self.t_delta = tuple(float(x) for x in self.g.T_body_delta[:3, 3])
+        self.t_pitch, self.t_yaw, self.t_tip = (tuple(float(x) for x in v) for v in
+                                                (self.g.platform_to_pitch_m, self.g.pitch_to_yaw_m,
+                                                 self.g.yaw_to_tip_m))
+        self.q_nozzle = tuple(float(x) for x in quat_from_matrix(self.T_body_nozzle[:3, :3]))
+        self._R_nozzle = [[float(x) for x in row] for row in self.T_body_nozzle[:3, :3]]
+        self._t_nozzle = [float(x) for x in self.T_body_nozzle[:3, 3]]
+        g = self.g
+        self._rb_re = g.base_side_m / (2 * math.sqrt(3)) - g.effector_side_m / math.sqrt(3)
+        self._L, self._F2 = float(g.upper_arm_m), float(g.forearm_m) ** 2
+        self._u = [(math.cos(i * 2 * math.pi / 3), math.sin(i * 2 * math.pi / 3)) for i in range(3)]
+
+    def delta(self, a0: float, a1: float, a2: float) -> tuple[float, float, float]:
+        """Upper-arm angles (rad) -> platform centre in the delta frame (hhr.kinematics.delta_forward)."""
+        L, rr = self._L, self._rb_re
+        C = []
+        W = []
+        for a, (ux, uy) in zip((a0, a1, a2), self._u):
+            ca, sa = math.cos(a), math.sin(a)
+            r = rr + L * ca
+            C.append((r * ux, r * uy, L * sa))
+            W.append((-sa * ux, -sa * uy, ca))       # the elbow's direction of motion
+        (c0x, c0y, c0z), (c1x, c1y, c1z), (c2x, c2y, c2z) = C
+        # 2 (C_i - C_0) . x = |C_i|^2 - |C_0|^2, i = 1, 2
+        A0 = (2 * (c1x - c0x), 2 * (c1y - c0y), 2 * (c1z - c0z))
+        A1 = (2 * (c2x - c0x), 2 * (c2y - c0y), 2 * (c2z - c0z))
+        n0 = c0x * c0x + c0y * c0y + c0z * c0z
+        r0 = (c1x * c1x + c1y * c1y + c1z * c1z) - n0
+        r1 = (c2x * c2x + c2y * c2y + c2z * c2z) - n0
+        g00 = A0[0] * A0[0] + A0[1] * A0[1] + A0[2] * A0[2]
+        g01 = A0[0] * A1[0] + A0[1] * A1[1] + A0[2] * A1[2]
+        g11 = A1[0] * A1[0] + A1[1] * A1[1] + A1[2] * A1[2]
+        det = g00 * g11 - g01 * g01
+        y0, y1 = (g11 * r0 - g01 * r1) / det, (g00 * r1 - g01 * r0) / det
+        x0 = (A0[0] * y0 + A1[0] * y1, A0[1] * y0 + A1[1] * y1, A0[2] * y0 + A1[2] * y1)
+        n = (A0[1] * A1[2] - A0[2] * A1[1], A0[2] * A1[0] - A0[0] * A1[2], A0[0] * A1[1] - A0[1] * A1[0])
+        nn = math.sqrt(n[0] * n[0] + n[1] * n[1] + n[2] * n[2])
+        n = (n[0] / nn, n[1] / nn, n[2] / nn)
+        w = (x0[0] - c0x, x0[1] - c0y, x0[2] - c0z)
+        b = w[0] * n[0] + w[1] * n[1] + w[2] * n[2]
+        disc = b * b - (w[0] * w[0] + w[1] * w[1] + w[2] * w[2] - self._F2)
+        if disc < 0:
+            raise ValueError("the forearm spheres do not meet")
+        best, best_score = None, None
+        for sgn in (1.0, -1.0):
+            k = -b + sgn * math.sqrt(disc)
+            x = (x0[0] + k * n[0], x0[1] + k * n[1], x0[2] + k * n[2])
+            score = min((x[0] - c[0]) * d[0] + (x[1] - c[1]) * d[1] + (x[2] - c[2]) * d[2] for c, d in zip(C, W))
+            if best is None or score > best_score:
+                best, best_score = x, score
+        return best
 
     def frames(self, angles, prefix: str = "") -> list[tuple[str, str, tuple, tuple]]:
         """(parent, child, translation xyz, rotation wxyz) for each link; [] for an unknown robot."""
-        from hhr.kinematics import delta_forward
-        a = list(angles)
+        a = angles
         if len(a) == 5:
-            p = delta_forward(a[:3], self.g)
+            p = self.delta(a[0], a[1], a[2])
             # as five_axis_forward: R_y(pitch), then R_x(-yaw), as quaternions (w, x, y, z)
             q_pitch = (math.cos(a[3] / 2), 0.0, math.sin(a[3] / 2), 0.0)
             q_yaw = (math.cos(a[4] / 2), -math.sin(a[4] / 2), 0.0, 0.0)
             return [("robot", prefix + "delta", self.t_delta, self.q_delta),
-                    (prefix + "delta", prefix + "platform", tuple(p), (1.0, 0.0, 0.0, 0.0)),
+                    (prefix + "delta", prefix + "platform", p, (1.0, 0.0, 0.0, 0.0)),
                     (prefix + "platform", prefix + "pitch", self.t_pitch, q_pitch),
                     (prefix + "pitch", prefix + "yaw", self.t_yaw, q_yaw),
                     (prefix + "yaw", prefix + "tip", self.t_tip, (1.0, 0.0, 0.0, 0.0))]
         if len(a) == 1:
-            t = self.T_body_nozzle[:3, :3] @ np.array([0.0, 0.0, a[0]]) + self.T_body_nozzle[:3, 3]
-            return [("robot", prefix + "nozzle", tuple(t), self.q_nozzle)]
+            R, t0 = self._R_nozzle, self._t_nozzle
+            t = tuple(R[i][2] * a[0] + t0[i] for i in range(3))
+            return [("robot", prefix + "nozzle", t, self.q_nozzle)]
         return []
 
 
@@ -190,6 +239,9 @@ class Converter:
                 (fast, None) if fast is not None else (cls.decode, lcmschema.make_to_dict(s, self.structs, cache))
             ) + (sch, s.full_name)
         self.topics: dict[tuple, Topic] = {}
+        # (channel, fingerprint) -> (decode, to_dict or None, JSON topic, derive or None), built on first use
+        self._routes: dict[tuple, tuple] = {}
+        self._tfe = FrameTransformsEncoder()
         self.undecoded: dict[str, int] = {}
         self.derive_errors: dict[str, int] = {}
         self._paint_mirrors: dict = {}             # paint channel -> hhr.paint_wire.PaintMirror
@@ -256,16 +308,30 @@ class Converter:
 
     def convert(self, channel: str, data: bytes, log_ns: int) -> list[tuple[Topic, bytes, int]]:
         """(topic, payload, publish time ns) for one bus message; [] if it is not an hhr message."""
-        m, fp = self.decode(channel, data)
-        if m is None:
+        fp = data[:8]
+        route = self._routes.get((channel, fp))
+        if route is None:
+            ent = self.types.get(fp)
+            if ent is None:
+                self.undecoded[channel] = self.undecoded.get(channel, 0) + 1
+                return []
+            route = self._routes[(channel, fp)] = (ent[0], ent[1], self._json_topic(channel, fp),
+                                                   self._DERIVE.get(ent[3]))
+        decode, td, topic, derive = route
+        try:
+            m = decode(data)
+        except Exception:   # ValueError / struct.error on a truncated payload
+            self.undecoded[channel] = self.undecoded.get(channel, 0) + 1
             return []
         self._stamp_ns = log_ns
-        ent = self.types[fp]
-        utime = getattr(m, "utime", None)
-        pub_ns = utime * 1000 if isinstance(utime, int) and utime >= 0 else log_ns
-        td = ent[1]
-        out = [(self._json_topic(channel, fp), lcmschema.dumps(m if td is None else td(m)), pub_ns)]
-        derive = self._DERIVE.get(ent[3])
+        if td is None:      # a Record (the generated decoder): a dict already
+            utime = m.get("utime")
+            js = _dumps(m)
+        else:
+            utime = getattr(m, "utime", None)
+            js = _dumps(td(m))
+        pub_ns = utime * 1000 if type(utime) is int and utime >= 0 else log_ns
+        out = [(topic, js, pub_ns)]
         if derive is not None:
             try:
                 derive(self, channel, m, pub_ns, out)
@@ -292,19 +358,22 @@ class Converter:
         topic = self._wk_topic("/tf", FrameTransforms)
         if self.wanted is not None and not self.wanted(topic):
             return
-        ts = _ts(self._stamp_ns)
-        tfs = [FrameTransform(timestamp=ts, parent_frame_id=p, child_frame_id=c,
-                              translation=Vector3(x=float(t[0]), y=float(t[1]), z=float(t[2])),
-                              rotation=Quaternion(x=float(q[1]), y=float(q[2]), z=float(q[3]), w=float(q[0])))
-               for p, c, t, q in frames]
-        out.append((topic, FrameTransforms(transforms=tfs).encode(), pub_ns))
+        out.append((topic, self._tfe.encode(self._stamp_ns, frames), pub_ns))
+
+    def _tf_one(self, out, pub_ns, child: str, pos, quat):
+        """/tf of one world -> ``child`` pose (the pose messages' case)."""
+        topic = self.topics.get(("/tf",)) or self._wk_topic("/tf", FrameTransforms)
+        if self.wanted is not None and not self.wanted(topic):
+            return
+        out.append((topic, self._tfe.transform(self._stamp_ns, WORLD, child, pos, quat), pub_ns))
 
     def _d_state(self, channel, m, pub_ns, out):
-        self._tf(out, pub_ns, m.utime, [(WORLD, _frame_for(channel), m.pos, m.quat)])
+        pos, quat = m.pos, m.quat
+        self._tf_one(out, pub_ns, _frame_for(channel), pos, quat)
         if channel == "STATE_ROBOT":
             self._state_utimes.append(m.utime)
-            self._states.append(m.pos)
-            self._last_robot = (m.pos, m.quat)
+            self._states.append(pos)
+            self._last_robot = (pos, quat)
         elif channel == "TRUTH_ROBOT" and self._state_utimes:
             us = list(self._state_utimes)
             i = bisect.bisect_left(us, m.utime)
@@ -315,7 +384,7 @@ class Converter:
                                           "eskf_pos_err_norm_m": math.sqrt(sum(x * x for x in e))})
 
     def _d_rigid(self, channel, m, pub_ns, out):
-        self._tf(out, pub_ns, m.utime, [(WORLD, _frame_for(channel), m.pos, m.quat)])
+        self._tf_one(out, pub_ns, _frame_for(channel), m.pos, m.quat)
 
     def _chainer(self) -> ToolChain:
         if self._chain is None:
@@ -330,11 +399,13 @@ class Converter:
             self._tf(out, pub_ns, m.utime, frames)
         if len(frames) == 5 and self._last_robot is not None:
             # the tip in the world: compose the chain just built on the latest ESKF pose
-            p = np.zeros(3)
+            p = (0.0, 0.0, 0.0)
             for _, _, t, q in reversed(frames):
-                p = _quat_R(*q) @ p + np.asarray(t)
+                r = qrotate(q, p)
+                p = (r[0] + t[0], r[1] + t[1], r[2] + t[2])
             pos, q = self._last_robot
-            self._tip = tuple(float(x) for x in _quat_R(*q) @ p + np.asarray(pos))
+            r = qrotate(q, p)
+            self._tip = (r[0] + pos[0], r[1] + pos[1], r[2] + pos[2])
 
     def _d_target(self, channel, m, pub_ns, out):
         if self._tip is not None:

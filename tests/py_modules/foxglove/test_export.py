@@ -325,6 +325,27 @@ def test_tool_chain_composes_to_five_axis_forward():
     assert np.allclose(t, dut.T_body_nozzle[:3, :3] @ [0, 0, 0.05] + dut.T_body_nozzle[:3, 3])
 
 
+def test_scalar_delta_kinematics_is_delta_forward():
+    """ToolChain.delta (scalars, for the bus rate) is hhr.kinematics.delta_forward (numpy) over the
+    joint range, the assembly mode included, and refuses the same unreachable angles."""
+    import numpy as np
+    from hhr.foxglove.convert import ToolChain
+    from hhr.kinematics import delta_forward
+    dut = ToolChain()
+    rng = np.random.default_rng(7)
+    n_bad = 0
+    for a in rng.uniform(-1.5, 2.5, (2000, 3)):
+        try:
+            want = delta_forward(a, dut.g)
+        except ValueError:
+            n_bad += 1
+            with pytest.raises(ValueError):
+                dut.delta(*a)
+            continue
+        assert np.allclose(dut.delta(*a), want, atol=1e-12, rtol=0), a
+    assert 0 < n_bad < 2000, "the range covers reachable and unreachable angles"
+
+
 def test_error_topic_tip_against_target():
     """/hhr/error: the measured tip (JOINT_STATE on STATE_ROBOT) minus EE_TARGET, valid against its schema."""
     import numpy as np
