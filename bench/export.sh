@@ -1,11 +1,26 @@
 #!/usr/bin/env bash
 # make bench-export: hhr log export throughput / memory and hhr-foxglove live latency
-# (bench/export_bench.py --help). EXPORT_SECONDS="600" exports the issue's 10-minute log
-# (default "20 60": two sizes, to show memory does not grow with the log); LIVE_SECONDS=10;
-# RT=1 runs the live part as SCHED_FIFO, what the code does when the machine lets it run.
+# (bench/export_bench.py --help). EXPORT_SECONDS (default "60 600": a 1-minute log and the issue's
+# 10-minute one, 2.4 M messages, to show memory does not grow with the log); REPEATS=3;
+# LIVE_SECONDS=10; ONLY=export|live; RT=1 runs the live part as SCHED_FIFO.
+# BASELINE_REV=<rev>: that revision is checked out into a temporary git worktree and its export is
+# timed alternately with today's on the logs up to 60 s (BASELINE_MAX_SECONDS); the export line
+# gains baseline_* and speedup_*. Progress goes to stderr; stdout has only the JSON lines.
 set -euo pipefail
-args=()
-[ -n "${EXPORT_SECONDS:-}" ] && args+=(--seconds $EXPORT_SECONDS)
+cd "$(dirname "$0")/.."
+args=(--seconds ${EXPORT_SECONDS:-60 600})
+[ -n "${REPEATS:-}" ] && args+=(--repeats "$REPEATS")
 [ -n "${LIVE_SECONDS:-}" ] && args+=(--live-seconds "$LIVE_SECONDS")
+[ -n "${ONLY:-}" ] && args+=(--only "$ONLY")
 [ -n "${RT:-}" ] && args+=(--rt)   # RT=1: the live part as SCHED_FIFO (root)
-exec python bench/export_bench.py "${args[@]}" "$@"
+[ -n "${BASELINE_MAX_SECONDS:-}" ] && args+=(--baseline-max-seconds "$BASELINE_MAX_SECONDS")
+if [ -n "${BASELINE_REV:-}" ]; then
+  rev=$(git rev-parse --verify --short "${BASELINE_REV}^{commit}") || {
+    echo "bench-export: BASELINE_REV=$BASELINE_REV is not a revision of this repository" >&2; exit 2; }
+  tmp=$(mktemp -d "${TMPDIR:-/tmp}/hhr-export-baseline.XXXXXX")
+  cleanup() { git worktree remove --force "$tmp/tree" >/dev/null 2>&1 || true; rm -rf "$tmp"; }
+  trap cleanup EXIT
+  git worktree add --detach --quiet "$tmp/tree" "$rev" >&2
+  args+=(--baseline "$tmp/tree" --baseline-rev "$rev")
+fi
+python bench/export_bench.py "${args[@]}" "$@"

@@ -96,11 +96,13 @@ def make_log(path: Path, seconds: float, seed: int = 1):
 
 def stage_times(log: Path) -> dict:
     """CPU seconds of the stages alone (CPU, not wall: on a loaded machine wall time is mostly waiting):
-    read; read + lcm decode; read + decode + JSON; the MCAP writer alone on the ready output."""
+    read; read + decode; + JSON; + the whole converter (derived views too); and the MCAP writers
+    alone on the converter's ready output (the native one and the mcap package's)."""
     from hhr.foxglove.convert import Converter
-    from hhr.foxglove.export import read_log
+    from hhr.foxglove.export import McapSink, native_writer, read_log
     from hhr.foxglove.lcmschema import dumps
     conv = Converter()
+    conv._chainer()   # its one-time set-up (config, scipy) is not a stage
     out = {}
     t = time.process_time()
     for _ in read_log(log):
@@ -118,59 +120,99 @@ def stage_times(log: Path) -> dict:
             td = types[fp][1]
             dumps(m if td is None else td(m))
     out["read_decode_json_cpu_s"] = time.process_time() - t
-    # the MCAP writer alone: as many ready payloads as the export writes, through mcap.writer.Writer
-    from hhr.foxglove.export import McapSink
     payloads = []
-    for i, (lt, ch, data, _) in enumerate(read_log(log)):
+    t = time.process_time()
+    for lt, ch, data, _ in read_log(log):
         for tp, d, pub in conv.convert(ch, data, lt * 1000):
             payloads.append((tp, d, lt * 1000, pub))
-    with tempfile.TemporaryDirectory(prefix="bench-export-w-") as d:
-        sink = McapSink(Path(d) / "w.mcap")
-        t = time.process_time()
-        for tp, dd, lt, pub in payloads:
-            sink.write(tp, dd, lt, pub)
-        sink.finish()
-        out["mcap_write_only_cpu_s"] = time.process_time() - t
+    out["read_convert_cpu_s"] = time.process_time() - t
+    for kind in ("native", "python"):
+        if kind == "native" and native_writer() is None:
+            continue
+        with tempfile.TemporaryDirectory(prefix="bench-export-w-") as d:
+            sink = McapSink(Path(d) / "w.mcap", writer=kind)
+            t = time.process_time()
+            for tp, dd, lt, pub in payloads:
+                sink.write(tp, dd, lt, pub)
+            sink.finish()
+            out[f"mcap_write_only_{kind}_cpu_s"] = time.process_time() - t
     out["messages_out"] = len(payloads)
     return out
 
 
-def run_export(log: Path, out: Path) -> tuple[float, float, float]:
-    """(wall s, CPU s, peak RSS MB) of `hhr log export` in a child process."""
-    # peak RSS from the child's own VmHWM: getrusage's ru_maxrss would include the RSS this (large)
-    # parent had when it forked the child, which Linux carries over exec
-    code = ("import sys,time;from pathlib import Path;from hhr.foxglove.export import export;"
-            "t=time.perf_counter();c=time.process_time();export(Path(sys.argv[1]),Path(sys.argv[2]));"
-            "w=time.perf_counter()-t;c=time.process_time()-c;"
-            "hwm=[l for l in open('/proc/self/status') if l.startswith('VmHWM')][0].split()[1];"
-            "print(w, c, int(hwm)/1024)")
-    p = subprocess.run([sys.executable, "-c", code, str(log), str(out)], capture_output=True, text=True, check=True)
-    wall, cpu, rss = map(float, p.stdout.split())
-    return wall, cpu, rss
+# The export in a child process: peak RSS from its own VmHWM (getrusage's ru_maxrss would include the
+# RSS this large parent had when it forked the child, which Linux carries over exec).
+EXPORT_CHILD = (
+    "import sys,time,json;from pathlib import Path;from hhr.foxglove.export import export;"
+    "t=time.perf_counter();c=time.process_time();r=export(Path(sys.argv[1]),Path(sys.argv[2]));"
+    "w=time.perf_counter()-t;c=time.process_time()-c;"
+    "hwm=[l for l in open('/proc/self/status') if l.startswith('VmHWM')][0].split()[1];"
+    "print(json.dumps({'wall':w,'cpu':c,'rss_mb':int(hwm)/1024,'out':r.messages_out}))")
 
 
-def bench_export(seconds_list, repeats):
+def run_export(log: Path, out: Path, baseline: Path | None = None) -> dict:
+    """wall s, CPU s, peak RSS MB, messages out of `export` in a child process: today's code, or
+    ``baseline``'s (a checkout of another revision: its py_modules first on the path, this build's
+    generated message bindings)."""
+    env = dict(os.environ)
+    if baseline is not None:
+        env["PYTHONPATH"] = str(baseline / "py_modules")
+        env["HHR_LCMTYPES_DIR"] = str(REPO / "build" / "lcmtypes" / "hhr")
+    p = subprocess.run([sys.executable, "-c", EXPORT_CHILD, str(log), str(out)], capture_output=True, text=True,
+                       env=env, cwd=baseline or REPO)
+    if p.returncode != 0:
+        raise RuntimeError(f"export {'(baseline) ' if baseline else ''}failed: {p.stderr[-2000:]}")
+    return json.loads(p.stdout.strip().splitlines()[-1])
+
+
+def bench_export(seconds_list, repeats, baseline: Path | None = None, baseline_rev: str = "",
+                 baseline_max_s: float = 60, stages_max_s: float = 60):
+    """One line per log length: today's export (medians of ``repeats``), alternating with the
+    baseline revision's on logs up to ``baseline_max_s`` of run (its export is ~10x slower)."""
+    med = statistics.median
     with tempfile.TemporaryDirectory(prefix="bench-export-") as d:
         for seconds in seconds_list:
             log = Path(d) / f"drawing-{seconds:g}s.lcmlog"
+            t0 = time.monotonic()
             n = make_log(log, seconds)
             mb = log.stat().st_size / 1e6
-            walls, cpus, rsss, stages = [], [], [], []
-            for _ in range(repeats):
-                stages.append(stage_times(log))
-                w, c, r = run_export(log, Path(d) / "out.mcap")
-                walls.append(w)
-                cpus.append(c)
-                rsss.append(r)
-            med = statistics.median
-            st = {k: round(med(s[k] for s in stages), 2) for k in stages[0]}
-            st["messages_out"] = int(st["messages_out"])
-            ex = med(walls)
-            print(json.dumps({"bench": "export", "log_mb": round(mb, 1), "messages": n, "run_s": seconds,
-                              "export_s": round(ex, 2), "export_cpu_s": round(med(cpus), 2),
-                              "msgs_per_s": round(n / ex), "msgs_per_cpu_s": round(n / med(cpus)),
-                              "peak_rss_mb": round(max(rsss), 1), "mcap_mb": round((Path(d) / "out.mcap").stat().st_size / 1e6, 1),
-                              **st, "load_1min": round(os.getloadavg()[0], 1), "repeats": repeats}), flush=True)
+            print(f"bench-export: {seconds:g} s log: {n} messages, {mb:.0f} MB, made in "
+                  f"{time.monotonic() - t0:.0f} s", file=sys.stderr, flush=True)
+            runs: dict[str, list] = {"today": [], "baseline": []}
+            use_base = baseline is not None and seconds <= baseline_max_s
+            for r in range(repeats):
+                order = ["today", "baseline"] if r % 2 == 0 else ["baseline", "today"]
+                for kind in order:
+                    if kind == "baseline" and not use_base:
+                        continue
+                    res = run_export(log, Path(d) / f"out-{kind}.mcap", baseline if kind == "baseline" else None)
+                    runs[kind].append(res)
+                    print(f"bench-export: {seconds:g} s log, {kind}: {res['wall']:.1f} s wall, {res['cpu']:.1f} s CPU, "
+                          f"{res['rss_mb']:.0f} MB", file=sys.stderr, flush=True)
+            today = runs["today"]
+            ex, cpu = med(x["wall"] for x in today), med(x["cpu"] for x in today)
+            line = {"bench": "export", "log_mb": round(mb, 1), "messages": n, "run_s": seconds,
+                    "export_s": round(ex, 2), "export_cpu_s": round(cpu, 2),
+                    "msgs_per_s": round(n / ex), "msgs_per_cpu_s": round(n / cpu),
+                    "peak_rss_mb": round(max(x["rss_mb"] for x in today), 1),
+                    "messages_out": today[0]["out"],
+                    "mcap_mb": round((Path(d) / "out-today.mcap").stat().st_size / 1e6, 1)}
+            if use_base:
+                base = runs["baseline"]
+                bex, bcpu = med(x["wall"] for x in base), med(x["cpu"] for x in base)
+                line.update({"baseline_rev": baseline_rev, "baseline_export_s": round(bex, 2),
+                             "baseline_export_cpu_s": round(bcpu, 2), "baseline_msgs_per_s": round(n / bex),
+                             "baseline_msgs_per_cpu_s": round(n / bcpu),
+                             "baseline_peak_rss_mb": round(max(x["rss_mb"] for x in base), 1),
+                             "baseline_messages_out": base[0]["out"],
+                             "speedup_wall": round(bex / ex, 2), "speedup_cpu": round(bcpu / cpu, 2)})
+            if seconds <= stages_max_s:
+                st = stage_times(log)
+                line.update({k: (round(v, 2) if isinstance(v, float) else v) for k, v in st.items()
+                             if k != "messages_out"})
+            line.update({"load_1min": round(os.getloadavg()[0], 1), "repeats": repeats})
+            print(json.dumps(line), flush=True)
+            log.unlink()
 
 
 PUB = r"""
@@ -278,7 +320,13 @@ def main(argv=None):
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--seconds", type=float, nargs="+", default=[20, 60],
                    help="run lengths of the synthetic logs (s of rig time; 600 = the issue's 10-minute log)")
-    p.add_argument("--repeats", type=int, default=1)
+    p.add_argument("--repeats", type=int, default=3, help="exports per log (medians; alternating with the baseline)")
+    p.add_argument("--baseline", type=Path, default=None, metavar="DIR",
+                   help="a checkout of another revision (bench/export.sh makes one for BASELINE_REV) whose "
+                        "export is timed alternately with today's")
+    p.add_argument("--baseline-rev", default="", help="the revision's name for the output line")
+    p.add_argument("--baseline-max-seconds", type=float, default=60,
+                   help="time the baseline on logs up to this run length only (default 60)")
     p.add_argument("--live-seconds", type=float, default=10)
     p.add_argument("--port", type=int, default=int(os.environ.get("HHR_TEST_PORT_BASE", "21000")) + 150)
     p.add_argument("--only", choices=["export", "live"])
@@ -287,7 +335,8 @@ def main(argv=None):
                         "what the code does when the loaded machine lets it run")
     a = p.parse_args(argv)
     if a.only != "live":
-        bench_export(a.seconds, a.repeats)
+        bench_export(a.seconds, a.repeats, a.baseline, a.baseline_rev or str(a.baseline or ""),
+                     a.baseline_max_seconds)
     if a.only != "export":
         if a.rt:
             os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(10))

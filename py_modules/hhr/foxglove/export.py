@@ -1,8 +1,9 @@
 """``hhr log export LOG -o RUN.mcap``: an hhr bus log as MCAP for Foxglove (and PlotJuggler).
 
 Streamed: one pass over the log, one event in memory at a time; the MCAP
-writer (the ``mcap`` package) holds one chunk (1 MiB) before compressing it
-with zstd, so memory stays flat whatever the log's size. Every message keeps
+writer (the official ``mcap`` crate through ``hhr_mcap``, else the ``mcap``
+package) holds one chunk (1 MiB) before compressing it with zstd, so memory
+stays flat whatever the log's size. Every message keeps
 its log time (when the logger received it) as the MCAP log time and its bus
 ``utime`` as the publish time.
 """
@@ -74,7 +75,9 @@ class McapSink:
             if native is None:
                 raise RuntimeError("the native MCAP writer (hhr_mcap) is not built: run make build "
                                    "(it needs cargo), or use the mcap package's writer")
-            self.w = native(str(path), chunk_size=chunk_size, compression="zstd", library="hhr log export")
+            # zstd level 1: on our JSON as small as the default level 3 and ~1.7x faster
+            self.w = native(str(path), chunk_size=chunk_size, compression="zstd", compression_level=1,
+                            library="hhr log export")
             self._f = None
             self._add_schema = self.w.add_schema
             self._add_channel = self.w.add_channel
@@ -98,6 +101,7 @@ class McapSink:
         self.kind = writer
         self.schemas: dict[tuple, int] = {}
         self.channels: dict[tuple, int] = {}     # Topic.key -> channel id
+        self._by_obj: dict[int, tuple] = {}      # id(Topic) -> (Topic, channel id): no tuple hashing per message
         self._topic_of: dict[int, str] = {}
         self.counts: dict[str, int] = {}         # topic -> messages written (after finish)
 
@@ -115,10 +119,10 @@ class McapSink:
         return cid
 
     def write(self, t: Topic, data: bytes, log_ns: int, pub_ns: int):
-        cid = self.channels.get(t.key)
-        if cid is None:
-            cid = self.channel_id(t)
-        self.write_id(cid, log_ns, pub_ns, data)
+        e = self._by_obj.get(id(t))
+        if e is None or e[0] is not t:
+            e = self._by_obj[id(t)] = (t, self.channel_id(t))
+        self.write_id(e[1], log_ns, pub_ns, data)
 
     def finish(self, metadata: dict[str, str] | None = None):
         if metadata:

@@ -20,7 +20,8 @@ fn os_err(e: impl std::fmt::Display) -> PyErr {
 }
 
 /// An MCAP file being written: Writer(path, chunk_size=1 MiB, compression="zstd"|"lz4"|"",
-/// profile="", library="hhr"). Sequence numbers are counted per channel (1, 2, ...).
+/// compression_level=0 (the library's default), profile="", library="hhr").
+/// Sequence numbers are counted per channel (1, 2, ...).
 #[pyclass(module = "hhr_mcap", unsendable)]
 struct Writer {
     w: Option<mcap::Writer<BufWriter<File>>>,
@@ -36,8 +37,16 @@ impl Writer {
 #[pymethods]
 impl Writer {
     #[new]
-    #[pyo3(signature = (path, chunk_size = 1 << 20, compression = "zstd", profile = "", library = "hhr"))]
-    fn new(path: &str, chunk_size: u64, compression: &str, profile: &str, library: &str) -> PyResult<Self> {
+    #[pyo3(signature = (path, chunk_size = 1 << 20, compression = "zstd", compression_level = 0, profile = "",
+                        library = "hhr"))]
+    fn new(
+        path: &str,
+        chunk_size: u64,
+        compression: &str,
+        compression_level: u32,
+        profile: &str,
+        library: &str,
+    ) -> PyResult<Self> {
         let comp = match compression {
             "zstd" => Some(Compression::Zstd),
             "lz4" => Some(Compression::Lz4),
@@ -47,6 +56,7 @@ impl Writer {
         let f = File::create(path).map_err(|e| os_err(format!("{path}: {e}")))?;
         let w = WriteOptions::new()
             .compression(comp)
+            .compression_level(compression_level)
             .chunk_size(Some(chunk_size))
             .profile(profile)
             .library(library)
