@@ -284,36 +284,61 @@ def lcm_latency(url, n_expected, timeout_s):
     return lat, (len(lat) - 1) / (ts[-1] - ts[0]) if len(ts) > 1 else 0.0
 
 
-def bench_live(seconds, port):
+def start_server(url: str, baseline: Path | None = None):
+    """hhr-foxglove (today's, or ``baseline``'s) on ``url``; (process, ws URL) once it serves."""
+    env = dict(os.environ)
+    if baseline is not None:
+        env["PYTHONPATH"] = str(baseline / "py_modules")
+        env["HHR_LCMTYPES_DIR"] = str(REPO / "build" / "lcmtypes" / "hhr")
+    srv = subprocess.Popen([sys.executable, "-m", "hhr.foxglove.live", "--port", "0", "--lcm-url", url],
+                           stdout=subprocess.PIPE, text=True, env=env, cwd=baseline or REPO)
+    line = srv.stdout.readline()
+    if "serving " not in line:
+        srv.kill()
+        raise RuntimeError(f"hhr-foxglove did not start: {line!r}")
+    return srv, line.split("serving ", 1)[1].split(" on ")[0]
+
+
+def bench_live(seconds, port, baseline: Path | None = None, baseline_rev: str = "", repeats: int = 2):
+    """Alternating runs of: a bare LCM subscriber in Python, today's hhr-foxglove and (with
+    ``baseline``) that revision's, each server started for its run only (an idle one would still
+    take every message off the bus)."""
     url = f"udpm://239.255.76.67:{port}?ttl=0&recv_buf_size=4194304"
     n = int(seconds * 1000)
-    srv = subprocess.Popen([sys.executable, "-m", "hhr.foxglove.live", "--port", "0", "--lcm-url", url],
-                           stdout=subprocess.PIPE, text=True)
-    try:
-        line = srv.stdout.readline()
-        ws_url = line.split("serving ", 1)[1].split(" on ")[0]
-        results = {}
-        for kind in ("lcm_python", "foxglove_ws", "lcm_python", "foxglove_ws"):   # alternating
-            pub = subprocess.Popen([sys.executable, "-c", PUB, url, str(n), "1000", "1.5"])
-            if kind == "foxglove_ws":
-                lat, rate = asyncio.run(ws_latency(ws_url, n, seconds + 60))
-            else:
-                lat, rate = lcm_latency(url, n, seconds + 60)
-            pub.wait()
+    kinds = ["lcm_python", "foxglove_ws"] + (["foxglove_ws_baseline"] if baseline is not None else [])
+    results: dict[str, list] = {}
+    for r in range(repeats):
+        for kind in (kinds if r % 2 == 0 else kinds[::-1]):
+            srv = None
+            try:
+                if kind != "lcm_python":
+                    srv, ws_url = start_server(url, baseline if kind == "foxglove_ws_baseline" else None)
+                pub = subprocess.Popen([sys.executable, "-c", PUB, url, str(n), "1000", "1.5"])
+                if kind == "lcm_python":
+                    lat, rate = lcm_latency(url, n, seconds + 60)
+                else:
+                    lat, rate = asyncio.run(ws_latency(ws_url, n, seconds + 60))
+                pub.wait()
+            finally:
+                if srv is not None:
+                    srv.terminate()
+                    srv.wait(20)
             results.setdefault(kind, []).append((lat, rate))
-    finally:
-        srv.terminate()
-        srv.wait(20)
+            print(f"bench-export: live {kind}: {len(lat)}/{n} received, p99 "
+                  f"{pct(lat[100:], 99) if len(lat) > 100 else float('nan'):.1f} ms", file=sys.stderr, flush=True)
     out = {}
     for kind, runs in results.items():
-        lat = [x for r in runs for x in r[0][100:]]   # skip the first 100 (subscription settling)
+        lat = [x for r in runs for x in r[0][100:]]   # skip the first 100 of each run (subscription settling)
         out[kind] = {"p50_ms": round(pct(lat, 50), 2), "p99_ms": round(pct(lat, 99), 2),
                      "rate_hz": round(statistics.median(r[1] for r in runs), 1),
                      "received": sum(len(r[0]) for r in runs), "sent": n * len(runs)}
-    fx = out["foxglove_ws"]
-    print(json.dumps({"bench": "foxglove_live", **fx, "baseline_lcm_python": out["lcm_python"],
-                      "sched": "fifo" if os.sched_getscheduler(0) == os.SCHED_FIFO else "other",
-                      "load_1min": round(os.getloadavg()[0], 1)}), flush=True)
+    line = {"bench": "foxglove_live", **out["foxglove_ws"], "baseline_lcm_python": out["lcm_python"]}
+    if baseline is not None:
+        line["baseline_rev"] = baseline_rev
+        line["baseline_foxglove_ws"] = out["foxglove_ws_baseline"]
+    line.update({"sched": "fifo" if os.sched_getscheduler(0) == os.SCHED_FIFO else "other",
+                 "load_1min": round(os.getloadavg()[0], 1), "repeats": repeats})
+    print(json.dumps(line), flush=True)
 
 
 def main(argv=None):
@@ -328,6 +353,7 @@ def main(argv=None):
     p.add_argument("--baseline-max-seconds", type=float, default=60,
                    help="time the baseline on logs up to this run length only (default 60)")
     p.add_argument("--live-seconds", type=float, default=10)
+    p.add_argument("--live-repeats", type=int, default=2, help="runs of each live case (alternating)")
     p.add_argument("--port", type=int, default=int(os.environ.get("HHR_TEST_PORT_BASE", "21000")) + 150)
     p.add_argument("--only", choices=["export", "live"])
     p.add_argument("--rt", action="store_true",
@@ -340,7 +366,7 @@ def main(argv=None):
     if a.only != "export":
         if a.rt:
             os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(10))
-        bench_live(a.live_seconds, a.port)
+        bench_live(a.live_seconds, a.port, a.baseline, a.baseline_rev or str(a.baseline or ""), a.live_repeats)
 
 
 if __name__ == "__main__":

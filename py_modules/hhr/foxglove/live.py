@@ -152,26 +152,42 @@ def main(argv=None) -> int:
     # STATE_ROBOT), except once a second: that keeps its topics advertised, lets a derived topic that
     # needs other messages first (/hhr/error) appear, and refreshes the converter's state.
     produced: dict[str, tuple] = {}     # channel -> (SDK channels of its last conversion, time of it)
+    time_ns = time.time_ns
+    counters = status.counters
+    sink_channels = sink.channels
 
     def on_msg(channel: str, data: bytes):
-        t_ns = time.time_ns()
+        t_ns = time_ns()
         last = produced.get(channel)
-        if last is not None and t_ns - last[1] < 1_000_000_000 and not any(c.has_sinks() for c in last[0]):
-            status.count("not_subscribed")
-            return
+        if last is not None and t_ns - last[1] < 1_000_000_000:
+            for c in last[0]:
+                if c.has_sinks():
+                    break
+            else:
+                counters["not_subscribed"] += 1
+                return
         outs = convert(channel, data, t_ns)
         if not outs:
-            status.count("undecoded")
+            counters["undecoded"] += 1
             return
-        chans = []
-        for t, d, _pub in outs:
-            ch = sink.channel(t)
+        if len(outs) == 1:      # most messages: no derived topic, or it is not wanted
+            t, d, pub = outs[0]
+            ch = sink_channels.get(t.key) or sink.channel(t)
             ch.log(d, log_time=t_ns)
-            chans.append(ch)
+            chans = (ch,)
+        else:
+            chans = []
+            for t, d, pub in outs:
+                ch = sink_channels.get(t.key) or sink.channel(t)
+                ch.log(d, log_time=t_ns)
+                chans.append(ch)
+            chans = tuple(chans)
         if last is None or t_ns - last[1] >= 1_000_000_000 or len(chans) > len(last[0]):
-            produced[channel] = (tuple(chans), t_ns)
+            produced[channel] = (chans, t_ns)
         now_ns[0] = t_ns
-        bus_us[0] = max(bus_us[0], outs[0][2] // 1000)
+        u = outs[0][2] // 1000
+        if u > bus_us[0]:
+            bus_us[0] = u
 
     sub = bus.lc.subscribe(".*", on_msg)
     if sub is None:
@@ -193,7 +209,12 @@ def main(argv=None) -> int:
     try:
         while not stop[0]:
             try:
-                bus.lc.handle_timeout(100)
+                # wait for a message, then handle every one already queued before the periodic work
+                # below: under CPU contention the process runs seldom, and then has many to catch up
+                if bus.lc.handle_timeout(100) > 0:
+                    for _ in range(1000):
+                        if bus.lc.handle_timeout(0) <= 0:
+                            break
                 errors = 0
             except OSError:   # a signal interrupted liblcm's select(); a real fault repeats
                 errors += 1
