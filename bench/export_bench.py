@@ -241,7 +241,8 @@ async def ws_latency(url, n_expected, timeout_s):
     import websockets
     lat, t_first, t_last = [], None, None
     async with websockets.connect(url, subprotocols=["foxglove.sdk.v1"], max_size=None, ping_interval=None) as ws:
-        sid = None
+        sid = advertised = None
+        subs = 0
         deadline = time.monotonic() + timeout_s
         while time.monotonic() < deadline and len(lat) < n_expected:
             try:
@@ -252,12 +253,20 @@ async def ws_latency(url, n_expected, timeout_s):
                 continue
             if isinstance(m, str):
                 d = json.loads(m)
-                if d["op"] == "advertise" and sid is None:
+                if d["op"] == "advertise":
                     for c in d["channels"]:
                         if c["topic"] == "STATE_ROBOT":
-                            sid = c["id"]
-                            await ws.send(json.dumps({"op": "subscribe", "subscriptions": [{"id": 1, "channelId": sid}]}))
-            elif m[0] == 1 and struct.unpack_from("<I", m, 1)[0] == 1:
+                            advertised = c["id"]
+                elif d["op"] == "unadvertise" and sid in d.get("channelIds", []):
+                    sid = advertised = None
+                elif d["op"] == "status" and d.get("level", 0) >= 2 and not lat:
+                    print(f"bench-export: server says {d['message']!r}; subscribing again", file=sys.stderr)
+                    sid = None     # e.g. the channel was re-advertised under a new id: subscribe to that one
+                if sid is None and advertised is not None:
+                    sid = advertised
+                    subs += 1
+                    await ws.send(json.dumps({"op": "subscribe", "subscriptions": [{"id": subs, "channelId": sid}]}))
+            elif m[0] == 1 and struct.unpack_from("<I", m, 1)[0] == subs:
                 now = time.time_ns() // 1000
                 u = json.loads(m[13:])["utime"]
                 lat.append((now - u) / 1000)
