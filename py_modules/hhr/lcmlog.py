@@ -49,6 +49,11 @@ HEADER_SIZE = _HEADER.size           # 28 bytes
 MAX_CHANNEL = 255                    # LCM allows 63; anything longer is not a header
 MAX_DATA = 1 << 30                   # no LCM message is a gigabyte: a bigger length is garbage
 MANIFEST_CHANNEL = "LOG_MANIFEST"
+# The mapped pages behind the read position are handed back every this many bytes: the file's
+# pages read once would otherwise stay in the process's RSS (a 400 MB log, 400 MB of RSS), though
+# nothing reads them again (a yielded event's bytes are a copy). Page-cache data is not lost:
+# touching a released page again just maps it back.
+RELEASE_BYTES = 32 << 20
 
 
 class LogError(ValueError):
@@ -137,6 +142,8 @@ class LogReader:
         self.events = 0
         n = 0
         pending = None          # the corrupt stretch just skipped, until the next good event
+        released = 0            # mapped bytes before this (page-aligned) are released
+        release = getattr(mm, "madvise", None) if hasattr(mmap, "MADV_DONTNEED") else None
         while pos < size:
             if size - pos < HEADER_SIZE:
                 self._truncated(pos, size - pos, f"{size - pos} bytes left, an event header is {HEADER_SIZE}")
@@ -198,6 +205,10 @@ class LogReader:
             pos = end
             self.events = n
             self.bytes_read = pos
+            if release is not None and pos - released >= RELEASE_BYTES and pos - pos % mmap.PAGESIZE > released:
+                upto = pos - pos % mmap.PAGESIZE
+                release(mmap.MADV_DONTNEED, released, upto - released)
+                released = upto
             yield off, num, ts, ch, data
         self.events = n
         self.bytes_read = pos

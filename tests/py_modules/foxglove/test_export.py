@@ -475,3 +475,36 @@ def test_every_lcm_type_gets_a_schema_and_a_dict_nested_types_in_their_own_packa
     orders = lcmschema.json_schema(structs["procman_lcm.orders_t"], structs)
     assert {"cmd_desired_t", "cmd_t"} <= set(orders["$defs"])
     lcmschema.make_to_dict(structs["procman_lcm.deputy_info_t"], structs, {})
+
+
+def test_reading_a_long_log_keeps_its_mapped_pages_out_of_memory(tmp_path, monkeypatch):
+    """hhr.lcmlog hands the mapped pages behind the read position back (peak RSS would otherwise grow
+    with the log: 455 MB exporting a 400 MB log); every event still reads, damaged stretches too."""
+    import hhr.lcmlog as L
+    log = tmp_path / "long.lcmlog"
+    w = lcm.EventLog(str(log), "w", overwrite=True)
+    payload = bytes(range(256)) * 16          # 4 KiB
+    for i in range(3000):                      # ~12 MB
+        w.write_event(1000 + i, "BLOB", payload + i.to_bytes(4, "big"))
+    w.close()
+    raw = bytearray(log.read_bytes())
+    size = len(raw) // 3000                    # every event is the same size
+    raw[1464 * size:1464 * size + 4] = b"\xff" * 4   # event 1464's header damaged, in the middle
+    log.write_bytes(bytes(raw))
+    monkeypatch.setattr(L, "RELEASE_BYTES", 1 << 20)
+
+    def mapped_rss_kb(path) -> int:
+        lines = open("/proc/self/smaps").read().splitlines()
+        for i, line in enumerate(lines):
+            if line.endswith(str(path)):
+                return next(int(x.split()[1]) for x in lines[i + 1:] if x.startswith("Rss:"))
+        raise AssertionError("log not mapped")
+    with L.LogReader(log) as r:
+        got = [(ts, ch, d) for ts, ch, d in r.iter_raw()]
+        rss = mapped_rss_kb(log)
+        problems = list(r.problems)
+    assert len(problems) == 1, problems
+    # 1463 too: an event not followed by a header is part of the damaged stretch (hhr.lcmlog)
+    assert [int.from_bytes(d[-4:], "big") for _, _, d in got] == [i for i in range(3000) if i not in (1463, 1464)]
+    assert all(d[:-4] == payload and ch == "BLOB" for _, ch, d in got)
+    assert rss < 3 * 1024, f"{rss} kB of the 12 MB log still mapped in"
