@@ -71,6 +71,9 @@ class McapSink:
         native = native_writer()
         if writer is None:
             writer = "native" if native is not None else "python"
+            if native is None:
+                print("hhr log export: the native MCAP writer (hhr_mcap) is not built (make build; it needs "
+                      "cargo): writing with the mcap package's Python writer, ~3x slower", file=sys.stderr)
         if writer == "native":
             if native is None:
                 raise RuntimeError("the native MCAP writer (hhr_mcap) is not built: run make build "
