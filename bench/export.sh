@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # make bench-export: hhr log export throughput / memory and hhr-foxglove live latency
 # (bench/export_bench.py --help). EXPORT_SECONDS (default "60 600": a 1-minute log and the issue's
-# 10-minute one, 2.4 M messages, to show memory does not grow with the log); REPEATS=3;
+# 10-minute one, 2.76 M messages, to show memory does not grow with the log); REPEATS=3;
 # LIVE_SECONDS=10; ONLY=export|live; RT=1 runs the live part as SCHED_FIFO.
 # BASELINE_REV=<rev>: that revision is checked out into a temporary git worktree and its export is
 # timed alternately with today's on the logs up to 60 s (BASELINE_MAX_SECONDS); the export line

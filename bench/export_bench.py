@@ -2,17 +2,20 @@
 
 export: a synthetic log with the drawing rig's channel mix and rates (IMU,
 STATE_ROBOT, JOINT_CMD, EE_TARGET at 1 kHz; JOINT_STATE and TRUTH_TIP at
-200 Hz; MOCAP_ROBOT, TRUTH_ROBOT at 100 Hz; LINE_PROGRESS, RIG_STATUS; 4.1 k
-messages per second of run, so 10 minutes = 2.4 M messages), written with
-lcm's EventLog. The export runs in a child process (`hhr log export`), whose
-peak RSS is read from getrusage; alongside, in the same run, the stages alone:
-reading the log, reading + lcm decode, + JSON, so the line says where the
-time goes. Two log sizes show whether memory grows with the log.
+200 Hz; MOCAP_ROBOT, TRUTH_ROBOT at 100 Hz; LINE_PROGRESS, RIG_STATUS; 4.6 k
+messages per second of run, so 10 minutes = 2.76 M messages, more than the
+issue's 2.4 M), written with lcm's EventLog. The export runs in a child
+process (`export()`), whose peak RSS is its own VmHWM; with --baseline, that
+revision's export runs alternately in the same way (medians). Alongside, the
+stages alone (reading, + decode, + JSON, + the whole converter, each MCAP
+writer on the ready output), so the line says where the time goes. Two log
+sizes show whether memory grows with the log.
 
 foxglove_live: hhr-foxglove on a private LCM URL, a publisher process sending
 STATE_ROBOT at 1 kHz with utime = its CLOCK_REALTIME, and a WebSocket client
 (websockets) subscribed as the Foxglove app is; latency = client receive
-time - utime. Baseline in the same run: a bare LCM subscriber in Python.
+time - utime. Baselines in the same run, alternating: a bare LCM subscriber
+in Python, and with --baseline that revision's hhr-foxglove.
 """
 from __future__ import annotations
 
