@@ -2,17 +2,20 @@
 
 export: a synthetic log with the drawing rig's channel mix and rates (IMU,
 STATE_ROBOT, JOINT_CMD, EE_TARGET at 1 kHz; JOINT_STATE and TRUTH_TIP at
-200 Hz; MOCAP_ROBOT, TRUTH_ROBOT at 100 Hz; LINE_PROGRESS, RIG_STATUS; 4.1 k
-messages per second of run, so 10 minutes = 2.4 M messages), written with
-lcm's EventLog. The export runs in a child process (`hhr log export`), whose
-peak RSS is read from getrusage; alongside, in the same run, the stages alone:
-reading the log, reading + lcm decode, + JSON, so the line says where the
-time goes. Two log sizes show whether memory grows with the log.
+200 Hz; MOCAP_ROBOT, TRUTH_ROBOT at 100 Hz; LINE_PROGRESS, RIG_STATUS; 4.6 k
+messages per second of run, so 10 minutes = 2.76 M messages, more than the
+issue's 2.4 M), written with lcm's EventLog. The export runs in a child
+process (`export()`), whose peak RSS is its own VmHWM; with --baseline, that
+revision's export runs alternately in the same way (medians). Alongside, the
+stages alone (reading, + decode, + JSON, + the whole converter, each MCAP
+writer on the ready output), so the line says where the time goes. Two log
+sizes show whether memory grows with the log.
 
 foxglove_live: hhr-foxglove on a private LCM URL, a publisher process sending
 STATE_ROBOT at 1 kHz with utime = its CLOCK_REALTIME, and a WebSocket client
 (websockets) subscribed as the Foxglove app is; latency = client receive
-time - utime. Baseline in the same run: a bare LCM subscriber in Python.
+time - utime. Baselines in the same run, alternating: a bare LCM subscriber
+in Python, and with --baseline that revision's hhr-foxglove.
 """
 from __future__ import annotations
 
@@ -96,11 +99,13 @@ def make_log(path: Path, seconds: float, seed: int = 1):
 
 def stage_times(log: Path) -> dict:
     """CPU seconds of the stages alone (CPU, not wall: on a loaded machine wall time is mostly waiting):
-    read; read + lcm decode; read + decode + JSON; the MCAP writer alone on the ready output."""
+    read; read + decode; + JSON; + the whole converter (derived views too); and the MCAP writers
+    alone on the converter's ready output (the native one and the mcap package's)."""
     from hhr.foxglove.convert import Converter
-    from hhr.foxglove.export import read_log
+    from hhr.foxglove.export import McapSink, native_writer, read_log
     from hhr.foxglove.lcmschema import dumps
     conv = Converter()
+    conv._chainer()   # its one-time set-up (config, scipy) is not a stage
     out = {}
     t = time.process_time()
     for _ in read_log(log):
@@ -118,62 +123,102 @@ def stage_times(log: Path) -> dict:
             td = types[fp][1]
             dumps(m if td is None else td(m))
     out["read_decode_json_cpu_s"] = time.process_time() - t
-    # the MCAP writer alone: as many ready payloads as the export writes, through mcap.writer.Writer
-    from hhr.foxglove.export import McapSink
     payloads = []
-    for i, (lt, ch, data, _) in enumerate(read_log(log)):
+    t = time.process_time()
+    for lt, ch, data, _ in read_log(log):
         for tp, d, pub in conv.convert(ch, data, lt * 1000):
             payloads.append((tp, d, lt * 1000, pub))
-    with open(os.devnull, "wb") as f:
-        sink = McapSink(f)
-        t = time.process_time()
-        for tp, d, lt, pub in payloads:
-            sink.write(tp, d, lt, pub)
-        sink.finish()
-        out["mcap_write_only_cpu_s"] = time.process_time() - t
+    out["read_convert_cpu_s"] = time.process_time() - t
+    for kind in ("native", "python"):
+        if kind == "native" and native_writer() is None:
+            continue
+        with tempfile.TemporaryDirectory(prefix="bench-export-w-") as d:
+            sink = McapSink(Path(d) / "w.mcap", writer=kind)
+            t = time.process_time()
+            for tp, dd, lt, pub in payloads:
+                sink.write(tp, dd, lt, pub)
+            sink.finish()
+            out[f"mcap_write_only_{kind}_cpu_s"] = time.process_time() - t
     out["messages_out"] = len(payloads)
     return out
 
 
-def run_export(log: Path, out: Path) -> tuple[float, float, float]:
-    """(wall s, CPU s, peak RSS MB) of `hhr log export` in a child process."""
-    # peak RSS from the child's own VmHWM: getrusage's ru_maxrss would include the RSS this (large)
-    # parent had when it forked the child, which Linux carries over exec
-    code = ("import sys,time;from pathlib import Path;from hhr.foxglove.export import export;"
-            "t=time.perf_counter();c=time.process_time();export(Path(sys.argv[1]),Path(sys.argv[2]));"
-            "w=time.perf_counter()-t;c=time.process_time()-c;"
-            "hwm=[l for l in open('/proc/self/status') if l.startswith('VmHWM')][0].split()[1];"
-            "print(w, c, int(hwm)/1024)")
-    p = subprocess.run([sys.executable, "-c", code, str(log), str(out)], capture_output=True, text=True, check=True)
-    wall, cpu, rss = map(float, p.stdout.split())
-    return wall, cpu, rss
+# The export in a child process: peak RSS from its own VmHWM (getrusage's ru_maxrss would include the
+# RSS this large parent had when it forked the child, which Linux carries over exec).
+EXPORT_CHILD = (
+    "import sys,time,json;from pathlib import Path;from hhr.foxglove.export import export;"
+    "t=time.perf_counter();c=time.process_time();r=export(Path(sys.argv[1]),Path(sys.argv[2]));"
+    "w=time.perf_counter()-t;c=time.process_time()-c;"
+    "hwm=[l for l in open('/proc/self/status') if l.startswith('VmHWM')][0].split()[1];"
+    "print(json.dumps({'wall':w,'cpu':c,'rss_mb':int(hwm)/1024,'out':r.messages_out}))")
 
 
 EXPORT_CPU_PER_RUN_S = 0.75   # CPU s per second of rig log: make_log + stage_times + the export
 
 
-def bench_export(seconds_list, repeats):
+def run_export(log: Path, out: Path, baseline: Path | None = None) -> dict:
+    """wall s, CPU s, peak RSS MB, messages out of `export` in a child process: today's code, or
+    ``baseline``'s (a checkout of another revision: its py_modules first on the path, this build's
+    generated message bindings)."""
+    env = dict(os.environ)
+    if baseline is not None:
+        env["PYTHONPATH"] = str(baseline / "py_modules")
+        env["HHR_LCMTYPES_DIR"] = str(REPO / "build" / "lcmtypes" / "hhr")
+    p = subprocess.run([sys.executable, "-c", EXPORT_CHILD, str(log), str(out)], capture_output=True, text=True,
+                       env=env, cwd=baseline or REPO)
+    if p.returncode != 0:
+        raise RuntimeError(f"export {'(baseline) ' if baseline else ''}failed: {p.stderr[-2000:]}")
+    return json.loads(p.stdout.strip().splitlines()[-1])
+
+
+def bench_export(seconds_list, repeats, baseline: Path | None = None, baseline_rev: str = "",
+                 baseline_max_s: float = 60, stages_max_s: float = 60):
+    """One line per log length: today's export (medians of ``repeats``), alternating with the
+    baseline revision's on logs up to ``baseline_max_s`` of run (its export is ~10x slower)."""
+    med = statistics.median
     with tempfile.TemporaryDirectory(prefix="bench-export-") as d:
         for seconds in seconds_list:
             log = Path(d) / f"drawing-{seconds:g}s.lcmlog"
+            t0 = time.monotonic()
             n = make_log(log, seconds)
             mb = log.stat().st_size / 1e6
-            walls, cpus, rsss, stages = [], [], [], []
-            for _ in range(repeats):
-                stages.append(stage_times(log))
-                w, c, r = run_export(log, Path(d) / "out.mcap")
-                walls.append(w)
-                cpus.append(c)
-                rsss.append(r)
-            med = statistics.median
-            st = {k: round(med(s[k] for s in stages), 2) for k in stages[0]}
-            st["messages_out"] = int(st["messages_out"])
-            ex = med(walls)
-            print(json.dumps({"bench": "export", "log_mb": round(mb, 1), "messages": n, "run_s": seconds,
-                              "export_s": round(ex, 2), "export_cpu_s": round(med(cpus), 2),
-                              "msgs_per_s": round(n / ex), "msgs_per_cpu_s": round(n / med(cpus)),
-                              "peak_rss_mb": round(max(rsss), 1), "mcap_mb": round((Path(d) / "out.mcap").stat().st_size / 1e6, 1),
-                              **st, "load_1min": round(os.getloadavg()[0], 1), "repeats": repeats}), flush=True)
+            print(f"bench-export: {seconds:g} s log: {n} messages, {mb:.0f} MB, made in "
+                  f"{time.monotonic() - t0:.0f} s", file=sys.stderr, flush=True)
+            runs: dict[str, list] = {"today": [], "baseline": []}
+            use_base = baseline is not None and seconds <= baseline_max_s
+            for r in range(repeats):
+                order = ["today", "baseline"] if r % 2 == 0 else ["baseline", "today"]
+                for kind in order:
+                    if kind == "baseline" and not use_base:
+                        continue
+                    res = run_export(log, Path(d) / f"out-{kind}.mcap", baseline if kind == "baseline" else None)
+                    runs[kind].append(res)
+                    print(f"bench-export: {seconds:g} s log, {kind}: {res['wall']:.1f} s wall, {res['cpu']:.1f} s CPU, "
+                          f"{res['rss_mb']:.0f} MB", file=sys.stderr, flush=True)
+            today = runs["today"]
+            ex, cpu = med(x["wall"] for x in today), med(x["cpu"] for x in today)
+            line = {"bench": "export", "log_mb": round(mb, 1), "messages": n, "run_s": seconds,
+                    "export_s": round(ex, 2), "export_cpu_s": round(cpu, 2),
+                    "msgs_per_s": round(n / ex), "msgs_per_cpu_s": round(n / cpu),
+                    "peak_rss_mb": round(max(x["rss_mb"] for x in today), 1),
+                    "messages_out": today[0]["out"],
+                    "mcap_mb": round((Path(d) / "out-today.mcap").stat().st_size / 1e6, 1)}
+            if use_base:
+                base = runs["baseline"]
+                bex, bcpu = med(x["wall"] for x in base), med(x["cpu"] for x in base)
+                line.update({"baseline_rev": baseline_rev, "baseline_export_s": round(bex, 2),
+                             "baseline_export_cpu_s": round(bcpu, 2), "baseline_msgs_per_s": round(n / bex),
+                             "baseline_msgs_per_cpu_s": round(n / bcpu),
+                             "baseline_peak_rss_mb": round(max(x["rss_mb"] for x in base), 1),
+                             "baseline_messages_out": base[0]["out"],
+                             "speedup_wall": round(bex / ex, 2), "speedup_cpu": round(bcpu / cpu, 2)})
+            if seconds <= stages_max_s:
+                st = stage_times(log)
+                line.update({k: (round(v, 2) if isinstance(v, float) else v) for k, v in st.items()
+                             if k != "messages_out"})
+            line.update({"load_1min": round(os.getloadavg()[0], 1), "repeats": repeats})
+            print(json.dumps(line), flush=True)
+            log.unlink()
 
 
 PUB = r"""
@@ -202,7 +247,8 @@ async def ws_latency(url, n_expected, timeout_s):
     import websockets
     lat, t_first, t_last = [], None, None
     async with websockets.connect(url, subprotocols=["foxglove.sdk.v1"], max_size=None, ping_interval=None) as ws:
-        sid = None
+        sid = advertised = None
+        subs = 0
         deadline = time.monotonic() + timeout_s
         while time.monotonic() < deadline and len(lat) < n_expected:
             try:
@@ -213,12 +259,20 @@ async def ws_latency(url, n_expected, timeout_s):
                 continue
             if isinstance(m, str):
                 d = json.loads(m)
-                if d["op"] == "advertise" and sid is None:
+                if d["op"] == "advertise":
                     for c in d["channels"]:
                         if c["topic"] == "STATE_ROBOT":
-                            sid = c["id"]
-                            await ws.send(json.dumps({"op": "subscribe", "subscriptions": [{"id": 1, "channelId": sid}]}))
-            elif m[0] == 1 and struct.unpack_from("<I", m, 1)[0] == 1:
+                            advertised = c["id"]
+                elif d["op"] == "unadvertise" and sid in d.get("channelIds", []):
+                    sid = advertised = None
+                elif d["op"] == "status" and d.get("level", 0) >= 2 and not lat:
+                    print(f"bench-export: server says {d['message']!r}; subscribing again", file=sys.stderr)
+                    sid = None     # e.g. the channel was re-advertised under a new id: subscribe to that one
+                if sid is None and advertised is not None:
+                    sid = advertised
+                    subs += 1
+                    await ws.send(json.dumps({"op": "subscribe", "subscriptions": [{"id": subs, "channelId": sid}]}))
+            elif m[0] == 1 and struct.unpack_from("<I", m, 1)[0] == subs:
                 now = time.time_ns() // 1000
                 u = json.loads(m[13:])["utime"]
                 lat.append((now - u) / 1000)
@@ -245,44 +299,76 @@ def lcm_latency(url, n_expected, timeout_s):
     return lat, (len(lat) - 1) / (ts[-1] - ts[0]) if len(ts) > 1 else 0.0
 
 
-def bench_live(seconds, port):
+def start_server(url: str, baseline: Path | None = None):
+    """hhr-foxglove (today's, or ``baseline``'s) on ``url``; (process, ws URL) once it serves."""
+    env = dict(os.environ)
+    if baseline is not None:
+        env["PYTHONPATH"] = str(baseline / "py_modules")
+        env["HHR_LCMTYPES_DIR"] = str(REPO / "build" / "lcmtypes" / "hhr")
+    srv = subprocess.Popen([sys.executable, "-m", "hhr.foxglove.live", "--port", "0", "--lcm-url", url],
+                           stdout=subprocess.PIPE, text=True, env=env, cwd=baseline or REPO)
+    line = srv.stdout.readline()
+    if "serving " not in line:
+        srv.kill()
+        raise RuntimeError(f"hhr-foxglove did not start: {line!r}")
+    return srv, line.split("serving ", 1)[1].split(" on ")[0]
+
+
+def bench_live(seconds, port, baseline: Path | None = None, baseline_rev: str = "", repeats: int = 2):
+    """Alternating runs of: a bare LCM subscriber in Python, today's hhr-foxglove and (with
+    ``baseline``) that revision's, each server started for its run only (an idle one would still
+    take every message off the bus)."""
     url = f"udpm://239.255.76.67:{port}?ttl=0&recv_buf_size=4194304"
     n = int(seconds * 1000)
-    srv = subprocess.Popen([sys.executable, "-m", "hhr.foxglove.live", "--port", "0", "--lcm-url", url],
-                           stdout=subprocess.PIPE, text=True)
-    try:
-        line = srv.stdout.readline()
-        ws_url = line.split("serving ", 1)[1].split(" on ")[0]
-        results = {}
-        for kind in ("lcm_python", "foxglove_ws", "lcm_python", "foxglove_ws"):   # alternating
-            pub = subprocess.Popen([sys.executable, "-c", PUB, url, str(n), "1000", "1.5"])
-            if kind == "foxglove_ws":
-                lat, rate = asyncio.run(ws_latency(ws_url, n, seconds + 60))
-            else:
-                lat, rate = lcm_latency(url, n, seconds + 60)
-            pub.wait()
+    kinds = ["lcm_python", "foxglove_ws"] + (["foxglove_ws_baseline"] if baseline is not None else [])
+    results: dict[str, list] = {}
+    for r in range(repeats):
+        for kind in (kinds if r % 2 == 0 else kinds[::-1]):
+            srv = None
+            try:
+                if kind != "lcm_python":
+                    srv, ws_url = start_server(url, baseline if kind == "foxglove_ws_baseline" else None)
+                pub = subprocess.Popen([sys.executable, "-c", PUB, url, str(n), "1000", "1.5"])
+                if kind == "lcm_python":
+                    lat, rate = lcm_latency(url, n, seconds + 60)
+                else:
+                    lat, rate = asyncio.run(ws_latency(ws_url, n, seconds + 60))
+                pub.wait()
+            finally:
+                if srv is not None:
+                    srv.terminate()
+                    srv.wait(20)
             results.setdefault(kind, []).append((lat, rate))
-    finally:
-        srv.terminate()
-        srv.wait(20)
+            print(f"bench-export: live {kind}: {len(lat)}/{n} received, p99 "
+                  f"{pct(lat[100:], 99) if len(lat) > 100 else float('nan'):.1f} ms", file=sys.stderr, flush=True)
     out = {}
     for kind, runs in results.items():
-        lat = [x for r in runs for x in r[0][100:]]   # skip the first 100 (subscription settling)
+        lat = [x for r in runs for x in r[0][100:]]   # skip the first 100 of each run (subscription settling)
         out[kind] = {"p50_ms": round(pct(lat, 50), 2), "p99_ms": round(pct(lat, 99), 2),
                      "rate_hz": round(statistics.median(r[1] for r in runs), 1),
                      "received": sum(len(r[0]) for r in runs), "sent": n * len(runs)}
-    fx = out["foxglove_ws"]
-    print(json.dumps({"bench": "foxglove_live", **fx, "baseline_lcm_python": out["lcm_python"],
-                      "sched": "fifo" if os.sched_getscheduler(0) == os.SCHED_FIFO else "other",
-                      "load_1min": round(os.getloadavg()[0], 1)}), flush=True)
+    line = {"bench": "foxglove_live", **out["foxglove_ws"], "baseline_lcm_python": out["lcm_python"]}
+    if baseline is not None:
+        line["baseline_rev"] = baseline_rev
+        line["baseline_foxglove_ws"] = out["foxglove_ws_baseline"]
+    line.update({"sched": "fifo" if os.sched_getscheduler(0) == os.SCHED_FIFO else "other",
+                 "load_1min": round(os.getloadavg()[0], 1), "repeats": repeats})
+    print(json.dumps(line), flush=True)
 
 
 def main(argv=None):
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--seconds", type=float, nargs="+", default=[20, 60],
                    help="run lengths of the synthetic logs (s of rig time; 600 = the issue's 10-minute log)")
-    p.add_argument("--repeats", type=int, default=1)
+    p.add_argument("--repeats", type=int, default=3, help="exports per log (medians; alternating with the baseline)")
+    p.add_argument("--baseline", type=Path, default=None, metavar="DIR",
+                   help="a checkout of another revision (bench/export.sh makes one for BASELINE_REV) whose "
+                        "export is timed alternately with today's")
+    p.add_argument("--baseline-rev", default="", help="the revision's name for the output line")
+    p.add_argument("--baseline-max-seconds", type=float, default=60,
+                   help="time the baseline on logs up to this run length only (default 60)")
     p.add_argument("--live-seconds", type=float, default=10)
+    p.add_argument("--live-repeats", type=int, default=2, help="runs of each live case (alternating)")
     p.add_argument("--port", type=int, default=int(os.environ.get("HHR_TEST_PORT_BASE", "21000")) + 150)
     p.add_argument("--only", choices=["export", "live"])
     p.add_argument("--rt", action="store_true",
@@ -294,22 +380,25 @@ def main(argv=None):
     # runs of live_seconds at 1 kHz beside a server start
     from hhr.benchtime import Plan, cpu_slowdown
     slow, why = cpu_slowdown()
-    steps = [] if a.only == "live" else [(f"export of a {x:g} s log", x * EXPORT_CPU_PER_RUN_S * a.repeats * slow)
-                                          for x in a.seconds]
+    # with a baseline, its export (up to --baseline-max-seconds of log) and its live server run too
+    steps = [] if a.only == "live" else [
+        (f"export of a {x:g} s log", x * EXPORT_CPU_PER_RUN_S * a.repeats * slow
+         * (2 if a.baseline and x <= a.baseline_max_seconds else 1)) for x in a.seconds]
     if a.only != "export":
-        steps.append(("live", 4 * (a.live_seconds + 1.5 + 2.0) + 5.0))
+        steps.append(("live", a.live_repeats * (3 if a.baseline else 2) * (a.live_seconds + 1.5 + 2.0) + 5.0))
     plan = Plan("export", steps, f"~{EXPORT_CPU_PER_RUN_S:g} CPU-s per second of log (write, stages, export) "
                 f"x {a.repeats} repeat(s), {why}" + ("" if a.only == "export" else
-                                                     f"; live: 4 runs of {a.live_seconds:g} s"),
+                                                     f"; live: {a.live_repeats * (3 if a.baseline else 2)} runs of {a.live_seconds:g} s"),
                 quick="bench/run export --seconds 10 --live-seconds 3" if max(a.seconds) > 10 else "").start()
     if a.only != "live":
         for x in a.seconds:
-            bench_export([x], a.repeats)
+            bench_export([x], a.repeats, a.baseline, a.baseline_rev or str(a.baseline or ""),
+                         a.baseline_max_seconds)
             plan.done()
     if a.only != "export":
         if a.rt:
             os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(10))
-        bench_live(a.live_seconds, a.port)
+        bench_live(a.live_seconds, a.port, a.baseline, a.baseline_rev or str(a.baseline or ""), a.live_repeats)
         plan.done()
 
 
