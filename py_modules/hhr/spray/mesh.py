@@ -317,10 +317,9 @@ def _inkjet_card() -> Target:
     """A 50 mm card facing -x with the plate's pattern at 1/6 scale (strips 4.2 and 2 mm wide, a
     6 mm disc): the inkjet robot's task (thesis appendix A: a 17.4 mm row of nozzles, "high
     detail, small coverage area"), cells of ~0.7 mm as the plate's 4 mm at 1/6."""
-    from .scenarios import pattern
     k = 1.0 / INKJET_SCALE
     t = plane_target(0.3 * INKJET_SCALE, 0.004 * INKJET_SCALE,
-                     required=lambda y, z: pattern(k * y, k * z, 0.4, (0.0, 0.0)))
+                     required=lambda y, z: patch_pattern(k * y, k * z, 0.4, (0.0, 0.0)))
     t.name = "inkjet-card"
     return t
 
