@@ -21,6 +21,13 @@ re-enter the octree) and SELECT again; when every line is completed, DONE.
 Each :meth:`TacticalPlanner.step` returns the pen target (tip position, axis
 normal to the plane into the surface, pen down or up) and the line progress
 changes of that step.
+
+Readiness (``step(..., ready=False)``: the caller does not know where the tip
+is, or the robot is not yet following; see hhr.drawing.process): the pen is
+never lowered onto a line unless the robot is ready and the tip is over the
+entry (within ``tip_tol_m`` of the point ``lift_m`` above it); a line being
+drawn makes no progress while not ready, and after ``lift_after_s`` of it the
+pen is lifted off the line (the line kept) and lowered again the same way.
 """
 from __future__ import annotations
 
@@ -63,6 +70,7 @@ class PlannerConfig:
     join_m: float = 0.003            # an entry closer than this to the tip is drawn without a transit
     tip_tol_m: float = 0.003         # progress only while the tip is this close to the target
     replan_s: float = 0.2            # re-select at this period while waiting for an unreachable entry
+    lift_after_s: float = 0.25       # not ready this long while drawing: lift the pen (lowered again when ready)
 
     def validate(self):
         if self.mode not in ("robot", "user"):
@@ -74,7 +82,7 @@ class PlannerConfig:
         for k in ("f_user", "f_robot"):
             if not 0.0 <= getattr(self, k) <= 1.0:
                 raise ValueError(f"{k} must be in [0, 1]")
-        for k in ("reach_radius_m", "draw_speed_mps", "transit_speed_mps", "replan_s"):
+        for k in ("reach_radius_m", "draw_speed_mps", "transit_speed_mps", "replan_s", "lift_after_s"):
             if getattr(self, k) <= 0:
                 raise ValueError(f"{k} must be > 0")
         if self.bias == "points":
@@ -166,7 +174,10 @@ class TacticalPlanner:
         self._t_replan = -math.inf
         self.n_transits = 0
         self.n_reentries = 0
+        self.n_lifts = 0             # lifted off a line for not being ready
+        self.waits_to_lower = 0      # steps held above an entry, not ready or the tip not over it
         self.t_draw = 0.0
+        self._t_not_ready = None     # since when not ready while drawing
 
     # --- helpers -------------------------------------------------------------------
     def reachable(self, p, centre) -> bool:
@@ -221,8 +232,22 @@ class TacticalPlanner:
         self.n_transits += 1
 
     # --- the state machine -------------------------------------------------------------
-    def step(self, t: float, ee, centre) -> Output:
-        """Advance to time ``t`` (s) given the tip ``ee`` and the reach centre ``centre`` (world)."""
+    def lift(self) -> None:
+        """Off the line now (the robot is not ready): pen up over where it is, the line kept; it is
+        lowered again through the transit's gate (ready, the tip over the point)."""
+        if self.phase != Phase.DRAW:
+            return
+        up = self.cfg.lift_m * self.normal
+        self._waypoints = [self.pen + up, self.pen.copy()]
+        self.pen_down = False
+        self.phase = Phase.TRANSIT
+        self._t_not_ready = None
+        self.n_lifts += 1
+
+    def step(self, t: float, ee, centre, ready: bool = True) -> Output:
+        """Advance to time ``t`` (s) given the tip ``ee`` and the reach centre ``centre`` (world);
+        ``ready`` False: the tip is not known to be where the robot is, or the robot is not
+        following its commands (see the module docstring)."""
         ee = np.asarray(ee, float)
         centre = np.asarray(centre, float)
         dt = 0.0 if self._t_last is None else max(0.0, t - self._t_last)
@@ -247,17 +272,29 @@ class TacticalPlanner:
                     self.pen_down = False
                     self._select(t, ee, centre)
             if self.phase == Phase.TRANSIT:
-                self._move_transit(dt, centre)
+                self._move_transit(dt, centre, ee, ready)
         elif self.phase == Phase.DRAW:
-            self._draw(dt, ee, centre, events)
+            if ready:
+                self._t_not_ready = None
+                self._draw(dt, ee, centre, events)
+            else:
+                # hold the line where it is; lift off it if this lasts
+                if self._t_not_ready is None:
+                    self._t_not_ready = t
+                elif t - self._t_not_ready >= cfg.lift_after_s:
+                    self.lift()
         return Output(self.pen.copy(), self.axis.copy(), self.pen_down and self.phase == Phase.DRAW, events)
 
-    def _move_transit(self, dt, centre):
+    def _move_transit(self, dt, centre, ee, ready=True):
         budget = self.cfg.transit_speed_mps * dt
         while self._waypoints and budget > 0:
             wp = self._waypoints[0]
             if len(self._waypoints) == 1 and not self.enterable(wp, centre):
                 break  # hover above an unreachable entry, pen up, until the user brings it in reach
+            if len(self._waypoints) == 1 and not (ready and np.linalg.norm(ee - self.pen) <= self.cfg.tip_tol_m):
+                # above the entry: lowered only with the robot ready and the tip over it
+                self.waits_to_lower += 1
+                break
             d = wp - self.pen
             n = float(np.linalg.norm(d))
             if n <= budget:

@@ -5,8 +5,18 @@ reach centre is the body pose times a configured body->reach-centre offset.
 The pen tip is what the robot itself knows (``reach.tip_source = "model"``,
 the default): the forward kinematics of its own ``JOINT_STATE`` (the robot's
 geometry file, ``reach.geometry``) composed with the estimated body pose of
-``STATE_ROBOT``; while no fresh JOINT_STATE is at hand, the last target clamped
-to the reach sphere (what IK does). ``"target"`` uses only that clamp.
+``STATE_ROBOT``. ``"target"`` uses the last target clamped to the reach sphere
+(what IK does) as the tip.
+
+The robot is READY when the pose has been ``STATUS_OK`` for ``reach.settle_s``
+of bus time (the filter converged after its start or a reset; not while it
+predicts on stale mocap, when IK holds) and, with the model tip, a JOINT_STATE
+no older than ``reach.tip_timeout_s`` is at hand (the drives publish joints
+only with every axis in closed loop, hhr-odrive-bridge). The planner lowers the
+pen onto a line only when ready with the tip over the entry, draws on only
+while ready with the tip within ``planner.tip_tol_m`` of the target, holds
+otherwise, and lifts off the line after ``planner.lift_after_s`` of not being
+ready (hhr.drawing.planner); it never assumes the tip is where it was sent.
 ``"truth"`` is an ORACLE for comparison, never for a robot: the simulator's
 ``TRUTH_TIP`` (hhr.rigid_body_t) when fresh; the planner then says so on
 stderr and in RIG_STATUS (``oracle_truth_tip``), and reports name it. Outputs: ``EE_TARGET`` (hhr.ee_target_t) on every state message (IMU
@@ -76,6 +86,7 @@ class ReachConfig:
     # clamped to the reach; "truth": ORACLE, the simulator's TRUTH_TIP (comparison only)
     tip_source: str = "model"
     tip_timeout_s: float = 0.05     # a JOINT_STATE (or oracle TRUTH_TIP) older than this (bus time) is not used
+    settle_s: float = 0.3           # the pose STATUS_OK this long before the robot counts as ready
     geometry: str = "config/robots/five_axis.toml"  # the robot's geometry, for the model's FK (repo-relative)
 
     def validate(self):
@@ -85,6 +96,8 @@ class ReachConfig:
             raise ValueError(f"tip_source {self.tip_source!r}: expected model, target or truth (oracle)")
         if not self.tip_timeout_s > 0:
             raise ValueError("tip_timeout_s must be > 0")
+        if self.settle_s < 0:
+            raise ValueError("settle_s must be >= 0")
 
 
 @dataclass
@@ -154,7 +167,9 @@ class DrawingNode:
         self.last_target = None
         self.counters = {"state_in": 0, "tip_in": 0, "ee_out": 0, "progress_out": 0, "state_rejected": 0,
                          "tip_rejected": 0, "held_not_ok": 0, "state_superseded": 0, "joint_in": 0,
-                         "joint_rejected": 0, "tip_from_target": 0}
+                         "joint_rejected": 0, "tip_from_target": 0, "not_ready": 0, "not_ready_no_joints": 0,
+                         "not_ready_settling": 0, "lifts_not_ready": 0, "waits_to_lower": 0}
+        self.ok_since = None           # bus utime since which the pose has been STATUS_OK
         if cfg.reach.tip_source == "truth":
             self.counters["oracle_truth_tip"] = 1   # named in RIG_STATUS: this run is not honest
         self.message = ""
@@ -201,9 +216,15 @@ class DrawingNode:
         st = self.msgs.state_t
         centre = np.asarray(m.pos, float) + quat_rotate(m.quat, self.offset)
         R = self.cfg.planner.reach_radius_m
+        if m.status == st.STATUS_OK:
+            if self.ok_since is None:
+                self.ok_since = now_us
+        else:
+            self.ok_since = None
         if m.status in (st.STATUS_INITIALISING, st.STATUS_RESET):
-            # no trustworthy pose: hold the last target with the pen up
+            # no trustworthy pose: hold the last target with the pen up, off the line
             self.counters["held_not_ok"] += 1
+            self.planner.lift()
             if self.last_target is not None:
                 self._publish_target(now_us, self.last_target.pos, self.last_target.axis, False)
             return
@@ -214,11 +235,26 @@ class DrawingNode:
         elif (src == "truth" and self.tip_msg is not None
                 and abs(now_us - self.tip_msg.utime) <= timeout_us):
             tip = np.asarray(self.tip_msg.pos, float)
+        ready = self.ok_since is not None and now_us - self.ok_since >= self.cfg.reach.settle_s * 1e6
+        if not ready:
+            self.counters["not_ready_settling"] += 1
         if tip is None:
-            self.counters["tip_from_target"] += 1
             prev = self.planner.pen if self.last_target is None else self.last_target.pos
             tip = clamp_to_reach(np.asarray(prev, float), centre, R)
-        out = self.planner.step(now_us * 1e-6, tip, centre)
+            if src == "model":
+                # the tip is unknown: selection and pen-up moves go on from the target, nothing is drawn
+                self.counters["not_ready_no_joints"] += 1
+                ready = False
+            else:
+                self.counters["tip_from_target"] += 1
+        if not ready:
+            self.counters["not_ready"] += 1
+        lifts = self.planner.n_lifts
+        out = self.planner.step(now_us * 1e-6, tip, centre, ready)
+        self.counters["lifts_not_ready"] = self.planner.n_lifts
+        self.counters["waits_to_lower"] = self.planner.waits_to_lower
+        if self.planner.n_lifts != lifts:
+            self.message = "not ready while drawing: pen lifted off the line"
         self.last_target = out
         self._publish_target(now_us, out.pos, out.axis, out.tool_on)
         for line, s, e, done in out.events:

@@ -147,3 +147,59 @@ def test_drawing_speed_pen_down_and_transit_pen_up():
     t_done = log[-1][0]
     assert 4.0 < t_done < 4.0 + 0.5
     assert dut.n_transits == 2   # to the first line, then to the second
+
+
+def follow(planner, t0, t_end, ready, tip=None, dt=0.01):
+    """Steps from t0 with the tip following the target one step behind (or fixed at ``tip``);
+    ``ready(t)`` says whether the robot reports ready."""
+    log, t = [], t0
+    ee = planner.pen.copy() if tip is None else np.asarray(tip, float)
+    while t <= t_end and planner.phase != Phase.DONE:
+        out = planner.step(t, ee, w(0.0, 0.0), ready(t))
+        if tip is None:
+            ee = out.pos
+        log.append((t, out, planner.phase))
+        t += dt
+    return log, t
+
+
+def test_the_pen_is_lowered_only_with_the_robot_ready_and_the_tip_over_the_entry():
+    store = LineStore(Task([seg((0.0, 0.0), (0.02, 0.0))]))
+    cfg = PlannerConfig(mode="user", reach_radius_m=0.1, draw_speed_mps=0.01, transit_speed_mps=0.1,
+                        lift_m=0.005, tip_tol_m=0.003)
+    dut = TacticalPlanner(store, cfg, start_pos=w(0.01, 0.01))
+    # not ready: it goes over the entry pen up and waits there
+    log, t = follow(dut, 0.0, 2.0, lambda t: False)
+    assert not any(o.tool_on for _, o, _ in log) and dut.phase == Phase.TRANSIT
+    assert log[-1][1].pos == pytest.approx(w(0.0, 0.0) + [0, 0, 0.005])
+    assert dut.waits_to_lower > 100 and not store.progress[0].s
+    # ready, but the tip is stuck 10 mm away: still not lowered
+    log, t = follow(dut, t, 4.0, lambda t: True, tip=w(0.01, 0.0) + [0, 0, 0.005])
+    assert not any(o.tool_on for _, o, _ in log) and dut.phase == Phase.TRANSIT
+    # ready with the tip following: lowered, drawn, done
+    log, t = follow(dut, t, 10.0, lambda t: True)
+    assert dut.phase == Phase.DONE and store.progress[0].completed
+    first_down = next(o for _, o, _ in log if o.tool_on)
+    assert first_down.pos == pytest.approx(w(0.0, 0.0), abs=1e-9)
+
+
+def test_not_ready_while_drawing_holds_the_line_then_lifts_off_it_and_lowers_again_when_ready():
+    store = LineStore(Task([seg((0.0, 0.0), (0.02, 0.0))]))
+    cfg = PlannerConfig(mode="user", reach_radius_m=0.1, draw_speed_mps=0.01, transit_speed_mps=0.1,
+                        lift_m=0.005, lift_after_s=0.25)
+    dut = TacticalPlanner(store, cfg, start_pos=w(0.0, 0.0))
+    log, t = follow(dut, 0.0, 0.6, lambda t: True)
+    s0 = store.progress[0].s
+    assert dut.phase == Phase.DRAW and 0 < s0 < 1
+    # not ready: no progress; pen down on the line until lift_after_s, then up over the same point
+    log, t = follow(dut, t, t + 1.0, lambda t: False)
+    assert store.progress[0].s == s0 and not any(o.events for _, o, _ in log)
+    held = [o for tt, o, _ in log if tt < log[0][0] + 0.24]
+    assert held and all(o.tool_on for o in held)
+    assert dut.n_lifts == 1 and dut.phase == Phase.TRANSIT and not log[-1][1].tool_on
+    p = store.point_world(0, s0)
+    assert log[-1][1].pos == pytest.approx(p + [0, 0, 0.005], abs=1e-9)
+    # ready again: lowered onto the same point and the same line goes on (not re-entered)
+    log, t = follow(dut, t, t + 10.0, lambda t: True)
+    assert dut.phase == Phase.DONE and store.progress[0].completed and dut.n_reentries == 0
+    assert next(o for _, o, _ in log if o.tool_on).pos == pytest.approx(p, abs=1e-9)

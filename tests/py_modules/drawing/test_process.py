@@ -146,8 +146,8 @@ def joints(utime, angle):
 
 def test_model_tip_is_the_fk_of_the_robots_joints_composed_with_the_estimated_pose():
     """The default tip: FK of JOINT_STATE in the body frame, placed by STATE_ROBOT;
-    a robot whose joints do not follow (stuck) makes no progress; stale joints
-    fall back to the clamped target."""
+    a robot whose joints do not follow (stuck) makes no progress; with stale joints
+    the robot is not ready: nothing is drawn."""
     from hhr import REPO_ROOT
     from hhr.kinematics.five_axis import FiveAxisGeometry, tip_in_body
     g = FiveAxisGeometry.from_toml(REPO_ROOT / "config/robots/five_axis.toml")
@@ -166,7 +166,7 @@ def test_model_tip_is_the_fk_of_the_robots_joints_composed_with_the_estimated_po
     dut = DrawingNode(cfg, task, lambda ch, m: out.append((ch, m)))
     seen = []
     real_step = dut.planner.step
-    dut.planner.step = lambda t, tip, centre: (seen.append(np.array(tip)), real_step(t, tip, centre))[1]
+    dut.planner.step = lambda t, tip, centre, ready: (seen.append(np.array(tip)), real_step(t, tip, centre, ready))[1]
     t = 0
     for _ in range(300):
         dut.on_joint_state(joints(t, stuck))
@@ -177,11 +177,16 @@ def test_model_tip_is_the_fk_of_the_robots_joints_composed_with_the_estimated_po
     assert not [m for ch, m in out if ch == "LINE_PROGRESS" and m.end_completion > m.start_completion]
     dut.on_joint_state(joints(t, [0.5, 0.5, float("nan"), 0.0, 0.0]))
     assert dut.counters["joint_rejected"] == 1 and "JOINT_STATE" in dut.message
-    # stale joints: the clamped target stands in, and the line gets drawn
-    while not dut.done and t < 20_000_000:
+    # stale joints: the tip is unknown, so the robot is not ready and nothing is drawn (the old
+    # fallback took the target for the tip and drew the line with the arm wherever it was)
+    n_prog = len([m for ch, m in out if ch == "LINE_PROGRESS"])
+    for _ in range(2000):
         dut.on_state(state(t, body))
         t += 10_000
-    assert dut.done and dut.counters["tip_from_target"] > 0
+    assert not dut.done and dut.counters["tip_from_target"] == 0
+    assert dut.counters["not_ready_no_joints"] >= 1990   # (after tip_timeout_s)
+    assert len([m for ch, m in out if ch == "LINE_PROGRESS"]) == n_prog
+    assert not [m for ch, m in out[-1000:] if ch == "EE_TARGET" and m.tool_on]
 
 
 def test_oracle_tip_is_named():
@@ -194,3 +199,34 @@ def test_oracle_tip_is_named():
     p = subprocess.run([sys.executable, "-m", "hhr.drawing.process", "--set", "reach.tip_source=guess"],
                        capture_output=True, text=True, timeout=60)
     assert p.returncode == 2 and "tip_source" in p.stderr
+
+
+def test_the_pen_goes_down_only_after_the_pose_has_settled_and_lifts_when_the_filter_resets():
+    """READY needs STATUS_OK for reach.settle_s; a reset mid-line lifts the pen off it."""
+    cfg = load_config(None, ["planner.mode=user", "reach.tip_source=truth", "reach.settle_s=0.5",
+                             "reach.body_to_centre_m=[0.0, 0.0, -0.1]"])
+    task = Task([Line("line", [[0, 0], [0.02, 0]])], WorkPlane())
+    out = []
+    dut = DrawingNode(cfg, task, lambda ch, m: out.append((ch, m)))
+
+    def run(t, n, status=1):
+        for _ in range(n):
+            last = [m for ch, m in out if ch == "EE_TARGET"]
+            dut.on_tip(tip(t, last[-1].pos if last else [0.01, 0.0, 0.005]))   # a tip that follows
+            dut.on_state(state(t, [0.01, 0.0, 0.1], status))
+            t += 10_000
+        return t
+    t = run(0, 10, status=0)                   # initialising
+    t = run(t, 45)                             # OK for 0.45 s: not settled
+    assert not [m for ch, m in out if ch == "EE_TARGET" and m.tool_on]
+    assert dut.counters["not_ready_settling"] == 45
+    t = run(t, 100)                            # settled: lowered and drawing
+    assert [m for ch, m in out if ch == "EE_TARGET" and m.tool_on]
+    assert dut.planner.phase.value == "draw"
+    s0 = dut.store.progress[0].s
+    t = run(t, 5, status=3)                    # the filter resets: pen up, the line kept
+    assert dut.planner.phase.value == "transit" and dut.planner.n_lifts == 1
+    t = run(t, 20)                             # OK again but not settled: not lowered, no progress
+    assert dut.store.progress[0].s == s0 and not out[-1][1].tool_on
+    t = run(t, 3000)
+    assert dut.done and dut.planner.n_reentries == 0
