@@ -224,18 +224,53 @@ def test_trigger_released_mid_stroke_closes_the_valve_holds_the_carriage_and_res
         rig.stop()
 
 
-def test_an_odrive_axis_error_disarms_it_is_named_in_rig_status_and_the_rig_carries_on(lcm_url, tmp_path):
+def test_an_odrive_axis_error_stops_its_commands_at_the_wire_is_named_and_resumes_only_once_cleared(
+        lcm_url, tmp_path):
+    import json
     rig = Rig("procman/drawing-hw.procman", "config/sim/drawing-devices.toml",
               ["world", "mocap", "wrist", "drives", "joints", "eskf", "ik", "planner"], tmp_path, lcm_url)
+
+    def drives():
+        """What each simulated ODrive received (hhr-sim-hw's odrive_report), read at the wire."""
+        f = rig.run_dir / "odrive-report.json"
+        f.unlink(missing_ok=True)
+        rig.fault("odrive_report")
+        assert rig.wait_for(f.exists, 20), "no report from the simulated ODrives"
+        return json.loads(f.read_text())
+
+    def named():
+        return [m for _, m in rig.got["RIG_STATUS"] if m.process == "drives" and "axis 0 (joint 0" in m.message
+                and "not commanded" in m.message]
     try:
         assert rig.wait_for(lambda: rig.status("drives").get("commands_out", 0) > 200, 90), "the drives never ran"
+        assert rig.wait_for(lambda: rig.status("drives").get("joint_state_out", 0) > 50, 60), \
+            ("no JOINT_STATE with the axes in closed loop", rig.status("drives"))
         rig.fault("odrive_error 0")   # the first ODrive's axis 0 (alpha1) reports a motor failure
-        # the bridge reads the error back and names the axis in RIG_STATUS
-        assert rig.wait_for(lambda: rig.status("drives").get("axis0_error", 0) != 0
-                            or any("axis 0" in m.message for _, m in rig.got["RIG_STATUS"] if m.process == "drives"),
-                            30), "RIG_STATUS never named the axis in error"
-        # nothing crashed: every process of the rig still runs, and the world still moves the others
-        rig.spin(3.0)
+        # the bridge reads the error back and names the axis in RIG_STATUS's message and counters
+        assert rig.wait_for(lambda: named() and rig.status("drives").get("axis0_fault", 0) & 0x40, 30), \
+            ("RIG_STATUS never named the axis in error", rig.status("drives"))
+        assert rig.status("drives")["faulted_axes"] == 1
+        # at the wire: once named, no position command reaches that axis; the others still get theirs
+        rig.spin(0.5)
+        a = drives()
+        rig.spin(2.0)
+        b = drives()
+        assert b[0]["axes"][0]["commands"] == a[0]["axes"][0]["commands"], "the faulted axis was still commanded"
+        assert b[0]["axes"][0]["error"] & 0x40 and b[0]["axes"][0]["state"] != 8   # not cleared by the bridge
+        assert b[0]["axes"][1]["commands"] > a[0]["axes"][1]["commands"] + 100, "the healthy axes stopped"
+        assert b[1]["axes"][0]["commands"] > a[1]["axes"][0]["commands"] + 100
+        # no JOINT_STATE from an arm with an axis down: nothing takes it for one that follows
+        n_js = len(rig.got["JOINT_STATE"])
+        rig.spin(1.0)
+        assert len(rig.got["JOINT_STATE"]) == n_js
+        # a person clears it at the drive: the bridge re-arms it and commands it again
+        rig.fault("odrive_clear 0")
+        assert rig.wait_for(lambda: rig.status("drives").get("faulted_axes", 1) == 0
+                            and rig.status("drives").get("axis0_state") == 8, 30), rig.status("drives")
+        c = drives()
+        assert c[0]["axes"][0]["commands"] > b[0]["axes"][0]["commands"] and c[0]["axes"][0]["state"] == 8
+        assert rig.wait_for(lambda: len(rig.got["JOINT_STATE"]) > n_js + 50, 30), "JOINT_STATE did not come back"
+        # nothing crashed: every process of the rig still runs
         assert all(p.popen is not None and p.popen.poll() is None for p in rig.runner.procs.values()), \
             {k: p.exit_code for k, p in rig.runner.procs.items()}
     finally:

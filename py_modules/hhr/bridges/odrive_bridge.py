@@ -26,6 +26,20 @@ invalid-state error), feed, ``requested_state`` closed loop; counted
 (``rearms``, ``axis<k>_rearms``) and said in RIG_STATUS's message, at most
 every ``rearm_interval_s``. Survives unplug/replug of either drive. A driver:
 "now" is the host clock.
+
+Only the watchdog and invalid-state errors are the bridge's to clear. Any other
+axis error (motor, encoder, controller, DC bus...) is a fault: the bridge stops
+commanding that axis at once (no ``p``, no feed, no re-arm; the other axes go
+on, their drive's errors then cleared per axis, never with ``sc``), names it in
+RIG_STATUS (``axis<k>_fault``, ``faulted_axes`` and the message) and keeps it so
+until the drive reports the fault gone: cleared at the drive by a person
+(odrivetool), the drive power-cycled, or SIGUSR1 to the bridge, which writes
+``axis<k>.error 0`` to each faulted axis (the operator's "clear faults").
+
+JOINT_STATE goes out only while every axis is known to be in closed loop (read
+back since its last re-arm) and none is faulted: a consumer (the drawing
+planner's readiness) never takes an idle or faulted arm for one that follows
+its commands; the rounds held back are counted (``joint_state_held_not_ready``).
 """
 from __future__ import annotations
 
@@ -45,6 +59,8 @@ from hhr import config as cfgmod
 from hhr.bridges import odrive_ascii as oa
 
 CLOSED_LOOP = 8
+ERROR_INVALID_STATE, ERROR_WATCHDOG = 0x1, 0x800
+OWN_ERRORS = ERROR_INVALID_STATE | ERROR_WATCHDOG   # what the bridge's re-arm may clear; the rest is a fault
 
 
 @dataclass
@@ -310,9 +326,11 @@ class OdriveBridge:
         self.fb_failed = False        # an axis of this round was lost: no JOINT_STATE from it
         self.fb_t = 0
         self.poll_t: dict = {}        # (kind, axis) -> when the poll was queued
+        self.read_t: dict = {}        # (kind, axis) -> when the poll whose value is held was queued
         self.rearmed_at: dict = {}    # port -> when it was last re-armed
         self.axis_state: dict = {}
         self.axis_error: dict = {}
+        self.faulted: dict = {}       # axis -> the error that latched it (not commanded until cleared)
         bus.subscribe(cfg.joint_cmd_channel, msgs.joint_cmd_t, self.on_joint_cmd)
 
     def on_joint_cmd(self, m):
@@ -354,10 +372,14 @@ class OdriveBridge:
         mono = time.monotonic()
         self.next_rearm[port.path] = mono + self.cfg.rearm_interval_s
         self.rearmed_at[port.path] = mono
-        axes = self.axes_on(port)
+        axes = [(i, a) for i, a in self.axes_on(port) if i not in self.faulted]
         for _, a in axes:
             port.send(f"u {a.axis}")
-        port.send("sc")
+        if len(axes) == len(self.axes_on(port)):
+            port.send("sc")
+        else:   # sc would clear a faulted axis's error too: the healthy axes' only
+            for _, a in axes:
+                port.send(f"w axis{a.axis}.error 0")
         for i, a in axes:
             port.send(f"u {a.axis}")
             port.send(f"w axis{a.axis}.requested_state {CLOSED_LOOP}")
@@ -365,6 +387,7 @@ class OdriveBridge:
             self.axis_error.pop(i, None)
             self.axis_state.pop(i, None)
         self.armed[port.path] = True
+        self.next_poll = min(self.next_poll, mono + REARM_SETTLE_S + 0.01)   # read the state back soon
         self.status.count("rearms")
         self.status.count("closed_loop_requests")
         self.status.message = f"{os.path.basename(port.path)}: {why}: errors cleared (sc), closed loop requested"
@@ -373,9 +396,17 @@ class OdriveBridge:
         if not self.armed[port.path]:
             return "commands resumed"
         for i, _ in self.axes_on(port):
+            if i in self.faulted:
+                continue
             if self.axis_error.get(i):
                 return f"axis {i} error {describe_error(self.axis_error[i])}"
             if i in self.axis_state and self.axis_state[i] != CLOSED_LOOP:
+                if self.read_t.get(("error", i), -1.0) < self.read_t.get(("state", i), 0.0):
+                    # idle, and why not yet read: a re-arm (sc) now would clear a fault unseen
+                    if port.request("error", i, f"r axis{self.cfg.axes[i].axis}.error"):
+                        self.poll_t[("error", i)] = time.monotonic()
+                    self.status.count("rearms_waiting_error_read")
+                    return None
                 return f"axis {i} in state {self.axis_state[i]}, not closed loop"
         return None
 
@@ -390,6 +421,8 @@ class OdriveBridge:
                 if why is not None and mono >= self.next_rearm[path]:
                     self.rearm(port, why)
             for i, a in enumerate(self.cfg.axes):
+                if i in self.faulted:
+                    continue
                 turns = oa.joint_to_turns(self.last_cmd[1][i], a.turns_per_rad, a.sign, a.offset_turns)
                 self.ports[a.port].send(oa.position_cmd(a.axis, turns, self.vel_ff[i]))
             self.status.count("commands_out")
@@ -434,6 +467,9 @@ class OdriveBridge:
                 self.status.count("bad_replies")
                 return
             (self.axis_state if kind == "state" else self.axis_error)[i] = v
+            self.read_t[(kind, i)] = self.poll_t.get((kind, i), 0.0)
+            if kind == "error":
+                self.on_axis_error(i, v)
             return
         if i not in self.fb_wait:
             self.status.count("unexpected_feedback")
@@ -453,10 +489,48 @@ class OdriveBridge:
         if not self.fb_wait:
             self.finish_round()
 
+    def fault_text(self, i: int) -> str:
+        a = self.cfg.axes[i]
+        return (f"axis {i} (joint {a.joint}, {os.path.basename(a.port)} axis{a.axis}) error "
+                f"{describe_error(self.faulted[i])}: not commanded until the error is cleared")
+
+    def on_axis_error(self, i: int, err: int):
+        """An error read back: a fault latches the axis; its fault bits gone release it."""
+        if err & ~OWN_ERRORS:
+            if i not in self.faulted:
+                self.faulted[i] = err
+                self.status.count(f"axis{i}_faults")
+                print(f"hhr-odrive-bridge: {self.fault_text(i)}", file=sys.stderr, flush=True)
+            self.faulted[i] = err
+        elif i in self.faulted:
+            del self.faulted[i]
+            self.status.counters.pop(f"axis{i}_fault", None)
+            self.status.count(f"axis{i}_faults_cleared")
+            port = self.ports[self.cfg.axes[i].port]
+            self.armed[port.path] = False      # re-armed (closed loop) with the next command
+            self.next_rearm[port.path] = 0.0
+            self.status.message = f"axis {i}: error cleared at the drive: re-armed with the next command"
+            print(f"hhr-odrive-bridge: {self.status.message}", file=sys.stderr, flush=True)
+
+    def clear_faults(self):
+        """The operator's "clear faults" (SIGUSR1): axis<k>.error 0 to each faulted axis; released when
+        the drive reads back clear."""
+        for i in self.faulted:
+            a = self.cfg.axes[i]
+            self.ports[a.port].send(f"w axis{a.axis}.error 0")
+            self.status.count("fault_clears_sent")
+
+    def ready(self) -> bool:
+        """Every axis read back in closed loop since its last re-arm, none faulted."""
+        return not self.faulted and all(self.axis_state.get(i) == CLOSED_LOOP for i in range(len(self.cfg.axes)))
+
     def finish_round(self):
-        """Every axis of the feedback round answered or lost: one JOINT_STATE if all answered."""
+        """Every axis of the feedback round answered or lost: one JOINT_STATE if all answered and
+        every axis is in closed loop."""
         if self.fb_failed or len(self.fb) != len(self.cfg.axes):
             self.status.count("joint_state_skipped")
+        elif not self.ready():
+            self.status.count("joint_state_held_not_ready")
         else:
             m = self.msgs.joint_state_t()
             m.utime, m.n = self.fb_t, len(self.cfg.axes)
@@ -495,6 +569,11 @@ class OdriveBridge:
             for i, e in self.axis_error.items():
                 self.status.counters[f"axis{i}_error"] = e
             self.status.counters["drives_up"] = sum(p.ser is not None for p in self.ports.values())
+            self.status.counters["faulted_axes"] = len(self.faulted)
+            for i, e in self.faulted.items():
+                self.status.counters[f"axis{i}_fault"] = e
+            if self.faulted:   # a fault stays in the message while it lasts
+                self.status.message = "; ".join(self.fault_text(i) for i in sorted(self.faulted))
             self.status.maybe_publish(now)
 
 
@@ -520,9 +599,14 @@ def main(argv=None) -> int:
     stop = []
     signal.signal(signal.SIGTERM, lambda *_: stop.append(1))
     signal.signal(signal.SIGINT, lambda *_: stop.append(1))
+    clear = []
+    signal.signal(signal.SIGUSR1, lambda *_: clear.append(1))
     print(f"hhr-odrive-bridge: {len(cfg.axes)} axes on {', '.join(bridge.ports)}", flush=True)
     while not stop:
         bridge.step(0.002)
+        if clear:
+            clear.clear()
+            bridge.clear_faults()
     return 0
 
 

@@ -72,6 +72,7 @@ class Axis:
         self.control_mode = CONTROL_MODE_POSITION
         self.input_mode = INPUT_MODE_PASSTHROUGH
         self.commands = 0                 # setpoint commands taken
+        self.last_command_s = None        # monotonic time of the last one (what reached the wire, for tests)
 
     def feed(self):
         self.watchdog_left_s = self.watchdog_timeout
@@ -220,6 +221,7 @@ class OdriveSim:
                 a.control_mode, a.input_torque = 1, v[1]
             if cmd != "u":
                 a.commands += 1
+                a.last_command_s = now
             a.feed()
         elif cmd == "h":
             for ln in ("Please see documentation for more details", "", "Available commands syntax reference:",
@@ -325,7 +327,7 @@ class OdriveSim:
     def report(self) -> dict:
         return {"firmware": ".".join(map(str, FIRMWARE)), **self.counters,
                 "axes": [{"pos": a.pos, "input_pos": a.input_pos, "state": a.state, "error": a.error,
-                          "commands": a.commands} for a in self.axes]}
+                          "commands": a.commands, "last_command_s": a.last_command_s} for a in self.axes]}
 
 
 # kept for callers of the earlier name

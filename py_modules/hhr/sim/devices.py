@@ -741,7 +741,9 @@ class FaultControl:
     """Device faults on SIGUSR1, from the file $HHR_RUN_DIR/faults (one per line, the next one per signal):
     ``natnet_silent S`` (Motive sends nothing for S seconds), ``natnet_malformed`` (one truncated
     frame), ``natnet_jump N`` (frame numbers jump by N), ``odrive_error AXIS`` (the first drive's
-    axis AXIS reports a motor error and disarms)."""
+    axis AXIS reports a motor error and disarms), ``odrive_clear AXIS`` (a person clears that
+    axis's error at the drive), ``odrive_report`` (each simulated ODrive's state and the
+    setpoints it received, to $HHR_RUN_DIR/odrive-report.json)."""
 
     def __init__(self, devices: Devices):
         self.devices = devices
@@ -767,6 +769,17 @@ class FaultControl:
         elif cmd == "odrive_error" and self.devices.drives:
             ax = self.devices.drives[0].sim.axes[int(rest[0])]
             ax.error |= 0x40  # AXIS_ERROR_MOTOR_FAILED (0.5.6): the axis disarms at its next cycle
+        elif cmd == "odrive_clear" and self.devices.drives:
+            # a person clears it at the drive (odrivetool's dump_errors(odrv, True): axis.error = 0)
+            self.devices.drives[0].sim.axes[int(rest[0])].error = 0
+        elif cmd == "odrive_report":
+            # what reached each simulated ODrive (setpoints per axis and when the last came, host
+            # monotonic time), for tests that observe the bridge at the wire
+            import json
+            rep = [dict(d.sim.report(), link=d.link, mono_now=time.monotonic()) for d in self.devices.drives]
+            out = Path(os.environ.get("HHR_RUN_DIR", ".")) / "odrive-report.json"
+            out.with_suffix(".tmp").write_text(json.dumps(rep))
+            os.replace(out.with_suffix(".tmp"), out)
         print(f"hhr-sim-hw: fault {' '.join([cmd, *rest])}", file=sys.stderr, flush=True)
 
 
