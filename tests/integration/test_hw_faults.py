@@ -60,7 +60,8 @@ class Rig:
         types = {"MOCAP_ROBOT": msgs.rigid_body_t, "STATE_ROBOT": msgs.state_t, "TRUTH_ROBOT": msgs.state_t,
                  "JOINT_CMD": msgs.joint_cmd_t, "RIG_STATUS": msgs.process_status_t,
                  "VALVE_STATE": msgs.valve_state_t, "TRUTH_VALVE": msgs.valve_state_t,
-                 "TRIGGER": msgs.trigger_t, "JOINT_STATE": msgs.joint_state_t}
+                 "TRIGGER": msgs.trigger_t, "JOINT_STATE": msgs.joint_state_t,
+                 "GANTRY_CMD": msgs.gantry_cmd_t, "VALVE_SCHEDULE": msgs.valve_schedule_t}
         for ch, cls in types.items():
             self.got[ch] = []
             sub = self.lc.subscribe(ch, lambda c, d, cls=cls: self.got[c].append((time.monotonic(), cls.decode(d))))
@@ -196,6 +197,22 @@ def test_serial_unplugged_mid_stroke_the_watchdog_closes_the_valve_the_bridge_re
         t_back = time.monotonic()
         assert rig.wait_for(lambda: any(m.open for t, m in rig.got["VALVE_STATE"] if t > t_back), 60), \
             "painting did not resume after the replug"
+        # the planner held while the link was down: from when the carriage's JOINT_STATE had gone stale
+        # (process.stale_s and one control period after the unplug) until it came back, no command moved
+        # the carriage from where it was last seen or opened the valve (with the IMU on the same board
+        # no pose comes either: then nothing is sent at all)
+        stale_s, period_s = 0.3, 0.1   # config/spray.toml [process]: stale_s, 1 / rate_hz
+        js_before = [m.angle[0] for t, m in rig.got["JOINT_STATE"] if t < unplug / 1e9]
+        back = min(t for t, _ in rig.got["JOINT_STATE"] if t > replug / 1e9)
+        window = (unplug / 1e9 + stale_s + period_s, back)
+        moved = [(round(t - unplug / 1e9, 3), m.pos_m) for t, m in rig.got["GANTRY_CMD"]
+                 if window[0] < t < window[1] and abs(m.pos_m - js_before[-1]) > 1e-4]
+        assert not moved, ("the carriage was commanded while the link was down", js_before[-1], moved)
+        opened = [round(t - unplug / 1e9, 3) for t, m in rig.got["VALVE_SCHEDULE"] if window[0] < t < window[1] and m.n_on]
+        assert not opened, ("the valve was scheduled open while the link was down", opened)
+        # and the strokes resume: the carriage is commanded somewhere new after the replug
+        assert rig.wait_for(lambda: any(abs(m.pos_m - js_before[-1]) > 1e-3
+                                        for t, m in rig.got["GANTRY_CMD"] if t > back), 60), "the strokes did not resume"
     finally:
         rig.stop()
 

@@ -115,7 +115,7 @@ class ProcessConfig:
     # "model": PAINT_STATE, the paint model on the estimates; "truth": ORACLE, the scorer's
     # TRUTH_PAINT_STATE, for comparison only (named on stderr, in RIG_STATUS and reports)
     paint_source: str = "model"
-    stale_s: float = 0.3          # pose older than this (vs JOINT_STATE time) -> valve shut, carriage held
+    stale_s: float = 0.3          # pose and JOINT_STATE further apart than this -> valve shut, carriage held
     decision_budget_s: float = 0.05   # bus time a decision may take; costlier on average -> shorter horizon
     late_s: float = 0.01          # a schedule published later than this after its pose counts as late
     min_horizon_steps: int = 2    # the horizon is never shortened below this

@@ -148,7 +148,9 @@ class PlannerCore:
         mode = cfg.process.mode
         step_us = int(round(cfg.planner.step_s * 1e6))
         g0, gdot0 = (self.joint[1], self.joint[2]) if self.joint else (0.0, 0.0)
-        stale = self.joint is not None and self.joint[0] - now > cfg.process.stale_s * 1e6
+        # the carriage's state and the pose more than stale_s apart, either way: a JOINT_STATE gone quiet
+        # (the robot's link down) as much as a pose that lags it
+        stale = self.joint is not None and abs(now - self.joint[0]) > cfg.process.stale_s * 1e6
         if mode == "manual":
             return self._out(0.0, now + step_us, *self._constant(now, self.trigger))
         if not status_ok or stale or self.joint is None:

@@ -141,3 +141,19 @@ def test_config_rejects_bad_lateness_settings():
         C.load(None, ["process.decision_budget_s=0"])
     with pytest.raises(Exception, match="min_horizon_steps"):
         C.load(None, ["process.min_horizon_steps=0"])
+
+
+def test_a_carriage_state_gone_stale_holds_the_carriage_with_the_valve_shut(target):
+    """The carriage's JOINT_STATE stops (the robot's link is down) while poses still come: after
+    process.stale_s the planner decides nothing, holds the carriage where it was last seen and keeps
+    the valve shut; a fresh JOINT_STATE resumes the decisions."""
+    core = _core(target, None)
+    core.on_joint(1_000_000, 0.02, 0.0)
+    outs = [(t, core.on_pose(t, (0.30, 0.05, 1.0), Q, (0.0, -0.15, 0.0))) for t in range(1_000_000, 2_000_000, 100_000)]
+    stale = [(t, o) for t, o in outs if t - 1_000_000 > core.cfg.process.stale_s * 1e6]
+    assert stale and core.counters["held_unsafe"] == len(stale)
+    assert all(g == 0.02 and on == [] for _, (g, _, on, off) in stale)
+    n = core.counters["decisions"]
+    core.on_joint(2_000_000, 0.02, 0.0)
+    core.on_pose(2_000_000, (0.30, 0.05, 1.0), Q, (0.0, -0.15, 0.0))
+    assert core.counters["decisions"] == n + 1
