@@ -5,6 +5,7 @@ the devices are."""
 from __future__ import annotations
 
 import os
+import signal
 import socket
 import struct
 import subprocess
@@ -108,9 +109,17 @@ def run_rig(repo, tmp_path, lcm_url, procman: str, until: str, dev: Path, timeou
             os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(RIG_RT_PRIORITY))
         except OSError:
             pass
-    p = subprocess.run([sys.executable, "-m", "hhr.cli", "rig", "run", procman, "--script", "start-sim",
-                        "--until-exit", until, "--no-status"],
-                       cwd=repo, env=env, capture_output=True, text=True, timeout=timeout_s, preexec_fn=rt)
+    proc = subprocess.Popen([sys.executable, "-m", "hhr.cli", "rig", "run", procman, "--script", "start-sim",
+                             "--until-exit", until, "--no-status"],
+                            cwd=repo, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, preexec_fn=rt)
+    try:
+        out, err = proc.communicate(timeout=timeout_s)
+    except subprocess.TimeoutExpired:
+        # the runner stops every command of the rig on SIGINT (killed, they would run on as orphans)
+        proc.send_signal(signal.SIGINT)
+        out, err = proc.communicate(timeout=60)
+        err += f"\n(test: the rig had not finished after {timeout_s} s)"
+    p = subprocess.CompletedProcess(proc.args, proc.returncode, out, err)
     (run_dir,) = [d for d in tmp_path.iterdir() if d.is_dir() and d.name != "devices"]
     return p, run_dir
 
@@ -124,7 +133,9 @@ def test_drawing_hw_rig_draws_against_simulated_devices(lcm_url, tmp_path, repo)
     log = run_dir / "bus.lcmlog"
     r = analyse(log, repo / "config/drawing.toml", ["task.svg=data/svg/two_lines.svg"])
     assert r.n_lines == 2 and r.n_completed == 2, r
-    assert r.tip_err_mean_mm < 2.0, r
+    # the issue's targets are mean <= 0.5 mm, worst <= 6 mm on the whole phrase; a short task's figure is
+    # mostly its start, where the planner waits for the robot to be ready (was < 2.0 before it did)
+    assert r.tip_err_mean_mm < 1.0 and r.tip_err_max_mm < 6.0, r
     # the rig's inputs came from the bridges: IMU from the wrist board, MOCAP from hhr-natnet,
     # a five-joint JOINT_STATE merged from the ODrives' and the servo board's
     counts: dict[str, int] = {}

@@ -99,9 +99,12 @@ class OdriveBridgeConfig:
     reconnect_poll_s: float = 0.01
     joint_cmd_channel: str = "JOINT_CMD"
     joint_state_channel: str = "JOINT_STATE"
+    realtime_priority: int = 0     # > 0: SCHED_FIFO at this priority if the machine permits (a driver on a shared host)
     process: str = "odrive-bridge"
 
     def validate(self):
+        if not 0 <= self.realtime_priority <= 99:
+            raise ValueError(f"realtime_priority: 0 (off) or 1-99, got {self.realtime_priority}")
         if not self.axes:
             raise ValueError("axes: at least one [[axes]] entry is needed")
         seen = set()
@@ -589,13 +592,25 @@ def main(argv=None) -> int:
     except cfgmod.ConfigError as e:
         print(f"hhr-odrive-bridge: {e}", file=sys.stderr)
         return 2
+    if cfg.realtime_priority:
+        # before the bus exists, so liblcm's threads inherit it; if the machine permits (as hhr-eskf, hhr-ik):
+        # under other load the command and feedback rounds then keep their rate (drawing-hw on a loaded
+        # host at normal or the rig's priority: 40 JOINT_STATE/s with gaps of a second, the drives' watchdog
+        # tripping every second)
+        try:
+            os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(cfg.realtime_priority))
+        except (PermissionError, OSError) as e:
+            print(f"hhr-odrive-bridge: realtime_priority: cannot run as SCHED_FIFO {cfg.realtime_priority}: {e} "
+                  "(needs root or CAP_SYS_NICE, or an rtprio limit); running at normal priority", file=sys.stderr)
     from hhr.bus import Bus
+    from hhr.bridges.serial_bridge import rt_priority_now
     try:
         bus = Bus(a.lcm_url, name=cfg.process)
     except RuntimeError as e:
         print(f"hhr-odrive-bridge: {e}", file=sys.stderr)
         return 1
     bridge = OdriveBridge(cfg, bus)
+    bridge.status.counters["rt_priority"] = rt_priority_now()
     stop = []
     signal.signal(signal.SIGTERM, lambda *_: stop.append(1))
     signal.signal(signal.SIGINT, lambda *_: stop.append(1))

@@ -81,6 +81,11 @@ class SerialBridgeConfig:
                              f"{p.WATCHDOG_MS} ms watchdog period")
 
 
+def rt_priority_now() -> int:
+    """This process's SCHED_FIFO priority, 0 when it runs at normal priority (RIG_STATUS rt_priority)."""
+    return os.sched_getparam(0).sched_priority if os.sched_getscheduler(0) == os.SCHED_FIFO else 0
+
+
 def now_us() -> int:
     return time.time_ns() // 1000
 
@@ -398,12 +403,13 @@ def main(argv=None) -> int:
     if cfg.realtime_priority:
         # before the bus exists, so liblcm's receive thread (created at subscribe) inherits it: under
         # other load, each wake-up on the command path then takes the CPU at once (bench/README.md)
+        # if the machine permits, as hhr-eskf and hhr-ik do: a driver that refused to start over its
+        # priority would take the robot down with it; RIG_STATUS rt_priority says what it got
         try:
             os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(cfg.realtime_priority))
         except (PermissionError, OSError) as e:
             print(f"hhr-serial-bridge: realtime_priority: cannot run as SCHED_FIFO {cfg.realtime_priority}: {e} "
-                  "(needs root or CAP_SYS_NICE, or an rtprio limit)", file=sys.stderr)
-            return 1
+                  "(needs root or CAP_SYS_NICE, or an rtprio limit); running at normal priority", file=sys.stderr)
     from hhr.bus import Bus
     try:
         bus = Bus(a.lcm_url, name=cfg.process)
@@ -412,6 +418,7 @@ def main(argv=None) -> int:
         return 1
     link = SerialLink(cfg.port, cfg.baud, cfg.reconnect_poll_s)
     bridge = Bridge(cfg, bus, link)
+    bridge.status.counters["rt_priority"] = rt_priority_now()
     stop = []
     signal.signal(signal.SIGTERM, lambda *_: stop.append(1))
     signal.signal(signal.SIGINT, lambda *_: stop.append(1))
