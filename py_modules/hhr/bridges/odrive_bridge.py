@@ -36,10 +36,12 @@ until the drive reports the fault gone: cleared at the drive by a person
 (odrivetool), the drive power-cycled, or SIGUSR1 to the bridge, which writes
 ``axis<k>.error 0`` to each faulted axis (the operator's "clear faults").
 
-JOINT_STATE goes out only while every axis is known to be in closed loop (read
-back since its last re-arm) and none is faulted: a consumer (the drawing
-planner's readiness) never takes an idle or faulted arm for one that follows
-its commands; the rounds held back are counted (``joint_state_held_not_ready``).
+JOINT_STATE goes out only while every axis is under control as far as the
+bridge knows: commands flowing, closed loop requested since its drive last
+stopped and not read back otherwise since, none faulted. A consumer (the
+drawing planner's readiness) never takes an idle or faulted arm for one that
+follows its commands; the rounds held back are counted
+(``joint_state_held_not_ready``).
 """
 from __future__ import annotations
 
@@ -524,8 +526,15 @@ class OdriveBridge:
             self.status.count("fault_clears_sent")
 
     def ready(self) -> bool:
-        """Every axis read back in closed loop since its last re-arm, none faulted."""
-        return not self.faulted and all(self.axis_state.get(i) == CLOSED_LOOP for i in range(len(self.cfg.axes)))
+        """Every axis under control as far as the bridge knows: commands flowing, closed loop requested
+        since the drive last stopped (armed) and not read back otherwise since, none faulted."""
+        if self.faulted or not self.fresh():
+            return False
+        for i, a in enumerate(self.cfg.axes):
+            known = self.axis_state.get(i, CLOSED_LOOP if self.armed[a.port] else None)
+            if known != CLOSED_LOOP:
+                return False
+        return True
 
     def finish_round(self):
         """Every axis of the feedback round answered or lost: one JOINT_STATE if all answered and
