@@ -221,6 +221,13 @@ class OdrivePort:
                 kind, key, body = self.queue.popleft()
                 if self._write(body):
                     self.inflight = (kind, key, body, now)
+                else:
+                    # not sent (a write timeout: the drive's end is not reading; or the drive is gone):
+                    # lost, never answered. Part of the line may be out: resync before the next request.
+                    # (It used to vanish here, and the feedback round waiting for it never ended.)
+                    self.counts["requests_not_sent"] += 1
+                    self.need_sync = True
+                    out.append((kind, key, None))
 
     def _matches(self, kind: str, body: str) -> bool:
         if kind == "f":
