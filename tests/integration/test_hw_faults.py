@@ -61,7 +61,8 @@ class Rig:
                  "JOINT_CMD": msgs.joint_cmd_t, "RIG_STATUS": msgs.process_status_t,
                  "VALVE_STATE": msgs.valve_state_t, "TRUTH_VALVE": msgs.valve_state_t,
                  "TRIGGER": msgs.trigger_t, "JOINT_STATE": msgs.joint_state_t,
-                 "GANTRY_CMD": msgs.gantry_cmd_t, "VALVE_SCHEDULE": msgs.valve_schedule_t}
+                 "GANTRY_CMD": msgs.gantry_cmd_t, "VALVE_SCHEDULE": msgs.valve_schedule_t,
+                 "EE_TARGET": msgs.ee_target_t, "LINE_PROGRESS": msgs.line_progress_t, "TRUTH_TIP": msgs.rigid_body_t}
         for ch, cls in types.items():
             self.got[ch] = []
             sub = self.lc.subscribe(ch, lambda c, d, cls=cls: self.got[c].append((time.monotonic(), cls.decode(d))))
@@ -213,6 +214,57 @@ def test_serial_unplugged_mid_stroke_the_watchdog_closes_the_valve_the_bridge_re
         # and the strokes resume: the carriage is commanded somewhere new after the replug
         assert rig.wait_for(lambda: any(abs(m.pos_m - js_before[-1]) > 1e-3
                                         for t, m in rig.got["GANTRY_CMD"] if t > back), 60), "the strokes did not resume"
+    finally:
+        rig.stop()
+
+
+DRAWING = ["world", "mocap", "wrist", "drives", "joints", "eskf", "ik", "planner"]
+
+
+def test_wrist_board_unplugged_mid_line_the_planner_draws_nothing_until_the_robot_is_ready_again(lcm_url, tmp_path):
+    """The five-axis robot's wrist board (servos and the IMU) unplugged while a line is being drawn: no
+    line progresses and the pen stays off the paper while the link is down; after the replug the
+    planner lowers the pen only once the pose has settled again (reach.settle_s), and the drawing
+    completes with the pen tip on the lines."""
+    rig = Rig("procman/drawing-hw.procman", "config/sim/drawing-devices.toml", DRAWING, tmp_path, lcm_url,
+              {"config/drawing.toml": '[task]\nsvg = "data/svg/two_lines.svg"\n'})
+    OK = msgs.state_t.STATUS_OK
+    try:
+        drawing = lambda: any(m.end_completion > 0.2 or m.start_completion > 0.2 for _, m in rig.got["LINE_PROGRESS"])  # noqa: E731
+        assert rig.wait_for(drawing, 120), "never drew"
+        world = psutil.Process(rig.runner.procs["world"].popen.pid)
+        (board,) = [c for c in world.children() if c.name() == "hhr-fw-sim"]
+        board.send_signal(signal.SIGUSR1)   # the cable out for unplug_ms (1 s)
+        log = rig.run_dir / "fw-wrist.jsonl"
+        assert rig.wait_for(lambda: _events(log, "plug")[1:] != [], 30), "the board never came back"
+        unplug = _events(log, "unplug")[0]["mono_ns"] / 1e9
+        replug = _events(log, "plug")[1]["mono_ns"] / 1e9
+        assert rig.wait_for(lambda: rig.got["LINE_PROGRESS"] and rig.got["LINE_PROGRESS"][-1][1].n_completed == 2, 120), \
+            "the drawing did not complete after the replug"
+        rig.spin(0.5)
+        # while the link was down (from one settle period after the unplug): no progress, pen up
+        down = (unplug + 0.3, replug)
+        assert not [m for t, m in rig.got["LINE_PROGRESS"] if down[0] < t < down[1]], "a line progressed"
+        assert not [m for t, m in rig.got["EE_TARGET"] if down[0] < t < down[1] and m.tool_on], "pen down"
+        # after the replug the pen went down only with the pose OK for reach.settle_s (0.3 s) before it
+        first_down = min(t for t, m in rig.got["EE_TARGET"] if t > replug and m.tool_on)
+        states = [(t, m.status) for t, m in rig.got["STATE_ROBOT"] if replug < t < first_down]
+        last_bad = max([t for t, st in states if st != OK], default=replug)
+        assert first_down - last_bad > 0.25, (first_down - replug, first_down - last_bad)
+        # and the tip drew on the lines (scored on the truth, as the reports do)
+        from hhr.drawing.process import load_config
+        from hhr import REPO_ROOT
+        cfg = load_config(REPO_ROOT / "config/drawing.toml", ["task.svg=data/svg/two_lines.svg"])
+        task = cfg.build_task(REPO_ROOT)
+        pts = np.concatenate([task.plane.to_world(ln.sample(0, 1, 0.0005)) for ln in task.lines])
+        tgt = [(m.utime, m.tool_on) for _, m in rig.got["EE_TARGET"]]
+        tt = np.array([u for u, _ in tgt])
+        errs = []
+        for _, m in rig.got["TRUTH_TIP"]:
+            i = int(np.searchsorted(tt, m.utime, side="right")) - 1
+            if i >= 0 and tgt[i][1] and abs(task.plane.to_plane(np.asarray(m.pos))[1]) <= 0.001:
+                errs.append(float(np.min(np.linalg.norm(pts - np.asarray(m.pos), axis=1))))
+        assert len(errs) > 100 and max(errs) < 0.006, (len(errs), max(errs, default=None))
     finally:
         rig.stop()
 
