@@ -12,7 +12,7 @@ The robot is READY when the pose has been ``STATUS_OK`` for ``reach.settle_s``
 of bus time (the filter converged after its start or a reset; not while it
 predicts on stale mocap, when IK holds) and, with the model tip, a JOINT_STATE
 no older than ``reach.tip_timeout_s`` is at hand (the drives publish joints
-only with every axis in closed loop, hhr-odrive-bridge). The planner lowers the
+only with every axis in closed loop as far as it knows, hhr-odrive-bridge). The planner lowers the
 pen onto a line only when ready with the tip over the entry, draws on only
 while ready with the tip within ``planner.tip_tol_m`` of the target, holds
 otherwise, and lifts off the line after ``planner.lift_after_s`` of not being
