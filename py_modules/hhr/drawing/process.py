@@ -8,9 +8,10 @@ geometry file, ``reach.geometry``) composed with the estimated body pose of
 ``STATE_ROBOT``. ``"target"`` uses the last target clamped to the reach sphere
 (what IK does) as the tip.
 
-The robot is READY when the pose has been ``STATUS_OK`` for ``reach.settle_s``
-of bus time (the filter converged after its start or a reset; not while it
-predicts on stale mocap, when IK holds) and, with the model tip, a JOINT_STATE
+The robot is READY when the pose is ``STATUS_OK`` and has been since
+``reach.settle_s`` of bus time after the filter's last (re)start (it converged;
+a ``MOCAP_STALE`` spell is not ready, IK holds then, but needs no new settling)
+and, with the model tip, a JOINT_STATE
 no older than ``reach.tip_timeout_s`` is at hand (the drives publish joints
 only with every axis in closed loop as far as it knows, hhr-odrive-bridge). The planner lowers the
 pen onto a line only when ready with the tip over the entry, draws on only
@@ -216,11 +217,11 @@ class DrawingNode:
         st = self.msgs.state_t
         centre = np.asarray(m.pos, float) + quat_rotate(m.quat, self.offset)
         R = self.cfg.planner.reach_radius_m
-        if m.status == st.STATUS_OK:
-            if self.ok_since is None:
-                self.ok_since = now_us
-        else:
-            self.ok_since = None
+        if m.status in (st.STATUS_INITIALISING, st.STATUS_RESET):
+            self.ok_since = None      # the filter (re)starts: it has to converge again
+        elif m.status == st.STATUS_OK and self.ok_since is None:
+            self.ok_since = now_us
+        # (a MOCAP_STALE spell is not ready, IK holds then, but the filter kept its estimate: no new settling)
         if m.status in (st.STATUS_INITIALISING, st.STATUS_RESET):
             # no trustworthy pose: hold the last target with the pen up, off the line
             self.counters["held_not_ok"] += 1
@@ -235,7 +236,8 @@ class DrawingNode:
         elif (src == "truth" and self.tip_msg is not None
                 and abs(now_us - self.tip_msg.utime) <= timeout_us):
             tip = np.asarray(self.tip_msg.pos, float)
-        ready = self.ok_since is not None and now_us - self.ok_since >= self.cfg.reach.settle_s * 1e6
+        ready = (m.status == st.STATUS_OK and self.ok_since is not None
+                 and now_us - self.ok_since >= self.cfg.reach.settle_s * 1e6)
         if not ready:
             self.counters["not_ready_settling"] += 1
         if tip is None:

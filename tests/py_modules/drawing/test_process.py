@@ -228,5 +228,13 @@ def test_the_pen_goes_down_only_after_the_pose_has_settled_and_lifts_when_the_fi
     assert dut.planner.phase.value == "transit" and dut.planner.n_lifts == 1
     t = run(t, 20)                             # OK again but not settled: not lowered, no progress
     assert dut.store.progress[0].s == s0 and not out[-1][1].tool_on
+    t = run(t, 100)                            # settled again: drawing
+    assert dut.planner.phase.value == "draw" and [m for ch, m in out if ch == "EE_TARGET"][-1].tool_on
+    drawn = lambda: dut.store.progress[0].s + dut.store.progress[0].e   # noqa: E731 (from either end)
+    s1 = drawn()
+    t = run(t, 3, status=2)                    # mocap stale: not ready (IK holds), no progress
+    assert drawn() == s1
+    t = run(t, 2)                              # OK again: the filter kept its estimate, no new settling
+    assert drawn() > s1
     t = run(t, 3000)
     assert dut.done and dut.planner.n_reentries == 0
