@@ -29,6 +29,7 @@ the same pieces and test ``proc.stopped`` themselves.
 from __future__ import annotations
 
 import argparse
+import os
 import signal
 import sys
 import traceback
@@ -66,6 +67,11 @@ def parser(prog: str, description: str | None = None, *, config: bool = True, co
     return p
 
 
+def rt_priority_now() -> int:
+    """This process's SCHED_FIFO priority, 0 when it runs at normal priority (RIG_STATUS rt_priority)."""
+    return os.sched_getparam(0).sched_priority if os.sched_getscheduler(0) == os.SCHED_FIFO else 0
+
+
 class Process:
     """One run of a main: its name, its stop flag, its bus, and the one message loop."""
 
@@ -88,6 +94,21 @@ class Process:
         """Say ``prog: text`` on stderr and return ``code`` (a device or priority failure: 1)."""
         self.say(text)
         return code
+
+    # --- real-time priority ---
+    def request_realtime(self, priority: int, why_it_matters: str = "") -> int:
+        """SCHED_FIFO at ``priority`` (0: leave it) if the machine permits, as hhr-eskf and hhr-ik
+        do; refused, it says so and runs on at normal priority (a driver that refused to start
+        over its priority would take the robot down with it). Call before the bus exists, so
+        liblcm's threads inherit it. Returns the priority the process now has (RIG_STATUS
+        ``rt_priority``)."""
+        if priority:
+            try:
+                os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))
+            except (PermissionError, OSError) as e:
+                self.say(f"cannot run as SCHED_FIFO {priority}: {e} (needs root or CAP_SYS_NICE, or an "
+                         f"rtprio limit); running at normal priority{': ' + why_it_matters if why_it_matters else ''}")
+        return rt_priority_now()
 
     # --- the bus and the stop flag ---
     def open_bus(self, url: str | None = None, name: str | None = None) -> Bus:

@@ -60,7 +60,9 @@ class Rig:
         types = {"MOCAP_ROBOT": msgs.rigid_body_t, "STATE_ROBOT": msgs.state_t, "TRUTH_ROBOT": msgs.state_t,
                  "JOINT_CMD": msgs.joint_cmd_t, "RIG_STATUS": msgs.process_status_t,
                  "VALVE_STATE": msgs.valve_state_t, "TRUTH_VALVE": msgs.valve_state_t,
-                 "TRIGGER": msgs.trigger_t, "JOINT_STATE": msgs.joint_state_t}
+                 "TRIGGER": msgs.trigger_t, "JOINT_STATE": msgs.joint_state_t,
+                 "GANTRY_CMD": msgs.gantry_cmd_t, "VALVE_SCHEDULE": msgs.valve_schedule_t,
+                 "EE_TARGET": msgs.ee_target_t, "LINE_PROGRESS": msgs.line_progress_t, "TRUTH_TIP": msgs.rigid_body_t}
         for ch, cls in types.items():
             self.got[ch] = []
             sub = self.lc.subscribe(ch, lambda c, d, cls=cls: self.got[c].append((time.monotonic(), cls.decode(d))))
@@ -196,6 +198,73 @@ def test_serial_unplugged_mid_stroke_the_watchdog_closes_the_valve_the_bridge_re
         t_back = time.monotonic()
         assert rig.wait_for(lambda: any(m.open for t, m in rig.got["VALVE_STATE"] if t > t_back), 60), \
             "painting did not resume after the replug"
+        # the planner held while the link was down: from when the carriage's JOINT_STATE had gone stale
+        # (process.stale_s and one control period after the unplug) until it came back, no command moved
+        # the carriage from where it was last seen or opened the valve (with the IMU on the same board
+        # no pose comes either: then nothing is sent at all)
+        stale_s, period_s = 0.3, 0.1   # config/spray.toml [process]: stale_s, 1 / rate_hz
+        js_before = [m.angle[0] for t, m in rig.got["JOINT_STATE"] if t < unplug / 1e9]
+        back = min(t for t, _ in rig.got["JOINT_STATE"] if t > replug / 1e9)
+        window = (unplug / 1e9 + stale_s + period_s, back)
+        moved = [(round(t - unplug / 1e9, 3), m.pos_m) for t, m in rig.got["GANTRY_CMD"]
+                 if window[0] < t < window[1] and abs(m.pos_m - js_before[-1]) > 1e-4]
+        assert not moved, ("the carriage was commanded while the link was down", js_before[-1], moved)
+        opened = [round(t - unplug / 1e9, 3) for t, m in rig.got["VALVE_SCHEDULE"] if window[0] < t < window[1] and m.n_on]
+        assert not opened, ("the valve was scheduled open while the link was down", opened)
+        # and the strokes resume: the carriage is commanded somewhere new after the replug
+        assert rig.wait_for(lambda: any(abs(m.pos_m - js_before[-1]) > 1e-3
+                                        for t, m in rig.got["GANTRY_CMD"] if t > back), 60), "the strokes did not resume"
+    finally:
+        rig.stop()
+
+
+DRAWING = ["world", "mocap", "wrist", "drives", "joints", "eskf", "ik", "planner"]
+
+
+def test_wrist_board_unplugged_mid_line_the_planner_draws_nothing_until_the_robot_is_ready_again(lcm_url, tmp_path):
+    """The five-axis robot's wrist board (servos and the IMU) unplugged while a line is being drawn: no
+    line progresses and the pen stays off the paper while the link is down; after the replug the
+    planner lowers the pen only once the pose has settled again (reach.settle_s), and the drawing
+    completes with the pen tip on the lines."""
+    rig = Rig("procman/drawing-hw.procman", "config/sim/drawing-devices.toml", DRAWING, tmp_path, lcm_url,
+              {"config/drawing.toml": '[task]\nsvg = "data/svg/two_lines.svg"\n'})
+    OK = msgs.state_t.STATUS_OK
+    try:
+        drawing = lambda: any(m.end_completion > 0.2 or m.start_completion > 0.2 for _, m in rig.got["LINE_PROGRESS"])  # noqa: E731
+        assert rig.wait_for(drawing, 120), "never drew"
+        world = psutil.Process(rig.runner.procs["world"].popen.pid)
+        (board,) = [c for c in world.children() if c.name() == "hhr-fw-sim"]
+        board.send_signal(signal.SIGUSR1)   # the cable out for unplug_ms (1 s)
+        log = rig.run_dir / "fw-wrist.jsonl"
+        assert rig.wait_for(lambda: _events(log, "plug")[1:] != [], 30), "the board never came back"
+        unplug = _events(log, "unplug")[0]["mono_ns"] / 1e9
+        replug = _events(log, "plug")[1]["mono_ns"] / 1e9
+        assert rig.wait_for(lambda: rig.got["LINE_PROGRESS"] and rig.got["LINE_PROGRESS"][-1][1].n_completed == 2, 120), \
+            "the drawing did not complete after the replug"
+        rig.spin(0.5)
+        # while the link was down (from one settle period after the unplug): no progress, pen up
+        down = (unplug + 0.3, replug)
+        assert not [m for t, m in rig.got["LINE_PROGRESS"] if down[0] < t < down[1]], "a line progressed"
+        assert not [m for t, m in rig.got["EE_TARGET"] if down[0] < t < down[1] and m.tool_on], "pen down"
+        # after the replug the pen went down only with the pose OK for reach.settle_s (0.3 s) before it
+        first_down = min(t for t, m in rig.got["EE_TARGET"] if t > replug and m.tool_on)
+        states = [(t, m.status) for t, m in rig.got["STATE_ROBOT"] if replug < t < first_down]
+        last_bad = max([t for t, st in states if st != OK], default=replug)
+        assert first_down - last_bad > 0.25, (first_down - replug, first_down - last_bad)
+        # and the tip drew on the lines (scored on the truth, as the reports do)
+        from hhr.drawing.process import load_config
+        from hhr import REPO_ROOT
+        cfg = load_config(REPO_ROOT / "config/drawing.toml", ["task.svg=data/svg/two_lines.svg"])
+        task = cfg.build_task(REPO_ROOT)
+        pts = np.concatenate([task.plane.to_world(ln.sample(0, 1, 0.0005)) for ln in task.lines])
+        tgt = [(m.utime, m.tool_on) for _, m in rig.got["EE_TARGET"]]
+        tt = np.array([u for u, _ in tgt])
+        errs = []
+        for _, m in rig.got["TRUTH_TIP"]:
+            i = int(np.searchsorted(tt, m.utime, side="right")) - 1
+            if i >= 0 and tgt[i][1] and abs(task.plane.to_plane(np.asarray(m.pos))[1]) <= 0.001:
+                errs.append(float(np.min(np.linalg.norm(pts - np.asarray(m.pos), axis=1))))
+        assert len(errs) > 100 and max(errs) < 0.006, (len(errs), max(errs, default=None))
     finally:
         rig.stop()
 
@@ -224,18 +293,53 @@ def test_trigger_released_mid_stroke_closes_the_valve_holds_the_carriage_and_res
         rig.stop()
 
 
-def test_an_odrive_axis_error_disarms_it_is_named_in_rig_status_and_the_rig_carries_on(lcm_url, tmp_path):
+def test_an_odrive_axis_error_stops_its_commands_at_the_wire_is_named_and_resumes_only_once_cleared(
+        lcm_url, tmp_path):
+    import json
     rig = Rig("procman/drawing-hw.procman", "config/sim/drawing-devices.toml",
               ["world", "mocap", "wrist", "drives", "joints", "eskf", "ik", "planner"], tmp_path, lcm_url)
+
+    def drives():
+        """What each simulated ODrive received (hhr-sim-hw's odrive_report), read at the wire."""
+        f = rig.run_dir / "odrive-report.json"
+        f.unlink(missing_ok=True)
+        rig.fault("odrive_report")
+        assert rig.wait_for(f.exists, 20), "no report from the simulated ODrives"
+        return json.loads(f.read_text())
+
+    def named():
+        return [m for _, m in rig.got["RIG_STATUS"] if m.process == "drives" and "axis 0 (joint 0" in m.message
+                and "not commanded" in m.message]
     try:
         assert rig.wait_for(lambda: rig.status("drives").get("commands_out", 0) > 200, 90), "the drives never ran"
+        assert rig.wait_for(lambda: rig.status("drives").get("joint_state_out", 0) > 50, 60), \
+            ("no JOINT_STATE with the axes in closed loop", rig.status("drives"))
         rig.fault("odrive_error 0")   # the first ODrive's axis 0 (alpha1) reports a motor failure
-        # the bridge reads the error back and names the axis in RIG_STATUS
-        assert rig.wait_for(lambda: rig.status("drives").get("axis0_error", 0) != 0
-                            or any("axis 0" in m.message for _, m in rig.got["RIG_STATUS"] if m.process == "drives"),
-                            30), "RIG_STATUS never named the axis in error"
-        # nothing crashed: every process of the rig still runs, and the world still moves the others
-        rig.spin(3.0)
+        # the bridge reads the error back and names the axis in RIG_STATUS's message and counters
+        assert rig.wait_for(lambda: named() and rig.status("drives").get("axis0_fault", 0) & 0x40, 30), \
+            ("RIG_STATUS never named the axis in error", rig.status("drives"))
+        assert rig.status("drives")["faulted_axes"] == 1
+        # at the wire: once named, no position command reaches that axis; the others still get theirs
+        rig.spin(0.5)
+        a = drives()
+        rig.spin(2.0)
+        b = drives()
+        assert b[0]["axes"][0]["commands"] == a[0]["axes"][0]["commands"], "the faulted axis was still commanded"
+        assert b[0]["axes"][0]["error"] & 0x40 and b[0]["axes"][0]["state"] != 8   # not cleared by the bridge
+        assert b[0]["axes"][1]["commands"] > a[0]["axes"][1]["commands"] + 100, "the healthy axes stopped"
+        assert b[1]["axes"][0]["commands"] > a[1]["axes"][0]["commands"] + 100
+        # no JOINT_STATE from an arm with an axis down: nothing takes it for one that follows
+        n_js = len(rig.got["JOINT_STATE"])
+        rig.spin(1.0)
+        assert len(rig.got["JOINT_STATE"]) == n_js
+        # a person clears it at the drive: the bridge re-arms it and commands it again
+        rig.fault("odrive_clear 0")
+        assert rig.wait_for(lambda: rig.status("drives").get("faulted_axes", 1) == 0
+                            and rig.status("drives").get("axis0_state") == 8, 30), rig.status("drives")
+        c = drives()
+        assert c[0]["axes"][0]["commands"] > b[0]["axes"][0]["commands"] and c[0]["axes"][0]["state"] == 8
+        assert rig.wait_for(lambda: len(rig.got["JOINT_STATE"]) > n_js + 50, 30), "JOINT_STATE did not come back"
+        # nothing crashed: every process of the rig still runs
         assert all(p.popen is not None and p.popen.poll() is None for p in rig.runner.procs.values()), \
             {k: p.exit_code for k, p in rig.runner.procs.items()}
     finally:

@@ -17,7 +17,6 @@ clock (bus time on hardware rigs).
 from __future__ import annotations
 
 import math
-import os
 import select
 import sys
 import time
@@ -390,17 +389,13 @@ def run(proc, a) -> int:
     cfg = cfgmod.load(SerialBridgeConfig, a.config, over)
     if not cfg.port:
         raise cfgmod.ConfigError("no serial port: give --port DEV or port in the config")
-    if cfg.realtime_priority:
-        # before the bus exists, so liblcm's receive thread (created at subscribe) inherits it: under
-        # other load, each wake-up on the command path then takes the CPU at once (bench/README.md)
-        try:
-            os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(cfg.realtime_priority))
-        except (PermissionError, OSError) as e:
-            return proc.fail(f"realtime_priority: cannot run as SCHED_FIFO {cfg.realtime_priority}: {e} "
-                             "(needs root or CAP_SYS_NICE, or an rtprio limit)")
+    # before the bus exists, so liblcm's receive thread (created at subscribe) inherits it: under
+    # other load, each wake-up on the command path then takes the CPU at once (bench/README.md)
+    rt = proc.request_realtime(cfg.realtime_priority)
     bus = proc.open_bus(a.lcm_url, name=cfg.process)
     link = SerialLink(cfg.port, cfg.baud, cfg.reconnect_poll_s)
     bridge = Bridge(cfg, bus, link)
+    bridge.status.counters["rt_priority"] = rt
     print(f"hhr-serial-bridge: {cfg.robot} on {cfg.port}", flush=True)
     while not proc.stopped:
         bridge.step()

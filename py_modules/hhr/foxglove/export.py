@@ -92,7 +92,8 @@ class McapSink:
             self.w.start(profile="", library="hhr log export")
             self._add_schema = self.w.register_schema
             self._add_channel = lambda sid, topic, enc, md: self.w.register_channel(topic, enc, sid, md)
-            seq = self._seq = {}
+            seq: dict[int, int] = {}
+            self._seq = seq
             add = self.w.add_message
 
             def write_id(cid, log_ns, pub_ns, data):
@@ -134,7 +135,8 @@ class McapSink:
             per_channel = self.w.finish()
         else:
             self.w.finish()
-            self._f.close()
+            if self._f is not None:
+                self._f.close()
             per_channel = self._seq
         self.counts = {}
         for cid, n in per_channel.items():

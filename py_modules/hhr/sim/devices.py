@@ -679,14 +679,9 @@ def run(proc, args) -> int:
     dt_us = round(1e6 / cfg.imu.rate_hz)
     cfg.start_utime = (time.time_ns() // 1000 + round(dcfg.settle_s * 1e6)) // dt_us * dt_us
     world = World(cfg)
-    if dcfg.realtime_priority:
-        # the simulated hardware keeps real time on a loaded host: a world that fell behind the wall
-        # clock would stamp its IMU and mocap in the past of the devices' (host-clock) reports
-        try:
-            os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(dcfg.realtime_priority))
-        except (PermissionError, OSError) as e:
-            print(f"hhr-sim-hw: no SCHED_FIFO ({e}): the world may fall behind real time on a loaded host",
-                  file=sys.stderr)
+    # the simulated hardware keeps real time on a loaded host: a world that fell behind the wall
+    # clock would stamp its IMU and mocap in the past of the devices' (host-clock) reports
+    proc.request_realtime(dcfg.realtime_priority, "the world may fall behind real time on a loaded host")
     overlay = os.environ.get(hcfg.OVERLAY_ENV)
     sock_dir = Path(overlay) if overlay else Path(os.environ.get("HHR_RUN_DIR", "."))
     log_dir = Path(os.environ["HHR_RUN_DIR"]) if os.environ.get("HHR_RUN_DIR") else None
@@ -747,7 +742,9 @@ class FaultControl:
     """Device faults on SIGUSR1, from the file $HHR_RUN_DIR/faults (one per line, the next one per signal):
     ``natnet_silent S`` (Motive sends nothing for S seconds), ``natnet_malformed`` (one truncated
     frame), ``natnet_jump N`` (frame numbers jump by N), ``odrive_error AXIS`` (the first drive's
-    axis AXIS reports a motor error and disarms)."""
+    axis AXIS reports a motor error and disarms), ``odrive_clear AXIS`` (a person clears that
+    axis's error at the drive), ``odrive_report`` (each simulated ODrive's state and the
+    setpoints it received, to $HHR_RUN_DIR/odrive-report.json)."""
 
     def __init__(self, devices: Devices):
         self.devices = devices
@@ -773,6 +770,17 @@ class FaultControl:
         elif cmd == "odrive_error" and self.devices.drives:
             ax = self.devices.drives[0].sim.axes[int(rest[0])]
             ax.error |= 0x40  # AXIS_ERROR_MOTOR_FAILED (0.5.6): the axis disarms at its next cycle
+        elif cmd == "odrive_clear" and self.devices.drives:
+            # a person clears it at the drive (odrivetool's dump_errors(odrv, True): axis.error = 0)
+            self.devices.drives[0].sim.axes[int(rest[0])].error = 0
+        elif cmd == "odrive_report":
+            # what reached each simulated ODrive (setpoints per axis and when the last came, host
+            # monotonic time), for tests that observe the bridge at the wire
+            import json
+            rep = [dict(d.sim.report(), link=d.link, mono_now=time.monotonic()) for d in self.devices.drives]
+            out = Path(os.environ.get("HHR_RUN_DIR", ".")) / "odrive-report.json"
+            out.with_suffix(".tmp").write_text(json.dumps(rep))
+            os.replace(out.with_suffix(".tmp"), out)
         print(f"hhr-sim-hw: fault {' '.join([cmd, *rest])}", file=sys.stderr, flush=True)
 
 
