@@ -2,7 +2,8 @@
 
 Publishes IMU, MOCAP_<BODY>, TRUTH_ROBOT, and for a robot JOINT_STATE,
 TRUTH_TIP, TRUTH_VALVE and TRIGGER; listens to JOINT_CMD, GANTRY_CMD,
-VALVE_SCHEDULE and EE_TARGET. Bus time starts at the config's start_utime and
+VALVE_SCHEDULE and EE_TARGET (and LINE_PROGRESS for the user-control
+hand, hand.path = "user"). Bus time starts at the config's start_utime and
 advances one IMU tick per step; the wall clock only paces it (``--speed K``
 runs K times faster than real time when the machine keeps up; ``--speed 0``
 runs unpaced, open loop).
@@ -63,6 +64,8 @@ def main(argv=None) -> int:
     bus.subscribe("GANTRY_CMD", msgs.gantry_cmd_t, world.on_gantry_cmd)
     bus.subscribe("VALVE_SCHEDULE", msgs.valve_schedule_t, world.on_valve_schedule)
     bus.subscribe("EE_TARGET", msgs.ee_target_t, world.on_ee_target)
+    if world.person is not None:   # the user-control person watches the drawing's progress
+        bus.subscribe("LINE_PROGRESS", msgs.line_progress_t, world.on_line_progress)
     status = StatusReporter(bus, "sim")
     stop = [False]
     signal.signal(signal.SIGTERM, lambda *_: stop.__setitem__(0, True))

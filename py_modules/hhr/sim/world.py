@@ -37,6 +37,7 @@ import numpy as np
 
 from hhr.config import ConfigError
 from hhr import rotation as rot
+from hhr.sim.person import UserControl, UserPlan
 
 GRAVITY = 9.81  # m/s^2; world gravity is (0, 0, -GRAVITY)
 DEVIATION_SMOOTH_S = 0.15  # s: the human deviation's smoothing, well below its 1.5 s correlation time
@@ -70,7 +71,7 @@ class HumanError:
 
 @dataclasses.dataclass
 class HandConfig:
-    path: str = "wander"                    # wander | sweep | hold | waypoints | steer
+    path: str = "wander"                    # wander | sweep | hold | waypoints | steer | user
     centre: Vec3 = (0.0, 0.0, 1.0)          # m, world: where the hand holds the body
     attitude_rpy: Vec3 = (0.0, 0.0, 0.0)    # rad: roll, pitch, yaw of the body at rest
     speed_mps: float = 0.2                  # requested speed along sweep / waypoint paths
@@ -82,14 +83,15 @@ class HandConfig:
     sweep_to: Vec3 = (0.0, 0.3, 1.0)
     waypoints: list[list[float]] = field(default_factory=list)  # [[t_s, x, y, z], ...] ascending t
     steer_offset: Vec3 = (0.16, 0.0, 0.0)   # m, body: the point the hand brings to the planner's target
-    steer_tau_s: float = 0.4                # how quickly the person follows the target
+    steer_tau_s: float = 0.4                # how quickly the person follows the target (steer) or their goal (user)
+    user: UserPlan = field(default_factory=UserPlan)  # path = "user": the person's own tactical plan (person.py)
     bandwidth_hz: float = 2.5               # the arm's tracking bandwidth
     damping: float = 0.9
     error: HumanError = field(default_factory=HumanError)
 
     def validate(self):
-        if self.path not in ("wander", "sweep", "hold", "waypoints", "steer"):
-            raise ValueError(f"path {self.path!r}: expected wander, sweep, hold, waypoints or steer")
+        if self.path not in ("wander", "sweep", "hold", "waypoints", "steer", "user"):
+            raise ValueError(f"path {self.path!r}: expected wander, sweep, hold, waypoints, steer or user")
         if self.path == "waypoints":
             if len(self.waypoints) < 2 or any(len(w) != 4 for w in self.waypoints):
                 raise ValueError("waypoints: need at least two [t_s, x, y, z] entries")
@@ -282,6 +284,9 @@ class World:
         self.phases = [float(v) for v in self.rng.uniform(0, 2 * math.pi, 6)]
         self.steer_goal: Vec3 | None = None
         self.steer_pos: Vec3 | None = None
+        # user control: the person's own plan over the design (no draws from self.rng:
+        # every other path's world stays the same sample for sample)
+        self.person = UserControl(h.user) if h.path == "user" else None
         d0 = self._desired_pos()
         self.pos = tuple(a + b for a, b in zip(d0, self.pos_dev.x))
         self.vel = (0.0, 0.0, 0.0)
@@ -314,6 +319,10 @@ class World:
         self.trigger_pressed = False
         self.counters = {"imu": 0, "mocap": 0, "mocap_dropped": 0, "joint_cmd": 0, "bad_joint_cmd": 0,
                          "gantry_cmd": 0, "valve_schedule": 0, "ee_target": 0}
+        if self.person is not None:
+            self.counters.update(line_progress=0, bad_line_progress=0)
+            # the person starts with the robot where the config holds it: the reach point there
+            self.steer_pos = tuple(c + o for c, o in zip(h.centre, rot.qrotate(self.q_rest, h.steer_offset)))
         self.tip_fk = _five_axis_tip_fk(r.geometry) if r.kind == "five_axis" else None
         # The robot's actuators as real devices (hhr.sim.devices): when set, an object whose
         # actuate(world) sets self.joints, self.joint_vel and (single-axis) self.valve_open from what
@@ -352,6 +361,14 @@ class World:
             self.counters["ee_target"] += 1
             self.steer_goal = tuple(m.pos)
 
+    def on_line_progress(self, m):
+        """LINE_PROGRESS: what the user-control person sees drawn (ignored by every other hand)."""
+        if self.person is None:
+            return
+        self.counters["line_progress"] += 1
+        if not self.person.on_line_progress(m):
+            self.counters["bad_line_progress"] += 1
+
     # -- the hand -------------------------------------------------------------
     def _desired_pos(self) -> Vec3:
         h = self.cfg.hand
@@ -376,12 +393,30 @@ class World:
                     u = (s - w0[0]) / (w1[0] - w0[0])
                     return tuple(a + u * (b - a) for a, b in zip(w0[1:], w1[1:]))
             return tuple(w[-1][1:])
-        if h.path == "steer":
+        if h.path in ("steer", "user"):
             if self.steer_pos is None:
                 return tuple(h.centre)
             off = rot.qrotate(self.quat, h.steer_offset)
             return tuple(p - o for p, o in zip(self.steer_pos, off))
         return tuple(h.centre)
+
+    def _step_user(self):
+        """User control: the person brings the reach point to the goal of their own plan,
+        at most ``user.max_speed_mps``, with the lag ``steer_tau_s``; the planner's
+        target (EE_TARGET) only pulls by ``user.pen_weight``."""
+        h = self.cfg.hand
+        off = rot.qrotate(self.quat, h.steer_offset)
+        reach_pt = tuple(p + o for p, o in zip(self.pos, off))
+        if self.steer_pos is None:
+            self.steer_pos = reach_pt
+        goal = self.person.goal(self.t, self.steer_pos, self.steer_goal)
+        k = self.dt / h.steer_tau_s
+        step = [k * (g - p) for p, g in zip(self.steer_pos, goal)]
+        n = math.sqrt(sum(x * x for x in step))
+        vmax = h.user.max_speed_mps * self.dt
+        if n > vmax:
+            step = [x * vmax / n for x in step]
+        self.steer_pos = tuple(p + x for p, x in zip(self.steer_pos, step))
 
     def _desired_quat(self):
         h = self.cfg.hand
@@ -404,6 +439,8 @@ class World:
                 self.steer_pos = self.steer_goal
             k = dt / h.steer_tau_s
             self.steer_pos = tuple(p + k * (g - p) for p, g in zip(self.steer_pos, self.steer_goal))
+        elif h.path == "user":
+            self._step_user()
         d = self._desired_pos()
         d_vel = tuple((b - a) / dt for a, b in zip(d_prev, d)) if self.s != s_prev else (0.0, 0.0, 0.0)
         k = self.dev_alpha
