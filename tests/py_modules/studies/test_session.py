@@ -131,3 +131,28 @@ def test_drawing_trial_joins_planner_options_and_points_the_sim_at_the_trial_wor
     assert world["hand"]["steer_tau_s"] == (0.45 if trial.condition.level("vis") == "heatmap" else 0.3)
     with pytest.raises(session.StudyError, match="no command 'nope'"):
         session.with_trial_world(load(repo / st.rig), "nope", "x.toml")
+
+
+def test_drawing_trials_put_the_person_in_control_only_under_user_control(repo, tmp_path):
+    """Robot control: the simulated person follows the planner's target (steer); user
+    control: the person's own plan over the very design the planner draws (person.py)."""
+    from hhr.config import from_dict
+    from hhr.drawing.process import load_config
+    from hhr.sim.world import SimConfig, World
+    st = design.load(repo / "config/studies/drawing-control.toml")
+    s = session.Session(st, 0, root=tmp_path, simulate=True)
+    seen = set()
+    for k, trial in enumerate(s.plan):
+        (tmp_path / str(k)).mkdir()
+        s._trial_env(trial, tmp_path / str(k))
+        world = tomllib.loads((tmp_path / str(k) / "sim.toml").read_text())
+        control = trial.condition.level("control")
+        seen.add(control)
+        assert world["hand"]["path"] == {"robot": "steer", "user": "user"}[control]
+        if control == "user":
+            w = World(from_dict(SimConfig, world))
+            planner_task = load_config(repo / "config/drawing.toml",
+                                       [f'task.phrase="{trial.task.title}"']).build_task(repo)
+            assert w.person.plan.order == "left_to_right"
+            assert [ln.ctrl.tolist() for ln in w.person.task.lines] == [ln.ctrl.tolist() for ln in planner_task.lines]
+    assert seen == {"robot", "user"}
