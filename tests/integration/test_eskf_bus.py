@@ -1,7 +1,7 @@
 """hhr-eskf over the real LCM bus.
 
-A small synthetic hand-held recording (generated here, with its ground truth
-kept as TRUTH_ROBOT-like state_t messages) is published as IMU and
+A hand-held recording of hhr-sim's world (its simulated person waving the
+robot, ground truth kept from its TRUTH_ROBOT) is published as IMU and
 MOCAP_ROBOT (13 ms late, marker constellation offset from the IMU); the real
 hhr-eskf process must track it and report its counters on RIG_STATUS. A second
 test throws malformed and nonsensical messages at it and checks it survives
@@ -20,97 +20,36 @@ import hhr.msgs as msgs
 from conftest import read_until, program
 from hhr.bus import Bus
 
-G = np.array([0.0, 0.0, -9.81])
 MARKER = np.array([0.02, -0.01, 0.05])      # marker-frame origin in the IMU frame, m
 
 
-# --- a tiny simulator: sums of sinusoids with closed-form derivatives ---------------------------
-
-def _skew(w):
-    return np.array([[0, -w[2], w[1]], [w[2], 0, -w[0]], [-w[1], w[0], 0]])
-
-
-def _exp(phi):
-    """Rotation vector -> rotation matrix (Rodrigues)."""
-    a = np.linalg.norm(phi)
-    k = _skew(phi)
-    if a < 1e-9:
-        return np.eye(3) + k
-    return np.eye(3) + math.sin(a) / a * k + (1 - math.cos(a)) / a**2 * k @ k
-
-
-def _right_jacobian(phi):
-    a = np.linalg.norm(phi)
-    k = _skew(phi)
-    if a < 1e-6:
-        return np.eye(3) - 0.5 * k
-    return np.eye(3) - (1 - math.cos(a)) / a**2 * k + (a - math.sin(a)) / a**3 * k @ k
-
-
-def _quat(R):
-    """Rotation matrix -> quaternion w, x, y, z (w >= 0)."""
-    w = math.sqrt(max(0.0, 1 + R[0, 0] + R[1, 1] + R[2, 2])) / 2
-    x = math.copysign(math.sqrt(max(0.0, 1 + R[0, 0] - R[1, 1] - R[2, 2])) / 2, R[2, 1] - R[1, 2])
-    y = math.copysign(math.sqrt(max(0.0, 1 - R[0, 0] + R[1, 1] - R[2, 2])) / 2, R[0, 2] - R[2, 0])
-    z = math.copysign(math.sqrt(max(0.0, 1 - R[0, 0] - R[1, 1] + R[2, 2])) / 2, R[1, 0] - R[0, 1])
-    q = np.array([w, x, y, z])
-    return q / np.linalg.norm(q)
-
-
-POS_WAVES = [(0.08, 0.4), (0.03, 1.3), (0.01, 2.7), (0.0004, 9.5)]   # (amplitude m, Hz) per axis, phase-shifted
-ROT_WAVES = [(0.4, 0.3), (0.15, 1.1), (0.05, 2.3), (0.003, 10.5)]   # (amplitude rad, Hz)
-
-
-def truth_at(t: float):
-    """Position, velocity, acceleration (world), rotation matrix body->world, body rate."""
-    p, v, a = np.array([0.3, 0.0, 1.0]), np.zeros(3), np.zeros(3)
-    phi, dphi = np.array([0.1, -0.2, 0.3]), np.zeros(3)
-    for ax in range(3):
-        for i, (amp, f) in enumerate(POS_WAVES):
-            om, ph = 2 * math.pi * f, 0.7 * ax + 1.3 * i
-            p[ax] += amp * math.sin(om * t + ph)
-            v[ax] += amp * om * math.cos(om * t + ph)
-            a[ax] -= amp * om * om * math.sin(om * t + ph)
-        for i, (amp, f) in enumerate(ROT_WAVES):
-            om, ph = 2 * math.pi * f, 1.1 * ax + 0.4 * i
-            phi[ax] += amp * math.sin(om * t + ph)
-            dphi[ax] += amp * om * math.cos(om * t + ph)
-    return p, v, a, _exp(phi), _right_jacobian(phi) @ dphi
-
+# --- the recording: hhr-sim's world, the simulated person waving the robot ---------------------
 
 def make_recording(duration_s=4.0, latency_us=13000, seed=3):
-    """(deliveries in arrival order, truth by utime). Deliveries are (channel, message)."""
-    rng = np.random.default_rng(seed)
-    accel_bias, gyro_bias = rng.normal(0, 0.05, 3), rng.normal(0, 0.005, 3)
-    imu, truth = [], {}
-    for k in range(int(duration_s * 1000)):
-        t_us = 10_000_000 + k * 1000           # the bus clock need not start at 0
-        p, v, a, R, w = truth_at(k * 1e-3)
-        m = msgs.imu_t()
-        m.utime, m.seq = t_us, k
-        m.accel = list(R.T @ (a - G) + accel_bias + rng.normal(0, 0.063, 3))
-        m.gyro = list(w + gyro_bias + rng.normal(0, 0.0063, 3))
-        imu.append(m)
-        s = msgs.state_t()                      # TRUTH_ROBOT-like ground truth
-        s.utime, s.pos, s.vel, s.quat, s.ang_vel = t_us, list(p), list(v), list(_quat(R)), list(w)
-        s.accel_bias, s.gyro_bias, s.status = list(accel_bias), list(gyro_bias), msgs.state_t.STATUS_OK
-        truth[t_us] = s
-    mocap = []
-    for k in range(1, int(duration_s * 100) - 2):
-        tc = 10_000_000 + k * 10_000
-        p, v, a, R, w = truth_at((tc - 10_000_000) * 1e-6)
-        m = msgs.rigid_body_t()
-        m.utime, m.utime_recv, m.body, m.frame = tc, tc + latency_us, "ROBOT", k
-        m.pos = list(p + R @ MARKER + rng.normal(0, 2e-4, 3))
-        m.quat = list(_quat(_exp(rng.normal(0, 1e-3, 3)) @ R))
-        m.tracked, m.residual_m = True, 2e-4
-        mocap.append(m)
-    out, j = [], 0
-    for m in imu:
-        while j < len(mocap) and mocap[j].utime_recv < m.utime:
-            out.append(("MOCAP_ROBOT", mocap[j]))
-            j += 1
-        out.append(("IMU", m))
+    """(deliveries in arrival order, truth by utime). Deliveries are (channel, message).
+
+    The world of hhr-sim (hhr.sim.world, its person in hhr.sim.person's module
+    family: the wander path plus the human error of ch. 5 and tremor), with
+    truth at every IMU tick, IMU noise and biases of a hobby-grade IMU, and the
+    marker constellation offset (no rotation) from the IMU."""
+    from hhr.config import from_dict
+    from hhr.sim.world import SimConfig, World
+    cfg = from_dict(SimConfig, {
+        "seed": seed, "start_utime": 10_000_000, "truth_rate_hz": 1000.0,   # the bus clock need not start at 0
+        "hand": {"path": "wander", "centre": [0.3, 0.0, 1.0]},
+        "imu": {"accel_noise": 0.063, "gyro_noise": 0.0063,
+                "accel_bias_init": [0.04, -0.06, 0.03], "gyro_bias_init": [0.004, -0.003, 0.005]},
+        "mocap": {"latency_ms": latency_us / 1000.0, "marker_offset_m": list(MARKER), "marker_rpy": [0.0, 0.0, 0.0],
+                  "pos_noise_m": 2e-4, "rot_noise_rad": 1e-3},
+    })
+    w = World(cfg)
+    out, truth = [], {}
+    for _ in range(int(duration_s * cfg.imu.rate_hz)):
+        for ch, m in w.step():
+            if ch == "TRUTH_ROBOT":
+                truth[m.utime] = m
+            else:
+                out.append((ch, m))
     return out, truth
 
 
