@@ -26,7 +26,9 @@ The person's orders (``ORDERS``):
   way to see whose plan is drawn.
 
 The work goal is the centroid of the remaining work within the reach of the
-point the order picks, so the reach covers a region, not a single point.
+point the order picks, so the reach covers a region, not a single point, held
+so that point stays in the inner half of the reach (a long line's end must
+stay where the planner can start it).
 """
 from __future__ import annotations
 
@@ -60,7 +62,8 @@ def work_goal(pts: np.ndarray, centre2, reach_m: float, order: str = "nearest") 
     ``nearest``: the centroid of the remaining work within the reach of the
     current centre, else the nearest remaining point. ``left_to_right`` /
     ``right_to_left``: the centroid of the remaining work within the reach of
-    the leftmost / rightmost remaining point. With nothing left: stay.
+    the leftmost / rightmost remaining point, at most half the reach from that
+    point. With nothing left: stay.
     """
     c = np.asarray(centre2, float)
     if len(pts) == 0:
@@ -74,10 +77,13 @@ def work_goal(pts: np.ndarray, centre2, reach_m: float, order: str = "nearest") 
     if order not in ORDERS:
         raise ValueError(f"order {order!r}: expected one of {', '.join(ORDERS)}")
     first = pts[np.argmin(pts[:, 0])] if order == "left_to_right" else pts[np.argmax(pts[:, 0])]
-    # the region: the work the reach covers when its edge is at the first point
-    anchor = first + np.array([reach_m if order == "left_to_right" else -reach_m, 0.0])
-    near = pts[np.linalg.norm(pts - anchor, axis=1) <= reach_m]
-    return near.mean(axis=0) if len(near) else first
+    # the region: the work around the first point, but never so far that the first
+    # point leaves the inner half of the reach (a long line's end must stay enterable)
+    near = pts[np.linalg.norm(pts - first, axis=1) <= reach_m]
+    g = near.mean(axis=0)
+    d = g - first
+    n = float(np.linalg.norm(d))
+    return first + d * (0.5 * reach_m / n) if n > 0.5 * reach_m else g
 
 
 # --- the person in hhr-sim's world (world.py) ---------------------------------------------------

@@ -120,6 +120,9 @@ def test_work_goal_orders():
     pts = np.array([[0.0, 0.0], [0.01, 0.0], [0.2, 0.0]])
     assert person.work_goal(pts, [0.2, 0.0], 0.04, "nearest") == pytest.approx([0.2, 0.0])
     assert person.work_goal(pts, [0.2, 0.0], 0.04, "left_to_right") == pytest.approx([0.005, 0.0])
+    # a long line: its left end stays in the inner half of the reach
+    line = np.column_stack([np.linspace(0.0, 0.1, 101), np.zeros(101)])
+    assert person.work_goal(line, [0.1, 0.0], 0.04, "left_to_right") == pytest.approx([0.02, 0.0])
     assert person.work_goal(pts, [0.0, 0.0], 0.04, "right_to_left") == pytest.approx([0.2, 0.0])
     assert person.work_goal(np.zeros((0, 2)), [0.1, 0.1], 0.04) == pytest.approx([0.1, 0.1])
 
