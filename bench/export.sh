@@ -15,12 +15,8 @@ args=(--seconds ${EXPORT_SECONDS:-60 600})
 [ -n "${RT:-}" ] && args+=(--rt)   # RT=1: the live part as SCHED_FIFO (root)
 [ -n "${BASELINE_MAX_SECONDS:-}" ] && args+=(--baseline-max-seconds "$BASELINE_MAX_SECONDS")
 if [ -n "${BASELINE_REV:-}" ]; then
-  rev=$(git rev-parse --verify --short "${BASELINE_REV}^{commit}") || {
-    echo "bench-export: BASELINE_REV=$BASELINE_REV is not a revision of this repository" >&2; exit 2; }
-  tmp=$(mktemp -d "${TMPDIR:-/tmp}/hhr-export-baseline.XXXXXX")
-  cleanup() { git worktree remove --force "$tmp/tree" >/dev/null 2>&1 || true; rm -rf "$tmp"; }
-  trap cleanup EXIT
-  git worktree add --detach --quiet "$tmp/tree" "$rev" >&2
-  args+=(--baseline "$tmp/tree" --baseline-rev "$rev")
+  . bench/lib/baseline.sh
+  baseline_worktree export "$BASELINE_REV"
+  args+=(--baseline "$baseline_tree" --baseline-rev "$baseline_rev")
 fi
 python bench/export_bench.py "${args[@]}" "$@"

@@ -19,12 +19,9 @@ sets=()
 for kv in ${SPRAY_SET:-}; do sets+=(--set "$kv"); done
 baseline=()
 if [ -n "${BASELINE_REV:-}" ]; then
-  rev=$(git rev-parse --verify --short "${BASELINE_REV}^{commit}") || {
-    echo "bench-spray: BASELINE_REV=$BASELINE_REV is not a revision of this repository" >&2; exit 2; }
-  tmp=$(mktemp -d "${TMPDIR:-/tmp}/hhr-spray-baseline.XXXXXX")
-  cleanup() { git worktree remove --force "$tmp/tree" >/dev/null 2>&1 || true; rm -rf "$tmp"; }
-  trap cleanup EXIT
-  git worktree add --detach --quiet "$tmp/tree" "$rev" >&2
+  . bench/lib/baseline.sh
+  baseline_worktree spray "$BASELINE_REV"
+  rev=$baseline_rev tmp=${baseline_tree%/tree}
   if [ -d "$tmp/tree/c_modules/spray" ]; then
     # that revision's planner has C++: build its extension there (the rest is not needed)
     echo "bench-spray: building $rev's planner extension in $tmp/tree/build" >&2

@@ -21,13 +21,13 @@ from __future__ import annotations
 import argparse
 import datetime
 import functools
-import math
 import shlex
 import statistics
 import time
 
 from hhr.studies import storage
 from hhr.studies.design import Study, Trial
+from hhr.benchtime import fmt_duration
 
 OVERHEAD_S = 6.0            # per trial: rig start (logger, then world), settle, stop
 UNPACED_RATIO_GUESS = 0.5   # wall s per sim s when unpaced and nothing measured yet (~x2 on a 2-core machine)
@@ -103,17 +103,6 @@ def expected_sim_s(study: Study, trial: Trial, finish_ratio: float = FINISH_RATI
     times ``finish_ratio``, capped by ``max_trial_s``."""
     w = work_sim_s(study, trial)
     return min(w * finish_ratio, study.max_trial_s) if _open_ended(study, trial) else w
-
-
-def fmt_duration(s: float) -> str:
-    if not math.isfinite(s):
-        return "?"
-    s = max(0, int(round(s)))
-    if s < 90:
-        return f"{s} s"
-    if s < 5400:
-        return f"{round(s / 60)} min"
-    return f"{s / 3600:.1f} h"
 
 
 def expected_wall_s(sim_s: float, speed: float) -> float:
