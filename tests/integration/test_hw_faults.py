@@ -119,8 +119,10 @@ def test_natnet_malformed_packet_and_frame_jump_are_counted_and_never_published(
         tp = np.array([p for _, p in truth])
         assert len(rig.got["MOCAP_ROBOT"]) > 100
         for _, m in rig.got["MOCAP_ROBOT"]:
-            i = int(np.clip(np.searchsorted(tt, m.utime), 0, len(tt) - 1))
-            assert np.linalg.norm(np.subtract(m.pos, tp[i])) < 0.005, (m.utime, m.pos, tp[i])
+            # the truth (100 Hz) interpolated to the frame's capture time: the nearest sample alone
+            # is up to 10 ms away, 5 mm of a brisk hand
+            at = np.array([np.interp(m.utime, tt, tp[:, k]) for k in range(3)])
+            assert np.linalg.norm(np.subtract(m.pos, at)) < 0.005, (m.utime, m.pos, at)
     finally:
         rig.stop()
 

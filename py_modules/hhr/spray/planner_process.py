@@ -97,6 +97,7 @@ class PlannerCore:
         self.paint = np.zeros(target.n_cells)      # the planner's own picture of the paint
         self.ledger = collections.deque(maxlen=32)  # (decision utime, cells, predicted paint added)
         self.trigger = False
+        self.held_at = None     # the carriage position commanded since the trigger was let go
         self.joint = None                           # (utime, g, gdot)
         self.next_tick = None
         self.period_us = int(round(1e6 / cfg.process.rate_hz))
@@ -110,6 +111,8 @@ class PlannerCore:
 
     def on_trigger(self, pressed: bool):
         self.trigger = bool(pressed)
+        if self.trigger:
+            self.held_at = None
 
     def on_paint_state(self, utime, mesh, paint, complete: bool = True) -> bool:
         """Adopt the paint model's state plus own predictions it cannot contain yet.
@@ -160,8 +163,13 @@ class PlannerCore:
             self.counters["held_unsafe" if self.joint else "waiting_joint"] += 1
             return self._out(g0, now + step_us, *self._constant(now, False))
         if cfg.process.require_trigger and not self.trigger:
+            # the trigger is the enable: the carriage holds where it was when let go. One fixed
+            # point, not the latest JOINT_STATE each period, which lags a moving carriage and so
+            # kept it creeping (1-6 mm over the release on spray-hw)
             self.counters["trigger_released"] += 1
-            return self._out(g0, now + step_us, *self._constant(now, False))
+            if self.held_at is None:
+                self.held_at = g0
+            return self._out(self.held_at, now + step_us, *self._constant(now, False))
         pos0, R = cfg.robot.nozzle_frame(pos, quat)
         snap = Snapshot(pos0, R, np.asarray(vel, float), g0, gdot0)
         start = self.clock() if self.clock else now
