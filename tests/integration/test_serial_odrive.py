@@ -182,6 +182,35 @@ def test_after_a_watchdog_trip_while_commands_flow_the_bridge_clears_feeds_and_r
     assert all(r["cleared"] >= 1 for r in reports), reports   # sc reached both drives
 
 
+def test_when_commands_resume_the_bridge_reads_each_axis_error_before_clearing_and_names_it(tmp_path, lcm_url):
+    """Commands stop for longer than the drives' watchdog: each drive latches WATCHDOG_TIMER_EXPIRED and
+    idles. When commands resume, the re-arm's sc would clear that error unseen (and a real fault with it):
+    the bridge reads every axis's error first and says what it found."""
+    rig = Rig(tmp_path, lcm_url)
+    try:
+        hold = [0.1, 0.0, 0.25]
+        assert rig.hold_until(hold, lambda: rig.at(hold) and all(rig.counters().get(f"axis{i}_state") == 8
+                                                                 for i in range(3))), rig.counters()
+        end = time.time() + 4     # no commands: the bridge goes quiet, the drives' watchdogs idle them
+        while time.time() < end and not all(rig.counters().get(f"axis{i}_state") == 1 for i in range(3)):
+            rig.lc.handle_timeout(20)
+        assert all(rig.counters().get(f"axis{i}_state") == 1 for i in range(3)), rig.counters()
+        n_before = len(rig.got["RIG_STATUS"])
+        moved = [-0.05, 0.05, 0.2]
+
+        def said():
+            return " | ".join(s.message for s in rig.got["RIG_STATUS"][n_before:] if s.process == "odrive-bridge")
+        assert rig.hold_until(moved, lambda: rig.at(moved) and "commands resumed" in said()), (said(), rig.counters())
+        said = said()
+        assert "commands resumed (axis 0 error 0x800 (watchdog timer expired)" in said, said
+        assert "axis 2 error 0x800" in said, said      # the second drive's axis too
+        assert rig.counters().get("rearms_waiting_error_read", 0) >= 1, rig.counters()
+    finally:
+        reports = rig.close()
+    assert rig.bridge.returncode == 0, rig.bridge.stderr.read()
+    assert all(r["cleared"] >= 1 for r in reports), reports
+
+
 def test_a_dropped_reply_is_counted_and_never_read_as_another_axis_feedback(tmp_path, lcm_url):
     """Drive 0 loses 5 % of its replies. Each joint holds its own angle, so a reply applied to the wrong axis
     shows as a joint reading another joint's angle."""

@@ -120,6 +120,7 @@ class OdriveBridgeConfig:
 
 
 REARM_SETTLE_S = 0.05            # polls asked this soon after a re-arm are not believed
+ERROR_READ_WAIT_S = 0.25         # commands resumed: wait this long at most for the axes' errors before re-arming
 SYNC_PROBE = "r hhr.sync"          # no such property: the only request answered "invalid property"
 
 
@@ -330,6 +331,7 @@ class OdriveBridge:
         self.prev_cmd = None          # (cmd utime, angles) for the feed-forward
         self.vel_ff = [0.0] * len(cfg.axes)
         self.armed = {p: False for p in self.ports}   # closed loop requested since the commands (re)started
+        self.unarmed_at = {p: time.monotonic() for p in self.ports}   # when armed last went False
         self.next_rearm = {p: 0.0 for p in self.ports}
         self.next_cmd = self.next_fb = self.next_poll = 0.0
         self.fb: dict = {}
@@ -373,12 +375,18 @@ class OdriveBridge:
             port.send(f"w axis{a.axis}.config.watchdog_timeout {self.cfg.watchdog_timeout_s}")
             port.send(f"u {a.axis}")
             port.send(f"w axis{a.axis}.config.enable_watchdog 1")
-        self.armed[port.path] = False  # ask for closed loop again with the next command
+        self.disarm(port.path)  # ask for closed loop again with the next command
+
+    def disarm(self, path: str):
+        """Closed loop is no longer known: the next command re-arms, after reading each axis's error."""
+        if self.armed[path]:
+            self.unarmed_at[path] = time.monotonic()
+        self.armed[path] = False
 
     def fresh(self) -> bool:
         return self.last_cmd is not None and time.time_ns() // 1000 - self.last_cmd[0] < self.cfg.input_timeout_s * 1e6
 
-    def rearm(self, port: OdrivePort, why: str):
+    def rearm(self, port: OdrivePort, why: str) -> str:
         """Feed, clear every error (sc), feed, request closed loop: what 0.5.6 needs after a watchdog trip."""
         mono = time.monotonic()
         self.next_rearm[port.path] = mono + self.cfg.rearm_interval_s
@@ -401,11 +409,11 @@ class OdriveBridge:
         self.next_poll = min(self.next_poll, mono + REARM_SETTLE_S + 0.01)   # read the state back soon
         self.status.count("rearms")
         self.status.count("closed_loop_requests")
-        self.status.message = f"{os.path.basename(port.path)}: {why}: errors cleared (sc), closed loop requested"
+        return f"{os.path.basename(port.path)}: {why}: errors cleared (sc), closed loop requested"
 
     def needs_rearm(self, port: OdrivePort) -> str | None:
         if not self.armed[port.path]:
-            return "commands resumed"
+            return self.resumed_why(port)
         for i, _ in self.axes_on(port):
             if i in self.faulted:
                 continue
@@ -421,16 +429,37 @@ class OdriveBridge:
                 return f"axis {i} in state {self.axis_state[i]}, not closed loop"
         return None
 
+    def resumed_why(self, port: OdrivePort) -> str | None:
+        """Commands resumed: read each axis's error first (sc would clear a fault unseen, and the reason the
+        drive stopped belongs in the message); None while a read is outstanding, for at most
+        ERROR_READ_WAIT_S (a drive that does not answer is re-armed all the same, and that is said)."""
+        since = self.unarmed_at[port.path]
+        unread = [i for i, _ in self.axes_on(port) if i not in self.faulted
+                  and self.read_t.get(("error", i), -1.0) < since]
+        if unread and time.monotonic() - since < ERROR_READ_WAIT_S:
+            for i in unread:
+                if port.request("error", i, f"r axis{self.cfg.axes[i].axis}.error"):
+                    self.poll_t[("error", i)] = time.monotonic()
+            self.status.count("rearms_waiting_error_read")
+            return None
+        found = [f"axis {i} error {describe_error(self.axis_error[i])}" for i, _ in self.axes_on(port)
+                 if i not in self.faulted and i not in unread and self.axis_error.get(i)]
+        return "commands resumed" + (f" ({', '.join(found)})" if found else "") + \
+            (f" (errors of axes {unread} not read)" if unread else "")
+
     def periodic(self):
         mono = time.monotonic()
         if self.fresh() and mono >= self.next_cmd:
             self.next_cmd = mono + 1.0 / self.cfg.command_hz
+            said = []    # every drive re-armed in this period, in one message
             for path, port in self.ports.items():
                 if port.ser is None:
                     continue
                 why = self.needs_rearm(port)
                 if why is not None and mono >= self.next_rearm[path]:
-                    self.rearm(port, why)
+                    said.append(self.rearm(port, why))
+            if said:
+                self.status.message = "; ".join(said)
             for i, a in enumerate(self.cfg.axes):
                 if i in self.faulted:
                     continue
@@ -439,7 +468,7 @@ class OdriveBridge:
             self.status.count("commands_out")
         elif not self.fresh() and any(self.armed.values()):
             for p in self.armed:
-                self.armed[p] = False  # gone quiet: the drives' watchdog takes them to idle
+                self.disarm(p)  # gone quiet: the drives' watchdog takes them to idle
             self.status.count("input_timeouts")
         if mono >= self.next_fb:
             if self.fb_wait:
@@ -518,7 +547,8 @@ class OdriveBridge:
             self.status.counters.pop(f"axis{i}_fault", None)
             self.status.count(f"axis{i}_faults_cleared")
             port = self.ports[self.cfg.axes[i].port]
-            self.armed[port.path] = False      # re-armed (closed loop) with the next command
+            self.disarm(port.path)             # re-armed (closed loop) with the next command
+            self.unarmed_at[port.path] = -1.0  # its error was just read
             self.next_rearm[port.path] = 0.0
             self.status.message = f"axis {i}: error cleared at the drive: re-armed with the next command"
             print(f"hhr-odrive-bridge: {self.status.message}", file=sys.stderr, flush=True)
