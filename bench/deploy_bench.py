@@ -158,7 +158,10 @@ def main():
         def rate(name):
             c = ch.get(name, {})
             return round(c.get("count", 0) / max(c.get("log_span_s", 0) or 1e-9, 1e-9), 1) if c else 0.0
-        lost = sum(int(ch.get(n, {}).get("missing", 0)) for n in need)
+        # a channel whose type carries no sequence number says nothing about loss: null, not 0
+        missing = {n: ch.get(n, {}).get("missing") for n in need}
+        lost = sum(int(v) for v in missing.values() if v is not None)
+        loss_unknown = sorted(n for n, v in missing.items() if v is None)
         # --- 2 s partition, then how long until both directions flow again
         lab.link("desk", False)
         time.sleep(2.0)
@@ -178,7 +181,7 @@ def main():
                           "imu_hz": rate("IMU"), "state_hz": rate("STATE_ROBOT"), "joint_cmd_hz": rate("JOINT_CMD"),
                           "imu_bus_hz": round(ch.get("IMU", {}).get("bus_rate_hz", 0.0), 1),
                           "sim_realtime": round(rate("IMU") / max(ch.get("IMU", {}).get("bus_rate_hz", 0.0), 1e-9), 3),
-                          "lost": lost, "partition_recover_s": None if rec is None else round(rec, 3),
+                          "lost": lost, "loss_unknown_no_seq": loss_unknown, "partition_recover_s": None if rec is None else round(rec, 3),
                           "seconds": args.seconds}), flush=True)
         stop(sheriff, url)
         plan.done()
