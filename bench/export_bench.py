@@ -48,8 +48,8 @@ def make_log(path: Path, seconds: float, seed: int = 1):
     w = lcm.EventLog(str(path), "w", overwrite=True)
     t0 = 1_797_000_000_000_000
     n = 0
-    imu, st, jc, ee, js, rb, pr, ps = (msgs.imu_t(), msgs.state_t(), msgs.joint_cmd_t(), msgs.ee_target_t(),
-                                       msgs.joint_state_t(), msgs.rigid_body_t(), msgs.line_progress_t(),
+    imu, st, jc, ee, js, rb, pr, ps = (msgs.imu_t(), msgs.state2_t(), msgs.joint_cmd2_t(), msgs.ee_target2_t(),
+                                       msgs.joint_state2_t(), msgs.rigid_body_t(), msgs.line_progress2_t(),
                                        msgs.process_status_t())
     jc.n = js.n = 5
     rb.body = "ROBOT"
@@ -225,7 +225,7 @@ PUB = r"""
 import lcm, sys, time
 from hhr import msgs
 lc = lcm.LCM(sys.argv[1]); n = int(sys.argv[2]); rate = float(sys.argv[3])
-m = msgs.state_t(); m.quat = (1.0, 0.0, 0.0, 0.0); m.status = 1
+m = msgs.state2_t(); m.quat = (1.0, 0.0, 0.0, 0.0); m.status = 1
 time.sleep(float(sys.argv[4]))
 t0 = time.monotonic()
 for i in range(n):
@@ -288,7 +288,7 @@ def lcm_latency(url, n_expected, timeout_s):
 
     def on(ch, data):
         now = time.time_ns() // 1000
-        lat.append((now - msgs.state_t.decode(data).utime) / 1000)
+        lat.append((now - msgs.state2_t.decode(data).utime) / 1000)
         ts.append(time.monotonic())
     lc.subscribe("STATE_ROBOT", on).set_queue_capacity(10000)
     deadline = time.monotonic() + timeout_s

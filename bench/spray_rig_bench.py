@@ -121,13 +121,13 @@ def analyse(run_dir: Path) -> dict:
             imu_recv[m.utime] = ev.timestamp
             bus_now = max(bus_now, m.utime)
         elif ch == "STATE_ROBOT":
-            m = msgs.state_t.decode(ev.data)
+            m = msgs.state2_t.decode(ev.data)
             state_recv.setdefault(m.utime, ev.timestamp)
         elif ch == "JOINT_CMD":
-            m = msgs.joint_cmd_t.decode(ev.data)
+            m = msgs.joint_cmd2_t.decode(ev.data)
             cmd_recv.setdefault(m.utime, ev.timestamp)
         elif ch == "VALVE_SCHEDULE":
-            m = msgs.valve_schedule_t.decode(ev.data)
+            m = msgs.valve_schedule2_t.decode(ev.data)
             sched.append((bus_now, m.utime))
         elif ch == "PAINT_STATE":
             m = msgs.decode(ev.data)
@@ -150,9 +150,9 @@ def analyse(run_dir: Path) -> dict:
             if ev.channel == "IMU":
                 imu_recv[msgs.imu_t.decode(ev.data).utime] = ev.timestamp
             elif ev.channel == "STATE_ROBOT":
-                state_recv.setdefault(msgs.state_t.decode(ev.data).utime, ev.timestamp)
+                state_recv.setdefault(msgs.state2_t.decode(ev.data).utime, ev.timestamp)
             elif ev.channel == "JOINT_CMD":
-                cmd_recv.setdefault(msgs.joint_cmd_t.decode(ev.data).utime, ev.timestamp)
+                cmd_recv.setdefault(msgs.joint_cmd2_t.decode(ev.data).utime, ev.timestamp)
         plog.close()
         rt = run_dir.parent / f"{run_dir.name}.probe_rt"
         d["latency_probe"] = "fifo" if rt.exists() and rt.read_text() == "1" else "normal"

@@ -40,6 +40,17 @@ def lcm_url(url: str | None = None) -> str:
     return url or os.environ.get("LCM_DEFAULT_URL") or DEFAULT_URL
 
 
+def _bus_numbered() -> frozenset[str]:
+    """The types whose ``seq`` the publishing Bus sets: every type with a ``seq`` field except those whose
+    number is the source's own sample counter (``imu_t``: a gap on the serial line shows; ``paint_update_t``)."""
+    from hhr import msgs
+    return frozenset(n for n, cls in msgs.TYPES.items()
+                     if "seq" in getattr(cls, "__slots__", ()) and n not in ("imu_t", "paint_update_t"))
+
+
+BUS_NUMBERED = _bus_numbered()
+
+
 def seq_of(msg):
     """The message's sequence number (``seq``; ``frame`` of a rigid body), or None if its type has none."""
     seq = getattr(msg, "seq", None)
@@ -104,6 +115,7 @@ class Bus:
         self._handler_error: BaseException | None = None
         self.subscriptions: Counter = Counter()  # subscribed channel (or pattern) -> messages decoded
         self.closed = False
+        self._published: dict[str, int] = {}   # channel -> messages of a bus-numbered type published
 
     def subscribe(self, channel: str, cls: type[M], handler: Handler[M], raw: bool = False):
         """Call ``handler(msg)`` (or ``handler(channel, msg)`` for regex channels) for each message.
@@ -154,6 +166,13 @@ class Bus:
         self.lc.unsubscribe(sub)
 
     def publish(self, channel: str, msg) -> None:
+        """Encode and publish. A message of a bus-numbered type (``seq`` that is not the source's own
+        counter: every type but ``imu_t`` and ``paint_update_t``) gets ``seq`` = 0, 1, 2, ... per channel
+        here, so every publisher numbers its messages the same way and no consumer trusts one that didn't."""
+        if type(msg).__name__ in BUS_NUMBERED:
+            n = self._published.get(channel, 0)
+            msg.seq = n & 0x7FFFFFFF
+            self._published[channel] = n + 1
         self.lc.publish(channel, msg.encode())
 
     def close(self) -> None:

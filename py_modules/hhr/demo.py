@@ -413,8 +413,8 @@ def _run_rig_demo(rig: str, sim_seconds, speed, out, extra_args: dict | None = N
     def on_progress(m):
         done[0], done[1] = max(done[0], m.n_completed), m.n_lines
 
-    bus.subscribe("STATE_ROBOT", msgs.state_t, on_clock)
-    bus.subscribe("LINE_PROGRESS", msgs.line_progress_t, on_progress)
+    bus.subscribe("STATE_ROBOT", msgs.state2_t, on_clock)
+    bus.subscribe("LINE_PROGRESS", msgs.line_progress2_t, on_progress)
     tty = getattr(out, "isatty", lambda: False)()
     lower = None
     if spec.progress == "lines":

@@ -58,14 +58,14 @@ def test_rig_from_the_procman_file_aligns(lcm_url, tmp_path):
                            err, int(a["stop_signal"]))
         # the config's 500 pairs at real time: about 9 s of walking; a guard, not an assertion
         guard = time.monotonic() + 120
-        while time.monotonic() < guard and not any(m.status == msgs.alignment_t.STATUS_ALIGNED
+        while time.monotonic() < guard and not any(m.status == msgs.alignment2_t.STATUS_ALIGNED
                                                    for m in aligned):
             lc.handle_timeout(100)
             for name, (p, err, _) in procs.items():
                 if p.poll() is not None:
                     err.seek(0)
                     raise AssertionError(f"{name} exited with {p.returncode}: {err.read()}")
-        first = next(m for m in aligned if m.status == msgs.alignment_t.STATUS_ALIGNED)
+        first = next(m for m in aligned if m.status == msgs.alignment2_t.STATUS_ALIGNED)
         assert first.n_samples == 500
     finally:
         for name, (p, err, sig) in procs.items():

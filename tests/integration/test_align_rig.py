@@ -92,8 +92,8 @@ def test_rig_calibrates_tracks_and_logs(lcm_url, tmp_path):
     al = listener.got["AR_ALIGNMENT"]
     truth = listener.got["TRUTH_ALIGNMENT"]
     assert truth, "no TRUTH_ALIGNMENT heard"
-    aligned = [m for m in al if m.status == msgs.alignment_t.STATUS_ALIGNED]
-    assert any(m.status == msgs.alignment_t.STATUS_CALIBRATING for m in al)
+    aligned = [m for m in al if m.status == msgs.alignment2_t.STATUS_ALIGNED]
+    assert any(m.status == msgs.alignment2_t.STATUS_CALIBRATING for m in al)
     assert len(aligned) > 20, f"only {len(aligned)} aligned messages"
     first = aligned[0]
     assert first.n_samples == 300

@@ -41,7 +41,7 @@ def test_drawing_rig_completes_every_line(lcm_url, tmp_path, repo):
     n = 0
     for ev in lcm.EventLog(str(log)):
         if ev.channel == "JOINT_CMD":
-            m = msgs.joint_cmd_t.decode(ev.data)
+            m = msgs.joint_cmd2_t.decode(ev.data)
             assert m.n == 5 and all(math.isfinite(a) for a in m.angle)
             assert all(l <= a <= h for a, l, h in zip(m.angle, lo, hi)), m.angle
             n += 1

@@ -84,9 +84,9 @@ class Eskf:
 
 class Listener:
     def __init__(self, bus: Bus):
-        self.states: dict[int, msgs.state_t] = {}
+        self.states: dict[int, msgs.state2_t] = {}
         self.status: list[msgs.process_status_t] = []
-        bus.subscribe("STATE_ROBOT", msgs.state_t, lambda m: self.states.__setitem__(m.utime, m))
+        bus.subscribe("STATE_ROBOT", msgs.state2_t, lambda m: self.states.__setitem__(m.utime, m))
         bus.subscribe("RIG_STATUS", msgs.process_status_t,
                       lambda m: self.status.append(m) if m.process == "hhr-eskf" else None)
 
@@ -169,7 +169,7 @@ def test_eskf_tracks_a_hand_held_recording_over_the_bus(lcm_url, repo, method):
     assert c["imu_malformed"] == 0 and c["mocap_late"] == 0   # 13 ms is within late_after_s
     assert c["replays"] == (c["mocap_fused"] if method == "replay" else 0)
     early = [rx.states[t] for t in sorted(truth)[:10] if t in rx.states]
-    assert early and all(m.status == msgs.state_t.STATUS_INITIALISING for m in early)
+    assert early and all(m.status == msgs.state2_t.STATUS_INITIALISING for m in early)
 
     # After 1 s (and 0.3 s after any lost-data reset) the estimate is sub-millimetre.
     t0 = min(truth) + 1_000_000
@@ -177,7 +177,7 @@ def test_eskf_tracks_a_hand_held_recording_over_the_bus(lcm_url, repo, method):
     for t in sorted(truth):
         if t not in rx.states:
             continue
-        if rx.states[t].status != msgs.state_t.STATUS_OK:
+        if rx.states[t].status != msgs.state2_t.STATUS_OK:
             not_ok_until = t + 300_000
         elif t >= t0 and t >= not_ok_until:
             settled.append(t)
@@ -212,7 +212,7 @@ def test_eskf_survives_and_counts_malformed_messages(lcm_url, repo):
         for ch in ("IMU", "MOCAP_ROBOT"):
             bus.lc.publish(ch, b"\x00\x01garbage")
             bus.lc.publish(ch, good.encode()[:20] if ch == "IMU" else b"")
-            bus.publish(ch, msgs.trigger_t())
+            bus.publish(ch, msgs.trigger2_t())
         # Well-formed but nonsensical: NaN and out-of-range IMU samples, NaN and non-unit mocap poses.
         nan_imu = msgs.imu_t()
         nan_imu.utime, nan_imu.accel = 10_000_000, [float("nan"), 0.0, 9.81]
@@ -246,7 +246,7 @@ def test_eskf_survives_and_counts_malformed_messages(lcm_url, repo):
     t_end = max(t for t in truth if t in rx.states)
     assert t_end > last - 100_000
     s = rx.states[t_end]
-    assert s.status == msgs.state_t.STATUS_OK
+    assert s.status == msgs.state2_t.STATUS_OK
     assert np.linalg.norm(np.subtract(s.pos, truth[t_end].pos)) < 2e-3
     assert "last error" in rx.status[-1].message
 

@@ -23,7 +23,7 @@ def test_eskf_tracks_the_reference_log(lcm_url, repo):
     truth, mocap = {}, []
     for ev in lcm.EventLog(str(repo / LOG)):
         if ev.channel == "TRUTH_ROBOT":
-            m = msgs.state_t.decode(ev.data)
+            m = msgs.state2_t.decode(ev.data)
             truth[m.utime] = m
         elif ev.channel == "MOCAP_ROBOT":
             mocap.append(msgs.rigid_body_t.decode(ev.data))
@@ -40,8 +40,8 @@ def test_eskf_tracks_the_reference_log(lcm_url, repo):
 
     lc = lcm.LCM(lcm_url)
     states = {}
-    sub = lc.subscribe("STATE_ROBOT", lambda ch, d: states.__setitem__(msgs.state_t.decode(d).utime,
-                                                                         msgs.state_t.decode(d)))
+    sub = lc.subscribe("STATE_ROBOT", lambda ch, d: states.__setitem__(msgs.state2_t.decode(d).utime,
+                                                                         msgs.state2_t.decode(d)))
     sub.set_queue_capacity(100000)
     eskf = subprocess.Popen([program("hhr-eskf"), "--config", "config/eskf.toml", *MARKER, "--lcm-url", lcm_url],
                             cwd=repo, stderr=subprocess.PIPE, text=True)
@@ -78,9 +78,9 @@ def test_eskf_tracks_the_reference_log(lcm_url, repo):
     assert np.mean(pos_err) < 0.5e-3, np.mean(pos_err)  # sub-millimetre through the dropout
     assert np.max(pos_err) < 3e-3, np.max(pos_err)
     assert np.mean(rot_err) < 2e-3
-    assert stale and all(s == msgs.state_t.STATUS_MOCAP_STALE for s in stale), stale
+    assert stale and all(s == msgs.state2_t.STATUS_MOCAP_STALE for s in stale), stale
     last = states[max(states)]
-    assert last.status == msgs.state_t.STATUS_OK       # recovered after the dropout
+    assert last.status == msgs.state2_t.STATUS_OK       # recovered after the dropout
 
 
 TRACE = "tests/c_modules/eskf/change_indication/sim-world-6s.csv"

@@ -57,7 +57,7 @@ def publisher(lcm_url, n, rate_hz, stop_evt):
     for i in range(n):
         if stop_evt.is_set():
             return
-        m = msgs.state_t()
+        m = msgs.state2_t()
         m.utime = 5_000_000 + i * 1000
         m.pos = (0.1 + i * 1e-4, -0.2, 0.3)
         m.quat = (0.9238795325112867, 0.0, 0.3826834323650898, 0.0)
@@ -140,7 +140,7 @@ def test_live_state_robot_at_the_bus_rate(lcm_url, tmp_path):
         lc = lcm.LCM(lcm_url)
         t0 = time.monotonic()
         for i in range(3000):
-            m = msgs.state_t()
+            m = msgs.state2_t()
             m.utime = 20_000_000 + i * 1000
             m.pos = (0.5, 0.25 + i * 1e-5, 1.0)
             m.quat = (0.9238795325112867, 0.0, 0.0, 0.3826834323650898)
@@ -155,7 +155,7 @@ def test_live_state_robot_at_the_bus_rate(lcm_url, tmp_path):
         evt.set()
         stop(p)
     c = chans["STATE_ROBOT"]
-    assert c["encoding"] == "json" and c["schemaName"] == "hhr.state_t" and c["schemaEncoding"] == "jsonschema"
+    assert c["encoding"] == "json" and c["schemaName"] == "hhr.state2_t" and c["schemaEncoding"] == "jsonschema"
     v = jsonschema.Draft202012Validator(json.loads(c["schema"]))
     run = [(t, json.loads(d)) for tp, t, d in got if tp == "STATE_ROBOT"]
     run = [(t, d) for t, d in run if d["utime"] >= 20_000_000]

@@ -57,12 +57,12 @@ class Rig:
         rt_on()
         self.lc = lcm.LCM(url)
         self.got: dict[str, list] = {}
-        types = {"MOCAP_ROBOT": msgs.rigid_body_t, "STATE_ROBOT": msgs.state_t, "TRUTH_ROBOT": msgs.state_t,
-                 "JOINT_CMD": msgs.joint_cmd_t, "RIG_STATUS": msgs.process_status_t,
-                 "VALVE_STATE": msgs.valve_state_t, "TRUTH_VALVE": msgs.valve_state_t,
-                 "TRIGGER": msgs.trigger_t, "JOINT_STATE": msgs.joint_state_t,
-                 "GANTRY_CMD": msgs.gantry_cmd_t, "VALVE_SCHEDULE": msgs.valve_schedule_t,
-                 "EE_TARGET": msgs.ee_target_t, "LINE_PROGRESS": msgs.line_progress_t, "TRUTH_TIP": msgs.rigid_body_t}
+        types = {"MOCAP_ROBOT": msgs.rigid_body_t, "STATE_ROBOT": msgs.state2_t, "TRUTH_ROBOT": msgs.state2_t,
+                 "JOINT_CMD": msgs.joint_cmd2_t, "RIG_STATUS": msgs.process_status_t,
+                 "VALVE_STATE": msgs.valve_state2_t, "TRUTH_VALVE": msgs.valve_state2_t,
+                 "TRIGGER": msgs.trigger2_t, "JOINT_STATE": msgs.joint_state2_t,
+                 "GANTRY_CMD": msgs.gantry_cmd2_t, "VALVE_SCHEDULE": msgs.valve_schedule2_t,
+                 "EE_TARGET": msgs.ee_target2_t, "LINE_PROGRESS": msgs.line_progress2_t, "TRUTH_TIP": msgs.rigid_body_t}
         for ch, cls in types.items():
             self.got[ch] = []
             sub = self.lc.subscribe(ch, lambda c, d, cls=cls: self.got[c].append((time.monotonic(), cls.decode(d))))
@@ -130,7 +130,7 @@ def test_natnet_malformed_packet_and_frame_jump_are_counted_and_never_published(
 def test_natnet_silent_for_2s_the_eskf_predicts_flags_stale_ik_holds_and_tracking_recovers(lcm_url, tmp_path):
     rig = Rig("procman/drawing-hw.procman", "config/sim/drawing-devices.toml",
               ["world", "mocap", "wrist", "drives", "joints", "eskf", "ik", "planner"], tmp_path, lcm_url)
-    OK, STALE = msgs.state_t.STATUS_OK, msgs.state_t.STATUS_MOCAP_STALE
+    OK, STALE = msgs.state2_t.STATUS_OK, msgs.state2_t.STATUS_MOCAP_STALE
     try:
         assert rig.wait_for(lambda: sum(m.status == OK for _, m in rig.got["STATE_ROBOT"]) > 500, 90), \
             "the ESKF never tracked through the hardware path"
@@ -146,7 +146,7 @@ def test_natnet_silent_for_2s_the_eskf_predicts_flags_stale_ik_holds_and_trackin
         # it kept predicting from the IMU: a state for every IMU sample, near the truth at first
         assert len(during) > 100
         # IK: it was solving for the planner's target before, and holds the last command on a stale pose
-        HOLD = msgs.joint_cmd_t.STATUS_HOLD_STALE
+        HOLD = msgs.joint_cmd2_t.STATUS_HOLD_STALE
         before = [m for t, m in rig.got["JOINT_CMD"] if t < t_fault]
         assert sum(m.status == 0 for m in before) > 100, "IK never solved for the planner's target"
         cmds = [m for t, m in rig.got["JOINT_CMD"] if t_fault + 0.5 < t < t_fault + 1.8]
@@ -230,7 +230,7 @@ def test_wrist_board_unplugged_mid_line_the_planner_draws_nothing_until_the_robo
     completes with the pen tip on the lines."""
     rig = Rig("procman/drawing-hw.procman", "config/sim/drawing-devices.toml", DRAWING, tmp_path, lcm_url,
               {"config/drawing.toml": '[task]\nsvg = "data/svg/two_lines.svg"\n'})
-    OK = msgs.state_t.STATUS_OK
+    OK = msgs.state2_t.STATUS_OK
     try:
         drawing = lambda: any(m.end_completion > 0.2 or m.start_completion > 0.2 for _, m in rig.got["LINE_PROGRESS"])  # noqa: E731
         assert rig.wait_for(drawing, 120), "never drew"

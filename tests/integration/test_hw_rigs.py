@@ -145,7 +145,7 @@ def test_drawing_hw_rig_draws_against_simulated_devices(lcm_url, tmp_path, repo)
     for ev in lcm.EventLog(str(log)):
         counts[ev.channel] = counts.get(ev.channel, 0) + 1
         if ev.channel == "JOINT_STATE":
-            n5 &= msgs.joint_state_t.decode(ev.data).n == 5
+            n5 &= msgs.joint_state2_t.decode(ev.data).n == 5
     for ch in ("IMU", "MOCAP_ROBOT", "JOINT_STATE_DELTA", "JOINT_STATE_WRIST", "JOINT_STATE", "JOINT_CMD",
                "STATE_ROBOT"):
         assert counts.get(ch, 0) > 100, (ch, counts)

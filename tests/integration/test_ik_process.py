@@ -20,7 +20,7 @@ from conftest import program
 from hhr.bus import Bus
 from hhr.kinematics import FiveAxisGeometry, five_axis_forward
 
-J = msgs.joint_cmd_t
+J = msgs.joint_cmd2_t
 
 class IkRig:
     def __init__(self, robot: str, lcm_url: str, *extra: str):
@@ -29,7 +29,7 @@ class IkRig:
         self.bus = Bus(lcm_url, name="test")
         self.cmds: dict[int, object] = {}
         self.status: list = []
-        self.bus.subscribe("JOINT_CMD", msgs.joint_cmd_t, lambda m: self.cmds.__setitem__(m.utime, m))
+        self.bus.subscribe("JOINT_CMD", msgs.joint_cmd2_t, lambda m: self.cmds.__setitem__(m.utime, m))
         self.bus.subscribe("RIG_STATUS", msgs.process_status_t, self.status.append)
         self.utime = 1_000_000
         # wait until hhr-ik answers (it subscribes shortly after starting)
@@ -43,11 +43,11 @@ class IkRig:
         raise AssertionError("hhr-ik did not answer")
 
     def state(self, pos=(0.0, 0.0, 0.0), quat=(1.0, 0.0, 0.0, 0.0), status=None, utime=None):
-        s = msgs.state_t()
+        s = msgs.state2_t()
         self.utime = self.utime + 1000 if utime is None else utime
         s.utime = self.utime
         s.pos, s.quat = list(pos), list(quat)
-        s.status = msgs.state_t.STATUS_OK if status is None else status
+        s.status = msgs.state2_t.STATUS_OK if status is None else status
         return s
 
     def _wait(self, utime: int, timeout_s: float):
@@ -65,7 +65,7 @@ class IkRig:
         return cmd
 
     def target(self, pos, axis, tool_on=True):
-        t = msgs.ee_target_t()
+        t = msgs.ee_target2_t()
         t.utime = self.utime
         t.pos, t.axis, t.tool_on = list(pos), list(axis), tool_on
         self.bus.publish("EE_TARGET", t)
@@ -146,7 +146,7 @@ def test_malformed_targets_and_stale_states_hold_the_last_command(rig):
     assert held.status == J.STATUS_HOLD_INVALID and not held.tool_on
     assert list(held.angle) == list(good.angle)
     rig.target([0.27, 0.0, -0.02], [1.0, 0.0, 0.0])
-    stale = rig.step(pos=(0.0, 0.02, 0.0), status=msgs.state_t.STATUS_INITIALISING)
+    stale = rig.step(pos=(0.0, 0.02, 0.0), status=msgs.state2_t.STATUS_INITIALISING)
     assert stale.status == J.STATUS_HOLD_STALE and list(stale.angle) == list(good.angle)
     nan_state = rig.step(pos=(math.nan, 0.0, 0.0))
     assert nan_state.status == J.STATUS_HOLD_STALE and all(math.isfinite(a) for a in nan_state.angle)
@@ -228,3 +228,24 @@ def test_never_publishes_nan_or_out_of_limit_whatever_it_receives(rig, repo):
     assert k["state_undecodable"] == 6 and k["target_undecodable"] == 6
     assert k["target_rejected"] > 0 and k["state_rejected"] > 0
     assert {c.status for c in cmds} >= {J.STATUS_OK, J.STATUS_HOLD_STALE}
+
+
+def test_numbers_joint_cmd_and_counts_what_it_missed_of_its_inputs(rig):
+    """JOINT_CMD carries seq 0, 1, 2, ... and hhr-ik counts the STATE_ROBOT numbers it never got."""
+    first = rig.step()
+    seqs = [first.seq] + [rig.step().seq for _ in range(3)]
+    assert seqs == list(range(seqs[0], seqs[0] + 4)), seqs
+    # states numbered by hand (past the Bus, which numbers for itself): 5 never sent
+    base = rig.bus._published["STATE_ROBOT"]   # go on from the Bus's own numbering
+    for k in (0, 1, 2, 8, 9):
+        s = rig.state()
+        s.seq = base + k
+        rig.bus.lc.publish("STATE_ROBOT", s.encode())
+        assert rig._wait(s.utime, 3.0) is not None
+    rig.bus._published["STATE_ROBOT"] = base + 10
+    for _ in range(3):           # a second of bus time later, RIG_STATUS carries the counters
+        rig.step(utime=rig.utime + 600_000)
+    rig.bus.drain(0.2)
+    k = rig.counters()
+    assert k["missed:STATE_ROBOT"] == 5, k
+    assert "missed:EE_TARGET" in k

@@ -23,8 +23,8 @@ def test_the_world_jets_where_the_bridge_fires_the_nozzles(lcm_url, tmp_path, re
     env = dict(os.environ, LCM_DEFAULT_URL=lcm_url, **{OVERLAY_ENV: str(dev)}, HHR_RUN_DIR=str(tmp_path))
     lc = lcm.LCM(lcm_url)
     truth = {"valve": [], "row": []}
-    lc.subscribe("TRUTH_VALVE", lambda _c, d: truth["valve"].append(msgs.valve_state_t.decode(d).open))
-    lc.subscribe("TRUTH_JOINT_STATE", lambda _c, d: truth["row"].append(msgs.joint_state_t.decode(d).angle[0]))
+    lc.subscribe("TRUTH_VALVE", lambda _c, d: truth["valve"].append(msgs.valve_state2_t.decode(d).open))
+    lc.subscribe("TRUTH_JOINT_STATE", lambda _c, d: truth["row"].append(msgs.joint_state2_t.decode(d).angle[0]))
     world = subprocess.Popen(["hhr-sim-hw", "--config", "config/sim/inkjet.toml", "--devices",
                               "config/sim/inkjet-devices.toml", "--duration", "60"],
                              cwd=repo, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
@@ -42,9 +42,9 @@ def test_the_world_jets_where_the_bridge_fires_the_nozzles(lcm_url, tmp_path, re
             end = time.monotonic() + seconds
             while time.monotonic() < end:
                 now = int(time.time() * 1e6)
-                g = msgs.gantry_cmd_t()
+                g = msgs.gantry_cmd2_t()
                 g.utime, g.pos_m, g.arrive_utime = now, pos_m, now
-                v = msgs.valve_schedule_t()
+                v = msgs.valve_schedule2_t()
                 v.utime = now
                 v.on_utime = [now] if open_ else []
                 v.off_utime = [now + 200_000] if open_ else [now]

@@ -32,7 +32,8 @@ def test_logger_reports_sequence_gaps(lcm_url, tmp_path):
         t_end = time.monotonic() + DEADLINE_S
         sent = False
         while time.monotonic() < t_end and not (sent and seen.get("missed:IMU") == 3
-                                                 and seen.get("missed:PAINT_STATE") == 0):
+                                                 and seen.get("missed:PAINT_STATE") == 0
+                                                 and seen.get("missed:GANTRY_CMD") == 1):
             if not sent and seen:           # the logger is up (it reported once): now the traffic
                 for s in (0, 1, 2, 6, 7):   # 3, 4, 5 lost
                     m = msgs.imu_t()
@@ -40,12 +41,17 @@ def test_logger_reports_sequence_gaps(lcm_url, tmp_path):
                     lc.publish("IMU", m.encode())
                 for s in (0, 1):
                     lc.publish("PAINT_STATE", full_update(s, "m", np.zeros(3), np.ones(3), seq=s).encode())
-                lc.publish("GANTRY_CMD", msgs.gantry_cmd_t().encode())   # no seq: not counted
+                for s in (0, 1, 3, 4):      # a bus-numbered type (seq at byte 16): 1 lost
+                    g = msgs.gantry_cmd2_t()
+                    g.utime, g.seq = 2000 + s, s
+                    lc.publish("GANTRY_CMD", g.encode())
+                lc.publish("OLD_GANTRY_CMD", msgs.gantry_cmd_t().encode())   # deprecated type, no seq: not counted
                 sent = True
             lc.handle_timeout(100)
     finally:
         p.send_signal(signal.SIGINT)
         _, err = p.communicate(timeout=DEADLINE_S)
     assert seen.get("missed:IMU") == 3 and seen.get("missed:PAINT_STATE") == 0, seen
-    assert not any(k == "missed:GANTRY_CMD" for k in seen)
-    assert "3 missed (sequence gaps)" in err and "IMU: 3 missed" in err, err
+    assert seen.get("missed:GANTRY_CMD") == 1, seen
+    assert not any(k == "missed:OLD_GANTRY_CMD" for k in seen)
+    assert "4 missed (sequence gaps)" in err and "IMU: 3 missed" in err and "GANTRY_CMD: 1 missed" in err, err

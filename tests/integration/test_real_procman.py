@@ -71,12 +71,12 @@ def _self_reports(lcm_url, seconds, want: set[str]):
     """(rig, process) of every RIG_STATUS a process published about itself, and the
     STATE_ROBOT count, heard within ``seconds`` (or until ``want`` all reported)."""
     from hhr.bus import Bus
-    from hhr.msgs import process_status_t, state_t
+    from hhr.msgs import process_status_t, state2_t
     bus = Bus(lcm_url, name="test")
     seen, n_state = set(), [0]
     bus.subscribe("RIG_STATUS", process_status_t,
                   lambda m: seen.add((m.rig, m.process)) if m.reporter != "runner" else None)
-    bus.subscribe("STATE_ROBOT", state_t, lambda m: n_state.__setitem__(0, n_state[0] + 1))
+    bus.subscribe("STATE_ROBOT", state2_t, lambda m: n_state.__setitem__(0, n_state[0] + 1))
     deadline = time.monotonic() + seconds
     while time.monotonic() < deadline and not (want <= {p for _, p in seen} and n_state[0] > 100):
         bus.handle(0.1)

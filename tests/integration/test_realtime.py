@@ -49,7 +49,7 @@ def status_of(lcm_url, procs) -> dict:
         imu = msgs.imu_t()
         imu.utime, imu.seq, imu.accel = u, k, (0.0, 0.0, 9.81)
         lc.publish("IMU", imu.encode())
-        st = msgs.state_t()
+        st = msgs.state2_t()
         st.utime, st.quat = u, (1.0, 0.0, 0.0, 0.0)
         lc.publish("STATE_ROBOT", st.encode())
         u += 100_000        # 0.1 s of bus time a round: a report within 10 rounds

@@ -57,13 +57,13 @@ def homed(bus):
 
 
 def gantry(bus, pos, arrive):
-    m = msgs.gantry_cmd_t()
+    m = msgs.gantry_cmd2_t()
     m.utime, m.pos_m, m.arrive_utime = now_us(), pos, arrive
     bus.publish("GANTRY_CMD", m)
 
 
 def valve(bus, on, off, utime=None):
-    m = msgs.valve_schedule_t()
+    m = msgs.valve_schedule2_t()
     m.utime = now_us() if utime is None else utime
     m.n_on, m.on_utime, m.n_off, m.off_utime = len(on), list(on), len(off), list(off)
     bus.publish("VALVE_SCHEDULE", m)
@@ -258,7 +258,7 @@ def test_servos_follow_joint_cmd_and_go_limp_when_it_stops(rig):
     assert bus.wait_for(lambda: bus.status().get("resyncs", 0) >= 1, 10), "the bridge never synced"
 
     def ik():
-        m = msgs.joint_cmd_t()
+        m = msgs.joint_cmd2_t()
         m.utime, m.n, m.angle = now_us(), 5, [0.1, 0.2, 0.3, 0.5, -0.25]
         m.reachable, m.clamp_dist_m = True, 0.0
         bus.publish("JOINT_CMD", m)

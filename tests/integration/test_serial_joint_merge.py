@@ -39,7 +39,7 @@ def test_drives_and_wrist_come_out_as_one_five_joint_state_and_a_silent_wrist_ho
         procs.append(merge)
         assert "JOINT_STATE_DELTA + JOINT_STATE_WRIST -> JOINT_STATE" in merge.stdout.readline()
 
-        heard = Heard(lcm_url, JOINT_STATE=msgs.joint_state_t)
+        heard = Heard(lcm_url, JOINT_STATE=msgs.joint_state2_t)
         got, lc = heard.got, heard.lc
 
         def counters():
@@ -49,7 +49,7 @@ def test_drives_and_wrist_come_out_as_one_five_joint_state_and_a_silent_wrist_ho
         hold = [0.15, -0.05, 0.3, 0.4, -0.2]
 
         def command(angles):
-            m = msgs.joint_cmd_t()
+            m = msgs.joint_cmd2_t()
             m.utime = int(time.time() * 1e6)
             m.n, m.angle = 5, list(angles)
             m.reachable, m.clamp_dist_m = True, 0.0
@@ -76,7 +76,7 @@ def test_drives_and_wrist_come_out_as_one_five_joint_state_and_a_silent_wrist_ho
         assert utimes == sorted(utimes)
 
         # a malformed wrist state is rejected and counted, never merged
-        bad = msgs.joint_state_t()
+        bad = msgs.joint_state2_t()
         bad.utime, bad.n, bad.angle, bad.vel = int(time.time() * 1e6), 3, [9.0] * 3, [0.0] * 3
         n_before_bad = len(got["JOINT_STATE"])
         lc.publish("JOINT_STATE_WRIST", bad.encode())

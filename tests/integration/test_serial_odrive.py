@@ -30,7 +30,7 @@ def test_delta_motors_follow_joint_cmd_and_the_drive_watchdog_idles_them_when_co
     try:
         lc = lcm.LCM(lcm_url)
         got = {"JOINT_STATE": [], "RIG_STATUS": []}
-        lc.subscribe("JOINT_STATE", lambda c, d: got[c].append(msgs.joint_state_t.decode(d)))
+        lc.subscribe("JOINT_STATE", lambda c, d: got[c].append(msgs.joint_state2_t.decode(d)))
         lc.subscribe("RIG_STATUS", lambda c, d: got[c].append(msgs.process_status_t.decode(d)))
 
         def counters():
@@ -38,7 +38,7 @@ def test_delta_motors_follow_joint_cmd_and_the_drive_watchdog_idles_them_when_co
             return dict(zip(st[-1].counter_name, st[-1].counter_value)) if st else {}
 
         def command(angles):
-            m = msgs.joint_cmd_t()
+            m = msgs.joint_cmd2_t()
             m.utime = int(time.time() * 1e6)
             m.n, m.angle = 5, list(angles) + [0.0] * (5 - len(angles))
             m.reachable, m.clamp_dist_m = True, 0.0
@@ -109,7 +109,7 @@ class Rig:
                                        stderr=subprocess.PIPE, text=True)
         self.lc = lcm.LCM(lcm_url)
         self.got = {"JOINT_STATE": [], "RIG_STATUS": []}
-        self.lc.subscribe("JOINT_STATE", lambda c, d: self.got[c].append(msgs.joint_state_t.decode(d)))
+        self.lc.subscribe("JOINT_STATE", lambda c, d: self.got[c].append(msgs.joint_state2_t.decode(d)))
         self.lc.subscribe("RIG_STATUS", lambda c, d: self.got[c].append(msgs.process_status_t.decode(d)))
 
     def status(self):
@@ -121,7 +121,7 @@ class Rig:
         return dict(zip(st.counter_name, st.counter_value)) if st else {}
 
     def command(self, angles):
-        m = msgs.joint_cmd_t()
+        m = msgs.joint_cmd2_t()
         m.utime = int(time.time() * 1e6)
         m.n, m.angle = 5, list(angles) + [0.0] * (5 - len(angles))
         m.reachable, m.clamp_dist_m = True, 0.0

@@ -15,7 +15,7 @@ import numpy as np
 from conftest import REPO, program
 from hhr import msgs
 from hhr.paint_wire import PaintMirror
-from hhr.valve_state_t import valve_state_t
+from hhr.valve_state2_t import valve_state2_t
 
 T_WARM = 1_000_000      # bus time the warm-up starts at, us (the sweep starts when the processes answer)
 DT = 10_000             # driver step, us (100 Hz)
@@ -52,12 +52,12 @@ class Driver:
         self.paint.append(self.mirror.view())
 
     def _gantry(self, c, d):
-        m = msgs.gantry_cmd_t.decode(d)
+        m = msgs.gantry_cmd2_t.decode(d)
         self.gantry_cmds.append(m)
         self.g_cmd, self.arrive = m.pos_m, m.arrive_utime
 
     def _sched(self, c, d):
-        m = msgs.valve_schedule_t.decode(d)
+        m = msgs.valve_schedule2_t.decode(d)
         self.schedules.append(m)
         self.valve_events = [e for e in self.valve_events if e[0] <= m.utime]
         self.valve_events += sorted([(t, True) for t in m.on_utime] + [(t, False) for t in m.off_utime])
@@ -81,15 +81,15 @@ class Driver:
         left = max(self.arrive - now, DT) * 1e-6
         v = float(np.clip((self.g_cmd - self.g) / left, -0.3, 0.3))
         self.g = float(np.clip(self.g + v * DT * 1e-6, -0.075, 0.075))
-        st = msgs.state_t()
+        st = msgs.state2_t()
         st.utime, st.pos, st.vel, st.quat = now, (0.30, body_y, 1.0), (0.0, -SWEEP_MPS, 0.0), Q_BODY
-        st.status = msgs.state_t.STATUS_OK
-        js = msgs.joint_state_t()
+        st.status = msgs.state2_t.STATUS_OK
+        js = msgs.joint_state2_t()
         js.utime, js.n, js.angle, js.vel = now, 1, [self.g], [v]
-        vs = valve_state_t()
+        vs = valve_state2_t()
         vs.utime, vs.open = now, self.valve(now)
         vs.n_pending = sum(1 for t, _ in self.valve_events if t > now)
-        tr = msgs.trigger_t()
+        tr = msgs.trigger2_t()
         tr.utime, tr.pressed = now, trigger
         for ch, m in (("TRIGGER", tr), ("JOINT_STATE", js), ("VALVE_STATE", vs), ("TRUTH_VALVE", vs), ("TRUTH_ROBOT", st), ("STATE_ROBOT", st)):
             self.lc.publish(ch, m.encode())

@@ -33,13 +33,13 @@ def test_spray_rig_auto_mode_paints_the_target(lcm_url, tmp_path, repo):
     mirror = PaintMirror()
     for ev in lcm.EventLog(str(run_dir / "bus.lcmlog")):
         if ev.channel == "GANTRY_CMD":
-            gantry.append(msgs.gantry_cmd_t.decode(ev.data))
+            gantry.append(msgs.gantry_cmd2_t.decode(ev.data))
         elif ev.channel == "VALVE_SCHEDULE":
-            sched.append(msgs.valve_schedule_t.decode(ev.data))
+            sched.append(msgs.valve_schedule2_t.decode(ev.data))
         elif ev.channel == "JOINT_STATE":
-            joints.append(msgs.joint_state_t.decode(ev.data).angle[0])
+            joints.append(msgs.joint_state2_t.decode(ev.data).angle[0])
         elif ev.channel == "TRUTH_VALVE":
-            valve_open.append(msgs.valve_state_t.decode(ev.data).open)
+            valve_open.append(msgs.valve_state2_t.decode(ev.data).open)
         elif ev.channel == "PAINT_STATE":
             assert mirror.apply(msgs.paint_update_t.decode(ev.data)), mirror.last_error
             paint.append(mirror.view())

@@ -25,7 +25,7 @@ def trial_events(log: Path):
     out = []
     for ev in lcm.EventLog(str(log), "r"):
         if ev.channel == "TRIAL":
-            out.append(msgs.trial_event_t.decode(ev.data))
+            out.append(msgs.trial_event2_t.decode(ev.data))
     return out
 
 
@@ -35,7 +35,7 @@ def env(lcm_url, tmp_path):
 
 
 def test_two_participants_two_trials_end_to_end(env, repo, tmp_path):
-    from hhr.msgs import trial_event_t as E
+    from hhr.msgs import trial_event2_t as E
     p = hhr("study", "sim", "compliance", "--tasks", "t1", "--participants", "2", env=env, cwd=repo)
     assert p.returncode == 0, p.stderr
     root = tmp_path / "studies" / "compliance"
@@ -68,7 +68,7 @@ def _sha(path: Path) -> str:
 
 
 def test_resume_after_a_crash_keeps_finished_trials(env, repo, tmp_path):
-    from hhr.msgs import trial_event_t as E
+    from hhr.msgs import trial_event2_t as E
     from hhr.studies.questionnaires import PAIRS
     # the compliance study with a TLX after every trial, answers from a file
     study = (repo / "config/studies/compliance.toml").read_text().replace('tlx = "none"', 'tlx = "trial"')

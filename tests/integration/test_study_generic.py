@@ -29,7 +29,7 @@ FAKE_RIG = textwrap.dedent('''
         lc.publish("IMU", m.encode())
         for line, at in done_at.items():
             if abs(t - at) < 0.005:
-                p = msgs.line_progress_t(); p.utime = m.utime; p.line_id = line
+                p = msgs.line_progress2_t(); p.utime = m.utime; p.line_id = line
                 p.start_completion = 1.0; p.completed = True; p.n_lines = 3
                 p.n_completed = sum(1 for a in done_at.values() if a <= t + 0.005)
                 lc.publish("LINE_PROGRESS", p.encode())

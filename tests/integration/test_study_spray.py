@@ -31,12 +31,12 @@ def last_paint_state(log: Path):
             mirror.apply(msgs.paint_update_t.decode(ev.data))
             last = mirror.view()
         elif ev.channel == "TRIAL":
-            trial.append(msgs.trial_event_t.decode(ev.data))
+            trial.append(msgs.trial_event2_t.decode(ev.data))
     return last, trial
 
 
 def test_short_spray_study_end_to_end(lcm_url, repo, tmp_path):
-    from hhr.msgs import trial_event_t as E
+    from hhr.msgs import trial_event2_t as E
     study = (repo / "config/studies/spray-assistance.toml").read_text().replace("duration_s = 90", "duration_s = 10")
     assert study.count("duration_s = 10") == 3
     study_file = tmp_path / "spray-pilot.toml"

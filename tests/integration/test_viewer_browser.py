@@ -263,7 +263,7 @@ def test_trial_controls_and_views(session, lcm_url):
     sc = example_scene()
     got = []
     lc = lcm.LCM(lcm_url)
-    lc.subscribe("TRIAL", lambda ch, data: got.append(msgs.trial_event_t.decode(data)))
+    lc.subscribe("TRIAL", lambda ch, data: got.append(msgs.trial_event2_t.decode(data)))
     # read-only page: the controls are disabled
     ro = session(sc)
     assert ro.page.is_disabled("#trial-start") and not ro.state("control")
@@ -277,7 +277,7 @@ def test_trial_controls_and_views(session, lcm_url):
     deadline = time.monotonic() + 20
     while not got and time.monotonic() < deadline:
         lc.handle_timeout(50)
-    assert got and got[0].event == msgs.trial_event_t.EVENT_START and got[0].participant == 3
+    assert got and got[0].event == msgs.trial_event2_t.EVENT_START and got[0].participant == 3
     # the viewer hears its own event back on the bus and shows the detailed view
     s.wait("hhrViewerState.trialView === 'detailed'")
     # bars 0.1 m apart slide along the 0.7 m path at the trial's 0.3 m/s of bus time
@@ -292,7 +292,7 @@ def test_trial_controls_and_views(session, lcm_url):
     assert b2["t"] > b1["t"]               # moving between frames, extrapolated from the newest bus time
     s.shot("trial-detailed")
     # basic view: direction only (published by a study runner, not the page)
-    s.publish("TRIAL", feed.trial(got[0].utime + 2_000_000, msgs.trial_event_t.EVENT_START, "sweep-0", "view=basic", 1))
+    s.publish("TRIAL", feed.trial(got[0].utime + 2_000_000, msgs.trial_event2_t.EVENT_START, "sweep-0", "view=basic", 1))
     s.wait("hhrViewerState.trialView === 'basic'")
     assert s.state("trialBars")["n"] == 0
     s.settle()
@@ -308,8 +308,8 @@ def test_alignment_places_the_world(session):
     sc = example_scene()
     s = session(sc)
     before = np.array(s.state("rootMatrix")).reshape(4, 4).T
-    m = msgs.alignment_t()
-    m.utime, m.status = 5_000_000, msgs.alignment_t.STATUS_ALIGNED
+    m = msgs.alignment2_t()
+    m.utime, m.status = 5_000_000, msgs.alignment2_t.STATUS_ALIGNED
     m.pos, m.quat = [0.5, -0.2, 0.1], [math.cos(0.3), 0, 0, math.sin(0.3)]
     m.marker_quat = [1, 0, 0, 0]
     s.publish("AR_ALIGNMENT", m)

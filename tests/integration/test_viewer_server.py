@@ -123,7 +123,7 @@ def test_poses_rate_limited_latest_wins(viewer, lcm_url):
 
 
 def test_control_needs_the_token(viewer, lcm_url):
-    listener = BusListener(lcm_url, "TRIAL", msgs.trial_event_t)
+    listener = BusListener(lcm_url, "TRIAL", msgs.trial_event2_t)
     base = viewer.url.rstrip("/")
     start = {"event": "start", "study": "s", "participant": 2, "trial": 1, "task": "sweep-0",
              "condition": "view=basic", "detail": ""}
@@ -162,7 +162,7 @@ def test_control_needs_the_token(viewer, lcm_url):
     asyncio.run(run())
     got = listener.wait(2)
     listener.close()
-    assert [m.event for m in got] == [msgs.trial_event_t.EVENT_START, msgs.trial_event_t.EVENT_STOP]
+    assert [m.event for m in got] == [msgs.trial_event2_t.EVENT_START, msgs.trial_event2_t.EVENT_STOP]
     assert (got[0].study, got[0].participant, got[0].trial, got[0].task, got[0].condition) == \
         ("s", 2, 1, "sweep-0", "view=basic")
 

@@ -110,7 +110,7 @@ def test_cpp_roundtrip(tmp_path):
 
 
 def test_cpp_rejects_malformed(tmp_path):
-    _write_records(tmp_path / "in.bin", [msgs.state_t().encode()[:-3]])
+    _write_records(tmp_path / "in.bin", [msgs.state2_t().encode()[:-3]])
     p = subprocess.run([program("hhr-msg-echo"), str(tmp_path / "in.bin"), str(tmp_path / "o.bin")],
                        capture_output=True, text=True)
     assert p.returncode == 1 and "not a valid hhr message" in p.stderr

@@ -12,9 +12,9 @@ from hhr.bus import Bus
 from hhr.config import ConfigError
 
 
-def state(utime: int, pos=(0.0, 0.0, 0.0)) -> msgs.state_t:
-    m = msgs.state_t()
-    m.utime, m.pos, m.quat, m.status = utime, list(pos), [1.0, 0.0, 0.0, 0.0], msgs.state_t.STATUS_OK
+def state(utime: int, pos=(0.0, 0.0, 0.0)) -> msgs.state2_t:
+    m = msgs.state2_t()
+    m.utime, m.pos, m.quat, m.status = utime, list(pos), [1.0, 0.0, 0.0, 0.0], msgs.state2_t.STATUS_OK
     return m
 
 
@@ -46,8 +46,8 @@ def test_drain_newest_steps_once_on_the_newest_and_counts_the_rest():
     bus = Bus(process.MEMQ_URL)
     proc = process.Process("dut", bus)
     status = proc.status(bus)
-    newest = process.Newest(msgs.state_t, status.counters, "superseded")
-    bus.subscribe("STATE", msgs.state_t, newest.put)
+    newest = process.Newest(msgs.state2_t, status.counters, "superseded")
+    bus.subscribe("STATE", msgs.state2_t, newest.put)
     stepped = []
     for t in range(1, 6):
         bus.publish("STATE", state(t))
@@ -67,7 +67,7 @@ def test_a_handler_that_raises_is_counted_and_the_loop_goes_on(capsys):
         seen.append(m.utime)
         if m.utime == 2:
             raise ZeroDivisionError("bad input")
-    bus.subscribe("STATE", msgs.state_t, handler)
+    bus.subscribe("STATE", msgs.state2_t, handler)
     for t in (1, 2, 3):
         bus.publish("STATE", state(t))
     assert proc.run(bus, status, until=lambda: len(seen) == 3) == 0

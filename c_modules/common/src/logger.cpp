@@ -9,11 +9,13 @@
 // what it recorded when it stops. Its first event is the log's manifest
 // (LOG_MANIFEST, manifest.hpp): what the log was recorded from. It also counts,
 // per channel whose type has a sequence number (imu_t.seq, rigid_body_t.frame,
-// paint_update_t.seq), the messages it never got, and reports them
+// paint_update_t.seq and every *2_t type's seq), the messages it never got, and reports them
 // (missed:<CHANNEL>) with its other counters in RIG_STATUS once a second (wall
 // clock: the logger has no bus time).
 #include <csignal>
 #include <cstdio>
+#include <algorithm>
+#include <array>
 #include <cstring>
 #include <string>
 #include <vector>
@@ -24,6 +26,17 @@
 #include <lcm/lcm.h>
 
 #include "hhr/imu_t.hpp"
+#include "hhr/state2_t.hpp"
+#include "hhr/ee_target2_t.hpp"
+#include "hhr/joint_cmd2_t.hpp"
+#include "hhr/joint_state2_t.hpp"
+#include "hhr/gantry_cmd2_t.hpp"
+#include "hhr/valve_schedule2_t.hpp"
+#include "hhr/valve_state2_t.hpp"
+#include "hhr/trigger2_t.hpp"
+#include "hhr/line_progress2_t.hpp"
+#include "hhr/alignment2_t.hpp"
+#include "hhr/trial_event2_t.hpp"
 #include "hhr/paint_update_t.hpp"
 #include "hhr/process.hpp"
 #include "hhr/rigid_body_t.hpp"
@@ -51,12 +64,26 @@ int64_t fingerprint(const void* data, uint32_t size) {
   return static_cast<int64_t>(h);
 }
 
+// The *2_t types: int64 utime then int32 seq first, so seq is read at byte 16 of the
+// payload (after the 8-byte fingerprint) without decoding the message.
+const std::array<int64_t, 11> kSeqAt16 = {
+    hhr::state2_t::getHash(),       hhr::ee_target2_t::getHash(),      hhr::joint_cmd2_t::getHash(),
+    hhr::joint_state2_t::getHash(), hhr::gantry_cmd2_t::getHash(),     hhr::valve_schedule2_t::getHash(),
+    hhr::valve_state2_t::getHash(), hhr::trigger2_t::getHash(),        hhr::line_progress2_t::getHash(),
+    hhr::alignment2_t::getHash(),   hhr::trial_event2_t::getHash()};
+
 // The sequence number of a message whose type has one; false for other types.
 bool sequence_of(Logger& lg, const lcm_recv_buf_t* rb, int64_t& seq) {
   const int64_t fp = fingerprint(rb->data, rb->data_size);
   const int n = static_cast<int>(rb->data_size);
   bool known = true, ok = false;
-  if (fp == hhr::imu_t::getHash()) {
+  if (std::find(kSeqAt16.begin(), kSeqAt16.end(), fp) != kSeqAt16.end()) {
+    ok = n >= 20;
+    if (ok) {
+      const auto* b = static_cast<const uint8_t*>(rb->data) + 16;
+      seq = static_cast<int32_t>((uint32_t{b[0]} << 24) | (uint32_t{b[1]} << 16) | (uint32_t{b[2]} << 8) | b[3]);
+    }
+  } else if (fp == hhr::imu_t::getHash()) {
     ok = lg.imu.decode(rb->data, 0, n) == n, seq = lg.imu.seq;
   } else if (fp == hhr::rigid_body_t::getHash()) {
     ok = lg.body.decode(rb->data, 0, n) == n, seq = lg.body.frame;

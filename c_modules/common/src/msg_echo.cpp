@@ -14,24 +14,35 @@
 #include <string>
 #include <vector>
 
-#include "hhr/alignment_t.hpp"
-#include "hhr/ee_target_t.hpp"
-#include "hhr/gantry_cmd_t.hpp"
+#include "hhr/alignment2_t.hpp"
+#include "hhr/ee_target2_t.hpp"
+#include "hhr/gantry_cmd2_t.hpp"
 #include "hhr/imu_t.hpp"
-#include "hhr/joint_cmd_t.hpp"
-#include "hhr/joint_state_t.hpp"
-#include "hhr/line_progress_t.hpp"
+#include "hhr/state_t.hpp"  // deprecated: old logs
+#include "hhr/ee_target_t.hpp"  // deprecated: old logs
+#include "hhr/joint_cmd_t.hpp"  // deprecated: old logs
+#include "hhr/joint_state_t.hpp"  // deprecated: old logs
+#include "hhr/gantry_cmd_t.hpp"  // deprecated: old logs
+#include "hhr/valve_schedule_t.hpp"  // deprecated: old logs
+#include "hhr/valve_state_t.hpp"  // deprecated: old logs
+#include "hhr/trigger_t.hpp"  // deprecated: old logs
+#include "hhr/line_progress_t.hpp"  // deprecated: old logs
+#include "hhr/alignment_t.hpp"  // deprecated: old logs
+#include "hhr/trial_event_t.hpp"  // deprecated: old logs
+#include "hhr/joint_cmd2_t.hpp"
+#include "hhr/joint_state2_t.hpp"
+#include "hhr/line_progress2_t.hpp"
 #include "hhr/log_manifest_t.hpp"
 #include "hhr/paint_state_t.hpp"
 #include "hhr/paint_update_t.hpp"
 #include "hhr/process.hpp"
 #include "hhr/process_status_t.hpp"
 #include "hhr/rigid_body_t.hpp"
-#include "hhr/state_t.hpp"
-#include "hhr/trial_event_t.hpp"
-#include "hhr/trigger_t.hpp"
-#include "hhr/valve_schedule_t.hpp"
-#include "hhr/valve_state_t.hpp"
+#include "hhr/state2_t.hpp"
+#include "hhr/trial_event2_t.hpp"
+#include "hhr/trigger2_t.hpp"
+#include "hhr/valve_schedule2_t.hpp"
+#include "hhr/valve_state2_t.hpp"
 
 namespace {
 
@@ -60,13 +71,25 @@ Codec codec() {
 
 const std::vector<Codec>& codecs() {
   static const std::vector<Codec> all = {
-      codec<hhr::imu_t>(),           codec<hhr::rigid_body_t>(),   codec<hhr::state_t>(),
-      codec<hhr::ee_target_t>(),     codec<hhr::joint_cmd_t>(),    codec<hhr::joint_state_t>(),
-      codec<hhr::gantry_cmd_t>(),    codec<hhr::valve_schedule_t>(), codec<hhr::trigger_t>(),
-      codec<hhr::line_progress_t>(), codec<hhr::paint_state_t>(),  codec<hhr::alignment_t>(),
-      codec<hhr::trial_event_t>(),   codec<hhr::process_status_t>(), codec<hhr::valve_state_t>(),
+      codec<hhr::imu_t>(),           codec<hhr::rigid_body_t>(),   codec<hhr::state2_t>(),
+      codec<hhr::ee_target2_t>(),     codec<hhr::joint_cmd2_t>(),    codec<hhr::joint_state2_t>(),
+      codec<hhr::gantry_cmd2_t>(),    codec<hhr::valve_schedule2_t>(), codec<hhr::trigger2_t>(),
+      codec<hhr::line_progress2_t>(), codec<hhr::paint_state_t>(),  codec<hhr::alignment2_t>(),
+      codec<hhr::trial_event2_t>(),   codec<hhr::process_status_t>(), codec<hhr::valve_state2_t>(),
       codec<hhr::paint_update_t>(),
       codec<hhr::log_manifest_t>(),
+      // deprecated (old logs), until 2027-06-30
+      codec<hhr::state_t>(),
+      codec<hhr::ee_target_t>(),
+      codec<hhr::joint_cmd_t>(),
+      codec<hhr::joint_state_t>(),
+      codec<hhr::gantry_cmd_t>(),
+      codec<hhr::valve_schedule_t>(),
+      codec<hhr::valve_state_t>(),
+      codec<hhr::trigger_t>(),
+      codec<hhr::line_progress_t>(),
+      codec<hhr::alignment_t>(),
+      codec<hhr::trial_event_t>(),
   };
   return all;
 }

@@ -27,7 +27,7 @@
 #include "hhr/process.hpp"
 #include "hhr/process_status_t.hpp"
 #include "hhr/rigid_body_t.hpp"
-#include "hhr/state_t.hpp"
+#include "hhr/state2_t.hpp"
 
 using namespace hhr::eskf;
 using Clock = std::chrono::steady_clock;
@@ -46,7 +46,7 @@ struct Receiver {
   int64_t states = 0;
   int8_t last_status = -1;
 
-  void on_state(const lcm::ReceiveBuffer*, const std::string&, const hhr::state_t* m) {
+  void on_state(const lcm::ReceiveBuffer*, const std::string&, const hhr::state2_t* m) {
     const auto now = Clock::now();
     ++states;
     last_status = m->status;

@@ -34,7 +34,7 @@ std::vector<cfg::Key> keys(ProcessConfig& c, std::string& method) {
   return {
       cfg::string("channels.imu", c.imu_channel, "IMU input channel (hhr.imu_t)"),
       cfg::string("channels.mocap", c.mocap_channel, "mocap input channel (hhr.rigid_body_t)"),
-      cfg::string("channels.state", c.state_channel, "state output channel (hhr.state_t)"),
+      cfg::string("channels.state", c.state_channel, "state output channel (hhr.state2_t)"),
       cfg::string("process.name", c.process_name, "name in RIG_STATUS"),
       cfg::integer("process.rt_priority", c.rt_priority, "SCHED_FIFO priority (1-99) if permitted, 0 = normal"),
       cfg::string("delay.method", method, "none | nearest | replay"),

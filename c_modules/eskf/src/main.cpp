@@ -1,5 +1,5 @@
 // hhr-eskf: the thin LCM process around hhr::eskf::Filter.
-//   IMU (hhr.imu_t)           -> Filter::add_imu -> STATE_ROBOT (hhr.state_t), every accepted sample
+//   IMU (hhr.imu_t)           -> Filter::add_imu -> STATE_ROBOT (hhr.state2_t), every accepted sample
 //   MOCAP_ROBOT (rigid_body_t)-> Filter::add_mocap
 //   RIG_STATUS once per second of bus time (the IMU sample time) with the counters.
 // --replay LOG --trace CSV feeds a recorded log's IMU and mocap events, in log order, through
@@ -27,7 +27,7 @@
 #include "hhr/latency.hpp"
 #include "hhr/process.hpp"
 #include "hhr/rigid_body_t.hpp"
-#include "hhr/state_t.hpp"
+#include "hhr/state2_t.hpp"
 
 using namespace hhr::eskf;
 
@@ -60,7 +60,7 @@ struct App {
   int64_t imu_malformed = 0, mocap_malformed = 0, state_out = 0;
   std::string last_error;
   std::string rt_note;   // why real-time priority was refused, "" if granted or not asked
-  hhr::state_t out{};
+  hhr::state2_t out{};
   std::FILE* trace = nullptr;   // --replay: every trace_every-th state goes here
   int64_t trace_every = 50;
 
@@ -128,6 +128,7 @@ struct App {
     out.quat[3] = o.x.q.z();
     out.clock_offset_s = o.x.tau;
     out.status = static_cast<int8_t>(o.status);
+    out.seq = static_cast<int32_t>(state_out);   // +1 per message, 0 first: a consumer counts what it lost
     lcm.publish(cfg.state_channel, &out);
     if (trace && state_out % trace_every == 0) write_trace_row(o);
     ++state_out;

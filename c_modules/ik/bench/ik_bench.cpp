@@ -22,12 +22,12 @@
 
 #include <lcm/lcm-cpp.hpp>
 
-#include "hhr/ee_target_t.hpp"
+#include "hhr/ee_target2_t.hpp"
 #include "hhr/ik/config.hpp"
-#include "hhr/joint_cmd_t.hpp"
+#include "hhr/joint_cmd2_t.hpp"
 #include "hhr/process.hpp"
 #include "hhr/process_status_t.hpp"
-#include "hhr/state_t.hpp"
+#include "hhr/state2_t.hpp"
 
 using hhr::ik::DeltaKinematics;
 using hhr::ik::DeltaStatus;
@@ -335,7 +335,7 @@ int run_bus(int argc, char** argv) {
   std::pair<int64_t*, bool*> ctx(&want, &got);
   auto sub = lcm.subscribeFunction(
       "JOINT_CMD",
-      +[](const lcm::ReceiveBuffer*, const std::string&, const hhr::joint_cmd_t* m, std::pair<int64_t*, bool*>* ctx) {
+      +[](const lcm::ReceiveBuffer*, const std::string&, const hhr::joint_cmd2_t* m, std::pair<int64_t*, bool*>* ctx) {
         if (m->utime == *ctx->first) *ctx->second = true;
       },
       &ctx);
@@ -358,7 +358,7 @@ int run_bus(int argc, char** argv) {
         }
       },
       &proc);
-  hhr::ee_target_t t{};
+  hhr::ee_target2_t t{};
   t.utime = 1;
   // Five-axis: a point ahead of the body, inside the workspace for the identity pose below.
   t.pos[0] = robot == "five_axis" ? 0.22 : 0.08;
@@ -366,9 +366,9 @@ int run_bus(int argc, char** argv) {
   t.pos[2] = robot == "five_axis" ? -0.02 : 0.01;
   t.axis[0] = 1.0;
   t.tool_on = true;
-  hhr::state_t s{};
+  hhr::state2_t s{};
   s.quat[0] = 1.0;
-  s.status = hhr::state_t::STATUS_OK;
+  s.status = hhr::state2_t::STATUS_OK;
   std::vector<double> lat;
   long lost = 0;
   // Warm-up: make sure hhr-ik is up and has the target.

@@ -39,9 +39,9 @@ struct PoseKeys {
 };
 
 void process_keys(std::vector<cfg::Key>& ks, ProcessConfig& p) {
-  ks.push_back(cfg::string("process.state_channel", p.state_channel, "state input channel (hhr.state_t)"));
-  ks.push_back(cfg::string("process.target_channel", p.target_channel, "target input channel (hhr.ee_target_t)"));
-  ks.push_back(cfg::string("process.cmd_channel", p.cmd_channel, "command output channel (hhr.joint_cmd_t)"));
+  ks.push_back(cfg::string("process.state_channel", p.state_channel, "state input channel (hhr.state2_t)"));
+  ks.push_back(cfg::string("process.target_channel", p.target_channel, "target input channel (hhr.ee_target2_t)"));
+  ks.push_back(cfg::string("process.cmd_channel", p.cmd_channel, "command output channel (hhr.joint_cmd2_t)"));
   ks.push_back(cfg::number("process.max_pos_std_m", p.max_pos_std_m,
                            "hold when the ESKF's position std (any axis) exceeds this, m"));
   ks.push_back(cfg::boolean("process.hold_on_mocap_stale", p.hold_on_mocap_stale,

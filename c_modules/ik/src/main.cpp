@@ -11,30 +11,30 @@
 
 #include <lcm/lcm-cpp.hpp>
 
-#include "hhr/ee_target_t.hpp"
+#include "hhr/ee_target2_t.hpp"
 #include "hhr/ik/config.hpp"
 #include "hhr/ik/processor.hpp"
-#include "hhr/joint_cmd_t.hpp"
+#include "hhr/joint_cmd2_t.hpp"
 #include "hhr/latency.hpp"
 #include "hhr/process.hpp"
-#include "hhr/state_t.hpp"
+#include "hhr/state2_t.hpp"
 
 namespace {
 
-static_assert(hhr::state_t::STATUS_INITIALISING == hhr::ik::kStateInitialising);
-static_assert(hhr::state_t::STATUS_OK == hhr::ik::kStateOk);
-static_assert(hhr::state_t::STATUS_MOCAP_STALE == hhr::ik::kStateMocapStale);
-static_assert(hhr::state_t::STATUS_RESET == hhr::ik::kStateReset);
-static_assert(hhr::joint_cmd_t::STATUS_OK == hhr::ik::kCmdOk);
-static_assert(hhr::joint_cmd_t::STATUS_HOLD_NO_TARGET == hhr::ik::kCmdHoldNoTarget);
-static_assert(hhr::joint_cmd_t::STATUS_HOLD_STALE == hhr::ik::kCmdHoldStale);
-static_assert(hhr::joint_cmd_t::STATUS_HOLD_INVALID == hhr::ik::kCmdHoldInvalid);
+static_assert(hhr::state2_t::STATUS_INITIALISING == hhr::ik::kStateInitialising);
+static_assert(hhr::state2_t::STATUS_OK == hhr::ik::kStateOk);
+static_assert(hhr::state2_t::STATUS_MOCAP_STALE == hhr::ik::kStateMocapStale);
+static_assert(hhr::state2_t::STATUS_RESET == hhr::ik::kStateReset);
+static_assert(hhr::joint_cmd2_t::STATUS_OK == hhr::ik::kCmdOk);
+static_assert(hhr::joint_cmd2_t::STATUS_HOLD_NO_TARGET == hhr::ik::kCmdHoldNoTarget);
+static_assert(hhr::joint_cmd2_t::STATUS_HOLD_STALE == hhr::ik::kCmdHoldStale);
+static_assert(hhr::joint_cmd2_t::STATUS_HOLD_INVALID == hhr::ik::kCmdHoldInvalid);
 
 const char* kUsage =
     "usage: hhr-ik --robot five_axis|single_axis [--config FILE] [--set section.key=value]... [--lcm-url URL]\n"
     "\n"
-    "Inverse kinematics at state rate: for every STATE_ROBOT (hhr.state_t) solves the latest\n"
-    "EE_TARGET (hhr.ee_target_t) and publishes JOINT_CMD (hhr.joint_cmd_t): five_axis\n"
+    "Inverse kinematics at state rate: for every STATE_ROBOT (hhr.state2_t) solves the latest\n"
+    "EE_TARGET (hhr.ee_target2_t) and publishes JOINT_CMD (hhr.joint_cmd2_t): five_axis\n"
     "angle = [alpha1, alpha2, alpha3, pitch, yaw] rad; single_axis angle = [gantry position] m.\n"
     "Holds the last valid command (status says why) on a stale/invalid state, no target or a\n"
     "malformed target. RIG_STATUS once a second of bus time with counters.\n"
@@ -79,6 +79,7 @@ class Node {
       status_.message("undecodable payload on " + ch);
       return;
     }
+    state_gaps_.add(state_msg_.seq);
     on_state(rb, ch, &state_msg_);
   }
 
@@ -88,10 +89,11 @@ class Node {
       status_.message("undecodable payload on " + ch);
       return;
     }
+    target_gaps_.add(target_msg_.seq);
     on_target(rb, ch, &target_msg_);
   }
 
-  void on_target(const lcm::ReceiveBuffer*, const std::string&, const hhr::ee_target_t* m) {
+  void on_target(const lcm::ReceiveBuffer*, const std::string&, const hhr::ee_target2_t* m) {
     hhr::ik::TargetIn t;
     t.utime = m->utime;
     std::copy(m->pos, m->pos + 3, t.pos);
@@ -100,7 +102,7 @@ class Node {
     if (!proc_.on_target(t)) status_.message(std::string("rejected EE_TARGET: ") + hhr::ik::target_problem(t));
   }
 
-  void on_state(const lcm::ReceiveBuffer*, const std::string&, const hhr::state_t* m) {
+  void on_state(const lcm::ReceiveBuffer*, const std::string&, const hhr::state2_t* m) {
     const auto t0 = std::chrono::steady_clock::now();
     hhr::ik::StateIn s;
     s.utime = m->utime;
@@ -118,6 +120,7 @@ class Node {
     cmd_.clamp_dist_m = o.clamp_dist_m;
     cmd_.tool_on = o.tool_on;
     cmd_.status = o.status;
+    cmd_.seq = cmd_seq_++;   // +1 per message, 0 first: a consumer counts what it lost
     lcm_.publish(pc_.cmd_channel, &cmd_);
     lat_.add_us(std::chrono::duration<double, std::micro>(std::chrono::steady_clock::now() - t0).count());
     report(m->utime);
@@ -144,6 +147,8 @@ class Node {
     status_.set("guard_tripped", c.guard_tripped);
     status_.set("state_undecodable", state_undecodable_);
     status_.set("target_undecodable", target_undecodable_);
+    status_.set("missed:" + pc_.state_channel, state_gaps_.missed);
+    status_.set("missed:" + pc_.target_channel, target_gaps_.missed);
     // The main's own time from receipt to publish (wall clock, for reporting
     // only), over the last report period.
     status_.set("latency_p50_us", lat_.percentile_us(0.5));
@@ -156,11 +161,13 @@ class Node {
   hhr::ik::IkProcessor proc_;
   hhr::ik::ProcessConfig pc_;
   hhr::StatusReporter status_;
-  hhr::joint_cmd_t cmd_{};
+  hhr::joint_cmd2_t cmd_{};
+  int32_t cmd_seq_ = 0;
+  hhr::SeqGaps state_gaps_, target_gaps_;   // what this process missed of its inputs
   hhr::LatencyTracker lat_;
   int64_t next_report_us_ = INT64_MIN;
-  hhr::state_t state_msg_{};
-  hhr::ee_target_t target_msg_{};
+  hhr::state2_t state_msg_{};
+  hhr::ee_target2_t target_msg_{};
   int64_t state_undecodable_ = 0, target_undecodable_ = 0;
 };
 

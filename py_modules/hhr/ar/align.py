@@ -696,7 +696,7 @@ class WorldOffsetFilter:
         return make_T(self.R, self.m)                                               # eq. 4.20
 
 
-STATUS_NONE, STATUS_CALIBRATING, STATUS_ALIGNED = 0, 1, 2   # as hhr.alignment_t.STATUS_*
+STATUS_NONE, STATUS_CALIBRATING, STATUS_ALIGNED = 0, 1, 2   # as hhr.alignment2_t.STATUS_*
 
 
 @dataclasses.dataclass

@@ -4,7 +4,7 @@ Reads HEADSET_VO (the headset's pose in its own world) and MOCAP_HEADSET (its
 marker in the mocap world), both hhr.rigid_body_t; collects pose pairs with
 the 5 mm hold-off, calibrates both transforms and the clock offset once, then
 keeps re-estimating the world offset through the thesis's smoothing filter
-and publishes it on AR_ALIGNMENT (hhr.alignment_t). RIG_STATUS once a second
+and publishes it on AR_ALIGNMENT (hhr.alignment2_t). RIG_STATUS once a second
 of bus time. "Now" is the newest mocap capture time: the process replays a
 log exactly and runs at any simulator speed.
 """
@@ -36,8 +36,8 @@ def check_pose(msg, channel: str) -> str | None:
 
 
 def alignment_msg(aligner: OnlineAligner, T_world, utime: int, status: int):
-    from hhr.msgs import alignment_t
-    m = alignment_t()
+    from hhr.msgs import alignment2_t
+    m = alignment2_t()
     m.utime = int(utime)
     m.status = status
     m.n_samples = aligner.calibration.n_samples if aligner.calibration else aligner.n_collected

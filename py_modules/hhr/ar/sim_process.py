@@ -4,7 +4,7 @@ Publishes MOCAP_HEADSET (the headset marker in the mocap world, 100 Hz, with
 capture and arrival times) and HEADSET_VO (the optical centre in the
 headset's own drifting world, 60 Hz, stamped on the headset's clock), both
 hhr.rigid_body_t, in order of arrival; the truth on TRUTH_ALIGNMENT
-(hhr.alignment_t: the current world offset, the marker offset, the clock
+(hhr.alignment2_t: the current world offset, the marker offset, the clock
 offset); RIG_STATUS once a second of bus time. Seeded: the same seed and
 config publish the same messages. The walk itself is ``hhr.ar.sim``.
 As a driver it paces itself by the wall clock, ``--speed`` times real time.
@@ -29,7 +29,7 @@ CHUNK_S = 0.5   # simulated ahead in blocks of this much bus time (vectorised, t
 
 def messages(cfg: SimSection, walk: HeadsetWalk, t0: float, t1: float, jitter_rng):
     """(arrival bus time s, channel, message) for every message captured in [t0, t1), unsorted."""
-    from hhr.msgs import alignment_t, rigid_body_t
+    from hhr.msgs import alignment2_t, rigid_body_t
     base = cfg.start_utime
     out = []
     for channel, series, lat, stamp_shift in (
@@ -51,7 +51,7 @@ def messages(cfg: SimSection, walk: HeadsetWalk, t0: float, t1: float, jitter_rn
             out.append((float(arrive[k]), channel, m))
     dt = 1.0 / cfg.truth_hz
     for t in np.arange(np.ceil(t0 / dt - 1e-9), np.ceil(t1 / dt - 1e-9)) * dt:
-        m = alignment_t()
+        m = alignment2_t()
         m.utime = base + int(round(t * 1e6))
         m.pos, m.quat = (list(map(float, v)) for v in matrix_to_pose(walk.T_mw_hw(t)))
         m.marker_pos, m.marker_quat = (list(map(float, v)) for v in matrix_to_pose(walk.T_marker_opt))

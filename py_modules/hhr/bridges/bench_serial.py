@@ -228,7 +228,7 @@ def latency_run(dev: SimDevice, bus: BusProbe, n: int, unplug_at: set[int],
             dev.signal(signal.SIGUSR1)
         state = 1 - k % 2
         t = time.time_ns() // 1000
-        m = msgs.valve_schedule_t()
+        m = msgs.valve_schedule2_t()
         m.utime = t
         m.n_on, m.on_utime = (1, [t]) if state else (0, [])
         m.n_off, m.off_utime = (0, []) if state else (1, [t])
@@ -526,7 +526,7 @@ def run_odrive_case(drop: float, tmp: Path, port: int, seconds: float, seed: int
                           stderr=subprocess.PIPE, text=True)
     lc = lcm.LCM(url)
     states, status = [], []
-    lc.subscribe("JOINT_STATE", lambda c, d: states.append(msgs.joint_state_t.decode(d)))
+    lc.subscribe("JOINT_STATE", lambda c, d: states.append(msgs.joint_state2_t.decode(d)))
     lc.subscribe("RIG_STATUS", lambda c, d: status.append(msgs.process_status_t.decode(d)))
     last = None
     try:
@@ -535,7 +535,7 @@ def run_odrive_case(drop: float, tmp: Path, port: int, seconds: float, seed: int
         while time.monotonic() - t0 < seconds:
             t = time.monotonic() - t0
             last = [c + 0.05 * math.sin(2 * math.pi * 0.5 * t + j) for j, c in enumerate(ODRIVE_CENTRES)]
-            m = msgs.joint_cmd_t()
+            m = msgs.joint_cmd2_t()
             m.utime = time.time_ns() // 1000
             m.n, m.angle = 5, last + [0.0, 0.0]
             m.reachable, m.clamp_dist_m = True, 0.0

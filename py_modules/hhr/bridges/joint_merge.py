@@ -3,7 +3,7 @@
 The five-axis robot's joints come from two drivers: hhr-odrive-bridge reads
 the delta motors (alpha1..alpha3) and hhr-serial-bridge the wrist servos
 (pitch, yaw). The rest of hhr expects one ``JOINT_STATE`` with all five in
-``joint_cmd_t`` order (ARCHITECTURE.md), so the drivers publish on their own
+``joint_cmd2_t`` order (ARCHITECTURE.md), so the drivers publish on their own
 channels and this process merges them.
 
 Each message of the first source (the ``clock``: the drives at 100 Hz) makes
@@ -71,7 +71,7 @@ class JointMerge:
         self.status = StatusReporter(bus, cfg.process)
         self.latest: dict[str, object] = {}
         for k, s in enumerate(cfg.sources):
-            bus.subscribe(s.channel, msgs.joint_state_t, lambda m, s=s, k=k: self.on_state(s, k == 0, m))
+            bus.subscribe(s.channel, msgs.joint_state2_t, lambda m, s=s, k=k: self.on_state(s, k == 0, m))
 
     def on_state(self, src: Source, is_clock: bool, m):
         n = len(src.joints)
@@ -83,7 +83,7 @@ class JointMerge:
         if not is_clock:
             self.status.maybe_publish(m.utime)  # reports go on while the clock source is silent
             return
-        out = self.msgs.joint_state_t()
+        out = self.msgs.joint_state2_t()
         out.utime, out.n = m.utime, self.cfg.n
         angle, vel = [0.0] * self.cfg.n, [0.0] * self.cfg.n
         for s in self.cfg.sources:

@@ -66,7 +66,7 @@ OWN_ERRORS = ERROR_INVALID_STATE | ERROR_WATCHDOG   # what the bridge's re-arm m
 
 @dataclass
 class AxisConfig:
-    joint: int = 0               # index into joint_cmd_t.angle
+    joint: int = 0               # index into joint_cmd2_t.angle
     port: str = ""               # serial device of the ODrive that drives it
     axis: int = 0                # 0 or 1 on that ODrive
     turns_per_rad: float = 1.0 / (2 * math.pi)  # motor turns per joint radian (gearing)
@@ -344,7 +344,7 @@ class OdriveBridge:
         self.axis_state: dict = {}
         self.axis_error: dict = {}
         self.faulted: dict = {}       # axis -> the error that latched it (not commanded until cleared)
-        bus.subscribe(cfg.joint_cmd_channel, msgs.joint_cmd_t, self.on_joint_cmd)
+        bus.subscribe(cfg.joint_cmd_channel, msgs.joint_cmd2_t, self.on_joint_cmd)
 
     def on_joint_cmd(self, m):
         need = max(a.joint for a in self.cfg.axes) + 1
@@ -580,7 +580,7 @@ class OdriveBridge:
         elif not self.ready():
             self.status.count("joint_state_held_not_ready")
         else:
-            m = self.msgs.joint_state_t()
+            m = self.msgs.joint_state2_t()
             m.utime, m.n = self.fb_t, len(self.cfg.axes)
             m.angle = [self.fb[k][0] for k in range(m.n)]
             m.vel = [self.fb[k][1] for k in range(m.n)]

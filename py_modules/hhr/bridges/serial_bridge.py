@@ -41,7 +41,7 @@ class Channels:
     valve_state: str = "VALVE_STATE"          # the firmware's actuation reports (the paint model's valve)
     status: str = "RIG_STATUS"
     joint_cmd: str = "JOINT_CMD"              # servos: the five-axis IK's output
-    servo_state: str = "JOINT_STATE_WRIST"    # servos: the commanded pitch/yaw as joint_state_t
+    servo_state: str = "JOINT_STATE_WRIST"    # servos: the commanded pitch/yaw as joint_state2_t
 
 
 @dataclass
@@ -57,7 +57,7 @@ class SerialBridgeConfig:
     home_speed_m_s: float = 0.0    # 0: the firmware's default
     travel_m: float = 0.2          # reject commands outside +-travel_m / 2 here, with a message
     inkjet_width_m: float = 0.5e-3  # inkjet: spray width, the nozzles within half of it fire
-    servo_joints: list[int] = field(default_factory=lambda: [3, 4])  # servos: pitch, yaw in joint_cmd_t.angle
+    servo_joints: list[int] = field(default_factory=lambda: [3, 4])  # servos: pitch, yaw in joint_cmd2_t.angle
     servo_command_hz: float = 100.0  # servos: JOINT_CMD comes at IMU rate; hobby servos take 50 Hz
     realtime_priority: int = 0     # > 0: run as SCHED_FIFO at this priority (1-99); a hardware driver on a shared host
     process: str = "serial-bridge"
@@ -112,10 +112,10 @@ class Bridge:
         self.servo_pending: list[int] | None = None
         self.next_servo = 0.0
         if cfg.robot == "servos":
-            bus.subscribe(cfg.channels.joint_cmd, msgs.joint_cmd_t, self.on_joint_cmd)
+            bus.subscribe(cfg.channels.joint_cmd, msgs.joint_cmd2_t, self.on_joint_cmd)
         else:
-            bus.subscribe(cfg.channels.gantry_cmd, msgs.gantry_cmd_t, self.on_gantry)
-            bus.subscribe(cfg.channels.valve_schedule, msgs.valve_schedule_t, self.on_valve)
+            bus.subscribe(cfg.channels.gantry_cmd, msgs.gantry_cmd2_t, self.on_gantry)
+            bus.subscribe(cfg.channels.valve_schedule, msgs.valve_schedule2_t, self.on_valve)
 
     # ---------------------------------------------------------- bus -> robot
     def _reject(self, what: str):
@@ -228,11 +228,11 @@ class Bridge:
             self.dev_counters = {f"dev_{k}": v for k, v in msg.as_dict().items() if k != "t_us"}
         elif isinstance(msg, p.Actuation):
             self.status.count("actuations")
-            m = self.msgs.valve_state_t()
+            m = self.msgs.valve_state2_t()
             m.utime, m.open, m.n_pending = h(msg.t_us), bool(msg.open), 0
             self.bus.publish(self.cfg.channels.valve_state, m)
         elif isinstance(msg, p.ServoState):
-            m = self.msgs.joint_state_t()
+            m = self.msgs.joint_state2_t()
             m.utime, m.n = h(msg.t_us), 2
             m.angle, m.vel = [x * 1e-6 for x in msg.angle_urad], [0.0, 0.0]
             self.bus.publish(self.cfg.channels.servo_state, m)
@@ -264,7 +264,7 @@ class Bridge:
         self.last_flags = flags
         if self.cfg.robot == "servos":
             return  # their angles come as servo_state
-        m = self.msgs.joint_state_t()
+        m = self.msgs.joint_state2_t()
         m.utime, m.n = utime, 1
         if self.inkjet:  # the row's "carriage" is where the bridge last pointed the nozzles
             m.angle, m.vel = [self.ink_pos if now_us() >= self.ink_arrive else self.ink_prev_pos], [0.0]
@@ -275,7 +275,7 @@ class Bridge:
 
     def publish_trigger(self, pressed: bool, utime: int):
         self.trigger_pressed = pressed
-        m = self.msgs.trigger_t()
+        m = self.msgs.trigger2_t()
         m.utime, m.pressed = utime, pressed
         self.bus.publish(self.cfg.channels.trigger, m)
         self.status.count("trigger_out")

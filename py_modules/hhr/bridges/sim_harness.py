@@ -63,9 +63,9 @@ class SimDevice:
 class BusProbe:
     """Subscribes to channels and keeps every decoded message with its arrival time."""
 
-    TYPES = {"JOINT_STATE": msgs.joint_state_t, "JOINT_STATE_WRIST": msgs.joint_state_t,
-             "TRIGGER": msgs.trigger_t, "RIG_STATUS": msgs.process_status_t,
-             "IMU": msgs.imu_t, "VALVE_STATE": msgs.valve_state_t}
+    TYPES = {"JOINT_STATE": msgs.joint_state2_t, "JOINT_STATE_WRIST": msgs.joint_state2_t,
+             "TRIGGER": msgs.trigger2_t, "RIG_STATUS": msgs.process_status_t,
+             "IMU": msgs.imu_t, "VALVE_STATE": msgs.valve_state2_t}
 
     def __init__(self, url: str):
         self.lc = lcm.LCM(url)

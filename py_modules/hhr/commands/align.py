@@ -48,7 +48,7 @@ def _load_cfg(args):
 
 
 def read_log(path: str, vo_channel: str, mocap_channel: str, truth_channel: str = "TRUTH_ALIGNMENT"):
-    """(vo PoseSeries, mocap PoseSeries, truth list of alignment_t, counts) from an lcm-logger log."""
+    """(vo PoseSeries, mocap PoseSeries, truth list of alignment2_t, counts) from an lcm-logger log."""
     import hhr.msgs as msgs
     from hhr.lcmlog import LogError, LogReader
     from hhr.ar.align import PoseSeries
@@ -74,7 +74,7 @@ def read_log(path: str, vo_channel: str, mocap_channel: str, truth_channel: str 
             first_error = first_error or f"{ev.channel}: {e}"
             continue
         if ev.channel == truth_channel:
-            if isinstance(m, msgs.alignment_t):
+            if isinstance(m, msgs.alignment2_t):
                 truth.append(m)
             continue
         if not isinstance(m, msgs.rigid_body_t) or check_pose(m, ev.channel):

@@ -1,6 +1,6 @@
 """hhr-drawing-planner: the drawing robot's tactical planner on the LCM bus.
 
-Inputs: ``STATE_ROBOT`` (hhr.state_t) gives "now" and the robot body pose; the
+Inputs: ``STATE_ROBOT`` (hhr.state2_t) gives "now" and the robot body pose; the
 reach centre is the body pose times a configured body->reach-centre offset.
 The pen tip is what the robot itself knows (``reach.tip_source = "model"``,
 the default): the forward kinematics of its own ``JOINT_STATE`` (the robot's
@@ -20,8 +20,8 @@ otherwise, and lifts off the line after ``planner.lift_after_s`` of not being
 ready (hhr.drawing.planner); it never assumes the tip is where it was sent.
 ``"truth"`` is an ORACLE for comparison, never for a robot: the simulator's
 ``TRUTH_TIP`` (hhr.rigid_body_t) when fresh; the planner then says so on
-stderr and in RIG_STATUS (``oracle_truth_tip``), and reports name it. Outputs: ``EE_TARGET`` (hhr.ee_target_t) on every state message (IMU
-rate), ``LINE_PROGRESS`` (hhr.line_progress_t) on every change, ``RIG_STATUS``
+stderr and in RIG_STATUS (``oracle_truth_tip``), and reports name it. Outputs: ``EE_TARGET`` (hhr.ee_target2_t) on every state message (IMU
+rate), ``LINE_PROGRESS`` (hhr.line_progress2_t) on every change, ``RIG_STATUS``
 once a second of bus time. All parameters come from config/drawing.toml with
 ``--set section.key=value`` overrides.
 """
@@ -200,10 +200,10 @@ class DrawingNode:
 
     def _bad_state(self, m) -> str:
         if not all(math.isfinite(v) for v in list(m.pos) + list(m.quat)):
-            return "state_t.pos/quat not finite"
+            return "state2_t.pos/quat not finite"
         n = math.sqrt(sum(v * v for v in m.quat))
         if abs(n - 1.0) > 1e-3:
-            return f"state_t.quat not unit (norm {n:.4f})"
+            return f"state2_t.quat not unit (norm {n:.4f})"
         return ""
 
     def on_state(self, m) -> None:
@@ -214,7 +214,7 @@ class DrawingNode:
             return
         self.counters["state_in"] += 1
         now_us = int(m.utime)
-        st = self.msgs.state_t
+        st = self.msgs.state2_t
         centre = np.asarray(m.pos, float) + quat_rotate(m.quat, self.offset)
         R = self.cfg.planner.reach_radius_m
         if m.status in (st.STATUS_INITIALISING, st.STATUS_RESET):
@@ -260,14 +260,14 @@ class DrawingNode:
         self.last_target = out
         self._publish_target(now_us, out.pos, out.axis, out.tool_on)
         for line, s, e, done in out.events:
-            p = self.msgs.line_progress_t()
+            p = self.msgs.line_progress2_t()
             p.utime, p.line_id, p.start_completion, p.end_completion, p.completed = now_us, line, s, e, done
             p.n_lines, p.n_completed = self.store.n, self.store.n_completed
             self.publish(self.cfg.channels.progress, p)
             self.counters["progress_out"] += 1
 
     def _publish_target(self, now_us, pos, axis, tool_on):
-        t = self.msgs.ee_target_t()
+        t = self.msgs.ee_target2_t()
         t.utime = now_us
         t.pos = [float(v) for v in pos]
         t.axis = [float(v) for v in axis]
@@ -348,7 +348,7 @@ def run(proc: process.Process, args) -> int:
     # keep only the newest state: a planner that fell behind (a loaded machine, a simulator
     # faster than real time) answers where the robot is now instead of working through a
     # queue of states that are history; with no backlog every state is stepped as it comes
-    pending = process.Newest(msgs.state_t, node.counters, "state_superseded")
+    pending = process.Newest(msgs.state2_t, node.counters, "state_superseded")
 
     def on_state(m):
         if node._bad_state(m):
@@ -368,9 +368,9 @@ def run(proc: process.Process, args) -> int:
         status.message = node.message
         status.maybe_publish(now["us"])
 
-    bus.subscribe(cfg.channels.state, msgs.state_t, on_state)
+    bus.subscribe(cfg.channels.state, msgs.state2_t, on_state)
     if cfg.reach.tip_source == "model":
-        bus.subscribe(cfg.channels.joint_state, msgs.joint_state_t, node.on_joint_state)
+        bus.subscribe(cfg.channels.joint_state, msgs.joint_state2_t, node.on_joint_state)
     elif cfg.reach.tip_source == "truth":
         proc.say(f"ORACLE: the pen tip is the simulator's {cfg.channels.tip} "
                  f"(reach.tip_source = \"truth\"), which no robot has; for comparison only")

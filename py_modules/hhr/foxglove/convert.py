@@ -521,10 +521,14 @@ class Converter:
                                 name=f"{m.deputy_id}/{cid or '(deputy)'}", file="", line=0).encode(), pub_ns))
 
     _DERIVE = {
-        "hhr.state_t": _d_state,
+        "hhr.state2_t": _d_state,
+        "hhr.state_t": _d_state,                 # deprecated types: old logs (lcmtypes/README.md)
         "hhr.rigid_body_t": _d_rigid,
+        "hhr.joint_state2_t": _d_joints,
         "hhr.joint_state_t": _d_joints,
+        "hhr.ee_target2_t": _d_target,
         "hhr.ee_target_t": _d_target,
+        "hhr.line_progress2_t": _d_progress,
         "hhr.line_progress_t": _d_progress,
         "hhr.paint_state_t": _d_paint,
         "hhr.paint_update_t": _d_paint_update,

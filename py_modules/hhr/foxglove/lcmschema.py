@@ -108,7 +108,7 @@ def parse_lcm(text: str, where: str = "<lcm>") -> list[LcmStruct]:
 
 
 def load_structs(lcm_dir: Path | str = LCMTYPES_DIR) -> dict[str, LcmStruct]:
-    """Every struct of ``lcm_dir/*.lcm`` by short name (``state_t``), and of its subfolders
+    """Every struct of ``lcm_dir/*.lcm`` by short name (``state2_t``), and of its subfolders
     (other packages' wire types, e.g. procman's ``procman_lcm/``) by full name (``procman_lcm.output_t``)."""
     out: dict[str, LcmStruct] = {}
     files = sorted(Path(lcm_dir).glob("*.lcm"))
@@ -282,7 +282,7 @@ def make_decoder(s: LcmStruct):
     The same layout lcm-gen decodes (big-endian, strings as int32 length with a NUL,
     booleans as int8, variable arrays sized by an earlier field), with one
     ``struct.unpack_from`` per run of fixed-size fields: 5x cheaper than the
-    binding's decode plus ``make_to_dict`` on a state_t. Raises struct.error or
+    binding's decode plus ``make_to_dict`` on a state2_t. Raises struct.error or
     ValueError on a truncated payload. Tests check it field for field against lcm-gen.
     """
     if any(f.type not in PRIMITIVES or len(f.dims) > 1 for f in s.fields):

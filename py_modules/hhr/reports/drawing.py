@@ -64,13 +64,16 @@ class DrawingResult:
 
 def _read(log_path):
     from hhr.lcmlog import LogReader
-    wanted = {"EE_TARGET": msgs.ee_target_t, "LINE_PROGRESS": msgs.line_progress_t, "TRUTH_TIP": msgs.rigid_body_t,
-              "JOINT_CMD": msgs.joint_cmd_t, "STATE_ROBOT": msgs.state_t, "TRUTH_ROBOT": msgs.state_t,
+    wanted = {"EE_TARGET": msgs.ee_target2_t, "LINE_PROGRESS": msgs.line_progress2_t, "TRUTH_TIP": msgs.rigid_body_t,
+              "JOINT_CMD": msgs.joint_cmd2_t, "STATE_ROBOT": msgs.state2_t, "TRUTH_ROBOT": msgs.state2_t,
               "RIG_STATUS": msgs.process_status_t}
     out = {k: [] for k in wanted}
     with LogReader(log_path, channels=wanted) as log:
         for _ts, ch, data in log.iter_raw():
-            out[ch].append(wanted[ch].decode(data))
+            m = msgs.decode(data)   # by fingerprint: an old log's deprecated types (no seq) read the same
+            if type(m).__name__.replace("2_t", "_t") != wanted[ch].__name__.replace("2_t", "_t"):
+                raise msgs.DecodeError(f"{ch}: {type(m).__name__}, expected {wanted[ch].__name__}")
+            out[ch].append(m)
         out["_problems"] = [str(p) for p in log.problems]
     return out
 

@@ -696,7 +696,7 @@ def run(proc, args) -> int:
     from hhr import msgs
     bus = proc.open_bus(args.lcm_url)
     # the person watches the display: the steer hand follows the planner's target
-    bus.subscribe("EE_TARGET", msgs.ee_target_t, world.on_ee_target)
+    bus.subscribe("EE_TARGET", msgs.ee_target2_t, world.on_ee_target)
     faults = FaultControl(devices)
     signal.signal(signal.SIGUSR1, lambda *_: faults.next())
     print(f"hhr-sim-hw: world at bus time {cfg.start_utime}; Motive on {devices.motive.dest[0]}:"
@@ -715,7 +715,7 @@ def run(proc, args) -> int:
             for channel, m in world.step():
                 out = devices.route(channel, m)
                 if out is not None:
-                    bus.lc.publish(out, m.encode())
+                    bus.publish(out, m)
             due = wall0 + world.t
             while True:
                 left = due - time.monotonic()

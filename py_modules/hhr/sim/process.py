@@ -55,12 +55,12 @@ def run(proc: process.Process, args) -> int:
     world = World(cfg)
     from hhr import msgs
     bus = proc.open_bus(args.lcm_url)
-    bus.subscribe("JOINT_CMD", msgs.joint_cmd_t, world.on_joint_cmd)
-    bus.subscribe("GANTRY_CMD", msgs.gantry_cmd_t, world.on_gantry_cmd)
-    bus.subscribe("VALVE_SCHEDULE", msgs.valve_schedule_t, world.on_valve_schedule)
-    bus.subscribe("EE_TARGET", msgs.ee_target_t, world.on_ee_target)
+    bus.subscribe("JOINT_CMD", msgs.joint_cmd2_t, world.on_joint_cmd)
+    bus.subscribe("GANTRY_CMD", msgs.gantry_cmd2_t, world.on_gantry_cmd)
+    bus.subscribe("VALVE_SCHEDULE", msgs.valve_schedule2_t, world.on_valve_schedule)
+    bus.subscribe("EE_TARGET", msgs.ee_target2_t, world.on_ee_target)
     if world.person is not None:   # the user-control person watches the drawing's progress
-        bus.subscribe("LINE_PROGRESS", msgs.line_progress_t, world.on_line_progress)
+        bus.subscribe("LINE_PROGRESS", msgs.line_progress2_t, world.on_line_progress)
     status = proc.status(bus, "sim")
     n_ticks = None if duration is None else round(duration * cfg.imu.rate_hz)
     wall0 = time.monotonic()

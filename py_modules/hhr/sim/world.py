@@ -21,7 +21,7 @@ messages due on the bus at that moment, as ``(channel, message)`` pairs:
   maps the device clock to, arriving ``valve_report_latency_ms`` later (the
   serial frame and the bridge), plus the 10 Hz state refresh; what a
   controller may read, where ``TRUTH_VALVE`` is the valve as it is, for scoring);
-* ground truth: ``TRUTH_ROBOT`` (``state_t``) at ``truth_rate_hz``.
+* ground truth: ``TRUTH_ROBOT`` (``state2_t``) at ``truth_rate_hz``.
 
 Frames: world = mocap frame, z up. Body = the IMU frame, x forward, z up.
 The mocap reports the marker frame ``T_world_marker = T_world_body @ T_body_marker``.
@@ -557,11 +557,11 @@ class World:
                 self.valve_open = state
             tenth = self.tick % round(self.cfg.imu.rate_hz / 10) == 0
             if changed or tenth:
-                vm = self.msgs.valve_state_t()
+                vm = self.msgs.valve_state2_t()
                 vm.utime, vm.open, vm.n_pending = self.utime, self.valve_open, len(self.valve_events)
                 out.append(("TRUTH_VALVE", vm))
                 # the same event as the device reports it: stamped when it switched, heard later
-                rm = self.msgs.valve_state_t()
+                rm = self.msgs.valve_state2_t()
                 rm.utime, rm.open, rm.n_pending = self.utime, self.valve_open, len(self.valve_events)
                 lat = r.valve_report_latency_ms + (float(self.report_rng.uniform(0, r.valve_report_jitter_ms))
                                                    if r.valve_report_jitter_ms > 0 else 0.0)
@@ -575,11 +575,11 @@ class World:
             # loading its target) learns that the trigger is held
             if pressed != self.trigger_pressed or tenth:
                 self.trigger_pressed = pressed
-                tm = self.msgs.trigger_t()
+                tm = self.msgs.trigger2_t()
                 tm.utime, tm.pressed = self.utime, pressed
                 out.append(("TRIGGER", tm))
         if r.kind != "none" and self.tick % self.joint_every == 0:
-            js = self.msgs.joint_state_t()
+            js = self.msgs.joint_state2_t()
             js.utime, js.n = self.utime, len(self.joints)
             js.angle, js.vel = list(self.joints), list(self.joint_vel)
             out.append(("JOINT_STATE", js))
@@ -607,7 +607,7 @@ class World:
         return p, rot.qmul(body_quat, q_body)
 
     def truth_state(self):
-        m = self.msgs.state_t()
+        m = self.msgs.state2_t()
         m.utime = self.utime
         m.pos, m.vel, m.quat = list(self.pos), list(self.vel), list(self.quat)
         m.ang_vel = list(self.omega)

@@ -108,7 +108,7 @@ def world_target(cfg: C.SprayConfig) -> Target:
 
 
 def check_state(msg) -> str | None:
-    """Why a state_t cannot be used, or None."""
+    """Why a state2_t cannot be used, or None."""
     vals = list(msg.pos) + list(msg.quat) + list(msg.vel)
     if not all(math.isfinite(v) for v in vals):
         return "non-finite pos/quat/vel"
@@ -119,7 +119,7 @@ def check_state(msg) -> str | None:
 
 def check_joint(msg, index: int) -> str | None:
     if msg.n <= index:
-        return f"joint_state_t.n = {msg.n}, need joint index {index}"
+        return f"joint_state2_t.n = {msg.n}, need joint index {index}"
     if not (math.isfinite(msg.angle[index]) and math.isfinite(msg.vel[index])):
         return "non-finite carriage position/speed"
     return None

@@ -68,8 +68,8 @@ class TargetConfig:
 
 @dataclasses.dataclass
 class Channels:
-    pose: str = "STATE_ROBOT"           # planner and paint model: estimated body pose (hhr.state_t)
-    joint_state: str = "JOINT_STATE"    # carriage position, angle[joint_index] in m (hhr.joint_state_t)
+    pose: str = "STATE_ROBOT"           # planner and paint model: estimated body pose (hhr.state2_t)
+    joint_state: str = "JOINT_STATE"    # carriage position, angle[joint_index] in m (hhr.joint_state2_t)
     valve_state: str = "VALVE_STATE"    # paint model: the valve's transitions as the firmware reports them
     valve_schedule: str = "VALVE_SCHEDULE"
     truth_pose: str = "TRUTH_ROBOT"     # scorer (paint.inputs = "truth") only: true body pose

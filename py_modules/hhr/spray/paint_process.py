@@ -144,8 +144,8 @@ def main(argv=None, bus=None) -> int:
 
 def run(proc: process.Process, args) -> int:
     cfg, target, bus, status = common.open_process(proc, args)
-    from hhr.msgs import joint_state_t, state_t, valve_schedule_t
-    from hhr.valve_state_t import valve_state_t
+    from hhr.msgs import joint_state2_t, state2_t, valve_schedule2_t
+    from hhr.valve_state2_t import valve_state2_t
     ch = cfg.channels
     truth = cfg.paint.inputs == "truth"
     pose_ch, valve_ch = (ch.truth_pose, ch.truth_valve) if truth else (ch.pose, ch.valve_state)
@@ -187,12 +187,12 @@ def run(proc: process.Process, args) -> int:
             if t >= msg.utime:
                 model.valve.add(t, v)
 
-    bus.subscribe(pose_ch, state_t, on_pose)
-    bus.subscribe(ch.joint_state, joint_state_t, on_joint)
+    bus.subscribe(pose_ch, state2_t, on_pose)
+    bus.subscribe(ch.joint_state, joint_state2_t, on_joint)
     if truth or cfg.paint.valve_source == "state":
-        bus.subscribe(valve_ch, valve_state_t, on_valve)
+        bus.subscribe(valve_ch, valve_state2_t, on_valve)
     else:
-        bus.subscribe(ch.valve_schedule, valve_schedule_t, on_schedule)
+        bus.subscribe(ch.valve_schedule, valve_schedule2_t, on_schedule)
     proc.run(bus, status)
     # stopped (the run is over): paint what is still queued first, so the final figures cover the
     # whole run even when a loaded machine left this process behind (bounded: the stop timeout is 10 s)

@@ -5,7 +5,7 @@ semi:   the valve opens when spraying raises the score (the dense simulation of
         eq. 6.6-6.7 on the stationary path); the carriage is held at the centre.
 auto:   the receding-horizon planner (ch. 6.2) moves the carriage and times the valve.
 
-Reads the body pose (STATE_ROBOT, hhr.state_t), the carriage (JOINT_STATE), the
+Reads the body pose (STATE_ROBOT, hhr.state2_t), the carriage (JOINT_STATE), the
 trigger (TRIGGER) and, to stay in step with the paint model, PAINT_STATE.
 Publishes GANTRY_CMD and VALVE_SCHEDULE at ``process.rate_hz`` of bus time
 (the pose message time) and RIG_STATUS at 1 Hz.
@@ -266,7 +266,7 @@ def run(proc: process.Process, args) -> int:
     if args.mode:
         args.set.append(f"process.mode={args.mode}")
     cfg, target, bus, status = common.open_process(proc, args)
-    from hhr.msgs import gantry_cmd_t, joint_state_t, paint_update_t, state_t, trigger_t, valve_schedule_t
+    from hhr.msgs import gantry_cmd2_t, joint_state2_t, paint_update_t, state2_t, trigger2_t, valve_schedule2_t
     ch = cfg.channels
     clock = BusClock()
     core = PlannerCore(cfg, target, clock=clock)
@@ -274,9 +274,9 @@ def run(proc: process.Process, args) -> int:
 
     def publish(now, out):
         g, arrive, on, off = out
-        gc = gantry_cmd_t()
+        gc = gantry_cmd2_t()
         gc.utime, gc.pos_m, gc.arrive_utime = now, float(g), int(arrive)
-        vs = valve_schedule_t()
+        vs = valve_schedule2_t()
         vs.utime = now
         vs.n_on, vs.on_utime = len(on), [int(x) for x in on]
         vs.n_off, vs.off_utime = len(off), [int(x) for x in off]
@@ -284,7 +284,7 @@ def run(proc: process.Process, args) -> int:
         bus.publish(ch.valve_schedule, vs)
         status.count("commands")
 
-    pending = process.Newest(state_t, status.counters, "poses_superseded")   # a newer pose came before it was acted on
+    pending = process.Newest(state2_t, status.counters, "poses_superseded")   # a newer pose came before it was acted on
 
     def on_pose(msg):
         clock.saw(msg.utime)
@@ -300,7 +300,7 @@ def run(proc: process.Process, args) -> int:
         if msg is None:
             return
         last_now[0] = msg.utime
-        ok = msg.status == state_t.STATUS_OK
+        ok = msg.status == state2_t.STATUS_OK
         out = core.on_pose(msg.utime, msg.pos, msg.quat, msg.vel, ok)
         if out is not None:
             publish(msg.utime, out)
@@ -336,9 +336,9 @@ def run(proc: process.Process, args) -> int:
         for k, v in mirror.counters("paint").items():   # values, not increments (Counter.update adds)
             status.counters[k] = v
 
-    bus.subscribe(ch.pose, state_t, on_pose)
-    bus.subscribe(ch.joint_state, joint_state_t, on_joint)
-    bus.subscribe(ch.trigger, trigger_t, on_trigger)
+    bus.subscribe(ch.pose, state2_t, on_pose)
+    bus.subscribe(ch.joint_state, joint_state2_t, on_joint)
+    bus.subscribe(ch.trigger, trigger2_t, on_trigger)
     paint_ch = ch.paint_state
     if cfg.process.paint_source == "truth":
         paint_ch = ch.truth_paint_state

@@ -49,7 +49,7 @@ def segment(data: dict, study_id: str, participant: int, trial: int, fallback: t
     """The trial's part of the log: START..STOP by bus time. ``fallback``
     (start, stop) utimes from the session record stand in when the logger
     missed the events (the runner stamps both with the same bus clock)."""
-    from hhr.msgs import trial_event_t as E
+    from hhr.msgs import trial_event2_t as E
     evs = [m for _, m in data.get("TRIAL", []) if m.study == study_id and m.participant == participant
            and m.trial == trial]
     start = [m.utime for m in evs if m.event == E.EVENT_START]

@@ -203,7 +203,7 @@ class Drawing:
     def channels(study: Study) -> tuple[str, ...]:
         return (study.analysis.get("progress_channel", "LINE_PROGRESS"),)
 
-    done_type = "line_progress_t"
+    done_type = "line_progress2_t"
 
     @staticmethod
     def done_channel(study: Study) -> str:

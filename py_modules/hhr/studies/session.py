@@ -303,15 +303,15 @@ class Session:
         return env, {"speed_factor": speed_factor}
 
     def _event(self, bus, trial: Trial, event: int, utime: int, detail: str = ""):
-        from hhr.msgs import trial_event_t
-        m = trial_event_t()
+        from hhr.msgs import trial_event2_t
+        m = trial_event2_t()
         m.utime, m.study, m.participant, m.trial = int(utime), self.study.id, self.participant, trial.index
         m.condition, m.task, m.event, m.detail = trial.condition.label, trial.task.id, event, detail
         bus.publish("TRIAL", m)
 
     def _run_trial(self, state: dict, trial: Trial):
         from hhr.bus import Bus
-        from hhr.msgs import trial_event_t as E
+        from hhr.msgs import trial_event2_t as E
         from hhr.rig import Runner
         key = str(trial.index)
         rec = state["trials"].get(key, {})
@@ -427,7 +427,7 @@ class Session:
             log.close()
 
     def _questionnaire(self, state: dict, trial: Trial, bus=None, utime: int = 0):
-        from hhr.msgs import trial_event_t as E
+        from hhr.msgs import trial_event2_t as E
         rec = state["trials"][str(trial.index)]
         if trial.questionnaire:
             # Ctrl-C while answering must interrupt the prompt (the trial stays "ran",

@@ -47,7 +47,7 @@ def _dumps(d: dict) -> str:
 
 
 def state(ch: str, mid: int, m) -> str:
-    """state_t (STATE_ROBOT, TRUTH_ROBOT): pose, velocity, status."""
+    """state2_t (STATE_ROBOT, TRUTH_ROBOT): pose, velocity, status."""
     return _dumps({"t": "state", "ch": ch, "id": mid, "u": m.utime, "p": _v(m.pos), "q": _v(m.quat),
                    "v": _v(m.vel), "sd": _v(m.pos_std), "s": m.status})
 
@@ -137,14 +137,14 @@ def decode_paint_frame(data: bytes) -> dict:
 # channel kind -> (lcm type name, encoder, is a pose stream rate-limited per client)
 # kind -> (message type, encoder (channel, message id, message) -> frame, latest only)
 KINDS: dict[str, tuple[str, Callable[..., str | bytes], bool]] = {
-    "state": ("state_t", state, True),
+    "state": ("state2_t", state, True),
     "body": ("rigid_body_t", rigid_body, True),
-    "ee": ("ee_target_t", ee_target, True),
-    "joints": ("joint_cmd_t", joint_cmd, True),
-    "line": ("line_progress_t", line_progress, False),
+    "ee": ("ee_target2_t", ee_target, True),
+    "joints": ("joint_cmd2_t", joint_cmd, True),
+    "line": ("line_progress2_t", line_progress, False),
     "paint": ("paint_update_t", paint_state, False),   # rebuilt by the bridge (hhr.paint_wire), then encoded
-    "align": ("alignment_t", alignment, False),
-    "trial": ("trial_event_t", trial, False),
+    "align": ("alignment2_t", alignment, False),
+    "trial": ("trial_event2_t", trial, False),
     "status": ("process_status_t", status, False),
 }
 

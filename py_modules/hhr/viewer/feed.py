@@ -20,8 +20,8 @@ def quat_z(yaw: float) -> list[float]:
     return [math.cos(yaw / 2), 0.0, 0.0, math.sin(yaw / 2)]
 
 
-def state(utime: int, pos, quat=(1, 0, 0, 0), status: int = 1) -> msgs.state_t:
-    m = msgs.state_t()
+def state(utime: int, pos, quat=(1, 0, 0, 0), status: int = 1) -> msgs.state2_t:
+    m = msgs.state2_t()
     m.utime, m.pos, m.quat, m.status = int(utime), [float(x) for x in pos], [float(x) for x in quat], status
     return m
 
@@ -40,16 +40,16 @@ def paint(utime: int, mesh: str, paint_v, required_v, coverage: float = 0.0, seq
                        metrics={"coverage": coverage, "mse": 0.0, "overspray": 0.0, "score": coverage})
 
 
-def line(utime: int, line_id: int, sc: float, ec: float, n_lines: int, n_completed: int) -> msgs.line_progress_t:
-    m = msgs.line_progress_t()
+def line(utime: int, line_id: int, sc: float, ec: float, n_lines: int, n_completed: int) -> msgs.line_progress2_t:
+    m = msgs.line_progress2_t()
     m.utime, m.line_id, m.start_completion, m.end_completion = int(utime), line_id, sc, ec
     m.completed = sc + ec >= 1
     m.n_lines, m.n_completed = n_lines, n_completed
     return m
 
 
-def trial(utime: int, event: int, task: str, condition: str, trial_i: int = 0) -> msgs.trial_event_t:
-    m = msgs.trial_event_t()
+def trial(utime: int, event: int, task: str, condition: str, trial_i: int = 0) -> msgs.trial_event2_t:
+    m = msgs.trial_event2_t()
     m.utime, m.event, m.task, m.condition, m.trial = int(utime), event, task, condition, trial_i
     m.study, m.participant, m.detail = "feed", 0, ""
     return m

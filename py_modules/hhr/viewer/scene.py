@@ -5,7 +5,7 @@ A scene is one JSON object, every coordinate in the mocap world frame (m):
 ```
 {
   "version": 1,
-  "lines":  [{"id": 0, "points": [[x, y, z], ...]}, ...],   # drawing task; id = line_progress_t.line_id
+  "lines":  [{"id": 0, "points": [[x, y, z], ...]}, ...],   # drawing task; id = line_progress2_t.line_id
   "work_plane": {"origin": [x,y,z], "x_axis": [..], "y_axis": [..]},   # the drawing plane (unit, orthogonal axes)
   "heatmap": {"origin": [x,y,z], "cell_m": 0.06, "nx": 10, "ny": 8},  # grid on the work plane (origin = corner)
   "meshes": [{"id": "target", "vertices": [[x,y,z], ...], "faces": [[i,j,k], ...]}],  # paint_state_t.mesh / cells

@@ -24,7 +24,7 @@ from hhr import msgs
 from hhr.bus import Bus, StatusReporter
 from hhr.viewer import encode, questionnaire
 
-CONTROL_EVENTS = {"start": 1, "stop": 2, "abort": 3}   # trial_event_t.EVENT_*
+CONTROL_EVENTS = {"start": 1, "stop": 2, "abort": 3}   # trial_event2_t.EVENT_*
 
 
 class Outgoing:
@@ -265,12 +265,12 @@ class Bridge:
         """Bus time for messages the viewer publishes: the newest utime seen, else the wall clock."""
         return self.bus_now_us if self.bus_now_us is not None else int(time.time() * 1e6)
 
-    def publish_trial(self, req: dict) -> msgs.trial_event_t:
+    def publish_trial(self, req: dict) -> msgs.trial_event2_t:
         """Publish a TRIAL event from a control request (raises ValueError naming the bad field)."""
         ev = req.get("event")
         if ev not in CONTROL_EVENTS:
             raise ValueError(f"event: expected one of {', '.join(CONTROL_EVENTS)}, got {ev!r}")
-        m = msgs.trial_event_t()
+        m = msgs.trial_event2_t()
         m.utime = self.now_us()
         m.event = CONTROL_EVENTS[ev]
         for k, tp in (("study", str), ("condition", str), ("task", str), ("detail", str),

@@ -24,7 +24,7 @@ def write_log(path, rec, start_us=1_000_000_000, extra=()):
             m.body, m.pos, m.quat, m.tracked = "HEADSET", list(s.pos[k]), list(s.quat[k]), True
             ev.append((s.t_s[k] - shift, ch, m.encode()))
     for t in np.arange(0, rec.mocap.t_s[-1], 0.5):
-        m = msgs.alignment_t()
+        m = msgs.alignment2_t()
         m.utime = start_us + int(t * 1e6)
         m.pos, m.quat = (list(v) for v in matrix_to_pose(rec.walk.T_mw_hw(t)))
         m.marker_pos, m.marker_quat = (list(v) for v in matrix_to_pose(rec.walk.T_marker_opt))

@@ -24,7 +24,7 @@ class FakeBus:
 
 
 def js(utime, angles):
-    m = msgs.joint_state_t()
+    m = msgs.joint_state2_t()
     m.utime, m.n, m.angle, m.vel = utime, len(angles), list(angles), [0.1] * len(angles)
     return m
 

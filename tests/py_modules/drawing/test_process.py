@@ -22,7 +22,7 @@ def test_quat_rotate():
 
 
 def state(utime, pos, status=1):
-    m = msgs.state_t()
+    m = msgs.state2_t()
     m.utime = utime
     m.pos = list(pos)
     m.quat = [1.0, 0.0, 0.0, 0.0]
@@ -70,8 +70,8 @@ def test_planner_process_completes_a_task_over_the_bus():
     from hhr.drawing import process as drawing
     bus = Bus(MEMQ_URL)
     progress, status, targets = [], [], []
-    bus.subscribe("EE_TARGET", msgs.ee_target_t, targets.append)
-    bus.subscribe("LINE_PROGRESS", msgs.line_progress_t, progress.append)
+    bus.subscribe("EE_TARGET", msgs.ee_target2_t, targets.append)
+    bus.subscribe("LINE_PROGRESS", msgs.line_progress2_t, progress.append)
     bus.subscribe("RIG_STATUS", msgs.process_status_t, status.append)
     argv = ["--exit-when-done", "--set", "task.svg=data/svg/two_lines.svg",
             "--set", "plane.origin=[0.0, 0.0, 0.0]", "--set", "plane.ex=[1.0, 0.0, 0.0]",
@@ -131,7 +131,7 @@ def test_node_uses_the_measured_tip_and_holds_while_it_lags():
 
 
 def joints(utime, angle):
-    m = msgs.joint_state_t()
+    m = msgs.joint_state2_t()
     m.utime, m.n, m.angle, m.vel = utime, 5, list(angle), [0.0] * 5
     return m
 

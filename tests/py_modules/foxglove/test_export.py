@@ -155,7 +155,7 @@ def test_lcm_parse_matches_the_generated_bindings():
 
 
 def test_non_finite_floats_become_null(tmp_path):
-    m = msgs.state_t()
+    m = msgs.state2_t()
     m.utime = 5
     m.pos = (float("nan"), 1.0, float("inf"))
     m.quat = (1.0, 0.0, 0.0, 0.0)
@@ -241,7 +241,7 @@ def test_scene_lines_progress_and_paint(tmp_path):
     conv = Converter(scene=sc)
     log = tmp_path / "scene.lcmlog"
     w = lcm.EventLog(str(log), "w", overwrite=True)
-    lp = msgs.line_progress_t()
+    lp = msgs.line_progress2_t()
     lp.utime, lp.line_id, lp.start_completion, lp.end_completion, lp.n_lines, lp.n_completed = 7, 1, 0.4, 0.3, 3, 0
     w.write_event(1000, "LINE_PROGRESS", lp.encode())
     mesh = sc["meshes"][0]
@@ -352,13 +352,13 @@ def test_error_topic_tip_against_target():
     from hhr.foxglove.convert import Converter, ToolChain
     from hhr.kinematics import five_axis_forward
     dut = Converter()
-    s = msgs.state_t()
+    s = msgs.state2_t()
     s.utime, s.pos, s.quat = 1, (1.0, 2.0, 3.0), (1.0, 0.0, 0.0, 0.0)
     dut.convert("STATE_ROBOT", s.encode(), 10)
-    j = msgs.joint_state_t()
+    j = msgs.joint_state2_t()
     j.utime, j.n, j.angle, j.vel = 1, 5, [0.5, 0.6, 0.4, 0.1, -0.2], [0.0] * 5
     dut.convert("JOINT_STATE", j.encode(), 10)
-    e = msgs.ee_target_t()
+    e = msgs.ee_target2_t()
     e.utime, e.pos, e.axis = 2, (1.1, 2.0, 2.9), (0.0, 0.0, 1.0)
     out = dut.convert("EE_TARGET", e.encode(), 20)
     assert dut.derive_errors == {}

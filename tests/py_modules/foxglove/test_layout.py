@@ -32,7 +32,7 @@ def test_every_plot_path_exists():
     walk(d)
     assert len(paths) >= 12 and topics == ["/log"]
     structs = lcmschema.load_structs()
-    channel_type = {"STATE_ROBOT": "state_t", "JOINT_STATE": "joint_state_t", "JOINT_CMD": "joint_cmd_t"}
+    channel_type = {"STATE_ROBOT": "state2_t", "JOINT_STATE": "joint_state2_t", "JOINT_CMD": "joint_cmd2_t"}
     for p in paths:
         topic, field = re.match(r"^([^.]+)\.(\w+)", p).groups()
         if topic == "/hhr/error":

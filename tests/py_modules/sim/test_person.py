@@ -65,11 +65,11 @@ def _run(repo, tmp_path, planner_mode, hand, t_max=120.0):
         c = centre()
         out = planner.step(w.t, tip, c)
         tip = clamp_to_reach(out.pos, c, pcfg.reach_radius_m)
-        target = msgs.ee_target_t()
+        target = msgs.ee_target2_t()
         target.utime, target.pos, target.axis, target.tool_on = w.utime, list(out.pos), list(out.axis), out.tool_on
         w.on_ee_target(target)
         for line, s, e, done in out.events:
-            p = msgs.line_progress_t()
+            p = msgs.line_progress2_t()
             p.utime, p.line_id, p.start_completion, p.end_completion, p.completed = w.utime, line, s, e, done
             p.n_lines, p.n_completed = store.n, store.n_completed
             w.on_line_progress(p)
@@ -106,7 +106,7 @@ def test_the_user_control_person_does_not_follow_the_pen_target(repo, tmp_path):
     cfg.hand.user = person.UserPlan(drawing_set=drawing_set)
     w = World(cfg)
     plane = w.person.plane
-    target = msgs.ee_target_t()
+    target = msgs.ee_target2_t()
     target.pos, target.axis = list(plane.to_world(np.array([0.2, -0.02]))), [0, 0, -1]
     for _ in range(4000):
         w.on_ee_target(target)
@@ -134,7 +134,7 @@ def test_bad_user_plans_and_progress_are_refused(repo, tmp_path):
         World(from_dict(SimConfig, {"hand": {"path": "user", "user": {"drawing": "nope.toml"}}}))
     cfg = from_dict(SimConfig, {"hand": {"path": "user", "user": {"drawing_set": _design(tmp_path)}}})
     w = World(cfg)
-    p = msgs.line_progress_t()
+    p = msgs.line_progress2_t()
     p.line_id, p.n_lines, p.start_completion, p.end_completion = 7, 5, 0.5, 0.0   # no line 7 in the design
     w.on_line_progress(p)
     p.line_id, p.start_completion = 1, float("nan")

@@ -133,7 +133,7 @@ def test_tremor_band_shows_in_the_accelerometer():
 
 def test_five_axis_joints_follow_commands_within_limits():
     cfg = cfg_with(robot={"kind": "five_axis"})
-    cmd = msgs.joint_cmd_t()
+    cmd = msgs.joint_cmd2_t()
     cmd.n, cmd.angle = 5, [1.0, 2.0, -1.0, 0.3, 0.0]  # alpha2 above its range, alpha3 below
 
     def feed(w):
@@ -148,7 +148,7 @@ def test_five_axis_joints_follow_commands_within_limits():
     assert final[1] == pytest.approx(r.joint_max[1]) and final[2] == pytest.approx(r.joint_min[2])
     speeds = np.abs(np.diff([j.angle for j in js], axis=0)) / 0.005
     assert np.all(speeds <= np.array(r.joint_rate_max) + 1e-9)
-    bad = msgs.joint_cmd_t()
+    bad = msgs.joint_cmd2_t()
     bad.n, bad.angle = 5, [float("nan")] * 5
     w.on_joint_cmd(bad)
     assert w.counters["bad_joint_cmd"] == 1 and w.joint_goal[0] == pytest.approx(1.0)
@@ -157,9 +157,9 @@ def test_five_axis_joints_follow_commands_within_limits():
 def test_gantry_arrives_on_time_and_valve_follows_schedule():
     cfg = cfg_with(robot={"kind": "single_axis", "trigger": [[0.1, 0.3]]})
     t0 = cfg.start_utime
-    g = msgs.gantry_cmd_t()
+    g = msgs.gantry_cmd2_t()
     g.utime, g.pos_m, g.arrive_utime = t0, 0.05, t0 + 400_000
-    vs = msgs.valve_schedule_t()
+    vs = msgs.valve_schedule2_t()
     vs.utime = t0
     vs.n_on, vs.on_utime, vs.n_off, vs.off_utime = 1, [t0 + 200_000], 1, [t0 + 350_000]
 
@@ -198,7 +198,7 @@ def test_gantry_arrives_on_time_and_valve_follows_schedule():
 
 def test_steer_brings_the_reach_point_to_the_target():
     cfg = cfg_with(hand={"path": "steer", "error": {"pos_dev_m": 0.0, "rot_dev_rad": 0.0}})
-    target = msgs.ee_target_t()
+    target = msgs.ee_target2_t()
     target.pos, target.axis = [0.3, 0.2, 0.9], [0, 0, -1]
 
     def feed(w):

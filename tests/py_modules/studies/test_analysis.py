@@ -16,7 +16,7 @@ T0 = 1_000_000_000
 
 
 def trial_event(study, pid, trial, cond, task, event, utime):
-    m = msgs.trial_event_t()
+    m = msgs.trial_event2_t()
     m.utime, m.study, m.participant, m.trial, m.condition, m.task, m.event, m.detail = \
         utime, study, pid, trial, cond, task, event, ""
     return m
@@ -37,7 +37,7 @@ def store(root, st, pid, plan_msgs, answers=None, survey=None):
     state = {"trials": {}, "survey": "done" if survey else "none"}
     for trial, events in plan_msgs:
         tdir = storage.trial_dir(pdir, trial.index)
-        E = msgs.trial_event_t
+        E = msgs.trial_event2_t
         t1 = max(m.utime for _, m in events)
         evs = events + [("TRIAL", trial_event(st.id, pid, trial.index, trial.condition.label, trial.task.id,
                                               E.EVENT_START, T0)),
@@ -146,7 +146,7 @@ def test_spray_from_logs_with_tlx_per_block(tmp_path, repo):
 
 
 def progress(utime, line, done, n):
-    m = msgs.line_progress_t()
+    m = msgs.line_progress2_t()
     m.utime, m.line_id, m.start_completion, m.end_completion = utime, line, 1.0 if done else 0.5, 0.0
     m.completed, m.n_lines, m.n_completed = done, n, 0
     return m

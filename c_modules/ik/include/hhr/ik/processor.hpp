@@ -12,7 +12,7 @@
 
 namespace hhr::ik {
 
-// Values match hhr::state_t::STATUS_* and hhr::joint_cmd_t::STATUS_* (the main
+// Values match hhr::state2_t::STATUS_* and hhr::joint_cmd2_t::STATUS_* (the main
 // static_asserts it).
 enum StateStatus : int8_t { kStateInitialising = 0, kStateOk = 1, kStateMocapStale = 2, kStateReset = 3 };
 enum CmdStatus : int8_t { kCmdOk = 0, kCmdHoldNoTarget = 1, kCmdHoldStale = 2, kCmdHoldInvalid = 3 };

@@ -64,7 +64,7 @@ const controls = new OrbitControls(camera, display);
 
 // Three.js is y up; mocap is z up. Without an alignment the mocap world is shown
 // rotated so z is up on screen; with one, root = T_headsetworld_mocap (the inverse of
-// alignment_t's T_mocap_headsetworld), so in a headset the content sits on the real objects.
+// alignment2_t's T_mocap_headsetworld), so in a headset the content sits on the real objects.
 const Z_UP = new THREE.Matrix4().makeRotationX(-Math.PI / 2);
 const root = new THREE.Group();
 root.matrixAutoUpdate = false;

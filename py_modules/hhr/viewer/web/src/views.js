@@ -312,7 +312,7 @@ export class SecondaryView {
     this.interRing.set(Math.max(this.rInt, 1e-6), 4 * mPerPx);
   }
 
-  setPose(p, q) {   // robot body pose (state_t): p world, q w,x,y,z body -> world
+  setPose(p, q) {   // robot body pose (state2_t): p world, q w,x,y,z body -> world
     const quat = new THREE.Quaternion(q[1], q[2], q[3], q[0]);
     const c = this.centreBody.clone().applyQuaternion(quat).add(v3(p));
     this.sphere.position.copy(c); this.centre.position.copy(c);
