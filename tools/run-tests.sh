@@ -29,7 +29,7 @@ echo "== mypy (py_modules/pyproject.toml [tool.mypy])"
 echo "== ctest"
 ctest --test-dir build --output-on-failure -j2 || status=1
 echo "== pytest"
-.venv/bin/python -m pytest tests -q -p no:cacheprovider "$@"
+.venv/bin/python -m pytest tests -q -p no:cacheprovider --durations=30 "$@"
 rc=$?
 [ $rc -eq 0 ] || status=1
 exit $status
