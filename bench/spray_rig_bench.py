@@ -199,9 +199,10 @@ def analyse(run_dir: Path) -> dict:
         if proc in status:
             d[f"{proc}_rt_priority"] = status[proc].get("rt_priority")
     # the processes' own receipt -> publish time (last report period), beside the path through the bus
+    # (both C++ mains report latency_p99_us since the one LatencyTracker; null if a process did not say)
     d["eskf_process_p99_us"] = status.get("eskf", {}).get("latency_p99_us")
     if "ik" in status:
-        d["ik_process_p99_us"] = round(status["ik"].get("latency_p99_ns", 0) * 1e-3, 1)
+        d["ik_process_p99_us"] = status["ik"].get("latency_p99_us")
     d["sim_speed"] = sim_speed(run_dir)
     d["imu_missed_eskf"] = status.get("eskf", {}).get("imu_dropped")
     return d
