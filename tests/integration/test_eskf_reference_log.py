@@ -23,7 +23,7 @@ def test_eskf_tracks_the_reference_log(lcm_url, repo):
     truth, mocap = {}, []
     for ev in lcm.EventLog(str(repo / LOG)):
         if ev.channel == "TRUTH_ROBOT":
-            m = msgs.state2_t.decode(ev.data)
+            m = msgs.decode(ev.data)   # a December 2026 log: the deprecated state_t
             truth[m.utime] = m
         elif ev.channel == "MOCAP_ROBOT":
             mocap.append(msgs.rigid_body_t.decode(ev.data))

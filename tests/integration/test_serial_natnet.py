@@ -108,10 +108,53 @@ def test_body_names_and_clock_rate_come_from_the_server_over_the_command_channel
         assert stream(moved, lambda: any(m.pos[1] == pytest_approx(0.5) for m in got["MOCAP_ROBOT"][n_before:])), \
             f"the renumbered robot never came through: {counters()}"
         end = time.monotonic() + 20
-        while time.monotonic() < end and counters().get("models_changed", 0) < 1:
+
+        def asked_again(c):   # for the flag, or (the flagged frames lost over UDP) for the unknown body
+            return c.get("models_changed", 0) + c.get("models_unknown_body", 0) >= 1
+        while time.monotonic() < end and not asked_again(counters()):
             lc.handle_timeout(50)
         c = counters()
-        assert c["models_changed"] >= 1 and c["model_defs"] >= 2 and c["server_info"] >= 1, c
+        assert asked_again(c) and c["model_defs"] >= 2 and c["server_info"] >= 1, c
+    finally:
+        proc.terminate()
+        proc.wait(5)
+        motive.close()
+    assert proc.returncode == 0, proc.stderr.read()
+
+
+def test_a_renumbered_body_is_followed_even_when_every_frame_flagging_the_change_is_lost(lcm_url):
+    """Motive flags a model change in the params of a few frames only; UDP may lose them all. A body
+    that the definitions do not name must make the bridge ask for them again."""
+    port = free_udp_port()
+    motive = MotiveSim(("127.0.0.1", port), (3, 0)).start()
+    motive.set_bodies([SimBody(7, "Robot", 4)])
+    proc = run_natnet(lcm_url, port, "--set", 'server_address="127.0.0.1"',
+                      "--set", f"command_port={motive.command_port}", "--set", 'bodies={"Robot" = "ROBOT"}')
+    try:
+        assert "commands to 127.0.0.1" in proc.stdout.readline()
+        heard = Heard(lcm_url, MOCAP_ROBOT=msgs.rigid_body_t)
+        got, lc, counters = heard.got, heard.lc, heard.counters
+
+        def stream(bodies, until):
+            end = time.monotonic() + 20
+            while time.monotonic() < end and not until():
+                motive.send_frame(bodies)
+                lc.handle_timeout(10)
+            return until()
+
+        assert stream([nn.RigidBody(7, (0.2, 1.5, -0.1), (0, 0, 0, 1), 0.0003, True)],
+                      lambda: got["MOCAP_ROBOT"]), counters()
+        motive.set_bodies([SimBody(3, "Robot", 4)])
+        motive._changed_frames = 0           # the frames that flag the change: all lost on the way
+        n_before = len(got["MOCAP_ROBOT"])
+        assert stream([nn.RigidBody(3, (0.5, 1.5, 0.0), (0, 0, 0, 1), 0.0003, True)],
+                      lambda: any(m.pos[1] == pytest_approx(0.5) for m in got["MOCAP_ROBOT"][n_before:])), \
+            f"the renumbered robot never came through: {counters()}"
+        end = time.monotonic() + 10
+        while time.monotonic() < end and counters().get("models_unknown_body", 0) < 1:
+            lc.handle_timeout(50)
+        c = counters()
+        assert c.get("models_changed", 0) == 0 and c["models_unknown_body"] >= 1 and c["model_defs"] >= 2, c
     finally:
         proc.terminate()
         proc.wait(5)

@@ -77,8 +77,8 @@ def test_record_status_and_replay(rig_env, repo, tmp_path):
     seen = json.loads((replay_dir / "monitor.json").read_text())["channels"]
     for name in ("IMU", "MOCAP_ROBOT", "TRUTH_ROBOT"):
         assert seen[name]["count"] == ch[name]["count"], name
-        # gaps are counted on channels whose type numbers its messages (state2_t has no seq)
-        assert seen[name]["missing"] == (None if name == "TRUTH_ROBOT" else 0), (name, seen[name]["missing"])
+        # every channel's type numbers its messages (state2_t.seq since December 2026): no gap
+        assert seen[name]["missing"] == 0, (name, seen[name]["missing"])
         # bus time is carried in the messages: identical
         assert seen[name]["bus_first_us"] == ch[name]["bus_first_us"]
         assert seen[name]["bus_last_us"] == ch[name]["bus_last_us"]

@@ -224,6 +224,12 @@ class NatNetBridge:
             name = self.names.get(rb.id)
             if name is None:
                 self.status.count("unknown_bodies")
+                if not self.want_models and self.models is not None:
+                    # Motive flags a model change in a few frames only; over UDP all of them can be
+                    # lost. A body the definitions do not name says the same: ask again (at most once
+                    # per command_retry_s, the request's own pacing)
+                    self.want_models = True
+                    self.status.count("models_unknown_body")
                 continue
             pos, quat = natnet.to_world(rb.pos, rb.quat_xyzw, self.cfg.up_axis)
             m = self.msgs.rigid_body_t()
