@@ -19,7 +19,7 @@ def contract_tables() -> list[list[str]]:
 
 def test_every_type_named_exists_and_every_type_is_named():
     types = {p.stem for p in (REPO / "lcmtypes").glob("*.lcm")}
-    named = set(re.findall(r"\b([a-z_]+_t)\b", DOC.split("\n# ", 1)[0]))
+    named = set(re.findall(r"\b([a-z][a-z0-9_]*_t)\b", DOC.split("\n# ", 1)[0]))
     hhr_named = {t for t in named if t in types or re.search(rf"`hhr\.{t}`", DOC)}
     assert not (hhr_named - types), f"named in docs/architecture.md but no lcmtypes/*.lcm: {hhr_named - types}"
     assert not (types - named), f"lcmtypes without a word in docs/architecture.md: {sorted(types - named)}"
