@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # make bench-serial: the serial link to the robot firmware (hhr-fw-sim on a pty,
 # driven from LCM through hhr-serial-bridge). One JSON line per case; see
-# py_modules/hhr/bridges/bench_serial.py for what each figure measures.
+# bench/serial_bench.py for what each figure measures.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 # LCM multicast on loopback (as tools/run-tests.sh sets it up)
@@ -10,4 +10,4 @@ if ! ip route show 2>/dev/null | grep -q '^239.255.0.0/16 dev lo'; then
     ip link set lo multicast on && ip route add 239.255.0.0/16 dev lo
   fi
 fi
-exec python -m hhr.bridges.bench_serial "$@"
+exec python bench/serial_bench.py "$@"

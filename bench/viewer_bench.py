@@ -72,7 +72,7 @@ def run_once(browser, url, lc, mesh_id, nf, seconds, warmup_s, query, viewport, 
     time.sleep(warmup_s)
     # the machine's own stalls over the measurement (bench-serial's probe): a latency sample that
     # one overlaps waited for the host, not for hhr; latency_p99_unstalled_ms leaves those out
-    from hhr.bridges.bench_serial import StallProbe
+    from serial_bench import StallProbe
     probe = StallProbe(Path(tempfile.mkdtemp(prefix="hhr-bench-viewer-stalls-")))
     k0 = page.evaluate("hhrViewerState.appliedCount")
     proc = psutil.Process(viewer_pid) if viewer_pid else None
@@ -128,7 +128,7 @@ def run_once(browser, url, lc, mesh_id, nf, seconds, warmup_s, query, viewport, 
     # drawn: the first frame rendered after that
     lat = {ch: [a["recv"] - a["u"] / 1000 for a in applied if a["ch"] == ch] for ch in chans}
     drawn = {ch: [a["frame"] - a["u"] / 1000 for a in applied if a["ch"] == ch] for ch in chans}
-    from hhr.bridges.bench_serial import unstalled
+    from serial_bench import unstalled
     spans = [(int(a["u"] * 1000), int(a["recv"] * 1e6)) for a in applied if a["ch"] in chans]
     stall_fig["unstalled"] = unstalled(spans, stalls)
     return lat, drawn, fps, errors, aa, cpu, raf, cpu_ms_per_frame, stall_fig

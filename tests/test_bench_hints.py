@@ -12,8 +12,7 @@ from pathlib import Path
 import pytest
 
 REPO = Path(__file__).resolve().parents[1]
-SOURCES = [*sorted((REPO / "bench").glob("*.py")), *sorted((REPO / "bench").glob("*.sh")),
-           REPO / "py_modules/hhr/bridges/bench_serial.py"]
+SOURCES = [*sorted((REPO / "bench").glob("*.py")), *sorted((REPO / "bench").glob("*.sh"))]
 _HINT = re.compile(r"\"((?:make bench-|bench/run )[^\"\n]*)\"")
 
 

@@ -4,7 +4,7 @@
     generate.py c --schema schema.toml --out DIR      -> DIR/hhr_proto.h, DIR/hhr_proto.c
     generate.py vectors --vectors V.toml --out FILE    -> a C header of the shared test vectors
     generate.py md --schema schema.toml                -> a Markdown table of every message (stdout)
-    python_source(load(schema))                        -> Python codec source (hhr.bridges.protocol execs it)
+    python_source(load(schema))                        -> Python codec source (hhr.bridges.codecs.protocol execs it)
 
 Only the standard library: it runs at build time from CMake and at import time
 from the Python package. The framing (COBS, CRC-32) is hand-written on both

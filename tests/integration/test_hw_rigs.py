@@ -16,7 +16,7 @@ from pathlib import Path
 import lcm
 
 from hhr import msgs
-from hhr.bridges import natnet
+from hhr.bridges.codecs import natnet
 from hhr.config import OVERLAY_ENV
 from hhr.sim.devices import load_devices, write_overlay
 

@@ -12,7 +12,7 @@ import time
 import lcm
 
 from hhr import msgs
-from hhr.bridges import nozzles
+from hhr.bridges.codecs import nozzles
 from hhr.config import OVERLAY_ENV
 from hhr.sim.devices import load_devices, write_overlay
 

@@ -14,7 +14,7 @@ from conftest import program
 from scipy.spatial.transform import Rotation
 
 from hhr import msgs
-from hhr.bridges import aruco_track as at
+from hhr.bridges.codecs import aruco_track as at
 
 K = np.array([[900.0, 0, 640], [0, 900, 360], [0, 0, 1]])
 

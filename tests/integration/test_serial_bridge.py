@@ -11,10 +11,10 @@ import numpy as np
 
 import pytest
 from conftest import program
-from hhr.bridges.sim_harness import BusProbe, SimDevice, now_us, start_bridge, stop
+from integration.serial_util import BusProbe, SimDevice, now_us, start_bridge, stop
 
 from hhr import msgs
-from hhr.bridges import nozzles
+from hhr.bridges.codecs import nozzles
 
 SYNC_TOL_US = 3000  # clock-sync error + the 1 ms control tick
 

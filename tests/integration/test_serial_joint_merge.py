@@ -7,7 +7,7 @@ import time
 from pathlib import Path
 
 from conftest import Heard, program
-from hhr.bridges.sim_harness import SimDevice, stop
+from integration.serial_util import SimDevice, stop
 
 from hhr import msgs
 

@@ -11,8 +11,8 @@ import pytest
 from conftest import Heard, program
 
 from hhr import msgs
-from hhr.bridges import natnet as nn
-from hhr.bridges.motive_sim import MotiveSim, SimBody
+from hhr.bridges.codecs import natnet as nn
+from hhr.bridges.sims.motive_sim import MotiveSim, SimBody
 
 
 def free_udp_port() -> int:

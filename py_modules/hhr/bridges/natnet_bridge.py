@@ -34,7 +34,7 @@ import time
 from dataclasses import dataclass, field
 
 from hhr import config as cfgmod
-from hhr.bridges import natnet
+from hhr.bridges.codecs import natnet
 
 
 @dataclass

@@ -57,7 +57,7 @@ from dataclasses import dataclass, field
 import serial
 
 from hhr import config as cfgmod
-from hhr.bridges import odrive_ascii as oa
+from hhr.bridges.codecs import odrive_ascii as oa
 
 CLOSED_LOOP = 8
 ERROR_INVALID_STATE, ERROR_WATCHDOG = 0x1, 0x800

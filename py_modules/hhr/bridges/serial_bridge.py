@@ -23,9 +23,9 @@ import time
 from dataclasses import dataclass, field
 
 from hhr import config as cfgmod
-from hhr.bridges import nozzles
-from hhr.bridges import protocol as p
-from hhr.bridges.clock_sync import ClockSync
+from hhr.bridges.codecs import nozzles
+from hhr.bridges.codecs import protocol as p
+from hhr.bridges.codecs.clock_sync import ClockSync
 from hhr.bridges.serial_link import SerialLink
 
 ROBOTS = ("single_axis", "inkjet", "servos")

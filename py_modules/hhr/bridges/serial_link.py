@@ -13,7 +13,7 @@ from collections import Counter
 
 import serial
 
-from hhr.bridges import protocol as p
+from hhr.bridges.codecs import protocol as p
 
 
 class SerialLink:

@@ -35,7 +35,7 @@ def run(args) -> int:
 
     import cv2
 
-    from hhr.bridges.aruco_track import CharucoSpec, calibrate_charuco
+    from hhr.bridges.codecs.aruco_track import CharucoSpec, calibrate_charuco
     try:
         sx, sy = (int(v) for v in args.squares.lower().split("x"))
     except ValueError:

@@ -12,7 +12,7 @@ through the interfaces the hardware has:
   and sensors wired to the world through ``--plant``: the IMU chip's samples
   and the trigger in; the stepper's steps, the valve pin and the servo pulses
   out;
-* the five-axis robot's delta motors as simulated ODrives (hhr.bridges.odrive_sim)
+* the five-axis robot's delta motors as simulated ODrives (hhr.bridges.sims.odrive_sim)
   on ptys, served here so the world reads their encoder positions.
 
 The world moves the tool by what the devices did: the carriage where the
@@ -189,15 +189,15 @@ def write_overlay(dcfg: DevicesConfig, out: Path) -> dict[str, Path]:
 
 def encode_frame(frame_number, bodies, timestamp_s, stamps, version) -> bytes:
     """One frame of data as Motive sends it. The one place the simulated Motive's
-    encoder is chosen (today hhr.bridges.natnet's NatNet 3.x layout)."""
-    from hhr.bridges import natnet
+    encoder is chosen (today hhr.bridges.codecs.natnet's NatNet 3.x layout)."""
+    from hhr.bridges.codecs import natnet
     try:
         return natnet.encode_frame(frame_number, bodies, timestamp_s, stamps, version=tuple(version))
     except TypeError:  # an encoder of one layout only
         return natnet.encode_frame(frame_number, bodies, timestamp_s, stamps)
 
 
-# hhr (x, y, z) = Motive (z, x, y) with Motive's default Y up (hhr.bridges.natnet.to_world)
+# hhr (x, y, z) = Motive (z, x, y) with Motive's default Y up (hhr.bridges.codecs.natnet.to_world)
 def _to_motive(pos, quat_wxyz):
     w, x, y, z = quat_wxyz
     return (pos[1], pos[2], pos[0]), (y, z, x, w)
@@ -207,7 +207,7 @@ class SimMotive:
     """A Motive streaming one rigid body: answers the command channel, streams frames."""
 
     def __init__(self, cfg: MotiveConfig, bridge: dict, rate_hz: float):
-        from hhr.bridges import natnet
+        from hhr.bridges.codecs import natnet
         self.nn, self.cfg, self.rate = natnet, cfg, rate_hz
         self.version = tuple(int(x) for x in cfg.natnet_version.split("."))
         ids = [int(k) for k, v in bridge.get("bodies", {}).items() if v == "ROBOT" and str(k).isdigit()]
@@ -285,12 +285,12 @@ class SimMotive:
 
 
 class ProtoMotive:
-    """hhr.bridges.motive_sim.MotiveSim (the simulated Motive that sends each NatNet version's real layout:
+    """hhr.bridges.sims.motive_sim.MotiveSim (the simulated Motive that sends each NatNet version's real layout:
     labeled markers, marker sets, 4.1+ section sizes) fed with the world's poses, with SimMotive's faults."""
 
     def __init__(self, cfg: MotiveConfig, bridge: dict, rate_hz: float):
-        from hhr.bridges import natnet
-        from hhr.bridges.motive_sim import MotiveSim, SimBody
+        from hhr.bridges.codecs import natnet
+        from hhr.bridges.sims.motive_sim import MotiveSim, SimBody
         self.nn, self.cfg = natnet, cfg
         self.version = tuple(int(x) for x in cfg.natnet_version.split("."))
         ids = [int(k) for k, v in bridge.get("bodies", {}).items() if v == "ROBOT" and str(k).isdigit()]
@@ -339,7 +339,7 @@ class ProtoMotive:
 def make_motive(cfg: MotiveConfig, bridge: dict, rate_hz: float):
     """The simulated Motive: proto's MotiveSim (every NatNet version's layout) where it exists."""
     try:
-        import hhr.bridges.motive_sim  # noqa: F401
+        import hhr.bridges.sims.motive_sim  # noqa: F401
     except ImportError:
         return SimMotive(cfg, bridge, rate_hz)
     return ProtoMotive(cfg, bridge, rate_hz)
@@ -349,13 +349,13 @@ def make_motive(cfg: MotiveConfig, bridge: dict, rate_hz: float):
 
 
 class OdriveDevice:
-    """One simulated ODrive (hhr.bridges.odrive_sim) on a pty, served from the world's loop."""
+    """One simulated ODrive (hhr.bridges.sims.odrive_sim) on a pty, served from the world's loop."""
 
     def __init__(self, link: str, tau_s: float):
         import termios
         import tty
 
-        from hhr.bridges import odrive_sim
+        from hhr.bridges.sims import odrive_sim
         self.sim = odrive_sim.OdriveSim(tau_s)   # ODrive firmware 0.5.6's protocol and axis state machine
         self.master, slave = os.openpty()
         tty.setraw(slave)
@@ -408,8 +408,8 @@ class OdriveDevice:
 
 def nozzle_middle_m(first: int, last: int) -> float:
     """The middle of nozzles first..last of the inkjet's row, m from the row's centre
-    (hhr.bridges.nozzles' geometry: 128 nozzles, 17.4 mm)."""
-    from hhr.bridges import nozzles
+    (hhr.bridges.codecs.nozzles' geometry: 128 nozzles, 17.4 mm)."""
+    from hhr.bridges.codecs import nozzles
     return 0.5 * (nozzles.nozzle_pos_m(first) + nozzles.nozzle_pos_m(last))
 
 

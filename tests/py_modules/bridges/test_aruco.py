@@ -3,7 +3,7 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
-from hhr.bridges import aruco_track as at
+from hhr.bridges.codecs import aruco_track as at
 
 K = np.array([[900.0, 0, 640], [0, 900, 360], [0, 0, 1]])
 SPEC = at.BoardSpec()

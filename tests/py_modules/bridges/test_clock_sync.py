@@ -2,7 +2,7 @@
 import numpy as np
 import pytest
 
-from hhr.bridges.clock_sync import ClockSync, fit_offset_line, offset_delay
+from hhr.bridges.codecs.clock_sync import ClockSync, fit_offset_line, offset_delay
 
 
 def exchange(h1, offset0, drift, d_up, d_down, proc=20.0):

@@ -4,7 +4,7 @@ import struct
 import numpy as np
 import pytest
 
-from hhr.bridges import natnet as nn
+from hhr.bridges.codecs import natnet as nn
 
 
 def test_frame_round_trips_bodies_and_stamps():

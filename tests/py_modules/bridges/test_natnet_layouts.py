@@ -14,7 +14,7 @@ import struct
 
 import pytest
 
-from hhr.bridges import natnet as nn
+from hhr.bridges.codecs import natnet as nn
 
 VERSIONS = [(3, 0), (3, 1), (4, 0), (4, 1), (4, 2)]
 

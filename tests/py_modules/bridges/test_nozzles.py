@@ -1,7 +1,7 @@
 """The inkjet nozzle row as a one-axis gantry."""
 import pytest
 
-from hhr.bridges import nozzles as nz
+from hhr.bridges.codecs import nozzles as nz
 
 
 def test_row_geometry_is_the_xaar_128():

@@ -3,8 +3,8 @@ import math
 
 import pytest
 
-from hhr.bridges import odrive_ascii as oa
-from hhr.bridges.odrive_sim import OdriveSim
+from hhr.bridges.codecs import odrive_ascii as oa
+from hhr.bridges.sims.odrive_sim import OdriveSim
 
 
 def test_checksum_is_the_xor_of_the_bytes_before_the_star():

@@ -7,7 +7,7 @@ import zlib
 import pytest
 from cobs import cobs
 
-from hhr.bridges import protocol as p
+from hhr.bridges.codecs import protocol as p
 
 VECTORS = tomllib.loads(p.VECTORS.read_text())
 

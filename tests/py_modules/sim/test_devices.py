@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from hhr import config as hcfg
-from hhr.bridges import natnet
+from hhr.bridges.codecs import natnet
 from hhr.bridges.natnet_bridge import NatNetConfig
 from hhr.bridges.odrive_bridge import OdriveBridgeConfig
 from hhr.bridges.serial_bridge import SerialBridgeConfig

@@ -12,7 +12,7 @@ ringing as it would from a USB webcam. The poses and what is in view go to
 poses.csv, the intrinsics to camera.json; hhr-aruco replays clip.avi with them
 (tests/integration/test_serial_aruco.py).
 
-    python -m hhr.bridges.aruco_clip data/aruco_clip     # regenerate (seeded: same poses)
+    python -m hhr.bridges.sims.aruco_clip data/aruco_clip     # regenerate (seeded: same poses)
 """
 from __future__ import annotations
 
@@ -25,7 +25,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from hhr.bridges import aruco_track as at
+from hhr.bridges.codecs import aruco_track as at
 
 SIZE = (640, 480)
 K = np.array([[520.0, 0.0, 322.0], [0.0, 520.0, 238.0], [0.0, 0.0, 1.0]])

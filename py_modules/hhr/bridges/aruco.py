@@ -19,7 +19,7 @@ from pathlib import Path
 import numpy as np
 
 from hhr import config as cfgmod
-from hhr.bridges import aruco_track as at
+from hhr.bridges.codecs import aruco_track as at
 
 
 @dataclass

@@ -1,4 +1,4 @@
-"""Run hhr-fw-sim + hhr-serial-bridge on a real pty and LCM, for the integration tests and bench/serial.sh."""
+"""Run hhr-fw-sim + hhr-serial-bridge on a real pty and LCM, for the serial bridge's integration tests and bench/serial_bench.py."""
 from __future__ import annotations
 
 import json

@@ -74,9 +74,12 @@ from pathlib import Path
 import numpy as np
 import serial
 
-from hhr import msgs
-from hhr.bridges import protocol as p
-from hhr.bridges.sim_harness import BusProbe, SimDevice, start_bridge, stop
+REPO = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(REPO / "tests"))   # the harness the serial bridge's integration tests use
+
+from hhr import msgs  # noqa: E402
+from hhr.bridges.codecs import protocol as p  # noqa: E402
+from integration.serial_util import BusProbe, SimDevice, start_bridge, stop  # noqa: E402
 
 SYNC_TOL_US = 3000  # clock-sync error + the 1 ms control tick
 

@@ -16,7 +16,7 @@ Imitates Motive 3.1 streaming NatNet 4.1 by default; any of NatNet 3.0, 3.1, 4.0
 
 Public API (stable; used by hhr-sim's hardware-interface mode)::
 
-    from hhr.bridges.motive_sim import MotiveSim, SimBody
+    from hhr.bridges.sims.motive_sim import MotiveSim, SimBody
     with MotiveSim(data_address=("127.0.0.1", 1511), natnet_version=(4, 1)) as motive:
         motive.set_bodies([SimBody(1, "Robot")])
         motive.send_world({1: (pos_xyz_m, quat_wxyz)})   # a pose in the hhr world frame (z up)
@@ -33,7 +33,7 @@ import threading
 import time
 from dataclasses import dataclass
 
-from hhr.bridges import natnet as nn
+from hhr.bridges.codecs import natnet as nn
 
 MOTIVE_VERSION = {(3, 0): (2, 0, 0, 0), (3, 1): (2, 2, 0, 0), (4, 0): (3, 0, 0, 0), (4, 1): (3, 1, 0, 0),
                   (4, 2): (3, 1, 0, 0)}   # the Motive release reported with each NatNet version

@@ -22,7 +22,7 @@ from typing import Any
 
 from cobs import cobs
 
-_REPO = Path(__file__).resolve().parents[3]
+_REPO = Path(__file__).resolve().parents[4]
 SCHEMA = Path(os.environ.get("HHR_PROTOCOL_SCHEMA", _REPO / "firmware" / "protocol" / "schema.toml"))
 VECTORS = SCHEMA.with_name("vectors.toml")
 
@@ -34,7 +34,7 @@ def _generate() -> ModuleType:
         raise ImportError(f"protocol generator not found at {gen_path}")
     gen = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(gen)
-    mod = ModuleType("hhr.bridges._proto")
+    mod = ModuleType("hhr.bridges.codecs._proto")
     exec(compile(gen.python_source(gen.load(SCHEMA)), f"<generated from {SCHEMA}>", "exec"), mod.__dict__)
     return mod
 
@@ -53,7 +53,7 @@ ERRORS = ("cobs", "crc", "length", "version", "unknown_type")
 def __getattr__(name: str) -> Any:
     """Only for a name the schema does not define (its classes and constants are set above, generated
     at import). Declared so that the type checker, which cannot see them, takes ``p.Status`` as a type."""
-    raise AttributeError(f"module 'hhr.bridges.protocol' has no attribute {name!r} (not in {SCHEMA.name})")
+    raise AttributeError(f"module 'hhr.bridges.codecs.protocol' has no attribute {name!r} (not in {SCHEMA.name})")
 
 
 class FrameError(ValueError):
