@@ -92,7 +92,7 @@ def test_frames_carry_the_models_changed_flag():
 
 
 def test_motive_names_become_hhr_names():
-    from hhr.bridges.natnet_bridge import hhr_name
+    from hhr.bridges.natnet import hhr_name
     assert hhr_name("Robot") == "ROBOT" and hhr_name("head set-2") == "HEAD_SET_2" and hhr_name("##") == "UNNAMED"
 
 

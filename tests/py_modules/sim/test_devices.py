@@ -9,7 +9,7 @@ import pytest
 
 from hhr import config as hcfg
 from hhr.bridges.codecs import natnet
-from hhr.bridges.natnet_bridge import NatNetConfig
+from hhr.bridges.natnet import NatNetConfig
 from hhr.bridges.odrive_bridge import OdriveBridgeConfig
 from hhr.bridges.serial_bridge import SerialBridgeConfig
 from hhr.sim import devices

@@ -1,6 +1,6 @@
 """OptiTrack NatNet parsing (NatNet 3.0, 3.1, 4.0, 4.1, 4.2: Motive 2.x and 3.x) and the mocap frame change.
 
-Pure functions over bytes and numbers; the UDP loop is in natnet_bridge.py.
+Pure functions over bytes and numbers; the UDP loop is hhr-natnet's (hhr/bridges/natnet.py).
 Layouts as in OptiTrack's NatNet SDK (the Python sample NatNetClient.py and the
 C++ PacketClient.cpp): the frame of data (written out above parse_packet),
 the model definitions (_model_defs, _rigid_body_def) and the server info. The
