@@ -319,13 +319,29 @@ def describe_error(err: int) -> str:
     return f"0x{err:x}" + (f" ({', '.join(names)})" if names else "")
 
 
+def open_ports(cfg: OdriveBridgeConfig) -> dict[str, OdrivePort]:
+    """One OdrivePort per drive the axes name (in the order first named): the bridge's links, which
+    its main builds and hands in. Nothing is opened yet: a port connects (and reconnects) in ``step``."""
+    return {p: OdrivePort(p, cfg.baud, cfg.checksum, cfg.reconnect_poll_s, cfg.reply_timeout_s)
+            for p in dict.fromkeys(a.port for a in cfg.axes)}
+
+
 class OdriveBridge:
-    def __init__(self, cfg: OdriveBridgeConfig, bus):
+    """The drives' driver, given its links as hhr-serial-bridge's Bridge(cfg, bus, link) is: ``ports`` maps
+    each drive the axes name (``AxisConfig.port``) to its OdrivePort (``open_ports(cfg)``, or a test's)."""
+
+    def __init__(self, cfg: OdriveBridgeConfig, bus, ports: dict[str, OdrivePort]):
         from hhr import msgs
         from hhr.bus import StatusReporter
         self.cfg, self.bus, self.msgs = cfg, bus, msgs
-        self.ports = {p: OdrivePort(p, cfg.baud, cfg.checksum, cfg.reconnect_poll_s, cfg.reply_timeout_s)
-                      for p in dict.fromkeys(a.port for a in cfg.axes)}
+        named = list(dict.fromkeys(a.port for a in cfg.axes))
+        missing = [p for p in named if p not in ports]
+        if missing:
+            raise ValueError(f"ports: no OdrivePort for {', '.join(missing)} (named by the axes)")
+        wrong = [f"{p} (the port opens {ports[p].path})" for p in named if ports[p].path != p]
+        if wrong:
+            raise ValueError(f"ports: each drive's OdrivePort must open the device the axes name: {', '.join(wrong)}")
+        self.ports = {p: ports[p] for p in named}
         self.status = StatusReporter(bus, cfg.process)
         self.last_cmd = None          # (host utime received, angles)
         self.prev_cmd = None          # (cmd utime, angles) for the feed-forward
@@ -639,7 +655,7 @@ def run(proc, a) -> int:
     # watchdog tripping every second)
     rt = proc.request_realtime(cfg.realtime_priority)
     bus = proc.open_bus(a.lcm_url, name=cfg.process)
-    bridge = OdriveBridge(cfg, bus)
+    bridge = OdriveBridge(cfg, bus, open_ports(cfg))
     bridge.status.counters["rt_priority"] = rt
     clear = []
     signal.signal(signal.SIGUSR1, lambda *_: clear.append(1))   # clear latched axis faults
