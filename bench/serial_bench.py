@@ -79,7 +79,8 @@ sys.path.insert(0, str(REPO / "tests"))   # the harness the serial bridge's inte
 
 from hhr import msgs  # noqa: E402
 from hhr.bridges.codecs import protocol as p  # noqa: E402
-from integration.serial_util import BusProbe, SimDevice, start_bridge, stop  # noqa: E402
+from integration.serial_util import BusProbe, SimDevice, start_bridge  # noqa: E402
+from hhr.process import stop_child  # noqa: E402
 
 SYNC_TOL_US = 3000  # clock-sync error + the 1 ms control tick
 
@@ -482,7 +483,7 @@ def run_case(case: str, sim: str, bridge: str, n: int, tmp: Path, port: int, bri
                         if a["ev"] == "plug" and b["ev"] == "rx_first"]
                 resync = statistics.median(gaps) if gaps else None
         finally:
-            stop(br)
+            stop_child(br)
     finally:
         dev.stop()
         stalls, fifo = probe.stop()

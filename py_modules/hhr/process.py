@@ -31,6 +31,7 @@ from __future__ import annotations
 import argparse
 import os
 import signal
+import subprocess
 import sys
 import traceback
 from typing import Callable, Generic, MutableMapping, TypeVar
@@ -198,6 +199,23 @@ class Newest(Generic[T]):
         return msg
 
 
+STOP_WAIT_S = 5.0   # how long a child gets to end on SIGTERM before it is killed
+
+
+def stop_child(child: subprocess.Popen, wait_s: float = STOP_WAIT_S) -> int:
+    """End a child process the one way every harness and device host here does: SIGTERM (a
+    program's stop flag: it ends its loop and says what it has to say), up to ``wait_s`` for it to
+    exit, then SIGKILL; reaped either way, a child that already ended only reaped. Returns its exit
+    code (negative: the signal that ended it)."""
+    if child.poll() is None:
+        child.send_signal(signal.SIGTERM)
+        try:
+            return child.wait(wait_s)
+        except subprocess.TimeoutExpired:
+            child.kill()
+    return child.wait()
+
+
 def main(prog: str, ap: argparse.ArgumentParser, run: Callable[[Process, argparse.Namespace], int],
          argv: list[str] | None = None, bus: Bus | None = None) -> int:
     """Parse ``argv`` with ``ap`` and return ``run(Process(prog, bus), args)``; a ``ConfigError``
@@ -212,5 +230,5 @@ def main(prog: str, ap: argparse.ArgumentParser, run: Callable[[Process, argpars
         return proc.fail(str(e), EXIT_BUS_ERROR)
 
 
-__all__ = ["EXIT_OK", "EXIT_BUS_ERROR", "EXIT_CONFIG_ERROR", "MEMQ_URL", "parser", "Process", "Newest", "main",
+__all__ = ["EXIT_OK", "EXIT_BUS_ERROR", "EXIT_CONFIG_ERROR", "MEMQ_URL", "parser", "Process", "Newest", "main", "stop_child",
            "Bus", "BusError", "StatusReporter", "ConfigError"]

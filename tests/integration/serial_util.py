@@ -4,7 +4,6 @@ from __future__ import annotations
 import json
 import os
 import select
-import signal
 import subprocess
 import time
 from pathlib import Path
@@ -13,6 +12,7 @@ import lcm
 
 from hhr import msgs
 from hhr.bus import SUBSCRIPTION_QUEUE
+from hhr.process import stop_child
 
 
 class SimDevice:
@@ -52,12 +52,7 @@ class SimDevice:
         self.proc.send_signal(sig)
 
     def stop(self):
-        if self.proc.poll() is None:
-            self.proc.send_signal(signal.SIGTERM)
-            try:
-                self.proc.wait(5)
-            except subprocess.TimeoutExpired:
-                self.proc.kill()
+        stop_child(self.proc)
 
 
 class BusProbe:
@@ -125,11 +120,3 @@ def start_bridge(exe: str, robot: str, port: str, url: str, *sets: str) -> subpr
         args += ["--set", s]
     return subprocess.Popen(args, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
 
-
-def stop(proc: subprocess.Popen):
-    if proc.poll() is None:
-        proc.send_signal(signal.SIGTERM)
-        try:
-            proc.wait(5)
-        except subprocess.TimeoutExpired:
-            proc.kill()

@@ -18,6 +18,7 @@ from scipy.spatial.transform import Rotation
 import hhr.msgs as msgs
 from conftest import program
 from hhr.bus import Bus
+from hhr.process import stop_child
 from hhr.kinematics import FiveAxisGeometry, five_axis_forward
 
 J = msgs.joint_cmd2_t
@@ -77,12 +78,7 @@ class IkRig:
         return dict(zip(m.counter_name, m.counter_value))
 
     def close(self):
-        self.proc.terminate()
-        try:
-            self.proc.wait(5)
-        except subprocess.TimeoutExpired:
-            self.proc.kill()
-            self.proc.wait()
+        stop_child(self.proc)
 
 
 @pytest.fixture

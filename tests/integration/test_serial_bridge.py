@@ -11,7 +11,8 @@ import numpy as np
 
 import pytest
 from conftest import program
-from integration.serial_util import BusProbe, SimDevice, now_us, start_bridge, stop
+from integration.serial_util import BusProbe, SimDevice, now_us, start_bridge
+from hhr.process import stop_child
 
 from hhr import msgs
 from hhr.bridges.codecs import nozzles
@@ -29,7 +30,7 @@ def rig(request, tmp_path, lcm_url):
         yield dev, BusProbe(lcm_url)
     finally:
         if br is not None:
-            stop(br)
+            stop_child(br)
         dev.stop()
     out, err = br.communicate()
     assert br.returncode == 0, f"bridge exited {br.returncode}: {err}"

@@ -7,7 +7,8 @@ import time
 from pathlib import Path
 
 from conftest import Heard, program
-from integration.serial_util import SimDevice, stop
+from integration.serial_util import SimDevice
+from hhr.process import stop_child
 
 from hhr import msgs
 
@@ -90,7 +91,7 @@ def test_drives_and_wrist_come_out_as_one_five_joint_state_and_a_silent_wrist_ho
         assert after and not any(abs(a - 9.0) < 1e-6 for m in after for a in m.angle), [m.angle for m in after[-5:]]
 
         # the wrist board's bridge stops: the merge holds JOINT_STATE back and says why
-        stop(wrist)
+        stop_child(wrist)
         held_before = counters()[0].get("held_JOINT_STATE_WRIST", 0)
         end = time.time() + 20
         while time.time() < end and counters()[0].get("held_JOINT_STATE_WRIST", 0) <= held_before:
@@ -105,9 +106,9 @@ def test_drives_and_wrist_come_out_as_one_five_joint_state_and_a_silent_wrist_ho
         assert not stale, f"{len(stale)} JOINT_STATE published with the wrist silent"
     finally:
         if wrist is not None:
-            stop(wrist)
+            stop_child(wrist)
         for p in reversed(procs):
-            stop(p)
+            stop_child(p)
         servo.stop()
     assert merge.returncode == 0, merge.stderr.read()
     assert drives.returncode == 0, drives.stderr.read()

@@ -13,6 +13,7 @@ from conftest import Heard, program
 from hhr import msgs
 from hhr.bridges.codecs import natnet as nn
 from hhr.bridges.sims.motive_sim import MotiveSim, SimBody
+from hhr.process import stop_child
 
 
 def free_udp_port() -> int:
@@ -61,8 +62,7 @@ def test_rigid_bodies_reach_the_bus_in_the_hhr_frame_with_capture_and_receive_ti
         st = counters()
         assert st["bad_packets"] == 1 and st["unknown_bodies"] >= 1
     finally:
-        proc.terminate()
-        proc.wait(5)
+        stop_child(proc)
 
 
 def pytest_approx(x):
@@ -113,8 +113,7 @@ def test_body_names_and_clock_rate_come_from_the_server_over_the_command_channel
         c = counters()
         assert c["models_changed"] >= 1 and c["model_defs"] >= 2 and c["server_info"] >= 1, c
     finally:
-        proc.terminate()
-        proc.wait(5)
+        stop_child(proc)
         motive.close()
     assert proc.returncode == 0, proc.stderr.read()
 
@@ -145,8 +144,7 @@ def test_the_robot_comes_through_from_a_motive_streaming_labeled_markers_in_each
         assert list(rb.quat) == [pytest_approx(x) for x in pose[1]]
         assert not any(k.startswith("bad_packets") for k in c), c
     finally:
-        proc.terminate()
-        proc.wait(5)
+        stop_child(proc)
         motive.close()
     assert proc.returncode == 0, proc.stderr.read()
 
@@ -171,8 +169,7 @@ def test_frames_in_another_versions_layout_are_counted_by_reason_and_never_publi
         assert "NatNet 3.1 packet not read" in got["RIG_STATUS"][-1].message
         assert got["MOCAP_ROBOT"] == [] and "frames_in" not in c
     finally:
-        proc.terminate()
-        proc.wait(5)
+        stop_child(proc)
         motive.close()
     assert proc.returncode == 0, proc.stderr.read()
 

@@ -93,6 +93,30 @@ def test_sigterm_stops_a_main_cleanly(repo):
             p.wait()
 
 
+def test_stop_child_asks_first_and_kills_a_child_that_does_not_listen():
+    """stop_child: SIGTERM, a wait, then SIGKILL; always reaped. A child that ends on SIGTERM ends by it
+    (what it had to say is said); one that ignores it is killed once the wait is over."""
+    import signal
+    from conftest import read_until
+    listens = subprocess.Popen([sys.executable, "-c", "import signal, sys, time\n"
+                                "signal.signal(signal.SIGTERM, lambda *_: (print('bye', flush=True), sys.exit(3)))\n"
+                                "print('up', flush=True)\ntime.sleep(600)"], stdout=subprocess.PIPE, text=True)
+    deaf = subprocess.Popen([sys.executable, "-c", "import signal, time\n"
+                             "signal.signal(signal.SIGTERM, signal.SIG_IGN)\nprint('up', flush=True)\ntime.sleep(600)"],
+                            stdout=subprocess.PIPE, text=True)
+    try:
+        read_until(listens.stdout, "up", 60)
+        read_until(deaf.stdout, "up", 60)
+        assert process.stop_child(listens) == 3 and listens.stdout.read() == "bye\n"
+        assert process.stop_child(deaf, wait_s=0.5) == -signal.SIGKILL
+        assert process.stop_child(deaf) == -signal.SIGKILL        # already ended: only reaped
+    finally:
+        for p in (listens, deaf):
+            if p.poll() is None:
+                p.kill()
+                p.wait()
+
+
 @pytest.mark.parametrize("module", ["hhr.spray.paint_process", "hhr.drawing.process", "hhr.sim.process",
                                     "hhr.ar.process", "hhr.bridges.joint_merge"])
 def test_every_main_says_what_is_wrong_with_its_config_and_exits_2(module):

@@ -525,12 +525,8 @@ class Board:
         return self.servo_angle
 
     def stop(self):
-        if self.proc.poll() is None:
-            self.proc.send_signal(signal.SIGTERM)
-            try:
-                self.proc.wait(5)
-            except subprocess.TimeoutExpired:
-                self.proc.kill()
+        from hhr.process import stop_child
+        stop_child(self.proc)
         self.sock.close()
 
 
