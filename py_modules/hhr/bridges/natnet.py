@@ -1,485 +1,312 @@
-"""OptiTrack NatNet parsing (NatNet 3.0, 3.1, 4.0, 4.1, 4.2: Motive 2.x and 3.x) and the mocap frame change.
+"""hhr-natnet: OptiTrack NatNet rigid bodies -> MOCAP_<BODY> (hhr.rigid_body_t) on the bus.
 
-Pure functions over bytes and numbers; the UDP loop is in natnet_bridge.py.
-Layouts as in OptiTrack's NatNet SDK (the Python sample NatNetClient.py and the
-C++ PacketClient.cpp): the frame of data (written out above parse_packet),
-the model definitions (_model_defs, _rigid_body_def) and the server info. The
-camera mid-exposure, data-received and transmit stamps are in ticks of the
-server's high-resolution clock, from which the capture time follows:
-capture = receive - (transmit - mid_exposure) / clock_hz. The encoders at the
-end are the simulated Motive's (motive_sim.py); the tests build their packets
-independently of them.
+Listens for Motive's frame-of-data packets (multicast by default), changes
+Motive's frame to the hhr world frame (z up), and publishes each rigid body
+as MOCAP_<NAME> with its capture time (receive time minus the server's own
+exposure-to-transmit latency) and its receive time.
+
+Names: with ``server_address`` set, the bridge uses NatNet's command channel
+(NAT_CONNECT -> server info: NatNet version and clock rate; NAT_REQUEST_MODELDEF
+-> the rigid bodies' names and ids, requested again when a frame says the
+models changed). ``bodies`` maps a Motive streaming id ("1") or a Motive
+rigid-body name ("Robot") to the hhr name; with ``use_server_names`` any
+other body the server names goes out under its own name (upper case, A-Z 0-9 _).
+Without a server address, only ids from ``bodies`` are published, and the
+version and clock rate come from the config.
+
+NatNet 3.0, 3.1, 4.0, 4.1 and 4.2 frames are read by their own layouts (natnet.py).
+The version is the server's (from its server info: with ``server_address``
+set, no frame is read before it arrives), else ``natnet_version``;
+``--natnet-version`` fixes it whatever the server says.
+
+A driver: "now" is the host clock. Packets that cannot be read are counted by
+reason (``bad_packets`` and ``bad_packets:<reason>`` in RIG_STATUS), never
+passed on.
 """
 from __future__ import annotations
 
+import re
+import select
+import socket
 import struct
+import sys
+import time
 from dataclasses import dataclass, field
 
-import numpy as np
-
-# message ids (NatNet SDK): the command channel (requests to the server's command port, replies
-# unicast back to the requesting socket) and the data stream
-NAT_CONNECT = 0
-NAT_SERVERINFO = 1
-NAT_RESPONSE = 3
-NAT_REQUEST_MODELDEF = 4
-NAT_MODELDEF = 5
-NAT_FRAMEOFDATA = 7
-NAT_MESSAGESTRING = 8
-NAT_KEEPALIVE = 10
-NAT_UNRECOGNIZED_REQUEST = 100
-
-# data description types in a NAT_MODELDEF
-DD_MARKERSET, DD_RIGIDBODY, DD_SKELETON, DD_FORCEPLATE, DD_DEVICE, DD_CAMERA, DD_ASSET = range(7)
-
-
-class NatNetError(ValueError):
-    """A packet that cannot be read; ``reason`` names the kind (the bridge counts packets by it)."""
-
-    def __init__(self, message: str, reason: str = "malformed"):
-        super().__init__(message)
-        self.reason = reason
+from hhr import config as cfgmod
+from hhr.bridges.codecs import natnet
 
 
 @dataclass
-class RigidBody:
-    id: int
-    pos: tuple[float, float, float]      # m, Motive's world frame
-    quat_xyzw: tuple[float, float, float, float]
-    mean_error_m: float
-    tracked: bool
+class NatNetConfig:
+    multicast_group: str = "239.255.42.99"   # Motive's default; "" to receive unicast
+    data_port: int = 1511                     # Motive's default data port
+    interface: str = "0.0.0.0"                # local address to listen on / join the group with
+    natnet_version: str = "3.1"               # the server's NatNet version (Motive 2.2+: 3.1)
+    up_axis: str = "y"                        # Motive's streaming up axis
+    hires_clock_hz: float = 1e7               # the server's high-resolution clock (ServerInfo)
+    fixed_latency_us: int = 0                 # added to the measured latency (network, Motive < 2.2: all of it)
+    bodies: dict = field(default_factory=lambda: {"1": "ROBOT", "2": "HEADSET", "3": "TARGET"})
+    server_address: str = ""                  # Motive's address for the command channel; "" for none
+    command_port: int = 1510                  # Motive's default command port
+    command_retry_s: float = 1.0              # resend an unanswered request this often (also the keep-alive)
+    use_server_names: bool = True             # publish bodies the server names but `bodies` does not map
+    process: str = "natnet"
 
-
-@dataclass
-class Frame:
-    frame_number: int
-    bodies: list[RigidBody]
-    timestamp_s: float
-    stamp_mid_exposure: int
-    stamp_received: int
-    stamp_transmit: int
-    models_changed: bool = False     # frame params bit 1: the server's model definitions changed
-    skeletons: list = field(default_factory=list)   # (skeleton id, [bones as RigidBody])
-    assets: list = field(default_factory=list)      # (asset id, [RigidBody]) (4.1+)
-    marker_sets: int = 0             # how many of each were in the frame (read by the layout, not used)
-    unlabeled_markers: int = 0
-    labeled_markers: int = 0
-    force_plates: int = 0
-    devices: int = 0
-    precision_s: int = 0             # 4.1+: precision (e.g. PTP) timestamp, seconds and fraction
-    precision_frac: int = 0
-
-
-SUPPORTED_VERSIONS = ((3, 0), (3, 1), (4, 0), (4, 1), (4, 2))
-
-
-def check_version(version) -> tuple[int, int]:
-    """(major, minor) of a NatNet version this parser has the layout of; NatNetError otherwise."""
-    v = tuple(int(x) for x in tuple(version)[:2])
-    if v not in SUPPORTED_VERSIONS:
-        raise NatNetError(f"NatNet {v[0]}.{v[1]} is not supported (have "
-                          + ", ".join(f"{a}.{b}" for a, b in SUPPORTED_VERSIONS) + ")", "unsupported_version")
-    return v
-
-
-class _Reader:
-    def __init__(self, b: bytes):
-        self.b, self.at = b, 0
-
-    def take(self, fmt: str):
+    def validate(self):
+        if self.up_axis not in ("y", "z"):
+            raise ValueError(f"up_axis: must be 'y' or 'z', got {self.up_axis!r}")
+        if not 0 < self.data_port < 65536:
+            raise ValueError(f"data_port: {self.data_port} is not a port")
+        if self.hires_clock_hz <= 0:
+            raise ValueError("hires_clock_hz: must be > 0")
         try:
-            v = struct.unpack_from("<" + fmt, self.b, self.at)
-        except struct.error:
-            raise NatNetError(f"truncated at byte {self.at} reading {fmt}", "truncated") from None
-        self.at += struct.calcsize("<" + fmt)
-        return v
-
-    def skip(self, fmt: str):
-        n = struct.calcsize("<" + fmt)
-        if self.at + n > len(self.b):
-            raise NatNetError(f"truncated at byte {self.at} skipping {n} B", "truncated")
-        self.at += n
-
-    def count(self, limit: int = 100_000) -> int:
-        (n,) = self.take("i")
-        if not 0 <= n <= limit:
-            raise NatNetError(f"implausible count {n} at byte {self.at - 4}", "implausible_count")
-        return n
-
-    def cstring(self) -> str:
-        end = self.b.find(b"\0", self.at)
-        if end < 0:
-            raise NatNetError("unterminated name", "truncated")
-        s = self.b[self.at:end].decode("utf-8", "replace")
-        self.at = end + 1
-        return s
+            v = tuple(int(x) for x in self.natnet_version.split("."))[:2]
+        except ValueError:
+            raise ValueError(f"natnet_version: expected like '3.1', got {self.natnet_version!r}") from None
+        if v not in natnet.SUPPORTED_VERSIONS:
+            raise ValueError(f"natnet_version: {self.natnet_version!r} is not one of "
+                             + ", ".join(f"{a}.{b}" for a, b in natnet.SUPPORTED_VERSIONS))
+        for k, v in self.bodies.items():
+            if not k or not isinstance(v, str) or not re.fullmatch(r"[A-Z0-9_]+", v):
+                raise ValueError(f"bodies: expected \"<rigid body id or Motive name>\" = \"NAME\" "
+                                 f"(NAME in A-Z 0-9 _), got {k!r} = {v!r}")
+        if not 0 < self.command_port < 65536:
+            raise ValueError(f"command_port: {self.command_port} is not a port")
+        if self.command_retry_s <= 0:
+            raise ValueError("command_retry_s: must be > 0")
 
 
-# Frame of data, per NatNet version (NaturalPoint's NatNet SDK, NatNetClient.py "__unpack_mocap_data" and
-# PacketClient.cpp "Unpack"; all little-endian):
-#   frame number                                   int32
-#   marker sets      count [, bytes 4.1+], each:   name\0, n int32, n x 3 float32
-#   unlabeled        count [, bytes 4.1+]:         n x 3 float32 ("legacy other markers")
-#   rigid bodies     count [, bytes 4.1+], each:   id int32, pos 3f, quat x y z w 4f, mean error f, params int16
-#   skeletons        count [, bytes 4.1+], each:   id int32, n int32, n rigid bodies (as above)
-#   assets (4.1+)    count, bytes, each:           id int32, n int32, n x (id, 3f, 4f, f, int16),
-#                                                  m int32, m x (id int32, 3f, size f, params int16, residual f)
-#   labeled markers  count [, bytes 4.1+], each:   id int32, pos 3f, size f, params int16, residual f (26 B)
-#   force plates     count [, bytes 4.1+], each:   id int32, channels int32, each: frames int32, frames x f
-#   devices          count [, bytes 4.1+], each:   (as force plates)
-#   timecode, subframe uint32 x 2; timestamp float64; mid-exposure, data-received, transmit uint64 x 3
-#   precision timestamp seconds, fraction uint32 x 2 (4.1+)
-#   params int16 (bit 0 recording, bit 1 tracked models changed), end-of-data int32 0
-# From 4.1 each section's byte count (after the count) lets a client skip it; here every section is read
-# by its layout and the byte count is checked against what the layout gave.
-_RB = "i3f4ffh"                    # a rigid body in a frame (3.0+): 38 B
-_ASSET_RB = "i3f4ffh"
-_ASSET_MARKER = "i3ffhf"
-_LABELED_MARKER = "i3ffhf"         # 26 B
+def hhr_name(motive_name: str) -> str:
+    """A Motive rigid-body name as an hhr body name: upper case, runs of other characters as _."""
+    return re.sub(r"[^A-Z0-9]+", "_", motive_name.upper()).strip("_") or "UNNAMED"
 
 
-def _section(r: _Reader, v, name: str, body) -> int:
-    """Read one counted section: its count, (4.1+) its byte count, then ``body(r, count)``; returns count."""
-    n = r.count()
-    size = None
-    if v >= (4, 1):
-        (size,) = r.take("i")
-        if size < 0 or r.at + size > len(r.b):
-            raise NatNetError(f"{name}: section of {size} B at byte {r.at} overruns the packet", "section_size")
-    start = r.at
-    body(r, n)
-    if size is not None and r.at - start != size:
-        raise NatNetError(f"{name}: section says {size} B, its layout ({n} items) gives {r.at - start} B",
-                          "section_size")
-    return n
-
-
-def parse_packet(data: bytes, version: tuple[int, int] = (3, 1)) -> Frame | None:
-    """Parse one NatNet UDP packet; None for packets other than frame data; NatNetError (with a .reason)
-    if it is malformed or of a version whose layout this parser does not have."""
-    if len(data) < 4:
-        raise NatNetError(f"packet of {len(data)} B", "truncated")
-    msg_id, size = struct.unpack_from("<HH", data, 0)
-    if msg_id != NAT_FRAMEOFDATA:
+def open_command_socket(cfg: NatNetConfig) -> socket.socket | None:
+    """The command channel's socket: requests go to the server's command port, replies come back here."""
+    if not cfg.server_address:
         return None
-    v = check_version(version)
-    if size + 4 > len(data):
-        raise NatNetError(f"packet says {size} B of payload, has {len(data) - 4}", "truncated")
-    r = _Reader(data[4:4 + size])
-    (frame_number,) = r.take("i")
-    f = Frame(frame_number, [], 0.0, 0, 0, 0)
-
-    def marker_sets(r, n):
-        for _ in range(n):
-            r.cstring()
-            r.skip(f"{3 * r.count()}f")
-
-    def unlabeled(r, n):
-        r.skip(f"{3 * n}f")
-
-    def bodies(r, n):
-        f.bodies.extend(_rigid_body(r) for _ in range(n))
-
-    def skeletons(r, n):
-        for _ in range(n):
-            (sk_id,) = r.take("i")
-            f.skeletons.append((sk_id, [_rigid_body(r) for _ in range(r.count())]))
-
-    def assets(r, n):
-        for _ in range(n):
-            (asset_id,) = r.take("i")
-            f.assets.append((asset_id, [_rigid_body(r) for _ in range(r.count())]))
-            for _ in range(r.count()):
-                r.skip(_ASSET_MARKER)
-
-    def labeled(r, n):
-        for _ in range(n):
-            r.skip(_LABELED_MARKER)
-
-    def channels(r, n):
-        for _ in range(n):
-            r.skip("i")
-            for _ in range(r.count()):
-                r.skip(f"{r.count()}f")
-
-    f.marker_sets = _section(r, v, "marker sets", marker_sets)
-    f.unlabeled_markers = _section(r, v, "unlabeled markers", unlabeled)
-    _section(r, v, "rigid bodies", bodies)
-    _section(r, v, "skeletons", skeletons)
-    if v >= (4, 1):
-        _section(r, v, "assets", assets)
-    f.labeled_markers = _section(r, v, "labeled markers", labeled)
-    f.force_plates = _section(r, v, "force plates", channels)
-    f.devices = _section(r, v, "devices", channels)
-    r.skip("II")                          # timecode, subframe
-    (f.timestamp_s,) = r.take("d")
-    f.stamp_mid_exposure, f.stamp_received, f.stamp_transmit = r.take("QQQ")
-    if v >= (4, 1):
-        f.precision_s, f.precision_frac = r.take("II")
-    (params,) = r.take("h")
-    f.models_changed = bool(params & 0x02)
-    left = len(r.b) - r.at
-    if left == 4:
-        (end,) = r.take("i")
-        if end != 0:
-            raise NatNetError(f"end of data is {end}, not 0", "trailing_bytes")
-    elif left != 0:
-        raise NatNetError(f"{left} B after the frame's params (layout of NatNet {v[0]}.{v[1]})", "trailing_bytes")
-    return f
+    s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM, socket.IPPROTO_UDP)
+    s.bind((cfg.interface, 0))
+    s.setblocking(False)
+    return s
 
 
-@dataclass
-class ServerInfo:
-    app_name: str
-    app_version: tuple[int, int, int, int]
-    natnet_version: tuple[int, int, int, int]
-    hires_clock_hz: int | None = None   # sSender_Server's HighResClockFrequency (absent from old servers)
-    data_port: int | None = None
-    multicast: bool | None = None
-    multicast_group: str | None = None
+def open_socket(cfg: NatNetConfig) -> socket.socket:
+    s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM, socket.IPPROTO_UDP)
+    s.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+    if cfg.multicast_group:
+        s.bind(("", cfg.data_port))
+        mreq = struct.pack("4s4s", socket.inet_aton(cfg.multicast_group), socket.inet_aton(cfg.interface))
+        s.setsockopt(socket.IPPROTO_IP, socket.IP_ADD_MEMBERSHIP, mreq)
+    else:
+        s.bind((cfg.interface, cfg.data_port))
+    s.setblocking(False)
+    return s
 
 
-@dataclass
-class RigidBodyDef:
-    name: str
-    id: int
-    parent_id: int
-    offset: tuple[float, float, float]
-    markers: int = 0
-    quat_xyzw: tuple[float, float, float, float] = (0.0, 0.0, 0.0, 1.0)   # 4.2+: rotation from the parent
+class NatNetBridge:
+    def __init__(self, cfg: NatNetConfig, bus, version_override: tuple[int, int] | None = None):
+        from hhr import msgs
+        from hhr.bus import StatusReporter
+        self.cfg, self.bus, self.msgs = cfg, bus, msgs
+        self.version = tuple(int(x) for x in cfg.natnet_version.split("."))[:2]
+        self.version_override = version_override
+        if version_override is not None:
+            self.version = tuple(version_override)
+        self.clock_hz = cfg.hires_clock_hz
+        self.by_id = {int(k): v for k, v in cfg.bodies.items() if k.isdigit()}
+        self.by_motive_name = {k: v for k, v in cfg.bodies.items() if not k.isdigit()}
+        self.names = dict(self.by_id)
+        self.status = StatusReporter(bus, cfg.process)
+        self.last_frame: int | None = None
+        self.server: natnet.ServerInfo | None = None
+        self.models: natnet.ModelDefs | None = None
+        self.want_models = True
+        self.next_request = 0.0
+
+    # ------------------------------------------------------------ command channel
+    def request(self, mono: float) -> bytes | None:
+        """The request to send now on the command channel, if one is due."""
+        if mono < self.next_request:
+            return None
+        self.next_request = mono + self.cfg.command_retry_s
+        if self.server is None:
+            self.status.count("connect_requests")
+            return natnet.encode_request(natnet.NAT_CONNECT, "Ping")
+        if self.want_models:
+            self.status.count("model_requests")
+            return natnet.encode_request(natnet.NAT_REQUEST_MODELDEF)
+        return natnet.encode_request(natnet.NAT_KEEPALIVE)
+
+    def on_command_reply(self, data: bytes, recv_us: int):
+        try:
+            r = natnet.parse_command_reply(data, self.version)
+        except natnet.NatNetError as e:
+            self.status.count("bad_command_replies")
+            self.status.message = f"malformed NatNet command reply: {e}"
+            return
+        if isinstance(r, natnet.ServerInfo):
+            self.server = r
+            self.status.count("server_info")
+            said = tuple(r.natnet_version[:2])
+            if self.version_override is not None:
+                if said != self.version:
+                    self.status.message = (f"the server streams NatNet {said[0]}.{said[1]}, "
+                                           f"--natnet-version {self.version[0]}.{self.version[1]} is used")
+            elif said[0] > 0:
+                self.version = said
+                if said not in natnet.SUPPORTED_VERSIONS:
+                    self.status.message = f"the server streams NatNet {said[0]}.{said[1]}, which hhr-natnet cannot read"
+            if r.hires_clock_hz:
+                self.clock_hz = float(r.hires_clock_hz)
+            self.next_request = 0.0  # ask for the models at once
+        elif isinstance(r, natnet.ModelDefs):
+            self.models = r
+            self.want_models = False
+            self.status.count("model_defs")
+            self.names = self.resolve(r)
+            self.status.counters["bodies_defined"] = len(r.bodies)
+            self.status.message = ""
+        self.status.maybe_publish(recv_us)
+
+    def resolve(self, models: natnet.ModelDefs) -> dict[int, str]:
+        """id -> hhr name: the config's ids, then its Motive names, then the server's own names."""
+        names = dict(self.by_id)
+        for rb in models.bodies:
+            if rb.id in names:
+                continue
+            if rb.name in self.by_motive_name:
+                names[rb.id] = self.by_motive_name[rb.name]
+            elif self.cfg.use_server_names:
+                names[rb.id] = hhr_name(rb.name)
+        return names
+
+    def summary(self) -> str:
+        if self.server is None:
+            return ""
+        v = ".".join(str(x) for x in self.server.natnet_version[:2])
+        return (f"{self.server.app_name} (NatNet {v}, clock {self.clock_hz:.0f} Hz): " +
+                ", ".join(f"{i}={n}" for i, n in sorted(self.names.items())))
+
+    def on_packet(self, data: bytes, recv_us: int):
+        if self.cfg.server_address and self.server is None and self.version_override is None:
+            # the layout depends on the version, which the server has not told yet: read nothing
+            self.status.count("packets_before_server_info")
+            self.status.message = (f"frames arrive but {self.cfg.server_address}:{self.cfg.command_port} has not "
+                                   "answered with its NatNet version yet; not read until it does "
+                                   "(--natnet-version X.Y reads them without it)")
+            self.status.maybe_publish(recv_us)
+            return
+        try:
+            f = natnet.parse_packet(data, self.version)
+        except natnet.NatNetError as e:
+            self.status.count("bad_packets")
+            self.status.count(f"bad_packets:{e.reason}")
+            self.status.message = f"NatNet {self.version[0]}.{self.version[1]} packet not read: {e}"
+            self.status.maybe_publish(recv_us)
+            return
+        if f is None:
+            self.status.count("other_packets")
+            return
+        self.status.count("frames_in")
+        if f.models_changed and not self.want_models:
+            self.want_models = True  # Motive added, removed or renamed a body: ask again
+            self.next_request = 0.0
+            self.status.count("models_changed")
+        if self.last_frame is not None and f.frame_number > self.last_frame + 1:
+            self.status.count("frames_missed", f.frame_number - self.last_frame - 1)
+        self.last_frame = f.frame_number
+        latency_us = self.cfg.fixed_latency_us
+        if f.stamp_transmit > f.stamp_mid_exposure > 0:
+            latency_us += (f.stamp_transmit - f.stamp_mid_exposure) / self.clock_hz * 1e6
+        for rb in f.bodies:
+            name = self.names.get(rb.id)
+            if name is None:
+                self.status.count("unknown_bodies")
+                if not self.want_models and self.models is not None:
+                    # Motive flags a model change in a few frames only; over UDP all of them can be
+                    # lost. A body the definitions do not name says the same: ask again (at most once
+                    # per command_retry_s, the request's own pacing)
+                    self.want_models = True
+                    self.status.count("models_unknown_body")
+                continue
+            pos, quat = natnet.to_world(rb.pos, rb.quat_xyzw, self.cfg.up_axis)
+            m = self.msgs.rigid_body_t()
+            m.utime = int(recv_us - latency_us)
+            m.utime_recv = recv_us
+            m.body = name
+            m.pos, m.quat = list(pos), list(quat)
+            m.tracked = rb.tracked
+            m.residual_m = rb.mean_error_m
+            self.bus.publish(f"MOCAP_{name}", m)
+            self.status.count("bodies_out" if rb.tracked else "bodies_untracked")
+        self.status.maybe_publish(recv_us)
 
 
-@dataclass
-class ModelDefs:
-    bodies: list[RigidBodyDef]         # the rigid bodies, including skeletons' bones
-    marker_sets: list[str]
-    skeletons: list[str]
-    other: int = 0                     # force plates, devices, cameras, assets (read, not used)
-    unknown_kinds: int = 0             # 4.1+: kinds with no layout here, skipped by their stated size
+def main(argv=None, bus=None) -> int:
+    from hhr import process
+    ap = process.parser("hhr-natnet", __doc__, config_help="TOML config (e.g. config/robots/natnet.toml)")
+    ap.add_argument("--natnet-version", metavar="MAJOR.MINOR",
+                    help="read frames in this NatNet version's layout whatever the server says "
+                         f"(one of {', '.join(f'{a}.{b}' for a, b in natnet.SUPPORTED_VERSIONS)})")
+    return process.main("hhr-natnet", ap, run, argv, bus)
 
 
-def parse_command_reply(data: bytes, version: tuple[int, int] = (3, 1)):
-    """One packet from the server's command channel: ServerInfo, ModelDefs, a str for a response or
-    message string, or None for other ids; NatNetError if malformed."""
-    if len(data) < 4:
-        raise NatNetError(f"packet of {len(data)} B", "truncated")
-    msg_id, size = struct.unpack_from("<HH", data, 0)
-    if size + 4 > len(data):
-        raise NatNetError(f"packet says {size} B of payload, has {len(data) - 4}", "truncated")
-    body = data[4:4 + size]
-    if msg_id == NAT_SERVERINFO:
-        return _server_info(body)
-    if msg_id == NAT_MODELDEF:
-        return _model_defs(_Reader(body), version)
-    if msg_id in (NAT_RESPONSE, NAT_MESSAGESTRING):
-        return body.split(b"\0", 1)[0].decode("utf-8", "replace")
-    if msg_id == NAT_UNRECOGNIZED_REQUEST:
-        raise NatNetError("the server did not recognise a request", "unrecognized_request")
-    return None
+def run(proc, a) -> int:
+    cfg = cfgmod.load(NatNetConfig, a.config, a.set)
+    override = None
+    if a.natnet_version is not None:
+        try:
+            override = natnet.check_version(tuple(int(x) for x in a.natnet_version.split(".")))
+        except (ValueError, natnet.NatNetError) as e:
+            raise cfgmod.ConfigError(f"--natnet-version {a.natnet_version!r}: {e}") from None
+    bus = proc.open_bus(a.lcm_url, name=cfg.process)
+    try:
+        sock = open_socket(cfg)
+        cmd = open_command_socket(cfg)
+    except OSError as e:
+        return proc.fail(str(e))
+    bridge = NatNetBridge(cfg, bus, override)
+    print(f"hhr-natnet: listening on {cfg.multicast_group or cfg.interface}:{cfg.data_port}"
+          + (f", commands to {cfg.server_address}:{cfg.command_port}" if cmd else ""), flush=True)
+    told = ""
+    while not proc.stopped:
+        if cmd is not None:
+            req = bridge.request(time.monotonic())
+            if req is not None:
+                try:
+                    cmd.sendto(req, (cfg.server_address, cfg.command_port))
+                except OSError as e:  # no route yet: try again at the next retry
+                    bridge.status.count("command_send_errors")
+                    bridge.status.message = f"command channel: {e}"
+        socks = [sock] + ([cmd] if cmd is not None else [])
+        r, _, _ = select.select(socks, [], [], min(0.1, cfg.command_retry_s))
+        if not r:
+            bridge.status.maybe_publish(time.time_ns() // 1000)
+            continue
+        for s in r:
+            while True:
+                try:
+                    data = s.recv(65536)
+                except BlockingIOError:
+                    break
+                except OSError as e:  # e.g. ICMP port unreachable from a server not yet up
+                    bridge.status.count("command_send_errors")
+                    bridge.status.message = f"command channel: {e}"
+                    break
+                if s is sock:
+                    bridge.on_packet(data, time.time_ns() // 1000)
+                else:
+                    bridge.on_command_reply(data, time.time_ns() // 1000)
+        if bridge.summary() != told:
+            told = bridge.summary()
+            print(f"hhr-natnet: {told}", flush=True)
+    if cmd is not None:
+        cmd.close()
+    sock.close()
+    return 0
 
 
-def _server_info(b: bytes) -> ServerInfo:
-    if len(b) < 264:
-        raise NatNetError(f"server info of {len(b)} B, expected >= 264", "truncated")
-    r = _Reader(b)
-    r.at = 256
-    info = ServerInfo(b[:256].split(b"\0", 1)[0].decode("utf-8", "replace"), r.take("4B"), r.take("4B"))
-    if len(b) >= 264 + 15:  # sSender_Server: clock rate, then the data connection
-        info.hires_clock_hz, info.data_port, mc, *grp = r.take("QHB4B")
-        info.multicast, info.multicast_group = bool(mc), ".".join(str(x) for x in grp)
-    return info
-
-
-def _model_defs(r: _Reader, version) -> ModelDefs:
-    """NAT_MODELDEF (NatNetClient.py "__unpack_data_descriptions"): count, then per description its type,
-    (4.1+) its byte count, and its layout. Every kind is read by its layout; from 4.1 the stated size is
-    checked against it (and lets a kind this parser has no layout for be skipped)."""
-    version = check_version(version)
-    out = ModelDefs([], [], [])
-    for _ in range(r.count(10_000)):
-        (kind,) = r.take("i")
-        end = None
-        if version >= (4, 1):   # 4.1+: each description carries its size, so unknown kinds can be skipped
-            (size,) = r.take("i")
-            end = r.at + size
-            if size < 0 or end > len(r.b):
-                raise NatNetError(f"description of {size} B at byte {r.at} overruns the packet", "section_size")
-        start = r.at
-        if kind == DD_MARKERSET:
-            out.marker_sets.append(r.cstring())
-            for _ in range(r.count()):
-                r.cstring()
-        elif kind == DD_RIGIDBODY:
-            out.bodies.append(_rigid_body_def(r, version))
-        elif kind == DD_SKELETON:
-            out.skeletons.append(r.cstring())
-            r.take("i")
-            for _ in range(r.count()):
-                out.bodies.append(_rigid_body_def(r, version))
-        elif kind == DD_FORCEPLATE:  # id, serial, width, length, origin, 12x12 calibration, 4 corners, type,
-            r.take("i"), r.cstring(), r.skip(f"2f3f{144}f{12}f2i")   # channel data type, channel names
-            for _ in range(r.count()):
-                r.cstring()
-            out.other += 1
-        elif kind == DD_DEVICE:      # id, name, serial, type, channel data type, channel names
-            r.take("i"), r.cstring(), r.cstring(), r.skip("2i")
-            for _ in range(r.count()):
-                r.cstring()
-            out.other += 1
-        elif kind == DD_CAMERA:      # name, position, orientation
-            r.cstring(), r.skip("3f4f")
-            out.other += 1
-        elif kind == DD_ASSET:       # name, type, id, rigid bodies (as descriptions), markers
-            r.cstring(), r.skip("2i")
-            for _ in range(r.count()):
-                _rigid_body_def(r, version)
-            for _ in range(r.count()):   # marker: name, id, position, size, params
-                r.cstring(), r.skip("i3ffh")
-            out.other += 1
-        elif end is not None:
-            out.other += 1
-            out.unknown_kinds += 1
-            r.at = end
-        else:
-            raise NatNetError(f"unknown data description type {kind} (NatNet {version[0]}.{version[1]} "
-                              "gives no size to skip it by)", "unknown_description")
-        if end is not None and r.at != end:
-            raise NatNetError(f"description type {kind} says {end - start} B, its layout gives {r.at - start} B",
-                              "section_size")
-    return out
-
-
-def _rigid_body_def(r: _Reader, version) -> RigidBodyDef:
-    """name, id, parent id, offset 3f, (4.2+) rotation quaternion 4f, (3.0+) n markers, n x 3f offsets,
-    n x int32 active labels, (4.0+) n marker names."""
-    name = r.cstring()
-    rb_id, parent, x, y, z = r.take("ii3f")
-    quat = (0.0, 0.0, 0.0, 1.0)
-    if version >= (4, 2):
-        quat = r.take("4f")
-    n = r.count()
-    r.skip(f"{3 * n}f{n}i")
-    if version >= (4, 0):
-        for _ in range(n):
-            r.cstring()
-    return RigidBodyDef(name, rb_id, parent, (x, y, z), n, tuple(quat))
-
-
-def encode_request(msg_id: int, text: str = "") -> bytes:
-    """A client request for the server's command port: connect, model definitions, keep-alive."""
-    body = text.encode() + b"\0" if text else b""
-    return struct.pack("<HH", msg_id, len(body)) + body
-
-
-def encode_server_info(app_name: str, natnet_version=(3, 1, 0, 0), hires_clock_hz: int = 10_000_000,
-                       app_version=(2, 2, 0, 0), data_port: int = 1511, multicast_group: str = "") -> bytes:
-    """A server's NAT_SERVERINFO reply (for the synthesised server in the tests)."""
-    name = app_name.encode()[:255].ljust(256, b"\0")
-    grp = [int(x) for x in (multicast_group or "0.0.0.0").split(".")]
-    b = name + bytes(app_version) + bytes(natnet_version) + struct.pack("<QHB4B", hires_clock_hz, data_port,
-                                                                         1 if multicast_group else 0, *grp)
-    return struct.pack("<HH", NAT_SERVERINFO, len(b)) + b
-
-
-def encode_model_defs(bodies: list[RigidBodyDef], marker_sets: list[str] = (), version=(3, 1)) -> bytes:
-    """A server's NAT_MODELDEF reply with marker sets and rigid bodies in the given version's layout
-    (the simulated Motive's; the tests build theirs independently)."""
-    version = check_version(version)
-    items = []
-    for ms in marker_sets:
-        items.append((DD_MARKERSET, ms.encode() + b"\0" + struct.pack("<i", 0)))
-    for rb in bodies:
-        d = rb.name.encode() + b"\0" + struct.pack("<ii3f", rb.id, rb.parent_id, *rb.offset)
-        if version >= (4, 2):
-            d += struct.pack("<4f", *rb.quat_xyzw)
-        d += struct.pack("<i", rb.markers) + struct.pack(f"<{3 * rb.markers}f", *([0.0] * 3 * rb.markers))
-        d += struct.pack(f"<{rb.markers}i", *range(1, rb.markers + 1))
-        if version >= (4, 0):
-            d += b"".join(f"{rb.name}_{k + 1}".encode() + b"\0" for k in range(rb.markers))
-        items.append((DD_RIGIDBODY, d))
-    b = struct.pack("<i", len(items))
-    for kind, d in items:
-        b += struct.pack("<i", kind) + (struct.pack("<i", len(d)) if version >= (4, 1) else b"") + d
-    return struct.pack("<HH", NAT_MODELDEF, len(b)) + b
-
-
-def _rigid_body(r: _Reader) -> RigidBody:
-    rb_id, x, y, z, qx, qy, qz, qw, err, params = r.take("i3f4ffh")
-    return RigidBody(rb_id, (x, y, z), (qx, qy, qz, qw), err, bool(params & 0x01))
-
-
-# Motive streams Y-up by default; hhr's world is z up, x forward, y left. With
-# Y up the cyclic change (x, y, z)_hhr = (z, x, y)_motive is a proper rotation
-# (it keeps handedness); Motive set to Z-up needs none. Rigid bodies' own
-# frames get the same change (see to_world).
-_R_Y_UP = np.array([[0.0, 0.0, 1.0], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0]])
-
-
-def to_world(pos, quat_xyzw, up_axis: str) -> tuple[np.ndarray, np.ndarray]:
-    """Position (3,) and quaternion w, x, y, z (4,) in the hhr world frame, body -> world."""
-    from scipy.spatial.transform import Rotation
-    p = np.asarray(pos, dtype=float)
-    q = Rotation.from_quat(np.asarray(quat_xyzw, dtype=float))  # scipy: x, y, z, w
-    if up_axis == "y":
-        R = Rotation.from_matrix(_R_Y_UP)
-        p = _R_Y_UP @ p
-        # the body frame Motive defined (y up) is changed the same way, so a body level in
-        # Motive is level (z up) in hhr: q_hhr = R q R^-1
-        q = R * q * R.inv()
-    elif up_axis != "z":
-        raise ValueError(f"up_axis must be 'y' or 'z', got {up_axis!r}")
-    x, y, z, w = q.as_quat()
-    if w < 0:
-        x, y, z, w = -x, -y, -z, -w
-    return p, np.array([w, x, y, z])
-
-
-def from_world(pos, quat_wxyz, up_axis: str) -> tuple[np.ndarray, np.ndarray]:
-    """The inverse of to_world: a pose in the hhr world frame (position, quaternion w x y z) as Motive streams
-    it with the given up axis (position, quaternion x y z w). For the simulated Motive."""
-    from scipy.spatial.transform import Rotation
-    p = np.asarray(pos, dtype=float)
-    w, x, y, z = (float(c) for c in quat_wxyz)
-    q = Rotation.from_quat([x, y, z, w])
-    if up_axis == "y":
-        R = Rotation.from_matrix(_R_Y_UP)
-        p = _R_Y_UP.T @ p
-        q = R.inv() * q * R
-    elif up_axis != "z":
-        raise ValueError(f"up_axis must be 'y' or 'z', got {up_axis!r}")
-    return p, q.as_quat()
-
-
-def encode_frame(frame_number: int, bodies: list[RigidBody], timestamp_s: float = 0.0,
-                 stamps: tuple[int, int, int] = (0, 0, 0), models_changed: bool = False, version=(3, 1),
-                 labeled_markers: list[tuple[int, tuple, float]] = (), unlabeled_markers: list[tuple] = (),
-                 marker_sets: dict[str, list[tuple]] | None = None, precision: tuple[int, int] = (0, 0)) -> bytes:
-    """A frame-of-data packet in the given version's layout (see parse_packet), as Motive sends it: a marker
-    set per named list of markers ("all" with every labeled marker if none given), the unlabeled markers,
-    the rigid bodies, no skeletons, (4.1+) no assets, the labeled markers (id, position, size), no force plates
-    or devices, then the time stamps. The simulated Motive's encoder; the tests build theirs independently."""
-    v = check_version(version)
-    if marker_sets is None:
-        marker_sets = {"all": [p for _, p, _ in labeled_markers]}
-
-    def section(count: int, payload: bytes) -> bytes:
-        return struct.pack("<i", count) + (struct.pack("<i", len(payload)) if v >= (4, 1) else b"") + payload
-
-    b = struct.pack("<i", frame_number)
-    b += section(len(marker_sets), b"".join(name.encode() + b"\0" + struct.pack("<i", len(ms))
-                                            + b"".join(struct.pack("<3f", *m) for m in ms)
-                                            for name, ms in marker_sets.items()))
-    b += section(len(unlabeled_markers), b"".join(struct.pack("<3f", *m) for m in unlabeled_markers))
-    b += section(len(bodies), b"".join(struct.pack("<i3f4ffh", rb.id, *rb.pos, *rb.quat_xyzw, rb.mean_error_m,
-                                                   1 if rb.tracked else 0) for rb in bodies))
-    b += section(0, b"")                                           # skeletons
-    if v >= (4, 1):
-        b += section(0, b"")                                       # assets
-    b += section(len(labeled_markers), b"".join(struct.pack("<i3ffhf", mid, *pos, size, 0, 0.0)
-                                                for mid, pos, size in labeled_markers))
-    b += section(0, b"") + section(0, b"")                         # force plates, devices
-    b += struct.pack("<II", 0, 0) + struct.pack("<d", timestamp_s) + struct.pack("<QQQ", *stamps)
-    if v >= (4, 1):
-        b += struct.pack("<II", *precision)
-    b += struct.pack("<hi", 2 if models_changed else 0, 0)        # params, end of data
-    return struct.pack("<HH", NAT_FRAMEOFDATA, len(b)) + b
+if __name__ == "__main__":
+    sys.exit(main())
