@@ -60,7 +60,6 @@ in the drop case drive 0 loses 1 % of its replies.
 """
 from __future__ import annotations
 
-import argparse
 import json
 import os
 import select
@@ -77,10 +76,9 @@ import serial
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO / "tests"))   # the harness the serial bridge's integration tests use
 
-from hhr import msgs  # noqa: E402
+from hhr import msgs, process  # noqa: E402
 from hhr.bridges.codecs import protocol as p  # noqa: E402
 from integration.serial_util import BusProbe, SimDevice, start_bridge  # noqa: E402
-from hhr.process import stop_child  # noqa: E402
 
 SYNC_TOL_US = 3000  # clock-sync error + the 1 ms control tick
 
@@ -483,7 +481,7 @@ def run_case(case: str, sim: str, bridge: str, n: int, tmp: Path, port: int, bri
                         if a["ev"] == "plug" and b["ev"] == "rx_first"]
                 resync = statistics.median(gaps) if gaps else None
         finally:
-            stop_child(br)
+            process.stop_child(br)
     finally:
         dev.stop()
         stalls, fifo = probe.stop()
@@ -634,7 +632,7 @@ def _plan(a, cases, od):
 
 
 def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap = process.parser("bench-serial", __doc__, config=False, bus=False)
     ap.add_argument("--cases", default=",".join(CASES), help="comma-separated subset of " + ",".join(CASES))
     ap.add_argument("--repeats", type=int, default=3)
     ap.add_argument("--commands", type=int, default=200, help="latency probes per repeat (50 Hz)")
@@ -647,34 +645,36 @@ def main(argv=None) -> int:
     ap.add_argument("--bridge-rt", action="store_true",
                     help="only the bridge (its realtime_priority config) and the simulated device as SCHED_FIFO; "
                          "the bench publishing at normal priority, as a planner would")
-    a = ap.parse_args(argv)
+    return process.main("bench-serial", ap, run, argv)
+
+
+def run(proc: process.Process, a) -> int:
     if a.rt and a.bridge_rt:
-        print("bench-serial: --rt or --bridge-rt, not both", file=sys.stderr)
-        return 2
+        return proc.fail("--rt or --bridge-rt, not both", process.EXIT_CONFIG_ERROR)
     if a.rt:
+        # not proc.request_realtime, which runs on at normal priority: a --rt figure measured without it
+        # would be mislabelled
         try:
             os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(40))
         except (PermissionError, OSError) as e:
-            print(f"bench-serial: --rt: cannot get SCHED_FIFO ({e}); needs root or CAP_SYS_NICE", file=sys.stderr)
-            return 2
+            return proc.fail(f"--rt: cannot get SCHED_FIFO ({e}); needs root or CAP_SYS_NICE",
+                             process.EXIT_CONFIG_ERROR)
     import shutil
     sim, bridge = shutil.which(a.sim), shutil.which(a.bridge)
     if not sim or not bridge:
-        print(f"bench-serial: need {a.sim} and {a.bridge} on PATH (make build)", file=sys.stderr)
-        return 2
+        return proc.fail(f"need {a.sim} and {a.bridge} on PATH (make build)", process.EXIT_CONFIG_ERROR)
     cases = a.cases.split(",")
     for c in cases:
         if c not in CASES:
-            print(f"bench-serial: unknown case {c!r} (have {', '.join(CASES)})", file=sys.stderr)
-            return 2
+            return proc.fail(f"unknown case {c!r} (have {', '.join(CASES)})", process.EXIT_CONFIG_ERROR)
     port = 26000 + os.getpid() % 1000
     od = [c for c in cases if c in ODRIVE_CASES]
     plan = _plan(a, cases, od).start()
     if od:
         import shutil as _sh
         if not _sh.which("hhr-odrive-sim") or not _sh.which("hhr-odrive-bridge"):
-            print("bench-serial: need hhr-odrive-sim and hhr-odrive-bridge on PATH (make build)", file=sys.stderr)
-            return 2
+            return proc.fail("need hhr-odrive-sim and hhr-odrive-bridge on PATH (make build)",
+                             process.EXIT_CONFIG_ERROR)
         odrive_cases(od, a.repeats, a.odrive_s, port + 700)
         plan.done()
     for case in [c for c in cases if c not in ODRIVE_CASES]:
