@@ -51,13 +51,14 @@ import select
 import signal
 import sys
 import time
-from collections import Counter, deque
+from collections import deque
 from dataclasses import dataclass, field
 
 import serial
 
 from hhr import config as cfgmod
 from hhr.bridges.codecs import odrive_ascii as oa
+from hhr.bridges.serial_link import ReconnectingSerial
 
 CLOSED_LOOP = 8
 ERROR_INVALID_STATE, ERROR_WATCHDOG = 0x1, 0x800
@@ -124,7 +125,7 @@ ERROR_READ_WAIT_S = 0.25         # commands resumed: wait this long at most for 
 SYNC_PROBE = "r hhr.sync"          # no such property: the only request answered "invalid property"
 
 
-class OdrivePort:
+class OdrivePort(ReconnectingSerial):
     """One ODrive on one serial device: line I/O, one reply-expecting request in flight, resync, reconnects.
 
     ``request(kind, key, body)`` queues a request that expects a reply (kind "f": "<pos> <vel>"; any other
@@ -133,42 +134,19 @@ class OdrivePort:
     """
 
     def __init__(self, path: str, baud: int, checksum: bool, poll_s: float, reply_timeout_s: float = 0.05):
-        self.path, self.baud, self.cs, self.poll_s = path, baud, checksum, poll_s
-        self.reply_timeout_s = reply_timeout_s
-        self.ser: serial.Serial | None = None
+        super().__init__(path, baud, poll_s)
+        self.cs, self.reply_timeout_s = checksum, reply_timeout_s
         self.buf = b""
         self.queue: deque = deque()    # (kind, key, body) waiting to be sent
         self.inflight = None           # (kind, key, body, sent monotonic)
         self.need_sync = False
-        self.counts: Counter = Counter()
         self.last_refusal = ""
-        self._next_try = 0.0
 
-    def try_connect(self) -> bool:
-        if self.ser is not None or time.monotonic() < self._next_try:
-            return False
-        self._next_try = time.monotonic() + self.poll_s
-        if not os.path.exists(self.path):
-            return False
-        try:
-            self.ser = serial.Serial(self.path, self.baud, timeout=0, write_timeout=0.05)
-            self.ser.reset_input_buffer()
-        except (serial.SerialException, OSError):
-            self.ser = None
-            return False
+    def on_connect(self) -> None:
         self.buf, self.queue, self.inflight = b"", deque(), None
         self.need_sync = True          # whatever the drive still had to say is not ours
-        self.counts["connects"] += 1
-        return True
 
-    def lost(self):
-        self.counts["disconnects"] += 1
-        try:
-            if self.ser is not None:
-                self.ser.close()
-        except (serial.SerialException, OSError):
-            pass
-        self.ser = None
+    def on_lost(self) -> None:
         self.queue, self.inflight = deque(), None
 
     def _write(self, body: str) -> bool:
@@ -179,8 +157,8 @@ class OdrivePort:
             return True
         except serial.SerialTimeoutException:
             self.counts["tx_timeouts"] += 1
-        except (serial.SerialException, OSError):
-            self.lost()
+        except (serial.SerialException, OSError) as e:
+            self.lost(str(e))
         return False
 
     def send(self, body: str):
@@ -292,8 +270,8 @@ class OdrivePort:
             n = self.ser.in_waiting
             if n:
                 self.buf += self.ser.read(n)
-        except (serial.SerialException, OSError, TypeError):
-            self.lost()
+        except (serial.SerialException, OSError, TypeError) as e:
+            self.lost(str(e))
             return out
         while b"\n" in self.buf:
             raw, self.buf = self.buf.split(b"\n", 1)
@@ -304,9 +282,6 @@ class OdrivePort:
             self._fail_inflight(out)
         self._pump(out)
         return out
-
-    def fileno(self):
-        return self.ser.fileno() if self.ser is not None else None
 
 
 AXIS_ERRORS = {0x1: "invalid state", 0x2: "DC bus undervoltage", 0x4: "DC bus overvoltage",
