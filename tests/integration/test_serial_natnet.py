@@ -14,14 +14,7 @@ from hhr import msgs
 from hhr.bridges.codecs import natnet as nn
 from hhr.bridges.sims.motive_sim import MotiveSim, SimBody
 from hhr.process import stop_child
-
-
-def free_udp_port() -> int:
-    s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-    s.bind(("127.0.0.1", 0))
-    port = s.getsockname()[1]
-    s.close()
-    return port
+from hhr.sim.devices import free_udp_port   # what hhr-sim-hw gives its simulated Motive
 
 
 def run_natnet(lcm_url, port, *args):
