@@ -1,5 +1,5 @@
 /* The C codec and framing against the shared vectors (firmware/protocol/vectors.toml,
- * also checked by tests/py_modules/bridges/test_protocol.py), and every malformed-frame path. */
+ * also checked by tests/py_modules/bridges/codecs/test_protocol.py), and every malformed-frame path. */
 #include <stdlib.h>
 #include <string.h>
 
