@@ -340,6 +340,28 @@ class Converter:
                 self.derive_errors[k] = self.derive_errors.get(k, 0) + 1
         return out
 
+    def native_route(self, channel: str, fp: bytes):
+        """How a writer that decodes LCM itself (``hhr_mcap.Writer.write_lcm``) writes this (channel,
+        type): (JSON topic, lcmschema.native_spec, utime field index or -1, /tf as (topic, parent,
+        child, pos field index, quat field index) or None, decode, derive or None); the derive (given
+        ``decode(payload)``) adds what the writer does not (``convert`` makes the same messages in the
+        same order). None for a fingerprint that is not an hhr type."""
+        ent = self.types.get(fp)
+        if ent is None:
+            return None
+        name = ent[3]
+        s = self.structs.get(name) or self.structs[name.rsplit(".", 1)[-1]]
+        spec = lcmschema.native_spec(s, self.structs)
+        idx = {f.name: i for i, f in enumerate(s.fields)}
+        utime = idx.get("utime", -1) if any(f.name == "utime" and f.type in lcmschema._INT_RANGE
+                                            and not f.dims for f in s.fields) else -1
+        tf = None
+        derive = self._DERIVE.get(name)
+        if name in self._NATIVE_TF and self.wanted is None:
+            tf = (self._wk_topic("/tf", FrameTransforms), WORLD, _frame_for(channel), idx["pos"], idx["quat"])
+            derive = self._NATIVE_TF[name]
+        return self._json_topic(channel, fp), spec, utime, tf, ent[0], derive
+
     def start(self, log_ns: int) -> list[tuple[Topic, bytes, int]]:
         """The scene's static entities (task lines, target mesh), stamped ``log_ns``; once."""
         if self._scene_sent or not self.scene:
@@ -368,12 +390,16 @@ class Converter:
         out.append((topic, self._tfe.transform(self._stamp_ns, WORLD, child, pos, quat), pub_ns))
 
     def _d_state(self, channel, m, pub_ns, out):
-        pos, quat = m.pos, m.quat
-        self._tf_one(out, pub_ns, _frame_for(channel), pos, quat)
+        self._tf_one(out, pub_ns, _frame_for(channel), m.pos, m.quat)
+        self._t_state(channel, m, pub_ns, out)
+
+    def _t_state(self, channel, m, pub_ns, out):
+        """A state's derived views except its /tf: the ESKF track and the truth match."""
+        pos = m.pos
         if channel == "STATE_ROBOT":
             self._state_utimes.append(m.utime)
             self._states.append(pos)
-            self._last_robot = (pos, quat)
+            self._last_robot = (pos, m.quat)
         elif channel == "TRUTH_ROBOT" and self._state_utimes:
             us = list(self._state_utimes)
             i = bisect.bisect_left(us, m.utime)
@@ -535,3 +561,7 @@ class Converter:
         "hhr.process_status_t": _d_status,
         "procman_lcm.output_t": _d_pm_output,
     }
+
+    # the pose types whose /tf a writer with its own LCM decoder (hhr_mcap) writes, and what is
+    # left for Python to derive from them
+    _NATIVE_TF = {"hhr.state2_t": _t_state, "hhr.state_t": _t_state, "hhr.rigid_body_t": None}

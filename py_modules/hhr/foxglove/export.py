@@ -128,6 +128,17 @@ class McapSink:
             e = self._by_obj[id(t)] = (t, self.channel_id(t))
         self.write_id(e[1], log_ns, pub_ns, data)
 
+    def lcm_route(self, json_topic: Topic, spec, utime_idx: int, tf) -> int:
+        """(native writer only) A route for ``write_lcm``: the message's JSON on ``json_topic``, and
+        with ``tf`` = (topic, parent, child, pos field, quat field) its pose on that topic
+        (``Converter.native_route`` says which)."""
+        cid = self.channel_id(json_topic)
+        tfa = None
+        if tf is not None:
+            topic, parent, child, pi, qi = tf
+            tfa = (self.channel_id(topic), parent, child, pi, qi)
+        return self.w.add_lcm_route(spec, cid, utime_idx, tfa)
+
     def finish(self, metadata: dict[str, str] | None = None):
         if metadata:
             self.w.add_metadata("hhr.export", metadata)
@@ -150,6 +161,80 @@ def find_scene(log: Path) -> Path | None:
     return p if p.exists() else None
 
 
+def _loop_python(events, conv: Converter, sink: McapSink, bar) -> tuple[int, int]:
+    """Every event through ``Converter.convert`` (decode, JSON, derived views in Python) into the
+    sink: the path of the mcap package's writer."""
+    write = sink.write
+    convert = conv.convert
+    done = n = 0
+    first = True
+    for log_us, channel, data, pos in events:
+        log_ns = log_us * 1000
+        if first:
+            first = False
+            for t, d, pub in conv.start(log_ns):
+                write(t, d, log_ns, pub)
+        for t, d, pub in convert(channel, data, log_ns):
+            write(t, d, log_ns, pub)
+        n += 1
+        if bar is not None and n & 0x3FFF == 0:
+            bar.update(pos - done)
+            done = pos
+    return n, done
+
+
+def _loop_native(events, conv: Converter, sink: McapSink, bar) -> tuple[int, int]:
+    """The same messages as ``_loop_python``, but each bus message's JSON (and a pose's /tf) is
+    decoded, encoded and written by the compiled writer in one call (``write_lcm``); Python decodes
+    only the messages it derives more from (the ESKF track, the tool chain, the errors, the scene)."""
+    write = sink.write
+    write_lcm = sink.w.write_lcm
+    routes: dict[tuple, tuple | None] = {}
+    undecoded = conv.undecoded
+    derive_errors = conv.derive_errors
+    done = n = 0
+    first = True
+    for log_us, channel, data, pos in events:
+        log_ns = log_us * 1000
+        n += 1
+        if first:
+            first = False
+            for t, d, pub in conv.start(log_ns):
+                write(t, d, log_ns, pub)
+        key = (channel, data[:8])
+        r = routes.get(key, False)
+        if r is False:
+            plan = conv.native_route(channel, key[1])
+            if plan is None:
+                r = None
+            else:
+                topic, spec, utime_idx, tf, decode, derive = plan
+                r = (sink.lcm_route(topic, spec, utime_idx, tf), decode, derive)
+            routes[key] = r
+        if r is None:
+            undecoded[channel] = undecoded.get(channel, 0) + 1
+            continue
+        rid, decode, derive = r
+        pub = write_lcm(rid, log_ns, data)
+        if pub is None:
+            undecoded[channel] = undecoded.get(channel, 0) + 1
+            continue
+        if derive is not None:
+            conv._stamp_ns = log_ns
+            out: list = []
+            try:
+                derive(conv, channel, decode(data), pub, out)
+            except Exception as e:   # a derived view must never stop the export; counted
+                k = f"{channel}: {type(e).__name__}: {e}"[:200]
+                derive_errors[k] = derive_errors.get(k, 0) + 1
+            for t, d, p in out:
+                write(t, d, log_ns, p)
+        if bar is not None and n & 0x3FFF == 0:
+            bar.update(pos - done)
+            done = pos
+    return n, done
+
+
 def export(log: Path, out: Path, scene: dict | None = None, progress: bool = False,
            converter: Converter | None = None, writer: str | None = None) -> ExportResult:
     """Write ``log`` as MCAP to ``out`` (see the module doc); returns the counts."""
@@ -163,24 +248,9 @@ def export(log: Path, out: Path, scene: dict | None = None, progress: bool = Fal
                    mininterval=0.5)
     tmp = out.with_name(out.name + ".part")
     sink = McapSink(tmp, writer=writer)
-    write = sink.write
-    convert = conv.convert
-    done = 0
-    n = 0
-    first = True
     problems: list = []
-    for log_us, channel, data, pos in read_log(log, problems):
-        log_ns = log_us * 1000
-        if first:
-            first = False
-            for t, d, pub in conv.start(log_ns):
-                write(t, d, log_ns, pub)
-        for t, d, pub in convert(channel, data, log_ns):
-            write(t, d, log_ns, pub)
-        n += 1
-        if bar is not None and n & 0x3FFF == 0:
-            bar.update(pos - done)
-            done = pos
+    loop = _loop_native if sink.kind == "native" else _loop_python
+    n, done = loop(read_log(log, problems), conv, sink, bar)
     res.messages_in = n
     res.undecoded = dict(conv.undecoded)
     res.derive_errors = dict(conv.derive_errors)

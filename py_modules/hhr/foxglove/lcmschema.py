@@ -349,3 +349,41 @@ def make_decoder(s: LcmStruct):
     src = "\n".join(lines) + "\n"
     exec(compile(src, f"<decode {s.full_name}>", "exec"), env)
     return env["decode"]
+
+
+# --- the compiled writer's schema (hhr_mcap.Writer.add_lcm_route, hhr_mcap.LcmCodec) ---------------
+
+def native_spec(s: LcmStruct, structs: dict[str, LcmStruct]) -> list[list[tuple[str, str, int, list[int]]]]:
+    """``s`` for hhr_mcap's LCM walker: a list of structs (``s`` first, then the nested ones), each a
+    list of fields (name, primitive type or "" for a struct, that struct's index, dims: n >= 0
+    fixed, -(k+1) sized by field k of the same struct)."""
+    order: list[LcmStruct] = [s]
+    index = {id(s): 0}
+    out: list = []
+    i = 0
+    while i < len(order):
+        st = order[i]
+        names = {f.name: k for k, f in enumerate(st.fields)}
+        fields = []
+        for f in st.fields:
+            dims = []
+            for d in f.dims:
+                if d.isdigit():
+                    dims.append(int(d))
+                elif d in names and names[d] < names[f.name]:
+                    dims.append(-(names[d] + 1))
+                else:
+                    raise LcmParseError(f"{st.full_name}.{f.name}: length {d} is not an earlier field")
+            if f.type in PRIMITIVES:
+                fields.append((f.name, f.type, -1, dims))
+            else:
+                sub = resolve(f.type, st.package, structs)
+                if sub is None:
+                    raise LcmParseError(f"{st.full_name}.{f.name}: unknown type {f.type}")
+                if id(sub) not in index:
+                    index[id(sub)] = len(order)
+                    order.append(sub)
+                fields.append((f.name, "", index[id(sub)], dims))
+        out.append(fields)
+        i += 1
+    return out

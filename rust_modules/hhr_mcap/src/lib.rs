@@ -6,6 +6,8 @@
 //! Python package's writer: it is pure Python, ~6-13 us per message, more than the whole rest of
 //! the export. Here a message costs one call (~0.3 us): the crate builds the chunks, message
 //! indexes, chunk indexes, statistics and summary, and compresses the chunks (zstd).
+mod lcmjson;
+
 use std::collections::BTreeMap;
 use std::fs::File;
 use std::io::BufWriter;
@@ -14,6 +16,9 @@ use mcap::records::{MessageHeader, Metadata};
 use mcap::{Compression, WriteOptions};
 use pyo3::exceptions::{PyOSError, PyValueError};
 use pyo3::prelude::*;
+use pyo3::types::PyBytes;
+
+use lcmjson::{Capture, Spec, TypeSpec};
 
 fn os_err(e: impl std::fmt::Display) -> PyErr {
     PyOSError::new_err(e.to_string())
@@ -26,6 +31,35 @@ fn os_err(e: impl std::fmt::Display) -> PyErr {
 struct Writer {
     w: Option<mcap::Writer<BufWriter<File>>>,
     seq: Vec<u32>,
+    routes: Vec<Route>,
+    buf: Vec<u8>,
+}
+
+/// An LCM (channel, type) written by `write_lcm`: its JSON on one channel, optionally its pose as
+/// a /tf transform world -> `child` on another.
+struct Route {
+    spec: TypeSpec,
+    json_channel: u16,
+    utime_idx: Option<usize>,
+    tf: Option<(u16, Vec<u8>, Vec<u8>, usize, usize)>, // channel, parent, child, pos field, quat field
+}
+
+fn idx(i: i64) -> Option<usize> {
+    if i >= 0 {
+        Some(i as usize)
+    } else {
+        None
+    }
+}
+
+fn next_seq(seq: &mut [u32], channel_id: u16) -> PyResult<u32> {
+    match seq.get_mut(channel_id as usize) {
+        Some(s) => {
+            *s = s.wrapping_add(1);
+            Ok(*s)
+        }
+        None => Err(PyValueError::new_err(format!("unknown channel id {channel_id}"))),
+    }
 }
 
 impl Writer {
@@ -63,7 +97,7 @@ impl Writer {
             .compression_threads(0) // compress on this thread: the export's CPU time is all it costs
             .create(BufWriter::with_capacity(1 << 20, f))
             .map_err(os_err)?;
-        Ok(Writer { w: Some(w), seq: Vec::new() })
+        Ok(Writer { w: Some(w), seq: Vec::new(), routes: Vec::new(), buf: Vec::with_capacity(4096) })
     }
 
     /// Register a schema; returns its id.
@@ -88,15 +122,69 @@ impl Writer {
 
     /// Write one message on a registered channel (log and publish time in ns).
     fn write(&mut self, channel_id: u16, log_time: u64, publish_time: u64, data: &[u8]) -> PyResult<()> {
-        let seq = match self.seq.get_mut(channel_id as usize) {
-            Some(s) => {
-                *s = s.wrapping_add(1);
-                *s
-            }
-            None => return Err(PyValueError::new_err(format!("unknown channel id {channel_id}"))),
-        };
+        let seq = next_seq(&mut self.seq, channel_id)?;
         let header = MessageHeader { channel_id, sequence: seq, log_time, publish_time };
         self.writer()?.write_to_known_channel(&header, data).map_err(os_err)
+    }
+
+    /// Register an LCM type written by `write_lcm` (decoded and turned into JSON here, the bytes the
+    /// Python path writes): `spec` from lcmschema.native_spec, its JSON on `json_channel`,
+    /// publish time from field `utime_idx` (-1: none); with `tf` = (channel, parent, child, pos
+    /// field, quat field) also a foxglove.FrameTransforms of the pose. Returns the route's id.
+    #[pyo3(signature = (spec, json_channel, utime_idx, tf = None))]
+    fn add_lcm_route(
+        &mut self,
+        spec: Spec,
+        json_channel: u16,
+        utime_idx: i64,
+        tf: Option<(u16, String, String, usize, usize)>,
+    ) -> PyResult<usize> {
+        let spec = TypeSpec::new(&spec).map_err(PyValueError::new_err)?;
+        for c in std::iter::once(json_channel).chain(tf.as_ref().map(|t| t.0)) {
+            if self.seq.get(c as usize).is_none() {
+                return Err(PyValueError::new_err(format!("unknown channel id {c}")));
+            }
+        }
+        self.routes.push(Route {
+            spec,
+            json_channel,
+            utime_idx: idx(utime_idx),
+            tf: tf.map(|(c, p, ch, pi, qi)| (c, p.into_bytes(), ch.into_bytes(), pi, qi)),
+        });
+        Ok(self.routes.len() - 1)
+    }
+
+    /// Write one LCM payload (fingerprint first) through route `route`: its JSON (log time
+    /// `log_time` ns, publish time its utime, else the log time) and the route's /tf. Returns the
+    /// publish time, or None for a payload that does not decode (nothing written).
+    fn write_lcm(&mut self, route: usize, log_time: u64, data: &[u8]) -> PyResult<Option<u64>> {
+        let r = self.routes.get(route).ok_or_else(|| PyValueError::new_err(format!("unknown route {route}")))?;
+        let mut cap = Capture {
+            utime_idx: r.utime_idx,
+            pos_idx: r.tf.as_ref().map(|t| t.3),
+            quat_idx: r.tf.as_ref().map(|t| t.4),
+            ..Default::default()
+        };
+        self.buf.clear();
+        if r.spec.to_json(data, &mut self.buf, &mut cap).is_err() {
+            return Ok(None);
+        }
+        let publish_time = match cap.utime {
+            Some(u) if u >= 0 => (u as u64).checked_mul(1000).unwrap_or(log_time),
+            _ => log_time,
+        };
+        let w = self.w.as_mut().ok_or_else(|| PyValueError::new_err("MCAP writer already finished"))?;
+        let seq = next_seq(&mut self.seq, r.json_channel)?;
+        let header = MessageHeader { channel_id: r.json_channel, sequence: seq, log_time, publish_time };
+        w.write_to_known_channel(&header, &self.buf).map_err(os_err)?;
+        if let Some((c, parent, child, _, _)) = &r.tf {
+            self.buf.clear();
+            lcmjson::frame_transform(&mut self.buf, log_time, parent, child, &cap.pos, &cap.quat);
+            let seq = next_seq(&mut self.seq, *c)?;
+            let header = MessageHeader { channel_id: *c, sequence: seq, log_time, publish_time };
+            w.write_to_known_channel(&header, &self.buf).map_err(os_err)?;
+        }
+        Ok(Some(publish_time))
     }
 
     /// A metadata record (name, string -> string).
@@ -114,8 +202,63 @@ impl Writer {
     }
 }
 
+/// The JSON `write_lcm` writes for one LCM type, on its own (tests, and anyone who wants it):
+/// LcmCodec(spec).json(payload) -> bytes, ValueError on a payload that does not decode.
+#[pyclass(module = "hhr_mcap", frozen)]
+struct LcmCodec {
+    spec: TypeSpec,
+}
+
+#[pymethods]
+impl LcmCodec {
+    #[new]
+    fn new(spec: Spec) -> PyResult<Self> {
+        Ok(LcmCodec { spec: TypeSpec::new(&spec).map_err(PyValueError::new_err)? })
+    }
+
+    fn json<'py>(&self, py: Python<'py>, data: &[u8]) -> PyResult<Bound<'py, PyBytes>> {
+        let mut out = Vec::with_capacity(256);
+        let mut cap = Capture::default();
+        self.spec.to_json(data, &mut out, &mut cap).map_err(PyValueError::new_err)?;
+        Ok(PyBytes::new(py, &out))
+    }
+}
+
+/// foxglove.FrameTransforms of one transform, as `write_lcm` writes it (for tests).
+#[pyfunction]
+fn frame_transform<'py>(
+    py: Python<'py>,
+    stamp_ns: u64,
+    parent: &str,
+    child: &str,
+    t: [f64; 3],
+    q: [f64; 4],
+) -> Bound<'py, PyBytes> {
+    let mut out = Vec::with_capacity(128);
+    lcmjson::frame_transform(&mut out, stamp_ns, parent.as_bytes(), child.as_bytes(), &t, &q);
+    PyBytes::new(py, &out)
+}
+
+/// A list of doubles as the JSON numbers `write_lcm` writes (for tests against orjson).
+#[pyfunction]
+fn format_floats<'py>(py: Python<'py>, v: Vec<f64>) -> Bound<'py, PyBytes> {
+    let mut out = Vec::with_capacity(v.len() * 24);
+    out.push(b'[');
+    for (i, x) in v.iter().enumerate() {
+        if i > 0 {
+            out.push(b',');
+        }
+        lcmjson::write_f64(&mut out, *x);
+    }
+    out.push(b']');
+    PyBytes::new(py, &out)
+}
+
 #[pymodule]
 fn hhr_mcap(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<Writer>()?;
+    m.add_class::<LcmCodec>()?;
+    m.add_function(wrap_pyfunction!(frame_transform, m)?)?;
+    m.add_function(wrap_pyfunction!(format_floats, m)?)?;
     Ok(())
 }

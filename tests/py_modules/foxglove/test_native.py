@@ -1,0 +1,206 @@
+"""hhr_mcap's own LCM decode + JSON (``write_lcm``, the export's fast path) against the Python path
+it replaces: byte for byte the JSON of lcm-gen's decode (or the generated decoder) written by orjson,
+on every hhr type and procman's nested ones, with random values, edge-case floats, control
+characters and invalid UTF-8; malformed payloads refused as the Python decoders refuse them; the
+/tf bytes of wire.py (the SDK's encoding)."""
+from __future__ import annotations
+
+import math
+import random
+import struct
+import subprocess
+import sys
+
+import orjson
+import pytest
+
+from hhr import msgs
+from hhr.foxglove import lcmschema
+from hhr.foxglove.export import native_writer
+from hhr.foxglove.wire import FrameTransformsEncoder
+
+hhr_mcap = pytest.importorskip("hhr_mcap") if native_writer() is None else __import__("hhr_mcap")
+
+SPECIAL = [0.0, -0.0, 1.0, -1.0, 0.1, 1e15, 1e16, 9999999999999998.0, 1e-5, 1e-6, 1.5e-5, 1.5e-6, 5e-324,
+           2.2250738585072014e-308, 1.7976931348623157e308, 1e21, 1e22, 123456789012345.6, 100.0, 1e300,
+           math.nan, math.inf, -math.inf, 2.0 ** 53, 2.0 ** 53 + 2, 0.30000000000000004]
+
+
+def rand_double(rnd: random.Random) -> float:
+    k = rnd.random()
+    if k < 0.15:
+        return rnd.choice(SPECIAL)
+    if k < 0.3:   # any bit pattern: subnormals, NaN payloads, every exponent
+        return struct.unpack("<d", rnd.getrandbits(64).to_bytes(8, "little"))[0]
+    if k < 0.5:
+        return rnd.choice([1, -1]) * 10 ** rnd.uniform(-12, 25)
+    return rnd.gauss(0, 10 ** rnd.randint(-4, 6))
+
+
+def test_floats_are_written_as_orjson_writes_them():
+    rnd = random.Random(1)
+    vals = SPECIAL + [rand_double(rnd) for _ in range(200_000)]
+    vals += [float(f"1e{e}") for e in range(-30, 30)] + [float(f"-1.25e{e}") for e in range(-30, 30)]
+    vals += [struct.unpack("<f", rnd.getrandbits(32).to_bytes(4, "little"))[0] for _ in range(50_000)]
+    want = orjson.dumps([v if math.isfinite(v) else None for v in vals])
+    got = hhr_mcap.format_floats(vals)
+    if got != want:
+        w, g = orjson.loads(want), orjson.loads(got)
+        bad = [(v, orjson.dumps(v), hhr_mcap.format_floats([v])) for v, a, b in zip(vals, w, g) if a != b][:5]
+        raise AssertionError(bad or "same values, different text")
+
+
+def _gen_bindings(tmp_path_factory):
+    """lcm-gen's Python bindings of procman's types (the nested ones: orders_t > cmd_desired_t > cmd_t)."""
+    from conftest import REPO, program
+    gen = tmp_path_factory.mktemp("gen")
+    files = sorted(str(p) for p in (REPO / "lcmtypes" / "procman_lcm").glob("*.lcm"))
+    subprocess.run([program("lcm-gen"), "-p", "--ppath", str(gen), *files], check=True)
+    return gen
+
+
+@pytest.fixture(scope="module")
+def every_type(tmp_path_factory):
+    """(name, struct, lcm-gen class) for every hhr type and every procman_lcm type."""
+    import importlib
+    structs = lcmschema.load_structs()
+    gen = _gen_bindings(tmp_path_factory)
+    sys.path.insert(0, str(gen))
+    try:
+        out = [(n, structs[n], cls) for n, cls in msgs.TYPES.items()]
+        for key, s in structs.items():
+            if s.package == "procman_lcm":
+                out.append((key, s, getattr(importlib.import_module(f"procman_lcm.{s.name}"), s.name)))
+        yield structs, out
+    finally:
+        sys.path.remove(str(gen))
+
+
+STRINGS = ["", "x", "grün", "a b", "tab\there", "nl\nq\"b\\s", "".join(map(chr, range(1, 32))) + "\x7f",
+           "\u2028 \U0001F916 日本"]
+
+
+def fill(m, s, structs, rnd, classes):
+    """Random values into lcm-gen message ``m`` of struct ``s`` (variable arrays sized first)."""
+    sizes = {f.dims[0]: rnd.randint(0, 3) for f in s.fields if f.dims and not f.dims[0].isdigit()}
+
+    def val(f):
+        t = f.type
+        if t == "string":
+            return rnd.choice(STRINGS)
+        if t == "boolean":
+            return rnd.random() < .5
+        if t == "double":
+            return rand_double(rnd)
+        if t == "float":
+            return struct.unpack(">f", struct.pack(">f", rnd.gauss(0, 10 ** rnd.randint(-3, 3))))[0]
+        if t in lcmschema._INT_RANGE:
+            lo, hi = lcmschema._INT_RANGE[t]
+            return rnd.choice([lo, hi, 0, rnd.randint(lo, hi), rnd.randint(-100, 100)])
+        sub = lcmschema.resolve(t, s.package, structs)
+        o = classes[sub.full_name]()
+        fill(o, sub, structs, rnd, classes)
+        return o
+
+    def arr(f, dims):
+        k = int(dims[0]) if dims[0].isdigit() else sizes[dims[0]]
+        if len(dims) > 1:
+            return [arr(f, dims[1:]) for _ in range(k)]
+        v = [val(f) for _ in range(k)]
+        return bytes(v) if f.type == "byte" else v
+
+    for f in s.fields:
+        if f.name in sizes:
+            setattr(m, f.name, sizes[f.name])
+        elif f.dims:
+            setattr(m, f.name, arr(f, f.dims))
+        else:
+            setattr(m, f.name, val(f))
+
+
+def python_json(s, structs, cls, data) -> bytes:
+    """What the Python path writes: the generated decoder's Record where the type allows, else
+    lcm-gen's decode through make_to_dict; orjson."""
+    fast = lcmschema.make_decoder(s)
+    if fast is not None:
+        return lcmschema.dumps(fast(data))
+    return lcmschema.dumps(lcmschema.make_to_dict(s, structs)(cls.decode(data)))
+
+
+def test_every_type_writes_the_python_paths_json_byte_for_byte(every_type):
+    structs, types = every_type
+    classes = {n if "." in n else f"hhr.{n}": c for n, _, c in types}
+    rnd = random.Random(7)
+    seen_nested = False
+    for name, s, cls in types:
+        codec = hhr_mcap.LcmCodec(lcmschema.native_spec(s, structs))
+        seen_nested |= any(f.type not in lcmschema.PRIMITIVES for f in s.fields)
+        for _ in range(300):
+            m = cls()
+            fill(m, s, structs, rnd, classes)
+            data = m.encode()
+            want = python_json(s, structs, cls, data)
+            assert codec.json(data) == want, name
+            assert orjson.loads(want).keys() == {f.name for f in s.fields}
+    assert seen_nested, "no nested type was tested"
+
+
+def test_malformed_payloads_are_refused_as_the_python_decoders_refuse_them(every_type):
+    structs, types = every_type
+    classes = {n if "." in n else f"hhr.{n}": c for n, _, c in types}
+    rnd = random.Random(11)
+    for name, s, cls in types:
+        codec = hhr_mcap.LcmCodec(lcmschema.native_spec(s, structs))
+        m = cls()
+        fill(m, s, structs, rnd, classes)
+        data = m.encode()
+        for cut in sorted({0, 4, 8, 9, len(data) // 2, len(data) - 1}):
+            if cut >= len(data):
+                continue
+            with pytest.raises(ValueError):
+                codec.json(data[:cut])
+            with pytest.raises(Exception):
+                python_json(s, structs, cls, data[:cut])
+        assert codec.json(data + b"\0\0") == python_json(s, structs, cls, data + b"\0\0")   # trailing bytes ignored
+    # a negative length (joint_state2_t.n) and a string length beyond the payload
+    js = msgs.joint_state2_t()
+    js.n, js.angle, js.vel = 1, [0.5], [0.0]
+    d = bytearray(js.encode())
+    codec = hhr_mcap.LcmCodec(lcmschema.native_spec(structs["joint_state2_t"], structs))
+    i = [f.name for f in structs["joint_state2_t"].fields].index("n")
+    off = 8 + sum(8 if f.type in ("int64_t", "double") else 4 for f in structs["joint_state2_t"].fields[:i])
+    struct.pack_into(">i", d, off, -1)
+    with pytest.raises(ValueError):
+        codec.json(bytes(d))
+
+
+def test_invalid_utf8_is_replaced_as_python_replaces_it():
+    structs = lcmschema.load_structs()
+    s = structs["process_status_t"]
+    codec = hhr_mcap.LcmCodec(lcmschema.native_spec(s, structs))
+    dec = lcmschema.make_decoder(s)
+    rnd = random.Random(5)
+    base = msgs.process_status_t()
+    base.message = "MARK"
+    data = base.encode()
+    at = data.index(b"MARK")
+    for _ in range(2000):
+        junk = bytes(rnd.choice([rnd.randint(0x80, 0xff), rnd.randint(0, 0x7f), 0xc0, 0xed, 0xf4, 0xf5])
+                     for _ in range(rnd.randint(1, 6)))
+        d = data[:at - 4] + struct.pack(">i", len(junk) + 1) + junk + data[at + 4:]
+        assert codec.json(d) == lcmschema.dumps(dec(d)), junk
+
+
+def test_frame_transform_is_wire_pys_encoding():
+    rnd = random.Random(9)
+    enc = FrameTransformsEncoder()
+    picks = [0.0, -0.0, 1.0, math.nan, math.inf, 1e-300]
+    for _ in range(5000):
+        t = [rnd.choice(picks) if rnd.random() < .3 else rnd.gauss(0, 1) for _ in range(3)]
+        q = [rnd.choice(picks) if rnd.random() < .3 else rnd.gauss(0, 1) for _ in range(4)]
+        ns = rnd.choice([0, 999, 10 ** 9, rnd.randint(0, 2 ** 62), 1_797_000_000_123_456_789])
+        child = rnd.choice(["robot", "truth/robot", "", "x" * 200, "grün"])
+        parent = rnd.choice(["world", ""])
+        want = enc.transform(ns, parent, child, t, q)
+        got = hhr_mcap.frame_transform(ns, parent, child, t, q)
+        assert got == want, (ns, parent, child, t, q)
