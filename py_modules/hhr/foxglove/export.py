@@ -67,7 +67,8 @@ class McapSink:
     and chunk indexes, statistics, summary.
     """
 
-    def __init__(self, path: Path | str, chunk_size: int = 1 << 20, writer: str | None = None):
+    def __init__(self, path: Path | str, chunk_size: int = 1 << 20, writer: str | None = None,
+                 thread: bool = True):
         native = native_writer()
         if writer is None:
             writer = "native" if native is not None else "python"
@@ -79,8 +80,9 @@ class McapSink:
                 raise RuntimeError("the native MCAP writer (hhr_mcap) is not built: run make build "
                                    "(it needs cargo), or use the mcap package's writer")
             # zstd level 1: on our JSON as small as the default level 3 and ~1.7x faster
+            # thread: chunks, indexes and zstd on the writer's own thread (a second core's work)
             self.w = native(str(path), chunk_size=chunk_size, compression="zstd", compression_level=1,
-                            library="hhr log export")
+                            library="hhr log export", thread=thread)
             self._f = None
             self._add_schema = self.w.add_schema
             self._add_channel = self.w.add_channel

@@ -7,6 +7,7 @@
 //! the export. Here a message costs one call (~0.3 us): the crate builds the chunks, message
 //! indexes, chunk indexes, statistics and summary, and compresses the chunks (zstd).
 mod lcmjson;
+mod sink;
 
 use std::collections::BTreeMap;
 use std::fs::File;
@@ -25,11 +26,13 @@ fn os_err(e: impl std::fmt::Display) -> PyErr {
 }
 
 /// An MCAP file being written: Writer(path, chunk_size=1 MiB, compression="zstd"|"lz4"|"",
-/// compression_level=0 (the library's default), profile="", library="hhr").
-/// Sequence numbers are counted per channel (1, 2, ...).
+/// compression_level=0 (the library's default), profile="", library="hhr", thread=True).
+/// Sequence numbers are counted per channel (1, 2, ...). thread: the crate's writer (chunks,
+/// indexes, zstd) runs on a thread of its own, fed in batches (sink.rs); errors then surface at a
+/// later call or at finish.
 #[pyclass(module = "hhr_mcap", unsendable)]
 struct Writer {
-    w: Option<mcap::Writer<BufWriter<File>>>,
+    w: sink::Sink,
     seq: Vec<u32>,
     routes: Vec<Route>,
     buf: Vec<u8>,
@@ -62,17 +65,11 @@ fn next_seq(seq: &mut [u32], channel_id: u16) -> PyResult<u32> {
     }
 }
 
-impl Writer {
-    fn writer(&mut self) -> PyResult<&mut mcap::Writer<BufWriter<File>>> {
-        self.w.as_mut().ok_or_else(|| PyValueError::new_err("MCAP writer already finished"))
-    }
-}
-
 #[pymethods]
 impl Writer {
     #[new]
     #[pyo3(signature = (path, chunk_size = 1 << 20, compression = "zstd", compression_level = 0, profile = "",
-                        library = "hhr"))]
+                        library = "hhr", thread = true))]
     fn new(
         path: &str,
         chunk_size: u64,
@@ -80,6 +77,7 @@ impl Writer {
         compression_level: u32,
         profile: &str,
         library: &str,
+        thread: bool,
     ) -> PyResult<Self> {
         let comp = match compression {
             "zstd" => Some(Compression::Zstd),
@@ -94,15 +92,16 @@ impl Writer {
             .chunk_size(Some(chunk_size))
             .profile(profile)
             .library(library)
-            .compression_threads(0) // compress on this thread: the export's CPU time is all it costs
+            .compression_threads(0) // zstd's own workers start per job (>= 1 chunk): the thread below instead
             .create(BufWriter::with_capacity(1 << 20, f))
             .map_err(os_err)?;
-        Ok(Writer { w: Some(w), seq: Vec::new(), routes: Vec::new(), buf: Vec::with_capacity(4096) })
+        let w = sink::Sink::new(w, thread).map_err(os_err)?;
+        Ok(Writer { w, seq: Vec::new(), routes: Vec::new(), buf: Vec::with_capacity(4096) })
     }
 
     /// Register a schema; returns its id.
     fn add_schema(&mut self, name: &str, encoding: &str, data: &[u8]) -> PyResult<u16> {
-        self.writer()?.add_schema(name, encoding, data).map_err(os_err)
+        self.w.add_schema(name, encoding, data).map_err(os_err)
     }
 
     /// Register a channel on a schema id; returns its id.
@@ -113,7 +112,7 @@ impl Writer {
         message_encoding: &str,
         metadata: BTreeMap<String, String>,
     ) -> PyResult<u16> {
-        let id = self.writer()?.add_channel(schema_id, topic, message_encoding, &metadata).map_err(os_err)?;
+        let id = self.w.add_channel(schema_id, topic, message_encoding, metadata).map_err(os_err)?;
         if self.seq.len() <= id as usize {
             self.seq.resize(id as usize + 1, 0);
         }
@@ -124,7 +123,13 @@ impl Writer {
     fn write(&mut self, channel_id: u16, log_time: u64, publish_time: u64, data: &[u8]) -> PyResult<()> {
         let seq = next_seq(&mut self.seq, channel_id)?;
         let header = MessageHeader { channel_id, sequence: seq, log_time, publish_time };
-        self.writer()?.write_to_known_channel(&header, data).map_err(os_err)
+        self.w
+            .write_with(header, &mut self.buf, |out| {
+                out.extend_from_slice(data);
+                true
+            })
+            .map(|_| ())
+            .map_err(os_err)
     }
 
     /// Register an LCM type written by `write_lcm` (decoded and turned into JSON here, the bytes the
@@ -165,40 +170,55 @@ impl Writer {
             quat_idx: r.tf.as_ref().map(|t| t.4),
             ..Default::default()
         };
-        self.buf.clear();
-        if r.spec.to_json(data, &mut self.buf, &mut cap).is_err() {
+        // the JSON is written in place (into the thread's batch); the publish time is the utime
+        // found while writing it, so the header is patched after
+        let seq = next_seq(&mut self.seq, r.json_channel)?;
+        let mut header = MessageHeader { channel_id: r.json_channel, sequence: seq, log_time, publish_time: log_time };
+        let mut ok = true;
+        let spec = &r.spec;
+        let capref = &mut cap;
+        let written = self
+            .w
+            .write_with_header(&mut header, &mut self.buf, |out, h| {
+                if spec.to_json(data, out, capref).is_err() {
+                    ok = false;
+                    return false;
+                }
+                h.publish_time = match capref.utime {
+                    Some(u) if u >= 0 => (u as u64).checked_mul(1000).unwrap_or(log_time),
+                    _ => log_time,
+                };
+                true
+            })
+            .map_err(os_err)?;
+        if !written || !ok {
+            // nothing written: the sequence number is not used
+            self.seq[r.json_channel as usize] = self.seq[r.json_channel as usize].wrapping_sub(1);
             return Ok(None);
         }
-        let publish_time = match cap.utime {
-            Some(u) if u >= 0 => (u as u64).checked_mul(1000).unwrap_or(log_time),
-            _ => log_time,
-        };
-        let w = self.w.as_mut().ok_or_else(|| PyValueError::new_err("MCAP writer already finished"))?;
-        let seq = next_seq(&mut self.seq, r.json_channel)?;
-        let header = MessageHeader { channel_id: r.json_channel, sequence: seq, log_time, publish_time };
-        w.write_to_known_channel(&header, &self.buf).map_err(os_err)?;
+        let publish_time = header.publish_time;
         if let Some((c, parent, child, _, _)) = &r.tf {
-            self.buf.clear();
-            lcmjson::frame_transform(&mut self.buf, log_time, parent, child, &cap.pos, &cap.quat);
             let seq = next_seq(&mut self.seq, *c)?;
             let header = MessageHeader { channel_id: *c, sequence: seq, log_time, publish_time };
-            w.write_to_known_channel(&header, &self.buf).map_err(os_err)?;
+            let (pos, quat) = (cap.pos, cap.quat);
+            self.w
+                .write_with(header, &mut self.buf, |out| {
+                    lcmjson::frame_transform(out, log_time, parent, child, &pos, &quat);
+                    true
+                })
+                .map_err(os_err)?;
         }
         Ok(Some(publish_time))
     }
 
     /// A metadata record (name, string -> string).
     fn add_metadata(&mut self, name: String, metadata: BTreeMap<String, String>) -> PyResult<()> {
-        self.writer()?.write_metadata(&Metadata { name, metadata }).map_err(os_err)
+        self.w.metadata(Metadata { name, metadata }).map_err(os_err)
     }
 
     /// Write the summary and close the file; returns {channel id: messages written}.
     fn finish(&mut self) -> PyResult<BTreeMap<u16, u64>> {
-        let mut w = self.w.take().ok_or_else(|| PyValueError::new_err("MCAP writer already finished"))?;
-        let summary = w.finish().map_err(os_err)?;
-        let mut inner = w.into_inner();
-        std::io::Write::flush(&mut inner).map_err(os_err)?;
-        Ok(summary.stats.map(|s| s.channel_message_counts).unwrap_or_default())
+        self.w.finish().map_err(os_err)
     }
 }
 

@@ -66,6 +66,8 @@ def every_type(tmp_path_factory):
     structs = lcmschema.load_structs()
     gen = _gen_bindings(tmp_path_factory)
     sys.path.insert(0, str(gen))
+    # another test may have imported a procman_lcm of its own (test_export's one-type package)
+    saved = {k: sys.modules.pop(k) for k in list(sys.modules) if k.split(".")[0] == "procman_lcm"}
     try:
         out = [(n, structs[n], cls) for n, cls in msgs.TYPES.items()]
         for key, s in structs.items():
@@ -74,6 +76,9 @@ def every_type(tmp_path_factory):
         yield structs, out
     finally:
         sys.path.remove(str(gen))
+        for k in [k for k in sys.modules if k.split(".")[0] == "procman_lcm"]:
+            del sys.modules[k]
+        sys.modules.update(saved)
 
 
 STRINGS = ["", "x", "grün", "a b", "tab\there", "nl\nq\"b\\s", "".join(map(chr, range(1, 32))) + "\x7f",
