@@ -252,6 +252,7 @@ class Converter:
         self._tip: tuple | None = None               # latest measured tip in the world
         self._last_robot: tuple | None = None        # (pos, quat) of STATE_ROBOT
         self._stamp_ns = 0
+        self._err_topic: Topic | None = None
         # topic -> bool: build /tf only when it is wanted (live: someone subscribes); None = always
         self.wanted = None
         self.set_scene(scene)
@@ -342,25 +343,37 @@ class Converter:
 
     def native_route(self, channel: str, fp: bytes):
         """How a writer that decodes LCM itself (``hhr_mcap.Writer.write_lcm``) writes this (channel,
-        type): (JSON topic, lcmschema.native_spec, utime field index or -1, /tf as (topic, parent,
-        child, pos field index, quat field index) or None, decode, derive or None); the derive (given
-        ``decode(payload)``) adds what the writer does not (``convert`` makes the same messages in the
-        same order). None for a fingerprint that is not an hhr type."""
+        type), or None for a fingerprint that is not an hhr type. A dict: ``topic`` (the JSON's),
+        ``spec`` (lcmschema.native_spec), ``utime``, ``pos``, ``quat`` (field indexes or -1: the
+        writer reads them while it writes the JSON), ``tf`` ((topic, parent, child): the writer
+        also writes the pose as /tf) or None, and what Python still derives (``convert`` makes the
+        same messages in the same order): ``pose_derive(conv, channel, utime, pos, quat, pub_ns,
+        out)`` on the values the writer returns, else ``derive(conv, channel, decode(payload),
+        pub_ns, out)``, else nothing."""
         ent = self.types.get(fp)
         if ent is None:
             return None
         name = ent[3]
         s = self.structs.get(name) or self.structs[name.rsplit(".", 1)[-1]]
-        spec = lcmschema.native_spec(s, self.structs)
         idx = {f.name: i for i, f in enumerate(s.fields)}
-        utime = idx.get("utime", -1) if any(f.name == "utime" and f.type in lcmschema._INT_RANGE
-                                            and not f.dims for f in s.fields) else -1
-        tf = None
-        derive = self._DERIVE.get(name)
-        if name in self._NATIVE_TF and self.wanted is None:
-            tf = (self._wk_topic("/tf", FrameTransforms), WORLD, _frame_for(channel), idx["pos"], idx["quat"])
-            derive = self._NATIVE_TF[name]
-        return self._json_topic(channel, fp), spec, utime, tf, ent[0], derive
+        kinds = {f.name: (f.type, f.dims) for f in s.fields}
+        plan = {"topic": self._json_topic(channel, fp), "spec": lcmschema.native_spec(s, self.structs),
+                "utime": idx["utime"] if kinds.get("utime", (None,))[0] in lcmschema._INT_RANGE
+                and not kinds["utime"][1] else -1,
+                "pos": idx["pos"] if kinds.get("pos") == ("double", ["3"]) else -1,
+                "quat": idx["quat"] if kinds.get("quat") == ("double", ["4"]) else -1,
+                "tf": None, "decode": ent[0], "derive": self._DERIVE.get(name), "pose_derive": None}
+        nat = self._NATIVE.get(name)
+        if nat is not None and plan["utime"] >= 0 and plan["pos"] >= 0 and (plan["quat"] >= 0 or not nat[0]):
+            with_tf, pose_derive = nat
+            plan["derive"] = None
+            plan["pose_derive"] = pose_derive
+            if with_tf:
+                if self.wanted is not None:
+                    plan["derive"], plan["pose_derive"] = self._DERIVE.get(name), None   # live: /tf only when wanted
+                else:
+                    plan["tf"] = (self._wk_topic("/tf", FrameTransforms), WORLD, _frame_for(channel))
+        return plan
 
     def start(self, log_ns: int) -> list[tuple[Topic, bytes, int]]:
         """The scene's static entities (task lines, target mesh), stamped ``log_ns``; once."""
@@ -394,19 +407,21 @@ class Converter:
         self._t_state(channel, m, pub_ns, out)
 
     def _t_state(self, channel, m, pub_ns, out):
+        self._p_state(channel, m.utime, m.pos, m.quat, pub_ns, out)
+
+    def _p_state(self, channel, utime, pos, quat, pub_ns, out):
         """A state's derived views except its /tf: the ESKF track and the truth match."""
-        pos = m.pos
         if channel == "STATE_ROBOT":
-            self._state_utimes.append(m.utime)
+            self._state_utimes.append(utime)
             self._states.append(pos)
-            self._last_robot = (pos, m.quat)
+            self._last_robot = (pos, quat)
         elif channel == "TRUTH_ROBOT" and self._state_utimes:
             us = list(self._state_utimes)
-            i = bisect.bisect_left(us, m.utime)
-            j = min(range(max(0, i - 1), min(len(us), i + 1)), key=lambda k: abs(us[k] - m.utime))
-            if abs(us[j] - m.utime) <= 5000:
-                e = [a - b for a, b in zip(self._states[j], m.pos)]
-                self._error(out, pub_ns, {"utime": m.utime, "eskf_pos_err_m": e,
+            i = bisect.bisect_left(us, utime)
+            j = min(range(max(0, i - 1), min(len(us), i + 1)), key=lambda k: abs(us[k] - utime))
+            if abs(us[j] - utime) <= 5000:
+                e = [a - b for a, b in zip(self._states[j], pos)]
+                self._error(out, pub_ns, {"utime": utime, "eskf_pos_err_m": e,
                                           "eskf_pos_err_norm_m": math.sqrt(sum(x * x for x in e))})
 
     def _d_rigid(self, channel, m, pub_ns, out):
@@ -434,9 +449,12 @@ class Converter:
             self._tip = (r[0] + pos[0], r[1] + pos[1], r[2] + pos[2])
 
     def _d_target(self, channel, m, pub_ns, out):
+        self._p_target(channel, m.utime, m.pos, None, pub_ns, out)
+
+    def _p_target(self, channel, utime, pos, quat, pub_ns, out):
         if self._tip is not None:
-            e = [a - b for a, b in zip(self._tip, m.pos)]
-            self._error(out, pub_ns, {"utime": m.utime, "tip_err_m": e,
+            e = [a - b for a, b in zip(self._tip, pos)]
+            self._error(out, pub_ns, {"utime": utime, "tip_err_m": e,
                                       "tip_err_norm_m": math.sqrt(sum(x * x for x in e))})
 
     _ERR_SCHEMA = {
@@ -457,8 +475,10 @@ class Converter:
     }
 
     def _error(self, out, pub_ns, d):
-        out.append((self._custom_topic("/hhr/error", "hhr.foxglove.error", self._ERR_SCHEMA),
-                    lcmschema.dumps(d), pub_ns))
+        t = self._err_topic
+        if t is None:
+            t = self._err_topic = self._custom_topic("/hhr/error", "hhr.foxglove.error", self._ERR_SCHEMA)
+        out.append((t, _dumps(d), pub_ns))
 
     def _d_progress(self, channel, m, pub_ns, out):
         ents = []
@@ -562,6 +582,7 @@ class Converter:
         "procman_lcm.output_t": _d_pm_output,
     }
 
-    # the pose types whose /tf a writer with its own LCM decoder (hhr_mcap) writes, and what is
-    # left for Python to derive from them
-    _NATIVE_TF = {"hhr.state2_t": _t_state, "hhr.state_t": _t_state, "hhr.rigid_body_t": None}
+    # the pose types of a writer with its own LCM decoder (hhr_mcap): (it writes the /tf, what Python
+    # derives from the utime, pos and quat it returns)
+    _NATIVE = {"hhr.state2_t": (True, _p_state), "hhr.state_t": (True, _p_state), "hhr.rigid_body_t": (True, None),
+               "hhr.ee_target2_t": (False, _p_target), "hhr.ee_target_t": (False, _p_target)}

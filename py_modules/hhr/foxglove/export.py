@@ -130,16 +130,15 @@ class McapSink:
             e = self._by_obj[id(t)] = (t, self.channel_id(t))
         self.write_id(e[1], log_ns, pub_ns, data)
 
-    def lcm_route(self, json_topic: Topic, spec, utime_idx: int, tf) -> int:
-        """(native writer only) A route for ``write_lcm``: the message's JSON on ``json_topic``, and
-        with ``tf`` = (topic, parent, child, pos field, quat field) its pose on that topic
-        (``Converter.native_route`` says which)."""
-        cid = self.channel_id(json_topic)
-        tfa = None
-        if tf is not None:
-            topic, parent, child, pi, qi = tf
-            tfa = (self.channel_id(topic), parent, child, pi, qi)
-        return self.w.add_lcm_route(spec, cid, utime_idx, tfa)
+    def lcm_route(self, plan: dict) -> int:
+        """(native writer only) A route for ``write_lcm`` from ``Converter.native_route``'s plan: the
+        message's JSON on its topic, its pose as /tf where the plan says, the pose returned where
+        Python derives more from it."""
+        tf = plan["tf"]
+        cid = self.channel_id(plan["topic"])
+        tfa = None if tf is None else (self.channel_id(tf[0]), tf[1], tf[2])
+        return self.w.add_lcm_route(plan["spec"], cid, plan["utime"], plan["pos"], plan["quat"], tfa,
+                                    plan["pose_derive"] is not None)
 
     def finish(self, metadata: dict[str, str] | None = None):
         if metadata:
@@ -207,25 +206,25 @@ def _loop_native(events, conv: Converter, sink: McapSink, bar) -> tuple[int, int
         r = routes.get(key, False)
         if r is False:
             plan = conv.native_route(channel, key[1])
-            if plan is None:
-                r = None
-            else:
-                topic, spec, utime_idx, tf, decode, derive = plan
-                r = (sink.lcm_route(topic, spec, utime_idx, tf), decode, derive)
-            routes[key] = r
+            r = routes[key] = None if plan is None else (
+                sink.lcm_route(plan), plan["decode"], plan["derive"], plan["pose_derive"])
         if r is None:
             undecoded[channel] = undecoded.get(channel, 0) + 1
             continue
-        rid, decode, derive = r
+        rid, decode, derive, pose_derive = r
         pub = write_lcm(rid, log_ns, data)
         if pub is None:
             undecoded[channel] = undecoded.get(channel, 0) + 1
             continue
-        if derive is not None:
+        if derive is not None or pose_derive is not None:
             conv._stamp_ns = log_ns
             out: list = []
             try:
-                derive(conv, channel, decode(data), pub, out)
+                if pose_derive is not None:
+                    pub, utime, p, q = pub
+                    pose_derive(conv, channel, utime, p, q, pub, out)
+                else:
+                    derive(conv, channel, decode(data), pub, out)
             except Exception as e:   # a derived view must never stop the export; counted
                 k = f"{channel}: {type(e).__name__}: {e}"[:200]
                 derive_errors[k] = derive_errors.get(k, 0) + 1

@@ -44,7 +44,10 @@ struct Route {
     spec: TypeSpec,
     json_channel: u16,
     utime_idx: Option<usize>,
-    tf: Option<(u16, Vec<u8>, Vec<u8>, usize, usize)>, // channel, parent, child, pos field, quat field
+    pos_idx: Option<usize>,
+    quat_idx: Option<usize>,
+    tf: Option<(u16, Vec<u8>, Vec<u8>)>, // channel, parent, child
+    give_pose: bool,
 }
 
 fn idx(i: i64) -> Option<usize> {
@@ -134,15 +137,20 @@ impl Writer {
 
     /// Register an LCM type written by `write_lcm` (decoded and turned into JSON here, the bytes the
     /// Python path writes): `spec` from lcmschema.native_spec, its JSON on `json_channel`,
-    /// publish time from field `utime_idx` (-1: none); with `tf` = (channel, parent, child, pos
-    /// field, quat field) also a foxglove.FrameTransforms of the pose. Returns the route's id.
-    #[pyo3(signature = (spec, json_channel, utime_idx, tf = None))]
+    /// publish time from field `utime_idx` (-1: none); `pos_idx` / `quat_idx`: a double[3] / [4]
+    /// field read while writing; with `tf` = (channel, parent, child) the pose is also written as a
+    /// foxglove.FrameTransforms; with `give_pose` `write_lcm` returns it. Returns the route's id.
+    #[pyo3(signature = (spec, json_channel, utime_idx, pos_idx = -1, quat_idx = -1, tf = None, give_pose = false))]
+    #[allow(clippy::too_many_arguments)]
     fn add_lcm_route(
         &mut self,
         spec: Spec,
         json_channel: u16,
         utime_idx: i64,
-        tf: Option<(u16, String, String, usize, usize)>,
+        pos_idx: i64,
+        quat_idx: i64,
+        tf: Option<(u16, String, String)>,
+        give_pose: bool,
     ) -> PyResult<usize> {
         let spec = TypeSpec::new(&spec).map_err(PyValueError::new_err)?;
         for c in std::iter::once(json_channel).chain(tf.as_ref().map(|t| t.0)) {
@@ -150,24 +158,31 @@ impl Writer {
                 return Err(PyValueError::new_err(format!("unknown channel id {c}")));
             }
         }
+        if tf.is_some() && (pos_idx < 0 || quat_idx < 0) {
+            return Err(PyValueError::new_err("a /tf needs the pos and quat fields"));
+        }
         self.routes.push(Route {
             spec,
             json_channel,
             utime_idx: idx(utime_idx),
-            tf: tf.map(|(c, p, ch, pi, qi)| (c, p.into_bytes(), ch.into_bytes(), pi, qi)),
+            pos_idx: idx(pos_idx),
+            quat_idx: idx(quat_idx),
+            tf: tf.map(|(c, p, ch)| (c, p.into_bytes(), ch.into_bytes())),
+            give_pose,
         });
         Ok(self.routes.len() - 1)
     }
 
     /// Write one LCM payload (fingerprint first) through route `route`: its JSON (log time
     /// `log_time` ns, publish time its utime, else the log time) and the route's /tf. Returns the
-    /// publish time, or None for a payload that does not decode (nothing written).
-    fn write_lcm(&mut self, route: usize, log_time: u64, data: &[u8]) -> PyResult<Option<u64>> {
+    /// publish time (with `give_pose`: (publish time, utime, pos, quat or None)), or None for a
+    /// payload that does not decode (nothing written).
+    fn write_lcm<'py>(&mut self, py: Python<'py>, route: usize, log_time: u64, data: &[u8]) -> PyResult<Option<Bound<'py, PyAny>>> {
         let r = self.routes.get(route).ok_or_else(|| PyValueError::new_err(format!("unknown route {route}")))?;
         let mut cap = Capture {
             utime_idx: r.utime_idx,
-            pos_idx: r.tf.as_ref().map(|t| t.3),
-            quat_idx: r.tf.as_ref().map(|t| t.4),
+            pos_idx: r.pos_idx,
+            quat_idx: r.quat_idx,
             ..Default::default()
         };
         // the JSON is written in place (into the thread's batch); the publish time is the utime
@@ -197,7 +212,7 @@ impl Writer {
             return Ok(None);
         }
         let publish_time = header.publish_time;
-        if let Some((c, parent, child, _, _)) = &r.tf {
+        if let Some((c, parent, child)) = &r.tf {
             let seq = next_seq(&mut self.seq, *c)?;
             let header = MessageHeader { channel_id: *c, sequence: seq, log_time, publish_time };
             let (pos, quat) = (cap.pos, cap.quat);
@@ -208,7 +223,13 @@ impl Writer {
                 })
                 .map_err(os_err)?;
         }
-        Ok(Some(publish_time))
+        if r.give_pose {
+            let quat = if r.quat_idx.is_some() { Some(cap.quat) } else { None };
+            let t = (publish_time, cap.utime, (cap.pos[0], cap.pos[1], cap.pos[2]),
+                     quat.map(|q| (q[0], q[1], q[2], q[3])));
+            return Ok(Some(t.into_pyobject(py)?.into_any()));
+        }
+        Ok(Some(publish_time.into_pyobject(py)?.into_any()))
     }
 
     /// A metadata record (name, string -> string).
