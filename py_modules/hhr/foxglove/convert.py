@@ -362,12 +362,15 @@ class Converter:
                 and not kinds["utime"][1] else -1,
                 "pos": idx["pos"] if kinds.get("pos") == ("double", ["3"]) else -1,
                 "quat": idx["quat"] if kinds.get("quat") == ("double", ["4"]) else -1,
-                "tf": None, "decode": ent[0], "derive": self._DERIVE.get(name), "pose_derive": None}
+                "tf": None, "decode": ent[0], "derive": self._DERIVE.get(name), "pose_derive": None,
+                "tip_error": None}
         nat = self._NATIVE.get(name)
         if nat is not None and plan["utime"] >= 0 and plan["pos"] >= 0 and (plan["quat"] >= 0 or not nat[0]):
-            with_tf, pose_derive = nat
+            with_tf, pose_derive, tip_error = nat
             plan["derive"] = None
             plan["pose_derive"] = pose_derive
+            if tip_error:
+                plan["tip_error"] = self._error_topic()
             if with_tf:
                 if self.wanted is not None:
                     plan["derive"], plan["pose_derive"] = self._DERIVE.get(name), None   # live: /tf only when wanted
@@ -474,11 +477,14 @@ class Converter:
         "required": ["utime"], "additionalProperties": False,
     }
 
-    def _error(self, out, pub_ns, d):
+    def _error_topic(self) -> Topic:
         t = self._err_topic
         if t is None:
             t = self._err_topic = self._custom_topic("/hhr/error", "hhr.foxglove.error", self._ERR_SCHEMA)
-        out.append((t, _dumps(d), pub_ns))
+        return t
+
+    def _error(self, out, pub_ns, d):
+        out.append((self._err_topic or self._error_topic(), _dumps(d), pub_ns))
 
     def _d_progress(self, channel, m, pub_ns, out):
         ents = []
@@ -583,6 +589,7 @@ class Converter:
     }
 
     # the pose types of a writer with its own LCM decoder (hhr_mcap): (it writes the /tf, what Python
-    # derives from the utime, pos and quat it returns)
-    _NATIVE = {"hhr.state2_t": (True, _p_state), "hhr.state_t": (True, _p_state), "hhr.rigid_body_t": (True, None),
-               "hhr.ee_target2_t": (False, _p_target), "hhr.ee_target_t": (False, _p_target)}
+    # derives from the utime, pos and quat it returns, whether it writes the tip error itself)
+    _NATIVE = {"hhr.state2_t": (True, _p_state, False), "hhr.state_t": (True, _p_state, False),
+               "hhr.rigid_body_t": (True, None, False),
+               "hhr.ee_target2_t": (False, None, True), "hhr.ee_target_t": (False, None, True)}

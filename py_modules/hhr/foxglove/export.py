@@ -138,7 +138,7 @@ class McapSink:
         cid = self.channel_id(plan["topic"])
         tfa = None if tf is None else (self.channel_id(tf[0]), tf[1], tf[2])
         return self.w.add_lcm_route(plan["spec"], cid, plan["utime"], plan["pos"], plan["quat"], tfa,
-                                    plan["pose_derive"] is not None)
+                                    plan["pose_derive"] is not None, plan["tip_error"] is not None)
 
     def finish(self, metadata: dict[str, str] | None = None):
         if metadata:
@@ -191,6 +191,8 @@ def _loop_native(events, conv: Converter, sink: McapSink, bar) -> tuple[int, int
     write = sink.write
     write_lcm = sink.w.write_lcm
     routes: dict[tuple, tuple | None] = {}
+    set_tip = sink.w.set_tip
+    tip = None
     undecoded = conv.undecoded
     derive_errors = conv.derive_errors
     done = n = 0
@@ -206,8 +208,18 @@ def _loop_native(events, conv: Converter, sink: McapSink, bar) -> tuple[int, int
         r = routes.get(key, False)
         if r is False:
             plan = conv.native_route(channel, key[1])
-            r = routes[key] = None if plan is None else (
-                sink.lcm_route(plan), plan["decode"], plan["derive"], plan["pose_derive"])
+            if plan is None:
+                r = None
+            else:
+                pose_derive = plan["pose_derive"]
+                if plan["tip_error"] is not None:
+                    # the writer returns the pose of the first tip error (its channel is not registered
+                    # yet): it is written from here, which registers the channel; the writer the rest
+                    def pose_derive(conv, channel, utime, p, q, pub, out, _err=plan["tip_error"]):
+                        conv._p_target(channel, utime, p, q, pub, out)
+                        sink.w.set_error_channel(sink.channel_id(_err))
+                r = (sink.lcm_route(plan), plan["decode"], plan["derive"], pose_derive)
+            routes[key] = r
         if r is None:
             undecoded[channel] = undecoded.get(channel, 0) + 1
             continue
@@ -216,11 +228,11 @@ def _loop_native(events, conv: Converter, sink: McapSink, bar) -> tuple[int, int
         if pub is None:
             undecoded[channel] = undecoded.get(channel, 0) + 1
             continue
-        if derive is not None or pose_derive is not None:
+        if derive is not None or type(pub) is tuple:
             conv._stamp_ns = log_ns
             out: list = []
             try:
-                if pose_derive is not None:
+                if type(pub) is tuple:
                     pub, utime, p, q = pub
                     pose_derive(conv, channel, utime, p, q, pub, out)
                 else:
@@ -230,6 +242,9 @@ def _loop_native(events, conv: Converter, sink: McapSink, bar) -> tuple[int, int
                 derive_errors[k] = derive_errors.get(k, 0) + 1
             for t, d, p in out:
                 write(t, d, log_ns, p)
+            if conv._tip is not tip:     # the tool chain moved the tip: the writer's tip errors use it
+                tip = conv._tip
+                set_tip(tip)
         if bar is not None and n & 0x3FFF == 0:
             bar.update(pos - done)
             done = pos

@@ -417,3 +417,23 @@ fn varint(out: &mut Vec<u8>, mut n: u64) {
     }
     out.push(n as u8);
 }
+
+/// `{"utime":U,"tip_err_m":[e0,e1,e2],"tip_err_norm_m":N}` with e = tip - pos: what
+/// Converter._p_target writes (orjson of the dict; the norm summed as Python's `sum` does, from 0).
+pub fn tip_error(out: &mut Vec<u8>, utime: i64, tip: &[f64; 3], pos: &[f64; 3]) {
+    let e = [tip[0] - pos[0], tip[1] - pos[1], tip[2] - pos[2]];
+    let norm = (0.0 + e[0] * e[0] + e[1] * e[1] + e[2] * e[2]).sqrt();
+    let mut ib = itoa_buf();
+    out.extend_from_slice(b"{\"utime\":");
+    out.extend_from_slice(fmt_int(&mut ib, utime));
+    out.extend_from_slice(b",\"tip_err_m\":[");
+    for (i, x) in e.iter().enumerate() {
+        if i > 0 {
+            out.push(b',');
+        }
+        write_f64(out, *x);
+    }
+    out.extend_from_slice(b"],\"tip_err_norm_m\":");
+    write_f64(out, norm);
+    out.push(b'}');
+}

@@ -36,6 +36,8 @@ struct Writer {
     seq: Vec<u32>,
     routes: Vec<Route>,
     buf: Vec<u8>,
+    tip: Option<[f64; 3]>, // the measured tool tip in the world (set_tip), for the routes' tip_error
+    error_channel: Option<u16>, // /hhr/error, once registered (set_error_channel)
 }
 
 /// An LCM (channel, type) written by `write_lcm`: its JSON on one channel, optionally its pose as
@@ -48,6 +50,7 @@ struct Route {
     quat_idx: Option<usize>,
     tf: Option<(u16, Vec<u8>, Vec<u8>)>, // channel, parent, child
     give_pose: bool,
+    tip_error: bool, // {utime, tip_err_m = tip - pos, tip_err_norm_m} on /hhr/error
 }
 
 fn idx(i: i64) -> Option<usize> {
@@ -99,7 +102,8 @@ impl Writer {
             .create(BufWriter::with_capacity(1 << 20, f))
             .map_err(os_err)?;
         let w = sink::Sink::new(w, thread).map_err(os_err)?;
-        Ok(Writer { w, seq: Vec::new(), routes: Vec::new(), buf: Vec::with_capacity(4096) })
+        Ok(Writer { w, seq: Vec::new(), routes: Vec::new(), buf: Vec::with_capacity(4096), tip: None,
+                   error_channel: None })
     }
 
     /// Register a schema; returns its id.
@@ -139,8 +143,13 @@ impl Writer {
     /// Python path writes): `spec` from lcmschema.native_spec, its JSON on `json_channel`,
     /// publish time from field `utime_idx` (-1: none); `pos_idx` / `quat_idx`: a double[3] / [4]
     /// field read while writing; with `tf` = (channel, parent, child) the pose is also written as a
-    /// foxglove.FrameTransforms; with `give_pose` `write_lcm` returns it. Returns the route's id.
-    #[pyo3(signature = (spec, json_channel, utime_idx, pos_idx = -1, quat_idx = -1, tf = None, give_pose = false))]
+    /// foxglove.FrameTransforms; with `give_pose` `write_lcm` returns it; with `tip_error` the
+    /// position's error against the tip of `set_tip` is written on the channel of
+    /// `set_error_channel`, as Converter._p_target writes it (until that channel is set, such a
+    /// message's pose is returned instead, for the caller to register the channel: a channel is
+    /// registered when its first message is written, as in the Python path). Returns the route's id.
+    #[pyo3(signature = (spec, json_channel, utime_idx, pos_idx = -1, quat_idx = -1, tf = None, give_pose = false,
+                        tip_error = false))]
     #[allow(clippy::too_many_arguments)]
     fn add_lcm_route(
         &mut self,
@@ -151,6 +160,7 @@ impl Writer {
         quat_idx: i64,
         tf: Option<(u16, String, String)>,
         give_pose: bool,
+        tip_error: bool,
     ) -> PyResult<usize> {
         let spec = TypeSpec::new(&spec).map_err(PyValueError::new_err)?;
         for c in std::iter::once(json_channel).chain(tf.as_ref().map(|t| t.0)) {
@@ -161,6 +171,9 @@ impl Writer {
         if tf.is_some() && (pos_idx < 0 || quat_idx < 0) {
             return Err(PyValueError::new_err("a /tf needs the pos and quat fields"));
         }
+        if tip_error && (pos_idx < 0 || utime_idx < 0) {
+            return Err(PyValueError::new_err("a tip error needs the utime and pos fields"));
+        }
         self.routes.push(Route {
             spec,
             json_channel,
@@ -169,6 +182,7 @@ impl Writer {
             quat_idx: idx(quat_idx),
             tf: tf.map(|(c, p, ch)| (c, p.into_bytes(), ch.into_bytes())),
             give_pose,
+            tip_error,
         });
         Ok(self.routes.len() - 1)
     }
@@ -223,13 +237,45 @@ impl Writer {
                 })
                 .map_err(os_err)?;
         }
-        if r.give_pose {
+        let give_pose = r.give_pose;
+        if let (true, Some(tip), Some(utime)) = (r.tip_error, self.tip, cap.utime) {
+            let Some(c) = self.error_channel else {
+                let t = (publish_time, cap.utime, (cap.pos[0], cap.pos[1], cap.pos[2]), None::<(f64, f64, f64, f64)>);
+                return Ok(Some(t.into_pyobject(py)?.into_any()));
+            };
+            let seq = next_seq(&mut self.seq, c)?;
+            let header = MessageHeader { channel_id: c, sequence: seq, log_time, publish_time };
+            let pos = cap.pos;
+            self.w
+                .write_with(header, &mut self.buf, |out| {
+                    lcmjson::tip_error(out, utime, &tip, &pos);
+                    true
+                })
+                .map_err(os_err)?;
+        }
+        if give_pose {
             let quat = if r.quat_idx.is_some() { Some(cap.quat) } else { None };
             let t = (publish_time, cap.utime, (cap.pos[0], cap.pos[1], cap.pos[2]),
                      quat.map(|q| (q[0], q[1], q[2], q[3])));
             return Ok(Some(t.into_pyobject(py)?.into_any()));
         }
         Ok(Some(publish_time.into_pyobject(py)?.into_any()))
+    }
+
+    /// The measured tool tip in the world (the tool chain on the latest STATE_ROBOT), for the
+    /// routes with a tip_error; None: not known (no error is written).
+    #[pyo3(signature = (tip))]
+    fn set_tip(&mut self, tip: Option<(f64, f64, f64)>) {
+        self.tip = tip.map(|t| [t.0, t.1, t.2]);
+    }
+
+    /// The channel of /hhr/error, for the routes with a tip_error.
+    fn set_error_channel(&mut self, channel_id: u16) -> PyResult<()> {
+        if self.seq.get(channel_id as usize).is_none() {
+            return Err(PyValueError::new_err(format!("unknown channel id {channel_id}")));
+        }
+        self.error_channel = Some(channel_id);
+        Ok(())
     }
 
     /// A metadata record (name, string -> string).
@@ -280,6 +326,14 @@ fn frame_transform<'py>(
     PyBytes::new(py, &out)
 }
 
+/// The /hhr/error JSON of a tip error, as `write_lcm` writes it (for tests).
+#[pyfunction]
+fn tip_error<'py>(py: Python<'py>, utime: i64, tip: [f64; 3], pos: [f64; 3]) -> Bound<'py, PyBytes> {
+    let mut out = Vec::with_capacity(128);
+    lcmjson::tip_error(&mut out, utime, &tip, &pos);
+    PyBytes::new(py, &out)
+}
+
 /// A list of doubles as the JSON numbers `write_lcm` writes (for tests against orjson).
 #[pyfunction]
 fn format_floats<'py>(py: Python<'py>, v: Vec<f64>) -> Bound<'py, PyBytes> {
@@ -301,5 +355,6 @@ fn hhr_mcap(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<LcmCodec>()?;
     m.add_function(wrap_pyfunction!(frame_transform, m)?)?;
     m.add_function(wrap_pyfunction!(format_floats, m)?)?;
+    m.add_function(wrap_pyfunction!(tip_error, m)?)?;
     Ok(())
 }

@@ -5,6 +5,7 @@ characters and invalid UTF-8; malformed payloads refused as the Python decoders 
 /tf bytes of wire.py (the SDK's encoding)."""
 from __future__ import annotations
 
+import json
 import math
 import random
 import struct
@@ -209,3 +210,99 @@ def test_frame_transform_is_wire_pys_encoding():
         want = enc.transform(ns, parent, child, t, q)
         got = hhr_mcap.frame_transform(ns, parent, child, t, q)
         assert got == want, (ns, parent, child, t, q)
+
+
+def mcap_content(path):
+    """Everything a reader sees: per message its schema, channel (topic, encoding, metadata), id,
+    sequence, times and bytes in file order; metadata; statistics."""
+    from mcap.reader import make_reader
+    with open(path, "rb") as fh:
+        r = make_reader(fh)
+        ms = [(s.name, s.encoding, s.data, c.id, c.topic, c.message_encoding, dict(c.metadata), m.sequence,
+               m.log_time, m.publish_time, m.data) for s, c, m in r.iter_messages(log_time_order=False)]
+        st = r.get_summary().statistics
+        meta = {m.name: dict(m.metadata) for m in r.iter_metadata()}
+        return ms, meta, st.message_count, dict(st.channel_message_counts), st.channel_count
+
+
+def drawing_log(path, seconds=2.0, seed=4):
+    """A drawing-rig-shaped log (the channels whose views the native path derives differently:
+    STATE_ROBOT, TRUTH_ROBOT, JOINT_STATE, EE_TARGET, poses), EE_TARGET before the first
+    JOINT_STATE (no tip yet), a truncated STATE_ROBOT and a foreign payload."""
+    import lcm
+    rnd = random.Random(seed)
+    w = lcm.EventLog(str(path), "w", overwrite=True)
+    st, js, ee, rb, jc, imu = (msgs.state2_t(), msgs.joint_state2_t(), msgs.ee_target2_t(), msgs.rigid_body_t(),
+                               msgs.joint_cmd2_t(), msgs.imu_t())
+    js.n = jc.n = 5
+    t0 = 1_797_000_000_000_000
+    x = [0.5, 0.1, 0.2]
+    for k in range(int(seconds * 1000)):
+        u, lt = 1_000_000_000 + k * 1000, t0 + k * 1000
+        x = [a + rnd.gauss(0, 1e-4) for a in x]
+        q = (math.cos(k * 1e-3), 0.0, math.sin(k * 1e-3), 0.0)
+        st.utime, st.pos, st.quat, st.vel = u, x, q, [rnd.gauss(0, .01) for _ in range(3)]
+        w.write_event(lt, "STATE_ROBOT", st.encode())
+        ee.utime, ee.pos, ee.axis = u, [a + rnd.gauss(0.1, 1e-3) for a in x], [0.0, 0.0, -1.0]
+        w.write_event(lt + 10, "EE_TARGET", ee.encode())
+        imu.utime, imu.accel, imu.gyro = u, [rnd.gauss(0, 1) for _ in range(3)], [math.nan, -0.0, 1e-300]
+        w.write_event(lt + 20, "IMU", imu.encode())
+        if k % 5 == 3:
+            js.utime, js.angle, js.vel = u, [0.5 + 0.1 * math.sin(k * 1e-2 + i) for i in range(3)] + [0.1, -0.05], [0.0] * 5
+            w.write_event(lt + 30, "JOINT_STATE", js.encode())
+            jc.utime, jc.angle = u, list(js.angle)
+            w.write_event(lt + 31, "JOINT_CMD", jc.encode())
+            rb.utime = rb.utime_recv = u
+            rb.pos, rb.quat, rb.tracked = [a + 0.1 for a in x], q, True
+            w.write_event(lt + 40, "TRUTH_TIP", rb.encode())
+        if k % 10 == 7:
+            rb.pos, rb.frame = x, k
+            w.write_event(lt + 50, "MOCAP_ROBOT", rb.encode())
+            st.pos = [a + 1e-3 for a in x]
+            w.write_event(lt + 60, "TRUTH_ROBOT", st.encode())
+        if k == 500:
+            w.write_event(lt + 70, "STATE_ROBOT", st.encode()[:30])
+            w.write_event(lt + 71, "LCM_SELF_TEST", b"\x01" * 16)
+    w.close()
+
+
+@pytest.mark.parametrize("thread", [True, False])
+def test_native_path_writes_what_the_python_path_writes_on_a_drawing_rig_log(tmp_path, thread):
+    """The whole export of a log with every derived view (the /tf of each pose, the tool chain,
+    the ESKF-vs-truth and tip-vs-target errors): the native path (write_lcm, the writer's thread or
+    not) and the mcap package's writer through Converter.convert write the same file content,
+    channel ids and sequence numbers included, and count the same undecoded payloads."""
+    from hhr.foxglove import export as ex
+    log = tmp_path / "d.lcmlog"
+    drawing_log(log)
+    orig = ex.McapSink.__init__
+
+    def init(self, path, chunk_size=1 << 20, writer=None, thread_=thread):
+        orig(self, path, chunk_size, writer, thread_)
+    ex.McapSink.__init__ = init
+    try:
+        rn = ex.export(log, tmp_path / "n.mcap", writer="native")
+    finally:
+        ex.McapSink.__init__ = orig
+    rp = ex.export(log, tmp_path / "p.mcap", writer="python")
+    assert rn.summary() == rp.summary()
+    assert rn.undecoded == {"STATE_ROBOT": 1, "LCM_SELF_TEST": 1}
+    assert {"/tf", "/hhr/error", "STATE_ROBOT", "EE_TARGET", "JOINT_STATE"} <= set(rn.topics)
+    n, p = mcap_content(tmp_path / "n.mcap"), mcap_content(tmp_path / "p.mcap")
+    errs = [json.loads(m[10]) for m in n[0] if m[4] == "/hhr/error"]
+    assert any("tip_err_m" in e for e in errs) and any("eskf_pos_err_m" in e for e in errs)
+    assert n == p
+
+
+def test_tip_error_is_the_converters():
+    from hhr.foxglove.convert import Converter
+    conv = Converter()
+    rnd = random.Random(2)
+    for _ in range(3000):
+        tip = tuple(rand_double(rnd) for _ in range(3))
+        pos = tuple(rand_double(rnd) for _ in range(3))
+        u = rnd.randint(0, 2 ** 62)
+        conv._tip = tip
+        out = []
+        conv._p_target("EE_TARGET", u, pos, None, 0, out)
+        assert hhr_mcap.tip_error(u, list(tip), list(pos)) == out[0][1]
