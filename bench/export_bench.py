@@ -42,14 +42,18 @@ RATES = {"IMU": 1000, "STATE_ROBOT": 1000, "JOINT_CMD": 1000, "EE_TARGET": 1000,
          "JOINT_STATE": 200, "TRUTH_TIP": 200, "MOCAP_ROBOT": 100, "TRUTH_ROBOT": 100}
 
 
-def make_log(path: Path, seconds: float, seed: int = 1):
-    """A drawing-rig-shaped log of ``seconds`` of run; returns the number of messages."""
+def make_log(path: Path, seconds: float, seed: int = 1, legacy: bool = False):
+    """A drawing-rig-shaped log of ``seconds`` of run; returns the number of messages. ``legacy``: in
+    the deprecated types without ``seq`` (state_t, joint_cmd_t, ...: what a revision before issue 18
+    can decode; the same fields otherwise)."""
     rnd = random.Random(seed)
     w = lcm.EventLog(str(path), "w", overwrite=True)
     t0 = 1_797_000_000_000_000
     n = 0
-    imu, st, jc, ee, js, rb, pr, ps = (msgs.imu_t(), msgs.state2_t(), msgs.joint_cmd2_t(), msgs.ee_target2_t(),
-                                       msgs.joint_state2_t(), msgs.rigid_body_t(), msgs.line_progress2_t(),
+    v = "" if legacy else "2"
+    imu, st, jc, ee, js, rb, pr, ps = (msgs.imu_t(), getattr(msgs, f"state{v}_t")(), getattr(msgs, f"joint_cmd{v}_t")(),
+                                       getattr(msgs, f"ee_target{v}_t")(), getattr(msgs, f"joint_state{v}_t")(),
+                                       msgs.rigid_body_t(), getattr(msgs, f"line_progress{v}_t")(),
                                        msgs.process_status_t())
     jc.n = js.n = 5
     rb.body = "ROBOT"
@@ -147,10 +151,34 @@ def stage_times(log: Path) -> dict:
 # RSS this large parent had when it forked the child, which Linux carries over exec).
 EXPORT_CHILD = (
     "import sys,time,json;from pathlib import Path;from hhr.foxglove.export import export;"
-    "t=time.perf_counter();c=time.process_time();r=export(Path(sys.argv[1]),Path(sys.argv[2]));"
-    "w=time.perf_counter()-t;c=time.process_time()-c;"
+    "t=time.perf_counter();c=time.process_time();m=time.thread_time();r=export(Path(sys.argv[1]),Path(sys.argv[2]));"
+    "w=time.perf_counter()-t;c=time.process_time()-c;m=time.thread_time()-m;"
     "hwm=[l for l in open('/proc/self/status') if l.startswith('VmHWM')][0].split()[1];"
-    "print(json.dumps({'wall':w,'cpu':c,'rss_mb':int(hwm)/1024,'out':r.messages_out}))")
+    "print(json.dumps({'wall':w,'cpu':c,'main_cpu':m,'rss_mb':int(hwm)/1024,'out':r.messages_out}))")
+# main_cpu: the export's own (Python) thread; cpu also counts the MCAP writer's thread (zstd), which
+# on two free cores runs beside it
+
+
+def build_baseline_mcap(baseline: Path) -> Path | None:
+    """The baseline revision's own hhr_mcap (its crate built with cargo, installed into a folder for
+    its PYTHONPATH), so it is not timed with today's writer; None if it has no crate (or no cargo)."""
+    crate = baseline / "rust_modules" / "hhr_mcap"
+    site = baseline / ".bench-site"
+    if not crate.is_dir():
+        return None
+    if (site / "hhr_mcap").is_dir():
+        return site
+    import shutil
+    if shutil.which("cargo") is None:
+        print(f"bench-export: no cargo: {baseline} runs with today's hhr_mcap", file=sys.stderr)
+        return None
+    env = dict(os.environ, CARGO_TARGET_DIR=str(REPO / "build" / "cargo"))   # dependencies shared with today's
+    wheels = baseline / ".bench-wheels"
+    subprocess.run([str(REPO / ".venv/bin/maturin"), "build", "--release", "--locked", "-q", "-o", str(wheels),
+                    "--interpreter", sys.executable], cwd=crate, env=env, check=True, stdout=sys.stderr)
+    subprocess.run([sys.executable, "-m", "pip", "install", "-q", "--no-deps", "--target", str(site),
+                    *map(str, wheels.glob("*.whl"))], check=True, stdout=sys.stderr)
+    return site
 
 
 EXPORT_CPU_PER_RUN_S = 0.75   # CPU s per second of rig log: make_log + stage_times + the export
@@ -162,7 +190,8 @@ def run_export(log: Path, out: Path, baseline: Path | None = None) -> dict:
     generated message bindings)."""
     env = dict(os.environ)
     if baseline is not None:
-        env["PYTHONPATH"] = str(baseline / "py_modules")
+        site = build_baseline_mcap(baseline)
+        env["PYTHONPATH"] = str(baseline / "py_modules") + (f":{site}" if site else "")
         env["HHR_LCMTYPES_DIR"] = str(REPO / "build" / "lcmtypes" / "hhr")
     p = subprocess.run([sys.executable, "-c", EXPORT_CHILD, str(log), str(out)], capture_output=True, text=True,
                        env=env, cwd=baseline or REPO)
@@ -171,47 +200,58 @@ def run_export(log: Path, out: Path, baseline: Path | None = None) -> dict:
     return json.loads(p.stdout.strip().splitlines()[-1])
 
 
-def bench_export(seconds_list, repeats, baseline: Path | None = None, baseline_rev: str = "",
-                 baseline_max_s: float = 60, stages_max_s: float = 60):
-    """One line per log length: today's export (medians of ``repeats``), alternating with the
-    baseline revision's on logs up to ``baseline_max_s`` of run (its export is ~10x slower)."""
+def bench_export(seconds_list, repeats, baselines: list[Path] | None = None, baseline_revs: list[str] | None = None,
+                 baseline_max_s: float = 60, stages_max_s: float = 60, legacy: bool = False):
+    """One line per log length: today's export (medians of ``repeats``), alternating with each
+    baseline revision's on logs up to ``baseline_max_s`` of run."""
     med = statistics.median
+    baselines = baselines or []
+    revs = list(baseline_revs or []) + [str(b) for b in baselines[len(baseline_revs or []):]]
     with tempfile.TemporaryDirectory(prefix="bench-export-") as d:
         for seconds in seconds_list:
             log = Path(d) / f"drawing-{seconds:g}s.lcmlog"
             t0 = time.monotonic()
-            n = make_log(log, seconds)
+            n = make_log(log, seconds, legacy=legacy)
             mb = log.stat().st_size / 1e6
             print(f"bench-export: {seconds:g} s log: {n} messages, {mb:.0f} MB, made in "
                   f"{time.monotonic() - t0:.0f} s", file=sys.stderr, flush=True)
-            runs: dict[str, list] = {"today": [], "baseline": []}
-            use_base = baseline is not None and seconds <= baseline_max_s
+            use_base = bool(baselines) and seconds <= baseline_max_s
+            kinds = ["today"] + ([f"baseline{i}" for i in range(len(baselines))] if use_base else [])
+            runs: dict[str, list] = {k: [] for k in kinds}
             for r in range(repeats):
-                order = ["today", "baseline"] if r % 2 == 0 else ["baseline", "today"]
-                for kind in order:
-                    if kind == "baseline" and not use_base:
-                        continue
-                    res = run_export(log, Path(d) / f"out-{kind}.mcap", baseline if kind == "baseline" else None)
+                for kind in (kinds if r % 2 == 0 else kinds[::-1]):
+                    base = None if kind == "today" else baselines[int(kind[8:])]
+                    res = run_export(log, Path(d) / f"out-{kind}.mcap", base)
                     runs[kind].append(res)
-                    print(f"bench-export: {seconds:g} s log, {kind}: {res['wall']:.1f} s wall, {res['cpu']:.1f} s CPU, "
-                          f"{res['rss_mb']:.0f} MB", file=sys.stderr, flush=True)
+                    name = kind if base is None else f"baseline {revs[int(kind[8:])]}"
+                    print(f"bench-export: {seconds:g} s log, {name}: {res['wall']:.1f} s wall, {res['cpu']:.1f} s CPU "
+                          f"({res.get('main_cpu', float('nan')):.1f} s main thread), {res['rss_mb']:.0f} MB",
+                          file=sys.stderr, flush=True)
             today = runs["today"]
-            ex, cpu = med(x["wall"] for x in today), med(x["cpu"] for x in today)
+            ex, cpu, main = (med(x[k] for x in today) for k in ("wall", "cpu", "main_cpu"))
             line = {"bench": "export", "log_mb": round(mb, 1), "messages": n, "run_s": seconds,
-                    "export_s": round(ex, 2), "export_cpu_s": round(cpu, 2),
+                    "log_types": "legacy (no seq)" if legacy else "current",
+                    "export_s": round(ex, 2), "export_cpu_s": round(cpu, 2), "export_main_thread_cpu_s": round(main, 2),
                     "msgs_per_s": round(n / ex), "msgs_per_cpu_s": round(n / cpu),
+                    "msgs_per_main_thread_cpu_s": round(n / main),
                     "peak_rss_mb": round(max(x["rss_mb"] for x in today), 1),
                     "messages_out": today[0]["out"],
                     "mcap_mb": round((Path(d) / "out-today.mcap").stat().st_size / 1e6, 1)}
-            if use_base:
-                base = runs["baseline"]
+            bl = []
+            for i, kind in enumerate(kinds[1:]):
+                base = runs[kind]
                 bex, bcpu = med(x["wall"] for x in base), med(x["cpu"] for x in base)
-                line.update({"baseline_rev": baseline_rev, "baseline_export_s": round(bex, 2),
-                             "baseline_export_cpu_s": round(bcpu, 2), "baseline_msgs_per_s": round(n / bex),
-                             "baseline_msgs_per_cpu_s": round(n / bcpu),
-                             "baseline_peak_rss_mb": round(max(x["rss_mb"] for x in base), 1),
-                             "baseline_messages_out": base[0]["out"],
-                             "speedup_wall": round(bex / ex, 2), "speedup_cpu": round(bcpu / cpu, 2)})
+                bl.append({"rev": revs[i], "export_s": round(bex, 2), "export_cpu_s": round(bcpu, 2),
+                           "msgs_per_s": round(n / bex), "msgs_per_cpu_s": round(n / bcpu),
+                           "peak_rss_mb": round(max(x["rss_mb"] for x in base), 1), "messages_out": base[0]["out"],
+                           "speedup_wall": round(bex / ex, 2), "speedup_cpu": round(bcpu / cpu, 2)})
+            if bl:
+                b0 = bl[0]
+                line.update({"baseline_rev": b0["rev"], "baseline_export_s": b0["export_s"],
+                             "baseline_export_cpu_s": b0["export_cpu_s"], "baseline_msgs_per_s": b0["msgs_per_s"],
+                             "baseline_msgs_per_cpu_s": b0["msgs_per_cpu_s"],
+                             "baseline_peak_rss_mb": b0["peak_rss_mb"], "baseline_messages_out": b0["messages_out"],
+                             "speedup_wall": b0["speedup_wall"], "speedup_cpu": b0["speedup_cpu"], "baselines": bl})
             if seconds <= stages_max_s:
                 st = stage_times(log)
                 line.update({k: (round(v, 2) if isinstance(v, float) else v) for k, v in st.items()
@@ -299,6 +339,21 @@ def lcm_latency(url, n_expected, timeout_s):
     return lat, (len(lat) - 1) / (ts[-1] - ts[0]) if len(ts) > 1 else 0.0
 
 
+def sched(pid: int | str = "self") -> tuple[float, float]:
+    """(CPU ms, ms waiting on a run queue) summed over a process's threads (/proc/PID/task/*/schedstat:
+    the kernel's own count of time runnable but not running, i.e. waiting for a CPU)."""
+    cpu = wait = 0
+    base = Path(f"/proc/{pid}/task")
+    for t in base.iterdir() if base.exists() else []:
+        try:
+            a, b, _ = (t / "schedstat").read_text().split()
+        except (OSError, ValueError):
+            continue
+        cpu += int(a)
+        wait += int(b)
+    return cpu / 1e6, wait / 1e6
+
+
 def start_server(url: str, baseline: Path | None = None):
     """hhr-foxglove (today's, or ``baseline``'s) on ``url``; (process, ws URL) once it serves."""
     env = dict(os.environ)
@@ -329,24 +384,33 @@ def bench_live(seconds, port, baseline: Path | None = None, baseline_rev: str = 
                 if kind != "lcm_python":
                     srv, ws_url = start_server(url, baseline if kind == "foxglove_ws_baseline" else None)
                 pub = subprocess.Popen([sys.executable, "-c", PUB, url, str(n), "1000", "1.5"])
+                s0, c0, t0 = sched(srv.pid) if srv else (0.0, 0.0), sched(), time.monotonic()
                 if kind == "lcm_python":
                     lat, rate = lcm_latency(url, n, seconds + 60)
                 else:
                     lat, rate = asyncio.run(ws_latency(ws_url, n, seconds + 60))
+                s1, c1, t1 = sched(srv.pid) if srv else (0.0, 0.0), sched(), time.monotonic()
                 pub.wait()
             finally:
                 if srv is not None:
                     srv.terminate()
                     srv.wait(20)
-            results.setdefault(kind, []).append((lat, rate))
+            el = max(t1 - t0, 1e-9)
+            st = {"server_cpu_ms_per_s": (s1[0] - s0[0]) / el, "server_runq_wait_ms_per_s": (s1[1] - s0[1]) / el,
+                  "client_cpu_ms_per_s": (c1[0] - c0[0]) / el, "client_runq_wait_ms_per_s": (c1[1] - c0[1]) / el}
+            results.setdefault(kind, []).append((lat, rate, st))
             print(f"bench-export: live {kind}: {len(lat)}/{n} received, p99 "
                   f"{pct(lat[100:], 99) if len(lat) > 100 else float('nan'):.1f} ms", file=sys.stderr, flush=True)
     out = {}
     for kind, runs in results.items():
         lat = [x for r in runs for x in r[0][100:]]   # skip the first 100 of each run (subscription settling)
         out[kind] = {"p50_ms": round(pct(lat, 50), 2), "p99_ms": round(pct(lat, 99), 2),
+                     "p99_ms_per_run": [round(pct(r[0][100:], 99), 1) if len(r[0]) > 100 else None for r in runs],
                      "rate_hz": round(statistics.median(r[1] for r in runs), 1),
-                     "received": sum(len(r[0]) for r in runs), "sent": n * len(runs)}
+                     "received": sum(len(r[0]) for r in runs), "sent": n * len(runs),
+                     # medians over the runs: what the process ran, and how long it waited for a CPU
+                     **{k: round(statistics.median(r[2][k] for r in runs), 1) for k in runs[0][2]
+                        if kind != "lcm_python" or not k.startswith("server")}}
     line = {"bench": "foxglove_live", **out["foxglove_ws"], "baseline_lcm_python": out["lcm_python"]}
     if baseline is not None:
         line["baseline_rev"] = baseline_rev
@@ -361,12 +425,16 @@ def main(argv=None):
     p.add_argument("--seconds", type=float, nargs="+", default=[20, 60],
                    help="run lengths of the synthetic logs (s of rig time; 600 = the issue's 10-minute log)")
     p.add_argument("--repeats", type=int, default=3, help="exports per log (medians; alternating with the baseline)")
-    p.add_argument("--baseline", type=Path, default=None, metavar="DIR",
-                   help="a checkout of another revision (bench/export.sh makes one for BASELINE_REV) whose "
-                        "export is timed alternately with today's")
-    p.add_argument("--baseline-rev", default="", help="the revision's name for the output line")
+    p.add_argument("--baseline", type=Path, action="append", default=[], metavar="DIR",
+                   help="a checkout of another revision (bench/export.sh makes one for each BASELINE_REV) whose "
+                        "export is timed alternately with today's; repeatable (the live part uses the first)")
+    p.add_argument("--baseline-rev", action="append", default=[], help="each --baseline's name for the output line")
     p.add_argument("--baseline-max-seconds", type=float, default=60,
                    help="time the baseline on logs up to this run length only (default 60)")
+    p.add_argument("--legacy-types", action="store_true",
+                   help="write the bench log in the deprecated seq-less types (state_t, ...), which a baseline "
+                        "from before issue 18 (e.g. 7ffcc4e) can decode; with the current types it counts "
+                        "every message as undecoded and looks fast")
     p.add_argument("--live-seconds", type=float, default=10)
     p.add_argument("--live-repeats", type=int, default=2, help="runs of each live case (alternating)")
     p.add_argument("--port", type=int, default=int(os.environ.get("HHR_TEST_PORT_BASE", "21000")) + 150)
@@ -383,7 +451,7 @@ def main(argv=None):
     # with a baseline, its export (up to --baseline-max-seconds of log) and its live server run too
     steps = [] if a.only == "live" else [
         (f"export of a {x:g} s log", x * EXPORT_CPU_PER_RUN_S * a.repeats * slow
-         * (2 if a.baseline and x <= a.baseline_max_seconds else 1)) for x in a.seconds]
+         * (1 + len(a.baseline) if x <= a.baseline_max_seconds else 1)) for x in a.seconds]
     if a.only != "export":
         steps.append(("live", a.live_repeats * (3 if a.baseline else 2) * (a.live_seconds + 1.5 + 2.0) + 5.0))
     plan = Plan("export", steps, f"~{EXPORT_CPU_PER_RUN_S:g} CPU-s per second of log (write, stages, export) "
@@ -392,13 +460,13 @@ def main(argv=None):
                 quick="bench/run export --seconds 10 --live-seconds 3" if max(a.seconds) > 10 else "").start()
     if a.only != "live":
         for x in a.seconds:
-            bench_export([x], a.repeats, a.baseline, a.baseline_rev or str(a.baseline or ""),
-                         a.baseline_max_seconds)
+            bench_export([x], a.repeats, a.baseline, a.baseline_rev, a.baseline_max_seconds, legacy=a.legacy_types)
             plan.done()
     if a.only != "export":
         if a.rt:
             os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(10))
-        bench_live(a.live_seconds, a.port, a.baseline, a.baseline_rev or str(a.baseline or ""), a.live_repeats)
+        b0 = a.baseline[0] if a.baseline else None
+        bench_live(a.live_seconds, a.port, b0, (a.baseline_rev or [str(b0 or "")])[0], a.live_repeats)
         plan.done()
 
 
