@@ -354,14 +354,19 @@ def sched(pid: int | str = "self") -> tuple[float, float]:
     return cpu / 1e6, wait / 1e6
 
 
-def start_server(url: str, baseline: Path | None = None):
-    """hhr-foxglove (today's, or ``baseline``'s) on ``url``; (process, ws URL) once it serves."""
+def start_server(url: str, baseline: Path | None = None, own_session: bool = True):
+    """hhr-foxglove (today's, or ``baseline``'s) on ``url``; (process, ws URL) once it serves.
+    ``own_session``: in a session of its own, as the rig runner starts every process
+    (hhr.rig.runner: start_new_session); with the kernel's autogroup scheduling
+    (/proc/sys/kernel/sched_autogroup_enabled) CFS shares the CPUs between sessions first, so a
+    server in the bench's session competes with the bench's own client for that session's share."""
     env = dict(os.environ)
     if baseline is not None:
         env["PYTHONPATH"] = str(baseline / "py_modules")
         env["HHR_LCMTYPES_DIR"] = str(REPO / "build" / "lcmtypes" / "hhr")
     srv = subprocess.Popen([sys.executable, "-m", "hhr.foxglove.live", "--port", "0", "--lcm-url", url],
-                           stdout=subprocess.PIPE, text=True, env=env, cwd=baseline or REPO)
+                           stdout=subprocess.PIPE, text=True, env=env, cwd=baseline or REPO,
+                           start_new_session=own_session)
     line = srv.stdout.readline()
     if "serving " not in line:
         srv.kill()
@@ -375,15 +380,19 @@ def bench_live(seconds, port, baseline: Path | None = None, baseline_rev: str = 
     take every message off the bus)."""
     url = f"udpm://239.255.76.67:{port}?ttl=0&recv_buf_size=4194304"
     n = int(seconds * 1000)
-    kinds = ["lcm_python", "foxglove_ws"] + (["foxglove_ws_baseline"] if baseline is not None else [])
+    # foxglove_ws: the server (and the publisher) each in a session of its own, as on a rig;
+    # foxglove_ws_bench_session: all in the bench's session (how this bench ran before 21 Dec 17:30)
+    kinds = ["lcm_python", "foxglove_ws", "foxglove_ws_bench_session"] + (
+        ["foxglove_ws_baseline"] if baseline is not None else [])
     results: dict[str, list] = {}
     for r in range(repeats):
         for kind in (kinds if r % 2 == 0 else kinds[::-1]):
             srv = None
             try:
+                own = kind != "foxglove_ws_bench_session"
                 if kind != "lcm_python":
-                    srv, ws_url = start_server(url, baseline if kind == "foxglove_ws_baseline" else None)
-                pub = subprocess.Popen([sys.executable, "-c", PUB, url, str(n), "1000", "1.5"])
+                    srv, ws_url = start_server(url, baseline if kind == "foxglove_ws_baseline" else None, own)
+                pub = subprocess.Popen([sys.executable, "-c", PUB, url, str(n), "1000", "1.5"], start_new_session=own)
                 s0, c0, t0 = sched(srv.pid) if srv else (0.0, 0.0), sched(), time.monotonic()
                 if kind == "lcm_python":
                     lat, rate = lcm_latency(url, n, seconds + 60)
@@ -411,7 +420,8 @@ def bench_live(seconds, port, baseline: Path | None = None, baseline_rev: str = 
                      # medians over the runs: what the process ran, and how long it waited for a CPU
                      **{k: round(statistics.median(r[2][k] for r in runs), 1) for k in runs[0][2]
                         if kind != "lcm_python" or not k.startswith("server")}}
-    line = {"bench": "foxglove_live", **out["foxglove_ws"], "baseline_lcm_python": out["lcm_python"]}
+    line = {"bench": "foxglove_live", **out["foxglove_ws"], "bench_session": out["foxglove_ws_bench_session"],
+            "baseline_lcm_python": out["lcm_python"]}
     if baseline is not None:
         line["baseline_rev"] = baseline_rev
         line["baseline_foxglove_ws"] = out["foxglove_ws_baseline"]
@@ -453,10 +463,10 @@ def main(argv=None):
         (f"export of a {x:g} s log", x * EXPORT_CPU_PER_RUN_S * a.repeats * slow
          * (1 + len(a.baseline) if x <= a.baseline_max_seconds else 1)) for x in a.seconds]
     if a.only != "export":
-        steps.append(("live", a.live_repeats * (3 if a.baseline else 2) * (a.live_seconds + 1.5 + 2.0) + 5.0))
+        steps.append(("live", a.live_repeats * (4 if a.baseline else 3) * (a.live_seconds + 1.5 + 2.0) + 5.0))
     plan = Plan("export", steps, f"~{EXPORT_CPU_PER_RUN_S:g} CPU-s per second of log (write, stages, export) "
                 f"x {a.repeats} repeat(s), {why}" + ("" if a.only == "export" else
-                                                     f"; live: {a.live_repeats * (3 if a.baseline else 2)} runs of {a.live_seconds:g} s"),
+                                                     f"; live: {a.live_repeats * (4 if a.baseline else 3)} runs of {a.live_seconds:g} s"),
                 quick="bench/run export --seconds 10 --live-seconds 3" if max(a.seconds) > 10 else "").start()
     if a.only != "live":
         for x in a.seconds:
