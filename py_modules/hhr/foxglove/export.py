@@ -53,6 +53,10 @@ def native_writer():
         import hhr_mcap
     except ImportError:
         return None
+    if not hasattr(hhr_mcap.Writer, "write_lcm"):   # built from an older crate: make build rebuilds it
+        print("hhr log export: hhr_mcap is older than this code (no write_lcm): run make build; using the "
+              "mcap package's writer", file=sys.stderr)
+        return None
     return hhr_mcap.Writer
 
 
