@@ -78,7 +78,7 @@ class McapSink:
             writer = "native" if native is not None else "python"
             if native is None:
                 print("hhr log export: the native MCAP writer (hhr_mcap) is not built (make build; it needs "
-                      "cargo): writing with the mcap package's Python writer (the export takes ~1.7x the CPU)", file=sys.stderr)
+                      "cargo): writing with the mcap package's Python writer (decode, JSON and every derived view in Python: the export takes ~4x the CPU)", file=sys.stderr)
         if writer == "native":
             if native is None:
                 raise RuntimeError("the native MCAP writer (hhr_mcap) is not built: run make build "
