@@ -34,7 +34,6 @@ import time
 from pathlib import Path
 
 import lcm
-
 from hhr import msgs
 
 REPO = Path(__file__).resolve().parents[1]
@@ -293,7 +292,7 @@ async def ws_latency(url, n_expected, timeout_s):
         while time.monotonic() < deadline and len(lat) < n_expected:
             try:
                 m = await asyncio.wait_for(ws.recv(), 2)
-            except asyncio.TimeoutError:
+            except TimeoutError:
                 if lat:
                     break
                 continue

@@ -14,7 +14,6 @@ import sys
 
 import orjson
 import pytest
-
 from hhr import msgs
 from hhr.foxglove import lcmschema
 from hhr.foxglove.export import native_writer
@@ -165,7 +164,7 @@ def test_malformed_payloads_are_refused_as_the_python_decoders_refuse_them(every
                 continue
             with pytest.raises(ValueError):
                 codec.json(data[:cut])
-            with pytest.raises(Exception):
+            with pytest.raises((ValueError, struct.error, IndexError)):
                 python_json(s, structs, cls, data[:cut])
         assert codec.json(data + b"\0\0") == python_json(s, structs, cls, data + b"\0\0")   # trailing bytes ignored
     # a negative length (joint_state2_t.n) and a string length beyond the payload
