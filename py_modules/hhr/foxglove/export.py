@@ -14,7 +14,7 @@ import os
 import sys
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Iterator
+from typing import Any, Iterator
 
 from hhr.foxglove.convert import Converter, Topic
 
@@ -195,6 +195,7 @@ def _loop_native(events, conv: Converter, sink: McapSink, bar) -> tuple[int, int
     write = sink.write
     write_lcm = sink.w.write_lcm
     routes: dict[tuple, tuple | None] = {}
+    r: Any    # a route, None (not an hhr type) or False (not seen yet)
     set_tip = sink.w.set_tip
     tip = None
     undecoded = conv.undecoded
