@@ -14,7 +14,7 @@ import os
 import sys
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Iterator
+from typing import Any, Iterator
 
 from hhr.foxglove.convert import Converter, Topic
 
@@ -53,6 +53,10 @@ def native_writer():
         import hhr_mcap
     except ImportError:
         return None
+    if not hasattr(hhr_mcap.Writer, "write_lcm"):   # built from an older crate: make build rebuilds it
+        print("hhr log export: hhr_mcap is older than this code (no write_lcm): run make build; using the "
+              "mcap package's writer", file=sys.stderr)
+        return None
     return hhr_mcap.Writer
 
 
@@ -67,20 +71,22 @@ class McapSink:
     and chunk indexes, statistics, summary.
     """
 
-    def __init__(self, path: Path | str, chunk_size: int = 1 << 20, writer: str | None = None):
+    def __init__(self, path: Path | str, chunk_size: int = 1 << 20, writer: str | None = None,
+                 thread: bool = True):
         native = native_writer()
         if writer is None:
             writer = "native" if native is not None else "python"
             if native is None:
                 print("hhr log export: the native MCAP writer (hhr_mcap) is not built (make build; it needs "
-                      "cargo): writing with the mcap package's Python writer (the export takes ~1.7x the CPU)", file=sys.stderr)
+                      "cargo): writing with the mcap package's Python writer (decode, JSON and every derived view in Python: the export takes ~4x the CPU)", file=sys.stderr)
         if writer == "native":
             if native is None:
                 raise RuntimeError("the native MCAP writer (hhr_mcap) is not built: run make build "
                                    "(it needs cargo), or use the mcap package's writer")
             # zstd level 1: on our JSON as small as the default level 3 and ~1.7x faster
+            # thread: chunks, indexes and zstd on the writer's own thread (a second core's work)
             self.w = native(str(path), chunk_size=chunk_size, compression="zstd", compression_level=1,
-                            library="hhr log export")
+                            library="hhr log export", thread=thread)
             self._f = None
             self._add_schema = self.w.add_schema
             self._add_channel = self.w.add_channel
@@ -128,6 +134,16 @@ class McapSink:
             e = self._by_obj[id(t)] = (t, self.channel_id(t))
         self.write_id(e[1], log_ns, pub_ns, data)
 
+    def lcm_route(self, plan: dict) -> int:
+        """(native writer only) A route for ``write_lcm`` from ``Converter.native_route``'s plan: the
+        message's JSON on its topic, its pose as /tf where the plan says, the pose returned where
+        Python derives more from it."""
+        tf = plan["tf"]
+        cid = self.channel_id(plan["topic"])
+        tfa = None if tf is None else (self.channel_id(tf[0]), tf[1], tf[2])
+        return self.w.add_lcm_route(plan["spec"], cid, plan["utime"], plan["pos"], plan["quat"], tfa,
+                                    plan["pose_derive"] is not None, plan["tip_error"] is not None)
+
     def finish(self, metadata: dict[str, str] | None = None):
         if metadata:
             self.w.add_metadata("hhr.export", metadata)
@@ -150,6 +166,96 @@ def find_scene(log: Path) -> Path | None:
     return p if p.exists() else None
 
 
+def _loop_python(events, conv: Converter, sink: McapSink, bar) -> tuple[int, int]:
+    """Every event through ``Converter.convert`` (decode, JSON, derived views in Python) into the
+    sink: the path of the mcap package's writer."""
+    write = sink.write
+    convert = conv.convert
+    done = n = 0
+    first = True
+    for log_us, channel, data, pos in events:
+        log_ns = log_us * 1000
+        if first:
+            first = False
+            for t, d, pub in conv.start(log_ns):
+                write(t, d, log_ns, pub)
+        for t, d, pub in convert(channel, data, log_ns):
+            write(t, d, log_ns, pub)
+        n += 1
+        if bar is not None and n & 0x3FFF == 0:
+            bar.update(pos - done)
+            done = pos
+    return n, done
+
+
+def _loop_native(events, conv: Converter, sink: McapSink, bar) -> tuple[int, int]:
+    """The same messages as ``_loop_python``, but each bus message's JSON (and a pose's /tf) is
+    decoded, encoded and written by the compiled writer in one call (``write_lcm``); Python decodes
+    only the messages it derives more from (the ESKF track, the tool chain, the errors, the scene)."""
+    write = sink.write
+    write_lcm = sink.w.write_lcm
+    routes: dict[tuple, tuple | None] = {}
+    r: Any    # a route, None (not an hhr type) or False (not seen yet)
+    set_tip = sink.w.set_tip
+    tip = None
+    undecoded = conv.undecoded
+    derive_errors = conv.derive_errors
+    done = n = 0
+    first = True
+    for log_us, channel, data, pos in events:
+        log_ns = log_us * 1000
+        n += 1
+        if first:
+            first = False
+            for t, d, pub in conv.start(log_ns):
+                write(t, d, log_ns, pub)
+        key = (channel, data[:8])
+        r = routes.get(key, False)
+        if r is False:
+            plan = conv.native_route(channel, key[1])
+            if plan is None:
+                r = None
+            else:
+                pose_derive = plan["pose_derive"]
+                if plan["tip_error"] is not None:
+                    # the writer returns the pose of the first tip error (its channel is not registered
+                    # yet): it is written from here, which registers the channel; the writer the rest
+                    def pose_derive(conv, channel, utime, p, q, pub, out, _err=plan["tip_error"]):
+                        conv._p_target(channel, utime, p, q, pub, out)
+                        sink.w.set_error_channel(sink.channel_id(_err))
+                r = (sink.lcm_route(plan), plan["decode"], plan["derive"], pose_derive)
+            routes[key] = r
+        if r is None:
+            undecoded[channel] = undecoded.get(channel, 0) + 1
+            continue
+        rid, decode, derive, pose_derive = r
+        pub = write_lcm(rid, log_ns, data)
+        if pub is None:
+            undecoded[channel] = undecoded.get(channel, 0) + 1
+            continue
+        if derive is not None or type(pub) is tuple:
+            conv._stamp_ns = log_ns
+            out: list = []
+            try:
+                if type(pub) is tuple:
+                    pub, utime, p, q = pub
+                    pose_derive(conv, channel, utime, p, q, pub, out)
+                else:
+                    derive(conv, channel, decode(data), pub, out)
+            except Exception as e:   # a derived view must never stop the export; counted
+                k = f"{channel}: {type(e).__name__}: {e}"[:200]
+                derive_errors[k] = derive_errors.get(k, 0) + 1
+            for t, d, p in out:
+                write(t, d, log_ns, p)
+            if conv._tip is not tip:     # the tool chain moved the tip: the writer's tip errors use it
+                tip = conv._tip
+                set_tip(tip)
+        if bar is not None and n & 0x3FFF == 0:
+            bar.update(pos - done)
+            done = pos
+    return n, done
+
+
 def export(log: Path, out: Path, scene: dict | None = None, progress: bool = False,
            converter: Converter | None = None, writer: str | None = None) -> ExportResult:
     """Write ``log`` as MCAP to ``out`` (see the module doc); returns the counts."""
@@ -163,24 +269,9 @@ def export(log: Path, out: Path, scene: dict | None = None, progress: bool = Fal
                    mininterval=0.5)
     tmp = out.with_name(out.name + ".part")
     sink = McapSink(tmp, writer=writer)
-    write = sink.write
-    convert = conv.convert
-    done = 0
-    n = 0
-    first = True
     problems: list = []
-    for log_us, channel, data, pos in read_log(log, problems):
-        log_ns = log_us * 1000
-        if first:
-            first = False
-            for t, d, pub in conv.start(log_ns):
-                write(t, d, log_ns, pub)
-        for t, d, pub in convert(channel, data, log_ns):
-            write(t, d, log_ns, pub)
-        n += 1
-        if bar is not None and n & 0x3FFF == 0:
-            bar.update(pos - done)
-            done = pos
+    loop = _loop_native if sink.kind == "native" else _loop_python
+    n, done = loop(read_log(log, problems), conv, sink, bar)
     res.messages_in = n
     res.undecoded = dict(conv.undecoded)
     res.derive_errors = dict(conv.derive_errors)
