@@ -33,7 +33,7 @@ from hhr.rotation import quat_to_matrix
 
 from . import common
 from .raycast import EmbreeCaster
-from .render import render
+from .render import prepare as prepare_render, render
 from .spray import deposit_rays, metrics
 
 
@@ -153,6 +153,8 @@ def run(proc: process.Process, args) -> int:
     print(f"hhr-paint: painting on {'the TRUTH (scorer)' if truth else 'the estimates'}: {pose_ch}, "
           f"{ch.joint_state}, {valve_ch if truth or cfg.paint.valve_source == 'state' else ch.valve_schedule} "
           f"-> {out_ch}", file=sys.stderr, flush=True)
+    if args.image:
+        prepare_render()   # the image is written at exit, inside the runner's stop_time_allowed
     model = PaintModel(cfg, target)
     encoder = paint_encoder(model)
     next_pub = [None]

@@ -28,6 +28,14 @@ def face_colours(paint: np.ndarray, required: np.ndarray) -> np.ndarray:
     return out
 
 
+def prepare() -> None:
+    """Import matplotlib now (3 s at load 9 here), so a render at exit fits in the stop window."""
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.collections  # noqa: F401
+    import matplotlib.pyplot  # noqa: F401
+
+
 def render(target: Target, paint: np.ndarray, path: str, view_dir=(1.0, 0.0, 0.0), up=(0.0, 0.0, 1.0),
            title: str = "", metrics: dict | None = None) -> None:
     """Write a PNG of the target seen along ``view_dir`` (world), faces painted by face_colours."""
