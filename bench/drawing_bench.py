@@ -1,6 +1,6 @@
 """make bench-drawing: the four phrases x both tactical modes x expert/novice.
 
-Closed loop of hhr.drawing.sim (simulated hand with the ch. 5 error model, ideal
+Closed loop of hhr.sim.drawing (simulated hand with the ch. 5 error model, ideal
 tip, the real tactical planner) with the planner parameters of
 config/drawing.toml. One JSON line per case: finish time (median over seeds),
 the lower bound (total line length / drawing speed) and their ratio. Target:
@@ -14,8 +14,9 @@ import statistics
 from pathlib import Path
 
 from hhr.benchtime import Plan, cpu_slowdown
-from hhr.drawing.process import load_config
-from hhr.drawing.sim import HANDS, simulate
+from hhr.drawing.config import load_config
+from hhr.sim.drawing import simulate
+from hhr.sim.person import HANDS
 from hhr.drawing.task import PHRASES, phrase_task
 
 ROOT = Path(__file__).resolve().parents[1]

@@ -13,8 +13,9 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from hhr.drawing.process import load_config  # noqa: E402
-from hhr.drawing.sim import EXPERT, simulate  # noqa: E402
+from hhr.drawing.config import load_config  # noqa: E402
+from hhr.sim.drawing import simulate  # noqa: E402
+from hhr.sim.person import EXPERT  # noqa: E402
 from hhr.drawing.store import LineStore  # noqa: E402
 from hhr.drawing.task import phrase_task  # noqa: E402
 

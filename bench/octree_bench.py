@@ -16,7 +16,7 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 from hhr.benchtime import Plan, cpu_slowdown
-from hhr.drawing.octree import Octree
+from hhr.octree import Octree
 from hhr.drawing.store import LineStore
 from hhr.drawing.task import PHRASES, phrase_task
 

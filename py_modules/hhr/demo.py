@@ -418,7 +418,7 @@ def _run_rig_demo(rig: str, sim_seconds, speed, out, extra_args: dict | None = N
     tty = getattr(out, "isatty", lambda: False)()
     lower = None
     if spec.progress == "lines":
-        from hhr.drawing.process import load_config
+        from hhr.drawing.config import load_config
         overrides = [a for a in (extra_args or {}).get("planner", "").split() if a != "--set"]
         dcfg = load_config(REPO_ROOT / DRAWING_CONFIG, overrides)
         task = dcfg.build_task(REPO_ROOT)

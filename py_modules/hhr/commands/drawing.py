@@ -5,7 +5,7 @@ import json
 
 
 def _task(args):
-    from hhr.drawing.process import DEFAULT_CONFIG, load_config
+    from hhr.drawing.config import DEFAULT_CONFIG, load_config
     sets = list(args.set)
     if getattr(args, "svg", None):
         sets.append(f"task.svg={json.dumps(args.svg)}")
@@ -30,7 +30,8 @@ def _info(args) -> int:
 
 
 def _sim(args) -> int:
-    from hhr.drawing.sim import HANDS, simulate
+    from hhr.sim.drawing import simulate
+    from hhr.sim.person import HANDS
     cfg, task = _task(args)
     r = simulate(task, cfg.planner_for(args.mode), HANDS[args.user], seed=args.seed)
     print(json.dumps({"task": task.name, "mode": args.mode, "user": args.user, "seed": args.seed,

@@ -124,7 +124,7 @@ def print_manifest(m, path) -> int:
 
 def cmd_export(args) -> int:
     from hhr.foxglove.export import export, find_scene
-    from hhr.viewer import scene as hscene
+    from hhr import scene as hscene
     path = existing_log(args.log, "hhr log export")
     if path is None:
         return 2

@@ -92,6 +92,14 @@ class PlannerConfig:
             raise ValueError("n_bias must be in 1..15")
 
 
+def clamp_to_reach(target, centre, radius):
+    """The point of the reach sphere nearest ``target``: the target itself inside, else the
+    sphere's surface toward it (the IK's clamp, eq. 3.13-3.14)."""
+    d = target - centre
+    n = float(np.linalg.norm(d))
+    return target.copy() if n <= radius else centre + d * (radius / n)
+
+
 def bias_points_plane(store: LineStore, cfg: PlannerConfig) -> np.ndarray:
     """The bias points W_i of eq. 8.2 in plane coordinates, (w, 2)."""
     if cfg.bias == "points":

@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from hhr.drawing.octree import Octree
+from hhr.octree import Octree
 from hhr.drawing.task import Progress, Task
 
 # Resolution of the stepping along lines for the sparse heatmap (ch. 8.3.2): 1 mm

@@ -82,7 +82,7 @@ def analyse(log_path, drawing_config_path, overrides=()) -> DrawingResult:
     from scipy.spatial import cKDTree
 
     from hhr import REPO_ROOT
-    from hhr.drawing.process import load_config
+    from hhr.drawing.config import load_config
     recorded, drawing_config_path = _recorded_config(log_path, drawing_config_path, REPO_ROOT)
     cfg = load_config(drawing_config_path, overrides)
     task = cfg.build_task(REPO_ROOT)
@@ -187,7 +187,7 @@ def plot(result: DrawingResult, drawing_config_path, out_png, overrides=()):
     import matplotlib.pyplot as plt
 
     from hhr import REPO_ROOT
-    from hhr.drawing.process import load_config
+    from hhr.drawing.config import load_config
     task = load_config(drawing_config_path, overrides).build_task(REPO_ROOT)
     fig, ax = plt.subplots(figsize=(10, 4), dpi=110)
     for line in task.lines:

@@ -2,7 +2,7 @@
 
 Every simulated world asks this module where the person wants the robot:
 ``hhr-sim``'s world (``world.py``, the body at 1 kHz under a PD "arm") and the
-pure-Python drawing loop (``hhr.drawing.sim``, the reach centre in the plane).
+pure-Python drawing loop (``hhr.sim.drawing``, the reach centre in the plane).
 
 Who is in control (thesis ch. 8.2) decides *what the person looks at*:
 
@@ -122,7 +122,7 @@ class UserControl:
     def __init__(self, plan: UserPlan):
         from hhr import REPO_ROOT
         from hhr.config import ConfigError
-        from hhr.drawing.process import load_config
+        from hhr.drawing.config import load_config
         from hhr.drawing.store import LineStore
         from pathlib import Path
         path = Path(plan.drawing)

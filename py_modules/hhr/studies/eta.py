@@ -53,7 +53,7 @@ def _planner_lower_bound_s(rig: str, command: str, extra: str) -> float | None:
     """The lower bound (total line length / drawing speed) of the task that rig
     command ``command`` (hhr-drawing-planner) draws with options ``extra`` appended."""
     from hhr import REPO_ROOT
-    from hhr.drawing.process import load_config
+    from hhr.drawing.config import load_config
     from hhr.rig import load
     cmd = next((c for c in load(REPO_ROOT / rig).commands if c.id == command), None)
     if cmd is None:

@@ -27,7 +27,7 @@ class LiveHeatmap:
     """The heatmap of a scene's lines, kept up to date from ``LINE_PROGRESS``."""
 
     def __init__(self, scene: dict, step_m: float | None = None):
-        from hhr.drawing.octree import Octree   # the C++ octree of the drawing planner (make build)
+        from hhr.octree import Octree   # the C++ octree (c_modules/octree, make build)
         hm, wp = scene["heatmap"], scene["work_plane"]
         self.cell, self.nx, self.ny = float(hm["cell_m"]), int(hm["nx"]), int(hm["ny"])
         self.o = np.asarray(hm["origin"], float)

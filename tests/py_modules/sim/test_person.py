@@ -14,8 +14,8 @@ from hhr import msgs
 from hhr import rotation as rot
 from hhr.config import ConfigError, from_dict, load
 from hhr.drawing.planner import Phase, TacticalPlanner
-from hhr.drawing.process import load_config
-from hhr.drawing.sim import clamp_to_reach
+from hhr.drawing.config import load_config
+from hhr.drawing.planner import clamp_to_reach
 from hhr.drawing.store import LineStore
 from hhr.sim import person
 from hhr.sim.world import SimConfig, World

@@ -137,7 +137,7 @@ def test_drawing_trials_put_the_person_in_control_only_under_user_control(repo, 
     """Robot control: the simulated person follows the planner's target (steer); user
     control: the person's own plan over the very design the planner draws (person.py)."""
     from hhr.config import from_dict
-    from hhr.drawing.process import load_config
+    from hhr.drawing.config import load_config
     from hhr.sim.world import SimConfig, World
     st = design.load(repo / "config/studies/drawing-control.toml")
     s = session.Session(st, 0, root=tmp_path, simulate=True)

@@ -9,7 +9,7 @@ import pytest
 from hhr.viewer import example_scene, heatmap_density
 from hhr.viewer.heatmap import LiveHeatmap, default_grid
 
-pytest.importorskip("hhr.drawing.octree", reason="the octree extension is built by make build")
+pytest.importorskip("hhr.octree", reason="the octree extension is built by make build")
 
 
 def test_matches_the_reference_as_progress_arrives():

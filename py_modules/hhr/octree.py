@@ -1,8 +1,11 @@
 """Loads the C++ octree (``c_modules/octree``) and gives brute-force references.
 
+A leaf module: the drawing planner's line store (``hhr.drawing.store``) and the
+viewer's live heatmap (``hhr.viewer.heatmap``) both query it.
+
 The extension ``hhr_octree_ext`` is built by the top-level CMake into
 ``build/python/``. It is found, in order, on ``$HHR_PYTHON_EXT`` (a folder), in
-``<repo>/build/python`` (this file is ``<repo>/py_modules/hhr/drawing/octree.py``;
+``<repo>/build/python`` (this file is ``<repo>/py_modules/hhr/octree.py``;
 the package is installed editable), or on ``sys.path``.
 
 ``Octree(lo, hi, capacity, leaf_size=8, max_depth=20)`` methods:
@@ -27,7 +30,7 @@ def _load():
     candidates = []
     if os.environ.get("HHR_PYTHON_EXT"):
         candidates.append(Path(os.environ["HHR_PYTHON_EXT"]))
-    candidates.append(here.parents[3] / "build" / "python")
+    candidates.append(here.parents[2] / "build" / "python")
     for c in candidates:
         if c.is_dir() and str(c) not in sys.path:
             sys.path.insert(0, str(c))
@@ -35,7 +38,7 @@ def _load():
         return importlib.import_module("hhr_octree_ext")
     except ImportError as e:
         raise ImportError(
-            "hhr.drawing: the C++ octree extension hhr_octree_ext is not built; run `make build` "
+            "hhr.octree: the C++ octree extension hhr_octree_ext is not built; run `make build` "
             f"(looked in {', '.join(map(str, candidates))} and sys.path): {e}") from e
 
 

@@ -3,7 +3,7 @@ culling invariants after many inserts and removes, and errors for bad use."""
 import numpy as np
 import pytest
 
-from hhr.drawing.octree import Octree, brute_knn, brute_radius
+from hhr.octree import Octree, brute_knn, brute_radius
 
 
 def assert_same_knn(got, want):

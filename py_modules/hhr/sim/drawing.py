@@ -26,17 +26,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from hhr.drawing.planner import Phase, PlannerConfig, TacticalPlanner
+from hhr.drawing.planner import Phase, PlannerConfig, TacticalPlanner, clamp_to_reach
 from hhr.drawing.store import LineStore
 from hhr.drawing.task import Task
 # the person is hhr.sim.person's, the one every simulated world uses
-from hhr.sim.person import EXPERT, HANDS, NOVICE, HandModel, PlaneHand  # noqa: F401 (re-exported)
-
-
-def clamp_to_reach(target, centre, radius):
-    d = target - centre
-    n = float(np.linalg.norm(d))
-    return target.copy() if n <= radius else centre + d * (radius / n)
+from hhr.sim.person import HandModel, PlaneHand
 
 
 @dataclass

@@ -3,7 +3,9 @@ import numpy as np
 import pytest
 
 from hhr.drawing.planner import PlannerConfig
-from hhr.drawing.sim import EXPERT, NOVICE, clamp_to_reach, simulate
+from hhr.drawing.planner import clamp_to_reach
+from hhr.sim.drawing import simulate
+from hhr.sim.person import EXPERT, NOVICE
 from hhr.drawing.task import text_task
 
 
