@@ -9,6 +9,7 @@ the bus rate is the one that says what a consumer sees per second of the task.
 """
 from __future__ import annotations
 
+import builtins
 import dataclasses
 import json
 import math
@@ -34,7 +35,7 @@ class ChannelStats:
     untracked: int = 0
     seq: SeqGaps | None = None    # types with a sequence number (imu_t.seq, paint_update_t.seq, rigid_body_t.frame)
 
-    def add(self, log_us: int, data: bytes):
+    def add(self, log_us: int, data: builtins.bytes):   # `bytes` here is the field
         self.count += 1
         self.bytes += len(data)
         if self.log_first_us is None:
@@ -68,6 +69,10 @@ class ChannelStats:
                 self.untracked += 1
 
     @staticmethod
+    def _span(first: int | None, last: int | None) -> float | None:
+        return None if first is None or last is None else (last - first) * 1e-6
+
+    @staticmethod
     def _rate(n, first, last):
         if n < 2 or first is None or last is None or last <= first:
             return None
@@ -77,8 +82,8 @@ class ChannelStats:
         d = {"channel": self.channel, "type": self.type, "count": self.count,
              "log_rate_hz": self._rate(self.count, self.log_first_us, self.log_last_us),
              "bus_rate_hz": self._rate(self.count, self.bus_first_us, self.bus_last_us),
-             "log_span_s": None if self.log_first_us is None else (self.log_last_us - self.log_first_us) * 1e-6,
-             "bus_span_s": None if self.bus_first_us is None else (self.bus_last_us - self.bus_first_us) * 1e-6,
+             "log_span_s": self._span(self.log_first_us, self.log_last_us),
+             "bus_span_s": self._span(self.bus_first_us, self.bus_last_us),
              "bus_first_us": self.bus_first_us, "bus_last_us": self.bus_last_us,
              "bytes": self.bytes, "bad": self.bad,
              # None: the type has no sequence number, so losses on it cannot be seen

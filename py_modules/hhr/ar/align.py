@@ -379,9 +379,9 @@ class Calibration:
     nfev: int
     solve_s: float               # wall time of the solve (informational; not for tests)
     solve_cpu_s: float           # CPU time of the calling thread during the solve
-    T_world_init: np.ndarray = dataclasses.field(repr=False, default=None)
-    T_marker_init: np.ndarray = dataclasses.field(repr=False, default=None)
-    pair_t_s: np.ndarray = dataclasses.field(repr=False, default=None)   # headset stamps of the pairs
+    T_world_init: np.ndarray | None = dataclasses.field(repr=False, default=None)
+    T_marker_init: np.ndarray | None = dataclasses.field(repr=False, default=None)
+    pair_t_s: np.ndarray | None = dataclasses.field(repr=False, default=None)   # headset stamps of the pairs
 
 
 def _rot_spread(R: np.ndarray) -> np.ndarray:
@@ -682,7 +682,7 @@ class WorldOffsetFilter:
     def update(self, T_meas: np.ndarray) -> np.ndarray:
         m, R = T_meas[:3, 3], T_meas[:3, :3]
         self.n += 1
-        if self.m is None:
+        if self.m is None or self.R is None:
             self.m, self.R = m.copy(), R.copy()
         else:
             self.m = (1 - self.f) * self.m + self.f * m                                  # eq. 4.18
@@ -769,7 +769,7 @@ class OnlineAligner:
             # online: keep a short buffer
             while len(self._mc_t) > 2 and self._mc_t[0] < t_s - self.p.buffer_s:
                 self._mc_t.pop(0); self._mc_pos.pop(0); self._mc_q.pop(0)
-            return self._drain_pending()
+            return self._drain_pending(self.T_marker)
         return self._maybe_calibrate()
 
     def add_vo(self, t_s: float, pos, quat) -> list:
@@ -780,7 +780,7 @@ class OnlineAligner:
             while self._pending[0][0] < t_s - self.p.buffer_s:   # mocap stopped: do not pile up
                 self._pending.popleft()
                 self.counters["vo_no_mocap"] += 1
-            return self._drain_pending()
+            return self._drain_pending(self.T_marker)
         if self._vo_t and t_s <= self._vo_t[-1]:
             return []
         if self._vo_t and t_s - self._vo_t[0] > self.p.collect_window_s:
@@ -813,8 +813,8 @@ class OnlineAligner:
         usable = bisect.bisect_right(self._kept_t, hi) - bisect.bisect_left(self._kept_t, lo)
         if usable < self.p.n_samples:
             return []
-        vo = PoseSeries(self._vo_t, self._vo_pos, self._vo_q)
-        mc = PoseSeries(self._mc_t, self._mc_pos, self._mc_q)
+        vo = PoseSeries(np.array(self._vo_t), np.array(self._vo_pos), np.array(self._vo_q))
+        mc = PoseSeries(np.array(self._mc_t), np.array(self._mc_pos), np.array(self._mc_q))
         p = self.p
         try:
             cal = calibrate(vo, mc, n_samples=p.n_samples, holdoff_m=p.holdoff_m,
@@ -843,9 +843,10 @@ class OnlineAligner:
                 self._pending.append((t, ps, q))
         self._vo_t.clear(); self._vo_pos.clear(); self._vo_q.clear()
         self._kept_t.clear()
-        return [("calibrated", cal)] + self._drain_pending()
+        return [("calibrated", cal)] + self._drain_pending(cal.T_marker)
 
-    def _drain_pending(self) -> list:
+    def _drain_pending(self, T_marker: np.ndarray) -> list:
+        """The pending headset poses through the online filter (aligned: ``T_marker`` is known)."""
         events = []
         while self._pending:
             t_h, pos, quat = self._pending[0]
@@ -868,7 +869,7 @@ class OnlineAligner:
                 p_r = self._mc_pos[i]
                 R_r = quat_to_matrix(self._mc_q[i])
             P_h = make_T(quat_to_matrix(quat), pos)
-            T_meas = world_offset(P_h, make_T(R_r, p_r), self.T_marker)
+            T_meas = world_offset(P_h, make_T(R_r, p_r), T_marker)
             T_hat = self.filter.update(T_meas)
             self.status = STATUS_ALIGNED
             self.counters["online_updates"] += 1

@@ -49,6 +49,8 @@ def _load_cfg(args):
 
 def read_log(path: str, vo_channel: str, mocap_channel: str, truth_channel: str = "TRUTH_ALIGNMENT"):
     """(vo PoseSeries, mocap PoseSeries, truth list of alignment2_t, counts) from an lcm-logger log."""
+    import numpy as np
+
     import hhr.msgs as msgs
     from hhr.lcmlog import LogError, LogReader
     from hhr.ar.align import PoseSeries
@@ -59,7 +61,7 @@ def read_log(path: str, vo_channel: str, mocap_channel: str, truth_channel: str 
         log = LogReader(path)
     except LogError as e:
         raise FileNotFoundError(str(e)) from None
-    rows = {vo_channel: ([], [], []), mocap_channel: ([], [], [])}
+    rows: dict[str, tuple[list[float], list, list]] = {vo_channel: ([], [], []), mocap_channel: ([], [], [])}
     truth = []
     counts = {"events": 0, "bad": 0, "untracked": 0}
     first_error = ""
@@ -79,7 +81,7 @@ def read_log(path: str, vo_channel: str, mocap_channel: str, truth_channel: str 
             continue
         if not isinstance(m, msgs.rigid_body_t) or check_pose(m, ev.channel):
             counts["bad"] += 1
-            first_error = first_error or (check_pose(m, ev.channel) if isinstance(m, msgs.rigid_body_t)
+            first_error = first_error or ((check_pose(m, ev.channel) or "") if isinstance(m, msgs.rigid_body_t)
                                           else f"{ev.channel}: a {type(m).__name__}, not a rigid_body_t")
             continue
         if not m.tracked:
@@ -90,10 +92,9 @@ def read_log(path: str, vo_channel: str, mocap_channel: str, truth_channel: str 
         p.append(m.pos)
         q.append(m.quat)
     log.close()
-    counts["problems"] = [str(x) for x in log.problems]
-    counts["first_error"] = first_error
-    series = {ch: PoseSeries(*r) for ch, r in rows.items()}
-    return series[vo_channel], series[mocap_channel], truth, counts
+    report = {**counts, "problems": [str(x) for x in log.problems], "first_error": first_error}
+    series = {ch: PoseSeries(np.array(t), np.array(p), np.array(q)) for ch, (t, p, q) in rows.items()}
+    return series[vo_channel], series[mocap_channel], truth, report
 
 
 def cmd_calibrate(args) -> int:

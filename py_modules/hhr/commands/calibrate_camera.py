@@ -49,10 +49,11 @@ def run(args) -> int:
     if not files:
         print(f"hhr calibrate camera: no images in {folder}", file=sys.stderr)
         return 2
-    imgs = [cv2.imread(str(f), cv2.IMREAD_GRAYSCALE) for f in files]
+    read = [cv2.imread(str(f), cv2.IMREAD_GRAYSCALE) for f in files]
+    imgs = [i for i in read if i is not None]   # an unreadable file is skipped (it was, but its size was read)
     spec = CharucoSpec(args.dictionary, sx, sy, args.square_m, args.marker_m)
     try:
-        K, dist, rms, used = calibrate_charuco([i for i in imgs if i is not None], spec)
+        K, dist, rms, used = calibrate_charuco(imgs, spec)
     except ValueError as e:
         print(f"hhr calibrate camera: {e}", file=sys.stderr)
         return 1

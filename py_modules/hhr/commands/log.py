@@ -183,10 +183,10 @@ def cmd_bus_stats(args) -> int:
             errors += 1
             if errors > 20:
                 raise
-    s = st.summary()
+    summary = st.summary()
     if args.out:
-        Path(args.out).write_text(json.dumps(s, sort_keys=True))
-    print(json.dumps(s, sort_keys=True) if args.json else format_table(s))
+        Path(args.out).write_text(json.dumps(summary, sort_keys=True))
+    print(json.dumps(summary, sort_keys=True) if args.json else format_table(summary))
     return 0
 
 
@@ -194,6 +194,7 @@ def cmd_play(args) -> int:
     import lcm
     from hhr.bus import lcm_url
     from hhr.replay import latest_log, play
+    path: Path | None
     if args.log:
         path = resolve_log(args.log)
     elif args.latest:

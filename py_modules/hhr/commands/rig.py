@@ -305,7 +305,9 @@ def cmd_status(args) -> int:
         if o is not None:
             counters = " ".join(f"{n}={v}" for n, v in zip(o.counter_name, o.counter_value))
         if r is not None or d is None:
-            m = r or o
+            m = r if r is not None else o
+            if m is None:        # cannot be: the key is in one of the three views
+                continue
             msg = " ".join(x for x in (counters, m.message, o.message if o is not None and o is not m else "") if x)
             host = d[0] if d else m.host
             print(f"{key[0]:<14} {key[1]:<18} {host:<10} {names.get(m.state, '?'):<9} {m.pid or '':>7} "

@@ -185,7 +185,7 @@ class TacticalPlanner:
         self.n_lifts = 0             # lifted off a line for not being ready
         self.waits_to_lower = 0      # steps held above an entry, not ready or the tip not over it
         self.t_draw = 0.0
-        self._t_not_ready = None     # since when not ready while drawing
+        self._t_not_ready: float | None = None     # since when not ready while drawing
 
     # --- helpers -------------------------------------------------------------------
     def reachable(self, p, centre) -> bool:
@@ -201,8 +201,14 @@ class TacticalPlanner:
         d = p - centre
         return math.sqrt(d @ d) <= self.cfg.reach_radius_m - 2.0 * self.cfg.reach_margin_m
 
+    def _taken(self) -> int:
+        """The line taken: TRANSIT and DRAW always have one."""
+        if self.line is None:
+            raise RuntimeError(f"planner in {self.phase} without a line")
+        return self.line
+
     def _frac(self) -> float:
-        return self.store.end_fraction(self.line, self.from_start)
+        return self.store.end_fraction(self._taken(), self.from_start)
 
     def _event(self, line):
         p = self.store.progress[line]
@@ -268,8 +274,8 @@ class TacticalPlanner:
             entry = self._waypoints[-1]
             if not self.enterable(entry, centre) and t - self._t_replan >= cfg.replan_s:
                 # the entry is out of reach: maybe something better is reachable now
-                was = self.line, self.from_start
-                self.store.put_back(self.line)
+                was = self._taken(), self.from_start
+                self.store.put_back(was[0])
                 self.line = None
                 pick = choose(self.store, cfg, ee, centre, self.bias_world)
                 self._t_replan = t

@@ -162,7 +162,7 @@ class WorkPlane:
         p2 = np.asarray(p2, dtype=float)
         return self.origin + p2[..., :1] * self.ex + p2[..., 1:2] * self.ey
 
-    def to_plane(self, pw) -> np.ndarray:
+    def to_plane(self, pw) -> tuple[np.ndarray, np.ndarray]:
         """World points (..., 3) -> (plane points (..., 2), height above the plane (...))."""
         d = np.asarray(pw, dtype=float) - self.origin
         return np.stack([d @ self.ex, d @ self.ey], axis=-1), d @ self.normal
@@ -238,11 +238,12 @@ def load_svg(source, m_per_unit: float = SVG_M_PER_PX, offset_m=(0.0, 0.0),
             if isinstance(seg, se.Move) or seg.start is None:
                 continue
             if isinstance(seg, (se.Line, se.Close)):
-                ln = Line("line", [P(seg.start), P(seg.end)], source=src)
+                ln = Line("line", np.array([P(seg.start), P(seg.end)]), source=src)
             elif isinstance(seg, se.QuadraticBezier):
-                ln = Line("quad", [P(seg.start), P(seg.control), P(seg.end)], source=src)
+                ln = Line("quad", np.array([P(seg.start), P(seg.control), P(seg.end)]), source=src)
             elif isinstance(seg, se.CubicBezier):
-                ln = Line("cubic", [P(seg.start), P(seg.control1), P(seg.control2), P(seg.end)], source=src)
+                ln = Line("cubic", np.array([P(seg.start), P(seg.control1), P(seg.control2), P(seg.end)]),
+                          source=src)
             elif isinstance(seg, se.Arc):
                 # svgelements keeps centre and the two conjugate semi-axis end points
                 # (prx, pry) exact under transforms; its own point()/length() are wrong
@@ -251,7 +252,7 @@ def load_svg(source, m_per_unit: float = SVG_M_PER_PX, offset_m=(0.0, 0.0),
                 a, b = V(seg.prx, c), V(seg.pry, c)
                 d = V(seg.start, c)
                 cs = np.linalg.solve(np.column_stack([a, b]), d)
-                ln = Line("arc", [P(c), a, b], theta0=float(math.atan2(cs[1], cs[0])),
+                ln = Line("arc", np.array([P(c), a, b]), theta0=float(math.atan2(cs[1], cs[0])),
                           sweep=float(seg.sweep), source=src)
                 # the y flip is a reflection: it maps a, b and the sweep consistently,
                 # so the start point is unchanged; check the end lands where SVG says

@@ -236,7 +236,7 @@ class _Parser:
             if "/" in cid:
                 self.fail(id_tok, "'/' is not allowed in a command id")
         self.expect("{", "'{'")
-        attrs: dict[str, object] = {}
+        attrs: dict[str, str | int | None] = {}
         while self.peek().kind == "ident":
             name_tok = self.next()
             name = name_tok.val
@@ -249,7 +249,7 @@ class _Parser:
             kind = COMMAND_ATTRIBUTES[name]
             if kind == "string":
                 val_tok = self.expect("string", f"a quoted string for {name}")
-                value: object = val_tok.val
+                value: str | int | None = val_tok.val
             else:
                 val_tok = self.expect("int", f"an unquoted integer for {name}")
                 value = int(val_tok.val)
@@ -282,8 +282,8 @@ class _Parser:
             id=cid, exec=str(attrs["exec"]), group=group,
             deputy=str(attrs["deputy"]),
             auto_respawn=str(attrs.get("auto_respawn", "")).lower() in ("true", "yes"),
-            stop_signal=int(attrs.get("stop_signal", 2)),
-            stop_time_allowed=int(attrs.get("stop_time_allowed", 7)),
+            stop_signal=int(attrs.get("stop_signal") or 2),          # an int attribute is >= 1 when given
+            stop_time_allowed=int(attrs.get("stop_time_allowed") or 7),
             line=start.line))
 
     def script(self, start: _Tok):
@@ -484,7 +484,7 @@ def dump(config: Config) -> str:
             elif a.kind == "wait_ms":
                 lines.append(f"    wait ms {a.ms};")
             elif a.kind == "wait_status":
-                lines.append(f"    wait {a.ident_type} {_q(a.ident)} status {_q(a.wait)};")
+                lines.append(f"    wait {a.ident_type} {_q(a.ident)} status {_q(a.wait or '')};")   # set by the parser
             elif a.kind == "run_script":
                 lines.append(f"    run_script {_q(a.ident)};")
         lines.append("}")

@@ -175,7 +175,7 @@ def cube_target(edge_m: float = 0.003) -> Target:
     Target frame: the lowest corner at the origin, z up.
     """
     box = trimesh.creation.box(extents=[CUBE_SIDE_M] * 3)
-    R = rotation_between([1, 1, 1], [0, 0, 1])
+    R = rotation_between(np.array([1.0, 1.0, 1.0]), np.array([0.0, 0.0, 1.0]))
     v0 = box.vertices @ R.T
     v0 -= [0, 0, v0[:, 2].min()]
     v, f, _ = remesh(v0, box.faces, edge_m)
@@ -218,8 +218,7 @@ def torso_surface(n_z: int = 40, n_theta: int = 64) -> tuple[np.ndarray, np.ndar
     for j in range(n_theta):
         k = (j + 1) % n_theta
         faces += [[bottom, idx[0, k], idx[0, j]], [top, idx[-1, j], idx[-1, k]]]
-    faces = np.array(faces)
-    m = trimesh.Trimesh(verts, faces, process=True)
+    m = trimesh.Trimesh(verts, np.array(faces), process=True)
     m.fix_normals()
     return m.vertices, m.faces
 

@@ -49,7 +49,7 @@ def render(target: Target, paint: np.ndarray, path: str, view_dir=(1.0, 0.0, 0.0
     cols = face_colours(paint, target.required)[idx]
     fig, ax = plt.subplots(figsize=(6, 6), dpi=110)
     ax.set_facecolor((0.55, 0.55, 0.6))             # grey, so white (clean, off-target) cells show
-    ax.add_collection(PolyCollection(xy, facecolors=cols, edgecolors=cols, linewidths=0.2))
+    ax.add_collection(PolyCollection(list(xy), facecolors=cols, edgecolors=cols, linewidths=0.2))
     ax.set_xlim(xy[..., 0].min(), xy[..., 0].max())
     ax.set_ylim(xy[..., 1].min(), xy[..., 1].max())
     ax.set_aspect("equal")
@@ -72,7 +72,7 @@ def render_density_map(dmap, cfg, path: str, levels=None, title: str = "") -> No
     img = dmap(g[:, None], t[None, :])
     fig, ax = plt.subplots(figsize=(6, 3.5), dpi=110)
     ax.imshow(np.maximum(img, 0), origin="lower", aspect="auto", cmap="gray",
-              extent=[t[0], t[-1], g[0], g[-1]])
+              extent=(float(t[0]), float(t[-1]), float(g[0]), float(g[-1])))
     if levels is not None:
         ax.plot(np.arange(len(levels["pos"])) * cfg.step_s, levels["pos"], "c-o", ms=3)
     ax.set_xlabel("time, s")

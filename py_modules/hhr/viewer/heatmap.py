@@ -51,7 +51,7 @@ class LiveHeatmap:
         allp = np.concatenate(self.pts) if self.pts else np.zeros((1, 3))
         lo, hi = allp.min(axis=0) - 0.01, allp.max(axis=0) + 0.01
         self.tree = Octree(lo, hi, max(2, 2 * n), leaf_size=8)
-        self._binned = [None] * n      # per line: its remaining length per pixel (nx, ny), or None
+        self._binned: list[np.ndarray | None] = [None] * n      # per line: its remaining length per pixel (nx, ny), or None
         for k in range(n):
             self._place(k)
         self.density = np.zeros((self.nx, self.ny))
@@ -120,7 +120,9 @@ class LiveHeatmap:
                     c = self.centres[i, j]
                     self.queries += 1
                     for k in set(int(e) // 2 for e in self.tree.radius(c[0], c[1], c[2], search)):
-                        d[i, j] += self._binned[k][i, j]
+                        binned = self._binned[k]   # set for every line in the tree (_place)
+                        if binned is not None:
+                            d[i, j] += binned[i, j]
         self.density = d
         return d
 
