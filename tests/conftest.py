@@ -27,6 +27,30 @@ def repo() -> Path:
     return REPO
 
 
+# the drawing rig's short task: two lines (drawing_sim_run, and the report that reads its log)
+DRAWING_TASK = "task.svg=data/svg/two_lines.svg"
+
+
+@pytest.fixture(scope="session")
+def drawing_sim_run(tmp_path_factory) -> Path:
+    """One run of procman/drawing-sim.procman drawing ``DRAWING_TASK`` at HHR_SIM_SPEED=2, until the
+    planner has drawn every line (its exit ends the rig), viewer on a free port: the run folder
+    (bus.lcmlog, scene.json, each command's stdout/stderr). One run for every test that reads it;
+    none writes into it."""
+    import subprocess
+    import sys
+    tmp = tmp_path_factory.mktemp("drawing-rig")
+    url = f"udpm://239.255.76.67:{next(_ports)}?ttl=0&recv_buf_size=4194304"
+    env = dict(os.environ, LCM_DEFAULT_URL=url, HHR_LOG_ROOT=str(tmp), HHR_SIM_SPEED="2",
+               HHR_SIM_DURATION="90")
+    p = subprocess.run([sys.executable, "-m", "hhr.cli", "rig", "run", "procman/drawing-sim.procman",
+                        "--script", "start", "--until-exit", "planner", "--no-status",
+                        "--args", f"planner=--set {DRAWING_TASK}", "--args", "viewer=--port=0"],
+                       cwd=REPO, env=env, capture_output=True, text=True, timeout=400)
+    assert p.returncode == 0, p.stderr
+    (run_dir,) = [d for d in tmp.iterdir() if d.name.startswith("drawing-sim-")]
+    return run_dir
+
 def program(name: str) -> str:
     """Path of a built or installed program (build/bin, .venv/bin, PATH); a missing one fails the test."""
     for d in (BUILD_BIN, REPO / ".venv" / "bin"):

@@ -5,29 +5,18 @@ lines, sane joint commands and the ESKF tracking the truth."""
 from __future__ import annotations
 
 import math
-import os
-import subprocess
-import sys
 
 import lcm
 
+from conftest import DRAWING_TASK
 from hhr import msgs
 from hhr.reports.drawing import analyse
 
-TASK = "task.svg=data/svg/two_lines.svg"
 
-
-def test_drawing_rig_completes_every_line(lcm_url, tmp_path, repo):
-    env = dict(os.environ, LCM_DEFAULT_URL=lcm_url, HHR_LOG_ROOT=str(tmp_path),
-               HHR_SIM_SPEED="2", HHR_SIM_DURATION="90")
-    p = subprocess.run([sys.executable, "-m", "hhr.cli", "rig", "run", "procman/drawing-sim.procman",
-                        "--script", "start", "--until-exit", "planner", "--no-status",
-                        "--args", f"planner=--set {TASK}", "--args", "viewer=--port=0"],
-                       cwd=repo, env=env, capture_output=True, text=True, timeout=240)
-    assert p.returncode == 0, p.stderr
-    (run_dir,) = [d for d in tmp_path.iterdir() if d.name.startswith("drawing-sim-")]
+def test_drawing_rig_completes_every_line(drawing_sim_run, repo):
+    run_dir = drawing_sim_run
     log = run_dir / "bus.lcmlog"
-    r = analyse(log, repo / "config/drawing.toml", [TASK])
+    r = analyse(log, repo / "config/drawing.toml", [DRAWING_TASK])
     assert r.n_lines == 2 and r.n_completed == 2, r
     assert r.finish_s is not None and r.finish_s < 60
     assert r.drawing_samples > 50

@@ -5,7 +5,6 @@ the task's lines are in /scene/drawing. Also the rig's own hhr-foxglove served t
 from __future__ import annotations
 
 import json
-import os
 import subprocess
 import sys
 
@@ -14,11 +13,9 @@ import lcm
 import numpy as np
 import pytest
 
+from conftest import REPO
 from hhr import msgs
 from integration.fox_util import ProtoDecoder, read_mcap
-
-TASK = "task.svg=data/svg/two_lines.svg"
-
 
 def quat_R(w, x, y, z):
     return np.array([[1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
@@ -35,18 +32,9 @@ def T_of(t):
 
 
 @pytest.fixture(scope="module")
-def drawing_run(tmp_path_factory):
-    from conftest import REPO, _ports
-    tmp = tmp_path_factory.mktemp("rig")
-    url = f"udpm://239.255.76.67:{next(_ports)}?ttl=0&recv_buf_size=4194304"
-    env = dict(os.environ, LCM_DEFAULT_URL=url, HHR_LOG_ROOT=str(tmp), HHR_SIM_SPEED="2",
-               HHR_SIM_DURATION="90")
-    p = subprocess.run([sys.executable, "-m", "hhr.cli", "rig", "run", "procman/drawing-sim.procman",
-                        "--script", "start", "--until-exit", "planner", "--no-status",
-                        "--args", f"planner=--set {TASK}", "--args", "viewer=--port=0"],
-                       cwd=REPO, env=env, capture_output=True, text=True, timeout=400)
-    assert p.returncode == 0, p.stderr
-    (run_dir,) = [d for d in tmp.iterdir() if d.name.startswith("drawing-sim-")]
+def drawing_run(drawing_sim_run, tmp_path_factory):
+    run_dir = drawing_sim_run
+    tmp = tmp_path_factory.mktemp("export")
     out = tmp / "run.mcap"
     r = subprocess.run([sys.executable, "-m", "hhr.cli", "log", "export", str(run_dir), "-o", str(out), "--json"],
                        cwd=REPO, capture_output=True, text=True, timeout=600)

@@ -6,7 +6,8 @@ import sys
 import time
 from typing import Any
 
-from hhr.rig import ProcmanConfigError, Runner, check_config, dump, load, new_run_dir, with_args
+from hhr.process import EXIT_CONFIG_ERROR
+from hhr.rig import Config, ProcmanConfigError, Runner, check_config, dump, load, new_run_dir, with_args
 
 ARGS_HELP = ("append TEXT to command CMD's exec string for this run (repeatable), e.g. "
              "--args planner='--set task.svg=data/svg/two_lines.svg': how a run passes optional "
@@ -91,9 +92,15 @@ def parse_args_opts(items: list[str]) -> dict[str, str]:
     return out
 
 
-def load_with_args(path: str, items: list[str]):
-    config = load(path)
-    return with_args(config, parse_args_opts(items))
+def load_with_args(path: str, items: list[str], prog: str) -> Config | None:
+    """The config at ``path`` with the ``--args`` ``items`` applied; None after saying why on
+    stderr as ``prog: why`` (an unreadable config, an unknown command, a malformed item): the
+    caller exits ``EXIT_CONFIG_ERROR``."""
+    try:
+        return with_args(load(path), parse_args_opts(items))
+    except (ProcmanConfigError, KeyError, ValueError) as e:
+        print(f"{prog}: {e.args[0] if isinstance(e, KeyError) else e}", file=sys.stderr)
+        return None
 
 
 def cmd_check(args) -> int:
@@ -115,11 +122,9 @@ def cmd_check(args) -> int:
 
 
 def cmd_config(args) -> int:
-    try:
-        config = load_with_args(args.config, args.args)
-    except (ProcmanConfigError, KeyError, ValueError) as e:
-        print(f"hhr rig config: {e.args[0] if isinstance(e, KeyError) else e}", file=sys.stderr)
-        return 2
+    config = load_with_args(args.config, args.args, "hhr rig config")
+    if config is None:
+        return EXIT_CONFIG_ERROR
     text = f"# {args.config} with: {' '.join(args.args)}\n" + dump(config)
     if args.out:
         from pathlib import Path
@@ -170,11 +175,9 @@ def cmd_sheriff(args) -> int:
     import os
     from pathlib import Path
     from hhr import REPO_ROOT
-    try:
-        config = load_with_args(args.config, args.args)
-    except (ProcmanConfigError, KeyError, ValueError) as e:
-        print(f"hhr rig sheriff: {e.args[0] if isinstance(e, KeyError) else e}", file=sys.stderr)
-        return 2
+    config = load_with_args(args.config, args.args, "hhr rig sheriff")
+    if config is None:
+        return EXIT_CONFIG_ERROR
     if args.script not in config.scripts:
         print(f"hhr rig sheriff: {args.config}: no script {args.script!r} (the headless sheriff needs one; "
               f"have: {', '.join(config.scripts) or 'none'})", file=sys.stderr)
@@ -197,11 +200,9 @@ def cmd_sheriff(args) -> int:
 
 
 def cmd_run(args) -> int:
-    try:
-        config = load_with_args(args.config, args.args)
-    except (ProcmanConfigError, KeyError, ValueError) as e:
-        print(f"hhr rig: {e.args[0] if isinstance(e, KeyError) else e}", file=sys.stderr)
-        return 2
+    config = load_with_args(args.config, args.args, "hhr rig")
+    if config is None:
+        return EXIT_CONFIG_ERROR
     for w in config.warnings:
         print(f"hhr rig: warning: {w}", file=sys.stderr)
     if args.script and args.script not in config.scripts:
