@@ -3,10 +3,10 @@
 Plain functions and one seeded class, used by ``hhr-sim-headset``, the tests
 and ``make bench-align``. The truth is drawn from the seed:
 
-* the optical centre walks a smooth closed path over the arena (sums of
-  sinusoids, 0.5-1 m/s), head height 1.65 m with a gait bob, and the head
-  yaws, pitches and rolls (several incommensurate frequencies, so every axis
-  is excited, as the marker offset needs);
+* the optical centre is the person's head, ``hhr.sim.person.HeadWalk``: a
+  smooth closed path over the arena (0.5-1 m/s), head height 1.65 m with a
+  gait bob, and the head yaws, pitches and rolls (several incommensurate
+  frequencies, so every axis is excited, as the marker offset needs);
 * ``T_mw_hw``: the headset's world is gravity-aligned to a few mrad, at a
   random yaw, with its origin where the walk starts (as a HoloLens does);
 * ``T_marker_opt``: the optical centre 6-12 cm from the marker origin in a
@@ -29,6 +29,7 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 
 from hhr.ar.align import PoseSeries, inv_T, make_T
+from hhr.sim.person import HeadWalk
 
 
 @dataclasses.dataclass
@@ -70,16 +71,7 @@ class HeadsetWalk:
         self.p = params or WalkParams()
         self.rng = np.random.default_rng(seed)
         r = np.random.default_rng([seed, 7])             # truth draws, independent of the noise stream
-        A = self.p.arena_m
-        w_base = self.p.walk_mps / A                      # rad/s so that speed ~ walk_mps
-        self._pw = w_base * r.uniform(0.7, 1.3, size=(2, 2)) * np.array([[1.0, 0.45], [0.8, 0.37]])
-        self._pa = A * np.array([[0.75, 0.25], [0.75, 0.25]])
-        self._pp = r.uniform(0, 2 * np.pi, size=(2, 2))
-        # head turns (periods 3-10 s) on top of the gait's nod and sway (1.8 and 0.9 Hz)
-        self._rot_w = r.uniform(0.8, 1.2, size=6) * np.array([0.6, 1.5, 1.1, 2.3, 0.9, 1.9])
-        self._rot_a = np.array([1.2, 0.4, 0.3, 0.1, 0.15, 0.05])  # yaw, yaw, pitch, pitch, roll, roll
-        self._rot_p = r.uniform(0, 2 * np.pi, size=6)
-        self._z_p = r.uniform(0, 2 * np.pi, size=2)
+        self.head = HeadWalk(r, self.p.arena_m, self.p.walk_mps)   # the person's head: the first truth draws
         R_mo = Rotation.random(random_state=r)
         self.T_marker_opt = make_T(R_mo, self._unit(r) * r.uniform(0.06, 0.12))
         T0 = self.T_mw_opt(np.array([0.0]))[0]
@@ -97,17 +89,8 @@ class HeadsetWalk:
     # ---- truth
     def optical(self, t) -> tuple[np.ndarray, Rotation]:
         """True optical-centre pose in the mocap world at times t (s): (pos (N,3), Rotation)."""
-        t = np.atleast_1d(np.asarray(t, float))
-        xy = np.stack([sum(self._pa[k, j] * np.sin(self._pw[k, j] * t + self._pp[k, j]) for j in range(2))
-                       for k in range(2)], axis=1)
-        z = 1.65 + 0.015 * np.sin(2 * np.pi * 1.8 * t + self._z_p[0]) + 0.05 * np.sin(0.4 * t + self._z_p[1])
-        pos = np.column_stack([xy, z])
-        ang = self._rot_a * np.sin(self._rot_w * t[:, None] + self._rot_p)
-        gait = 2 * np.pi * 1.8 * t
-        yaw = ang[:, 0] + ang[:, 1]
-        pitch = ang[:, 2] + ang[:, 3] + 0.02 * np.sin(gait + self._z_p[0])
-        roll = ang[:, 4] + ang[:, 5] + 0.03 * np.sin(0.5 * gait + self._z_p[1])
-        return pos, Rotation.from_euler("ZYX", np.column_stack([yaw, pitch, roll]))
+        pos, ypr = self.head.pose(t)
+        return pos, Rotation.from_euler("ZYX", ypr)
 
     def T_mw_opt(self, t) -> np.ndarray:
         pos, R = self.optical(t)

@@ -1,8 +1,11 @@
-"""The simulated person: the one place that says where a person holds a hand-held robot.
+"""The simulated person: the one place that says where a person holds a hand-held robot,
+and where their head is.
 
 Every simulated world asks this module where the person wants the robot:
 ``hhr-sim``'s world (``world.py``, the body at 1 kHz under a PD "arm") and the
 pure-Python drawing loop (``hhr.sim.drawing``, the reach centre in the plane).
+The AR headset's simulation (``hhr.ar.sim``, ``hhr-sim-headset``) asks it where
+the head is as the person walks the arena (``HeadWalk``).
 
 Who is in control (thesis ch. 8.2) decides *what the person looks at*:
 
@@ -258,3 +261,39 @@ class PlaneHand:
             self.speed.step(dt)
         e = self.tremor.step(dt)
         return self.c + e[:2], e[2]
+
+
+# --- the person's head, walking with the AR headset (hhr.ar.sim, hhr-sim-headset) ---------------
+class HeadWalk:
+    """Where the person's head is while they walk the arena (the AR calibration walk, ch. 4).
+
+    The head (the headset's optical centre) walks a smooth closed path over the
+    arena (sums of sinusoids, about ``walk_mps``), at 1.65 m with a gait bob, and
+    turns: yaw, pitch and roll at several incommensurate frequencies (periods of
+    3-10 s on top of the gait's 1.8 Hz nod and 0.9 Hz sway), so every axis is
+    excited. Drawn from the generator ``r`` given (the caller's truth stream).
+    """
+
+    def __init__(self, r: np.random.Generator, arena_m: float, walk_mps: float):
+        w_base = walk_mps / arena_m                      # rad/s so that speed ~ walk_mps
+        self._pw = w_base * r.uniform(0.7, 1.3, size=(2, 2)) * np.array([[1.0, 0.45], [0.8, 0.37]])
+        self._pa = arena_m * np.array([[0.75, 0.25], [0.75, 0.25]])
+        self._pp = r.uniform(0, 2 * np.pi, size=(2, 2))
+        self._rot_w = r.uniform(0.8, 1.2, size=6) * np.array([0.6, 1.5, 1.1, 2.3, 0.9, 1.9])
+        self._rot_a = np.array([1.2, 0.4, 0.3, 0.1, 0.15, 0.05])  # yaw, yaw, pitch, pitch, roll, roll
+        self._rot_p = r.uniform(0, 2 * np.pi, size=6)
+        self._z_p = r.uniform(0, 2 * np.pi, size=2)
+
+    def pose(self, t) -> tuple[np.ndarray, np.ndarray]:
+        """The head in the world at times t (s): positions (N, 3) m and ZYX Euler angles (N, 3)
+        rad (yaw, pitch, roll)."""
+        t = np.atleast_1d(np.asarray(t, float))
+        xy = np.stack([sum(self._pa[k, j] * np.sin(self._pw[k, j] * t + self._pp[k, j]) for j in range(2))
+                       for k in range(2)], axis=1)
+        z = 1.65 + 0.015 * np.sin(2 * np.pi * 1.8 * t + self._z_p[0]) + 0.05 * np.sin(0.4 * t + self._z_p[1])
+        ang = self._rot_a * np.sin(self._rot_w * t[:, None] + self._rot_p)
+        gait = 2 * np.pi * 1.8 * t
+        yaw = ang[:, 0] + ang[:, 1]
+        pitch = ang[:, 2] + ang[:, 3] + 0.02 * np.sin(gait + self._z_p[0])
+        roll = ang[:, 4] + ang[:, 5] + 0.03 * np.sin(0.5 * gait + self._z_p[1])
+        return np.column_stack([xy, z]), np.column_stack([yaw, pitch, roll])
