@@ -22,7 +22,7 @@ PKG = Path(__file__).resolve().parents[1] / "py_modules" / "hhr"
 TOP = ("hhr.cli", "hhr.commands")
 # the bottom layer: imported by everyone, importing only each other (and the generated types)
 LEAVES = ("hhr", "hhr.rotation", "hhr.config", "hhr.msgs", "hhr.bus", "hhr.lcmlog", "hhr.process",
-          "hhr.benchtime", "hhr.octree", "hhr.scene", "hhr.paint_wire", "hhr.truth")
+          "hhr.benchtime", "hhr.extensions", "hhr.octree", "hhr.scene", "hhr.paint_wire", "hhr.truth")
 # a program's main imported by another package, left for the engineer who owns the importer
 # (this list only shrinks)
 MAIN_IMPORTS_PENDING = {("hhr.foxglove.gate", "hhr.viewer.process"),

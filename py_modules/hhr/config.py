@@ -131,6 +131,18 @@ def overlay_path(path: str | Path) -> Path | None:
     return p if p.is_file() else None
 
 
+def read_toml(path: str | Path, what: str = "config file") -> dict:
+    """The TOML table in ``path``; a ConfigError naming the file when it is missing (``no such
+    <what>``) or not TOML."""
+    p = Path(path)
+    try:
+        return tomllib.loads(p.read_text())
+    except FileNotFoundError:
+        raise ConfigError(f"{p}: no such {what}") from None
+    except tomllib.TOMLDecodeError as e:
+        raise ConfigError(f"{p}: {e}") from None
+
+
 def load_data(path: str | Path | None, overrides: typing.Sequence[str] = ()) -> tuple[dict, str]:
     """The raw TOML table of ``path`` (empty when None) with its overlay (see
     ``overlay_path``) and ``--set`` overrides applied, and the name to report
@@ -140,12 +152,7 @@ def load_data(path: str | Path | None, overrides: typing.Sequence[str] = ()) -> 
     if path is not None:
         p = Path(path)
         where = str(p)
-        try:
-            data = tomllib.loads(p.read_text())
-        except FileNotFoundError:
-            raise ConfigError(f"{p}: no such config file") from None
-        except tomllib.TOMLDecodeError as e:
-            raise ConfigError(f"{p}: {e}") from None
+        data = read_toml(p)
         ov = overlay_path(p)
         if ov is not None:
             try:

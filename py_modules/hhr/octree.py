@@ -4,9 +4,7 @@ A leaf module: the drawing planner's line store (``hhr.drawing.store``) and the
 viewer's live heatmap (``hhr.viewer.heatmap``) both query it.
 
 The extension ``hhr_octree_ext`` is built by the top-level CMake into
-``build/python/``. It is found, in order, on ``$HHR_PYTHON_EXT`` (a folder), in
-``<repo>/build/python`` (this file is ``<repo>/py_modules/hhr/octree.py``;
-the package is installed editable), or on ``sys.path``.
+``build/python/``; ``hhr.extensions`` finds it.
 
 ``Octree(lo, hi, capacity, leaf_size=8, max_depth=20)`` methods:
 ``insert(id, p)``, ``insert_many(ids, pts)``, ``remove(id)``, ``id in tree``,
@@ -17,32 +15,11 @@ nearest=None, nearest_weight=0)``,
 """
 from __future__ import annotations
 
-import importlib
-import os
-import sys
-from pathlib import Path
-
 import numpy as np
 
+from hhr import extensions
 
-def _load():
-    here = Path(__file__).resolve()
-    candidates = []
-    if os.environ.get("HHR_PYTHON_EXT"):
-        candidates.append(Path(os.environ["HHR_PYTHON_EXT"]))
-    candidates.append(here.parents[2] / "build" / "python")
-    for c in candidates:
-        if c.is_dir() and str(c) not in sys.path:
-            sys.path.insert(0, str(c))
-    try:
-        return importlib.import_module("hhr_octree_ext")
-    except ImportError as e:
-        raise ImportError(
-            "hhr.octree: the C++ octree extension hhr_octree_ext is not built; run `make build` "
-            f"(looked in {', '.join(map(str, candidates))} and sys.path): {e}") from e
-
-
-_ext = _load()
+_ext = extensions.load("hhr_octree_ext", "hhr.octree: the C++ octree extension")
 Octree = _ext.Octree
 
 

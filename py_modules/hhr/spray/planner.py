@@ -564,23 +564,8 @@ def decide(target: Target, paint_full: np.ndarray, snap: Snapshot, cfg: PlannerC
 
 def _load_ext():
     """hhr_spray_ext, built by the top-level CMake into build/python (as hhr_octree_ext)."""
-    import importlib
-    import os
-    import sys
-    from pathlib import Path
-    candidates = []
-    if os.environ.get("HHR_PYTHON_EXT"):
-        candidates.append(Path(os.environ["HHR_PYTHON_EXT"]))
-    candidates.append(Path(__file__).resolve().parents[3] / "build" / "python")
-    for c in candidates:
-        if c.is_dir() and str(c) not in sys.path:
-            sys.path.insert(0, str(c))
-    try:
-        return importlib.import_module("hhr_spray_ext")
-    except ImportError as e:
-        raise ImportError(
-            "hhr.spray: the planner's C++ extension hhr_spray_ext is not built; run `make build` "
-            f"(looked in {', '.join(map(str, candidates))} and sys.path), or use impl='reference': {e}") from e
+    from hhr import extensions
+    return extensions.load("hhr_spray_ext", "hhr.spray: the planner's C++ extension", "or use impl='reference'")
 
 
 _EXT = None

@@ -32,10 +32,9 @@ from __future__ import annotations
 import dataclasses
 import itertools
 import math
-import tomllib
 from pathlib import Path
 
-from hhr.config import ConfigError
+from hhr.config import ConfigError, read_toml
 
 COUNTERBALANCE = ("permutations", "crossover", "latin")
 TRIALS = ("task-major", "condition-major", "paired")
@@ -306,14 +305,7 @@ class _Reader:
 
 
 def load(path: str | Path) -> Study:
-    p = Path(path)
-    try:
-        data = tomllib.loads(p.read_text())
-    except FileNotFoundError:
-        raise ConfigError(f"{p}: no such study file") from None
-    except tomllib.TOMLDecodeError as e:
-        raise ConfigError(f"{p}: {e}") from None
-    return from_dict(data, str(p))
+    return from_dict(read_toml(path, "study file"), str(Path(path)))
 
 
 def from_dict(data: dict, where: str = "study") -> Study:
