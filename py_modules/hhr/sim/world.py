@@ -45,6 +45,12 @@ DEVIATION_SMOOTH_S = 0.15  # s: the human deviation's smoothing, well below its 
 Vec3 = tuple[float, float, float]
 
 
+def _vec3(xs) -> Vec3:
+    """Three values as a Vec3 (a config list, or a generator over the three axes)."""
+    x, y, z = xs
+    return (x, y, z)
+
+
 @dataclasses.dataclass
 class HumanError:
     """The person's error model, thesis ch. 5 (defaults: the measured deviations)."""
@@ -374,31 +380,31 @@ class World:
         h = self.cfg.hand
         s = self.s
         if h.path == "wander":
-            return tuple(c + a * math.sin(2 * math.pi * s / p + ph)
+            return _vec3(c + a * math.sin(2 * math.pi * s / p + ph)
                          for c, a, p, ph in zip(h.centre, h.wander_amp_m, h.wander_period_s, self.phases[:3]))
         if h.path == "sweep":
             a, b = h.sweep_from, h.sweep_to
             length = math.dist(a, b)
             if length == 0 or h.speed_mps == 0:
-                return tuple(a)
+                return _vec3(a)
             u = (s * h.speed_mps / length) % 2.0
             u = u if u <= 1 else 2 - u
-            return tuple(x + u * (y - x) for x, y in zip(a, b))
+            return _vec3(x + u * (y - x) for x, y in zip(a, b))
         if h.path == "waypoints":
             w = h.waypoints
             if s <= w[0][0]:
-                return tuple(w[0][1:])
+                return _vec3(w[0][1:])
             for w0, w1 in zip(w, w[1:]):
                 if s <= w1[0]:
                     u = (s - w0[0]) / (w1[0] - w0[0])
-                    return tuple(a + u * (b - a) for a, b in zip(w0[1:], w1[1:]))
-            return tuple(w[-1][1:])
+                    return _vec3(a + u * (b - a) for a, b in zip(w0[1:], w1[1:]))
+            return _vec3(w[-1][1:])
         if h.path in ("steer", "user"):
             if self.steer_pos is None:
-                return tuple(h.centre)
+                return _vec3(h.centre)
             off = rot.qrotate(self.quat, h.steer_offset)
-            return tuple(p - o for p, o in zip(self.steer_pos, off))
-        return tuple(h.centre)
+            return _vec3(p - o for p, o in zip(self.steer_pos, off))
+        return _vec3(h.centre)
 
     def _step_user(self):
         """User control: the person brings the reach point to the goal of their own plan,
