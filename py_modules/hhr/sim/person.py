@@ -178,7 +178,7 @@ class UserControl:
         return self.store.all_done
 
 
-# --- the person of the pure-Python drawing loop (hhr.drawing.sim) ---------------------------------
+# --- the person of the pure-Python drawing loop (hhr.sim.drawing) ---------------------------------
 @dataclass(frozen=True)
 class HandModel:
     name: str
