@@ -92,6 +92,14 @@ class PlannerConfig:
             raise ValueError("n_bias must be in 1..15")
 
 
+def clamp_to_reach(target, centre, radius):
+    """The point of the reach sphere nearest ``target``: the target itself inside, else the
+    sphere's surface toward it (the IK's clamp, eq. 3.13-3.14)."""
+    d = target - centre
+    n = float(np.linalg.norm(d))
+    return target.copy() if n <= radius else centre + d * (radius / n)
+
+
 def bias_points_plane(store: LineStore, cfg: PlannerConfig) -> np.ndarray:
     """The bias points W_i of eq. 8.2 in plane coordinates, (w, 2)."""
     if cfg.bias == "points":
@@ -177,7 +185,7 @@ class TacticalPlanner:
         self.n_lifts = 0             # lifted off a line for not being ready
         self.waits_to_lower = 0      # steps held above an entry, not ready or the tip not over it
         self.t_draw = 0.0
-        self._t_not_ready = None     # since when not ready while drawing
+        self._t_not_ready: float | None = None     # since when not ready while drawing
 
     # --- helpers -------------------------------------------------------------------
     def reachable(self, p, centre) -> bool:
@@ -193,8 +201,14 @@ class TacticalPlanner:
         d = p - centre
         return math.sqrt(d @ d) <= self.cfg.reach_radius_m - 2.0 * self.cfg.reach_margin_m
 
+    def _taken(self) -> int:
+        """The line taken: TRANSIT and DRAW always have one."""
+        if self.line is None:
+            raise RuntimeError(f"planner in {self.phase} without a line")
+        return self.line
+
     def _frac(self) -> float:
-        return self.store.end_fraction(self.line, self.from_start)
+        return self.store.end_fraction(self._taken(), self.from_start)
 
     def _event(self, line):
         p = self.store.progress[line]
@@ -260,8 +274,8 @@ class TacticalPlanner:
             entry = self._waypoints[-1]
             if not self.enterable(entry, centre) and t - self._t_replan >= cfg.replan_s:
                 # the entry is out of reach: maybe something better is reachable now
-                was = self.line, self.from_start
-                self.store.put_back(self.line)
+                was = self._taken(), self.from_start
+                self.store.put_back(was[0])
                 self.line = None
                 pick = choose(self.store, cfg, ee, centre, self.bias_world)
                 self._t_replan = t
