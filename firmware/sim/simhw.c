@@ -42,14 +42,18 @@ static bool hw_imu(void *ctx, float accel[3], float gyro[3], int64_t *t_us) {
   if (s->imu_external) {
     unsigned n = 0;
     double a[3] = {0, 0, 0}, g[3] = {0, 0, 0};
-    while (s->imu_n > 0 && s->imu_fifo[s->imu_head].t_us <= s->now_us) {
+    /* one period's samples: those due and within a period of the oldest (a frame per period, each at
+       its own time, however many periods a late world delivered at once) */
+    const int64_t period = s->fw.cfg.imu_period_us ? (int64_t)s->fw.cfg.imu_period_us : 1;
+    const int64_t end = s->imu_n > 0 ? s->imu_fifo[s->imu_head].t_us + period : 0;
+    while (s->imu_n > 0 && s->imu_fifo[s->imu_head].t_us <= s->now_us && s->imu_fifo[s->imu_head].t_us < end) {
       const unsigned i = s->imu_head;
       for (int k = 0; k < 3; k++) {
-        a[k] += s->imu_fifo[i].accel[k];
-        g[k] += s->imu_fifo[i].gyro[k];
+        a[k] += (double)s->imu_fifo[i].accel[k];
+        g[k] += (double)s->imu_fifo[i].gyro[k];
       }
       if (n == 0) *t_us = s->imu_fifo[i].t_us;  /* a sample holds over [t, next): the mean starts at the first */
-      s->imu_head = (s->imu_head + 1) % 64u;
+      s->imu_head = (s->imu_head + 1) % FW_SIMHW_IMU_QUEUE;
       s->imu_n--;
       n++;
     }
@@ -59,6 +63,9 @@ static bool hw_imu(void *ctx, float accel[3], float gyro[3], int64_t *t_us) {
     }
     return n > 0;
   }
+  /* at rest: one sample a period (the core reads until none is ready) */
+  if (s->now_us < s->imu_rest_next_us) return false;
+  s->imu_rest_next_us = s->now_us + (s->fw.cfg.imu_period_us ? (int64_t)s->fw.cfg.imu_period_us : 1);
   (void)t_us;
   accel[0] = accel[1] = 0.0f;
   accel[2] = 9.81f;  /* at rest, z up: specific force reads +g */
@@ -68,12 +75,12 @@ static bool hw_imu(void *ctx, float accel[3], float gyro[3], int64_t *t_us) {
 
 void fw_simhw_imu_push(fw_simhw_t *s, int64_t t_us, const float accel[3], const float gyro[3]) {
   s->imu_external = true;
-  if (s->imu_n == 64u) {  /* nobody read it for 64 samples: the oldest is overwritten */
-    s->imu_head = (s->imu_head + 1) % 64u;
+  if (s->imu_n == FW_SIMHW_IMU_QUEUE) {  /* nobody read it for that many samples: the oldest is overwritten */
+    s->imu_head = (s->imu_head + 1) % FW_SIMHW_IMU_QUEUE;
     s->imu_n--;
     s->imu_overflows++;
   }
-  const unsigned i = (s->imu_head + s->imu_n) % 64u;
+  const unsigned i = (s->imu_head + s->imu_n) % FW_SIMHW_IMU_QUEUE;
   s->imu_fifo[i].t_us = t_us;
   memcpy(s->imu_fifo[i].accel, accel, sizeof s->imu_fifo[i].accel);
   memcpy(s->imu_fifo[i].gyro, gyro, sizeof s->imu_fifo[i].gyro);

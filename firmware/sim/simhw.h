@@ -22,6 +22,8 @@ typedef struct {
   void (*on_servo)(void *user, int64_t t_us, unsigned idx, uint16_t pulse_us);
 } fw_simhw_observer_t;
 
+#define FW_SIMHW_IMU_QUEUE 2048u  /* 2 s of 1 kHz samples */
+
 struct fw_simhw {
   fw_t fw;
   fw_simhw_observer_t obs;
@@ -32,11 +34,15 @@ struct fw_simhw {
   uint32_t fires;
   uint16_t servo_us[2];    /* pulse widths being sent, 0 = none */
   /* IMU: at rest unless samples are pushed (fw_simhw_imu_push: a simulated world's IMU chip).
-     A read takes the mean of the samples due (the chip's FIFO, averaged) stamped with the last one's time. */
+     A read takes the mean of the samples due within one IMU period of the oldest (the chip's FIFO,
+     averaged to the board's rate) stamped with the oldest one's time; the rest wait for the next read.
+     The queue holds FW_SIMHW_IMU_QUEUE samples: a world that fell behind real time delivers its samples
+     late, and a real chip would have had every one of them on time. */
   bool imu_external;
   unsigned imu_head, imu_n;
-  struct { int64_t t_us; float accel[3], gyro[3]; } imu_fifo[64];
+  struct { int64_t t_us; float accel[3], gyro[3]; } imu_fifo[FW_SIMHW_IMU_QUEUE];
   uint32_t imu_overflows;
+  int64_t imu_rest_next_us;  /* at rest: the next read that has a sample */
 };
 
 /* Boot the core at device time now_us with the carriage at start_m. */
@@ -47,6 +53,7 @@ void fw_simhw_advance(fw_simhw_t *s, int64_t until_us);
 /* Bytes from the host arriving at device time now_us (advance to now_us first). */
 void fw_simhw_rx(fw_simhw_t *s, const uint8_t *p, size_t n, int64_t now_us);
 float fw_simhw_carriage_m(const fw_simhw_t *s);
-/* One sample of the simulated IMU chip taken at device time t_us (the oldest is lost when 64 wait). */
+/* One sample of the simulated IMU chip taken at device time t_us (the oldest is lost when
+   FW_SIMHW_IMU_QUEUE wait). */
 void fw_simhw_imu_push(fw_simhw_t *s, int64_t t_us, const float accel[3], const float gyro[3]);
 #endif

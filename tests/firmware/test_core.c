@@ -509,6 +509,41 @@ static void test_servo_board_streams_the_imu_with_each_samples_own_time(void) {
   CHECK(count_out(HHR_MSG_IMU) == 0 && !(last_out(HHR_MSG_STATE)->u.state.flags & HHR_FLAG_IMU), "single-axis IMU");
 }
 
+static void test_imu_samples_a_late_world_delivers_at_once_go_out_one_frame_per_period(void) {
+  /* hhr-sim-hw's world fell behind real time (a loaded host): 300 ms of its 1 kHz samples reach the
+     chip at once, all of them already due. A real chip had each on time: the board sends one frame
+     per 2 ms period, each the mean of its two samples at its own time, none lost, none merged (it
+     used to send one frame of all 300 stamped with the first, and the next one 300 ms later) */
+  boot(FW_ROBOT_SERVOS, 0.0f);
+  S.fw.cfg.imu_period_us = 2000;
+  fw_simhw_advance(&S, S.now_us + 10000);
+  const int64_t t1 = S.now_us + 100;
+  S.imu_external = true;                /* a world's chip, whose samples are late */
+  fw_simhw_advance(&S, t1 + 300000);    /* the board's reads find nothing for 300 ms */
+  R.n_out = 0;
+  for (int k = 0; k < 300; k++) {       /* then the world catches up: all 300 at once, all due */
+    const float a[3] = {(float)k, 0, 9.81f}, g[3] = {0, 0, 0};
+    fw_simhw_imu_push(&S, t1 + 1000 * k, a, g);
+  }
+  fw_simhw_advance(&S, S.now_us + 60000);
+  const int n = count_out(HHR_MSG_IMU);
+  CHECK(n == 150, "IMU frames %d for 300 samples at 500 Hz", n);
+  int j = 0, bad = 0;
+  for (int i = 0; i < R.n_out; i++) {
+    if (R.out[i].type != HHR_MSG_IMU) continue;
+    const int64_t want_t = t1 + 2000 * j;
+    const float want_a = 2.0f * (float)j + 0.5f;   /* the mean of samples 2j and 2j + 1 */
+    if (R.out[i].u.imu.t_us != want_t || fabsf(R.out[i].u.imu.accel[0] - want_a) > 1e-4f) {
+      if (!bad) fprintf(stderr, "  frame %d: t %lld (want %lld), a %g (want %g)\n", j, (long long)R.out[i].u.imu.t_us,
+                        (long long)want_t, (double)R.out[i].u.imu.accel[0], (double)want_a);
+      bad++;
+    }
+    j++;
+  }
+  CHECK(bad == 0, "%d frames not one period each at their own time", bad);
+  CHECK(S.imu_overflows == 0, "lost %u samples", S.imu_overflows);
+}
+
 int main(void) {
   RUN(test_homing_finds_the_end_stop_and_goes_to_the_centre);
   RUN(test_homing_gives_up_without_an_end_stop);
@@ -530,5 +565,6 @@ int main(void) {
   RUN(test_inkjet_watchdog_clears_the_mask);
   RUN(test_servos_follow_commands_within_limits_and_go_limp_on_the_watchdog);
   RUN(test_servo_board_streams_the_imu_with_each_samples_own_time);
+  RUN(test_imu_samples_a_late_world_delivers_at_once_go_out_one_frame_per_period);
   return check_failures ? EXIT_FAILURE : EXIT_SUCCESS;
 }

@@ -279,9 +279,13 @@ void fw_tick(fw_t *fw, int64_t now_us) {
   }
 
   if (fw->cfg.imu_period_us && fw->hal.imu && now_us >= fw->next_imu_us) {
-    hhr_msg_t m = {.type = HHR_MSG_IMU};
-    int64_t t = now_us;
-    if (fw->hal.imu(fw->hal.ctx, m.u.imu.accel, m.u.imu.gyro, &t)) {
+    /* every sample the IMU has ready, one frame each: a chip whose FIFO filled while this loop was
+       held up hands over several periods at once, each with its own time (at most FW_IMU_FRAMES_PER_READ
+       a read, so a long backlog catches up over a few reads instead of taking the link at once) */
+    for (unsigned k = 0; k < FW_IMU_FRAMES_PER_READ; k++) {
+      hhr_msg_t m = {.type = HHR_MSG_IMU};
+      int64_t t = now_us;
+      if (!fw->hal.imu(fw->hal.ctx, m.u.imu.accel, m.u.imu.gyro, &t)) break;
       m.u.imu.t_us = t;
       send(fw, &m);
     }

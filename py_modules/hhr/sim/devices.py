@@ -569,6 +569,7 @@ class Devices:
         self.imu_board = next(b for b, c in zip(self.boards, dcfg.boards) if c.imu)
         self.counters = {"dropped": 0}
         self.last_good = list(world.joints)
+        self.stall_s = 0.0   # fault: the world's loop stops this long at its next tick (a host that descheduled it)
 
     def mono_ns(self, utime: int) -> int:
         """CLOCK_MONOTONIC at the host wall-clock time utime (bus time)."""
@@ -716,6 +717,9 @@ def run(proc, args) -> int:
                 out = devices.route(channel, m)
                 if out is not None:
                     bus.publish(out, m)
+            if devices.stall_s:   # fault world_stall: this process gets no CPU for a while, then catches up
+                time.sleep(devices.stall_s)
+                devices.stall_s = 0.0
             due = wall0 + world.t
             while True:
                 left = due - time.monotonic()
@@ -744,7 +748,8 @@ class FaultControl:
     frame), ``natnet_jump N`` (frame numbers jump by N), ``odrive_error AXIS`` (the first drive's
     axis AXIS reports a motor error and disarms), ``odrive_clear AXIS`` (a person clears that
     axis's error at the drive), ``odrive_report`` (each simulated ODrive's state and the
-    setpoints it received, to $HHR_RUN_DIR/odrive-report.json)."""
+    setpoints it received, to $HHR_RUN_DIR/odrive-report.json), ``world_stall MS`` (the world's loop
+    stops for MS ms, as a loaded host deschedules it, then catches up on real time)."""
 
     def __init__(self, devices: Devices):
         self.devices = devices
@@ -773,6 +778,8 @@ class FaultControl:
         elif cmd == "odrive_clear" and self.devices.drives:
             # a person clears it at the drive (odrivetool's dump_errors(odrv, True): axis.error = 0)
             self.devices.drives[0].sim.axes[int(rest[0])].error = 0
+        elif cmd == "world_stall":
+            self.devices.stall_s = float(rest[0]) * 1e-3
         elif cmd == "odrive_report":
             # what reached each simulated ODrive (setpoints per axis and when the last came, host
             # monotonic time), for tests that observe the bridge at the wire

@@ -20,6 +20,8 @@
 /* 1 kHz control tick: valve events act within 1 ms of their time (0.5 mm of
  * nozzle travel at 0.5 m/s), and the motion re-plans at 1 kHz. */
 #define FW_TICK_US 1000u
+/* IMU frames sent at most per IMU read (the HAL's imu() is read until it has no sample ready) */
+#define FW_IMU_FRAMES_PER_READ 8u
 
 typedef enum { FW_ROBOT_SINGLE_AXIS = 0, FW_ROBOT_INKJET = 1, FW_ROBOT_SERVOS = 2 } fw_robot_t;
 

@@ -24,7 +24,8 @@ typedef struct {
   /* Five-axis robot: servo idx (0 pitch, 1 yaw) pulse width in us at 50 Hz; 0 stops the pulses. NULL elsewhere. */
   void (*set_servo)(void *ctx, unsigned idx, uint16_t pulse_us);
   /* IMU sample; returns false when none is ready. NULL when the board has no IMU. *t_us comes in as
-     now; a HAL that knows when the sample was taken (the IMU's data-ready interrupt) sets it to that. */
+     now; a HAL that knows when the sample was taken (the IMU's data-ready interrupt) sets it to that.
+     Read again while it returns true (a chip's FIFO holding several periods: one sample each). */
   bool (*imu)(void *ctx, float accel[3], float gyro[3], int64_t *t_us);
 } fw_hal_t;
 #endif
