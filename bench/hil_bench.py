@@ -15,12 +15,17 @@ scorer's hhr-paint --summary); truth_readers is what hhr.truth finds in the log'
 (processes subscribed to TRUTH_* without being declared readers). The oracle options are set
 through a config overlay (HHR_CONFIG_OVERLAY), so the rigs' command lines are those of the demo.
 One JSON line per rig (per mode for spray), in the issue's format.
+
+Ctrl-C (or SIGTERM) stops the bench: the rig running then is stopped (every process it started),
+the lines of what was measured so far are printed (marked "interrupted"), no further run starts,
+and the bench exits 130.
 """
 from __future__ import annotations
 
 import argparse
 import json
 import os
+import signal
 import sys
 import tempfile
 from pathlib import Path
@@ -31,6 +36,26 @@ ROOT = Path(__file__).resolve().parents[1]
 
 START_STOP_S = 25.0     # one rig run's start and stop (hardware rigs wait for their devices)
 FINISH_RATIO = 1.1      # the drawing's finish / lower bound (bench-hil 21 Dec: 1.10 and 1.05)
+RIG_NAMES = ("drawing", "spray", "inkjet")
+
+
+class Interrupted(Exception):
+    """Ctrl-C during a rig: the lines of what that rig had measured by then."""
+
+    def __init__(self, lines: list[dict]):
+        super().__init__("interrupted")
+        self.lines = lines
+
+
+def _on_signal(signum, _frame):
+    # outside a rig run (between runs, while reading a log): stop as Ctrl-C does inside one
+    raise KeyboardInterrupt
+
+
+def _seconds(args, rig: str) -> float:
+    """Seconds per spray / inkjet mode: --spray-seconds, else the demo's for that rig."""
+    from hhr.demo import RIGS
+    return args.spray_seconds if args.spray_seconds is not None else RIGS[f"{rig}-hw-sim"].sim_seconds
 
 
 def plan(args, rigs) -> Plan:
@@ -44,18 +69,29 @@ def plan(args, rigs) -> Plan:
             sim = cfg.build_task(ROOT).lower_bound_s(cfg.planner.draw_speed_mps) * FINISH_RATIO
             steps.append(("drawing-hw and its oracle", sim / RIGS["drawing-hw-sim"].speed + START_STOP_S
                           + sim / RIGS["drawing"].speed + START_STOP_S))
-        elif rig == "spray":
-            runs = len(SPRAY_MODES) + len([m for m in SPRAY_MODES if m != "manual"])   # + the oracle's
-            steps.append(("spray-hw and its oracle", len(SPRAY_MODES) * (args.spray_seconds + START_STOP_S)
-                          + runs * (args.spray_seconds + START_STOP_S)))
+        elif rig == "spray":   # the hardware path's modes, then the simulated rig's (honest and oracle)
+            sec = _seconds(args, rig) + START_STOP_S
+            runs = len(SPRAY_MODES) + len([m for m in SPRAY_MODES if m != "manual"])
+            steps.append(("spray-hw and its oracle", len(SPRAY_MODES) * sec + runs * sec))
+        elif rig == "inkjet":  # the modes through the hardware path and the oracle's semi and auto
+            sec = _seconds(args, rig) + START_STOP_S
+            steps.append(("inkjet-hw and its oracle", (2 * len(SPRAY_MODES) - 1) * sec))
     return Plan("hil", steps, f"the drawing {FINISH_RATIO:g} x its phrase's lower bound at the rigs' pace (x1 hardware "
-                f"path, x2 oracle), each spray mode {args.spray_seconds:g} s at x1, ~{START_STOP_S:g} s to start "
-                "and stop each run", quick="bench/run hil --rigs spray --spray-seconds 5"
-                if args.rigs != "spray" or args.spray_seconds > 5 else "")
+                f"path, x2 oracle), each spray mode {_seconds(args, 'spray'):g} s and inkjet mode "
+                f"{_seconds(args, 'inkjet'):g} s at x1, ~{START_STOP_S:g} s to start and stop each run",
+                quick="bench/run hil --rigs spray --spray-seconds 5"
+                if args.rigs != "spray" or _seconds(args, "spray") > 5 else "")
+
+
+def _newest_run(log_root: Path) -> Path | None:
+    runs = sorted(p for p in log_root.iterdir() if p.is_dir() and p.name != "oracle-overlay") \
+        if log_root.exists() else []
+    return runs[-1] if runs else None
 
 
 def _run(fn, log_root: Path, overlay: dict[str, str] | None = None, quiet=True):
-    """fn() with its run folders under log_root and the given config overlay; the new run folder."""
+    """fn() with its run folders under log_root and the given config overlay; the new run folder.
+    Ctrl-C inside fn (hhr.demo stops its rig and raises KeyboardInterrupt) propagates."""
     from hhr.config import OVERLAY_ENV
     log_root.mkdir(parents=True, exist_ok=True)
     old = {k: os.environ.get(k) for k in ("HHR_LOG_ROOT", OVERLAY_ENV)}
@@ -79,8 +115,7 @@ def _run(fn, log_root: Path, overlay: dict[str, str] | None = None, quiet=True):
                 os.environ.pop(k, None)
             else:
                 os.environ[k] = v
-    runs = sorted(p for p in log_root.iterdir() if p.is_dir() and p.name != "oracle-overlay")
-    return rc, runs[-1]
+    return rc, _newest_run(log_root)
 
 
 def _readers(log) -> int:
@@ -92,17 +127,38 @@ def drawing(work: Path, args) -> dict:
     from hhr.demo import run_demo
     from hhr.reports.drawing import analyse
     cfg = ROOT / "config/drawing.toml"
-    rc, hw = _run(lambda out: run_demo("drawing-hw-sim", out=out), work / "drawing-hw")
-    r = analyse(hw / "bus.lcmlog", cfg)
-    orc, od = _run(lambda out: run_demo("drawing", out=out), work / "drawing-oracle",
-                   {"config/drawing.toml": '[reach]\ntip_source = "truth"\n'})
-    o = analyse(od / "bus.lcmlog", cfg, ["reach.tip_source=truth"])
     rnd = (lambda x, n=3: None if x is None else round(x, n))
-    return {"bench": "hil", "rig": "drawing-hw", "lines": r.n_lines, "done": r.n_completed,
-            "ratio": rnd(r.ratio), "tip_mean_mm": rnd(r.tip_err_mean_mm, 2), "tip_max_mm": rnd(r.tip_err_max_mm, 2),
-            "eskf_mean_mm": rnd(r.eskf_pos_err_mean_mm, 2), "oracle_ratio": rnd(o.ratio),
-            "oracle_tip_mean_mm": rnd(o.tip_err_mean_mm, 2), "oracle_tip_max_mm": rnd(o.tip_err_max_mm, 2),
-            "truth_readers": _readers(hw / "bus.lcmlog"), "rc": rc, "oracle_rc": orc, "run": str(hw)}
+
+    def line(hw, r, o, rc, orc) -> dict:
+        return {"bench": "hil", "rig": "drawing-hw", "lines": r.n_lines if r else None,
+                "done": r.n_completed if r else None, "ratio": rnd(r.ratio) if r else None,
+                "tip_mean_mm": rnd(r.tip_err_mean_mm, 2) if r else None,
+                "tip_max_mm": rnd(r.tip_err_max_mm, 2) if r else None,
+                "eskf_mean_mm": rnd(r.eskf_pos_err_mean_mm, 2) if r else None,
+                "oracle_ratio": rnd(o.ratio) if o else None,
+                "oracle_tip_mean_mm": rnd(o.tip_err_mean_mm, 2) if o else None,
+                "oracle_tip_max_mm": rnd(o.tip_err_max_mm, 2) if o else None,
+                "truth_readers": _readers(hw / "bus.lcmlog") if hw and (hw / "bus.lcmlog").exists() else None,
+                "rc": rc, "oracle_rc": orc, "run": str(hw)}
+
+    def partial(hw):   # what an interrupted drawing run's log has
+        try:
+            return analyse(hw / "bus.lcmlog", cfg) if hw and (hw / "bus.lcmlog").exists() else None
+        except Exception:   # a log cut off mid-run may not analyse: the line says None
+            return None
+    try:
+        rc, hw = _run(lambda out: run_demo("drawing-hw-sim", out=out), work / "drawing-hw")
+    except KeyboardInterrupt:
+        hw = _newest_run(work / "drawing-hw")
+        raise Interrupted([line(hw, partial(hw), None, None, None)]) from None
+    r = analyse(hw / "bus.lcmlog", cfg)
+    try:
+        orc, od = _run(lambda out: run_demo("drawing", out=out), work / "drawing-oracle",
+                       {"config/drawing.toml": '[reach]\ntip_source = "truth"\n'})
+    except KeyboardInterrupt:
+        raise Interrupted([line(hw, r, None, rc, None)]) from None
+    o = analyse(od / "bus.lcmlog", cfg, ["reach.tip_source=truth"])
+    return line(hw, r, o, rc, orc)
 
 
 def _report(run: Path) -> dict:
@@ -147,40 +203,67 @@ def _spray_lines(rig: str, hw: Path, rc: int, res: dict, sim: dict | None, orc: 
 
 def spray(work: Path, args) -> list[dict]:
     from hhr.demo import run_spray_demo
-    rc, hw = _run(lambda out: run_spray_demo(args.spray_seconds, out=out, rig="spray-hw-sim", oracle=False),
-                  work / "spray-hw")
-    orc, od = _run(lambda out: run_spray_demo(args.spray_seconds, out=out, rig="spray"), work / "spray-sim")
+    sec = _seconds(args, "spray")
+    try:
+        rc, hw = _run(lambda out: run_spray_demo(sec, out=out, rig="spray-hw-sim", oracle=False), work / "spray-hw")
+    except KeyboardInterrupt:
+        hw = _newest_run(work / "spray-hw")
+        raise Interrupted(_spray_lines("spray-hw", hw, None, _report(hw), None, None) if hw else []) from None
+    try:
+        orc, od = _run(lambda out: run_spray_demo(sec, out=out, rig="spray"), work / "spray-sim")
+    except KeyboardInterrupt:
+        od = _newest_run(work / "spray-sim")
+        raise Interrupted(_spray_lines("spray-hw", hw, rc, _report(hw), _report(od) if od else None,
+                                       None)) from None
     return _spray_lines("spray-hw", hw, rc, _report(hw), _report(od), orc)
 
 
 def inkjet(work: Path, args) -> list[dict]:
     from hhr.demo import run_spray_demo
-    rc, hw = _run(lambda out: run_spray_demo(args.spray_seconds, out=out, rig="inkjet-hw-sim", oracle=True),
-                  work / "inkjet-hw")
+    try:
+        rc, hw = _run(lambda out: run_spray_demo(_seconds(args, "inkjet"), out=out, rig="inkjet-hw-sim", oracle=True),
+                      work / "inkjet-hw")
+    except KeyboardInterrupt:
+        hw = _newest_run(work / "inkjet-hw")
+        raise Interrupted(_spray_lines("inkjet-hw", hw, None, _report(hw), None, None) if hw else []) from None
     return _spray_lines("inkjet-hw", hw, rc, _report(hw), None, None)
 
 
-def main(argv=None):
+def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--rigs", default="drawing,spray,inkjet", help="which rigs (default drawing,spray,inkjet)")
+    ap.add_argument("--rigs", default=",".join(RIG_NAMES), help=f"which rigs (default {','.join(RIG_NAMES)})")
     ap.add_argument("--spray-seconds", type=float, default=None,
                     help="seconds per spray / inkjet mode (default the demo's: spray 45, inkjet 30)")
     ap.add_argument("--keep", help="keep the runs in this folder (default: a temporary one)")
     args = ap.parse_args(argv)
     rigs = args.rigs.split(",")
     for rig in rigs:
-        if rig not in ("drawing", "spray"):
-            ap.error(f"unknown rig {rig!r}")
+        if rig not in RIG_NAMES:
+            ap.error(f"unknown rig {rig!r} (have {', '.join(RIG_NAMES)})")
+    if args.spray_seconds is not None and args.spray_seconds <= 0:
+        ap.error("--spray-seconds must be > 0")
+    old = {s: signal.signal(s, _on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
     work = Path(args.keep) if args.keep else Path(tempfile.mkdtemp(prefix="hhr-bench-hil-"))
-    p = plan(args, rigs).start()
-    for rig in rigs:
-        if rig == "drawing":
-            print(json.dumps(drawing(work, args)), flush=True)
-        elif rig in ("spray", "inkjet"):
-            for line in (spray if rig == "spray" else inkjet)(work, args):
-                print(json.dumps(line), flush=True)
-        p.done()
+    try:
+        p = plan(args, rigs).start()
+        for rig in rigs:
+            if rig == "drawing":
+                print(json.dumps(drawing(work, args)), flush=True)
+            else:
+                for line in (spray if rig == "spray" else inkjet)(work, args):
+                    print(json.dumps(line), flush=True)
+            p.done()
+    except (Interrupted, KeyboardInterrupt) as e:
+        for line in getattr(e, "lines", []):
+            print(json.dumps(dict(line, interrupted=True)), flush=True)
+        print(f"bench hil: interrupted; every rig it started is stopped; the runs so far are in {work}",
+              file=sys.stderr, flush=True)
+        return 130
+    finally:
+        for s, h in old.items():
+            signal.signal(s, h)
+    return 0
 
 
 if __name__ == "__main__":
-    main()
+    sys.exit(main())

@@ -214,11 +214,14 @@ def _spray_run(config, run_dir, mode, sim_seconds, speed, oracle, out, spec):
         if url:
             print(f" watch it live: {url} ...", end="", file=out, flush=True)
             said.append(url)
-    r = Runner(config, run_dir, env=env, echo=lines.append).run(
-        script=spec.script, until_exit=spec.until, tick_s=0.05, on_tick=tell_viewer)
+    runner = Runner(config, run_dir, env=env, echo=lines.append)
+    r = runner.run(script=spec.script, until_exit=spec.until, tick_s=0.05, on_tick=tell_viewer)
+    print(f" {time.monotonic() - t0:.0f} s", file=out)
+    if runner.stop_signal is not None:   # Ctrl-C: the rig is stopped; so is the demo (no next mode)
+        print(f"  {name}: interrupted (signal {runner.stop_signal}); not scored", file=out)
+        raise KeyboardInterrupt
     scored = _summary(run_dir / "paint-truth.stdout")
     model = _summary(run_dir / "paint.stdout")
-    print(f" {time.monotonic() - t0:.0f} s", file=out)
     if r != 0 or scored is None:
         print(f"  {name}: the rig failed; see {run_dir}/*.stderr", file=out)
         return None
@@ -249,20 +252,28 @@ def run_spray_demo(sim_seconds: float | None = None, speed: float | None = None,
           f"estimates (STATE_ROBOT, VALVE_STATE){'; beside it the oracle, planning on the true paint' if oracle else ''}"
           f"; run folder {top}", file=out)
     results, oracles, rc = {}, {}, 0
-    for mode in modes:
-        res = _spray_run(config, top / mode, mode, sim_seconds, speed, False, out, spec)
-        if res is None:
-            rc = 1
-            continue
-        results[mode] = res
-        if (top / mode / "paint-truth.png").exists():
-            shutil.copy(top / mode / "paint-truth.png", top / f"{mode}.png")
-        if oracle and mode != "manual":
-            o = _spray_run(config, top / f"{mode}-oracle", mode, sim_seconds, speed, True, out, spec)
-            if o is None:
+    try:
+        for mode in modes:
+            res = _spray_run(config, top / mode, mode, sim_seconds, speed, False, out, spec)
+            if res is None:
                 rc = 1
-            else:
-                oracles[mode] = o
+                continue
+            results[mode] = res
+            if (top / mode / "paint-truth.png").exists():
+                shutil.copy(top / mode / "paint-truth.png", top / f"{mode}.png")
+            if oracle and mode != "manual":
+                o = _spray_run(config, top / f"{mode}-oracle", mode, sim_seconds, speed, True, out, spec)
+                if o is None:
+                    rc = 1
+                else:
+                    oracles[mode] = o
+    except KeyboardInterrupt:
+        # the modes scored so far, for whoever reads the run folder (make bench-hil prints them)
+        (top / "report.json").write_text(json.dumps({"honest": results, "oracle": oracles, "interrupted": True},
+                                                    indent=1))
+        print(f"demo: interrupted; the modes done so far: {', '.join(results) or 'none'} ({top / 'report.json'})",
+              file=out)
+        raise
     print("\nscored on the truth (the paint as it landed: hhr-paint on TRUTH_ROBOT, TRUTH_VALVE)", file=out)
     print(f"{'mode':<8} {'coverage':>9} {'MSE/cell':>9} {'x manual':>9} {'over-spray':>11} {'emitted':>9} "
           f"{'model MSE':>10} | {'ORACLE MSE':>10} {'x manual':>9}  run", file=out)
@@ -479,4 +490,7 @@ def _run_rig_demo(rig: str, sim_seconds, speed, out, extra_args: dict | None = N
             print(f"demo: only {result.n_completed} of {result.n_lines} lines were drawn", file=out)
             rc = rc or 1
     print(f"\nlog: {log}\n{replay_hint(log)}", file=out)
+    if runner.stop_signal is not None:   # Ctrl-C: what the log has is printed; nothing runs after it
+        print(f"demo: interrupted (signal {runner.stop_signal})", file=out)
+        raise KeyboardInterrupt
     return rc, result, run_dir

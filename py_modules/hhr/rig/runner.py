@@ -175,6 +175,7 @@ class Runner:
         self.procs = {c.id: Proc(c) for c in config.commands}
         self.start_order: list[str] = []
         self._stop_requested = False
+        self.stop_signal: int | None = None   # the signal (Ctrl-C, SIGTERM) that stopped the last run(), if one did
         self._next_status = 0.0
 
     # -- one command ------------------------------------------------------
@@ -357,8 +358,12 @@ class Runner:
             yield from self.script_steps(a.ident)
 
     # -- the whole run ----------------------------------------------------
-    def request_stop(self, *_):
+    def request_stop(self, signum=None, _frame=None):
         self._stop_requested = True
+        if signum is not None:
+            # a caller running several rigs in a row (the demo, a bench) must stop there too, not go
+            # on to the next one: run() returns as before, and this says why it did
+            self.stop_signal = signum
 
     def begin(self, script: str | None = None):
         """Start the run: every command, or the first steps of ``script``."""
@@ -393,6 +398,7 @@ class Runner:
     def run(self, script: str | None = None, for_s: float | None = None, until_exit: str | None = None,
             on_tick: Callable[["Runner"], None] | None = None, tick_s: float = 0.1) -> int:
         """Run until Ctrl-C, ``for_s`` wall seconds, or ``until_exit`` exits; returns an exit code."""
+        self.stop_signal = None
         old = {s: signal.signal(s, self.request_stop) for s in (signal.SIGINT, signal.SIGTERM)}
         t_end = time.monotonic() + for_s if for_s else None
         try:
