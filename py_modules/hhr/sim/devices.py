@@ -620,6 +620,7 @@ class Devices:
                 world.valve_open = b.valve_open(mono)
         r = world.cfg.robot
         if r.kind == "five_axis":
+            free = list(world.joints)
             # the arms' mechanical stops (drives know no joint limits), and a pose the linkage cannot
             # take (the forearms would have to stretch) is where it jams: it stays at the last one
             world.joints[:] = [min(max(a, lo), hi) for a, lo, hi in zip(world.joints, r.joint_min, r.joint_max)]
@@ -631,7 +632,21 @@ class Devices:
                 except ValueError:
                     world.joints[:] = self.last_good
                     self.counters["linkage_jammed"] = self.counters.get("linkage_jammed", 0) + 1
+            self.hold_drives(world, free, prev)
         world.joint_vel = [(a - p) / world.dt for a, p in zip(world.joints, prev)]
+
+    def hold_drives(self, world, free, prev):
+        """A stop or a jammed linkage holds the motor too: the drive's encoder is on its shaft, so
+        what an ODrive reports (encoder.pos_estimate, vel_estimate: the f reply) is where its arm
+        is, not where its position loop would have taken a free shaft. (Before, the drive went on
+        to its setpoint and reported it: JOINT_STATE said the arm was at its command while the
+        world held it at the stop or the jam, up to 1 rad away in an old bench-hil log.) The loop
+        keeps its setpoint and pushes on, as 0.5.6's does against a stop."""
+        for j, axis, tpr, sign, off in self.axes:
+            if world.joints[j] != free[j]:
+                axis.pos = off + sign * tpr * world.joints[j]
+                axis.vel = sign * tpr * (world.joints[j] - prev[j]) / world.dt
+                self.counters["drive_held"] = self.counters.get("drive_held", 0) + 1
 
     def close(self):
         for b in self.boards:

@@ -90,3 +90,85 @@ def test_servo_model_waits_its_dead_time_then_slews(tmp_path):
     assert got[9] == 0.0                       # within the dead time: still
     assert 0 < got[10] <= 0.008 + 1e-12        # then one tick's slew
     assert math.isclose(got[-1], (pulse - 1500) / 636.62, abs_tol=1e-9)  # there after 10 + 50 ms
+
+
+def _drive_rig(joint_max=(1.5708, 1.5708, 1.5708), jam=None):
+    """Devices with one simulated ODrive (firmware 0.5.6's protocol, hhr.bridges.odrive_sim) on axes 0-1
+    moving world joints 0-1, over a five-axis world stub (its stops, and a linkage that jams where
+    ``jam(joints)`` is true)."""
+    from types import SimpleNamespace
+
+    from hhr.bridges import odrive_sim
+
+    class Drive:   # OdriveDevice without its pty: the world's loop steps it
+        def __init__(self):
+            self.sim, self.now = odrive_sim.OdriveSim(0.01, baud=0), 0.0
+
+        def step(self):
+            self.sim.step(self.now)
+
+    d = devices.Devices.__new__(devices.Devices)
+    drive = Drive()
+    d.drives, d.boards, d.counters = [drive], [], {}
+    tpr = 1 / (2 * math.pi)
+    d.axes = [(0, drive.sim.axes[0], tpr, 1.0, 0.0), (1, drive.sim.axes[1], tpr, 1.0, 0.0)]
+    robot = SimpleNamespace(kind="five_axis", joint_min=[-0.0698] * 3 + [-0.26, -1.05],
+                            joint_max=list(joint_max) + [0.61, 1.05])
+
+    def fk(j):
+        if jam is not None and jam(j):
+            raise ValueError("the linkage cannot take this pose")
+    world = SimpleNamespace(cfg=SimpleNamespace(robot=robot), joints=[0.2, 0.2, 0.2, 0.0, 0.0], utime=0, dt=0.001,
+                            tick=0, joint_every=1, tip_fk=fk, joint_vel=[0.0] * 5)
+    d.wall_minus_mono_ns = 0
+    d.last_good = list(world.joints)
+    for axis, j in ((drive.sim.axes[0], 0), (drive.sim.axes[1], 1)):
+        axis.pos = axis.input_pos = tpr * world.joints[j]
+    return d, drive, world
+
+
+def _ask(drive, line: str) -> str:
+    """One line to the simulated drive and its reply, as the bridge sends and reads it."""
+    drive.sim.receive(line.encode() + b"\n", drive.now)
+    return drive.sim.take_output(drive.now + 1.0).decode().strip()
+
+
+def _run(d, drive, world, seconds):
+    for _ in range(round(seconds / world.dt)):
+        drive.now += world.dt
+        world.tick += 1
+        d.actuate(world)
+
+
+def test_a_drive_held_by_its_arms_stop_reports_the_stop_not_its_setpoint():
+    d, drive, world = _drive_rig(joint_max=(0.5, 1.5708, 1.5708))
+    _ask(drive, "w axis0.requested_state 8")
+    _ask(drive, "w axis1.requested_state 8")
+    tpr = 1 / (2 * math.pi)
+    _ask(drive, f"p 0 {tpr * 0.6:.6f} 0 0")   # 0.1 rad past joint 0's mechanical stop
+    _ask(drive, f"p 1 {tpr * 0.3:.6f} 0 0")   # joint 1 free
+    _run(d, drive, world, 0.3)
+    pos0, vel0 = (float(x) for x in _ask(drive, "f 0").split())
+    pos1, _ = (float(x) for x in _ask(drive, "f 1").split())
+    assert world.joints[0] == 0.5
+    assert math.isclose(pos0 / tpr, world.joints[0], abs_tol=1e-5), (pos0 / tpr, world.joints[0])  # at the stop
+    assert abs(vel0) < 1e-6
+    assert math.isclose(pos1 / tpr, 0.3, abs_tol=1e-3) and math.isclose(world.joints[1], pos1 / tpr, abs_tol=1e-9)
+    # the setpoint is kept (the loop pushes on): back inside, it follows again
+    _ask(drive, f"p 0 {tpr * 0.4:.6f} 0 0")
+    _run(d, drive, world, 0.3)
+    pos0, _ = (float(x) for x in _ask(drive, "f 0").split())
+    assert math.isclose(pos0 / tpr, 0.4, abs_tol=1e-3) and math.isclose(world.joints[0], pos0 / tpr, abs_tol=1e-9)
+
+
+def test_a_drive_whose_linkage_jams_reports_where_the_arm_stuck():
+    d, drive, world = _drive_rig(jam=lambda j: j[0] - j[1] > 0.25)
+    _ask(drive, "w axis0.requested_state 8")
+    _ask(drive, "w axis1.requested_state 8")
+    tpr = 1 / (2 * math.pi)
+    _ask(drive, f"p 0 {tpr * 0.8:.6f} 0 0")   # joint 0 would go 0.6 past joint 1: the linkage jams at 0.25
+    _run(d, drive, world, 0.3)
+    pos0, _ = (float(x) for x in _ask(drive, "f 0").split())
+    assert world.joints[0] - world.joints[1] <= 0.25
+    assert math.isclose(pos0 / tpr, world.joints[0], abs_tol=1e-5), (pos0 / tpr, world.joints[0])
+    assert d.counters.get("linkage_jammed", 0) > 0
