@@ -242,6 +242,13 @@ def main(argv=None) -> int:
             ap.error(f"unknown rig {rig!r} (have {', '.join(RIG_NAMES)})")
     if args.spray_seconds is not None and args.spray_seconds <= 0:
         ap.error("--spray-seconds must be > 0")
+    if not os.environ.get("LCM_DEFAULT_URL"):
+        # a bus of its own: another rig on this machine (LCM's default group and port) would be heard
+        # by this one's scorer and processes, and this one by it
+        port = 20000 + os.getpid() % 10000
+        os.environ["LCM_DEFAULT_URL"] = f"udpm://239.255.76.67:{port}?ttl=0&recv_buf_size=4194304"
+        print(f"bench hil: its rigs on LCM {os.environ['LCM_DEFAULT_URL']} (set LCM_DEFAULT_URL to choose)",
+              file=sys.stderr, flush=True)
     old = {s: signal.signal(s, _on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
     work = Path(args.keep) if args.keep else Path(tempfile.mkdtemp(prefix="hhr-bench-hil-"))
     try:
