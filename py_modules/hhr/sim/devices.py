@@ -456,12 +456,31 @@ class Board:
     def fileno(self):
         return self.sock.fileno()
 
+    OUTBOX_MAX = 1 << 17   # 128 KiB: 4 s of 1 kHz IMU samples
+
     def _send(self, b: bytes):
-        try:
-            if self.sock.send(b) != len(b):
-                self.counters["send_errors"] += 1
-        except OSError:
-            self.counters["send_errors"] += 1  # the board stopped reading: its pins stay as they were
+        """To the board's pins, in order. What its socket cannot take now waits here (a world catching
+        up on real time sends a stall's worth of IMU samples at once, more than a socket buffer holds:
+        they used to be dropped, 130 samples in a drawing-hw run, a 132 ms hole the ESKF reset on)."""
+        if not hasattr(self, "outbox"):
+            self.outbox = bytearray()
+        self.outbox += b
+        self.flush()
+
+    def flush(self):
+        while self.outbox:
+            try:
+                n = self.sock.send(self.outbox)
+            except BlockingIOError:
+                break
+            except OSError:
+                self.counters["send_errors"] += 1  # the board stopped reading: its pins stay as they were
+                self.outbox.clear()
+                return
+            del self.outbox[:n]
+        if len(self.outbox) > self.OUTBOX_MAX:   # it has not read for seconds: the oldest are lost
+            self.counters["send_errors"] += 1
+            self.outbox.clear()
 
     def imu(self, mono_ns: int, accel, gyro):
         self._send(b"I" + struct.pack("<q6f", mono_ns, *accel, *gyro))

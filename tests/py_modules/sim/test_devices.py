@@ -196,3 +196,38 @@ def test_a_drive_whose_linkage_jams_reports_where_the_arm_stuck():
     assert world.joints[0] - world.joints[1] <= 0.25
     assert math.isclose(pos0 / tpr, world.joints[0], abs_tol=1e-5), (pos0 / tpr, world.joints[0])
     assert d.counters.get("linkage_jammed", 0) > 0
+
+
+def test_a_board_gets_every_imu_sample_of_a_catch_up_in_order():
+    # a world catching up on a stall sends many samples at once, more than the socket to the board's
+    # firmware holds: none is lost, the board reads them all in order once it reads again
+    import socket
+    import struct
+
+    b = devices.Board.__new__(devices.Board)
+    b.counters = {"send_errors": 0}
+    b.sock, theirs = socket.socketpair(socket.AF_UNIX, socket.SOCK_STREAM)
+    b.sock.setblocking(False)
+    b.sock.setsockopt(socket.SOL_SOCKET, socket.SO_SNDBUF, 4096)
+    try:
+        for k in range(2000):   # 2 s of 1 kHz samples, the board not reading
+            b.imu(k * 1_000_000, (0.0, 0.0, 9.81), (0.0, 0.0, float(k)))
+        assert b.counters["send_errors"] == 0
+        theirs.setblocking(False)
+        got = bytearray()
+        for _ in range(10000):
+            try:
+                got += theirs.recv(65536)
+            except BlockingIOError:
+                b.flush()
+                if not b.outbox:
+                    try:
+                        got += theirs.recv(65536)
+                    except BlockingIOError:
+                        break
+        rec = struct.Struct("<cq6f")
+        stamps = [rec.unpack_from(got, i)[1] for i in range(0, len(got), rec.size)]
+        assert stamps == [k * 1_000_000 for k in range(2000)]
+    finally:
+        b.sock.close()
+        theirs.close()
