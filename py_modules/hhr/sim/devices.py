@@ -376,7 +376,6 @@ class OdriveDevice:
         """The drive's control loop up to now, and the replies that have gone out by now."""
         now = time.monotonic()
         self.sim.step(now)
-        self.now = now
         out = self.sim.take_output(now)
         if out:
             try:
@@ -590,8 +589,6 @@ class Devices:
         self.counters = {"dropped": 0}
         self.last_good = list(world.joints)
         self.stall_s = 0.0   # fault: the world's loop stops this long at its next tick (a host that descheduled it)
-        self.drive_t: list[float] = []          # host monotonic s of each drive step, and the axes' positions
-        self.drive_pos: list[list[float]] = []  # then (turns): where a world behind real time reads its arms
 
     def mono_ns(self, utime: int) -> int:
         """CLOCK_MONOTONIC at the host wall-clock time utime (bus time)."""
@@ -629,17 +626,8 @@ class Devices:
         prev = list(world.joints)
         for d in self.drives:
             d.step()
-        if self.drives:
-            # the drives run on the host clock; a world that fell behind it (a loaded host) reads where
-            # each arm was at this tick's time, not where the drive is now (TRUTH_* would otherwise put
-            # the arms of the present on the pose of the past, and the world's joints would sit still
-            # while it caught up: up to 0.37 rad off JOINT_STATE at a 350 ms lag)
-            self.drive_t.append(max(getattr(d, "now", 0.0) for d in self.drives))
-            self.drive_pos.append([axis.pos for _, axis, *_ in self.axes])
-            if len(self.drive_t) > 8000:   # keep the last few seconds of host time
-                del self.drive_t[:4000], self.drive_pos[:4000]
-        for k, (j, axis, tpr, sign, off) in enumerate(self.axes):
-            world.joints[j] = (self._drive_pos_at(k, mono * 1e-9) - off) / (sign * tpr)
+        for j, axis, tpr, sign, off in self.axes:
+            world.joints[j] = (axis.pos - off) / (sign * tpr)
         for b in self.boards:
             if b.robot == "servos":
                 for j, a in zip(b.cfg.servo_joints, b.servos(mono, world.dt)):
@@ -665,19 +653,6 @@ class Devices:
                     self.counters["linkage_jammed"] = self.counters.get("linkage_jammed", 0) + 1
             self.hold_drives(world, free, prev)
         world.joint_vel = [(a - p) / world.dt for a, p in zip(world.joints, prev)]
-
-    def _drive_pos_at(self, k: int, t: float) -> float:
-        """Axis k's position (turns) at host monotonic time t, from the drives' recent steps."""
-        import bisect
-        ts = self.drive_t
-        if not ts or t >= ts[-1]:
-            return self.axes[k][1].pos
-        i = bisect.bisect_right(ts, t)
-        if i == 0:
-            return self.drive_pos[0][k]
-        t0, t1 = ts[i - 1], ts[i]
-        p0, p1 = self.drive_pos[i - 1][k], self.drive_pos[i][k]
-        return p0 if t1 <= t0 else p0 + (p1 - p0) * (t - t0) / (t1 - t0)
 
     def hold_drives(self, world, free, prev):
         """A stop or a jammed linkage holds the motor too: the drive's encoder is on its shaft, so

@@ -120,9 +120,8 @@ def _drive_rig(joint_max=(1.5708, 1.5708, 1.5708), jam=None):
             raise ValueError("the linkage cannot take this pose")
     world = SimpleNamespace(cfg=SimpleNamespace(robot=robot), joints=[0.2, 0.2, 0.2, 0.0, 0.0], utime=0, dt=0.001,
                             tick=0, joint_every=1, tip_fk=fk, joint_vel=[0.0] * 5)
-    d.wall_minus_mono_ns = 0     # bus time = host monotonic time here
+    d.wall_minus_mono_ns = 0
     d.last_good = list(world.joints)
-    d.drive_t, d.drive_pos = [], []
     for axis, j in ((drive.sim.axes[0], 0), (drive.sim.axes[1], 1)):
         axis.pos = axis.input_pos = tpr * world.joints[j]
     return d, drive, world
@@ -134,34 +133,11 @@ def _ask(drive, line: str) -> str:
     return drive.sim.take_output(drive.now + 1.0).decode().strip()
 
 
-def _run(d, drive, world, seconds, lag_s=0.0):
-    """The world's ticks for ``seconds`` of host time, each ``lag_s`` behind it."""
+def _run(d, drive, world, seconds):
     for _ in range(round(seconds / world.dt)):
         drive.now += world.dt
         world.tick += 1
-        world.utime = round((drive.now - lag_s) * 1e6)
         d.actuate(world)
-
-
-def test_a_world_behind_real_time_reads_where_the_arm_was_at_its_tick():
-    # the drive runs on the host clock; the world's tick is 150 ms behind it (a loaded host): its
-    # joint is where the arm was 150 ms ago, not where the drive is now (it used to take the drive's
-    # present for its past tick: JOINT_STATE and the world's joint apart by the motion of the lag)
-    d, drive, world = _drive_rig()
-    _ask(drive, "w axis0.requested_state 8")
-    tpr = 1 / (2 * math.pi)
-    _run(d, drive, world, 0.2)
-    seen = []
-    for k in range(400):   # a ramp at 1 rad/s, commanded each ms
-        _ask(drive, f"p 0 {tpr * (0.2 + 0.001 * k):.6f} 0 0")
-        _run(d, drive, world, 0.001, lag_s=0.15)
-        seen.append((drive.now, world.joints[0]))
-    now, joint = seen[-1]
-    at_drive_now = drive.sim.axes[0].pos / tpr
-    assert at_drive_now - joint > 0.1, (at_drive_now, joint)          # not the present: 150 ms of 1 rad/s behind
-    # it is where the drive was at the tick's time: the drive's position 150 ms ago, within a step
-    hist = dict(zip([round(t, 4) for t in d.drive_t], [p[0] / tpr for p in d.drive_pos]))
-    assert math.isclose(joint, hist[round(now - 0.15, 4)], abs_tol=2e-3), (joint, hist[round(now - 0.15, 4)])
 
 
 def test_a_drive_held_by_its_arms_stop_reports_the_stop_not_its_setpoint():
