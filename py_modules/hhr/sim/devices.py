@@ -455,12 +455,31 @@ class Board:
     def fileno(self):
         return self.sock.fileno()
 
+    OUTBOX_MAX = 1 << 17   # 128 KiB: 4 s of 1 kHz IMU samples
+
     def _send(self, b: bytes):
-        try:
-            if self.sock.send(b) != len(b):
-                self.counters["send_errors"] += 1
-        except OSError:
-            self.counters["send_errors"] += 1  # the board stopped reading: its pins stay as they were
+        """To the board's pins, in order. What its socket cannot take now waits here (a world catching
+        up on real time sends a stall's worth of IMU samples at once, more than a socket buffer holds:
+        they used to be dropped, 130 samples in a drawing-hw run, a 132 ms hole the ESKF reset on)."""
+        if not hasattr(self, "outbox"):
+            self.outbox = bytearray()
+        self.outbox += b
+        self.flush()
+
+    def flush(self):
+        while self.outbox:
+            try:
+                n = self.sock.send(self.outbox)
+            except BlockingIOError:
+                break
+            except OSError:
+                self.counters["send_errors"] += 1  # the board stopped reading: its pins stay as they were
+                self.outbox.clear()
+                return
+            del self.outbox[:n]
+        if len(self.outbox) > self.OUTBOX_MAX:   # it has not read for seconds: the oldest are lost
+            self.counters["send_errors"] += 1
+            self.outbox.clear()
 
     def imu(self, mono_ns: int, accel, gyro):
         self._send(b"I" + struct.pack("<q6f", mono_ns, *accel, *gyro))
@@ -565,6 +584,7 @@ class Devices:
         self.imu_board = next(b for b, c in zip(self.boards, dcfg.boards) if c.imu)
         self.counters = {"dropped": 0}
         self.last_good = list(world.joints)
+        self.stall_s = 0.0   # fault: the world's loop stops this long at its next tick (a host that descheduled it)
 
     def mono_ns(self, utime: int) -> int:
         """CLOCK_MONOTONIC at the host wall-clock time utime (bus time)."""
@@ -615,6 +635,7 @@ class Devices:
                 world.valve_open = b.valve_open(mono)
         r = world.cfg.robot
         if r.kind == "five_axis":
+            free = list(world.joints)
             # the arms' mechanical stops (drives know no joint limits), and a pose the linkage cannot
             # take (the forearms would have to stretch) is where it jams: it stays at the last one
             world.joints[:] = [min(max(a, lo), hi) for a, lo, hi in zip(world.joints, r.joint_min, r.joint_max)]
@@ -626,7 +647,21 @@ class Devices:
                 except ValueError:
                     world.joints[:] = self.last_good
                     self.counters["linkage_jammed"] = self.counters.get("linkage_jammed", 0) + 1
+            self.hold_drives(world, free, prev)
         world.joint_vel = [(a - p) / world.dt for a, p in zip(world.joints, prev)]
+
+    def hold_drives(self, world, free, prev):
+        """A stop or a jammed linkage holds the motor too: the drive's encoder is on its shaft, so
+        what an ODrive reports (encoder.pos_estimate, vel_estimate: the f reply) is where its arm
+        is, not where its position loop would have taken a free shaft. (Before, the drive went on
+        to its setpoint and reported it: JOINT_STATE said the arm was at its command while the
+        world held it at the stop or the jam, up to 1 rad away in an old bench-hil log.) The loop
+        keeps its setpoint and pushes on, as 0.5.6's does against a stop."""
+        for j, axis, tpr, sign, off in self.axes:
+            if world.joints[j] != free[j]:
+                axis.pos = off + sign * tpr * world.joints[j]
+                axis.vel = sign * tpr * (world.joints[j] - prev[j]) / world.dt
+                self.counters["drive_held"] = self.counters.get("drive_held", 0) + 1
 
     def close(self):
         for b in self.boards:
@@ -712,6 +747,9 @@ def run(proc, args) -> int:
                 out = devices.route(channel, m)
                 if out is not None:
                     bus.publish(out, m)
+            if devices.stall_s:   # fault world_stall: this process gets no CPU for a while, then catches up
+                time.sleep(devices.stall_s)
+                devices.stall_s = 0.0
             due = wall0 + world.t
             while True:
                 left = due - time.monotonic()
@@ -740,7 +778,8 @@ class FaultControl:
     frame), ``natnet_jump N`` (frame numbers jump by N), ``odrive_error AXIS`` (the first drive's
     axis AXIS reports a motor error and disarms), ``odrive_clear AXIS`` (a person clears that
     axis's error at the drive), ``odrive_report`` (each simulated ODrive's state and the
-    setpoints it received, to $HHR_RUN_DIR/odrive-report.json)."""
+    setpoints it received, to $HHR_RUN_DIR/odrive-report.json), ``world_stall MS`` (the world's loop
+    stops for MS ms, as a loaded host deschedules it, then catches up on real time)."""
 
     def __init__(self, devices: Devices):
         self.devices = devices
@@ -769,6 +808,8 @@ class FaultControl:
         elif cmd == "odrive_clear" and self.devices.drives:
             # a person clears it at the drive (odrivetool's dump_errors(odrv, True): axis.error = 0)
             self.devices.drives[0].sim.axes[int(rest[0])].error = 0
+        elif cmd == "world_stall":
+            self.devices.stall_s = float(rest[0]) * 1e-3
         elif cmd == "odrive_report":
             # what reached each simulated ODrive (setpoints per axis and when the last came, host
             # monotonic time), for tests that observe the bridge at the wire
