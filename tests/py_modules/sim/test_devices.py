@@ -93,12 +93,12 @@ def test_servo_model_waits_its_dead_time_then_slews(tmp_path):
 
 
 def _drive_rig(joint_max=(1.5708, 1.5708, 1.5708), jam=None):
-    """Devices with one simulated ODrive (firmware 0.5.6's protocol, hhr.bridges.odrive_sim) on axes 0-1
+    """Devices with one simulated ODrive (firmware 0.5.6's protocol, hhr.bridges.sims.odrive_sim) on axes 0-1
     moving world joints 0-1, over a five-axis world stub (its stops, and a linkage that jams where
     ``jam(joints)`` is true)."""
     from types import SimpleNamespace
 
-    from hhr.bridges import odrive_sim
+    from hhr.bridges.sims import odrive_sim
 
     class Drive:   # OdriveDevice without its pty: the world's loop steps it
         def __init__(self):
