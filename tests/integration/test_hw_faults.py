@@ -205,9 +205,11 @@ def test_serial_unplugged_mid_stroke_the_watchdog_closes_the_valve_the_bridge_re
         # the carriage from where it was last seen or opened the valve (with the IMU on the same board
         # no pose comes either: then nothing is sent at all)
         stale_s, period_s = 0.3, 0.1   # config/spray.toml [process]: stale_s, 1 / rate_hz
-        js_before = [m.angle[0] for t, m in rig.got["JOINT_STATE"] if t < unplug / 1e9]
         back = min(t for t, _ in rig.got["JOINT_STATE"] if t > replug / 1e9)
         window = (unplug / 1e9 + stale_s + period_s, back)
+        # where the carriage was last seen: the last JOINT_STATE before the window (one sent just before
+        # the unplug may reach us just after it; the planner holds there, and so must this reference)
+        js_before = [m.angle[0] for t, m in rig.got["JOINT_STATE"] if t < window[0]]
         moved = [(round(t - unplug / 1e9, 3), m.pos_m) for t, m in rig.got["GANTRY_CMD"]
                  if window[0] < t < window[1] and abs(m.pos_m - js_before[-1]) > 1e-4]
         assert not moved, ("the carriage was commanded while the link was down", js_before[-1], moved)
