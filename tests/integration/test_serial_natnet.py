@@ -58,6 +58,15 @@ def test_rigid_bodies_reach_the_bus_in_the_hhr_frame_with_capture_and_receive_ti
         stop_child(proc)
 
 
+def stream_until(motive, lc, bodies, until, timeout_s: float = 20.0) -> bool:
+    """Send frames with these bodies from the simulated Motive until ``until()`` holds (or the deadline)."""
+    end = time.monotonic() + timeout_s
+    while time.monotonic() < end and not until():
+        motive.send_frame(bodies)
+        lc.handle_timeout(10)
+    return until()
+
+
 def pytest_approx(x):
     import pytest
     return pytest.approx(x, abs=1e-6)
@@ -78,11 +87,7 @@ def test_body_names_and_clock_rate_come_from_the_server_over_the_command_channel
         got, lc, counters = heard.got, heard.lc, heard.counters
 
         def stream(bodies, until):
-            end = time.monotonic() + 20
-            while time.monotonic() < end and not until():
-                motive.send_frame(bodies)
-                lc.handle_timeout(10)
-            return until()
+            return stream_until(motive, lc, bodies, until)
 
         bodies = [nn.RigidBody(7, (0.2, 1.5, -0.1), (0, 0, 0, 1), 0.0003, True),
                   nn.RigidBody(12, (0.0, 1.0, 0.0), (0, 0, 0, 1), 0.0002, True)]
@@ -129,11 +134,7 @@ def test_a_renumbered_body_is_followed_even_when_every_frame_flagging_the_change
         got, lc, counters = heard.got, heard.lc, heard.counters
 
         def stream(bodies, until):
-            end = time.monotonic() + 20
-            while time.monotonic() < end and not until():
-                motive.send_frame(bodies)
-                lc.handle_timeout(10)
-            return until()
+            return stream_until(motive, lc, bodies, until)
 
         assert stream([nn.RigidBody(7, (0.2, 1.5, -0.1), (0, 0, 0, 1), 0.0003, True)],
                       lambda: got["MOCAP_ROBOT"]), counters()
