@@ -255,7 +255,11 @@ def test_wrist_board_unplugged_mid_line_the_planner_draws_nothing_until_the_robo
         states = [(t, m.status) for t, m in rig.got["STATE_ROBOT"] if replug < t < first_down]
         last_bad = max([t for t, st in states if st != OK], default=replug)
         assert first_down - last_bad > 0.25, (first_down - replug, first_down - last_bad)
-        # and the tip drew on the lines (scored on the truth, as the reports do)
+        # and the tip drew on the lines wherever the planner had the pen down (scored on the truth, as the
+        # reports do). Only samples under a fresh target count: with the IMU's board unplugged no pose comes,
+        # so the planner sends nothing at all and the drives hold the pen where it was (nothing on this rig
+        # can lift it without a pose); the hand's drift in that spell is not the planner's drawing.
+        fresh_us = 50_000   # a few control periods (EE_TARGET follows every STATE_ROBOT, 500 Hz)
         from hhr.drawing.process import load_config
         from hhr import REPO_ROOT
         cfg = load_config(REPO_ROOT / "config/drawing.toml", ["task.svg=data/svg/two_lines.svg"])
@@ -266,7 +270,8 @@ def test_wrist_board_unplugged_mid_line_the_planner_draws_nothing_until_the_robo
         errs = []
         for _, m in rig.got["TRUTH_TIP"]:
             i = int(np.searchsorted(tt, m.utime, side="right")) - 1
-            if i >= 0 and tgt[i][1] and abs(task.plane.to_plane(np.asarray(m.pos))[1]) <= 0.001:
+            if (i >= 0 and tgt[i][1] and m.utime - tgt[i][0] <= fresh_us
+                    and abs(task.plane.to_plane(np.asarray(m.pos))[1]) <= 0.001):
                 errs.append(float(np.min(np.linalg.norm(pts - np.asarray(m.pos), axis=1))))
         assert len(errs) > 100 and max(errs) < 0.006, (len(errs), max(errs, default=None))
     finally:
