@@ -8,6 +8,14 @@ search path so ``from hhr import imu_t`` and ``import hhr.msgs`` work after
 import os as _os
 from pathlib import Path as _Path
 
+# One BLAS thread in every hhr process unless the user says otherwise (before numpy loads
+# OpenBLAS: an entry point imports this package first). Our matrices are small (the spray
+# planner's 32-row map product, the aligner's 3000x13 least squares), so a second thread only
+# adds contention, and its workers spin-wait: on a 2-core machine two SCHED_FIFO spray planners
+# (the hardware rigs run their processes FIFO) spent 8 s and more inside one 32-row product,
+# each holding a core while its worker waited for the other, and starved the rest of the rig.
+_os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+
 _generated = _Path(_os.environ.get("HHR_LCMTYPES_DIR")
                    or _Path(__file__).resolve().parents[2] / "build" / "lcmtypes" / "hhr")
 if _generated.is_dir():
