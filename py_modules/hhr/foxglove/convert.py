@@ -44,6 +44,7 @@ import math
 from collections import deque
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any, Callable
 
 import numpy as np
 
@@ -140,14 +141,22 @@ class ToolChain:
         disc = b * b - (w[0] * w[0] + w[1] * w[1] + w[2] * w[2] - self._F2)
         if disc < 0:
             raise ValueError("the forearm spheres do not meet")
-        best, best_score = None, None
+        best: tuple[float, float, float] | None = None
+        best_score = 0.0
         for sgn in (1.0, -1.0):
             k = -b + sgn * math.sqrt(disc)
             x = (x0[0] + k * n[0], x0[1] + k * n[1], x0[2] + k * n[2])
             score = min((x[0] - c[0]) * d[0] + (x[1] - c[1]) * d[1] + (x[2] - c[2]) * d[2] for c, d in zip(C, W))
             if best is None or score > best_score:
                 best, best_score = x, score
+        assert best is not None
         return best
+
+    def native_params(self) -> tuple:
+        """The geometry for ``hhr_mcap.Writer.set_chain`` (its copy of ``frames``/``delta``, written
+        to give the same bits: rust_modules/hhr_mcap/src/chain.rs)."""
+        return (self.t_delta, self.q_delta, self.t_pitch, self.t_yaw, self.t_tip, self.q_nozzle,
+                self._R_nozzle, self._t_nozzle, self._rb_re, self._L, self._F2, self._u)
 
     def frames(self, angles, prefix: str = "") -> list[tuple[str, str, tuple, tuple]]:
         """(parent, child, translation xyz, rotation wxyz) for each link; [] for an unknown robot."""
@@ -215,10 +224,10 @@ class Converter:
     def __init__(self, scene: dict | None = None, lcm_dir: Path | None = None,
                  five_axis_config: Path | None = None, single_axis_config: Path | None = None):
         self.structs = lcmschema.load_structs(lcm_dir or lcmschema.LCMTYPES_DIR)
-        self.scene = None
+        self.scene: dict | None = None
         # fingerprint -> (decode: payload -> message, to_dict: message -> dict or None if it is one,
         #                 schema bytes, type name); the generated decoder where the type allows, else lcm-gen's
-        self.types = {}
+        self.types: dict[bytes, tuple[Callable[[bytes], Any], Callable[[Any], dict] | None, bytes, str]] = {}
         cache: dict = {}
         import json
         bindings = dict(msgs.TYPES)
@@ -230,22 +239,25 @@ class Converter:
                 except (ImportError, AttributeError):
                     pass
         for name, cls in bindings.items():
-            s = self.structs.get(name)
-            if s is None:
+            st = self.structs.get(name)
+            if st is None:
                 continue   # a binding without a .lcm here: its messages are counted as undecoded
-            sch = json.dumps(lcmschema.json_schema(s, self.structs), indent=1).encode()
-            fast = lcmschema.make_decoder(s)
-            self.types[cls._get_packed_fingerprint()] = (
-                (fast, None) if fast is not None else (cls.decode, lcmschema.make_to_dict(s, self.structs, cache))
-            ) + (sch, s.full_name)
+            sch = json.dumps(lcmschema.json_schema(st, self.structs), indent=1).encode()
+            fast = lcmschema.make_decoder(st)
+            if fast is not None:
+                self.types[cls._get_packed_fingerprint()] = (fast, None, sch, st.full_name)
+            else:
+                self.types[cls._get_packed_fingerprint()] = (cls.decode, lcmschema.make_to_dict(st, self.structs, cache),
+                                                             sch, st.full_name)
         self.topics: dict[tuple, Topic] = {}
         # (channel, fingerprint) -> (decode, to_dict or None, JSON topic, derive or None), built on first use
-        self._routes: dict[tuple, tuple] = {}
+        self._routes: dict[tuple, tuple[Callable[[bytes], Any], Callable[[Any], dict] | None, Topic,
+                                        Callable | None]] = {}
         self._tfe = FrameTransformsEncoder()
         self.undecoded: dict[str, int] = {}
         self.derive_errors: dict[str, int] = {}
         self._paint_mirrors: dict = {}             # paint channel -> hhr.paint_wire.PaintMirror
-        self._chain = None
+        self._chain: ToolChain | None = None
         self._chain_args = (five_axis_config, single_axis_config)
         self._states: deque = deque(maxlen=64)      # recent (utime, pos) of STATE_ROBOT
         self._state_utimes: deque = deque(maxlen=64)
@@ -254,7 +266,7 @@ class Converter:
         self._stamp_ns = 0
         self._err_topic: Topic | None = None
         # topic -> bool: build /tf only when it is wanted (live: someone subscribes); None = always
-        self.wanted = None
+        self.wanted: Callable[[Topic], bool] | None = None
         self.set_scene(scene)
 
     def set_scene(self, scene: dict | None):
@@ -346,7 +358,10 @@ class Converter:
         type), or None for a fingerprint that is not an hhr type. A dict: ``topic`` (the JSON's),
         ``spec`` (lcmschema.native_spec), ``utime``, ``pos``, ``quat`` (field indexes or -1: the
         writer reads them while it writes the JSON), ``tf`` ((topic, parent, child): the writer
-        also writes the pose as /tf) or None, and what Python still derives (``convert`` makes the
+        also writes the pose as /tf) or None, ``track`` (1 STATE_ROBOT, 2 TRUTH_ROBOT: the writer
+        keeps the ESKF track and writes the truth error, as ``_p_state``), ``angle`` (the field
+        the writer computes JOINT_STATE's tool chain from, as ``_d_joints``, or -1), and what
+        Python still derives (``convert`` makes the
         same messages in the same order): ``pose_derive(conv, channel, utime, pos, quat, pub_ns,
         out)`` on the values the writer returns, else ``derive(conv, channel, decode(payload),
         pub_ns, out)``, else nothing."""
@@ -357,18 +372,22 @@ class Converter:
         s = self.structs.get(name) or self.structs[name.rsplit(".", 1)[-1]]
         idx = {f.name: i for i, f in enumerate(s.fields)}
         kinds = {f.name: (f.type, f.dims) for f in s.fields}
-        plan = {"topic": self._json_topic(channel, fp), "spec": lcmschema.native_spec(s, self.structs),
+        plan: dict[str, Any] = {"topic": self._json_topic(channel, fp), "spec": lcmschema.native_spec(s, self.structs),
                 "utime": idx["utime"] if kinds.get("utime", (None,))[0] in lcmschema._INT_RANGE
                 and not kinds["utime"][1] else -1,
                 "pos": idx["pos"] if kinds.get("pos") == ("double", ["3"]) else -1,
                 "quat": idx["quat"] if kinds.get("quat") == ("double", ["4"]) else -1,
                 "tf": None, "decode": ent[0], "derive": self._DERIVE.get(name), "pose_derive": None,
-                "tip_error": None}
+                "tip_error": None, "track": 0, "angle": -1}
         nat = self._NATIVE.get(name)
         if nat is not None and plan["utime"] >= 0 and plan["pos"] >= 0 and (plan["quat"] >= 0 or not nat[0]):
             with_tf, pose_derive, tip_error = nat
             plan["derive"] = None
             plan["pose_derive"] = pose_derive
+            if pose_derive is Converter._p_state and self.wanted is None and plan["quat"] >= 0:
+                # the writer keeps the ESKF track and matches the truth itself (Converter._p_state)
+                plan["pose_derive"] = None
+                plan["track"] = {"STATE_ROBOT": 1, "TRUTH_ROBOT": 2}.get(channel, 0)
             if tip_error:
                 plan["tip_error"] = self._error_topic()
             if with_tf:
@@ -376,6 +395,13 @@ class Converter:
                     plan["derive"], plan["pose_derive"] = self._DERIVE.get(name), None   # live: /tf only when wanted
                 else:
                     plan["tf"] = (self._wk_topic("/tf", FrameTransforms), WORLD, _frame_for(channel))
+        if (plan["derive"] is Converter._d_joints and self.wanted is None and plan["utime"] >= 0
+                and kinds.get("angle", (None, []))[0] == "double" and len(kinds["angle"][1]) == 1):
+            # the writer computes the tool chain (/tf, the tip) itself (Converter._d_joints), which
+            # only JOINT_STATE has
+            plan["derive"] = None
+            if channel == "JOINT_STATE":
+                plan["angle"] = idx["angle"]
         return plan
 
     def start(self, log_ns: int) -> list[tuple[Topic, bytes, int]]:

@@ -16,6 +16,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Iterator
 
+from foxglove.messages import FrameTransforms
+
 from hhr.foxglove.convert import Converter, Topic
 
 
@@ -134,7 +136,7 @@ class McapSink:
             e = self._by_obj[id(t)] = (t, self.channel_id(t))
         self.write_id(e[1], log_ns, pub_ns, data)
 
-    def lcm_route(self, plan: dict) -> int:
+    def lcm_route(self, plan: dict, channel: str = "") -> int:
         """(native writer only) A route for ``write_lcm`` from ``Converter.native_route``'s plan: the
         message's JSON on its topic, its pose as /tf where the plan says, the pose returned where
         Python derives more from it."""
@@ -142,7 +144,8 @@ class McapSink:
         cid = self.channel_id(plan["topic"])
         tfa = None if tf is None else (self.channel_id(tf[0]), tf[1], tf[2])
         return self.w.add_lcm_route(plan["spec"], cid, plan["utime"], plan["pos"], plan["quat"], tfa,
-                                    plan["pose_derive"] is not None, plan["tip_error"] is not None)
+                                    plan["pose_derive"] is not None, plan["tip_error"] is not None,
+                                    plan.get("track", 0), plan.get("angle", -1), channel)
 
     def finish(self, metadata: dict[str, str] | None = None):
         if metadata:
@@ -188,71 +191,108 @@ def _loop_python(events, conv: Converter, sink: McapSink, bar) -> tuple[int, int
     return n, done
 
 
-def _loop_native(events, conv: Converter, sink: McapSink, bar) -> tuple[int, int]:
-    """The same messages as ``_loop_python``, but each bus message's JSON (and a pose's /tf) is
-    decoded, encoded and written by the compiled writer in one call (``write_lcm``); Python decodes
-    only the messages it derives more from (the ESKF track, the tool chain, the errors, the scene)."""
+def _loop_native(log: Path, conv: Converter, sink: McapSink, bar, problems: list) -> tuple[int, int]:
+    """The same messages as ``_loop_python``, written by the compiled writer: it walks the log
+    itself (``hhr_mcap.LogWalk`` over hhr.lcmlog.LogReader's map, LogReader's walk and damage
+    handling) and writes each bus message's JSON and what the export derives from the poses, the
+    joint angles and the targets (/tf of each pose and of the tool chain, the ESKF-vs-truth and
+    tip errors) with no Python per message (``Writer.pump``). It hands Python only what Python
+    derives (the scene's progress, RIG_STATUS, paint, PM_OUTPUT), the first event of each
+    (channel, type), payloads that do not decode, and notes: a derived channel to register, a
+    failed derived view."""
+    import mmap
+
+    import hhr_mcap
+    from hhr.lcmlog import RELEASE_BYTES, LogReader, Problem
+    w = sink.w
     write = sink.write
-    write_lcm = sink.w.write_lcm
+    write_lcm = w.write_lcm
+    pump = w.pump
     routes: dict[tuple, tuple | None] = {}
     r: Any    # a route, None (not an hhr type) or False (not seen yet)
-    set_tip = sink.w.set_tip
-    tip = None
     undecoded = conv.undecoded
     derive_errors = conv.derive_errors
-    done = n = 0
+    slot_topic = {0: lambda: conv._wk_topic("/tf", FrameTransforms), 1: conv._error_topic}
+
+    def notes():
+        for kind, v in w.take_notes():
+            if kind == "channel":       # the first derived message on it: registered now, as the Python path does
+                w.set_channel(v, sink.channel_id(slot_topic[v]()))
+            else:                       # a derived view failed: counted (Converter's key)
+                derive_errors[v] = derive_errors.get(v, 0) + 1
+
+    done = 0
     first = True
-    for log_us, channel, data, pos in events:
-        log_ns = log_us * 1000
-        n += 1
-        if first:
-            first = False
-            for t, d, pub in conv.start(log_ns):
-                write(t, d, log_ns, pub)
-        key = (channel, data[:8])
-        r = routes.get(key, False)
-        if r is False:
-            plan = conv.native_route(channel, key[1])
-            if plan is None:
-                r = None
-            else:
-                pose_derive = plan["pose_derive"]
-                if plan["tip_error"] is not None:
-                    # the writer returns the pose of the first tip error (its channel is not registered
-                    # yet): it is written from here, which registers the channel; the writer the rest
-                    def pose_derive(conv, channel, utime, p, q, pub, out, _err=plan["tip_error"]):
-                        conv._p_target(channel, utime, p, q, pub, out)
-                        sink.w.set_error_channel(sink.channel_id(_err))
-                r = (sink.lcm_route(plan), plan["decode"], plan["derive"], pose_derive)
-            routes[key] = r
-        if r is None:
-            undecoded[channel] = undecoded.get(channel, 0) + 1
-            continue
-        rid, decode, derive, pose_derive = r
-        pub = write_lcm(rid, log_ns, data)
-        if pub is None:
-            undecoded[channel] = undecoded.get(channel, 0) + 1
-            continue
-        if derive is not None or type(pub) is tuple:
-            conv._stamp_ns = log_ns
-            out: list = []
-            try:
-                if type(pub) is tuple:
-                    pub, utime, p, q = pub
-                    pose_derive(conv, channel, utime, p, q, pub, out)
+    with LogReader(log) as reader:
+        mm = reader._mm
+        release = getattr(mm, "madvise", None) if hasattr(mmap, "MADV_DONTNEED") else None
+        released = 0
+        walk = hhr_mcap.LogWalk(mm)
+        try:
+            while True:
+                ev = pump(walk)
+                if ev is None:
+                    pos = walk.pos
+                    break
+                if ev[0] == 1:
+                    _, log_us, channel, data, pos = ev
+                    log_ns = log_us * 1000
+                    if first:
+                        first = False
+                        for t, d, pub in conv.start(log_ns):
+                            write(t, d, log_ns, pub)
+                    key = (channel, data[:8])
+                    r = routes.get(key, False)
+                    if r is False:
+                        plan = conv.native_route(channel, key[1])
+                        if plan is None:
+                            r = None
+                        else:
+                            if plan["angle"] >= 0:
+                                w.set_chain(*conv._chainer().native_params())
+                            r = (sink.lcm_route(plan, channel), plan["decode"], plan["derive"], plan["pose_derive"])
+                            if r[2] is None and r[3] is None:
+                                w.bind_last(r[0])      # nothing for Python: the writer does it from now on
+                        routes[key] = r
+                    if r is None:
+                        undecoded[channel] = undecoded.get(channel, 0) + 1
+                    else:
+                        rid, decode, derive, pose_derive = r
+                        pub = write_lcm(rid, log_ns, data)
+                        notes()
+                        if pub is None:
+                            undecoded[channel] = undecoded.get(channel, 0) + 1
+                        elif derive is not None or type(pub) is tuple:
+                            conv._stamp_ns = log_ns
+                            out: list = []
+                            try:
+                                if type(pub) is tuple:
+                                    pub, utime, p, q = pub
+                                    pose_derive(conv, channel, utime, p, q, pub, out)
+                                else:
+                                    derive(conv, channel, decode(data), pub, out)
+                            except Exception as e:   # a derived view must never stop the export; counted
+                                k = f"{channel}: {type(e).__name__}: {e}"[:200]
+                                derive_errors[k] = derive_errors.get(k, 0) + 1
+                            for t, d, p in out:
+                                write(t, d, log_ns, p)
+                elif ev[0] == 2:
+                    pos = ev[1]
+                    notes()
                 else:
-                    derive(conv, channel, decode(data), pub, out)
-            except Exception as e:   # a derived view must never stop the export; counted
-                k = f"{channel}: {type(e).__name__}: {e}"[:200]
-                derive_errors[k] = derive_errors.get(k, 0) + 1
-            for t, d, p in out:
-                write(t, d, log_ns, p)
-            if conv._tip is not tip:     # the tool chain moved the tip: the writer's tip errors use it
-                tip = conv._tip
-                set_tip(tip)
-        if bar is not None and n & 0x3FFF == 0:
-            bar.update(pos - done)
-            done = pos
+                    pos = ev[1]
+                    if bar is not None:
+                        bar.update(pos - done)
+                        done = pos
+                # the pages behind the read position go back (as LogReader does), else RSS grows with the log
+                if release is not None and pos - released >= RELEASE_BYTES and pos - pos % mmap.PAGESIZE > released:
+                    upto = pos - pos % mmap.PAGESIZE
+                    release(mmap.MADV_DONTNEED, released, upto - released)
+                    released = upto
+            n = walk.events
+            problems.extend(Problem(*p) for p in walk.problems)
+        finally:
+            walk.release()
     return n, done
 
 
@@ -270,8 +310,10 @@ def export(log: Path, out: Path, scene: dict | None = None, progress: bool = Fal
     tmp = out.with_name(out.name + ".part")
     sink = McapSink(tmp, writer=writer)
     problems: list = []
-    loop = _loop_native if sink.kind == "native" else _loop_python
-    n, done = loop(read_log(log, problems), conv, sink, bar)
+    if sink.kind == "native":
+        n, done = _loop_native(log, conv, sink, bar, problems)
+    else:
+        n, done = _loop_python(read_log(log, problems), conv, sink, bar)
     res.messages_in = n
     res.undecoded = dict(conv.undecoded)
     res.derive_errors = dict(conv.derive_errors)

@@ -53,7 +53,9 @@ pub struct Capture {
     pub utime_idx: Option<usize>,
     pub pos_idx: Option<usize>,  // a double[3]
     pub quat_idx: Option<usize>, // a double[4]
+    pub angle_idx: Option<usize>, // a double[n] (JOINT_STATE's angles, for the tool chain)
     pub utime: Option<i64>,
+    pub angles: Vec<f64>,
     pub pos: [f64; 3],
     pub quat: [f64; 4],
 }
@@ -159,6 +161,8 @@ impl TypeSpec {
                             for k in 0..4 {
                                 cp.quat[k] = f64::from_be_bytes(b8(&c.b[at + 8 * k..]));
                             }
+                        } else if cp.angle_idx == Some(fi) && f.dims.len() == 1 {
+                            cp.angles = c.b[at..c.o].chunks_exact(8).map(|x| f64::from_be_bytes(b8(x))).collect();
                         }
                     }
                 }
@@ -422,18 +426,27 @@ fn varint(out: &mut Vec<u8>, mut n: u64) {
 /// Converter._p_target writes (orjson of the dict; the norm summed as Python's `sum` does, from 0).
 pub fn tip_error(out: &mut Vec<u8>, utime: i64, tip: &[f64; 3], pos: &[f64; 3]) {
     let e = [tip[0] - pos[0], tip[1] - pos[1], tip[2] - pos[2]];
+    error_json(out, utime, b"tip_err_m", b"tip_err_norm_m", &e);
+}
+
+/// `{"utime":U,"<name>":[e0,e1,e2],"<norm>":N}`: an /hhr/error message as Converter._error writes it.
+pub fn error_json(out: &mut Vec<u8>, utime: i64, name: &[u8], norm_name: &[u8], e: &[f64; 3]) {
     let norm = (0.0 + e[0] * e[0] + e[1] * e[1] + e[2] * e[2]).sqrt();
     let mut ib = itoa_buf();
     out.extend_from_slice(b"{\"utime\":");
     out.extend_from_slice(fmt_int(&mut ib, utime));
-    out.extend_from_slice(b",\"tip_err_m\":[");
+    out.extend_from_slice(b",\"");
+    out.extend_from_slice(name);
+    out.extend_from_slice(b"\":[");
     for (i, x) in e.iter().enumerate() {
         if i > 0 {
             out.push(b',');
         }
         write_f64(out, *x);
     }
-    out.extend_from_slice(b"],\"tip_err_norm_m\":");
+    out.extend_from_slice(b"],\"");
+    out.extend_from_slice(norm_name);
+    out.extend_from_slice(b"\":");
     write_f64(out, norm);
     out.push(b'}');
 }

@@ -6,10 +6,12 @@
 //! Python package's writer: it is pure Python, ~6-13 us per message, more than the whole rest of
 //! the export. Here a message costs one call (~0.3 us): the crate builds the chunks, message
 //! indexes, chunk indexes, statistics and summary, and compresses the chunks (zstd).
+mod chain;
 mod lcmjson;
+mod logwalk;
 mod sink;
 
-use std::collections::BTreeMap;
+use std::collections::{BTreeMap, HashMap};
 use std::fs::File;
 use std::io::BufWriter;
 
@@ -17,7 +19,8 @@ use mcap::records::{MessageHeader, Metadata};
 use mcap::{Compression, WriteOptions};
 use pyo3::exceptions::{PyOSError, PyValueError};
 use pyo3::prelude::*;
-use pyo3::types::PyBytes;
+use pyo3::buffer::PyBuffer;
+use pyo3::types::{PyBytes, PyList, PyTuple};
 
 use lcmjson::{Capture, Spec, TypeSpec};
 
@@ -36,8 +39,35 @@ struct Writer {
     seq: Vec<u32>,
     routes: Vec<Route>,
     buf: Vec<u8>,
-    tip: Option<[f64; 3]>, // the measured tool tip in the world (set_tip), for the routes' tip_error
-    error_channel: Option<u16>, // /hhr/error, once registered (set_error_channel)
+    tip: Option<[f64; 3]>, // the measured tool tip in the world (the chain's, or set_tip), for tip_error
+    // the channels of the derived messages, registered (set_channel) when the first one is written,
+    // as in the Python path: slot 0 /tf (the tool chain's), slot 1 /hhr/error
+    slots: [Option<u16>; 2],
+    // derived messages waiting for their slot's channel: (slot, log time, publish time, bytes)
+    pending: Vec<(usize, u64, u64, Vec<u8>)>,
+    // what Python must do after the last write: ("channel", slot) / ("derive_error", key)
+    notes: Vec<(&'static str, Note)>,
+    chain: Option<chain::Chain>,
+    track: chain::Track,
+    last_robot: Option<([f64; 3], [f64; 4])>, // STATE_ROBOT's latest pose
+    // pump: (raw channel -> [(fingerprint, route)]) written without Python; the key of the last event
+    // handed to Python (bind_last)
+    bound: HashMap<Vec<u8>, Vec<([u8; 8], usize)>>,
+    last_key: Option<(Vec<u8>, [u8; 8])>,
+    started: bool,
+}
+
+#[derive(IntoPyObject)]
+enum Note {
+    Slot(usize),
+    Key(String),
+}
+
+/// What one write_route did.
+enum Wrote {
+    Failed, // not decoded: nothing written
+    Pub(u64),
+    Pose(u64, Option<i64>, [f64; 3], Option<[f64; 4]>),
 }
 
 /// An LCM (channel, type) written by `write_lcm`: its JSON on one channel, optionally its pose as
@@ -51,6 +81,9 @@ struct Route {
     tf: Option<(u16, Vec<u8>, Vec<u8>)>, // channel, parent, child
     give_pose: bool,
     tip_error: bool, // {utime, tip_err_m = tip - pos, tip_err_norm_m} on /hhr/error
+    track: u8, // 1: STATE_ROBOT (the ESKF track, the latest pose), 2: TRUTH_ROBOT (its error on /hhr/error)
+    angle_idx: Option<usize>, // Some: JOINT_STATE, the tool chain from this field (/tf, the tip)
+    channel: String,          // for the derive_errors key
 }
 
 fn idx(i: i64) -> Option<usize> {
@@ -103,7 +136,9 @@ impl Writer {
             .map_err(os_err)?;
         let w = sink::Sink::new(w, thread).map_err(os_err)?;
         Ok(Writer { w, seq: Vec::new(), routes: Vec::new(), buf: Vec::with_capacity(4096), tip: None,
-                   error_channel: None })
+                   slots: [None, None], pending: Vec::new(), notes: Vec::new(), chain: None,
+                   track: chain::Track::default(), last_robot: None, bound: HashMap::new(), last_key: None,
+                   started: false })
     }
 
     /// Register a schema; returns its id.
@@ -144,12 +179,16 @@ impl Writer {
     /// publish time from field `utime_idx` (-1: none); `pos_idx` / `quat_idx`: a double[3] / [4]
     /// field read while writing; with `tf` = (channel, parent, child) the pose is also written as a
     /// foxglove.FrameTransforms; with `give_pose` `write_lcm` returns it; with `tip_error` the
-    /// position's error against the tip of `set_tip` is written on the channel of
-    /// `set_error_channel`, as Converter._p_target writes it (until that channel is set, such a
-    /// message's pose is returned instead, for the caller to register the channel: a channel is
-    /// registered when its first message is written, as in the Python path). Returns the route's id.
+    /// position's error against the tip is written on /hhr/error, as Converter._p_target writes it;
+    /// `track` 1 (STATE_ROBOT): the pose is kept for the truth match and the tip, 2 (TRUTH_ROBOT):
+    /// its error against the nearest kept state on /hhr/error (Converter._p_state); `angle_idx`
+    /// (JOINT_STATE): the tool chain of that double[n] field as /tf and the tip (set_chain first;
+    /// Converter._d_joints). A derived message whose channel is not registered yet waits for
+    /// `set_channel` (a note says so, see `take_notes`), so channels are registered in the order
+    /// the Python path registers them. `channel`: the bus channel, for the derive_errors keys.
+    /// Returns the route's id.
     #[pyo3(signature = (spec, json_channel, utime_idx, pos_idx = -1, quat_idx = -1, tf = None, give_pose = false,
-                        tip_error = false))]
+                        tip_error = false, track = 0, angle_idx = -1, channel = String::new()))]
     #[allow(clippy::too_many_arguments)]
     fn add_lcm_route(
         &mut self,
@@ -161,6 +200,9 @@ impl Writer {
         tf: Option<(u16, String, String)>,
         give_pose: bool,
         tip_error: bool,
+        track: u8,
+        angle_idx: i64,
+        channel: String,
     ) -> PyResult<usize> {
         let spec = TypeSpec::new(&spec).map_err(PyValueError::new_err)?;
         for c in std::iter::once(json_channel).chain(tf.as_ref().map(|t| t.0)) {
@@ -174,6 +216,14 @@ impl Writer {
         if tip_error && (pos_idx < 0 || utime_idx < 0) {
             return Err(PyValueError::new_err("a tip error needs the utime and pos fields"));
         }
+        if track > 2 || (track == 1 && (pos_idx < 0 || quat_idx < 0 || utime_idx < 0))
+            || (track == 2 && (pos_idx < 0 || utime_idx < 0))
+        {
+            return Err(PyValueError::new_err("track 1 needs utime, pos and quat; track 2 utime and pos"));
+        }
+        if angle_idx >= 0 && self.chain.is_none() {
+            return Err(PyValueError::new_err("a tool chain route needs set_chain first"));
+        }
         self.routes.push(Route {
             spec,
             json_channel,
@@ -183,98 +233,145 @@ impl Writer {
             tf: tf.map(|(c, p, ch)| (c, p.into_bytes(), ch.into_bytes())),
             give_pose,
             tip_error,
+            track,
+            angle_idx: idx(angle_idx),
+            channel,
         });
         Ok(self.routes.len() - 1)
     }
 
-    /// Write one LCM payload (fingerprint first) through route `route`: its JSON (log time
-    /// `log_time` ns, publish time its utime, else the log time) and the route's /tf. Returns the
-    /// publish time (with `give_pose`: (publish time, utime, pos, quat or None)), or None for a
-    /// payload that does not decode (nothing written).
-    fn write_lcm<'py>(&mut self, py: Python<'py>, route: usize, log_time: u64, data: &[u8]) -> PyResult<Option<Bound<'py, PyAny>>> {
-        let r = self.routes.get(route).ok_or_else(|| PyValueError::new_err(format!("unknown route {route}")))?;
-        let mut cap = Capture {
-            utime_idx: r.utime_idx,
-            pos_idx: r.pos_idx,
-            quat_idx: r.quat_idx,
-            ..Default::default()
-        };
-        // the JSON is written in place (into the thread's batch); the publish time is the utime
-        // found while writing it, so the header is patched after
-        let seq = next_seq(&mut self.seq, r.json_channel)?;
-        let mut header = MessageHeader { channel_id: r.json_channel, sequence: seq, log_time, publish_time: log_time };
-        let mut ok = true;
-        let spec = &r.spec;
-        let capref = &mut cap;
-        let written = self
-            .w
-            .write_with_header(&mut header, &mut self.buf, |out, h| {
-                if spec.to_json(data, out, capref).is_err() {
-                    ok = false;
-                    return false;
-                }
-                h.publish_time = match capref.utime {
-                    Some(u) if u >= 0 => (u as u64).checked_mul(1000).unwrap_or(log_time),
-                    _ => log_time,
-                };
-                true
-            })
-            .map_err(os_err)?;
-        if !written || !ok {
-            // nothing written: the sequence number is not used
-            self.seq[r.json_channel as usize] = self.seq[r.json_channel as usize].wrapping_sub(1);
-            return Ok(None);
-        }
-        let publish_time = header.publish_time;
-        if let Some((c, parent, child)) = &r.tf {
-            let seq = next_seq(&mut self.seq, *c)?;
-            let header = MessageHeader { channel_id: *c, sequence: seq, log_time, publish_time };
-            let (pos, quat) = (cap.pos, cap.quat);
-            self.w
-                .write_with(header, &mut self.buf, |out| {
-                    lcmjson::frame_transform(out, log_time, parent, child, &pos, &quat);
-                    true
-                })
-                .map_err(os_err)?;
-        }
-        let give_pose = r.give_pose;
-        if let (true, Some(tip), Some(utime)) = (r.tip_error, self.tip, cap.utime) {
-            let Some(c) = self.error_channel else {
-                let t = (publish_time, cap.utime, (cap.pos[0], cap.pos[1], cap.pos[2]), None::<(f64, f64, f64, f64)>);
-                return Ok(Some(t.into_pyobject(py)?.into_any()));
-            };
-            let seq = next_seq(&mut self.seq, c)?;
-            let header = MessageHeader { channel_id: c, sequence: seq, log_time, publish_time };
-            let pos = cap.pos;
-            self.w
-                .write_with(header, &mut self.buf, |out| {
-                    lcmjson::tip_error(out, utime, &tip, &pos);
-                    true
-                })
-                .map_err(os_err)?;
-        }
-        if give_pose {
-            let quat = if r.quat_idx.is_some() { Some(cap.quat) } else { None };
-            let t = (publish_time, cap.utime, (cap.pos[0], cap.pos[1], cap.pos[2]),
-                     quat.map(|q| (q[0], q[1], q[2], q[3])));
-            return Ok(Some(t.into_pyobject(py)?.into_any()));
-        }
-        Ok(Some(publish_time.into_pyobject(py)?.into_any()))
+    /// The tool chain's geometry (convert.ToolChain.native_params): t_delta, q_delta, t_pitch,
+    /// t_yaw, t_tip, q_nozzle, R_nozzle (rows), t_nozzle, the delta's rb - re, upper arm, forearm²,
+    /// the three arm directions (cos, sin).
+    #[allow(clippy::too_many_arguments)]
+    fn set_chain(
+        &mut self,
+        t_delta: [f64; 3],
+        q_delta: [f64; 4],
+        t_pitch: [f64; 3],
+        t_yaw: [f64; 3],
+        t_tip: [f64; 3],
+        q_nozzle: [f64; 4],
+        r_nozzle: [[f64; 3]; 3],
+        t_nozzle: [f64; 3],
+        rb_re: f64,
+        l: f64,
+        f2: f64,
+        u: [(f64, f64); 3],
+    ) {
+        self.chain = Some(chain::Chain { t_delta, q_delta, t_pitch, t_yaw, t_tip, q_nozzle, r_nozzle, t_nozzle,
+                                         rb_re, l, f2, u });
     }
 
-    /// The measured tool tip in the world (the tool chain on the latest STATE_ROBOT), for the
-    /// routes with a tip_error; None: not known (no error is written).
+    /// Write one LCM payload (fingerprint first) through route `route`: its JSON (log time
+    /// `log_time` ns, publish time its utime, else the log time) and the route's derived
+    /// messages. Returns the publish time (with `give_pose`: (publish time, utime, pos, quat or
+    /// None)), or None for a payload that does not decode (nothing written). Then `take_notes`.
+    fn write_lcm<'py>(&mut self, py: Python<'py>, route: usize, log_time: u64, data: &[u8]) -> PyResult<Option<Bound<'py, PyAny>>> {
+        if route >= self.routes.len() {
+            return Err(PyValueError::new_err(format!("unknown route {route}")));
+        }
+        Ok(match self.write_route(route, log_time, data).map_err(os_err)? {
+            Wrote::Failed => None,
+            Wrote::Pub(p) => Some(p.into_pyobject(py)?.into_any()),
+            Wrote::Pose(p, u, pos, quat) => {
+                let t = (p, u, (pos[0], pos[1], pos[2]), quat.map(|q| (q[0], q[1], q[2], q[3])));
+                Some(t.into_pyobject(py)?.into_any())
+            }
+        })
+    }
+
+    /// What the last writes left for Python, in order: ("channel", slot): register that slot's
+    /// topic (0 /tf, 1 /hhr/error) and `set_channel` it; ("derive_error", key): a derived view
+    /// failed (Converter's derive_errors key).
+    fn take_notes<'py>(&mut self, py: Python<'py>) -> PyResult<Bound<'py, PyList>> {
+        let notes = std::mem::take(&mut self.notes);
+        PyList::new(py, notes.into_iter().map(|(k, n)| (k, n)))
+    }
+
+    /// The channel of a derived slot (0 /tf, 1 /hhr/error); writes what waited for it.
+    fn set_channel(&mut self, slot: usize, channel_id: u16) -> PyResult<()> {
+        if slot > 1 || self.seq.get(channel_id as usize).is_none() {
+            return Err(PyValueError::new_err(format!("slot {slot} / channel id {channel_id}")));
+        }
+        self.slots[slot] = Some(channel_id);
+        while let Some((s, _, _, _)) = self.pending.first() {
+            let Some(c) = self.slots[*s] else { break };
+            let (_, log_time, publish_time, bytes) = self.pending.remove(0);
+            self.put(c, log_time, publish_time, &bytes).map_err(os_err)?;
+        }
+        Ok(())
+    }
+
+    /// The measured tool tip in the world, for the routes with a tip_error (the tool chain routes
+    /// set it themselves); None: not known (no error is written).
     #[pyo3(signature = (tip))]
     fn set_tip(&mut self, tip: Option<(f64, f64, f64)>) {
         self.tip = tip.map(|t| [t.0, t.1, t.2]);
     }
 
-    /// The channel of /hhr/error, for the routes with a tip_error.
+    /// The channel of /hhr/error (set_channel(1, ...)).
     fn set_error_channel(&mut self, channel_id: u16) -> PyResult<()> {
-        if self.seq.get(channel_id as usize).is_none() {
-            return Err(PyValueError::new_err(format!("unknown channel id {channel_id}")));
+        self.set_channel(1, channel_id)
+    }
+
+    /// Write the events of `walk` (a LogWalk) whose (channel, fingerprint) is bound (`bind_last`)
+    /// straight from the log: no Python per message. Stops and returns what needs Python: None at
+    /// the end of the log; (0, offset) after `max_events` events or `max_bytes` bytes (progress);
+    /// (1, log utime us, channel, payload, offset): an event for Python to write (the first, an
+    /// unbound key, one that does not decode: nothing of it written); (2, offset): an event was
+    /// written and left notes (`take_notes`).
+    #[pyo3(signature = (walk, max_events = 16384, max_bytes = 8 << 20))]
+    fn pump<'py>(&mut self, py: Python<'py>, walk: &Bound<'py, LogWalk>, max_events: usize, max_bytes: usize)
+        -> PyResult<Option<Bound<'py, PyTuple>>> {
+        let mut lw = walk.borrow_mut();
+        let LogWalk { buf, walk: wk } = &mut *lw;
+        let Some(buf) = buf.as_ref() else { return Err(PyValueError::new_err("LogWalk released")) };
+        // SAFETY: the buffer (LogReader's read-only map) stays exported, so mapped, while we hold it
+        let mm: &[u8] = unsafe { std::slice::from_raw_parts(buf.buf_ptr() as *const u8, buf.len_bytes()) };
+        let start = wk.pos;
+        for _ in 0..max_events {
+            let Some((_off, _num, ts, ch, data)) = wk.next(mm) else { return Ok(None) };
+            let pos = wk.pos;
+            let rid = if self.started && ts >= 0 && ts <= (u64::MAX / 1000) as i64 && data.len() >= 8 {
+                let fp: [u8; 8] = data[..8].try_into().unwrap();
+                self.bound.get(ch).and_then(|v| v.iter().find(|(f, _)| *f == fp)).map(|e| e.1)
+            } else {
+                None
+            };
+            let handed = match rid {
+                None => true,
+                Some(r) => matches!(self.write_route(r, ts as u64 * 1000, data).map_err(os_err)?, Wrote::Failed),
+            };
+            if handed {
+                self.started = true;
+                self.last_key = if data.len() >= 8 { Some((ch.to_vec(), data[..8].try_into().unwrap())) } else { None };
+                let chs = String::from_utf8_lossy(ch);
+                return Ok(Some(PyTuple::new(py, [1i64.into_pyobject(py)?.into_any(), ts.into_pyobject(py)?.into_any(),
+                    chs.into_pyobject(py)?.into_any(), PyBytes::new(py, data).into_any(),
+                    pos.into_pyobject(py)?.into_any()])?));
+            }
+            if !self.notes.is_empty() {
+                return Ok(Some(PyTuple::new(py, [2usize, pos])?));
+            }
+            if pos - start >= max_bytes {
+                break;
+            }
         }
-        self.error_channel = Some(channel_id);
+        Ok(Some(PyTuple::new(py, [0usize, wk.pos])?))
+    }
+
+    /// `pump` writes the (channel, fingerprint) of the event it last handed over through `route`
+    /// from now on (a route with nothing left for Python to derive).
+    fn bind_last(&mut self, route: usize) -> PyResult<()> {
+        if route >= self.routes.len() {
+            return Err(PyValueError::new_err(format!("unknown route {route}")));
+        }
+        if let Some((ch, fp)) = self.last_key.take() {
+            let v = self.bound.entry(ch).or_default();
+            v.retain(|(f, _)| *f != fp);
+            v.push((fp, route));
+        }
         Ok(())
     }
 
@@ -286,6 +383,183 @@ impl Writer {
     /// Write the summary and close the file; returns {channel id: messages written}.
     fn finish(&mut self) -> PyResult<BTreeMap<u16, u64>> {
         self.w.finish().map_err(os_err)
+    }
+}
+
+impl Writer {
+    fn put(&mut self, c: u16, log_time: u64, publish_time: u64, bytes: &[u8]) -> Result<(), String> {
+        let seq = next_seq(&mut self.seq, c).map_err(|e| e.to_string())?;
+        let header = MessageHeader { channel_id: c, sequence: seq, log_time, publish_time };
+        self.w.write_with(header, &mut self.buf, |out| {
+            out.extend_from_slice(bytes);
+            true
+        })?;
+        Ok(())
+    }
+
+    /// A derived message on a slot's channel, or kept until Python registers it.
+    fn emit(&mut self, slot: usize, log_time: u64, publish_time: u64, bytes: Vec<u8>) -> Result<(), String> {
+        match self.slots[slot] {
+            Some(c) if self.pending.is_empty() => self.put(c, log_time, publish_time, &bytes),
+            _ => {
+                if !self.pending.iter().any(|p| p.0 == slot) {
+                    self.notes.push(("channel", Note::Slot(slot)));
+                }
+                self.pending.push((slot, log_time, publish_time, bytes));
+                Ok(())
+            }
+        }
+    }
+
+    fn write_route(&mut self, route: usize, log_time: u64, data: &[u8]) -> Result<Wrote, String> {
+        let r = &self.routes[route];
+        let mut cap = Capture {
+            utime_idx: r.utime_idx,
+            pos_idx: r.pos_idx,
+            quat_idx: r.quat_idx,
+            angle_idx: r.angle_idx,
+            ..Default::default()
+        };
+        // the JSON is written in place (into the thread's batch); the publish time is the utime
+        // found while writing it, so the header is patched after
+        let jc = r.json_channel;
+        let seq = next_seq(&mut self.seq, jc).map_err(|e| e.to_string())?;
+        let mut header = MessageHeader { channel_id: jc, sequence: seq, log_time, publish_time: log_time };
+        let mut ok = true;
+        let spec = &r.spec;
+        let capref = &mut cap;
+        let written = self.w.write_with_header(&mut header, &mut self.buf, |out, h| {
+            if spec.to_json(data, out, capref).is_err() {
+                ok = false;
+                return false;
+            }
+            h.publish_time = match capref.utime {
+                Some(u) if u >= 0 => (u as u64).checked_mul(1000).unwrap_or(log_time),
+                _ => log_time,
+            };
+            true
+        })?;
+        if !written || !ok {
+            // nothing written: the sequence number is not used
+            self.seq[jc as usize] = self.seq[jc as usize].wrapping_sub(1);
+            return Ok(Wrote::Failed);
+        }
+        let publish_time = header.publish_time;
+        let r = &self.routes[route];
+        let (track, tip_error, give_pose, has_quat, chain_route) =
+            (r.track, r.tip_error, r.give_pose, r.quat_idx.is_some(), r.angle_idx.is_some());
+        if let Some((c, parent, child)) = &r.tf {
+            let seq = next_seq(&mut self.seq, *c).map_err(|e| e.to_string())?;
+            let header = MessageHeader { channel_id: *c, sequence: seq, log_time, publish_time };
+            let (pos, quat) = (cap.pos, cap.quat);
+            self.w.write_with(header, &mut self.buf, |out| {
+                lcmjson::frame_transform(out, log_time, parent, child, &pos, &quat);
+                true
+            })?;
+        }
+        if track == 1 {
+            if let Some(u) = cap.utime {
+                self.track.push(u, cap.pos);
+            }
+            self.last_robot = Some((cap.pos, cap.quat));
+        } else if track == 2 {
+            if let Some(u) = cap.utime {
+                if let Some(e) = self.track.error(u, &cap.pos) {
+                    let mut b = Vec::with_capacity(128);
+                    lcmjson::error_json(&mut b, u, b"eskf_pos_err_m", b"eskf_pos_err_norm_m", &e);
+                    self.emit(1, log_time, publish_time, b)?;
+                }
+            }
+        }
+        if chain_route {
+            let ch = self.chain.as_ref().expect("set_chain before a chain route");
+            match ch.frames(&cap.angles) {
+                Err((ty, msg)) => {
+                    let key: String = format!("{}: {ty}: {msg}", self.routes[route].channel).chars().take(200).collect();
+                    self.notes.push(("derive_error", Note::Key(key)));
+                }
+                Ok(frames) => {
+                    if !frames.is_empty() {
+                        let mut b = Vec::with_capacity(128 * frames.len());
+                        for (p, c, t, q) in &frames {
+                            lcmjson::frame_transform(&mut b, log_time, p.as_bytes(), c.as_bytes(), t, q);
+                        }
+                        self.emit(0, log_time, publish_time, b)?;
+                    }
+                    if frames.len() == 5 {
+                        if let Some((pos, quat)) = &self.last_robot {
+                            self.tip = Some(chain::tip_in_world(&frames, pos, quat));
+                        }
+                    }
+                }
+            }
+        }
+        if let (true, Some(tip), Some(utime)) = (tip_error, self.tip, cap.utime) {
+            let mut b = Vec::with_capacity(128);
+            lcmjson::tip_error(&mut b, utime, &tip, &cap.pos);
+            self.emit(1, log_time, publish_time, b)?;
+        }
+        if give_pose {
+            return Ok(Wrote::Pose(publish_time, cap.utime, cap.pos, if has_quat { Some(cap.quat) } else { None }));
+        }
+        Ok(Wrote::Pub(publish_time))
+    }
+}
+
+/// An lcm-logger file's events, walked as hhr.lcmlog.LogReader walks them (src/logwalk.rs), over a
+/// buffer (LogReader's memory map): LogWalk(buffer); iterating gives (offset, event number,
+/// timestamp us, channel, data); `problems` the damaged stretches as (kind, offset, skipped,
+/// lost_events, detail); `release()` lets go of the buffer (before the map is closed).
+#[pyclass(module = "hhr_mcap", unsendable)]
+struct LogWalk {
+    buf: Option<PyBuffer<u8>>,
+    walk: logwalk::Walk,
+}
+
+#[pymethods]
+impl LogWalk {
+    #[new]
+    fn new(buffer: &Bound<'_, PyAny>) -> PyResult<Self> {
+        let buf = PyBuffer::<u8>::get(buffer)?;
+        if !buf.is_c_contiguous() {
+            return Err(PyValueError::new_err("LogWalk needs a contiguous buffer"));
+        }
+        Ok(LogWalk { buf: Some(buf), walk: logwalk::Walk::default() })
+    }
+
+    fn __iter__(slf: PyRef<'_, Self>) -> PyRef<'_, Self> {
+        slf
+    }
+
+    fn __next__<'py>(&mut self, py: Python<'py>) -> PyResult<Option<Bound<'py, PyTuple>>> {
+        let Some(buf) = self.buf.as_ref() else { return Err(PyValueError::new_err("LogWalk released")) };
+        // SAFETY: as in Writer.pump
+        let mm: &[u8] = unsafe { std::slice::from_raw_parts(buf.buf_ptr() as *const u8, buf.len_bytes()) };
+        let Some((off, num, ts, ch, data)) = self.walk.next(mm) else { return Ok(None) };
+        Ok(Some(PyTuple::new(py, [off.into_pyobject(py)?.into_any(), num.into_pyobject(py)?.into_any(),
+            ts.into_pyobject(py)?.into_any(), String::from_utf8_lossy(ch).into_pyobject(py)?.into_any(),
+            PyBytes::new(py, data).into_any()])?))
+    }
+
+    #[getter]
+    fn problems(&self) -> Vec<(&'static str, usize, usize, i128, String)> {
+        self.walk.problems.iter().map(|p| (p.kind, p.offset, p.skipped, p.lost_events, p.detail.clone())).collect()
+    }
+
+    /// Intact events walked so far.
+    #[getter]
+    fn events(&self) -> u64 {
+        self.walk.events
+    }
+
+    /// The offset reached.
+    #[getter]
+    fn pos(&self) -> usize {
+        self.walk.pos
+    }
+
+    fn release(&mut self) {
+        self.buf = None;
     }
 }
 
@@ -353,6 +627,7 @@ fn format_floats<'py>(py: Python<'py>, v: Vec<f64>) -> Bound<'py, PyBytes> {
 fn hhr_mcap(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<Writer>()?;
     m.add_class::<LcmCodec>()?;
+    m.add_class::<LogWalk>()?;
     m.add_function(wrap_pyfunction!(frame_transform, m)?)?;
     m.add_function(wrap_pyfunction!(format_floats, m)?)?;
     m.add_function(wrap_pyfunction!(tip_error, m)?)?;

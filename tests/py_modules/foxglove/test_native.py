@@ -305,3 +305,119 @@ def test_tip_error_is_the_converters():
         out = []
         conv._p_target("EE_TARGET", u, pos, None, 0, out)
         assert hhr_mcap.tip_error(u, list(tip), list(pos)) == out[0][1]
+
+
+def edge_log(path, n=3000, seed=7):
+    """JOINT_STATE with every case of the tool chain: 5 joints (reachable, unreachable: the forearm
+    spheres do not meet, NaN, +-inf, a division by zero), 1 joint (single-axis), 3 joints (no
+    chain), the first one before any STATE_ROBOT (no tip, /tf not yet registered); TRUTH_ROBOT
+    near, far from and before any STATE_ROBOT, out of order; EE_TARGET with and without a tip."""
+    import lcm
+    rnd = random.Random(seed)
+    w = lcm.EventLog(str(path), "w", overwrite=True)
+    st, js, ee = msgs.state2_t(), msgs.joint_state2_t(), msgs.ee_target2_t()
+    t0 = 1_797_000_000_000_000
+
+    def angles():
+        k = rnd.random()
+        if k < 0.1:
+            return [rnd.choice([math.nan, math.inf, -math.inf, 1e300, 0.0]) for _ in range(5)]
+        if k < 0.2:
+            return [rnd.uniform(-3.2, 3.2) for _ in range(5)]          # often unreachable
+        if k < 0.25:
+            return [rnd.uniform(-0.2, 0.3)]                           # single-axis
+        if k < 0.28:
+            return [0.5, 0.5, 0.5]
+        if k < 0.31:
+            a = rnd.uniform(-1, 1)
+            return [a, a, a] + [rnd.choice([math.inf, math.nan, 0.2]), rnd.choice([-math.inf, 0.1])]
+        return [0.5 + rnd.gauss(0, 0.2) for _ in range(3)] + [rnd.gauss(0, 0.5), rnd.gauss(0, 0.5)]
+
+    for k in range(n):
+        u, lt = 1_000_000_000 + k * 1000, t0 + k * 1000
+        a = angles()
+        js.utime, js.n, js.angle, js.vel = u, len(a), a, [0.0] * len(a)
+        w.write_event(lt, "JOINT_STATE", js.encode())
+        if k > 2:
+            st.utime, st.pos, st.quat = u, [rand_double(rnd) if k % 97 == 0 else rnd.gauss(0, 1) for _ in range(3)], \
+                (math.cos(k * 1e-3), 0.0, math.sin(k * 1e-3), 0.0)
+            w.write_event(lt + 10, "STATE_ROBOT", st.encode())
+        if k % 3 == 0:
+            st.utime = u + rnd.choice([0, -4000, 4999, 5001, -20000, 1000, -(k % 70) * 1000])
+            st.pos = [rnd.gauss(0, 1) for _ in range(3)]
+            w.write_event(lt + 20, "TRUTH_ROBOT", st.encode())
+        if k % 2 == 1:
+            ee.utime, ee.pos = u, [rnd.gauss(0, 1) for _ in range(3)]
+            w.write_event(lt + 30, "EE_TARGET", ee.encode())
+    w.close()
+
+
+def test_tool_chain_and_truth_match_in_the_writer_are_the_converters_on_edge_cases(tmp_path):
+    """The writer's own tool chain (/tf of the links, the tip) and ESKF truth match give the
+    Python converter's bytes, and the same derive_errors (same keys, same counts, same order)."""
+    from hhr.foxglove import export as ex
+    log = tmp_path / "e.lcmlog"
+    edge_log(log)
+    rn = ex.export(log, tmp_path / "n.mcap", writer="native")
+    rp = ex.export(log, tmp_path / "p.mcap", writer="python")
+    assert list(rn.derive_errors.items()) == list(rp.derive_errors.items())
+    assert {"JOINT_STATE: ValueError: the forearm spheres do not meet", "JOINT_STATE: ValueError: math domain error"} \
+        <= set(rn.derive_errors)
+    assert rn.summary() == rp.summary()
+    n, p = mcap_content(tmp_path / "n.mcap"), mcap_content(tmp_path / "p.mcap")
+    errs = [json.loads(m[10]) for m in n[0] if m[4] == "/hhr/error"]
+    assert any("tip_err_m" in e for e in errs) and any("eskf_pos_err_m" in e for e in errs)
+    assert sum(m[4] == "/tf" for m in n[0]) > 1000
+    assert n == p
+
+
+def damaged(rnd: random.Random, b: bytes) -> bytes:
+    """``b`` with a few random injuries: bytes overwritten, garbage (sometimes a sync word) put in,
+    a stretch cut out, the tail cut off."""
+    from hhr.lcmlog import SYNC_BYTES
+    b = bytearray(b)
+    for _ in range(rnd.randint(1, 4)):
+        k, at = rnd.random(), rnd.randrange(len(b))
+        if k < 0.3:
+            for i in range(rnd.randint(1, 40)):
+                if at + i < len(b):
+                    b[at + i] = rnd.randrange(256)
+        elif k < 0.55:
+            junk = bytes(rnd.randrange(256) for _ in range(rnd.randint(1, 60)))
+            if rnd.random() < 0.5:
+                junk = junk[:5] + SYNC_BYTES + junk[5:]
+            b[at:at] = junk
+        elif k < 0.8:
+            del b[at:at + rnd.randint(1, 300)]
+        else:
+            del b[at:]
+    return bytes(b)
+
+
+def test_log_walk_reads_what_lcmlog_reads_on_damaged_logs(tmp_path):
+    """hhr_mcap.LogWalk (the export's reader) yields LogReader's events and records its problems
+    (kind, offset, bytes skipped, events lost, detail) on 300 randomly damaged logs."""
+    from hhr.lcmlog import LogReader
+    log = tmp_path / "d.lcmlog"
+    drawing_log(log, seconds=0.3)
+    good = log.read_bytes()
+    rnd = random.Random(5)
+    kinds = set()
+    for i in range(300):
+        data = good if i == 0 else damaged(rnd, good)
+        p = tmp_path / f"x{i % 2}.lcmlog"
+        p.write_bytes(data)
+        with LogReader(p) as r:
+            want = [(e.offset, e.number, e.timestamp, e.channel, e.data) for e in r]
+            wp = [(x.kind, x.offset, x.skipped, x.lost_events, x.detail) for x in r.problems]
+            walk = hhr_mcap.LogWalk(r._mm)
+            got = list(walk)
+            gp = walk.problems
+            walk.release()
+        assert got == want, i
+        assert gp == wp, i
+        kinds |= {x[0] for x in wp}
+        if i == 0:
+            assert not wp and len(want) > 1000
+    assert kinds == {"corrupt", "truncated"}
+    assert list(hhr_mcap.LogWalk(b"")) == []
