@@ -13,12 +13,13 @@ import hmac
 import os
 import ssl
 import threading
+from collections.abc import Mapping
 from pathlib import Path
 
 SUBPROTOCOLS = ("foxglove.sdk.v1", "foxglove.websocket.v1")
 
 
-def token_of(query: dict, headers: dict) -> str | None:
+def token_of(query: Mapping[str, str], headers: Mapping[str, str]) -> str | None:
     """The token a request carries (query ``token`` or a Bearer header), or None."""
     given = query.get("token")
     auth = headers.get("Authorization", "")
@@ -36,6 +37,8 @@ class TokenGate:
         self.counters = counters
         self.fingerprint = None
         if cert:
+            if not key:
+                raise ValueError("--cert needs --key (the certificate's private key)")
             cert_p, key_p = Path(cert), Path(key)
         else:
             from hhr.viewer.process import self_signed

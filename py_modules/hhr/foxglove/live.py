@@ -23,6 +23,7 @@ from __future__ import annotations
 import sys
 import time
 from pathlib import Path
+from typing import Any
 
 from hhr.foxglove.convert import Converter, Topic
 
@@ -34,9 +35,9 @@ class LiveSink:
 
     def __init__(self, context):
         self.context = context
-        self.channels: dict[tuple, object] = {}
+        self.channels: dict[tuple, Any] = {}     # Topic.key -> foxglove.Channel
 
-    def channel(self, t: Topic):
+    def channel(self, t: Topic) -> Any:
         ch = self.channels.get(t.key)
         if ch is None:
             from foxglove import Channel, Schema
@@ -167,18 +168,19 @@ def run(proc, args) -> int:
         if not outs:
             counters["undecoded"] += 1
             return
+        chans: tuple[Any, ...]
         if len(outs) == 1:      # most messages: no derived topic, or it is not wanted
             t, d, pub = outs[0]
             ch = sink_channels.get(t.key) or sink.channel(t)
             ch.log(d, log_time=t_ns)
             chans = (ch,)
         else:
-            chans = []
+            logged = []
             for t, d, pub in outs:
                 ch = sink_channels.get(t.key) or sink.channel(t)
                 ch.log(d, log_time=t_ns)
-                chans.append(ch)
-            chans = tuple(chans)
+                logged.append(ch)
+            chans = tuple(logged)
         if last is None or t_ns - last[1] >= 1_000_000_000 or len(chans) > len(last[0]):
             produced[channel] = (chans, t_ns)
         now_ns[0] = t_ns
@@ -214,7 +216,7 @@ def run(proc, args) -> int:
                 errors += 1
                 if errors > 20:
                     raise
-            t = now_ns[0]
+            now = now_ns[0]
             if pending_scene is not None and pending_scene.exists():
                 try:
                     conv.set_scene(hscene.load(pending_scene))
@@ -225,9 +227,9 @@ def run(proc, args) -> int:
                     status.message = f"scene {pending_scene}: {e}"
                     print(f"hhr-foxglove: {status.message}", file=sys.stderr, flush=True)
                 pending_scene = None
-            if t >= next_time_ns and t > 0:
-                server.broadcast_time(t)            # receive time of the latest message: the messages' clock
-                next_time_ns = t + 100_000_000
+            if now >= next_time_ns and now > 0:
+                server.broadcast_time(now)          # receive time of the latest message: the messages' clock
+                next_time_ns = now + 100_000_000
                 status.counters["clients_channels"] = sum(1 for c in sink.channels.values() if c.has_sinks())
                 for ch, n in conv.undecoded.items():
                     status.counters[f"undecoded:{ch}"] = n
