@@ -1,5 +1,6 @@
 """make bench-deploy: a rig on the real procman across two hosts (network
-namespaces robot and desk joined by veth pairs to a bridge, tests' hhr.rig.netns).
+namespaces robot and desk joined by veth pairs to a bridge, hhr.rig.netns as the tests use it;
+the real procman by hhr.rig.procman).
 
 Hop: one LCM message's one-way time (round trip / 2, an echo republishing it;
 both Python): "loopback" between two processes of one host with LCM on lo, as
@@ -21,7 +22,6 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import signal
 import subprocess
 import sys
 import time
@@ -29,10 +29,11 @@ from pathlib import Path
 
 import numpy as np
 
-REPO = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(REPO / "tests"))
-from hhr.rig import netns  # noqa: E402
-from integration.procman_util import PROCMAN_BIN, procman_bin, rig_env, start_sheriff, stop  # noqa: E402
+from hhr import REPO_ROOT as REPO
+from hhr.process import stop_children
+from hhr.rig import netns
+from hhr.rig.procman import (PROCMAN_BIN, ProcmanMissing, kill_leftovers, procman_bin, rig_env, start_sheriff,
+                             stop_sheriff)
 
 
 def hop_probe_code(url, tag, n, out):
@@ -64,7 +65,11 @@ def main():
     if why:
         print(f"bench deploy: {why}", file=sys.stderr)
         return 2
-    procman_bin()
+    try:
+        procman_bin()
+    except ProcmanMissing as e:
+        print(f"bench deploy: {e}", file=sys.stderr)
+        return 2
     from hhr.benchtime import Plan
     # a hop probe: a Python start (~2 s here) + pings 2 ms apart; the rig: its start (up to
     # ~20 s across the namespaces), 2 s settle, the window, the 2 s partition and recovery, stop
@@ -112,8 +117,7 @@ def main():
             print(json.dumps({"bench": "deploy", "hop": hop, "p50_us": round(float(np.percentile(a, 50)), 1),
                               "p99_us": round(float(np.percentile(a, 99)), 1), "n": int(a.size),
                               "lost": sent[hop] - recv[hop]}), flush=True)
-        for p in procs:
-            p.terminate()
+        stop_children(procs)
         procs.clear()
         plan.done()
 
@@ -183,18 +187,11 @@ def main():
                           "sim_realtime": round(rate("IMU") / max(ch.get("IMU", {}).get("bus_rate_hz", 0.0), 1e-9), 3),
                           "lost": lost, "loss_unknown_no_seq": loss_unknown, "partition_recover_s": None if rec is None else round(rec, 3),
                           "seconds": args.seconds}), flush=True)
-        stop(sheriff, url)
+        stop_sheriff(sheriff, url)
         plan.done()
     finally:
-        for p in procs:
-            if p.poll() is None:
-                p.send_signal(signal.SIGTERM)
-        for p in procs:
-            try:
-                p.wait(30)
-            except subprocess.TimeoutExpired:
-                p.kill()
-        stop(subprocess.Popen(["true"]), url)
+        stop_children(procs, wait_s=30)
+        kill_leftovers(url)
         lab.down()
     return 0
 

@@ -73,12 +73,9 @@ from pathlib import Path
 import numpy as np
 import serial
 
-REPO = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(REPO / "tests"))   # the harness the serial bridge's integration tests use
-
-from hhr import msgs, process  # noqa: E402
-from hhr.bridges.codecs import protocol as p  # noqa: E402
-from integration.serial_util import BusProbe, SimDevice, start_bridge  # noqa: E402
+from hhr import msgs, process
+from hhr.bridges.codecs import protocol as p
+from hhr.bridges.sims.fw_sim import BusProbe, SimDevice, start_bridge   # as the serial bridge's integration tests
 
 SYNC_TOL_US = 3000  # clock-sync error + the 1 ms control tick
 

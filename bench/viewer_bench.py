@@ -25,12 +25,11 @@ from pathlib import Path
 import numpy as np
 import psutil
 
-REPO = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(REPO / "tests"))
-sys.path.insert(0, str(REPO / "bench"))
+from hhr.benchtime import Plan
+from hhr.viewer.launch import CHROMIUM, CHROMIUM_ARGS, Viewer   # as the viewer's integration tests
 
-from integration.viewer_util import CHROMIUM, CHROMIUM_ARGS, Viewer  # noqa: E402
-from hhr.benchtime import Plan  # noqa: E402
+REPO = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(REPO / "bench"))   # serial_bench's stall probe, viewer_trace
 
 BROWSER_START_S = 10.0   # headless chromium's start on this machine
 PAGE_LOAD_S = 5.0        # a page's load (scene, mesh) before a run's warm-up

@@ -174,3 +174,28 @@ def test_no_program_imports_another_programs_main():
                   and unit(m) not in TOP})
     assert [_where(m, d) for m, d in bad if (m, d) not in MAIN_IMPORTS_PENDING] == []
     assert MAIN_IMPORTS_PENDING <= set(bad), "a pending import is gone: take it off MAIN_IMPORTS_PENDING"
+
+
+REPO = PKG.parents[1]
+
+
+def _test_modules() -> set[str]:
+    """The top-level names a bench could import from tests/ were it on sys.path (conftest, integration, ...)."""
+    tests = REPO / "tests"
+    return {p.stem for p in tests.glob("*.py")} | {p.name for p in tests.iterdir() if p.is_dir()}
+
+
+def test_benches_import_no_test_harness():
+    """Benches in bench/, harnesses in tests/: what both need is in the package (issue 17). A bench
+    neither puts tests/ on its path nor imports a module from there."""
+    harness = _test_modules()
+    assert {"conftest", "integration"} <= harness
+    bad = []
+    for f in sorted((REPO / "bench").glob("*.py")):
+        for node in ast.walk(ast.parse(f.read_text(), str(f))):
+            names = ([a.name for a in node.names] if isinstance(node, ast.Import)
+                     else [node.module or ""] if isinstance(node, ast.ImportFrom) and not node.level else [])
+            bad += [f"{f.name}:{node.lineno} imports {n}" for n in names if n.split(".")[0] in harness]
+            if isinstance(node, ast.Constant) and node.value == "tests":
+                bad.append(f"{f.name}:{node.lineno} names the tests folder")
+    assert bad == []

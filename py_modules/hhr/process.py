@@ -33,8 +33,9 @@ import os
 import signal
 import subprocess
 import sys
+import time
 import traceback
-from typing import Callable, Generic, MutableMapping, TypeVar
+from typing import Callable, Generic, Iterable, MutableMapping, TypeVar
 
 from hhr.bus import Bus, BusError, StatusReporter
 from hhr.config import ConfigError
@@ -207,13 +208,26 @@ def stop_child(child: subprocess.Popen, wait_s: float = STOP_WAIT_S) -> int:
     program's stop flag: it ends its loop and says what it has to say), up to ``wait_s`` for it to
     exit, then SIGKILL; reaped either way, a child that already ended only reaped. Returns its exit
     code (negative: the signal that ended it)."""
-    if child.poll() is None:
-        child.send_signal(signal.SIGTERM)
+    return stop_children([child], wait_s)[0]
+
+
+def stop_children(children: Iterable[subprocess.Popen], wait_s: float = STOP_WAIT_S) -> list[int]:
+    """``stop_child`` for several at once: SIGTERM to every one first (they end side by side, as a
+    rig's processes do), then up to ``wait_s`` in all for them to exit, SIGKILL to any still
+    running. Their exit codes, in order."""
+    children = list(children)
+    for child in children:
+        if child.poll() is None:
+            child.send_signal(signal.SIGTERM)
+    deadline = time.monotonic() + wait_s
+    codes = []
+    for child in children:
         try:
-            return child.wait(wait_s)
+            codes.append(child.wait(max(0.0, deadline - time.monotonic())))
         except subprocess.TimeoutExpired:
             child.kill()
-    return child.wait()
+            codes.append(child.wait())
+    return codes
 
 
 def main(prog: str, ap: argparse.ArgumentParser, run: Callable[[Process, argparse.Namespace], int],
@@ -230,5 +244,5 @@ def main(prog: str, ap: argparse.ArgumentParser, run: Callable[[Process, argpars
         return proc.fail(str(e), EXIT_BUS_ERROR)
 
 
-__all__ = ["EXIT_OK", "EXIT_BUS_ERROR", "EXIT_CONFIG_ERROR", "MEMQ_URL", "parser", "Process", "Newest", "main", "stop_child",
+__all__ = ["EXIT_OK", "EXIT_BUS_ERROR", "EXIT_CONFIG_ERROR", "MEMQ_URL", "parser", "Process", "Newest", "main", "stop_child", "stop_children",
            "Bus", "BusError", "StatusReporter", "ConfigError"]

@@ -13,7 +13,9 @@ import time
 import pytest
 
 from hhr.rig import expand_exec, parse
-from integration.procman_util import REPO, procman_bin, rig_env, start_sheriff, stop
+from hhr import REPO_ROOT as REPO
+from hhr.rig.procman import rig_env, start_sheriff, stop_sheriff
+from integration.procman_util import procman_bin
 
 PROBE = REPO / "tests" / "integration" / "argv_probe.py"
 
@@ -51,7 +53,7 @@ def test_argv_is_the_real_deputys(pm, lcm_url, tmp_path):
         while len(list((tmp_path / "out").glob("*.json"))) < len(CASES) and time.monotonic() < deadline:
             time.sleep(0.1)
     finally:
-        stop(sheriff, lcm_url)
+        stop_sheriff(sheriff, lcm_url)
     got = {p.stem: json.loads(p.read_text()) for p in (tmp_path / "out").glob("*.json")}
     assert set(got) == set(CASES), (tmp_path / "sheriff.log").read_text()
     config = parse(text)
@@ -96,7 +98,7 @@ def test_drawing_rig_runs_unchanged_under_procman_as_under_hhr_rig_run(pm, lcm_u
         status = subprocess.run([sys.executable, "-m", "hhr.cli", "rig", "status", "--wait", "2.5"], cwd=repo,
                                 env=env, capture_output=True, text=True, timeout=60)
     finally:
-        stop(sheriff, lcm_url)
+        stop_sheriff(sheriff, lcm_url)
     assert {p for r, p in seen_pm if r == "drawing-sim"} >= reporters, (seen_pm, (tmp_path / "sheriff.log").read_text())
     assert not {p for _, p in seen_pm if p.startswith("hhr-")}, seen_pm   # no default names
     assert n_pm > 100                                                     # the estimator runs
@@ -188,7 +190,7 @@ def test_committed_rig_runs_unchanged_under_procman_with_nothing_set(pm, lcm_url
         while time.monotonic() < deadline and want not in (tmp_path / "sheriff.log").read_text():
             time.sleep(0.2)
     finally:
-        stop(sheriff, lcm_url)
+        stop_sheriff(sheriff, lcm_url)
         if lab:
             lab.down()
     log = (tmp_path / "sheriff.log").read_text()

@@ -14,8 +14,11 @@ import time
 
 import pytest
 
+from hhr.process import stop_children
 from hhr.rig import netns as netns_lab
-from integration.procman_util import PROCMAN_BIN, REPO, procman_bin, rig_env, start_sheriff, stop
+from hhr import REPO_ROOT as REPO
+from hhr.rig.procman import PROCMAN_BIN, kill_leftovers, rig_env, start_sheriff, stop_sheriff
+from integration.procman_util import procman_bin
 
 pytestmark = pytest.mark.skipif(netns_lab.why_not() is not None, reason=str(netns_lab.why_not()))
 
@@ -148,16 +151,7 @@ def test_drawing_rig_across_two_hosts_survives_partition_deputy_loss_and_a_crash
         assert desk.grows("STATE_ROBOT", 0.5)
     finally:
         if "sheriff" in procs:
-            stop(procs["sheriff"], url)
-        for name in ("dep-robot", "dep-desk"):
-            if name in procs and procs[name].poll() is None:
-                procs[name].send_signal(signal.SIGTERM)
-                try:
-                    procs[name].wait(30)
-                except subprocess.TimeoutExpired:
-                    procs[name].kill()
-        for name in ("mon-robot", "mon-desk"):
-            if name in procs:
-                procs[name].terminate()
-                procs[name].wait(10)
-        stop(subprocess.Popen(["true"]), url)   # SIGKILL whatever of this test is left
+            stop_sheriff(procs["sheriff"], url)
+        stop_children([procs[n] for n in ("dep-robot", "dep-desk") if n in procs], wait_s=30)
+        stop_children([procs[n] for n in ("mon-robot", "mon-desk") if n in procs], wait_s=10)
+        kill_leftovers(url)   # SIGKILL whatever of this test is left

@@ -11,7 +11,7 @@ import numpy as np
 
 import pytest
 from conftest import program
-from integration.serial_util import BusProbe, SimDevice, now_us, start_bridge
+from hhr.bridges.sims.fw_sim import BusProbe, SimDevice, now_us, start_bridge
 from hhr.process import stop_child
 
 from hhr import msgs

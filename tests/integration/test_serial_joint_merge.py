@@ -7,7 +7,7 @@ import time
 from pathlib import Path
 
 from conftest import Heard, program
-from integration.serial_util import SimDevice
+from hhr.bridges.sims.fw_sim import SimDevice
 from hhr.process import stop_child
 
 from hhr import msgs

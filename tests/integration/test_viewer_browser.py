@@ -16,7 +16,7 @@ from PIL import Image
 
 from hhr import msgs
 from hhr.viewer import example_scene, feed, heatmap_density
-from integration.viewer_util import CHROMIUM, CHROMIUM_ARGS, Viewer
+from hhr.viewer.launch import CHROMIUM, CHROMIUM_ARGS, Viewer
 
 OUT = Path(__file__).resolve().parents[2] / "test-output" / "viewer"
 pytestmark = pytest.mark.skipif(not Path(CHROMIUM).exists(), reason="needs Debian's chromium (tools/apt-packages.txt)")

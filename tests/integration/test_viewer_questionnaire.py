@@ -15,7 +15,7 @@ from pathlib import Path
 
 import pytest
 
-from integration.viewer_util import CHROMIUM, CHROMIUM_ARGS, Viewer
+from hhr.viewer.launch import CHROMIUM, CHROMIUM_ARGS, Viewer
 
 pytestmark = pytest.mark.skipif(not Path(CHROMIUM).exists(), reason="needs Debian's chromium (tools/apt-packages.txt)")
 

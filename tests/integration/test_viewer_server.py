@@ -19,7 +19,7 @@ import pytest
 from hhr import msgs
 from hhr.paint_wire import QUANTUM
 from hhr.viewer import decode_paint_frame, example_scene, feed
-from integration.viewer_util import Viewer
+from hhr.viewer.launch import Viewer
 
 
 @pytest.fixture

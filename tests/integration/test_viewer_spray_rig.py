@@ -15,7 +15,8 @@ import numpy as np
 import pytest
 from PIL import Image
 
-from integration.viewer_util import CHROMIUM, CHROMIUM_ARGS
+from hhr.process import stop_child
+from hhr.viewer.launch import CHROMIUM, CHROMIUM_ARGS
 
 pytestmark = pytest.mark.skipif(not Path(CHROMIUM).exists(), reason="needs Debian's chromium (tools/apt-packages.txt)")
 OUT = Path(__file__).resolve().parents[2] / "test-output" / "viewer"
@@ -80,9 +81,4 @@ def test_paint_is_shown_live_on_the_running_spray_rig(lcm_url, tmp_path, repo):
         img1 = np.asarray(Image.open(io.BytesIO(shot1)).convert("RGB")).astype(int)
         assert (np.abs(img1 - img0).sum(axis=2) > 60).sum() > 200
     finally:
-        if rig.poll() is None:
-            rig.terminate()
-            try:
-                rig.wait(30)
-            except subprocess.TimeoutExpired:
-                rig.kill()
+        stop_child(rig, 30)

@@ -117,6 +117,30 @@ def test_stop_child_asks_first_and_kills_a_child_that_does_not_listen():
                 p.wait()
 
 
+def test_stop_children_asks_them_all_before_waiting_for_any(tmp_path):
+    """Two children that each end on SIGTERM only once the other has had its SIGTERM too (each
+    writes a file on it and waits for the other's): both end by themselves only if every child is
+    asked before any is waited for (one by one, the first waits for the second until killed)."""
+    from conftest import read_until
+    code = ("import os, signal, sys, time\nme, other = sys.argv[1:]\n"
+            "def on_term(*_):\n    open(me, 'w').close()\n    end = time.monotonic() + 60\n"
+            "    while not os.path.exists(other) and time.monotonic() < end:\n        time.sleep(0.01)\n"
+            "    sys.exit(0 if os.path.exists(other) else 5)\n"
+            "signal.signal(signal.SIGTERM, on_term)\nprint('up', flush=True)\ntime.sleep(600)")
+    a, b = str(tmp_path / "a"), str(tmp_path / "b")
+    kids = [subprocess.Popen([sys.executable, "-c", code, x, y], stdout=subprocess.PIPE, text=True)
+            for x, y in ((a, b), (b, a))]
+    try:
+        for k in kids:
+            read_until(k.stdout, "up", 60)
+        assert process.stop_children(kids, wait_s=30) == [0, 0]
+    finally:
+        for k in kids:
+            if k.poll() is None:
+                k.kill()
+                k.wait()
+
+
 @pytest.mark.parametrize("module", ["hhr.spray.paint_process", "hhr.drawing.process", "hhr.sim.process",
                                     "hhr.ar.process", "hhr.bridges.joint_merge"])
 def test_every_main_says_what_is_wrong_with_its_config_and_exits_2(module):

@@ -1,13 +1,13 @@
 """``hhr rig run CONFIG`` and ``hhr rig status``."""
 from __future__ import annotations
 
-import shutil
 import sys
 import time
 from typing import Any
 
 from hhr.process import EXIT_CONFIG_ERROR
 from hhr.rig import Config, ProcmanConfigError, Runner, check_config, dump, load, new_run_dir, with_args
+from hhr.rig.procman import procman_program, rig_path
 
 ARGS_HELP = ("append TEXT to command CMD's exec string for this run (repeatable), e.g. "
              "--args planner='--set task.svg=data/svg/two_lines.svg': how a run passes optional "
@@ -134,21 +134,12 @@ def cmd_config(args) -> int:
     return 0
 
 
-def procman_program(name: str) -> str | None:
-    """A procman binary: make procman's build/procman/bin first, then PATH."""
-    from hhr import REPO_ROOT
-    built = REPO_ROOT / "build" / "procman" / "bin" / name
-    return str(built) if built.exists() else shutil.which(name)
-
-
 def procman_env(lcm_url: str | None, run_dir: str | None, name: str) -> dict:
     import os
     from pathlib import Path
-    from hhr import REPO_ROOT
     from hhr.bus import lcm_url as default_url
     env = dict(os.environ)
-    env["PATH"] = os.pathsep.join([str(REPO_ROOT / "build" / "bin"), str(Path(sys.executable).parent),
-                                   str(REPO_ROOT / "build" / "procman" / "bin"), env.get("PATH", "")])
+    env["PATH"] = rig_path(env.get("PATH", ""))
     env["LCM_DEFAULT_URL"] = default_url(lcm_url)
     rd = Path(run_dir) if run_dir else new_run_dir(name)
     rd.mkdir(parents=True, exist_ok=True)

@@ -1,4 +1,11 @@
-"""Start hhr-viewer as a real process on a private bus for the viewer's tests and bench."""
+"""hhr-viewer started as a real process on a bus of its own, and the headless chromium that opens
+it: what the viewer's integration tests and bench/viewer_bench.py both run.
+
+    v = Viewer(lcm_url, scene, tmp)              # v.url: the read-only page, v.control_url: with the token
+    browser = playwright.chromium.launch(executable_path=CHROMIUM, args=CHROMIUM_ARGS, headless=True)
+    ...
+    code, stderr = v.close()
+"""
 from __future__ import annotations
 
 import json
@@ -9,6 +16,9 @@ import sys
 import threading
 import time
 from pathlib import Path
+from typing import IO
+
+from hhr.process import stop_child
 
 CHROMIUM = "/usr/bin/chromium"
 # Debian's chromium, never a browser playwright downloads. --disable-gpu leaves
@@ -26,13 +36,16 @@ class Viewer:
             p = tmp / "scene.json"
             p.write_text(json.dumps(scene))
             args += ["--scene", str(p)]
-        self.proc = subprocess.Popen(args, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-                                     env=env or os.environ.copy())
+        self.proc: subprocess.Popen[str] = subprocess.Popen(args, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                                                            text=True, env=env or os.environ.copy())
+        out, err = self.proc.stdout, self.proc.stderr
+        assert out is not None and err is not None   # both piped
+        self._err: IO[str] = err
         self.lines: list[str] = []
         self.url = self.control_url = self.token = None
         deadline = time.monotonic() + 20
         while time.monotonic() < deadline:
-            line = self.proc.stdout.readline()
+            line = out.readline()
             if not line:
                 break
             self.lines.append(line)
@@ -43,17 +56,12 @@ class Viewer:
                 break
         if self.url is None:
             self.proc.kill()
-            out, err = self.proc.communicate()
-            raise AssertionError(f"hhr-viewer did not start:\n{''.join(self.lines)}{out}\n{err}")
+            rest, said = self.proc.communicate()
+            raise AssertionError(f"hhr-viewer did not start:\n{''.join(self.lines)}{rest}\n{said}")
         # keep draining stdout so the process never blocks on a full pipe
-        threading.Thread(target=self.proc.stdout.read, daemon=True).start()
+        threading.Thread(target=out.read, daemon=True).start()
 
-    def close(self):
-        if self.proc.poll() is None:
-            self.proc.terminate()
-            try:
-                self.proc.wait(10)
-            except subprocess.TimeoutExpired:
-                self.proc.kill()
-        err = self.proc.stderr.read()
-        return self.proc.returncode, err
+    def close(self) -> tuple[int, str]:
+        """Stop it (``hhr.process.stop_child``); its exit code and everything it said on stderr."""
+        code = stop_child(self.proc, 10)
+        return code, self._err.read()

@@ -1,4 +1,16 @@
-"""Run hhr-fw-sim + hhr-serial-bridge on a real pty and LCM, for the serial bridge's integration tests and bench/serial_bench.py."""
+"""hhr-fw-sim (the serial firmware built for the host, firmware/) on a real pty, and hhr-serial-bridge
+started against it on a real LCM bus: what the serial bridge's integration tests and
+bench/serial_bench.py both run.
+
+    dev = SimDevice("hhr-fw-sim", tmp, "--robot", "single_axis")   # the device; dev.link is its pty
+    br = start_bridge("hhr-serial-bridge", "single_axis", dev.link, url)
+    bus = BusProbe(url)                                              # every message the bridge publishes
+    ...
+    stop_child(br); dev.stop()
+
+``SimDevice.events`` reads the sim's event log: what the simulated hardware really did (the ground
+truth the tests and the bench score the bridge against).
+"""
 from __future__ import annotations
 
 import json
@@ -7,6 +19,7 @@ import select
 import subprocess
 import time
 from pathlib import Path
+from typing import Any, Callable
 
 import lcm
 
@@ -21,12 +34,15 @@ class SimDevice:
     def __init__(self, sim_path: str, tmp: Path, *args: str):
         self.link = str(tmp / "ttyFW")
         self.log = tmp / "fw-sim.jsonl"
-        self.proc = subprocess.Popen([sim_path, "--link", self.link, "--log", str(self.log), *args],
-                                     stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-        line = self.proc.stdout.readline()
+        self.proc: subprocess.Popen[str] = subprocess.Popen(
+            [sim_path, "--link", self.link, "--log", str(self.log), *args],
+            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+        out, err = self.proc.stdout, self.proc.stderr
+        assert out is not None and err is not None   # both piped
+        line = out.readline()
         if "device on" not in line:
             self.stop()
-            raise RuntimeError(f"hhr-fw-sim did not start: {line!r} {self.proc.stderr.read()}")
+            raise RuntimeError(f"hhr-fw-sim did not start: {line!r} {err.read()}")
         start = self.events("start")[0]
         self.mono0_ns, self.drift = start["mono0_ns"], start["drift"]
         # this process's wall clock minus CLOCK_MONOTONIC, to map bus times onto the device's true clock
@@ -66,10 +82,15 @@ class BusProbe:
         self.lc = lcm.LCM(url)
         self.got: dict[str, list] = {k: [] for k in self.TYPES}
         for ch, cls in self.TYPES.items():
-            sub = self.lc.subscribe(ch, lambda c, d, cls=cls: self.got[c].append(cls.decode(d)))
+            sub = self.lc.subscribe(ch, self._keep(cls))
             # liblcm keeps 30 messages per subscription by default and drops the rest: 150 ms of 200 Hz
             # IMU, less than a loaded machine deschedules a test for (as hhr.bus.Bus does)
             sub.set_queue_capacity(SUBSCRIPTION_QUEUE)
+
+    def _keep(self, cls: Any) -> Callable[[str, bytes], None]:
+        def on(channel: str, data: bytes) -> None:
+            self.got[channel].append(cls.decode(data))
+        return on
 
     def spin(self, seconds: float, every=None, period_s: float = 0.1):
         """Handle messages for ``seconds``; call ``every()`` each ``period_s`` (a 10 Hz planner)."""
