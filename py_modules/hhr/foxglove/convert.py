@@ -572,24 +572,19 @@ class Converter:
                             Log(timestamp=_ts(self._stamp_ns), level=LogLevel.Info, message=text,
                                 name=f"{m.deputy_id}/{cid or '(deputy)'}", file="", line=0).encode(), pub_ns))
 
-    _DERIVE = {
+    _DERIVE = msgs.with_deprecated({     # + the deprecated types of old logs (hhr.msgs.SUCCESSOR)
         "hhr.state2_t": _d_state,
-        "hhr.state_t": _d_state,                 # deprecated types: old logs (lcmtypes/README.md)
         "hhr.rigid_body_t": _d_rigid,
         "hhr.joint_state2_t": _d_joints,
-        "hhr.joint_state_t": _d_joints,
         "hhr.ee_target2_t": _d_target,
-        "hhr.ee_target_t": _d_target,
         "hhr.line_progress2_t": _d_progress,
-        "hhr.line_progress_t": _d_progress,
         "hhr.paint_state_t": _d_paint,
         "hhr.paint_update_t": _d_paint_update,
         "hhr.process_status_t": _d_status,
         "procman_lcm.output_t": _d_pm_output,
-    }
+    }, prefix="hhr.")
 
     # the pose types of a writer with its own LCM decoder (hhr_mcap): (it writes the /tf, what Python
     # derives from the utime, pos and quat it returns, whether it writes the tip error itself)
-    _NATIVE = {"hhr.state2_t": (True, _p_state, False), "hhr.state_t": (True, _p_state, False),
-               "hhr.rigid_body_t": (True, None, False),
-               "hhr.ee_target2_t": (False, None, True), "hhr.ee_target_t": (False, None, True)}
+    _NATIVE = msgs.with_deprecated({"hhr.state2_t": (True, _p_state, False), "hhr.rigid_body_t": (True, None, False),
+                                    "hhr.ee_target2_t": (False, None, True)}, prefix="hhr.")

@@ -71,7 +71,7 @@ def _read(log_path):
     with LogReader(log_path, channels=wanted) as log:
         for _ts, ch, data in log.iter_raw():
             m = msgs.decode(data)   # by fingerprint: an old log's deprecated types (no seq) read the same
-            if type(m).__name__.replace("2_t", "_t") != wanted[ch].__name__.replace("2_t", "_t"):
+            if msgs.current_type(type(m)) is not wanted[ch]:
                 raise msgs.DecodeError(f"{ch}: {type(m).__name__}, expected {wanted[ch].__name__}")
             out[ch].append(m)
         out["_problems"] = [str(p) for p in log.problems]
