@@ -35,6 +35,10 @@ FPS = 30.0
 T_ROBOT_CAM_XYZ, T_ROBOT_CAM_RPY = [0.0, 0.02, 0.0], [np.pi, 0.0, 0.0]   # camera looks down (-z)
 
 
+class NoEncoder(RuntimeError):
+    """OpenCV's VideoWriter would not open for MJPG."""
+
+
 def board_in_target(spec: at.BoardSpec):
     bw, bh = spec.size_m
     return [-bw / 2, bh / 2, 0.0], [np.pi, 0.0, 0.0]
@@ -95,7 +99,7 @@ def make(out_dir: Path, n: int = 36, quality: int = 75, seed: int = 3) -> dict:
     video = out_dir / "clip.avi"
     wr = cv2.VideoWriter(str(video), cv2.VideoWriter_fourcc(*"MJPG"), FPS, SIZE)
     if not wr.isOpened():
-        raise RuntimeError("OpenCV has no MJPG encoder here")
+        raise NoEncoder(f"{video}: OpenCV cannot write MJPG here (no encoder, or the file cannot be made)")
     wr.set(cv2.VIDEOWRITER_PROP_QUALITY, quality)
     yy, xx = np.mgrid[0:SIZE[1], 0:SIZE[0]]
     rows = []
@@ -136,15 +140,32 @@ def make(out_dir: Path, n: int = 36, quality: int = 75, seed: int = 3) -> dict:
     return {"bytes": video.stat().st_size, **rig}
 
 
-def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+PROG = "python -m hhr.bridges.sims.aruco_clip"
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Render and encode the clip into ``out`` (on the process skeleton: ``--help``, bad options and
+    an unwritable folder exit 2, an OpenCV without an MJPG encoder exits 1)."""
+    from hhr import process
+    ap = process.parser(PROG, __doc__, config=False, bus=False)
     ap.add_argument("out", help="output folder (data/aruco_clip)")
-    ap.add_argument("--frames", type=int, default=36)
-    ap.add_argument("--quality", type=int, default=75, help="MJPG quality, 0-100")
-    a = ap.parse_args(argv)
-    info = make(Path(a.out), a.frames, a.quality)
-    print(json.dumps({"clip": str(Path(a.out) / "clip.avi"), "bytes": info["bytes"], "frames": info["frames"]}))
-    return 0
+    ap.add_argument("--frames", type=int, default=36, help="frames to render (default 36)")
+    ap.add_argument("--quality", type=int, default=75, help="MJPG quality, 0-100 (default 75)")
+
+    def run(proc: process.Process, a: argparse.Namespace) -> int:
+        if a.frames < 1:
+            ap.error("--frames must be >= 1")
+        if not 0 <= a.quality <= 100:
+            ap.error("--quality must be within 0-100")
+        try:
+            info = make(Path(a.out), a.frames, a.quality)
+        except OSError as e:
+            return proc.fail(f"{a.out}: {e.strerror or e}", process.EXIT_CONFIG_ERROR)
+        except NoEncoder as e:
+            return proc.fail(str(e))
+        print(json.dumps({"clip": str(Path(a.out) / "clip.avi"), "bytes": info["bytes"], "frames": info["frames"]}))
+        return process.EXIT_OK
+    return process.main(PROG, ap, run, argv)
 
 
 if __name__ == "__main__":
