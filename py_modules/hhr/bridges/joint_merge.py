@@ -20,8 +20,12 @@ from __future__ import annotations
 import math
 import sys
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
 
 from hhr import config as cfgmod
+
+if TYPE_CHECKING:
+    from hhr import msgs
 
 
 @dataclass
@@ -69,11 +73,17 @@ class JointMerge:
         from hhr.bus import StatusReporter
         self.cfg, self.bus, self.msgs = cfg, bus, msgs
         self.status = StatusReporter(bus, cfg.process)
-        self.latest: dict[str, object] = {}
+        self.latest: dict[str, msgs.joint_state2_t] = {}
         for k, s in enumerate(cfg.sources):
             bus.subscribe(s.channel, msgs.joint_state2_t, lambda m, s=s, k=k: self.on_state(s, k == 0, m))
 
-    def on_state(self, src: Source, is_clock: bool, m):
+    def _hold(self, channel: str, why: str, utime: int) -> None:
+        """No output: ``channel``'s state is missing or too old (counted, named in RIG_STATUS)."""
+        self.status.count(f"held_{channel}")
+        self.status.message = f"{channel}: {why}"
+        self.status.maybe_publish(utime)
+
+    def on_state(self, src: Source, is_clock: bool, m: msgs.joint_state2_t):
         n = len(src.joints)
         if m.n != n or len(m.angle) != n or len(m.vel) != n:
             return self._reject(f"{src.channel}: {m.n} joints, expected {n}")
@@ -88,13 +98,11 @@ class JointMerge:
         angle, vel = [0.0] * self.cfg.n, [0.0] * self.cfg.n
         for s in self.cfg.sources:
             x = self.latest.get(s.channel)
-            age_s = None if x is None else (m.utime - x.utime) * 1e-6
-            if x is None or age_s > self.cfg.max_age_s:
-                self.status.count(f"held_{s.channel}")
-                self.status.message = (f"{s.channel}: nothing heard yet" if x is None else
-                                       f"{s.channel}: {age_s * 1e3:.0f} ms old (max {self.cfg.max_age_s * 1e3:.0f})")
-                self.status.maybe_publish(m.utime)
-                return
+            if x is None:
+                return self._hold(s.channel, "nothing heard yet", m.utime)
+            age_s = (m.utime - x.utime) * 1e-6
+            if age_s > self.cfg.max_age_s:
+                return self._hold(s.channel, f"{age_s * 1e3:.0f} ms old (max {self.cfg.max_age_s * 1e3:.0f})", m.utime)
             for i, j in enumerate(s.joints):
                 angle[j], vel[j] = x.angle[i], x.vel[i]
         out.angle, out.vel = angle, vel

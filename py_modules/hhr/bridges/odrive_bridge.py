@@ -123,6 +123,9 @@ class OdriveBridgeConfig:
 REARM_SETTLE_S = 0.05            # polls asked this soon after a re-arm are not believed
 ERROR_READ_WAIT_S = 0.25         # commands resumed: wait this long at most for the axes' errors before re-arming
 SYNC_PROBE = "r hhr.sync"          # no such property: the only request answered "invalid property"
+# a request that expects a reply: (kind, key: the axis index it is for, None for the sync probe, body)
+Request = tuple[str, int | None, str]
+InFlight = tuple[str, int | None, str, float]   # ... and when it was sent (monotonic s)
 
 
 class OdrivePort(ReconnectingSerial):
@@ -137,8 +140,8 @@ class OdrivePort(ReconnectingSerial):
         super().__init__(path, baud, poll_s)
         self.cs, self.reply_timeout_s = checksum, reply_timeout_s
         self.buf = b""
-        self.queue: deque = deque()    # (kind, key, body) waiting to be sent
-        self.inflight = None           # (kind, key, body, sent monotonic)
+        self.queue: deque[Request] = deque()    # waiting to be sent
+        self.inflight: InFlight | None = None
         self.need_sync = False
         self.last_refusal = ""
 
@@ -165,7 +168,7 @@ class OdrivePort(ReconnectingSerial):
         """A command without a reply (p, u, sc, w): out at once."""
         self._write(body)
 
-    def request(self, kind: str, key, body: str) -> bool:
+    def request(self, kind: str, key: int, body: str) -> bool:
         """Queue a request that expects a reply; False (counted) if the same one is still waiting."""
         if self.ser is None:
             return False

@@ -208,7 +208,8 @@ class Bridge:
                         self.status.count("device_clock_restarts")
                     self.sync.reset()
                 self.status.count("resyncs")
-                self.status.counters["resync_us"] = int((time.monotonic() - self.link.connected_at) * 1e6)
+                if self.link.connected_at is not None:
+                    self.status.counters["resync_us"] = int((time.monotonic() - self.link.connected_at) * 1e6)
             self.sync.add(*x)
             return
         if not self.sync.synced or self.resyncing:

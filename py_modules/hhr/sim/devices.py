@@ -47,8 +47,12 @@ import time
 import tomllib
 from dataclasses import field
 from pathlib import Path
+from typing import TYPE_CHECKING, Mapping
 
 from hhr import config as hcfg
+
+if TYPE_CHECKING:
+    from hhr.sim.world import World
 
 # ------------------------------------------------------------------ config
 
@@ -146,9 +150,9 @@ def _toml_value(v) -> str:
     raise TypeError(f"cannot write {v!r} as TOML")
 
 
-def _toml(d: dict, arrays: dict[str, list[dict]] = ()) -> str:
+def _toml(d: dict, arrays: Mapping[str, list[dict]] | None = None) -> str:
     lines = [f"{k} = {_toml_value(v)}" for k, v in d.items()]
-    for name, tables in dict(arrays).items():
+    for name, tables in (arrays or {}).items():
         for t in tables:
             lines += ["", f"[[{name}]]"] + [f"{k} = {_toml_value(v)}" for k, v in t.items()]
     return "\n".join(lines) + "\n"
@@ -436,6 +440,7 @@ class Board:
         self.proc = subprocess.Popen(args, stdout=subprocess.PIPE, stderr=sys.stderr, text=True,
                                      pass_fds=(theirs.fileno(),))
         theirs.close()
+        assert self.proc.stdout is not None   # piped
         line = self.proc.stdout.readline()
         if "device on" not in line:
             raise RuntimeError(f"hhr-fw-sim ({cfg.name}) did not start: {line!r}")
@@ -616,7 +621,7 @@ class Devices:
             self.counters["dropped"] += 1  # nothing else of the world's reaches the bus
         return None
 
-    def actuate(self, world):
+    def actuate(self, world: World) -> None:
         """World.devices hook: the robot's joints and valve from what the devices did."""
         mono = self.mono_ns(world.utime)
         prev = list(world.joints)

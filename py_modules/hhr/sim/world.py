@@ -32,6 +32,7 @@ import dataclasses
 import heapq
 import math
 from dataclasses import field
+from typing import Protocol
 
 import numpy as np
 
@@ -43,6 +44,13 @@ GRAVITY = 9.81  # m/s^2; world gravity is (0, 0, -GRAVITY)
 DEVIATION_SMOOTH_S = 0.15  # s: the human deviation's smoothing, well below its 1.5 s correlation time
 
 Vec3 = tuple[float, float, float]
+
+
+class Actuators(Protocol):
+    """The robot's actuators as real devices (``hhr.sim.devices.Devices``): ``actuate(world)`` sets the
+    world's joints, joint_vel and (single-axis) valve_open from what the simulated devices did."""
+
+    def actuate(self, world: World) -> None: ...
 
 
 def _vec3(xs) -> Vec3:
@@ -333,7 +341,7 @@ class World:
         # The robot's actuators as real devices (hhr.sim.devices): when set, an object whose
         # actuate(world) sets self.joints, self.joint_vel and (single-axis) self.valve_open from what
         # the simulated devices did, instead of following the commands heard on the bus.
-        self.devices = None
+        self.devices: Actuators | None = None
 
     # -- inputs -------------------------------------------------------------
     def on_joint_cmd(self, m):

@@ -171,7 +171,7 @@ class DensityMap:
     H: np.ndarray
     vy: float
     c_ref: float    # paint-weighted standoff distance, m (eq. 6.3's unit-distance conversion)
-    U: list | None = None   # per speed level: fraction of the spray that would land usefully
+    U: list[np.ndarray] | None = None   # per speed level: fraction of the spray that would land usefully
 
     def __call__(self, g, t):
         """Bilinear sample of d(g,t) at gantry g (m) and time t (s), broadcast."""
@@ -304,8 +304,9 @@ def edge_weights(dmap: DensityMap, snap: Snapshot, cfg: PlannerConfig, nozzle: N
         # the useful fraction U_m counts, the rest of the spray is punished, a net loss
         # means the valve stays shut
         w = np.empty((K, J, D, S))
+        U = _useful(dmap)
         for m in range(D):
-            u = np.clip(dmap.sample(g[None, :, m], tk[:, None, :], dmap.U[m]), 0.0, 1.0)  # (K, J, S)
+            u = np.clip(dmap.sample(g[None, :, m], tk[:, None, :], U[m]), 0.0, 1.0)  # (K, J, S)
             w[:, :, m] = np.maximum(u - cfg.punish * (1 - u), 0.0) * nozzle.flow * cfg.step_s / S
     W = w.mean(axis=3)                                                       # eq. 6.5
     # ties (nothing to paint) go to standing still, not to drifting to one end of the stroke
@@ -349,14 +350,14 @@ def best_path(W: np.ndarray, j0: int, m0: int, speed_change: int, moves) -> tupl
             back[k, js + moves[m], m, 0] = js
             back[k, js + moves[m], m, 1] = np.asarray(allowed)[best_mi[js]]
         V = Vn
-    je, m = np.unravel_index(np.argmax(V), V.shape)
-    total = float(V[je, m])
+    j_end, m_end = np.unravel_index(np.argmax(V), V.shape)
+    total = float(V[j_end, m_end])
     if not np.isfinite(total):
         raise ValueError("no feasible path from the start state")
     levels = []
     for k in range(K - 1, -1, -1):
-        levels.append(int(m))
-        je, m = back[k, je, m]
+        levels.append(int(m_end))
+        j_end, m_end = back[k, j_end, m_end]
     return levels[::-1], total
 
 
@@ -484,6 +485,8 @@ def greedy_path(scene, paint, snap, j0, m0, cfg, nozzle) -> tuple[list[int], flo
                 s = simulate_segment(scene, hh, snap, gpos[j], gpos[je], k, cfg, nozzle)[2]
                 if best is None or s > best[0]:
                     best = (s, m, je, hh)
+        if best is None:
+            raise ValueError(f"no feasible move at layer {k} from quantum {j}")
         s, m_in, j, h = best
         levels.append(m_in)
         total += s
@@ -671,12 +674,19 @@ def density_map_fast(scene: Scene, paint: np.ndarray, snap: Snapshot, cfg: Plann
     return DensityMap(s0, cfg.map_ds_m, t, H, v[1], c_ref, U)
 
 
+def _useful(dmap: DensityMap) -> list[np.ndarray]:
+    """The map's useful fractions per speed level, which the "paint" edge score samples."""
+    if dmap.U is None:
+        raise ValueError('edge_score = "paint" needs the density map\'s useful fractions (DensityMap.U)')
+    return dmap.U
+
+
 def edge_weights_fast(dmap: DensityMap, snap: Snapshot, cfg: PlannerConfig, nozzle: Nozzle) -> np.ndarray:
     """``edge_weights`` in C++: the same samples, scores and tie-break."""
     n = surface_speeds(snap, cfg)
     f = nozzle.flow * dmap.c_ref / (SQRT2PI * nozzle.sigma_rad * np.maximum(n, 1e-4))
     paint_score = cfg.edge_score == "paint"
-    fields = [np.ascontiguousarray(U) for U in dmap.U] if paint_score else [np.ascontiguousarray(dmap.H)]
+    fields = [np.ascontiguousarray(U) for U in _useful(dmap)] if paint_score else [np.ascontiguousarray(dmap.H)]
     dt = dmap.t[1] - dmap.t[0] if len(dmap.t) > 1 else 1.0
     return ext().edge_weights(fields, dmap.s0, dmap.ds, dmap.vy, dt, cfg.horizon_steps, cfg.positions(),
                               [int(x) for x in cfg.level_speeds()], cfg.edge_samples, cfg.step_s, paint_score,

@@ -94,7 +94,7 @@ def calibrate_charuco(images, spec: CharucoSpec, min_corners: int = 8):
         o, i = board.matchImagePoints(corners, ids)
         objs.append(o)
         imgs.append(i)
-    if len(objs) < 3:
+    if len(objs) < 3 or size is None:
         raise ValueError(f"only {len(objs)} usable views (need 3 with >= {min_corners} corners each)")
     rms, K, dist, _, _ = cv2.calibrateCamera(objs, imgs, size, None, None)
     return K, dist.ravel()[:5], float(rms), len(objs)

@@ -155,12 +155,11 @@ class ClockSync:
         prior = self.state.drift if self.state is not None else self._last_drift
         theta0, drift, h_ref = fit_offset_line(a[:, 0], a[:, 1], a[:, 2], prior_drift=prior)
         self.state = SyncState(theta0, drift, h_ref, float(np.min(a[:, 2])), len(self._s))
-        self._publish(float(t4))
+        self._publish(self.state, float(t4))
         return self.state
 
-    def _publish(self, h_now: float):
-        """Continue the published mapping from h_now towards the new fit (slew), or step to it."""
-        s = self.state
+    def _publish(self, s: SyncState, h_now: float):
+        """Continue the published mapping from h_now towards the new fit ``s`` (slew), or step to it."""
         new = _Segment(h_now, 0.0, s.theta0_us, s.drift, s.h_ref_us, self.slew)
         if self._seg:
             last = self._seg[-1]

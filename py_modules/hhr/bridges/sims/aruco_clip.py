@@ -97,7 +97,7 @@ def make(out_dir: Path, n: int = 36, quality: int = 75, seed: int = 3) -> dict:
     T_robot_cam = at.pose_from_xyz_rpy(T_ROBOT_CAM_XYZ, T_ROBOT_CAM_RPY)
     out_dir.mkdir(parents=True, exist_ok=True)
     video = out_dir / "clip.avi"
-    wr = cv2.VideoWriter(str(video), cv2.VideoWriter_fourcc(*"MJPG"), FPS, SIZE)
+    wr = cv2.VideoWriter(str(video), cv2.VideoWriter.fourcc(*"MJPG"), FPS, SIZE)
     if not wr.isOpened():
         raise NoEncoder(f"{video}: OpenCV cannot write MJPG here (no encoder, or the file cannot be made)")
     wr.set(cv2.VIDEOWRITER_PROP_QUALITY, quality)
@@ -107,7 +107,8 @@ def make(out_dir: Path, n: int = 36, quality: int = 75, seed: int = 3) -> dict:
         T_cam_board = at.inv(T_robot_cam) @ at.inv(T_target_robot) @ T_target_board
         Kpad = K.copy()
         Kpad[:2, 2] += PAD
-        img = at.render_board_view(spec, Kpad, T_cam_board, (SIZE[0] + 2 * PAD, SIZE[1] + 2 * PAD)).astype(np.float32)
+        img: np.ndarray = at.render_board_view(spec, Kpad, T_cam_board,
+                                            (SIZE[0] + 2 * PAD, SIZE[1] + 2 * PAD)).astype(np.float32)
         img = distort(img, K, DIST)
         img = cv2.GaussianBlur(img, (0, 0), 0.8)  # defocus
         light = 0.75 + 0.25 * np.cos((xx - 200 - 4 * i) / 500.0) * np.cos((yy - 150) / 400.0)

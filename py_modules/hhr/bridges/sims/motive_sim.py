@@ -164,8 +164,8 @@ class MotiveSim:
         bodies = []
         for rb_id, (pos, quat_wxyz) in poses.items():
             p, q = nn.from_world(pos, quat_wxyz, self.up_axis)
-            bodies.append(nn.RigidBody(int(rb_id), tuple(float(x) for x in p), tuple(float(x) for x in q),
-                                       mean_error_m, tracked))
+            bodies.append(nn.RigidBody(int(rb_id), (float(p[0]), float(p[1]), float(p[2])),
+                                       (float(q[0]), float(q[1]), float(q[2]), float(q[3])), mean_error_m, tracked))
         return self.send_frame(bodies)
 
     # ------------------------------------------------------------------ command channel

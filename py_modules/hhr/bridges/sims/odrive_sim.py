@@ -102,11 +102,11 @@ def _to_string(v, typ) -> str:
     return str(int(v))
 
 
-def _scan(text: str, letter: str, kinds: str) -> list:
+def _scan(text: str, letter: str, kinds: str) -> list[int | float]:
     """What sscanf("<letter> %u %f ...") gives: the fields it converted, stopping at the first that fails."""
     if not text.startswith(letter):
         return []
-    out = []
+    out: list[int | float] = []
     for tok, k in zip(text[len(letter):].split(), kinds):
         try:
             if k == "u":
@@ -132,7 +132,7 @@ class OdriveSim:
         self._discarding = False
         self._tx_busy_until = 0.0
         self._out: list[tuple[float, bytes]] = []
-        self._last = None
+        self._last: float | None = None
 
     # ------------------------------------------------------------------ bytes in, bytes out
     def receive(self, data: bytes, now: float):
@@ -202,7 +202,7 @@ class OdriveSim:
                 return r("invalid command format")
             if v[0] >= AXIS_COUNT:
                 return r(f"invalid motor {v[0]}")
-            a = self.axes[v[0]]
+            a = self.axes[int(v[0])]   # the %u field
             if cmd == "f":
                 return r("%f %f" % (a.pos, a.vel))
             if cmd == "p":
@@ -270,6 +270,7 @@ class OdriveSim:
         return self.axes[int(m.group(1))], attr, typ, writable
 
     def _set(self, a: Axis, attr: str, typ: str, value: str) -> bool:
+        v: int | float
         try:
             if typ == "float":
                 v = float(value)
@@ -281,7 +282,7 @@ class OdriveSim:
             a.enable_watchdog = bool(v)   # enabling does not feed: the counter keeps what it had
             return True
         if attr == "requested_state":
-            self._request_state(a, v)
+            self._request_state(a, int(v))   # an enum: parsed as an integer above
             return True
         setattr(a, attr, v)
         return True
