@@ -211,6 +211,25 @@ def stop_child(child: subprocess.Popen, wait_s: float = STOP_WAIT_S) -> int:
     return stop_children([child], wait_s)[0]
 
 
+def stop_group(child: subprocess.Popen, sig: int = signal.SIGTERM, wait_s: float = STOP_WAIT_S) -> int:
+    """``stop_child`` for a child that leads a process group of its own (``start_new_session=True``: a
+    sheriff, a wrapper with children): ``sig`` to the whole group, up to ``wait_s`` for the child to
+    exit, then SIGKILL to the group; reaped either way. Its exit code."""
+    if child.poll() is None:
+        try:
+            os.killpg(child.pid, sig)
+        except ProcessLookupError:
+            pass
+        try:
+            return child.wait(wait_s)
+        except subprocess.TimeoutExpired:
+            try:
+                os.killpg(child.pid, signal.SIGKILL)
+            except ProcessLookupError:
+                pass
+    return child.wait()
+
+
 def stop_children(children: Iterable[subprocess.Popen], wait_s: float = STOP_WAIT_S) -> list[int]:
     """``stop_child`` for several at once: SIGTERM to every one first (they end side by side, as a
     rig's processes do), then up to ``wait_s`` in all for them to exit, SIGKILL to any still
@@ -244,5 +263,5 @@ def main(prog: str, ap: argparse.ArgumentParser, run: Callable[[Process, argpars
         return proc.fail(str(e), EXIT_BUS_ERROR)
 
 
-__all__ = ["EXIT_OK", "EXIT_BUS_ERROR", "EXIT_CONFIG_ERROR", "MEMQ_URL", "parser", "Process", "Newest", "main", "stop_child", "stop_children",
+__all__ = ["EXIT_OK", "EXIT_BUS_ERROR", "EXIT_CONFIG_ERROR", "MEMQ_URL", "parser", "Process", "Newest", "main", "stop_child", "stop_children", "stop_group",
            "Bus", "BusError", "StatusReporter", "ConfigError"]

@@ -16,6 +16,7 @@ import pytest
 import hhr.msgs as msgs
 from conftest import REPO, program
 from hhr.ar.align import transform_error
+from hhr.process import stop_group
 from hhr.rotation import pose_to_matrix
 
 WAIT_S = 120          # a guard against a hung process only; nothing asserts on wall time
@@ -33,17 +34,8 @@ def start(args, lcm_url):
 
 
 def stop(p) -> tuple[int, str]:
-    """SIGTERM the process's group, wait; returns (exit code, stderr)."""
-    if p.poll() is None:
-        try:
-            os.killpg(p.pid, signal.SIGTERM)
-        except ProcessLookupError:
-            pass
-    try:
-        p.wait(timeout=15)
-    except subprocess.TimeoutExpired:
-        os.killpg(p.pid, signal.SIGKILL)
-        p.wait()
+    """SIGTERM the process's group, wait (hhr.process.stop_group); returns (exit code, stderr)."""
+    stop_group(p, signal.SIGTERM, 15)
     try:                         # anything left of its group (a child the wrapper started)
         os.killpg(p.pid, signal.SIGTERM)
     except ProcessLookupError:

@@ -148,3 +148,40 @@ def test_every_main_says_what_is_wrong_with_its_config_and_exits_2(module):
                        capture_output=True, text=True, timeout=120, stdin=subprocess.DEVNULL)
     assert p.returncode == 2, p.stderr
     assert "no_such_key_hhr" in p.stderr
+
+
+def test_stop_group_ends_the_childs_whole_group():
+    """stop_group: the signal goes to the child's process group, so a grandchild it started ends with it;
+    a group that ignores it is killed once the wait is over."""
+    import os
+    import signal
+    import time
+
+    import psutil
+    from conftest import read_until
+
+    def gone(pid: int) -> bool:   # ended (a zombie left for whoever inherits it counts as ended)
+        try:
+            return psutil.Process(pid).status() == psutil.STATUS_ZOMBIE
+        except psutil.NoSuchProcess:
+            return True
+
+    code = ("import subprocess, sys, time\n"
+            "g = subprocess.Popen([sys.executable, '-c', 'import time; time.sleep(600)'])\n"
+            "print(g.pid, flush=True)\ntime.sleep(600)")
+    for ignore in (False, True):
+        pre = "import signal; signal.signal(signal.SIGTERM, signal.SIG_IGN)\n" if ignore else ""
+        p = subprocess.Popen([sys.executable, "-c", pre + code], stdout=subprocess.PIPE, text=True,
+                             start_new_session=True)
+        try:
+            grandchild = int(read_until(p.stdout, "", 60)[-1])
+            rc = process.stop_group(p, signal.SIGTERM, wait_s=0.5 if ignore else 30)
+            assert rc == (-signal.SIGKILL if ignore else -signal.SIGTERM)
+            end = time.monotonic() + 30
+            while not gone(grandchild) and time.monotonic() < end:
+                time.sleep(0.05)
+            assert gone(grandchild), f"grandchild {grandchild} outlived its group's stop (ignore={ignore})"
+        finally:
+            if p.poll() is None:
+                os.killpg(p.pid, signal.SIGKILL)
+                p.wait()

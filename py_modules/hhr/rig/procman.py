@@ -22,6 +22,7 @@ from typing import IO, Any
 import psutil
 
 from hhr import REPO_ROOT
+from hhr.process import stop_group
 
 PROCMAN_BIN = REPO_ROOT / "build" / "procman" / "bin"
 
@@ -113,15 +114,6 @@ def kill_leftovers(lcm_url: str, timeout_s: float = 30) -> None:
 
 def stop_sheriff(proc: subprocess.Popen[Any], lcm_url: str, timeout_s: float = 30) -> None:
     """Stop a sheriff (SIGINT to its group, and its lone-ranger deputy's commands with it; SIGKILL
-    after ``timeout_s``); then ``kill_leftovers``."""
-    if proc.poll() is None:
-        try:
-            os.killpg(proc.pid, signal.SIGINT)
-        except ProcessLookupError:
-            pass
-        try:
-            proc.wait(timeout_s)
-        except subprocess.TimeoutExpired:
-            os.killpg(proc.pid, signal.SIGKILL)
-            proc.wait(10)
+    after ``timeout_s``: ``hhr.process.stop_group``); then ``kill_leftovers``."""
+    stop_group(proc, signal.SIGINT, timeout_s)
     kill_leftovers(lcm_url, timeout_s)
