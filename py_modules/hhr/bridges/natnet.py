@@ -52,6 +52,7 @@ class NatNetConfig:
     command_retry_s: float = 1.0              # resend an unanswered request this often (also the keep-alive)
     use_server_names: bool = True             # publish bodies the server names but `bodies` does not map
     process: str = "natnet"
+    realtime_priority: int = 0                # > 0: SCHED_FIFO at this priority if the machine permits (1-99)
 
     def validate(self):
         if self.up_axis not in ("y", "z"):
@@ -75,11 +76,38 @@ class NatNetConfig:
             raise ValueError(f"command_port: {self.command_port} is not a port")
         if self.command_retry_s <= 0:
             raise ValueError("command_retry_s: must be > 0")
+        if not 0 <= self.realtime_priority <= 99:
+            raise ValueError(f"realtime_priority: 0 (off) or 1-99, got {self.realtime_priority}")
 
 
 def hhr_name(motive_name: str) -> str:
     """A Motive rigid-body name as an hhr body name: upper case, runs of other characters as _."""
     return re.sub(r"[^A-Z0-9]+", "_", motive_name.upper()).strip("_") or "UNNAMED"
+
+
+# Linux's SO_TIMESTAMPNS (= SCM_TIMESTAMPNS; the generic value, which the Python socket module does
+# not name): a struct timespec of CLOCK_REALTIME in each datagram's ancillary data
+SO_TIMESTAMPNS = 35
+_STAMP_SPACE = socket.CMSG_SPACE(16)
+
+
+def recv_stamped(s: socket.socket) -> tuple[bytes, int, bool]:
+    """One datagram, the time it reached the host in us (the kernel's stamp where there is one, else
+    now), and whether the stamp is the kernel's. Raises BlockingIOError when none is waiting."""
+    data, anc, _flags, _addr = s.recvmsg(65536, _STAMP_SPACE)
+    for level, kind, d in anc:
+        if level == socket.SOL_SOCKET and kind == SO_TIMESTAMPNS and len(d) >= 16:
+            sec, nsec = struct.unpack("qq", d[:16])
+            return data, sec * 1_000_000 + nsec // 1000, True
+    return data, time.time_ns() // 1000, False
+
+
+def kernel_stamps(s: socket.socket) -> None:
+    """Ask the kernel to stamp each datagram as it arrives: a late read no longer makes a late pose."""
+    try:
+        s.setsockopt(socket.SOL_SOCKET, SO_TIMESTAMPNS, 1)
+    except OSError:
+        pass   # recv_stamped falls back to the time of the read (counted: recv_stamp_missing)
 
 
 def open_command_socket(cfg: NatNetConfig) -> socket.socket | None:
@@ -88,6 +116,7 @@ def open_command_socket(cfg: NatNetConfig) -> socket.socket | None:
         return None
     s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM, socket.IPPROTO_UDP)
     s.bind((cfg.interface, 0))
+    kernel_stamps(s)
     s.setblocking(False)
     return s
 
@@ -101,6 +130,7 @@ def open_socket(cfg: NatNetConfig) -> socket.socket:
         s.setsockopt(socket.IPPROTO_IP, socket.IP_ADD_MEMBERSHIP, mreq)
     else:
         s.bind((cfg.interface, cfg.data_port))
+    kernel_stamps(s)
     s.setblocking(False)
     return s
 
@@ -261,6 +291,7 @@ def run(proc, a) -> int:
             override = natnet.check_version(tuple(int(x) for x in a.natnet_version.split(".")))
         except (ValueError, natnet.NatNetError) as e:
             raise cfgmod.ConfigError(f"--natnet-version {a.natnet_version!r}: {e}") from None
+    rt = proc.request_realtime(cfg.realtime_priority)   # before the bus: liblcm's threads inherit it
     bus = proc.open_bus(a.lcm_url, name=cfg.process)
     try:
         sock = open_socket(cfg)
@@ -268,6 +299,7 @@ def run(proc, a) -> int:
     except OSError as e:
         return proc.fail(str(e))
     bridge = NatNetBridge(cfg, bus, override)
+    bridge.status.counters["rt_priority"] = rt
     print(f"hhr-natnet: listening on {cfg.multicast_group or cfg.interface}:{cfg.data_port}"
           + (f", commands to {cfg.server_address}:{cfg.command_port}" if cmd else ""), flush=True)
     told = ""
@@ -288,17 +320,19 @@ def run(proc, a) -> int:
         for s in r:
             while True:
                 try:
-                    data = s.recv(65536)
+                    data, recv_us, kernel = recv_stamped(s)
                 except BlockingIOError:
                     break
                 except OSError as e:  # e.g. ICMP port unreachable from a server not yet up
                     bridge.status.count("command_send_errors")
                     bridge.status.message = f"command channel: {e}"
                     break
+                if not kernel:
+                    bridge.status.count("recv_stamp_missing")   # stamped at the read: late under load
                 if s is sock:
-                    bridge.on_packet(data, time.time_ns() // 1000)
+                    bridge.on_packet(data, recv_us)
                 else:
-                    bridge.on_command_reply(data, time.time_ns() // 1000)
+                    bridge.on_command_reply(data, recv_us)
         if bridge.summary() != told:
             told = bridge.summary()
             print(f"hhr-natnet: {told}", flush=True)
