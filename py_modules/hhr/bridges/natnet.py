@@ -52,6 +52,7 @@ class NatNetConfig:
     command_retry_s: float = 1.0              # resend an unanswered request this often (also the keep-alive)
     use_server_names: bool = True             # publish bodies the server names but `bodies` does not map
     process: str = "natnet"
+    receive_stamp: str = "kernel"             # a frame's receive time: "kernel" (SO_TIMESTAMPNS) or "read" (when read)
     realtime_priority: int = 0                # > 0: SCHED_FIFO at this priority if the machine permits (1-99)
 
     def validate(self):
@@ -76,6 +77,8 @@ class NatNetConfig:
             raise ValueError(f"command_port: {self.command_port} is not a port")
         if self.command_retry_s <= 0:
             raise ValueError("command_retry_s: must be > 0")
+        if self.receive_stamp not in ("kernel", "read"):
+            raise ValueError(f"receive_stamp: 'kernel' or 'read', got {self.receive_stamp!r}")
         if not 0 <= self.realtime_priority <= 99:
             raise ValueError(f"realtime_priority: 0 (off) or 1-99, got {self.realtime_priority}")
 
@@ -93,7 +96,8 @@ _STAMP_SPACE = socket.CMSG_SPACE(16)
 
 def recv_stamped(s: socket.socket) -> tuple[bytes, int, bool]:
     """One datagram, the time it reached the host in us (the kernel's stamp where there is one, else
-    now), and whether the stamp is the kernel's. Raises BlockingIOError when none is waiting."""
+    now), and whether the stamp is the kernel's. Raises BlockingIOError when none is waiting.
+    The kernel's stamp is CLOCK_REALTIME, the clock of ``time.time_ns()`` and so of bus time."""
     data, anc, _flags, _addr = s.recvmsg(65536, _STAMP_SPACE)
     for level, kind, d in anc:
         if level == socket.SOL_SOCKET and kind == SO_TIMESTAMPNS and len(d) >= 16:
@@ -102,8 +106,13 @@ def recv_stamped(s: socket.socket) -> tuple[bytes, int, bool]:
     return data, time.time_ns() // 1000, False
 
 
-def kernel_stamps(s: socket.socket) -> None:
+READ_LATE_US = 10_000   # a frame read this long after it arrived is counted (read_late_10ms)
+
+
+def kernel_stamps(s: socket.socket, cfg: NatNetConfig) -> None:
     """Ask the kernel to stamp each datagram as it arrives: a late read no longer makes a late pose."""
+    if cfg.receive_stamp != "kernel":
+        return
     try:
         s.setsockopt(socket.SOL_SOCKET, SO_TIMESTAMPNS, 1)
     except OSError:
@@ -116,7 +125,7 @@ def open_command_socket(cfg: NatNetConfig) -> socket.socket | None:
         return None
     s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM, socket.IPPROTO_UDP)
     s.bind((cfg.interface, 0))
-    kernel_stamps(s)
+    kernel_stamps(s, cfg)
     s.setblocking(False)
     return s
 
@@ -130,7 +139,7 @@ def open_socket(cfg: NatNetConfig) -> socket.socket:
         s.setsockopt(socket.IPPROTO_IP, socket.IP_ADD_MEMBERSHIP, mreq)
     else:
         s.bind((cfg.interface, cfg.data_port))
-    kernel_stamps(s)
+    kernel_stamps(s, cfg)
     s.setblocking(False)
     return s
 
@@ -327,7 +336,10 @@ def run(proc, a) -> int:
                     bridge.status.count("command_send_errors")
                     bridge.status.message = f"command channel: {e}"
                     break
-                if not kernel:
+                if kernel:
+                    if s is sock and time.time_ns() // 1000 - recv_us > READ_LATE_US:
+                        bridge.status.count("read_late_10ms")   # what the stamp at the read would have cost
+                elif cfg.receive_stamp == "kernel":
                     bridge.status.count("recv_stamp_missing")   # stamped at the read: late under load
                 if s is sock:
                     bridge.on_packet(data, recv_us)

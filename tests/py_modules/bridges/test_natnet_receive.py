@@ -28,7 +28,32 @@ def test_a_datagram_read_late_carries_the_time_it_arrived():
         tx.close()
 
 
-def test_realtime_priority_is_checked():
+def test_realtime_priority_and_receive_stamp_are_checked():
     import pytest
     with pytest.raises(ValueError, match="realtime_priority"):
         NatNetConfig(realtime_priority=120).validate()
+    with pytest.raises(ValueError, match="receive_stamp"):
+        NatNetConfig(receive_stamp="arrival").validate()
+
+
+def test_with_receive_stamp_read_the_socket_is_not_stamped():
+    probe = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    probe.bind(("127.0.0.1", 0))
+    port = probe.getsockname()[1]
+    probe.close()
+    s = open_socket(NatNetConfig(multicast_group="", interface="127.0.0.1", data_port=port, receive_stamp="read"))
+    tx = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    try:
+        tx.sendto(b"frame", ("127.0.0.1", port))
+        deadline = time.monotonic() + 20
+        while True:
+            try:
+                data, _, kernel = recv_stamped(s)
+                break
+            except BlockingIOError:
+                assert time.monotonic() < deadline
+                time.sleep(0.01)
+        assert data == b"frame" and not kernel
+    finally:
+        s.close()
+        tx.close()
