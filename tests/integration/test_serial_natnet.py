@@ -109,10 +109,13 @@ def test_body_names_and_clock_rate_come_from_the_server_over_the_command_channel
 
         def asked_again(c):   # for the flag, or (the flagged frames lost over UDP) for the unknown body
             return c.get("models_changed", 0) + c.get("models_unknown_body", 0) >= 1
-        while time.monotonic() < end and not asked_again(counters()):
+
+        def answered(c):      # RIG_STATUS is a snapshot a second apart: the answer may come in the next one
+            return asked_again(c) and c.get("model_defs", 0) >= 2 and c.get("server_info", 0) >= 1
+        while time.monotonic() < end and not answered(counters()):
             lc.handle_timeout(50)
         c = counters()
-        assert asked_again(c) and c["model_defs"] >= 2 and c["server_info"] >= 1, c
+        assert answered(c), c
     finally:
         proc.terminate()
         proc.wait(5)
@@ -145,7 +148,9 @@ def test_a_renumbered_body_is_followed_even_when_every_frame_flagging_the_change
                       lambda: any(m.pos[1] == pytest_approx(0.5) for m in got["MOCAP_ROBOT"][n_before:])), \
             f"the renumbered robot never came through: {counters()}"
         end = time.monotonic() + 10
-        while time.monotonic() < end and counters().get("models_unknown_body", 0) < 1:
+        # RIG_STATUS is a snapshot a second apart: the definitions' answer may come in the next one
+        while time.monotonic() < end and (counters().get("models_unknown_body", 0) < 1
+                                          or counters().get("model_defs", 0) < 2):
             lc.handle_timeout(50)
         c = counters()
         assert c.get("models_changed", 0) == 0 and c["models_unknown_body"] >= 1 and c["model_defs"] >= 2, c
