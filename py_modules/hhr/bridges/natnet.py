@@ -149,10 +149,11 @@ class NatNetBridge:
         from hhr import msgs
         from hhr.bus import StatusReporter
         self.cfg, self.bus, self.msgs = cfg, bus, msgs
-        self.version = tuple(int(x) for x in cfg.natnet_version.split("."))[:2]
+        major, minor = (int(x) for x in cfg.natnet_version.split(".")[:2])   # validate() checked "X.Y"
+        self.version: tuple[int, int] = (major, minor)
         self.version_override = version_override
         if version_override is not None:
-            self.version = tuple(version_override)
+            self.version = (int(version_override[0]), int(version_override[1]))
         self.clock_hz = cfg.hires_clock_hz
         self.by_id = {int(k): v for k, v in cfg.bodies.items() if k.isdigit()}
         self.by_motive_name = {k: v for k, v in cfg.bodies.items() if not k.isdigit()}
@@ -188,7 +189,7 @@ class NatNetBridge:
         if isinstance(r, natnet.ServerInfo):
             self.server = r
             self.status.count("server_info")
-            said = tuple(r.natnet_version[:2])
+            said = (int(r.natnet_version[0]), int(r.natnet_version[1]))
             if self.version_override is not None:
                 if said != self.version:
                     self.status.message = (f"the server streams NatNet {said[0]}.{said[1]}, "
@@ -256,7 +257,7 @@ class NatNetBridge:
         if self.last_frame is not None and f.frame_number > self.last_frame + 1:
             self.status.count("frames_missed", f.frame_number - self.last_frame - 1)
         self.last_frame = f.frame_number
-        latency_us = self.cfg.fixed_latency_us
+        latency_us = float(self.cfg.fixed_latency_us)
         if f.stamp_transmit > f.stamp_mid_exposure > 0:
             latency_us += (f.stamp_transmit - f.stamp_mid_exposure) / self.clock_hz * 1e6
         for rb in f.bodies:

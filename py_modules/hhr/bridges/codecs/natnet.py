@@ -13,6 +13,7 @@ independently of them.
 from __future__ import annotations
 
 import struct
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -354,15 +355,16 @@ def _rigid_body_def(r: _Reader, version) -> RigidBodyDef:
     n x int32 active labels, (4.0+) n marker names."""
     name = r.cstring()
     rb_id, parent, x, y, z = r.take("ii3f")
-    quat = (0.0, 0.0, 0.0, 1.0)
+    quat: tuple[float, float, float, float] = (0.0, 0.0, 0.0, 1.0)
     if version >= (4, 2):
-        quat = r.take("4f")
+        qx, qy, qz, qw = r.take("4f")
+        quat = (qx, qy, qz, qw)
     n = r.count()
     r.skip(f"{3 * n}f{n}i")
     if version >= (4, 0):
         for _ in range(n):
             r.cstring()
-    return RigidBodyDef(name, rb_id, parent, (x, y, z), n, tuple(quat))
+    return RigidBodyDef(name, rb_id, parent, (x, y, z), n, quat)
 
 
 def encode_request(msg_id: int, text: str = "") -> bytes:
@@ -381,7 +383,7 @@ def encode_server_info(app_name: str, natnet_version=(3, 1, 0, 0), hires_clock_h
     return struct.pack("<HH", NAT_SERVERINFO, len(b)) + b
 
 
-def encode_model_defs(bodies: list[RigidBodyDef], marker_sets: list[str] = (), version=(3, 1)) -> bytes:
+def encode_model_defs(bodies: list[RigidBodyDef], marker_sets: Sequence[str] = (), version=(3, 1)) -> bytes:
     """A server's NAT_MODELDEF reply with marker sets and rigid bodies in the given version's layout
     (the simulated Motive's; the tests build theirs independently)."""
     version = check_version(version)
@@ -452,7 +454,7 @@ def from_world(pos, quat_wxyz, up_axis: str) -> tuple[np.ndarray, np.ndarray]:
 
 def encode_frame(frame_number: int, bodies: list[RigidBody], timestamp_s: float = 0.0,
                  stamps: tuple[int, int, int] = (0, 0, 0), models_changed: bool = False, version=(3, 1),
-                 labeled_markers: list[tuple[int, tuple, float]] = (), unlabeled_markers: list[tuple] = (),
+                 labeled_markers: Sequence[tuple[int, tuple, float]] = (), unlabeled_markers: Sequence[tuple] = (),
                  marker_sets: dict[str, list[tuple]] | None = None, precision: tuple[int, int] = (0, 0)) -> bytes:
     """A frame-of-data packet in the given version's layout (see parse_packet), as Motive sends it: a marker
     set per named list of markers ("all" with every labeled marker if none given), the unlabeled markers,
