@@ -61,15 +61,24 @@ def to_json() -> str:
     return json.dumps(json.loads(build().to_json()), indent=2, sort_keys=True) + "\n"
 
 
-def main(argv=None) -> int:
-    p = argparse.ArgumentParser(prog="python -m hhr.foxglove.layout", description=__doc__,
-                                formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("-o", "--output", default=str(DEFAULT_OUT), help="where to write the layout JSON")
-    a = p.parse_args(argv)
-    Path(a.output).parent.mkdir(parents=True, exist_ok=True)
-    Path(a.output).write_text(to_json())
-    print(a.output)
-    return 0
+def main(argv: list[str] | None = None) -> int:
+    """Write the layout (on the process skeleton: ``--help``; a file that cannot be written exits 2
+    with ``prog: why``)."""
+    from hhr import process
+    prog = "python -m hhr.foxglove.layout"
+    ap = process.parser(prog, __doc__, config=False, bus=False)
+    ap.add_argument("-o", "--output", default=str(DEFAULT_OUT), help="where to write the layout JSON")
+
+    def run(proc: process.Process, a: argparse.Namespace) -> int:
+        out = Path(a.output)
+        try:
+            out.parent.mkdir(parents=True, exist_ok=True)
+            out.write_text(to_json())
+        except OSError as e:
+            return proc.fail(f"{out}: {e.strerror or e}", process.EXIT_CONFIG_ERROR)
+        print(out)
+        return process.EXIT_OK
+    return process.main(prog, ap, run, argv)
 
 
 if __name__ == "__main__":

@@ -39,3 +39,13 @@ def test_every_plot_path_exists():
             assert field in Converter._ERR_SCHEMA["properties"], p
         else:
             assert field in [f.name for f in structs[channel_type[topic]].fields], p
+
+
+def test_the_writer_writes_the_layout_and_names_a_file_it_cannot_write(tmp_path, capsys):
+    out = tmp_path / "sub" / "layout.json"
+    assert layout.main(["-o", str(out)]) == 0
+    assert out.read_text() == layout.to_json()
+    (tmp_path / "file").write_text("")
+    assert layout.main(["-o", str(tmp_path / "file" / "layout.json")]) == 2
+    err = capsys.readouterr().err
+    assert "hhr.foxglove.layout:" in err and "file" in err
