@@ -25,8 +25,7 @@ LEAVES = ("hhr", "hhr.rotation", "hhr.config", "hhr.msgs", "hhr.bus", "hhr.lcmlo
           "hhr.benchtime", "hhr.extensions", "hhr.octree", "hhr.scene", "hhr.paint_wire", "hhr.truth")
 # a program's main imported by another package, left for the engineer who owns the importer
 # (this list only shrinks)
-MAIN_IMPORTS_PENDING = {("hhr.foxglove.gate", "hhr.viewer.process"),
-                        ("hhr.foxglove.live", "hhr.viewer.process")}
+MAIN_IMPORTS_PENDING: set[tuple[str, str]] = set()
 
 
 def _modules() -> dict[str, Path]:

@@ -41,7 +41,7 @@ class TokenGate:
                 raise ValueError("--cert needs --key (the certificate's private key)")
             cert_p, key_p = Path(cert), Path(key)
         else:
-            from hhr.viewer.process import self_signed
+            from hhr.viewer.certs import self_signed
             cache = Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache")
             cert_p, key_p, self.fingerprint = self_signed(Path(cert_dir) if cert_dir else cache / "hhr" / "viewer",
                                                           host)

@@ -71,7 +71,7 @@ def main(argv=None, bus=None) -> int:
 
 
 def run(proc, args) -> int:
-    from hhr.viewer.process import is_loopback
+    from hhr.viewer.certs import is_loopback
     local = is_loopback(args.host)
     if not 0 <= args.port <= 65535:
         print(f"hhr-foxglove: --port {args.port} is not a TCP port", file=sys.stderr)
