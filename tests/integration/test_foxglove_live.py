@@ -19,6 +19,7 @@ import websockets
 
 from conftest import program
 from hhr import msgs
+from hhr.process import stop_child
 from integration.fox_util import ProtoDecoder, ts_ns
 
 SUBPROTOCOL = "foxglove.sdk.v1"
@@ -42,12 +43,7 @@ def start(lcm_url, tmp_path, *args):
 
 
 def stop(p):
-    p.terminate()
-    try:
-        p.wait(20)
-    except subprocess.TimeoutExpired:
-        p.kill()
-        p.wait()
+    stop_child(p, 20)
 
 
 def publisher(lcm_url, n, rate_hz, stop_evt):

@@ -117,8 +117,7 @@ def test_body_names_and_clock_rate_come_from_the_server_over_the_command_channel
         c = counters()
         assert answered(c), c
     finally:
-        proc.terminate()
-        proc.wait(5)
+        stop_child(proc, 5)
         motive.close()
     assert proc.returncode == 0, proc.stderr.read()
 

@@ -11,6 +11,7 @@ import lcm
 from conftest import program
 
 from hhr import msgs
+from hhr.process import stop_child, stop_children
 
 
 def test_delta_motors_follow_joint_cmd_and_the_drive_watchdog_idles_them_when_commands_stop(tmp_path, lcm_url):
@@ -80,12 +81,7 @@ def test_delta_motors_follow_joint_cmd_and_the_drive_watchdog_idles_them_when_co
         assert all(c.get(f"axis{i}_state") == 1 for i in range(3)), c
         assert c["input_timeouts"] >= 1 and c["drives_up"] == 2
     finally:
-        br.terminate()
-        for p in sims:
-            p.terminate()
-        br.wait(5)
-        for p in sims:
-            p.wait(5)
+        stop_children([br, *sims], 5)
     assert br.returncode == 0, br.stderr.read()
 
 
@@ -143,8 +139,7 @@ class Rig:
         return all(abs(j.angle[i] - angles[i]) < tol for i in range(len(angles)))
 
     def close(self):
-        self.bridge.terminate()
-        self.bridge.wait(5)
+        stop_child(self.bridge, 5)
         reports = []
         for p in self.sims:
             p.terminate()

@@ -21,6 +21,7 @@ import lcm
 import pytest
 
 from hhr import msgs
+from hhr.process import stop_child
 from hhr.rig import load
 from hhr.truth import declared_readers, is_truth, truth_readers
 
@@ -95,9 +96,7 @@ def run_rig(rig: str, tmp_path: Path, lcm_url: str, extra_args: dict | None = No
         err = p.stderr.read()
         assert p.returncode == 0, f"{rig}: {err[-3000:]}"
     finally:
-        if p.poll() is None:
-            p.terminate()
-            p.wait(timeout=30)
+        stop_child(p, 30)
     return heard
 
 
