@@ -149,11 +149,11 @@ class NatNetBridge:
         from hhr import msgs
         from hhr.bus import StatusReporter
         self.cfg, self.bus, self.msgs = cfg, bus, msgs
-        major, minor = (int(x) for x in cfg.natnet_version.split(".")[:2])   # validate() checked "X.Y"
-        self.version: tuple[int, int] = (major, minor)
+        # (validate() checked the configured version; check_version makes both a (major, minor))
+        self.version = natnet.check_version(cfg.natnet_version.split("."))
         self.version_override = version_override
         if version_override is not None:
-            self.version = (int(version_override[0]), int(version_override[1]))
+            self.version = natnet.check_version(version_override)
         self.clock_hz = cfg.hires_clock_hz
         self.by_id = {int(k): v for k, v in cfg.bodies.items() if k.isdigit()}
         self.by_motive_name = {k: v for k, v in cfg.bodies.items() if not k.isdigit()}
