@@ -227,7 +227,8 @@ DRAWING = ["world", "mocap", "wrist", "drives", "joints", "eskf", "ik", "planner
 
 def test_wrist_board_unplugged_mid_line_the_planner_draws_nothing_until_the_robot_is_ready_again(lcm_url, tmp_path):
     """The five-axis robot's wrist board (servos and the IMU) unplugged while a line is being drawn: no
-    line progresses and the pen stays off the paper while the link is down; after the replug the
+    line progresses, and hhr-ik lifts the pen off the paper by the drives' clock while the link is down
+    (no pose, so the planner cannot); after the replug the
     planner lowers the pen only once the pose has settled again (reach.settle_s), and the drawing
     completes with the pen tip on the lines."""
     rig = Rig("procman/drawing-hw.procman", "config/sim/drawing-devices.toml", DRAWING, tmp_path, lcm_url,
@@ -250,6 +251,20 @@ def test_wrist_board_unplugged_mid_line_the_planner_draws_nothing_until_the_robo
         down = (unplug + 0.3, replug)
         assert not [m for t, m in rig.got["LINE_PROGRESS"] if down[0] < t < down[1]], "a line progressed"
         assert not [m for t, m in rig.got["EE_TARGET"] if down[0] < t < down[1] and m.tool_on], "pen down"
+        # and the pen off the paper (scored on the truth): with no pose the planner cannot lift it, so
+        # hhr-ik does, by the drives' clock (process.pose_timeout_s, 0.05 s), and the drives carry it out
+        from hhr.drawing.process import load_config
+        from hhr import REPO_ROOT
+        cfg = load_config(REPO_ROOT / "config/drawing.toml", ["task.svg=data/svg/two_lines.svg"])
+        task = cfg.build_task(REPO_ROOT)
+        heights = [(t - unplug, task.plane.to_plane(np.asarray(m.pos))[1])
+                   for t, m in rig.got["TRUTH_TIP"] if down[0] < t < down[1]]
+        assert len(heights) > 50, len(heights)
+        low = min(heights, key=lambda th: abs(th[1]))
+        cmds = [(round(t - unplug, 3), m.status) for t, m in rig.got["JOINT_CMD"] if unplug - 0.1 < t < unplug + 0.6]
+        assert abs(low[1]) > 0.01, ("the pen stayed near the paper with no pose (s after the unplug, height m)", low,
+                                    replug - unplug, cmds[:3], cmds[-3:], len(cmds))
+        assert rig.status("ik").get("pose_lost", 0) >= 1, rig.status("ik")
         # after the replug the pen went down only with the pose OK for reach.settle_s (0.3 s) before it
         first_down = min(t for t, m in rig.got["EE_TARGET"] if t > replug and m.tool_on)
         states = [(t, m.status) for t, m in rig.got["STATE_ROBOT"] if replug < t < first_down]
@@ -257,13 +272,9 @@ def test_wrist_board_unplugged_mid_line_the_planner_draws_nothing_until_the_robo
         assert first_down - last_bad > 0.25, (first_down - replug, first_down - last_bad)
         # and the tip drew on the lines wherever the planner had the pen down (scored on the truth, as the
         # reports do). Only samples under a fresh target count: with the IMU's board unplugged no pose comes,
-        # so the planner sends nothing at all and the drives hold the pen where it was (nothing on this rig
-        # can lift it without a pose); the hand's drift in that spell is not the planner's drawing.
+        # so the planner sends nothing at all, and until hhr-ik's pose watch has retracted the tool (above)
+        # the hand's drift is not the planner's drawing.
         fresh_us = 50_000   # a few control periods (EE_TARGET follows every STATE_ROBOT, 500 Hz)
-        from hhr.drawing.process import load_config
-        from hhr import REPO_ROOT
-        cfg = load_config(REPO_ROOT / "config/drawing.toml", ["task.svg=data/svg/two_lines.svg"])
-        task = cfg.build_task(REPO_ROOT)
         pts = np.concatenate([task.plane.to_world(ln.sample(0, 1, 0.0005)) for ln in task.lines])
         tgt = [(m.utime, m.tool_on) for _, m in rig.got["EE_TARGET"]]
         tt = np.array([u for u, _ in tgt])

@@ -245,3 +245,46 @@ def test_numbers_joint_cmd_and_counts_what_it_missed_of_its_inputs(rig):
     k = rig.counters()
     assert k["missed:STATE_ROBOT"] == 5, k
     assert "missed:EE_TARGET" in k
+
+
+def test_a_lost_pose_retracts_the_tool_by_the_drives_clock_and_resumes_only_on_a_fresh_target(rig, geom):
+    """No STATE_ROBOT for process.pose_timeout_s (0.05 s) of JOINT_STATE time: hhr-ik answers the drives'
+    feedback with a command that draws the tool back along its own axis (the platform to
+    workspace.retract_m), tool off; the old target is not solved again when the pose comes back."""
+    tip = np.array([0.255, 0.0, -0.02])          # pen down at a point 0.255 m ahead of the body
+    rig.target(tip, [1.0, 0.0, 0.0])
+    down = rig.step()
+    assert down.status == J.STATUS_OK and down.tool_on
+    last_state = rig.utime
+
+    def clock(utime):
+        js = msgs.joint_state2_t()
+        js.utime, js.n, js.angle, js.vel = utime, 5, list(down.angle), [0.0] * 5
+        rig.bus.publish("JOINT_STATE", js)
+        return rig._wait(utime, 0.5)
+
+    # the drives' feedback within the timeout (timed from its first message after the last state): nothing
+    assert clock(last_state + 20_000) is None
+    assert clock(last_state + 70_000) is None
+    # past it: a retract command at the clock's time, for as long as the pose stays away
+    a, b = clock(last_state + 80_000), clock(last_state + 90_000)
+    assert a is not None and b is not None, "no command for the lost pose"
+    for c in (a, b):
+        assert c.status == J.STATUS_HOLD_STALE and not c.tool_on and list(c.angle) == list(a.angle)
+    got_tip, got_axis = world_tip(geom, a, np.zeros(3), (1, 0, 0, 0))
+    np.testing.assert_allclose(got_axis, [1.0, 0.0, 0.0], atol=1e-9)   # tool straight along the body's x
+    assert tip[0] - got_tip[0] > 0.05, ("the tool was not drawn back from the work", got_tip)
+    # the pose comes back: the old target is not solved again (the tool stays retracted) ...
+    back = rig.step(utime=last_state + 100_000)
+    assert back.status == J.STATUS_HOLD_NO_TARGET and not back.tool_on and list(back.angle) == list(a.angle)
+    # ... until the planner sends a target for the new pose
+    rig.target(tip, [1.0, 0.0, 0.0])
+    again = rig.step()
+    assert again.status == J.STATUS_OK and again.tool_on
+    np.testing.assert_allclose(world_tip(geom, again, np.zeros(3), (1, 0, 0, 0))[0], tip, atol=1e-9)
+    for _ in range(2):            # a second of bus time later, RIG_STATUS carries the counters
+        rig.step(utime=rig.utime + 600_000)
+    rig.bus.drain(0.2)
+    k = rig.counters()
+    assert k["pose_lost"] == 1 and k["retract_out"] == 2, k
+    assert any("pose lost: no STATE_ROBOT" in m.message for m in rig.status), [m.message for m in rig.status]

@@ -50,12 +50,19 @@ void process_keys(std::vector<cfg::Key>& ks, ProcessConfig& p) {
                            "hold when the target is older than this (bus time), s; 0: never"));
   ks.push_back(cfg::integer("process.rt_priority", p.rt_priority,
                             "SCHED_FIFO priority (1-99) if the machine permits it, 0: normal scheduling"));
+  ks.push_back(cfg::string("process.clock_channel", p.clock_channel,
+                           "the drives' feedback (hhr.joint_state2_t): the bus time by which a lost pose is noticed"));
+  ks.push_back(cfg::number("process.pose_timeout_s", p.pose_timeout_s,
+                           "no STATE_ROBOT for this long of clock_channel time: retract the tool, s; 0: off"));
 }
 
 void check_process(const ProcessConfig& p, const std::string& path) {
   check(p.max_pos_std_m > 0, path, "process.max_pos_std_m", "must be > 0");
   check(p.target_timeout_s >= 0, path, "process.target_timeout_s", "must be >= 0");
   check(p.rt_priority >= 0 && p.rt_priority <= 99, path, "process.rt_priority", "must be an integer 0..99");
+  check(p.pose_timeout_s >= 0, path, "process.pose_timeout_s", "must be >= 0 (0: off)");
+  check(p.pose_timeout_s == 0 || !p.clock_channel.empty(), path, "process.clock_channel",
+        "must name the drives' feedback channel when pose_timeout_s > 0");
 }
 
 // Loads the keys, then checks the file's `robot` names this robot.
@@ -112,6 +119,8 @@ FiveAxisFile load_five_axis(const std::string& path, const std::vector<std::stri
   ks.push_back(cfg::number("tool.yaw_max_deg", tool.yaw_max_rad, "yaw upper limit, deg", kDeg));
   ks.push_back(cfg::numbers("workspace.centre_m", f.kin.sphere.centre_m.data(), 3, "workspace sphere centre D_c, frame D, m"));
   ks.push_back(cfg::number("workspace.radius_m", f.kin.sphere.radius_m, "workspace sphere radius R, m; <= 0 disables it"));
+  ks.push_back(cfg::numbers("workspace.retract_m", f.kin.retract_m.data(), 3,
+                            "platform position the tool is retracted to when the pose is lost, frame D, m"));
   ks.push_back(cfg::number("motor.counts_per_rev", m.counts_per_rev, "encoder counts per motor revolution"));
   ks.push_back(cfg::number("motor.belt_teeth_arm", belt_teeth_arm, "belt teeth on the arm pulley"));
   ks.push_back(cfg::number("motor.belt_teeth_motor", belt_teeth_motor, "belt teeth on the motor pulley"));
@@ -139,6 +148,9 @@ FiveAxisFile load_five_axis(const std::string& path, const std::vector<std::stri
     const DeltaStatus st = dk.inverse(f.kin.sphere.centre_m, alpha, &cond);
     check(st == DeltaStatus::kOk, path, "workspace.centre_m",
           std::string("the workspace centre must be reachable by the delta (it is: ") + to_string(st) + ")");
+    const DeltaStatus rs = dk.inverse(f.kin.retract_m, alpha, &cond);
+    check(rs == DeltaStatus::kOk, path, "workspace.retract_m",
+          std::string("the retract position must be reachable by the delta (it is: ") + to_string(rs) + ")");
   }
   check(m.counts_per_rev > 0, path, "motor.counts_per_rev", "must be > 0");
   check(belt_teeth_arm > 0 && belt_teeth_motor > 0, path, "motor.belt_teeth_arm", "tooth counts must be > 0");

@@ -15,6 +15,7 @@
 #include "hhr/ik/config.hpp"
 #include "hhr/ik/processor.hpp"
 #include "hhr/joint_cmd2_t.hpp"
+#include "hhr/joint_state2_t.hpp"
 #include "hhr/latency.hpp"
 #include "hhr/process.hpp"
 #include "hhr/state2_t.hpp"
@@ -37,7 +38,10 @@ const char* kUsage =
     "EE_TARGET (hhr.ee_target2_t) and publishes JOINT_CMD (hhr.joint_cmd2_t): five_axis\n"
     "angle = [alpha1, alpha2, alpha3, pitch, yaw] rad; single_axis angle = [gantry position] m.\n"
     "Holds the last valid command (status says why) on a stale/invalid state, no target or a\n"
-    "malformed target. RIG_STATUS once a second of bus time with counters.\n"
+    "malformed target. With process.pose_timeout_s > 0 it watches the pose by the drives' clock\n"
+    "(process.clock_channel, hhr.joint_state2_t): no STATE_ROBOT for that long, and every clock\n"
+    "message gets a command that retracts the tool (five_axis: workspace.retract_m), tool off.\n"
+    "RIG_STATUS once a second of bus time with counters.\n"
     "\n"
     "  --robot R      five_axis or single_axis\n"
     "  --config FILE  robot config (default: config/robots/R.toml of the source tree)\n"
@@ -69,6 +73,8 @@ class Node {
     // (a typed subscription would only print them).
     hhr::deep_queue(lcm_.subscribe(pc.state_channel, &Node::on_state_raw, this), pc.state_channel);
     hhr::deep_queue(lcm_.subscribe(pc.target_channel, &Node::on_target_raw, this), pc.target_channel);
+    if (pc.pose_timeout_s > 0)
+      hhr::deep_queue(lcm_.subscribe(pc.clock_channel, &Node::on_clock_raw, this), pc.clock_channel);
   }
 
   void realtime(const hhr::RealTime& rt) { hhr::report_realtime(status_, rt); }
@@ -93,6 +99,27 @@ class Node {
     on_target(rb, ch, &target_msg_);
   }
 
+  void on_clock_raw(const lcm::ReceiveBuffer* rb, const std::string& ch) {
+    if (clock_msg_.decode(rb->data, 0, static_cast<int>(rb->data_size)) != static_cast<int>(rb->data_size)) {
+      ++clock_undecodable_;
+      status_.message("undecodable payload on " + ch);
+      return;
+    }
+    clock_gaps_.add(clock_msg_.seq);
+    hhr::ik::CmdOut o;
+    const bool was_lost = proc_.pose_lost();
+    if (!proc_.on_clock(clock_msg_.utime, &o)) return;
+    if (!was_lost) {
+      char why[256];
+      std::snprintf(why, sizeof why, "pose lost: no %s for %.3f s of %s time; the tool is retracted until the "
+                    "pose and a fresh target come back", pc_.state_channel.c_str(), pc_.pose_timeout_s, ch.c_str());
+      status_.message(why);
+      std::fprintf(stderr, "hhr-ik: %s\n", why);
+    }
+    publish(o);
+    report(clock_msg_.utime);
+  }
+
   void on_target(const lcm::ReceiveBuffer*, const std::string&, const hhr::ee_target2_t* m) {
     hhr::ik::TargetIn t;
     t.utime = m->utime;
@@ -113,6 +140,12 @@ class Node {
     const hhr::ik::CmdOut o = proc_.on_state(s);
     if (o.status == hhr::ik::kCmdHoldStale)
       if (const char* why = hhr::ik::state_problem(s)) status_.message(std::string("rejected STATE_ROBOT: ") + why);
+    publish(o);
+    lat_.add_us(std::chrono::duration<double, std::micro>(std::chrono::steady_clock::now() - t0).count());
+    report(m->utime);
+  }
+
+  void publish(const hhr::ik::CmdOut& o) {
     cmd_.utime = o.utime;
     cmd_.n = o.n;
     cmd_.angle.assign(o.angle, o.angle + o.n);
@@ -122,8 +155,6 @@ class Node {
     cmd_.status = o.status;
     cmd_.seq = cmd_seq_++;   // +1 per message, 0 first: a consumer counts what it lost
     lcm_.publish(pc_.cmd_channel, &cmd_);
-    lat_.add_us(std::chrono::duration<double, std::micro>(std::chrono::steady_clock::now() - t0).count());
-    report(m->utime);
   }
 
   void report(int64_t now_us) {
@@ -145,6 +176,14 @@ class Node {
     status_.set("clamped", c.clamped);
     status_.set("unsolvable", c.unsolvable);
     status_.set("guard_tripped", c.guard_tripped);
+    if (pc_.pose_timeout_s > 0) {
+      status_.set("clock_in", c.clock_in);
+      status_.set("pose_lost", c.pose_lost);
+      status_.set("retract_out", c.retract_out);
+      status_.set("target_before_loss", c.target_before_loss);
+      status_.set("clock_undecodable", clock_undecodable_);
+      status_.set("missed:" + pc_.clock_channel, clock_gaps_.missed);
+    }
     status_.set("state_undecodable", state_undecodable_);
     status_.set("target_undecodable", target_undecodable_);
     status_.set("missed:" + pc_.state_channel, state_gaps_.missed);
@@ -163,12 +202,13 @@ class Node {
   hhr::StatusReporter status_;
   hhr::joint_cmd2_t cmd_{};
   int32_t cmd_seq_ = 0;
-  hhr::SeqGaps state_gaps_, target_gaps_;   // what this process missed of its inputs
+  hhr::SeqGaps state_gaps_, target_gaps_, clock_gaps_;   // what this process missed of its inputs
   hhr::LatencyTracker lat_;
   int64_t next_report_us_ = INT64_MIN;
   hhr::state2_t state_msg_{};
   hhr::ee_target2_t target_msg_{};
-  int64_t state_undecodable_ = 0, target_undecodable_ = 0;
+  hhr::joint_state2_t clock_msg_{};
+  int64_t state_undecodable_ = 0, target_undecodable_ = 0, clock_undecodable_ = 0;
 };
 
 }  // namespace

@@ -38,6 +38,13 @@ class FiveAxisRobot final : public Robot {
     a[3] = std::fmin(std::fmax(0.0, k_.config().tool.pitch_min_rad), k_.config().tool.pitch_max_rad);
     a[4] = std::fmin(std::fmax(0.0, k_.config().tool.yaw_min_rad), k_.config().tool.yaw_max_rad);
   }
+  bool retract(double* a) const override {
+    // The platform back at retract_m (checked reachable when the config was loaded), tool straight.
+    if (k_.delta().inverse(k_.config().retract_m, a) != DeltaStatus::kOk) return false;
+    a[3] = std::fmin(std::fmax(0.0, k_.config().tool.pitch_min_rad), k_.config().tool.pitch_max_rad);
+    a[4] = std::fmin(std::fmax(0.0, k_.config().tool.yaw_min_rad), k_.config().tool.yaw_max_rad);
+    return within_limits(a);
+  }
 
  private:
   FiveAxisKinematics k_;
@@ -58,6 +65,7 @@ class SingleAxisRobot final : public Robot {
   }
   bool within_limits(const double* a) const override { return std::isfinite(a[0]) && k_.within_limits(a[0]); }
   void rest(double* a) const override { a[0] = 0.0; }
+  bool retract(double*) const override { return false; }   // the firmware's watchdog closes the valve
 
  private:
   SingleAxisKinematics k_;
@@ -97,6 +105,10 @@ bool IkProcessor::on_target(const TargetIn& t) {
     target_bad_ = true;
     return false;
   }
+  if (t.utime <= stale_before_) {
+    ++c_.target_before_loss;   // well formed, but made for a pose from before the loss
+    return true;
+  }
   target_ = t;
   have_target_ = true;
   target_bad_ = false;
@@ -119,8 +131,36 @@ CmdOut IkProcessor::hold(int64_t utime, CmdStatus why) {
   return o;
 }
 
+bool IkProcessor::on_clock(int64_t utime, CmdOut* out) {
+  ++c_.clock_in;
+  if (cfg_.pose_timeout_s <= 0 || last_state_utime_ == INT64_MIN) return false;
+  // Measured on the clock alone, from its first message after the last state: the state's own stamps
+  // are another device's clock mapped to the bus (the IMU's), and an offset between the two must not
+  // hide a loss or fake one.
+  if (state_since_clock_) {
+    state_since_clock_ = false;
+    clock_at_state_ = utime;
+    return false;
+  }
+  if ((utime - clock_at_state_) * 1e-6 <= cfg_.pose_timeout_s) return false;
+  if (!lost_) {
+    lost_ = true;
+    ++c_.pose_lost;
+    stale_before_ = last_state_utime_;
+    have_target_ = false;
+    double a[kMaxJoints];
+    if (robot_->retract(a))
+      for (int i = 0; i < robot_->n_joints(); ++i) last_[i] = a[i];
+  }
+  ++c_.retract_out;
+  *out = hold(utime, kCmdHoldStale);
+  return true;
+}
+
 CmdOut IkProcessor::on_state(const StateIn& s) {
   ++c_.state_in;
+  lost_ = false;
+  state_since_clock_ = true;
   if (state_problem(s)) {
     ++c_.state_rejected;
     return hold(s.utime, kCmdHoldStale);

@@ -56,6 +56,10 @@ TEST(Config, ErrorsNameTheFileAndTheKey) {
   EXPECT_NE(error_of(base, {"tool.yaw_max_deg=\"a lot\""}).find("tool.yaw_max_deg: expected a number"),
             std::string::npos);
   EXPECT_NE(error_of(base, {"workspace.centre_m=[0, 0, 1.0]"}).find("workspace.centre_m"), std::string::npos);
+  EXPECT_NE(error_of(base, {"workspace.retract_m=[0, 0, 0.5]"}).find("workspace.retract_m: the retract position must be"),
+            std::string::npos);
+  EXPECT_NE(error_of(base, {"process.pose_timeout_s=-1"}).find("process.pose_timeout_s: must be >= 0"),
+            std::string::npos);
   EXPECT_NE(error_of(base, {"robot=\"single_axis\""}).find("expected \"five_axis\""), std::string::npos);
   EXPECT_NE(error_of(write_tmp("robot = \"five_axis\"\n[delta\n")).find(".toml:2:"), std::string::npos);  // file:line:col
   EXPECT_NE(error_of(base, {"paint.colour=1"}).find("paint.colour: unknown key (known: delta, motor, mount, process,"),

@@ -189,3 +189,93 @@ TEST(Processor, SingleAxisCommandsTheGantryInMetres) {
   EXPECT_FALSE(o.reachable);
   EXPECT_NEAR(o.clamp_dist_m, 0.05, 1e-15);
 }
+
+namespace {
+
+ProcessConfig watched(double timeout_s = 0.05) {
+  ProcessConfig pc;
+  pc.pose_timeout_s = timeout_s;
+  return pc;
+}
+
+}  // namespace
+
+TEST(Processor, PoseWatchRetractsTheToolWhenStatesStopByTheDrivesClock) {
+  IkProcessor dut = five_axis(watched());
+  CmdOut o;
+  // before any state the watch is quiet: nothing to retract from, and the rig may still be starting
+  EXPECT_FALSE(dut.on_clock(1'000'000, &o));
+  ASSERT_TRUE(dut.on_target(target(0.01, 0.0, 0.255)));   // pen down, 95 mm ahead of the delta base
+  const CmdOut drawing = dut.on_state(state(2'000'000));
+  ASSERT_EQ(drawing.status, kCmdOk);
+  // the drives' clock runs on, timed from its first message after the last state (its stamps are
+  // another clock than the state's, so it does not matter that they are far apart): within the timeout
+  // nothing extra is sent
+  EXPECT_FALSE(dut.on_clock(9'010'000, &o));
+  EXPECT_FALSE(dut.on_clock(9'050'000, &o));
+  EXPECT_FALSE(dut.on_clock(9'060'000, &o));
+  // past it: a retract command, tool off, at the clock's time
+  ASSERT_TRUE(dut.on_clock(9'070'000, &o));
+  EXPECT_EQ(o.status, kCmdHoldStale);
+  EXPECT_FALSE(o.tool_on);
+  EXPECT_EQ(o.utime, 9'070'000);
+  EXPECT_TRUE(dut.robot().within_limits(o.angle));
+  // the retract posture: the platform at workspace.retract_m (0.06 m), 100 mm nearer the base than the
+  // workspace centre and 30 mm behind the nearest point of the sphere any target is drawn at
+  DeltaKinematics dk(FiveAxisConfig{}.delta);
+  Eigen::Vector3d platform;
+  ASSERT_EQ(dk.forward(o.angle, &platform), DeltaStatus::kOk);
+  EXPECT_NEAR(platform.z(), 0.06, 1e-9);
+  EXPECT_NEAR(platform.x(), 0.0, 1e-9);
+  EXPECT_NE(o.angle[0], drawing.angle[0]);
+  EXPECT_EQ(o.angle[3], 0.0);
+  EXPECT_EQ(o.angle[4], 0.0);
+  // every clock message while the loss lasts gets the same command; one loss is counted once
+  CmdOut again;
+  ASSERT_TRUE(dut.on_clock(9'080'000, &again));
+  for (int i = 0; i < 5; ++i) EXPECT_EQ(again.angle[i], o.angle[i]);
+  EXPECT_EQ(dut.counters().pose_lost, 1);
+  EXPECT_EQ(dut.counters().retract_out, 2);
+  // the pose comes back: no solve for the old target (it answered a state from before the loss; a
+  // late copy of it is ignored too), the tool stays retracted
+  const CmdOut back = dut.on_state(state(2'200'000));
+  EXPECT_EQ(back.status, kCmdHoldNoTarget);
+  EXPECT_FALSE(back.tool_on);
+  for (int i = 0; i < 5; ++i) EXPECT_EQ(back.angle[i], o.angle[i]);
+  TargetIn late = target(0.01, 0.0, 0.255);
+  late.utime = 2'000'000;
+  EXPECT_TRUE(dut.on_target(late));
+  EXPECT_EQ(dut.counters().target_before_loss, 1);
+  EXPECT_EQ(dut.on_state(state(2'210'000)).status, kCmdHoldNoTarget);
+  EXPECT_FALSE(dut.on_clock(9'215'000, &o));   // states flow again: the watch is quiet
+  // a target made after the pose came back resumes the drawing
+  TargetIn fresh = target(0.01, 0.0, 0.255);
+  fresh.utime = 2'210'000;
+  ASSERT_TRUE(dut.on_target(fresh));
+  const CmdOut resumed = dut.on_state(state(2'220'000));
+  EXPECT_EQ(resumed.status, kCmdOk);
+  EXPECT_TRUE(resumed.tool_on);
+  EXPECT_NEAR(resumed.angle[0], drawing.angle[0], 1e-12);
+}
+
+TEST(Processor, PoseWatchOffByDefaultAndTheSingleAxisHoldsWithTheToolOff) {
+  IkProcessor off = five_axis();
+  CmdOut o;
+  ASSERT_TRUE(off.on_target(target(0.01, 0.0, 0.255)));
+  off.on_state(state(1'000'000));
+  EXPECT_FALSE(off.on_clock(9'000'000, &o));   // pose_timeout_s = 0: no watch
+  EXPECT_EQ(off.counters().clock_in, 1);
+  IkProcessor gantry(make_single_axis(SingleAxisConfig{}), watched());
+  TargetIn t;
+  t.utime = 1;
+  t.pos[2] = 0.05;
+  t.tool_on = true;
+  ASSERT_TRUE(gantry.on_target(t));
+  const CmdOut a = gantry.on_state(state(1'000'000));
+  ASSERT_EQ(a.status, kCmdOk);
+  EXPECT_FALSE(gantry.on_clock(1'000'000, &o));
+  ASSERT_TRUE(gantry.on_clock(1'100'000, &o));
+  EXPECT_EQ(o.status, kCmdHoldStale);
+  EXPECT_FALSE(o.tool_on);
+  EXPECT_EQ(o.angle[0], a.angle[0]);   // no retract posture: the carriage holds
+}

@@ -26,6 +26,12 @@ struct ProcessConfig {
   bool hold_on_mocap_stale = false; // hold whenever the ESKF says mocap is stale
   double target_timeout_s = 0.0;    // > 0: hold when the target is older than this (bus time); 0: never
   int rt_priority = 0;              // SCHED_FIFO priority to ask for (1-99), 0 = normal scheduling
+  // The pose watch: the drives' feedback is the clock by which a pose that stopped coming is noticed
+  // (with no STATE_ROBOT there is no other bus time). > 0: once a state has been seen and none has come
+  // for this long of the clock channel's time, every clock message gets a command that retracts the tool
+  // (five-axis: [workspace] retract_m) with the tool off; 0: off.
+  std::string clock_channel = "JOINT_STATE";
+  double pose_timeout_s = 0.0;
 };
 
 struct FiveAxisFile {

@@ -40,6 +40,9 @@ struct FiveAxisConfig {
   DeltaGeometry delta;
   ToolGeometry tool;
   WorkspaceSphere sphere;
+  // Where the platform goes when the pose is lost (hhr-ik's pose watch), frame D: back from D_c
+  // towards the base, behind the sphere, so the tool leaves any target along its own axis.
+  Eigen::Vector3d retract_m{0.0, 0.0, 0.06};
 };
 
 enum class SolveStatus : int {

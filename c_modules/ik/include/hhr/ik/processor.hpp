@@ -64,6 +64,10 @@ struct Counters {
   int64_t clamped = 0;          // commands whose target was pulled into the workspace
   int64_t unsolvable = 0;       // targets the solver could not place at all
   int64_t guard_tripped = 0;    // a solved command failed the final limit check (must stay 0)
+  int64_t clock_in = 0;         // messages of the pose watch's clock (the drives' feedback)
+  int64_t pose_lost = 0;        // times the pose stopped coming for pose_timeout_s (the tool was retracted)
+  int64_t retract_out = 0;      // commands sent for a lost pose (one per clock message while it lasts)
+  int64_t target_before_loss = 0;  // targets ignored because they answer a state from before the loss
 };
 
 // One robot's kinematics behind the processor.
@@ -76,6 +80,9 @@ class Robot {
   virtual bool within_limits(const double* angle) const = 0;
   // Safe command before any valid solution (workspace centre, tool straight / gantry centre).
   virtual void rest(double* angle) const = 0;
+  // The command for a lost pose: the tool drawn back from the work in the robot's own frame (true),
+  // or false where the robot has no such posture (it holds where it is, tool off).
+  virtual bool retract(double* angle) const = 0;
 };
 
 std::unique_ptr<Robot> make_five_axis(const FiveAxisConfig& cfg);
@@ -91,6 +98,15 @@ class IkProcessor {
   bool on_target(const TargetIn& t);
   // A state message: the command to publish for it (always finite, in limits).
   CmdOut on_state(const StateIn& s);
+  // A message of the pose watch's clock (the drives' feedback, bus time utime). True, with the command
+  // to publish in *out, when a state has been seen and none has come for more than pose_timeout_s of
+  // this clock (from its first message after the last state, so only the clock's own stamps are
+  // compared, never the state's, which come from the IMU's clock): the tool is
+  // retracted (Robot::retract) with the tool off, status HOLD_STALE, and later holds keep that posture.
+  // From then on a target answering a state from before the loss is ignored (counted): IK solves
+  // again only for a target the planner made after the pose came back.
+  bool on_clock(int64_t utime, CmdOut* out);
+  bool pose_lost() const { return lost_; }
 
   const Counters& counters() const { return c_; }
   const Robot& robot() const { return *robot_; }
@@ -105,6 +121,10 @@ class IkProcessor {
   bool have_target_ = false, target_bad_ = false;
   double last_[kMaxJoints] = {0, 0, 0, 0, 0};
   int64_t last_state_utime_ = INT64_MIN;
+  bool lost_ = false;                    // no state for pose_timeout_s of clock time (until the next state)
+  bool state_since_clock_ = false;       // a state came after the last clock message
+  int64_t clock_at_state_ = 0;           // the first clock message's utime after the last state
+  int64_t stale_before_ = INT64_MIN;     // targets stamped at or before this answer a state before the loss
 };
 
 }  // namespace hhr::ik
