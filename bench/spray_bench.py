@@ -18,9 +18,13 @@ import sys
 import time
 from pathlib import Path
 
-import numpy as np
+# Whether the user chose the BLAS threads (before hhr, imported below, sets its default of 1):
+# the baseline's worker must run as that revision ran, with its own default, not with ours.
+USER_BLAS_THREADS = os.environ.get("OPENBLAS_NUM_THREADS")
 
-from hhr.benchtime import Plan, cpu_slowdown
+import numpy as np  # noqa: E402
+
+from hhr.benchtime import Plan, cpu_slowdown  # noqa: E402
 from hhr.spray import planner as P
 from hhr.spray import scenarios as S
 from hhr.spray.raycast import CgalCaster, EmbreeCaster
@@ -50,6 +54,11 @@ class Worker:
 
     def __init__(self, tree: Path, overrides, n: int):
         env = dict(os.environ, PYTHONPATH=str(tree / "py_modules"))
+        if USER_BLAS_THREADS is None:
+            # each revision with the BLAS threads it chose itself: today's hhr sets one, 9b9eec0
+            # left OpenBLAS's default (a thread per core), whose second thread the process CPU
+            # time of a decision counts (bench/spray_worker.py)
+            env.pop("OPENBLAS_NUM_THREADS", None)
         ext = tree / "build" / "python"
         if ext.is_dir():
             env["HHR_PYTHON_EXT"] = str(ext)
@@ -85,9 +94,9 @@ def compare(ks, repeats, overrides, baseline: Path, baseline_rev: str):
     root = Path(__file__).resolve().parents[1]
     cur, old = Worker(root, overrides, 32), Worker(baseline, overrides, 32)
     print(f"comparing {cur.hhr} with {old.hhr} ({baseline_rev})", file=sys.stderr)
-    fig = {w: {"cpu": [], "wall": [], "levels": [], "parts": []} for w in ("cur", "old")}
+    fig = {w: {"cpu": [], "thread": [], "wall": [], "levels": [], "parts": []} for w in ("cur", "old")}
     for k in ks:
-        per = {w: {"cpu": [], "wall": [], "levels": None, "parts": []} for w in fig}
+        per = {w: {"cpu": [], "thread": [], "wall": [], "levels": None, "parts": []} for w in fig}
         for w, wk in (("cur", cur), ("old", old)):
             wk.ask({"cmd": "decide", "k": k})            # warm: the scenario's target, caches
         for r in range(repeats):
@@ -96,6 +105,7 @@ def compare(ks, repeats, overrides, baseline: Path, baseline_rev: str):
                 out = wk.ask({"cmd": "decide", "k": k})
                 per[w]["cpu"].append(out["cpu_ms"])
                 per[w]["wall"].append(out["wall_ms"])
+                per[w]["thread"].append(out.get("thread_ms", out["cpu_ms"]))
                 per[w]["parts"].append(out["parts_ms"])
                 if per[w]["levels"] is not None and per[w]["levels"] != out["levels"]:
                     raise SystemExit(f"spray_bench: scenario {k}: {w} decided differently on a repeat")
@@ -103,9 +113,11 @@ def compare(ks, repeats, overrides, baseline: Path, baseline_rev: str):
         for w in fig:
             fig[w]["cpu"].append(float(np.median(per[w]["cpu"])))
             fig[w]["wall"].append(float(np.median(per[w]["wall"])))
+            fig[w]["thread"].append(float(np.median(per[w]["thread"])))
             fig[w]["levels"].append(per[w]["levels"])
             fig[w]["parts"].append({p: float(np.median([x[p] for x in per[w]["parts"]])) for p in per[w]["parts"][0]})
-        print(f"scenario {k:2d}: today {fig['cur']['cpu'][-1]:.2f} ms, {baseline_rev} {fig['old']['cpu'][-1]:.2f} ms CPU",
+        print(f"scenario {k:2d}: today {fig['cur']['cpu'][-1]:.2f} ms, {baseline_rev} {fig['old']['cpu'][-1]:.2f} ms CPU "
+              f"(main thread {fig['cur']['thread'][-1]:.2f}, {fig['old']['thread'][-1]:.2f})",
               file=sys.stderr)
     cur.close()
     old.close()
@@ -168,7 +180,9 @@ def methods(n_scen: int, repeats: int, quick: bool, overrides=(), baseline: Path
             cur_w, old_w = float(np.median(fig["cur"]["wall"])), float(np.median(fig["old"]["wall"]))
             parts = lambda w: {p: round(float(np.median([x[p] for x in fig[w]["parts"]])), 3)
                                for p in fig[w]["parts"][0]}
-            line.update({"decision_wall_ms": round(cur_w, 3), "baseline_rev": baseline_rev,
+            cur_t, old_t = float(np.median(fig["cur"]["thread"])), float(np.median(fig["old"]["thread"]))
+            line.update({"decision_wall_ms": round(cur_w, 3), "decision_main_thread_ms": round(cur_t, 3),
+                         "baseline_rev": baseline_rev, "baseline_decision_main_thread_ms": round(old_t, 3),
                          "baseline_decision_ms": round(old_ms, 3), "baseline_decision_wall_ms": round(old_w, 3),
                          "speedup": round(old_ms / cur_ms, 2), "speedup_wall": round(old_w / cur_w, 2),
                          "speedup_per_scenario_median": round(float(np.median(

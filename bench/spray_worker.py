@@ -7,7 +7,10 @@ one JSON request per line on stdin, answers one JSON line on stdout:
   {"cmd": "decide", "k": 3}  -> {"cpu_ms": .., "wall_ms": .., "levels": [..], "parts_ms": {..}}
 
 Uses only what revision 9b9eec0 already had (planner.decide, scenarios, EmbreeCaster),
-so any later revision can be the baseline. CPU time is this thread's (time.thread_time).
+so any later revision can be the baseline. CPU time is the process's, every thread of it
+(time.process_time): a revision whose BLAS runs a product on worker threads (9b9eec0 did, with
+OpenBLAS's default of one thread per core) does part of a decision off the main thread, which the
+main thread's own time (thread_ms, also given) misses.
 """
 import dataclasses
 import json
@@ -54,10 +57,10 @@ def main():
             if k not in state["scen"]:
                 state["scen"][k] = S.scenario(k, state["n"], target=state["base"])
             t, snap, paint = state["scen"][k]
-            c0, w0 = time.thread_time(), time.perf_counter()
+            c0, h0, w0 = time.process_time(), time.thread_time(), time.perf_counter()
             d = P.decide(t, paint.copy(), snap, state["cfg"], state["noz"], state["caster"])
-            c1, w1 = time.thread_time(), time.perf_counter()
-            out = {"cpu_ms": (c1 - c0) * 1e3, "wall_ms": (w1 - w0) * 1e3, "levels": [int(x) for x in d.levels],
+            c1, h1, w1 = time.process_time(), time.thread_time(), time.perf_counter()
+            out = {"cpu_ms": (c1 - c0) * 1e3, "thread_ms": (h1 - h0) * 1e3, "wall_ms": (w1 - w0) * 1e3, "levels": [int(x) for x in d.levels],
                    "parts_ms": {k: round(v, 4) for k, v in d.timing_ms.items()}}
         else:
             out = {"error": f"unknown cmd {req['cmd']!r}"}
