@@ -6,12 +6,20 @@ asked, shows a status table, reports every command on ``RIG_STATUS`` once a
 second, and stops everything in reverse start order on Ctrl-C, at ``--for``,
 or when a chosen command exits: the command's ``stop_signal`` first, SIGKILL
 after ``stop_time_allowed``.
+
+A runner that is killed outright (SIGKILL, a crash) cannot stop anything, so
+each command is started with a parent-death signal (``setpriv --pdeathsig
+TERM``, util-linux): when the runner dies, its commands get SIGTERM and stop
+as on Ctrl-C, as a procman deputy's children lose their terminal (and get
+SIGHUP) when the deputy dies. Nothing of a rig, actuator bridges included,
+outlives the process that supervises it.
 """
 from __future__ import annotations
 
 import dataclasses
 import datetime
 import os
+import shutil
 import signal
 import sys
 import time
@@ -101,6 +109,32 @@ def expand_exec(exec_str: str, env: dict[str, str]) -> tuple[list[str], dict[str
     return [expand_variables(w, env) for w in args[k:]], child_env
 
 
+def parent_death_prefix() -> list[str]:
+    """The words that make a command get SIGTERM when the runner dies (``setpriv --pdeathsig``,
+    which sets it and execs the command: same pid, nothing in between), or [] where this
+    machine has no setpriv (the runner then says so once)."""
+    exe = shutil.which("setpriv")
+    return [exe, "--pdeathsig", "TERM", "--"] if exe else []
+
+
+def executable(name: str, path: str) -> str:
+    """``name`` as exec would find it (PATH, or relative to the repository, where commands run),
+    raising what Popen raises when it cannot: a command started through setpriv must still fail
+    here, in the runner, with the runner's message, not inside setpriv."""
+    import errno
+    if "/" in name:
+        full = str(name if os.path.isabs(name) else REPO_ROOT / name)
+        if not os.path.exists(full):
+            raise FileNotFoundError(errno.ENOENT, os.strerror(errno.ENOENT), name)
+        if os.path.isdir(full) or not os.access(full, os.X_OK):
+            raise PermissionError(errno.EACCES, os.strerror(errno.EACCES), name)
+        return full
+    found = shutil.which(name, path=path)
+    if found is None:
+        raise FileNotFoundError(errno.ENOENT, os.strerror(errno.ENOENT), name)
+    return found
+
+
 def new_run_dir(rig: str, root: Path | None = None) -> Path:
     root = root or Path(os.environ.get("HHR_LOG_ROOT", REPO_ROOT / "logs"))
     stamp = datetime.datetime.now().strftime("%Y%m%d-%H%M%S")
@@ -159,6 +193,7 @@ class Runner:
     def __init__(self, config: Config, run_dir: Path, env: dict[str, str] | None = None,
                  bus=None, echo: Callable[[str], None] | None = None, rig: str | None = None):
         self.config = config
+        self._death_prefix: list[str] | None = None   # parent_death_prefix(), found at the first start
         self.rig = rig or Path(config.path).stem
         self.run_dir = Path(run_dir)
         self.bus = bus
@@ -205,10 +240,17 @@ class Runner:
         self.start_order.append(p.cmd.id)
         out = open(self.run_dir / f"{p.cmd.id}.stdout", "ab")
         err = open(self.run_dir / f"{p.cmd.id}.stderr", "ab")
+        if self._death_prefix is None:
+            self._death_prefix = parent_death_prefix()
+            if not self._death_prefix:
+                self.echo("[rig] WARNING: no setpriv (util-linux) on PATH: if this runner is killed, "
+                          "the commands it started keep running")
         try:
             import subprocess
-            p.popen = subprocess.Popen(args, stdout=out, stderr=err, stdin=subprocess.DEVNULL,
-                                       env=env, cwd=REPO_ROOT, start_new_session=True)
+            if self._death_prefix and args:
+                args = [executable(args[0], env.get("PATH", "")), *args[1:]]   # its errors as Popen's
+            p.popen = subprocess.Popen(self._death_prefix + args if args else args, stdout=out, stderr=err,
+                                       stdin=subprocess.DEVNULL, env=env, cwd=REPO_ROOT, start_new_session=True)
         except (FileNotFoundError, PermissionError, OSError) as e:
             p.state, p.pid, p.popen = "failed", 0, None
             what = args[0] if args else "(empty exec)"

@@ -188,3 +188,35 @@ def test_a_wait_on_a_group_left_empty_holds(tmp_path):
         time.sleep(0.02)
     dut.stop_all()
     assert dut.procs["after"].pid > 0
+
+
+def test_a_killed_runner_takes_its_commands_with_it(tmp_path, repo):
+    """SIGKILL to `hhr rig run` (no chance to stop anything): its commands get SIGTERM from the
+    kernel (the parent-death signal) and exit, as a deputy's children do when the deputy dies."""
+    import psutil
+    pid_file = tmp_path / "child.pid"
+    cfg = tmp_path / "c.procman"
+    cfg.write_text('cmd "a" { deputy = "localhost"; exec = "sh -c \'echo $$ > %s; exec sleep 300\'"; }\n' % pid_file)
+    runner = subprocess.Popen([sys.executable, "-m", "hhr.cli", "rig", "run", str(cfg), "--run-dir", str(tmp_path / "run")],
+                              stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True, cwd=repo)
+    deadline = time.monotonic() + 30
+    while not (pid_file.exists() and pid_file.read_text().strip()) and time.monotonic() < deadline:
+        time.sleep(0.05)
+    assert pid_file.exists(), runner.stderr.read() if runner.poll() is not None else "the command never started"
+    child = psutil.Process(int(pid_file.read_text()))
+    assert child.is_running() and child.name() == "sleep"
+    runner.kill()
+    runner.wait(10)
+
+    def gone():
+        try:
+            return child.status() == psutil.STATUS_ZOMBIE
+        except psutil.NoSuchProcess:
+            return True
+    deadline = time.monotonic() + 20
+    while not gone() and time.monotonic() < deadline:
+        time.sleep(0.05)
+    alive = not gone()
+    if alive:
+        child.kill()
+    assert not alive, "the command outlived its killed runner"
