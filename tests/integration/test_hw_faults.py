@@ -252,14 +252,15 @@ def test_wrist_board_unplugged_mid_line_the_planner_draws_nothing_until_the_robo
         assert not [m for t, m in rig.got["LINE_PROGRESS"] if down[0] < t < down[1]], "a line progressed"
         assert not [m for t, m in rig.got["EE_TARGET"] if down[0] < t < down[1] and m.tool_on], "pen down"
         # and the pen off the paper (scored on the truth): with no pose the planner cannot lift it, so
-        # hhr-ik does, by the drives' clock (process.pose_timeout_s, 0.05 s), and the drives carry it out
+        # hhr-ik does, by the drives' clock (process.pose_timeout_s, 0.15 s), and the drives carry it out:
+        # off the paper from half a second after the unplug
         from hhr.drawing.process import load_config
         from hhr import REPO_ROOT
         cfg = load_config(REPO_ROOT / "config/drawing.toml", ["task.svg=data/svg/two_lines.svg"])
         task = cfg.build_task(REPO_ROOT)
         heights = [(t - unplug, task.plane.to_plane(np.asarray(m.pos))[1])
-                   for t, m in rig.got["TRUTH_TIP"] if down[0] < t < down[1]]
-        assert len(heights) > 50, len(heights)
+                   for t, m in rig.got["TRUTH_TIP"] if unplug + 0.5 < t < replug]
+        assert len(heights) > 30, len(heights)   # TRUTH_TIP at 100 Hz over the last half second
         low = min(heights, key=lambda th: abs(th[1]))
         cmds = [(round(t - unplug, 3), m.status) for t, m in rig.got["JOINT_CMD"] if unplug - 0.1 < t < unplug + 0.6]
         assert abs(low[1]) > 0.01, ("the pen stayed near the paper with no pose (s after the unplug, height m)", low,

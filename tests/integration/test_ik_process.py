@@ -248,7 +248,7 @@ def test_numbers_joint_cmd_and_counts_what_it_missed_of_its_inputs(rig):
 
 
 def test_a_lost_pose_retracts_the_tool_by_the_drives_clock_and_resumes_only_on_a_fresh_target(rig, geom):
-    """No STATE_ROBOT for process.pose_timeout_s (0.05 s) of JOINT_STATE time: hhr-ik answers the drives'
+    """No STATE_ROBOT for process.pose_timeout_s (0.15 s) of JOINT_STATE time: hhr-ik answers the drives'
     feedback with a command that draws the tool back along its own axis (the platform to
     workspace.retract_m), tool off; the old target is not solved again when the pose comes back."""
     tip = np.array([0.255, 0.0, -0.02])          # pen down at a point 0.255 m ahead of the body
@@ -265,9 +265,9 @@ def test_a_lost_pose_retracts_the_tool_by_the_drives_clock_and_resumes_only_on_a
 
     # the drives' feedback within the timeout (timed from its first message after the last state): nothing
     assert clock(last_state + 20_000) is None
-    assert clock(last_state + 70_000) is None
+    assert clock(last_state + 170_000) is None
     # past it: a retract command at the clock's time, for as long as the pose stays away
-    a, b = clock(last_state + 80_000), clock(last_state + 90_000)
+    a, b = clock(last_state + 180_000), clock(last_state + 190_000)
     assert a is not None and b is not None, "no command for the lost pose"
     for c in (a, b):
         assert c.status == J.STATUS_HOLD_STALE and not c.tool_on and list(c.angle) == list(a.angle)
@@ -275,7 +275,7 @@ def test_a_lost_pose_retracts_the_tool_by_the_drives_clock_and_resumes_only_on_a
     np.testing.assert_allclose(got_axis, [1.0, 0.0, 0.0], atol=1e-9)   # tool straight along the body's x
     assert tip[0] - got_tip[0] > 0.05, ("the tool was not drawn back from the work", got_tip)
     # the pose comes back: the old target is not solved again (the tool stays retracted) ...
-    back = rig.step(utime=last_state + 100_000)
+    back = rig.step(utime=last_state + 200_000)
     assert back.status == J.STATUS_HOLD_NO_TARGET and not back.tool_on and list(back.angle) == list(a.angle)
     # ... until the planner sends a target for the new pose
     rig.target(tip, [1.0, 0.0, 0.0])
