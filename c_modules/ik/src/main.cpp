@@ -79,32 +79,29 @@ class Node {
 
   void realtime(const hhr::RealTime& rt) { hhr::report_realtime(status_, rt); }
 
+  // Decodes one raw payload into m; an undecodable one is counted and named in RIG_STATUS.
+  template <class M>
+  bool decode(const lcm::ReceiveBuffer* rb, const std::string& ch, M& m, int64_t& undecodable) {
+    if (m.decode(rb->data, 0, static_cast<int>(rb->data_size)) == static_cast<int>(rb->data_size)) return true;
+    ++undecodable;
+    status_.message("undecodable payload on " + ch);
+    return false;
+  }
+
   void on_state_raw(const lcm::ReceiveBuffer* rb, const std::string& ch) {
-    if (state_msg_.decode(rb->data, 0, static_cast<int>(rb->data_size)) != static_cast<int>(rb->data_size)) {
-      ++state_undecodable_;
-      status_.message("undecodable payload on " + ch);
-      return;
-    }
+    if (!decode(rb, ch, state_msg_, state_undecodable_)) return;
     state_gaps_.add(state_msg_.seq);
     on_state(rb, ch, &state_msg_);
   }
 
   void on_target_raw(const lcm::ReceiveBuffer* rb, const std::string& ch) {
-    if (target_msg_.decode(rb->data, 0, static_cast<int>(rb->data_size)) != static_cast<int>(rb->data_size)) {
-      ++target_undecodable_;
-      status_.message("undecodable payload on " + ch);
-      return;
-    }
+    if (!decode(rb, ch, target_msg_, target_undecodable_)) return;
     target_gaps_.add(target_msg_.seq);
     on_target(rb, ch, &target_msg_);
   }
 
   void on_clock_raw(const lcm::ReceiveBuffer* rb, const std::string& ch) {
-    if (clock_msg_.decode(rb->data, 0, static_cast<int>(rb->data_size)) != static_cast<int>(rb->data_size)) {
-      ++clock_undecodable_;
-      status_.message("undecodable payload on " + ch);
-      return;
-    }
+    if (!decode(rb, ch, clock_msg_, clock_undecodable_)) return;
     clock_gaps_.add(clock_msg_.seq);
     hhr::ik::CmdOut o;
     const bool was_lost = proc_.pose_lost();
