@@ -168,6 +168,9 @@ class Runner:
         base["PATH"] = os.pathsep.join(path_extra + [base.get("PATH", "")])
         base["HHR_RUN_DIR"] = str(self.run_dir)
         base["HHR_RIG"] = self.rig
+        # the commands of this run's config (a test may run a subset): a simulator told to wait for
+        # processes (hhr-sim --wait-for) waits only for those that are here (hhr.sim.ready)
+        base["HHR_RIG_COMMANDS"] = ",".join(c.id for c in config.commands)
         base.setdefault("PYTHONUNBUFFERED", "1")
         from hhr.bus import DEFAULT_URL
         base.setdefault("LCM_DEFAULT_URL", DEFAULT_URL)

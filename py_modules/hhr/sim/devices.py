@@ -22,7 +22,10 @@ delta angles where the drives are, the wrist where the hobby servos got to
 publishes only ``TRUTH_*`` (for scoring); it listens to ``EE_TARGET`` only as
 the person watching the display (the ``steer`` hand). Bus time is the host
 clock, as on hardware: the world starts at the wall clock and runs paced at
-real time.
+real time. It starts after its devices have settled (``settle_s``) and, with
+``--wait-for logger,viewer``, once those processes have reported on RIG_STATUS
+(hhr.sim.ready; said on stderr only: this world puts nothing but ``TRUTH_*``
+on the bus).
 
 Where the devices are comes from the rig's own bridge configs (their ports
 and addresses), read with the overlay of ``$HHR_CONFIG_OVERLAY``
@@ -689,6 +692,8 @@ def build_parser():
     p.add_argument("--duration", type=float, help="stop after this many seconds (default: $HHR_SIM_DURATION or forever)")
     p.add_argument("--fw-sim", default="hhr-fw-sim", help="the firmware simulator (default: hhr-fw-sim on PATH)")
     p.add_argument("--quiet", action="store_true", help="no summary on stderr")
+    from hhr.sim import ready
+    ready.add_options(p, "the world starts (the devices run meanwhile)")
     return p
 
 
@@ -710,6 +715,8 @@ def run(proc, args) -> int:
             print(f"hhr-sim-hw: wrote {f}")
         return 0
     cfg = hcfg.load(SimConfig, args.config, args.set)
+    if args.wait_timeout < 0:
+        raise hcfg.ConfigError("--wait-timeout must be >= 0")
     duration = args.duration if args.duration is not None else _env_float("HHR_SIM_DURATION", None)
     # bus time is the host clock: the world starts then (after settle_s), on a whole IMU tick
     dt_us = round(1e6 / cfg.imu.rate_hz)
@@ -733,6 +740,9 @@ def run(proc, args) -> int:
     bus = proc.open_bus(args.lcm_url)
     # the person watches the display: the steer hand follows the planner's target
     bus.subscribe("EE_TARGET", msgs.ee_target2_t, world.on_ee_target)
+    from hhr.sim import ready
+    wait_for = ready.parse_names(args.wait_for)
+    wait = ready.ReadyWait(bus, wait_for, args.wait_timeout, "hhr-sim-hw") if wait_for else None
     faults = FaultControl(devices)
     signal.signal(signal.SIGUSR1, lambda *_: faults.next())
     print(f"hhr-sim-hw: world at bus time {cfg.start_utime}; Motive on {devices.motive.dest[0]}:"
@@ -740,10 +750,15 @@ def run(proc, args) -> int:
           + ("; ODrives " + ", ".join(d.link for d in devices.drives) if devices.drives else ""), flush=True)
     n_ticks = None if duration is None else round(duration * cfg.imu.rate_hz)
     fds = devices.fds() + [bus]
-    while not proc.stopped and time.time_ns() // 1000 < cfg.start_utime:  # settling: the devices run, the world waits
+    # settling (and waiting for the rig): the devices run, the world waits
+    while not proc.stopped and (time.time_ns() // 1000 < cfg.start_utime or (wait is not None and not wait.poll())):
         r, _, _ = select.select(fds, [], [], 0.002)
         devices.serve([f for f in r if f is not bus])
         bus.drain(0)
+    if time.time_ns() // 1000 > cfg.start_utime + dt_us:   # the rig took longer than settle_s: start now
+        cfg.start_utime = -(-(time.time_ns() // 1000) // dt_us) * dt_us
+        world.utime = cfg.start_utime
+        print(f"hhr-sim-hw: the world starts at bus time {cfg.start_utime}", file=sys.stderr, flush=True)
     wall0 = time.monotonic() - (time.time_ns() // 1000 - cfg.start_utime) * 1e-6
     lag_max, behind = 0.0, 0
     try:
@@ -771,7 +786,8 @@ def run(proc, args) -> int:
     finally:
         devices.close()
     if not args.quiet:
-        print(f"hhr-sim-hw: {world.t:.2f} s; lag max {lag_max * 1e3:.0f} ms ({behind} ticks > 5 ms late); "
+        waited = "" if wait is None else f"; {wait.message() or 'the rig reported'} after {wait.waited_s:.1f} s"
+        print(f"hhr-sim-hw: {world.t:.2f} s{waited}; lag max {lag_max * 1e3:.0f} ms ({behind} ticks > 5 ms late); "
               f"world {world.counters}; motive {devices.motive.counters}; "
               + "; ".join(f"{b.cfg.name} {b.counters}" for b in devices.boards), file=sys.stderr)
     return 0

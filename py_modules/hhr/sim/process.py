@@ -6,7 +6,9 @@ VALVE_SCHEDULE and EE_TARGET (and LINE_PROGRESS for the user-control
 hand, hand.path = "user"). Bus time starts at the config's start_utime and
 advances one IMU tick per step; the wall clock only paces it (``--speed K``
 runs K times faster than real time when the machine keeps up; ``--speed 0``
-runs unpaced, open loop).
+runs unpaced, open loop). ``--wait-for logger,viewer`` holds the clock until
+those processes have reported on RIG_STATUS (hhr.sim.ready), so they hear the
+world from its first message.
 """
 from __future__ import annotations
 
@@ -16,6 +18,7 @@ from typing import TypeVar
 
 from hhr import config as hcfg
 from hhr import process
+from hhr.sim import ready
 from hhr.sim.world import SimConfig, World
 
 D = TypeVar("D", float, None)
@@ -28,6 +31,7 @@ def build_parser():
     p.add_argument("--speed", type=float, help="sim seconds per wall second (default: $HHR_SIM_SPEED or 1; 0 = unpaced)")
     p.add_argument("--duration", type=float, help="stop after this many sim seconds (default: $HHR_SIM_DURATION or forever)")
     p.add_argument("--quiet", action="store_true", help="no progress on stderr")
+    ready.add_options(p)
     return p
 
 
@@ -52,6 +56,8 @@ def run(proc: process.Process, args) -> int:
     duration = args.duration if args.duration is not None else _env_float("HHR_SIM_DURATION", None)
     if speed < 0 or (duration is not None and duration <= 0):
         raise hcfg.ConfigError("--speed must be >= 0 and --duration > 0")
+    if args.wait_timeout < 0:
+        raise hcfg.ConfigError("--wait-timeout must be >= 0")
     world = World(cfg)
     from hhr import msgs
     bus = proc.open_bus(args.lcm_url)
@@ -62,8 +68,12 @@ def run(proc: process.Process, args) -> int:
     if world.person is not None:   # the user-control person watches the drawing's progress
         bus.subscribe("LINE_PROGRESS", msgs.line_progress2_t, world.on_line_progress)
     status = proc.status(bus, "sim")
+    wait_for = ready.parse_names(args.wait_for)
+    if wait_for and not _wait_for_rig(proc, bus, status, world, ready.ReadyWait(bus, wait_for, args.wait_timeout)):
+        return 0
     n_ticks = None if duration is None else round(duration * cfg.imu.rate_hz)
-    wall0 = time.monotonic()
+    started = status.message   # whom the world started without, if the wait timed out
+    wall0 = time.monotonic()   # the clock starts now, after the wait
     lag_max = 0.0
     while not proc.stopped and (n_ticks is None or world.tick < n_ticks):
         for channel, m in world.step():
@@ -86,16 +96,35 @@ def run(proc: process.Process, args) -> int:
                 status.counters[k] = v
             wall = time.monotonic() - wall0
             status.counters["speed_x1000"] = int(1000 * world.t / wall) if wall > 0 else 0
-            status.message = f"sim t={world.t:.1f}s"
+            status.message = f"sim t={world.t:.1f}s" + (f"; {started}" if started else "")
             if status.maybe_publish(world.utime) and not args.quiet and sys.stderr.isatty():
                 print(f"\rhhr-sim: t={world.t:7.1f} s  x{world.t / wall:5.2f} real time", end="", file=sys.stderr)
     wall = time.monotonic() - wall0
-    status.message = f"done at sim t={world.t:.3f}s"
+    status.message = f"done at sim t={world.t:.3f}s" + (f"; {started}" if started else "")
     status.publish(world.utime)
     if not args.quiet:
         print(f"\nhhr-sim: {world.t:.2f} s simulated in {wall:.2f} s wall "
               f"(x{world.t / wall if wall else 0:.2f}); {world.counters}", file=sys.stderr)
     return 0
+
+
+def _wait_for_rig(proc: process.Process, bus, status, world: World, wait: ready.ReadyWait) -> bool:
+    """Serve the bus until ``wait`` is over, reporting (wall clock: bus time has not begun) once a
+    second that the world waits; False if stopped meanwhile. Leaves ``status.message`` as whom it
+    started without ("" if nobody) and the counters ``wait_timeout`` (processes it gave up on) and
+    ``wait_ms`` (how long it waited)."""
+    next_report = 0.0
+    while not proc.stopped and not wait.poll():
+        if time.monotonic() >= next_report:
+            next_report = time.monotonic() + 1.0
+            status.message = wait.message()
+            status.counters["wait_ms"] = int(1000 * (time.monotonic() - wait.t0))
+            status.publish(world.utime)
+        bus.handle(0.1)
+    status.counters["wait_timeout"] = len(wait.timed_out)
+    status.counters["wait_ms"] = int(1000 * wait.waited_s)
+    status.message = wait.message()
+    return not proc.stopped
 
 
 if __name__ == "__main__":

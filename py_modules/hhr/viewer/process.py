@@ -197,6 +197,9 @@ async def _serve(proc: process.Process, cfg: ViewerConfig, lcm_url, token, web_d
         for ch, n in bridge.counts.items():
             status.counters[f"in:{ch}"] = n
         status.publish(bridge.now_us())
+    # the first report now, not a second from now: the viewer has subscribed (Bridge) and reads the
+    # bus, and a simulator waiting for it (hhr-sim --wait-for viewer) starts its world on this
+    report()
     ticker = asyncio.create_task(tick())
     await stop.wait()
     ticker.cancel()

@@ -1,0 +1,125 @@
+"""The world waits for the rig: its clock starts once the named processes have reported.
+
+A rig's consumers (the logger, the viewer) must be subscribed before the world
+publishes, or they miss the first messages; a fixed pause in the procman script
+is a guess, too short on a loaded machine and wasted on a quiet one. Every
+process publishes its first RIG_STATUS only after it has subscribed to its
+inputs (docs/architecture.md, Processes), so a process's own report says it is
+listening. ``ReadyWait`` listens to RIG_STATUS until each named process has
+reported itself (``reporter == process``: the rig runner's reports on a command
+it started say the process exists, not that it has subscribed), on this rig
+(``$HHR_RIG``, when both it and the report name one), or until ``timeout_s``:
+then the world starts anyway and says so (stderr, and the caller's counters).
+
+Only a process that reports before it has any input can be named: hhr-logger
+and hhr-viewer report on the wall clock; the estimator, the paint model and the
+planners report on bus time, that is once the world runs.
+
+Under ``hhr rig run`` the runner names the commands of the config it runs in
+``$HHR_RIG_COMMANDS``: a named process not among them is not waited for (a test
+that runs a subset of a rig). Under the real procman the variable is unset and
+every named process is waited for.
+"""
+from __future__ import annotations
+
+import os
+import sys
+import time
+from typing import Callable
+
+RIG_COMMANDS_ENV = "HHR_RIG_COMMANDS"
+DEFAULT_TIMEOUT_S = 60.0   # a loaded machine may take tens of seconds to start the viewer
+SAY_EVERY_S = 5.0          # how often the world says what it still waits for
+
+
+def parse_names(text: str | None) -> list[str]:
+    """``"logger,viewer"`` -> ``["logger", "viewer"]`` (commas or spaces; repeats once)."""
+    out: list[str] = []
+    for n in (text or "").replace(",", " ").split():
+        if n not in out:
+            out.append(n)
+    return out
+
+
+class ReadyWait:
+    """Waits for ``names``' own RIG_STATUS on ``bus``; drive it with ``poll()`` while serving the bus."""
+
+    def __init__(self, bus, names: list[str], timeout_s: float = DEFAULT_TIMEOUT_S, prog: str = "hhr-sim",
+                 rig: str | None = None, rig_commands: str | None = None,
+                 say: Callable[[str], None] | None = None, clock: Callable[[], float] = time.monotonic):
+        if timeout_s < 0:
+            raise ValueError("the wait's timeout must be >= 0")
+        self.bus, self.timeout_s, self.clock = bus, timeout_s, clock
+        self.say = say or (lambda text: print(f"{prog}: {text}", file=sys.stderr, flush=True))
+        self.rig = os.environ.get("HHR_RIG", "") if rig is None else rig
+        listed = os.environ.get(RIG_COMMANDS_ENV) if rig_commands is None else rig_commands
+        in_rig = None if listed is None else set(parse_names(listed))
+        self.skipped = [n for n in names if in_rig is not None and n not in in_rig]
+        self.waiting = [n for n in names if n not in self.skipped]
+        self.heard: dict[str, float] = {}   # process -> seconds into the wait its report came
+        self.timed_out: list[str] = []
+        self.t0 = clock()
+        self.waited_s = 0.0
+        self._next_say = self.t0 + SAY_EVERY_S
+        self._sub = None
+        if self.skipped:
+            self.say(f"not waiting for {', '.join(self.skipped)}: not a command of this rig (${RIG_COMMANDS_ENV})")
+        if self.waiting:
+            from hhr.msgs import process_status_t
+            self._sub = bus.subscribe("RIG_STATUS", process_status_t, self._on_status)
+            self.say(f"waiting for {', '.join(self.waiting)} to report on RIG_STATUS (at most {timeout_s:g} s)")
+
+    def _on_status(self, m) -> None:
+        if m.reporter != m.process:   # the runner reporting on a command: it exists, not that it listens
+            return
+        if self.rig and m.rig and m.rig != self.rig:   # another rig on the same bus
+            return
+        if m.process in self.waiting:
+            self.waiting.remove(m.process)
+            self.heard[m.process] = self.clock() - self.t0
+
+    @property
+    def done(self) -> bool:
+        return not self.waiting
+
+    def poll(self) -> bool:
+        """True once the wait is over: every named process reported, or the timeout passed (then
+        ``timed_out`` names who did not, and it is said on stderr). Says on stderr every few
+        seconds what it still waits for."""
+        now = self.clock()
+        if self.waiting and now - self.t0 >= self.timeout_s:
+            self.timed_out, self.waiting = list(self.waiting), []
+            self.say(f"TIMEOUT: no RIG_STATUS from {', '.join(self.timed_out)} in {self.timeout_s:g} s; "
+                     f"starting without {'it' if len(self.timed_out) == 1 else 'them'}")
+        elif self.waiting and now >= self._next_say:
+            self._next_say = now + SAY_EVERY_S
+            self.say(f"still waiting for {', '.join(self.waiting)} ({now - self.t0:.0f} s of {self.timeout_s:g} s)")
+        if self.waiting:
+            return False
+        if self._sub is not None:
+            self.bus.unsubscribe(self._sub)
+            self._sub = None
+            self.waited_s = now - self.t0
+            if not self.timed_out:
+                self.say(f"{', '.join(self.heard)} reported after {self.waited_s:.1f} s; starting")
+        return True
+
+    def message(self) -> str:
+        """For the world's RIG_STATUS message: what it waits for, or whom it started without."""
+        if self.waiting:
+            return f"waiting for {', '.join(self.waiting)}"
+        if self.timed_out:
+            return f"started without {', '.join(self.timed_out)} (no RIG_STATUS in {self.timeout_s:g} s)"
+        return ""
+
+
+def add_options(p, what: str = "the world's clock starts") -> None:
+    """``--wait-for NAMES`` and ``--wait-timeout S`` on a simulator's parser."""
+    p.add_argument("--wait-for", metavar="NAMES", default="",
+                   help=f"processes (RIG_STATUS process names, the rig's command ids, comma-separated, e.g. "
+                        f"logger,viewer) that must report on RIG_STATUS before {what}; a name that is not a "
+                        f"command of the rig `hhr rig run` runs (${RIG_COMMANDS_ENV}) is skipped. Only "
+                        f"processes that report before any input can be named (hhr-logger, hhr-viewer)")
+    p.add_argument("--wait-timeout", type=float, default=DEFAULT_TIMEOUT_S, metavar="S",
+                   help="start anyway after this many seconds of waiting, saying so on stderr "
+                        "(default: %(default)s)")

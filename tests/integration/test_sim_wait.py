@@ -1,0 +1,131 @@
+"""hhr-sim --wait-for: the world's clock starts only once the named processes have reported
+themselves on RIG_STATUS (hhr.sim.ready), on the real bus with the real program; the processes
+here are the test, reporting as a logger and a viewer would. Not a report: the rig runner's on a
+command it started (it exists, not that it listens) and another rig's process of the same name.
+On timeout the world starts anyway and says so; a name that is not a command of the rig the
+runner runs ($HHR_RIG_COMMANDS) is not waited for."""
+from __future__ import annotations
+
+import os
+import subprocess
+import time
+
+import lcm
+
+from hhr import msgs
+from hhr.process import stop_child
+
+from conftest import program
+
+RIG = "waitrig"
+
+
+def report(lc, process: str, reporter: str | None = None, rig: str = RIG) -> None:
+    m = msgs.process_status_t()
+    m.utime, m.rig, m.process, m.reporter = int(time.time() * 1e6), rig, process, reporter or process
+    m.host, m.state, m.message = "test", m.STATE_RUNNING, ""
+    lc.publish("RIG_STATUS", m.encode())
+
+
+class Bus:
+    """Every RIG_STATUS and IMU on the test's bus, in the order they arrived (our own reports too)."""
+
+    def __init__(self, url: str):
+        self.lc = lcm.LCM(url)
+        self.heard: list = []
+        self.lc.subscribe("RIG_STATUS", lambda c, d: self.heard.append((c, msgs.process_status_t.decode(d))))
+        self.lc.subscribe("IMU", lambda c, d: self.heard.append((c, None)))
+
+    def until(self, cond, timeout_s: float = 60.0) -> bool:
+        deadline = time.monotonic() + timeout_s
+        while time.monotonic() < deadline:
+            if cond():
+                return True
+            self.lc.handle_timeout(50)
+        return cond()
+
+    def sim_says(self, text: str) -> bool:
+        return any(c == "RIG_STATUS" and m.process == "sim" and text in m.message for c, m in self.heard)
+
+    def imu(self) -> int:
+        return sum(c == "IMU" for c, _ in self.heard)
+
+    def sim_counters(self) -> dict[str, int]:
+        st = [m for c, m in self.heard if c == "RIG_STATUS" and m.process == "sim"]
+        return dict(zip(st[-1].counter_name, st[-1].counter_value)) if st else {}
+
+
+def start_sim(url: str, *extra: str, rig_commands: str | None = None) -> subprocess.Popen:
+    env = dict(os.environ, LCM_DEFAULT_URL=url, HHR_RIG=RIG, HHR_PROCESS="sim")
+    env.pop("HHR_RIG_COMMANDS", None)
+    if rig_commands is not None:
+        env["HHR_RIG_COMMANDS"] = rig_commands
+    return subprocess.Popen([program("hhr-sim"), "--config", "config/sim/world.toml", "--speed", "0",
+                             "--duration", "0.5", "--quiet", *extra], env=env, stdout=subprocess.DEVNULL,
+                            stderr=subprocess.PIPE, text=True)
+
+
+def finish(sim: subprocess.Popen, bus: Bus) -> str:
+    try:
+        assert bus.until(lambda: sim.poll() is not None, 120), "hhr-sim did not finish"
+        bus.lc.handle_timeout(200)
+        while bus.lc.handle_timeout(100) > 0:
+            pass
+        err = sim.stderr.read()
+    finally:
+        stop_child(sim)
+    assert sim.returncode == 0, err
+    return err
+
+
+def test_the_clock_starts_after_the_named_processes_have_reported(lcm_url, repo):
+    bus = Bus(lcm_url)
+    sim = start_sim(lcm_url, "--wait-for", "logger,viewer")
+    try:
+        assert bus.until(lambda: bus.sim_says("waiting for logger, viewer")), bus.heard[-5:]
+        # the runner's report on the viewer, a viewer of another rig, and the logger itself
+        report(bus.lc, "viewer", reporter="runner")
+        report(bus.lc, "viewer", rig="another-rig")
+        report(bus.lc, "logger")
+        assert bus.until(lambda: bus.sim_says("waiting for viewer")), [m.message for _, m in bus.heard if m]
+        assert bus.imu() == 0, "the world started before the viewer reported"
+        n_before = len(bus.heard)
+        report(bus.lc, "viewer")
+        assert bus.until(lambda: bus.imu() > 0), "the world did not start once the viewer had reported"
+    except BaseException:
+        stop_child(sim)
+        raise
+    err = finish(sim, bus)
+    first_imu = next(i for i, (c, _) in enumerate(bus.heard) if c == "IMU")
+    ours = next(i for i, (c, m) in enumerate(bus.heard) if i >= n_before and c == "RIG_STATUS"
+                and m.process == "viewer" and m.reporter == "viewer" and m.rig == RIG)
+    assert ours < first_imu, "an IMU sample came before the viewer's report"
+    assert "waiting for logger, viewer" in err and "logger, viewer reported after" in err, err
+    assert bus.sim_counters()["wait_timeout"] == 0
+
+
+def test_on_timeout_it_starts_anyway_and_says_so(lcm_url, repo):
+    bus = Bus(lcm_url)
+    sim = start_sim(lcm_url, "--wait-for", "viewer", "--wait-timeout", "2")
+    err = finish(sim, bus)
+    assert "TIMEOUT: no RIG_STATUS from viewer in 2 s; starting without it" in err, err
+    assert bus.imu() > 0
+    assert bus.sim_counters()["wait_timeout"] == 1
+    last = [m for c, m in bus.heard if c == "RIG_STATUS" and m.process == "sim"][-1]
+    assert "started without viewer" in last.message, last.message
+
+
+def test_a_process_that_is_not_a_command_of_the_rig_is_not_waited_for(lcm_url, repo):
+    """As when a test runs some commands of a rig (the runner's $HHR_RIG_COMMANDS): no wait, no timeout."""
+    bus = Bus(lcm_url)
+    sim = start_sim(lcm_url, "--wait-for", "logger,viewer", rig_commands="sim,eskf")
+    err = finish(sim, bus)
+    assert "not waiting for logger, viewer: not a command of this rig" in err, err
+    assert "TIMEOUT" not in err and "waiting for" not in err.replace("not waiting for", ""), err
+    assert bus.imu() > 0
+
+
+def test_bad_wait_timeout_is_refused(lcm_url, repo):
+    p = subprocess.run([program("hhr-sim"), "--wait-for", "viewer", "--wait-timeout", "-1"],
+                       capture_output=True, text=True, timeout=60)
+    assert p.returncode == 2 and "hhr-sim: --wait-timeout must be >= 0" in p.stderr, p.stderr
