@@ -786,7 +786,8 @@ def run(proc, args) -> int:
     finally:
         devices.close()
     if not args.quiet:
-        waited = "" if wait is None else f"; {wait.message() or 'the rig reported'} after {wait.waited_s:.1f} s"
+        waited = "" if wait is None or not (wait.heard or wait.timed_out) else \
+            f"; {wait.message() or ', '.join(wait.heard) + ' reported'} after {wait.waited_s:.1f} s"
         print(f"hhr-sim-hw: {world.t:.2f} s{waited}; lag max {lag_max * 1e3:.0f} ms ({behind} ticks > 5 ms late); "
               f"world {world.counters}; motive {devices.motive.counters}; "
               + "; ".join(f"{b.cfg.name} {b.counters}" for b in devices.boards), file=sys.stderr)
