@@ -129,3 +129,49 @@ def test_bad_wait_timeout_is_refused(lcm_url, repo):
     p = subprocess.run([program("hhr-sim"), "--wait-for", "viewer", "--wait-timeout", "-1"],
                        capture_output=True, text=True, timeout=60)
     assert p.returncode == 2 and "hhr-sim: --wait-timeout must be >= 0" in p.stderr, p.stderr
+
+
+def test_the_logger_and_the_viewer_listen_once_they_have_reported(lcm_url, repo, tmp_path):
+    """What --wait-for relies on (docs/architecture.md, Processes): a process's first RIG_STATUS
+    comes only after it has subscribed to its inputs. A message published as soon as the test
+    hears the logger's first report is recorded; one published as soon as it hears the viewer's
+    (started after that) reaches the viewer and the logger; the viewer's first report lists every
+    channel of its config as ``sub:``."""
+    from hhr.config import load as load_config
+    from hhr.viewer.process import ViewerConfig
+    bus = Bus(lcm_url)
+    env = {k: v for k, v in os.environ.items() if k not in ("HHR_PROCESS", "HHR_RIG")}
+    env["LCM_DEFAULT_URL"] = lcm_url
+    log = tmp_path / "bus.lcmlog"
+    argv = {"hhr-logger": [program("hhr-logger"), str(log)],
+            "hhr-viewer": [program("hhr-viewer"), "--config", "config/viewer.toml", "--port=0"]}
+    procs: dict[str, subprocess.Popen] = {}
+    sent = []
+    try:
+        for prog, name in (("hhr-logger", "hhr-logger"), ("hhr-viewer", "viewer")):   # RIG_STATUS process names
+            # one after the other: the viewer starts after the message sent to the logger
+            procs[prog] = subprocess.Popen(argv[prog], env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
+                                           text=True)
+            def first(name=name):
+                return next((m for c, m in bus.heard if c == "RIG_STATUS" and m.process == name), None)
+            assert bus.until(lambda: first() is not None or procs[prog].poll() is not None), name
+            assert first() is not None, procs[prog].stderr.read()
+            m = msgs.state2_t()
+            m.utime = 1000 + len(sent)
+            bus.lc.publish("STATE_ROBOT", m.encode())
+            sent.append(m.utime)
+            if name == "viewer":
+                names = set(first().counter_name)
+                want = {f"sub:{ch}" for ch in load_config(ViewerConfig, repo / "config" / "viewer.toml").channels}
+                assert want <= names, sorted(want - names)
+
+        def viewer_got() -> int:
+            st = [m for c, m in bus.heard if c == "RIG_STATUS" and m.process == "viewer"]
+            return dict(zip(st[-1].counter_name, st[-1].counter_value)).get("in:STATE_ROBOT", 0)
+        assert bus.until(lambda: viewer_got() >= 1), "the viewer did not get the message sent after its first report"
+        assert viewer_got() == 1
+    finally:
+        for p in procs.values():
+            stop_child(p)
+    recorded = [msgs.state2_t.decode(ev.data).utime for ev in lcm.EventLog(str(log)) if ev.channel == "STATE_ROBOT"]
+    assert recorded == sent, (sent, recorded)
