@@ -217,14 +217,28 @@ def sim_speed(run_dir: Path):
 
 
 def main() -> int:
-    quick = os.environ.get("QUICK") == "1"
+    import argparse
+    ap = argparse.ArgumentParser(prog="bench/spray_rig_bench.py", description=__doc__,
+                                 formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--quick", action="store_true", default=os.environ.get("QUICK") == "1",
+                    help="15 s runs instead of 60 s (also QUICK=1)")
+    ap.add_argument("--rigs", default="spray-sim,drawing-sim",
+                    help="which rigs' lines, comma-separated (default spray-sim,drawing-sim)")
+    ap.add_argument("--analyse-only", action="store_true", default=os.environ.get("ANALYSE_ONLY") == "1",
+                    help="re-read the last runs' logs (build/bench/spray_rig), start nothing (also ANALYSE_ONLY=1)")
+    a = ap.parse_args()
+    rigs = a.rigs.split(",")
+    if unknown := [r for r in rigs if r not in ("spray-sim", "drawing-sim")]:
+        ap.error(f"--rigs: unknown rig(s) {', '.join(unknown)} (known: spray-sim, drawing-sim)")
+    quick = a.quick
     duration = 15.0 if quick else 60.0
     out = REPO / "build/bench/spray_rig"
     out.mkdir(parents=True, exist_ok=True)
     port = 24000 + os.getpid() % 3000
     cases = [("spray-sim", "auto", 0), ("spray-sim", "semi", 0), ("spray-sim", "auto", 2),
              ("spray-sim", "semi", 2), ("drawing-sim", None, 0), ("drawing-sim", None, 2)]
-    only = os.environ.get("ANALYSE_ONLY") == "1"     # re-read the last runs' logs, start nothing
+    cases = [c for c in cases if c[0] in rigs]
+    only = a.analyse_only     # re-read the last runs' logs, start nothing
     # each run: duration_s of sim time at --speed 1 (real time, if the machine keeps up),
     # plus the rig's start and stop, and reading its log
     steps = [(f"{rig} {mode or 'drawing'} {load} busy", (0 if only else duration + START_STOP_S) + ANALYSE_S)
