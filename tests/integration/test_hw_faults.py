@@ -266,11 +266,15 @@ def test_wrist_board_unplugged_mid_line_the_planner_draws_nothing_until_the_robo
         assert abs(low[1]) > 0.01, ("the pen stayed near the paper with no pose (s after the unplug, height m)", low,
                                     replug - unplug, cmds[:3], cmds[-3:], len(cmds))
         assert rig.status("ik").get("pose_lost", 0) >= 1, rig.status("ik")
-        # after the replug the pen went down only with the pose OK for reach.settle_s (0.3 s) before it
-        first_down = min(t for t, m in rig.got["EE_TARGET"] if t > replug and m.tool_on)
-        states = [(t, m.status) for t, m in rig.got["STATE_ROBOT"] if replug < t < first_down]
-        last_bad = max([t for t, st in states if st != OK], default=replug)
-        assert first_down - last_bad > 0.25, (first_down - replug, first_down - last_bad)
+        # after the replug the pen went down only with the pose OK for reach.settle_s (0.3 s) before it, in
+        # bus time, the planner's clock (after the replug the ESKF catches up on the board's buffered IMU
+        # samples, so its states can arrive faster than real time: receive times would shorten the spell)
+        first_t, first = min(((t, m) for t, m in rig.got["EE_TARGET"] if t > replug and m.tool_on),
+                             key=lambda tm: tm[0])
+        states = [m for t, m in rig.got["STATE_ROBOT"] if t > replug and m.utime < first.utime]
+        assert states, "no pose between the replug and the pen going down"
+        last_bad = max([m.utime for m in states if m.status != OK], default=states[0].utime)
+        assert (first.utime - last_bad) / 1e6 > 0.25, (first_t - replug, (first.utime - last_bad) / 1e6)
         # and the tip drew on the lines wherever the planner had the pen down (scored on the truth, as the
         # reports do). Only samples under a fresh target count: with the IMU's board unplugged no pose comes,
         # so the planner sends nothing at all, and until hhr-ik's pose watch has retracted the tool (above)
