@@ -35,18 +35,22 @@ class FiveAxisRobot final : public Robot {
   void rest(double* a) const override {
     // Platform at the workspace centre, tool straight ahead.
     k_.delta().inverse(k_.config().sphere.centre_m, a);
-    a[3] = std::fmin(std::fmax(0.0, k_.config().tool.pitch_min_rad), k_.config().tool.pitch_max_rad);
-    a[4] = std::fmin(std::fmax(0.0, k_.config().tool.yaw_min_rad), k_.config().tool.yaw_max_rad);
+    straight_tool(a);
   }
   bool retract(double* a) const override {
     // The platform back at retract_m (checked reachable when the config was loaded), tool straight.
     if (k_.delta().inverse(k_.config().retract_m, a) != DeltaStatus::kOk) return false;
-    a[3] = std::fmin(std::fmax(0.0, k_.config().tool.pitch_min_rad), k_.config().tool.pitch_max_rad);
-    a[4] = std::fmin(std::fmax(0.0, k_.config().tool.yaw_min_rad), k_.config().tool.yaw_max_rad);
+    straight_tool(a);
     return within_limits(a);
   }
 
  private:
+  // pitch and yaw 0 (the tool along the platform's axis), or the nearest limit if 0 is outside one
+  void straight_tool(double* a) const {
+    a[3] = std::fmin(std::fmax(0.0, k_.config().tool.pitch_min_rad), k_.config().tool.pitch_max_rad);
+    a[4] = std::fmin(std::fmax(0.0, k_.config().tool.yaw_min_rad), k_.config().tool.yaw_max_rad);
+  }
+
   FiveAxisKinematics k_;
 };
 
