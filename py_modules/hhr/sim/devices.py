@@ -715,8 +715,8 @@ def run(proc, args) -> int:
             print(f"hhr-sim-hw: wrote {f}")
         return 0
     cfg = hcfg.load(SimConfig, args.config, args.set)
-    if args.wait_timeout < 0:
-        raise hcfg.ConfigError("--wait-timeout must be >= 0")
+    from hhr.sim import ready
+    wait_for = ready.names_from_args(args)
     duration = args.duration if args.duration is not None else _env_float("HHR_SIM_DURATION", None)
     # bus time is the host clock: the world starts then (after settle_s), on a whole IMU tick
     dt_us = round(1e6 / cfg.imu.rate_hz)
@@ -740,8 +740,6 @@ def run(proc, args) -> int:
     bus = proc.open_bus(args.lcm_url)
     # the person watches the display: the steer hand follows the planner's target
     bus.subscribe("EE_TARGET", msgs.ee_target2_t, world.on_ee_target)
-    from hhr.sim import ready
-    wait_for = ready.parse_names(args.wait_for)
     wait = ready.ReadyWait(bus, wait_for, args.wait_timeout, "hhr-sim-hw") if wait_for else None
     faults = FaultControl(devices)
     signal.signal(signal.SIGUSR1, lambda *_: faults.next())

@@ -56,8 +56,7 @@ def run(proc: process.Process, args) -> int:
     duration = args.duration if args.duration is not None else _env_float("HHR_SIM_DURATION", None)
     if speed < 0 or (duration is not None and duration <= 0):
         raise hcfg.ConfigError("--speed must be >= 0 and --duration > 0")
-    if args.wait_timeout < 0:
-        raise hcfg.ConfigError("--wait-timeout must be >= 0")
+    wait_for = ready.names_from_args(args)
     world = World(cfg)
     from hhr import msgs
     bus = proc.open_bus(args.lcm_url)
@@ -68,7 +67,6 @@ def run(proc: process.Process, args) -> int:
     if world.person is not None:   # the user-control person watches the drawing's progress
         bus.subscribe("LINE_PROGRESS", msgs.line_progress2_t, world.on_line_progress)
     status = proc.status(bus, "sim")
-    wait_for = ready.parse_names(args.wait_for)
     if wait_for and not _wait_for_rig(proc, bus, status, world, ready.ReadyWait(bus, wait_for, args.wait_timeout)):
         return 0
     n_ticks = None if duration is None else round(duration * cfg.imu.rate_hz)

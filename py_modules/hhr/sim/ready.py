@@ -113,6 +113,15 @@ class ReadyWait:
         return ""
 
 
+def names_from_args(args) -> list[str]:
+    """The processes ``--wait-for`` names, with ``--wait-timeout`` checked (hhr.config.ConfigError
+    naming it): what a simulator calls before it starts anything."""
+    if args.wait_timeout < 0:
+        from hhr.config import ConfigError
+        raise ConfigError("--wait-timeout must be >= 0")
+    return parse_names(args.wait_for)
+
+
 def add_options(p, what: str = "the world's clock starts") -> None:
     """``--wait-for NAMES`` and ``--wait-timeout S`` on a simulator's parser."""
     p.add_argument("--wait-for", metavar="NAMES", default="",
