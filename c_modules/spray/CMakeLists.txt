@@ -4,6 +4,7 @@
 # hhr.spray.planner imports (the numpy functions there are the reference).
 add_library(hhr_spray STATIC src/spray_planner.cpp)
 target_include_directories(hhr_spray PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include)
+target_link_libraries(hhr_spray PUBLIC Eigen3::Eigen)
 set_target_properties(hhr_spray PROPERTIES POSITION_INDEPENDENT_CODE ON)
 target_compile_options(hhr_spray PRIVATE -Wall -Wextra)
 

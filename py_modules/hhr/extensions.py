@@ -21,7 +21,7 @@ def load(module: str, what: str, instead: str = "") -> ModuleType:
     if os.environ.get("HHR_PYTHON_EXT"):
         candidates.append(Path(os.environ["HHR_PYTHON_EXT"]))
     candidates.append(Path(__file__).resolve().parents[2] / "build" / "python")
-    for c in candidates:
+    for c in reversed(candidates):      # each insert goes in front: the first candidate ends up first
         if c.is_dir() and str(c) not in sys.path:
             sys.path.insert(0, str(c))
     try:

@@ -40,10 +40,12 @@ sp::Snapshot snapshot(const Arr& pos0, const Arr& R, const Arr& vel) {
   return s;
 }
 
+// the first k entries of v (all of them: k = -1)
 template <class T>
-py::array_t<T> vec(const std::vector<T>& v) {
-  py::array_t<T> out(static_cast<py::ssize_t>(v.size()));
-  std::copy(v.begin(), v.end(), out.mutable_data());
+py::array_t<T> vec(const std::vector<T>& v, size_t k = static_cast<size_t>(-1)) {
+  k = std::min(k, v.size());
+  py::array_t<T> out(static_cast<py::ssize_t>(k));
+  std::copy(v.begin(), v.begin() + k, out.mutable_data());
   return out;
 }
 
@@ -54,9 +56,11 @@ py::tuple select_faces(const Arr& centroids, const Arr& normals, const Arr& pos0
   sp::Selection sel;
   sp::select_faces(centroids.shape(0), centroids.data(), normals.data(), snapshot(pos0, R, vel),
                    {horizon_s, step_s, gantry_half_m, pad_per_m}, sel);
-  py::array_t<bool> first(static_cast<py::ssize_t>(sel.first.size()));
-  std::copy(sel.first.begin(), sel.first.end(), first.mutable_data());
-  return py::make_tuple(vec(sel.idx), vec(sel.a), vec(sel.b), vec(sel.c), vec(sel.c0), vec(sel.cosphi), first);
+  const size_t k = sel.size;
+  py::array_t<bool> first(static_cast<py::ssize_t>(k));
+  std::copy(sel.first.begin(), sel.first.begin() + k, first.mutable_data());
+  return py::make_tuple(vec(sel.idx, k), vec(sel.a, k), vec(sel.b, k), vec(sel.c, k), vec(sel.c0, k), vec(sel.cosphi, k),
+                        first);
 }
 
 py::array_t<bool> front_clear(const Arr& vertices, const Arr& centroids, const Arr& normals, double tol) {

@@ -26,16 +26,7 @@ inline void nozzle_velocity(const Snapshot& s, double v[3]) {
 
 void select_faces(int64_t n, const double* centroids, const double* normals, const Snapshot& snap,
                   const SelectParams& p, Selection& out, const uint8_t* mark) {
-  out.idx.clear();
-  out.a.clear();
-  out.b.clear();
-  out.c.clear();
-  out.c0.clear();
-  out.cosphi.clear();
-  out.first.clear();
-  for (auto* vv : {&out.a, &out.b, &out.c, &out.c0, &out.cosphi}) vv->reserve(n / 2);
-  out.idx.reserve(n / 2);
-  out.first.reserve(n / 2);
+  out.resize_capacity(static_cast<size_t>(n));
   double v[3];
   nozzle_velocity(snap, v);
   const double T = p.horizon_s;
@@ -43,28 +34,40 @@ void select_faces(int64_t n, const double* centroids, const double* normals, con
   const double zlo = std::min(0.0, v[2] * T), zhi = std::max(0.0, v[2] * T);
   const double zs = std::max(0.0, v[2] * p.step_s), zf = std::min(0.0, v[2] * p.step_s);
   const bool sweeping = std::abs(v[2]) > 1e-9;
+  const double R00 = Rc(snap, 0, 0), R10 = Rc(snap, 1, 0), R20 = Rc(snap, 2, 0);
+  const double R01 = Rc(snap, 0, 1), R11 = Rc(snap, 1, 1), R21 = Rc(snap, 2, 1);
+  const double R02 = Rc(snap, 0, 2), R12 = Rc(snap, 1, 2), R22 = Rc(snap, 2, 2);
+  int64_t* o_idx = out.idx.data();
+  double *o_a = out.a.data(), *o_b = out.b.data(), *o_c = out.c.data(), *o_c0 = out.c0.data();
+  double* o_cos = out.cosphi.data();
+  uint8_t* o_first = out.first.data();
+  size_t k = 0;
+  // every face is written at slot k and kept by k += keep: no branch on the test, whose
+  // outcome a plate's faces make unpredictable
   for (int64_t i = 0; i < n; ++i) {
     if (mark && !mark[i]) continue;
     const double* x = centroids + 3 * i;
     const double* nm = normals + 3 * i;
-    const double cosphi = -(nm[0] * Rc(snap, 0, 0) + nm[1] * Rc(snap, 1, 0) + nm[2] * Rc(snap, 2, 0));
-    if (!(cosphi > 0)) continue;
+    const double cosphi = -(nm[0] * R00 + nm[1] * R10 + nm[2] * R20);
     const double d0 = x[0] - snap.pos0[0], d1 = x[1] - snap.pos0[1], d2 = x[2] - snap.pos0[2];
-    const double c0 = d0 * Rc(snap, 0, 0) + d1 * Rc(snap, 1, 0) + d2 * Rc(snap, 2, 0);
-    const double a = d0 * Rc(snap, 0, 1) + d1 * Rc(snap, 1, 1) + d2 * Rc(snap, 2, 1);
-    const double b = d0 * Rc(snap, 0, 2) + d1 * Rc(snap, 1, 2) + d2 * Rc(snap, 2, 2);
+    const double c0 = d0 * R00 + d1 * R10 + d2 * R20;
+    const double a = d0 * R01 + d1 * R11 + d2 * R21;
+    const double b = d0 * R02 + d1 * R12 + d2 * R22;
     const double tstar = sweeping ? std::clamp(b / v[2], 0.0, T) : 0.0;
     const double c = c0 - v[0] * tstar;
     const double pad = p.pad_per_m * std::max(c, 0.0);
-    if (!(c > 1e-3) || !(a > ylo - pad) || !(a < yhi + pad) || !(b > zlo - pad) || !(b < zhi + pad)) continue;
-    out.idx.push_back(i);
-    out.a.push_back(a);
-    out.b.push_back(b);
-    out.c.push_back(c);
-    out.c0.push_back(c0);
-    out.cosphi.push_back(cosphi);
-    out.first.push_back((b > zf - pad) && (b < zs + pad));
+    const bool keep = (cosphi > 0) & (c > 1e-3) & (a > ylo - pad) & (a < yhi + pad) & (b > zlo - pad) &
+                      (b < zhi + pad);
+    o_idx[k] = i;
+    o_a[k] = a;
+    o_b[k] = b;
+    o_c[k] = c;
+    o_c0[k] = c0;
+    o_cos[k] = cosphi;
+    o_first[k] = (b > zf - pad) & (b < zs + pad);
+    k += keep;
   }
+  out.size = k;
 }
 
 void Buckets::build(int64_t n, const double* centroids, double cell_m) {
@@ -278,15 +281,15 @@ double simulate_segment(int64_t F, const double* centroids, const double* normal
                         const double* required, const double* a, const double* b, const double* c,
                         const uint8_t* visible, double* paint, const Snapshot& snap, const SegmentParams& p,
                         uint8_t* on) {
-  std::vector<int64_t> near;
+  SegmentScratch w;
   return simulate_segment_on(static_cast<size_t>(F), nullptr, centroids, normals, areas, required, a, b, c, visible,
-                             paint, snap, p, on, near);
+                             paint, snap, p, on, w);
 }
 
 double simulate_segment_on(std::size_t F, const int64_t* idx, const double* centroids, const double* normals,
                            const double* areas, const double* required, const double* a, const double* b,
                            const double* c, const uint8_t* visible, double* paint, const Snapshot& snap,
-                           const SegmentParams& p, uint8_t* on, std::vector<int64_t>& ii) {
+                           const SegmentParams& p, uint8_t* on, SegmentScratch& w) {
   const int n = p.fine_steps;
   const double dt = p.step_s / n;
   const double t0 = p.layer * p.step_s;
@@ -305,54 +308,65 @@ double simulate_segment_on(std::size_t F, const int64_t* idx, const double* cent
     lon_hi = std::max(lon_hi, lon);
   }
   const double sig = p.sigma * p.footprint_sigmas;
-  // ii: positions q in the selection (a, b, c, visible are per q); face(q): the index into
-  // centroids, normals, areas, required and paint (idx[q], or q itself without idx)
-  ii.clear();
+  // w.ii: the faces near the segment, as indices into centroids, normals, areas, required and
+  // paint (idx[q], or q itself without idx; a, b, c, visible are per q)
+  w.ii.clear();
   for (size_t q = 0; q < F; ++q) {
     const double pad = sig * c[q];
     if (a[q] > lat_lo - pad && a[q] < lat_hi + pad && b[q] > lon_lo - pad && b[q] < lon_hi + pad && visible[q])
-      ii.push_back(idx ? idx[q] : static_cast<int64_t>(q));
+      w.ii.push_back(idx ? idx[q] : static_cast<int64_t>(q));
   }
-  const size_t m = ii.size();
-  std::vector<double> h(m), dens(static_cast<size_t>(n) * m);
-  for (size_t q = 0; q < m; ++q) h[q] = paint[ii[q]];
+  const Eigen::Index m = static_cast<Eigen::Index>(w.ii.size());
+  // the near faces' values side by side (structure of arrays), so that the density below
+  // runs over whole arrays: Eigen's packets (its vectorised exp, sqrt and division)
+  for (auto* x : {&w.cx, &w.cy, &w.cz, &w.nx, &w.ny, &w.nz, &w.area, &w.need, &w.h, &w.r0, &w.r1, &w.r2, &w.lc,
+                  &w.rho2, &w.q2, &w.cosphi, &w.out})
+    x->resize(m);
+  w.dens.resize(m, n);
+  for (Eigen::Index q = 0; q < m; ++q) {
+    const int64_t i = w.ii[q];
+    w.cx[q] = centroids[3 * i];
+    w.cy[q] = centroids[3 * i + 1];
+    w.cz[q] = centroids[3 * i + 2];
+    w.nx[q] = normals[3 * i];
+    w.ny[q] = normals[3 * i + 1];
+    w.nz[q] = normals[3 * i + 2];
+    w.area[q] = areas[i];
+    w.need[q] = required[i];
+    w.h[q] = paint[i];
+  }
   const double amount = p.flow * dt;
   const double norm = 2 * kPi * p.sigma * p.sigma;
   const double sig2 = p.sigma * p.sigma;
+  const double R00 = Rc(snap, 0, 0), R10 = Rc(snap, 1, 0), R20 = Rc(snap, 2, 0);
+  const double R01 = Rc(snap, 0, 1), R11 = Rc(snap, 1, 1), R21 = Rc(snap, 2, 1);
+  const double R02 = Rc(snap, 0, 2), R12 = Rc(snap, 1, 2), R22 = Rc(snap, 2, 2);
   for (int s = 0; s < n; ++s) {
     double pos[3];
     for (int d = 0; d < 3; ++d) pos[d] = snap.pos0[d] + tm[s] * snap.vel[d] + gm[s] * Rc(snap, d, 1);
-    for (size_t q = 0; q < m; ++q) {
-      const int64_t i = ii[q];
-      const double* C = centroids + 3 * i;
-      const double* N = normals + 3 * i;
-      const double r0 = C[0] - pos[0], r1 = C[1] - pos[1], r2 = C[2] - pos[2];
-      const double lc = r0 * Rc(snap, 0, 0) + r1 * Rc(snap, 1, 0) + r2 * Rc(snap, 2, 0);
-      const double l1 = r0 * Rc(snap, 0, 1) + r1 * Rc(snap, 1, 1) + r2 * Rc(snap, 2, 1);
-      const double l2 = r0 * Rc(snap, 0, 2) + r1 * Rc(snap, 1, 2) + r2 * Rc(snap, 2, 2);
-      double out = 0.0;
-      if (lc > 1e-6) {
-        const double u = l1 / lc, w = l2 / lc;
-        const double rho2 = std::max(r0 * r0 + r1 * r1 + r2 * r2, 1e-300);
-        const double cosphi = -(r0 * N[0] + r1 * N[1] + r2 * N[2]) / std::sqrt(rho2);
-        if (cosphi > 0) {
-          const double q2 = u * u + w * w;
-          const double pdf = std::exp(-std::min(0.5 * q2 / sig2, 500.0)) / norm;
-          const double f = 1 + q2;
-          out = pdf * (f * std::sqrt(f)) * cosphi / rho2;
-        }
-      }
-      dens[static_cast<size_t>(s) * m + q] = amount * out;
-    }
+    // expected_density(): the same operations, in the same order, as the scalar model
+    w.r0 = w.cx - pos[0];
+    w.r1 = w.cy - pos[1];
+    w.r2 = w.cz - pos[2];
+    w.lc = w.r0 * R00 + w.r1 * R10 + w.r2 * R20;
+    w.q2 = ((w.r0 * R01 + w.r1 * R11 + w.r2 * R21) / w.lc).square() +
+           ((w.r0 * R02 + w.r1 * R12 + w.r2 * R22) / w.lc).square();
+    w.rho2 = (w.r0 * w.r0 + w.r1 * w.r1 + w.r2 * w.r2).max(1e-300);
+    w.cosphi = -(w.r0 * w.nx + w.r1 * w.ny + w.r2 * w.nz) / w.rho2.sqrt();
+    const auto f = 1 + w.q2;
+    w.out = (-(0.5 * w.q2 / sig2).min(500.0)).exp() / norm * (f * f.sqrt()) * w.cosphi / w.rho2;
+    // (a loop, not Eigen's select(), which evaluates one coefficient at a time in Eigen 3.4)
+    double* col = w.dens.col(s).data();
+    for (Eigen::Index q = 0; q < m; ++q) col[q] = (w.lc[q] > 1e-6 && w.cosphi[q] > 0) ? amount * w.out[q] : 0.0;
   }
   double total = 0;
   for (int s = 0; s < n; ++s) {
-    const double* ds_ = dens.data() + static_cast<size_t>(s) * m;
+    const double* ds_ = w.dens.col(s).data();
     double good = 0, bad = 0;
-    for (size_t q = 0; q < m; ++q) {
-      const double A = areas[ii[q]];
+    for (Eigen::Index q = 0; q < m; ++q) {
+      const double A = w.area[q];
       const double qv = ds_[q] * A;
-      const double useful = std::min(qv, std::max((required[ii[q]] - h[q]) * A, 0.0));
+      const double useful = std::min(qv, std::max((w.need[q] - w.h[q]) * A, 0.0));
       good += useful;
       bad += qv - useful;
     }
@@ -360,10 +374,10 @@ double simulate_segment_on(std::size_t F, const int64_t* idx, const double* cent
     on[s] = score > 0;
     if (score > 0) {
       total += score;
-      for (size_t q = 0; q < m; ++q) h[q] += ds_[q];
+      w.h += w.dens.col(s);
     }
   }
-  for (size_t q = 0; q < m; ++q) paint[ii[q]] = h[q];
+  for (Eigen::Index q = 0; q < m; ++q) paint[w.ii[q]] = w.h[q];
   return total;
 }
 
@@ -371,7 +385,7 @@ double Session::select(const double* paint, const Snapshot& snap, const SelectPa
                        double clear_min_cosphi, std::vector<int64_t>& cast_idx, std::vector<double>& cast_c0) {
   buckets_.cull(snap, p, mark_.data());
   select_faces(n_, C_, N_, snap, p, sel_, mark_.data());
-  const size_t m = sel_.idx.size();
+  const size_t m = sel_.size;
   visible_.assign(m, 1);
   cast_.assign(m, 0);
   cast_idx.clear();
@@ -402,13 +416,13 @@ void Session::set_hidden(const uint8_t* blocked) {
 
 double Session::min_depth() const {
   double m = kInf;
-  for (double c : sel_.c) m = std::min(m, c);
+  for (size_t q = 0; q < sel_.size; ++q) m = std::min(m, sel_.c[q]);
   return m;
 }
 
 int64_t Session::live_faces(const double* paint) {
   // as density_map: W = A cos(phi) need visible; live = W != 0
-  const size_t m = sel_.idx.size();
+  const size_t m = sel_.size;
   live_.clear();
   Wl_.clear();
   needl_.clear();
@@ -469,8 +483,8 @@ double Session::map_kernels(double sigma, double flow, double s0, double ds, int
 }
 
 double Session::segment(double* paint, const Snapshot& snap, const SegmentParams& p, uint8_t* on) {
-  return simulate_segment_on(sel_.idx.size(), sel_.idx.data(), C_, N_, A_, P_, sel_.a.data(), sel_.b.data(),
-                             sel_.c.data(), visible_.data(), paint, snap, p, on, near_);
+  return simulate_segment_on(sel_.size, sel_.idx.data(), C_, N_, A_, P_, sel_.a.data(), sel_.b.data(),
+                             sel_.c.data(), visible_.data(), paint, snap, p, on, seg_);
 }
 
 }  // namespace hhr::spray

@@ -13,6 +13,8 @@
 #include <cstdint>
 #include <vector>
 
+#include <Eigen/Core>
+
 namespace hhr::spray {
 
 struct Snapshot {
@@ -29,10 +31,19 @@ struct SelectParams {
   double pad_per_m;        // footprint_sigmas * sigma_rad (pad = this * depth)
 };
 
+// The first `size` entries of each array are the selected faces (the arrays are kept at
+// the number of faces, so that a selection allocates nothing after the first).
 struct Selection {
+  std::size_t size = 0;
   std::vector<int64_t> idx;
   std::vector<double> a, b, c, c0, cosphi;
   std::vector<uint8_t> first;   // within the first segment's reach (line of sight matters there)
+  void resize_capacity(std::size_t n) {
+    if (idx.size() >= n) return;
+    idx.resize(n);
+    for (auto* v : {&a, &b, &c, &c0, &cosphi}) v->resize(n);
+    first.resize(n);
+  }
 };
 
 // mark (n,) or nullptr: only faces with mark[i] != 0 are looked at (a cull that can only
@@ -106,12 +117,19 @@ double simulate_segment(int64_t F, const double* centroids, const double* normal
                         const uint8_t* visible, double* paint, const Snapshot& snap, const SegmentParams& p,
                         uint8_t* on);
 
+// simulate_segment()'s working arrays, kept by a caller that simulates many segments.
+struct SegmentScratch {
+  std::vector<int64_t> ii;   // the faces near the segment
+  Eigen::ArrayXd cx, cy, cz, nx, ny, nz, area, need, h, r0, r1, r2, lc, rho2, q2, cosphi, out;
+  Eigen::ArrayXXd dens;      // (near faces, fine_steps): column s is step s's density
+};
+
 // The same over the faces idx[q] (q < F) of a selection whose a, b, c, visible are per q
-// (idx == nullptr: q itself); ii is scratch.
+// (idx == nullptr: q itself).
 double simulate_segment_on(std::size_t F, const int64_t* idx, const double* centroids, const double* normals,
                            const double* areas, const double* required, const double* a, const double* b,
                            const double* c, const uint8_t* visible, double* paint, const Snapshot& snap,
-                           const SegmentParams& p, uint8_t* on, std::vector<int64_t>& ii);
+                           const SegmentParams& p, uint8_t* on, SegmentScratch& scratch);
 
 // One target's faces, kept across decisions, and one decision's selection: what
 // planner.decide(impl="fast") runs, without building the per-face arrays in Python.
@@ -131,7 +149,7 @@ class Session {
   double select(const double* paint, const Snapshot& snap, const SelectParams& p, bool occlusion,
                 double clear_min_cosphi, std::vector<int64_t>& cast_idx, std::vector<double>& cast_c0);
   void set_hidden(const uint8_t* blocked);   // for the faces of cast_idx, in order
-  int64_t n_selected() const { return static_cast<int64_t>(sel_.idx.size()); }
+  int64_t n_selected() const { return static_cast<int64_t>(sel_.size); }
   double min_depth() const;
 
   // density_map(), in two steps so the caller can allocate the outputs: live_faces()
@@ -156,7 +174,7 @@ class Session {
   std::vector<uint8_t> visible_, cast_;
   std::vector<int64_t> live_;
   std::vector<double> Wl_, needl_;
-  std::vector<int64_t> near_;
+  SegmentScratch seg_;
   Buckets buckets_;
   std::vector<uint8_t> mark_;
 };
