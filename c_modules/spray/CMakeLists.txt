@@ -4,9 +4,12 @@
 # hhr.spray.planner imports (the numpy functions there are the reference).
 add_library(hhr_spray STATIC src/spray_planner.cpp)
 target_include_directories(hhr_spray PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include)
-target_link_libraries(hhr_spray PUBLIC Eigen3::Eigen)
+# mvec: glibc's vector math (exp over 2 or 4 lanes), part of libc6
+target_link_libraries(hhr_spray PUBLIC Eigen3::Eigen mvec)
 set_target_properties(hhr_spray PROPERTIES POSITION_INDEPENDENT_CODE ON)
-target_compile_options(hhr_spray PRIVATE -Wall -Wextra)
+# -fno-semantic-interposition: calls inside the library (gauss_row, sample, ...) may be inlined
+# instead of going through the PLT, as no program replaces them
+target_compile_options(hhr_spray PRIVATE -Wall -Wextra -fno-semantic-interposition)
 
 # the Python binding (cmake/hhr.cmake)
 hhr_python_extension(hhr_spray_ext SOURCES src/bindings.cpp LINK hhr_spray

@@ -8,6 +8,8 @@
 #include <cmath>
 #include <limits>
 
+#include <immintrin.h>
+
 namespace hhr::spray {
 
 namespace {
@@ -21,6 +23,32 @@ inline double Rc(const Snapshot& s, int i, int j) { return s.R[3 * i + j]; }
 inline void nozzle_velocity(const Snapshot& s, double v[3]) {
   for (int j = 0; j < 3; ++j) v[j] = Rc(s, 0, j) * s.vel[0] + Rc(s, 1, j) * s.vel[1] + Rc(s, 2, j) * s.vel[2];
 }
+
+// glibc's vector exp (libmvec), 2 lanes (SSE2) and 4 (AVX2)
+extern "C" __m128d _ZGVbN2v_exp(__m128d);
+extern "C" __m256d _ZGVdN4v_exp(__m256d);
+
+__attribute__((target("avx2,fma"))) void exp_avx2(double* x, size_t n) {
+  size_t i = 0;
+  for (; i + 4 <= n; i += 4) _mm256_storeu_pd(x + i, _ZGVdN4v_exp(_mm256_loadu_pd(x + i)));
+  if (i < n) {
+    double tail[4] = {0, 0, 0, 0};
+    std::copy(x + i, x + n, tail);
+    _mm256_storeu_pd(tail, _ZGVdN4v_exp(_mm256_loadu_pd(tail)));
+    std::copy(tail, tail + (n - i), x + i);
+  }
+}
+
+void exp_sse2(double* x, size_t n) {
+  size_t i = 0;
+  for (; i + 2 <= n; i += 2) _mm_storeu_pd(x + i, _ZGVbN2v_exp(_mm_loadu_pd(x + i)));
+  if (i < n) {
+    double tail[2] = {x[i], 0};
+    _mm_storeu_pd(tail, _ZGVbN2v_exp(_mm_loadu_pd(tail)));
+    x[i] = tail[0];
+  }
+}
+
 
 }  // namespace
 
@@ -146,47 +174,101 @@ void front_clear(int64_t n_vertices, const double* vertices, int64_t n_faces, co
   }
 }
 
+void exp_inplace(double* x, std::size_t n, bool avx2_if_present) {
+  static const bool avx2 = __builtin_cpu_supports("avx2") && __builtin_cpu_supports("fma");
+  if (avx2 && avx2_if_present)
+    exp_avx2(x, n);
+  else
+    exp_sse2(x, n);
+}
+
+void GaussBatch::add(double x0, double delta, int n, double cutoff) {
+  Row r{x0, delta, 0.0, cutoff, n, 0, false};
+  double e[4] = {0, 0, 0, 0};   // gp, e^{-2δ²}, r going down, r going up
+  if (n > 0) {
+    r.kp = std::clamp(delta != 0 ? static_cast<int>(std::lround(-x0 / delta)) : 0, 0, n - 1);
+    r.xp = x0 + r.kp * delta;
+    // even the sample nearest the peak beyond the cutoff: the rest is farther, all 0
+    r.on = r.xp * r.xp < cutoff;
+    if (r.on) {
+      e[0] = -r.xp * r.xp;
+      e[1] = -2 * delta * delta;
+      for (int i = 0; i < 2; ++i) {
+        const double d = (i ? 1 : -1) * delta;   // step in x when k moves down / up
+        e[2 + i] = -(2 * r.xp * d + d * d);
+      }
+    }
+  }
+  rows_.push_back(r);
+  e_.insert(e_.end(), e, e + 4);
+}
+
+void GaussBatch::exponentiate() { exp_inplace(e_.data(), e_.size()); }
+
+void GaussBatch::clear() {
+  rows_.clear();
+  e_.clear();
+}
+
+void GaussBatch::fill(size_t row, float* out, int64_t stride) const {
+  const Row& r = rows_[row];
+  for (int k = 0; k < r.n; ++k) out[k * stride] = 0.0f;
+  if (!r.on) return;
+  const double* e = e_.data() + 4 * row;
+  out[r.kp * stride] = static_cast<float>(e[0]);
+  // how far each way the samples stay within the cutoff (x² grows monotonically away from
+  // the peak, so the rest is 0 too); counted first, so the two recurrences below can run side
+  // by side: each is a chain of dependent products, two keep the multiplier busy
+  const auto inside = [&](int k) { const double x = r.x0 + k * r.delta; return x * x < r.cutoff; };
+  int down = 0, up = 0;
+  while (r.kp - down - 1 >= 0 && inside(r.kp - down - 1)) ++down;
+  while (r.kp + up + 1 < r.n && inside(r.kp + up + 1)) ++up;
+  double gd = e[0], rd = e[2], gu = e[0], ru = e[3];
+  const double cst = e[1];
+  float* o = out + r.kp * stride;
+  const int both = std::min(down, up);
+  int j = 1;
+  for (; j <= both; ++j) {
+    gd *= rd;
+    rd *= cst;
+    gu *= ru;
+    ru *= cst;
+    o[-j * stride] = static_cast<float>(gd);
+    o[j * stride] = static_cast<float>(gu);
+  }
+  for (int jd = j; jd <= down; ++jd) {
+    gd *= rd;
+    rd *= cst;
+    o[-jd * stride] = static_cast<float>(gd);
+  }
+  for (int ju = j; ju <= up; ++ju) {
+    gu *= ru;
+    ru *= cst;
+    o[ju * stride] = static_cast<float>(gu);
+  }
+}
+
 void gauss_row(double x0, double delta, int n, double cutoff, float* out, int64_t stride) {
-  for (int k = 0; k < n; ++k) out[k * stride] = 0.0f;
-  if (n <= 0) return;
-  // the sample nearest the peak, then outwards each way: g_{k+1} = g_k r_k, r_{k+1} = r_k e^{-2δ²}
-  int kp = delta != 0 ? static_cast<int>(std::lround(-x0 / delta)) : 0;
-  kp = std::clamp(kp, 0, n - 1);
-  const double xp = x0 + kp * delta;
-  if (!(xp * xp < cutoff)) {
-    // even the nearest sample is beyond the cutoff: the rest is farther
-    return;
-  }
-  const double gp = std::exp(-xp * xp);
-  const double cst = std::exp(-2 * delta * delta);
-  for (int dir = -1; dir <= 1; dir += 2) {
-    const double d = dir * delta;            // step in x when k moves by dir
-    double g = gp, x = xp;
-    double r = std::exp(-(2 * x * d + d * d));
-    int k = kp;
-    if (dir < 0) {
-      out[k * stride] = static_cast<float>(gp);
-    }
-    while (true) {
-      k += dir;
-      if (k < 0 || k >= n) break;
-      x = x0 + k * delta;
-      if (!(x * x < cutoff)) break;          // monotone away from the peak: the rest is 0 too
-      g *= r;
-      r *= cst;
-      out[k * stride] = static_cast<float>(g);
-    }
-  }
+  GaussBatch batch;
+  batch.add(x0, delta, n, cutoff);
+  batch.exponentiate();
+  batch.fill(0, out, stride);
 }
 
 void density_kernels(int64_t F, const double* a, const double* b, const double* c, double sigma, double s0,
                      double ds, int nS, double vz, double dt, int nT, float* Gs, float* Gt) {
+  GaussBatch batch;
   for (int64_t i = 0; i < F; ++i) {
     const double k = 1.0 / (std::sqrt(2.0) * sigma * c[i]);
     // x_n = (a - s_n) k with s_n = s0 + n ds: x0 = (a - s0) k, step -ds k
-    gauss_row((a[i] - s0) * k, -ds * k, nS, 30.0, Gs + i, F);
+    batch.add((a[i] - s0) * k, -ds * k, nS, 30.0);
     // x_l = (b - vz t_l) k with t_l = l dt
-    gauss_row(b[i] * k, -vz * dt * k, nT, 30.0, Gt + i * nT, 1);
+    batch.add(b[i] * k, -vz * dt * k, nT, 30.0);
+  }
+  batch.exponentiate();
+  for (int64_t i = 0; i < F; ++i) {
+    batch.fill(2 * i, Gs + i, F);
+    batch.fill(2 * i + 1, Gt + i * nT, 1);
   }
 }
 
@@ -318,7 +400,7 @@ double simulate_segment_on(std::size_t F, const int64_t* idx, const double* cent
   }
   const Eigen::Index m = static_cast<Eigen::Index>(w.ii.size());
   // the near faces' values side by side (structure of arrays), so that the density below
-  // runs over whole arrays: Eigen's packets (its vectorised exp, sqrt and division)
+  // runs over whole arrays: Eigen's packets for sqrt and division, glibc's vector exp
   for (auto* x : {&w.cx, &w.cy, &w.cz, &w.nx, &w.ny, &w.nz, &w.area, &w.need, &w.h, &w.r0, &w.r1, &w.r2, &w.lc,
                   &w.rho2, &w.q2, &w.cosphi, &w.out})
     x->resize(m);
@@ -354,7 +436,9 @@ double simulate_segment_on(std::size_t F, const int64_t* idx, const double* cent
     w.rho2 = (w.r0 * w.r0 + w.r1 * w.r1 + w.r2 * w.r2).max(1e-300);
     w.cosphi = -(w.r0 * w.nx + w.r1 * w.ny + w.r2 * w.nz) / w.rho2.sqrt();
     const auto f = 1 + w.q2;
-    w.out = (-(0.5 * w.q2 / sig2).min(500.0)).exp() / norm * (f * f.sqrt()) * w.cosphi / w.rho2;
+    w.out = -(0.5 * w.q2 / sig2).min(500.0);
+    exp_inplace(w.out.data(), static_cast<size_t>(m));
+    w.out = w.out / norm * (f * f.sqrt()) * w.cosphi / w.rho2;
     // (a loop, not Eigen's select(), which evaluates one coefficient at a time in Eigen 3.4)
     double* col = w.dens.col(s).data();
     for (Eigen::Index q = 0; q < m; ++q) col[q] = (w.lc[q] > 1e-6 && w.cosphi[q] > 0) ? amount * w.out[q] : 0.0;
@@ -449,13 +533,20 @@ double Session::map_kernels(double sigma, double flow, double s0, double ds, int
   const double norm = 1.0 / (2 * kPi * (sigma * sigma));
   const double sq2pi = std::sqrt(2 * kPi);
   double pos_c = 0, pos_sum = 0;
+  gauss_.clear();
+  for (int64_t l = 0; l < L; ++l) {
+    const size_t q = static_cast<size_t>(live_[l]);
+    const double k = 1.0 / (std::sqrt(2.0) * sigma * sel_.c[q]);
+    gauss_.add((sel_.a[q] - s0) * k, -ds * k, nS, 30.0);
+    gauss_.add(sel_.b[q] * k, -vz * dt * k, nT, 30.0);
+  }
+  gauss_.exponentiate();
   for (int64_t l = 0; l < L; ++l) {
     const size_t q = static_cast<size_t>(live_[l]);
     const int64_t i = sel_.idx[q];
     const double c = sel_.c[q];
-    const double k = 1.0 / (std::sqrt(2.0) * sigma * c);
-    gauss_row((sel_.a[q] - s0) * k, -ds * k, nS, 30.0, GsT + l * nS, 1);
-    gauss_row(sel_.b[q] * k, -vz * dt * k, nT, 30.0, gt.data(), 1);
+    gauss_.fill(2 * l, GsT + l * nS, 1);
+    gauss_.fill(2 * l + 1, gt.data(), 1);
     float* row = rhs + static_cast<size_t>(l) * nf * nT;
     if (!paint_score) {
       const float w0 = static_cast<float>(Wl_[l] * norm);

@@ -39,6 +39,46 @@ TEST(GaussRow, StridedOutputTouchesOnlyItsColumn) {
   }
 }
 
+TEST(ExpInplace, BothWidthsMatchStdExpWithinFourUlp) {
+  // every length up to a few lanes (the tails), over the range the planner uses (0 .. -500)
+  for (bool avx2 : {true, false}) {
+    for (size_t n = 0; n <= 11; ++n) {
+      std::vector<double> x(n);
+      for (size_t i = 0; i < n; ++i) x[i] = -500.0 * static_cast<double>(i * i) / 121.0 - 0.37 * i;
+      std::vector<double> y = x;
+      sp::exp_inplace(y.data(), n, avx2);
+      for (size_t i = 0; i < n; ++i) {
+        const double want = std::exp(x[i]);
+        EXPECT_NEAR(y[i], want, 4 * std::numeric_limits<double>::epsilon() * want) << "avx2 " << avx2 << " i " << i;
+      }
+    }
+  }
+}
+
+TEST(GaussBatch, EachRowIsTheRowAlone) {
+  // rows of every kind in one batch (an odd count of exponents, so the vector exp has a
+  // tail; a row all beyond the cutoff; an empty row) give what gauss_row gives for each
+  struct R {
+    double x0, delta;
+    int n;
+  };
+  const std::vector<R> rows = {{-3.3, 0.3, 40}, {12.0, -0.05, 40}, {0.7, -0.9, 1}, {0.0, 0.0, 7}, {2.0, 0.4, 0},
+                               {-9.0, 1.2, 33}};
+  sp::GaussBatch batch;
+  for (int rep = 0; rep < 2; ++rep) {   // reused after clear()
+    batch.clear();
+    for (const R& r : rows) batch.add(r.x0, r.delta, r.n, 30.0);
+    batch.exponentiate();
+    for (size_t i = 0; i < rows.size(); ++i) {
+      std::vector<float> got(rows[i].n + 1, -1.0f), alone(rows[i].n + 1, -1.0f);
+      batch.fill(i, got.data(), 1);
+      sp::gauss_row(rows[i].x0, rows[i].delta, rows[i].n, 30.0, alone.data(), 1);
+      EXPECT_EQ(got, alone) << "row " << i;
+      EXPECT_EQ(got.back(), -1.0f) << "row " << i << " wrote past its end";
+    }
+  }
+}
+
 // brute force over every level sequence
 double brute(const std::vector<double>& W, int K, int J, int D, int j0, int m0, int sc, const std::vector<int>& mv,
              std::vector<int>& best) {

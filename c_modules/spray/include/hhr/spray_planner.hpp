@@ -66,10 +66,34 @@ struct Buckets {
 void front_clear(int64_t n_vertices, const double* vertices, int64_t n_faces, const double* centroids,
                  const double* normals, double tol, uint8_t* out);
 
+// x[i] = exp(x[i]) by glibc's vector exp (libmvec): 4 lanes where the CPU has AVX2 (and
+// avx2_if_present), else 2 (SSE2, every x86-64); within 4 ulp of std::exp, 2-3x faster.
+void exp_inplace(double* x, std::size_t n, bool avx2_if_present = true);
+
 // exp(-(x0 + k*delta)^2) for k = 0..n-1, 0 where the square is >= cutoff; computed
 // from the peak outwards with a multiplicative recurrence (4 exps instead of n),
 // relative error ~1e-14 (far below the float32 the map is kept in).
 void gauss_row(double x0, double delta, int n, double cutoff, float* out, int64_t stride);
+
+// gauss_row for many rows: add() each row (its sample nearest the peak and the four exponents
+// of its recurrence), exponentiate() all of them in one pass of glibc's vector exp, then
+// fill() each row (row r = the r-th add since clear()).
+class GaussBatch {
+ public:
+  void add(double x0, double delta, int n, double cutoff);
+  void exponentiate();
+  void fill(std::size_t row, float* out, int64_t stride) const;
+  void clear();
+
+ private:
+  struct Row {
+    double x0, delta, xp, cutoff;
+    int n, kp;
+    bool on;
+  };
+  std::vector<Row> rows_;
+  std::vector<double> e_;   // 4 per row: g_p, e^{-2δ²}, r down, r up (exponents until exponentiate())
+};
 
 // The density map's two separable kernels (planner.density_map):
 // Gs[n, i] = exp(-((a_i - s_n) k_i)^2), s_n = s0 + n ds; Gt[i, l] = exp(-((b_i - vz t_l) k_i)^2),
@@ -175,6 +199,7 @@ class Session {
   std::vector<int64_t> live_;
   std::vector<double> Wl_, needl_;
   SegmentScratch seg_;
+  GaussBatch gauss_;
   Buckets buckets_;
   std::vector<uint8_t> mark_;
 };
