@@ -184,7 +184,8 @@ struct PySession {
                         double ds, int nS, double dt, int nT, double vz, bool paint_score, const Arr& speeds) {
     need_shape(paint, {C.shape(0)}, "paint");
     if (nS < 1 || nT < 1) throw std::invalid_argument("map_kernels: nS and nT must be >= 1");
-    const py::ssize_t L = s.live_faces(paint.data());
+    // "paint" renders only U_m, whose rows are 0 for a face that needs no paint: skip those
+    const py::ssize_t L = s.live_faces(paint.data(), paint_score);
     const py::ssize_t nf = paint_score ? speeds.size() : 1;
     py::array_t<float> gsT({L, static_cast<py::ssize_t>(nS)});
     py::array_t<float> r({L, nf * nT});

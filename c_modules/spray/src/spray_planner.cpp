@@ -504,7 +504,7 @@ double Session::min_depth() const {
   return m;
 }
 
-int64_t Session::live_faces(const double* paint) {
+int64_t Session::live_faces(const double* paint, bool needy_only) {
   // as density_map: W = A cos(phi) need visible; live = W != 0
   const size_t m = sel_.size;
   live_.clear();
@@ -514,7 +514,7 @@ int64_t Session::live_faces(const double* paint) {
     const int64_t i = sel_.idx[q];
     const double need = P_[i] - paint[i];
     const double W = A_[i] * sel_.cosphi[q] * need * static_cast<double>(visible_[q]);
-    if (W != 0) {
+    if (W != 0 && (!needy_only || need > 0)) {
       live_.push_back(static_cast<int64_t>(q));
       Wl_.push_back(W);
       needl_.push_back(need);

@@ -54,6 +54,20 @@ def test_same_decisions_with_other_settings(plate, caster, k, setting):
     same_decision(t, paint, snap, cfg, noz, caster)
 
 
+@pytest.mark.parametrize("k", [2, 14, 25])
+def test_same_decisions_with_overpainted_faces(plate, caster, k):
+    # mid-task paint as a real run leaves it: strips painted past their need and overspray
+    # beside them (need < 0, which the "paint" score's map leaves out), the rest short of it
+    t, snap, paint = S.scenario(k, 32, target=plate)
+    rng = np.random.default_rng(k)
+    over = (t.centroids[:, 2] > rng.uniform(-0.05, 0.05)) & (rng.uniform(0, 1, t.n_cells) < 0.5)
+    paint = np.where(over & (t.required > 0), 1.4 * t.required, paint)
+    paint = np.where(over & (t.required == 0), 0.2 * rng.uniform(0, 1, t.n_cells) * (rng.uniform(0, 1, t.n_cells) < 0.3),
+                     paint)
+    assert (t.required - paint < 0).sum() > 100 and (t.required - paint > 0).sum() > 100
+    same_decision(t, paint, snap, P.PlannerConfig(), NOZ, caster)
+
+
 @pytest.mark.parametrize("k", [0, 9, 21])
 def test_same_decisions_in_semi_mode_and_with_drift(plate, caster, k):
     t, snap, paint = S.scenario(k, 32, target=plate)

@@ -177,11 +177,12 @@ class Session {
   double min_depth() const;
 
   // density_map(), in two steps so the caller can allocate the outputs: live_faces()
-  // finds the L faces with W = A cos(phi) need visible != 0; map_kernels() fills
+  // finds the L faces with W = A cos(phi) need visible != 0 (needy_only: and need > 0, the
+  // only faces whose U_m rows are not 0); map_kernels() fills
   // GsT (L x nS, i.e. Gs transposed) and rhs (L x fields*nT), float32, and returns
   // c_ref. Fields: "need" score H only; "paint" score U_m only, one per level of
   // surface speed speeds[m] (the edges read nothing else).
-  int64_t live_faces(const double* paint);
+  int64_t live_faces(const double* paint, bool needy_only = false);
   double map_kernels(double sigma, double flow, double s0, double ds, int nS, double dt, int nT, double vz,
                      bool paint_score, int n_speeds, const double* speeds, float* GsT, float* rhs);
 
