@@ -26,6 +26,7 @@ full simulation) are the baselines of the benchmark.
 from __future__ import annotations
 
 import dataclasses
+import math
 import time
 
 import numpy as np
@@ -318,10 +319,12 @@ def edge_weights(dmap: DensityMap, snap: Snapshot, cfg: PlannerConfig, nozzle: N
 def start_state(snap: Snapshot, cfg: PlannerConfig) -> tuple[int, int]:
     """Nearest gantry quantum and incoming speed level of the carriage."""
     J = cfg.n_positions
-    j0 = int(np.clip(np.rint(snap.g0 / cfg.gantry_quanta_m + (J - 1) / 2), 0, J - 1))
-    speeds = cfg.level_speeds() * cfg.gantry_quanta_m / cfg.step_s
-    m0 = int(np.argmin(np.abs(speeds - snap.gdot0)))
-    return j0, m0
+    # clip, then round half to even (np.rint); the same as the other way round, as J - 1 is whole
+    j0 = round(min(max(float(snap.g0) / cfg.gantry_quanta_m + (J - 1) / 2, 0.0), J - 1.0))
+    speeds = _layout(cfg)[2]
+    gdot0 = float(snap.gdot0)
+    m0 = min(range(len(speeds)), key=lambda m: abs(float(speeds[m]) - gdot0))   # the first nearest
+    return int(j0), m0
 
 
 def best_path(W: np.ndarray, j0: int, m0: int, speed_change: int, moves) -> tuple[list[int], float]:
@@ -743,24 +746,23 @@ def _decide_fast(target, paint_full, snap, cfg, nozzle, caster, mode) -> Decisio
         origins = target.centroids[cast_idx] + eps * back
         sess.set_hidden(caster.blocked(origins, np.broadcast_to(back, origins.shape), cast_c0 - eps))
     t1 = _clock()
+    gpos, moves, gdot = _layout(cfg)
     j0, m0 = start_state(snap, cfg)
     mid = (cfg.divisions - 1) // 2
-    gpos = cfg.positions()
-    moves = [int(x) for x in cfg.level_speeds()]
     if mode == "auto":
-        dmap_args = _map_grid_fast(n_sel, min_c, snap, cfg, nozzle)
-        v, s0, n_s, t, dt = dmap_args
+        v = R.T @ vel
+        s0, n_s, n_t, dt = _map_grid_fast(n_sel, min_c, v, cfg, nozzle)
         paint_score = cfg.edge_score == "paint"
-        speeds = surface_speeds(snap, cfg)
+        speeds = np.hypot(v[1] + gdot, v[2])                      # surface_speeds (eq. 6.2)
         GsT, rhs, c_ref = sess.map_kernels(paint_full, nozzle.sigma_rad, nozzle.flow, s0, cfg.map_ds_m, n_s, dt,
-                                           len(t), v[2], paint_score, speeds)
+                                           n_t, v[2], paint_score, speeds)
         if len(GsT):
             HU = (GsT.T @ rhs).astype(np.float64)     # BLAS reads the transpose in place
         else:                                   # nothing left to paint in reach: a zero map
             HU = np.zeros((n_s, rhs.shape[1]))   # (c_ref is then irrelevant: every weight is 0)
         t2 = _clock()
         f = nozzle.flow * c_ref / (SQRT2PI * nozzle.sigma_rad * np.maximum(speeds, 1e-4))
-        W = ext().edge_weights_hu(HU, len(t), s0, cfg.map_ds_m, v[1], dt, cfg.horizon_steps, gpos,
+        W = ext().edge_weights_hu(HU, n_t, s0, cfg.map_ds_m, v[1], dt, cfg.horizon_steps, gpos,
                                   moves, cfg.edge_samples, cfg.step_s, paint_score,
                                   cfg.punish, nozzle.flow, f)
         t3 = _clock()
@@ -769,10 +771,12 @@ def _decide_fast(target, paint_full, snap, cfg, nozzle, caster, mode) -> Decisio
     else:
         t2 = t3 = t4 = _clock()
         levels = [mid] * cfg.horizon_steps
-    js = path_positions(levels, j0, cfg)
-    g_start = gpos[j0] if mode == "auto" else float(np.clip(snap.g0, gpos[0], gpos[-1]))
-    g_end = gpos[js[1]] if mode == "auto" else g_start
-    on, score = sess.segment(paint_full, pos0, R, vel, float(g_start), float(g_end), 0, cfg.fine_steps, cfg.step_s,
+    js = [j0]                                   # path_positions
+    for m in levels:
+        js.append(js[-1] + moves[m])
+    g_start = float(gpos[j0]) if mode == "auto" else float(np.clip(snap.g0, gpos[0], gpos[-1]))
+    g_end = float(gpos[js[1]]) if mode == "auto" else g_start
+    on, score = sess.segment(paint_full, pos0, R, vel, g_start, g_end, 0, cfg.fine_steps, cfg.step_s,
                              nozzle.sigma_rad, nozzle.flow, cfg.punish, cfg.footprint_sigmas)
     tt = np.arange(cfg.fine_steps) * (cfg.step_s / cfg.fine_steps)
     t5 = _clock()
@@ -782,18 +786,37 @@ def _decide_fast(target, paint_full, snap, cfg, nozzle, caster, mode) -> Decisio
     return Decision(levels, pos, on, tt, score, timing)
 
 
-def _map_grid_fast(n_sel, min_c, snap, cfg, nozzle):
-    """The density map's grid as ``density_map`` builds it, from the selection's size and
-    least depth: (v, s0, len(s), t, dt)."""
+def _map_grid_fast(n_sel, min_c, v, cfg, nozzle):
+    """The density map's grid as ``density_map`` builds it (np.arange's lengths, in plain
+    floats), from the selection's size and least depth and the nozzle-frame velocity v:
+    (s0, len(s), len(t), dt)."""
     sig = nozzle.sigma_rad
     T = cfg.horizon_steps * cfg.step_s
-    v = snap.R.T @ snap.vel
+    vy, vz = float(v[1]), float(v[2])
     dt = cfg.map_dt_s
-    if n_sel and abs(v[2]) > 1e-6:
-        dt = min(dt, max(0.005, 0.5 * sig * float(min_c) / abs(v[2])))
-    dt = T / max(1, int(np.ceil(T / dt - 1e-9)))
-    t = np.arange(0, T + 0.5 * dt, dt)
+    if n_sel and abs(vz) > 1e-6:
+        dt = min(dt, max(0.005, 0.5 * sig * float(min_c) / abs(vz)))
+    dt = T / max(1, math.ceil(T / dt - 1e-9))
+    n_t = math.ceil((T + 0.5 * dt) / dt)                 # len(np.arange(0, T + dt/2, dt))
     g_hi = cfg.gantry_span_m / 2
-    s0 = -g_hi + min(0.0, v[1] * T)
-    s = np.arange(s0, g_hi + max(0.0, v[1] * T) + 0.5 * cfg.map_ds_m, cfg.map_ds_m)
-    return v, s0, len(s), t, (t[1] - t[0] if len(t) > 1 else 1.0)
+    s0 = -g_hi + min(0.0, vy * T)
+    n_s = math.ceil((g_hi + max(0.0, vy * T) + 0.5 * cfg.map_ds_m - s0) / cfg.map_ds_m)
+    return s0, n_s, n_t, (dt if n_t > 1 else 1.0)
+
+
+_LAYOUTS: dict = {}
+
+
+def _layout(cfg: PlannerConfig):
+    """(gantry positions (J,), quanta per layer at each level [D], carriage speed m/s at each
+    level (D,)) of a config, computed once per distinct grid."""
+    key = (cfg.gantry_quanta_m, cfg.gantry_span_m, cfg.divisions, cfg.speed_step_quanta, cfg.step_s)
+    hit = _LAYOUTS.get(key)
+    if hit is None:
+        gpos = cfg.positions()
+        gpos.flags.writeable = False
+        moves = [int(x) for x in cfg.level_speeds()]
+        gdot = cfg.level_speeds() * cfg.gantry_quanta_m / cfg.step_s    # as surface_speeds
+        gdot.flags.writeable = False
+        hit = _LAYOUTS[key] = (gpos, moves, gdot)
+    return hit
