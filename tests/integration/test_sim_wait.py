@@ -175,3 +175,40 @@ def test_the_logger_and_the_viewer_listen_once_they_have_reported(lcm_url, repo,
             stop_child(p)
     recorded = [msgs.state2_t.decode(ev.data).utime for ev in lcm.EventLog(str(log)) if ev.channel == "STATE_ROBOT"]
     assert recorded == sent, (sent, recorded)
+
+
+def test_a_viewer_that_cannot_listen_does_not_hold_the_world(lcm_url, repo):
+    """A second rig on one machine: the viewer's port is taken, so hhr-viewer exits with an error.
+    Its last RIG_STATUS says FAILED and why, and the world, which would wait 60 s for its report,
+    starts at once without it and says so (before, it stood still for the whole timeout)."""
+    import socket
+    taken = socket.socket()
+    taken.bind(("127.0.0.1", 0))
+    taken.listen()
+    port = taken.getsockname()[1]
+    bus = Bus(lcm_url)
+    env = dict(os.environ, LCM_DEFAULT_URL=lcm_url, HHR_RIG=RIG, HHR_PROCESS="viewer")
+    env.pop("HHR_RIG_COMMANDS", None)
+    sim = start_sim(lcm_url, "--wait-for", "viewer", "--wait-timeout", "60")
+    viewer = None
+    try:
+        assert bus.until(lambda: bus.sim_says("waiting for viewer")), bus.heard[-5:]
+        t0 = time.monotonic()
+        viewer = subprocess.run([program("hhr-viewer"), "--config", "config/viewer.toml", "--host", "127.0.0.1",
+                                 f"--port={port}"], env=env, capture_output=True, text=True, timeout=60)
+        assert viewer.returncode == 2 and "cannot listen on 127.0.0.1" in viewer.stderr, viewer.stderr
+        assert bus.until(lambda: bus.imu() > 0, 30), "the world still waits for a viewer that has exited"
+        started_after_s = time.monotonic() - t0
+    except BaseException:
+        stop_child(sim)
+        raise
+    finally:
+        taken.close()
+    err = finish(sim, bus)
+    assert started_after_s < 30
+    ours = [m for c, m in bus.heard if c == "RIG_STATUS" and m.process == "viewer"]
+    assert ours and ours[-1].state == msgs.process_status_t.STATE_FAILED and "cannot listen" in ours[-1].message
+    assert "viewer failed: cannot listen on 127.0.0.1" in err and "TIMEOUT" not in err, err
+    assert bus.sim_counters()["wait_failed"] == 1 and bus.sim_counters()["wait_timeout"] == 0
+    last = [m for c, m in bus.heard if c == "RIG_STATUS" and m.process == "sim"][-1]
+    assert "started without viewer (cannot listen" in last.message, last.message

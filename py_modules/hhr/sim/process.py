@@ -109,8 +109,8 @@ def run(proc: process.Process, args) -> int:
 def _wait_for_rig(proc: process.Process, bus, status, world: World, wait: ready.ReadyWait) -> bool:
     """Serve the bus until ``wait`` is over, reporting (wall clock: bus time has not begun) once a
     second that the world waits; False if stopped meanwhile. Leaves ``status.message`` as whom it
-    started without ("" if nobody) and the counters ``wait_timeout`` (processes it gave up on) and
-    ``wait_ms`` (how long it waited)."""
+    started without ("" if nobody) and the counters ``wait_timeout`` (processes it gave up on),
+    ``wait_failed`` (processes that failed before they reported) and ``wait_ms`` (how long it waited)."""
     next_report = 0.0
     while not proc.stopped and not wait.poll():
         if time.monotonic() >= next_report:
@@ -120,6 +120,7 @@ def _wait_for_rig(proc: process.Process, bus, status, world: World, wait: ready.
             status.publish(world.utime)
         bus.handle(0.1)
     status.counters["wait_timeout"] = len(wait.timed_out)
+    status.counters["wait_failed"] = len(wait.failed)
     status.counters["wait_ms"] = int(1000 * wait.waited_s)
     status.message = wait.message()
     return not proc.stopped

@@ -11,6 +11,11 @@ it started say the process exists, not that it has subscribed), on this rig
 (``$HHR_RIG``, when both it and the report name one), or until ``timeout_s``:
 then the world starts anyway and says so (stderr, and the caller's counters).
 
+A named process that fails before it listens (a viewer whose port is taken) is not
+waited for either: a RIG_STATUS that says it FAILED or EXITED, its own last report or
+the runner's on its command, ends the wait for it (``failed``, said on stderr), so
+the world does not stand still for the timeout because of a process that cannot come.
+
 Only a process that reports before it has any input can be named: hhr-logger
 and hhr-viewer report on the wall clock; the estimator, the paint model and the
 planners report on bus time, that is once the world runs.
@@ -57,6 +62,7 @@ class ReadyWait:
         self.skipped = [n for n in names if in_rig is not None and n not in in_rig]
         self.waiting = [n for n in names if n not in self.skipped]
         self.heard: dict[str, float] = {}   # process -> seconds into the wait its report came
+        self.failed: dict[str, str] = {}    # process -> what its FAILED / EXITED report said
         self.timed_out: list[str] = []
         self.t0 = clock()
         self.waited_s = 0.0
@@ -70,13 +76,22 @@ class ReadyWait:
             self.say(f"waiting for {', '.join(self.waiting)} to report on RIG_STATUS (at most {timeout_s:g} s)")
 
     def _on_status(self, m) -> None:
-        if m.reporter != m.process:   # the runner reporting on a command: it exists, not that it listens
-            return
         if self.rig and m.rig and m.rig != self.rig:   # another rig on the same bus
             return
-        if m.process in self.waiting:
+        if m.process not in self.waiting:
+            return
+        if m.state in (m.STATE_FAILED, m.STATE_EXITED):   # it will not come: by itself, or the runner says
             self.waiting.remove(m.process)
-            self.heard[m.process] = self.clock() - self.t0
+            why = m.message or (f"exit code {m.exit_code}" if m.reporter != m.process else "")
+            self.failed[m.process] = why
+            who = "" if m.reporter == m.process else f" (the {m.reporter or 'runner'} says)"
+            self.say(f"{m.process} {'failed' if m.state == m.STATE_FAILED else 'exited'}{who}"
+                     f"{': ' + why if why else ''}; not waiting for it")
+            return
+        if m.reporter != m.process:   # the runner reporting on a command: it exists, not that it listens
+            return
+        self.waiting.remove(m.process)
+        self.heard[m.process] = self.clock() - self.t0
 
     @property
     def done(self) -> bool:
@@ -100,17 +115,20 @@ class ReadyWait:
             self.bus.unsubscribe(self._sub)
             self._sub = None
             self.waited_s = now - self.t0
-            if not self.timed_out:
-                self.say(f"{', '.join(self.heard)} reported after {self.waited_s:.1f} s; starting")
+            if not self.timed_out and self.heard:
+                self.say(f"{', '.join(self.heard)} reported after {self.waited_s:.1f} s; starting"
+                         + (f" without {', '.join(self.failed)}" if self.failed else ""))
+            elif not self.timed_out:
+                self.say(f"starting without {', '.join(self.failed)} after {self.waited_s:.1f} s")
         return True
 
     def message(self) -> str:
         """For the world's RIG_STATUS message: what it waits for, or whom it started without."""
         if self.waiting:
             return f"waiting for {', '.join(self.waiting)}"
-        if self.timed_out:
-            return f"started without {', '.join(self.timed_out)} (no RIG_STATUS in {self.timeout_s:g} s)"
-        return ""
+        gone = [f"{n} (no RIG_STATUS in {self.timeout_s:g} s)" for n in self.timed_out]
+        gone += [f"{n} ({why or 'it failed'})" for n, why in self.failed.items()]
+        return f"started without {', '.join(gone)}" if gone else ""
 
 
 def names_from_args(args) -> list[str]:

@@ -63,3 +63,45 @@ def test_names_outside_the_rig_are_not_waited_for():
     assert said[0].startswith("not waiting for viewer: not a command of this rig")
     bus2, w2, said2, _ = make(["viewer"], rig_commands="sim")
     assert w2.poll() and not w2.timed_out and w2.message() == ""
+
+
+def failed(process, reporter=None, state=msgs.process_status_t.STATE_FAILED, message="", exit_code=0):
+    m = status(process, reporter)
+    m.state, m.message, m.exit_code = state, message, exit_code
+    return m
+
+
+def test_a_process_that_failed_or_exited_is_not_waited_for():
+    # a viewer whose port is taken says so and exits; the runner reports a logger that exited:
+    # neither will report as listening, so the world starts at once, and says without whom
+    bus, w, said, clock = make(["logger", "viewer", "foxglove"])
+    bus.publish("RIG_STATUS", failed("viewer", message="cannot listen on 127.0.0.1:8765: Address in use"))
+    bus.publish("RIG_STATUS", failed("logger", reporter="runner", state=msgs.process_status_t.STATE_EXITED,
+                                     exit_code=2))
+    for state in (msgs.process_status_t.STATE_STARTING, msgs.process_status_t.STATE_STOPPED):
+        bus.publish("RIG_STATUS", failed("foxglove", reporter="runner", state=state))   # neither says anything
+    bus.drain(0)
+    assert w.waiting == ["foxglove"] and not w.poll()
+    assert "viewer failed: cannot listen on 127.0.0.1:8765: Address in use; not waiting for it" in said
+    assert "logger exited (the runner says): exit code 2; not waiting for it" in said
+    clock.t += 1.5
+    bus.publish("RIG_STATUS", status("foxglove"))
+    bus.drain(0)
+    assert w.poll() and not w.timed_out
+    assert w.failed == {"viewer": "cannot listen on 127.0.0.1:8765: Address in use", "logger": "exit code 2"}
+    assert said[-1] == "foxglove reported after 1.5 s; starting without viewer, logger"
+    assert w.message() == ("started without viewer (cannot listen on 127.0.0.1:8765: Address in use), "
+                           "logger (exit code 2)")
+
+
+def test_a_failure_on_another_rig_or_after_the_report_changes_nothing():
+    bus, w, said, clock = make(["viewer"])
+    other = failed("viewer")
+    other.rig = "other"
+    bus.publish("RIG_STATUS", other)
+    bus.drain(0)
+    assert w.waiting == ["viewer"]
+    bus.publish("RIG_STATUS", status("viewer"))
+    bus.publish("RIG_STATUS", failed("viewer"))   # after it reported: the wait is over already
+    bus.drain(0)
+    assert w.poll() and w.heard and not w.failed and w.message() == ""
