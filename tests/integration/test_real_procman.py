@@ -144,7 +144,7 @@ def test_drawing_rig_runs_unchanged_under_procman_as_under_hhr_rig_run(pm, lcm_u
 def test_our_procman_types_have_the_real_fingerprints(pm):
     """hhr's procman_lcm declarations against the types procman's own build generated."""
     import importlib.util
-    from hhr.rig import pm  # noqa: F401 - puts our procman_lcm on the path
+    from hhr import pm  # noqa: F401 - puts our procman_lcm on the path
     real_dir = REPO / "build" / "procman" / "cmake" / "python" / "procman_lcm"
     if not real_dir.is_dir():
         pytest.skip("procman's generated Python types are not in build/procman (built elsewhere)")
@@ -201,3 +201,45 @@ def test_committed_rig_runs_unchanged_under_procman_with_nothing_set(pm, lcm_url
     if rig == "replay":   # the newest log was played into the monitor, without RIG_STATUS
         heard = json.loads((run / "monitor.json").read_text())["channels"]
         assert heard["IMU"]["count"] > 1000 and "RIG_STATUS" not in heard, sorted(heard)
+
+
+def test_under_procman_the_world_does_not_wait_for_a_command_the_sheriff_does_not_run(pm, lcm_url, tmp_path, repo):
+    """A rig started without its viewer (the script leaves it out, as a user who starts groups by
+    hand may): the world waits for the logger and the viewer, and the sheriff's PM_ORDERS say the
+    viewer is never started, so the world starts once the logger has reported, not after its
+    60 s timeout, and says without whom."""
+    from hhr.bus import Bus
+    from hhr.msgs import imu_t, process_status_t
+    rig = "pmwait"
+    config = tmp_path / "pmwait.procman"
+    config.write_text(
+        f'cmd "logger" {{ exec = "HHR_RIG={rig} HHR_PROCESS=logger hhr-logger --force ${{HHR_RUN_DIR}}/bus.lcmlog"; '
+        f'deputy = "localhost"; }}\n'
+        f'cmd "viewer" {{ exec = "HHR_RIG={rig} HHR_PROCESS=viewer hhr-viewer --config config/viewer.toml --port 0"; '
+        f'deputy = "localhost"; }}\n'
+        f'cmd "sim" {{ exec = "HHR_RIG={rig} HHR_PROCESS=sim hhr-sim --config config/sim/world.toml --speed 1 '
+        f'--wait-for logger,viewer --wait-timeout 60"; deputy = "localhost"; }}\n'
+        'script "start" { start cmd "logger" wait "running"; start cmd "sim"; }\n')
+    run = tmp_path / "run"
+    run.mkdir()
+    bus = Bus(lcm_url, name="test")
+    sim_status, n_imu = [], [0]
+    bus.subscribe("RIG_STATUS", process_status_t,
+                  lambda m: sim_status.append(m) if m.process == "sim" and m.reporter == "sim" else None)
+    bus.subscribe("IMU", imu_t, lambda m: n_imu.__setitem__(0, n_imu[0] + 1))
+    sheriff = start_sheriff(config, rig_env(lcm_url, run), log=tmp_path / "sheriff.log")
+    try:
+        t0 = time.monotonic()
+        deadline = t0 + 50   # under the wait's 60 s timeout, with room for a loaded machine's start
+        while time.monotonic() < deadline and not (n_imu[0] > 100 and any(
+                "started without viewer" in m.message for m in sim_status)):
+            bus.handle(0.1)
+        started_s = time.monotonic() - t0
+    finally:
+        stop_sheriff(sheriff, lcm_url)
+    log = (tmp_path / "sheriff.log").read_text()
+    assert n_imu[0] > 100, f"the world did not start within {started_s:.0f} s: {[m.message for m in sim_status][-3:]}\n{log}"
+    last = [m for m in sim_status if "started without" in m.message][-1]
+    assert "started without viewer (procman does not run it)" in last.message, last.message
+    counters = dict(zip(last.counter_name, last.counter_value))
+    assert counters["wait_not_run"] == 1 and counters["wait_timeout"] == 0, counters

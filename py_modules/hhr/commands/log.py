@@ -242,7 +242,7 @@ def cmd_output(args) -> int:
     path = existing_log(args.log, "hhr log output")
     if path is None:
         return 2
-    from hhr.rig import pm
+    from hhr import pm
     n = 0
     try:
         at_line_start: dict[tuple[str, str], bool] = {}

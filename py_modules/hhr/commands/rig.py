@@ -266,7 +266,7 @@ def cmd_status(args) -> int:
 
     bus.subscribe("RIG_STATUS", T, on_status)
     try:
-        from hhr.rig import pm
+        from hhr import pm
         bus.subscribe(pm.INFO, pm.deputy_info_t, lambda m: deputies.__setitem__(m.deputy_id, m))
     except ImportError as e:
         print(f"hhr rig status: warning: {e}; not reading procman's PM_INFO", file=sys.stderr)

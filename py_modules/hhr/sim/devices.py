@@ -784,7 +784,7 @@ def run(proc, args) -> int:
     finally:
         devices.close()
     if not args.quiet:
-        waited = "" if wait is None or not (wait.heard or wait.timed_out or wait.failed) else \
+        waited = "" if wait is None or not (wait.heard or wait.timed_out or wait.failed or wait.not_run) else \
             f"; {wait.message() or ', '.join(wait.heard) + ' reported'} after {wait.waited_s:.1f} s"
         print(f"hhr-sim-hw: {world.t:.2f} s{waited}; lag max {lag_max * 1e3:.0f} ms ({behind} ticks > 5 ms late); "
               f"world {world.counters}; motive {devices.motive.counters}; "

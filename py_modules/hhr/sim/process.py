@@ -110,7 +110,8 @@ def _wait_for_rig(proc: process.Process, bus, status, world: World, wait: ready.
     """Serve the bus until ``wait`` is over, reporting (wall clock: bus time has not begun) once a
     second that the world waits; False if stopped meanwhile. Leaves ``status.message`` as whom it
     started without ("" if nobody) and the counters ``wait_timeout`` (processes it gave up on),
-    ``wait_failed`` (processes that failed before they reported) and ``wait_ms`` (how long it waited)."""
+    ``wait_failed`` (processes that failed before they reported), ``wait_not_run`` (commands procman's
+    sheriff does not run) and ``wait_ms`` (how long it waited)."""
     next_report = 0.0
     while not proc.stopped and not wait.poll():
         if time.monotonic() >= next_report:
@@ -121,6 +122,7 @@ def _wait_for_rig(proc: process.Process, bus, status, world: World, wait: ready.
         bus.handle(0.1)
     status.counters["wait_timeout"] = len(wait.timed_out)
     status.counters["wait_failed"] = len(wait.failed)
+    status.counters["wait_not_run"] = len(wait.not_run)
     status.counters["wait_ms"] = int(1000 * wait.waited_s)
     status.message = wait.message()
     return not proc.stopped

@@ -22,8 +22,14 @@ planners report on bus time, that is once the world runs.
 
 Under ``hhr rig run`` the runner names the commands of the config it runs in
 ``$HHR_RIG_COMMANDS``: a named process not among them is not waited for (a test
-that runs a subset of a rig). Under the real procman the variable is unset and
-every named process is waited for.
+that runs a subset of a rig). Under the real procman the variable is unset; the
+sheriff's PM_ORDERS say instead which commands it runs: a named command that its
+orders list as not running (never started, ``desired_runid`` 0, or stopped,
+``force_quit``) is not waited for, so a rig started without its view group does
+not stand still for the timeout. Only the orders of a sheriff that also orders
+this process's own command (``$HHR_PROCESS``) count: another rig's sheriff on the
+same bus is not ours. A command the orders do not name is waited for: its
+deputy's orders may not have been heard yet.
 """
 from __future__ import annotations
 
@@ -51,7 +57,8 @@ class ReadyWait:
 
     def __init__(self, bus, names: list[str], timeout_s: float = DEFAULT_TIMEOUT_S, prog: str = "hhr-sim",
                  rig: str | None = None, rig_commands: str | None = None,
-                 say: Callable[[str], None] | None = None, clock: Callable[[], float] = time.monotonic):
+                 say: Callable[[str], None] | None = None, clock: Callable[[], float] = time.monotonic,
+                 own_command: str | None = None):
         if timeout_s < 0:
             raise ValueError("the wait's timeout must be >= 0")
         self.bus, self.timeout_s, self.clock = bus, timeout_s, clock
@@ -63,16 +70,27 @@ class ReadyWait:
         self.waiting = [n for n in names if n not in self.skipped]
         self.heard: dict[str, float] = {}   # process -> seconds into the wait its report came
         self.failed: dict[str, str] = {}    # process -> what its FAILED / EXITED report said
+        self.not_run: list[str] = []        # commands procman's sheriff does not run (PM_ORDERS)
         self.timed_out: list[str] = []
         self.t0 = clock()
         self.waited_s = 0.0
         self._next_say = self.t0 + SAY_EVERY_S
         self._sub = None
+        self._orders_sub = None
+        self.own_command = os.environ.get("HHR_PROCESS", "") if own_command is None else own_command
+        self._sheriffs: set[str] = set()                  # sheriffs that order our own command
+        self._orders: dict[tuple[str, str], dict] = {}    # (sheriff, deputy) -> command id -> cmd_desired_t
         if self.skipped:
             self.say(f"not waiting for {', '.join(self.skipped)}: not a command of this rig (${RIG_COMMANDS_ENV})")
         if self.waiting:
             from hhr.msgs import process_status_t
             self._sub = bus.subscribe("RIG_STATUS", process_status_t, self._on_status)
+            if in_rig is None and self.own_command:   # not under hhr rig run: perhaps the real procman
+                try:
+                    from hhr import pm
+                    self._orders_sub = bus.subscribe(pm.ORDERS, pm.orders_t, self._on_orders)
+                except ImportError:   # no procman_lcm bindings (a tree without make build): no orders
+                    pass
             self.say(f"waiting for {', '.join(self.waiting)} to report on RIG_STATUS (at most {timeout_s:g} s)")
 
     def _on_status(self, m) -> None:
@@ -93,6 +111,22 @@ class ReadyWait:
         self.waiting.remove(m.process)
         self.heard[m.process] = self.clock() - self.t0
 
+    def _on_orders(self, m) -> None:
+        cmds = {c.cmd.command_id: c for c in m.cmds}
+        if self.own_command in cmds:
+            self._sheriffs.add(m.sheriff_id)
+        self._orders[(m.sheriff_id, m.deputy_id)] = cmds
+        for (sheriff, _deputy), ordered in self._orders.items():
+            if sheriff not in self._sheriffs:
+                continue
+            for name in [n for n in self.waiting if n in ordered]:
+                c = ordered[name]
+                if c.force_quit or c.desired_runid == 0:   # the deputy will not start it
+                    self.waiting.remove(name)
+                    self.not_run.append(name)
+                    self.say(f"not waiting for {name}: procman's sheriff does not run it "
+                             f"({'stopped' if c.force_quit else 'not started'}, PM_ORDERS)")
+
     @property
     def done(self) -> bool:
         return not self.waiting
@@ -111,15 +145,19 @@ class ReadyWait:
             self.say(f"still waiting for {', '.join(self.waiting)} ({now - self.t0:.0f} s of {self.timeout_s:g} s)")
         if self.waiting:
             return False
+        if self._orders_sub is not None:
+            self.bus.unsubscribe(self._orders_sub)
+            self._orders_sub = None
         if self._sub is not None:
             self.bus.unsubscribe(self._sub)
             self._sub = None
             self.waited_s = now - self.t0
+            without = list(self.failed) + self.not_run
             if not self.timed_out and self.heard:
                 self.say(f"{', '.join(self.heard)} reported after {self.waited_s:.1f} s; starting"
-                         + (f" without {', '.join(self.failed)}" if self.failed else ""))
+                         + (f" without {', '.join(without)}" if without else ""))
             elif not self.timed_out:
-                self.say(f"starting without {', '.join(self.failed)} after {self.waited_s:.1f} s")
+                self.say(f"starting without {', '.join(without)} after {self.waited_s:.1f} s")
         return True
 
     def message(self) -> str:
@@ -128,6 +166,7 @@ class ReadyWait:
             return f"waiting for {', '.join(self.waiting)}"
         gone = [f"{n} (no RIG_STATUS in {self.timeout_s:g} s)" for n in self.timed_out]
         gone += [f"{n} ({why or 'it failed'})" for n, why in self.failed.items()]
+        gone += [f"{n} (procman does not run it)" for n in self.not_run]
         return f"started without {', '.join(gone)}" if gone else ""
 
 

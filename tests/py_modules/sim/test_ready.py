@@ -21,9 +21,10 @@ class Clock:
         return self.t
 
 
-def make(names, timeout_s=10.0, rig_commands=None):
+def make(names, timeout_s=10.0, rig_commands=None, own_command=""):
     bus, said, clock = Bus(MEMQ_URL), [], Clock()
-    w = ReadyWait(bus, names, timeout_s, rig="r", rig_commands=rig_commands, say=said.append, clock=clock)
+    w = ReadyWait(bus, names, timeout_s, rig="r", rig_commands=rig_commands, say=said.append, clock=clock,
+                  own_command=own_command)
     return bus, w, said, clock
 
 
@@ -105,3 +106,48 @@ def test_a_failure_on_another_rig_or_after_the_report_changes_nothing():
     bus.publish("RIG_STATUS", failed("viewer"))   # after it reported: the wait is over already
     bus.drain(0)
     assert w.poll() and w.heard and not w.failed and w.message() == ""
+
+
+def orders(sheriff, deputy, **cmds):
+    """procman's orders_t from ``sheriff`` to ``deputy``: command id -> (desired_runid, force_quit)."""
+    from hhr import pm
+    from procman_lcm import cmd_desired_t, cmd_t
+    m = pm.orders_t()
+    m.utime, m.deputy_id, m.sheriff_id = 1, deputy, sheriff
+    for cid, (runid, force_quit) in cmds.items():
+        c = cmd_desired_t()
+        c.cmd = cmd_t()
+        c.cmd.command_id, c.cmd.exec_str, c.cmd.group = cid, f"hhr-{cid}", ""
+        c.desired_runid, c.force_quit = runid, force_quit
+        m.cmds.append(c)
+    m.ncmds = len(m.cmds)
+    return m
+
+
+def test_under_the_real_procman_a_command_the_sheriff_does_not_run_is_not_waited_for():
+    # the rig started without its view group: the sheriff orders the viewer's deputy (another
+    # host) not to run it. Only the orders of the sheriff that also orders our own command count.
+    bus, w, said, clock = make(["logger", "viewer", "foxglove"], own_command="sim")
+    bus.publish("PM_ORDERS", orders("desk-sheriff", "desk", viewer=(0, False), foxglove=(3, False)))
+    bus.publish("PM_ORDERS", orders("another", "robot", logger=(0, True)))   # orders no "sim": not ours
+    bus.drain(0)
+    assert w.waiting == ["logger", "viewer", "foxglove"], "orders of a sheriff that does not run us counted"
+    bus.publish("PM_ORDERS", orders("desk-sheriff", "robot", sim=(1, False), logger=(1, False)))
+    bus.drain(0)
+    # now desk-sheriff is ours: its earlier orders to desk count (viewer never started); foxglove
+    # and the logger are ordered to run and are still waited for
+    assert w.waiting == ["logger", "foxglove"] and w.not_run == ["viewer"]
+    assert "not waiting for viewer: procman's sheriff does not run it (not started, PM_ORDERS)" in said
+    bus.publish("PM_ORDERS", orders("desk-sheriff", "desk", viewer=(0, False), foxglove=(3, True)))   # stopped
+    bus.publish("RIG_STATUS", status("logger"))
+    bus.drain(0)
+    assert w.poll() and not w.timed_out and w.not_run == ["viewer", "foxglove"]
+    assert said[-1] == "logger reported after 0.0 s; starting without viewer, foxglove"
+    assert w.message() == "started without viewer (procman does not run it), foxglove (procman does not run it)"
+
+
+def test_under_hhr_rig_run_the_orders_are_not_read():
+    bus, w, said, clock = make(["viewer"], rig_commands="sim,viewer", own_command="sim")
+    bus.publish("PM_ORDERS", orders("s", "d", sim=(1, False), viewer=(0, False)))
+    bus.drain(0)
+    assert w.waiting == ["viewer"] and not w.not_run

@@ -1,13 +1,15 @@
 """procman's wire (``procman_lcm`` types, generated at build time from
 lcmtypes/procman_lcm/ into build/lcmtypes): what ``hhr rig status`` reads from
-the real deputies (PM_INFO) and ``hhr log output`` from a log (PM_OUTPUT)."""
+the real deputies (PM_INFO), ``hhr log output`` from a log (PM_OUTPUT) and a
+simulator's readiness wait from the sheriff (PM_ORDERS: which commands it runs).
+A leaf, as ``hhr.msgs``: the layers above (sim, rig, commands) import it."""
 from __future__ import annotations
 
 import os
 import sys
 from pathlib import Path
 
-_gen = Path(os.environ.get("HHR_LCMTYPES_DIR") or Path(__file__).resolve().parents[3] / "build" / "lcmtypes" / "hhr").parent
+_gen = Path(os.environ.get("HHR_LCMTYPES_DIR") or Path(__file__).resolve().parents[2] / "build" / "lcmtypes" / "hhr").parent
 if (_gen / "procman_lcm").is_dir() and str(_gen) not in sys.path:
     sys.path.append(str(_gen))
 
