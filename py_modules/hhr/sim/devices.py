@@ -37,6 +37,7 @@ and sockets in DIR, free UDP ports), then the rig and this program run with
 """
 from __future__ import annotations
 
+import bisect
 import dataclasses
 import math
 import os
@@ -355,6 +356,42 @@ def make_motive(cfg: MotiveConfig, bridge: dict, rate_hz: float):
 # ------------------------------------------------------------------ ODrives
 
 
+class DriveHistory:
+    """Where each axis of a drive was, by monotonic time, over the last ``keep_s``.
+
+    The drives run on the wall clock; the world's ticks are bus time. A world that fell behind
+    (a loaded host descheduled it) catches up by running its missed ticks at once, and each of
+    those must see the arm where it was at that tick, not where the drive has taken it since
+    (up to 0.37 rad in a 350 ms catch-up before this)."""
+
+    def __init__(self, keep_s: float = 2.0):
+        self.keep_s = keep_s
+        self.t: list[float] = []
+        self.pos: list[tuple[float, ...]] = []
+
+    def record(self, now: float, axes) -> None:
+        self.t.append(now)
+        self.pos.append(tuple(a.pos for a in axes))
+        if self.t[0] < now - 2 * self.keep_s:   # trimmed in batches: amortised O(1)
+            cut = bisect.bisect_left(self.t, now - self.keep_s)
+            del self.t[:cut], self.pos[:cut]
+
+    def at(self, k: int, when: float) -> float | None:
+        """Axis k's position at monotonic time ``when``, interpolated between the recorded steps;
+        the newest at or after the last step (a world on time), the oldest before the first
+        kept; None before anything was recorded."""
+        if not self.t:
+            return None
+        i = bisect.bisect_right(self.t, when)
+        if i >= len(self.t):
+            return self.pos[-1][k]
+        if i == 0:
+            return self.pos[0][k]
+        t0, t1 = self.t[i - 1], self.t[i]
+        p0, p1 = self.pos[i - 1][k], self.pos[i][k]
+        return p0 if t1 <= t0 else p0 + (p1 - p0) * (when - t0) / (t1 - t0)
+
+
 class OdriveDevice:
     """One simulated ODrive (hhr.bridges.sims.odrive_sim) on a pty, served from the world's loop."""
 
@@ -364,6 +401,7 @@ class OdriveDevice:
 
         from hhr.bridges.sims import odrive_sim
         self.sim = odrive_sim.OdriveSim(tau_s)   # ODrive firmware 0.5.6's protocol and axis state machine
+        self.history = DriveHistory()
         self.master, slave = os.openpty()
         tty.setraw(slave)
         termios.tcsetattr(slave, termios.TCSANOW, termios.tcgetattr(slave))
@@ -383,6 +421,7 @@ class OdriveDevice:
         """The drive's control loop up to now, and the replies that have gone out by now."""
         now = time.monotonic()
         self.sim.step(now)
+        self.history.record(now, self.sim.axes)
         out = self.sim.take_output(now)
         if out:
             try:
@@ -580,11 +619,12 @@ class Devices:
                 for a in od.get("axes", []):
                     dev = self.drives[ports.index(a["port"])]
                     tpr = float(a.get("turns_per_rad", 1 / (2 * math.pi)))
-                    ax = (int(a.get("joint", 0)), dev.sim.axes[int(a.get("axis", 0))], tpr,
-                          float(a.get("sign", 1.0)), float(a.get("offset_turns", 0.0)))
+                    k = int(a.get("axis", 0))
+                    ax = (int(a.get("joint", 0)), dev.sim.axes[k], tpr, float(a.get("sign", 1.0)),
+                          float(a.get("offset_turns", 0.0)), dev.history, k)
                     self.axes.append(ax)
                     # the arm where the world starts it (the drives were homed there)
-                    j, axis, tpr, sign, off = ax
+                    j, axis, tpr, sign, off, _, _ = ax
                     axis.pos = axis.input_pos = off + sign * tpr * world.joints[j]
         except Exception:
             self.close()
@@ -630,8 +670,10 @@ class Devices:
         prev = list(world.joints)
         for d in self.drives:
             d.step()
-        for j, axis, tpr, sign, off in self.axes:
-            world.joints[j] = (axis.pos - off) / (sign * tpr)
+        when = mono * 1e-9   # this tick's moment: in the past while the world catches up
+        for j, axis, tpr, sign, off, history, k in self.axes:
+            pos = history.at(k, when)
+            world.joints[j] = ((axis.pos if pos is None else pos) - off) / (sign * tpr)
         for b in self.boards:
             if b.robot == "servos":
                 for j, a in zip(b.cfg.servo_joints, b.servos(mono, world.dt)):
@@ -665,7 +707,7 @@ class Devices:
         to its setpoint and reported it: JOINT_STATE said the arm was at its command while the
         world held it at the stop or the jam, up to 1 rad away in an old bench-hil log.) The loop
         keeps its setpoint and pushes on, as 0.5.6's does against a stop."""
-        for j, axis, tpr, sign, off in self.axes:
+        for j, axis, tpr, sign, off, _, _ in self.axes:
             if world.joints[j] != free[j]:
                 axis.pos = off + sign * tpr * world.joints[j]
                 axis.vel = sign * tpr * (world.joints[j] - prev[j]) / world.dt

@@ -100,18 +100,21 @@ def _drive_rig(joint_max=(1.5708, 1.5708, 1.5708), jam=None):
 
     from hhr.bridges.sims import odrive_sim
 
-    class Drive:   # OdriveDevice without its pty: the world's loop steps it
+    class Drive:   # OdriveDevice without its pty, on a test clock: the world's loop steps it
         def __init__(self):
             self.sim, self.now = odrive_sim.OdriveSim(0.01, baud=0), 0.0
+            self.history = devices.DriveHistory()
 
         def step(self):
             self.sim.step(self.now)
+            self.history.record(self.now, self.sim.axes)
 
     d = devices.Devices.__new__(devices.Devices)
     drive = Drive()
     d.drives, d.boards, d.counters = [drive], [], {}
     tpr = 1 / (2 * math.pi)
-    d.axes = [(0, drive.sim.axes[0], tpr, 1.0, 0.0), (1, drive.sim.axes[1], tpr, 1.0, 0.0)]
+    d.axes = [(0, drive.sim.axes[0], tpr, 1.0, 0.0, drive.history, 0),
+              (1, drive.sim.axes[1], tpr, 1.0, 0.0, drive.history, 1)]
     robot = SimpleNamespace(kind="five_axis", joint_min=[-0.0698] * 3 + [-0.26, -1.05],
                             joint_max=list(joint_max) + [0.61, 1.05])
 
@@ -134,10 +137,36 @@ def _ask(drive, line: str) -> str:
 
 
 def _run(d, drive, world, seconds):
+    """The world on time: each tick at the drive's clock (bus time = the test clock)."""
     for _ in range(round(seconds / world.dt)):
         drive.now += world.dt
         world.tick += 1
+        world.utime = round(drive.now * 1e6)
         d.actuate(world)
+
+
+def test_a_world_catching_up_sees_the_arm_where_it_was_at_each_tick():
+    # the world stalls 0.3 s while the drive moves its arm (the host descheduled the world, not the
+    # drive's clock), then runs the missed ticks at once: each must read the arm as it was at that
+    # tick. Before, every missed tick read the drive's present position: the move came in one step.
+    d, drive, world = _drive_rig()
+    _ask(drive, "w axis0.requested_state 8")
+    _ask(drive, "w axis1.requested_state 8")
+    tpr = 1 / (2 * math.pi)
+    _run(d, drive, world, 0.05)
+    _ask(drive, f"p 0 {tpr * 0.9:.6f} 0 0")          # joint 0: 0.2 -> 0.9 rad, tau 10 ms
+    t_cmd = drive.now
+    seen = []
+    for _ in range(300):                               # the stall: the drive runs, the world does not
+        drive.now += world.dt
+        drive.step()
+        seen.append((drive.now, drive.sim.axes[0].pos / tpr))
+    for now, want in seen:                             # the catch-up: the world's missed ticks, at once
+        world.tick += 1
+        world.utime = round(now * 1e6)
+        d.actuate(world)
+        assert math.isclose(world.joints[0], want, abs_tol=1e-9), (now - t_cmd, world.joints[0], want)
+    assert seen[0][1] < 0.35 and seen[-1][1] > 0.89     # the arm did move during the stall
 
 
 def test_a_drive_held_by_its_arms_stop_reports_the_stop_not_its_setpoint():
@@ -207,3 +236,17 @@ def test_a_board_gets_every_imu_sample_of_a_catch_up_in_order():
     finally:
         b.sock.close()
         theirs.close()
+
+
+def test_drive_history_interpolates_and_keeps_only_its_window():
+    from types import SimpleNamespace
+    h = devices.DriveHistory(keep_s=1.0)
+    assert h.at(0, 5.0) is None
+    for i in range(5000):                    # 5 s at 1 kHz: axis 0 at 2 t, axis 1 at -t
+        t = i * 1e-3
+        h.record(t, [SimpleNamespace(pos=2 * t), SimpleNamespace(pos=-t)])
+    assert math.isclose(h.at(0, 4.5005), 9.001, abs_tol=1e-9)     # between two steps
+    assert math.isclose(h.at(1, 4.2), -4.2, abs_tol=1e-9)
+    assert h.at(0, 9.0) == h.pos[-1][0]                            # ahead of the last step: the newest
+    assert h.t[0] >= 4.999 - 2 * 1.0 and h.at(0, 0.0) == h.pos[0][0]   # older than kept: the oldest kept
+    assert len(h.t) <= 2001
