@@ -257,8 +257,7 @@ def density_map(scene: Scene, paint: np.ndarray, snap: Snapshot, cfg: PlannerCon
 def surface_speeds(snap: Snapshot, cfg: PlannerConfig) -> np.ndarray:
     """Eq. 6.2: the nozzle's speed over the surface at each speed level (m/s)."""
     v = snap.R.T @ snap.vel
-    gdot = cfg.level_speeds() * cfg.gantry_quanta_m / cfg.step_s
-    return np.hypot(v[1] + gdot, v[2])
+    return np.hypot(v[1] + _layout(cfg)[2], v[2])
 
 
 def density_map_rays(target: Target, paint_full: np.ndarray, caster, snap: Snapshot, g: np.ndarray,
@@ -365,10 +364,10 @@ def best_path(W: np.ndarray, j0: int, m0: int, speed_change: int, moves) -> tupl
 
 
 def path_positions(levels, j0: int, cfg: PlannerConfig) -> np.ndarray:
-    sp = cfg.level_speeds()
+    moves = _layout(cfg)[1]
     js = [j0]
     for m in levels:
-        js.append(js[-1] + int(sp[m]))
+        js.append(js[-1] + moves[m])
     return np.array(js)
 
 
@@ -746,14 +745,14 @@ def _decide_fast(target, paint_full, snap, cfg, nozzle, caster, mode) -> Decisio
         origins = target.centroids[cast_idx] + eps * back
         sess.set_hidden(caster.blocked(origins, np.broadcast_to(back, origins.shape), cast_c0 - eps))
     t1 = _clock()
-    gpos, moves, gdot = _layout(cfg)
+    gpos, moves, _ = _layout(cfg)
     j0, m0 = start_state(snap, cfg)
     mid = (cfg.divisions - 1) // 2
     if mode == "auto":
         v = R.T @ vel
         s0, n_s, n_t, dt = _map_grid_fast(n_sel, min_c, v, cfg, nozzle)
         paint_score = cfg.edge_score == "paint"
-        speeds = np.hypot(v[1] + gdot, v[2])                      # surface_speeds (eq. 6.2)
+        speeds = surface_speeds(snap, cfg)
         GsT, rhs, c_ref = sess.map_kernels(paint_full, nozzle.sigma_rad, nozzle.flow, s0, cfg.map_ds_m, n_s, dt,
                                            n_t, v[2], paint_score, speeds)
         if len(GsT):
@@ -771,9 +770,7 @@ def _decide_fast(target, paint_full, snap, cfg, nozzle, caster, mode) -> Decisio
     else:
         t2 = t3 = t4 = _clock()
         levels = [mid] * cfg.horizon_steps
-    js = [j0]                                   # path_positions
-    for m in levels:
-        js.append(js[-1] + moves[m])
+    js = path_positions(levels, j0, cfg)
     g_start = float(gpos[j0]) if mode == "auto" else float(np.clip(snap.g0, gpos[0], gpos[-1]))
     g_end = float(gpos[js[1]]) if mode == "auto" else g_start
     on, score = sess.segment(paint_full, pos0, R, vel, g_start, g_end, 0, cfg.fine_steps, cfg.step_s,
@@ -816,7 +813,7 @@ def _layout(cfg: PlannerConfig):
         gpos = cfg.positions()
         gpos.flags.writeable = False
         moves = [int(x) for x in cfg.level_speeds()]
-        gdot = cfg.level_speeds() * cfg.gantry_quanta_m / cfg.step_s    # as surface_speeds
+        gdot = cfg.level_speeds() * cfg.gantry_quanta_m / cfg.step_s    # m/s: quanta per layer over a layer
         gdot.flags.writeable = False
         hit = _LAYOUTS[key] = (gpos, moves, gdot)
     return hit
