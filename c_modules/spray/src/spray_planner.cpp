@@ -49,6 +49,16 @@ void exp_sse2(double* x, size_t n) {
   }
 }
 
+// One face's two rows of the density map's kernels (density_kernels), added to a batch:
+// Gs over the gantry samples s_n = s0 + n ds, then Gt over the times t_l = l dt.
+void add_face_rows(GaussBatch& batch, double a, double b, double c, double sigma, double s0, double ds, int nS,
+                   double vz, double dt, int nT) {
+  const double k = 1.0 / (std::sqrt(2.0) * sigma * c);
+  // x_n = (a - s_n) k with s_n = s0 + n ds: x0 = (a - s0) k, step -ds k
+  batch.add((a - s0) * k, -ds * k, nS, 30.0);
+  // x_l = (b - vz t_l) k with t_l = l dt
+  batch.add(b * k, -vz * dt * k, nT, 30.0);
+}
 
 }  // namespace
 
@@ -258,13 +268,7 @@ void gauss_row(double x0, double delta, int n, double cutoff, float* out, int64_
 void density_kernels(int64_t F, const double* a, const double* b, const double* c, double sigma, double s0,
                      double ds, int nS, double vz, double dt, int nT, float* Gs, float* Gt) {
   GaussBatch batch;
-  for (int64_t i = 0; i < F; ++i) {
-    const double k = 1.0 / (std::sqrt(2.0) * sigma * c[i]);
-    // x_n = (a - s_n) k with s_n = s0 + n ds: x0 = (a - s0) k, step -ds k
-    batch.add((a[i] - s0) * k, -ds * k, nS, 30.0);
-    // x_l = (b - vz t_l) k with t_l = l dt
-    batch.add(b[i] * k, -vz * dt * k, nT, 30.0);
-  }
+  for (int64_t i = 0; i < F; ++i) add_face_rows(batch, a[i], b[i], c[i], sigma, s0, ds, nS, vz, dt, nT);
   batch.exponentiate();
   for (int64_t i = 0; i < F; ++i) {
     batch.fill(2 * i, Gs + i, F);
@@ -536,9 +540,7 @@ double Session::map_kernels(double sigma, double flow, double s0, double ds, int
   gauss_.clear();
   for (int64_t l = 0; l < L; ++l) {
     const size_t q = static_cast<size_t>(live_[l]);
-    const double k = 1.0 / (std::sqrt(2.0) * sigma * sel_.c[q]);
-    gauss_.add((sel_.a[q] - s0) * k, -ds * k, nS, 30.0);
-    gauss_.add(sel_.b[q] * k, -vz * dt * k, nT, 30.0);
+    add_face_rows(gauss_, sel_.a[q], sel_.b[q], sel_.c[q], sigma, s0, ds, nS, vz, dt, nT);
   }
   gauss_.exponentiate();
   for (int64_t l = 0; l < L; ++l) {
