@@ -196,6 +196,29 @@ class DensityMap:
         return out[0] if len(out) == 1 else out
 
 
+def map_grid(n_faces: int, min_c: float, v, cfg: PlannerConfig, nozzle: Nozzle) -> tuple[float, float, float, float]:
+    """The density map's grid: (s0, s_stop, dt, t_stop), its gantry samples being
+    ``np.arange(s0, s_stop, cfg.map_ds_m)`` (the grid sheared by the body's lateral motion) and
+    its times ``np.arange(0, t_stop, dt)``. dt is a whole part of the horizon and at most half
+    the spray footprint's crossing time over the nearest of the ``n_faces`` faces (depth
+    ``min_c``); v: the body velocity in the nozzle frame."""
+    T = cfg.horizon_steps * cfg.step_s
+    vy, vz = float(v[1]), float(v[2])
+    dt = cfg.map_dt_s
+    if n_faces and abs(vz) > 1e-6:
+        dt = min(dt, max(0.005, 0.5 * nozzle.sigma_rad * float(min_c) / abs(vz)))
+    dt = T / max(1, math.ceil(T / dt - 1e-9))          # a whole number of steps over the horizon
+    g_hi = cfg.gantry_span_m / 2
+    return -g_hi + min(0.0, vy * T), g_hi + max(0.0, vy * T) + 0.5 * cfg.map_ds_m, dt, T + 0.5 * dt
+
+
+def _map_grid(scene: Scene, snap: Snapshot, cfg: PlannerConfig, nozzle: Nozzle):
+    """The density map's grid over ``scene`` as arrays: (v, s0, s, t)."""
+    v = snap.R.T @ snap.vel
+    s0, s_stop, dt, t_stop = map_grid(len(scene.c), float(np.min(scene.c)) if len(scene.c) else 0.0, v, cfg, nozzle)
+    return v, s0, np.arange(s0, s_stop, cfg.map_ds_m), np.arange(0, t_stop, dt)
+
+
 def density_map(scene: Scene, paint: np.ndarray, snap: Snapshot, cfg: PlannerConfig, nozzle: Nozzle) -> DensityMap:
     """Eq. 6.1 rendered: d(g,t) = Σ_i A_i cosφ_i (p_i - c_i) N(u_i) N(w_i), one matrix product.
 
@@ -203,16 +226,7 @@ def density_map(scene: Scene, paint: np.ndarray, snap: Snapshot, cfg: PlannerCon
     as the thesis's ρ²·need averaged over rays).
     """
     sig = nozzle.sigma_rad
-    T = cfg.horizon_steps * cfg.step_s
-    v = snap.R.T @ snap.vel
-    dt = cfg.map_dt_s
-    if len(scene.c) and abs(v[2]) > 1e-6:
-        dt = min(dt, max(0.005, 0.5 * sig * float(np.min(scene.c)) / abs(v[2])))
-    dt = T / max(1, int(np.ceil(T / dt - 1e-9)))          # a whole number of steps over the horizon
-    t = np.arange(0, T + 0.5 * dt, dt)
-    g_hi = cfg.gantry_span_m / 2
-    s0 = -g_hi + min(0.0, v[1] * T)
-    s = np.arange(s0, g_hi + max(0.0, v[1] * T) + 0.5 * cfg.map_ds_m, cfg.map_ds_m)
+    v, s0, s, t = _map_grid(scene, snap, cfg, nozzle)
     need = scene.required - paint
     W = scene.areas * scene.cosphi * need * scene.visible
     needy = (need > 0) & scene.visible
@@ -622,22 +636,6 @@ def prepare_fast(target: Target, snap: Snapshot, cfg: PlannerConfig, nozzle: Noz
                  a, b, c, cosphi, visible)
 
 
-def _map_grid(scene: Scene, snap: Snapshot, cfg: PlannerConfig, nozzle: Nozzle):
-    """The density map's grid, as ``density_map`` builds it: (v, s0, s, t)."""
-    sig = nozzle.sigma_rad
-    T = cfg.horizon_steps * cfg.step_s
-    v = snap.R.T @ snap.vel
-    dt = cfg.map_dt_s
-    if len(scene.c) and abs(v[2]) > 1e-6:
-        dt = min(dt, max(0.005, 0.5 * sig * float(np.min(scene.c)) / abs(v[2])))
-    dt = T / max(1, int(np.ceil(T / dt - 1e-9)))
-    t = np.arange(0, T + 0.5 * dt, dt)
-    g_hi = cfg.gantry_span_m / 2
-    s0 = -g_hi + min(0.0, v[1] * T)
-    s = np.arange(s0, g_hi + max(0.0, v[1] * T) + 0.5 * cfg.map_ds_m, cfg.map_ds_m)
-    return v, s0, s, t
-
-
 def density_map_fast(scene: Scene, paint: np.ndarray, snap: Snapshot, cfg: PlannerConfig, nozzle: Nozzle) -> DensityMap:
     """``density_map`` with the two Gaussian kernels from C++ (a recurrence: 4 exps per
     face instead of one per sample) and the same float32 product."""
@@ -784,21 +782,11 @@ def _decide_fast(target, paint_full, snap, cfg, nozzle, caster, mode) -> Decisio
 
 
 def _map_grid_fast(n_sel, min_c, v, cfg, nozzle):
-    """The density map's grid as ``density_map`` builds it (np.arange's lengths, in plain
-    floats), from the selection's size and least depth and the nozzle-frame velocity v:
-    (s0, len(s), len(t), dt)."""
-    sig = nozzle.sigma_rad
-    T = cfg.horizon_steps * cfg.step_s
-    vy, vz = float(v[1]), float(v[2])
-    dt = cfg.map_dt_s
-    if n_sel and abs(vz) > 1e-6:
-        dt = min(dt, max(0.005, 0.5 * sig * float(min_c) / abs(vz)))
-    dt = T / max(1, math.ceil(T / dt - 1e-9))
-    n_t = math.ceil((T + 0.5 * dt) / dt)                 # len(np.arange(0, T + dt/2, dt))
-    g_hi = cfg.gantry_span_m / 2
-    s0 = -g_hi + min(0.0, vy * T)
-    n_s = math.ceil((g_hi + max(0.0, vy * T) + 0.5 * cfg.map_ds_m - s0) / cfg.map_ds_m)
-    return s0, n_s, n_t, (dt if n_t > 1 else 1.0)
+    """``map_grid`` as lengths, without building the arrays: (s0, len(s), len(t), dt)
+    (np.arange's length is ceil((stop - start) / step))."""
+    s0, s_stop, dt, t_stop = map_grid(n_sel, min_c, v, cfg, nozzle)
+    n_t = math.ceil(t_stop / dt)
+    return s0, math.ceil((s_stop - s0) / cfg.map_ds_m), n_t, (dt if n_t > 1 else 1.0)
 
 
 _LAYOUTS: dict = {}
