@@ -155,10 +155,10 @@ async def _serve(proc: process.Process, cfg: ViewerConfig, lcm_url, token, web_d
     except OSError as e:
         await runner.cleanup()
         # said on RIG_STATUS too: a world waiting for the viewer (hhr-sim --wait-for) starts without it
-        status.message = f"cannot listen on {cfg.server.host}:{cfg.server.port}: {e.strerror or e}"
+        status.message = f"cannot listen on {cfg.server.host}:{cfg.server.port}: {e}"
         from hhr.msgs import process_status_t
         status.publish(time.time_ns() // 1000, process_status_t.STATE_FAILED)
-        return proc.fail(f"cannot listen on {cfg.server.host}:{cfg.server.port}: {e}", process.EXIT_CONFIG_ERROR)
+        return proc.fail(status.message, process.EXIT_CONFIG_ERROR)
     port = runner.addresses[0][1]   # the bound port (--port 0 picks a free one)
     scheme = "https" if ssl_ctx else "http"
     shown = "127.0.0.1" if cfg.server.host in ("0.0.0.0", "::") else cfg.server.host
